@@ -1,0 +1,429 @@
+//! Inverse-dynamics datasets in the SARCOS layout: 21 inputs (q, qd, qdd of 7
+//! joints) and 7 targets (joint torques), one row per sample.
+//!
+//! Reading: 28-column CSV (no header) and MATLAB v5 `.mat` (the `matfile`
+//! crate; the variable found by name or by being the only 28-column matrix).
+//! Writing: CSV with the shortest round-trip decimal of every value, written to
+//! a temporary file and renamed, so a failed write leaves nothing behind.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::robot::NJ;
+
+/// Inputs per row: q, qd, qdd.
+pub const NIN: usize = 3 * NJ;
+/// Columns per row in the SARCOS layout.
+pub const NCOL: usize = NIN + NJ;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    #[error("cannot read data: {msg}: {path}")]
+    Read { path: PathBuf, msg: String },
+    #[error("data file is empty: {path}")]
+    Empty { path: PathBuf },
+    #[error("row {row}: expected {expected} columns, got {got}: {path}")]
+    Columns {
+        path: PathBuf,
+        row: usize,
+        expected: usize,
+        got: usize,
+    },
+    #[error("row {row}, column {col}: {msg}: {path}")]
+    Value {
+        path: PathBuf,
+        row: usize,
+        col: usize,
+        msg: String,
+    },
+    #[error("not a usable MATLAB v5 file: {msg}: {path}")]
+    Mat { path: PathBuf, msg: String },
+    #[error("cannot write data: {msg}: {path}")]
+    Write { path: PathBuf, msg: String },
+}
+
+/// Rows of (q, qd, qdd) → torque.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Dataset {
+    /// n × 21, row-major.
+    pub inputs: Vec<f64>,
+    /// n × 7, row-major.
+    pub targets: Vec<f64>,
+    /// Episode (contiguous recording) of each row.
+    pub episode: Vec<u32>,
+}
+
+impl Dataset {
+    pub fn with_capacity(n: usize) -> Dataset {
+        Dataset {
+            inputs: Vec::with_capacity(n * NIN),
+            targets: Vec::with_capacity(n * NJ),
+            episode: Vec::with_capacity(n),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.episode.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.episode.is_empty()
+    }
+
+    pub fn push(
+        &mut self,
+        q: &[f64; NJ],
+        qd: &[f64; NJ],
+        qdd: &[f64; NJ],
+        tau: &[f64; NJ],
+        episode: u32,
+    ) {
+        self.inputs.extend_from_slice(q);
+        self.inputs.extend_from_slice(qd);
+        self.inputs.extend_from_slice(qdd);
+        self.targets.extend_from_slice(tau);
+        self.episode.push(episode);
+    }
+
+    pub fn input(&self, i: usize) -> &[f64] {
+        &self.inputs[i * NIN..(i + 1) * NIN]
+    }
+    pub fn target(&self, i: usize) -> &[f64] {
+        &self.targets[i * NJ..(i + 1) * NJ]
+    }
+
+    /// Value of column `c` (0..28, SARCOS order) in row `i`.
+    pub fn column_value(&self, i: usize, c: usize) -> f64 {
+        if c < NIN {
+            self.inputs[i * NIN + c]
+        } else {
+            self.targets[i * NJ + c - NIN]
+        }
+    }
+
+    /// Population standard deviation of every column (28 values).
+    pub fn column_std(&self) -> [f64; NCOL] {
+        let n = self.len().max(1) as f64;
+        let mut mean = [0.0; NCOL];
+        for i in 0..self.len() {
+            for (c, m) in mean.iter_mut().enumerate() {
+                *m += self.column_value(i, c);
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= n);
+        let mut var = [0.0; NCOL];
+        for i in 0..self.len() {
+            for (c, v) in var.iter_mut().enumerate() {
+                let d = self.column_value(i, c) - mean[c];
+                *v += d * d;
+            }
+        }
+        var.map(|v| (v / n).sqrt())
+    }
+
+    /// Builds a dataset from a row-major n × 28 matrix (one episode).
+    pub fn from_rows(rows: &[[f64; NCOL]]) -> Dataset {
+        let mut d = Dataset::with_capacity(rows.len());
+        for r in rows {
+            d.inputs.extend_from_slice(&r[..NIN]);
+            d.targets.extend_from_slice(&r[NIN..]);
+            d.episode.push(0);
+        }
+        d
+    }
+
+    /// Reads a SARCOS-layout file: `.mat` (MATLAB v5) or CSV (anything else).
+    pub fn from_path(path: &Path) -> Result<Dataset, DataError> {
+        let is_mat = path
+            .extension()
+            .map(|e| e.eq_ignore_ascii_case("mat"))
+            .unwrap_or(false);
+        if is_mat {
+            Self::from_mat(path)
+        } else {
+            Self::from_csv(path)
+        }
+    }
+
+    /// Reads a 28-column CSV without header. Row numbers in errors are 1-based lines.
+    pub fn from_csv(path: &Path) -> Result<Dataset, DataError> {
+        let p = || path.to_path_buf();
+        let file = std::fs::File::open(path).map_err(|e| DataError::Read {
+            path: p(),
+            msg: e.to_string(),
+        })?;
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(std::io::BufReader::new(file));
+        let mut d = Dataset::default();
+        let mut rec = csv::StringRecord::new();
+        let mut row = 0usize;
+        loop {
+            match rdr.read_record(&mut rec) {
+                Ok(false) => break,
+                Ok(true) => {}
+                Err(e) => {
+                    return Err(DataError::Read {
+                        path: p(),
+                        msg: format!("row {}: {e}", row + 1),
+                    });
+                }
+            }
+            row += 1;
+            if rec.len() == 1 && rec[0].is_empty() {
+                continue;
+            }
+            if rec.len() != NCOL {
+                return Err(DataError::Columns {
+                    path: p(),
+                    row,
+                    expected: NCOL,
+                    got: rec.len(),
+                });
+            }
+            for (c, field) in rec.iter().enumerate() {
+                let v: f64 = field.parse().map_err(|_| DataError::Value {
+                    path: p(),
+                    row,
+                    col: c + 1,
+                    msg: format!("expected a number, got '{field}'"),
+                })?;
+                if !v.is_finite() {
+                    return Err(DataError::Value {
+                        path: p(),
+                        row,
+                        col: c + 1,
+                        msg: format!("value {v} is not finite"),
+                    });
+                }
+                if c < NIN {
+                    d.inputs.push(v);
+                } else {
+                    d.targets.push(v);
+                }
+            }
+            d.episode.push(0);
+        }
+        if d.is_empty() {
+            return Err(DataError::Empty { path: p() });
+        }
+        Ok(d)
+    }
+
+    /// Reads a MATLAB v5 file holding an n × 28 double matrix: the variable
+    /// named like the file (`sarcos_inv`, `sarcos_inv_test`) or the only
+    /// 28-column matrix in it.
+    pub fn from_mat(path: &Path) -> Result<Dataset, DataError> {
+        let p = || path.to_path_buf();
+        let bytes = std::fs::read(path).map_err(|e| DataError::Read {
+            path: p(),
+            msg: e.to_string(),
+        })?;
+        if bytes.is_empty() {
+            return Err(DataError::Empty { path: p() });
+        }
+        if bytes.len() < 128 || !bytes.starts_with(b"MATLAB 5.0 MAT-file") {
+            return Err(DataError::Mat {
+                path: p(),
+                msg: "no MATLAB 5.0 header (expected a v5 MAT-file)".into(),
+            });
+        }
+        // matfile's parser works on untrusted input with nom; guard against a
+        // panic on corrupt files all the same.
+        let parsed = std::panic::catch_unwind(|| matfile::MatFile::parse(bytes.as_slice()));
+        let mat = match parsed {
+            Ok(Ok(m)) => m,
+            Ok(Err(e)) => {
+                return Err(DataError::Mat {
+                    path: p(),
+                    msg: format!("{e} (truncated or corrupt?)"),
+                })
+            }
+            Err(_) => {
+                return Err(DataError::Mat {
+                    path: p(),
+                    msg: "the file is corrupt".into(),
+                })
+            }
+        };
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let arrays = mat.arrays();
+        let candidates: Vec<&matfile::Array> = arrays
+            .iter()
+            .filter(|a| a.size().len() == 2 && a.size()[1] == NCOL)
+            .collect();
+        let arr = arrays
+            .iter()
+            .find(|a| a.name() == stem)
+            .or(if candidates.len() == 1 { Some(candidates[0]) } else { None })
+            .ok_or_else(|| {
+                let names: Vec<String> = arrays.iter().map(|a| format!("{} {:?}", a.name(), a.size())).collect();
+                DataError::Mat {
+                    path: p(),
+                    msg: format!(
+                        "no variable named '{stem}' and not exactly one n × {NCOL} matrix (found: {})",
+                        if names.is_empty() { "none".to_string() } else { names.join(", ") }
+                    ),
+                }
+            })?;
+        let size = arr.size();
+        if size.len() != 2 || size[1] != NCOL {
+            return Err(DataError::Mat {
+                path: p(),
+                msg: format!(
+                    "variable '{}' has size {:?}, expected n × {NCOL}",
+                    arr.name(),
+                    size
+                ),
+            });
+        }
+        let n = size[0];
+        let real = match arr.data() {
+            matfile::NumericData::Double { real, imag: None } => real,
+            _ => {
+                return Err(DataError::Mat {
+                    path: p(),
+                    msg: format!("variable '{}' is not a real double matrix", arr.name()),
+                })
+            }
+        };
+        if real.len() != n * NCOL {
+            return Err(DataError::Mat {
+                path: p(),
+                msg: format!(
+                    "variable '{}' holds {} values, expected {}",
+                    arr.name(),
+                    real.len(),
+                    n * NCOL
+                ),
+            });
+        }
+        if n == 0 {
+            return Err(DataError::Empty { path: p() });
+        }
+        let mut d = Dataset::with_capacity(n);
+        for r in 0..n {
+            for c in 0..NCOL {
+                // MATLAB stores column-major: element (r, c) is real[c * n + r].
+                let v = real[c * n + r];
+                if !v.is_finite() {
+                    return Err(DataError::Value {
+                        path: p(),
+                        row: r + 1,
+                        col: c + 1,
+                        msg: format!("value {v} is not finite"),
+                    });
+                }
+                if c < NIN {
+                    d.inputs.push(v);
+                } else {
+                    d.targets.push(v);
+                }
+            }
+            d.episode.push(0);
+        }
+        Ok(d)
+    }
+
+    /// Writes the 28-column CSV atomically (temporary file, then rename).
+    pub fn write_csv(&self, path: &Path) -> Result<(), DataError> {
+        let mut buf = Vec::with_capacity(self.len() * NCOL * 12);
+        let mut line = String::with_capacity(NCOL * 24);
+        for i in 0..self.len() {
+            line.clear();
+            for c in 0..NCOL {
+                if c > 0 {
+                    line.push(',');
+                }
+                use std::fmt::Write as _;
+                let _ = write!(line, "{}", self.column_value(i, c));
+            }
+            line.push('\n');
+            buf.extend_from_slice(line.as_bytes());
+        }
+        write_atomic(path, &buf).map_err(|msg| DataError::Write {
+            path: path.to_path_buf(),
+            msg,
+        })
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path` and renames it into place.
+/// Fails (leaving nothing behind) if the directory is missing or unwritable.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let mut tmp = temp_beside(path)?;
+    tmp.write_all(bytes).map_err(|e| e.to_string())?;
+    tmp.as_file().sync_all().map_err(|e| e.to_string())?;
+    tmp.persist(path).map_err(|e| e.error.to_string())?;
+    Ok(())
+}
+
+/// A temporary file in `path`'s directory (checks early that it is writable).
+pub fn temp_beside(path: &Path) -> Result<tempfile::NamedTempFile, String> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(format!("directory {} does not exist", dir.display()));
+    }
+    tempfile::Builder::new()
+        .prefix(".harness-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| format!("cannot write in {}: {e}", dir.display()))
+}
+
+/// Environment variable naming a SARCOS file or a directory holding one.
+pub const SARCOS_ENV: &str = "HARNESS_SARCOS";
+
+/// File names looked for inside a SARCOS directory, in order of preference.
+pub const SARCOS_FILES: [&str; 4] = [
+    "sarcos_inv.mat",
+    "sarcos_inv_test.mat",
+    "sarcos_inv.csv",
+    "sarcos_inv_test.csv",
+];
+
+/// How to get the SARCOS data, for error messages.
+pub const SARCOS_HOWTO: &str = "pass --sarcos PATH, set [sarcos] path in the scenario, or set HARNESS_SARCOS to a SARCOS .mat/.csv file or a directory holding sarcos_inv.mat or sarcos_inv_test.mat (the GPML inverse-dynamics data)";
+
+/// Finds the SARCOS file: an explicit path (flag), else the scenario's
+/// `[sarcos] path`, else `HARNESS_SARCOS`. A directory is searched for
+/// [`SARCOS_FILES`]. `Ok(None)` when nothing is configured.
+pub fn locate_sarcos(
+    flag: Option<&Path>,
+    scenario: Option<&Path>,
+) -> Result<Option<PathBuf>, DataError> {
+    let env = std::env::var_os(SARCOS_ENV).map(PathBuf::from);
+    let Some(p) = flag
+        .map(Path::to_path_buf)
+        .or(scenario.map(Path::to_path_buf))
+        .or(env)
+    else {
+        return Ok(None);
+    };
+    if p.is_dir() {
+        for f in SARCOS_FILES {
+            let c = p.join(f);
+            if c.is_file() {
+                return Ok(Some(c));
+            }
+        }
+        return Err(DataError::Read {
+            path: p,
+            msg: format!("directory holds none of {}", SARCOS_FILES.join(", ")),
+        });
+    }
+    if !p.is_file() {
+        return Err(DataError::Read {
+            path: p,
+            msg: format!("no such file ({SARCOS_HOWTO})"),
+        });
+    }
+    Ok(Some(p))
+}

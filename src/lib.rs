@@ -1,0 +1,19 @@
+//! harness: simulation-in-the-loop evaluation of learned inverse-dynamics
+//! models on a MuJoCo arm modelled after the SARCOS arm.
+//!
+//! Data flows one way: scenario → plant → dataset → (models) → report.
+//! Only [`mujoco`] holds `unsafe` code.
+
+pub mod cli;
+pub mod data;
+pub mod generate;
+pub mod metrics;
+pub mod mujoco;
+pub mod nonlinear;
+pub mod plant;
+pub mod robot;
+pub mod scenario;
+pub mod trajectory;
+
+/// The crate version, written into outputs.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

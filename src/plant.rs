@@ -1,0 +1,340 @@
+//! The simulated arm: MuJoCo rigid body + [`Nonlinearity`], and the three
+//! inverse-dynamics references the controllers need:
+//! 1. [`Plant::rigid_body_inverse`]: `mj_inverse` on the nominal model (no
+//!    friction, no actuator model, optional parameter error);
+//! 2. [`Plant::oracle_inverse`]: the exact command for a desired (q, qd, qdd)
+//!    on the true plant;
+//! 3. the plant itself: [`Plant::step`] with a command, then read q, qd, qdd,
+//!    end-effector pose and Jacobian.
+
+use std::sync::Arc;
+
+use crate::mujoco::{Data, Model, MujocoError, ObjKind};
+use crate::nonlinear::Nonlinearity;
+use crate::robot::{MjcfOptions, SerialArm, EE_SITE, NJ};
+use crate::scenario::Scenario;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error(transparent)]
+    Mujoco(#[from] MujocoError),
+    #[error("the model has {got} {what}, expected {expected}")]
+    Shape {
+        what: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("simulation diverged at step {step} (t = {time:.3} s): {what}")]
+    Diverged { step: u64, time: f64, what: String },
+    #[error("non-finite {what} for joint {joint} at step {step} (t = {time:.3} s)")]
+    NonFiniteInput {
+        what: &'static str,
+        joint: usize,
+        step: u64,
+        time: f64,
+    },
+}
+
+/// Physical parameters for building a plant (from a scenario or by hand).
+#[derive(Clone, Debug)]
+pub struct PlantConfig {
+    pub timestep: f64,
+    pub gravity: [f64; 3],
+    pub armature: [f64; NJ],
+    pub nonlinearity: Nonlinearity,
+    /// Mass/inertia scale of each link in the nominal model.
+    pub nominal_mass_scale: [f64; NJ],
+    /// Armature scale in the nominal model.
+    pub nominal_armature_scale: f64,
+}
+
+impl PlantConfig {
+    pub fn from_scenario(sc: &Scenario, arm: &SerialArm) -> PlantConfig {
+        let f = &sc.file;
+        PlantConfig {
+            timestep: f.robot.timestep,
+            gravity: f.robot.gravity,
+            armature: f.robot.armature.0,
+            nonlinearity: Nonlinearity::from_scenario(sc, arm),
+            nominal_mass_scale: f.nominal.mass_scale.0,
+            nominal_armature_scale: f.nominal.armature_scale,
+        }
+    }
+}
+
+/// Velocities beyond this multiple of the URDF limit count as divergence.
+const DIVERGE_VELOCITY_FACTOR: f64 = 20.0;
+
+/// The simulated arm.
+pub struct Plant {
+    arm: SerialArm,
+    cfg: PlantConfig,
+    data: Data,
+    /// Data of the true model for the oracle's `mj_inverse`.
+    oracle_data: Data,
+    nominal_data: Data,
+    ee_site: usize,
+    vel_bound: [f64; NJ],
+    steps: u64,
+    warnings_at_reset: i64,
+    last_tau: [f64; NJ],
+    last_friction: [f64; NJ],
+}
+
+impl Plant {
+    pub fn new(arm: &SerialArm, cfg: PlantConfig) -> Result<Plant, PlantError> {
+        let true_xml = arm.to_mjcf(&MjcfOptions {
+            timestep: cfg.timestep,
+            gravity: cfg.gravity,
+            armature: cfg.armature,
+            mass_scale: [1.0; NJ],
+        });
+        let nominal_xml = arm.to_mjcf(&MjcfOptions {
+            timestep: cfg.timestep,
+            gravity: cfg.gravity,
+            armature: cfg.armature.map(|a| a * cfg.nominal_armature_scale),
+            mass_scale: cfg.nominal_mass_scale,
+        });
+        let model = Arc::new(Model::from_xml_str(&true_xml)?);
+        let nominal = Arc::new(Model::from_xml_str(&nominal_xml)?);
+        for (what, expected, got) in [
+            ("position coordinates", NJ, model.nq()),
+            ("velocity coordinates", NJ, model.nv()),
+            ("actuators", NJ, model.nu()),
+        ] {
+            if got != expected {
+                return Err(PlantError::Shape {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        let ee_site = model.name_to_id(ObjKind::Site, EE_SITE)?;
+        let data = Data::new(model.clone())?;
+        let oracle_data = Data::new(model)?;
+        let nominal_data = Data::new(nominal)?;
+        let vel_bound = arm.velocity_limit().map(|v| v * DIVERGE_VELOCITY_FACTOR);
+        let mut p = Plant {
+            arm: arm.clone(),
+            cfg,
+            data,
+            oracle_data,
+            nominal_data,
+            ee_site,
+            vel_bound,
+            steps: 0,
+            warnings_at_reset: 0,
+            last_tau: [0.0; NJ],
+            last_friction: [0.0; NJ],
+        };
+        p.reset(&[0.0; NJ], &[0.0; NJ]);
+        Ok(p)
+    }
+
+    pub fn arm(&self) -> &SerialArm {
+        &self.arm
+    }
+    pub fn config(&self) -> &PlantConfig {
+        &self.cfg
+    }
+    pub fn nonlinearity(&self) -> &Nonlinearity {
+        &self.cfg.nonlinearity
+    }
+    pub fn timestep(&self) -> f64 {
+        self.cfg.timestep
+    }
+    /// The MuJoCo data of the true plant (read-only).
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+
+    /// Sets the state, time 0, and recomputes kinematics.
+    pub fn reset(&mut self, q: &[f64; NJ], qd: &[f64; NJ]) {
+        self.data.reset();
+        self.data.qpos_mut().copy_from_slice(q);
+        self.data.qvel_mut().copy_from_slice(qd);
+        self.data.forward();
+        self.steps = 0;
+        self.warnings_at_reset = self.data.bad_state_warnings();
+        self.last_tau = [0.0; NJ];
+        self.last_friction = [0.0; NJ];
+    }
+
+    /// Steps the simulation once with command `u` (N m) through the actuator
+    /// model and friction. Afterwards [`Plant::qdd`] is the acceleration that
+    /// the command produced from the state before the step.
+    pub fn step(&mut self, u: &[f64; NJ]) -> Result<(), PlantError> {
+        let time = self.data.time();
+        for (j, &v) in u.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(PlantError::NonFiniteInput {
+                    what: "command",
+                    joint: j + 1,
+                    step: self.steps,
+                    time,
+                });
+            }
+        }
+        let nl = &self.cfg.nonlinearity;
+        let mut q = [0.0; NJ];
+        let mut qd = [0.0; NJ];
+        q.copy_from_slice(self.data.qpos());
+        qd.copy_from_slice(self.data.qvel());
+        for j in 0..NJ {
+            self.last_tau[j] = nl.actuate(j, u[j], q[j], qd[j]);
+            self.last_friction[j] = nl.friction(j, qd[j]);
+        }
+        self.data.ctrl_mut().copy_from_slice(&self.last_tau);
+        let fr = self.last_friction;
+        for (a, f) in self.data.qfrc_applied_mut().iter_mut().zip(fr) {
+            *a = -f;
+        }
+        self.data.step();
+        self.steps += 1;
+        self.check_state(time)
+    }
+
+    fn check_state(&self, time: f64) -> Result<(), PlantError> {
+        let d = &self.data;
+        let step = self.steps;
+        if d.bad_state_warnings() != self.warnings_at_reset {
+            let msg = crate::mujoco::take_last_warning().unwrap_or_else(|| "bad state".into());
+            return Err(PlantError::Diverged {
+                step,
+                time,
+                what: format!(
+                    "MuJoCo reported a bad state and reset the simulation ({})",
+                    msg.trim()
+                ),
+            });
+        }
+        for (what, vals) in [
+            ("position", d.qpos()),
+            ("velocity", d.qvel()),
+            ("acceleration", d.qacc()),
+        ] {
+            if let Some(j) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(PlantError::Diverged {
+                    step,
+                    time,
+                    what: format!("non-finite {what} of joint {}", j + 1),
+                });
+            }
+        }
+        for (j, (&v, &b)) in d.qvel().iter().zip(&self.vel_bound).enumerate() {
+            if v.abs() > b {
+                return Err(PlantError::Diverged {
+                    step,
+                    time,
+                    what: format!(
+                        "joint {} ({}) velocity {v:.1} rad/s exceeds {DIVERGE_VELOCITY_FACTOR}× its limit",
+                        j + 1,
+                        self.arm.joints[j].name
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.data.time()
+    }
+    /// Steps since the last reset.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    pub fn q(&self) -> [f64; NJ] {
+        to_arr(self.data.qpos())
+    }
+    pub fn qd(&self) -> [f64; NJ] {
+        to_arr(self.data.qvel())
+    }
+    /// Acceleration of the last step (computed from the state before it).
+    pub fn qdd(&self) -> [f64; NJ] {
+        to_arr(self.data.qacc())
+    }
+    /// Torque the actuators applied in the last step, N m.
+    pub fn applied_torque(&self) -> [f64; NJ] {
+        self.last_tau
+    }
+    /// Friction torque of the last step, N m.
+    pub fn friction_torque(&self) -> [f64; NJ] {
+        self.last_friction
+    }
+
+    /// End-effector position (m) and orientation (row-major 3×3) at the current state.
+    pub fn ee_pose(&mut self) -> ([f64; 3], [f64; 9]) {
+        self.data.kinematics();
+        (
+            self.data.site_xpos(self.ee_site),
+            self.data.site_xmat(self.ee_site),
+        )
+    }
+
+    /// End-effector Jacobians (translational, rotational), each 3×7 row-major.
+    pub fn ee_jacobian(
+        &mut self,
+        jacp: &mut [f64; 3 * NJ],
+        jacr: &mut [f64; 3 * NJ],
+    ) -> Result<(), PlantError> {
+        self.data.kinematics();
+        self.data.jac_site(self.ee_site, jacp, jacr)?;
+        Ok(())
+    }
+
+    /// Total mechanical energy (potential, kinetic), J.
+    pub fn energy(&mut self) -> [f64; 2] {
+        self.data.energy()
+    }
+
+    /// Nominal rigid-body inverse dynamics: the torque the nominal model says
+    /// produces qdd at (q, qd) — `mj_inverse` with no friction or actuator model.
+    pub fn rigid_body_inverse(
+        &mut self,
+        q: &[f64; NJ],
+        qd: &[f64; NJ],
+        qdd: &[f64; NJ],
+        tau: &mut [f64; NJ],
+    ) {
+        inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
+    }
+
+    /// Oracle: the command u that produces qdd at (q, qd) on the true plant.
+    /// Returns, per joint, whether the torque needed exceeded saturation.
+    pub fn oracle_inverse(
+        &mut self,
+        q: &[f64; NJ],
+        qd: &[f64; NJ],
+        qdd: &[f64; NJ],
+        u: &mut [f64; NJ],
+    ) -> [bool; NJ] {
+        let mut tau = [0.0; NJ];
+        inverse_into(&mut self.oracle_data, q, qd, qdd, &mut tau);
+        let nl = &self.cfg.nonlinearity;
+        let mut sat = [false; NJ];
+        for j in 0..NJ {
+            let needed = tau[j] + nl.friction(j, qd[j]);
+            let (c, s) = nl.invert(j, needed, q[j], qd[j]);
+            u[j] = c;
+            sat[j] = s;
+        }
+        sat
+    }
+}
+
+fn inverse_into(d: &mut Data, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
+    d.qpos_mut().copy_from_slice(q);
+    d.qvel_mut().copy_from_slice(qd);
+    d.qacc_mut().copy_from_slice(qdd);
+    d.inverse();
+    tau.copy_from_slice(d.qfrc_inverse());
+}
+
+fn to_arr(s: &[f64]) -> [f64; NJ] {
+    let mut a = [0.0; NJ];
+    a.copy_from_slice(s);
+    a
+}

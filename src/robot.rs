@@ -1,0 +1,572 @@
+//! Robot description: a URDF (read with urdf-rs) checked to be a serial arm
+//! with [`NJ`] revolute joints, turned into flat arrays ([`SerialArm`]) and
+//! into the MJCF text that MuJoCo compiles.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, UnitQuaternion};
+
+/// Number of actuated joints: the SARCOS layout has 7.
+pub const NJ: usize = 7;
+
+/// Errors in a robot description. Each names the file and the joint or link.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    #[error("cannot read URDF: {msg}: {path}")]
+    Read { path: PathBuf, msg: String },
+    #[error("URDF is not valid: {msg}: {path}")]
+    Parse { path: PathBuf, msg: String },
+    #[error("URDF {what} '{name}': {msg}: {path}")]
+    Invalid {
+        path: PathBuf,
+        what: &'static str,
+        name: String,
+        msg: String,
+    },
+    #[error("URDF is not a serial arm: {msg}: {path}")]
+    NotSerial { path: PathBuf, msg: String },
+    #[error("URDF has {got} revolute joints, harness needs a {expected}-DoF arm: {path}")]
+    DofCount {
+        path: PathBuf,
+        expected: usize,
+        got: usize,
+    },
+}
+
+/// A rigid transform given as URDF xyz + rpy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub xyz: [f64; 3],
+    pub rpy: [f64; 3],
+}
+
+impl Pose {
+    /// Quaternion (w, x, y, z) of the URDF roll-pitch-yaw (R = Rz·Ry·Rx).
+    pub fn quat_wxyz(&self) -> [f64; 4] {
+        let q = UnitQuaternion::from_euler_angles(self.rpy[0], self.rpy[1], self.rpy[2]);
+        [q.w, q.i, q.j, q.k]
+    }
+}
+
+/// Visual shapes (also used for recordings). Sizes in m.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Shape {
+    Box { size: [f64; 3] },
+    Cylinder { radius: f64, length: f64 },
+    Capsule { radius: f64, length: f64 },
+    Sphere { radius: f64 },
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Visual {
+    pub origin: Pose,
+    pub shape: Shape,
+}
+
+/// One link: mass (kg), centre of mass and inertia (kg m², about the COM in the inertial frame).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkSpec {
+    pub name: String,
+    pub mass: f64,
+    pub com: Pose,
+    /// ixx, iyy, izz, ixy, ixz, iyz
+    pub inertia: [f64; 6],
+    pub visuals: Vec<Visual>,
+}
+
+impl LinkSpec {
+    /// Inertia about the COM expressed in the link frame (R·I·Rᵀ):
+    /// ixx, iyy, izz, ixy, ixz, iyz (MJCF `fullinertia` order).
+    pub fn body_frame_inertia(&self) -> [f64; 6] {
+        let [xx, yy, zz, xy, xz, yz] = self.inertia;
+        let i = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+        let r =
+            UnitQuaternion::from_euler_angles(self.com.rpy[0], self.com.rpy[1], self.com.rpy[2])
+                .to_rotation_matrix();
+        let b = r.matrix() * i * r.matrix().transpose();
+        [
+            b[(0, 0)],
+            b[(1, 1)],
+            b[(2, 2)],
+            b[(0, 1)],
+            b[(0, 2)],
+            b[(1, 2)],
+        ]
+    }
+}
+
+/// One revolute joint; its frame is the child link's frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JointSpec {
+    pub name: String,
+    pub origin: Pose,
+    pub axis: [f64; 3],
+    /// rad
+    pub lower: f64,
+    /// rad
+    pub upper: f64,
+    /// N m
+    pub effort: f64,
+    /// rad/s
+    pub velocity: f64,
+}
+
+/// A checked serial arm: base link, then `NJ` (joint, child link) pairs from base to tip.
+#[derive(Clone, Debug)]
+pub struct SerialArm {
+    pub name: String,
+    pub source: PathBuf,
+    pub base: LinkSpec,
+    pub joints: Vec<JointSpec>,
+    pub links: Vec<LinkSpec>,
+    /// End-effector frame relative to the last link (from trailing fixed joints).
+    pub tool: Pose,
+}
+
+/// Options for the MJCF that is generated from the arm.
+#[derive(Clone, Debug)]
+pub struct MjcfOptions {
+    /// Integration step, s.
+    pub timestep: f64,
+    /// Gravity, m/s².
+    pub gravity: [f64; 3],
+    /// Reflected rotor inertia per joint, kg m².
+    pub armature: [f64; NJ],
+    /// Multiplies every link mass and inertia (parameter error of a nominal model).
+    pub mass_scale: [f64; NJ],
+}
+
+/// Name of the end-effector site in the generated MJCF.
+pub const EE_SITE: &str = "end_effector";
+
+fn compose(a: &Pose, b: &Pose) -> Pose {
+    let qa = UnitQuaternion::from_euler_angles(a.rpy[0], a.rpy[1], a.rpy[2]);
+    let qb = UnitQuaternion::from_euler_angles(b.rpy[0], b.rpy[1], b.rpy[2]);
+    let p = nalgebra::Vector3::from(a.xyz) + qa * nalgebra::Vector3::from(b.xyz);
+    let (r, pi, y) = (qa * qb).euler_angles();
+    Pose {
+        xyz: [p.x, p.y, p.z],
+        rpy: [r, pi, y],
+    }
+}
+
+impl SerialArm {
+    /// Reads and checks a URDF file.
+    pub fn from_path(path: &Path) -> Result<SerialArm, RobotError> {
+        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Read {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
+        Self::from_urdf_str(&text, path)
+    }
+
+    /// Parses and checks URDF text; `path` is used in error messages.
+    pub fn from_urdf_str(text: &str, path: &Path) -> Result<SerialArm, RobotError> {
+        let p = || path.to_path_buf();
+        let robot = urdf_rs::read_from_string(text).map_err(|e| RobotError::Parse {
+            path: p(),
+            msg: e.to_string().replace('\n', " "),
+        })?;
+        let invalid = |what: &'static str, name: &str, msg: String| RobotError::Invalid {
+            path: p(),
+            what,
+            name: name.to_string(),
+            msg,
+        };
+
+        // unique names
+        let mut seen = std::collections::BTreeSet::new();
+        for l in &robot.links {
+            if !seen.insert(l.name.as_str()) {
+                return Err(invalid("link", &l.name, "name is used twice".into()));
+            }
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for j in &robot.joints {
+            if !seen.insert(j.name.as_str()) {
+                return Err(invalid("joint", &j.name, "name is used twice".into()));
+            }
+            for l in [&j.parent.link, &j.child.link] {
+                if !robot.links.iter().any(|k| &k.name == l) {
+                    return Err(invalid(
+                        "joint",
+                        &j.name,
+                        format!("refers to unknown link '{l}'"),
+                    ));
+                }
+            }
+        }
+
+        // serial chain: one root, every link parent of at most one joint and
+        // child of at most one joint, all links connected.
+        let roots: Vec<&str> = robot
+            .links
+            .iter()
+            .filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name))
+            .map(|l| l.name.as_str())
+            .collect();
+        if roots.len() != 1 {
+            return Err(RobotError::NotSerial {
+                path: p(),
+                msg: format!(
+                    "expected one root link, found {} ({})",
+                    roots.len(),
+                    roots.join(", ")
+                ),
+            });
+        }
+        for l in &robot.links {
+            let children: Vec<&str> = robot
+                .joints
+                .iter()
+                .filter(|j| j.parent.link == l.name)
+                .map(|j| j.name.as_str())
+                .collect();
+            if children.len() > 1 {
+                return Err(RobotError::NotSerial {
+                    path: p(),
+                    msg: format!(
+                        "link '{}' branches into joints {}",
+                        l.name,
+                        children.join(", ")
+                    ),
+                });
+            }
+            if robot
+                .joints
+                .iter()
+                .filter(|j| j.child.link == l.name)
+                .count()
+                > 1
+            {
+                return Err(invalid(
+                    "link",
+                    &l.name,
+                    "is the child of more than one joint".into(),
+                ));
+            }
+        }
+        // walk the chain
+        let mut chain = Vec::new();
+        let mut cur = roots[0].to_string();
+        while let Some(j) = robot.joints.iter().find(|j| j.parent.link == cur) {
+            if chain.len() > robot.joints.len() {
+                return Err(RobotError::NotSerial {
+                    path: p(),
+                    msg: "the joints form a cycle".into(),
+                });
+            }
+            chain.push(j);
+            cur = j.child.link.clone();
+        }
+        if chain.len() != robot.joints.len() {
+            return Err(RobotError::NotSerial {
+                path: p(),
+                msg: "some joints are not connected to the root link".into(),
+            });
+        }
+
+        let link_of = |name: &str| {
+            robot
+                .links
+                .iter()
+                .find(|l| l.name == name)
+                .expect("checked above")
+        };
+        let pose = |o: &urdf_rs::Pose| Pose {
+            xyz: o.xyz.0,
+            rpy: o.rpy.0,
+        };
+        let to_link = |l: &urdf_rs::Link, moving: bool| -> Result<LinkSpec, RobotError> {
+            let m = l.inertial.mass.value;
+            let i = &l.inertial.inertia;
+            let inertia = [i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz];
+            if moving {
+                if !(m.is_finite() && m > 0.0) {
+                    return Err(invalid(
+                        "link",
+                        &l.name,
+                        format!("mass must be positive, got {m}"),
+                    ));
+                }
+                let mat = Matrix3::new(
+                    i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+                );
+                if inertia.iter().any(|v| !v.is_finite()) {
+                    return Err(invalid(
+                        "link",
+                        &l.name,
+                        "inertia has a non-finite entry".into(),
+                    ));
+                }
+                let ev = mat.symmetric_eigenvalues();
+                let (a, b, c) = (ev[0], ev[1], ev[2]);
+                if ev.iter().any(|&e| e <= 0.0) {
+                    return Err(invalid(
+                        "link",
+                        &l.name,
+                        format!("inertia must be positive definite, principal moments are {a:.3e}, {b:.3e}, {c:.3e}"),
+                    ));
+                }
+                let tol = 1e-9 * (a + b + c);
+                if a + b + tol < c || a + c + tol < b || b + c + tol < a {
+                    return Err(invalid(
+                        "link",
+                        &l.name,
+                        format!("principal moments {a:.3e}, {b:.3e}, {c:.3e} violate the triangle inequality"),
+                    ));
+                }
+            }
+            let mut visuals = Vec::new();
+            for v in &l.visual {
+                let shape = match &v.geometry {
+                    urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
+                    urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
+                        radius: *radius,
+                        length: *length,
+                    },
+                    urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule {
+                        radius: *radius,
+                        length: *length,
+                    },
+                    urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
+                    // meshes are not drawn; the dynamics do not depend on visuals
+                    urdf_rs::Geometry::Mesh { .. } => continue,
+                };
+                visuals.push(Visual {
+                    origin: pose(&v.origin),
+                    shape,
+                });
+            }
+            Ok(LinkSpec {
+                name: l.name.clone(),
+                mass: m,
+                com: pose(&l.inertial.origin),
+                inertia,
+                visuals,
+            })
+        };
+
+        let base = to_link(link_of(roots[0]), false)?;
+        let mut joints = Vec::new();
+        let mut links = Vec::new();
+        let mut tool = Pose {
+            xyz: [0.0; 3],
+            rpy: [0.0; 3],
+        };
+        let mut in_tool = false;
+        for j in &chain {
+            match j.joint_type {
+                urdf_rs::JointType::Revolute => {
+                    if in_tool {
+                        return Err(invalid(
+                            "joint",
+                            &j.name,
+                            "revolute joint after a fixed joint; fixed joints are only allowed at the tip (tool frame)".into(),
+                        ));
+                    }
+                    let lim = &j.limit;
+                    let ax = j.axis.xyz.0;
+                    let norm = (ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]).sqrt();
+                    if !(norm.is_finite() && norm > 1e-9) {
+                        return Err(invalid("joint", &j.name, "axis is zero".into()));
+                    }
+                    if !(lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper) {
+                        return Err(invalid(
+                            "joint",
+                            &j.name,
+                            format!("limit lower < upper expected, got {} and {}", lim.lower, lim.upper),
+                        ));
+                    }
+                    if !(lim.effort > 0.0 && lim.effort.is_finite()) {
+                        return Err(invalid("joint", &j.name, format!("effort limit must be positive, got {}", lim.effort)));
+                    }
+                    if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
+                        return Err(invalid("joint", &j.name, format!("velocity limit must be positive, got {}", lim.velocity)));
+                    }
+                    joints.push(JointSpec {
+                        name: j.name.clone(),
+                        origin: pose(&j.origin),
+                        axis: [ax[0] / norm, ax[1] / norm, ax[2] / norm],
+                        lower: lim.lower,
+                        upper: lim.upper,
+                        effort: lim.effort,
+                        velocity: lim.velocity,
+                    });
+                    links.push(to_link(link_of(&j.child.link), true)?);
+                }
+                urdf_rs::JointType::Fixed => {
+                    if joints.is_empty() {
+                        return Err(invalid("joint", &j.name, "fixed joint before the first revolute joint; put the base pose in the base link".into()));
+                    }
+                    let child = link_of(&j.child.link);
+                    if child.inertial.mass.value > 0.0 {
+                        return Err(invalid(
+                            "link",
+                            &child.name,
+                            "links after the last revolute joint (the tool frame) must be massless; merge their mass into the last link".into(),
+                        ));
+                    }
+                    in_tool = true;
+                    tool = compose(&tool, &pose(&j.origin));
+                }
+                ref other => {
+                    return Err(invalid(
+                        "joint",
+                        &j.name,
+                        format!("type {other:?} is not supported; harness needs revolute joints with limits"),
+                    ))
+                }
+            }
+        }
+        if joints.len() != NJ {
+            return Err(RobotError::DofCount {
+                path: p(),
+                expected: NJ,
+                got: joints.len(),
+            });
+        }
+        Ok(SerialArm {
+            name: robot.name.clone(),
+            source: path.to_path_buf(),
+            base,
+            joints,
+            links,
+            tool,
+        })
+    }
+
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+    pub fn lower(&self) -> [f64; NJ] {
+        std::array::from_fn(|i| self.joints[i].lower)
+    }
+    pub fn upper(&self) -> [f64; NJ] {
+        std::array::from_fn(|i| self.joints[i].upper)
+    }
+    pub fn effort(&self) -> [f64; NJ] {
+        std::array::from_fn(|i| self.joints[i].effort)
+    }
+    pub fn velocity_limit(&self) -> [f64; NJ] {
+        std::array::from_fn(|i| self.joints[i].velocity)
+    }
+
+    /// MJCF for MuJoCo: nested bodies, hinge joints with limits and armature,
+    /// one torque motor per joint (gear 1, unlimited: the actuator model applies
+    /// saturation), visual-only geoms, and the end-effector site.
+    pub fn to_mjcf(&self, opt: &MjcfOptions) -> String {
+        let f = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:?}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let mut s = String::new();
+        let _ = writeln!(s, "<mujoco model=\"{}\">", xml_escape(&self.name));
+        let _ = writeln!(
+            s,
+            "  <compiler angle=\"radian\" inertiafromgeom=\"false\"/>"
+        );
+        let _ = writeln!(
+            s,
+            "  <option timestep=\"{:?}\" gravity=\"{}\" integrator=\"Euler\"/>",
+            opt.timestep,
+            f(&opt.gravity)
+        );
+        let _ = writeln!(
+            s,
+            "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.75 1\"/></default>"
+        );
+        let _ = writeln!(s, "  <worldbody>");
+        let _ = writeln!(s, "    <body name=\"{}\">", xml_escape(&self.base.name));
+        write_geoms(&mut s, &self.base.visuals, 6);
+        let mut depth = 6;
+        for (i, (j, l)) in self.joints.iter().zip(&self.links).enumerate() {
+            let ind = " ".repeat(depth);
+            let _ = writeln!(
+                s,
+                "{ind}<body name=\"{}\" pos=\"{}\" quat=\"{}\">",
+                xml_escape(&l.name),
+                f(&j.origin.xyz),
+                f(&j.origin.quat_wxyz())
+            );
+            let k = opt.mass_scale[i];
+            let ine = l.body_frame_inertia();
+            let _ = writeln!(
+                s,
+                "{ind}  <inertial pos=\"{}\" mass=\"{:?}\" fullinertia=\"{}\"/>",
+                f(&l.com.xyz),
+                l.mass * k,
+                f(&ine.map(|v| v * k))
+            );
+            let _ = writeln!(
+                s,
+                "{ind}  <joint name=\"{}\" type=\"hinge\" axis=\"{}\" limited=\"true\" range=\"{:?} {:?}\" armature=\"{:?}\" damping=\"0\"/>",
+                xml_escape(&j.name),
+                f(&j.axis),
+                j.lower,
+                j.upper,
+                opt.armature[i]
+            );
+            write_geoms(&mut s, &l.visuals, depth + 2);
+            if i == NJ - 1 {
+                let _ = writeln!(
+                    s,
+                    "{ind}  <site name=\"{EE_SITE}\" pos=\"{}\" quat=\"{}\" size=\"0.01\"/>",
+                    f(&self.tool.xyz),
+                    f(&self.tool.quat_wxyz())
+                );
+            }
+            depth += 2;
+        }
+        for d in (6..depth).step_by(2).rev() {
+            let _ = writeln!(s, "{}</body>", " ".repeat(d));
+        }
+        let _ = writeln!(s, "    </body>");
+        let _ = writeln!(s, "  </worldbody>");
+        let _ = writeln!(s, "  <actuator>");
+        for j in &self.joints {
+            let n = xml_escape(&j.name);
+            let _ = writeln!(
+                s,
+                "    <motor name=\"{n}\" joint=\"{n}\" gear=\"1\" ctrllimited=\"false\"/>"
+            );
+        }
+        let _ = writeln!(s, "  </actuator>");
+        let _ = writeln!(s, "</mujoco>");
+        s
+    }
+}
+
+fn write_geoms(s: &mut String, visuals: &[Visual], depth: usize) {
+    let ind = " ".repeat(depth);
+    let f = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    for v in visuals {
+        let (kind, size) = match &v.shape {
+            Shape::Box { size } => ("box", f(&size.map(|x| x / 2.0))),
+            Shape::Cylinder { radius, length } => ("cylinder", f(&[*radius, length / 2.0])),
+            Shape::Capsule { radius, length } => ("capsule", f(&[*radius, length / 2.0])),
+            Shape::Sphere { radius } => ("sphere", f(&[*radius])),
+        };
+        let _ = writeln!(
+            s,
+            "{ind}<geom type=\"{kind}\" size=\"{size}\" pos=\"{}\" quat=\"{}\"/>",
+            f(&v.origin.xyz),
+            f(&v.origin.quat_wxyz())
+        );
+    }
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
