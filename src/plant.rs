@@ -46,6 +46,9 @@ pub struct PlantConfig {
     pub nominal_mass_scale: [f64; NJ],
     /// Armature scale in the nominal model.
     pub nominal_armature_scale: f64,
+    /// Joint limits as MuJoCo constraints (on for every real use; tests turn
+    /// them off to check conservation laws on free swings).
+    pub joint_limits: bool,
 }
 
 impl PlantConfig {
@@ -58,6 +61,7 @@ impl PlantConfig {
             nonlinearity: Nonlinearity::from_scenario(sc, arm),
             nominal_mass_scale: f.nominal.mass_scale.0,
             nominal_armature_scale: f.nominal.armature_scale,
+            joint_limits: true,
         }
     }
 }
@@ -88,12 +92,14 @@ impl Plant {
             gravity: cfg.gravity,
             armature: cfg.armature,
             mass_scale: [1.0; NJ],
+            joint_limits: cfg.joint_limits,
         });
         let nominal_xml = arm.to_mjcf(&MjcfOptions {
             timestep: cfg.timestep,
             gravity: cfg.gravity,
             armature: cfg.armature.map(|a| a * cfg.nominal_armature_scale),
             mass_scale: cfg.nominal_mass_scale,
+            joint_limits: cfg.joint_limits,
         });
         let model = Arc::new(Model::from_xml_str(&true_xml)?);
         let nominal = Arc::new(Model::from_xml_str(&nominal_xml)?);

@@ -135,6 +135,8 @@ pub struct MjcfOptions {
     pub armature: [f64; NJ],
     /// Multiplies every link mass and inertia (parameter error of a nominal model).
     pub mass_scale: [f64; NJ],
+    /// Joint limits as constraints (`limited="true"`).
+    pub joint_limits: bool,
 }
 
 /// Name of the end-effector site in the generated MJCF.
@@ -469,9 +471,10 @@ impl SerialArm {
             s,
             "  <compiler angle=\"radian\" inertiafromgeom=\"false\"/>"
         );
+        // energy on: MuJoCo 2.2 computes potential and kinetic energy only with this flag
         let _ = writeln!(
             s,
-            "  <option timestep=\"{:?}\" gravity=\"{}\" integrator=\"Euler\"/>",
+            "  <option timestep=\"{:?}\" gravity=\"{}\" integrator=\"Euler\"><flag energy=\"enable\"/></option>",
             opt.timestep,
             f(&opt.gravity)
         );
@@ -503,9 +506,10 @@ impl SerialArm {
             );
             let _ = writeln!(
                 s,
-                "{ind}  <joint name=\"{}\" type=\"hinge\" axis=\"{}\" limited=\"true\" range=\"{:?} {:?}\" armature=\"{:?}\" damping=\"0\"/>",
+                "{ind}  <joint name=\"{}\" type=\"hinge\" axis=\"{}\" limited=\"{}\" range=\"{:?} {:?}\" armature=\"{:?}\" damping=\"0\"/>",
                 xml_escape(&j.name),
                 f(&j.axis),
+                opt.joint_limits,
                 j.lower,
                 j.upper,
                 opt.armature[i]

@@ -264,17 +264,6 @@ impl Model {
     pub fn set_gravity(&mut self, g: [f64; 3]) {
         self.raw_mut().opt.gravity = g;
     }
-    /// Turns MuJoCo's energy computation on or off (`mjENBL_ENERGY`).
-    pub fn set_energy_enabled(&mut self, on: bool) {
-        let bit = sys::mjtEnableBit__mjENBL_ENERGY as c_int;
-        let o = &mut self.raw_mut().opt;
-        if on {
-            o.enableflags |= bit;
-        } else {
-            o.enableflags &= !bit;
-        }
-    }
-
     /// Body masses (nbody), kg.
     pub fn body_mass(&self) -> &[f64] {
         // SAFETY: body_mass has nbody entries.
@@ -412,8 +401,9 @@ impl Data {
         }
     }
 
-    /// Potential and kinetic energy (J) of the current state.
-    /// Computed explicitly, so it works whether or not `mjENBL_ENERGY` is set.
+    /// Potential and kinetic energy (J) of the current state. MuJoCo 2.2
+    /// computes them only when the model enables `energy` (`<flag energy="enable"/>`);
+    /// otherwise both are 0.
     pub fn energy(&mut self) -> [f64; 2] {
         // SAFETY: valid model and data; both functions only need kinematics
         // (potential) and the mass matrix (kinetic), computed by mj_forward.

@@ -1,0 +1,237 @@
+//! `harness generate` through the real binary.
+
+use harness::data::Dataset;
+use harness::robot::NJ;
+
+use crate::common::*;
+
+/// SARCOS sample std (q, qd, qdd, torque × 7), from the real file.
+fn sarcos_std() -> [f64; 28] {
+    Dataset::from_path(&sarcos_dir().join("sarcos_inv_test.mat"))
+        .unwrap()
+        .column_std()
+}
+
+#[test]
+fn generate_is_deterministic_and_sarcos_like() {
+    let d = tempdir();
+    let sc = figure8();
+    let sc = sc.to_str().unwrap();
+    let sarcos = sarcos_dir();
+    let a = run(
+        d.path(),
+        &[
+            "generate",
+            sc,
+            "--out",
+            "a.csv",
+            "--sarcos",
+            sarcos.to_str().unwrap(),
+            "--quiet",
+        ],
+    );
+    assert!(a.status.success(), "{}", stderr(&a));
+    let out = stdout(&a);
+    assert!(out.contains("SARCOS sample (4449 rows"), "{out}");
+    assert!(
+        out.contains("torque [N m]") && out.contains("nominal rigid-body model"),
+        "{out}"
+    );
+    let b = run(d.path(), &["generate", sc, "--out", "b.csv", "--quiet"]);
+    assert!(b.status.success(), "{}", stderr(&b));
+    let (fa, fb) = (
+        std::fs::read(d.path().join("a.csv")).unwrap(),
+        std::fs::read(d.path().join("b.csv")).unwrap(),
+    );
+    assert!(
+        fa == fb,
+        "same scenario and seed must give a byte-identical CSV"
+    );
+    let c = run(
+        d.path(),
+        &["generate", sc, "--out", "c.csv", "--seed", "8", "--quiet"],
+    );
+    assert!(c.status.success());
+    assert!(
+        std::fs::read(d.path().join("c.csv")).unwrap() != fa,
+        "another seed must give other data"
+    );
+
+    let ds = Dataset::from_path(&d.path().join("a.csv")).unwrap();
+    assert_eq!(ds.len(), scenario().file.data.rows);
+    let ours = ds.column_std();
+    let theirs = sarcos_std();
+    for (k, name) in [(1, "qd"), (2, "qdd"), (3, "torque")] {
+        for j in 0..NJ {
+            let c = k * NJ + j;
+            let r = ours[c] / theirs[c];
+            assert!(
+                (1.0 / 3.0..=3.0).contains(&r),
+                "{name} std of joint {}: {} vs SARCOS {} (ratio {r:.2})",
+                j + 1,
+                ours[c],
+                theirs[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
+    // data of a seed no other test uses: held out from everything
+    let sc = scenario();
+    let mut p = plant();
+    let ds = harness::generate::generate(
+        &sc,
+        &mut p,
+        &harness::generate::GenerateOptions {
+            rows: 6000,
+            seed: 9001,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let nmse = harness::cli::rigid_body_nmse(&mut p, &ds);
+    let mean = harness::metrics::mean(&nmse);
+    assert!(
+        mean >= 5.0,
+        "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %"
+    );
+    // and without the added nonlinearities it would be exact
+    let mut exact = plant_with(harness::nonlinear::Nonlinearity::none(), G);
+    let ds = harness::generate::generate(
+        &sc,
+        &mut exact,
+        &harness::generate::GenerateOptions {
+            rows: 2000,
+            seed: 9002,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let nmse = harness::cli::rigid_body_nmse(&mut exact, &ds);
+    assert!(harness::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
+}
+
+#[test]
+fn sensor_noise_is_added_when_configured() {
+    let d = tempdir();
+    let text = std::fs::read_to_string(figure8())
+        .unwrap()
+        .replace("rows = 12000 ", "rows = 500 ")
+        .replace("\nqd = 0.0 ", "\nqd = 0.05 ")
+        .replace(
+            "urdf = \"../models/sarcos7.urdf\"",
+            &format!("urdf = {:?}", sarcos7().display().to_string()),
+        );
+    let p = d.path().join("noisy.toml");
+    std::fs::write(&p, text).unwrap();
+    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    assert_eq!(sc.file.data.noise.qd, 0.05);
+    let mut plant = plant();
+    let clean_sc = scenario();
+    let noisy = harness::generate::generate(
+        &sc,
+        &mut plant,
+        &harness::generate::GenerateOptions { rows: 500, seed: 1 },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let clean = harness::generate::generate(
+        &clean_sc,
+        &mut plant,
+        &harness::generate::GenerateOptions { rows: 500, seed: 1 },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let mut sq = 0.0;
+    for i in 0..500 {
+        for j in 0..NJ {
+            assert_eq!(
+                noisy.input(i)[j],
+                clean.input(i)[j],
+                "q has no noise configured"
+            );
+            let dv = noisy.input(i)[NJ + j] - clean.input(i)[NJ + j];
+            sq += dv * dv;
+        }
+    }
+    let std = (sq / (500.0 * NJ as f64)).sqrt();
+    assert!((std - 0.05).abs() < 0.005, "velocity noise std {std}");
+}
+
+#[test]
+fn a_sarcos_sized_run_works() {
+    let sc = scenario();
+    let mut p = plant();
+    let ds = harness::generate::generate(
+        &sc,
+        &mut p,
+        &harness::generate::GenerateOptions {
+            rows: 44_484,
+            seed: 3,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    assert_eq!(ds.len(), 44_484);
+    assert_eq!(ds.inputs.len(), 44_484 * 21);
+    assert!(ds.inputs.iter().chain(&ds.targets).all(|v| v.is_finite()));
+}
+
+#[test]
+fn bad_input_gives_exit_code_2_and_one_line_naming_the_file() {
+    let d = tempdir();
+    let sc = figure8();
+    let sc = sc.to_str().unwrap();
+    let check = |o: &std::process::Output, needle: &str| {
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+        let e = stderr(o);
+        assert_eq!(e.trim_end().lines().count(), 1, "one line expected: {e}");
+        assert!(e.starts_with("error: ") && e.contains(needle), "{e}");
+        assert!(!e.contains("panicked"), "{e}");
+    };
+    // missing scenario
+    let o = run(d.path(), &["generate", "missing.toml", "--out", "x.csv"]);
+    check(&o, "missing.toml");
+    // malformed scenario
+    std::fs::write(d.path().join("bad.toml"), "[data]\nrows = -4\n").unwrap();
+    let o = run(d.path(), &["generate", "bad.toml", "--out", "x.csv"]);
+    check(&o, "bad.toml");
+    // scenario pointing at a URDF that is not a 7-DoF arm
+    std::fs::write(
+        d.path().join("arm.urdf"),
+        "<robot name=\"r\"><link name=\"a\"/></robot>",
+    )
+    .unwrap();
+    std::fs::write(d.path().join("arm.toml"), "[robot]\nurdf = \"arm.urdf\"\n").unwrap();
+    let o = run(d.path(), &["generate", "arm.toml", "--out", "x.csv"]);
+    check(&o, "arm.urdf");
+    // unwritable output path
+    let o = run(d.path(), &["generate", sc, "--out", "/proc/harness/x.csv"]);
+    check(&o, "/proc/harness");
+    assert!(
+        std::fs::read_dir(d.path()).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".csv")),
+        "no partial output"
+    );
+    // an existing output is not overwritten
+    std::fs::write(d.path().join("keep.csv"), "precious").unwrap();
+    let o = run(d.path(), &["generate", sc, "--out", "keep.csv"]);
+    check(&o, "keep.csv");
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("keep.csv")).unwrap(),
+        "precious"
+    );
+    // no leftover temporary files, no MuJoCo log
+    for e in std::fs::read_dir(d.path()).unwrap() {
+        let n = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(
+            !n.ends_with(".tmp") && n != "MUJOCO_LOG.TXT",
+            "left behind: {n}"
+        );
+    }
+}

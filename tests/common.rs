@@ -1,0 +1,105 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use harness::nonlinear::Nonlinearity;
+use harness::plant::{Plant, PlantConfig};
+use harness::robot::{SerialArm, NJ};
+use harness::scenario::Scenario;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn figure8() -> PathBuf {
+    root().join("scenarios/figure8.toml")
+}
+
+pub fn sarcos7() -> PathBuf {
+    root().join("models/sarcos7.urdf")
+}
+
+/// The real SARCOS data directory: `HARNESS_SARCOS`, else `../shared/data/sarcos`
+/// beside the checkout. Fails (never skips) with instructions when absent.
+pub fn sarcos_dir() -> PathBuf {
+    let p = std::env::var_os("HARNESS_SARCOS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared/data/sarcos"));
+    let dir = if p.is_file() {
+        p.parent().unwrap().to_path_buf()
+    } else {
+        p
+    };
+    assert!(
+        dir.join("sarcos_inv_test.mat").is_file() && dir.join("sarcos_inv_test.csv").is_file(),
+        "the SARCOS sample is missing: put sarcos_inv_test.mat and sarcos_inv_test.csv (GPML inverse-dynamics data) \
+         into {} or set HARNESS_SARCOS to the directory holding them",
+        dir.display()
+    );
+    dir
+}
+
+pub fn tempdir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("harness-test-")
+        .tempdir()
+        .expect("temp dir")
+}
+
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_harness"))
+}
+
+/// Runs the binary in `cwd` with the given arguments.
+pub fn run(cwd: &Path, args: &[&str]) -> Output {
+    std::process::Command::new(bin())
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("HARNESS_SARCOS")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("run harness")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+pub fn scenario() -> Scenario {
+    Scenario::from_path(&figure8()).expect("shipped scenario loads")
+}
+
+pub fn arm() -> SerialArm {
+    SerialArm::from_path(&sarcos7()).expect("sarcos7 loads")
+}
+
+/// The shipped scenario's plant.
+pub fn plant() -> Plant {
+    let sc = scenario();
+    let arm = arm();
+    Plant::new(&arm, PlantConfig::from_scenario(&sc, &arm)).expect("plant")
+}
+
+/// A plant with the given nonlinearity and gravity.
+pub fn plant_with(nl: Nonlinearity, gravity: [f64; 3]) -> Plant {
+    plant_cfg(nl, gravity, true)
+}
+
+/// A plant with the given nonlinearity, gravity and joint limits on or off.
+pub fn plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Plant {
+    let sc = scenario();
+    let arm = arm();
+    let mut cfg = PlantConfig::from_scenario(&sc, &arm);
+    cfg.nonlinearity = nl;
+    cfg.gravity = gravity;
+    cfg.joint_limits = joint_limits;
+    Plant::new(&arm, cfg).expect("plant")
+}
+
+pub const G: [f64; 3] = [0.0, 0.0, -9.81];
+pub const Q0: [f64; NJ] = [0.3, -0.5, 0.0, 1.3, 0.0, 0.0, 0.1];

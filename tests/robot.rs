@@ -1,0 +1,205 @@
+//! URDF → SerialArm checks and a second, different arm.
+
+use harness::plant::{Plant, PlantConfig};
+use harness::robot::{SerialArm, NJ};
+
+use crate::common::*;
+
+#[test]
+fn sarcos7_has_the_sarcos_joint_order() {
+    let a = arm();
+    assert_eq!(
+        a.joint_names(),
+        [
+            "shoulder_flexion",
+            "shoulder_abduction",
+            "humeral_rotation",
+            "elbow",
+            "wrist_rotation",
+            "wrist_flexion",
+            "wrist_abduction"
+        ]
+    );
+    let total: f64 = a.links.iter().map(|l| l.mass).sum();
+    assert!(
+        total > 5.0 && total < 20.0,
+        "arm mass {total} kg is not human scale"
+    );
+    assert!(a
+        .joints
+        .iter()
+        .all(|j| j.lower < j.upper && j.effort > 0.0 && j.velocity > 0.0));
+}
+
+#[test]
+fn a_second_different_arm_loads_and_simulates() {
+    let path = root().join("tests/data/alt7.urdf");
+    let a = SerialArm::from_path(&path).expect("alt7 loads");
+    assert_eq!(a.joints.len(), NJ);
+    assert_eq!(a.joints[0].name, "a1");
+    assert!((a.tool.rpy[2] - 1.57).abs() < 1e-12 && (a.tool.xyz[2] - 0.05).abs() < 1e-12);
+    let sc = scenario();
+    let mut p = Plant::new(&a, PlantConfig::from_scenario(&sc, &a)).expect("plant of alt7");
+    let q0 = [0.1, 0.5, -0.2, -0.8, 0.3, 0.4, 0.0];
+    p.reset(&q0, &[0.0; NJ]);
+    // gravity compensation by the nominal model holds it (friction and deadzone aside)
+    let mut g = [0.0; NJ];
+    for _ in 0..500 {
+        let (q, qd) = (p.q(), p.qd());
+        p.rigid_body_inverse(&q, &qd, &[0.0; NJ], &mut g);
+        let u: [f64; NJ] = std::array::from_fn(|j| {
+            let (uo, _) =
+                p.nonlinearity()
+                    .invert(j, g[j] + p.nonlinearity().friction(j, qd[j]), q[j], qd[j]);
+            uo + 50.0 * (q0[j] - q[j]) - 5.0 * qd[j]
+        });
+        p.step(&u).unwrap();
+    }
+    let err = p
+        .q()
+        .iter()
+        .zip(&q0)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        err < 1e-2,
+        "alt7 drifted {err} rad under gravity compensation"
+    );
+    // its end effector is where its own geometry says: up the z axis at q = 0
+    p.reset(&[0.0; NJ], &[0.0; NJ]);
+    let (pos, _) = p.ee_pose();
+    assert!(pos[2] > 1.0, "{pos:?}");
+}
+
+/// Writes `text` as a URDF into `dir` and loads it.
+fn load_text(dir: &std::path::Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    let e = SerialArm::from_path(&p).expect_err("must be rejected");
+    let msg = e.to_string();
+    assert!(
+        msg.contains(&p.display().to_string()),
+        "error must name the file: {msg}"
+    );
+    msg
+}
+
+fn sarcos_text() -> String {
+    std::fs::read_to_string(sarcos7()).unwrap()
+}
+
+#[test]
+fn bad_urdfs_give_errors_naming_file_and_part() {
+    let d = tempdir();
+    let base = sarcos_text();
+
+    // 6 DoF: make the last revolute joint fixed (and move the hand mass... it has mass, so that is the error)
+    let six = base.replace(
+        "<joint name=\"wrist_abduction\" type=\"revolute\">",
+        "<joint name=\"wrist_abduction\" type=\"fixed\">",
+    );
+    let m = load_text(d.path(), "six.urdf", &six);
+    assert!(m.contains("hand") && m.contains("massless"), "{m}");
+
+    // drop the last joint and its links entirely: a 6-DoF serial arm
+    let start = base.find("  <joint name=\"wrist_abduction\"").unwrap();
+    let end = base[start..].find("</joint>").unwrap() + start + "</joint>".len();
+    let mut six2 = base.clone();
+    six2.replace_range(start..end, "");
+    let six2 = six2
+        .replace(
+            "<parent link=\"hand\"/>",
+            "<parent link=\"wrist_pitch_link\"/>",
+        )
+        .replace("<link name=\"hand\">", "<link name=\"unused_hand\">");
+    // unused_hand is now a second root
+    let m = load_text(d.path(), "six2.urdf", &six2);
+    assert!(m.contains("root") && m.contains("unused_hand"), "{m}");
+    // and without that link it is a clean 6-DoF serial arm: the wrong DoF count
+    let hs = six2.find("  <link name=\"unused_hand\">").unwrap();
+    let he = six2[hs..].find("</link>").unwrap() + hs + "</link>".len();
+    let mut six3 = six2.clone();
+    six3.replace_range(hs..he, "");
+    let m = load_text(d.path(), "six3.urdf", &six3);
+    assert!(
+        m.contains("6 revolute joints") && m.contains("7-DoF"),
+        "{m}"
+    );
+
+    let prismatic = base.replace(
+        "<joint name=\"elbow\" type=\"revolute\">",
+        "<joint name=\"elbow\" type=\"prismatic\">",
+    );
+    let m = load_text(d.path(), "prismatic.urdf", &prismatic);
+    assert!(m.contains("elbow") && m.contains("Prismatic"), "{m}");
+
+    let neg_mass = base.replacen("<mass value=\"5.0\"/>", "<mass value=\"-5.0\"/>", 1);
+    let m = load_text(d.path(), "negmass.urdf", &neg_mass);
+    assert!(m.contains("upper_arm") && m.contains("mass"), "{m}");
+
+    let bad_inertia = base.replacen("izz=\"0.00625\"", "izz=\"0.5\"", 1);
+    assert_ne!(
+        bad_inertia, base,
+        "fixture: upper arm izz must be in the URDF"
+    );
+    let m = load_text(d.path(), "inertia.urdf", &bad_inertia);
+    assert!(m.contains("upper_arm") && m.contains("triangle"), "{m}");
+
+    let dup = base.replace("name=\"wrist_flexion\"", "name=\"elbow\"");
+    let m = load_text(d.path(), "dup.urdf", &dup);
+    assert!(m.contains("elbow") && m.contains("twice"), "{m}");
+
+    let branch = base.replace("<parent link=\"forearm\"/>", "<parent link=\"upper_arm\"/>");
+    let m = load_text(d.path(), "branch.urdf", &branch);
+    assert!(m.contains("branches") && m.contains("upper_arm"), "{m}");
+
+    let limits = base.replace("lower=\"0.0\" upper=\"2.6\"", "lower=\"2.6\" upper=\"0.0\"");
+    let m = load_text(d.path(), "limits.urdf", &limits);
+    assert!(m.contains("elbow") && m.contains("lower < upper"), "{m}");
+
+    let m = load_text(d.path(), "garbage.urdf", "<robot name=\"x\"><link name=");
+    assert!(m.contains("not valid"), "{m}");
+
+    let missing = d.path().join("nope.urdf");
+    let m = SerialArm::from_path(&missing).unwrap_err().to_string();
+    assert!(m.contains("nope.urdf"), "{m}");
+}
+
+#[test]
+fn mjcf_is_generated_from_the_urdf() {
+    let a = arm();
+    let sc = scenario();
+    let xml = a.to_mjcf(&harness::robot::MjcfOptions {
+        timestep: 0.001,
+        gravity: [0.0, 0.0, -9.81],
+        armature: sc.file.robot.armature.0,
+        mass_scale: [1.0; NJ],
+        joint_limits: true,
+    });
+    assert!(xml.contains("timestep=\"0.001\""));
+    assert_eq!(xml.matches("<motor ").count(), NJ);
+    assert_eq!(xml.matches("type=\"hinge\"").count(), NJ);
+    assert!(xml.contains("site name=\"end_effector\""));
+    let m = harness::mujoco::Model::from_xml_str(&xml).expect("MuJoCo compiles it");
+    assert_eq!((m.nq(), m.nv(), m.nu()), (NJ, NJ, NJ));
+    assert!((m.timestep() - 0.001).abs() < 1e-15);
+    // masses arrive in MuJoCo as written in the URDF
+    let total: f64 = m.body_mass().iter().sum();
+    // the base (torso) is fixed to the world: only the moving links carry mass
+    let urdf_total: f64 = a.links.iter().map(|l| l.mass).sum::<f64>();
+    assert!((total - urdf_total).abs() < 1e-9, "{total} vs {urdf_total}");
+    for (j, &arm) in m.dof_armature().iter().enumerate() {
+        assert_eq!(arm, sc.file.robot.armature.0[j]);
+    }
+}
+
+#[test]
+fn mujoco_reports_a_bad_model_as_an_error() {
+    let e = harness::mujoco::Model::from_xml_str(
+        "<mujoco><worldbody><body><joint type=\"hinge\"/></body></worldbody></mujoco>",
+    );
+    let msg = e
+        .err()
+        .expect("a massless moving body is rejected")
+        .to_string();
+    assert!(msg.contains("MuJoCo rejected the model"), "{msg}");
+}
