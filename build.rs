@@ -1,4 +1,5 @@
-//! Links Debian's MuJoCo 2.2 (`apt-get install libmujoco-dev`).
+//! Links Debian's MuJoCo 2.2 (`apt-get install libmujoco-dev`); libsvm comes
+//! from `libsvm-dev`.
 //! The raw bindings are committed in `src/mujoco/sys.rs`; see `src/mujoco/README.md`
 //! for how to regenerate them. Set `MUJOCO_LIB_DIR` to link a MuJoCo elsewhere.
 fn main() {
@@ -7,4 +8,5 @@ fn main() {
         println!("cargo:rustc-link-search=native={dir}");
     }
     println!("cargo:rustc-link-lib=dylib=mujoco");
+    // libsvm (apt-get install libsvm-dev) is linked from src/libsvm through #[link(name = "svm")].
 }

@@ -2,11 +2,13 @@
 //! models on a MuJoCo arm modelled after the SARCOS arm.
 //!
 //! Data flows one way: scenario → plant → dataset → (models) → report.
-//! Only [`mujoco`] holds `unsafe` code.
+//! Only the FFI layers [`mujoco`] and [`libsvm`] hold `unsafe` code.
 
 pub mod cli;
 pub mod data;
 pub mod generate;
+pub mod learn;
+pub mod libsvm;
 pub mod metrics;
 pub mod mujoco;
 pub mod nonlinear;

@@ -1,0 +1,199 @@
+//! Learned inverse-dynamics models (linfa style: params → check → fit →
+//! fitted model with `predict_to`). Every fitted model takes raw inputs
+//! (q, qd, qdd; 21 values) and returns raw torques (7 values); the
+//! standardisation fitted on the training rows travels inside the model.
+
+pub mod adam;
+pub mod file;
+pub mod kmeans;
+pub mod linalg;
+pub mod linear;
+pub mod model;
+pub mod params;
+pub mod rbf;
+pub mod svr;
+pub mod tensor;
+
+use crate::data::{Dataset, NIN};
+use crate::robot::NJ;
+
+pub use model::{FittedModel, ModelKind};
+pub use params::ModelParams;
+
+/// Errors while checking parameters or fitting.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error("{model}: parameter `{key}`: {msg}")]
+    Param {
+        model: &'static str,
+        key: &'static str,
+        msg: String,
+    },
+    #[error(
+        "{model}: training diverged (non-finite loss at epoch {epoch}); lower the learning rate"
+    )]
+    NonFinite { model: &'static str, epoch: usize },
+    #[error("{model}: {msg}")]
+    Data { model: &'static str, msg: String },
+    #[error("{model}: libsvm: {msg}")]
+    Svm { model: &'static str, msg: String },
+}
+
+/// Per-column mean and standard deviation, fitted on training rows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Standardizer {
+    pub x_mean: [f64; NIN],
+    pub x_std: [f64; NIN],
+    pub y_mean: [f64; NJ],
+    pub y_std: [f64; NJ],
+}
+
+impl Standardizer {
+    /// Fits on `rows` of `ds`. Constant columns get std 1.
+    pub fn fit(ds: &Dataset, rows: &[usize]) -> Standardizer {
+        let n = rows.len().max(1) as f64;
+        let mut s = Standardizer {
+            x_mean: [0.0; NIN],
+            x_std: [0.0; NIN],
+            y_mean: [0.0; NJ],
+            y_std: [0.0; NJ],
+        };
+        for &i in rows {
+            for (m, v) in s.x_mean.iter_mut().zip(ds.input(i)) {
+                *m += v / n;
+            }
+            for (m, v) in s.y_mean.iter_mut().zip(ds.target(i)) {
+                *m += v / n;
+            }
+        }
+        for &i in rows {
+            for (k, v) in ds.input(i).iter().enumerate() {
+                s.x_std[k] += (v - s.x_mean[k]).powi(2) / n;
+            }
+            for (k, v) in ds.target(i).iter().enumerate() {
+                s.y_std[k] += (v - s.y_mean[k]).powi(2) / n;
+            }
+        }
+        let fix = |v: &mut f64| *v = if *v > 1e-24 { v.sqrt() } else { 1.0 };
+        s.x_std.iter_mut().for_each(fix);
+        s.y_std.iter_mut().for_each(fix);
+        s
+    }
+
+    #[inline]
+    pub fn x_to(&self, x: &[f64], out: &mut [f64]) {
+        for k in 0..NIN {
+            out[k] = (x[k] - self.x_mean[k]) / self.x_std[k];
+        }
+    }
+    #[inline]
+    pub fn y_from(&self, z: &[f64], out: &mut [f64]) {
+        for j in 0..NJ {
+            out[j] = z[j] * self.y_std[j] + self.y_mean[j];
+        }
+    }
+
+    pub fn to_vec(&self) -> Vec<f64> {
+        [&self.x_mean[..], &self.x_std, &self.y_mean, &self.y_std].concat()
+    }
+    pub fn from_slice(v: &[f64]) -> Option<Standardizer> {
+        if v.len() != 2 * NIN + 2 * NJ || v.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        let mut s = Standardizer {
+            x_mean: [0.0; NIN],
+            x_std: [0.0; NIN],
+            y_mean: [0.0; NJ],
+            y_std: [0.0; NJ],
+        };
+        s.x_mean.copy_from_slice(&v[..NIN]);
+        s.x_std.copy_from_slice(&v[NIN..2 * NIN]);
+        s.y_mean.copy_from_slice(&v[2 * NIN..2 * NIN + NJ]);
+        s.y_std.copy_from_slice(&v[2 * NIN + NJ..]);
+        if s.x_std.iter().chain(&s.y_std).any(|&x| x <= 0.0) {
+            return None;
+        }
+        Some(s)
+    }
+}
+
+/// Standardised training and validation matrices, shared by every model of a split.
+#[derive(Clone, Debug)]
+pub struct FitData {
+    pub std: Standardizer,
+    /// n × 21 standardised inputs.
+    pub x: Vec<f64>,
+    /// n × 7 standardised targets.
+    pub y: Vec<f64>,
+    pub xv: Vec<f64>,
+    pub yv: Vec<f64>,
+}
+
+impl FitData {
+    pub fn new(ds: &Dataset, train: &[usize], val: &[usize]) -> FitData {
+        let std = Standardizer::fit(ds, train);
+        let pack = |rows: &[usize]| {
+            let mut x = vec![0.0; rows.len() * NIN];
+            let mut y = vec![0.0; rows.len() * NJ];
+            for (k, &i) in rows.iter().enumerate() {
+                std.x_to(ds.input(i), &mut x[k * NIN..(k + 1) * NIN]);
+                for j in 0..NJ {
+                    y[k * NJ + j] = (ds.target(i)[j] - std.y_mean[j]) / std.y_std[j];
+                }
+            }
+            (x, y)
+        };
+        let (x, y) = pack(train);
+        let (xv, yv) = pack(val);
+        FitData { std, x, y, xv, yv }
+    }
+    pub fn n(&self) -> usize {
+        self.y.len() / NJ
+    }
+    pub fn nv(&self) -> usize {
+        self.yv.len() / NJ
+    }
+}
+
+/// Training progress: (model, joint or None for all, epoch, train loss, validation nMSE %).
+pub type ProgressFn<'a> = &'a (dyn Fn(&Progress) + Sync);
+
+#[derive(Clone, Debug)]
+pub struct Progress {
+    pub model: &'static str,
+    pub joint: Option<usize>,
+    pub epoch: usize,
+    pub max_epochs: usize,
+    pub loss: f64,
+    pub val_nmse: f64,
+}
+
+/// Runs `f(j)` for j in 0..n on up to `threads` threads; results in index order.
+pub fn parallel_map<T: Send>(n: usize, threads: usize, f: &(dyn Fn(usize) -> T + Sync)) -> Vec<T> {
+    let threads = threads.clamp(1, n.max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    let slots = std::sync::Mutex::new(&mut out);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let j = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                if j >= n {
+                    break;
+                }
+                let r = f(j);
+                slots.lock().unwrap_or_else(|e| e.into_inner())[j] = Some(r);
+            });
+        }
+    });
+    out.into_iter()
+        .map(|o| o.expect("every index computed"))
+        .collect()
+}
+
+/// Number of worker threads: all cores.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}

@@ -1,0 +1,338 @@
+//! Hyperparameters of every model, with the paper's values as defaults where
+//! it gives them. Settable from a scenario (`[models.<kind>]`) and the CLI.
+
+use serde::{Deserialize, Serialize};
+
+use super::model::ModelKind;
+use super::FitError;
+
+/// How the kernel metrics D = L·Lᵀ start.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum WidthInit {
+    /// D = I (the paper).
+    Identity,
+    /// D = I / (2·s²) with s² the mean squared distance of a mode's points to their
+    /// nearest centre (an extension: kernels start as wide as the clusters).
+    Spread,
+}
+
+/// Functional Tucker / PARAFAC (per-joint or shared-basis).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TensorParams {
+    /// Rank R of every mode (default: 30 for Tucker, 40 for PARAFAC, the paper's best).
+    pub rank: Option<usize>,
+    /// Ranks per mode [positions, velocities, accelerations] (Tucker only; overrides `rank`).
+    pub ranks: Option<[usize; 3]>,
+    /// Adam step size.
+    pub learning_rate: f64,
+    /// Rows per mini-batch.
+    pub batch_size: usize,
+    /// Upper bound on training epochs.
+    pub max_epochs: usize,
+    /// Stop after this many epochs without a better validation error.
+    pub patience: usize,
+    /// Std of the Gaussian initialisation of the core (paper: 0.05).
+    pub core_init_std: f64,
+    /// Lloyd iterations of each k-means clustering.
+    pub kmeans_iterations: usize,
+    /// Start of the kernel metrics (paper: identity).
+    pub width_init: WidthInit,
+    /// L2 penalty on the core per sample (0 = none, the paper).
+    pub core_l2: f64,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+}
+
+impl Default for TensorParams {
+    fn default() -> Self {
+        TensorParams {
+            rank: None,
+            ranks: None,
+            learning_rate: 3e-3,
+            batch_size: 64,
+            max_epochs: 300,
+            patience: 25,
+            core_init_std: 0.05,
+            kmeans_iterations: 50,
+            width_init: WidthInit::Identity,
+            core_l2: 0.0,
+            threads: 0,
+        }
+    }
+}
+
+/// Linear regression with bias (least squares).
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinearParams {
+    /// Ridge penalty on the standardised weights (0 = ordinary least squares).
+    pub ridge: f64,
+}
+
+/// RBF network y = Σ w_i exp(−β_i |x − c_i|²) + b on the 21 standardised inputs.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RbfParams {
+    /// Number of centres (paper: 1000).
+    pub centres: usize,
+    pub learning_rate: f64,
+    pub batch_size: usize,
+    pub max_epochs: usize,
+    pub patience: usize,
+    pub kmeans_iterations: usize,
+    pub threads: usize,
+}
+
+impl Default for RbfParams {
+    fn default() -> Self {
+        RbfParams {
+            centres: 1000,
+            learning_rate: 2e-3,
+            batch_size: 64,
+            max_epochs: 300,
+            patience: 25,
+            kmeans_iterations: 30,
+            threads: 0,
+        }
+    }
+}
+
+/// ε-SVR with a Gaussian kernel (libsvm), one per joint, on standardised inputs and targets.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SvrParams {
+    /// Penalty C (paper: 600).
+    pub c: f64,
+    /// Tube width ε in standardised target units (paper: 0.1).
+    pub epsilon: f64,
+    /// Kernel exp(−γ|x − x'|²); default 1/21 (scikit-learn's 'scale' on standardised inputs).
+    pub gamma: Option<f64>,
+    /// libsvm stopping tolerance.
+    pub tolerance: f64,
+    /// libsvm kernel cache, MB per joint.
+    pub cache_mb: f64,
+    pub threads: usize,
+}
+
+impl Default for SvrParams {
+    fn default() -> Self {
+        SvrParams {
+            c: 600.0,
+            epsilon: 0.1,
+            gamma: None,
+            tolerance: 1e-3,
+            cache_mb: 200.0,
+            threads: 0,
+        }
+    }
+}
+
+/// The parameters of one model kind.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModelParams {
+    Linear(LinearParams),
+    Rbf(RbfParams),
+    Svr(SvrParams),
+    Tensor(ModelKind, TensorParams),
+}
+
+fn bad(model: &'static str, key: &'static str, msg: String) -> FitError {
+    FitError::Param { model, key, msg }
+}
+
+/// Largest rank per mode a tensor model accepts.
+pub const MAX_RANK: usize = 128;
+
+impl TensorParams {
+    /// Resolved ranks per mode for `kind`.
+    pub fn mode_ranks(&self, kind: ModelKind) -> [usize; 3] {
+        let r = self
+            .rank
+            .unwrap_or(if kind == ModelKind::Parafac { 40 } else { 30 });
+        match (kind, self.ranks) {
+            (ModelKind::Parafac, _) => [r; 3],
+            (_, Some(rs)) => rs,
+            _ => [r; 3],
+        }
+    }
+
+    pub fn check(&self, kind: ModelKind) -> Result<(), FitError> {
+        let m = kind.name();
+        for r in self.mode_ranks(kind) {
+            if r == 0 || r > MAX_RANK {
+                return Err(bad(m, "rank", format!("expected 1 to {MAX_RANK}, got {r}")));
+            }
+        }
+        if kind == ModelKind::Parafac && self.ranks.is_some() {
+            return Err(bad(
+                m,
+                "ranks",
+                "PARAFAC has one rank for all modes; use `rank`".into(),
+            ));
+        }
+        check_training(m, self.learning_rate, self.batch_size, self.max_epochs)?;
+        if !(self.core_init_std.is_finite()
+            && self.core_init_std > 0.0
+            && self.core_init_std < 10.0)
+        {
+            return Err(bad(
+                m,
+                "core_init_std",
+                format!("expected a value in (0, 10), got {}", self.core_init_std),
+            ));
+        }
+        if !(self.core_l2.is_finite() && self.core_l2 >= 0.0) {
+            return Err(bad(
+                m,
+                "core_l2",
+                format!("expected ≥ 0, got {}", self.core_l2),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usize) -> Result<(), FitError> {
+    if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
+        return Err(bad(
+            m,
+            "learning_rate",
+            format!("expected a value in (0, 1], got {lr}"),
+        ));
+    }
+    if batch == 0 || batch > 1 << 20 {
+        return Err(bad(
+            m,
+            "batch_size",
+            format!("expected 1 to 1048576, got {batch}"),
+        ));
+    }
+    if epochs == 0 || epochs > 1_000_000 {
+        return Err(bad(
+            m,
+            "max_epochs",
+            format!("expected 1 to 1000000, got {epochs}"),
+        ));
+    }
+    Ok(())
+}
+
+impl ModelParams {
+    pub fn kind(&self) -> ModelKind {
+        match self {
+            ModelParams::Linear(_) => ModelKind::Linear,
+            ModelParams::Rbf(_) => ModelKind::Rbf,
+            ModelParams::Svr(_) => ModelKind::Svr,
+            ModelParams::Tensor(k, _) => *k,
+        }
+    }
+
+    /// Defaults of a kind.
+    pub fn default_for(kind: ModelKind) -> ModelParams {
+        match kind {
+            ModelKind::Linear => ModelParams::Linear(LinearParams::default()),
+            ModelKind::Rbf => ModelParams::Rbf(RbfParams::default()),
+            ModelKind::Svr => ModelParams::Svr(SvrParams::default()),
+            k => ModelParams::Tensor(k, TensorParams::default()),
+        }
+    }
+
+    pub fn check(&self) -> Result<(), FitError> {
+        match self {
+            ModelParams::Linear(p) => {
+                if !(p.ridge.is_finite() && p.ridge >= 0.0) {
+                    return Err(bad(
+                        "linear",
+                        "ridge",
+                        format!("expected ≥ 0, got {}", p.ridge),
+                    ));
+                }
+                Ok(())
+            }
+            ModelParams::Rbf(p) => {
+                if p.centres == 0 || p.centres > 100_000 {
+                    return Err(bad(
+                        "rbf",
+                        "centres",
+                        format!("expected 1 to 100000, got {}", p.centres),
+                    ));
+                }
+                check_training("rbf", p.learning_rate, p.batch_size, p.max_epochs)
+            }
+            ModelParams::Svr(p) => {
+                if !(p.c.is_finite() && p.c > 0.0) {
+                    return Err(bad("svr", "c", format!("expected > 0, got {}", p.c)));
+                }
+                if !(p.epsilon.is_finite() && p.epsilon >= 0.0) {
+                    return Err(bad(
+                        "svr",
+                        "epsilon",
+                        format!("expected ≥ 0, got {}", p.epsilon),
+                    ));
+                }
+                if let Some(g) = p.gamma {
+                    if !(g.is_finite() && g > 0.0) {
+                        return Err(bad("svr", "gamma", format!("expected > 0, got {g}")));
+                    }
+                }
+                if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
+                    return Err(bad(
+                        "svr",
+                        "tolerance",
+                        format!("expected > 0, got {}", p.tolerance),
+                    ));
+                }
+                if !(p.cache_mb.is_finite() && p.cache_mb >= 1.0) {
+                    return Err(bad(
+                        "svr",
+                        "cache_mb",
+                        format!("expected ≥ 1, got {}", p.cache_mb),
+                    ));
+                }
+                Ok(())
+            }
+            ModelParams::Tensor(k, p) => p.check(*k),
+        }
+    }
+
+    pub fn threads(&self) -> usize {
+        let t = match self {
+            ModelParams::Linear(_) => 1,
+            ModelParams::Rbf(p) => p.threads,
+            ModelParams::Svr(p) => p.threads,
+            ModelParams::Tensor(_, p) => p.threads,
+        };
+        if t == 0 {
+            super::default_threads()
+        } else {
+            t
+        }
+    }
+}
+
+/// `[models]` of a scenario: the hyperparameters of every kind.
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelsSection {
+    pub linear: LinearParams,
+    pub rbf: RbfParams,
+    pub svr: SvrParams,
+    pub tucker: TensorParams,
+    pub parafac: TensorParams,
+    pub tucker_shared: TensorParams,
+}
+
+impl ModelsSection {
+    pub fn params(&self, kind: ModelKind) -> ModelParams {
+        match kind {
+            ModelKind::Linear => ModelParams::Linear(self.linear.clone()),
+            ModelKind::Rbf => ModelParams::Rbf(self.rbf.clone()),
+            ModelKind::Svr => ModelParams::Svr(self.svr.clone()),
+            ModelKind::Tucker => ModelParams::Tensor(kind, self.tucker.clone()),
+            ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
+            ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
+        }
+    }
+}

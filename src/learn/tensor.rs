@@ -1,0 +1,666 @@
+//! Functional tensor models (Baier & Tresp 2017): Tucker and PARAFAC over the
+//! three modes positions × velocities × accelerations.
+//!
+//! Mode m maps its 7 standardised inputs x_m to R_m Gaussian kernels
+//! A_m(x_m, r) = exp(−(μ_r − x_m)ᵀ D_r (μ_r − x_m)) with D_r = L_r L_rᵀ
+//! (L_r lower triangular, so D_r stays positive semi-definite).
+//! Tucker: Φ_o = Σ G_o[r1,r2,r3] A1[r1] A2[r2] A3[r3]; PARAFAC: Φ_o = Σ g_o[r] A1[r] A2[r] A3[r].
+//! `n_out` outputs share the kernels (1 for the paper's per-joint model, 7 for
+//! the shared-basis model, one core per joint).
+//!
+//! Batched, the Tucker contraction is a GEMM: T = A1 · G (B × R1)·(R1 × n_out·R2·R3),
+//! and so are the core and A1 gradients (A1ᵀ·W and W·Gᵀ).
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::adam::Adam;
+use super::linalg::gemm;
+use super::params::{TensorParams, WidthInit, MAX_RANK};
+use super::{FitData, FitError, Progress, ProgressFn};
+use crate::data::NIN;
+use crate::robot::NJ;
+
+/// Inputs per mode.
+const D: usize = NJ;
+const DD: usize = D * D;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Core {
+    Tucker,
+    Parafac,
+}
+
+/// One functional tensor model with `n_out` outputs sharing its kernels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TensorModel {
+    pub core: Core,
+    pub ranks: [usize; 3],
+    pub n_out: usize,
+    /// μ (R_m × 7) and L (R_m × 7 × 7, lower triangle used) of the three modes, then the core.
+    pub params: Vec<f64>,
+}
+
+/// Offsets into the flat parameter vector.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    mu: [usize; 3],
+    l: [usize; 3],
+    core: usize,
+    len: usize,
+}
+
+impl TensorModel {
+    fn layout(&self) -> Layout {
+        layout(self.core, self.ranks, self.n_out)
+    }
+
+    /// Number of core entries.
+    pub fn core_len(core: Core, ranks: [usize; 3], n_out: usize) -> usize {
+        match core {
+            Core::Tucker => ranks[0] * n_out * ranks[1] * ranks[2],
+            Core::Parafac => n_out * ranks[0],
+        }
+    }
+
+    /// Checks a parameter vector read from a file.
+    pub fn from_parts(
+        core: Core,
+        ranks: [usize; 3],
+        n_out: usize,
+        params: Vec<f64>,
+    ) -> Option<TensorModel> {
+        if ranks.iter().any(|&r| r == 0 || r > MAX_RANK) || n_out == 0 || n_out > NJ {
+            return None;
+        }
+        if core == Core::Parafac && (ranks[1] != ranks[0] || ranks[2] != ranks[0]) {
+            return None;
+        }
+        if params.len() != layout(core, ranks, n_out).len || params.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        Some(TensorModel {
+            core,
+            ranks,
+            n_out,
+            params,
+        })
+    }
+
+    /// Kernel activations of mode `m` for one standardised 21-input row.
+    #[inline]
+    fn kernel_row(&self, lay: &Layout, m: usize, x: &[f64], a: &mut [f64]) {
+        let xm = &x[m * D..(m + 1) * D];
+        let mu = &self.params[lay.mu[m]..];
+        let l = &self.params[lay.l[m]..];
+        for r in 0..self.ranks[m] {
+            let mut diff = [0.0; D];
+            for i in 0..D {
+                diff[i] = xm[i] - mu[r * D + i];
+            }
+            let lr = &l[r * DD..(r + 1) * DD];
+            let mut s = 0.0;
+            for k in 0..D {
+                let mut z = 0.0;
+                for i in k..D {
+                    z += lr[i * D + k] * diff[i];
+                }
+                s += z * z;
+            }
+            a[r] = (-s).exp();
+        }
+    }
+
+    /// Predicts the `n_out` standardised outputs of one standardised row without allocating.
+    pub fn predict_row(&self, x: &[f64], out: &mut [f64]) {
+        let lay = self.layout();
+        let mut a1 = [0.0; MAX_RANK];
+        let mut a2 = [0.0; MAX_RANK];
+        let mut a3 = [0.0; MAX_RANK];
+        let [r1, r2, r3] = self.ranks;
+        self.kernel_row(&lay, 0, x, &mut a1[..r1]);
+        self.kernel_row(&lay, 1, x, &mut a2[..r2]);
+        self.kernel_row(&lay, 2, x, &mut a3[..r3]);
+        let g = &self.params[lay.core..];
+        match self.core {
+            Core::Tucker => {
+                out[..self.n_out].iter_mut().for_each(|v| *v = 0.0);
+                for i in 0..r1 {
+                    let ai = a1[i];
+                    for o in 0..self.n_out {
+                        let base = (i * self.n_out + o) * r2 * r3;
+                        let mut acc = 0.0;
+                        for j in 0..r2 {
+                            let row = &g[base + j * r3..base + (j + 1) * r3];
+                            let mut dot = 0.0;
+                            for (gk, ak) in row.iter().zip(&a3[..r3]) {
+                                dot += gk * ak;
+                            }
+                            acc += a2[j] * dot;
+                        }
+                        out[o] += ai * acc;
+                    }
+                }
+            }
+            Core::Parafac => {
+                for o in 0..self.n_out {
+                    let gr = &g[o * r1..(o + 1) * r1];
+                    let mut acc = 0.0;
+                    for r in 0..r1 {
+                        acc += gr[r] * a1[r] * a2[r] * a3[r];
+                    }
+                    out[o] = acc;
+                }
+            }
+        }
+    }
+}
+
+fn layout(core: Core, ranks: [usize; 3], n_out: usize) -> Layout {
+    let mut at = 0;
+    let mut mu = [0; 3];
+    let mut l = [0; 3];
+    for m in 0..3 {
+        mu[m] = at;
+        at += ranks[m] * D;
+        l[m] = at;
+        at += ranks[m] * DD;
+    }
+    let core_at = at;
+    at += TensorModel::core_len(core, ranks, n_out);
+    Layout {
+        mu,
+        l,
+        core: core_at,
+        len: at,
+    }
+}
+
+/// Buffers for a batch of up to `cap` rows.
+struct Work {
+    a: [Vec<f64>; 3],
+    ga: [Vec<f64>; 3],
+    t: Vec<f64>,
+    w: Vec<f64>,
+    phi: Vec<f64>,
+    e: Vec<f64>,
+    grad: Vec<f64>,
+}
+
+impl Work {
+    fn new(m: &TensorModel, cap: usize) -> Work {
+        let [r1, r2, r3] = m.ranks;
+        let tw = match m.core {
+            Core::Tucker => cap * m.n_out * r2 * r3,
+            Core::Parafac => 0,
+        };
+        Work {
+            a: [
+                vec![0.0; cap * r1],
+                vec![0.0; cap * r2],
+                vec![0.0; cap * r3],
+            ],
+            ga: [
+                vec![0.0; cap * r1],
+                vec![0.0; cap * r2],
+                vec![0.0; cap * r3],
+            ],
+            t: vec![0.0; tw],
+            w: vec![0.0; tw],
+            phi: vec![0.0; cap * m.n_out],
+            e: vec![0.0; cap * m.n_out],
+            grad: vec![0.0; m.params.len()],
+        }
+    }
+}
+
+impl TensorModel {
+    /// Forward pass over the rows `x` (b × 21): kernels, T (Tucker) and Φ (b × n_out) into `w`.
+    fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+        let [r1, r2, r3] = self.ranks;
+        for m in 0..3 {
+            let r = self.ranks[m];
+            for i in 0..b {
+                self.kernel_row(
+                    lay,
+                    m,
+                    &x[i * NIN..(i + 1) * NIN],
+                    &mut w.a[m][i * r..(i + 1) * r],
+                );
+            }
+        }
+        let no = self.n_out;
+        let g = &self.params[lay.core..];
+        match self.core {
+            Core::Tucker => {
+                let cols = no * r2 * r3;
+                gemm(b, r1, cols, 1.0, &w.a[0], false, g, false, 0.0, &mut w.t);
+                for i in 0..b {
+                    let a2 = &w.a[1][i * r2..(i + 1) * r2];
+                    let a3 = &w.a[2][i * r3..(i + 1) * r3];
+                    for o in 0..no {
+                        let t = &w.t[i * cols + o * r2 * r3..i * cols + (o + 1) * r2 * r3];
+                        let mut acc = 0.0;
+                        for j in 0..r2 {
+                            let mut dot = 0.0;
+                            for k in 0..r3 {
+                                dot += t[j * r3 + k] * a3[k];
+                            }
+                            acc += a2[j] * dot;
+                        }
+                        w.phi[i * no + o] = acc;
+                    }
+                }
+            }
+            Core::Parafac => {
+                for i in 0..b {
+                    for o in 0..no {
+                        let mut acc = 0.0;
+                        for r in 0..r1 {
+                            acc += g[o * r1 + r]
+                                * w.a[0][i * r1 + r]
+                                * w.a[1][i * r1 + r]
+                                * w.a[2][i * r1 + r];
+                        }
+                        w.phi[i * no + o] = acc;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Backward pass for ∂loss/∂Φ in `w.e` (b × n_out): gradient into `w.grad`.
+    fn backward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+        let [r1, r2, r3] = self.ranks;
+        let no = self.n_out;
+        w.grad.iter_mut().for_each(|v| *v = 0.0);
+        let g = &self.params[lay.core..];
+        match self.core {
+            Core::Tucker => {
+                let cols = no * r2 * r3;
+                for i in 0..b {
+                    let a2 = &w.a[1][i * r2..(i + 1) * r2];
+                    let a3 = &w.a[2][i * r3..(i + 1) * r3];
+                    let [_, g2, g3] = &mut w.ga;
+                    let ga2 = &mut g2[i * r2..(i + 1) * r2];
+                    ga2.iter_mut().for_each(|v| *v = 0.0);
+                    let ga3 = &mut g3[i * r3..(i + 1) * r3];
+                    ga3.iter_mut().for_each(|v| *v = 0.0);
+                    for o in 0..no {
+                        let e = w.e[i * no + o];
+                        let off = i * cols + o * r2 * r3;
+                        for j in 0..r2 {
+                            let t = &w.t[off + j * r3..off + (j + 1) * r3];
+                            let wrow = &mut w.w[off + j * r3..off + (j + 1) * r3];
+                            let ea2 = e * a2[j];
+                            let mut dot = 0.0;
+                            for k in 0..r3 {
+                                dot += t[k] * a3[k];
+                                ga3[k] += ea2 * t[k];
+                                wrow[k] = ea2 * a3[k];
+                            }
+                            ga2[j] += e * dot;
+                        }
+                    }
+                }
+                // core gradient: A1ᵀ · W ; A1 gradient: W · Gᵀ
+                let gcore = &mut w.grad[lay.core..];
+                gemm(r1, b, cols, 1.0, &w.a[0], true, &w.w, false, 0.0, gcore);
+                gemm(b, cols, r1, 1.0, &w.w, false, g, true, 0.0, &mut w.ga[0]);
+            }
+            Core::Parafac => {
+                for m in 0..3 {
+                    w.ga[m][..b * r1].iter_mut().for_each(|v| *v = 0.0);
+                }
+                let gcore = &mut w.grad[lay.core..];
+                for i in 0..b {
+                    for o in 0..no {
+                        let e = w.e[i * no + o];
+                        for r in 0..r1 {
+                            let (x1, x2, x3) =
+                                (w.a[0][i * r1 + r], w.a[1][i * r1 + r], w.a[2][i * r1 + r]);
+                            let gr = g[o * r1 + r];
+                            gcore[o * r1 + r] += e * x1 * x2 * x3;
+                            w.ga[0][i * r1 + r] += e * gr * x2 * x3;
+                            w.ga[1][i * r1 + r] += e * gr * x1 * x3;
+                            w.ga[2][i * r1 + r] += e * gr * x1 * x2;
+                        }
+                    }
+                }
+            }
+        }
+        // kernels: ∂A/∂s = −A with s = |Lᵀ(x − μ)|²
+        for m in 0..3 {
+            let r = self.ranks[m];
+            for i in 0..b {
+                let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
+                for k in 0..r {
+                    let a = w.a[m][i * r + k];
+                    let gs = -a * w.ga[m][i * r + k];
+                    if gs == 0.0 {
+                        continue;
+                    }
+                    let mu = &self.params[lay.mu[m] + k * D..lay.mu[m] + (k + 1) * D];
+                    let l = &self.params[lay.l[m] + k * DD..lay.l[m] + (k + 1) * DD];
+                    let mut diff = [0.0; D];
+                    for t in 0..D {
+                        diff[t] = xm[t] - mu[t];
+                    }
+                    let mut z = [0.0; D];
+                    for c in 0..D {
+                        let mut s = 0.0;
+                        for t in c..D {
+                            s += l[t * D + c] * diff[t];
+                        }
+                        z[c] = s;
+                    }
+                    // ∂s/∂L[t][c] = 2 diff_t z_c (t ≥ c); ∂s/∂μ_t = −2 (L z)_t
+                    let gl = lay.l[m] + k * DD;
+                    for t in 0..D {
+                        let mut lz = 0.0;
+                        for c in 0..=t {
+                            w.grad[gl + t * D + c] += 2.0 * gs * diff[t] * z[c];
+                            lz += l[t * D + c] * z[c];
+                        }
+                        w.grad[lay.mu[m] + k * D + t] -= 2.0 * gs * lz;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Standardised predictions (n × n_out) for many standardised rows.
+    pub fn predict_rows(&self, x: &[f64], out: &mut [f64]) {
+        let n = x.len() / NIN;
+        let lay = self.layout();
+        let chunk = 512;
+        let mut w = Work::new(self, chunk.min(n.max(1)));
+        let mut i = 0;
+        while i < n {
+            let b = chunk.min(n - i);
+            self.forward(&lay, &x[i * NIN..(i + b) * NIN], b, &mut w);
+            out[i * self.n_out..(i + b) * self.n_out].copy_from_slice(&w.phi[..b * self.n_out]);
+            i += b;
+        }
+    }
+}
+
+/// k-means centres of each mode (shared by the per-joint models of one fit).
+pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [Vec<f64>; 3] {
+    let n = x.len() / NIN;
+    std::array::from_fn(|m| {
+        let mut xm = Vec::with_capacity(n * D);
+        for i in 0..n {
+            xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(100 + m as u64);
+        super::kmeans::kmeans(&xm, D, ranks[m], iters, &mut rng)
+    })
+}
+
+/// Mean squared distance of each mode's points to their nearest centre.
+fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
+    let n = x.len() / NIN;
+    std::array::from_fn(|m| {
+        let c = &centres[m];
+        let k = c.len() / D;
+        let mut total = 0.0;
+        for i in 0..n {
+            let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
+            let mut best = f64::INFINITY;
+            for r in 0..k {
+                let d2: f64 = (0..D).map(|t| (xm[t] - c[r * D + t]).powi(2)).sum();
+                best = best.min(d2);
+            }
+            total += best;
+        }
+        (total / n.max(1) as f64).max(1e-6)
+    })
+}
+
+/// What to fit: which standardised target columns are the outputs.
+pub struct TensorTask<'a> {
+    pub core: Core,
+    pub params: &'a TensorParams,
+    pub ranks: [usize; 3],
+    pub outputs: &'a [usize],
+    pub centres: &'a [Vec<f64>; 3],
+    pub seed: u64,
+    pub model_name: &'static str,
+}
+
+/// Fits one tensor model on `data` for the target columns `task.outputs`.
+pub fn fit(
+    task: &TensorTask,
+    data: &FitData,
+    progress: Option<ProgressFn>,
+) -> Result<TensorModel, FitError> {
+    let p = task.params;
+    let no = task.outputs.len();
+    let n = data.n();
+    if n == 0 {
+        return Err(FitError::Data {
+            model: task.model_name,
+            msg: "no training rows".into(),
+        });
+    }
+    let lay = layout(task.core, task.ranks, no);
+    let mut params = vec![0.0; lay.len];
+    let spread = mode_spread(&data.x, task.centres);
+    for m in 0..3 {
+        params[lay.mu[m]..lay.mu[m] + task.ranks[m] * D]
+            .copy_from_slice(&task.centres[m][..task.ranks[m] * D]);
+        let diag = match p.width_init {
+            WidthInit::Identity => 1.0,
+            WidthInit::Spread => 1.0 / spread[m].sqrt(),
+        };
+        for r in 0..task.ranks[m] {
+            for t in 0..D {
+                params[lay.l[m] + r * DD + t * D + t] = diag;
+            }
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(task.seed);
+    let normal = Normal::new(0.0, p.core_init_std).expect("checked std");
+    for v in &mut params[lay.core..] {
+        *v = normal.sample(&mut rng);
+    }
+    let mut model = TensorModel {
+        core: task.core,
+        ranks: task.ranks,
+        n_out: no,
+        params,
+    };
+    // targets of the chosen outputs
+    let pick = |y: &[f64], rows: usize| -> Vec<f64> {
+        let mut out = Vec::with_capacity(rows * no);
+        for i in 0..rows {
+            for &j in task.outputs {
+                out.push(y[i * NJ + j]);
+            }
+        }
+        out
+    };
+    let y = pick(&data.y, n);
+    let yv = pick(&data.yv, data.nv());
+    let bs = p.batch_size.min(n);
+    let mut w = Work::new(&model, bs);
+    let mut xb = vec![0.0; bs * NIN];
+    let mut yb = vec![0.0; bs * no];
+    let mut adam = Adam::new(model.params.len(), p.learning_rate);
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut best = model.params.clone();
+    let mut best_val = f64::INFINITY;
+    let mut since = 0;
+    let mut pred_v = vec![0.0; yv.len()];
+    for epoch in 1..=p.max_epochs {
+        order.shuffle(&mut rng);
+        let mut loss_sum = 0.0;
+        for chunk in order.chunks(bs) {
+            let b = chunk.len();
+            for (k, &i) in chunk.iter().enumerate() {
+                xb[k * NIN..(k + 1) * NIN].copy_from_slice(&data.x[i * NIN..(i + 1) * NIN]);
+                yb[k * no..(k + 1) * no].copy_from_slice(&y[i * no..(i + 1) * no]);
+            }
+            model.forward(&lay, &xb, b, &mut w);
+            let scale = 2.0 / (b * no) as f64;
+            for k in 0..b * no {
+                let d = w.phi[k] - yb[k];
+                loss_sum += d * d;
+                w.e[k] = scale * d;
+            }
+            model.backward(&lay, &xb, b, &mut w);
+            if p.core_l2 > 0.0 {
+                let c = 2.0 * p.core_l2;
+                for (gv, pv) in w.grad[lay.core..].iter_mut().zip(&model.params[lay.core..]) {
+                    *gv += c * pv;
+                }
+            }
+            adam.step(&mut model.params, &w.grad);
+        }
+        let loss = loss_sum / (n * no) as f64;
+        if !loss.is_finite() || model.params.iter().any(|v| !v.is_finite()) {
+            return Err(FitError::NonFinite {
+                model: task.model_name,
+                epoch,
+            });
+        }
+        // validation nMSE (targets standardised on the training rows: variance 1)
+        let val = if yv.is_empty() {
+            loss
+        } else {
+            model.predict_rows(&data.xv, &mut pred_v);
+            pred_v
+                .iter()
+                .zip(&yv)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                / yv.len() as f64
+        };
+        if val < best_val {
+            best_val = val;
+            best.copy_from_slice(&model.params);
+            since = 0;
+        } else {
+            since += 1;
+        }
+        if let Some(f) = progress {
+            f(&Progress {
+                model: task.model_name,
+                joint: if no == 1 { Some(task.outputs[0]) } else { None },
+                epoch,
+                max_epochs: p.max_epochs,
+                loss,
+                val_nmse: 100.0 * val,
+            });
+        }
+        if since >= p.patience {
+            break;
+        }
+    }
+    model.params = best;
+    Ok(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn model(core: Core, ranks: [usize; 3], n_out: usize, seed: u64) -> TensorModel {
+        let lay = layout(core, ranks, n_out);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut params: Vec<f64> = (0..lay.len).map(|_| rng.random_range(-0.5..0.5)).collect();
+        for m in 0..3 {
+            for r in 0..ranks[m] {
+                for t in 0..D {
+                    params[lay.l[m] + r * DD + t * D + t] += 1.0;
+                    for c in t + 1..D {
+                        params[lay.l[m] + r * DD + t * D + c] = 0.0;
+                    }
+                }
+            }
+        }
+        TensorModel {
+            core,
+            ranks,
+            n_out,
+            params,
+        }
+    }
+
+    /// Analytic gradients against central differences of the batch loss.
+    fn check_gradients(core: Core, ranks: [usize; 3], n_out: usize) {
+        let mut m = model(core, ranks, n_out, 5);
+        let lay = m.layout();
+        let b = 6;
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let x: Vec<f64> = (0..b * NIN).map(|_| rng.random_range(-0.6..0.6)).collect();
+        let y: Vec<f64> = (0..b * n_out)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let mut w = Work::new(&m, b);
+        let loss = |m: &TensorModel, w: &mut Work| {
+            m.forward(&lay, &x, b, w);
+            w.phi[..b * n_out]
+                .iter()
+                .zip(&y)
+                .map(|(p, t)| (p - t) * (p - t))
+                .sum::<f64>()
+        };
+        loss(&m, &mut w);
+        for k in 0..b * n_out {
+            w.e[k] = 2.0 * (w.phi[k] - y[k]);
+        }
+        m.backward(&lay, &x, b, &mut w);
+        let grad = w.grad.clone();
+        let h = 1e-6;
+        for i in (0..m.params.len()).step_by(7) {
+            let v = m.params[i];
+            m.params[i] = v + h;
+            let lp = loss(&m, &mut w);
+            m.params[i] = v - h;
+            let lm = loss(&m, &mut w);
+            m.params[i] = v;
+            let fd = (lp - lm) / (2.0 * h);
+            assert!(
+                (fd - grad[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "param {i}: analytic {} vs numeric {fd}",
+                grad[i]
+            );
+        }
+    }
+
+    #[test]
+    fn tucker_gradients_are_exact() {
+        check_gradients(Core::Tucker, [4, 3, 5], 1);
+        check_gradients(Core::Tucker, [3, 4, 2], 3);
+    }
+
+    #[test]
+    fn parafac_gradients_are_exact() {
+        check_gradients(Core::Parafac, [5, 5, 5], 1);
+        check_gradients(Core::Parafac, [4, 4, 4], 2);
+    }
+
+    #[test]
+    fn single_row_prediction_matches_the_batch_path() {
+        for core in [Core::Tucker, Core::Parafac] {
+            let m = model(core, [6, 6, 6], 2, 3);
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let x: Vec<f64> = (0..10 * NIN).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut batch = vec![0.0; 20];
+            m.predict_rows(&x, &mut batch);
+            for i in 0..10 {
+                let mut one = [0.0; 2];
+                m.predict_row(&x[i * NIN..(i + 1) * NIN], &mut one);
+                for o in 0..2 {
+                    assert!((one[o] - batch[i * 2 + o]).abs() < 1e-12);
+                }
+            }
+        }
+    }
+}
