@@ -23,19 +23,9 @@ pub enum DataError {
     #[error("data file is empty: {path}")]
     Empty { path: PathBuf },
     #[error("row {row}: expected {expected} columns, got {got}: {path}")]
-    Columns {
-        path: PathBuf,
-        row: usize,
-        expected: usize,
-        got: usize,
-    },
+    Columns { path: PathBuf, row: usize, expected: usize, got: usize },
     #[error("row {row}, column {col}: {msg}: {path}")]
-    Value {
-        path: PathBuf,
-        row: usize,
-        col: usize,
-        msg: String,
-    },
+    Value { path: PathBuf, row: usize, col: usize, msg: String },
     #[error("not a usable MATLAB v5 file: {msg}: {path}")]
     Mat { path: PathBuf, msg: String },
     #[error("cannot write data: {msg}: {path}")]
@@ -69,14 +59,7 @@ impl Dataset {
         self.episode.is_empty()
     }
 
-    pub fn push(
-        &mut self,
-        q: &[f64; NJ],
-        qd: &[f64; NJ],
-        qdd: &[f64; NJ],
-        tau: &[f64; NJ],
-        episode: u32,
-    ) {
+    pub fn push(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &[f64; NJ], episode: u32) {
         self.inputs.extend_from_slice(q);
         self.inputs.extend_from_slice(qd);
         self.inputs.extend_from_slice(qdd);
@@ -133,10 +116,7 @@ impl Dataset {
 
     /// Reads a SARCOS-layout file: `.mat` (MATLAB v5) or CSV (anything else).
     pub fn from_path(path: &Path) -> Result<Dataset, DataError> {
-        let is_mat = path
-            .extension()
-            .map(|e| e.eq_ignore_ascii_case("mat"))
-            .unwrap_or(false);
+        let is_mat = path.extension().map(|e| e.eq_ignore_ascii_case("mat")).unwrap_or(false);
         if is_mat {
             Self::from_mat(path)
         } else {
@@ -147,10 +127,7 @@ impl Dataset {
     /// Reads a 28-column CSV without header. Row numbers in errors are 1-based lines.
     pub fn from_csv(path: &Path) -> Result<Dataset, DataError> {
         let p = || path.to_path_buf();
-        let file = std::fs::File::open(path).map_err(|e| DataError::Read {
-            path: p(),
-            msg: e.to_string(),
-        })?;
+        let file = std::fs::File::open(path).map_err(|e| DataError::Read { path: p(), msg: e.to_string() })?;
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(false)
             .flexible(true)
@@ -164,10 +141,7 @@ impl Dataset {
                 Ok(false) => break,
                 Ok(true) => {}
                 Err(e) => {
-                    return Err(DataError::Read {
-                        path: p(),
-                        msg: format!("row {}: {e}", row + 1),
-                    });
+                    return Err(DataError::Read { path: p(), msg: format!("row {}: {e}", row + 1) });
                 }
             }
             row += 1;
@@ -175,12 +149,7 @@ impl Dataset {
                 continue;
             }
             if rec.len() != NCOL {
-                return Err(DataError::Columns {
-                    path: p(),
-                    row,
-                    expected: NCOL,
-                    got: rec.len(),
-                });
+                return Err(DataError::Columns { path: p(), row, expected: NCOL, got: rec.len() });
             }
             for (c, field) in rec.iter().enumerate() {
                 let v: f64 = field.parse().map_err(|_| DataError::Value {
@@ -216,46 +185,25 @@ impl Dataset {
     /// 28-column matrix in it.
     pub fn from_mat(path: &Path) -> Result<Dataset, DataError> {
         let p = || path.to_path_buf();
-        let bytes = std::fs::read(path).map_err(|e| DataError::Read {
-            path: p(),
-            msg: e.to_string(),
-        })?;
+        let bytes = std::fs::read(path).map_err(|e| DataError::Read { path: p(), msg: e.to_string() })?;
         if bytes.is_empty() {
             return Err(DataError::Empty { path: p() });
         }
         if bytes.len() < 128 || !bytes.starts_with(b"MATLAB 5.0 MAT-file") {
-            return Err(DataError::Mat {
-                path: p(),
-                msg: "no MATLAB 5.0 header (expected a v5 MAT-file)".into(),
-            });
+            return Err(DataError::Mat { path: p(), msg: "no MATLAB 5.0 header (expected a v5 MAT-file)".into() });
         }
         // matfile's parser works on untrusted input with nom; guard against a
         // panic on corrupt files all the same.
         let parsed = std::panic::catch_unwind(|| matfile::MatFile::parse(bytes.as_slice()));
         let mat = match parsed {
             Ok(Ok(m)) => m,
-            Ok(Err(e)) => {
-                return Err(DataError::Mat {
-                    path: p(),
-                    msg: format!("{e} (truncated or corrupt?)"),
-                })
-            }
-            Err(_) => {
-                return Err(DataError::Mat {
-                    path: p(),
-                    msg: "the file is corrupt".into(),
-                })
-            }
+            Ok(Err(e)) => return Err(DataError::Mat { path: p(), msg: format!("{e} (truncated or corrupt?)") }),
+            Err(_) => return Err(DataError::Mat { path: p(), msg: "the file is corrupt".into() }),
         };
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let arrays = mat.arrays();
-        let candidates: Vec<&matfile::Array> = arrays
-            .iter()
-            .filter(|a| a.size().len() == 2 && a.size()[1] == NCOL)
-            .collect();
+        let candidates: Vec<&matfile::Array> =
+            arrays.iter().filter(|a| a.size().len() == 2 && a.size()[1] == NCOL).collect();
         let arr = arrays
             .iter()
             .find(|a| a.name() == stem)
@@ -274,11 +222,7 @@ impl Dataset {
         if size.len() != 2 || size[1] != NCOL {
             return Err(DataError::Mat {
                 path: p(),
-                msg: format!(
-                    "variable '{}' has size {:?}, expected n × {NCOL}",
-                    arr.name(),
-                    size
-                ),
+                msg: format!("variable '{}' has size {:?}, expected n × {NCOL}", arr.name(), size),
             });
         }
         let n = size[0];
@@ -294,12 +238,7 @@ impl Dataset {
         if real.len() != n * NCOL {
             return Err(DataError::Mat {
                 path: p(),
-                msg: format!(
-                    "variable '{}' holds {} values, expected {}",
-                    arr.name(),
-                    real.len(),
-                    n * NCOL
-                ),
+                msg: format!("variable '{}' holds {} values, expected {}", arr.name(), real.len(), n * NCOL),
             });
         }
         if n == 0 {
@@ -345,10 +284,7 @@ impl Dataset {
             line.push('\n');
             buf.extend_from_slice(line.as_bytes());
         }
-        write_atomic(path, &buf).map_err(|msg| DataError::Write {
-            path: path.to_path_buf(),
-            msg,
-        })
+        write_atomic(path, &buf).map_err(|msg| DataError::Write { path: path.to_path_buf(), msg })
     }
 }
 
@@ -382,12 +318,7 @@ pub fn temp_beside(path: &Path) -> Result<tempfile::NamedTempFile, String> {
 pub const SARCOS_ENV: &str = "HARNESS_SARCOS";
 
 /// File names looked for inside a SARCOS directory, in order of preference.
-pub const SARCOS_FILES: [&str; 4] = [
-    "sarcos_inv.mat",
-    "sarcos_inv_test.mat",
-    "sarcos_inv.csv",
-    "sarcos_inv_test.csv",
-];
+pub const SARCOS_FILES: [&str; 4] = ["sarcos_inv.mat", "sarcos_inv_test.mat", "sarcos_inv.csv", "sarcos_inv_test.csv"];
 
 /// How to get the SARCOS data, for error messages.
 pub const SARCOS_HOWTO: &str = "pass --sarcos PATH, set [sarcos] path in the scenario, or set HARNESS_SARCOS to a SARCOS .mat/.csv file or a directory holding sarcos_inv.mat or sarcos_inv_test.mat (the GPML inverse-dynamics data)";
@@ -395,16 +326,9 @@ pub const SARCOS_HOWTO: &str = "pass --sarcos PATH, set [sarcos] path in the sce
 /// Finds the SARCOS file: an explicit path (flag), else the scenario's
 /// `[sarcos] path`, else `HARNESS_SARCOS`. A directory is searched for
 /// [`SARCOS_FILES`]. `Ok(None)` when nothing is configured.
-pub fn locate_sarcos(
-    flag: Option<&Path>,
-    scenario: Option<&Path>,
-) -> Result<Option<PathBuf>, DataError> {
+pub fn locate_sarcos(flag: Option<&Path>, scenario: Option<&Path>) -> Result<Option<PathBuf>, DataError> {
     let env = std::env::var_os(SARCOS_ENV).map(PathBuf::from);
-    let Some(p) = flag
-        .map(Path::to_path_buf)
-        .or(scenario.map(Path::to_path_buf))
-        .or(env)
-    else {
+    let Some(p) = flag.map(Path::to_path_buf).or(scenario.map(Path::to_path_buf)).or(env) else {
         return Ok(None);
     };
     if p.is_dir() {
@@ -414,16 +338,10 @@ pub fn locate_sarcos(
                 return Ok(Some(c));
             }
         }
-        return Err(DataError::Read {
-            path: p,
-            msg: format!("directory holds none of {}", SARCOS_FILES.join(", ")),
-        });
+        return Err(DataError::Read { path: p, msg: format!("directory holds none of {}", SARCOS_FILES.join(", ")) });
     }
     if !p.is_file() {
-        return Err(DataError::Read {
-            path: p,
-            msg: format!("no such file ({SARCOS_HOWTO})"),
-        });
+        return Err(DataError::Read { path: p, msg: format!("no such file ({SARCOS_HOWTO})") });
     }
     Ok(Some(p))
 }

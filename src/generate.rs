@@ -71,8 +71,7 @@ pub fn generate(
     let mut rng = rng_for(opt.seed, stream::EXCITATION);
     let mut noise_rng = rng_for(opt.seed, stream::NOISE);
     let n = &d.noise;
-    let noise =
-        [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative"));
+    let noise = [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative"));
     let noisy = [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0);
 
     let mut out = Dataset::with_capacity(opt.rows);
@@ -95,9 +94,7 @@ pub fn generate(
                 u[j] = ff[j] + kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]);
             }
             for s in 0..substeps {
-                plant
-                    .step(&u)
-                    .map_err(|source| GenerateError { episode, source })?;
+                plant.step(&u).map_err(|source| GenerateError { episode, source })?;
                 if s == 0 && tick % decimation == 0 {
                     let mut vals = [q, qd, plant.qdd(), u];
                     for (k, v) in vals.iter_mut().enumerate() {

@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod data;
+pub mod evaluate;
 pub mod generate;
 pub mod learn;
 pub mod libsvm;
@@ -13,6 +14,7 @@ pub mod metrics;
 pub mod mujoco;
 pub mod nonlinear;
 pub mod plant;
+pub mod plot;
 pub mod robot;
 pub mod scenario;
 pub mod trajectory;

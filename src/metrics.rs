@@ -26,11 +26,7 @@ pub fn variance_per_joint(y: &[f64]) -> [f64; NJ] {
 /// where `var` is the target variance of the training part (or of the
 /// evaluated data for models that are not fitted).
 pub fn nmse_percent(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> [f64; NJ] {
-    assert_eq!(
-        pred.len(),
-        target.len(),
-        "prediction and target lengths differ"
-    );
+    assert_eq!(pred.len(), target.len(), "prediction and target lengths differ");
     let n = (target.len() / NJ).max(1) as f64;
     let mut se = [0.0; NJ];
     for (p, t) in pred.chunks_exact(NJ).zip(target.chunks_exact(NJ)) {
@@ -51,9 +47,7 @@ mod tests {
     use super::*;
     #[test]
     fn nmse_of_mean_predictor_is_100() {
-        let y: Vec<f64> = (0..70)
-            .map(|i| (i as f64 * 0.37).sin() * (1 + i % 7) as f64)
-            .collect();
+        let y: Vec<f64> = (0..70).map(|i| (i as f64 * 0.37).sin() * (1 + i % 7) as f64).collect();
         let var = variance_per_joint(&y);
         let mut m = [0.0; NJ];
         for r in y.chunks_exact(NJ) {

@@ -49,13 +49,7 @@ pub struct Nonlinearity {
 impl Nonlinearity {
     /// Everything off: the plant is the rigid body.
     pub fn none() -> Nonlinearity {
-        Nonlinearity {
-            friction: None,
-            deadzone: None,
-            derating: None,
-            ripple: None,
-            saturation: None,
-        }
+        Nonlinearity { friction: None, deadzone: None, derating: None, ripple: None, saturation: None }
     }
 
     pub fn from_scenario(sc: &Scenario, arm: &SerialArm) -> Nonlinearity {
@@ -70,21 +64,13 @@ impl Nonlinearity {
                 smoothing_velocity: f.smoothing_velocity,
             }),
             deadzone: a.deadzone.enabled.then_some(a.deadzone.width.0),
-            derating: a
-                .derating
-                .enabled
-                .then(|| (a.derating.fraction.0, arm.velocity_limit())),
+            derating: a.derating.enabled.then(|| (a.derating.fraction.0, arm.velocity_limit())),
             ripple: a.ripple.enabled.then(|| Ripple {
                 amplitude: a.ripple.amplitude.0,
                 cycles_per_rad: a.ripple.cycles_per_rad.0,
                 phase: a.ripple.phase.0,
             }),
-            saturation: a.saturation.enabled.then(|| {
-                a.saturation
-                    .limit
-                    .map(|l| l.0)
-                    .unwrap_or_else(|| arm.effort())
-            }),
+            saturation: a.saturation.enabled.then(|| a.saturation.limit.map(|l| l.0).unwrap_or_else(|| arm.effort())),
         }
     }
 
@@ -95,8 +81,7 @@ impl Nonlinearity {
             None => 0.0,
             Some(f) => {
                 let vs = f.stribeck_velocity[j];
-                let level =
-                    f.coulomb[j] + (f.stribeck[j] - f.coulomb[j]) * (-(qd / vs) * (qd / vs)).exp();
+                let level = f.coulomb[j] + (f.stribeck[j] - f.coulomb[j]) * (-(qd / vs) * (qd / vs)).exp();
                 f.viscous[j] * qd + level * (qd / f.smoothing_velocity).tanh()
             }
         }
@@ -110,9 +95,7 @@ impl Nonlinearity {
             k *= 1.0 - c[j] * (qd.abs() / vmax[j]).min(1.0);
         }
         if let Some(r) = &self.ripple {
-            k *= 1.0
-                + r.amplitude[j]
-                    * (std::f64::consts::TAU * r.cycles_per_rad[j] * q + r.phase[j]).sin();
+            k *= 1.0 + r.amplitude[j] * (std::f64::consts::TAU * r.cycles_per_rad[j] * q + r.phase[j]).sin();
         }
         k
     }

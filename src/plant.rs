@@ -19,20 +19,11 @@ pub enum PlantError {
     #[error(transparent)]
     Mujoco(#[from] MujocoError),
     #[error("the model has {got} {what}, expected {expected}")]
-    Shape {
-        what: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    Shape { what: &'static str, expected: usize, got: usize },
     #[error("simulation diverged at step {step} (t = {time:.3} s): {what}")]
     Diverged { step: u64, time: f64, what: String },
     #[error("non-finite {what} for joint {joint} at step {step} (t = {time:.3} s)")]
-    NonFiniteInput {
-        what: &'static str,
-        joint: usize,
-        step: u64,
-        time: f64,
-    },
+    NonFiniteInput { what: &'static str, joint: usize, step: u64, time: f64 },
 }
 
 /// Physical parameters for building a plant (from a scenario or by hand).
@@ -109,11 +100,7 @@ impl Plant {
             ("actuators", NJ, model.nu()),
         ] {
             if got != expected {
-                return Err(PlantError::Shape {
-                    what,
-                    expected,
-                    got,
-                });
+                return Err(PlantError::Shape { what, expected, got });
             }
         }
         let ee_site = model.name_to_id(ObjKind::Site, EE_SITE)?;
@@ -174,12 +161,7 @@ impl Plant {
         let time = self.data.time();
         for (j, &v) in u.iter().enumerate() {
             if !v.is_finite() {
-                return Err(PlantError::NonFiniteInput {
-                    what: "command",
-                    joint: j + 1,
-                    step: self.steps,
-                    time,
-                });
+                return Err(PlantError::NonFiniteInput { what: "command", joint: j + 1, step: self.steps, time });
             }
         }
         let nl = &self.cfg.nonlinearity;
@@ -209,23 +191,12 @@ impl Plant {
             return Err(PlantError::Diverged {
                 step,
                 time,
-                what: format!(
-                    "MuJoCo reported a bad state and reset the simulation ({})",
-                    msg.trim()
-                ),
+                what: format!("MuJoCo reported a bad state and reset the simulation ({})", msg.trim()),
             });
         }
-        for (what, vals) in [
-            ("position", d.qpos()),
-            ("velocity", d.qvel()),
-            ("acceleration", d.qacc()),
-        ] {
+        for (what, vals) in [("position", d.qpos()), ("velocity", d.qvel()), ("acceleration", d.qacc())] {
             if let Some(j) = vals.iter().position(|v| !v.is_finite()) {
-                return Err(PlantError::Diverged {
-                    step,
-                    time,
-                    what: format!("non-finite {what} of joint {}", j + 1),
-                });
+                return Err(PlantError::Diverged { step, time, what: format!("non-finite {what} of joint {}", j + 1) });
             }
         }
         for (j, (&v, &b)) in d.qvel().iter().zip(&self.vel_bound).enumerate() {
@@ -274,18 +245,11 @@ impl Plant {
     /// End-effector position (m) and orientation (row-major 3×3) at the current state.
     pub fn ee_pose(&mut self) -> ([f64; 3], [f64; 9]) {
         self.data.kinematics();
-        (
-            self.data.site_xpos(self.ee_site),
-            self.data.site_xmat(self.ee_site),
-        )
+        (self.data.site_xpos(self.ee_site), self.data.site_xmat(self.ee_site))
     }
 
     /// End-effector Jacobians (translational, rotational), each 3×7 row-major.
-    pub fn ee_jacobian(
-        &mut self,
-        jacp: &mut [f64; 3 * NJ],
-        jacr: &mut [f64; 3 * NJ],
-    ) -> Result<(), PlantError> {
+    pub fn ee_jacobian(&mut self, jacp: &mut [f64; 3 * NJ], jacr: &mut [f64; 3 * NJ]) -> Result<(), PlantError> {
         self.data.kinematics();
         self.data.jac_site(self.ee_site, jacp, jacr)?;
         Ok(())
@@ -298,25 +262,13 @@ impl Plant {
 
     /// Nominal rigid-body inverse dynamics: the torque the nominal model says
     /// produces qdd at (q, qd) — `mj_inverse` with no friction or actuator model.
-    pub fn rigid_body_inverse(
-        &mut self,
-        q: &[f64; NJ],
-        qd: &[f64; NJ],
-        qdd: &[f64; NJ],
-        tau: &mut [f64; NJ],
-    ) {
+    pub fn rigid_body_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
         inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
     }
 
     /// Oracle: the command u that produces qdd at (q, qd) on the true plant.
     /// Returns, per joint, whether the torque needed exceeded saturation.
-    pub fn oracle_inverse(
-        &mut self,
-        q: &[f64; NJ],
-        qd: &[f64; NJ],
-        qdd: &[f64; NJ],
-        u: &mut [f64; NJ],
-    ) -> [bool; NJ] {
+    pub fn oracle_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {
         let mut tau = [0.0; NJ];
         inverse_into(&mut self.oracle_data, q, qd, qdd, &mut tau);
         let nl = &self.cfg.nonlinearity;

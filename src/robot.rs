@@ -18,20 +18,11 @@ pub enum RobotError {
     #[error("URDF is not valid: {msg}: {path}")]
     Parse { path: PathBuf, msg: String },
     #[error("URDF {what} '{name}': {msg}: {path}")]
-    Invalid {
-        path: PathBuf,
-        what: &'static str,
-        name: String,
-        msg: String,
-    },
+    Invalid { path: PathBuf, what: &'static str, name: String, msg: String },
     #[error("URDF is not a serial arm: {msg}: {path}")]
     NotSerial { path: PathBuf, msg: String },
     #[error("URDF has {got} revolute joints, harness needs a {expected}-DoF arm: {path}")]
-    DofCount {
-        path: PathBuf,
-        expected: usize,
-        got: usize,
-    },
+    DofCount { path: PathBuf, expected: usize, got: usize },
 }
 
 /// A rigid transform given as URDF xyz + rpy.
@@ -82,17 +73,9 @@ impl LinkSpec {
         let [xx, yy, zz, xy, xz, yz] = self.inertia;
         let i = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
         let r =
-            UnitQuaternion::from_euler_angles(self.com.rpy[0], self.com.rpy[1], self.com.rpy[2])
-                .to_rotation_matrix();
+            UnitQuaternion::from_euler_angles(self.com.rpy[0], self.com.rpy[1], self.com.rpy[2]).to_rotation_matrix();
         let b = r.matrix() * i * r.matrix().transpose();
-        [
-            b[(0, 0)],
-            b[(1, 1)],
-            b[(2, 2)],
-            b[(0, 1)],
-            b[(0, 2)],
-            b[(1, 2)],
-        ]
+        [b[(0, 0)], b[(1, 1)], b[(2, 2)], b[(0, 1)], b[(0, 2)], b[(1, 2)]]
     }
 }
 
@@ -147,29 +130,22 @@ fn compose(a: &Pose, b: &Pose) -> Pose {
     let qb = UnitQuaternion::from_euler_angles(b.rpy[0], b.rpy[1], b.rpy[2]);
     let p = nalgebra::Vector3::from(a.xyz) + qa * nalgebra::Vector3::from(b.xyz);
     let (r, pi, y) = (qa * qb).euler_angles();
-    Pose {
-        xyz: [p.x, p.y, p.z],
-        rpy: [r, pi, y],
-    }
+    Pose { xyz: [p.x, p.y, p.z], rpy: [r, pi, y] }
 }
 
 impl SerialArm {
     /// Reads and checks a URDF file.
     pub fn from_path(path: &Path) -> Result<SerialArm, RobotError> {
-        let text = std::fs::read_to_string(path).map_err(|e| RobotError::Read {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| RobotError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
         Self::from_urdf_str(&text, path)
     }
 
     /// Parses and checks URDF text; `path` is used in error messages.
     pub fn from_urdf_str(text: &str, path: &Path) -> Result<SerialArm, RobotError> {
         let p = || path.to_path_buf();
-        let robot = urdf_rs::read_from_string(text).map_err(|e| RobotError::Parse {
-            path: p(),
-            msg: e.to_string().replace('\n', " "),
-        })?;
+        let robot = urdf_rs::read_from_string(text)
+            .map_err(|e| RobotError::Parse { path: p(), msg: e.to_string().replace('\n', " ") })?;
         let invalid = |what: &'static str, name: &str, msg: String| RobotError::Invalid {
             path: p(),
             what,
@@ -191,11 +167,7 @@ impl SerialArm {
             }
             for l in [&j.parent.link, &j.child.link] {
                 if !robot.links.iter().any(|k| &k.name == l) {
-                    return Err(invalid(
-                        "joint",
-                        &j.name,
-                        format!("refers to unknown link '{l}'"),
-                    ));
+                    return Err(invalid("joint", &j.name, format!("refers to unknown link '{l}'")));
                 }
             }
         }
@@ -211,42 +183,20 @@ impl SerialArm {
         if roots.len() != 1 {
             return Err(RobotError::NotSerial {
                 path: p(),
-                msg: format!(
-                    "expected one root link, found {} ({})",
-                    roots.len(),
-                    roots.join(", ")
-                ),
+                msg: format!("expected one root link, found {} ({})", roots.len(), roots.join(", ")),
             });
         }
         for l in &robot.links {
-            let children: Vec<&str> = robot
-                .joints
-                .iter()
-                .filter(|j| j.parent.link == l.name)
-                .map(|j| j.name.as_str())
-                .collect();
+            let children: Vec<&str> =
+                robot.joints.iter().filter(|j| j.parent.link == l.name).map(|j| j.name.as_str()).collect();
             if children.len() > 1 {
                 return Err(RobotError::NotSerial {
                     path: p(),
-                    msg: format!(
-                        "link '{}' branches into joints {}",
-                        l.name,
-                        children.join(", ")
-                    ),
+                    msg: format!("link '{}' branches into joints {}", l.name, children.join(", ")),
                 });
             }
-            if robot
-                .joints
-                .iter()
-                .filter(|j| j.child.link == l.name)
-                .count()
-                > 1
-            {
-                return Err(invalid(
-                    "link",
-                    &l.name,
-                    "is the child of more than one joint".into(),
-                ));
+            if robot.joints.iter().filter(|j| j.child.link == l.name).count() > 1 {
+                return Err(invalid("link", &l.name, "is the child of more than one joint".into()));
             }
         }
         // walk the chain
@@ -254,10 +204,7 @@ impl SerialArm {
         let mut cur = roots[0].to_string();
         while let Some(j) = robot.joints.iter().find(|j| j.parent.link == cur) {
             if chain.len() > robot.joints.len() {
-                return Err(RobotError::NotSerial {
-                    path: p(),
-                    msg: "the joints form a cycle".into(),
-                });
+                return Err(RobotError::NotSerial { path: p(), msg: "the joints form a cycle".into() });
             }
             chain.push(j);
             cur = j.child.link.clone();
@@ -269,38 +216,19 @@ impl SerialArm {
             });
         }
 
-        let link_of = |name: &str| {
-            robot
-                .links
-                .iter()
-                .find(|l| l.name == name)
-                .expect("checked above")
-        };
-        let pose = |o: &urdf_rs::Pose| Pose {
-            xyz: o.xyz.0,
-            rpy: o.rpy.0,
-        };
+        let link_of = |name: &str| robot.links.iter().find(|l| l.name == name).expect("checked above");
+        let pose = |o: &urdf_rs::Pose| Pose { xyz: o.xyz.0, rpy: o.rpy.0 };
         let to_link = |l: &urdf_rs::Link, moving: bool| -> Result<LinkSpec, RobotError> {
             let m = l.inertial.mass.value;
             let i = &l.inertial.inertia;
             let inertia = [i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz];
             if moving {
                 if !(m.is_finite() && m > 0.0) {
-                    return Err(invalid(
-                        "link",
-                        &l.name,
-                        format!("mass must be positive, got {m}"),
-                    ));
+                    return Err(invalid("link", &l.name, format!("mass must be positive, got {m}")));
                 }
-                let mat = Matrix3::new(
-                    i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-                );
+                let mat = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
                 if inertia.iter().any(|v| !v.is_finite()) {
-                    return Err(invalid(
-                        "link",
-                        &l.name,
-                        "inertia has a non-finite entry".into(),
-                    ));
+                    return Err(invalid("link", &l.name, "inertia has a non-finite entry".into()));
                 }
                 let ev = mat.symmetric_eigenvalues();
                 let (a, b, c) = (ev[0], ev[1], ev[2]);
@@ -324,39 +252,25 @@ impl SerialArm {
             for v in &l.visual {
                 let shape = match &v.geometry {
                     urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
-                    urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
-                        radius: *radius,
-                        length: *length,
-                    },
-                    urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule {
-                        radius: *radius,
-                        length: *length,
-                    },
+                    urdf_rs::Geometry::Cylinder { radius, length } => {
+                        Shape::Cylinder { radius: *radius, length: *length }
+                    }
+                    urdf_rs::Geometry::Capsule { radius, length } => {
+                        Shape::Capsule { radius: *radius, length: *length }
+                    }
                     urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
                     // meshes are not drawn; the dynamics do not depend on visuals
                     urdf_rs::Geometry::Mesh { .. } => continue,
                 };
-                visuals.push(Visual {
-                    origin: pose(&v.origin),
-                    shape,
-                });
+                visuals.push(Visual { origin: pose(&v.origin), shape });
             }
-            Ok(LinkSpec {
-                name: l.name.clone(),
-                mass: m,
-                com: pose(&l.inertial.origin),
-                inertia,
-                visuals,
-            })
+            Ok(LinkSpec { name: l.name.clone(), mass: m, com: pose(&l.inertial.origin), inertia, visuals })
         };
 
         let base = to_link(link_of(roots[0]), false)?;
         let mut joints = Vec::new();
         let mut links = Vec::new();
-        let mut tool = Pose {
-            xyz: [0.0; 3],
-            rpy: [0.0; 3],
-        };
+        let mut tool = Pose { xyz: [0.0; 3], rpy: [0.0; 3] };
         let mut in_tool = false;
         for j in &chain {
             match j.joint_type {
@@ -365,7 +279,8 @@ impl SerialArm {
                         return Err(invalid(
                             "joint",
                             &j.name,
-                            "revolute joint after a fixed joint; fixed joints are only allowed at the tip (tool frame)".into(),
+                            "revolute joint after a fixed joint; fixed joints are only allowed at the tip (tool frame)"
+                                .into(),
                         ));
                     }
                     let lim = &j.limit;
@@ -382,10 +297,18 @@ impl SerialArm {
                         ));
                     }
                     if !(lim.effort > 0.0 && lim.effort.is_finite()) {
-                        return Err(invalid("joint", &j.name, format!("effort limit must be positive, got {}", lim.effort)));
+                        return Err(invalid(
+                            "joint",
+                            &j.name,
+                            format!("effort limit must be positive, got {}", lim.effort),
+                        ));
                     }
                     if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
-                        return Err(invalid("joint", &j.name, format!("velocity limit must be positive, got {}", lim.velocity)));
+                        return Err(invalid(
+                            "joint",
+                            &j.name,
+                            format!("velocity limit must be positive, got {}", lim.velocity),
+                        ));
                     }
                     joints.push(JointSpec {
                         name: j.name.clone(),
@@ -400,7 +323,11 @@ impl SerialArm {
                 }
                 urdf_rs::JointType::Fixed => {
                     if joints.is_empty() {
-                        return Err(invalid("joint", &j.name, "fixed joint before the first revolute joint; put the base pose in the base link".into()));
+                        return Err(invalid(
+                            "joint",
+                            &j.name,
+                            "fixed joint before the first revolute joint; put the base pose in the base link".into(),
+                        ));
                     }
                     let child = link_of(&j.child.link);
                     if child.inertial.mass.value > 0.0 {
@@ -423,20 +350,9 @@ impl SerialArm {
             }
         }
         if joints.len() != NJ {
-            return Err(RobotError::DofCount {
-                path: p(),
-                expected: NJ,
-                got: joints.len(),
-            });
+            return Err(RobotError::DofCount { path: p(), expected: NJ, got: joints.len() });
         }
-        Ok(SerialArm {
-            name: robot.name.clone(),
-            source: path.to_path_buf(),
-            base,
-            joints,
-            links,
-            tool,
-        })
+        Ok(SerialArm { name: robot.name.clone(), source: path.to_path_buf(), base, joints, links, tool })
     }
 
     pub fn joint_names(&self) -> Vec<&str> {
@@ -459,18 +375,10 @@ impl SerialArm {
     /// one torque motor per joint (gear 1, unlimited: the actuator model applies
     /// saturation), visual-only geoms, and the end-effector site.
     pub fn to_mjcf(&self, opt: &MjcfOptions) -> String {
-        let f = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:?}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        };
+        let f = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ");
         let mut s = String::new();
         let _ = writeln!(s, "<mujoco model=\"{}\">", xml_escape(&self.name));
-        let _ = writeln!(
-            s,
-            "  <compiler angle=\"radian\" inertiafromgeom=\"false\"/>"
-        );
+        let _ = writeln!(s, "  <compiler angle=\"radian\" inertiafromgeom=\"false\"/>");
         // energy on: MuJoCo 2.2 computes potential and kinetic energy only with this flag
         let _ = writeln!(
             s,
@@ -478,10 +386,7 @@ impl SerialArm {
             opt.timestep,
             f(&opt.gravity)
         );
-        let _ = writeln!(
-            s,
-            "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.75 1\"/></default>"
-        );
+        let _ = writeln!(s, "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.75 1\"/></default>");
         let _ = writeln!(s, "  <worldbody>");
         let _ = writeln!(s, "    <body name=\"{}\">", xml_escape(&self.base.name));
         write_geoms(&mut s, &self.base.visuals, 6);
@@ -533,10 +438,7 @@ impl SerialArm {
         let _ = writeln!(s, "  <actuator>");
         for j in &self.joints {
             let n = xml_escape(&j.name);
-            let _ = writeln!(
-                s,
-                "    <motor name=\"{n}\" joint=\"{n}\" gear=\"1\" ctrllimited=\"false\"/>"
-            );
+            let _ = writeln!(s, "    <motor name=\"{n}\" joint=\"{n}\" gear=\"1\" ctrllimited=\"false\"/>");
         }
         let _ = writeln!(s, "  </actuator>");
         let _ = writeln!(s, "</mujoco>");
@@ -546,12 +448,7 @@ impl SerialArm {
 
 fn write_geoms(s: &mut String, visuals: &[Visual], depth: usize) {
     let ind = " ".repeat(depth);
-    let f = |v: &[f64]| {
-        v.iter()
-            .map(|x| format!("{x:?}"))
-            .collect::<Vec<_>>()
-            .join(" ")
-    };
+    let f = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ");
     for v in visuals {
         let (kind, size) = match &v.shape {
             Shape::Box { size } => ("box", f(&size.map(|x| x / 2.0))),
@@ -569,8 +466,5 @@ fn write_geoms(s: &mut String, visuals: &[Visual], depth: usize) {
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }

@@ -16,18 +16,9 @@ pub enum ScenarioError {
     #[error("cannot read scenario: {msg}: {path}")]
     Read { path: PathBuf, msg: String },
     #[error("scenario is not valid TOML{}: {msg}: {path}", line_suffix(*.line))]
-    Syntax {
-        path: PathBuf,
-        line: Option<usize>,
-        msg: String,
-    },
+    Syntax { path: PathBuf, line: Option<usize>, msg: String },
     #[error("scenario key `{key}`{}: {msg}: {path}", line_suffix(*.line))]
-    Invalid {
-        path: PathBuf,
-        key: String,
-        line: Option<usize>,
-        msg: String,
-    },
+    Invalid { path: PathBuf, key: String, line: Option<usize>, msg: String },
 }
 
 fn line_suffix(line: Option<usize>) -> String {
@@ -121,10 +112,7 @@ pub struct NominalSection {
 
 impl Default for NominalSection {
     fn default() -> Self {
-        NominalSection {
-            mass_scale: PerJoint::all(1.0),
-            armature_scale: 1.0,
-        }
+        NominalSection { mass_scale: PerJoint::all(1.0), armature_scale: 1.0 }
     }
 }
 
@@ -170,10 +158,7 @@ pub struct DeadzoneSection {
 }
 impl Default for DeadzoneSection {
     fn default() -> Self {
-        DeadzoneSection {
-            enabled: true,
-            width: PerJoint([1.0, 1.0, 0.6, 0.6, 0.10, 0.10, 0.10]),
-        }
+        DeadzoneSection { enabled: true, width: PerJoint([1.0, 1.0, 0.6, 0.6, 0.10, 0.10, 0.10]) }
     }
 }
 
@@ -188,10 +173,7 @@ pub struct DeratingSection {
 }
 impl Default for DeratingSection {
     fn default() -> Self {
-        DeratingSection {
-            enabled: true,
-            fraction: PerJoint::all(0.3),
-        }
+        DeratingSection { enabled: true, fraction: PerJoint::all(0.3) }
     }
 }
 
@@ -230,10 +212,7 @@ pub struct SaturationSection {
 }
 impl Default for SaturationSection {
     fn default() -> Self {
-        SaturationSection {
-            enabled: true,
-            limit: None,
-        }
+        SaturationSection { enabled: true, limit: None }
     }
 }
 
@@ -367,6 +346,9 @@ pub struct ScenarioFile {
     pub data: DataSection,
     #[serde(default)]
     pub sarcos: SarcosSection,
+    /// `[models.<kind>]`: hyperparameters of each model kind.
+    #[serde(default)]
+    pub models: crate::learn::params::ModelsSection,
 }
 
 /// A loaded and checked scenario.
@@ -385,10 +367,8 @@ pub struct Scenario {
 impl Scenario {
     /// Reads, parses and checks a scenario file (the URDF is not read here).
     pub fn from_path(path: &Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
         Self::from_str_at(&text, path)
     }
 
@@ -401,9 +381,7 @@ impl Scenario {
         })?;
         let dir = path.parent().unwrap_or(Path::new(""));
         let name = file.name.clone().unwrap_or_else(|| {
-            path.file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "scenario".into())
+            path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into())
         });
         let sc = Scenario {
             path: path.to_path_buf(),
@@ -448,10 +426,7 @@ impl Scenario {
                 if !(x.is_finite() && x >= lo && x <= hi) {
                     return Err(self.invalid(
                         key,
-                        format!(
-                            "joint {} (index {i}): expected a value in [{lo}, {hi}], got {x}",
-                            i + 1
-                        ),
+                        format!("joint {} (index {i}): expected a value in [{lo}, {hi}], got {x}", i + 1),
                     ));
                 }
             }
@@ -461,56 +436,30 @@ impl Scenario {
         range("robot.timestep", r.timestep, 1e-5, 0.01)?;
         for (i, g) in r.gravity.iter().enumerate() {
             if !g.is_finite() || g.abs() > 100.0 {
-                return Err(self.invalid(
-                    "robot.gravity",
-                    format!("component {i}: expected |g| ≤ 100 m/s², got {g}"),
-                ));
+                return Err(self.invalid("robot.gravity", format!("component {i}: expected |g| ≤ 100 m/s², got {g}")));
             }
         }
         joints("robot.armature", &r.armature, 0.0, 10.0)?;
         joints("nominal.mass_scale", &f.nominal.mass_scale, 0.01, 10.0)?;
-        range(
-            "nominal.armature_scale",
-            f.nominal.armature_scale,
-            0.0,
-            10.0,
-        )?;
+        range("nominal.armature_scale", f.nominal.armature_scale, 0.0, 10.0)?;
         let fr = &f.friction;
         joints("friction.viscous", &fr.viscous, 0.0, 1e3)?;
         joints("friction.coulomb", &fr.coulomb, 0.0, 1e3)?;
         joints("friction.stribeck", &fr.stribeck, 0.0, 1e3)?;
-        joints(
-            "friction.stribeck_velocity",
-            &fr.stribeck_velocity,
-            1e-4,
-            100.0,
-        )?;
-        range(
-            "friction.smoothing_velocity",
-            fr.smoothing_velocity,
-            1e-4,
-            10.0,
-        )?;
+        joints("friction.stribeck_velocity", &fr.stribeck_velocity, 1e-4, 100.0)?;
+        range("friction.smoothing_velocity", fr.smoothing_velocity, 1e-4, 10.0)?;
         let a = &f.actuator;
         joints("actuator.deadzone.width", &a.deadzone.width, 0.0, 1e3)?;
         joints("actuator.derating.fraction", &a.derating.fraction, 0.0, 0.9)?;
         joints("actuator.ripple.amplitude", &a.ripple.amplitude, 0.0, 0.5)?;
-        joints(
-            "actuator.ripple.cycles_per_rad",
-            &a.ripple.cycles_per_rad,
-            0.0,
-            100.0,
-        )?;
+        joints("actuator.ripple.cycles_per_rad", &a.ripple.cycles_per_rad, 0.0, 100.0)?;
         joints("actuator.ripple.phase", &a.ripple.phase, -1e3, 1e3)?;
         if let Some(l) = &a.saturation.limit {
             joints("actuator.saturation.limit", l, 1e-6, 1e6)?;
         }
         let d = &f.data;
         if d.rows < 10 || d.rows > 10_000_000 {
-            return Err(self.invalid(
-                "data.rows",
-                format!("expected 10 to 10000000 rows, got {}", d.rows),
-            ));
+            return Err(self.invalid("data.rows", format!("expected 10 to 10000000 rows, got {}", d.rows)));
         }
         positive("data.control_rate_hz", d.control_rate_hz)?;
         positive("data.record_rate_hz", d.record_rate_hz)?;
@@ -528,62 +477,40 @@ impl Scenario {
         if (dec - dec.round()).abs() > 1e-6 || dec.round() < 1.0 {
             return Err(self.invalid(
                 "data.record_rate_hz",
-                format!(
-                    "must divide data.control_rate_hz = {} evenly, got ratio {dec}",
-                    d.control_rate_hz
-                ),
+                format!("must divide data.control_rate_hz = {} evenly, got ratio {dec}", d.control_rate_hz),
             ));
         }
         let e = &d.excitation;
         range("data.excitation.ramp_s", e.ramp_s, 0.0, 60.0)?;
         range("data.episode_s", d.episode_s, 0.1, 3600.0)?;
         if d.episode_s <= e.ramp_s {
-            return Err(self.invalid(
-                "data.episode_s",
-                format!("must be longer than data.excitation.ramp_s = {}", e.ramp_s),
-            ));
+            return Err(
+                self.invalid("data.episode_s", format!("must be longer than data.excitation.ramp_s = {}", e.ramp_s))
+            );
         }
         joints("data.kp", &d.kp, 0.0, 1e5)?;
         joints("data.kd", &d.kd, 0.0, 1e4)?;
         if e.sines == 0 || e.sines > 32 {
-            return Err(self.invalid(
-                "data.excitation.sines",
-                format!("expected 1 to 32, got {}", e.sines),
-            ));
+            return Err(self.invalid("data.excitation.sines", format!("expected 1 to 32, got {}", e.sines)));
         }
         range("data.excitation.freq_min_hz", e.freq_min_hz, 1e-3, 20.0)?;
-        range(
-            "data.excitation.freq_max_hz",
-            e.freq_max_hz,
-            e.freq_min_hz,
-            20.0,
-        )?;
+        range("data.excitation.freq_max_hz", e.freq_max_hz, e.freq_min_hz, 20.0)?;
         joints("data.excitation.centre", &e.centre, -100.0, 100.0)?;
         joints("data.excitation.amplitude", &e.amplitude, 0.0, 10.0)?;
         joints("data.excitation.centre_jitter", &e.centre_jitter, 0.0, 10.0)?;
-        range(
-            "data.excitation.velocity_fraction",
-            e.velocity_fraction,
-            1e-3,
-            1.0,
-        )?;
-        joints(
-            "data.excitation.acceleration_limit",
-            &e.acceleration_limit,
-            1e-3,
-            1e4,
-        )?;
-        range(
-            "data.excitation.lissajous_fraction",
-            e.lissajous_fraction,
-            0.0,
-            1.0,
-        )?;
+        range("data.excitation.velocity_fraction", e.velocity_fraction, 1e-3, 1.0)?;
+        joints("data.excitation.acceleration_limit", &e.acceleration_limit, 1e-3, 1e4)?;
+        range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
         let n = &d.noise;
         range("data.noise.q", n.q, 0.0, 1.0)?;
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
         range("data.noise.qdd", n.qdd, 0.0, 100.0)?;
         range("data.noise.tau", n.tau, 0.0, 100.0)?;
+        for kind in crate::learn::ModelKind::ALL {
+            if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {
+                return Err(self.invalid(&format!("models.{}.{key}", kind.name()), msg));
+            }
+        }
         Ok(())
     }
 
@@ -622,11 +549,7 @@ impl Scenario {
 
 /// 1-based line of a byte offset.
 fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
 /// The line of a dotted key (`data.excitation.rows`) in the TOML text, if present.

@@ -92,42 +92,25 @@ fn fit_to_bounds(sines: &mut [Sine], b: &JointBounds, ramp_len: f64) {
     if sa <= 0.0 {
         return;
     }
-    let (d1, d2) = if ramp_len > 0.0 {
-        (RAMP_D1 / ramp_len, RAMP_D2 / (ramp_len * ramp_len))
-    } else {
-        (0.0, 0.0)
-    };
+    let (d1, d2) = if ramp_len > 0.0 { (RAMP_D1 / ramp_len, RAMP_D2 / (ramp_len * ramp_len)) } else { (0.0, 0.0) };
     let peak_v = sa * d1 + saw;
     let peak_a = sa * d2 + 2.0 * d1 * saw + saww;
-    let k = (b.position / sa)
-        .min(b.velocity / peak_v)
-        .min(b.acceleration / peak_a);
+    let k = (b.position / sa).min(b.velocity / peak_v).min(b.acceleration / peak_a);
     for c in sines {
         c.a *= k;
     }
 }
 
 /// Draws one excitation episode.
-pub fn draw_episode<R: Rng>(
-    rng: &mut R,
-    ex: &ExcitationSection,
-    bounds: &[JointBounds; NJ],
-    duration: f64,
-) -> SineSum {
+pub fn draw_episode<R: Rng>(rng: &mut R, ex: &ExcitationSection, bounds: &[JointBounds; NJ], duration: f64) -> SineSum {
     let lissajous = rng.random::<f64>() < ex.lissajous_fraction;
     let fmin = ex.freq_min_hz;
     let fmax = ex.freq_max_hz;
-    let base_w = std::f64::consts::TAU * rng.random_range(fmin..=fmax.max(fmin))
-        / if lissajous { 2.0 } else { 1.0 };
+    let base_w = std::f64::consts::TAU * rng.random_range(fmin..=fmax.max(fmin)) / if lissajous { 2.0 } else { 1.0 };
     let mut centre = [0.0; NJ];
     let sines: [Vec<Sine>; NJ] = std::array::from_fn(|j| {
         let jit = ex.centre_jitter.0[j];
-        centre[j] = ex.centre.0[j]
-            + if jit > 0.0 {
-                rng.random_range(-jit..=jit)
-            } else {
-                0.0
-            };
+        centre[j] = ex.centre.0[j] + if jit > 0.0 { rng.random_range(-jit..=jit) } else { 0.0 };
         let mut v: Vec<Sine> = if lissajous {
             let mult = if rng.random::<bool>() { 1.0 } else { 2.0 };
             vec![Sine {
@@ -147,12 +130,7 @@ pub fn draw_episode<R: Rng>(
         fit_to_bounds(&mut v, &bounds[j], ex.ramp_s);
         v
     });
-    SineSum {
-        centre,
-        sines,
-        ramp: ex.ramp_s,
-        duration,
-    }
+    SineSum { centre, sines, ramp: ex.ramp_s, duration }
 }
 
 #[cfg(test)]
@@ -164,27 +142,15 @@ mod tests {
         let r = SineSum {
             centre: [0.1; NJ],
             sines: std::array::from_fn(|j| {
-                vec![
-                    Sine {
-                        a: 0.3,
-                        w: 2.0 + j as f64,
-                        phi: 0.4,
-                    },
-                    Sine {
-                        a: 0.1,
-                        w: 7.0,
-                        phi: 1.0,
-                    },
-                ]
+                vec![Sine { a: 0.3, w: 2.0 + j as f64, phi: 0.4 }, Sine { a: 0.1, w: 7.0, phi: 1.0 }]
             }),
             ramp: 1.0,
             duration: 5.0,
         };
         let h = 1e-5;
         for &t in &[0.3, 0.9, 2.5] {
-            let (mut q0, mut q1, mut qd, mut qdd, mut d0, mut d1, mut x) = (
-                [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ],
-            );
+            let (mut q0, mut q1, mut qd, mut qdd, mut d0, mut d1, mut x) =
+                ([0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ], [0.0; NJ]);
             r.sample(t - h, &mut q0, &mut d0, &mut x);
             r.sample(t + h, &mut q1, &mut d1, &mut x);
             r.sample(t, &mut x, &mut qd, &mut qdd);
@@ -204,11 +170,7 @@ mod tests {
     fn episodes_respect_bounds() {
         use rand::SeedableRng;
         let ex = ExcitationSection::default();
-        let b = [JointBounds {
-            position: 0.5,
-            velocity: 2.0,
-            acceleration: 20.0,
-        }; NJ];
+        let b = [JointBounds { position: 0.5, velocity: 2.0, acceleration: 20.0 }; NJ];
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for _ in 0..20 {
             let e = draw_episode(&mut rng, &ex, &b, 10.0);

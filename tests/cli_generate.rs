@@ -7,9 +7,7 @@ use crate::common::*;
 
 /// SARCOS sample std (q, qd, qdd, torque × 7), from the real file.
 fn sarcos_std() -> [f64; 28] {
-    Dataset::from_path(&sarcos_dir().join("sarcos_inv_test.mat"))
-        .unwrap()
-        .column_std()
+    Dataset::from_path(&sarcos_dir().join("sarcos_inv_test.mat")).unwrap().column_std()
 }
 
 #[test]
@@ -18,44 +16,18 @@ fn generate_is_deterministic_and_sarcos_like() {
     let sc = figure8();
     let sc = sc.to_str().unwrap();
     let sarcos = sarcos_dir();
-    let a = run(
-        d.path(),
-        &[
-            "generate",
-            sc,
-            "--out",
-            "a.csv",
-            "--sarcos",
-            sarcos.to_str().unwrap(),
-            "--quiet",
-        ],
-    );
+    let a = run(d.path(), &["generate", sc, "--out", "a.csv", "--sarcos", sarcos.to_str().unwrap(), "--quiet"]);
     assert!(a.status.success(), "{}", stderr(&a));
     let out = stdout(&a);
     assert!(out.contains("SARCOS sample (4449 rows"), "{out}");
-    assert!(
-        out.contains("torque [N m]") && out.contains("nominal rigid-body model"),
-        "{out}"
-    );
+    assert!(out.contains("torque [N m]") && out.contains("nominal rigid-body model"), "{out}");
     let b = run(d.path(), &["generate", sc, "--out", "b.csv", "--quiet"]);
     assert!(b.status.success(), "{}", stderr(&b));
-    let (fa, fb) = (
-        std::fs::read(d.path().join("a.csv")).unwrap(),
-        std::fs::read(d.path().join("b.csv")).unwrap(),
-    );
-    assert!(
-        fa == fb,
-        "same scenario and seed must give a byte-identical CSV"
-    );
-    let c = run(
-        d.path(),
-        &["generate", sc, "--out", "c.csv", "--seed", "8", "--quiet"],
-    );
+    let (fa, fb) = (std::fs::read(d.path().join("a.csv")).unwrap(), std::fs::read(d.path().join("b.csv")).unwrap());
+    assert!(fa == fb, "same scenario and seed must give a byte-identical CSV");
+    let c = run(d.path(), &["generate", sc, "--out", "c.csv", "--seed", "8", "--quiet"]);
     assert!(c.status.success());
-    assert!(
-        std::fs::read(d.path().join("c.csv")).unwrap() != fa,
-        "another seed must give other data"
-    );
+    assert!(std::fs::read(d.path().join("c.csv")).unwrap() != fa, "another seed must give other data");
 
     let ds = Dataset::from_path(&d.path().join("a.csv")).unwrap();
     assert_eq!(ds.len(), scenario().file.data.rows);
@@ -84,28 +56,19 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
     let ds = harness::generate::generate(
         &sc,
         &mut p,
-        &harness::generate::GenerateOptions {
-            rows: 6000,
-            seed: 9001,
-        },
+        &harness::generate::GenerateOptions { rows: 6000, seed: 9001 },
         &mut |_, _| {},
     )
     .unwrap();
     let nmse = harness::cli::rigid_body_nmse(&mut p, &ds);
     let mean = harness::metrics::mean(&nmse);
-    assert!(
-        mean >= 5.0,
-        "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %"
-    );
+    assert!(mean >= 5.0, "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %");
     // and without the added nonlinearities it would be exact
     let mut exact = plant_with(harness::nonlinear::Nonlinearity::none(), G);
     let ds = harness::generate::generate(
         &sc,
         &mut exact,
-        &harness::generate::GenerateOptions {
-            rows: 2000,
-            seed: 9002,
-        },
+        &harness::generate::GenerateOptions { rows: 2000, seed: 9002 },
         &mut |_, _| {},
     )
     .unwrap();
@@ -120,10 +83,7 @@ fn sensor_noise_is_added_when_configured() {
         .unwrap()
         .replace("rows = 12000 ", "rows = 500 ")
         .replace("\nqd = 0.0 ", "\nqd = 0.05 ")
-        .replace(
-            "urdf = \"../models/sarcos7.urdf\"",
-            &format!("urdf = {:?}", sarcos7().display().to_string()),
-        );
+        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()));
     let p = d.path().join("noisy.toml");
     std::fs::write(&p, text).unwrap();
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();
@@ -147,11 +107,7 @@ fn sensor_noise_is_added_when_configured() {
     let mut sq = 0.0;
     for i in 0..500 {
         for j in 0..NJ {
-            assert_eq!(
-                noisy.input(i)[j],
-                clean.input(i)[j],
-                "q has no noise configured"
-            );
+            assert_eq!(noisy.input(i)[j], clean.input(i)[j], "q has no noise configured");
             let dv = noisy.input(i)[NJ + j] - clean.input(i)[NJ + j];
             sq += dv * dv;
         }
@@ -167,10 +123,7 @@ fn a_sarcos_sized_run_works() {
     let ds = harness::generate::generate(
         &sc,
         &mut p,
-        &harness::generate::GenerateOptions {
-            rows: 44_484,
-            seed: 3,
-        },
+        &harness::generate::GenerateOptions { rows: 44_484, seed: 3 },
         &mut |_, _| {},
     )
     .unwrap();
@@ -199,11 +152,7 @@ fn bad_input_gives_exit_code_2_and_one_line_naming_the_file() {
     let o = run(d.path(), &["generate", "bad.toml", "--out", "x.csv"]);
     check(&o, "bad.toml");
     // scenario pointing at a URDF that is not a 7-DoF arm
-    std::fs::write(
-        d.path().join("arm.urdf"),
-        "<robot name=\"r\"><link name=\"a\"/></robot>",
-    )
-    .unwrap();
+    std::fs::write(d.path().join("arm.urdf"), "<robot name=\"r\"><link name=\"a\"/></robot>").unwrap();
     std::fs::write(d.path().join("arm.toml"), "[robot]\nurdf = \"arm.urdf\"\n").unwrap();
     let o = run(d.path(), &["generate", "arm.toml", "--out", "x.csv"]);
     check(&o, "arm.urdf");
@@ -211,27 +160,17 @@ fn bad_input_gives_exit_code_2_and_one_line_naming_the_file() {
     let o = run(d.path(), &["generate", sc, "--out", "/proc/harness/x.csv"]);
     check(&o, "/proc/harness");
     assert!(
-        std::fs::read_dir(d.path()).unwrap().all(|e| !e
-            .unwrap()
-            .file_name()
-            .to_string_lossy()
-            .ends_with(".csv")),
+        std::fs::read_dir(d.path()).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".csv")),
         "no partial output"
     );
     // an existing output is not overwritten
     std::fs::write(d.path().join("keep.csv"), "precious").unwrap();
     let o = run(d.path(), &["generate", sc, "--out", "keep.csv"]);
     check(&o, "keep.csv");
-    assert_eq!(
-        std::fs::read_to_string(d.path().join("keep.csv")).unwrap(),
-        "precious"
-    );
+    assert_eq!(std::fs::read_to_string(d.path().join("keep.csv")).unwrap(), "precious");
     // no leftover temporary files, no MuJoCo log
     for e in std::fs::read_dir(d.path()).unwrap() {
         let n = e.unwrap().file_name().to_string_lossy().into_owned();
-        assert!(
-            !n.ends_with(".tmp") && n != "MUJOCO_LOG.TXT",
-            "left behind: {n}"
-        );
+        assert!(!n.ends_with(".tmp") && n != "MUJOCO_LOG.TXT", "left behind: {n}");
     }
 }

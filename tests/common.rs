@@ -24,14 +24,9 @@ pub fn sarcos7() -> PathBuf {
 /// The real SARCOS data directory: `HARNESS_SARCOS`, else `../shared/data/sarcos`
 /// beside the checkout. Fails (never skips) with instructions when absent.
 pub fn sarcos_dir() -> PathBuf {
-    let p = std::env::var_os("HARNESS_SARCOS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("../shared/data/sarcos"));
-    let dir = if p.is_file() {
-        p.parent().unwrap().to_path_buf()
-    } else {
-        p
-    };
+    let p =
+        std::env::var_os("HARNESS_SARCOS").map(PathBuf::from).unwrap_or_else(|| root().join("../shared/data/sarcos"));
+    let dir = if p.is_file() { p.parent().unwrap().to_path_buf() } else { p };
     assert!(
         dir.join("sarcos_inv_test.mat").is_file() && dir.join("sarcos_inv_test.csv").is_file(),
         "the SARCOS sample is missing: put sarcos_inv_test.mat and sarcos_inv_test.csv (GPML inverse-dynamics data) \
@@ -42,10 +37,7 @@ pub fn sarcos_dir() -> PathBuf {
 }
 
 pub fn tempdir() -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix("harness-test-")
-        .tempdir()
-        .expect("temp dir")
+    tempfile::Builder::new().prefix("harness-test-").tempdir().expect("temp dir")
 }
 
 pub fn bin() -> PathBuf {

@@ -26,13 +26,8 @@ fn the_sarcos_file_is_found_in_a_directory() {
     let dir = sarcos_dir();
     let p = locate_sarcos(Some(&dir), None).unwrap().unwrap();
     assert!(p.ends_with("sarcos_inv_test.mat"), "{}", p.display());
-    let e = locate_sarcos(Some(&dir.join("missing.mat")), None)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("missing.mat") && e.contains("HARNESS_SARCOS"),
-        "{e}"
-    );
+    let e = locate_sarcos(Some(&dir.join("missing.mat")), None).unwrap_err().to_string();
+    assert!(e.contains("missing.mat") && e.contains("HARNESS_SARCOS"), "{e}");
 }
 
 #[test]
@@ -46,19 +41,10 @@ fn bad_data_files_are_errors_naming_file_and_row() {
     let row = FIRST_ROW;
     let p = w("cols.csv", &format!("{row}\n{row},1.0\n"));
     let e = Dataset::from_path(&p).unwrap_err().to_string();
-    assert!(
-        e.contains("row 2") && e.contains("expected 28 columns, got 29") && e.contains("cols.csv"),
-        "{e}"
-    );
-    let p = w(
-        "text.csv",
-        &format!("{row}\n{row}\n{}\n", row.replacen("13.439378", "abc", 1)),
-    );
+    assert!(e.contains("row 2") && e.contains("expected 28 columns, got 29") && e.contains("cols.csv"), "{e}");
+    let p = w("text.csv", &format!("{row}\n{row}\n{}\n", row.replacen("13.439378", "abc", 1)));
     let e = Dataset::from_path(&p).unwrap_err().to_string();
-    assert!(
-        e.contains("row 3") && e.contains("column 15") && e.contains("'abc'"),
-        "{e}"
-    );
+    assert!(e.contains("row 3") && e.contains("column 15") && e.contains("'abc'"), "{e}");
     let p = w("nan.csv", &row.replacen("0.019478", "NaN", 1));
     let e = Dataset::from_path(&p).unwrap_err().to_string();
     assert!(e.contains("row 1") && e.contains("not finite"), "{e}");
@@ -74,10 +60,7 @@ fn bad_mat_files_are_errors() {
     for (name, bytes) in [
         ("truncated.mat", full[..full.len() / 2].to_vec()),
         ("header_only.mat", full[..128].to_vec()),
-        (
-            "not_mat.mat",
-            b"hello, this is not a MAT file at all".repeat(10),
-        ),
+        ("not_mat.mat", b"hello, this is not a MAT file at all".repeat(10)),
         ("empty.mat", Vec::new()),
     ] {
         let p = d.path().join(name);

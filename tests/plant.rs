@@ -16,21 +16,12 @@ fn mujoco_is_2_2_2() {
 }
 
 fn within_limits(p: &harness::plant::Plant, q: &[f64; NJ]) -> bool {
-    p.arm()
-        .joints
-        .iter()
-        .zip(q)
-        .all(|(j, &v)| v > j.lower + 0.01 && v < j.upper - 0.01)
+    p.arm().joints.iter().zip(q).all(|(j, &v)| v > j.lower + 0.01 && v < j.upper - 0.01)
 }
 
 /// Peak-to-peak variation of total energy over a free swing, relative to the
 /// peak kinetic energy.
-fn free_swing_energy_drift(
-    p: &mut harness::plant::Plant,
-    q0: [f64; NJ],
-    qd0: [f64; NJ],
-    steps: usize,
-) -> (f64, f64) {
+fn free_swing_energy_drift(p: &mut harness::plant::Plant, q0: [f64; NJ], qd0: [f64; NJ], steps: usize) -> (f64, f64) {
     p.reset(&q0, &qd0);
     let e0: f64 = p.energy().iter().sum();
     let (mut emin, mut emax) = (e0, e0);
@@ -54,15 +45,8 @@ fn free_swing_without_friction_conserves_energy() {
     let start = [0.9, -0.4, 0.3, 1.2, 0.4, 0.5, 0.3];
     let mut p = plant_cfg(Nonlinearity::none(), G, false);
     let (drift, kmax) = free_swing_energy_drift(&mut p, start, [0.0; NJ], 3000);
-    assert!(
-        kmax > 1.0,
-        "the arm must actually swing (peak kinetic energy {kmax} J)"
-    );
-    assert!(
-        drift < 0.03,
-        "total energy varied by {:.3}% of the peak kinetic energy",
-        100.0 * drift
-    );
+    assert!(kmax > 1.0, "the arm must actually swing (peak kinetic energy {kmax} J)");
+    assert!(drift < 0.03, "total energy varied by {:.3}% of the peak kinetic energy", 100.0 * drift);
     let sc = scenario();
     let a = arm();
     let mut cfg = harness::plant::PlantConfig::from_scenario(&sc, &a);
@@ -71,20 +55,12 @@ fn free_swing_without_friction_conserves_energy() {
     cfg.timestep = 0.00025;
     let mut fine = harness::plant::Plant::new(&a, cfg).unwrap();
     let (drift_fine, _) = free_swing_energy_drift(&mut fine, start, [0.0; NJ], 12_000);
-    assert!(
-        drift_fine < drift / 3.0,
-        "energy error {drift_fine} at 0.25 ms vs {drift} at 1 ms: not converging"
-    );
+    assert!(drift_fine < drift / 3.0, "energy error {drift_fine} at 0.25 ms vs {drift} at 1 ms: not converging");
     // without gravity, spinning from an initial velocity, limits on and never reached
     let mut p = plant_cfg(Nonlinearity::none(), [0.0; 3], true);
-    let (drift, kmax) =
-        free_swing_energy_drift(&mut p, Q0, [0.2, 0.1, -0.1, 0.2, 0.3, -0.2, 0.2], 2000);
+    let (drift, kmax) = free_swing_energy_drift(&mut p, Q0, [0.2, 0.1, -0.1, 0.2, 0.3, -0.2, 0.2], 2000);
     assert!(kmax > 0.01, "{kmax}");
-    assert!(
-        drift < 0.01,
-        "kinetic energy varied by {:.3}%",
-        100.0 * drift
-    );
+    assert!(drift < 0.01, "kinetic energy varied by {:.3}%", 100.0 * drift);
 }
 
 #[test]
@@ -117,13 +93,7 @@ fn command_inside_the_deadzone_moves_nothing() {
     let d = nl.deadzone.expect("deadzone on by default");
     let mut p = plant_with(nl.clone(), [0.0; 3]);
     p.reset(&Q0, &[0.0; NJ]);
-    let inside: [f64; NJ] = std::array::from_fn(|j| {
-        if j % 2 == 0 {
-            0.95 * d[j]
-        } else {
-            -0.95 * d[j]
-        }
-    });
+    let inside: [f64; NJ] = std::array::from_fn(|j| if j % 2 == 0 { 0.95 * d[j] } else { -0.95 * d[j] });
     for _ in 0..1000 {
         p.step(&inside).unwrap();
         assert_eq!(p.applied_torque(), [0.0; NJ]);
@@ -137,11 +107,7 @@ fn command_inside_the_deadzone_moves_nothing() {
         p.step(&outside).unwrap();
     }
     for j in 0..NJ {
-        assert!(
-            (p.q()[j] - Q0[j]).abs() > 1e-6,
-            "joint {} did not move outside the deadzone",
-            j + 1
-        );
+        assert!((p.q()[j] - Q0[j]).abs() > 1e-6, "joint {} did not move outside the deadzone", j + 1);
     }
 }
 
@@ -163,17 +129,9 @@ fn saturation_is_respected() {
         p.step(&u).unwrap();
         big.step(&u2).unwrap();
         for j in 0..NJ {
-            assert!(
-                p.applied_torque()[j].abs() <= limit[j],
-                "step {k} joint {j}: {}",
-                p.applied_torque()[j]
-            );
+            assert!(p.applied_torque()[j].abs() <= limit[j], "step {k} joint {j}: {}", p.applied_torque()[j]);
         }
-        assert_eq!(
-            p.q(),
-            big.q(),
-            "a larger command beyond saturation changed the motion"
-        );
+        assert_eq!(p.q(), big.q(), "a larger command beyond saturation changed the motion");
         if !within_limits(&p, &p.q()) {
             break;
         }
@@ -191,12 +149,7 @@ fn nominal_inverse_dynamics_reproduces_the_applied_torque() {
         p.step(&u).unwrap();
         p.rigid_body_inverse(&q, &qd, &p.qdd(), &mut tau);
         for j in 0..NJ {
-            assert!(
-                (tau[j] - u[j]).abs() < 1e-8 * (1.0 + u[j].abs()),
-                "step {k} joint {j}: {} vs {}",
-                tau[j],
-                u[j]
-            );
+            assert!((tau[j] - u[j]).abs() < 1e-8 * (1.0 + u[j].abs()), "step {k} joint {j}: {} vs {}", tau[j], u[j]);
         }
     }
 }
@@ -215,10 +168,7 @@ fn nominal_parameter_error_changes_the_rigid_body_torque() {
     exact.rigid_body_inverse(&Q0, &qd, &qdd, &mut t1);
     wrong.rigid_body_inverse(&Q0, &qd, &qdd, &mut t2);
     // joint 1 carries the whole arm: 20 % more mass is clearly more torque
-    assert!(
-        (t2[0] - t1[0]).abs() > 0.1 * t1[0].abs(),
-        "{t1:?} vs {t2:?}"
-    );
+    assert!((t2[0] - t1[0]).abs() > 0.1 * t1[0].abs(), "{t1:?} vs {t2:?}");
 }
 
 #[test]
@@ -253,18 +203,7 @@ fn movement() -> SineSum {
     SineSum {
         centre: Q0,
         sines: std::array::from_fn(|j| {
-            vec![
-                Sine {
-                    a: 0.3,
-                    w: 3.0 + 0.5 * j as f64,
-                    phi: 0.2 * j as f64,
-                },
-                Sine {
-                    a: 0.1,
-                    w: 7.0,
-                    phi: 1.0,
-                },
-            ]
+            vec![Sine { a: 0.3, w: 3.0 + 0.5 * j as f64, phi: 0.2 * j as f64 }, Sine { a: 0.1, w: 7.0, phi: 1.0 }]
         }),
         ramp: 0.5,
         duration: 3.0,
@@ -298,19 +237,12 @@ fn open_loop_error(p: &mut harness::plant::Plant, oracle: bool) -> f64 {
             qd[j] += dt * qdd[j];
             q[j] += dt * qd[j];
         }
-        let e = p
-            .q()
-            .iter()
-            .zip(&q)
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let e = p.q().iter().zip(&q).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         worst = worst.max(e);
     }
     // the discrete desired path stays close to the continuous reference
     r.sample(n as f64 * dt, &mut x, &mut dx, &mut xx);
-    let gap = x
-        .iter()
-        .zip(&q)
-        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let gap = x.iter().zip(&q).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(gap < 0.05, "discretised reference drifted {gap} rad");
     worst
 }
@@ -320,14 +252,8 @@ fn driving_the_plant_with_oracle_commands_reproduces_a_trajectory() {
     let mut p = plant();
     let oracle = open_loop_error(&mut p, true);
     let rigid = open_loop_error(&mut p, false);
-    assert!(
-        oracle < 1e-6,
-        "open-loop oracle tracking error {oracle} rad over 3 s"
-    );
-    assert!(
-        rigid > 1e-2,
-        "rigid-body open loop {rigid} rad should be far worse than the oracle {oracle} rad"
-    );
+    assert!(oracle < 1e-6, "open-loop oracle tracking error {oracle} rad over 3 s");
+    assert!(rigid > 1e-2, "rigid-body open loop {rigid} rad should be far worse than the oracle {oracle} rad");
 }
 
 #[test]
@@ -356,11 +282,7 @@ fn end_effector_pose_and_jacobian() {
         let (pb, _) = p.ee_pose();
         for r in 0..3 {
             let fd = (pb[r] - pa[r]) / (2.0 * h);
-            assert!(
-                (fd - jp[r * NJ + j]).abs() < 1e-6,
-                "d x{r}/d q{j}: {fd} vs {}",
-                jp[r * NJ + j]
-            );
+            assert!((fd - jp[r * NJ + j]).abs() < 1e-6, "d x{r}/d q{j}: {fd} vs {}", jp[r * NJ + j]);
         }
     }
 }
@@ -383,14 +305,8 @@ fn a_diverging_simulation_is_an_error_naming_step_and_time() {
     }
     let e = err.expect("the unstable loop must be reported as diverged");
     let msg = e.to_string();
-    assert!(
-        matches!(e, PlantError::Diverged { step, .. } if step > 0 && step < 10_000),
-        "{msg}"
-    );
-    assert!(
-        msg.contains("diverged at step") && msg.contains("t = "),
-        "{msg}"
-    );
+    assert!(matches!(e, PlantError::Diverged { step, .. } if step > 0 && step < 10_000), "{msg}");
+    assert!(msg.contains("diverged at step") && msg.contains("t = "), "{msg}");
 }
 
 #[test]
@@ -405,9 +321,6 @@ fn a_non_finite_command_is_rejected_before_stepping() {
     u[3] = f64::INFINITY;
     let e = p.step(&u).unwrap_err();
     let msg = e.to_string();
-    assert!(
-        msg.contains("joint 4") && msg.contains("step 10") && msg.contains("t = 0.010"),
-        "{msg}"
-    );
+    assert!(msg.contains("joint 4") && msg.contains("step 10") && msg.contains("t = 0.010"), "{msg}");
     assert_eq!(p.q(), before);
 }

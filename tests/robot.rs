@@ -21,14 +21,8 @@ fn sarcos7_has_the_sarcos_joint_order() {
         ]
     );
     let total: f64 = a.links.iter().map(|l| l.mass).sum();
-    assert!(
-        total > 5.0 && total < 20.0,
-        "arm mass {total} kg is not human scale"
-    );
-    assert!(a
-        .joints
-        .iter()
-        .all(|j| j.lower < j.upper && j.effort > 0.0 && j.velocity > 0.0));
+    assert!(total > 5.0 && total < 20.0, "arm mass {total} kg is not human scale");
+    assert!(a.joints.iter().all(|j| j.lower < j.upper && j.effort > 0.0 && j.velocity > 0.0));
 }
 
 #[test]
@@ -48,22 +42,13 @@ fn a_second_different_arm_loads_and_simulates() {
         let (q, qd) = (p.q(), p.qd());
         p.rigid_body_inverse(&q, &qd, &[0.0; NJ], &mut g);
         let u: [f64; NJ] = std::array::from_fn(|j| {
-            let (uo, _) =
-                p.nonlinearity()
-                    .invert(j, g[j] + p.nonlinearity().friction(j, qd[j]), q[j], qd[j]);
+            let (uo, _) = p.nonlinearity().invert(j, g[j] + p.nonlinearity().friction(j, qd[j]), q[j], qd[j]);
             uo + 50.0 * (q0[j] - q[j]) - 5.0 * qd[j]
         });
         p.step(&u).unwrap();
     }
-    let err = p
-        .q()
-        .iter()
-        .zip(&q0)
-        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-    assert!(
-        err < 1e-2,
-        "alt7 drifted {err} rad under gravity compensation"
-    );
+    let err = p.q().iter().zip(&q0).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(err < 1e-2, "alt7 drifted {err} rad under gravity compensation");
     // its end effector is where its own geometry says: up the z axis at q = 0
     p.reset(&[0.0; NJ], &[0.0; NJ]);
     let (pos, _) = p.ee_pose();
@@ -76,10 +61,7 @@ fn load_text(dir: &std::path::Path, name: &str, text: &str) -> String {
     std::fs::write(&p, text).unwrap();
     let e = SerialArm::from_path(&p).expect_err("must be rejected");
     let msg = e.to_string();
-    assert!(
-        msg.contains(&p.display().to_string()),
-        "error must name the file: {msg}"
-    );
+    assert!(msg.contains(&p.display().to_string()), "error must name the file: {msg}");
     msg
 }
 
@@ -106,10 +88,7 @@ fn bad_urdfs_give_errors_naming_file_and_part() {
     let mut six2 = base.clone();
     six2.replace_range(start..end, "");
     let six2 = six2
-        .replace(
-            "<parent link=\"hand\"/>",
-            "<parent link=\"wrist_pitch_link\"/>",
-        )
+        .replace("<parent link=\"hand\"/>", "<parent link=\"wrist_pitch_link\"/>")
         .replace("<link name=\"hand\">", "<link name=\"unused_hand\">");
     // unused_hand is now a second root
     let m = load_text(d.path(), "six2.urdf", &six2);
@@ -120,15 +99,10 @@ fn bad_urdfs_give_errors_naming_file_and_part() {
     let mut six3 = six2.clone();
     six3.replace_range(hs..he, "");
     let m = load_text(d.path(), "six3.urdf", &six3);
-    assert!(
-        m.contains("6 revolute joints") && m.contains("7-DoF"),
-        "{m}"
-    );
+    assert!(m.contains("6 revolute joints") && m.contains("7-DoF"), "{m}");
 
-    let prismatic = base.replace(
-        "<joint name=\"elbow\" type=\"revolute\">",
-        "<joint name=\"elbow\" type=\"prismatic\">",
-    );
+    let prismatic =
+        base.replace("<joint name=\"elbow\" type=\"revolute\">", "<joint name=\"elbow\" type=\"prismatic\">");
     let m = load_text(d.path(), "prismatic.urdf", &prismatic);
     assert!(m.contains("elbow") && m.contains("Prismatic"), "{m}");
 
@@ -137,10 +111,7 @@ fn bad_urdfs_give_errors_naming_file_and_part() {
     assert!(m.contains("upper_arm") && m.contains("mass"), "{m}");
 
     let bad_inertia = base.replacen("izz=\"0.00625\"", "izz=\"0.5\"", 1);
-    assert_ne!(
-        bad_inertia, base,
-        "fixture: upper arm izz must be in the URDF"
-    );
+    assert_ne!(bad_inertia, base, "fixture: upper arm izz must be in the URDF");
     let m = load_text(d.path(), "inertia.urdf", &bad_inertia);
     assert!(m.contains("upper_arm") && m.contains("triangle"), "{m}");
 
@@ -197,9 +168,6 @@ fn mujoco_reports_a_bad_model_as_an_error() {
     let e = harness::mujoco::Model::from_xml_str(
         "<mujoco><worldbody><body><joint type=\"hinge\"/></body></worldbody></mujoco>",
     );
-    let msg = e
-        .err()
-        .expect("a massless moving body is rejected")
-        .to_string();
+    let msg = e.err().expect("a massless moving body is rejected").to_string();
     assert!(msg.contains("MuJoCo rejected the model"), "{msg}");
 }

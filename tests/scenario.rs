@@ -32,21 +32,14 @@ fn every_key_of_the_shipped_scenario_is_commented_with_unit_or_meaning() {
         if l.is_empty() || l.starts_with('#') || l.starts_with('[') {
             continue;
         }
-        assert!(
-            l.contains('#'),
-            "line {}: key without a comment: {l}",
-            n + 1
-        );
+        assert!(l.contains('#'), "line {}: key without a comment: {l}", n + 1);
     }
 }
 
 #[test]
 fn unknown_keys_are_errors_naming_key_and_line() {
     let e = parse("seed = 1\n\n[data]\nrows = 100\nrowz = 5\n").unwrap_err();
-    assert!(
-        e.contains("rowz") && e.contains("line 5") && e.contains("test.toml"),
-        "{e}"
-    );
+    assert!(e.contains("rowz") && e.contains("line 5") && e.contains("test.toml"), "{e}");
     let e = parse("[friction]\nviscus = 1.0\n").unwrap_err();
     assert!(e.contains("viscus") && e.contains("line 2"), "{e}");
     let e = parse("[nonsense]\n").unwrap_err();
@@ -56,30 +49,15 @@ fn unknown_keys_are_errors_naming_key_and_line() {
 #[test]
 fn out_of_range_values_are_errors_naming_key_and_line() {
     let e = parse("seed = 1\n[data]\nrows = 3\n").unwrap_err();
-    assert!(
-        e.contains("`data.rows`") && e.contains("line 3") && e.contains("got 3"),
-        "{e}"
-    );
+    assert!(e.contains("`data.rows`") && e.contains("line 3") && e.contains("got 3"), "{e}");
     let e = parse("[friction]\nviscous = [1, 1, 1, -1, 1, 1, 1]\n").unwrap_err();
-    assert!(
-        e.contains("`friction.viscous`") && e.contains("joint 4") && e.contains("line 2"),
-        "{e}"
-    );
+    assert!(e.contains("`friction.viscous`") && e.contains("joint 4") && e.contains("line 2"), "{e}");
     let e = parse("[actuator.ripple]\namplitude = 0.9\n").unwrap_err();
-    assert!(
-        e.contains("`actuator.ripple.amplitude`") && e.contains("line 2"),
-        "{e}"
-    );
+    assert!(e.contains("`actuator.ripple.amplitude`") && e.contains("line 2"), "{e}");
     let e = parse("[data]\ncontrol_rate_hz = 300.0\n").unwrap_err();
-    assert!(
-        e.contains("`data.control_rate_hz`") && e.contains("whole number"),
-        "{e}"
-    );
+    assert!(e.contains("`data.control_rate_hz`") && e.contains("whole number"), "{e}");
     let e = parse("[data.excitation]\nfreq_min_hz = 2.0\nfreq_max_hz = 1.0\n").unwrap_err();
-    assert!(
-        e.contains("`data.excitation.freq_max_hz`") && e.contains("line 3"),
-        "{e}"
-    );
+    assert!(e.contains("`data.excitation.freq_max_hz`") && e.contains("line 3"), "{e}");
     let e = parse("[robot]\narmature = [0.1, 0.1]\n").unwrap_err();
     assert!(e.contains("line 2") && e.contains("7 numbers"), "{e}");
     let e = parse("seed = \"seven\"\n").unwrap_err();
@@ -92,16 +70,11 @@ fn out_of_range_values_are_errors_naming_key_and_line() {
 fn excitation_outside_the_joint_limits_is_an_error() {
     let sc = parse("[data.excitation]\ncentre = [0.0, -0.4, 0.0, 2.4, 0.0, 0.0, 0.1]\n").unwrap();
     let e = sc.check_against(&arm()).unwrap_err().to_string();
-    assert!(
-        e.contains("joint 4 (elbow)") && e.contains("sarcos7.urdf"),
-        "{e}"
-    );
+    assert!(e.contains("joint 4 (elbow)") && e.contains("sarcos7.urdf"), "{e}");
 }
 
 #[test]
 fn a_missing_scenario_names_the_file() {
-    let e = Scenario::from_path(&root().join("scenarios/does-not-exist.toml"))
-        .unwrap_err()
-        .to_string();
+    let e = Scenario::from_path(&root().join("scenarios/does-not-exist.toml")).unwrap_err().to_string();
     assert!(e.contains("does-not-exist.toml"), "{e}");
 }

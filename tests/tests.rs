@@ -1,8 +1,14 @@
 //! One integration-test binary (every test binary links the whole dependency tree).
+mod alloc_count;
 mod common;
 
+#[global_allocator]
+static ALLOC: alloc_count::Counting = alloc_count::Counting;
+
 mod cli_generate;
+mod cli_models;
 mod data_files;
+mod learn;
 mod plant;
 mod robot;
 mod scenario;

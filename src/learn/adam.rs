@@ -13,15 +13,7 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(n: usize, lr: f64) -> Adam {
-        Adam {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-            t: 0,
-        }
+        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
     }
 
     /// One update of `params` with gradient `grad`.
@@ -51,9 +43,6 @@ mod tests {
             let g = vec![2.0 * (p[0] - 1.0), 20.0 * (p[1] + 0.5)];
             a.step(&mut p, &g);
         }
-        assert!(
-            (p[0] - 1.0).abs() < 1e-3 && (p[1] + 0.5).abs() < 1e-3,
-            "{p:?}"
-        );
+        assert!((p[0] - 1.0).abs() < 1e-3 && (p[1] + 0.5).abs() < 1e-3, "{p:?}");
     }
 }

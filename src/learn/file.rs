@@ -33,21 +33,13 @@ pub enum ModelFileError {
     #[error("not a harness model file (bad magic): {path}")]
     Magic { path: PathBuf },
     #[error("model file format version {got}, this harness reads version {expected}: {path}")]
-    Version {
-        path: PathBuf,
-        got: u32,
-        expected: u32,
-    },
+    Version { path: PathBuf, got: u32, expected: u32 },
     #[error("model file is truncated: {path}")]
     Truncated { path: PathBuf },
     #[error("model file checksum mismatch (the file was edited or damaged): {path}")]
     Checksum { path: PathBuf },
     #[error("model file holds a '{got}' model, expected '{expected}': {path}")]
-    Kind {
-        path: PathBuf,
-        got: String,
-        expected: String,
-    },
+    Kind { path: PathBuf, got: String, expected: String },
     #[error("model file is corrupt: {msg}: {path}")]
     Corrupt { path: PathBuf, msg: String },
     #[error("cannot write model file: {msg}: {path}")]
@@ -96,9 +88,7 @@ impl<'a> R<'a> {
         Ok(s)
     }
     fn u64(&mut self) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
     fn len(&mut self, max: usize) -> Result<usize, String> {
         let n = self.u64()? as usize;
@@ -110,10 +100,7 @@ impl<'a> R<'a> {
     fn f64s(&mut self) -> Result<Vec<f64>, String> {
         let n = self.len((self.b.len() - self.at) / 8)?;
         let raw = self.take(n * 8)?;
-        Ok(raw
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect())
+        Ok(raw.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
     }
     fn str(&mut self) -> Result<String, String> {
         let n = self.len(self.b.len() - self.at)?;
@@ -136,9 +123,10 @@ fn put_tensor(w: &mut W, m: &TensorModel) {
         Core::Tucker => 0,
         Core::Parafac => 1,
     });
-    for r in m.ranks {
+        for r in m.ranks {
         w.u64(r as u64);
     }
+    w.u64(m.linear.iter().enumerate().map(|(i, &l)| (l as u64) << i).sum());
     w.u64(m.n_out as u64);
     w.f64s(&m.params);
 }
@@ -149,10 +137,15 @@ fn get_tensor(r: &mut R) -> Result<TensorModel, String> {
         1 => Core::Parafac,
         c => return Err(format!("unknown core kind {c}")),
     };
-    let ranks = [r.u64()? as usize, r.u64()? as usize, r.u64()? as usize];
+        let ranks = [r.u64()? as usize, r.u64()? as usize, r.u64()? as usize];
+    let bits = r.u64()?;
+    if bits > 7 {
+        return Err(format!("bad affine-mode flags {bits}"));
+    }
+    let linear = [bits & 1 != 0, bits & 2 != 0, bits & 4 != 0];
     let n_out = r.u64()? as usize;
     let params = r.f64s()?;
-    TensorModel::from_parts(core, ranks, n_out, params)
+    TensorModel::from_parts(core, ranks, linear, n_out, params)
         .ok_or_else(|| "tensor model arrays do not match its ranks".into())
 }
 
@@ -212,11 +205,7 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     }
     let version = u32::from_le_bytes(b[14..18].try_into().expect("4 bytes"));
     if version != FORMAT_VERSION {
-        return Err(ModelFileError::Version {
-            path: p(),
-            got: version,
-            expected: FORMAT_VERSION,
-        });
+        return Err(ModelFileError::Version { path: p(), got: version, expected: FORMAT_VERSION });
     }
     let mut at = 18;
     let need = |at: usize, n: usize| {
@@ -249,53 +238,30 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     if fnv1a(&b[..body_end]) != sum {
         return Err(ModelFileError::Checksum { path: p() });
     }
-    let kind = ModelKind::parse(&kind_s).ok_or_else(|| ModelFileError::Corrupt {
-        path: p(),
-        msg: format!("unknown model kind '{kind_s}'"),
-    })?;
+    let kind = ModelKind::parse(&kind_s)
+        .ok_or_else(|| ModelFileError::Corrupt { path: p(), msg: format!("unknown model kind '{kind_s}'") })?;
     let corrupt = |msg: String| ModelFileError::Corrupt { path: p(), msg };
-    let mut r = R {
-        b: &b[at..body_end],
-        at: 0,
-    };
+    let mut r = R { b: &b[at..body_end], at: 0 };
     let json = r.str().map_err(corrupt)?;
-    let bad_json = |e: serde_json::Error| ModelFileError::Corrupt {
-        path: p(),
-        msg: format!("parameters: {e}"),
-    };
+    let bad_json = |e: serde_json::Error| ModelFileError::Corrupt { path: p(), msg: format!("parameters: {e}") };
     let params = match kind {
-        ModelKind::Linear => {
-            ModelParams::Linear(serde_json::from_str::<LinearParams>(&json).map_err(bad_json)?)
-        }
-        ModelKind::Rbf => {
-            ModelParams::Rbf(serde_json::from_str::<RbfParams>(&json).map_err(bad_json)?)
-        }
-        ModelKind::Svr => {
-            ModelParams::Svr(serde_json::from_str::<SvrParams>(&json).map_err(bad_json)?)
-        }
-        k => ModelParams::Tensor(
-            k,
-            serde_json::from_str::<TensorParams>(&json).map_err(bad_json)?,
-        ),
+        ModelKind::Linear => ModelParams::Linear(serde_json::from_str::<LinearParams>(&json).map_err(bad_json)?),
+        ModelKind::Rbf => ModelParams::Rbf(serde_json::from_str::<RbfParams>(&json).map_err(bad_json)?),
+        ModelKind::Svr => ModelParams::Svr(serde_json::from_str::<SvrParams>(&json).map_err(bad_json)?),
+        k => ModelParams::Tensor(k, serde_json::from_str::<TensorParams>(&json).map_err(bad_json)?),
     };
     let seed = r.u64().map_err(corrupt)?;
-    let std = Standardizer::from_slice(&r.f64s().map_err(corrupt)?)
-        .ok_or_else(|| corrupt("bad standardisation".into()))?;
+    let std =
+        Standardizer::from_slice(&r.f64s().map_err(corrupt)?).ok_or_else(|| corrupt("bad standardisation".into()))?;
     let inner = (|| -> Result<Inner, String> {
         Ok(match kind {
             ModelKind::Linear => {
                 let w = r.f64s()?;
                 let bv = r.f64s()?;
-                if w.len() != NJ * NIN
-                    || bv.len() != NJ
-                    || w.iter().chain(&bv).any(|v| !v.is_finite())
-                {
+                if w.len() != NJ * NIN || bv.len() != NJ || w.iter().chain(&bv).any(|v| !v.is_finite()) {
                     return Err("linear weights have the wrong shape".into());
                 }
-                Inner::Linear(Linear {
-                    w,
-                    b: bv.try_into().expect("length checked"),
-                })
+                Inner::Linear(Linear { w, b: bv.try_into().expect("length checked") })
             }
             ModelKind::Rbf => {
                 let k = r.u64()? as usize;
@@ -319,25 +285,17 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
                     {
                         return Err("SVR arrays have the wrong shape".into());
                     }
-                    v.push(TrainedSvr {
-                        dim,
-                        sv,
-                        coef,
-                        rho: rg[0],
-                        gamma: rg[1],
-                    });
+                    v.push(TrainedSvr { dim, sv, coef, rho: rg[0], gamma: rg[1] });
                 }
                 Inner::Svr(v)
             }
-            ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
-            ModelKind::Tucker | ModelKind::Parafac => {
+                        ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
+            ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine => {
                 let n = r.u64()? as usize;
                 if n != NJ {
                     return Err(format!("{n} per-joint models, expected {NJ}"));
                 }
-                let ms = (0..NJ)
-                    .map(|_| get_tensor(&mut r))
-                    .collect::<Result<Vec<_>, _>>()?;
+                let ms = (0..NJ).map(|_| get_tensor(&mut r)).collect::<Result<Vec<_>, _>>()?;
                 if ms.iter().any(|m| m.n_out != 1) {
                     return Err("per-joint models must have one output".into());
                 }
@@ -349,28 +307,16 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     if r.at != r.b.len() {
         return Err(corrupt("unread bytes at the end of the payload".into()));
     }
-    Ok(FittedModel {
-        kind,
-        params,
-        seed,
-        std,
-        inner,
-    })
+    Ok(FittedModel { kind, params, seed, std, inner })
 }
 
 /// Writes a model file atomically.
 pub fn save(m: &FittedModel, path: &Path) -> Result<(), ModelFileError> {
-    crate::data::write_atomic(path, &to_bytes(m)).map_err(|msg| ModelFileError::Write {
-        path: path.to_path_buf(),
-        msg,
-    })
+    crate::data::write_atomic(path, &to_bytes(m)).map_err(|msg| ModelFileError::Write { path: path.to_path_buf(), msg })
 }
 
 /// Reads a model file.
 pub fn load(path: &Path) -> Result<FittedModel, ModelFileError> {
-    let b = std::fs::read(path).map_err(|e| ModelFileError::Read {
-        path: path.to_path_buf(),
-        msg: e.to_string(),
-    })?;
+    let b = std::fs::read(path).map_err(|e| ModelFileError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
     from_bytes(&b, path)
 }

@@ -41,11 +41,12 @@ pub fn fit(p: &LinearParams, data: &FitData) -> Result<Linear, FitError> {
     let mut b = [0.0; NJ];
     for j in 0..NJ {
         let rhs: Vec<f64> = (0..k).map(|a| xty[a * NJ + j]).collect();
-        let sol = solve_spd(&reg, &rhs, k, 0.0)
-            .or_else(|| solve_spd(&reg, &rhs, k, 1e-9 * n as f64))
-            .ok_or_else(|| FitError::Data {
-                model: "linear",
-                msg: "the inputs are linearly dependent; set models.linear.ridge > 0".into(),
+        let sol =
+            solve_spd(&reg, &rhs, k, 0.0).or_else(|| solve_spd(&reg, &rhs, k, 1e-9 * n as f64)).ok_or_else(|| {
+                FitError::Data {
+                    model: "linear",
+                    msg: "the inputs are linearly dependent; set models.linear.ridge > 0".into(),
+                }
             })?;
         w[j * NIN..(j + 1) * NIN].copy_from_slice(&sol[..NIN]);
         b[j] = sol[NIN];

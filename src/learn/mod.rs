@@ -24,14 +24,8 @@ pub use params::ModelParams;
 #[derive(Debug, thiserror::Error)]
 pub enum FitError {
     #[error("{model}: parameter `{key}`: {msg}")]
-    Param {
-        model: &'static str,
-        key: &'static str,
-        msg: String,
-    },
-    #[error(
-        "{model}: training diverged (non-finite loss at epoch {epoch}); lower the learning rate"
-    )]
+    Param { model: &'static str, key: &'static str, msg: String },
+    #[error("{model}: training diverged (non-finite loss at epoch {epoch}); lower the learning rate")]
     NonFinite { model: &'static str, epoch: usize },
     #[error("{model}: {msg}")]
     Data { model: &'static str, msg: String },
@@ -52,12 +46,7 @@ impl Standardizer {
     /// Fits on `rows` of `ds`. Constant columns get std 1.
     pub fn fit(ds: &Dataset, rows: &[usize]) -> Standardizer {
         let n = rows.len().max(1) as f64;
-        let mut s = Standardizer {
-            x_mean: [0.0; NIN],
-            x_std: [0.0; NIN],
-            y_mean: [0.0; NJ],
-            y_std: [0.0; NJ],
-        };
+        let mut s = Standardizer { x_mean: [0.0; NIN], x_std: [0.0; NIN], y_mean: [0.0; NJ], y_std: [0.0; NJ] };
         for &i in rows {
             for (m, v) in s.x_mean.iter_mut().zip(ds.input(i)) {
                 *m += v / n;
@@ -100,12 +89,7 @@ impl Standardizer {
         if v.len() != 2 * NIN + 2 * NJ || v.iter().any(|x| !x.is_finite()) {
             return None;
         }
-        let mut s = Standardizer {
-            x_mean: [0.0; NIN],
-            x_std: [0.0; NIN],
-            y_mean: [0.0; NJ],
-            y_std: [0.0; NJ],
-        };
+        let mut s = Standardizer { x_mean: [0.0; NIN], x_std: [0.0; NIN], y_mean: [0.0; NJ], y_std: [0.0; NJ] };
         s.x_mean.copy_from_slice(&v[..NIN]);
         s.x_std.copy_from_slice(&v[NIN..2 * NIN]);
         s.y_mean.copy_from_slice(&v[2 * NIN..2 * NIN + NJ]);
@@ -186,14 +170,10 @@ pub fn parallel_map<T: Send>(n: usize, threads: usize, f: &(dyn Fn(usize) -> T +
             });
         }
     });
-    out.into_iter()
-        .map(|o| o.expect("every index computed"))
-        .collect()
+    out.into_iter().map(|o| o.expect("every index computed")).collect()
 }
 
 /// Number of worker threads: all cores.
 pub fn default_threads() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
 }

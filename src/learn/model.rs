@@ -21,17 +21,19 @@ pub enum ModelKind {
     Svr,
     Tucker,
     Parafac,
-    TuckerShared,
+        TuckerShared,
+    TuckerAffine,
 }
 
 impl ModelKind {
-    pub const ALL: [ModelKind; 6] = [
+        pub const ALL: [ModelKind; 7] = [
         ModelKind::Linear,
         ModelKind::Rbf,
         ModelKind::Svr,
         ModelKind::Tucker,
         ModelKind::Parafac,
         ModelKind::TuckerShared,
+        ModelKind::TuckerAffine,
     ];
 
     pub fn name(self) -> &'static str {
@@ -41,7 +43,8 @@ impl ModelKind {
             ModelKind::Svr => "svr",
             ModelKind::Tucker => "tucker",
             ModelKind::Parafac => "parafac",
-            ModelKind::TuckerShared => "tucker_shared",
+                        ModelKind::TuckerShared => "tucker_shared",
+            ModelKind::TuckerAffine => "tucker_affine",
         }
     }
 
@@ -53,7 +56,8 @@ impl ModelKind {
             ModelKind::Svr => "SVR (Gaussian kernel)",
             ModelKind::Tucker => "Functional Tucker",
             ModelKind::Parafac => "Functional PARAFAC",
-            ModelKind::TuckerShared => "Functional Tucker, shared basis",
+                        ModelKind::TuckerShared => "Functional Tucker, shared basis",
+            ModelKind::TuckerAffine => "Functional Tucker, affine qdd + L2",
         }
     }
 
@@ -107,29 +111,24 @@ impl FittedModel {
             ModelParams::Svr(p) => Inner::Svr(super::svr::fit(p, data, threads)?),
             ModelParams::Tensor(kind, p) => {
                 let ranks = p.mode_ranks(*kind);
-                let core = if *kind == ModelKind::Parafac {
-                    Core::Parafac
-                } else {
-                    Core::Tucker
-                };
+                let core = if *kind == ModelKind::Parafac { Core::Parafac } else { Core::Tucker };
                 if data.n() < ranks.iter().copied().max().unwrap_or(1) {
                     return Err(FitError::Data {
                         model: kind.name(),
-                        msg: format!(
-                            "{} training rows are fewer than the rank {:?}",
-                            data.n(),
-                            ranks
-                        ),
+                        msg: format!("{} training rows are fewer than the rank {:?}", data.n(), ranks),
                     });
                 }
                 let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed);
                 let name = kind.name();
                 if *kind == ModelKind::TuckerShared {
                     let all: Vec<usize> = (0..NJ).collect();
-                    let task = TensorTask {
+                    let task =
+                        TensorTask {
                         core,
                         params: p,
                         ranks,
+                        linear: p.linear_terms(*kind),
+                        core_l2: p.core_l2(*kind),
                         outputs: &all,
                         centres: &centres,
                         seed,
@@ -142,7 +141,9 @@ impl FittedModel {
                         let task = TensorTask {
                             core,
                             params: p,
-                            ranks,
+                                                        ranks,
+                                                        linear: p.linear_terms(*kind),
+                            core_l2: p.core_l2(*kind),
                             outputs: &out,
                             centres: &centres,
                             seed: seed.wrapping_add(1 + j as u64),
@@ -154,13 +155,7 @@ impl FittedModel {
                 }
             }
         };
-        Ok(FittedModel {
-            kind: params.kind(),
-            params: params.clone(),
-            seed,
-            std: data.std.clone(),
-            inner,
-        })
+        Ok(FittedModel { kind: params.kind(), params: params.clone(), seed, std: data.std.clone(), inner })
     }
 
     /// Standardised outputs for one standardised row.
@@ -223,8 +218,7 @@ impl FittedModel {
         }
         let mut out = vec![0.0; n * NJ];
         for i in 0..n {
-            self.std
-                .y_from(&z[i * NJ..(i + 1) * NJ], &mut out[i * NJ..(i + 1) * NJ]);
+            self.std.y_from(&z[i * NJ..(i + 1) * NJ], &mut out[i * NJ..(i + 1) * NJ]);
         }
         out
     }

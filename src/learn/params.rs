@@ -37,10 +37,17 @@ pub struct TensorParams {
     pub core_init_std: f64,
     /// Lloyd iterations of each k-means clustering.
     pub kmeans_iterations: usize,
-    /// Start of the kernel metrics (paper: identity).
+        /// Start of the kernel metrics (paper: identity).
     pub width_init: WidthInit,
+    /// Per mode [positions, velocities, accelerations]: add the affine functions
+    /// [1, x_m] to that mode's basis (Tucker only; an extension: with the
+    /// accelerations affine, Φ = M(q, qd)·qdd + h(q, qd) like rigid-body dynamics).
+    /// A mode with affine terms may have rank 0 (no kernels).
+        /// Default: all off; `tucker_affine`: [false, false, true].
+    pub linear_terms: Option<[bool; 3]>,
     /// L2 penalty on the core per sample (0 = none, the paper).
-    pub core_l2: f64,
+        /// Default: 0 (the paper); `tucker_affine`: 1e-3.
+    pub core_l2: Option<f64>,
     /// Worker threads (0 = all cores).
     pub threads: usize,
 }
@@ -56,8 +63,9 @@ impl Default for TensorParams {
             patience: 25,
             core_init_std: 0.05,
             kmeans_iterations: 50,
-            width_init: WidthInit::Identity,
-            core_l2: 0.0,
+                        width_init: WidthInit::Identity,
+                        linear_terms: None,
+            core_l2: None,
             threads: 0,
         }
     }
@@ -118,14 +126,7 @@ pub struct SvrParams {
 
 impl Default for SvrParams {
     fn default() -> Self {
-        SvrParams {
-            c: 600.0,
-            epsilon: 0.1,
-            gamma: None,
-            tolerance: 1e-3,
-            cache_mb: 200.0,
-            threads: 0,
-        }
+        SvrParams { c: 600.0, epsilon: 0.1, gamma: None, tolerance: 1e-3, cache_mb: 200.0, threads: 0 }
     }
 }
 
@@ -147,48 +148,47 @@ pub const MAX_RANK: usize = 128;
 
 impl TensorParams {
     /// Resolved ranks per mode for `kind`.
-    pub fn mode_ranks(&self, kind: ModelKind) -> [usize; 3] {
-        let r = self
-            .rank
-            .unwrap_or(if kind == ModelKind::Parafac { 40 } else { 30 });
+        pub fn mode_ranks(&self, kind: ModelKind) -> [usize; 3] {
+        let r = self.rank.unwrap_or(if kind == ModelKind::Parafac { 40 } else { 30 });
         match (kind, self.ranks) {
             (ModelKind::Parafac, _) => [r; 3],
             (_, Some(rs)) => rs,
+            (ModelKind::TuckerAffine, None) => [r, r, r / 3],
             _ => [r; 3],
         }
     }
 
+    /// Resolved affine-term flags for `kind`.
+    pub fn linear_terms(&self, kind: ModelKind) -> [bool; 3] {
+        self.linear_terms.unwrap_or(if kind == ModelKind::TuckerAffine { [false, false, true] } else { [false; 3] })
+    }
+
+    /// Resolved core L2 penalty for `kind`.
+    pub fn core_l2(&self, kind: ModelKind) -> f64 {
+        self.core_l2.unwrap_or(if kind == ModelKind::TuckerAffine { 1e-3 } else { 0.0 })
+    }
+
     pub fn check(&self, kind: ModelKind) -> Result<(), FitError> {
-        let m = kind.name();
-        for r in self.mode_ranks(kind) {
-            if r == 0 || r > MAX_RANK {
-                return Err(bad(m, "rank", format!("expected 1 to {MAX_RANK}, got {r}")));
+                let m = kind.name();
+        for (i, r) in self.mode_ranks(kind).into_iter().enumerate() {
+                        let lo = if self.linear_terms(kind)[i] { 0 } else { 1 };
+            if r < lo || r > MAX_RANK {
+                return Err(bad(m, "rank", format!("expected {lo} to {MAX_RANK} for mode {}, got {r}", i + 1)));
             }
         }
         if kind == ModelKind::Parafac && self.ranks.is_some() {
-            return Err(bad(
-                m,
-                "ranks",
-                "PARAFAC has one rank for all modes; use `rank`".into(),
-            ));
+            return Err(bad(m, "ranks", "PARAFAC has one rank for all modes; use `rank`".into()));
+        }
+                if kind == ModelKind::Parafac && self.linear_terms(kind).iter().any(|&l| l) {
+            return Err(bad(m, "linear_terms", "affine terms need the Tucker core (mode sizes differ)".into()));
         }
         check_training(m, self.learning_rate, self.batch_size, self.max_epochs)?;
-        if !(self.core_init_std.is_finite()
-            && self.core_init_std > 0.0
-            && self.core_init_std < 10.0)
-        {
-            return Err(bad(
-                m,
-                "core_init_std",
-                format!("expected a value in (0, 10), got {}", self.core_init_std),
-            ));
+        if !(self.core_init_std.is_finite() && self.core_init_std > 0.0 && self.core_init_std < 10.0) {
+            return Err(bad(m, "core_init_std", format!("expected a value in (0, 10), got {}", self.core_init_std)));
         }
-        if !(self.core_l2.is_finite() && self.core_l2 >= 0.0) {
-            return Err(bad(
-                m,
-                "core_l2",
-                format!("expected ≥ 0, got {}", self.core_l2),
-            ));
+                let l2 = self.core_l2(kind);
+        if !(l2.is_finite() && l2 >= 0.0) {
+            return Err(bad(m, "core_l2", format!("expected ≥ 0, got {l2}")));
         }
         Ok(())
     }
@@ -196,25 +196,13 @@ impl TensorParams {
 
 fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usize) -> Result<(), FitError> {
     if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
-        return Err(bad(
-            m,
-            "learning_rate",
-            format!("expected a value in (0, 1], got {lr}"),
-        ));
+        return Err(bad(m, "learning_rate", format!("expected a value in (0, 1], got {lr}")));
     }
     if batch == 0 || batch > 1 << 20 {
-        return Err(bad(
-            m,
-            "batch_size",
-            format!("expected 1 to 1048576, got {batch}"),
-        ));
+        return Err(bad(m, "batch_size", format!("expected 1 to 1048576, got {batch}")));
     }
     if epochs == 0 || epochs > 1_000_000 {
-        return Err(bad(
-            m,
-            "max_epochs",
-            format!("expected 1 to 1000000, got {epochs}"),
-        ));
+        return Err(bad(m, "max_epochs", format!("expected 1 to 1000000, got {epochs}")));
     }
     Ok(())
 }
@@ -243,21 +231,13 @@ impl ModelParams {
         match self {
             ModelParams::Linear(p) => {
                 if !(p.ridge.is_finite() && p.ridge >= 0.0) {
-                    return Err(bad(
-                        "linear",
-                        "ridge",
-                        format!("expected ≥ 0, got {}", p.ridge),
-                    ));
+                    return Err(bad("linear", "ridge", format!("expected ≥ 0, got {}", p.ridge)));
                 }
                 Ok(())
             }
             ModelParams::Rbf(p) => {
                 if p.centres == 0 || p.centres > 100_000 {
-                    return Err(bad(
-                        "rbf",
-                        "centres",
-                        format!("expected 1 to 100000, got {}", p.centres),
-                    ));
+                    return Err(bad("rbf", "centres", format!("expected 1 to 100000, got {}", p.centres)));
                 }
                 check_training("rbf", p.learning_rate, p.batch_size, p.max_epochs)
             }
@@ -266,11 +246,7 @@ impl ModelParams {
                     return Err(bad("svr", "c", format!("expected > 0, got {}", p.c)));
                 }
                 if !(p.epsilon.is_finite() && p.epsilon >= 0.0) {
-                    return Err(bad(
-                        "svr",
-                        "epsilon",
-                        format!("expected ≥ 0, got {}", p.epsilon),
-                    ));
+                    return Err(bad("svr", "epsilon", format!("expected ≥ 0, got {}", p.epsilon)));
                 }
                 if let Some(g) = p.gamma {
                     if !(g.is_finite() && g > 0.0) {
@@ -278,18 +254,10 @@ impl ModelParams {
                     }
                 }
                 if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
-                    return Err(bad(
-                        "svr",
-                        "tolerance",
-                        format!("expected > 0, got {}", p.tolerance),
-                    ));
+                    return Err(bad("svr", "tolerance", format!("expected > 0, got {}", p.tolerance)));
                 }
                 if !(p.cache_mb.is_finite() && p.cache_mb >= 1.0) {
-                    return Err(bad(
-                        "svr",
-                        "cache_mb",
-                        format!("expected ≥ 1, got {}", p.cache_mb),
-                    ));
+                    return Err(bad("svr", "cache_mb", format!("expected ≥ 1, got {}", p.cache_mb)));
                 }
                 Ok(())
             }
@@ -321,7 +289,8 @@ pub struct ModelsSection {
     pub svr: SvrParams,
     pub tucker: TensorParams,
     pub parafac: TensorParams,
-    pub tucker_shared: TensorParams,
+        pub tucker_shared: TensorParams,
+    pub tucker_affine: TensorParams,
 }
 
 impl ModelsSection {
@@ -332,7 +301,8 @@ impl ModelsSection {
             ModelKind::Svr => ModelParams::Svr(self.svr.clone()),
             ModelKind::Tucker => ModelParams::Tensor(kind, self.tucker.clone()),
             ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
-            ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
+                        ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
+            ModelKind::TuckerAffine => ModelParams::Tensor(kind, self.tucker_affine.clone()),
         }
     }
 }

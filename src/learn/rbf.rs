@@ -31,19 +31,12 @@ struct Lay {
 }
 
 fn lay(k: usize) -> Lay {
-    Lay {
-        c: 0,
-        lb: k * NIN,
-        w: k * NIN + k,
-        b: k * NIN + k + k * NJ,
-        len: k * NIN + k + k * NJ + NJ,
-    }
+    Lay { c: 0, lb: k * NIN, w: k * NIN + k, b: k * NIN + k + k * NJ, len: k * NIN + k + k * NJ + NJ }
 }
 
 impl Rbf {
     pub fn from_parts(k: usize, params: Vec<f64>) -> Option<Rbf> {
-        (k > 0 && params.len() == lay(k).len && params.iter().all(|v| v.is_finite()))
-            .then_some(Rbf { k, params })
+        (k > 0 && params.len() == lay(k).len && params.iter().all(|v| v.is_finite())).then_some(Rbf { k, params })
     }
 
     /// Standardised outputs for one standardised row (no allocation).
@@ -85,8 +78,7 @@ impl Rbf {
         let chunk = 256;
         let k = self.k;
         let l = lay(k);
-        let (mut xx, mut d2, mut phi) =
-            (vec![0.0; chunk], vec![0.0; chunk * k], vec![0.0; chunk * k]);
+        let (mut xx, mut d2, mut phi) = (vec![0.0; chunk], vec![0.0; chunk * k], vec![0.0; chunk * k]);
         let mut i = 0;
         while i < n {
             let b = chunk.min(n - i);
@@ -95,35 +87,16 @@ impl Rbf {
             for r in 0..b {
                 o[r * NJ..(r + 1) * NJ].copy_from_slice(&self.params[l.b..l.b + NJ]);
             }
-            gemm(
-                b,
-                k,
-                NJ,
-                1.0,
-                &phi,
-                false,
-                &self.params[l.w..l.w + k * NJ],
-                false,
-                1.0,
-                o,
-            );
+            gemm(b, k, NJ, 1.0, &phi, false, &self.params[l.w..l.w + k * NJ], false, 1.0, o);
             i += b;
         }
     }
 }
 
-pub fn fit(
-    p: &RbfParams,
-    data: &FitData,
-    seed: u64,
-    progress: Option<ProgressFn>,
-) -> Result<Rbf, FitError> {
+pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn>) -> Result<Rbf, FitError> {
     let n = data.n();
     if n == 0 {
-        return Err(FitError::Data {
-            model: "rbf",
-            msg: "no training rows".into(),
-        });
+        return Err(FitError::Data { model: "rbf", msg: "no training rows".into() });
     }
     let k = p.centres.min(n);
     let l = lay(k);
@@ -136,11 +109,7 @@ pub fn fit(
         let mut nn = f64::INFINITY;
         for s in 0..k {
             if s != r {
-                let d2: f64 = cr
-                    .iter()
-                    .zip(&centres[s * NIN..(s + 1) * NIN])
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum();
+                let d2: f64 = cr.iter().zip(&centres[s * NIN..(s + 1) * NIN]).map(|(a, b)| (a - b) * (a - b)).sum();
                 if d2 > 1e-12 {
                     nn = nn.min(d2);
                 }
@@ -174,18 +143,7 @@ pub fn fit(
             for r in 0..b {
                 yhat[r * NJ..(r + 1) * NJ].copy_from_slice(&model.params[l.b..l.b + NJ]);
             }
-            gemm(
-                b,
-                k,
-                NJ,
-                1.0,
-                &phi,
-                false,
-                &model.params[l.w..l.w + k * NJ],
-                false,
-                1.0,
-                &mut yhat,
-            );
+            gemm(b, k, NJ, 1.0, &phi, false, &model.params[l.w..l.w + k * NJ], false, 1.0, &mut yhat);
             let scale = 2.0 / (b * NJ) as f64;
             grad.iter_mut().for_each(|v| *v = 0.0);
             for (r, &i) in chunk.iter().enumerate() {
@@ -197,30 +155,8 @@ pub fn fit(
                 }
             }
             // weights: φᵀ E; φ gradient: E Wᵀ
-            gemm(
-                k,
-                b,
-                NJ,
-                1.0,
-                &phi,
-                true,
-                &e,
-                false,
-                0.0,
-                &mut grad[l.w..l.w + k * NJ],
-            );
-            gemm(
-                b,
-                NJ,
-                k,
-                1.0,
-                &e,
-                false,
-                &model.params[l.w..l.w + k * NJ],
-                true,
-                0.0,
-                &mut gphi,
-            );
+            gemm(k, b, NJ, 1.0, &phi, true, &e, false, 0.0, &mut grad[l.w..l.w + k * NJ]);
+            gemm(b, NJ, k, 1.0, &e, false, &model.params[l.w..l.w + k * NJ], true, 0.0, &mut gphi);
             // through φ = exp(−β d²): ∂/∂d² = −β φ gφ; ∂/∂logβ = −β d² φ gφ
             for r in 0..k {
                 let beta = model.params[l.lb + r].exp();
@@ -233,18 +169,7 @@ pub fn fit(
                 grad[l.lb + r] = glb;
             }
             // ∂d²/∂c = −2 (x − c): grad_c = −2 (Gᵀ X − c · colsum(G))
-            gemm(
-                k,
-                b,
-                NIN,
-                -2.0,
-                &gphi,
-                true,
-                &xb,
-                false,
-                0.0,
-                &mut grad[l.c..l.c + k * NIN],
-            );
+            gemm(k, b, NIN, -2.0, &gphi, true, &xb, false, 0.0, &mut grad[l.c..l.c + k * NIN]);
             for r in 0..k {
                 let cs: f64 = (0..b).map(|i| gphi[i * k + r]).sum();
                 for t in 0..NIN {
@@ -255,20 +180,13 @@ pub fn fit(
         }
         let loss = loss_sum / (n * NJ) as f64;
         if !loss.is_finite() || model.params.iter().any(|v| !v.is_finite()) {
-            return Err(FitError::NonFinite {
-                model: "rbf",
-                epoch,
-            });
+            return Err(FitError::NonFinite { model: "rbf", epoch });
         }
         let val = if data.yv.is_empty() {
             loss
         } else {
             model.predict_rows(&data.xv, &mut pv);
-            pv.iter()
-                .zip(&data.yv)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                / pv.len() as f64
+            pv.iter().zip(&data.yv).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / pv.len() as f64
         };
         if val < best_val {
             best_val = val;
@@ -278,14 +196,7 @@ pub fn fit(
             since += 1;
         }
         if let Some(f) = progress {
-            f(&Progress {
-                model: "rbf",
-                joint: None,
-                epoch,
-                max_epochs: p.max_epochs,
-                loss,
-                val_nmse: 100.0 * val,
-            });
+            f(&Progress { model: "rbf", joint: None, epoch, max_epochs: p.max_epochs, loss, val_nmse: 100.0 * val });
         }
         if since >= p.patience {
             break;

@@ -10,10 +10,7 @@ use crate::robot::NJ;
 pub fn fit(p: &SvrParams, data: &FitData, threads: usize) -> Result<Vec<TrainedSvr>, FitError> {
     let n = data.n();
     if n == 0 {
-        return Err(FitError::Data {
-            model: "svr",
-            msg: "no training rows".into(),
-        });
+        return Err(FitError::Data { model: "svr", msg: "no training rows".into() });
     }
     let s = SvrSettings {
         c: p.c,
@@ -26,7 +23,5 @@ pub fn fit(p: &SvrParams, data: &FitData, threads: usize) -> Result<Vec<TrainedS
         let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
         train_svr(&data.x, &y, NIN, &s)
     });
-    res.into_iter()
-        .map(|r| r.map_err(|msg| FitError::Svm { model: "svr", msg }))
-        .collect()
+    res.into_iter().map(|r| r.map_err(|msg| FitError::Svm { model: "svr", msg })).collect()
 }

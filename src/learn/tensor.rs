@@ -36,11 +36,22 @@ pub enum Core {
 /// One functional tensor model with `n_out` outputs sharing its kernels.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TensorModel {
-    pub core: Core,
+        pub core: Core,
+    /// Gaussian kernels per mode.
     pub ranks: [usize; 3],
+    /// Mode m's basis also holds the affine functions [1, x_m] (8 columns after the kernels).
+    pub linear: [bool; 3],
     pub n_out: usize,
     /// μ (R_m × 7) and L (R_m × 7 × 7, lower triangle used) of the three modes, then the core.
     pub params: Vec<f64>,
+}
+
+/// Columns the affine part adds to a mode's basis: 1 and the 7 inputs.
+pub const AFFINE: usize = D + 1;
+
+/// Basis size per mode: kernels plus the affine columns.
+pub fn basis_sizes(ranks: [usize; 3], linear: [bool; 3]) -> [usize; 3] {
+    std::array::from_fn(|m| ranks[m] + if linear[m] { AFFINE } else { 0 })
 }
 
 /// Offsets into the flat parameter vector.
@@ -53,40 +64,36 @@ struct Layout {
 }
 
 impl TensorModel {
-    fn layout(&self) -> Layout {
-        layout(self.core, self.ranks, self.n_out)
+        fn layout(&self) -> Layout {
+        layout(self.core, self.ranks, self.linear, self.n_out)
     }
 
-    /// Number of core entries.
-    pub fn core_len(core: Core, ranks: [usize; 3], n_out: usize) -> usize {
+    /// Basis size per mode.
+    pub fn sizes(&self) -> [usize; 3] {
+        basis_sizes(self.ranks, self.linear)
+    }
+
+    /// Number of core entries for basis sizes `b`.
+    pub fn core_len(core: Core, b: [usize; 3], n_out: usize) -> usize {
         match core {
-            Core::Tucker => ranks[0] * n_out * ranks[1] * ranks[2],
-            Core::Parafac => n_out * ranks[0],
+            Core::Tucker => b[0] * n_out * b[1] * b[2],
+            Core::Parafac => n_out * b[0],
         }
     }
 
     /// Checks a parameter vector read from a file.
-    pub fn from_parts(
-        core: Core,
-        ranks: [usize; 3],
-        n_out: usize,
-        params: Vec<f64>,
-    ) -> Option<TensorModel> {
-        if ranks.iter().any(|&r| r == 0 || r > MAX_RANK) || n_out == 0 || n_out > NJ {
+        pub fn from_parts(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize, params: Vec<f64>) -> Option<TensorModel> {
+        let b = basis_sizes(ranks, linear);
+        if (0..3).any(|m| ranks[m] > MAX_RANK || b[m] == 0) || n_out == 0 || n_out > NJ {
             return None;
         }
-        if core == Core::Parafac && (ranks[1] != ranks[0] || ranks[2] != ranks[0]) {
+        if core == Core::Parafac && (linear.iter().any(|&l| l) || ranks[1] != ranks[0] || ranks[2] != ranks[0]) {
             return None;
         }
-        if params.len() != layout(core, ranks, n_out).len || params.iter().any(|v| !v.is_finite()) {
+        if params.len() != layout(core, ranks, linear, n_out).len || params.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        Some(TensorModel {
-            core,
-            ranks,
-            n_out,
-            params,
-        })
+        Some(TensorModel { core, ranks, linear, n_out, params })
     }
 
     /// Kernel activations of mode `m` for one standardised 21-input row.
@@ -109,17 +116,22 @@ impl TensorModel {
                 }
                 s += z * z;
             }
-            a[r] = (-s).exp();
+                        a[r] = (-s).exp();
+        }
+        if self.linear[m] {
+            let r = self.ranks[m];
+            a[r] = 1.0;
+            a[r + 1..r + AFFINE].copy_from_slice(xm);
         }
     }
 
     /// Predicts the `n_out` standardised outputs of one standardised row without allocating.
     pub fn predict_row(&self, x: &[f64], out: &mut [f64]) {
         let lay = self.layout();
-        let mut a1 = [0.0; MAX_RANK];
-        let mut a2 = [0.0; MAX_RANK];
-        let mut a3 = [0.0; MAX_RANK];
-        let [r1, r2, r3] = self.ranks;
+                let mut a1 = [0.0; MAX_RANK + AFFINE];
+        let mut a2 = [0.0; MAX_RANK + AFFINE];
+        let mut a3 = [0.0; MAX_RANK + AFFINE];
+        let [r1, r2, r3] = self.sizes();
         self.kernel_row(&lay, 0, x, &mut a1[..r1]);
         self.kernel_row(&lay, 1, x, &mut a2[..r2]);
         self.kernel_row(&lay, 2, x, &mut a3[..r3]);
@@ -158,7 +170,7 @@ impl TensorModel {
     }
 }
 
-fn layout(core: Core, ranks: [usize; 3], n_out: usize) -> Layout {
+fn layout(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) -> Layout {
     let mut at = 0;
     let mut mu = [0; 3];
     let mut l = [0; 3];
@@ -169,13 +181,8 @@ fn layout(core: Core, ranks: [usize; 3], n_out: usize) -> Layout {
         at += ranks[m] * DD;
     }
     let core_at = at;
-    at += TensorModel::core_len(core, ranks, n_out);
-    Layout {
-        mu,
-        l,
-        core: core_at,
-        len: at,
-    }
+        at += TensorModel::core_len(core, basis_sizes(ranks, linear), n_out);
+    Layout { mu, l, core: core_at, len: at }
 }
 
 /// Buffers for a batch of up to `cap` rows.
@@ -190,23 +197,15 @@ struct Work {
 }
 
 impl Work {
-    fn new(m: &TensorModel, cap: usize) -> Work {
-        let [r1, r2, r3] = m.ranks;
+        fn new(m: &TensorModel, cap: usize) -> Work {
+        let [r1, r2, r3] = m.sizes();
         let tw = match m.core {
             Core::Tucker => cap * m.n_out * r2 * r3,
             Core::Parafac => 0,
         };
         Work {
-            a: [
-                vec![0.0; cap * r1],
-                vec![0.0; cap * r2],
-                vec![0.0; cap * r3],
-            ],
-            ga: [
-                vec![0.0; cap * r1],
-                vec![0.0; cap * r2],
-                vec![0.0; cap * r3],
-            ],
+            a: [vec![0.0; cap * r1], vec![0.0; cap * r2], vec![0.0; cap * r3]],
+            ga: [vec![0.0; cap * r1], vec![0.0; cap * r2], vec![0.0; cap * r3]],
             t: vec![0.0; tw],
             w: vec![0.0; tw],
             phi: vec![0.0; cap * m.n_out],
@@ -218,17 +217,13 @@ impl Work {
 
 impl TensorModel {
     /// Forward pass over the rows `x` (b × 21): kernels, T (Tucker) and Φ (b × n_out) into `w`.
-    fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
-        let [r1, r2, r3] = self.ranks;
+        fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+        let sizes = self.sizes();
+        let [r1, r2, r3] = sizes;
         for m in 0..3 {
-            let r = self.ranks[m];
+            let r = sizes[m];
             for i in 0..b {
-                self.kernel_row(
-                    lay,
-                    m,
-                    &x[i * NIN..(i + 1) * NIN],
-                    &mut w.a[m][i * r..(i + 1) * r],
-                );
+                self.kernel_row(lay, m, &x[i * NIN..(i + 1) * NIN], &mut w.a[m][i * r..(i + 1) * r]);
             }
         }
         let no = self.n_out;
@@ -259,10 +254,7 @@ impl TensorModel {
                     for o in 0..no {
                         let mut acc = 0.0;
                         for r in 0..r1 {
-                            acc += g[o * r1 + r]
-                                * w.a[0][i * r1 + r]
-                                * w.a[1][i * r1 + r]
-                                * w.a[2][i * r1 + r];
+                            acc += g[o * r1 + r] * w.a[0][i * r1 + r] * w.a[1][i * r1 + r] * w.a[2][i * r1 + r];
                         }
                         w.phi[i * no + o] = acc;
                     }
@@ -272,8 +264,9 @@ impl TensorModel {
     }
 
     /// Backward pass for ∂loss/∂Φ in `w.e` (b × n_out): gradient into `w.grad`.
-    fn backward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
-        let [r1, r2, r3] = self.ranks;
+        fn backward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+        let sizes = self.sizes();
+        let [r1, r2, r3] = sizes;
         let no = self.n_out;
         w.grad.iter_mut().for_each(|v| *v = 0.0);
         let g = &self.params[lay.core..];
@@ -319,8 +312,7 @@ impl TensorModel {
                     for o in 0..no {
                         let e = w.e[i * no + o];
                         for r in 0..r1 {
-                            let (x1, x2, x3) =
-                                (w.a[0][i * r1 + r], w.a[1][i * r1 + r], w.a[2][i * r1 + r]);
+                            let (x1, x2, x3) = (w.a[0][i * r1 + r], w.a[1][i * r1 + r], w.a[2][i * r1 + r]);
                             let gr = g[o * r1 + r];
                             gcore[o * r1 + r] += e * x1 * x2 * x3;
                             w.ga[0][i * r1 + r] += e * gr * x2 * x3;
@@ -332,11 +324,11 @@ impl TensorModel {
             }
         }
         // kernels: ∂A/∂s = −A with s = |Lᵀ(x − μ)|²
-        for m in 0..3 {
-            let r = self.ranks[m];
+                for m in 0..3 {
+            let r = sizes[m];
             for i in 0..b {
                 let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
-                for k in 0..r {
+                for k in 0..self.ranks[m] {
                     let a = w.a[m][i * r + k];
                     let gs = -a * w.ga[m][i * r + k];
                     if gs == 0.0 {
@@ -395,6 +387,9 @@ pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [V
         for i in 0..n {
             xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
         }
+                if ranks[m] == 0 {
+            return Vec::new();
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(100 + m as u64);
         super::kmeans::kmeans(&xm, D, ranks[m], iters, &mut rng)
@@ -405,8 +400,11 @@ pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [V
 fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
     let n = x.len() / NIN;
     std::array::from_fn(|m| {
-        let c = &centres[m];
+                let c = &centres[m];
         let k = c.len() / D;
+        if k == 0 {
+            return 1.0;
+        }
         let mut total = 0.0;
         for i in 0..n {
             let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
@@ -425,7 +423,9 @@ fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
 pub struct TensorTask<'a> {
     pub core: Core,
     pub params: &'a TensorParams,
-    pub ranks: [usize; 3],
+        pub ranks: [usize; 3],
+        pub linear: [bool; 3],
+    pub core_l2: f64,
     pub outputs: &'a [usize],
     pub centres: &'a [Vec<f64>; 3],
     pub seed: u64,
@@ -433,26 +433,18 @@ pub struct TensorTask<'a> {
 }
 
 /// Fits one tensor model on `data` for the target columns `task.outputs`.
-pub fn fit(
-    task: &TensorTask,
-    data: &FitData,
-    progress: Option<ProgressFn>,
-) -> Result<TensorModel, FitError> {
+pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> Result<TensorModel, FitError> {
     let p = task.params;
     let no = task.outputs.len();
     let n = data.n();
     if n == 0 {
-        return Err(FitError::Data {
-            model: task.model_name,
-            msg: "no training rows".into(),
-        });
+        return Err(FitError::Data { model: task.model_name, msg: "no training rows".into() });
     }
-    let lay = layout(task.core, task.ranks, no);
+        let lay = layout(task.core, task.ranks, task.linear, no);
     let mut params = vec![0.0; lay.len];
     let spread = mode_spread(&data.x, task.centres);
     for m in 0..3 {
-        params[lay.mu[m]..lay.mu[m] + task.ranks[m] * D]
-            .copy_from_slice(&task.centres[m][..task.ranks[m] * D]);
+        params[lay.mu[m]..lay.mu[m] + task.ranks[m] * D].copy_from_slice(&task.centres[m][..task.ranks[m] * D]);
         let diag = match p.width_init {
             WidthInit::Identity => 1.0,
             WidthInit::Spread => 1.0 / spread[m].sqrt(),
@@ -468,12 +460,7 @@ pub fn fit(
     for v in &mut params[lay.core..] {
         *v = normal.sample(&mut rng);
     }
-    let mut model = TensorModel {
-        core: task.core,
-        ranks: task.ranks,
-        n_out: no,
-        params,
-    };
+        let mut model = TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params };
     // targets of the chosen outputs
     let pick = |y: &[f64], rows: usize| -> Vec<f64> {
         let mut out = Vec::with_capacity(rows * no);
@@ -513,8 +500,8 @@ pub fn fit(
                 w.e[k] = scale * d;
             }
             model.backward(&lay, &xb, b, &mut w);
-            if p.core_l2 > 0.0 {
-                let c = 2.0 * p.core_l2;
+                        if task.core_l2 > 0.0 {
+                let c = 2.0 * task.core_l2;
                 for (gv, pv) in w.grad[lay.core..].iter_mut().zip(&model.params[lay.core..]) {
                     *gv += c * pv;
                 }
@@ -523,22 +510,14 @@ pub fn fit(
         }
         let loss = loss_sum / (n * no) as f64;
         if !loss.is_finite() || model.params.iter().any(|v| !v.is_finite()) {
-            return Err(FitError::NonFinite {
-                model: task.model_name,
-                epoch,
-            });
+            return Err(FitError::NonFinite { model: task.model_name, epoch });
         }
         // validation nMSE (targets standardised on the training rows: variance 1)
         let val = if yv.is_empty() {
             loss
         } else {
             model.predict_rows(&data.xv, &mut pred_v);
-            pred_v
-                .iter()
-                .zip(&yv)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                / yv.len() as f64
+            pred_v.iter().zip(&yv).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / yv.len() as f64
         };
         if val < best_val {
             best_val = val;
@@ -570,8 +549,8 @@ mod tests {
     use super::*;
     use rand::Rng;
 
-    fn model(core: Core, ranks: [usize; 3], n_out: usize, seed: u64) -> TensorModel {
-        let lay = layout(core, ranks, n_out);
+        fn model(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize, seed: u64) -> TensorModel {
+        let lay = layout(core, ranks, linear, n_out);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut params: Vec<f64> = (0..lay.len).map(|_| rng.random_range(-0.5..0.5)).collect();
         for m in 0..3 {
@@ -584,32 +563,21 @@ mod tests {
                 }
             }
         }
-        TensorModel {
-            core,
-            ranks,
-            n_out,
-            params,
-        }
+                TensorModel { core, ranks, linear, n_out, params }
     }
 
     /// Analytic gradients against central differences of the batch loss.
-    fn check_gradients(core: Core, ranks: [usize; 3], n_out: usize) {
-        let mut m = model(core, ranks, n_out, 5);
+        fn check_gradients(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) {
+        let mut m = model(core, ranks, linear, n_out, 5);
         let lay = m.layout();
         let b = 6;
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let x: Vec<f64> = (0..b * NIN).map(|_| rng.random_range(-0.6..0.6)).collect();
-        let y: Vec<f64> = (0..b * n_out)
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
+        let y: Vec<f64> = (0..b * n_out).map(|_| rng.random_range(-1.0..1.0)).collect();
         let mut w = Work::new(&m, b);
         let loss = |m: &TensorModel, w: &mut Work| {
             m.forward(&lay, &x, b, w);
-            w.phi[..b * n_out]
-                .iter()
-                .zip(&y)
-                .map(|(p, t)| (p - t) * (p - t))
-                .sum::<f64>()
+            w.phi[..b * n_out].iter().zip(&y).map(|(p, t)| (p - t) * (p - t)).sum::<f64>()
         };
         loss(&m, &mut w);
         for k in 0..b * n_out {
@@ -626,30 +594,28 @@ mod tests {
             let lm = loss(&m, &mut w);
             m.params[i] = v;
             let fd = (lp - lm) / (2.0 * h);
-            assert!(
-                (fd - grad[i]).abs() < 1e-5 * (1.0 + fd.abs()),
-                "param {i}: analytic {} vs numeric {fd}",
-                grad[i]
-            );
+            assert!((fd - grad[i]).abs() < 1e-5 * (1.0 + fd.abs()), "param {i}: analytic {} vs numeric {fd}", grad[i]);
         }
     }
 
     #[test]
     fn tucker_gradients_are_exact() {
-        check_gradients(Core::Tucker, [4, 3, 5], 1);
-        check_gradients(Core::Tucker, [3, 4, 2], 3);
+        check_gradients(Core::Tucker, [4, 3, 5], [false; 3], 1);
+        check_gradients(Core::Tucker, [3, 4, 2], [false; 3], 3);
+        check_gradients(Core::Tucker, [3, 4, 0], [false, false, true], 2);
+        check_gradients(Core::Tucker, [2, 3, 4], [true, false, true], 1);
     }
 
     #[test]
     fn parafac_gradients_are_exact() {
-        check_gradients(Core::Parafac, [5, 5, 5], 1);
-        check_gradients(Core::Parafac, [4, 4, 4], 2);
+        check_gradients(Core::Parafac, [5, 5, 5], [false; 3], 1);
+        check_gradients(Core::Parafac, [4, 4, 4], [false; 3], 2);
     }
 
     #[test]
     fn single_row_prediction_matches_the_batch_path() {
         for core in [Core::Tucker, Core::Parafac] {
-            let m = model(core, [6, 6, 6], 2, 3);
+            let m = model(core, [6, 6, 6], [false; 3], 2, 3);
             let mut rng = ChaCha8Rng::seed_from_u64(1);
             let x: Vec<f64> = (0..10 * NIN).map(|_| rng.random_range(-1.0..1.0)).collect();
             let mut batch = vec![0.0; 20];

@@ -108,34 +108,21 @@ pub fn train_svr(x: &[f64], y: &[f64], dim: usize, s: &SvrSettings) -> Result<Tr
     });
     let n = y.len();
     if n == 0 || x.len() != n * dim {
-        return Err(format!(
-            "expected {n} × {dim} inputs, got {} values",
-            x.len()
-        ));
+        return Err(format!("expected {n} × {dim} inputs, got {} values", x.len()));
     }
     // dense rows, each ended by index −1
     let mut nodes: Vec<SvmNode> = Vec::with_capacity(n * (dim + 1));
     for i in 0..n {
         for k in 0..dim {
-            nodes.push(SvmNode {
-                index: k as c_int + 1,
-                value: x[i * dim + k],
-            });
+            nodes.push(SvmNode { index: k as c_int + 1, value: x[i * dim + k] });
         }
-        nodes.push(SvmNode {
-            index: -1,
-            value: 0.0,
-        });
+        nodes.push(SvmNode { index: -1, value: 0.0 });
     }
     let base = nodes.as_mut_ptr();
     // SAFETY: each row pointer stays inside `nodes`, which outlives training.
     let mut rows: Vec<*mut SvmNode> = (0..n).map(|i| unsafe { base.add(i * (dim + 1)) }).collect();
     let mut ys = y.to_vec();
-    let prob = SvmProblem {
-        l: n as c_int,
-        y: ys.as_mut_ptr(),
-        x: rows.as_mut_ptr(),
-    };
+    let prob = SvmProblem { l: n as c_int, y: ys.as_mut_ptr(), x: rows.as_mut_ptr() };
     let param = SvmParameter {
         svm_type: EPSILON_SVR,
         kernel_type: RBF,
@@ -158,9 +145,7 @@ pub fn train_svr(x: &[f64], y: &[f64], dim: usize, s: &SvrSettings) -> Result<Tr
     let msg = unsafe { svm_check_parameter(&prob, &param) };
     if !msg.is_null() {
         // SAFETY: non-null, NUL-terminated static string.
-        return Err(unsafe { CStr::from_ptr(msg) }
-            .to_string_lossy()
-            .into_owned());
+        return Err(unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned());
     }
     // SAFETY: as above; the model's SV pointers point into `nodes`, which we
     // read before freeing the model and before `nodes` is dropped.
@@ -187,13 +172,7 @@ pub fn train_svr(x: &[f64], y: &[f64], dim: usize, s: &SvrSettings) -> Result<Tr
         svm_free_and_destroy_model(&mut model);
         drop(rows);
         drop(nodes);
-        Ok(TrainedSvr {
-            dim,
-            sv,
-            coef,
-            rho,
-            gamma: s.gamma,
-        })
+        Ok(TrainedSvr { dim, sv, coef, rho, gamma: s.gamma })
     }
 }
 

@@ -19,14 +19,7 @@
 //!
 //! The raw bindings in `sys.rs` are generated once by `regenerate.sh`.
 
-#[allow(
-    non_camel_case_types,
-    non_snake_case,
-    non_upper_case_globals,
-    dead_code,
-    unused_imports,
-    clippy::all
-)]
+#[allow(non_camel_case_types, non_snake_case, non_upper_case_globals, dead_code, unused_imports, clippy::all)]
 mod sys;
 
 use std::ffi::{c_char, c_int, CStr, CString};
@@ -39,7 +32,9 @@ pub const EXPECTED_VERSION: i32 = 222;
 /// Errors from the MuJoCo layer.
 #[derive(Debug, thiserror::Error)]
 pub enum MujocoError {
-    #[error("MuJoCo library version {got} found, harness needs {expected} (Debian 12: apt-get install -y libmujoco-dev)")]
+    #[error(
+        "MuJoCo library version {got} found, harness needs {expected} (Debian 12: apt-get install -y libmujoco-dev)"
+    )]
     Version { expected: i32, got: i32 },
     #[error("MuJoCo rejected the model: {0}")]
     Load(String),
@@ -48,11 +43,7 @@ pub enum MujocoError {
     #[error("the model has no {kind} named '{name}'")]
     NoSuchName { kind: &'static str, name: String },
     #[error("buffer for {what} has length {got}, expected {expected}")]
-    BufferSize {
-        what: &'static str,
-        expected: usize,
-        got: usize,
-    },
+    BufferSize { what: &'static str, expected: usize, got: usize },
 }
 
 static INIT: Once = Once::new();
@@ -66,9 +57,7 @@ unsafe extern "C" fn on_error(msg: *const c_char) {
     let text = if msg.is_null() {
         String::from("(no message)")
     } else {
-        unsafe { CStr::from_ptr(msg) }
-            .to_string_lossy()
-            .into_owned()
+        unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned()
     };
     // MuJoCo's C code continues after the handler returns, which is undefined
     // behaviour for a fatal error; we cannot unwind, so we exit.
@@ -81,9 +70,7 @@ unsafe extern "C" fn on_warning(msg: *const c_char) {
         return;
     }
     // SAFETY: MuJoCo passes a NUL-terminated message.
-    let text = unsafe { CStr::from_ptr(msg) }
-        .to_string_lossy()
-        .into_owned();
+    let text = unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned();
     if let Ok(mut w) = LAST_WARNING.lock() {
         *w = Some(text);
     }
@@ -101,10 +88,7 @@ pub fn init() -> Result<(), MujocoError> {
     });
     let got = version();
     if got != EXPECTED_VERSION {
-        return Err(MujocoError::Version {
-            expected: EXPECTED_VERSION,
-            got,
-        });
+        return Err(MujocoError::Version { expected: EXPECTED_VERSION, got });
     }
     Ok(())
 }
@@ -118,9 +102,7 @@ pub fn version() -> i32 {
 /// `mj_versionString()` of the linked library, e.g. "2.2.2".
 pub fn version_string() -> String {
     // SAFETY: returns a pointer to a static NUL-terminated string.
-    unsafe { CStr::from_ptr(sys::mj_versionString()) }
-        .to_string_lossy()
-        .into_owned()
+    unsafe { CStr::from_ptr(sys::mj_versionString()) }.to_string_lossy().into_owned()
 }
 
 /// Takes the last warning MuJoCo printed through its warning handler.
@@ -172,8 +154,7 @@ impl Model {
         let _guard = LOAD_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         const NAME: &str = "model.xml";
         let bytes = xml.as_bytes();
-        let size = c_int::try_from(bytes.len())
-            .map_err(|_| MujocoError::Load("model text larger than 2 GB".into()))?;
+        let size = c_int::try_from(bytes.len()).map_err(|_| MujocoError::Load("model text larger than 2 GB".into()))?;
         let cname = CString::new(NAME).expect("static name has no NUL");
         // mjVFS is about 2 MB: allocate it zeroed on the heap, never on the stack.
         let layout = std::alloc::Layout::new::<sys::mjVFS>();
@@ -191,9 +172,7 @@ impl Model {
             sys::mj_defaultVFS(vfs);
             let rc = sys::mj_makeEmptyFileVFS(vfs, cname.as_ptr(), size);
             let result = if rc != 0 {
-                Err(MujocoError::Load(format!(
-                    "could not create the in-memory model file (code {rc})"
-                )))
+                Err(MujocoError::Load(format!("could not create the in-memory model file (code {rc})")))
             } else {
                 let idx = sys::mj_findFileVFS(vfs, cname.as_ptr());
                 if idx < 0 {
@@ -201,12 +180,7 @@ impl Model {
                 } else {
                     let dst = (*vfs).filedata[idx as usize] as *mut u8;
                     std::ptr::copy_nonoverlapping(bytes.as_ptr(), dst, bytes.len());
-                    Ok(sys::mj_loadXML(
-                        cname.as_ptr(),
-                        vfs,
-                        err.as_mut_ptr(),
-                        err.len() as c_int,
-                    ))
+                    Ok(sys::mj_loadXML(cname.as_ptr(), vfs, err.as_mut_ptr(), err.len() as c_int))
                 }
             };
             sys::mj_deleteVFS(vfs);
@@ -217,15 +191,8 @@ impl Model {
             Some(ptr) => Ok(Model { ptr }),
             None => {
                 // SAFETY: MuJoCo NUL-terminates the error buffer.
-                let msg = unsafe { CStr::from_ptr(err.as_ptr()) }
-                    .to_string_lossy()
-                    .trim()
-                    .to_string();
-                Err(MujocoError::Load(if msg.is_empty() {
-                    "unknown error".into()
-                } else {
-                    msg
-                }))
+                let msg = unsafe { CStr::from_ptr(err.as_ptr()) }.to_string_lossy().trim().to_string();
+                Err(MujocoError::Load(if msg.is_empty() { "unknown error".into() } else { msg }))
             }
         }
     }
@@ -282,10 +249,7 @@ impl Model {
 
     /// Looks up an object id by name.
     pub fn name_to_id(&self, kind: ObjKind, name: &str) -> Result<usize, MujocoError> {
-        let missing = || MujocoError::NoSuchName {
-            kind: kind.name(),
-            name: name.to_string(),
-        };
+        let missing = || MujocoError::NoSuchName { kind: kind.name(), name: name.to_string() };
         let cname = CString::new(name).map_err(|_| missing())?;
         // SAFETY: valid model and NUL-terminated name.
         let id = unsafe { sys::mj_name2id(self.ptr.as_ptr(), kind.raw(), cname.as_ptr()) };
@@ -447,33 +411,16 @@ impl Data {
     }
 
     /// Translational and rotational site Jacobians (each 3 × nv, row-major).
-    pub fn jac_site(
-        &self,
-        site: usize,
-        jacp: &mut [f64],
-        jacr: &mut [f64],
-    ) -> Result<(), MujocoError> {
+    pub fn jac_site(&self, site: usize, jacp: &mut [f64], jacr: &mut [f64]) -> Result<(), MujocoError> {
         let n = 3 * self.model.nv();
         for (what, b) in [("jacp", &*jacp), ("jacr", &*jacr)] {
             if b.len() != n {
-                return Err(MujocoError::BufferSize {
-                    what,
-                    expected: n,
-                    got: b.len(),
-                });
+                return Err(MujocoError::BufferSize { what, expected: n, got: b.len() });
             }
         }
         assert!(site < self.model.nsite(), "site id out of range");
         // SAFETY: both buffers hold 3*nv values; site < nsite.
-        unsafe {
-            sys::mj_jacSite(
-                self.mptr(),
-                self.ptr.as_ptr(),
-                jacp.as_mut_ptr(),
-                jacr.as_mut_ptr(),
-                site as c_int,
-            )
-        }
+        unsafe { sys::mj_jacSite(self.mptr(), self.ptr.as_ptr(), jacp.as_mut_ptr(), jacr.as_mut_ptr(), site as c_int) }
         Ok(())
     }
 
@@ -481,11 +428,7 @@ impl Data {
     pub fn full_mass_matrix(&self, out: &mut [f64]) -> Result<(), MujocoError> {
         let n = self.model.nv() * self.model.nv();
         if out.len() != n {
-            return Err(MujocoError::BufferSize {
-                what: "mass matrix",
-                expected: n,
-                got: out.len(),
-            });
+            return Err(MujocoError::BufferSize { what: "mass matrix", expected: n, got: out.len() });
         }
         // SAFETY: out holds nv*nv values; qM is the model-sized sparse matrix.
         unsafe { sys::mj_fullM(self.mptr(), out.as_mut_ptr(), self.raw().qM) }
@@ -497,14 +440,10 @@ impl Data {
     /// means the run must not be scored.
     pub fn bad_state_warnings(&self) -> i64 {
         let w = &self.raw().warning;
-        [
-            sys::mjtWarning__mjWARN_BADQPOS,
-            sys::mjtWarning__mjWARN_BADQVEL,
-            sys::mjtWarning__mjWARN_BADQACC,
-        ]
-        .iter()
-        .map(|&k| w[k as usize].number as i64)
-        .sum()
+        [sys::mjtWarning__mjWARN_BADQPOS, sys::mjtWarning__mjWARN_BADQVEL, sys::mjtWarning__mjWARN_BADQACC]
+            .iter()
+            .map(|&k| w[k as usize].number as i64)
+            .sum()
     }
 }
 

@@ -113,45 +113,28 @@ const _: () = {
     ["Alignment of mjOption_"][::core::mem::align_of::<mjOption_>() - 8usize];
     ["Offset of field: mjOption_::timestep"][::core::mem::offset_of!(mjOption_, timestep) - 0usize];
     ["Offset of field: mjOption_::apirate"][::core::mem::offset_of!(mjOption_, apirate) - 8usize];
-    ["Offset of field: mjOption_::impratio"]
-        [::core::mem::offset_of!(mjOption_, impratio) - 16usize];
-    ["Offset of field: mjOption_::tolerance"]
-        [::core::mem::offset_of!(mjOption_, tolerance) - 24usize];
-    ["Offset of field: mjOption_::noslip_tolerance"]
-        [::core::mem::offset_of!(mjOption_, noslip_tolerance) - 32usize];
-    ["Offset of field: mjOption_::mpr_tolerance"]
-        [::core::mem::offset_of!(mjOption_, mpr_tolerance) - 40usize];
+    ["Offset of field: mjOption_::impratio"][::core::mem::offset_of!(mjOption_, impratio) - 16usize];
+    ["Offset of field: mjOption_::tolerance"][::core::mem::offset_of!(mjOption_, tolerance) - 24usize];
+    ["Offset of field: mjOption_::noslip_tolerance"][::core::mem::offset_of!(mjOption_, noslip_tolerance) - 32usize];
+    ["Offset of field: mjOption_::mpr_tolerance"][::core::mem::offset_of!(mjOption_, mpr_tolerance) - 40usize];
     ["Offset of field: mjOption_::gravity"][::core::mem::offset_of!(mjOption_, gravity) - 48usize];
     ["Offset of field: mjOption_::wind"][::core::mem::offset_of!(mjOption_, wind) - 72usize];
-    ["Offset of field: mjOption_::magnetic"]
-        [::core::mem::offset_of!(mjOption_, magnetic) - 96usize];
+    ["Offset of field: mjOption_::magnetic"][::core::mem::offset_of!(mjOption_, magnetic) - 96usize];
     ["Offset of field: mjOption_::density"][::core::mem::offset_of!(mjOption_, density) - 120usize];
-    ["Offset of field: mjOption_::viscosity"]
-        [::core::mem::offset_of!(mjOption_, viscosity) - 128usize];
-    ["Offset of field: mjOption_::o_margin"]
-        [::core::mem::offset_of!(mjOption_, o_margin) - 136usize];
-    ["Offset of field: mjOption_::o_solref"]
-        [::core::mem::offset_of!(mjOption_, o_solref) - 144usize];
-    ["Offset of field: mjOption_::o_solimp"]
-        [::core::mem::offset_of!(mjOption_, o_solimp) - 160usize];
-    ["Offset of field: mjOption_::integrator"]
-        [::core::mem::offset_of!(mjOption_, integrator) - 200usize];
-    ["Offset of field: mjOption_::collision"]
-        [::core::mem::offset_of!(mjOption_, collision) - 204usize];
+    ["Offset of field: mjOption_::viscosity"][::core::mem::offset_of!(mjOption_, viscosity) - 128usize];
+    ["Offset of field: mjOption_::o_margin"][::core::mem::offset_of!(mjOption_, o_margin) - 136usize];
+    ["Offset of field: mjOption_::o_solref"][::core::mem::offset_of!(mjOption_, o_solref) - 144usize];
+    ["Offset of field: mjOption_::o_solimp"][::core::mem::offset_of!(mjOption_, o_solimp) - 160usize];
+    ["Offset of field: mjOption_::integrator"][::core::mem::offset_of!(mjOption_, integrator) - 200usize];
+    ["Offset of field: mjOption_::collision"][::core::mem::offset_of!(mjOption_, collision) - 204usize];
     ["Offset of field: mjOption_::cone"][::core::mem::offset_of!(mjOption_, cone) - 208usize];
-    ["Offset of field: mjOption_::jacobian"]
-        [::core::mem::offset_of!(mjOption_, jacobian) - 212usize];
+    ["Offset of field: mjOption_::jacobian"][::core::mem::offset_of!(mjOption_, jacobian) - 212usize];
     ["Offset of field: mjOption_::solver"][::core::mem::offset_of!(mjOption_, solver) - 216usize];
-    ["Offset of field: mjOption_::iterations"]
-        [::core::mem::offset_of!(mjOption_, iterations) - 220usize];
-    ["Offset of field: mjOption_::noslip_iterations"]
-        [::core::mem::offset_of!(mjOption_, noslip_iterations) - 224usize];
-    ["Offset of field: mjOption_::mpr_iterations"]
-        [::core::mem::offset_of!(mjOption_, mpr_iterations) - 228usize];
-    ["Offset of field: mjOption_::disableflags"]
-        [::core::mem::offset_of!(mjOption_, disableflags) - 232usize];
-    ["Offset of field: mjOption_::enableflags"]
-        [::core::mem::offset_of!(mjOption_, enableflags) - 236usize];
+    ["Offset of field: mjOption_::iterations"][::core::mem::offset_of!(mjOption_, iterations) - 220usize];
+    ["Offset of field: mjOption_::noslip_iterations"][::core::mem::offset_of!(mjOption_, noslip_iterations) - 224usize];
+    ["Offset of field: mjOption_::mpr_iterations"][::core::mem::offset_of!(mjOption_, mpr_iterations) - 228usize];
+    ["Offset of field: mjOption_::disableflags"][::core::mem::offset_of!(mjOption_, disableflags) - 232usize];
+    ["Offset of field: mjOption_::enableflags"][::core::mem::offset_of!(mjOption_, enableflags) - 236usize];
 };
 pub type mjOption = mjOption_;
 #[repr(C)]
@@ -178,14 +161,10 @@ pub struct mjVisual___bindgen_ty_1 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_1"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_1>() - 32usize];
-    ["Alignment of mjVisual___bindgen_ty_1"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_1>() - 4usize];
-    ["Offset of field: mjVisual___bindgen_ty_1::fovy"]
-        [::core::mem::offset_of!(mjVisual___bindgen_ty_1, fovy) - 0usize];
-    ["Offset of field: mjVisual___bindgen_ty_1::ipd"]
-        [::core::mem::offset_of!(mjVisual___bindgen_ty_1, ipd) - 4usize];
+    ["Size of mjVisual___bindgen_ty_1"][::core::mem::size_of::<mjVisual___bindgen_ty_1>() - 32usize];
+    ["Alignment of mjVisual___bindgen_ty_1"][::core::mem::align_of::<mjVisual___bindgen_ty_1>() - 4usize];
+    ["Offset of field: mjVisual___bindgen_ty_1::fovy"][::core::mem::offset_of!(mjVisual___bindgen_ty_1, fovy) - 0usize];
+    ["Offset of field: mjVisual___bindgen_ty_1::ipd"][::core::mem::offset_of!(mjVisual___bindgen_ty_1, ipd) - 4usize];
     ["Offset of field: mjVisual___bindgen_ty_1::azimuth"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_1, azimuth) - 8usize];
     ["Offset of field: mjVisual___bindgen_ty_1::elevation"]
@@ -210,10 +189,8 @@ pub struct mjVisual___bindgen_ty_2 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_2"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_2>() - 20usize];
-    ["Alignment of mjVisual___bindgen_ty_2"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_2>() - 4usize];
+    ["Size of mjVisual___bindgen_ty_2"][::core::mem::size_of::<mjVisual___bindgen_ty_2>() - 20usize];
+    ["Alignment of mjVisual___bindgen_ty_2"][::core::mem::align_of::<mjVisual___bindgen_ty_2>() - 4usize];
     ["Offset of field: mjVisual___bindgen_ty_2::shadowsize"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_2, shadowsize) - 0usize];
     ["Offset of field: mjVisual___bindgen_ty_2::offsamples"]
@@ -235,10 +212,8 @@ pub struct mjVisual___bindgen_ty_3 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_3"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_3>() - 40usize];
-    ["Alignment of mjVisual___bindgen_ty_3"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_3>() - 4usize];
+    ["Size of mjVisual___bindgen_ty_3"][::core::mem::size_of::<mjVisual___bindgen_ty_3>() - 40usize];
+    ["Alignment of mjVisual___bindgen_ty_3"][::core::mem::align_of::<mjVisual___bindgen_ty_3>() - 4usize];
     ["Offset of field: mjVisual___bindgen_ty_3::ambient"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_3, ambient) - 0usize];
     ["Offset of field: mjVisual___bindgen_ty_3::diffuse"]
@@ -267,10 +242,8 @@ pub struct mjVisual___bindgen_ty_4 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_4"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_4>() - 52usize];
-    ["Alignment of mjVisual___bindgen_ty_4"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_4>() - 4usize];
+    ["Size of mjVisual___bindgen_ty_4"][::core::mem::size_of::<mjVisual___bindgen_ty_4>() - 52usize];
+    ["Alignment of mjVisual___bindgen_ty_4"][::core::mem::align_of::<mjVisual___bindgen_ty_4>() - 4usize];
     ["Offset of field: mjVisual___bindgen_ty_4::stiffness"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_4, stiffness) - 0usize];
     ["Offset of field: mjVisual___bindgen_ty_4::stiffnessrot"]
@@ -320,10 +293,8 @@ pub struct mjVisual___bindgen_ty_5 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_5"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_5>() - 64usize];
-    ["Alignment of mjVisual___bindgen_ty_5"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_5>() - 4usize];
+    ["Size of mjVisual___bindgen_ty_5"][::core::mem::size_of::<mjVisual___bindgen_ty_5>() - 64usize];
+    ["Alignment of mjVisual___bindgen_ty_5"][::core::mem::align_of::<mjVisual___bindgen_ty_5>() - 4usize];
     ["Offset of field: mjVisual___bindgen_ty_5::forcewidth"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_5, forcewidth) - 0usize];
     ["Offset of field: mjVisual___bindgen_ty_5::contactwidth"]
@@ -332,8 +303,7 @@ const _: () = {
         [::core::mem::offset_of!(mjVisual___bindgen_ty_5, contactheight) - 8usize];
     ["Offset of field: mjVisual___bindgen_ty_5::connect"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_5, connect) - 12usize];
-    ["Offset of field: mjVisual___bindgen_ty_5::com"]
-        [::core::mem::offset_of!(mjVisual___bindgen_ty_5, com) - 16usize];
+    ["Offset of field: mjVisual___bindgen_ty_5::com"][::core::mem::offset_of!(mjVisual___bindgen_ty_5, com) - 16usize];
     ["Offset of field: mjVisual___bindgen_ty_5::camera"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_5, camera) - 20usize];
     ["Offset of field: mjVisual___bindgen_ty_5::light"]
@@ -385,12 +355,9 @@ pub struct mjVisual___bindgen_ty_6 {
 }
 #[allow(clippy::unnecessary_operation, clippy::identity_op)]
 const _: () = {
-    ["Size of mjVisual___bindgen_ty_6"]
-        [::core::mem::size_of::<mjVisual___bindgen_ty_6>() - 352usize];
-    ["Alignment of mjVisual___bindgen_ty_6"]
-        [::core::mem::align_of::<mjVisual___bindgen_ty_6>() - 4usize];
-    ["Offset of field: mjVisual___bindgen_ty_6::fog"]
-        [::core::mem::offset_of!(mjVisual___bindgen_ty_6, fog) - 0usize];
+    ["Size of mjVisual___bindgen_ty_6"][::core::mem::size_of::<mjVisual___bindgen_ty_6>() - 352usize];
+    ["Alignment of mjVisual___bindgen_ty_6"][::core::mem::align_of::<mjVisual___bindgen_ty_6>() - 4usize];
+    ["Offset of field: mjVisual___bindgen_ty_6::fog"][::core::mem::offset_of!(mjVisual___bindgen_ty_6, fog) - 0usize];
     ["Offset of field: mjVisual___bindgen_ty_6::haze"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_6, haze) - 16usize];
     ["Offset of field: mjVisual___bindgen_ty_6::force"]
@@ -405,8 +372,7 @@ const _: () = {
         [::core::mem::offset_of!(mjVisual___bindgen_ty_6, actuatornegative) - 96usize];
     ["Offset of field: mjVisual___bindgen_ty_6::actuatorpositive"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_6, actuatorpositive) - 112usize];
-    ["Offset of field: mjVisual___bindgen_ty_6::com"]
-        [::core::mem::offset_of!(mjVisual___bindgen_ty_6, com) - 128usize];
+    ["Offset of field: mjVisual___bindgen_ty_6::com"][::core::mem::offset_of!(mjVisual___bindgen_ty_6, com) - 128usize];
     ["Offset of field: mjVisual___bindgen_ty_6::camera"]
         [::core::mem::offset_of!(mjVisual___bindgen_ty_6, camera) - 144usize];
     ["Offset of field: mjVisual___bindgen_ty_6::light"]
@@ -440,8 +406,7 @@ const _: () = {
     ["Alignment of mjVisual_"][::core::mem::align_of::<mjVisual_>() - 4usize];
     ["Offset of field: mjVisual_::global"][::core::mem::offset_of!(mjVisual_, global) - 0usize];
     ["Offset of field: mjVisual_::quality"][::core::mem::offset_of!(mjVisual_, quality) - 32usize];
-    ["Offset of field: mjVisual_::headlight"]
-        [::core::mem::offset_of!(mjVisual_, headlight) - 52usize];
+    ["Offset of field: mjVisual_::headlight"][::core::mem::offset_of!(mjVisual_, headlight) - 52usize];
     ["Offset of field: mjVisual_::map"][::core::mem::offset_of!(mjVisual_, map) - 92usize];
     ["Offset of field: mjVisual_::scale"][::core::mem::offset_of!(mjVisual_, scale) - 144usize];
     ["Offset of field: mjVisual_::rgba"][::core::mem::offset_of!(mjVisual_, rgba) - 208usize];
@@ -460,16 +425,11 @@ pub struct mjStatistic_ {
 const _: () = {
     ["Size of mjStatistic_"][::core::mem::size_of::<mjStatistic_>() - 56usize];
     ["Alignment of mjStatistic_"][::core::mem::align_of::<mjStatistic_>() - 8usize];
-    ["Offset of field: mjStatistic_::meaninertia"]
-        [::core::mem::offset_of!(mjStatistic_, meaninertia) - 0usize];
-    ["Offset of field: mjStatistic_::meanmass"]
-        [::core::mem::offset_of!(mjStatistic_, meanmass) - 8usize];
-    ["Offset of field: mjStatistic_::meansize"]
-        [::core::mem::offset_of!(mjStatistic_, meansize) - 16usize];
-    ["Offset of field: mjStatistic_::extent"]
-        [::core::mem::offset_of!(mjStatistic_, extent) - 24usize];
-    ["Offset of field: mjStatistic_::center"]
-        [::core::mem::offset_of!(mjStatistic_, center) - 32usize];
+    ["Offset of field: mjStatistic_::meaninertia"][::core::mem::offset_of!(mjStatistic_, meaninertia) - 0usize];
+    ["Offset of field: mjStatistic_::meanmass"][::core::mem::offset_of!(mjStatistic_, meanmass) - 8usize];
+    ["Offset of field: mjStatistic_::meansize"][::core::mem::offset_of!(mjStatistic_, meansize) - 16usize];
+    ["Offset of field: mjStatistic_::extent"][::core::mem::offset_of!(mjStatistic_, extent) - 24usize];
+    ["Offset of field: mjStatistic_::center"][::core::mem::offset_of!(mjStatistic_, center) - 32usize];
 };
 pub type mjStatistic = mjStatistic_;
 #[repr(C)]
@@ -826,28 +786,18 @@ const _: () = {
     ["Offset of field: mjModel_::ncam"][::core::mem::offset_of!(mjModel_, ncam) - 32usize];
     ["Offset of field: mjModel_::nlight"][::core::mem::offset_of!(mjModel_, nlight) - 36usize];
     ["Offset of field: mjModel_::nmesh"][::core::mem::offset_of!(mjModel_, nmesh) - 40usize];
-    ["Offset of field: mjModel_::nmeshvert"]
-        [::core::mem::offset_of!(mjModel_, nmeshvert) - 44usize];
-    ["Offset of field: mjModel_::nmeshtexvert"]
-        [::core::mem::offset_of!(mjModel_, nmeshtexvert) - 48usize];
-    ["Offset of field: mjModel_::nmeshface"]
-        [::core::mem::offset_of!(mjModel_, nmeshface) - 52usize];
-    ["Offset of field: mjModel_::nmeshgraph"]
-        [::core::mem::offset_of!(mjModel_, nmeshgraph) - 56usize];
+    ["Offset of field: mjModel_::nmeshvert"][::core::mem::offset_of!(mjModel_, nmeshvert) - 44usize];
+    ["Offset of field: mjModel_::nmeshtexvert"][::core::mem::offset_of!(mjModel_, nmeshtexvert) - 48usize];
+    ["Offset of field: mjModel_::nmeshface"][::core::mem::offset_of!(mjModel_, nmeshface) - 52usize];
+    ["Offset of field: mjModel_::nmeshgraph"][::core::mem::offset_of!(mjModel_, nmeshgraph) - 56usize];
     ["Offset of field: mjModel_::nskin"][::core::mem::offset_of!(mjModel_, nskin) - 60usize];
-    ["Offset of field: mjModel_::nskinvert"]
-        [::core::mem::offset_of!(mjModel_, nskinvert) - 64usize];
-    ["Offset of field: mjModel_::nskintexvert"]
-        [::core::mem::offset_of!(mjModel_, nskintexvert) - 68usize];
-    ["Offset of field: mjModel_::nskinface"]
-        [::core::mem::offset_of!(mjModel_, nskinface) - 72usize];
-    ["Offset of field: mjModel_::nskinbone"]
-        [::core::mem::offset_of!(mjModel_, nskinbone) - 76usize];
-    ["Offset of field: mjModel_::nskinbonevert"]
-        [::core::mem::offset_of!(mjModel_, nskinbonevert) - 80usize];
+    ["Offset of field: mjModel_::nskinvert"][::core::mem::offset_of!(mjModel_, nskinvert) - 64usize];
+    ["Offset of field: mjModel_::nskintexvert"][::core::mem::offset_of!(mjModel_, nskintexvert) - 68usize];
+    ["Offset of field: mjModel_::nskinface"][::core::mem::offset_of!(mjModel_, nskinface) - 72usize];
+    ["Offset of field: mjModel_::nskinbone"][::core::mem::offset_of!(mjModel_, nskinbone) - 76usize];
+    ["Offset of field: mjModel_::nskinbonevert"][::core::mem::offset_of!(mjModel_, nskinbonevert) - 80usize];
     ["Offset of field: mjModel_::nhfield"][::core::mem::offset_of!(mjModel_, nhfield) - 84usize];
-    ["Offset of field: mjModel_::nhfielddata"]
-        [::core::mem::offset_of!(mjModel_, nhfielddata) - 88usize];
+    ["Offset of field: mjModel_::nhfielddata"][::core::mem::offset_of!(mjModel_, nhfielddata) - 88usize];
     ["Offset of field: mjModel_::ntex"][::core::mem::offset_of!(mjModel_, ntex) - 92usize];
     ["Offset of field: mjModel_::ntexdata"][::core::mem::offset_of!(mjModel_, ntexdata) - 96usize];
     ["Offset of field: mjModel_::nmat"][::core::mem::offset_of!(mjModel_, nmat) - 100usize];
@@ -858,32 +808,21 @@ const _: () = {
     ["Offset of field: mjModel_::nwrap"][::core::mem::offset_of!(mjModel_, nwrap) - 120usize];
     ["Offset of field: mjModel_::nsensor"][::core::mem::offset_of!(mjModel_, nsensor) - 124usize];
     ["Offset of field: mjModel_::nnumeric"][::core::mem::offset_of!(mjModel_, nnumeric) - 128usize];
-    ["Offset of field: mjModel_::nnumericdata"]
-        [::core::mem::offset_of!(mjModel_, nnumericdata) - 132usize];
+    ["Offset of field: mjModel_::nnumericdata"][::core::mem::offset_of!(mjModel_, nnumericdata) - 132usize];
     ["Offset of field: mjModel_::ntext"][::core::mem::offset_of!(mjModel_, ntext) - 136usize];
-    ["Offset of field: mjModel_::ntextdata"]
-        [::core::mem::offset_of!(mjModel_, ntextdata) - 140usize];
+    ["Offset of field: mjModel_::ntextdata"][::core::mem::offset_of!(mjModel_, ntextdata) - 140usize];
     ["Offset of field: mjModel_::ntuple"][::core::mem::offset_of!(mjModel_, ntuple) - 144usize];
-    ["Offset of field: mjModel_::ntupledata"]
-        [::core::mem::offset_of!(mjModel_, ntupledata) - 148usize];
+    ["Offset of field: mjModel_::ntupledata"][::core::mem::offset_of!(mjModel_, ntupledata) - 148usize];
     ["Offset of field: mjModel_::nkey"][::core::mem::offset_of!(mjModel_, nkey) - 152usize];
     ["Offset of field: mjModel_::nmocap"][::core::mem::offset_of!(mjModel_, nmocap) - 156usize];
-    ["Offset of field: mjModel_::nuser_body"]
-        [::core::mem::offset_of!(mjModel_, nuser_body) - 160usize];
-    ["Offset of field: mjModel_::nuser_jnt"]
-        [::core::mem::offset_of!(mjModel_, nuser_jnt) - 164usize];
-    ["Offset of field: mjModel_::nuser_geom"]
-        [::core::mem::offset_of!(mjModel_, nuser_geom) - 168usize];
-    ["Offset of field: mjModel_::nuser_site"]
-        [::core::mem::offset_of!(mjModel_, nuser_site) - 172usize];
-    ["Offset of field: mjModel_::nuser_cam"]
-        [::core::mem::offset_of!(mjModel_, nuser_cam) - 176usize];
-    ["Offset of field: mjModel_::nuser_tendon"]
-        [::core::mem::offset_of!(mjModel_, nuser_tendon) - 180usize];
-    ["Offset of field: mjModel_::nuser_actuator"]
-        [::core::mem::offset_of!(mjModel_, nuser_actuator) - 184usize];
-    ["Offset of field: mjModel_::nuser_sensor"]
-        [::core::mem::offset_of!(mjModel_, nuser_sensor) - 188usize];
+    ["Offset of field: mjModel_::nuser_body"][::core::mem::offset_of!(mjModel_, nuser_body) - 160usize];
+    ["Offset of field: mjModel_::nuser_jnt"][::core::mem::offset_of!(mjModel_, nuser_jnt) - 164usize];
+    ["Offset of field: mjModel_::nuser_geom"][::core::mem::offset_of!(mjModel_, nuser_geom) - 168usize];
+    ["Offset of field: mjModel_::nuser_site"][::core::mem::offset_of!(mjModel_, nuser_site) - 172usize];
+    ["Offset of field: mjModel_::nuser_cam"][::core::mem::offset_of!(mjModel_, nuser_cam) - 176usize];
+    ["Offset of field: mjModel_::nuser_tendon"][::core::mem::offset_of!(mjModel_, nuser_tendon) - 180usize];
+    ["Offset of field: mjModel_::nuser_actuator"][::core::mem::offset_of!(mjModel_, nuser_actuator) - 184usize];
+    ["Offset of field: mjModel_::nuser_sensor"][::core::mem::offset_of!(mjModel_, nuser_sensor) - 188usize];
     ["Offset of field: mjModel_::nnames"][::core::mem::offset_of!(mjModel_, nnames) - 192usize];
     ["Offset of field: mjModel_::nM"][::core::mem::offset_of!(mjModel_, nM) - 196usize];
     ["Offset of field: mjModel_::nD"][::core::mem::offset_of!(mjModel_, nD) - 200usize];
@@ -891,549 +830,296 @@ const _: () = {
     ["Offset of field: mjModel_::njmax"][::core::mem::offset_of!(mjModel_, njmax) - 208usize];
     ["Offset of field: mjModel_::nconmax"][::core::mem::offset_of!(mjModel_, nconmax) - 212usize];
     ["Offset of field: mjModel_::nstack"][::core::mem::offset_of!(mjModel_, nstack) - 216usize];
-    ["Offset of field: mjModel_::nuserdata"]
-        [::core::mem::offset_of!(mjModel_, nuserdata) - 220usize];
-    ["Offset of field: mjModel_::nsensordata"]
-        [::core::mem::offset_of!(mjModel_, nsensordata) - 224usize];
+    ["Offset of field: mjModel_::nuserdata"][::core::mem::offset_of!(mjModel_, nuserdata) - 220usize];
+    ["Offset of field: mjModel_::nsensordata"][::core::mem::offset_of!(mjModel_, nsensordata) - 224usize];
     ["Offset of field: mjModel_::nbuffer"][::core::mem::offset_of!(mjModel_, nbuffer) - 228usize];
     ["Offset of field: mjModel_::opt"][::core::mem::offset_of!(mjModel_, opt) - 232usize];
     ["Offset of field: mjModel_::vis"][::core::mem::offset_of!(mjModel_, vis) - 472usize];
     ["Offset of field: mjModel_::stat"][::core::mem::offset_of!(mjModel_, stat) - 1032usize];
     ["Offset of field: mjModel_::buffer"][::core::mem::offset_of!(mjModel_, buffer) - 1088usize];
     ["Offset of field: mjModel_::qpos0"][::core::mem::offset_of!(mjModel_, qpos0) - 1096usize];
-    ["Offset of field: mjModel_::qpos_spring"]
-        [::core::mem::offset_of!(mjModel_, qpos_spring) - 1104usize];
-    ["Offset of field: mjModel_::body_parentid"]
-        [::core::mem::offset_of!(mjModel_, body_parentid) - 1112usize];
-    ["Offset of field: mjModel_::body_rootid"]
-        [::core::mem::offset_of!(mjModel_, body_rootid) - 1120usize];
-    ["Offset of field: mjModel_::body_weldid"]
-        [::core::mem::offset_of!(mjModel_, body_weldid) - 1128usize];
-    ["Offset of field: mjModel_::body_mocapid"]
-        [::core::mem::offset_of!(mjModel_, body_mocapid) - 1136usize];
-    ["Offset of field: mjModel_::body_jntnum"]
-        [::core::mem::offset_of!(mjModel_, body_jntnum) - 1144usize];
-    ["Offset of field: mjModel_::body_jntadr"]
-        [::core::mem::offset_of!(mjModel_, body_jntadr) - 1152usize];
-    ["Offset of field: mjModel_::body_dofnum"]
-        [::core::mem::offset_of!(mjModel_, body_dofnum) - 1160usize];
-    ["Offset of field: mjModel_::body_dofadr"]
-        [::core::mem::offset_of!(mjModel_, body_dofadr) - 1168usize];
-    ["Offset of field: mjModel_::body_geomnum"]
-        [::core::mem::offset_of!(mjModel_, body_geomnum) - 1176usize];
-    ["Offset of field: mjModel_::body_geomadr"]
-        [::core::mem::offset_of!(mjModel_, body_geomadr) - 1184usize];
-    ["Offset of field: mjModel_::body_simple"]
-        [::core::mem::offset_of!(mjModel_, body_simple) - 1192usize];
-    ["Offset of field: mjModel_::body_sameframe"]
-        [::core::mem::offset_of!(mjModel_, body_sameframe) - 1200usize];
-    ["Offset of field: mjModel_::body_pos"]
-        [::core::mem::offset_of!(mjModel_, body_pos) - 1208usize];
-    ["Offset of field: mjModel_::body_quat"]
-        [::core::mem::offset_of!(mjModel_, body_quat) - 1216usize];
-    ["Offset of field: mjModel_::body_ipos"]
-        [::core::mem::offset_of!(mjModel_, body_ipos) - 1224usize];
-    ["Offset of field: mjModel_::body_iquat"]
-        [::core::mem::offset_of!(mjModel_, body_iquat) - 1232usize];
-    ["Offset of field: mjModel_::body_mass"]
-        [::core::mem::offset_of!(mjModel_, body_mass) - 1240usize];
-    ["Offset of field: mjModel_::body_subtreemass"]
-        [::core::mem::offset_of!(mjModel_, body_subtreemass) - 1248usize];
-    ["Offset of field: mjModel_::body_inertia"]
-        [::core::mem::offset_of!(mjModel_, body_inertia) - 1256usize];
-    ["Offset of field: mjModel_::body_invweight0"]
-        [::core::mem::offset_of!(mjModel_, body_invweight0) - 1264usize];
-    ["Offset of field: mjModel_::body_user"]
-        [::core::mem::offset_of!(mjModel_, body_user) - 1272usize];
-    ["Offset of field: mjModel_::jnt_type"]
-        [::core::mem::offset_of!(mjModel_, jnt_type) - 1280usize];
-    ["Offset of field: mjModel_::jnt_qposadr"]
-        [::core::mem::offset_of!(mjModel_, jnt_qposadr) - 1288usize];
-    ["Offset of field: mjModel_::jnt_dofadr"]
-        [::core::mem::offset_of!(mjModel_, jnt_dofadr) - 1296usize];
-    ["Offset of field: mjModel_::jnt_bodyid"]
-        [::core::mem::offset_of!(mjModel_, jnt_bodyid) - 1304usize];
-    ["Offset of field: mjModel_::jnt_group"]
-        [::core::mem::offset_of!(mjModel_, jnt_group) - 1312usize];
-    ["Offset of field: mjModel_::jnt_limited"]
-        [::core::mem::offset_of!(mjModel_, jnt_limited) - 1320usize];
-    ["Offset of field: mjModel_::jnt_solref"]
-        [::core::mem::offset_of!(mjModel_, jnt_solref) - 1328usize];
-    ["Offset of field: mjModel_::jnt_solimp"]
-        [::core::mem::offset_of!(mjModel_, jnt_solimp) - 1336usize];
+    ["Offset of field: mjModel_::qpos_spring"][::core::mem::offset_of!(mjModel_, qpos_spring) - 1104usize];
+    ["Offset of field: mjModel_::body_parentid"][::core::mem::offset_of!(mjModel_, body_parentid) - 1112usize];
+    ["Offset of field: mjModel_::body_rootid"][::core::mem::offset_of!(mjModel_, body_rootid) - 1120usize];
+    ["Offset of field: mjModel_::body_weldid"][::core::mem::offset_of!(mjModel_, body_weldid) - 1128usize];
+    ["Offset of field: mjModel_::body_mocapid"][::core::mem::offset_of!(mjModel_, body_mocapid) - 1136usize];
+    ["Offset of field: mjModel_::body_jntnum"][::core::mem::offset_of!(mjModel_, body_jntnum) - 1144usize];
+    ["Offset of field: mjModel_::body_jntadr"][::core::mem::offset_of!(mjModel_, body_jntadr) - 1152usize];
+    ["Offset of field: mjModel_::body_dofnum"][::core::mem::offset_of!(mjModel_, body_dofnum) - 1160usize];
+    ["Offset of field: mjModel_::body_dofadr"][::core::mem::offset_of!(mjModel_, body_dofadr) - 1168usize];
+    ["Offset of field: mjModel_::body_geomnum"][::core::mem::offset_of!(mjModel_, body_geomnum) - 1176usize];
+    ["Offset of field: mjModel_::body_geomadr"][::core::mem::offset_of!(mjModel_, body_geomadr) - 1184usize];
+    ["Offset of field: mjModel_::body_simple"][::core::mem::offset_of!(mjModel_, body_simple) - 1192usize];
+    ["Offset of field: mjModel_::body_sameframe"][::core::mem::offset_of!(mjModel_, body_sameframe) - 1200usize];
+    ["Offset of field: mjModel_::body_pos"][::core::mem::offset_of!(mjModel_, body_pos) - 1208usize];
+    ["Offset of field: mjModel_::body_quat"][::core::mem::offset_of!(mjModel_, body_quat) - 1216usize];
+    ["Offset of field: mjModel_::body_ipos"][::core::mem::offset_of!(mjModel_, body_ipos) - 1224usize];
+    ["Offset of field: mjModel_::body_iquat"][::core::mem::offset_of!(mjModel_, body_iquat) - 1232usize];
+    ["Offset of field: mjModel_::body_mass"][::core::mem::offset_of!(mjModel_, body_mass) - 1240usize];
+    ["Offset of field: mjModel_::body_subtreemass"][::core::mem::offset_of!(mjModel_, body_subtreemass) - 1248usize];
+    ["Offset of field: mjModel_::body_inertia"][::core::mem::offset_of!(mjModel_, body_inertia) - 1256usize];
+    ["Offset of field: mjModel_::body_invweight0"][::core::mem::offset_of!(mjModel_, body_invweight0) - 1264usize];
+    ["Offset of field: mjModel_::body_user"][::core::mem::offset_of!(mjModel_, body_user) - 1272usize];
+    ["Offset of field: mjModel_::jnt_type"][::core::mem::offset_of!(mjModel_, jnt_type) - 1280usize];
+    ["Offset of field: mjModel_::jnt_qposadr"][::core::mem::offset_of!(mjModel_, jnt_qposadr) - 1288usize];
+    ["Offset of field: mjModel_::jnt_dofadr"][::core::mem::offset_of!(mjModel_, jnt_dofadr) - 1296usize];
+    ["Offset of field: mjModel_::jnt_bodyid"][::core::mem::offset_of!(mjModel_, jnt_bodyid) - 1304usize];
+    ["Offset of field: mjModel_::jnt_group"][::core::mem::offset_of!(mjModel_, jnt_group) - 1312usize];
+    ["Offset of field: mjModel_::jnt_limited"][::core::mem::offset_of!(mjModel_, jnt_limited) - 1320usize];
+    ["Offset of field: mjModel_::jnt_solref"][::core::mem::offset_of!(mjModel_, jnt_solref) - 1328usize];
+    ["Offset of field: mjModel_::jnt_solimp"][::core::mem::offset_of!(mjModel_, jnt_solimp) - 1336usize];
     ["Offset of field: mjModel_::jnt_pos"][::core::mem::offset_of!(mjModel_, jnt_pos) - 1344usize];
-    ["Offset of field: mjModel_::jnt_axis"]
-        [::core::mem::offset_of!(mjModel_, jnt_axis) - 1352usize];
-    ["Offset of field: mjModel_::jnt_stiffness"]
-        [::core::mem::offset_of!(mjModel_, jnt_stiffness) - 1360usize];
-    ["Offset of field: mjModel_::jnt_range"]
-        [::core::mem::offset_of!(mjModel_, jnt_range) - 1368usize];
-    ["Offset of field: mjModel_::jnt_margin"]
-        [::core::mem::offset_of!(mjModel_, jnt_margin) - 1376usize];
-    ["Offset of field: mjModel_::jnt_user"]
-        [::core::mem::offset_of!(mjModel_, jnt_user) - 1384usize];
-    ["Offset of field: mjModel_::dof_bodyid"]
-        [::core::mem::offset_of!(mjModel_, dof_bodyid) - 1392usize];
-    ["Offset of field: mjModel_::dof_jntid"]
-        [::core::mem::offset_of!(mjModel_, dof_jntid) - 1400usize];
-    ["Offset of field: mjModel_::dof_parentid"]
-        [::core::mem::offset_of!(mjModel_, dof_parentid) - 1408usize];
-    ["Offset of field: mjModel_::dof_Madr"]
-        [::core::mem::offset_of!(mjModel_, dof_Madr) - 1416usize];
-    ["Offset of field: mjModel_::dof_simplenum"]
-        [::core::mem::offset_of!(mjModel_, dof_simplenum) - 1424usize];
-    ["Offset of field: mjModel_::dof_solref"]
-        [::core::mem::offset_of!(mjModel_, dof_solref) - 1432usize];
-    ["Offset of field: mjModel_::dof_solimp"]
-        [::core::mem::offset_of!(mjModel_, dof_solimp) - 1440usize];
-    ["Offset of field: mjModel_::dof_frictionloss"]
-        [::core::mem::offset_of!(mjModel_, dof_frictionloss) - 1448usize];
-    ["Offset of field: mjModel_::dof_armature"]
-        [::core::mem::offset_of!(mjModel_, dof_armature) - 1456usize];
-    ["Offset of field: mjModel_::dof_damping"]
-        [::core::mem::offset_of!(mjModel_, dof_damping) - 1464usize];
-    ["Offset of field: mjModel_::dof_invweight0"]
-        [::core::mem::offset_of!(mjModel_, dof_invweight0) - 1472usize];
+    ["Offset of field: mjModel_::jnt_axis"][::core::mem::offset_of!(mjModel_, jnt_axis) - 1352usize];
+    ["Offset of field: mjModel_::jnt_stiffness"][::core::mem::offset_of!(mjModel_, jnt_stiffness) - 1360usize];
+    ["Offset of field: mjModel_::jnt_range"][::core::mem::offset_of!(mjModel_, jnt_range) - 1368usize];
+    ["Offset of field: mjModel_::jnt_margin"][::core::mem::offset_of!(mjModel_, jnt_margin) - 1376usize];
+    ["Offset of field: mjModel_::jnt_user"][::core::mem::offset_of!(mjModel_, jnt_user) - 1384usize];
+    ["Offset of field: mjModel_::dof_bodyid"][::core::mem::offset_of!(mjModel_, dof_bodyid) - 1392usize];
+    ["Offset of field: mjModel_::dof_jntid"][::core::mem::offset_of!(mjModel_, dof_jntid) - 1400usize];
+    ["Offset of field: mjModel_::dof_parentid"][::core::mem::offset_of!(mjModel_, dof_parentid) - 1408usize];
+    ["Offset of field: mjModel_::dof_Madr"][::core::mem::offset_of!(mjModel_, dof_Madr) - 1416usize];
+    ["Offset of field: mjModel_::dof_simplenum"][::core::mem::offset_of!(mjModel_, dof_simplenum) - 1424usize];
+    ["Offset of field: mjModel_::dof_solref"][::core::mem::offset_of!(mjModel_, dof_solref) - 1432usize];
+    ["Offset of field: mjModel_::dof_solimp"][::core::mem::offset_of!(mjModel_, dof_solimp) - 1440usize];
+    ["Offset of field: mjModel_::dof_frictionloss"][::core::mem::offset_of!(mjModel_, dof_frictionloss) - 1448usize];
+    ["Offset of field: mjModel_::dof_armature"][::core::mem::offset_of!(mjModel_, dof_armature) - 1456usize];
+    ["Offset of field: mjModel_::dof_damping"][::core::mem::offset_of!(mjModel_, dof_damping) - 1464usize];
+    ["Offset of field: mjModel_::dof_invweight0"][::core::mem::offset_of!(mjModel_, dof_invweight0) - 1472usize];
     ["Offset of field: mjModel_::dof_M0"][::core::mem::offset_of!(mjModel_, dof_M0) - 1480usize];
-    ["Offset of field: mjModel_::geom_type"]
-        [::core::mem::offset_of!(mjModel_, geom_type) - 1488usize];
-    ["Offset of field: mjModel_::geom_contype"]
-        [::core::mem::offset_of!(mjModel_, geom_contype) - 1496usize];
-    ["Offset of field: mjModel_::geom_conaffinity"]
-        [::core::mem::offset_of!(mjModel_, geom_conaffinity) - 1504usize];
-    ["Offset of field: mjModel_::geom_condim"]
-        [::core::mem::offset_of!(mjModel_, geom_condim) - 1512usize];
-    ["Offset of field: mjModel_::geom_bodyid"]
-        [::core::mem::offset_of!(mjModel_, geom_bodyid) - 1520usize];
-    ["Offset of field: mjModel_::geom_dataid"]
-        [::core::mem::offset_of!(mjModel_, geom_dataid) - 1528usize];
-    ["Offset of field: mjModel_::geom_matid"]
-        [::core::mem::offset_of!(mjModel_, geom_matid) - 1536usize];
-    ["Offset of field: mjModel_::geom_group"]
-        [::core::mem::offset_of!(mjModel_, geom_group) - 1544usize];
-    ["Offset of field: mjModel_::geom_priority"]
-        [::core::mem::offset_of!(mjModel_, geom_priority) - 1552usize];
-    ["Offset of field: mjModel_::geom_sameframe"]
-        [::core::mem::offset_of!(mjModel_, geom_sameframe) - 1560usize];
-    ["Offset of field: mjModel_::geom_solmix"]
-        [::core::mem::offset_of!(mjModel_, geom_solmix) - 1568usize];
-    ["Offset of field: mjModel_::geom_solref"]
-        [::core::mem::offset_of!(mjModel_, geom_solref) - 1576usize];
-    ["Offset of field: mjModel_::geom_solimp"]
-        [::core::mem::offset_of!(mjModel_, geom_solimp) - 1584usize];
-    ["Offset of field: mjModel_::geom_size"]
-        [::core::mem::offset_of!(mjModel_, geom_size) - 1592usize];
-    ["Offset of field: mjModel_::geom_rbound"]
-        [::core::mem::offset_of!(mjModel_, geom_rbound) - 1600usize];
-    ["Offset of field: mjModel_::geom_pos"]
-        [::core::mem::offset_of!(mjModel_, geom_pos) - 1608usize];
-    ["Offset of field: mjModel_::geom_quat"]
-        [::core::mem::offset_of!(mjModel_, geom_quat) - 1616usize];
-    ["Offset of field: mjModel_::geom_friction"]
-        [::core::mem::offset_of!(mjModel_, geom_friction) - 1624usize];
-    ["Offset of field: mjModel_::geom_margin"]
-        [::core::mem::offset_of!(mjModel_, geom_margin) - 1632usize];
-    ["Offset of field: mjModel_::geom_gap"]
-        [::core::mem::offset_of!(mjModel_, geom_gap) - 1640usize];
-    ["Offset of field: mjModel_::geom_fluid"]
-        [::core::mem::offset_of!(mjModel_, geom_fluid) - 1648usize];
-    ["Offset of field: mjModel_::geom_user"]
-        [::core::mem::offset_of!(mjModel_, geom_user) - 1656usize];
-    ["Offset of field: mjModel_::geom_rgba"]
-        [::core::mem::offset_of!(mjModel_, geom_rgba) - 1664usize];
-    ["Offset of field: mjModel_::site_type"]
-        [::core::mem::offset_of!(mjModel_, site_type) - 1672usize];
-    ["Offset of field: mjModel_::site_bodyid"]
-        [::core::mem::offset_of!(mjModel_, site_bodyid) - 1680usize];
-    ["Offset of field: mjModel_::site_matid"]
-        [::core::mem::offset_of!(mjModel_, site_matid) - 1688usize];
-    ["Offset of field: mjModel_::site_group"]
-        [::core::mem::offset_of!(mjModel_, site_group) - 1696usize];
-    ["Offset of field: mjModel_::site_sameframe"]
-        [::core::mem::offset_of!(mjModel_, site_sameframe) - 1704usize];
-    ["Offset of field: mjModel_::site_size"]
-        [::core::mem::offset_of!(mjModel_, site_size) - 1712usize];
-    ["Offset of field: mjModel_::site_pos"]
-        [::core::mem::offset_of!(mjModel_, site_pos) - 1720usize];
-    ["Offset of field: mjModel_::site_quat"]
-        [::core::mem::offset_of!(mjModel_, site_quat) - 1728usize];
-    ["Offset of field: mjModel_::site_user"]
-        [::core::mem::offset_of!(mjModel_, site_user) - 1736usize];
-    ["Offset of field: mjModel_::site_rgba"]
-        [::core::mem::offset_of!(mjModel_, site_rgba) - 1744usize];
-    ["Offset of field: mjModel_::cam_mode"]
-        [::core::mem::offset_of!(mjModel_, cam_mode) - 1752usize];
-    ["Offset of field: mjModel_::cam_bodyid"]
-        [::core::mem::offset_of!(mjModel_, cam_bodyid) - 1760usize];
-    ["Offset of field: mjModel_::cam_targetbodyid"]
-        [::core::mem::offset_of!(mjModel_, cam_targetbodyid) - 1768usize];
+    ["Offset of field: mjModel_::geom_type"][::core::mem::offset_of!(mjModel_, geom_type) - 1488usize];
+    ["Offset of field: mjModel_::geom_contype"][::core::mem::offset_of!(mjModel_, geom_contype) - 1496usize];
+    ["Offset of field: mjModel_::geom_conaffinity"][::core::mem::offset_of!(mjModel_, geom_conaffinity) - 1504usize];
+    ["Offset of field: mjModel_::geom_condim"][::core::mem::offset_of!(mjModel_, geom_condim) - 1512usize];
+    ["Offset of field: mjModel_::geom_bodyid"][::core::mem::offset_of!(mjModel_, geom_bodyid) - 1520usize];
+    ["Offset of field: mjModel_::geom_dataid"][::core::mem::offset_of!(mjModel_, geom_dataid) - 1528usize];
+    ["Offset of field: mjModel_::geom_matid"][::core::mem::offset_of!(mjModel_, geom_matid) - 1536usize];
+    ["Offset of field: mjModel_::geom_group"][::core::mem::offset_of!(mjModel_, geom_group) - 1544usize];
+    ["Offset of field: mjModel_::geom_priority"][::core::mem::offset_of!(mjModel_, geom_priority) - 1552usize];
+    ["Offset of field: mjModel_::geom_sameframe"][::core::mem::offset_of!(mjModel_, geom_sameframe) - 1560usize];
+    ["Offset of field: mjModel_::geom_solmix"][::core::mem::offset_of!(mjModel_, geom_solmix) - 1568usize];
+    ["Offset of field: mjModel_::geom_solref"][::core::mem::offset_of!(mjModel_, geom_solref) - 1576usize];
+    ["Offset of field: mjModel_::geom_solimp"][::core::mem::offset_of!(mjModel_, geom_solimp) - 1584usize];
+    ["Offset of field: mjModel_::geom_size"][::core::mem::offset_of!(mjModel_, geom_size) - 1592usize];
+    ["Offset of field: mjModel_::geom_rbound"][::core::mem::offset_of!(mjModel_, geom_rbound) - 1600usize];
+    ["Offset of field: mjModel_::geom_pos"][::core::mem::offset_of!(mjModel_, geom_pos) - 1608usize];
+    ["Offset of field: mjModel_::geom_quat"][::core::mem::offset_of!(mjModel_, geom_quat) - 1616usize];
+    ["Offset of field: mjModel_::geom_friction"][::core::mem::offset_of!(mjModel_, geom_friction) - 1624usize];
+    ["Offset of field: mjModel_::geom_margin"][::core::mem::offset_of!(mjModel_, geom_margin) - 1632usize];
+    ["Offset of field: mjModel_::geom_gap"][::core::mem::offset_of!(mjModel_, geom_gap) - 1640usize];
+    ["Offset of field: mjModel_::geom_fluid"][::core::mem::offset_of!(mjModel_, geom_fluid) - 1648usize];
+    ["Offset of field: mjModel_::geom_user"][::core::mem::offset_of!(mjModel_, geom_user) - 1656usize];
+    ["Offset of field: mjModel_::geom_rgba"][::core::mem::offset_of!(mjModel_, geom_rgba) - 1664usize];
+    ["Offset of field: mjModel_::site_type"][::core::mem::offset_of!(mjModel_, site_type) - 1672usize];
+    ["Offset of field: mjModel_::site_bodyid"][::core::mem::offset_of!(mjModel_, site_bodyid) - 1680usize];
+    ["Offset of field: mjModel_::site_matid"][::core::mem::offset_of!(mjModel_, site_matid) - 1688usize];
+    ["Offset of field: mjModel_::site_group"][::core::mem::offset_of!(mjModel_, site_group) - 1696usize];
+    ["Offset of field: mjModel_::site_sameframe"][::core::mem::offset_of!(mjModel_, site_sameframe) - 1704usize];
+    ["Offset of field: mjModel_::site_size"][::core::mem::offset_of!(mjModel_, site_size) - 1712usize];
+    ["Offset of field: mjModel_::site_pos"][::core::mem::offset_of!(mjModel_, site_pos) - 1720usize];
+    ["Offset of field: mjModel_::site_quat"][::core::mem::offset_of!(mjModel_, site_quat) - 1728usize];
+    ["Offset of field: mjModel_::site_user"][::core::mem::offset_of!(mjModel_, site_user) - 1736usize];
+    ["Offset of field: mjModel_::site_rgba"][::core::mem::offset_of!(mjModel_, site_rgba) - 1744usize];
+    ["Offset of field: mjModel_::cam_mode"][::core::mem::offset_of!(mjModel_, cam_mode) - 1752usize];
+    ["Offset of field: mjModel_::cam_bodyid"][::core::mem::offset_of!(mjModel_, cam_bodyid) - 1760usize];
+    ["Offset of field: mjModel_::cam_targetbodyid"][::core::mem::offset_of!(mjModel_, cam_targetbodyid) - 1768usize];
     ["Offset of field: mjModel_::cam_pos"][::core::mem::offset_of!(mjModel_, cam_pos) - 1776usize];
-    ["Offset of field: mjModel_::cam_quat"]
-        [::core::mem::offset_of!(mjModel_, cam_quat) - 1784usize];
-    ["Offset of field: mjModel_::cam_poscom0"]
-        [::core::mem::offset_of!(mjModel_, cam_poscom0) - 1792usize];
-    ["Offset of field: mjModel_::cam_pos0"]
-        [::core::mem::offset_of!(mjModel_, cam_pos0) - 1800usize];
-    ["Offset of field: mjModel_::cam_mat0"]
-        [::core::mem::offset_of!(mjModel_, cam_mat0) - 1808usize];
-    ["Offset of field: mjModel_::cam_fovy"]
-        [::core::mem::offset_of!(mjModel_, cam_fovy) - 1816usize];
+    ["Offset of field: mjModel_::cam_quat"][::core::mem::offset_of!(mjModel_, cam_quat) - 1784usize];
+    ["Offset of field: mjModel_::cam_poscom0"][::core::mem::offset_of!(mjModel_, cam_poscom0) - 1792usize];
+    ["Offset of field: mjModel_::cam_pos0"][::core::mem::offset_of!(mjModel_, cam_pos0) - 1800usize];
+    ["Offset of field: mjModel_::cam_mat0"][::core::mem::offset_of!(mjModel_, cam_mat0) - 1808usize];
+    ["Offset of field: mjModel_::cam_fovy"][::core::mem::offset_of!(mjModel_, cam_fovy) - 1816usize];
     ["Offset of field: mjModel_::cam_ipd"][::core::mem::offset_of!(mjModel_, cam_ipd) - 1824usize];
-    ["Offset of field: mjModel_::cam_user"]
-        [::core::mem::offset_of!(mjModel_, cam_user) - 1832usize];
-    ["Offset of field: mjModel_::light_mode"]
-        [::core::mem::offset_of!(mjModel_, light_mode) - 1840usize];
-    ["Offset of field: mjModel_::light_bodyid"]
-        [::core::mem::offset_of!(mjModel_, light_bodyid) - 1848usize];
+    ["Offset of field: mjModel_::cam_user"][::core::mem::offset_of!(mjModel_, cam_user) - 1832usize];
+    ["Offset of field: mjModel_::light_mode"][::core::mem::offset_of!(mjModel_, light_mode) - 1840usize];
+    ["Offset of field: mjModel_::light_bodyid"][::core::mem::offset_of!(mjModel_, light_bodyid) - 1848usize];
     ["Offset of field: mjModel_::light_targetbodyid"]
         [::core::mem::offset_of!(mjModel_, light_targetbodyid) - 1856usize];
-    ["Offset of field: mjModel_::light_directional"]
-        [::core::mem::offset_of!(mjModel_, light_directional) - 1864usize];
-    ["Offset of field: mjModel_::light_castshadow"]
-        [::core::mem::offset_of!(mjModel_, light_castshadow) - 1872usize];
-    ["Offset of field: mjModel_::light_active"]
-        [::core::mem::offset_of!(mjModel_, light_active) - 1880usize];
-    ["Offset of field: mjModel_::light_pos"]
-        [::core::mem::offset_of!(mjModel_, light_pos) - 1888usize];
-    ["Offset of field: mjModel_::light_dir"]
-        [::core::mem::offset_of!(mjModel_, light_dir) - 1896usize];
-    ["Offset of field: mjModel_::light_poscom0"]
-        [::core::mem::offset_of!(mjModel_, light_poscom0) - 1904usize];
-    ["Offset of field: mjModel_::light_pos0"]
-        [::core::mem::offset_of!(mjModel_, light_pos0) - 1912usize];
-    ["Offset of field: mjModel_::light_dir0"]
-        [::core::mem::offset_of!(mjModel_, light_dir0) - 1920usize];
-    ["Offset of field: mjModel_::light_attenuation"]
-        [::core::mem::offset_of!(mjModel_, light_attenuation) - 1928usize];
-    ["Offset of field: mjModel_::light_cutoff"]
-        [::core::mem::offset_of!(mjModel_, light_cutoff) - 1936usize];
-    ["Offset of field: mjModel_::light_exponent"]
-        [::core::mem::offset_of!(mjModel_, light_exponent) - 1944usize];
-    ["Offset of field: mjModel_::light_ambient"]
-        [::core::mem::offset_of!(mjModel_, light_ambient) - 1952usize];
-    ["Offset of field: mjModel_::light_diffuse"]
-        [::core::mem::offset_of!(mjModel_, light_diffuse) - 1960usize];
-    ["Offset of field: mjModel_::light_specular"]
-        [::core::mem::offset_of!(mjModel_, light_specular) - 1968usize];
-    ["Offset of field: mjModel_::mesh_vertadr"]
-        [::core::mem::offset_of!(mjModel_, mesh_vertadr) - 1976usize];
-    ["Offset of field: mjModel_::mesh_vertnum"]
-        [::core::mem::offset_of!(mjModel_, mesh_vertnum) - 1984usize];
-    ["Offset of field: mjModel_::mesh_texcoordadr"]
-        [::core::mem::offset_of!(mjModel_, mesh_texcoordadr) - 1992usize];
-    ["Offset of field: mjModel_::mesh_faceadr"]
-        [::core::mem::offset_of!(mjModel_, mesh_faceadr) - 2000usize];
-    ["Offset of field: mjModel_::mesh_facenum"]
-        [::core::mem::offset_of!(mjModel_, mesh_facenum) - 2008usize];
-    ["Offset of field: mjModel_::mesh_graphadr"]
-        [::core::mem::offset_of!(mjModel_, mesh_graphadr) - 2016usize];
-    ["Offset of field: mjModel_::mesh_vert"]
-        [::core::mem::offset_of!(mjModel_, mesh_vert) - 2024usize];
-    ["Offset of field: mjModel_::mesh_normal"]
-        [::core::mem::offset_of!(mjModel_, mesh_normal) - 2032usize];
-    ["Offset of field: mjModel_::mesh_texcoord"]
-        [::core::mem::offset_of!(mjModel_, mesh_texcoord) - 2040usize];
-    ["Offset of field: mjModel_::mesh_face"]
-        [::core::mem::offset_of!(mjModel_, mesh_face) - 2048usize];
-    ["Offset of field: mjModel_::mesh_graph"]
-        [::core::mem::offset_of!(mjModel_, mesh_graph) - 2056usize];
-    ["Offset of field: mjModel_::skin_matid"]
-        [::core::mem::offset_of!(mjModel_, skin_matid) - 2064usize];
-    ["Offset of field: mjModel_::skin_group"]
-        [::core::mem::offset_of!(mjModel_, skin_group) - 2072usize];
-    ["Offset of field: mjModel_::skin_rgba"]
-        [::core::mem::offset_of!(mjModel_, skin_rgba) - 2080usize];
-    ["Offset of field: mjModel_::skin_inflate"]
-        [::core::mem::offset_of!(mjModel_, skin_inflate) - 2088usize];
-    ["Offset of field: mjModel_::skin_vertadr"]
-        [::core::mem::offset_of!(mjModel_, skin_vertadr) - 2096usize];
-    ["Offset of field: mjModel_::skin_vertnum"]
-        [::core::mem::offset_of!(mjModel_, skin_vertnum) - 2104usize];
-    ["Offset of field: mjModel_::skin_texcoordadr"]
-        [::core::mem::offset_of!(mjModel_, skin_texcoordadr) - 2112usize];
-    ["Offset of field: mjModel_::skin_faceadr"]
-        [::core::mem::offset_of!(mjModel_, skin_faceadr) - 2120usize];
-    ["Offset of field: mjModel_::skin_facenum"]
-        [::core::mem::offset_of!(mjModel_, skin_facenum) - 2128usize];
-    ["Offset of field: mjModel_::skin_boneadr"]
-        [::core::mem::offset_of!(mjModel_, skin_boneadr) - 2136usize];
-    ["Offset of field: mjModel_::skin_bonenum"]
-        [::core::mem::offset_of!(mjModel_, skin_bonenum) - 2144usize];
-    ["Offset of field: mjModel_::skin_vert"]
-        [::core::mem::offset_of!(mjModel_, skin_vert) - 2152usize];
-    ["Offset of field: mjModel_::skin_texcoord"]
-        [::core::mem::offset_of!(mjModel_, skin_texcoord) - 2160usize];
-    ["Offset of field: mjModel_::skin_face"]
-        [::core::mem::offset_of!(mjModel_, skin_face) - 2168usize];
-    ["Offset of field: mjModel_::skin_bonevertadr"]
-        [::core::mem::offset_of!(mjModel_, skin_bonevertadr) - 2176usize];
-    ["Offset of field: mjModel_::skin_bonevertnum"]
-        [::core::mem::offset_of!(mjModel_, skin_bonevertnum) - 2184usize];
-    ["Offset of field: mjModel_::skin_bonebindpos"]
-        [::core::mem::offset_of!(mjModel_, skin_bonebindpos) - 2192usize];
-    ["Offset of field: mjModel_::skin_bonebindquat"]
-        [::core::mem::offset_of!(mjModel_, skin_bonebindquat) - 2200usize];
-    ["Offset of field: mjModel_::skin_bonebodyid"]
-        [::core::mem::offset_of!(mjModel_, skin_bonebodyid) - 2208usize];
-    ["Offset of field: mjModel_::skin_bonevertid"]
-        [::core::mem::offset_of!(mjModel_, skin_bonevertid) - 2216usize];
+    ["Offset of field: mjModel_::light_directional"][::core::mem::offset_of!(mjModel_, light_directional) - 1864usize];
+    ["Offset of field: mjModel_::light_castshadow"][::core::mem::offset_of!(mjModel_, light_castshadow) - 1872usize];
+    ["Offset of field: mjModel_::light_active"][::core::mem::offset_of!(mjModel_, light_active) - 1880usize];
+    ["Offset of field: mjModel_::light_pos"][::core::mem::offset_of!(mjModel_, light_pos) - 1888usize];
+    ["Offset of field: mjModel_::light_dir"][::core::mem::offset_of!(mjModel_, light_dir) - 1896usize];
+    ["Offset of field: mjModel_::light_poscom0"][::core::mem::offset_of!(mjModel_, light_poscom0) - 1904usize];
+    ["Offset of field: mjModel_::light_pos0"][::core::mem::offset_of!(mjModel_, light_pos0) - 1912usize];
+    ["Offset of field: mjModel_::light_dir0"][::core::mem::offset_of!(mjModel_, light_dir0) - 1920usize];
+    ["Offset of field: mjModel_::light_attenuation"][::core::mem::offset_of!(mjModel_, light_attenuation) - 1928usize];
+    ["Offset of field: mjModel_::light_cutoff"][::core::mem::offset_of!(mjModel_, light_cutoff) - 1936usize];
+    ["Offset of field: mjModel_::light_exponent"][::core::mem::offset_of!(mjModel_, light_exponent) - 1944usize];
+    ["Offset of field: mjModel_::light_ambient"][::core::mem::offset_of!(mjModel_, light_ambient) - 1952usize];
+    ["Offset of field: mjModel_::light_diffuse"][::core::mem::offset_of!(mjModel_, light_diffuse) - 1960usize];
+    ["Offset of field: mjModel_::light_specular"][::core::mem::offset_of!(mjModel_, light_specular) - 1968usize];
+    ["Offset of field: mjModel_::mesh_vertadr"][::core::mem::offset_of!(mjModel_, mesh_vertadr) - 1976usize];
+    ["Offset of field: mjModel_::mesh_vertnum"][::core::mem::offset_of!(mjModel_, mesh_vertnum) - 1984usize];
+    ["Offset of field: mjModel_::mesh_texcoordadr"][::core::mem::offset_of!(mjModel_, mesh_texcoordadr) - 1992usize];
+    ["Offset of field: mjModel_::mesh_faceadr"][::core::mem::offset_of!(mjModel_, mesh_faceadr) - 2000usize];
+    ["Offset of field: mjModel_::mesh_facenum"][::core::mem::offset_of!(mjModel_, mesh_facenum) - 2008usize];
+    ["Offset of field: mjModel_::mesh_graphadr"][::core::mem::offset_of!(mjModel_, mesh_graphadr) - 2016usize];
+    ["Offset of field: mjModel_::mesh_vert"][::core::mem::offset_of!(mjModel_, mesh_vert) - 2024usize];
+    ["Offset of field: mjModel_::mesh_normal"][::core::mem::offset_of!(mjModel_, mesh_normal) - 2032usize];
+    ["Offset of field: mjModel_::mesh_texcoord"][::core::mem::offset_of!(mjModel_, mesh_texcoord) - 2040usize];
+    ["Offset of field: mjModel_::mesh_face"][::core::mem::offset_of!(mjModel_, mesh_face) - 2048usize];
+    ["Offset of field: mjModel_::mesh_graph"][::core::mem::offset_of!(mjModel_, mesh_graph) - 2056usize];
+    ["Offset of field: mjModel_::skin_matid"][::core::mem::offset_of!(mjModel_, skin_matid) - 2064usize];
+    ["Offset of field: mjModel_::skin_group"][::core::mem::offset_of!(mjModel_, skin_group) - 2072usize];
+    ["Offset of field: mjModel_::skin_rgba"][::core::mem::offset_of!(mjModel_, skin_rgba) - 2080usize];
+    ["Offset of field: mjModel_::skin_inflate"][::core::mem::offset_of!(mjModel_, skin_inflate) - 2088usize];
+    ["Offset of field: mjModel_::skin_vertadr"][::core::mem::offset_of!(mjModel_, skin_vertadr) - 2096usize];
+    ["Offset of field: mjModel_::skin_vertnum"][::core::mem::offset_of!(mjModel_, skin_vertnum) - 2104usize];
+    ["Offset of field: mjModel_::skin_texcoordadr"][::core::mem::offset_of!(mjModel_, skin_texcoordadr) - 2112usize];
+    ["Offset of field: mjModel_::skin_faceadr"][::core::mem::offset_of!(mjModel_, skin_faceadr) - 2120usize];
+    ["Offset of field: mjModel_::skin_facenum"][::core::mem::offset_of!(mjModel_, skin_facenum) - 2128usize];
+    ["Offset of field: mjModel_::skin_boneadr"][::core::mem::offset_of!(mjModel_, skin_boneadr) - 2136usize];
+    ["Offset of field: mjModel_::skin_bonenum"][::core::mem::offset_of!(mjModel_, skin_bonenum) - 2144usize];
+    ["Offset of field: mjModel_::skin_vert"][::core::mem::offset_of!(mjModel_, skin_vert) - 2152usize];
+    ["Offset of field: mjModel_::skin_texcoord"][::core::mem::offset_of!(mjModel_, skin_texcoord) - 2160usize];
+    ["Offset of field: mjModel_::skin_face"][::core::mem::offset_of!(mjModel_, skin_face) - 2168usize];
+    ["Offset of field: mjModel_::skin_bonevertadr"][::core::mem::offset_of!(mjModel_, skin_bonevertadr) - 2176usize];
+    ["Offset of field: mjModel_::skin_bonevertnum"][::core::mem::offset_of!(mjModel_, skin_bonevertnum) - 2184usize];
+    ["Offset of field: mjModel_::skin_bonebindpos"][::core::mem::offset_of!(mjModel_, skin_bonebindpos) - 2192usize];
+    ["Offset of field: mjModel_::skin_bonebindquat"][::core::mem::offset_of!(mjModel_, skin_bonebindquat) - 2200usize];
+    ["Offset of field: mjModel_::skin_bonebodyid"][::core::mem::offset_of!(mjModel_, skin_bonebodyid) - 2208usize];
+    ["Offset of field: mjModel_::skin_bonevertid"][::core::mem::offset_of!(mjModel_, skin_bonevertid) - 2216usize];
     ["Offset of field: mjModel_::skin_bonevertweight"]
         [::core::mem::offset_of!(mjModel_, skin_bonevertweight) - 2224usize];
-    ["Offset of field: mjModel_::hfield_size"]
-        [::core::mem::offset_of!(mjModel_, hfield_size) - 2232usize];
-    ["Offset of field: mjModel_::hfield_nrow"]
-        [::core::mem::offset_of!(mjModel_, hfield_nrow) - 2240usize];
-    ["Offset of field: mjModel_::hfield_ncol"]
-        [::core::mem::offset_of!(mjModel_, hfield_ncol) - 2248usize];
-    ["Offset of field: mjModel_::hfield_adr"]
-        [::core::mem::offset_of!(mjModel_, hfield_adr) - 2256usize];
-    ["Offset of field: mjModel_::hfield_data"]
-        [::core::mem::offset_of!(mjModel_, hfield_data) - 2264usize];
-    ["Offset of field: mjModel_::tex_type"]
-        [::core::mem::offset_of!(mjModel_, tex_type) - 2272usize];
-    ["Offset of field: mjModel_::tex_height"]
-        [::core::mem::offset_of!(mjModel_, tex_height) - 2280usize];
-    ["Offset of field: mjModel_::tex_width"]
-        [::core::mem::offset_of!(mjModel_, tex_width) - 2288usize];
+    ["Offset of field: mjModel_::hfield_size"][::core::mem::offset_of!(mjModel_, hfield_size) - 2232usize];
+    ["Offset of field: mjModel_::hfield_nrow"][::core::mem::offset_of!(mjModel_, hfield_nrow) - 2240usize];
+    ["Offset of field: mjModel_::hfield_ncol"][::core::mem::offset_of!(mjModel_, hfield_ncol) - 2248usize];
+    ["Offset of field: mjModel_::hfield_adr"][::core::mem::offset_of!(mjModel_, hfield_adr) - 2256usize];
+    ["Offset of field: mjModel_::hfield_data"][::core::mem::offset_of!(mjModel_, hfield_data) - 2264usize];
+    ["Offset of field: mjModel_::tex_type"][::core::mem::offset_of!(mjModel_, tex_type) - 2272usize];
+    ["Offset of field: mjModel_::tex_height"][::core::mem::offset_of!(mjModel_, tex_height) - 2280usize];
+    ["Offset of field: mjModel_::tex_width"][::core::mem::offset_of!(mjModel_, tex_width) - 2288usize];
     ["Offset of field: mjModel_::tex_adr"][::core::mem::offset_of!(mjModel_, tex_adr) - 2296usize];
     ["Offset of field: mjModel_::tex_rgb"][::core::mem::offset_of!(mjModel_, tex_rgb) - 2304usize];
-    ["Offset of field: mjModel_::mat_texid"]
-        [::core::mem::offset_of!(mjModel_, mat_texid) - 2312usize];
-    ["Offset of field: mjModel_::mat_texuniform"]
-        [::core::mem::offset_of!(mjModel_, mat_texuniform) - 2320usize];
-    ["Offset of field: mjModel_::mat_texrepeat"]
-        [::core::mem::offset_of!(mjModel_, mat_texrepeat) - 2328usize];
-    ["Offset of field: mjModel_::mat_emission"]
-        [::core::mem::offset_of!(mjModel_, mat_emission) - 2336usize];
-    ["Offset of field: mjModel_::mat_specular"]
-        [::core::mem::offset_of!(mjModel_, mat_specular) - 2344usize];
-    ["Offset of field: mjModel_::mat_shininess"]
-        [::core::mem::offset_of!(mjModel_, mat_shininess) - 2352usize];
-    ["Offset of field: mjModel_::mat_reflectance"]
-        [::core::mem::offset_of!(mjModel_, mat_reflectance) - 2360usize];
-    ["Offset of field: mjModel_::mat_rgba"]
-        [::core::mem::offset_of!(mjModel_, mat_rgba) - 2368usize];
-    ["Offset of field: mjModel_::pair_dim"]
-        [::core::mem::offset_of!(mjModel_, pair_dim) - 2376usize];
-    ["Offset of field: mjModel_::pair_geom1"]
-        [::core::mem::offset_of!(mjModel_, pair_geom1) - 2384usize];
-    ["Offset of field: mjModel_::pair_geom2"]
-        [::core::mem::offset_of!(mjModel_, pair_geom2) - 2392usize];
-    ["Offset of field: mjModel_::pair_signature"]
-        [::core::mem::offset_of!(mjModel_, pair_signature) - 2400usize];
-    ["Offset of field: mjModel_::pair_solref"]
-        [::core::mem::offset_of!(mjModel_, pair_solref) - 2408usize];
-    ["Offset of field: mjModel_::pair_solimp"]
-        [::core::mem::offset_of!(mjModel_, pair_solimp) - 2416usize];
-    ["Offset of field: mjModel_::pair_margin"]
-        [::core::mem::offset_of!(mjModel_, pair_margin) - 2424usize];
-    ["Offset of field: mjModel_::pair_gap"]
-        [::core::mem::offset_of!(mjModel_, pair_gap) - 2432usize];
-    ["Offset of field: mjModel_::pair_friction"]
-        [::core::mem::offset_of!(mjModel_, pair_friction) - 2440usize];
-    ["Offset of field: mjModel_::exclude_signature"]
-        [::core::mem::offset_of!(mjModel_, exclude_signature) - 2448usize];
+    ["Offset of field: mjModel_::mat_texid"][::core::mem::offset_of!(mjModel_, mat_texid) - 2312usize];
+    ["Offset of field: mjModel_::mat_texuniform"][::core::mem::offset_of!(mjModel_, mat_texuniform) - 2320usize];
+    ["Offset of field: mjModel_::mat_texrepeat"][::core::mem::offset_of!(mjModel_, mat_texrepeat) - 2328usize];
+    ["Offset of field: mjModel_::mat_emission"][::core::mem::offset_of!(mjModel_, mat_emission) - 2336usize];
+    ["Offset of field: mjModel_::mat_specular"][::core::mem::offset_of!(mjModel_, mat_specular) - 2344usize];
+    ["Offset of field: mjModel_::mat_shininess"][::core::mem::offset_of!(mjModel_, mat_shininess) - 2352usize];
+    ["Offset of field: mjModel_::mat_reflectance"][::core::mem::offset_of!(mjModel_, mat_reflectance) - 2360usize];
+    ["Offset of field: mjModel_::mat_rgba"][::core::mem::offset_of!(mjModel_, mat_rgba) - 2368usize];
+    ["Offset of field: mjModel_::pair_dim"][::core::mem::offset_of!(mjModel_, pair_dim) - 2376usize];
+    ["Offset of field: mjModel_::pair_geom1"][::core::mem::offset_of!(mjModel_, pair_geom1) - 2384usize];
+    ["Offset of field: mjModel_::pair_geom2"][::core::mem::offset_of!(mjModel_, pair_geom2) - 2392usize];
+    ["Offset of field: mjModel_::pair_signature"][::core::mem::offset_of!(mjModel_, pair_signature) - 2400usize];
+    ["Offset of field: mjModel_::pair_solref"][::core::mem::offset_of!(mjModel_, pair_solref) - 2408usize];
+    ["Offset of field: mjModel_::pair_solimp"][::core::mem::offset_of!(mjModel_, pair_solimp) - 2416usize];
+    ["Offset of field: mjModel_::pair_margin"][::core::mem::offset_of!(mjModel_, pair_margin) - 2424usize];
+    ["Offset of field: mjModel_::pair_gap"][::core::mem::offset_of!(mjModel_, pair_gap) - 2432usize];
+    ["Offset of field: mjModel_::pair_friction"][::core::mem::offset_of!(mjModel_, pair_friction) - 2440usize];
+    ["Offset of field: mjModel_::exclude_signature"][::core::mem::offset_of!(mjModel_, exclude_signature) - 2448usize];
     ["Offset of field: mjModel_::eq_type"][::core::mem::offset_of!(mjModel_, eq_type) - 2456usize];
-    ["Offset of field: mjModel_::eq_obj1id"]
-        [::core::mem::offset_of!(mjModel_, eq_obj1id) - 2464usize];
-    ["Offset of field: mjModel_::eq_obj2id"]
-        [::core::mem::offset_of!(mjModel_, eq_obj2id) - 2472usize];
-    ["Offset of field: mjModel_::eq_active"]
-        [::core::mem::offset_of!(mjModel_, eq_active) - 2480usize];
-    ["Offset of field: mjModel_::eq_solref"]
-        [::core::mem::offset_of!(mjModel_, eq_solref) - 2488usize];
-    ["Offset of field: mjModel_::eq_solimp"]
-        [::core::mem::offset_of!(mjModel_, eq_solimp) - 2496usize];
+    ["Offset of field: mjModel_::eq_obj1id"][::core::mem::offset_of!(mjModel_, eq_obj1id) - 2464usize];
+    ["Offset of field: mjModel_::eq_obj2id"][::core::mem::offset_of!(mjModel_, eq_obj2id) - 2472usize];
+    ["Offset of field: mjModel_::eq_active"][::core::mem::offset_of!(mjModel_, eq_active) - 2480usize];
+    ["Offset of field: mjModel_::eq_solref"][::core::mem::offset_of!(mjModel_, eq_solref) - 2488usize];
+    ["Offset of field: mjModel_::eq_solimp"][::core::mem::offset_of!(mjModel_, eq_solimp) - 2496usize];
     ["Offset of field: mjModel_::eq_data"][::core::mem::offset_of!(mjModel_, eq_data) - 2504usize];
-    ["Offset of field: mjModel_::tendon_adr"]
-        [::core::mem::offset_of!(mjModel_, tendon_adr) - 2512usize];
-    ["Offset of field: mjModel_::tendon_num"]
-        [::core::mem::offset_of!(mjModel_, tendon_num) - 2520usize];
-    ["Offset of field: mjModel_::tendon_matid"]
-        [::core::mem::offset_of!(mjModel_, tendon_matid) - 2528usize];
-    ["Offset of field: mjModel_::tendon_group"]
-        [::core::mem::offset_of!(mjModel_, tendon_group) - 2536usize];
-    ["Offset of field: mjModel_::tendon_limited"]
-        [::core::mem::offset_of!(mjModel_, tendon_limited) - 2544usize];
-    ["Offset of field: mjModel_::tendon_width"]
-        [::core::mem::offset_of!(mjModel_, tendon_width) - 2552usize];
-    ["Offset of field: mjModel_::tendon_solref_lim"]
-        [::core::mem::offset_of!(mjModel_, tendon_solref_lim) - 2560usize];
-    ["Offset of field: mjModel_::tendon_solimp_lim"]
-        [::core::mem::offset_of!(mjModel_, tendon_solimp_lim) - 2568usize];
-    ["Offset of field: mjModel_::tendon_solref_fri"]
-        [::core::mem::offset_of!(mjModel_, tendon_solref_fri) - 2576usize];
-    ["Offset of field: mjModel_::tendon_solimp_fri"]
-        [::core::mem::offset_of!(mjModel_, tendon_solimp_fri) - 2584usize];
-    ["Offset of field: mjModel_::tendon_range"]
-        [::core::mem::offset_of!(mjModel_, tendon_range) - 2592usize];
-    ["Offset of field: mjModel_::tendon_margin"]
-        [::core::mem::offset_of!(mjModel_, tendon_margin) - 2600usize];
-    ["Offset of field: mjModel_::tendon_stiffness"]
-        [::core::mem::offset_of!(mjModel_, tendon_stiffness) - 2608usize];
-    ["Offset of field: mjModel_::tendon_damping"]
-        [::core::mem::offset_of!(mjModel_, tendon_damping) - 2616usize];
+    ["Offset of field: mjModel_::tendon_adr"][::core::mem::offset_of!(mjModel_, tendon_adr) - 2512usize];
+    ["Offset of field: mjModel_::tendon_num"][::core::mem::offset_of!(mjModel_, tendon_num) - 2520usize];
+    ["Offset of field: mjModel_::tendon_matid"][::core::mem::offset_of!(mjModel_, tendon_matid) - 2528usize];
+    ["Offset of field: mjModel_::tendon_group"][::core::mem::offset_of!(mjModel_, tendon_group) - 2536usize];
+    ["Offset of field: mjModel_::tendon_limited"][::core::mem::offset_of!(mjModel_, tendon_limited) - 2544usize];
+    ["Offset of field: mjModel_::tendon_width"][::core::mem::offset_of!(mjModel_, tendon_width) - 2552usize];
+    ["Offset of field: mjModel_::tendon_solref_lim"][::core::mem::offset_of!(mjModel_, tendon_solref_lim) - 2560usize];
+    ["Offset of field: mjModel_::tendon_solimp_lim"][::core::mem::offset_of!(mjModel_, tendon_solimp_lim) - 2568usize];
+    ["Offset of field: mjModel_::tendon_solref_fri"][::core::mem::offset_of!(mjModel_, tendon_solref_fri) - 2576usize];
+    ["Offset of field: mjModel_::tendon_solimp_fri"][::core::mem::offset_of!(mjModel_, tendon_solimp_fri) - 2584usize];
+    ["Offset of field: mjModel_::tendon_range"][::core::mem::offset_of!(mjModel_, tendon_range) - 2592usize];
+    ["Offset of field: mjModel_::tendon_margin"][::core::mem::offset_of!(mjModel_, tendon_margin) - 2600usize];
+    ["Offset of field: mjModel_::tendon_stiffness"][::core::mem::offset_of!(mjModel_, tendon_stiffness) - 2608usize];
+    ["Offset of field: mjModel_::tendon_damping"][::core::mem::offset_of!(mjModel_, tendon_damping) - 2616usize];
     ["Offset of field: mjModel_::tendon_frictionloss"]
         [::core::mem::offset_of!(mjModel_, tendon_frictionloss) - 2624usize];
     ["Offset of field: mjModel_::tendon_lengthspring"]
         [::core::mem::offset_of!(mjModel_, tendon_lengthspring) - 2632usize];
-    ["Offset of field: mjModel_::tendon_length0"]
-        [::core::mem::offset_of!(mjModel_, tendon_length0) - 2640usize];
-    ["Offset of field: mjModel_::tendon_invweight0"]
-        [::core::mem::offset_of!(mjModel_, tendon_invweight0) - 2648usize];
-    ["Offset of field: mjModel_::tendon_user"]
-        [::core::mem::offset_of!(mjModel_, tendon_user) - 2656usize];
-    ["Offset of field: mjModel_::tendon_rgba"]
-        [::core::mem::offset_of!(mjModel_, tendon_rgba) - 2664usize];
-    ["Offset of field: mjModel_::wrap_type"]
-        [::core::mem::offset_of!(mjModel_, wrap_type) - 2672usize];
-    ["Offset of field: mjModel_::wrap_objid"]
-        [::core::mem::offset_of!(mjModel_, wrap_objid) - 2680usize];
-    ["Offset of field: mjModel_::wrap_prm"]
-        [::core::mem::offset_of!(mjModel_, wrap_prm) - 2688usize];
-    ["Offset of field: mjModel_::actuator_trntype"]
-        [::core::mem::offset_of!(mjModel_, actuator_trntype) - 2696usize];
-    ["Offset of field: mjModel_::actuator_dyntype"]
-        [::core::mem::offset_of!(mjModel_, actuator_dyntype) - 2704usize];
-    ["Offset of field: mjModel_::actuator_gaintype"]
-        [::core::mem::offset_of!(mjModel_, actuator_gaintype) - 2712usize];
-    ["Offset of field: mjModel_::actuator_biastype"]
-        [::core::mem::offset_of!(mjModel_, actuator_biastype) - 2720usize];
-    ["Offset of field: mjModel_::actuator_trnid"]
-        [::core::mem::offset_of!(mjModel_, actuator_trnid) - 2728usize];
-    ["Offset of field: mjModel_::actuator_group"]
-        [::core::mem::offset_of!(mjModel_, actuator_group) - 2736usize];
+    ["Offset of field: mjModel_::tendon_length0"][::core::mem::offset_of!(mjModel_, tendon_length0) - 2640usize];
+    ["Offset of field: mjModel_::tendon_invweight0"][::core::mem::offset_of!(mjModel_, tendon_invweight0) - 2648usize];
+    ["Offset of field: mjModel_::tendon_user"][::core::mem::offset_of!(mjModel_, tendon_user) - 2656usize];
+    ["Offset of field: mjModel_::tendon_rgba"][::core::mem::offset_of!(mjModel_, tendon_rgba) - 2664usize];
+    ["Offset of field: mjModel_::wrap_type"][::core::mem::offset_of!(mjModel_, wrap_type) - 2672usize];
+    ["Offset of field: mjModel_::wrap_objid"][::core::mem::offset_of!(mjModel_, wrap_objid) - 2680usize];
+    ["Offset of field: mjModel_::wrap_prm"][::core::mem::offset_of!(mjModel_, wrap_prm) - 2688usize];
+    ["Offset of field: mjModel_::actuator_trntype"][::core::mem::offset_of!(mjModel_, actuator_trntype) - 2696usize];
+    ["Offset of field: mjModel_::actuator_dyntype"][::core::mem::offset_of!(mjModel_, actuator_dyntype) - 2704usize];
+    ["Offset of field: mjModel_::actuator_gaintype"][::core::mem::offset_of!(mjModel_, actuator_gaintype) - 2712usize];
+    ["Offset of field: mjModel_::actuator_biastype"][::core::mem::offset_of!(mjModel_, actuator_biastype) - 2720usize];
+    ["Offset of field: mjModel_::actuator_trnid"][::core::mem::offset_of!(mjModel_, actuator_trnid) - 2728usize];
+    ["Offset of field: mjModel_::actuator_group"][::core::mem::offset_of!(mjModel_, actuator_group) - 2736usize];
     ["Offset of field: mjModel_::actuator_ctrllimited"]
         [::core::mem::offset_of!(mjModel_, actuator_ctrllimited) - 2744usize];
     ["Offset of field: mjModel_::actuator_forcelimited"]
         [::core::mem::offset_of!(mjModel_, actuator_forcelimited) - 2752usize];
     ["Offset of field: mjModel_::actuator_actlimited"]
         [::core::mem::offset_of!(mjModel_, actuator_actlimited) - 2760usize];
-    ["Offset of field: mjModel_::actuator_dynprm"]
-        [::core::mem::offset_of!(mjModel_, actuator_dynprm) - 2768usize];
-    ["Offset of field: mjModel_::actuator_gainprm"]
-        [::core::mem::offset_of!(mjModel_, actuator_gainprm) - 2776usize];
-    ["Offset of field: mjModel_::actuator_biasprm"]
-        [::core::mem::offset_of!(mjModel_, actuator_biasprm) - 2784usize];
+    ["Offset of field: mjModel_::actuator_dynprm"][::core::mem::offset_of!(mjModel_, actuator_dynprm) - 2768usize];
+    ["Offset of field: mjModel_::actuator_gainprm"][::core::mem::offset_of!(mjModel_, actuator_gainprm) - 2776usize];
+    ["Offset of field: mjModel_::actuator_biasprm"][::core::mem::offset_of!(mjModel_, actuator_biasprm) - 2784usize];
     ["Offset of field: mjModel_::actuator_ctrlrange"]
         [::core::mem::offset_of!(mjModel_, actuator_ctrlrange) - 2792usize];
     ["Offset of field: mjModel_::actuator_forcerange"]
         [::core::mem::offset_of!(mjModel_, actuator_forcerange) - 2800usize];
-    ["Offset of field: mjModel_::actuator_actrange"]
-        [::core::mem::offset_of!(mjModel_, actuator_actrange) - 2808usize];
-    ["Offset of field: mjModel_::actuator_gear"]
-        [::core::mem::offset_of!(mjModel_, actuator_gear) - 2816usize];
+    ["Offset of field: mjModel_::actuator_actrange"][::core::mem::offset_of!(mjModel_, actuator_actrange) - 2808usize];
+    ["Offset of field: mjModel_::actuator_gear"][::core::mem::offset_of!(mjModel_, actuator_gear) - 2816usize];
     ["Offset of field: mjModel_::actuator_cranklength"]
         [::core::mem::offset_of!(mjModel_, actuator_cranklength) - 2824usize];
-    ["Offset of field: mjModel_::actuator_acc0"]
-        [::core::mem::offset_of!(mjModel_, actuator_acc0) - 2832usize];
-    ["Offset of field: mjModel_::actuator_length0"]
-        [::core::mem::offset_of!(mjModel_, actuator_length0) - 2840usize];
+    ["Offset of field: mjModel_::actuator_acc0"][::core::mem::offset_of!(mjModel_, actuator_acc0) - 2832usize];
+    ["Offset of field: mjModel_::actuator_length0"][::core::mem::offset_of!(mjModel_, actuator_length0) - 2840usize];
     ["Offset of field: mjModel_::actuator_lengthrange"]
         [::core::mem::offset_of!(mjModel_, actuator_lengthrange) - 2848usize];
-    ["Offset of field: mjModel_::actuator_user"]
-        [::core::mem::offset_of!(mjModel_, actuator_user) - 2856usize];
-    ["Offset of field: mjModel_::sensor_type"]
-        [::core::mem::offset_of!(mjModel_, sensor_type) - 2864usize];
-    ["Offset of field: mjModel_::sensor_datatype"]
-        [::core::mem::offset_of!(mjModel_, sensor_datatype) - 2872usize];
-    ["Offset of field: mjModel_::sensor_needstage"]
-        [::core::mem::offset_of!(mjModel_, sensor_needstage) - 2880usize];
-    ["Offset of field: mjModel_::sensor_objtype"]
-        [::core::mem::offset_of!(mjModel_, sensor_objtype) - 2888usize];
-    ["Offset of field: mjModel_::sensor_objid"]
-        [::core::mem::offset_of!(mjModel_, sensor_objid) - 2896usize];
-    ["Offset of field: mjModel_::sensor_reftype"]
-        [::core::mem::offset_of!(mjModel_, sensor_reftype) - 2904usize];
-    ["Offset of field: mjModel_::sensor_refid"]
-        [::core::mem::offset_of!(mjModel_, sensor_refid) - 2912usize];
-    ["Offset of field: mjModel_::sensor_dim"]
-        [::core::mem::offset_of!(mjModel_, sensor_dim) - 2920usize];
-    ["Offset of field: mjModel_::sensor_adr"]
-        [::core::mem::offset_of!(mjModel_, sensor_adr) - 2928usize];
-    ["Offset of field: mjModel_::sensor_cutoff"]
-        [::core::mem::offset_of!(mjModel_, sensor_cutoff) - 2936usize];
-    ["Offset of field: mjModel_::sensor_noise"]
-        [::core::mem::offset_of!(mjModel_, sensor_noise) - 2944usize];
-    ["Offset of field: mjModel_::sensor_user"]
-        [::core::mem::offset_of!(mjModel_, sensor_user) - 2952usize];
-    ["Offset of field: mjModel_::numeric_adr"]
-        [::core::mem::offset_of!(mjModel_, numeric_adr) - 2960usize];
-    ["Offset of field: mjModel_::numeric_size"]
-        [::core::mem::offset_of!(mjModel_, numeric_size) - 2968usize];
-    ["Offset of field: mjModel_::numeric_data"]
-        [::core::mem::offset_of!(mjModel_, numeric_data) - 2976usize];
-    ["Offset of field: mjModel_::text_adr"]
-        [::core::mem::offset_of!(mjModel_, text_adr) - 2984usize];
-    ["Offset of field: mjModel_::text_size"]
-        [::core::mem::offset_of!(mjModel_, text_size) - 2992usize];
-    ["Offset of field: mjModel_::text_data"]
-        [::core::mem::offset_of!(mjModel_, text_data) - 3000usize];
-    ["Offset of field: mjModel_::tuple_adr"]
-        [::core::mem::offset_of!(mjModel_, tuple_adr) - 3008usize];
-    ["Offset of field: mjModel_::tuple_size"]
-        [::core::mem::offset_of!(mjModel_, tuple_size) - 3016usize];
-    ["Offset of field: mjModel_::tuple_objtype"]
-        [::core::mem::offset_of!(mjModel_, tuple_objtype) - 3024usize];
-    ["Offset of field: mjModel_::tuple_objid"]
-        [::core::mem::offset_of!(mjModel_, tuple_objid) - 3032usize];
-    ["Offset of field: mjModel_::tuple_objprm"]
-        [::core::mem::offset_of!(mjModel_, tuple_objprm) - 3040usize];
-    ["Offset of field: mjModel_::key_time"]
-        [::core::mem::offset_of!(mjModel_, key_time) - 3048usize];
-    ["Offset of field: mjModel_::key_qpos"]
-        [::core::mem::offset_of!(mjModel_, key_qpos) - 3056usize];
-    ["Offset of field: mjModel_::key_qvel"]
-        [::core::mem::offset_of!(mjModel_, key_qvel) - 3064usize];
+    ["Offset of field: mjModel_::actuator_user"][::core::mem::offset_of!(mjModel_, actuator_user) - 2856usize];
+    ["Offset of field: mjModel_::sensor_type"][::core::mem::offset_of!(mjModel_, sensor_type) - 2864usize];
+    ["Offset of field: mjModel_::sensor_datatype"][::core::mem::offset_of!(mjModel_, sensor_datatype) - 2872usize];
+    ["Offset of field: mjModel_::sensor_needstage"][::core::mem::offset_of!(mjModel_, sensor_needstage) - 2880usize];
+    ["Offset of field: mjModel_::sensor_objtype"][::core::mem::offset_of!(mjModel_, sensor_objtype) - 2888usize];
+    ["Offset of field: mjModel_::sensor_objid"][::core::mem::offset_of!(mjModel_, sensor_objid) - 2896usize];
+    ["Offset of field: mjModel_::sensor_reftype"][::core::mem::offset_of!(mjModel_, sensor_reftype) - 2904usize];
+    ["Offset of field: mjModel_::sensor_refid"][::core::mem::offset_of!(mjModel_, sensor_refid) - 2912usize];
+    ["Offset of field: mjModel_::sensor_dim"][::core::mem::offset_of!(mjModel_, sensor_dim) - 2920usize];
+    ["Offset of field: mjModel_::sensor_adr"][::core::mem::offset_of!(mjModel_, sensor_adr) - 2928usize];
+    ["Offset of field: mjModel_::sensor_cutoff"][::core::mem::offset_of!(mjModel_, sensor_cutoff) - 2936usize];
+    ["Offset of field: mjModel_::sensor_noise"][::core::mem::offset_of!(mjModel_, sensor_noise) - 2944usize];
+    ["Offset of field: mjModel_::sensor_user"][::core::mem::offset_of!(mjModel_, sensor_user) - 2952usize];
+    ["Offset of field: mjModel_::numeric_adr"][::core::mem::offset_of!(mjModel_, numeric_adr) - 2960usize];
+    ["Offset of field: mjModel_::numeric_size"][::core::mem::offset_of!(mjModel_, numeric_size) - 2968usize];
+    ["Offset of field: mjModel_::numeric_data"][::core::mem::offset_of!(mjModel_, numeric_data) - 2976usize];
+    ["Offset of field: mjModel_::text_adr"][::core::mem::offset_of!(mjModel_, text_adr) - 2984usize];
+    ["Offset of field: mjModel_::text_size"][::core::mem::offset_of!(mjModel_, text_size) - 2992usize];
+    ["Offset of field: mjModel_::text_data"][::core::mem::offset_of!(mjModel_, text_data) - 3000usize];
+    ["Offset of field: mjModel_::tuple_adr"][::core::mem::offset_of!(mjModel_, tuple_adr) - 3008usize];
+    ["Offset of field: mjModel_::tuple_size"][::core::mem::offset_of!(mjModel_, tuple_size) - 3016usize];
+    ["Offset of field: mjModel_::tuple_objtype"][::core::mem::offset_of!(mjModel_, tuple_objtype) - 3024usize];
+    ["Offset of field: mjModel_::tuple_objid"][::core::mem::offset_of!(mjModel_, tuple_objid) - 3032usize];
+    ["Offset of field: mjModel_::tuple_objprm"][::core::mem::offset_of!(mjModel_, tuple_objprm) - 3040usize];
+    ["Offset of field: mjModel_::key_time"][::core::mem::offset_of!(mjModel_, key_time) - 3048usize];
+    ["Offset of field: mjModel_::key_qpos"][::core::mem::offset_of!(mjModel_, key_qpos) - 3056usize];
+    ["Offset of field: mjModel_::key_qvel"][::core::mem::offset_of!(mjModel_, key_qvel) - 3064usize];
     ["Offset of field: mjModel_::key_act"][::core::mem::offset_of!(mjModel_, key_act) - 3072usize];
-    ["Offset of field: mjModel_::key_mpos"]
-        [::core::mem::offset_of!(mjModel_, key_mpos) - 3080usize];
-    ["Offset of field: mjModel_::key_mquat"]
-        [::core::mem::offset_of!(mjModel_, key_mquat) - 3088usize];
-    ["Offset of field: mjModel_::key_ctrl"]
-        [::core::mem::offset_of!(mjModel_, key_ctrl) - 3096usize];
-    ["Offset of field: mjModel_::name_bodyadr"]
-        [::core::mem::offset_of!(mjModel_, name_bodyadr) - 3104usize];
-    ["Offset of field: mjModel_::name_jntadr"]
-        [::core::mem::offset_of!(mjModel_, name_jntadr) - 3112usize];
-    ["Offset of field: mjModel_::name_geomadr"]
-        [::core::mem::offset_of!(mjModel_, name_geomadr) - 3120usize];
-    ["Offset of field: mjModel_::name_siteadr"]
-        [::core::mem::offset_of!(mjModel_, name_siteadr) - 3128usize];
-    ["Offset of field: mjModel_::name_camadr"]
-        [::core::mem::offset_of!(mjModel_, name_camadr) - 3136usize];
-    ["Offset of field: mjModel_::name_lightadr"]
-        [::core::mem::offset_of!(mjModel_, name_lightadr) - 3144usize];
-    ["Offset of field: mjModel_::name_meshadr"]
-        [::core::mem::offset_of!(mjModel_, name_meshadr) - 3152usize];
-    ["Offset of field: mjModel_::name_skinadr"]
-        [::core::mem::offset_of!(mjModel_, name_skinadr) - 3160usize];
-    ["Offset of field: mjModel_::name_hfieldadr"]
-        [::core::mem::offset_of!(mjModel_, name_hfieldadr) - 3168usize];
-    ["Offset of field: mjModel_::name_texadr"]
-        [::core::mem::offset_of!(mjModel_, name_texadr) - 3176usize];
-    ["Offset of field: mjModel_::name_matadr"]
-        [::core::mem::offset_of!(mjModel_, name_matadr) - 3184usize];
-    ["Offset of field: mjModel_::name_pairadr"]
-        [::core::mem::offset_of!(mjModel_, name_pairadr) - 3192usize];
-    ["Offset of field: mjModel_::name_excludeadr"]
-        [::core::mem::offset_of!(mjModel_, name_excludeadr) - 3200usize];
-    ["Offset of field: mjModel_::name_eqadr"]
-        [::core::mem::offset_of!(mjModel_, name_eqadr) - 3208usize];
-    ["Offset of field: mjModel_::name_tendonadr"]
-        [::core::mem::offset_of!(mjModel_, name_tendonadr) - 3216usize];
-    ["Offset of field: mjModel_::name_actuatoradr"]
-        [::core::mem::offset_of!(mjModel_, name_actuatoradr) - 3224usize];
-    ["Offset of field: mjModel_::name_sensoradr"]
-        [::core::mem::offset_of!(mjModel_, name_sensoradr) - 3232usize];
-    ["Offset of field: mjModel_::name_numericadr"]
-        [::core::mem::offset_of!(mjModel_, name_numericadr) - 3240usize];
-    ["Offset of field: mjModel_::name_textadr"]
-        [::core::mem::offset_of!(mjModel_, name_textadr) - 3248usize];
-    ["Offset of field: mjModel_::name_tupleadr"]
-        [::core::mem::offset_of!(mjModel_, name_tupleadr) - 3256usize];
-    ["Offset of field: mjModel_::name_keyadr"]
-        [::core::mem::offset_of!(mjModel_, name_keyadr) - 3264usize];
+    ["Offset of field: mjModel_::key_mpos"][::core::mem::offset_of!(mjModel_, key_mpos) - 3080usize];
+    ["Offset of field: mjModel_::key_mquat"][::core::mem::offset_of!(mjModel_, key_mquat) - 3088usize];
+    ["Offset of field: mjModel_::key_ctrl"][::core::mem::offset_of!(mjModel_, key_ctrl) - 3096usize];
+    ["Offset of field: mjModel_::name_bodyadr"][::core::mem::offset_of!(mjModel_, name_bodyadr) - 3104usize];
+    ["Offset of field: mjModel_::name_jntadr"][::core::mem::offset_of!(mjModel_, name_jntadr) - 3112usize];
+    ["Offset of field: mjModel_::name_geomadr"][::core::mem::offset_of!(mjModel_, name_geomadr) - 3120usize];
+    ["Offset of field: mjModel_::name_siteadr"][::core::mem::offset_of!(mjModel_, name_siteadr) - 3128usize];
+    ["Offset of field: mjModel_::name_camadr"][::core::mem::offset_of!(mjModel_, name_camadr) - 3136usize];
+    ["Offset of field: mjModel_::name_lightadr"][::core::mem::offset_of!(mjModel_, name_lightadr) - 3144usize];
+    ["Offset of field: mjModel_::name_meshadr"][::core::mem::offset_of!(mjModel_, name_meshadr) - 3152usize];
+    ["Offset of field: mjModel_::name_skinadr"][::core::mem::offset_of!(mjModel_, name_skinadr) - 3160usize];
+    ["Offset of field: mjModel_::name_hfieldadr"][::core::mem::offset_of!(mjModel_, name_hfieldadr) - 3168usize];
+    ["Offset of field: mjModel_::name_texadr"][::core::mem::offset_of!(mjModel_, name_texadr) - 3176usize];
+    ["Offset of field: mjModel_::name_matadr"][::core::mem::offset_of!(mjModel_, name_matadr) - 3184usize];
+    ["Offset of field: mjModel_::name_pairadr"][::core::mem::offset_of!(mjModel_, name_pairadr) - 3192usize];
+    ["Offset of field: mjModel_::name_excludeadr"][::core::mem::offset_of!(mjModel_, name_excludeadr) - 3200usize];
+    ["Offset of field: mjModel_::name_eqadr"][::core::mem::offset_of!(mjModel_, name_eqadr) - 3208usize];
+    ["Offset of field: mjModel_::name_tendonadr"][::core::mem::offset_of!(mjModel_, name_tendonadr) - 3216usize];
+    ["Offset of field: mjModel_::name_actuatoradr"][::core::mem::offset_of!(mjModel_, name_actuatoradr) - 3224usize];
+    ["Offset of field: mjModel_::name_sensoradr"][::core::mem::offset_of!(mjModel_, name_sensoradr) - 3232usize];
+    ["Offset of field: mjModel_::name_numericadr"][::core::mem::offset_of!(mjModel_, name_numericadr) - 3240usize];
+    ["Offset of field: mjModel_::name_textadr"][::core::mem::offset_of!(mjModel_, name_textadr) - 3248usize];
+    ["Offset of field: mjModel_::name_tupleadr"][::core::mem::offset_of!(mjModel_, name_tupleadr) - 3256usize];
+    ["Offset of field: mjModel_::name_keyadr"][::core::mem::offset_of!(mjModel_, name_keyadr) - 3264usize];
     ["Offset of field: mjModel_::names"][::core::mem::offset_of!(mjModel_, names) - 3272usize];
 };
 pub type mjModel = mjModel_;
@@ -1473,10 +1159,8 @@ const _: () = {
     ["Offset of field: mjContact_::dist"][::core::mem::offset_of!(mjContact_, dist) - 0usize];
     ["Offset of field: mjContact_::pos"][::core::mem::offset_of!(mjContact_, pos) - 8usize];
     ["Offset of field: mjContact_::frame"][::core::mem::offset_of!(mjContact_, frame) - 32usize];
-    ["Offset of field: mjContact_::includemargin"]
-        [::core::mem::offset_of!(mjContact_, includemargin) - 104usize];
-    ["Offset of field: mjContact_::friction"]
-        [::core::mem::offset_of!(mjContact_, friction) - 112usize];
+    ["Offset of field: mjContact_::includemargin"][::core::mem::offset_of!(mjContact_, includemargin) - 104usize];
+    ["Offset of field: mjContact_::friction"][::core::mem::offset_of!(mjContact_, friction) - 112usize];
     ["Offset of field: mjContact_::solref"][::core::mem::offset_of!(mjContact_, solref) - 152usize];
     ["Offset of field: mjContact_::solimp"][::core::mem::offset_of!(mjContact_, solimp) - 168usize];
     ["Offset of field: mjContact_::mu"][::core::mem::offset_of!(mjContact_, mu) - 208usize];
@@ -1484,10 +1168,8 @@ const _: () = {
     ["Offset of field: mjContact_::dim"][::core::mem::offset_of!(mjContact_, dim) - 504usize];
     ["Offset of field: mjContact_::geom1"][::core::mem::offset_of!(mjContact_, geom1) - 508usize];
     ["Offset of field: mjContact_::geom2"][::core::mem::offset_of!(mjContact_, geom2) - 512usize];
-    ["Offset of field: mjContact_::exclude"]
-        [::core::mem::offset_of!(mjContact_, exclude) - 516usize];
-    ["Offset of field: mjContact_::efc_address"]
-        [::core::mem::offset_of!(mjContact_, efc_address) - 520usize];
+    ["Offset of field: mjContact_::exclude"][::core::mem::offset_of!(mjContact_, exclude) - 516usize];
+    ["Offset of field: mjContact_::efc_address"][::core::mem::offset_of!(mjContact_, efc_address) - 520usize];
 };
 pub type mjContact = mjContact_;
 #[repr(C)]
@@ -1500,10 +1182,8 @@ pub struct mjWarningStat_ {
 const _: () = {
     ["Size of mjWarningStat_"][::core::mem::size_of::<mjWarningStat_>() - 8usize];
     ["Alignment of mjWarningStat_"][::core::mem::align_of::<mjWarningStat_>() - 4usize];
-    ["Offset of field: mjWarningStat_::lastinfo"]
-        [::core::mem::offset_of!(mjWarningStat_, lastinfo) - 0usize];
-    ["Offset of field: mjWarningStat_::number"]
-        [::core::mem::offset_of!(mjWarningStat_, number) - 4usize];
+    ["Offset of field: mjWarningStat_::lastinfo"][::core::mem::offset_of!(mjWarningStat_, lastinfo) - 0usize];
+    ["Offset of field: mjWarningStat_::number"][::core::mem::offset_of!(mjWarningStat_, number) - 4usize];
 };
 pub type mjWarningStat = mjWarningStat_;
 #[repr(C)]
@@ -1516,10 +1196,8 @@ pub struct mjTimerStat_ {
 const _: () = {
     ["Size of mjTimerStat_"][::core::mem::size_of::<mjTimerStat_>() - 16usize];
     ["Alignment of mjTimerStat_"][::core::mem::align_of::<mjTimerStat_>() - 8usize];
-    ["Offset of field: mjTimerStat_::duration"]
-        [::core::mem::offset_of!(mjTimerStat_, duration) - 0usize];
-    ["Offset of field: mjTimerStat_::number"]
-        [::core::mem::offset_of!(mjTimerStat_, number) - 8usize];
+    ["Offset of field: mjTimerStat_::duration"][::core::mem::offset_of!(mjTimerStat_, duration) - 0usize];
+    ["Offset of field: mjTimerStat_::number"][::core::mem::offset_of!(mjTimerStat_, number) - 8usize];
 };
 pub type mjTimerStat = mjTimerStat_;
 #[repr(C)]
@@ -1537,20 +1215,13 @@ pub struct mjSolverStat_ {
 const _: () = {
     ["Size of mjSolverStat_"][::core::mem::size_of::<mjSolverStat_>() - 40usize];
     ["Alignment of mjSolverStat_"][::core::mem::align_of::<mjSolverStat_>() - 8usize];
-    ["Offset of field: mjSolverStat_::improvement"]
-        [::core::mem::offset_of!(mjSolverStat_, improvement) - 0usize];
-    ["Offset of field: mjSolverStat_::gradient"]
-        [::core::mem::offset_of!(mjSolverStat_, gradient) - 8usize];
-    ["Offset of field: mjSolverStat_::lineslope"]
-        [::core::mem::offset_of!(mjSolverStat_, lineslope) - 16usize];
-    ["Offset of field: mjSolverStat_::nactive"]
-        [::core::mem::offset_of!(mjSolverStat_, nactive) - 24usize];
-    ["Offset of field: mjSolverStat_::nchange"]
-        [::core::mem::offset_of!(mjSolverStat_, nchange) - 28usize];
-    ["Offset of field: mjSolverStat_::neval"]
-        [::core::mem::offset_of!(mjSolverStat_, neval) - 32usize];
-    ["Offset of field: mjSolverStat_::nupdate"]
-        [::core::mem::offset_of!(mjSolverStat_, nupdate) - 36usize];
+    ["Offset of field: mjSolverStat_::improvement"][::core::mem::offset_of!(mjSolverStat_, improvement) - 0usize];
+    ["Offset of field: mjSolverStat_::gradient"][::core::mem::offset_of!(mjSolverStat_, gradient) - 8usize];
+    ["Offset of field: mjSolverStat_::lineslope"][::core::mem::offset_of!(mjSolverStat_, lineslope) - 16usize];
+    ["Offset of field: mjSolverStat_::nactive"][::core::mem::offset_of!(mjSolverStat_, nactive) - 24usize];
+    ["Offset of field: mjSolverStat_::nchange"][::core::mem::offset_of!(mjSolverStat_, nchange) - 28usize];
+    ["Offset of field: mjSolverStat_::neval"][::core::mem::offset_of!(mjSolverStat_, neval) - 32usize];
+    ["Offset of field: mjSolverStat_::nupdate"][::core::mem::offset_of!(mjSolverStat_, nupdate) - 36usize];
 };
 pub type mjSolverStat = mjSolverStat_;
 #[repr(C)]
@@ -1684,21 +1355,15 @@ const _: () = {
     ["Offset of field: mjData_::nstack"][::core::mem::offset_of!(mjData_, nstack) - 0usize];
     ["Offset of field: mjData_::nbuffer"][::core::mem::offset_of!(mjData_, nbuffer) - 4usize];
     ["Offset of field: mjData_::pstack"][::core::mem::offset_of!(mjData_, pstack) - 8usize];
-    ["Offset of field: mjData_::maxuse_stack"]
-        [::core::mem::offset_of!(mjData_, maxuse_stack) - 12usize];
-    ["Offset of field: mjData_::maxuse_con"]
-        [::core::mem::offset_of!(mjData_, maxuse_con) - 16usize];
-    ["Offset of field: mjData_::maxuse_efc"]
-        [::core::mem::offset_of!(mjData_, maxuse_efc) - 20usize];
+    ["Offset of field: mjData_::maxuse_stack"][::core::mem::offset_of!(mjData_, maxuse_stack) - 12usize];
+    ["Offset of field: mjData_::maxuse_con"][::core::mem::offset_of!(mjData_, maxuse_con) - 16usize];
+    ["Offset of field: mjData_::maxuse_efc"][::core::mem::offset_of!(mjData_, maxuse_efc) - 20usize];
     ["Offset of field: mjData_::warning"][::core::mem::offset_of!(mjData_, warning) - 24usize];
     ["Offset of field: mjData_::timer"][::core::mem::offset_of!(mjData_, timer) - 88usize];
     ["Offset of field: mjData_::solver"][::core::mem::offset_of!(mjData_, solver) - 296usize];
-    ["Offset of field: mjData_::solver_iter"]
-        [::core::mem::offset_of!(mjData_, solver_iter) - 40296usize];
-    ["Offset of field: mjData_::solver_nnz"]
-        [::core::mem::offset_of!(mjData_, solver_nnz) - 40300usize];
-    ["Offset of field: mjData_::solver_fwdinv"]
-        [::core::mem::offset_of!(mjData_, solver_fwdinv) - 40304usize];
+    ["Offset of field: mjData_::solver_iter"][::core::mem::offset_of!(mjData_, solver_iter) - 40296usize];
+    ["Offset of field: mjData_::solver_nnz"][::core::mem::offset_of!(mjData_, solver_nnz) - 40300usize];
+    ["Offset of field: mjData_::solver_fwdinv"][::core::mem::offset_of!(mjData_, solver_fwdinv) - 40304usize];
     ["Offset of field: mjData_::ne"][::core::mem::offset_of!(mjData_, ne) - 40320usize];
     ["Offset of field: mjData_::nf"][::core::mem::offset_of!(mjData_, nf) - 40324usize];
     ["Offset of field: mjData_::nefc"][::core::mem::offset_of!(mjData_, nefc) - 40328usize];
@@ -1710,22 +1375,16 @@ const _: () = {
     ["Offset of field: mjData_::qpos"][::core::mem::offset_of!(mjData_, qpos) - 40376usize];
     ["Offset of field: mjData_::qvel"][::core::mem::offset_of!(mjData_, qvel) - 40384usize];
     ["Offset of field: mjData_::act"][::core::mem::offset_of!(mjData_, act) - 40392usize];
-    ["Offset of field: mjData_::qacc_warmstart"]
-        [::core::mem::offset_of!(mjData_, qacc_warmstart) - 40400usize];
+    ["Offset of field: mjData_::qacc_warmstart"][::core::mem::offset_of!(mjData_, qacc_warmstart) - 40400usize];
     ["Offset of field: mjData_::ctrl"][::core::mem::offset_of!(mjData_, ctrl) - 40408usize];
-    ["Offset of field: mjData_::qfrc_applied"]
-        [::core::mem::offset_of!(mjData_, qfrc_applied) - 40416usize];
-    ["Offset of field: mjData_::xfrc_applied"]
-        [::core::mem::offset_of!(mjData_, xfrc_applied) - 40424usize];
-    ["Offset of field: mjData_::mocap_pos"]
-        [::core::mem::offset_of!(mjData_, mocap_pos) - 40432usize];
-    ["Offset of field: mjData_::mocap_quat"]
-        [::core::mem::offset_of!(mjData_, mocap_quat) - 40440usize];
+    ["Offset of field: mjData_::qfrc_applied"][::core::mem::offset_of!(mjData_, qfrc_applied) - 40416usize];
+    ["Offset of field: mjData_::xfrc_applied"][::core::mem::offset_of!(mjData_, xfrc_applied) - 40424usize];
+    ["Offset of field: mjData_::mocap_pos"][::core::mem::offset_of!(mjData_, mocap_pos) - 40432usize];
+    ["Offset of field: mjData_::mocap_quat"][::core::mem::offset_of!(mjData_, mocap_quat) - 40440usize];
     ["Offset of field: mjData_::qacc"][::core::mem::offset_of!(mjData_, qacc) - 40448usize];
     ["Offset of field: mjData_::act_dot"][::core::mem::offset_of!(mjData_, act_dot) - 40456usize];
     ["Offset of field: mjData_::userdata"][::core::mem::offset_of!(mjData_, userdata) - 40464usize];
-    ["Offset of field: mjData_::sensordata"]
-        [::core::mem::offset_of!(mjData_, sensordata) - 40472usize];
+    ["Offset of field: mjData_::sensordata"][::core::mem::offset_of!(mjData_, sensordata) - 40472usize];
     ["Offset of field: mjData_::xpos"][::core::mem::offset_of!(mjData_, xpos) - 40480usize];
     ["Offset of field: mjData_::xquat"][::core::mem::offset_of!(mjData_, xquat) - 40488usize];
     ["Offset of field: mjData_::xmat"][::core::mem::offset_of!(mjData_, xmat) - 40496usize];
@@ -1733,142 +1392,93 @@ const _: () = {
     ["Offset of field: mjData_::ximat"][::core::mem::offset_of!(mjData_, ximat) - 40512usize];
     ["Offset of field: mjData_::xanchor"][::core::mem::offset_of!(mjData_, xanchor) - 40520usize];
     ["Offset of field: mjData_::xaxis"][::core::mem::offset_of!(mjData_, xaxis) - 40528usize];
-    ["Offset of field: mjData_::geom_xpos"]
-        [::core::mem::offset_of!(mjData_, geom_xpos) - 40536usize];
-    ["Offset of field: mjData_::geom_xmat"]
-        [::core::mem::offset_of!(mjData_, geom_xmat) - 40544usize];
-    ["Offset of field: mjData_::site_xpos"]
-        [::core::mem::offset_of!(mjData_, site_xpos) - 40552usize];
-    ["Offset of field: mjData_::site_xmat"]
-        [::core::mem::offset_of!(mjData_, site_xmat) - 40560usize];
+    ["Offset of field: mjData_::geom_xpos"][::core::mem::offset_of!(mjData_, geom_xpos) - 40536usize];
+    ["Offset of field: mjData_::geom_xmat"][::core::mem::offset_of!(mjData_, geom_xmat) - 40544usize];
+    ["Offset of field: mjData_::site_xpos"][::core::mem::offset_of!(mjData_, site_xpos) - 40552usize];
+    ["Offset of field: mjData_::site_xmat"][::core::mem::offset_of!(mjData_, site_xmat) - 40560usize];
     ["Offset of field: mjData_::cam_xpos"][::core::mem::offset_of!(mjData_, cam_xpos) - 40568usize];
     ["Offset of field: mjData_::cam_xmat"][::core::mem::offset_of!(mjData_, cam_xmat) - 40576usize];
-    ["Offset of field: mjData_::light_xpos"]
-        [::core::mem::offset_of!(mjData_, light_xpos) - 40584usize];
-    ["Offset of field: mjData_::light_xdir"]
-        [::core::mem::offset_of!(mjData_, light_xdir) - 40592usize];
-    ["Offset of field: mjData_::subtree_com"]
-        [::core::mem::offset_of!(mjData_, subtree_com) - 40600usize];
+    ["Offset of field: mjData_::light_xpos"][::core::mem::offset_of!(mjData_, light_xpos) - 40584usize];
+    ["Offset of field: mjData_::light_xdir"][::core::mem::offset_of!(mjData_, light_xdir) - 40592usize];
+    ["Offset of field: mjData_::subtree_com"][::core::mem::offset_of!(mjData_, subtree_com) - 40600usize];
     ["Offset of field: mjData_::cdof"][::core::mem::offset_of!(mjData_, cdof) - 40608usize];
     ["Offset of field: mjData_::cinert"][::core::mem::offset_of!(mjData_, cinert) - 40616usize];
-    ["Offset of field: mjData_::ten_wrapadr"]
-        [::core::mem::offset_of!(mjData_, ten_wrapadr) - 40624usize];
-    ["Offset of field: mjData_::ten_wrapnum"]
-        [::core::mem::offset_of!(mjData_, ten_wrapnum) - 40632usize];
-    ["Offset of field: mjData_::ten_J_rownnz"]
-        [::core::mem::offset_of!(mjData_, ten_J_rownnz) - 40640usize];
-    ["Offset of field: mjData_::ten_J_rowadr"]
-        [::core::mem::offset_of!(mjData_, ten_J_rowadr) - 40648usize];
-    ["Offset of field: mjData_::ten_J_colind"]
-        [::core::mem::offset_of!(mjData_, ten_J_colind) - 40656usize];
-    ["Offset of field: mjData_::ten_length"]
-        [::core::mem::offset_of!(mjData_, ten_length) - 40664usize];
+    ["Offset of field: mjData_::ten_wrapadr"][::core::mem::offset_of!(mjData_, ten_wrapadr) - 40624usize];
+    ["Offset of field: mjData_::ten_wrapnum"][::core::mem::offset_of!(mjData_, ten_wrapnum) - 40632usize];
+    ["Offset of field: mjData_::ten_J_rownnz"][::core::mem::offset_of!(mjData_, ten_J_rownnz) - 40640usize];
+    ["Offset of field: mjData_::ten_J_rowadr"][::core::mem::offset_of!(mjData_, ten_J_rowadr) - 40648usize];
+    ["Offset of field: mjData_::ten_J_colind"][::core::mem::offset_of!(mjData_, ten_J_colind) - 40656usize];
+    ["Offset of field: mjData_::ten_length"][::core::mem::offset_of!(mjData_, ten_length) - 40664usize];
     ["Offset of field: mjData_::ten_J"][::core::mem::offset_of!(mjData_, ten_J) - 40672usize];
     ["Offset of field: mjData_::wrap_obj"][::core::mem::offset_of!(mjData_, wrap_obj) - 40680usize];
-    ["Offset of field: mjData_::wrap_xpos"]
-        [::core::mem::offset_of!(mjData_, wrap_xpos) - 40688usize];
-    ["Offset of field: mjData_::actuator_length"]
-        [::core::mem::offset_of!(mjData_, actuator_length) - 40696usize];
-    ["Offset of field: mjData_::actuator_moment"]
-        [::core::mem::offset_of!(mjData_, actuator_moment) - 40704usize];
+    ["Offset of field: mjData_::wrap_xpos"][::core::mem::offset_of!(mjData_, wrap_xpos) - 40688usize];
+    ["Offset of field: mjData_::actuator_length"][::core::mem::offset_of!(mjData_, actuator_length) - 40696usize];
+    ["Offset of field: mjData_::actuator_moment"][::core::mem::offset_of!(mjData_, actuator_moment) - 40704usize];
     ["Offset of field: mjData_::crb"][::core::mem::offset_of!(mjData_, crb) - 40712usize];
     ["Offset of field: mjData_::qM"][::core::mem::offset_of!(mjData_, qM) - 40720usize];
     ["Offset of field: mjData_::qLD"][::core::mem::offset_of!(mjData_, qLD) - 40728usize];
-    ["Offset of field: mjData_::qLDiagInv"]
-        [::core::mem::offset_of!(mjData_, qLDiagInv) - 40736usize];
-    ["Offset of field: mjData_::qLDiagSqrtInv"]
-        [::core::mem::offset_of!(mjData_, qLDiagSqrtInv) - 40744usize];
+    ["Offset of field: mjData_::qLDiagInv"][::core::mem::offset_of!(mjData_, qLDiagInv) - 40736usize];
+    ["Offset of field: mjData_::qLDiagSqrtInv"][::core::mem::offset_of!(mjData_, qLDiagSqrtInv) - 40744usize];
     ["Offset of field: mjData_::contact"][::core::mem::offset_of!(mjData_, contact) - 40752usize];
     ["Offset of field: mjData_::efc_type"][::core::mem::offset_of!(mjData_, efc_type) - 40760usize];
     ["Offset of field: mjData_::efc_id"][::core::mem::offset_of!(mjData_, efc_id) - 40768usize];
-    ["Offset of field: mjData_::efc_J_rownnz"]
-        [::core::mem::offset_of!(mjData_, efc_J_rownnz) - 40776usize];
-    ["Offset of field: mjData_::efc_J_rowadr"]
-        [::core::mem::offset_of!(mjData_, efc_J_rowadr) - 40784usize];
-    ["Offset of field: mjData_::efc_J_rowsuper"]
-        [::core::mem::offset_of!(mjData_, efc_J_rowsuper) - 40792usize];
-    ["Offset of field: mjData_::efc_J_colind"]
-        [::core::mem::offset_of!(mjData_, efc_J_colind) - 40800usize];
-    ["Offset of field: mjData_::efc_JT_rownnz"]
-        [::core::mem::offset_of!(mjData_, efc_JT_rownnz) - 40808usize];
-    ["Offset of field: mjData_::efc_JT_rowadr"]
-        [::core::mem::offset_of!(mjData_, efc_JT_rowadr) - 40816usize];
-    ["Offset of field: mjData_::efc_JT_rowsuper"]
-        [::core::mem::offset_of!(mjData_, efc_JT_rowsuper) - 40824usize];
-    ["Offset of field: mjData_::efc_JT_colind"]
-        [::core::mem::offset_of!(mjData_, efc_JT_colind) - 40832usize];
+    ["Offset of field: mjData_::efc_J_rownnz"][::core::mem::offset_of!(mjData_, efc_J_rownnz) - 40776usize];
+    ["Offset of field: mjData_::efc_J_rowadr"][::core::mem::offset_of!(mjData_, efc_J_rowadr) - 40784usize];
+    ["Offset of field: mjData_::efc_J_rowsuper"][::core::mem::offset_of!(mjData_, efc_J_rowsuper) - 40792usize];
+    ["Offset of field: mjData_::efc_J_colind"][::core::mem::offset_of!(mjData_, efc_J_colind) - 40800usize];
+    ["Offset of field: mjData_::efc_JT_rownnz"][::core::mem::offset_of!(mjData_, efc_JT_rownnz) - 40808usize];
+    ["Offset of field: mjData_::efc_JT_rowadr"][::core::mem::offset_of!(mjData_, efc_JT_rowadr) - 40816usize];
+    ["Offset of field: mjData_::efc_JT_rowsuper"][::core::mem::offset_of!(mjData_, efc_JT_rowsuper) - 40824usize];
+    ["Offset of field: mjData_::efc_JT_colind"][::core::mem::offset_of!(mjData_, efc_JT_colind) - 40832usize];
     ["Offset of field: mjData_::efc_J"][::core::mem::offset_of!(mjData_, efc_J) - 40840usize];
     ["Offset of field: mjData_::efc_JT"][::core::mem::offset_of!(mjData_, efc_JT) - 40848usize];
     ["Offset of field: mjData_::efc_pos"][::core::mem::offset_of!(mjData_, efc_pos) - 40856usize];
-    ["Offset of field: mjData_::efc_margin"]
-        [::core::mem::offset_of!(mjData_, efc_margin) - 40864usize];
-    ["Offset of field: mjData_::efc_frictionloss"]
-        [::core::mem::offset_of!(mjData_, efc_frictionloss) - 40872usize];
-    ["Offset of field: mjData_::efc_diagApprox"]
-        [::core::mem::offset_of!(mjData_, efc_diagApprox) - 40880usize];
+    ["Offset of field: mjData_::efc_margin"][::core::mem::offset_of!(mjData_, efc_margin) - 40864usize];
+    ["Offset of field: mjData_::efc_frictionloss"][::core::mem::offset_of!(mjData_, efc_frictionloss) - 40872usize];
+    ["Offset of field: mjData_::efc_diagApprox"][::core::mem::offset_of!(mjData_, efc_diagApprox) - 40880usize];
     ["Offset of field: mjData_::efc_KBIP"][::core::mem::offset_of!(mjData_, efc_KBIP) - 40888usize];
     ["Offset of field: mjData_::efc_D"][::core::mem::offset_of!(mjData_, efc_D) - 40896usize];
     ["Offset of field: mjData_::efc_R"][::core::mem::offset_of!(mjData_, efc_R) - 40904usize];
-    ["Offset of field: mjData_::efc_AR_rownnz"]
-        [::core::mem::offset_of!(mjData_, efc_AR_rownnz) - 40912usize];
-    ["Offset of field: mjData_::efc_AR_rowadr"]
-        [::core::mem::offset_of!(mjData_, efc_AR_rowadr) - 40920usize];
-    ["Offset of field: mjData_::efc_AR_colind"]
-        [::core::mem::offset_of!(mjData_, efc_AR_colind) - 40928usize];
+    ["Offset of field: mjData_::efc_AR_rownnz"][::core::mem::offset_of!(mjData_, efc_AR_rownnz) - 40912usize];
+    ["Offset of field: mjData_::efc_AR_rowadr"][::core::mem::offset_of!(mjData_, efc_AR_rowadr) - 40920usize];
+    ["Offset of field: mjData_::efc_AR_colind"][::core::mem::offset_of!(mjData_, efc_AR_colind) - 40928usize];
     ["Offset of field: mjData_::efc_AR"][::core::mem::offset_of!(mjData_, efc_AR) - 40936usize];
-    ["Offset of field: mjData_::ten_velocity"]
-        [::core::mem::offset_of!(mjData_, ten_velocity) - 40944usize];
-    ["Offset of field: mjData_::actuator_velocity"]
-        [::core::mem::offset_of!(mjData_, actuator_velocity) - 40952usize];
+    ["Offset of field: mjData_::ten_velocity"][::core::mem::offset_of!(mjData_, ten_velocity) - 40944usize];
+    ["Offset of field: mjData_::actuator_velocity"][::core::mem::offset_of!(mjData_, actuator_velocity) - 40952usize];
     ["Offset of field: mjData_::cvel"][::core::mem::offset_of!(mjData_, cvel) - 40960usize];
     ["Offset of field: mjData_::cdof_dot"][::core::mem::offset_of!(mjData_, cdof_dot) - 40968usize];
-    ["Offset of field: mjData_::qfrc_bias"]
-        [::core::mem::offset_of!(mjData_, qfrc_bias) - 40976usize];
-    ["Offset of field: mjData_::qfrc_passive"]
-        [::core::mem::offset_of!(mjData_, qfrc_passive) - 40984usize];
+    ["Offset of field: mjData_::qfrc_bias"][::core::mem::offset_of!(mjData_, qfrc_bias) - 40976usize];
+    ["Offset of field: mjData_::qfrc_passive"][::core::mem::offset_of!(mjData_, qfrc_passive) - 40984usize];
     ["Offset of field: mjData_::efc_vel"][::core::mem::offset_of!(mjData_, efc_vel) - 40992usize];
     ["Offset of field: mjData_::efc_aref"][::core::mem::offset_of!(mjData_, efc_aref) - 41000usize];
-    ["Offset of field: mjData_::subtree_linvel"]
-        [::core::mem::offset_of!(mjData_, subtree_linvel) - 41008usize];
-    ["Offset of field: mjData_::subtree_angmom"]
-        [::core::mem::offset_of!(mjData_, subtree_angmom) - 41016usize];
+    ["Offset of field: mjData_::subtree_linvel"][::core::mem::offset_of!(mjData_, subtree_linvel) - 41008usize];
+    ["Offset of field: mjData_::subtree_angmom"][::core::mem::offset_of!(mjData_, subtree_angmom) - 41016usize];
     ["Offset of field: mjData_::qH"][::core::mem::offset_of!(mjData_, qH) - 41024usize];
-    ["Offset of field: mjData_::qHDiagInv"]
-        [::core::mem::offset_of!(mjData_, qHDiagInv) - 41032usize];
+    ["Offset of field: mjData_::qHDiagInv"][::core::mem::offset_of!(mjData_, qHDiagInv) - 41032usize];
     ["Offset of field: mjData_::D_rownnz"][::core::mem::offset_of!(mjData_, D_rownnz) - 41040usize];
     ["Offset of field: mjData_::D_rowadr"][::core::mem::offset_of!(mjData_, D_rowadr) - 41048usize];
     ["Offset of field: mjData_::D_colind"][::core::mem::offset_of!(mjData_, D_colind) - 41056usize];
     ["Offset of field: mjData_::qDeriv"][::core::mem::offset_of!(mjData_, qDeriv) - 41064usize];
     ["Offset of field: mjData_::qLU"][::core::mem::offset_of!(mjData_, qLU) - 41072usize];
-    ["Offset of field: mjData_::actuator_force"]
-        [::core::mem::offset_of!(mjData_, actuator_force) - 41080usize];
-    ["Offset of field: mjData_::qfrc_actuator"]
-        [::core::mem::offset_of!(mjData_, qfrc_actuator) - 41088usize];
-    ["Offset of field: mjData_::qfrc_smooth"]
-        [::core::mem::offset_of!(mjData_, qfrc_smooth) - 41096usize];
-    ["Offset of field: mjData_::qacc_smooth"]
-        [::core::mem::offset_of!(mjData_, qacc_smooth) - 41104usize];
+    ["Offset of field: mjData_::actuator_force"][::core::mem::offset_of!(mjData_, actuator_force) - 41080usize];
+    ["Offset of field: mjData_::qfrc_actuator"][::core::mem::offset_of!(mjData_, qfrc_actuator) - 41088usize];
+    ["Offset of field: mjData_::qfrc_smooth"][::core::mem::offset_of!(mjData_, qfrc_smooth) - 41096usize];
+    ["Offset of field: mjData_::qacc_smooth"][::core::mem::offset_of!(mjData_, qacc_smooth) - 41104usize];
     ["Offset of field: mjData_::efc_b"][::core::mem::offset_of!(mjData_, efc_b) - 41112usize];
-    ["Offset of field: mjData_::efc_force"]
-        [::core::mem::offset_of!(mjData_, efc_force) - 41120usize];
-    ["Offset of field: mjData_::efc_state"]
-        [::core::mem::offset_of!(mjData_, efc_state) - 41128usize];
-    ["Offset of field: mjData_::qfrc_constraint"]
-        [::core::mem::offset_of!(mjData_, qfrc_constraint) - 41136usize];
-    ["Offset of field: mjData_::qfrc_inverse"]
-        [::core::mem::offset_of!(mjData_, qfrc_inverse) - 41144usize];
+    ["Offset of field: mjData_::efc_force"][::core::mem::offset_of!(mjData_, efc_force) - 41120usize];
+    ["Offset of field: mjData_::efc_state"][::core::mem::offset_of!(mjData_, efc_state) - 41128usize];
+    ["Offset of field: mjData_::qfrc_constraint"][::core::mem::offset_of!(mjData_, qfrc_constraint) - 41136usize];
+    ["Offset of field: mjData_::qfrc_inverse"][::core::mem::offset_of!(mjData_, qfrc_inverse) - 41144usize];
     ["Offset of field: mjData_::cacc"][::core::mem::offset_of!(mjData_, cacc) - 41152usize];
     ["Offset of field: mjData_::cfrc_int"][::core::mem::offset_of!(mjData_, cfrc_int) - 41160usize];
     ["Offset of field: mjData_::cfrc_ext"][::core::mem::offset_of!(mjData_, cfrc_ext) - 41168usize];
 };
 pub type mjData = mjData_;
 unsafe extern "C" {
-    pub static mut mju_user_error:
-        ::core::option::Option<unsafe extern "C" fn(arg1: *const ::core::ffi::c_char)>;
+    pub static mut mju_user_error: ::core::option::Option<unsafe extern "C" fn(arg1: *const ::core::ffi::c_char)>;
 }
 unsafe extern "C" {
-    pub static mut mju_user_warning:
-        ::core::option::Option<unsafe extern "C" fn(arg1: *const ::core::ffi::c_char)>;
+    pub static mut mju_user_warning: ::core::option::Option<unsafe extern "C" fn(arg1: *const ::core::ffi::c_char)>;
 }
 unsafe extern "C" {
     pub fn mj_defaultVFS(vfs: *mut mjVFS);
@@ -1881,10 +1491,7 @@ unsafe extern "C" {
     ) -> ::core::ffi::c_int;
 }
 unsafe extern "C" {
-    pub fn mj_findFileVFS(
-        vfs: *const mjVFS,
-        filename: *const ::core::ffi::c_char,
-    ) -> ::core::ffi::c_int;
+    pub fn mj_findFileVFS(vfs: *const mjVFS, filename: *const ::core::ffi::c_char) -> ::core::ffi::c_int;
 }
 unsafe extern "C" {
     pub fn mj_deleteVFS(vfs: *mut mjVFS);

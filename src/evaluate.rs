@@ -1,0 +1,161 @@
+//! The paper's offline protocol on any SARCOS-layout dataset: repeated
+//! seeded splits, every model fitted on the training part (early stopping on
+//! the validation part), nMSE on the test part relative to the variance of the
+//! target on the training part.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::data::{split, Dataset, SplitKind};
+use crate::learn::{FitData, FitError, FittedModel, ModelKind, ModelParams, ProgressFn};
+use crate::metrics::{mean, nmse_percent, variance_per_joint};
+use crate::robot::NJ;
+
+/// Results of one model over all splits.
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelResult {
+    pub model: String,
+    pub label: String,
+    /// Per split, per joint nMSE in percent.
+    pub nmse_per_split: Vec<[f64; NJ]>,
+    /// Mean over splits, per joint.
+    pub nmse_per_joint: [f64; NJ],
+    /// Mean over joints and splits.
+    pub nmse_mean: f64,
+    /// Standard deviation over splits of the per-split mean nMSE.
+    pub nmse_mean_std: f64,
+    /// Mean fit time per split, s.
+    pub fit_seconds: f64,
+    /// Mean prediction time for the test part per split, s.
+    pub predict_seconds: f64,
+    pub n_params: usize,
+}
+
+impl ModelResult {
+    fn from_runs(kind: ModelKind, label: String, runs: Vec<([f64; NJ], f64, f64)>, n_params: usize) -> ModelResult {
+        let per: Vec<[f64; NJ]> = runs.iter().map(|r| r.0).collect();
+        let k = per.len().max(1) as f64;
+        let per_joint: [f64; NJ] = std::array::from_fn(|j| per.iter().map(|p| p[j]).sum::<f64>() / k);
+        let means: Vec<f64> = per.iter().map(|p| mean(p)).collect();
+        let m = mean(&means);
+        let sd = if means.len() > 1 {
+            (means.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (means.len() - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        ModelResult {
+            model: kind.name().to_string(),
+            label,
+            nmse_per_split: per,
+            nmse_per_joint: per_joint,
+            nmse_mean: m,
+            nmse_mean_std: sd,
+            fit_seconds: runs.iter().map(|r| r.1).sum::<f64>() / k,
+            predict_seconds: runs.iter().map(|r| r.2).sum::<f64>() / k,
+            n_params,
+        }
+    }
+}
+
+/// One evaluation: which models, how many splits of which kind.
+pub struct EvalConfig<'a> {
+    pub models: &'a [(String, ModelParams)],
+    pub splits: usize,
+    pub split: SplitKind,
+    pub seed: u64,
+}
+
+/// Fits and scores every model on every split. `on_model(label, split)` is
+/// called before each fit; `progress` receives the training progress.
+pub fn evaluate(
+    ds: &Dataset,
+    cfg: &EvalConfig,
+    on_model: &mut dyn FnMut(&str, usize),
+    progress: Option<ProgressFn>,
+) -> Result<Vec<ModelResult>, FitError> {
+    let mut runs: Vec<Vec<([f64; NJ], f64, f64)>> = vec![Vec::new(); cfg.models.len()];
+    let mut n_params = vec![0; cfg.models.len()];
+    for s in 0..cfg.splits {
+        let sp = split(ds.len(), cfg.split, cfg.seed, s);
+        let data = FitData::new(ds, &sp.train, &sp.val);
+        let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).iter().copied()).collect();
+        let var = variance_per_joint(&train_y);
+        let test = subset(ds, &sp.test);
+        for (k, (label, params)) in cfg.models.iter().enumerate() {
+            on_model(label, s);
+            let t0 = Instant::now();
+            let m = FittedModel::fit(params, &data, cfg.seed.wrapping_add(s as u64 * 1_000_003), progress)?;
+            let fit_s = t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let pred = m.predict_dataset(&test);
+            let pred_s = t1.elapsed().as_secs_f64();
+            runs[k].push((nmse_percent(&pred, &test.targets, &var), fit_s, pred_s));
+            n_params[k] = m.n_params();
+        }
+    }
+    Ok(cfg
+        .models
+        .iter()
+        .zip(runs)
+        .zip(n_params)
+        .map(|(((label, p), r), np)| ModelResult::from_runs(p.kind(), label.clone(), r, np))
+        .collect())
+}
+
+/// The rows `idx` of `ds` as a dataset.
+pub fn subset(ds: &Dataset, idx: &[usize]) -> Dataset {
+    let mut d = Dataset::with_capacity(idx.len());
+    for &i in idx {
+        d.inputs.extend_from_slice(ds.input(i));
+        d.targets.extend_from_slice(ds.target(i));
+        d.episode.push(ds.episode[i]);
+    }
+    d
+}
+
+/// The paper's Table 1 layout: methods as rows, nMSE % per joint, mean ± std, times.
+pub fn table(results: &[ModelResult]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let w = results.iter().map(|r| r.label.len()).max().unwrap_or(6).max(6);
+    let _ = write!(s, "{:<w$}", "Method");
+    for j in 1..=NJ {
+        let _ = write!(s, " {:>7}", format!("DoF {j}"));
+    }
+    let _ = writeln!(s, "   {:>16}  {:>9} {:>10}", "Mean ± std (%)", "fit (s)", "predict (s)");
+    for r in results {
+        let _ = write!(s, "{:<w$}", r.label);
+        for v in r.nmse_per_joint {
+            let _ = write!(s, " {v:>7.2}");
+        }
+        let _ = writeln!(
+            s,
+            "   {:>16}  {:>9.2} {:>10.4}",
+            format!("{:.2} ± {:.2}", r.nmse_mean, r.nmse_mean_std),
+            r.fit_seconds,
+            r.predict_seconds
+        );
+    }
+    s
+}
+
+/// The table as CSV.
+pub fn table_csv(results: &[ModelResult]) -> String {
+    let mut s = String::from("model,label");
+    for j in 1..=NJ {
+        s.push_str(&format!(",nmse_dof{j}"));
+    }
+    s.push_str(",nmse_mean,nmse_mean_std,fit_seconds,predict_seconds,n_params\n");
+    for r in results {
+        s.push_str(&format!("{},\"{}\"", r.model, r.label));
+        for v in r.nmse_per_joint {
+            s.push_str(&format!(",{v}"));
+        }
+        s.push_str(&format!(
+            ",{},{},{},{},{}\n",
+            r.nmse_mean, r.nmse_mean_std, r.fit_seconds, r.predict_seconds, r.n_params
+        ));
+    }
+    s
+}
