@@ -158,7 +158,7 @@ pub struct HyperArgs {
     /// identity (the paper) or spread (tensor models).
     #[arg(long)]
     pub width_init: Option<String>,
-        /// L2 penalty on the core (tensor models).
+    /// L2 penalty on the core (tensor models).
     #[arg(long)]
     pub core_l2: Option<f64>,
     /// Modes with affine terms [1, x] in their basis, e.g. "3" or "1,3" (1 positions,
@@ -233,7 +233,7 @@ impl HyperArgs {
                 set(&mut p.max_epochs, self.epochs);
                 set(&mut p.batch_size, self.batch_size);
                 set(&mut p.patience, self.patience);
-                                                if self.core_l2.is_some() {
+                if self.core_l2.is_some() {
                     p.core_l2 = self.core_l2;
                 }
                 if let Some(l) = &self.linear_terms {
@@ -248,7 +248,7 @@ impl HyperArgs {
                             }
                         }
                     }
-                                        p.linear_terms = Some(f);
+                    p.linear_terms = Some(f);
                 }
                 set(&mut p.threads, self.threads);
                 if let Some(w) = &self.width_init {
@@ -750,7 +750,13 @@ fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Option<&Path>) 
             bench_predict(&m, &ds);
         }
         if all || what == "predict" {
-            for k in [ModelKind::Linear, ModelKind::Parafac, ModelKind::TuckerShared] {
+            for k in [
+                ModelKind::Linear,
+                ModelKind::Svr,
+                ModelKind::Parafac,
+                ModelKind::TuckerShared,
+                ModelKind::TuckerAffine,
+            ] {
                 let mut p = ModelParams::default_for(k);
                 if let ModelParams::Tensor(_, tp) = &mut p {
                     tp.max_epochs = 1;

@@ -4,6 +4,8 @@
 //! Data flows one way: scenario → plant → dataset → (models) → report.
 //! Only the FFI layers [`mujoco`] and [`libsvm`] hold `unsafe` code.
 
+#![allow(clippy::needless_range_loop)] // index loops read best in the numeric code
+
 pub mod cli;
 pub mod data;
 pub mod evaluate;

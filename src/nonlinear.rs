@@ -56,7 +56,7 @@ impl Nonlinearity {
         let f = &sc.file.friction;
         let a = &sc.file.actuator;
         Nonlinearity {
-            friction: f.enabled.then(|| Friction {
+            friction: f.enabled.then_some(Friction {
                 viscous: f.viscous.0,
                 coulomb: f.coulomb.0,
                 stribeck: f.stribeck.0,
@@ -65,7 +65,7 @@ impl Nonlinearity {
             }),
             deadzone: a.deadzone.enabled.then_some(a.deadzone.width.0),
             derating: a.derating.enabled.then(|| (a.derating.fraction.0, arm.velocity_limit())),
-            ripple: a.ripple.enabled.then(|| Ripple {
+            ripple: a.ripple.enabled.then_some(Ripple {
                 amplitude: a.ripple.amplitude.0,
                 cycles_per_rad: a.ripple.cycles_per_rad.0,
                 phase: a.ripple.phase.0,

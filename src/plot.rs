@@ -5,7 +5,7 @@ const W: usize = 640;
 const H: usize = 420;
 const LEFT: usize = 72;
 const RIGHT: usize = 24;
-const TOP: usize = 24;
+const TOP: usize = 40;
 const BOTTOM: usize = 56;
 
 struct Canvas {
@@ -88,7 +88,9 @@ fn glyph(c: char) -> [u8; 7] {
 }
 
 fn tick_label(v: f64) -> String {
-    if (v - v.round()).abs() < 1e-9 && v.abs() >= 1.0 {
+    if v == 0.0 {
+        "0".to_string()
+    } else if (v - v.round()).abs() < 1e-9 && v.abs() >= 1.0 {
         format!("{}", v.round() as i64)
     } else if v.abs() >= 1.0 {
         format!("{v:.1}")
@@ -115,7 +117,10 @@ fn nice_step(span: f64, n: f64) -> f64 {
 
 /// Draws the series (label, RGB colour, points) and returns PNG bytes.
 /// Labels use digits, '.', '%', '-' and the capitals A C E F K M N P R S T U.
-pub fn line_plot(series: &[(&str, [u8; 3], &[(f64, f64)])], xlabel: &str, ylabel: &str) -> Vec<u8> {
+/// One series: label, RGB colour, (x, y) points.
+pub type Series<'a> = (&'a str, [u8; 3], &'a [(f64, f64)]);
+
+pub fn line_plot(series: &[Series], xlabel: &str, ylabel: &str) -> Vec<u8> {
     let mut cv = Canvas::new();
     let pts = series.iter().flat_map(|s| s.2.iter());
     let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);

@@ -21,14 +21,19 @@ fn fit_then_predict_round_trip() {
     let d = tempdir();
     let data = sarcos_dir().join("sarcos_inv_test.csv");
     let data = data.to_str().unwrap();
-    let o = run(d.path(), &["fit", "--data", data, "--model", "tucker", "--rank", "5", "--epochs", "5", "--out", "m.model", "-q"]);
+    let o = run(
+        d.path(),
+        &["fit", "--data", data, "--model", "tucker", "--rank", "5", "--epochs", "5", "--out", "m.model", "-q"],
+    );
     ok(&o);
     assert!(stdout(&o).contains("validation nMSE"), "{}", stdout(&o));
     let o = run(d.path(), &["predict", "--model", "m.model", "--data", data, "--out", "pred.csv"]);
     ok(&o);
     let text = std::fs::read_to_string(d.path().join("pred.csv")).unwrap();
     assert_eq!(text.lines().count(), 4449);
-    assert!(text.lines().all(|l| l.split(',').count() == 7 && l.split(',').all(|v| v.parse::<f64>().unwrap().is_finite())));
+    assert!(text
+        .lines()
+        .all(|l| l.split(',').count() == 7 && l.split(',').all(|v| v.parse::<f64>().unwrap().is_finite())));
     // the same model predicts the same file identically
     let o = run(d.path(), &["predict", "--model", "m.model", "--data", data, "--out", "pred2.csv"]);
     ok(&o);
@@ -50,14 +55,26 @@ fn bad_model_inputs_give_exit_code_2() {
         &["learning_rate"],
     );
     std::fs::write(d.path().join("bad.csv"), "1,2,3\n").unwrap();
-    fails_with(&run(d.path(), &["fit", "--data", "bad.csv", "--model", "linear", "--out", "m"]), &["bad.csv", "row 1", "28 columns"]);
+    fails_with(
+        &run(d.path(), &["fit", "--data", "bad.csv", "--model", "linear", "--out", "m"]),
+        &["bad.csv", "row 1", "28 columns"],
+    );
     std::fs::write(d.path().join("corrupt.model"), "HARNESS-MODEL\n\x01\x00\x00\x00garbage").unwrap();
-    fails_with(&run(d.path(), &["predict", "--model", "corrupt.model", "--data", data, "--out", "p.csv"]), &["corrupt.model"]);
+    fails_with(
+        &run(d.path(), &["predict", "--model", "corrupt.model", "--data", data, "--out", "p.csv"]),
+        &["corrupt.model"],
+    );
     assert!(!d.path().join("p.csv").exists());
     std::fs::write(d.path().join("s.toml"), "[models.tucker]\nrank = 0\n").unwrap();
-    fails_with(&run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "s.toml", "--out", "m"]), &["models.tucker.rank", "line 2", "s.toml"]);
+    fails_with(
+        &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "s.toml", "--out", "m"]),
+        &["models.tucker.rank", "line 2", "s.toml"],
+    );
     std::fs::write(d.path().join("t.toml"), "[models.tucker]\nrnak = 3\n").unwrap();
-    fails_with(&run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "t.toml", "--out", "m"]), &["rnak", "line 2"]);
+    fails_with(
+        &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "t.toml", "--out", "m"]),
+        &["rnak", "line 2"],
+    );
     std::fs::write(d.path().join("trunc.mat"), &std::fs::read(data).unwrap()[..5000]).unwrap();
     fails_with(&run(d.path(), &["fit", "--data", "trunc.mat", "--model", "linear", "--out", "m"]), &["trunc.mat"]);
 }
@@ -88,8 +105,12 @@ fn the_sarcos_table_and_rank_figure_are_written() {
     );
     ok(&o);
     let out = stdout(&o);
-    assert!(out.contains("Linear regression") && out.contains("Functional Tucker") && out.contains("Mean ± std"), "{out}");
-    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.path().join("out/sarcos.json")).unwrap()).unwrap();
+    assert!(
+        out.contains("Linear regression") && out.contains("Functional Tucker") && out.contains("Mean ± std"),
+        "{out}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("out/sarcos.json")).unwrap()).unwrap();
     for m in ["linear", "tucker"] {
         let r = &j["models"][m];
         assert_eq!(r["nmse_per_joint"].as_array().unwrap().len(), 7, "{m}");
@@ -104,6 +125,9 @@ fn the_sarcos_table_and_rank_figure_are_written() {
     let png = std::fs::read(d.path().join("out/rank.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // the same command again refuses to overwrite
-    let o = run(d.path(), &["sarcos", "--data", sarcos_dir().to_str().unwrap(), "--splits", "1", "--models", "linear", "--out", "out"]);
+    let o = run(
+        d.path(),
+        &["sarcos", "--data", sarcos_dir().to_str().unwrap(), "--splits", "1", "--models", "linear", "--out", "out"],
+    );
     fails_with(&o, &["sarcos.csv", "--force"]);
 }

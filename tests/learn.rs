@@ -175,7 +175,10 @@ fn bad_hyperparameters_are_errors_naming_the_key() {
     let (_, fd) = small_data();
     let cases = [
         (ModelParams::Tensor(ModelKind::Tucker, TensorParams { rank: Some(0), ..TensorParams::default() }), "rank"),
-        (ModelParams::Tensor(ModelKind::Parafac, TensorParams { learning_rate: 5.0, ..TensorParams::default() }), "learning_rate"),
+        (
+            ModelParams::Tensor(ModelKind::Parafac, TensorParams { learning_rate: 5.0, ..TensorParams::default() }),
+            "learning_rate",
+        ),
         (ModelParams::Svr(SvrParams { c: -1.0, ..SvrParams::default() }), "`c`"),
         (ModelParams::Rbf(RbfParams { centres: 0, ..RbfParams::default() }), "centres"),
     ];

@@ -1,4 +1,5 @@
 //! One integration-test binary (every test binary links the whole dependency tree).
+#![allow(clippy::needless_range_loop)]
 mod alloc_count;
 mod common;
 

@@ -123,7 +123,7 @@ fn put_tensor(w: &mut W, m: &TensorModel) {
         Core::Tucker => 0,
         Core::Parafac => 1,
     });
-        for r in m.ranks {
+    for r in m.ranks {
         w.u64(r as u64);
     }
     w.u64(m.linear.iter().enumerate().map(|(i, &l)| (l as u64) << i).sum());
@@ -137,7 +137,7 @@ fn get_tensor(r: &mut R) -> Result<TensorModel, String> {
         1 => Core::Parafac,
         c => return Err(format!("unknown core kind {c}")),
     };
-        let ranks = [r.u64()? as usize, r.u64()? as usize, r.u64()? as usize];
+    let ranks = [r.u64()? as usize, r.u64()? as usize, r.u64()? as usize];
     let bits = r.u64()?;
     if bits > 7 {
         return Err(format!("bad affine-mode flags {bits}"));
@@ -289,7 +289,7 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
                 }
                 Inner::Svr(v)
             }
-                        ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
+            ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
             ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine => {
                 let n = r.u64()? as usize;
                 if n != NJ {

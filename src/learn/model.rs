@@ -21,12 +21,12 @@ pub enum ModelKind {
     Svr,
     Tucker,
     Parafac,
-        TuckerShared,
+    TuckerShared,
     TuckerAffine,
 }
 
 impl ModelKind {
-        pub const ALL: [ModelKind; 7] = [
+    pub const ALL: [ModelKind; 7] = [
         ModelKind::Linear,
         ModelKind::Rbf,
         ModelKind::Svr,
@@ -43,7 +43,7 @@ impl ModelKind {
             ModelKind::Svr => "svr",
             ModelKind::Tucker => "tucker",
             ModelKind::Parafac => "parafac",
-                        ModelKind::TuckerShared => "tucker_shared",
+            ModelKind::TuckerShared => "tucker_shared",
             ModelKind::TuckerAffine => "tucker_affine",
         }
     }
@@ -56,7 +56,7 @@ impl ModelKind {
             ModelKind::Svr => "SVR (Gaussian kernel)",
             ModelKind::Tucker => "Functional Tucker",
             ModelKind::Parafac => "Functional PARAFAC",
-                        ModelKind::TuckerShared => "Functional Tucker, shared basis",
+            ModelKind::TuckerShared => "Functional Tucker, shared basis",
             ModelKind::TuckerAffine => "Functional Tucker, affine qdd + L2",
         }
     }
@@ -122,8 +122,7 @@ impl FittedModel {
                 let name = kind.name();
                 if *kind == ModelKind::TuckerShared {
                     let all: Vec<usize> = (0..NJ).collect();
-                    let task =
-                        TensorTask {
+                    let task = TensorTask {
                         core,
                         params: p,
                         ranks,
@@ -141,8 +140,8 @@ impl FittedModel {
                         let task = TensorTask {
                             core,
                             params: p,
-                                                        ranks,
-                                                        linear: p.linear_terms(*kind),
+                            ranks,
+                            linear: p.linear_terms(*kind),
                             core_l2: p.core_l2(*kind),
                             outputs: &out,
                             centres: &centres,

@@ -37,16 +37,16 @@ pub struct TensorParams {
     pub core_init_std: f64,
     /// Lloyd iterations of each k-means clustering.
     pub kmeans_iterations: usize,
-        /// Start of the kernel metrics (paper: identity).
+    /// Start of the kernel metrics (paper: identity).
     pub width_init: WidthInit,
     /// Per mode [positions, velocities, accelerations]: add the affine functions
     /// [1, x_m] to that mode's basis (Tucker only; an extension: with the
     /// accelerations affine, Φ = M(q, qd)·qdd + h(q, qd) like rigid-body dynamics).
     /// A mode with affine terms may have rank 0 (no kernels).
-        /// Default: all off; `tucker_affine`: [false, false, true].
+    /// Default: all off; `tucker_affine`: [false, false, true].
     pub linear_terms: Option<[bool; 3]>,
     /// L2 penalty on the core per sample (0 = none, the paper).
-        /// Default: 0 (the paper); `tucker_affine`: 1e-3.
+    /// Default: 0 (the paper); `tucker_affine`: 1e-3.
     pub core_l2: Option<f64>,
     /// Worker threads (0 = all cores).
     pub threads: usize,
@@ -63,8 +63,8 @@ impl Default for TensorParams {
             patience: 25,
             core_init_std: 0.05,
             kmeans_iterations: 50,
-                        width_init: WidthInit::Identity,
-                        linear_terms: None,
+            width_init: WidthInit::Identity,
+            linear_terms: None,
             core_l2: None,
             threads: 0,
         }
@@ -148,7 +148,7 @@ pub const MAX_RANK: usize = 128;
 
 impl TensorParams {
     /// Resolved ranks per mode for `kind`.
-        pub fn mode_ranks(&self, kind: ModelKind) -> [usize; 3] {
+    pub fn mode_ranks(&self, kind: ModelKind) -> [usize; 3] {
         let r = self.rank.unwrap_or(if kind == ModelKind::Parafac { 40 } else { 30 });
         match (kind, self.ranks) {
             (ModelKind::Parafac, _) => [r; 3],
@@ -169,9 +169,9 @@ impl TensorParams {
     }
 
     pub fn check(&self, kind: ModelKind) -> Result<(), FitError> {
-                let m = kind.name();
+        let m = kind.name();
         for (i, r) in self.mode_ranks(kind).into_iter().enumerate() {
-                        let lo = if self.linear_terms(kind)[i] { 0 } else { 1 };
+            let lo = if self.linear_terms(kind)[i] { 0 } else { 1 };
             if r < lo || r > MAX_RANK {
                 return Err(bad(m, "rank", format!("expected {lo} to {MAX_RANK} for mode {}, got {r}", i + 1)));
             }
@@ -179,14 +179,14 @@ impl TensorParams {
         if kind == ModelKind::Parafac && self.ranks.is_some() {
             return Err(bad(m, "ranks", "PARAFAC has one rank for all modes; use `rank`".into()));
         }
-                if kind == ModelKind::Parafac && self.linear_terms(kind).iter().any(|&l| l) {
+        if kind == ModelKind::Parafac && self.linear_terms(kind).iter().any(|&l| l) {
             return Err(bad(m, "linear_terms", "affine terms need the Tucker core (mode sizes differ)".into()));
         }
         check_training(m, self.learning_rate, self.batch_size, self.max_epochs)?;
         if !(self.core_init_std.is_finite() && self.core_init_std > 0.0 && self.core_init_std < 10.0) {
             return Err(bad(m, "core_init_std", format!("expected a value in (0, 10), got {}", self.core_init_std)));
         }
-                let l2 = self.core_l2(kind);
+        let l2 = self.core_l2(kind);
         if !(l2.is_finite() && l2 >= 0.0) {
             return Err(bad(m, "core_l2", format!("expected ≥ 0, got {l2}")));
         }
@@ -289,7 +289,7 @@ pub struct ModelsSection {
     pub svr: SvrParams,
     pub tucker: TensorParams,
     pub parafac: TensorParams,
-        pub tucker_shared: TensorParams,
+    pub tucker_shared: TensorParams,
     pub tucker_affine: TensorParams,
 }
 
@@ -301,7 +301,7 @@ impl ModelsSection {
             ModelKind::Svr => ModelParams::Svr(self.svr.clone()),
             ModelKind::Tucker => ModelParams::Tensor(kind, self.tucker.clone()),
             ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
-                        ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
+            ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
             ModelKind::TuckerAffine => ModelParams::Tensor(kind, self.tucker_affine.clone()),
         }
     }

@@ -36,7 +36,7 @@ pub enum Core {
 /// One functional tensor model with `n_out` outputs sharing its kernels.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TensorModel {
-        pub core: Core,
+    pub core: Core,
     /// Gaussian kernels per mode.
     pub ranks: [usize; 3],
     /// Mode m's basis also holds the affine functions [1, x_m] (8 columns after the kernels).
@@ -64,7 +64,7 @@ struct Layout {
 }
 
 impl TensorModel {
-        fn layout(&self) -> Layout {
+    fn layout(&self) -> Layout {
         layout(self.core, self.ranks, self.linear, self.n_out)
     }
 
@@ -82,7 +82,13 @@ impl TensorModel {
     }
 
     /// Checks a parameter vector read from a file.
-        pub fn from_parts(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize, params: Vec<f64>) -> Option<TensorModel> {
+    pub fn from_parts(
+        core: Core,
+        ranks: [usize; 3],
+        linear: [bool; 3],
+        n_out: usize,
+        params: Vec<f64>,
+    ) -> Option<TensorModel> {
         let b = basis_sizes(ranks, linear);
         if (0..3).any(|m| ranks[m] > MAX_RANK || b[m] == 0) || n_out == 0 || n_out > NJ {
             return None;
@@ -116,7 +122,7 @@ impl TensorModel {
                 }
                 s += z * z;
             }
-                        a[r] = (-s).exp();
+            a[r] = (-s).exp();
         }
         if self.linear[m] {
             let r = self.ranks[m];
@@ -128,7 +134,7 @@ impl TensorModel {
     /// Predicts the `n_out` standardised outputs of one standardised row without allocating.
     pub fn predict_row(&self, x: &[f64], out: &mut [f64]) {
         let lay = self.layout();
-                let mut a1 = [0.0; MAX_RANK + AFFINE];
+        let mut a1 = [0.0; MAX_RANK + AFFINE];
         let mut a2 = [0.0; MAX_RANK + AFFINE];
         let mut a3 = [0.0; MAX_RANK + AFFINE];
         let [r1, r2, r3] = self.sizes();
@@ -138,22 +144,8 @@ impl TensorModel {
         let g = &self.params[lay.core..];
         match self.core {
             Core::Tucker => {
-                out[..self.n_out].iter_mut().for_each(|v| *v = 0.0);
-                for i in 0..r1 {
-                    let ai = a1[i];
-                    for o in 0..self.n_out {
-                        let base = (i * self.n_out + o) * r2 * r3;
-                        let mut acc = 0.0;
-                        for j in 0..r2 {
-                            let row = &g[base + j * r3..base + (j + 1) * r3];
-                            let mut dot = 0.0;
-                            for (gk, ak) in row.iter().zip(&a3[..r3]) {
-                                dot += gk * ak;
-                            }
-                            acc += a2[j] * dot;
-                        }
-                        out[o] += ai * acc;
-                    }
+                for o in 0..self.n_out {
+                    out[o] = tucker_contract(g, &a1[..r1], &a2[..r2], &a3[..r3], self.n_out, o);
                 }
             }
             Core::Parafac => {
@@ -170,6 +162,31 @@ impl TensorModel {
     }
 }
 
+/// Φ_o = Σ_{i,j} a1[i]·a2[j]·(G[i,o,j,:] · a3) for one sample, computed as
+/// w = Σ_{i,j} (a1[i]·a2[j])·G[i,o,j,:] (contiguous AXPYs, no reduction chain)
+/// and Φ_o = w · a3. Compiled for AVX2+FMA too and picked at run time: this is
+/// the feedforward's cost per control tick.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn tucker_contract(g: &[f64], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
+    let (r2, r3) = (a2.len(), a3.len());
+    let mut w = [0.0; MAX_RANK + AFFINE];
+    let w = &mut w[..r3];
+    for (i, &ai) in a1.iter().enumerate() {
+        if ai == 0.0 {
+            continue;
+        }
+        let base = (i * n_out + o) * r2 * r3;
+        let block = &g[base..base + r2 * r3];
+        for (row, &aj) in block.chunks_exact(r3).zip(a2) {
+            let s = ai * aj;
+            for (wk, gk) in w.iter_mut().zip(row) {
+                *wk += s * gk;
+            }
+        }
+    }
+    w.iter().zip(a3).map(|(a, b)| a * b).sum()
+}
+
 fn layout(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) -> Layout {
     let mut at = 0;
     let mut mu = [0; 3];
@@ -181,7 +198,7 @@ fn layout(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) -> Lay
         at += ranks[m] * DD;
     }
     let core_at = at;
-        at += TensorModel::core_len(core, basis_sizes(ranks, linear), n_out);
+    at += TensorModel::core_len(core, basis_sizes(ranks, linear), n_out);
     Layout { mu, l, core: core_at, len: at }
 }
 
@@ -197,7 +214,7 @@ struct Work {
 }
 
 impl Work {
-        fn new(m: &TensorModel, cap: usize) -> Work {
+    fn new(m: &TensorModel, cap: usize) -> Work {
         let [r1, r2, r3] = m.sizes();
         let tw = match m.core {
             Core::Tucker => cap * m.n_out * r2 * r3,
@@ -217,7 +234,7 @@ impl Work {
 
 impl TensorModel {
     /// Forward pass over the rows `x` (b × 21): kernels, T (Tucker) and Φ (b × n_out) into `w`.
-        fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+    fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
         let sizes = self.sizes();
         let [r1, r2, r3] = sizes;
         for m in 0..3 {
@@ -264,7 +281,7 @@ impl TensorModel {
     }
 
     /// Backward pass for ∂loss/∂Φ in `w.e` (b × n_out): gradient into `w.grad`.
-        fn backward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
+    fn backward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
         let sizes = self.sizes();
         let [r1, r2, r3] = sizes;
         let no = self.n_out;
@@ -324,7 +341,7 @@ impl TensorModel {
             }
         }
         // kernels: ∂A/∂s = −A with s = |Lᵀ(x − μ)|²
-                for m in 0..3 {
+        for m in 0..3 {
             let r = sizes[m];
             for i in 0..b {
                 let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
@@ -387,7 +404,7 @@ pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [V
         for i in 0..n {
             xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
         }
-                if ranks[m] == 0 {
+        if ranks[m] == 0 {
             return Vec::new();
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -400,7 +417,7 @@ pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [V
 fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
     let n = x.len() / NIN;
     std::array::from_fn(|m| {
-                let c = &centres[m];
+        let c = &centres[m];
         let k = c.len() / D;
         if k == 0 {
             return 1.0;
@@ -423,8 +440,8 @@ fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
 pub struct TensorTask<'a> {
     pub core: Core,
     pub params: &'a TensorParams,
-        pub ranks: [usize; 3],
-        pub linear: [bool; 3],
+    pub ranks: [usize; 3],
+    pub linear: [bool; 3],
     pub core_l2: f64,
     pub outputs: &'a [usize],
     pub centres: &'a [Vec<f64>; 3],
@@ -440,7 +457,7 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     if n == 0 {
         return Err(FitError::Data { model: task.model_name, msg: "no training rows".into() });
     }
-        let lay = layout(task.core, task.ranks, task.linear, no);
+    let lay = layout(task.core, task.ranks, task.linear, no);
     let mut params = vec![0.0; lay.len];
     let spread = mode_spread(&data.x, task.centres);
     for m in 0..3 {
@@ -460,7 +477,7 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     for v in &mut params[lay.core..] {
         *v = normal.sample(&mut rng);
     }
-        let mut model = TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params };
+    let mut model = TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params };
     // targets of the chosen outputs
     let pick = |y: &[f64], rows: usize| -> Vec<f64> {
         let mut out = Vec::with_capacity(rows * no);
@@ -500,7 +517,7 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
                 w.e[k] = scale * d;
             }
             model.backward(&lay, &xb, b, &mut w);
-                        if task.core_l2 > 0.0 {
+            if task.core_l2 > 0.0 {
                 let c = 2.0 * task.core_l2;
                 for (gv, pv) in w.grad[lay.core..].iter_mut().zip(&model.params[lay.core..]) {
                     *gv += c * pv;
@@ -549,7 +566,7 @@ mod tests {
     use super::*;
     use rand::Rng;
 
-        fn model(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize, seed: u64) -> TensorModel {
+    fn model(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize, seed: u64) -> TensorModel {
         let lay = layout(core, ranks, linear, n_out);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut params: Vec<f64> = (0..lay.len).map(|_| rng.random_range(-0.5..0.5)).collect();
@@ -563,11 +580,11 @@ mod tests {
                 }
             }
         }
-                TensorModel { core, ranks, linear, n_out, params }
+        TensorModel { core, ranks, linear, n_out, params }
     }
 
     /// Analytic gradients against central differences of the batch loss.
-        fn check_gradients(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) {
+    fn check_gradients(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) {
         let mut m = model(core, ranks, linear, n_out, 5);
         let lay = m.layout();
         let b = 6;
