@@ -31,6 +31,23 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// The main job: generate data, fit the models, track the reference with every
+    /// controller, report; exit code 0 when every threshold holds, 1 when one fails.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Run directory (default: [output] dir, else runs/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// SARCOS file or directory (else [sarcos] path or HARNESS_SARCOS).
+        #[arg(long)]
+        sarcos: Option<PathBuf>,
+        /// Replace an existing run directory.
+        #[arg(long)]
+        force: bool,
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Generate inverse-dynamics training data (28-column SARCOS layout CSV).
     Generate {
         /// Scenario file (TOML).
@@ -288,7 +305,22 @@ fn parse_kind(s: &str) -> Result<ModelKind> {
 /// Parses the command line and runs it. `Ok` carries the exit code.
 pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
-    match cli.command {
+        match cli.command {
+        Command::Run { scenario, out, sarcos, force, quiet } => {
+            let (sc, arm) = load(&scenario)?;
+            let prog = TrainProgress::new(quiet);
+            let opt = crate::run::RunOptions { out, force, sarcos, quiet };
+            let o = crate::run::run(&sc, &arm, &opt, Some(&|p| prog.report(p)))?;
+            prog.line("");
+            print!("{}", crate::run::table(&o.report));
+            println!(
+                "{} in {:.1} s; wrote {}",
+                if o.pass { "PASS" } else { "FAIL" },
+                o.report["timing_s"]["total"].as_f64().unwrap_or(0.0),
+                o.dir.display()
+            );
+            return Ok(if o.pass { ExitCode::SUCCESS } else { ExitCode::from(1) });
+        }
         Command::Generate { scenario, out, rows, seed, sarcos, force, quiet } => {
             cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, quiet)?;
         }

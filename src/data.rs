@@ -381,10 +381,15 @@ pub const TEST_FRACTION: f64 = 0.10;
 /// Fraction of the training part held out for validation.
 pub const VAL_FRACTION: f64 = 0.05;
 
-/// Split number `repeat` of `n` rows, seeded.
+/// Split number `repeat` of `n` rows, seeded, with the paper's fractions.
 pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Split {
+    split_with(n, kind, seed, repeat, TEST_FRACTION)
+}
+
+/// Like [`split`] with another test fraction (validation stays 5 % of the rest).
+pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_fraction: f64) -> Split {
     use rand::seq::SliceRandom;
-    let n_test = ((n as f64) * TEST_FRACTION).round().max(1.0) as usize;
+    let n_test = ((n as f64) * test_fraction).round().max(1.0) as usize;
     let n_rest = n - n_test.min(n);
     let n_val = ((n_rest as f64) * VAL_FRACTION).round() as usize;
     match kind {
@@ -399,7 +404,7 @@ pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Split {
         }
         SplitKind::Contiguous => {
             // ten test blocks cover the data; repeat k uses block k mod 10, shifted by the seed
-            let blocks = (1.0 / TEST_FRACTION).round() as usize;
+                        let blocks = ((1.0 / test_fraction).round() as usize).max(1);
             let shift = (seed as usize).wrapping_mul(7919) % n.max(1);
             let start = (shift + (repeat % blocks) * n / blocks) % n.max(1);
             let test: Vec<usize> = (0..n_test).map(|k| (start + k) % n).collect();

@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)] // index loops read best in the numeric code
 
 pub mod cli;
+pub mod control;
 pub mod data;
 pub mod evaluate;
 pub mod generate;
@@ -17,6 +18,8 @@ pub mod mujoco;
 pub mod nonlinear;
 pub mod plant;
 pub mod plot;
+pub mod reference;
+pub mod run;
 pub mod robot;
 pub mod scenario;
 pub mod trajectory;

@@ -346,9 +346,131 @@ pub struct ScenarioFile {
     pub data: DataSection,
     #[serde(default)]
     pub sarcos: SarcosSection,
-    /// `[models.<kind>]`: hyperparameters of each model kind.
+        /// `[models.<kind>]`: hyperparameters of each model kind; `models.fit`: the kinds to fit.
     #[serde(default)]
     pub models: crate::learn::params::ModelsSection,
+    #[serde(default)]
+    pub controller: ControllerSection,
+    #[serde(default)]
+    pub reference: ReferenceSection,
+    #[serde(default)]
+    pub evaluation: EvaluationSection,
+    /// `[[thresholds]]`: bounds on reported numbers.
+    #[serde(default)]
+    pub thresholds: Vec<ThresholdSpec>,
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// `[controller]`: the evaluation controllers (same PD gains for all).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// Control rate, Hz (a whole number of simulation steps).
+    pub control_rate_hz: f64,
+    /// Proportional gains, N m/rad.
+    pub kp: PerJoint,
+    /// Derivative gains, N m s/rad.
+    pub kd: PerJoint,
+    /// Controllers without a learned model to run: any of pd, rigid_body, oracle.
+    pub baselines: Vec<String>,
+}
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        ControllerSection {
+            control_rate_hz: 1000.0,
+            kp: PerJoint([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0]),
+            kd: PerJoint([6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]),
+            baselines: vec!["pd".into(), "rigid_body".into(), "oracle".into()],
+        }
+    }
+}
+
+/// `[reference]`: what the arm tracks.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReferenceSection {
+    /// figure8 (end-effector lemniscate of Gerono, by inverse kinematics) or joint_sines.
+    pub kind: String,
+    /// Centre of the figure-eight in the base frame, m (default: the end effector at `posture`).
+    pub centre: Option<[f64; 3]>,
+    /// Width of the figure-eight, m.
+    pub width: f64,
+    /// Height of the figure-eight, m.
+    pub height: f64,
+    /// Orientation (roll, pitch, yaw) of the figure's plane; 0 = the x–z plane, rad.
+    pub plane_rpy: [f64; 3],
+    /// Time of one cycle, s.
+    pub period_s: f64,
+    /// Number of cycles.
+    pub cycles: f64,
+    /// Smooth start (quintic ramp of the phase rate), s.
+    pub ramp_s: f64,
+    /// Posture the inverse kinematics is drawn to (null-space term), rad.
+    pub posture: PerJoint,
+    /// Damping λ of the damped least squares, m.
+    pub ik_damping: f64,
+    /// joint_sines: amplitude per joint, rad.
+    pub amplitude: PerJoint,
+    /// joint_sines: frequency per joint, Hz.
+    pub frequency_hz: PerJoint,
+}
+
+impl Default for ReferenceSection {
+    fn default() -> Self {
+        ReferenceSection {
+            kind: "figure8".into(),
+            centre: None,
+            width: 0.24,
+            height: 0.14,
+            plane_rpy: [0.0; 3],
+            period_s: 4.0,
+            cycles: 2.0,
+            ramp_s: 1.0,
+            posture: PerJoint([0.3, -0.5, 0.0, 1.3, 0.0, 0.0, 0.1]),
+            ik_damping: 1e-3,
+            amplitude: PerJoint([0.3, 0.15, 0.2, 0.3, 0.3, 0.2, 0.2]),
+            frequency_hz: PerJoint([0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55]),
+        }
+    }
+}
+
+/// `[evaluation]`: offline scores next to the closed loop.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSection {
+    /// Share of the generated rows held out for the offline sim nMSE (random split).
+    pub sim_test_fraction: f64,
+    /// Fit and score every model on one paper-protocol split of the SARCOS data when it is found.
+    pub sarcos: bool,
+}
+
+impl Default for EvaluationSection {
+    fn default() -> Self {
+        EvaluationSection { sim_test_fraction: 0.1, sarcos: true }
+    }
+}
+
+/// One `[[thresholds]]` entry: a reported number and its bound(s).
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ThresholdSpec {
+    /// Dotted path of a number in report.json, e.g. `tracking.tucker.rmse_rad`,
+    /// `improvement.tucker.over_pd`, `offline.sim.tucker.nmse_mean`.
+    pub metric: String,
+    /// Upper bound (pass when value ≤ max).
+    pub max: Option<f64>,
+    /// Lower bound (pass when value ≥ min).
+    pub min: Option<f64>,
+}
+
+/// `[output]`
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Run directory, relative to the working directory (default: runs/<name>).
+    pub dir: Option<PathBuf>,
 }
 
 /// A loaded and checked scenario.
@@ -506,6 +628,47 @@ impl Scenario {
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
         range("data.noise.qdd", n.qdd, 0.0, 100.0)?;
         range("data.noise.tau", n.tau, 0.0, 100.0)?;
+                let c = &f.controller;
+        positive("controller.control_rate_hz", c.control_rate_hz)?;
+        let sub = 1.0 / (c.control_rate_hz * r.timestep);
+        if (sub - sub.round()).abs() > 1e-6 || sub.round() < 1.0 {
+            return Err(self.invalid("controller.control_rate_hz", format!("the control period must be a whole number of simulation steps (robot.timestep = {} s), got {sub} steps", r.timestep)));
+        }
+        joints("controller.kp", &c.kp, 0.0, 1e5)?;
+        joints("controller.kd", &c.kd, 0.0, 1e4)?;
+        for b in &c.baselines {
+            if !matches!(b.as_str(), "pd" | "rigid_body" | "oracle") {
+                return Err(self.invalid("controller.baselines", format!("expected pd, rigid_body or oracle, got '{b}'")));
+            }
+        }
+        let rf = &f.reference;
+        if !matches!(rf.kind.as_str(), "figure8" | "joint_sines") {
+            return Err(self.invalid("reference.kind", format!("expected figure8 or joint_sines, got '{}'", rf.kind)));
+        }
+        range("reference.width", rf.width, 0.0, 2.0)?;
+        range("reference.height", rf.height, 0.0, 2.0)?;
+        range("reference.period_s", rf.period_s, 0.1, 1000.0)?;
+        range("reference.cycles", rf.cycles, 0.1, 1000.0)?;
+        range("reference.ramp_s", rf.ramp_s, 0.0, 100.0)?;
+        range("reference.ik_damping", rf.ik_damping, 1e-9, 1.0)?;
+        joints("reference.posture", &rf.posture, -100.0, 100.0)?;
+        joints("reference.amplitude", &rf.amplitude, 0.0, 10.0)?;
+        joints("reference.frequency_hz", &rf.frequency_hz, 0.0, 20.0)?;
+        for (i, v) in rf.plane_rpy.iter().chain(rf.centre.iter().flatten()).enumerate() {
+            if !v.is_finite() {
+                return Err(self.invalid(if i < 3 { "reference.plane_rpy" } else { "reference.centre" }, format!("value {v} is not finite")));
+            }
+        }
+        range("evaluation.sim_test_fraction", f.evaluation.sim_test_fraction, 0.01, 0.9)?;
+        for (i, t) in f.thresholds.iter().enumerate() {
+            let key = format!("thresholds[{i}]");
+            if t.max.is_none() && t.min.is_none() {
+                return Err(self.invalid("thresholds", format!("{key} (`{}`): give max, min or both", t.metric)));
+            }
+            if t.max.iter().chain(&t.min).any(|v| !v.is_finite()) {
+                return Err(self.invalid("thresholds", format!("{key} (`{}`): bounds must be finite", t.metric)));
+            }
+        }
         for kind in crate::learn::ModelKind::ALL {
             if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {
                 return Err(self.invalid(&format!("models.{}.{key}", kind.name()), msg));

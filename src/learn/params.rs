@@ -281,9 +281,11 @@ impl ModelParams {
 }
 
 /// `[models]` of a scenario: the hyperparameters of every kind.
-#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ModelsSection {
+    /// The model kinds `harness run` fits and puts into the loop.
+    pub fit: Vec<ModelKind>,
     pub linear: LinearParams,
     pub rbf: RbfParams,
     pub svr: SvrParams,
@@ -291,6 +293,21 @@ pub struct ModelsSection {
     pub parafac: TensorParams,
     pub tucker_shared: TensorParams,
     pub tucker_affine: TensorParams,
+}
+
+impl Default for ModelsSection {
+    fn default() -> Self {
+        ModelsSection {
+            fit: vec![ModelKind::Linear, ModelKind::Tucker, ModelKind::Parafac],
+            linear: LinearParams::default(),
+            rbf: RbfParams::default(),
+            svr: SvrParams::default(),
+            tucker: TensorParams::default(),
+            parafac: TensorParams::default(),
+            tucker_shared: TensorParams::default(),
+            tucker_affine: TensorParams::default(),
+        }
+    }
 }
 
 impl ModelsSection {

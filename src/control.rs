@@ -1,0 +1,177 @@
+//! PD + feedforward control of the simulated arm along a sampled reference.
+//!
+//! u = u_FF(q_d, qd_d, qdd_d) + Kp·(q_d − q) + Kd·(qd_d − qd), held for one
+//! control period. The feedforward is none (PD alone), the nominal rigid-body
+//! model, a fitted model (`predict_to`, no allocation) or the oracle (the exact
+//! inverse of the true plant). The loop writes into buffers reserved up front.
+
+use std::time::Instant;
+
+use crate::learn::FittedModel;
+use crate::plant::Plant;
+use crate::reference::Sampled;
+use crate::robot::NJ;
+
+/// The feedforward of one controller.
+pub enum Feedforward<'a> {
+    None,
+    RigidBody,
+    Oracle,
+    Model(&'a FittedModel),
+}
+
+/// Everything one closed-loop run produced, one entry per control tick.
+#[derive(Clone, Debug, Default)]
+pub struct Rollout {
+    pub controller: String,
+    pub dt: f64,
+    pub q: Vec<[f64; NJ]>,
+    pub qd: Vec<[f64; NJ]>,
+    pub u_ff: Vec<[f64; NJ]>,
+    pub u_fb: Vec<[f64; NJ]>,
+    pub u: Vec<[f64; NJ]>,
+    /// Actual end-effector position, m.
+    pub ee: Vec<[f64; 3]>,
+    /// Time and message when the simulation diverged (the run stops there).
+    pub diverged: Option<(f64, String)>,
+    /// Wall time spent in MuJoCo steps, s.
+    pub mujoco_seconds: f64,
+    /// Wall time spent computing the feedforward, s.
+    pub feedforward_seconds: f64,
+}
+
+impl Rollout {
+    /// Ticks completed.
+    pub fn len(&self) -> usize {
+        self.q.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.q.is_empty()
+    }
+}
+
+/// Runs the closed loop along `r` from its first sample; `substeps` simulation
+/// steps per control tick.
+pub fn run_closed_loop(
+    plant: &mut Plant,
+    r: &Sampled,
+    kp: &[f64; NJ],
+    kd: &[f64; NJ],
+    ff: &Feedforward,
+    substeps: usize,
+    name: &str,
+) -> Rollout {
+    let n = r.len();
+    let mut out = Rollout {
+        controller: name.to_string(),
+        dt: r.dt,
+        q: Vec::with_capacity(n),
+        qd: Vec::with_capacity(n),
+        u_ff: Vec::with_capacity(n),
+        u_fb: Vec::with_capacity(n),
+        u: Vec::with_capacity(n),
+        ee: Vec::with_capacity(n),
+        ..Default::default()
+    };
+    if n == 0 {
+        return out;
+    }
+    plant.reset(&r.q[0], &r.qd[0]);
+    let mut uff = [0.0; NJ];
+    let mut x = [0.0; 3 * NJ];
+    for k in 0..n {
+        let q = plant.q();
+        let qd = plant.qd();
+        let (qr, qdr, qddr) = (&r.q[k], &r.qd[k], &r.qdd[k]);
+        let t0 = Instant::now();
+        match ff {
+            Feedforward::None => uff = [0.0; NJ],
+            Feedforward::RigidBody => plant.rigid_body_inverse(qr, qdr, qddr, &mut uff),
+            Feedforward::Oracle => {
+                plant.oracle_inverse(qr, qdr, qddr, &mut uff);
+            }
+            Feedforward::Model(m) => {
+                x[..NJ].copy_from_slice(qr);
+                x[NJ..2 * NJ].copy_from_slice(qdr);
+                x[2 * NJ..].copy_from_slice(qddr);
+                m.predict_to(&x, &mut uff);
+            }
+        }
+        out.feedforward_seconds += t0.elapsed().as_secs_f64();
+        let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]));
+        let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
+        let (p, _) = plant.ee_pose();
+        out.q.push(q);
+        out.qd.push(qd);
+        out.u_ff.push(uff);
+        out.u_fb.push(ufb);
+        out.u.push(u);
+        out.ee.push(p);
+        if k + 1 == n {
+            break;
+        }
+        let t1 = Instant::now();
+        for _ in 0..substeps {
+            if let Err(e) = plant.step(&u) {
+                out.diverged = Some((plant.time(), e.to_string()));
+                out.mujoco_seconds += t1.elapsed().as_secs_f64();
+                return out;
+            }
+        }
+        out.mujoco_seconds += t1.elapsed().as_secs_f64();
+    }
+    out
+}
+
+/// Tracking metrics of a rollout against its reference.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Tracking {
+    /// RMS joint error over all joints and ticks, rad.
+    pub rmse_rad: f64,
+    pub rmse_rad_per_joint: [f64; NJ],
+    /// Largest absolute joint error, rad.
+    pub max_abs_rad: f64,
+    /// RMS end-effector position error, mm.
+    pub ee_rmse_mm: f64,
+    /// Largest end-effector position error, mm.
+    pub ee_max_mm: f64,
+    /// RMS total command over all joints, N m.
+    pub rms_command_nm: f64,
+    pub rms_command_nm_per_joint: [f64; NJ],
+    /// Share of the command's mean square that came from the feedforward.
+    pub feedforward_share: f64,
+}
+
+pub fn tracking(ro: &Rollout, r: &Sampled) -> Tracking {
+    let n = ro.len().max(1) as f64;
+    let mut se = [0.0; NJ];
+    let mut max_abs: f64 = 0.0;
+    let mut ee2 = 0.0;
+    let mut ee_max: f64 = 0.0;
+    let mut u2 = [0.0; NJ];
+    let (mut ff2, mut all2) = (0.0, 0.0);
+    for k in 0..ro.len() {
+        for j in 0..NJ {
+            let e = r.q[k][j] - ro.q[k][j];
+            se[j] += e * e;
+            max_abs = max_abs.max(e.abs());
+            u2[j] += ro.u[k][j] * ro.u[k][j];
+            ff2 += ro.u_ff[k][j] * ro.u_ff[k][j];
+            all2 += ro.u[k][j] * ro.u[k][j];
+        }
+        let d: f64 = (0..3).map(|i| (r.ee[k][i] - ro.ee[k][i]).powi(2)).sum();
+        ee2 += d;
+        ee_max = ee_max.max(d.sqrt());
+    }
+    let per: [f64; NJ] = std::array::from_fn(|j| (se[j] / n).sqrt());
+    Tracking {
+        rmse_rad: (se.iter().sum::<f64>() / (n * NJ as f64)).sqrt(),
+        rmse_rad_per_joint: per,
+        max_abs_rad: max_abs,
+        ee_rmse_mm: 1e3 * (ee2 / n).sqrt(),
+        ee_max_mm: 1e3 * ee_max,
+        rms_command_nm: (u2.iter().sum::<f64>() / (n * NJ as f64)).sqrt(),
+        rms_command_nm_per_joint: std::array::from_fn(|j| (u2[j] / n).sqrt()),
+        feedforward_share: if all2 > 0.0 { ff2 / all2 } else { 0.0 },
+    }
+}
