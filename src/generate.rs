@@ -7,7 +7,7 @@
 //! command, and the command itself: an exact sample of the plant's inverse
 //! dynamics (plus optional sensor noise).
 
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -21,6 +21,40 @@ use crate::trajectory::{draw_episode, JointBounds, Reference};
 pub mod stream {
     pub const EXCITATION: u64 = 1;
     pub const NOISE: u64 = 2;
+    pub const FIGURE8: u64 = 3;
+}
+
+/// A figure-eight episode randomised around `base`, or None when the draw
+/// leaves the workspace or the joint bounds (then a multi-sine episode runs).
+fn random_figure8(
+    base: &crate::reference::Figure8,
+    rng: &mut ChaCha8Rng,
+    plant: &mut Plant,
+    arm: &crate::robot::SerialArm,
+    bounds: &[JointBounds; NJ],
+    dt: f64,
+    episode_s: f64,
+) -> Option<crate::reference::Sampled> {
+    let mut f = base.clone();
+    f.width *= rng.random_range(0.5..1.5);
+    f.height *= rng.random_range(0.5..1.5);
+    f.period_s *= rng.random_range(0.5..1.5);
+    for c in &mut f.centre {
+        *c += rng.random_range(-0.06..0.06);
+    }
+    for a in &mut f.plane_rpy {
+        *a += rng.random_range(-0.4..0.4);
+    }
+    f.phase_duration_s = episode_s + f.period_s;
+    let s = crate::reference::figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
+    for (q, qd) in s.q.iter().zip(&s.qd) {
+        for (j, jt) in arm.joints.iter().enumerate() {
+            if q[j] < jt.lower + 0.02 || q[j] > jt.upper - 0.02 || qd[j].abs() > bounds[j].velocity {
+                return None;
+            }
+        }
+    }
+    Some(s)
 }
 
 /// A seeded RNG for one purpose: the same seed and stream give the same numbers.
@@ -78,15 +112,34 @@ pub fn generate(
     let (mut qr, mut qdr, mut qddr) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);
     let mut ff = [0.0; NJ];
     let mut u = [0.0; NJ];
-    let mut episode = 0u32;
+        let mut episode = 0u32;
+    let base_f8 = if ex.figure8_fraction > 0.0 {
+        Some(crate::reference::Figure8::from_scenario(sc, plant).map_err(|e| GenerateError { episode: 0, source: PlantError::Diverged { step: 0, time: 0.0, what: e.to_string() } })?)
+    } else {
+        None
+    };
+    let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
     while out.len() < opt.rows {
-        let reference = draw_episode(&mut rng, ex, &bounds, d.episode_s);
-        reference.sample(0.0, &mut qr, &mut qdr, &mut qddr);
+        let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
+        // with probability figure8_fraction, a randomised task-space figure-eight replaces it
+        let sampled = match &base_f8 {
+            Some(b) if f8_rng.random::<f64>() < ex.figure8_fraction => random_figure8(b, &mut f8_rng, plant, &arm, &bounds, dt, d.episode_s),
+            _ => None,
+        };
+        let at = |tick: usize, q: &mut [f64; NJ], qd: &mut [f64; NJ], qdd: &mut [f64; NJ]| match &sampled {
+            Some(s) => {
+                let k = tick.min(s.len() - 1);
+                *q = s.q[k];
+                *qd = s.qd[k];
+                *qdd = s.qdd[k];
+            }
+            None => sines.sample(tick as f64 * dt, q, qd, qdd),
+        };
+        at(0, &mut qr, &mut qdr, &mut qddr);
         plant.reset(&qr, &qdr);
         let rows_here = rows_per_episode.min(opt.rows - out.len());
         for tick in 0..rows_here * decimation {
-            let t = tick as f64 * dt;
-            reference.sample(t, &mut qr, &mut qdr, &mut qddr);
+            at(tick, &mut qr, &mut qdr, &mut qddr);
             let q = plant.q();
             let qd = plant.qd();
             plant.rigid_body_inverse(&qr, &qdr, &qddr, &mut ff);

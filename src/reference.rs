@@ -110,15 +110,56 @@ pub fn build(sc: &Scenario, plant: &mut Plant) -> Result<Sampled, ReferenceError
     Ok(out)
 }
 
+/// A figure-eight of the end effector.
+#[derive(Clone, Debug)]
+pub struct Figure8 {
+    pub centre: [f64; 3],
+    pub width: f64,
+    pub height: f64,
+    pub plane_rpy: [f64; 3],
+    pub period_s: f64,
+    /// Length in phase time (cycles × period), s.
+    pub phase_duration_s: f64,
+    pub ramp_s: f64,
+    pub posture: [f64; NJ],
+    pub ik_damping: f64,
+}
+
+impl Figure8 {
+    /// The scenario's figure-eight; its centre defaults to the end effector at the posture.
+    pub fn from_scenario(sc: &Scenario, plant: &mut Plant) -> Result<Figure8, ReferenceError> {
+        let rf = &sc.file.reference;
+        let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
+        plant.fk_jacobian(&rf.posture.0, &mut p, &mut jac)?;
+        Ok(Figure8 {
+            centre: rf.centre.unwrap_or(p),
+            width: rf.width,
+            height: rf.height,
+            plane_rpy: rf.plane_rpy,
+            period_s: rf.period_s,
+            phase_duration_s: rf.cycles * rf.period_s,
+            ramp_s: rf.ramp_s,
+            posture: rf.posture.0,
+            ik_damping: rf.ik_damping,
+        })
+    }
+}
+
 fn figure8(sc: &Scenario, plant: &mut Plant, dt: f64) -> Result<Sampled, ReferenceError> {
-    let rf = &sc.file.reference;
-    let posture = rf.posture.0;
+    let f8 = Figure8::from_scenario(sc, plant)?;
+    figure8_path(&f8, plant, dt, None)
+}
+
+/// Samples a figure-eight by inverse kinematics every `dt` seconds; `max_s`
+/// cuts it short (training episodes).
+pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>) -> Result<Sampled, ReferenceError> {
+    let posture = rf.posture;
     let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
-    plant.fk_jacobian(&posture, &mut p, &mut jac)?;
-    let centre = Vector3::from(rf.centre.unwrap_or(p));
+    let centre = Vector3::from(rf.centre);
     let rot = UnitQuaternion::from_euler_angles(rf.plane_rpy[0], rf.plane_rpy[1], rf.plane_rpy[2]);
-    let tau_end = rf.cycles * rf.period_s;
+    let tau_end = rf.phase_duration_s;
     let t_end = if rf.ramp_s > 0.0 { tau_end + rf.ramp_s / 2.0 } else { tau_end };
+    let t_end = max_s.map(|m| m.min(t_end)).unwrap_or(t_end);
     let n = (t_end / dt).round() as usize + 1;
     let lambda2 = rf.ik_damping * rf.ik_damping;
     let mut q = posture;

@@ -14,7 +14,7 @@ use crate::generate::{generate, GenerateOptions};
 use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
 use crate::metrics::{mean, nmse_percent, variance_per_joint};
 use crate::plant::{Plant, PlantConfig};
-use crate::robot::SerialArm;
+use crate::robot::{SerialArm, NJ};
 use crate::scenario::Scenario;
 
 /// Options from the command line.
@@ -140,6 +140,34 @@ pub fn run(
         (_, false) => json!("skipped: evaluation.sarcos = false"),
     };
 
+        // feedforward along the reference against the oracle's (the exact command)
+    let mut oracle_ff = Vec::with_capacity(reference.len() * NJ);
+    let mut rb_ff = Vec::with_capacity(reference.len() * NJ);
+    let mut u = [0.0; NJ];
+    for k in 0..reference.len() {
+        plant.oracle_inverse(&reference.q[k], &reference.qd[k], &reference.qdd[k], &mut u);
+        oracle_ff.extend_from_slice(&u);
+        plant.rigid_body_inverse(&reference.q[k], &reference.qd[k], &reference.qdd[k], &mut u);
+        rb_ff.extend_from_slice(&u);
+    }
+    let ovar = variance_per_joint(&oracle_ff);
+    let mut along = serde_json::Map::new();
+    let rbn = nmse_percent(&rb_ff, &oracle_ff, &ovar);
+    along.insert("rigid_body".into(), json!({"nmse_mean": mean(&rbn), "nmse_per_joint": rbn}));
+    for (k, m) in &models {
+        let mut pred = Vec::with_capacity(oracle_ff.len());
+        let mut x = [0.0; 3 * NJ];
+        for i in 0..reference.len() {
+            x[..NJ].copy_from_slice(&reference.q[i]);
+            x[NJ..2 * NJ].copy_from_slice(&reference.qd[i]);
+            x[2 * NJ..].copy_from_slice(&reference.qdd[i]);
+            m.predict_to(&x, &mut u);
+            pred.extend_from_slice(&u);
+        }
+        let nm = nmse_percent(&pred, &oracle_ff, &ovar);
+        along.insert(k.name().into(), json!({"nmse_mean": mean(&nm), "nmse_per_joint": nm}));
+    }
+
     // 5. closed loop
     let kp = f.controller.kp.0;
     let kd = f.controller.kd.0;
@@ -217,7 +245,7 @@ pub fn run(
         "data": {"rows": ds.len(), "train_rows": fd.n(), "validation_rows": fd.nv(), "test_rows": test.len()},
         "tracking": track,
         "improvement": improvement,
-        "offline": {"sim": sim, "sarcos": sarcos},
+                "offline": {"sim": sim, "sarcos": sarcos, "reference": along},
         "loop_timing": loop_timing,
         "timing_s": timing,
     });

@@ -248,8 +248,12 @@ pub struct ExcitationSection {
     pub acceleration_limit: PerJoint,
     /// Smooth start of each episode (quintic ramp), s.
     pub ramp_s: f64,
-    /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
+        /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
     pub lissajous_fraction: f64,
+    /// Fraction of episodes that are task-space figure-eights by IK, randomised
+    /// around the scenario's reference (size and period ×0.5–1.5, centre ±6 cm,
+    /// plane ±0.4 rad): like the evaluation movement, never the same one.
+    pub figure8_fraction: f64,
 }
 impl Default for ExcitationSection {
     fn default() -> Self {
@@ -262,8 +266,9 @@ impl Default for ExcitationSection {
             centre_jitter: PerJoint([0.2, 0.1, 0.15, 0.2, 0.2, 0.1, 0.1]),
             velocity_fraction: 0.8,
             acceleration_limit: PerJoint([30.0, 25.0, 25.0, 40.0, 35.0, 25.0, 35.0]),
-            ramp_s: 1.0,
+                        ramp_s: 1.0,
             lissajous_fraction: 0.25,
+            figure8_fraction: 0.0,
         }
     }
 }
@@ -622,7 +627,11 @@ impl Scenario {
         joints("data.excitation.centre_jitter", &e.centre_jitter, 0.0, 10.0)?;
         range("data.excitation.velocity_fraction", e.velocity_fraction, 1e-3, 1.0)?;
         joints("data.excitation.acceleration_limit", &e.acceleration_limit, 1e-3, 1e4)?;
-        range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
+                range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
+        range("data.excitation.figure8_fraction", e.figure8_fraction, 0.0, 1.0)?;
+        if e.lissajous_fraction + e.figure8_fraction > 1.0 + 1e-12 {
+            return Err(self.invalid("data.excitation.figure8_fraction", "lissajous_fraction + figure8_fraction must not exceed 1"));
+        }
         let n = &d.noise;
         range("data.noise.q", n.q, 0.0, 1.0)?;
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
