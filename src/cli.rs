@@ -305,7 +305,7 @@ fn parse_kind(s: &str) -> Result<ModelKind> {
 /// Parses the command line and runs it. `Ok` carries the exit code.
 pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
-        match cli.command {
+    match cli.command {
         Command::Run { scenario, out, sarcos, force, quiet } => {
             let (sc, arm) = load(&scenario)?;
             let prog = TrainProgress::new(quiet);

@@ -404,7 +404,7 @@ pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_frac
         }
         SplitKind::Contiguous => {
             // ten test blocks cover the data; repeat k uses block k mod 10, shifted by the seed
-                        let blocks = ((1.0 / test_fraction).round() as usize).max(1);
+            let blocks = ((1.0 / test_fraction).round() as usize).max(1);
             let shift = (seed as usize).wrapping_mul(7919) % n.max(1);
             let start = (shift + (repeat % blocks) * n / blocks) % n.max(1);
             let test: Vec<usize> = (0..n_test).map(|k| (start + k) % n).collect();

@@ -112,9 +112,12 @@ pub fn generate(
     let (mut qr, mut qdr, mut qddr) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);
     let mut ff = [0.0; NJ];
     let mut u = [0.0; NJ];
-        let mut episode = 0u32;
+    let mut episode = 0u32;
     let base_f8 = if ex.figure8_fraction > 0.0 {
-        Some(crate::reference::Figure8::from_scenario(sc, plant).map_err(|e| GenerateError { episode: 0, source: PlantError::Diverged { step: 0, time: 0.0, what: e.to_string() } })?)
+        Some(crate::reference::Figure8::from_scenario(sc, plant).map_err(|e| GenerateError {
+            episode: 0,
+            source: PlantError::Diverged { step: 0, time: 0.0, what: e.to_string() },
+        })?)
     } else {
         None
     };
@@ -123,7 +126,9 @@ pub fn generate(
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
         // with probability figure8_fraction, a randomised task-space figure-eight replaces it
         let sampled = match &base_f8 {
-            Some(b) if f8_rng.random::<f64>() < ex.figure8_fraction => random_figure8(b, &mut f8_rng, plant, &arm, &bounds, dt, d.episode_s),
+            Some(b) if f8_rng.random::<f64>() < ex.figure8_fraction => {
+                random_figure8(b, &mut f8_rng, plant, &arm, &bounds, dt, d.episode_s)
+            }
             _ => None,
         };
         let at = |tick: usize, q: &mut [f64; NJ], qd: &mut [f64; NJ], qdd: &mut [f64; NJ]| match &sampled {

@@ -19,8 +19,8 @@ pub mod nonlinear;
 pub mod plant;
 pub mod plot;
 pub mod reference;
-pub mod run;
 pub mod robot;
+pub mod run;
 pub mod scenario;
 pub mod trajectory;
 

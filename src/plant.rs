@@ -67,7 +67,7 @@ pub struct Plant {
     data: Data,
     /// Data of the true model for the oracle's `mj_inverse`.
     oracle_data: Data,
-        nominal_data: Data,
+    nominal_data: Data,
     /// Data for kinematics queries (inverse kinematics) that leave the simulation alone.
     kin_data: Data,
     ee_site: usize,
@@ -107,7 +107,7 @@ impl Plant {
         }
         let ee_site = model.name_to_id(ObjKind::Site, EE_SITE)?;
         let data = Data::new(model.clone())?;
-                let oracle_data = Data::new(model.clone())?;
+        let oracle_data = Data::new(model.clone())?;
         let kin_data = Data::new(model)?;
         let nominal_data = Data::new(nominal)?;
         let vel_bound = arm.velocity_limit().map(|v| v * DIVERGE_VELOCITY_FACTOR);
@@ -116,7 +116,7 @@ impl Plant {
             cfg,
             data,
             oracle_data,
-                        nominal_data,
+            nominal_data,
             kin_data,
             ee_site,
             vel_bound,
@@ -259,9 +259,14 @@ impl Plant {
         Ok(())
     }
 
-        /// End-effector position (m) and translational Jacobian (3×7, row-major) at
+    /// End-effector position (m) and translational Jacobian (3×7, row-major) at
     /// configuration `q`, without touching the simulation state.
-    pub fn fk_jacobian(&mut self, q: &[f64; NJ], pos: &mut [f64; 3], jacp: &mut [f64; 3 * NJ]) -> Result<(), PlantError> {
+    pub fn fk_jacobian(
+        &mut self,
+        q: &[f64; NJ],
+        pos: &mut [f64; 3],
+        jacp: &mut [f64; 3 * NJ],
+    ) -> Result<(), PlantError> {
         self.kin_data.qpos_mut().copy_from_slice(q);
         self.kin_data.kinematics();
         *pos = self.kin_data.site_xpos(self.ee_site);

@@ -18,7 +18,9 @@ use crate::trajectory::{Reference, Sine, SineSum};
 pub enum ReferenceError {
     #[error("reference unreachable at t = {time:.3} s: end-effector target ({:.3}, {:.3}, {:.3}) m, inverse kinematics residual {residual_mm:.2} mm (shrink or move the figure: reference.width/height/centre)", target[0], target[1], target[2])]
     Unreachable { time: f64, target: [f64; 3], residual_mm: f64 },
-    #[error("reference leaves the {what} limit of joint {joint} ({name}) at t = {time:.3} s: {value:.3}, limit {limit:.3}")]
+    #[error(
+        "reference leaves the {what} limit of joint {joint} ({name}) at t = {time:.3} s: {value:.3}, limit {limit:.3}"
+    )]
     Limit { time: f64, joint: usize, name: String, what: &'static str, value: f64, limit: f64 },
     #[error(transparent)]
     Plant(#[from] PlantError),
@@ -95,7 +97,14 @@ pub fn build(sc: &Scenario, plant: &mut Plant) -> Result<Sampled, ReferenceError
     for (k, (q, qd)) in out.q.iter().zip(&out.qd).enumerate() {
         for (j, jt) in arm.joints.iter().enumerate() {
             let time = k as f64 * dt;
-            let err = |what, value, limit| ReferenceError::Limit { time, joint: j + 1, name: jt.name.clone(), what, value, limit };
+            let err = |what, value, limit| ReferenceError::Limit {
+                time,
+                joint: j + 1,
+                name: jt.name.clone(),
+                what,
+                value,
+                limit,
+            };
             if q[j] < jt.lower {
                 return Err(err("lower position", q[j], jt.lower));
             }
@@ -175,12 +184,13 @@ pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>
             let e = target - Vector3::from(p);
             residual = e.norm();
             let j = nalgebra::SMatrix::<f64, 3, NJ>::from_row_slice(&jac);
-                        let jjt = j * j.transpose();
+            let jjt = j * j.transpose();
             // damped step for the task; the (nearly) exact projector for the posture
             // term, so the posture pull cannot leave an end-effector offset behind
-            let (Some(inv), Some(inv0)) =
-                ((jjt + Matrix3::identity() * lambda2).try_inverse(), (jjt + Matrix3::identity() * 1e-12).try_inverse())
-            else {
+            let (Some(inv), Some(inv0)) = (
+                (jjt + Matrix3::identity() * lambda2).try_inverse(),
+                (jjt + Matrix3::identity() * 1e-12).try_inverse(),
+            ) else {
                 break;
             };
             let task = j.transpose() * inv * e;
@@ -197,7 +207,11 @@ pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>
             }
         }
         if !(residual < 1e-4) {
-            return Err(ReferenceError::Unreachable { time: t, target: [target.x, target.y, target.z], residual_mm: 1e3 * residual });
+            return Err(ReferenceError::Unreachable {
+                time: t,
+                target: [target.x, target.y, target.z],
+                residual_mm: 1e3 * residual,
+            });
         }
         s.q.push(q);
         s.ee.push([target.x, target.y, target.z]);

@@ -35,11 +35,8 @@ pub struct RunOutcome {
 
 /// Where the run's files go, checked before any work.
 pub fn run_dir(sc: &Scenario, opt: &RunOptions) -> anyhow::Result<PathBuf> {
-    let dir = opt
-        .out
-        .clone()
-        .or_else(|| sc.file.output.dir.clone())
-        .unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    let dir =
+        opt.out.clone().or_else(|| sc.file.output.dir.clone()).unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
     if dir.exists() && !opt.force {
         anyhow::bail!("run directory exists (pass --force to replace it): {}", dir.display());
     }
@@ -72,7 +69,11 @@ pub fn run(
         .prefix(".harness-run-")
         .tempdir_in(parent)
         .with_context(|| format!("cannot write in {}", parent.display()))?;
-    let sarcos_path = data::locate_sarcos(opt.sarcos.as_deref(), sc.sarcos.as_deref())?;
+    // a SARCOS file that is configured but missing is reported as skipped, not an error
+    let (sarcos_path, sarcos_missing) = match data::locate_sarcos(opt.sarcos.as_deref(), sc.sarcos.as_deref()) {
+        Ok(p) => (p, None),
+        Err(e) => (None, Some(e.to_string())),
+    };
     let f = &sc.file;
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     let kinds: Vec<ModelKind> = f.models.fit.clone();
@@ -81,9 +82,18 @@ pub fn run(
     // 1. plant and reference (an unreachable reference fails here, before any work)
     let t = Instant::now();
     let mut plant = Plant::new(arm, PlantConfig::from_scenario(sc, arm))?;
-    let reference = crate::reference::build(sc, &mut plant).with_context(|| format!("reference of {}", sc.path.display()))?;
+    let reference =
+        crate::reference::build(sc, &mut plant).with_context(|| format!("reference of {}", sc.path.display()))?;
     timing.insert("reference".into(), t.elapsed().as_secs_f64());
-    stage(q, &format!("[1/5] reference: {} with {} samples ({:.1} s)", f.reference.kind, reference.len(), reference.duration()));
+    stage(
+        q,
+        &format!(
+            "[1/5] reference: {} with {} samples ({:.1} s)",
+            f.reference.kind,
+            reference.len(),
+            reference.duration()
+        ),
+    );
 
     // 2. training data
     let t = Instant::now();
@@ -128,7 +138,8 @@ pub fn run(
             for (i, &k) in kinds.iter().enumerate() {
                 stage(q, &format!("[4/5] fitting {k} on {} SARCOS rows ({}/{})", sfd.n(), i + 1, kinds.len()));
                 let t = Instant::now();
-                let fm = FittedModel::fit(&f.models.params(k), &sfd, f.seed, progress).with_context(|| format!("fitting {k} on {}", p.display()))?;
+                let fm = FittedModel::fit(&f.models.params(k), &sfd, f.seed, progress)
+                    .with_context(|| format!("fitting {k} on {}", p.display()))?;
                 timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
                 let nmse = nmse_percent(&fm.predict_dataset(&stest), &stest.targets, &svar);
                 m.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
@@ -136,11 +147,14 @@ pub fn run(
             m.insert("file".into(), json!(p.display().to_string()));
             Value::Object(m)
         }
-        (None, true) => json!(format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO)),
+        (None, true) => json!(match &sarcos_missing {
+            Some(e) => format!("skipped: {e}"),
+            None => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
+        }),
         (_, false) => json!("skipped: evaluation.sarcos = false"),
     };
 
-        // feedforward along the reference against the oracle's (the exact command)
+    // feedforward along the reference against the oracle's (the exact command)
     let mut oracle_ff = Vec::with_capacity(reference.len() * NJ);
     let mut rb_ff = Vec::with_capacity(reference.len() * NJ);
     let mut u = [0.0; NJ];
@@ -299,7 +313,10 @@ pub fn check_thresholds(sc: &Scenario, report: &Value) -> (Vec<Value>, bool) {
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
                 "SARCOS evaluation skipped".into()
             } else if t.metric.starts_with("tracking.")
-                && report["tracking"].get(t.metric.split('.').nth(1).unwrap_or("")).and_then(|v| v.get("diverged")).is_some()
+                && report["tracking"]
+                    .get(t.metric.split('.').nth(1).unwrap_or(""))
+                    .and_then(|v| v.get("diverged"))
+                    .is_some()
             {
                 "controller diverged".into()
             } else {
@@ -319,12 +336,26 @@ fn num(v: &Value) -> String {
 pub fn table(report: &Value) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let _ = writeln!(s, "closed-loop tracking ({} reference, {:.1} s):", report["reference"]["kind"].as_str().unwrap_or(""), report["reference"]["duration_s"].as_f64().unwrap_or(0.0));
-    let _ = writeln!(s, "{:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}", "controller", "RMSE [rad]", "max [rad]", "EE RMSE [mm]", "RMS u [N m]", "vs pd", "vs rigid");
+    let _ = writeln!(
+        s,
+        "closed-loop tracking ({} reference, {:.1} s):",
+        report["reference"]["kind"].as_str().unwrap_or(""),
+        report["reference"]["duration_s"].as_f64().unwrap_or(0.0)
+    );
+    let _ = writeln!(
+        s,
+        "{:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
+        "controller", "RMSE [rad]", "max [rad]", "EE RMSE [mm]", "RMS u [N m]", "vs pd", "vs rigid"
+    );
     if let Some(t) = report["tracking"].as_object() {
         for (name, v) in t {
             if v.get("diverged").is_some() {
-                let _ = writeln!(s, "{name:<16} diverged at t = {:.3} s: {}", v["diverged_at_s"].as_f64().unwrap_or(0.0), v["message"].as_str().unwrap_or(""));
+                let _ = writeln!(
+                    s,
+                    "{name:<16} diverged at t = {:.3} s: {}",
+                    v["diverged_at_s"].as_f64().unwrap_or(0.0),
+                    v["message"].as_str().unwrap_or("")
+                );
                 continue;
             }
             let imp = &report["improvement"][name];
@@ -345,8 +376,17 @@ pub fn table(report: &Value) -> String {
     if let Some(m) = report["offline"]["sim"].as_object() {
         for (name, v) in m {
             let sar = &report["offline"]["sarcos"];
-            let sv = if sar.is_string() { "skipped".to_string() } else { sar[name]["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_else(|| "-".into()) };
-            let _ = writeln!(s, "{name:<16} {:>14} {:>14}", v["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_default(), sv);
+            let sv = if sar.is_string() {
+                "skipped".to_string()
+            } else {
+                sar[name]["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_else(|| "-".into())
+            };
+            let _ = writeln!(
+                s,
+                "{name:<16} {:>14} {:>14}",
+                v["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_default(),
+                sv
+            );
         }
     }
     if let Some(msg) = report["offline"]["sarcos"].as_str() {

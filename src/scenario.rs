@@ -248,12 +248,16 @@ pub struct ExcitationSection {
     pub acceleration_limit: PerJoint,
     /// Smooth start of each episode (quintic ramp), s.
     pub ramp_s: f64,
-        /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
+    /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
     pub lissajous_fraction: f64,
     /// Fraction of episodes that are task-space figure-eights by IK, randomised
     /// around the scenario's reference (size and period ×0.5–1.5, centre ±6 cm,
     /// plane ±0.4 rad): like the evaluation movement, never the same one.
     pub figure8_fraction: f64,
+    /// Each multi-sine or Lissajous episode runs at a random speed factor in
+    /// [speed_min, 1] (all its frequencies scaled), so slow movements near rest
+    /// are in the data too.
+    pub speed_min: f64,
 }
 impl Default for ExcitationSection {
     fn default() -> Self {
@@ -266,9 +270,10 @@ impl Default for ExcitationSection {
             centre_jitter: PerJoint([0.2, 0.1, 0.15, 0.2, 0.2, 0.1, 0.1]),
             velocity_fraction: 0.8,
             acceleration_limit: PerJoint([30.0, 25.0, 25.0, 40.0, 35.0, 25.0, 35.0]),
-                        ramp_s: 1.0,
+            ramp_s: 1.0,
             lissajous_fraction: 0.25,
             figure8_fraction: 0.0,
+            speed_min: 1.0,
         }
     }
 }
@@ -351,7 +356,7 @@ pub struct ScenarioFile {
     pub data: DataSection,
     #[serde(default)]
     pub sarcos: SarcosSection,
-        /// `[models.<kind>]`: hyperparameters of each model kind; `models.fit`: the kinds to fit.
+    /// `[models.<kind>]`: hyperparameters of each model kind; `models.fit`: the kinds to fit.
     #[serde(default)]
     pub models: crate::learn::params::ModelsSection,
     #[serde(default)]
@@ -627,17 +632,21 @@ impl Scenario {
         joints("data.excitation.centre_jitter", &e.centre_jitter, 0.0, 10.0)?;
         range("data.excitation.velocity_fraction", e.velocity_fraction, 1e-3, 1.0)?;
         joints("data.excitation.acceleration_limit", &e.acceleration_limit, 1e-3, 1e4)?;
-                range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
+        range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
         range("data.excitation.figure8_fraction", e.figure8_fraction, 0.0, 1.0)?;
+        range("data.excitation.speed_min", e.speed_min, 0.01, 1.0)?;
         if e.lissajous_fraction + e.figure8_fraction > 1.0 + 1e-12 {
-            return Err(self.invalid("data.excitation.figure8_fraction", "lissajous_fraction + figure8_fraction must not exceed 1"));
+            return Err(self.invalid(
+                "data.excitation.figure8_fraction",
+                "lissajous_fraction + figure8_fraction must not exceed 1",
+            ));
         }
         let n = &d.noise;
         range("data.noise.q", n.q, 0.0, 1.0)?;
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
         range("data.noise.qdd", n.qdd, 0.0, 100.0)?;
         range("data.noise.tau", n.tau, 0.0, 100.0)?;
-                let c = &f.controller;
+        let c = &f.controller;
         positive("controller.control_rate_hz", c.control_rate_hz)?;
         let sub = 1.0 / (c.control_rate_hz * r.timestep);
         if (sub - sub.round()).abs() > 1e-6 || sub.round() < 1.0 {
@@ -647,7 +656,9 @@ impl Scenario {
         joints("controller.kd", &c.kd, 0.0, 1e4)?;
         for b in &c.baselines {
             if !matches!(b.as_str(), "pd" | "rigid_body" | "oracle") {
-                return Err(self.invalid("controller.baselines", format!("expected pd, rigid_body or oracle, got '{b}'")));
+                return Err(
+                    self.invalid("controller.baselines", format!("expected pd, rigid_body or oracle, got '{b}'"))
+                );
             }
         }
         let rf = &f.reference;
@@ -665,7 +676,10 @@ impl Scenario {
         joints("reference.frequency_hz", &rf.frequency_hz, 0.0, 20.0)?;
         for (i, v) in rf.plane_rpy.iter().chain(rf.centre.iter().flatten()).enumerate() {
             if !v.is_finite() {
-                return Err(self.invalid(if i < 3 { "reference.plane_rpy" } else { "reference.centre" }, format!("value {v} is not finite")));
+                return Err(self.invalid(
+                    if i < 3 { "reference.plane_rpy" } else { "reference.centre" },
+                    format!("value {v} is not finite"),
+                ));
             }
         }
         range("evaluation.sim_test_fraction", f.evaluation.sim_test_fraction, 0.01, 0.9)?;

@@ -107,6 +107,7 @@ pub fn draw_episode<R: Rng>(rng: &mut R, ex: &ExcitationSection, bounds: &[Joint
     let fmin = ex.freq_min_hz;
     let fmax = ex.freq_max_hz;
     let base_w = std::f64::consts::TAU * rng.random_range(fmin..=fmax.max(fmin)) / if lissajous { 2.0 } else { 1.0 };
+    let speed = if ex.speed_min < 1.0 { rng.random_range(ex.speed_min..=1.0) } else { 1.0 };
     let mut centre = [0.0; NJ];
     let sines: [Vec<Sine>; NJ] = std::array::from_fn(|j| {
         let jit = ex.centre_jitter.0[j];
@@ -127,6 +128,9 @@ pub fn draw_episode<R: Rng>(rng: &mut R, ex: &ExcitationSection, bounds: &[Joint
                 })
                 .collect()
         };
+        for s in &mut v {
+            s.w *= speed;
+        }
         fit_to_bounds(&mut v, &bounds[j], ex.ramp_s);
         v
     });

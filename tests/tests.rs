@@ -8,6 +8,7 @@ static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
 mod cli_generate;
 mod cli_models;
+mod cli_run;
 mod data_files;
 mod learn;
 mod plant;
