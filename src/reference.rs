@@ -206,7 +206,7 @@ pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>
                 break;
             }
         }
-        if !(residual < 1e-4) {
+        if residual.is_nan() || residual >= 1e-4 {
             return Err(ReferenceError::Unreachable {
                 time: t,
                 target: [target.x, target.y, target.z],
