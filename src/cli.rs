@@ -758,7 +758,7 @@ fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Option<&Path>) 
         bench_plant(scenario, rows)?;
     }
     if all || what == "fit" || what == "predict" {
-        let path = data::locate_sarcos(data_arg, None)?
+        let path = data::locate_sarcos(data_arg, Scenario::from_path(scenario)?.sarcos.as_deref())?
             .ok_or_else(|| anyhow::anyhow!("no SARCOS data for the fit benchmark: {}", data::SARCOS_HOWTO))?;
         let ds = Dataset::from_path(&path)?;
         let sp = data::split(ds.len(), SplitKind::Random, 0, 0);
@@ -826,7 +826,6 @@ fn bench_predict(m: &FittedModel, ds: &Dataset) {
 
 fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
     let (sc, arm) = load(scenario)?;
-    println!("harness {} bench, MuJoCo {} ({})", crate::VERSION, crate::mujoco::version_string(), sc.path.display());
     let steps = 200_000u64;
     for (label, nl) in [
         ("bare rigid body (no friction/actuator model)", Nonlinearity::none()),
