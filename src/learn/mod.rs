@@ -152,6 +152,40 @@ pub struct Progress {
     pub val_nmse: f64,
 }
 
+/// Early stopping on the validation error: keeps the best parameters seen.
+pub struct EarlyStop {
+    best: Vec<f64>,
+    best_val: f64,
+    since: usize,
+    patience: usize,
+}
+
+impl EarlyStop {
+    pub fn new(params: &[f64], patience: usize) -> EarlyStop {
+        EarlyStop { best: params.to_vec(), best_val: f64::INFINITY, since: 0, patience }
+    }
+    /// Records the validation error of `params`; true when training should stop.
+    pub fn update(&mut self, val: f64, params: &[f64]) -> bool {
+        if val < self.best_val {
+            self.best_val = val;
+            self.best.copy_from_slice(params);
+            self.since = 0;
+        } else {
+            self.since += 1;
+        }
+        self.since >= self.patience
+    }
+    /// The best parameters.
+    pub fn into_best(self) -> Vec<f64> {
+        self.best
+    }
+}
+
+/// Mean squared difference of two equally long slices.
+pub fn mse(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len().max(1) as f64
+}
+
 /// Runs `f(j)` for j in 0..n on up to `threads` threads; results in index order.
 pub fn parallel_map<T: Send>(n: usize, threads: usize, f: &(dyn Fn(usize) -> T + Sync)) -> Vec<T> {
     let threads = threads.clamp(1, n.max(1));

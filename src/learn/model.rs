@@ -119,36 +119,37 @@ impl FittedModel {
                     });
                 }
                 let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed);
-                let name = kind.name();
-                if *kind == ModelKind::TuckerShared {
-                    let all: Vec<usize> = (0..NJ).collect();
-                    let task = TensorTask {
+                fn task<'a>(
+                    kind: ModelKind,
+                    core: Core,
+                    p: &'a super::params::TensorParams,
+                    centres: &'a [Vec<f64>; 3],
+                    outputs: &'a [usize],
+                    seed: u64,
+                ) -> TensorTask<'a> {
+                    TensorTask {
                         core,
                         params: p,
-                        ranks,
-                        linear: p.linear_terms(*kind),
-                        core_l2: p.core_l2(*kind),
-                        outputs: &all,
-                        centres: &centres,
+                        ranks: p.mode_ranks(kind),
+                        linear: p.linear_terms(kind),
+                        core_l2: p.core_l2(kind),
+                        outputs,
+                        centres,
                         seed,
-                        model_name: name,
-                    };
-                    Inner::Shared(tensor::fit(&task, data, progress)?)
+                        model_name: kind.name(),
+                    }
+                }
+                if *kind == ModelKind::TuckerShared {
+                    let all: Vec<usize> = (0..NJ).collect();
+                    Inner::Shared(tensor::fit(&task(*kind, core, p, &centres, &all, seed), data, progress)?)
                 } else {
                     let models = parallel_map(NJ, threads, &|j| {
                         let out = [j];
-                        let task = TensorTask {
-                            core,
-                            params: p,
-                            ranks,
-                            linear: p.linear_terms(*kind),
-                            core_l2: p.core_l2(*kind),
-                            outputs: &out,
-                            centres: &centres,
-                            seed: seed.wrapping_add(1 + j as u64),
-                            model_name: name,
-                        };
-                        tensor::fit(&task, data, progress)
+                        tensor::fit(
+                            &task(*kind, core, p, &centres, &out, seed.wrapping_add(1 + j as u64)),
+                            data,
+                            progress,
+                        )
                     });
                     Inner::PerJoint(models.into_iter().collect::<Result<Vec<_>, _>>()?)
                 }

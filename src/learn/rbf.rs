@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use super::adam::Adam;
 use super::linalg::gemm;
 use super::params::RbfParams;
-use super::{FitData, FitError, Progress, ProgressFn};
+use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
 use crate::robot::NJ;
 
@@ -127,9 +127,7 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
     let mut grad = vec![0.0; l.len];
     let mut adam = Adam::new(l.len, p.learning_rate);
     let mut order: Vec<usize> = (0..n).collect();
-    let mut best = model.params.clone();
-    let mut best_val = f64::INFINITY;
-    let mut since = 0;
+    let mut stop = EarlyStop::new(&model.params, p.patience);
     let mut pv = vec![0.0; data.yv.len()];
     for epoch in 1..=p.max_epochs {
         order.shuffle(&mut rng);
@@ -186,22 +184,16 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
             loss
         } else {
             model.predict_rows(&data.xv, &mut pv);
-            pv.iter().zip(&data.yv).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / pv.len() as f64
+            mse(&pv, &data.yv)
         };
-        if val < best_val {
-            best_val = val;
-            best.copy_from_slice(&model.params);
-            since = 0;
-        } else {
-            since += 1;
-        }
+        let done = stop.update(val, &model.params);
         if let Some(f) = progress {
             f(&Progress { model: "rbf", joint: None, epoch, max_epochs: p.max_epochs, loss, val_nmse: 100.0 * val });
         }
-        if since >= p.patience {
+        if done {
             break;
         }
     }
-    model.params = best;
+    model.params = stop.into_best();
     Ok(model)
 }

@@ -19,7 +19,7 @@ use rand_distr::{Distribution, Normal};
 use super::adam::Adam;
 use super::linalg::gemm;
 use super::params::{TensorParams, WidthInit, MAX_RANK};
-use super::{FitData, FitError, Progress, ProgressFn};
+use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
 use crate::robot::NJ;
 
@@ -496,9 +496,7 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     let mut yb = vec![0.0; bs * no];
     let mut adam = Adam::new(model.params.len(), p.learning_rate);
     let mut order: Vec<usize> = (0..n).collect();
-    let mut best = model.params.clone();
-    let mut best_val = f64::INFINITY;
-    let mut since = 0;
+    let mut stop = EarlyStop::new(&model.params, p.patience);
     let mut pred_v = vec![0.0; yv.len()];
     for epoch in 1..=p.max_epochs {
         order.shuffle(&mut rng);
@@ -534,15 +532,9 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
             loss
         } else {
             model.predict_rows(&data.xv, &mut pred_v);
-            pred_v.iter().zip(&yv).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / yv.len() as f64
+            mse(&pred_v, &yv)
         };
-        if val < best_val {
-            best_val = val;
-            best.copy_from_slice(&model.params);
-            since = 0;
-        } else {
-            since += 1;
-        }
+        let done = stop.update(val, &model.params);
         if let Some(f) = progress {
             f(&Progress {
                 model: task.model_name,
@@ -553,11 +545,11 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
                 val_nmse: 100.0 * val,
             });
         }
-        if since >= p.patience {
+        if done {
             break;
         }
     }
-    model.params = best;
+    model.params = stop.into_best();
     Ok(model)
 }
 
