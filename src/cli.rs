@@ -45,6 +45,12 @@ pub enum Command {
         /// Replace an existing run directory.
         #[arg(long)]
         force: bool,
+        /// Rerun recording to write (default: [output] recording_path, else OUT/recording.rrd).
+        #[arg(long)]
+        rrd: Option<PathBuf>,
+        /// Write no recording.
+        #[arg(long)]
+        no_rrd: bool,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -67,6 +73,9 @@ pub enum Command {
         /// Replace an existing output file.
         #[arg(long)]
         force: bool,
+        /// Also write the data as a Rerun recording.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
         /// No progress output.
         #[arg(long, short)]
         quiet: bool,
@@ -130,6 +139,9 @@ pub enum Command {
         /// Replace existing outputs in the directory.
         #[arg(long)]
         force: bool,
+        /// Also write predicted against true torques of the first split as a Rerun recording.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -306,10 +318,10 @@ fn parse_kind(s: &str) -> Result<ModelKind> {
 pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, sarcos, force, quiet } => {
+        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, quiet } => {
             let (sc, arm) = load(&scenario)?;
             let prog = TrainProgress::new(quiet);
-            let opt = crate::run::RunOptions { out, force, sarcos, quiet };
+            let opt = crate::run::RunOptions { out, rrd, no_rrd, force, sarcos, quiet };
             let o = crate::run::run(&sc, &arm, &opt, Some(&|p| prog.report(p)))?;
             prog.line("");
             print!("{}", crate::run::table(&o.report));
@@ -321,16 +333,26 @@ pub fn run() -> Result<ExitCode> {
             );
             return Ok(if o.pass { ExitCode::SUCCESS } else { ExitCode::from(1) });
         }
-        Command::Generate { scenario, out, rows, seed, sarcos, force, quiet } => {
-            cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, quiet)?;
+        Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
+            cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, rrd.as_deref(), quiet)?;
         }
         Command::Fit { data, model, out, seed, hyper, force, quiet } => {
             cmd_fit(&data, &model, &out, seed, &hyper, force, quiet)?
         }
         Command::Predict { model, data, out, force } => cmd_predict(&model, &data, &out, force)?,
-        Command::Sarcos { data, splits, split, models, ranks, out, seed, hyper, force, quiet } => {
-            cmd_sarcos(data.as_deref(), splits, &split, &models, &ranks, &out, seed, &hyper, force, quiet)?
-        }
+        Command::Sarcos { data, splits, split, models, ranks, out, seed, hyper, force, rrd, quiet } => cmd_sarcos(
+            data.as_deref(),
+            splits,
+            &split,
+            &models,
+            &ranks,
+            &out,
+            seed,
+            &hyper,
+            force,
+            rrd.as_deref(),
+            quiet,
+        )?,
         Command::Bench { what, scenario, rows, data } => cmd_bench(&what, &scenario, rows, data.as_deref())?,
     }
     Ok(ExitCode::SUCCESS)
@@ -372,6 +394,7 @@ impl Progress {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_generate(
     scenario: &Path,
     out: &Path,
@@ -379,9 +402,11 @@ fn cmd_generate(
     seed: Option<u64>,
     sarcos: Option<&Path>,
     force: bool,
+    rrd: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
     let (sc, arm) = load(scenario)?;
+    let recorder = rrd.map(crate::record::Recorder::create).transpose()?;
     if out.exists() && !force {
         bail!("output exists (pass --force to replace it): {}", out.display());
     }
@@ -407,6 +432,11 @@ fn cmd_generate(
             .with_context(|| format!("generating data for {}", sc.path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
+    if let Some(r) = recorder {
+        r.text(crate::record::DOC_SCENARIO, &sc.text, false)?;
+        r.dataset(&arm, &ds)?;
+        r.finish()?;
+    }
     let rb = rigid_body_nmse(&mut plant, &ds);
     let reference = match &sarcos_path {
         Some(p) => Some((p.clone(), Dataset::from_path(p)?)),
@@ -638,8 +668,10 @@ fn cmd_sarcos(
     seed: u64,
     hyper: &HyperArgs,
     force: bool,
+    rrd: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
+    let recorder = rrd.map(crate::record::Recorder::create).transpose()?;
     let split = match split {
         "random" => SplitKind::Random,
         "contiguous" => SplitKind::Contiguous,
@@ -679,12 +711,26 @@ fn cmd_sarcos(
     let prog = TrainProgress::new(quiet);
     let t0 = Instant::now();
     let cfg = EvalConfig { models: &list, splits, split, seed };
+    let mut rec_err = None;
     let results = evaluate(
         &ds,
         &cfg,
         &mut |m, s| prog.line(&format!("split {}/{splits}: {m}", s + 1)),
         Some(&|p| prog.report(p)),
+        &mut |m, s, test, pred| {
+            if let (Some(r), 0) = (&recorder, s) {
+                if let Err(e) = r.offline("sarcos", m, &crate::robot::SARCOS_JOINTS, &test.targets, pred) {
+                    rec_err.get_or_insert(e);
+                }
+            }
+        },
     )?;
+    if let Some(e) = rec_err {
+        return Err(e.into());
+    }
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
     prog.line("");
     println!(
         "SARCOS {} ({} rows), {} split, {splits} repeats, seed {seed}: nMSE in % of the training-target variance",
@@ -711,6 +757,7 @@ fn cmd_sarcos(
             &cfg,
             &mut |m, s| prog.line(&format!("split {}/{splits}: {m}", s + 1)),
             Some(&|p| prog.report(p)),
+            &mut |_, _, _, _| {},
         )?;
         prog.line("");
         println!("nMSE against rank:");

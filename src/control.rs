@@ -32,6 +32,8 @@ pub struct Rollout {
     pub u: Vec<[f64; NJ]>,
     /// Actual end-effector position, m.
     pub ee: Vec<[f64; 3]>,
+    /// World pose of every link: position (m), quaternion (w, x, y, z).
+    pub links: Vec<[([f64; 3], [f64; 4]); NJ]>,
     /// Time and message when the simulation diverged (the run stops there).
     pub diverged: Option<(f64, String)>,
     /// Wall time spent in MuJoCo steps, s.
@@ -71,6 +73,7 @@ pub fn run_closed_loop(
         u_fb: Vec::with_capacity(n),
         u: Vec::with_capacity(n),
         ee: Vec::with_capacity(n),
+        links: Vec::with_capacity(n),
         ..Default::default()
     };
     if n == 0 {
@@ -101,6 +104,9 @@ pub fn run_closed_loop(
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
         let (p, _) = plant.ee_pose();
+        let mut lp = [([0.0; 3], [0.0; 4]); NJ];
+        plant.link_poses(&mut lp);
+        out.links.push(lp);
         out.q.push(q);
         out.qd.push(qd);
         out.u_ff.push(uff);

@@ -58,6 +58,9 @@ impl ModelResult {
     }
 }
 
+/// Called with (model, split, test rows, predictions n × 7) after each prediction.
+pub type OnPredict<'a> = dyn FnMut(&str, usize, &Dataset, &[f64]) + 'a;
+
 /// One evaluation: which models, how many splits of which kind.
 pub struct EvalConfig<'a> {
     pub models: &'a [(String, ModelParams)],
@@ -73,6 +76,7 @@ pub fn evaluate(
     cfg: &EvalConfig,
     on_model: &mut dyn FnMut(&str, usize),
     progress: Option<ProgressFn>,
+    on_predict: &mut OnPredict,
 ) -> Result<Vec<ModelResult>, FitError> {
     let mut runs: Vec<Vec<([f64; NJ], f64, f64)>> = vec![Vec::new(); cfg.models.len()];
     let mut n_params = vec![0; cfg.models.len()];
@@ -90,6 +94,7 @@ pub fn evaluate(
             let t1 = Instant::now();
             let pred = m.predict_dataset(&test);
             let pred_s = t1.elapsed().as_secs_f64();
+            on_predict(params.kind().name(), s, &test, &pred);
             runs[k].push((nmse_percent(&pred, &test.targets, &var), fit_s, pred_s));
             n_params[k] = m.n_params();
         }

@@ -18,6 +18,7 @@ pub mod mujoco;
 pub mod nonlinear;
 pub mod plant;
 pub mod plot;
+pub mod record;
 pub mod reference;
 pub mod robot;
 pub mod run;

@@ -71,6 +71,8 @@ pub struct Plant {
     /// Data for kinematics queries (inverse kinematics) that leave the simulation alone.
     kin_data: Data,
     ee_site: usize,
+    /// MuJoCo body id of each moving link.
+    link_bodies: [usize; NJ],
     vel_bound: [f64; NJ],
     steps: u64,
     warnings_at_reset: i64,
@@ -106,6 +108,10 @@ impl Plant {
             }
         }
         let ee_site = model.name_to_id(ObjKind::Site, EE_SITE)?;
+        let mut link_bodies = [0; NJ];
+        for (b, l) in link_bodies.iter_mut().zip(&arm.links) {
+            *b = model.name_to_id(ObjKind::Body, &l.name)?;
+        }
         let data = Data::new(model.clone())?;
         let oracle_data = Data::new(model.clone())?;
         let kin_data = Data::new(model)?;
@@ -119,6 +125,7 @@ impl Plant {
             nominal_data,
             kin_data,
             ee_site,
+            link_bodies,
             vel_bound,
             steps: 0,
             warnings_at_reset: 0,
@@ -250,6 +257,14 @@ impl Plant {
     pub fn ee_pose(&mut self) -> ([f64; 3], [f64; 9]) {
         self.data.kinematics();
         (self.data.site_xpos(self.ee_site), self.data.site_xmat(self.ee_site))
+    }
+
+    /// World pose of every moving link at the last kinematics pass (call
+    /// [`Plant::ee_pose`] first): position (m) and quaternion (w, x, y, z).
+    pub fn link_poses(&self, out: &mut [([f64; 3], [f64; 4]); NJ]) {
+        for (o, &b) in out.iter_mut().zip(&self.link_bodies) {
+            *o = (self.data.xpos(b), self.data.xquat(b));
+        }
     }
 
     /// End-effector Jacobians (translational, rotational), each 3×7 row-major.

@@ -10,6 +10,17 @@ use nalgebra::{Matrix3, UnitQuaternion};
 /// Number of actuated joints: the SARCOS layout has 7.
 pub const NJ: usize = 7;
 
+/// The SARCOS joints, in the order of the data's columns.
+pub const SARCOS_JOINTS: [&str; NJ] = [
+    "shoulder_flexion",
+    "shoulder_abduction",
+    "humeral_rotation",
+    "elbow",
+    "wrist_rotation",
+    "wrist_flexion",
+    "wrist_abduction",
+];
+
 /// Errors in a robot description. Each names the file and the joint or link.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {

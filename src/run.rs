@@ -14,12 +14,17 @@ use crate::generate::{generate, GenerateOptions};
 use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
 use crate::metrics::{mean, nmse_percent, variance_per_joint};
 use crate::plant::{Plant, PlantConfig};
+use crate::record::Recorder;
 use crate::robot::{SerialArm, NJ};
 use crate::scenario::Scenario;
 
 /// Options from the command line.
 pub struct RunOptions {
     pub out: Option<PathBuf>,
+    /// Recording path (overrides the scenario's).
+    pub rrd: Option<PathBuf>,
+    /// No recording.
+    pub no_rrd: bool,
     pub force: bool,
     pub sarcos: Option<PathBuf>,
     pub quiet: bool,
@@ -75,6 +80,21 @@ pub fn run(
         Err(e) => (None, Some(e.to_string())),
     };
     let f = &sc.file;
+    // the recording opens before any work, so an unwritable path fails now
+    let rrd_path = if opt.no_rrd || (!f.output.recording && opt.rrd.is_none()) {
+        None
+    } else {
+        Some(opt.rrd.clone().or_else(|| f.output.recording_path.clone()))
+    };
+    let rrd_final = rrd_path.as_ref().map(|p| p.clone().unwrap_or_else(|| dir.join("recording.rrd")));
+    let recorder = match &rrd_path {
+        Some(Some(p)) => Some(Recorder::create(p)?),
+        Some(None) => Some(Recorder::create(&tmp.path().join("recording.rrd"))?),
+        None => None,
+    };
+    if let Some(r) = &recorder {
+        r.text(crate::record::DOC_SCENARIO, &sc.text, false)?;
+    }
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     let kinds: Vec<ModelKind> = f.models.fit.clone();
     let q = opt.quiet;
@@ -118,7 +138,11 @@ pub fn run(
         let t = Instant::now();
         let m = FittedModel::fit(&f.models.params(k), &fd, f.seed, progress).with_context(|| format!("fitting {k}"))?;
         timing.insert(format!("fit.{k}"), t.elapsed().as_secs_f64());
-        let nmse = nmse_percent(&m.predict_dataset(&test), &test.targets, &var);
+        let pred = m.predict_dataset(&test);
+        if let Some(r) = &recorder {
+            r.offline("sim", k.name(), &arm.joint_names(), &test.targets, &pred)?;
+        }
+        let nmse = nmse_percent(&pred, &test.targets, &var);
         sim.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
         crate::learn::file::save(&m, &tmp.path().join("models").join(format!("{k}.model")))?;
         models.push((k, m));
@@ -141,7 +165,11 @@ pub fn run(
                 let fm = FittedModel::fit(&f.models.params(k), &sfd, f.seed, progress)
                     .with_context(|| format!("fitting {k} on {}", p.display()))?;
                 timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
-                let nmse = nmse_percent(&fm.predict_dataset(&stest), &stest.targets, &svar);
+                let pred = fm.predict_dataset(&stest);
+                if let Some(r) = &recorder {
+                    r.offline("sarcos", k.name(), &crate::robot::SARCOS_JOINTS, &stest.targets, &pred)?;
+                }
+                let nmse = nmse_percent(&pred, &stest.targets, &svar);
                 m.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
             }
             m.insert("file".into(), json!(p.display().to_string()));
@@ -206,6 +234,11 @@ pub fn run(
         let t = Instant::now();
         let ro = run_closed_loop(&mut plant, &reference, &kp, &kd, ff, substeps, name);
         timing.insert(format!("rollout.{name}"), t.elapsed().as_secs_f64());
+        if let Some(r) = &recorder {
+            let t = Instant::now();
+            r.rollout(arm, &ro, &reference)?;
+            *timing.entry("recording".into()).or_insert(0.0) += t.elapsed().as_secs_f64();
+        }
         let tr = tracking(&ro, &reference);
         let mut v = serde_json::to_value(&tr)?;
         if let Some((at, msg)) = &ro.diverged {
@@ -253,7 +286,8 @@ pub fn run(
         "versions": {
             "harness": crate::VERSION,
             "mujoco": crate::mujoco::version_string(),
-            "libsvm": crate::libsvm::version(),
+                        "libsvm": crate::libsvm::version(),
+            "rerun": crate::record::RERUN_VERSION,
         },
         "reference": {"kind": f.reference.kind, "duration_s": reference.duration(), "samples": reference.len()},
         "data": {"rows": ds.len(), "train_rows": fd.n(), "validation_rows": fd.nv(), "test_rows": test.len()},
@@ -266,6 +300,29 @@ pub fn run(
     let (results, pass) = check_thresholds(sc, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);
+    if let Some(r) = recorder {
+        let t = Instant::now();
+        r.reference(&reference)?;
+        for t in &results {
+            let ok = t["pass"].as_bool() == Some(true);
+            r.event(
+                if ok { "INFO" } else { "WARN" },
+                &format!(
+                    "{} {} (value {})",
+                    if ok { "PASS" } else { "FAIL" },
+                    t["name"].as_str().unwrap_or(""),
+                    t["value"]
+                ),
+            )?;
+        }
+        r.text(crate::record::DOC_REPORT, &markdown(&report), true)?;
+        r.finish()?;
+        *timing.entry("recording".into()).or_insert(0.0) += t.elapsed().as_secs_f64();
+        report["timing_s"]["recording"] = json!(timing["recording"]);
+    }
+    if let Some(p) = &rrd_final {
+        report["recording"] = json!({"path": p.display().to_string(), "rerun": crate::record::RERUN_VERSION});
+    }
     // files
     let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
         data::write_atomic(&tmp.path().join(name), bytes).map_err(|m| anyhow::anyhow!("{m}: {name}"))

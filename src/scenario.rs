@@ -476,11 +476,21 @@ pub struct ThresholdSpec {
 }
 
 /// `[output]`
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
     /// Run directory, relative to the working directory (default: runs/<name>).
     pub dir: Option<PathBuf>,
+    /// Write a Rerun recording of the run.
+    pub recording: bool,
+    /// Where (default: recording.rrd in the run directory).
+    pub recording_path: Option<PathBuf>,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        OutputSection { dir: None, recording: true, recording_path: None }
+    }
 }
 
 /// A loaded and checked scenario.

@@ -12,5 +12,6 @@ mod cli_run;
 mod data_files;
 mod learn;
 mod plant;
+mod record;
 mod robot;
 mod scenario;
