@@ -2,7 +2,8 @@
 //! models on a MuJoCo arm modelled after the SARCOS arm.
 //!
 //! Data flows one way: scenario → plant → dataset → (models) → report.
-//! Only the FFI layers [`mujoco`] and [`libsvm`] hold `unsafe` code.
+//! `unsafe` code lives only in the FFI layers [`mujoco`] and [`libsvm`], plus
+//! one bounds-checked `matrixmultiply` call in `learn::linalg::gemm`.
 
 #![allow(clippy::needless_range_loop)] // index loops read best in the numeric code
 

@@ -1,6 +1,7 @@
 //! A thin, safe layer over Debian's MuJoCo 2.2.2 (`libmujoco-dev`).
 //!
-//! This module is the only place in the crate that holds `unsafe` code.
+//! This module holds the crate's MuJoCo `unsafe` code (the other FFI layer is
+//! `libsvm/`, and `learn/linalg.rs` makes one checked GEMM call).
 //! - [`Model`] owns an `mjModel` and frees it on drop; [`Data`] owns an
 //!   `mjData` and keeps its model alive through an `Arc`.
 //! - Every array is exposed as a slice whose length comes from the model
