@@ -6,7 +6,7 @@
 //! | entity | what |
 //! | --- | --- |
 //! | `world/reference/ee_path` | desired end-effector path (static line strip) |
-//! | `world/<controller>/<link>` | link pose over `sim_time` (Transform3D, every 10th tick) with its URDF geometry (static) |
+//! | `world/<controller>/<link 1>/<link 2>/…` | the arm as a transform hierarchy: each link's pose relative to its parent over `sim_time` (Transform3D, every 10th tick), its URDF geometry (static) in `geometry_<k>` below it |
 //! | `world/<controller>/ee_trail` | actual end-effector path (static line strip) |
 //! | `plots/<controller>/{q_des,q,error,u_ff,u_fb,u}` | 7 series each (instance j = joint j+1, named after the URDF joints) over `sim_time`, every tick (rad, N m) |
 //! | `offline/<sim or sarcos>/<model>/{true,predicted}` | 7 torque series of the held-out rows over `sample` (N m) |
@@ -40,8 +40,11 @@ pub const EVENTS: &str = "events";
 /// The per-joint signals of a rollout, in the order they are logged.
 pub const SIGNALS: [&str; 6] = ["q_des", "q", "error", "u_ff", "u_fb", "u"];
 
-pub fn link_path(controller: &str, link: &str) -> String {
-    format!("world/{controller}/{link}")
+/// Link `i` of `arm` under `controller`: the chain of link names, so the
+/// entity tree is the kinematic tree (each transform relative to its parent link).
+pub fn link_path(controller: &str, arm: &SerialArm, i: usize) -> String {
+    let chain: Vec<&str> = arm.links[..=i].iter().map(|l| l.name.as_str()).collect();
+    format!("world/{controller}/{}", chain.join("/"))
 }
 pub fn trail_path(controller: &str) -> String {
     format!("world/{controller}/ee_trail")
@@ -118,15 +121,32 @@ impl Recorder {
         let pose_ticks: Vec<usize> = (0..n).step_by(POSE_DECIMATION).collect();
         let pose_times: Vec<f64> = pose_ticks.iter().map(|&k| times[k]).collect();
         let c = &ro.controller;
+        // pose of link i relative to link i−1 (the base is the world frame)
+        let relative = |k: usize, i: usize| -> ([f32; 3], rerun::Quaternion) {
+            let world = |(p, q): ([f64; 3], [f64; 4])| {
+                (
+                    nalgebra::Vector3::from(p),
+                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])),
+                )
+            };
+            let (pc, qc) = world(ro.links[k][i]);
+            let (pr, qr) = if i == 0 {
+                (pc, qc)
+            } else {
+                let (pp, qp) = world(ro.links[k][i - 1]);
+                (qp.inverse() * (pc - pp), qp.inverse() * qc)
+            };
+            (
+                [pr.x as f32, pr.y as f32, pr.z as f32],
+                rerun::Quaternion::from_xyzw([qr.i as f32, qr.j as f32, qr.k as f32, qr.w as f32]),
+            )
+        };
         for (i, link) in arm.links.iter().enumerate() {
-            let path = link_path(c, &link.name);
+            let path = link_path(c, arm, i);
             self.link_geometry(&path, link)?;
             let tr = rerun::Transform3D::default()
-                .with_many_translation(pose_ticks.iter().map(|&k| ro.links[k][i].0.map(|v| v as f32)))
-                .with_many_quaternion(pose_ticks.iter().map(|&k| {
-                    let q = ro.links[k][i].1;
-                    rerun::Quaternion::from_xyzw([q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32])
-                }));
+                .with_many_translation(pose_ticks.iter().map(|&k| relative(k, i).0))
+                .with_many_quaternion(pose_ticks.iter().map(|&k| relative(k, i).1));
             self.rec
                 .send_columns(
                     path.as_str(),

@@ -56,8 +56,21 @@ fn the_recording_holds_the_run() {
     for ro in &o.rollouts {
         let c = &ro.controller;
         assert!(chunks.contains_key(&trail_path(c)), "{c} trail");
-        for l in &arm.links {
-            assert!(chunks.contains_key(&format!("world/{c}/{}", l.name)), "{c}/{}", l.name);
+        for i in 0..NJ {
+            let p = harness::record::link_path(c, &arm, i);
+            assert!(chunks.contains_key(&p), "{p}");
+            assert_eq!(p.matches('/').count(), 2 + i, "{p}: nested under its parent link");
+        }
+        // the first link's transform is its world pose (the base is the world frame)
+        let comp = rerun::Transform3D::descriptor_translation().component;
+        let tr: Vec<[f32; 3]> = chunks[&harness::record::link_path(c, &arm, 0)]
+            .iter()
+            .flat_map(|ch| ch.iter_slices::<[f32; 3]>(comp).flat_map(|s| s.to_vec()).collect::<Vec<_>>())
+            .collect();
+        assert_eq!(tr.len(), ro.len().div_ceil(harness::record::POSE_DECIMATION));
+        for (m, t) in tr.iter().enumerate().step_by(50) {
+            let k = m * harness::record::POSE_DECIMATION;
+            assert_eq!(*t, ro.links[k][0].0.map(|v| v as f32), "{c} link 1 at tick {k}");
         }
         let rows: BTreeMap<&str, Vec<Vec<f64>>> =
             SIGNALS.iter().map(|s| (*s, scalar_rows(&chunks[&series_path(c, s)]))).collect();
