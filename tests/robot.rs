@@ -8,18 +8,7 @@ use crate::common::*;
 #[test]
 fn sarcos7_has_the_sarcos_joint_order() {
     let a = arm();
-    assert_eq!(
-        a.joint_names(),
-        [
-            "shoulder_flexion",
-            "shoulder_abduction",
-            "humeral_rotation",
-            "elbow",
-            "wrist_rotation",
-            "wrist_flexion",
-            "wrist_abduction"
-        ]
-    );
+    assert_eq!(a.joint_names(), harness::robot::SARCOS_JOINTS);
     let total: f64 = a.links.iter().map(|l| l.mass).sum();
     assert!(total > 5.0 && total < 20.0, "arm mass {total} kg is not human scale");
     assert!(a.joints.iter().all(|j| j.lower < j.upper && j.effort > 0.0 && j.velocity > 0.0));

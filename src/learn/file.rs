@@ -38,8 +38,6 @@ pub enum ModelFileError {
     Truncated { path: PathBuf },
     #[error("model file checksum mismatch (the file was edited or damaged): {path}")]
     Checksum { path: PathBuf },
-    #[error("model file holds a '{got}' model, expected '{expected}': {path}")]
-    Kind { path: PathBuf, got: String, expected: String },
     #[error("model file is corrupt: {msg}: {path}")]
     Corrupt { path: PathBuf, msg: String },
     #[error("cannot write model file: {msg}: {path}")]
