@@ -407,17 +407,8 @@ fn cmd_generate(
 ) -> Result<()> {
     let (sc, arm) = load(scenario)?;
     let recorder = rrd.map(crate::record::Recorder::create).transpose()?;
-    if out.exists() && !force {
-        bail!("output exists (pass --force to replace it): {}", out.display());
-    }
-    if out.is_dir() {
-        bail!("output is a directory: {}", out.display());
-    }
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))?;
-    }
     // fail before minutes of simulation if the output cannot be written
-    drop(data::temp_beside(out).map_err(|m| anyhow::anyhow!("cannot write output: {m}: {}", out.display()))?);
+    prepare_output(out, force)?;
     let sarcos_path = data::locate_sarcos(sarcos, sc.sarcos.as_deref())?;
     let rows = rows.unwrap_or(sc.file.data.rows);
     if rows == 0 {
@@ -437,7 +428,7 @@ fn cmd_generate(
         r.dataset(&arm, &ds)?;
         r.finish()?;
     }
-    let rb = rigid_body_nmse(&mut plant, &ds);
+    let rb = plant.rigid_body_nmse(&ds);
     let reference = match &sarcos_path {
         Some(p) => Some((p.clone(), Dataset::from_path(p)?)),
         None => None,
@@ -457,26 +448,6 @@ fn cmd_generate(
         crate::metrics::mean(&rb)
     );
     Ok(())
-}
-
-/// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint.
-pub fn rigid_body_nmse(plant: &mut Plant, ds: &Dataset) -> [f64; NJ] {
-    let mut pred = Vec::with_capacity(ds.targets.len());
-    let mut tau = [0.0; NJ];
-    for i in 0..ds.len() {
-        let x = ds.input(i);
-        let (q, qd, qdd) = split_input(x);
-        plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
-        pred.extend_from_slice(&tau);
-    }
-    let var = crate::metrics::variance_per_joint(&ds.targets);
-    crate::metrics::nmse_percent(&pred, &ds.targets, &var)
-}
-
-/// Splits a 21-value input row into q, qd, qdd.
-pub fn split_input(x: &[f64]) -> ([f64; NJ], [f64; NJ], [f64; NJ]) {
-    assert_eq!(x.len(), NIN);
-    (std::array::from_fn(|j| x[j]), std::array::from_fn(|j| x[NJ + j]), std::array::from_fn(|j| x[2 * NJ + j]))
 }
 
 /// The per-joint standard deviation table, next to a SARCOS reference when given.

@@ -114,10 +114,10 @@ pub fn generate(
     let mut u = [0.0; NJ];
     let mut episode = 0u32;
     let base_f8 = if ex.figure8_fraction > 0.0 {
-        Some(crate::reference::Figure8::from_scenario(sc, plant).map_err(|e| GenerateError {
-            episode: 0,
-            source: PlantError::Diverged { step: 0, time: 0.0, what: e.to_string() },
-        })?)
+        Some(
+            crate::reference::Figure8::from_scenario(sc, plant)
+                .map_err(|source| GenerateError { episode: 0, source })?,
+        )
     } else {
         None
     };

@@ -301,6 +301,23 @@ impl Plant {
         inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
     }
 
+    /// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint
+    /// (relative to the variance of the dataset's torques).
+    pub fn rigid_body_nmse(&mut self, ds: &crate::data::Dataset) -> [f64; NJ] {
+        let mut pred = Vec::with_capacity(ds.targets.len());
+        let mut tau = [0.0; NJ];
+        for i in 0..ds.len() {
+            let x = ds.input(i);
+            let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
+            let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
+            let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+            self.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
+            pred.extend_from_slice(&tau);
+        }
+        let var = crate::metrics::variance_per_joint(&ds.targets);
+        crate::metrics::nmse_percent(&pred, &ds.targets, &var)
+    }
+
     /// Oracle: the command u that produces qdd at (q, qd) on the true plant.
     /// Returns, per joint, whether the torque needed exceeded saturation.
     pub fn oracle_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {

@@ -144,9 +144,8 @@ impl Recorder {
         for (i, link) in arm.links.iter().enumerate() {
             let path = link_path(c, arm, i);
             self.link_geometry(&path, link)?;
-            let tr = rerun::Transform3D::default()
-                .with_many_translation(pose_ticks.iter().map(|&k| relative(k, i).0))
-                .with_many_quaternion(pose_ticks.iter().map(|&k| relative(k, i).1));
+            let (tr, rot): (Vec<[f32; 3]>, Vec<rerun::Quaternion>) = pose_ticks.iter().map(|&k| relative(k, i)).unzip();
+            let tr = rerun::Transform3D::default().with_many_translation(tr).with_many_quaternion(rot);
             self.rec
                 .send_columns(
                     path.as_str(),

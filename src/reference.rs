@@ -136,7 +136,7 @@ pub struct Figure8 {
 
 impl Figure8 {
     /// The scenario's figure-eight; its centre defaults to the end effector at the posture.
-    pub fn from_scenario(sc: &Scenario, plant: &mut Plant) -> Result<Figure8, ReferenceError> {
+    pub fn from_scenario(sc: &Scenario, plant: &mut Plant) -> Result<Figure8, PlantError> {
         let rf = &sc.file.reference;
         let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
         plant.fk_jacobian(&rf.posture.0, &mut p, &mut jac)?;

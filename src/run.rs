@@ -122,7 +122,7 @@ pub fn run(
         .with_context(|| format!("generating data for {}", sc.path.display()))?;
     ds.write_csv(&tmp.path().join("train.csv"))?;
     timing.insert("generate".into(), t.elapsed().as_secs_f64());
-    let rb = crate::cli::rigid_body_nmse(&mut plant, &ds);
+    let rb = plant.rigid_body_nmse(&ds);
 
     // 3. fit on the simulated data; offline nMSE on its held-out rows
     let sp = split_with(ds.len(), SplitKind::Random, f.seed, 0, f.evaluation.sim_test_fraction);

@@ -60,7 +60,7 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
         &mut |_, _| {},
     )
     .unwrap();
-    let nmse = harness::cli::rigid_body_nmse(&mut p, &ds);
+    let nmse = p.rigid_body_nmse(&ds);
     let mean = harness::metrics::mean(&nmse);
     assert!(mean >= 5.0, "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %");
     // and without the added nonlinearities it would be exact
@@ -72,7 +72,7 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
         &mut |_, _| {},
     )
     .unwrap();
-    let nmse = harness::cli::rigid_body_nmse(&mut exact, &ds);
+    let nmse = exact.rigid_body_nmse(&ds);
     assert!(harness::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
 }
 
