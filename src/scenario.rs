@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::Deserialize;
 
-use crate::robot::{SerialArm, NJ};
+use crate::sim::arm::{SerialArm, NJ};
 
 /// Errors in a scenario file. The file path comes last in each message.
 #[derive(Debug, thiserror::Error)]

@@ -1,7 +1,7 @@
 //! `harness generate` through the real binary.
 
 use harness::data::Dataset;
-use harness::robot::NJ;
+use harness::sim::arm::NJ;
 
 use crate::common::*;
 
@@ -53,27 +53,27 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
     // data of a seed no other test uses: held out from everything
     let sc = scenario();
     let mut p = plant();
-    let ds = harness::generate::generate(
+    let ds = harness::data::generate::generate(
         &sc,
         &mut p,
-        &harness::generate::GenerateOptions { rows: 6000, seed: 9001 },
+        &harness::data::generate::GenerateOptions { rows: 6000, seed: 9001 },
         &mut |_, _| {},
     )
     .unwrap();
     let nmse = p.rigid_body_nmse(&ds);
-    let mean = harness::metrics::mean(&nmse);
+    let mean = harness::data::metrics::mean(&nmse);
     assert!(mean >= 5.0, "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %");
     // and without the added nonlinearities it would be exact
-    let mut exact = plant_with(harness::nonlinear::Nonlinearity::none(), G);
-    let ds = harness::generate::generate(
+    let mut exact = plant_with(harness::sim::effects::Nonlinearity::none(), G);
+    let ds = harness::data::generate::generate(
         &sc,
         &mut exact,
-        &harness::generate::GenerateOptions { rows: 2000, seed: 9002 },
+        &harness::data::generate::GenerateOptions { rows: 2000, seed: 9002 },
         &mut |_, _| {},
     )
     .unwrap();
     let nmse = exact.rigid_body_nmse(&ds);
-    assert!(harness::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
+    assert!(harness::data::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
 }
 
 #[test]
@@ -90,17 +90,17 @@ fn sensor_noise_is_added_when_configured() {
     assert_eq!(sc.file.data.noise.qd, 0.05);
     let mut plant = plant();
     let clean_sc = scenario();
-    let noisy = harness::generate::generate(
+    let noisy = harness::data::generate::generate(
         &sc,
         &mut plant,
-        &harness::generate::GenerateOptions { rows: 500, seed: 1 },
+        &harness::data::generate::GenerateOptions { rows: 500, seed: 1 },
         &mut |_, _| {},
     )
     .unwrap();
-    let clean = harness::generate::generate(
+    let clean = harness::data::generate::generate(
         &clean_sc,
         &mut plant,
-        &harness::generate::GenerateOptions { rows: 500, seed: 1 },
+        &harness::data::generate::GenerateOptions { rows: 500, seed: 1 },
         &mut |_, _| {},
     )
     .unwrap();
@@ -120,10 +120,10 @@ fn sensor_noise_is_added_when_configured() {
 fn a_sarcos_sized_run_works() {
     let sc = scenario();
     let mut p = plant();
-    let ds = harness::generate::generate(
+    let ds = harness::data::generate::generate(
         &sc,
         &mut p,
-        &harness::generate::GenerateOptions { rows: 44_484, seed: 3 },
+        &harness::data::generate::GenerateOptions { rows: 44_484, seed: 3 },
         &mut |_, _| {},
     )
     .unwrap();

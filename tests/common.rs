@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use harness::nonlinear::Nonlinearity;
-use harness::plant::{Plant, PlantConfig};
-use harness::robot::{SerialArm, NJ};
+use harness::sim::effects::Nonlinearity;
+use harness::sim::plant::{Plant, PlantConfig};
+use harness::sim::arm::{SerialArm, NJ};
 use harness::scenario::Scenario;
 
 pub fn root() -> PathBuf {

@@ -2,12 +2,12 @@
 //! determinism, model files, allocation-free prediction.
 
 use harness::data::{split, Dataset, SplitKind, NIN};
-use harness::evaluate::subset;
+use harness::eval::offline::subset;
 use harness::learn::file::{from_bytes, to_bytes};
 use harness::learn::params::{RbfParams, SvrParams, TensorParams};
 use harness::learn::{FitData, FittedModel, ModelKind, ModelParams};
-use harness::metrics::{mean, nmse_percent, variance_per_joint};
-use harness::robot::NJ;
+use harness::data::metrics::{mean, nmse_percent, variance_per_joint};
+use harness::sim::arm::NJ;
 
 use crate::common::*;
 

@@ -1,27 +1,27 @@
 //! The simulated arm on real MuJoCo: physics sanity, the nonlinearities, the
 //! three inverse-dynamics references, divergence.
 
-use harness::nonlinear::Nonlinearity;
-use harness::plant::PlantError;
-use harness::robot::NJ;
-use harness::trajectory::{Reference, Sine, SineSum};
+use harness::sim::effects::Nonlinearity;
+use harness::sim::plant::PlantError;
+use harness::sim::arm::NJ;
+use harness::data::excitation::{Reference, Sine, SineSum};
 
 use crate::common::*;
 
 #[test]
 fn mujoco_is_2_2_2() {
-    harness::mujoco::init().expect("MuJoCo 2.2.2 (apt-get install -y libmujoco-dev)");
-    assert_eq!(harness::mujoco::version(), 222);
-    assert_eq!(harness::mujoco::version_string(), "2.2.2");
+    harness::sim::mujoco::init().expect("MuJoCo 2.2.2 (apt-get install -y libmujoco-dev)");
+    assert_eq!(harness::sim::mujoco::version(), 222);
+    assert_eq!(harness::sim::mujoco::version_string(), "2.2.2");
 }
 
-fn within_limits(p: &harness::plant::Plant, q: &[f64; NJ]) -> bool {
+fn within_limits(p: &harness::sim::plant::Plant, q: &[f64; NJ]) -> bool {
     p.arm().joints.iter().zip(q).all(|(j, &v)| v > j.lower + 0.01 && v < j.upper - 0.01)
 }
 
 /// Peak-to-peak variation of total energy over a free swing, relative to the
 /// peak kinetic energy.
-fn free_swing_energy_drift(p: &mut harness::plant::Plant, q0: [f64; NJ], qd0: [f64; NJ], steps: usize) -> (f64, f64) {
+fn free_swing_energy_drift(p: &mut harness::sim::plant::Plant, q0: [f64; NJ], qd0: [f64; NJ], steps: usize) -> (f64, f64) {
     p.reset(&q0, &qd0);
     let e0: f64 = p.energy().iter().sum();
     let (mut emin, mut emax) = (e0, e0);
@@ -49,11 +49,11 @@ fn free_swing_without_friction_conserves_energy() {
     assert!(drift < 0.03, "total energy varied by {:.3}% of the peak kinetic energy", 100.0 * drift);
     let sc = scenario();
     let a = arm();
-    let mut cfg = harness::plant::PlantConfig::from_scenario(&sc, &a);
+    let mut cfg = harness::sim::plant::PlantConfig::from_scenario(&sc, &a);
     cfg.nonlinearity = Nonlinearity::none();
     cfg.joint_limits = false;
     cfg.timestep = 0.00025;
-    let mut fine = harness::plant::Plant::new(&a, cfg).unwrap();
+    let mut fine = harness::sim::plant::Plant::new(&a, cfg).unwrap();
     let (drift_fine, _) = free_swing_energy_drift(&mut fine, start, [0.0; NJ], 12_000);
     assert!(drift_fine < drift / 3.0, "energy error {drift_fine} at 0.25 ms vs {drift} at 1 ms: not converging");
     // without gravity, spinning from an initial velocity, limits on and never reached
@@ -158,9 +158,9 @@ fn nominal_inverse_dynamics_reproduces_the_applied_torque() {
 fn nominal_parameter_error_changes_the_rigid_body_torque() {
     let sc = scenario();
     let a = arm();
-    let mut cfg = harness::plant::PlantConfig::from_scenario(&sc, &a);
+    let mut cfg = harness::sim::plant::PlantConfig::from_scenario(&sc, &a);
     cfg.nominal_mass_scale = [1.2; NJ];
-    let mut wrong = harness::plant::Plant::new(&a, cfg).unwrap();
+    let mut wrong = harness::sim::plant::Plant::new(&a, cfg).unwrap();
     let mut exact = plant();
     let (mut t1, mut t2) = ([0.0; NJ], [0.0; NJ]);
     let qd = [0.3; NJ];
@@ -213,7 +213,7 @@ fn movement() -> SineSum {
 /// Open-loop tracking of `movement()` as MuJoCo's semi-implicit Euler step
 /// realises it (qd += dt·qdd, then q += dt·qd): max joint error when the
 /// command is the oracle's (or the rigid-body model's) for the desired state.
-fn open_loop_error(p: &mut harness::plant::Plant, oracle: bool) -> f64 {
+fn open_loop_error(p: &mut harness::sim::plant::Plant, oracle: bool) -> f64 {
     let r = movement();
     let (mut q, mut qd, mut qdd) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);
     r.sample(0.0, &mut q, &mut qd, &mut qdd);

@@ -2,10 +2,10 @@
 
 use std::collections::BTreeMap;
 
-use harness::record::{
+use harness::eval::record::{
     offline_path, series_path, trail_path, DOC_REPORT, DOC_SCENARIO, EVENTS, REFERENCE_PATH, SIGNALS,
 };
-use harness::robot::NJ;
+use harness::sim::arm::NJ;
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
 
@@ -34,8 +34,8 @@ fn scalar_rows(chunks: &[Chunk]) -> Vec<Vec<f64>> {
 fn the_recording_holds_the_run() {
     let d = tempdir();
     let sc = harness::scenario::Scenario::from_path(&root().join("scenarios/ci.toml")).unwrap();
-    let arm = harness::robot::SerialArm::from_path(&sc.urdf).unwrap();
-    let opt = harness::run::RunOptions {
+    let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
+    let opt = harness::eval::run::RunOptions {
         out: Some(d.path().join("r")),
         rrd: None,
         no_rrd: false,
@@ -43,7 +43,7 @@ fn the_recording_holds_the_run() {
         sarcos: Some(sarcos_dir()),
         quiet: true,
     };
-    let o = harness::run::run(&sc, &arm, &opt, None).unwrap();
+    let o = harness::eval::run::run(&sc, &arm, &opt, None).unwrap();
     let path = d.path().join("r/recording.rrd");
     let bytes = std::fs::metadata(&path).unwrap().len();
     assert!(bytes > 10_000, "{bytes} bytes");
@@ -57,19 +57,19 @@ fn the_recording_holds_the_run() {
         let c = &ro.controller;
         assert!(chunks.contains_key(&trail_path(c)), "{c} trail");
         for i in 0..NJ {
-            let p = harness::record::link_path(c, &arm, i);
+            let p = harness::eval::record::link_path(c, &arm, i);
             assert!(chunks.contains_key(&p), "{p}");
             assert_eq!(p.matches('/').count(), 2 + i, "{p}: nested under its parent link");
         }
         // the first link's transform is its world pose (the base is the world frame)
         let comp = rerun::Transform3D::descriptor_translation().component;
-        let tr: Vec<[f32; 3]> = chunks[&harness::record::link_path(c, &arm, 0)]
+        let tr: Vec<[f32; 3]> = chunks[&harness::eval::record::link_path(c, &arm, 0)]
             .iter()
             .flat_map(|ch| ch.iter_slices::<[f32; 3]>(comp).flat_map(|s| s.to_vec()).collect::<Vec<_>>())
             .collect();
-        assert_eq!(tr.len(), ro.len().div_ceil(harness::record::POSE_DECIMATION));
+        assert_eq!(tr.len(), ro.len().div_ceil(harness::eval::record::POSE_DECIMATION));
         for (m, t) in tr.iter().enumerate().step_by(50) {
-            let k = m * harness::record::POSE_DECIMATION;
+            let k = m * harness::eval::record::POSE_DECIMATION;
             assert_eq!(*t, ro.links[k][0].0.map(|v| v as f32), "{c} link 1 at tick {k}");
         }
         let rows: BTreeMap<&str, Vec<Vec<f64>>> =

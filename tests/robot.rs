@@ -1,14 +1,14 @@
 //! URDF → SerialArm checks and a second, different arm.
 
-use harness::plant::{Plant, PlantConfig};
-use harness::robot::{SerialArm, NJ};
+use harness::sim::plant::{Plant, PlantConfig};
+use harness::sim::arm::{SerialArm, NJ};
 
 use crate::common::*;
 
 #[test]
 fn sarcos7_has_the_sarcos_joint_order() {
     let a = arm();
-    assert_eq!(a.joint_names(), harness::robot::SARCOS_JOINTS);
+    assert_eq!(a.joint_names(), harness::sim::arm::SARCOS_JOINTS);
     let total: f64 = a.links.iter().map(|l| l.mass).sum();
     assert!(total > 5.0 && total < 20.0, "arm mass {total} kg is not human scale");
     assert!(a.joints.iter().all(|j| j.lower < j.upper && j.effort > 0.0 && j.velocity > 0.0));
@@ -128,7 +128,7 @@ fn bad_urdfs_give_errors_naming_file_and_part() {
 fn mjcf_is_generated_from_the_urdf() {
     let a = arm();
     let sc = scenario();
-    let xml = a.to_mjcf(&harness::robot::MjcfOptions {
+    let xml = a.to_mjcf(&harness::sim::arm::MjcfOptions {
         timestep: 0.001,
         gravity: [0.0, 0.0, -9.81],
         armature: sc.file.robot.armature.0,
@@ -139,7 +139,7 @@ fn mjcf_is_generated_from_the_urdf() {
     assert_eq!(xml.matches("<motor ").count(), NJ);
     assert_eq!(xml.matches("type=\"hinge\"").count(), NJ);
     assert!(xml.contains("site name=\"end_effector\""));
-    let m = harness::mujoco::Model::from_xml_str(&xml).expect("MuJoCo compiles it");
+    let m = harness::sim::mujoco::Model::from_xml_str(&xml).expect("MuJoCo compiles it");
     assert_eq!((m.nq(), m.nv(), m.nu()), (NJ, NJ, NJ));
     assert!((m.timestep() - 0.001).abs() < 1e-15);
     // masses arrive in MuJoCo as written in the URDF
@@ -154,7 +154,7 @@ fn mjcf_is_generated_from_the_urdf() {
 
 #[test]
 fn mujoco_reports_a_bad_model_as_an_error() {
-    let e = harness::mujoco::Model::from_xml_str(
+    let e = harness::sim::mujoco::Model::from_xml_str(
         "<mujoco><worldbody><body><joint type=\"hinge\"/></body></worldbody></mujoco>",
     );
     let msg = e.err().expect("a massless moving body is rejected").to_string();

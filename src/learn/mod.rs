@@ -6,6 +6,7 @@
 pub mod adam;
 pub mod file;
 pub mod kmeans;
+pub mod libsvm;
 pub mod linalg;
 pub mod linear;
 pub mod model;
@@ -15,7 +16,7 @@ pub mod svr;
 pub mod tensor;
 
 use crate::data::{Dataset, NIN};
-use crate::robot::NJ;
+use crate::sim::arm::NJ;
 
 pub use model::{FittedModel, ModelKind};
 pub use params::ModelParams;

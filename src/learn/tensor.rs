@@ -21,7 +21,7 @@ use super::linalg::gemm;
 use super::params::{TensorParams, WidthInit, MAX_RANK};
 use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
-use crate::robot::NJ;
+use crate::sim::arm::NJ;
 
 /// Inputs per mode.
 const D: usize = NJ;

@@ -9,8 +9,8 @@ use serde::Serialize;
 
 use crate::data::{split, Dataset, SplitKind};
 use crate::learn::{FitData, FitError, FittedModel, ModelKind, ModelParams, ProgressFn};
-use crate::metrics::{mean, nmse_percent, variance_per_joint};
-use crate::robot::NJ;
+use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
+use crate::sim::arm::NJ;
 
 /// Results of one model over all splits.
 #[derive(Clone, Debug, Serialize)]

@@ -9,9 +9,9 @@
 
 use std::sync::Arc;
 
-use crate::mujoco::{Data, Model, MujocoError, ObjKind};
-use crate::nonlinear::Nonlinearity;
-use crate::robot::{MjcfOptions, SerialArm, EE_SITE, NJ};
+use crate::sim::mujoco::{Data, Model, MujocoError, ObjKind};
+use crate::sim::effects::Nonlinearity;
+use crate::sim::arm::{MjcfOptions, SerialArm, EE_SITE, NJ};
 use crate::scenario::Scenario;
 
 #[derive(Debug, thiserror::Error)]
@@ -198,7 +198,7 @@ impl Plant {
         let d = &self.data;
         let step = self.steps;
         if d.bad_state_warnings() != self.warnings_at_reset {
-            let msg = crate::mujoco::take_last_warning().unwrap_or_else(|| "bad state".into());
+            let msg = crate::sim::mujoco::take_last_warning().unwrap_or_else(|| "bad state".into());
             return Err(PlantError::Diverged {
                 step,
                 time,
@@ -314,8 +314,8 @@ impl Plant {
             self.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
             pred.extend_from_slice(&tau);
         }
-        let var = crate::metrics::variance_per_joint(&ds.targets);
-        crate::metrics::nmse_percent(&pred, &ds.targets, &var)
+        let var = crate::data::metrics::variance_per_joint(&ds.targets);
+        crate::data::metrics::nmse_percent(&pred, &ds.targets, &var)
     }
 
     /// Oracle: the command u that produces qdd at (q, qd) on the true plant.

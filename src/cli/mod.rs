@@ -9,13 +9,13 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 
 use crate::data::{self, Dataset, SplitKind, NIN};
-use crate::evaluate::{evaluate, EvalConfig};
-use crate::generate::{generate, GenerateOptions};
+use crate::eval::offline::{evaluate, EvalConfig};
+use crate::data::generate::{generate, GenerateOptions};
 use crate::learn::params::WidthInit;
 use crate::learn::{FitData, FittedModel, ModelKind, ModelParams};
-use crate::nonlinear::Nonlinearity;
-use crate::plant::{Plant, PlantConfig};
-use crate::robot::{SerialArm, NJ};
+use crate::sim::effects::Nonlinearity;
+use crate::sim::plant::{Plant, PlantConfig};
+use crate::sim::arm::{SerialArm, NJ};
 use crate::scenario::Scenario;
 
 #[derive(Parser, Debug)]
@@ -321,10 +321,10 @@ pub fn run() -> Result<ExitCode> {
         Command::Run { scenario, out, sarcos, force, rrd, no_rrd, quiet } => {
             let (sc, arm) = load(&scenario)?;
             let prog = TrainProgress::new(quiet);
-            let opt = crate::run::RunOptions { out, rrd, no_rrd, force, sarcos, quiet };
-            let o = crate::run::run(&sc, &arm, &opt, Some(&|p| prog.report(p)))?;
+            let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, quiet };
+            let o = crate::eval::run::run(&sc, &arm, &opt, Some(&|p| prog.report(p)))?;
             prog.line("");
-            print!("{}", crate::run::table(&o.report));
+            print!("{}", crate::eval::run::table(&o.report));
             println!(
                 "{} in {:.1} s; wrote {}",
                 if o.pass { "PASS" } else { "FAIL" },
@@ -406,7 +406,7 @@ fn cmd_generate(
     quiet: bool,
 ) -> Result<()> {
     let (sc, arm) = load(scenario)?;
-    let recorder = rrd.map(crate::record::Recorder::create).transpose()?;
+    let recorder = rrd.map(crate::eval::record::Recorder::create).transpose()?;
     // fail before minutes of simulation if the output cannot be written
     prepare_output(out, force)?;
     let sarcos_path = data::locate_sarcos(sarcos, sc.sarcos.as_deref())?;
@@ -424,7 +424,7 @@ fn cmd_generate(
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
     if let Some(r) = recorder {
-        r.text(crate::record::DOC_SCENARIO, &sc.text, false)?;
+        r.text(crate::eval::record::DOC_SCENARIO, &sc.text, false)?;
         r.dataset(&arm, &ds)?;
         r.finish()?;
     }
@@ -445,7 +445,7 @@ fn cmd_generate(
     println!(
         "nominal rigid-body model on these rows, torque nMSE %: {}  mean {:.2}",
         rb.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "),
-        crate::metrics::mean(&rb)
+        crate::data::metrics::mean(&rb)
     );
     Ok(())
 }
@@ -584,10 +584,10 @@ fn cmd_fit(
         .with_context(|| format!("fitting {}", data_path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     prog.line("");
-    let val = crate::evaluate::subset(&ds, &sp.val);
+    let val = crate::eval::offline::subset(&ds, &sp.val);
     let pred = m.predict_dataset(&val);
     let train_y: Vec<f64> = train.iter().flat_map(|&i| ds.target(i).iter().copied()).collect();
-    let nmse = crate::metrics::nmse_percent(&pred, &val.targets, &crate::metrics::variance_per_joint(&train_y));
+    let nmse = crate::data::metrics::nmse_percent(&pred, &val.targets, &crate::data::metrics::variance_per_joint(&train_y));
     crate::learn::file::save(&m, out)?;
     println!(
         "fitted {} on {} rows in {secs:.2} s ({} parameters); validation nMSE % {}  mean {:.3}; wrote {}",
@@ -595,7 +595,7 @@ fn cmd_fit(
         train.len(),
         m.n_params(),
         nmse.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" "),
-        crate::metrics::mean(&nmse),
+        crate::data::metrics::mean(&nmse),
         out.display()
     );
     Ok(())
@@ -616,13 +616,13 @@ fn cmd_predict(model: &Path, data_path: &Path, out: &Path, force: bool) -> Resul
     }
     data::write_atomic(out, text.as_bytes())
         .map_err(|msg| anyhow::anyhow!("cannot write predictions: {msg}: {}", out.display()))?;
-    let nmse = crate::metrics::nmse_percent(&pred, &ds.targets, &crate::metrics::variance_per_joint(&ds.targets));
+    let nmse = crate::data::metrics::nmse_percent(&pred, &ds.targets, &crate::data::metrics::variance_per_joint(&ds.targets));
     println!(
         "predicted {} rows with {} in {secs:.3} s; nMSE % against the file's torques {}  mean {:.3}; wrote {}",
         ds.len(),
         m.kind.name(),
         nmse.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" "),
-        crate::metrics::mean(&nmse),
+        crate::data::metrics::mean(&nmse),
         out.display()
     );
     Ok(())
@@ -642,7 +642,7 @@ fn cmd_sarcos(
     rrd: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
-    let recorder = rrd.map(crate::record::Recorder::create).transpose()?;
+    let recorder = rrd.map(crate::eval::record::Recorder::create).transpose()?;
     let split = match split {
         "random" => SplitKind::Random,
         "contiguous" => SplitKind::Contiguous,
@@ -690,7 +690,7 @@ fn cmd_sarcos(
         Some(&|p| prog.report(p)),
         &mut |m, s, test, pred| {
             if let (Some(r), 0) = (&recorder, s) {
-                if let Err(e) = r.offline("sarcos", m, &crate::robot::SARCOS_JOINTS, &test.targets, pred) {
+                if let Err(e) = r.offline("sarcos", m, &crate::sim::arm::SARCOS_JOINTS, &test.targets, pred) {
                     rec_err.get_or_insert(e);
                 }
             }
@@ -709,7 +709,7 @@ fn cmd_sarcos(
         ds.len(),
         split.name()
     );
-    print!("{}", crate::evaluate::table(&results));
+    print!("{}", crate::eval::offline::table(&results));
     let mut json = serde_json::json!({
         "data": path.display().to_string(),
         "rows": ds.len(),
@@ -719,7 +719,7 @@ fn cmd_sarcos(
         "harness": crate::VERSION,
         "models": results.iter().map(|r| (r.model.clone(), serde_json::to_value(r).expect("serialises"))).collect::<serde_json::Map<_, _>>(),
     });
-    data::write_atomic(&files[0], crate::evaluate::table_csv(&results).as_bytes())
+    data::write_atomic(&files[0], crate::eval::offline::table_csv(&results).as_bytes())
         .map_err(|m| anyhow::anyhow!("{m}: {}", files[0].display()))?;
     if !rank_list.is_empty() {
         let cfg = EvalConfig { models: &rank_list, splits, split, seed };
@@ -732,7 +732,7 @@ fn cmd_sarcos(
         )?;
         prog.line("");
         println!("nMSE against rank:");
-        print!("{}", crate::evaluate::table(&rr));
+        print!("{}", crate::eval::offline::table(&rr));
         let mut csv = String::from("rank,tucker_nmse_mean,tucker_nmse_std,parafac_nmse_mean,parafac_nmse_std\n");
         let mut tucker = Vec::new();
         let mut parafac = Vec::new();
@@ -743,7 +743,7 @@ fn cmd_sarcos(
             parafac.push((r as f64, p.nmse_mean));
         }
         data::write_atomic(&files[2], csv.as_bytes()).map_err(|m| anyhow::anyhow!("{m}: {}", files[2].display()))?;
-        let png = crate::plot::line_plot(
+        let png = crate::eval::plot::line_plot(
             &[("TUCKER", [31, 119, 180], &tucker), ("PARAFAC", [214, 39, 40], &parafac)],
             "RANK",
             "NMSE %",
@@ -769,7 +769,7 @@ fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Option<&Path>) 
     println!(
         "harness {} bench, MuJoCo {}, {} threads",
         crate::VERSION,
-        crate::mujoco::version_string(),
+        crate::sim::mujoco::version_string(),
         crate::learn::default_threads()
     );
     if all || what == "plant" {

@@ -23,8 +23,8 @@ use std::path::{Path, PathBuf};
 use rerun::{RecordingStream, TimeColumn};
 
 use crate::control::Rollout;
-use crate::reference::Sampled;
-use crate::robot::{SerialArm, Shape, NJ};
+use crate::control::reference::Sampled;
+use crate::sim::arm::{SerialArm, Shape, NJ};
 
 /// The exact rerun crate version the recordings are written with (they are version-bound).
 pub const RERUN_VERSION: &str = "0.36.3";
@@ -236,7 +236,7 @@ impl Recorder {
         Ok(())
     }
 
-    fn link_geometry(&self, path: &str, link: &crate::robot::LinkSpec) -> Result<(), RecordError> {
+    fn link_geometry(&self, path: &str, link: &crate::sim::arm::LinkSpec) -> Result<(), RecordError> {
         let grey = rerun::Color::from_rgb(180, 180, 190);
         for (k, v) in link.visuals.iter().enumerate() {
             let q = v.origin.quat_wxyz();

@@ -6,10 +6,14 @@
 //! Writing: CSV with the shortest round-trip decimal of every value, written to
 //! a temporary file and renamed, so a failed write leaves nothing behind.
 
+pub mod excitation;
+pub mod generate;
+pub mod metrics;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::robot::NJ;
+use crate::sim::arm::NJ;
 
 /// Inputs per row: q, qd, qdd.
 pub const NIN: usize = 3 * NJ;
@@ -394,7 +398,7 @@ pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_frac
     let n_val = ((n_rest as f64) * VAL_FRACTION).round() as usize;
     match kind {
         SplitKind::Random => {
-            let mut rng = crate::generate::rng_for(seed, 1000 + repeat as u64);
+            let mut rng = crate::data::generate::rng_for(seed, 1000 + repeat as u64);
             let mut idx: Vec<usize> = (0..n).collect();
             idx.shuffle(&mut rng);
             let test = idx[..n_test].to_vec();

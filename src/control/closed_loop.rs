@@ -8,9 +8,9 @@
 use std::time::Instant;
 
 use crate::learn::FittedModel;
-use crate::plant::Plant;
-use crate::reference::Sampled;
-use crate::robot::NJ;
+use crate::sim::plant::Plant;
+use crate::control::reference::Sampled;
+use crate::sim::arm::NJ;
 
 /// The feedforward of one controller.
 pub enum Feedforward<'a> {

@@ -9,7 +9,7 @@
 
 use rand::Rng;
 
-use crate::robot::NJ;
+use crate::sim::arm::NJ;
 use crate::scenario::ExcitationSection;
 
 /// Something that gives desired q, qd, qdd at time t.

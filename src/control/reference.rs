@@ -9,10 +9,10 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::plant::{Plant, PlantError};
-use crate::robot::NJ;
+use crate::sim::plant::{Plant, PlantError};
+use crate::sim::arm::NJ;
 use crate::scenario::Scenario;
-use crate::trajectory::{Reference, Sine, SineSum};
+use crate::data::excitation::{Reference, Sine, SineSum};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReferenceError {

@@ -1,6 +1,6 @@
 //! Pure metric functions.
 
-use crate::robot::NJ;
+use crate::sim::arm::NJ;
 
 /// Per-joint variance of an n × 7 row-major matrix (population).
 pub fn variance_per_joint(y: &[f64]) -> [f64; NJ] {

@@ -16,7 +16,7 @@
 //! The map u → τ_a is inverted exactly for |τ_a| < τ_max ([`Nonlinearity::invert`]);
 //! beyond it the command is clamped and the joint reported as saturated.
 
-use crate::robot::{SerialArm, NJ};
+use crate::sim::arm::{SerialArm, NJ};
 use crate::scenario::Scenario;
 
 #[derive(Clone, Debug, PartialEq)]

@@ -9,13 +9,13 @@ use serde_json::{json, Value};
 
 use crate::control::{run_closed_loop, tracking, Feedforward, Rollout};
 use crate::data::{self, split_with, Dataset, SplitKind};
-use crate::evaluate::subset;
-use crate::generate::{generate, GenerateOptions};
+use crate::eval::offline::subset;
+use crate::data::generate::{generate, GenerateOptions};
 use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
-use crate::metrics::{mean, nmse_percent, variance_per_joint};
-use crate::plant::{Plant, PlantConfig};
-use crate::record::Recorder;
-use crate::robot::{SerialArm, NJ};
+use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
+use crate::sim::plant::{Plant, PlantConfig};
+use crate::eval::record::Recorder;
+use crate::sim::arm::{SerialArm, NJ};
 use crate::scenario::Scenario;
 
 /// Options from the command line.
@@ -93,7 +93,7 @@ pub fn run(
         None => None,
     };
     if let Some(r) = &recorder {
-        r.text(crate::record::DOC_SCENARIO, &sc.text, false)?;
+        r.text(crate::eval::record::DOC_SCENARIO, &sc.text, false)?;
     }
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     let kinds: Vec<ModelKind> = f.models.fit.clone();
@@ -103,7 +103,7 @@ pub fn run(
     let t = Instant::now();
     let mut plant = Plant::new(arm, PlantConfig::from_scenario(sc, arm))?;
     let reference =
-        crate::reference::build(sc, &mut plant).with_context(|| format!("reference of {}", sc.path.display()))?;
+        crate::control::reference::build(sc, &mut plant).with_context(|| format!("reference of {}", sc.path.display()))?;
     timing.insert("reference".into(), t.elapsed().as_secs_f64());
     stage(
         q,
@@ -167,7 +167,7 @@ pub fn run(
                 timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
                 let pred = fm.predict_dataset(&stest);
                 if let Some(r) = &recorder {
-                    r.offline("sarcos", k.name(), &crate::robot::SARCOS_JOINTS, &stest.targets, &pred)?;
+                    r.offline("sarcos", k.name(), &crate::sim::arm::SARCOS_JOINTS, &stest.targets, &pred)?;
                 }
                 let nmse = nmse_percent(&pred, &stest.targets, &svar);
                 m.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
@@ -285,9 +285,9 @@ pub fn run(
         "seed": f.seed,
         "versions": {
             "harness": crate::VERSION,
-            "mujoco": crate::mujoco::version_string(),
-                        "libsvm": crate::libsvm::version(),
-            "rerun": crate::record::RERUN_VERSION,
+            "mujoco": crate::sim::mujoco::version_string(),
+                        "libsvm": crate::learn::libsvm::version(),
+            "rerun": crate::eval::record::RERUN_VERSION,
         },
         "reference": {"kind": f.reference.kind, "duration_s": reference.duration(), "samples": reference.len()},
         "data": {"rows": ds.len(), "train_rows": fd.n(), "validation_rows": fd.nv(), "test_rows": test.len()},
@@ -315,13 +315,13 @@ pub fn run(
                 ),
             )?;
         }
-        r.text(crate::record::DOC_REPORT, &markdown(&report), true)?;
+        r.text(crate::eval::record::DOC_REPORT, &markdown(&report), true)?;
         r.finish()?;
         *timing.entry("recording".into()).or_insert(0.0) += t.elapsed().as_secs_f64();
         report["timing_s"]["recording"] = json!(timing["recording"]);
     }
     if let Some(p) = &rrd_final {
-        report["recording"] = json!({"path": p.display().to_string(), "rerun": crate::record::RERUN_VERSION});
+        report["recording"] = json!({"path": p.display().to_string(), "rerun": crate::eval::record::RERUN_VERSION});
     }
     // files
     let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {

@@ -12,10 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::data::Dataset;
-use crate::plant::{Plant, PlantError};
-use crate::robot::NJ;
+use crate::sim::plant::{Plant, PlantError};
+use crate::sim::arm::NJ;
 use crate::scenario::Scenario;
-use crate::trajectory::{draw_episode, JointBounds, Reference};
+use crate::data::excitation::{draw_episode, JointBounds, Reference};
 
 /// Independent random streams derived from the scenario seed.
 pub mod stream {
@@ -27,14 +27,14 @@ pub mod stream {
 /// A figure-eight episode randomised around `base`, or None when the draw
 /// leaves the workspace or the joint bounds (then a multi-sine episode runs).
 fn random_figure8(
-    base: &crate::reference::Figure8,
+    base: &crate::control::reference::Figure8,
     rng: &mut ChaCha8Rng,
     plant: &mut Plant,
-    arm: &crate::robot::SerialArm,
+    arm: &crate::sim::arm::SerialArm,
     bounds: &[JointBounds; NJ],
     dt: f64,
     episode_s: f64,
-) -> Option<crate::reference::Sampled> {
+) -> Option<crate::control::reference::Sampled> {
     let mut f = base.clone();
     f.width *= rng.random_range(0.5..1.5);
     f.height *= rng.random_range(0.5..1.5);
@@ -46,7 +46,7 @@ fn random_figure8(
         *a += rng.random_range(-0.4..0.4);
     }
     f.phase_duration_s = episode_s + f.period_s;
-    let s = crate::reference::figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
+    let s = crate::control::reference::figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
     for (q, qd) in s.q.iter().zip(&s.qd) {
         for (j, jt) in arm.joints.iter().enumerate() {
             if q[j] < jt.lower + 0.02 || q[j] > jt.upper - 0.02 || qd[j].abs() > bounds[j].velocity {
@@ -115,7 +115,7 @@ pub fn generate(
     let mut episode = 0u32;
     let base_f8 = if ex.figure8_fraction > 0.0 {
         Some(
-            crate::reference::Figure8::from_scenario(sc, plant)
+            crate::control::reference::Figure8::from_scenario(sc, plant)
                 .map_err(|source| GenerateError { episode: 0, source })?,
         )
     } else {
