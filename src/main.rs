@@ -1,3 +1,5 @@
+//! The `harness` binary: exit code 0 ok, 1 a threshold failed, 2 an error.
+
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -53,26 +53,14 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
     // data of a seed no other test uses: held out from everything
     let sc = scenario();
     let mut p = plant();
-    let ds = harness::data::generate::generate(
-        &sc,
-        &mut p,
-        &harness::data::generate::GenerateOptions { rows: 6000, seed: 9001 },
-        &mut |_, _| {},
-    )
-    .unwrap();
-    let nmse = p.rigid_body_nmse(&ds);
+    let ds = generate_with(&sc, &mut p, 6000, 9001);
+    let nmse = harness::data::generate::rigid_body_nmse(&mut p, &ds);
     let mean = harness::data::metrics::mean(&nmse);
     assert!(mean >= 5.0, "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %");
     // and without the added nonlinearities it would be exact
     let mut exact = plant_with(harness::sim::effects::Nonlinearity::none(), G);
-    let ds = harness::data::generate::generate(
-        &sc,
-        &mut exact,
-        &harness::data::generate::GenerateOptions { rows: 2000, seed: 9002 },
-        &mut |_, _| {},
-    )
-    .unwrap();
-    let nmse = exact.rigid_body_nmse(&ds);
+    let ds = generate_with(&sc, &mut exact, 2000, 9002);
+    let nmse = harness::data::generate::rigid_body_nmse(&mut exact, &ds);
     assert!(harness::data::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
 }
 
@@ -90,20 +78,8 @@ fn sensor_noise_is_added_when_configured() {
     assert_eq!(sc.file.data.noise.qd, 0.05);
     let mut plant = plant();
     let clean_sc = scenario();
-    let noisy = harness::data::generate::generate(
-        &sc,
-        &mut plant,
-        &harness::data::generate::GenerateOptions { rows: 500, seed: 1 },
-        &mut |_, _| {},
-    )
-    .unwrap();
-    let clean = harness::data::generate::generate(
-        &clean_sc,
-        &mut plant,
-        &harness::data::generate::GenerateOptions { rows: 500, seed: 1 },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let noisy = generate_with(&sc, &mut plant, 500, 1);
+    let clean = generate_with(&clean_sc, &mut plant, 500, 1);
     let mut sq = 0.0;
     for i in 0..500 {
         for j in 0..NJ {
@@ -120,13 +96,7 @@ fn sensor_noise_is_added_when_configured() {
 fn a_sarcos_sized_run_works() {
     let sc = scenario();
     let mut p = plant();
-    let ds = harness::data::generate::generate(
-        &sc,
-        &mut p,
-        &harness::data::generate::GenerateOptions { rows: 44_484, seed: 3 },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let ds = generate_with(&sc, &mut p, 44_484, 3);
     assert_eq!(ds.len(), 44_484);
     assert_eq!(ds.inputs.len(), 44_484 * 21);
     assert!(ds.inputs.iter().chain(&ds.targets).all(|v| v.is_finite()));

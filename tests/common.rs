@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use harness::sim::effects::Nonlinearity;
-use harness::sim::plant::{Plant, PlantConfig};
-use harness::sim::arm::{SerialArm, NJ};
 use harness::scenario::Scenario;
+use harness::sim::arm::{SerialArm, NJ};
+use harness::sim::effects::Nonlinearity;
+use harness::sim::plant::Plant;
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -74,7 +74,7 @@ pub fn arm() -> SerialArm {
 pub fn plant() -> Plant {
     let sc = scenario();
     let arm = arm();
-    Plant::new(&arm, PlantConfig::from_scenario(&sc, &arm)).expect("plant")
+    Plant::new(&arm, sc.plant_config(&arm)).expect("plant")
 }
 
 /// A plant with the given nonlinearity and gravity.
@@ -86,7 +86,7 @@ pub fn plant_with(nl: Nonlinearity, gravity: [f64; 3]) -> Plant {
 pub fn plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Plant {
     let sc = scenario();
     let arm = arm();
-    let mut cfg = PlantConfig::from_scenario(&sc, &arm);
+    let mut cfg = sc.plant_config(&arm);
     cfg.nonlinearity = nl;
     cfg.gravity = gravity;
     cfg.joint_limits = joint_limits;
@@ -95,3 +95,14 @@ pub fn plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Pla
 
 pub const G: [f64; 3] = [0.0, 0.0, -9.81];
 pub const Q0: [f64; NJ] = [0.3, -0.5, 0.0, 1.3, 0.0, 0.0, 0.1];
+
+/// `rows` rows of the scenario's training data from `seed`.
+pub fn generate_with(
+    sc: &harness::scenario::Scenario,
+    plant: &mut Plant,
+    rows: usize,
+    seed: u64,
+) -> harness::data::Dataset {
+    let opt = sc.generate_options(plant, rows, seed).expect("generate options");
+    harness::data::generate::generate(&sc.file.data, plant, &opt, &mut |_, _| {}).expect("generate")
+}

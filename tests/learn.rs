@@ -1,12 +1,11 @@
 //! The models on the real SARCOS sample: protocol pieces, accuracy sanity,
 //! determinism, model files, allocation-free prediction.
 
+use harness::data::metrics::{mean, nmse_percent, variance_per_joint};
 use harness::data::{split, Dataset, SplitKind, NIN};
-use harness::eval::offline::subset;
 use harness::learn::file::{from_bytes, to_bytes};
 use harness::learn::params::{RbfParams, SvrParams, TensorParams};
 use harness::learn::{FitData, FittedModel, ModelKind, ModelParams};
-use harness::data::metrics::{mean, nmse_percent, variance_per_joint};
 use harness::sim::arm::NJ;
 
 use crate::common::*;
@@ -20,7 +19,7 @@ fn score(ds: &Dataset, params: &ModelParams, seed: u64) -> ([f64; NJ], FittedMod
     let sp = split(ds.len(), SplitKind::Random, seed, 0);
     let fd = FitData::new(ds, &sp.train, &sp.val);
     let m = FittedModel::fit(params, &fd, seed, None).unwrap();
-    let test = subset(ds, &sp.test);
+    let test = ds.subset(&sp.test);
     let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     (nmse_percent(&m.predict_dataset(&test), &test.targets, &variance_per_joint(&train_y)), m)
 }
@@ -96,7 +95,7 @@ fn every_kind_small() -> Vec<ModelParams> {
 fn small_data() -> (Dataset, FitData) {
     let ds = sarcos();
     let rows: Vec<usize> = (0..1500).collect();
-    let small = subset(&ds, &rows);
+    let small = ds.subset(&rows);
     let sp = split(small.len(), SplitKind::Random, 5, 0);
     let fd = FitData::new(&small, &sp.train, &sp.val);
     (small, fd)

@@ -1,10 +1,10 @@
 //! The simulated arm on real MuJoCo: physics sanity, the nonlinearities, the
 //! three inverse-dynamics references, divergence.
 
+use harness::data::excitation::{Reference, Sine, SineSum};
+use harness::sim::arm::NJ;
 use harness::sim::effects::Nonlinearity;
 use harness::sim::plant::PlantError;
-use harness::sim::arm::NJ;
-use harness::data::excitation::{Reference, Sine, SineSum};
 
 use crate::common::*;
 
@@ -21,7 +21,12 @@ fn within_limits(p: &harness::sim::plant::Plant, q: &[f64; NJ]) -> bool {
 
 /// Peak-to-peak variation of total energy over a free swing, relative to the
 /// peak kinetic energy.
-fn free_swing_energy_drift(p: &mut harness::sim::plant::Plant, q0: [f64; NJ], qd0: [f64; NJ], steps: usize) -> (f64, f64) {
+fn free_swing_energy_drift(
+    p: &mut harness::sim::plant::Plant,
+    q0: [f64; NJ],
+    qd0: [f64; NJ],
+    steps: usize,
+) -> (f64, f64) {
     p.reset(&q0, &qd0);
     let e0: f64 = p.energy().iter().sum();
     let (mut emin, mut emax) = (e0, e0);
@@ -49,7 +54,7 @@ fn free_swing_without_friction_conserves_energy() {
     assert!(drift < 0.03, "total energy varied by {:.3}% of the peak kinetic energy", 100.0 * drift);
     let sc = scenario();
     let a = arm();
-    let mut cfg = harness::sim::plant::PlantConfig::from_scenario(&sc, &a);
+    let mut cfg = sc.plant_config(&a);
     cfg.nonlinearity = Nonlinearity::none();
     cfg.joint_limits = false;
     cfg.timestep = 0.00025;
@@ -67,7 +72,7 @@ fn free_swing_without_friction_conserves_energy() {
 fn with_friction_the_arm_comes_to_rest() {
     let sc = scenario();
     let a = arm();
-    let mut nl = Nonlinearity::from_scenario(&sc, &a);
+    let mut nl = Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &a);
     // no actuator effects: zero command applies zero torque anyway
     nl.deadzone = None;
     let mut p = plant_with(nl, G);
@@ -88,7 +93,7 @@ fn with_friction_the_arm_comes_to_rest() {
 fn command_inside_the_deadzone_moves_nothing() {
     let sc = scenario();
     let a = arm();
-    let mut nl = Nonlinearity::from_scenario(&sc, &a);
+    let mut nl = Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &a);
     nl.friction = None;
     let d = nl.deadzone.expect("deadzone on by default");
     let mut p = plant_with(nl.clone(), [0.0; 3]);
@@ -115,7 +120,7 @@ fn command_inside_the_deadzone_moves_nothing() {
 fn saturation_is_respected() {
     let sc = scenario();
     let a = arm();
-    let nl = Nonlinearity::from_scenario(&sc, &a);
+    let nl = Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &a);
     let limit = nl.saturation.expect("saturation on by default");
     assert_eq!(limit, a.effort(), "default limit is the URDF effort");
     let mut p = plant_with(nl.clone(), G);
@@ -158,7 +163,7 @@ fn nominal_inverse_dynamics_reproduces_the_applied_torque() {
 fn nominal_parameter_error_changes_the_rigid_body_torque() {
     let sc = scenario();
     let a = arm();
-    let mut cfg = harness::sim::plant::PlantConfig::from_scenario(&sc, &a);
+    let mut cfg = sc.plant_config(&a);
     cfg.nominal_mass_scale = [1.2; NJ];
     let mut wrong = harness::sim::plant::Plant::new(&a, cfg).unwrap();
     let mut exact = plant();

@@ -43,7 +43,7 @@ fn the_recording_holds_the_run() {
         sarcos: Some(sarcos_dir()),
         quiet: true,
     };
-    let o = harness::eval::run::run(&sc, &arm, &opt, None).unwrap();
+    let o = harness::eval::run::run(&sc.run_plan(&arm), &arm, &opt, None).unwrap();
     let path = d.path().join("r/recording.rrd");
     let bytes = std::fs::metadata(&path).unwrap().len();
     assert!(bytes > 10_000, "{bytes} bytes");

@@ -1,7 +1,7 @@
 //! URDF → SerialArm checks and a second, different arm.
 
-use harness::sim::plant::{Plant, PlantConfig};
 use harness::sim::arm::{SerialArm, NJ};
+use harness::sim::plant::Plant;
 
 use crate::common::*;
 
@@ -22,7 +22,7 @@ fn a_second_different_arm_loads_and_simulates() {
     assert_eq!(a.joints[0].name, "a1");
     assert!((a.tool.rpy[2] - 1.57).abs() < 1e-12 && (a.tool.xyz[2] - 0.05).abs() < 1e-12);
     let sc = scenario();
-    let mut p = Plant::new(&a, PlantConfig::from_scenario(&sc, &a)).expect("plant of alt7");
+    let mut p = Plant::new(&a, sc.plant_config(&a)).expect("plant of alt7");
     let q0 = [0.1, 0.5, -0.2, -0.8, 0.3, 0.4, 0.0];
     p.reset(&q0, &[0.0; NJ]);
     // gravity compensation by the nominal model holds it (friction and deadzone aside)

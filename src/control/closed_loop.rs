@@ -7,10 +7,55 @@
 
 use std::time::Instant;
 
-use crate::learn::FittedModel;
-use crate::sim::plant::Plant;
+use serde::Deserialize;
+
+use crate::sim::settings::{invalid, joints, whole_steps, Checked, PerJoint};
+
 use crate::control::reference::Sampled;
+use crate::learn::FittedModel;
 use crate::sim::arm::NJ;
+use crate::sim::plant::Plant;
+
+/// `[controller]`: the evaluation controllers (same PD gains for all).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSection {
+    /// Control rate, Hz (a whole number of simulation steps).
+    pub control_rate_hz: f64,
+    /// Proportional gains, N m/rad.
+    pub kp: PerJoint,
+    /// Derivative gains, N m s/rad.
+    pub kd: PerJoint,
+    /// Controllers without a learned model to run: any of pd, rigid_body, oracle.
+    pub baselines: Vec<String>,
+}
+
+impl Default for ControllerSection {
+    fn default() -> Self {
+        ControllerSection {
+            control_rate_hz: 1000.0,
+            kp: PerJoint([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0]),
+            kd: PerJoint([6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]),
+            baselines: vec!["pd".into(), "rigid_body".into(), "oracle".into()],
+        }
+    }
+}
+
+impl ControllerSection {
+    /// Range checks, keys under `controller.`; `timestep` is the simulation step.
+    pub fn check(&self, timestep: f64) -> Checked {
+        let c = self;
+        whole_steps("controller.control_rate_hz", c.control_rate_hz, timestep)?;
+        joints("controller.kp", &c.kp, 0.0, 1e5)?;
+        joints("controller.kd", &c.kd, 0.0, 1e4)?;
+        for b in &c.baselines {
+            if !matches!(b.as_str(), "pd" | "rigid_body" | "oracle") {
+                return Err(invalid("controller.baselines", format!("expected pd, rigid_body or oracle, got '{b}'")));
+            }
+        }
+        Ok(())
+    }
+}
 
 /// The feedforward of one controller.
 pub enum Feedforward<'a> {

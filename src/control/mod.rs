@@ -1,4 +1,8 @@
-//! References and the closed loop.
+//! Stage 4, control: evaluation references (figure-eight by IK, joint sines)
+//! and the PD + feedforward closed loop with its feedforward sources (none,
+//! nominal rigid body, a fitted model, the oracle) → [`Rollout`]. Depends on
+//! `sim`, `data` (movement types) and `learn` (fitted models).
+
 pub mod closed_loop;
 pub mod reference;
 

@@ -1,70 +1,97 @@
 //! Evaluation references, sampled at the control rate: a figure-eight of the
-//! end effector (lemniscate of Gerono) turned into joints by damped
-//! least-squares inverse kinematics with a posture term, or joint-space sines.
-//!
-//! Figure-eight: p(φ) = c + R·(w/2·sin φ, 0, h/2·sin 2φ) with the phase
-//! φ = 2π·τ(t)/T, where the phase time τ ramps in smoothly (τ̇ goes 0 → 1 with a
-//! quintic over `ramp_s`), so the movement starts at rest. q comes from IK at
-//! every sample (warm-started), qd and qdd from central differences of q.
+//! end effector (lemniscate of Gerono, see [`crate::data::motion`]) turned into
+//! joints by inverse kinematics, or joint-space sines. Depends on `data`
+//! (movement types) and `sim` (kinematics).
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use serde::Deserialize;
 
-use crate::sim::plant::{Plant, PlantError};
-use crate::sim::arm::NJ;
-use crate::scenario::Scenario;
 use crate::data::excitation::{Reference, Sine, SineSum};
+use crate::data::generate::{DataSection, GenerateError, GenerateOptions};
+pub use crate::data::motion::{figure8_path, Figure8, ReferenceError, Sampled};
+use crate::sim::arm::NJ;
+use crate::sim::plant::{Plant, PlantError};
+use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
-#[derive(Debug, thiserror::Error)]
-pub enum ReferenceError {
-    #[error("reference unreachable at t = {time:.3} s: end-effector target ({:.3}, {:.3}, {:.3}) m, inverse kinematics residual {residual_mm:.2} mm (shrink or move the figure: reference.width/height/centre)", target[0], target[1], target[2])]
-    Unreachable { time: f64, target: [f64; 3], residual_mm: f64 },
-    #[error(
-        "reference leaves the {what} limit of joint {joint} ({name}) at t = {time:.3} s: {value:.3}, limit {limit:.3}"
-    )]
-    Limit { time: f64, joint: usize, name: String, what: &'static str, value: f64, limit: f64 },
-    #[error(transparent)]
-    Plant(#[from] PlantError),
+/// `[reference]`: what the arm tracks.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReferenceSection {
+    /// figure8 (end-effector lemniscate of Gerono, by inverse kinematics) or joint_sines.
+    pub kind: String,
+    /// Centre of the figure-eight in the base frame, m (default: the end effector at `posture`).
+    pub centre: Option<[f64; 3]>,
+    /// Width of the figure-eight, m.
+    pub width: f64,
+    /// Height of the figure-eight, m.
+    pub height: f64,
+    /// Orientation (roll, pitch, yaw) of the figure's plane; 0 = the x–z plane, rad.
+    pub plane_rpy: [f64; 3],
+    /// Time of one cycle, s.
+    pub period_s: f64,
+    /// Number of cycles.
+    pub cycles: f64,
+    /// Smooth start (quintic ramp of the phase rate), s.
+    pub ramp_s: f64,
+    /// Posture the inverse kinematics is drawn to (null-space term), rad.
+    pub posture: PerJoint,
+    /// Damping λ of the damped least squares, m.
+    pub ik_damping: f64,
+    /// joint_sines: amplitude per joint, rad.
+    pub amplitude: PerJoint,
+    /// joint_sines: frequency per joint, Hz.
+    pub frequency_hz: PerJoint,
 }
 
-/// A reference sampled every `dt` seconds.
-#[derive(Clone, Debug, Default)]
-pub struct Sampled {
-    pub dt: f64,
-    pub q: Vec<[f64; NJ]>,
-    pub qd: Vec<[f64; NJ]>,
-    pub qdd: Vec<[f64; NJ]>,
-    /// Desired end-effector position, m.
-    pub ee: Vec<[f64; 3]>,
-}
-
-impl Sampled {
-    pub fn len(&self) -> usize {
-        self.q.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.q.is_empty()
-    }
-    pub fn duration(&self) -> f64 {
-        self.len().saturating_sub(1) as f64 * self.dt
+impl Default for ReferenceSection {
+    fn default() -> Self {
+        ReferenceSection {
+            kind: "figure8".into(),
+            centre: None,
+            width: 0.24,
+            height: 0.14,
+            plane_rpy: [0.0; 3],
+            period_s: 4.0,
+            cycles: 2.0,
+            ramp_s: 1.0,
+            posture: PerJoint([0.3, -0.5, 0.0, 1.3, 0.0, 0.0, 0.1]),
+            ik_damping: 1e-3,
+            amplitude: PerJoint([0.3, 0.15, 0.2, 0.3, 0.3, 0.2, 0.2]),
+            frequency_hz: PerJoint([0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55]),
+        }
     }
 }
 
-/// Phase time τ(t) of a quintic ramp of the phase rate over `r` seconds.
-fn phase_time(t: f64, r: f64) -> f64 {
-    if r <= 0.0 {
-        return t;
+impl ReferenceSection {
+    /// Range checks, keys under `reference.`.
+    pub fn check(&self) -> Checked {
+        let rf = self;
+        if !matches!(rf.kind.as_str(), "figure8" | "joint_sines") {
+            return Err(invalid("reference.kind", format!("expected figure8 or joint_sines, got '{}'", rf.kind)));
+        }
+        range("reference.width", rf.width, 0.0, 2.0)?;
+        range("reference.height", rf.height, 0.0, 2.0)?;
+        range("reference.period_s", rf.period_s, 0.1, 1000.0)?;
+        range("reference.cycles", rf.cycles, 0.1, 1000.0)?;
+        range("reference.ramp_s", rf.ramp_s, 0.0, 100.0)?;
+        range("reference.ik_damping", rf.ik_damping, 1e-9, 1.0)?;
+        joints("reference.posture", &rf.posture, -100.0, 100.0)?;
+        joints("reference.amplitude", &rf.amplitude, 0.0, 10.0)?;
+        joints("reference.frequency_hz", &rf.frequency_hz, 0.0, 20.0)?;
+        for (i, v) in rf.plane_rpy.iter().chain(rf.centre.iter().flatten()).enumerate() {
+            if !v.is_finite() {
+                return Err(invalid(
+                    if i < 3 { "reference.plane_rpy" } else { "reference.centre" },
+                    format!("value {v} is not finite"),
+                ));
+            }
+        }
+        Ok(())
     }
-    if t >= r {
-        return r / 2.0 + (t - r);
-    }
-    let s = t / r;
-    r * s.powi(4) * (2.5 - 3.0 * s + s * s)
 }
 
-/// Builds the scenario's reference at the controller rate.
-pub fn build(sc: &Scenario, plant: &mut Plant) -> Result<Sampled, ReferenceError> {
-    let rf = &sc.file.reference;
-    let dt = 1.0 / sc.file.controller.control_rate_hz;
+/// Builds the reference of `[reference]` at the controller rate.
+pub fn build(rf: &ReferenceSection, control_rate_hz: f64, plant: &mut Plant) -> Result<Sampled, ReferenceError> {
+    let dt = 1.0 / control_rate_hz;
     let arm = plant.arm().clone();
     let out = match rf.kind.as_str() {
         "joint_sines" => {
@@ -91,7 +118,7 @@ pub fn build(sc: &Scenario, plant: &mut Plant) -> Result<Sampled, ReferenceError
             }
             s
         }
-        _ => figure8(sc, plant, dt)?,
+        _ => figure8_path(&figure8_of(rf, plant)?, plant, dt, None)?,
     };
     // limits
     for (k, (q, qd)) in out.q.iter().zip(&out.qd).enumerate() {
@@ -119,120 +146,37 @@ pub fn build(sc: &Scenario, plant: &mut Plant) -> Result<Sampled, ReferenceError
     Ok(out)
 }
 
-/// A figure-eight of the end effector.
-#[derive(Clone, Debug)]
-pub struct Figure8 {
-    pub centre: [f64; 3],
-    pub width: f64,
-    pub height: f64,
-    pub plane_rpy: [f64; 3],
-    pub period_s: f64,
-    /// Length in phase time (cycles × period), s.
-    pub phase_duration_s: f64,
-    pub ramp_s: f64,
-    pub posture: [f64; NJ],
-    pub ik_damping: f64,
-}
-
-impl Figure8 {
-    /// The scenario's figure-eight; its centre defaults to the end effector at the posture.
-    pub fn from_scenario(sc: &Scenario, plant: &mut Plant) -> Result<Figure8, PlantError> {
-        let rf = &sc.file.reference;
-        let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
-        plant.fk_jacobian(&rf.posture.0, &mut p, &mut jac)?;
-        Ok(Figure8 {
-            centre: rf.centre.unwrap_or(p),
-            width: rf.width,
-            height: rf.height,
-            plane_rpy: rf.plane_rpy,
-            period_s: rf.period_s,
-            phase_duration_s: rf.cycles * rf.period_s,
-            ramp_s: rf.ramp_s,
-            posture: rf.posture.0,
-            ik_damping: rf.ik_damping,
-        })
-    }
-}
-
-fn figure8(sc: &Scenario, plant: &mut Plant, dt: f64) -> Result<Sampled, ReferenceError> {
-    let f8 = Figure8::from_scenario(sc, plant)?;
-    figure8_path(&f8, plant, dt, None)
-}
-
-/// Samples a figure-eight by inverse kinematics every `dt` seconds; `max_s`
-/// cuts it short (training episodes).
-pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>) -> Result<Sampled, ReferenceError> {
-    let posture = rf.posture;
+/// The figure-eight of `[reference]`; its centre defaults to the end effector at the posture.
+pub fn figure8_of(rf: &ReferenceSection, plant: &mut Plant) -> Result<Figure8, PlantError> {
     let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
-    let centre = Vector3::from(rf.centre);
-    let rot = UnitQuaternion::from_euler_angles(rf.plane_rpy[0], rf.plane_rpy[1], rf.plane_rpy[2]);
-    let tau_end = rf.phase_duration_s;
-    let t_end = if rf.ramp_s > 0.0 { tau_end + rf.ramp_s / 2.0 } else { tau_end };
-    let t_end = max_s.map(|m| m.min(t_end)).unwrap_or(t_end);
-    let n = (t_end / dt).round() as usize + 1;
-    let lambda2 = rf.ik_damping * rf.ik_damping;
-    let mut q = posture;
-    let mut s = Sampled { dt, ..Default::default() };
-    for k in 0..n {
-        let t = k as f64 * dt;
-        let phi = std::f64::consts::TAU * phase_time(t, rf.ramp_s).min(tau_end) / rf.period_s;
-        let local = Vector3::new(rf.width / 2.0 * phi.sin(), 0.0, rf.height / 2.0 * (2.0 * phi).sin());
-        let target = centre + rot * local;
-        let mut residual = f64::INFINITY;
-        for _ in 0..2000 {
-            plant.fk_jacobian(&q, &mut p, &mut jac)?;
-            let e = target - Vector3::from(p);
-            residual = e.norm();
-            let j = nalgebra::SMatrix::<f64, 3, NJ>::from_row_slice(&jac);
-            let jjt = j * j.transpose();
-            // damped step for the task; the (nearly) exact projector for the posture
-            // term, so the posture pull cannot leave an end-effector offset behind
-            let (Some(inv), Some(inv0)) = (
-                (jjt + Matrix3::identity() * lambda2).try_inverse(),
-                (jjt + Matrix3::identity() * 1e-12).try_inverse(),
-            ) else {
-                break;
-            };
-            let task = j.transpose() * inv * e;
-            let post = nalgebra::SVector::<f64, NJ>::from_fn(|i, _| posture[i] - q[i]);
-            let null = (nalgebra::SMatrix::<f64, NJ, NJ>::identity() - j.transpose() * inv0 * j) * post * 0.5;
-            let dq = task + null;
-            for i in 0..NJ {
-                q[i] += dq[i];
-            }
-            if dq.norm() < 1e-12 {
-                plant.fk_jacobian(&q, &mut p, &mut jac)?;
-                residual = (target - Vector3::from(p)).norm();
-                break;
-            }
-        }
-        if residual.is_nan() || residual >= 1e-4 {
-            return Err(ReferenceError::Unreachable {
-                time: t,
-                target: [target.x, target.y, target.z],
-                residual_mm: 1e3 * residual,
-            });
-        }
-        s.q.push(q);
-        s.ee.push([target.x, target.y, target.z]);
-    }
-    // derivatives by central differences (one-sided at the ends)
-    let m = s.q.len();
-    for k in 0..m {
-        let (a, b) = (k.saturating_sub(1), (k + 1).min(m - 1));
-        let span = (b - a) as f64 * dt;
-        let qd: [f64; NJ] = std::array::from_fn(|j| if span > 0.0 { (s.q[b][j] - s.q[a][j]) / span } else { 0.0 });
-        let qdd: [f64; NJ] = if k == 0 || k + 1 == m {
-            [0.0; NJ]
-        } else {
-            std::array::from_fn(|j| (s.q[k + 1][j] - 2.0 * s.q[k][j] + s.q[k - 1][j]) / (dt * dt))
-        };
-        s.qd.push(qd);
-        s.qdd.push(qdd);
-    }
-    if m > 2 {
-        s.qdd[0] = s.qdd[1];
-        s.qdd[m - 1] = s.qdd[m - 2];
-    }
-    Ok(s)
+    plant.fk_jacobian(&rf.posture.0, &mut p, &mut jac)?;
+    Ok(Figure8 {
+        centre: rf.centre.unwrap_or(p),
+        width: rf.width,
+        height: rf.height,
+        plane_rpy: rf.plane_rpy,
+        period_s: rf.period_s,
+        phase_duration_s: rf.cycles * rf.period_s,
+        ramp_s: rf.ramp_s,
+        posture: rf.posture.0,
+        ik_damping: rf.ik_damping,
+    })
+}
+
+/// Options for [`crate::data::generate::generate`]: `rows` rows from `seed`,
+/// with the figure-eight of `[reference]` as the base of the randomised
+/// figure-eight episodes (when `data.excitation.figure8_fraction` > 0).
+pub fn generate_options(
+    data: &DataSection,
+    rf: &ReferenceSection,
+    plant: &mut Plant,
+    rows: usize,
+    seed: u64,
+) -> Result<GenerateOptions, GenerateError> {
+    let figure8_base = if data.excitation.figure8_fraction > 0.0 {
+        Some(figure8_of(rf, plant).map_err(|source| GenerateError { episode: 0, source })?)
+    } else {
+        None
+    };
+    Ok(GenerateOptions { rows, seed, figure8_base })
 }

@@ -9,8 +9,113 @@
 
 use rand::Rng;
 
-use crate::sim::arm::NJ;
-use crate::scenario::ExcitationSection;
+use serde::Deserialize;
+
+use crate::sim::arm::{SerialArm, NJ};
+use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
+
+/// `[data.excitation]`: the seeded training movements.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExcitationSection {
+    /// Sines per joint in a multi-sine episode.
+    pub sines: usize,
+    /// Lowest sine frequency, Hz.
+    pub freq_min_hz: f64,
+    /// Highest sine frequency, Hz.
+    pub freq_max_hz: f64,
+    /// Centre of the movement per joint, rad.
+    pub centre: PerJoint,
+    /// Largest excursion from the centre per joint, rad.
+    pub amplitude: PerJoint,
+    /// Random spread of each episode's centre around `centre`, rad.
+    pub centre_jitter: PerJoint,
+    /// Peak velocity bound as a fraction of the URDF velocity limit.
+    pub velocity_fraction: f64,
+    /// Peak acceleration bound per joint, rad/s².
+    pub acceleration_limit: PerJoint,
+    /// Smooth start of each episode (quintic ramp), s.
+    pub ramp_s: f64,
+    /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
+    pub lissajous_fraction: f64,
+    /// Fraction of episodes that are task-space figure-eights by IK, randomised
+    /// around the scenario's reference (size and period ×0.5–1.5, centre ±6 cm,
+    /// plane ±0.4 rad): like the evaluation movement, never the same one.
+    pub figure8_fraction: f64,
+    /// Each multi-sine or Lissajous episode runs at a random speed factor in
+    /// [speed_min, 1] (all its frequencies scaled), so slow movements near rest
+    /// are in the data too.
+    pub speed_min: f64,
+}
+impl Default for ExcitationSection {
+    fn default() -> Self {
+        ExcitationSection {
+            sines: 4,
+            freq_min_hz: 0.2,
+            freq_max_hz: 1.5,
+            centre: PerJoint([0.0, -0.4, 0.0, 1.4, 0.0, 0.0, 0.1]),
+            amplitude: PerJoint([0.7, 0.45, 0.5, 0.6, 0.7, 0.5, 0.5]),
+            centre_jitter: PerJoint([0.2, 0.1, 0.15, 0.2, 0.2, 0.1, 0.1]),
+            velocity_fraction: 0.8,
+            acceleration_limit: PerJoint([30.0, 25.0, 25.0, 40.0, 35.0, 25.0, 35.0]),
+            ramp_s: 1.0,
+            lissajous_fraction: 0.25,
+            figure8_fraction: 0.0,
+            speed_min: 1.0,
+        }
+    }
+}
+
+impl ExcitationSection {
+    /// Range checks, keys under `data.excitation.`.
+    pub fn check(&self) -> Checked {
+        let e = self;
+        range("data.excitation.ramp_s", e.ramp_s, 0.0, 60.0)?;
+        if e.sines == 0 || e.sines > 32 {
+            return Err(invalid("data.excitation.sines", format!("expected 1 to 32, got {}", e.sines)));
+        }
+        range("data.excitation.freq_min_hz", e.freq_min_hz, 1e-3, 20.0)?;
+        range("data.excitation.freq_max_hz", e.freq_max_hz, e.freq_min_hz, 20.0)?;
+        joints("data.excitation.centre", &e.centre, -100.0, 100.0)?;
+        joints("data.excitation.amplitude", &e.amplitude, 0.0, 10.0)?;
+        joints("data.excitation.centre_jitter", &e.centre_jitter, 0.0, 10.0)?;
+        range("data.excitation.velocity_fraction", e.velocity_fraction, 1e-3, 1.0)?;
+        joints("data.excitation.acceleration_limit", &e.acceleration_limit, 1e-3, 1e4)?;
+        range("data.excitation.lissajous_fraction", e.lissajous_fraction, 0.0, 1.0)?;
+        range("data.excitation.figure8_fraction", e.figure8_fraction, 0.0, 1.0)?;
+        range("data.excitation.speed_min", e.speed_min, 0.01, 1.0)?;
+        if e.lissajous_fraction + e.figure8_fraction > 1.0 + 1e-12 {
+            return Err(invalid(
+                "data.excitation.figure8_fraction",
+                "lissajous_fraction + figure8_fraction must not exceed 1",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The movement stays inside the arm's joint limits.
+    pub fn check_against(&self, arm: &SerialArm) -> Checked {
+        let e = self;
+        for (i, j) in arm.joints.iter().enumerate() {
+            let lo = e.centre.0[i] - e.centre_jitter.0[i] - e.amplitude.0[i];
+            let hi = e.centre.0[i] + e.centre_jitter.0[i] + e.amplitude.0[i];
+            if lo < j.lower || hi > j.upper {
+                return Err(invalid(
+                    "data.excitation.amplitude",
+                    format!(
+                        "joint {} ({}): centre ± centre_jitter ± amplitude spans [{lo:.3}, {hi:.3}] rad, outside the joint limits [{}, {}] of {}",
+                        i + 1,
+                        j.name,
+                        j.lower,
+                        j.upper,
+                        arm.source.display()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
 
 /// Something that gives desired q, qd, qdd at time t.
 pub trait Reference {

@@ -7,34 +7,118 @@
 //! command, and the command itself: an exact sample of the plant's inverse
 //! dynamics (plus optional sensor noise).
 
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::data::Dataset;
-use crate::sim::plant::{Plant, PlantError};
+use crate::data::motion::{figure8_path, Figure8, Sampled};
+use crate::data::{rng_for, stream, Dataset};
 use crate::sim::arm::NJ;
-use crate::scenario::Scenario;
-use crate::data::excitation::{draw_episode, JointBounds, Reference};
+use crate::sim::plant::{Plant, PlantError};
+use serde::Deserialize;
 
-/// Independent random streams derived from the scenario seed.
-pub mod stream {
-    pub const EXCITATION: u64 = 1;
-    pub const NOISE: u64 = 2;
-    pub const FIGURE8: u64 = 3;
+use crate::data::excitation::{draw_episode, ExcitationSection, JointBounds, Reference};
+use crate::sim::settings::{invalid, joints, positive, range, steps_per_period, whole_steps, Checked, PerJoint};
+
+/// `[data.noise]`: Gaussian sensor noise added to the recorded values (std).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSection {
+    /// rad
+    pub q: f64,
+    /// rad/s
+    pub qd: f64,
+    /// rad/s²
+    pub qdd: f64,
+    /// N m
+    pub tau: f64,
+}
+
+/// `[data]`: training data generation.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DataSection {
+    /// Rows to record.
+    pub rows: usize,
+    /// Recording rate, Hz (SARCOS: 100).
+    pub record_rate_hz: f64,
+    /// Controller rate, Hz.
+    pub control_rate_hz: f64,
+    /// Length of one episode, s.
+    pub episode_s: f64,
+    /// Proportional gains of the data-collection controller, N m/rad.
+    pub kp: PerJoint,
+    /// Derivative gains of the data-collection controller, N m s/rad.
+    pub kd: PerJoint,
+    pub excitation: ExcitationSection,
+    pub noise: NoiseSection,
+}
+impl Default for DataSection {
+    fn default() -> Self {
+        DataSection {
+            rows: 12_000,
+            record_rate_hz: 100.0,
+            control_rate_hz: 1000.0,
+            episode_s: 10.0,
+            kp: PerJoint([400.0, 400.0, 200.0, 200.0, 40.0, 40.0, 40.0]),
+            kd: PerJoint([30.0, 30.0, 15.0, 15.0, 1.5, 1.5, 1.5]),
+            excitation: ExcitationSection::default(),
+            noise: NoiseSection::default(),
+        }
+    }
+}
+
+impl DataSection {
+    /// Range checks, keys under `data.`; `timestep` is the simulation step.
+    pub fn check(&self, timestep: f64) -> Checked {
+        let d = self;
+        if d.rows < 10 || d.rows > 10_000_000 {
+            return Err(invalid("data.rows", format!("expected 10 to 10000000 rows, got {}", d.rows)));
+        }
+        whole_steps("data.control_rate_hz", d.control_rate_hz, timestep)?;
+        positive("data.record_rate_hz", d.record_rate_hz)?;
+        let dec = d.control_rate_hz / d.record_rate_hz;
+        if (dec - dec.round()).abs() > 1e-6 || dec.round() < 1.0 {
+            return Err(invalid(
+                "data.record_rate_hz",
+                format!("must divide data.control_rate_hz = {} evenly, got ratio {dec}", d.control_rate_hz),
+            ));
+        }
+        let e = &d.excitation;
+        e.check()?;
+        range("data.episode_s", d.episode_s, 0.1, 3600.0)?;
+        if d.episode_s <= e.ramp_s {
+            return Err(invalid(
+                "data.episode_s",
+                format!("must be longer than data.excitation.ramp_s = {}", e.ramp_s),
+            ));
+        }
+        joints("data.kp", &d.kp, 0.0, 1e5)?;
+        joints("data.kd", &d.kd, 0.0, 1e4)?;
+        let n = &d.noise;
+        range("data.noise.q", n.q, 0.0, 1.0)?;
+        range("data.noise.qd", n.qd, 0.0, 10.0)?;
+        range("data.noise.qdd", n.qdd, 0.0, 100.0)?;
+        range("data.noise.tau", n.tau, 0.0, 100.0)
+    }
+
+    /// Control ticks per recorded row.
+    pub fn decimation(&self) -> usize {
+        (self.control_rate_hz / self.record_rate_hz).round() as usize
+    }
 }
 
 /// A figure-eight episode randomised around `base`, or None when the draw
 /// leaves the workspace or the joint bounds (then a multi-sine episode runs).
 fn random_figure8(
-    base: &crate::control::reference::Figure8,
+    base: &Figure8,
     rng: &mut ChaCha8Rng,
     plant: &mut Plant,
     arm: &crate::sim::arm::SerialArm,
     bounds: &[JointBounds; NJ],
     dt: f64,
     episode_s: f64,
-) -> Option<crate::control::reference::Sampled> {
+) -> Option<Sampled> {
     let mut f = base.clone();
     f.width *= rng.random_range(0.5..1.5);
     f.height *= rng.random_range(0.5..1.5);
@@ -46,7 +130,7 @@ fn random_figure8(
         *a += rng.random_range(-0.4..0.4);
     }
     f.phase_duration_s = episode_s + f.period_s;
-    let s = crate::control::reference::figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
+    let s = figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
     for (q, qd) in s.q.iter().zip(&s.qd) {
         for (j, jt) in arm.joints.iter().enumerate() {
             if q[j] < jt.lower + 0.02 || q[j] > jt.upper - 0.02 || qd[j].abs() > bounds[j].velocity {
@@ -55,13 +139,6 @@ fn random_figure8(
         }
     }
     Some(s)
-}
-
-/// A seeded RNG for one purpose: the same seed and stream give the same numbers.
-pub fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
-    let mut r = ChaCha8Rng::seed_from_u64(seed);
-    r.set_stream(stream);
-    r
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -77,19 +154,21 @@ pub struct GenerateError {
 pub struct GenerateOptions {
     pub rows: usize,
     pub seed: u64,
+    /// The figure-eight that `data.excitation.figure8_fraction` of the episodes
+    /// are randomised around (needed only when that fraction is positive).
+    pub figure8_base: Option<Figure8>,
 }
 
 /// Generates `opt.rows` rows. `progress(rows_done, rows_total)` is called after each episode.
 pub fn generate(
-    sc: &Scenario,
+    d: &DataSection,
     plant: &mut Plant,
     opt: &GenerateOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Dataset, GenerateError> {
-    let d = &sc.file.data;
     let ex = &d.excitation;
-    let substeps = sc.substeps();
-    let decimation = sc.decimation();
+    let substeps = steps_per_period(d.control_rate_hz, plant.timestep());
+    let decimation = d.decimation();
     let dt = 1.0 / d.control_rate_hz;
     let ticks_per_episode = (d.episode_s * d.control_rate_hz).round() as usize;
     let rows_per_episode = ticks_per_episode.div_ceil(decimation);
@@ -113,13 +192,9 @@ pub fn generate(
     let mut ff = [0.0; NJ];
     let mut u = [0.0; NJ];
     let mut episode = 0u32;
-    let base_f8 = if ex.figure8_fraction > 0.0 {
-        Some(
-            crate::control::reference::Figure8::from_scenario(sc, plant)
-                .map_err(|source| GenerateError { episode: 0, source })?,
-        )
-    } else {
-        None
+    let base_f8 = match (&opt.figure8_base, ex.figure8_fraction > 0.0) {
+        (Some(b), true) => Some(b),
+        _ => None,
     };
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
     while out.len() < opt.rows {
@@ -170,4 +245,21 @@ pub fn generate(
         progress(out.len(), opt.rows);
     }
     Ok(out)
+}
+
+/// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint
+/// (relative to the variance of the dataset's torques).
+pub fn rigid_body_nmse(plant: &mut Plant, ds: &Dataset) -> [f64; NJ] {
+    let mut pred = Vec::with_capacity(ds.targets.len());
+    let mut tau = [0.0; NJ];
+    for i in 0..ds.len() {
+        let x = ds.input(i);
+        let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
+        let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
+        let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+        plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
+        pred.extend_from_slice(&tau);
+    }
+    let var = crate::data::metrics::variance_per_joint(&ds.targets);
+    crate::data::metrics::nmse_percent(&pred, &ds.targets, &var)
 }

@@ -1,5 +1,7 @@
-//! Inverse-dynamics datasets in the SARCOS layout: 21 inputs (q, qd, qdd of 7
-//! joints) and 7 targets (joint torques), one row per sample.
+//! Stage 2, data: the [`Dataset`] type (inverse-dynamics rows in the SARCOS
+//! layout: 21 inputs — q, qd, qdd of 7 joints — and 7 torques, with episode
+//! ids), its file formats and SARCOS loading, splits, metrics, the seeded RNG,
+//! sampled movements and training excitation, and `generate`. Depends on `sim`.
 //!
 //! Reading: 28-column CSV (no header) and MATLAB v5 `.mat` (the `matfile`
 //! crate; the variable found by name or by being the only 28-column matrix).
@@ -9,11 +11,17 @@
 pub mod excitation;
 pub mod generate;
 pub mod metrics;
+pub mod motion;
+pub mod split;
+
+pub use split::{split, split_with, Split, SplitKind, TEST_FRACTION, VAL_FRACTION};
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::sim::arm::NJ;
+use serde::Deserialize;
+
+pub use crate::sim::arm::NJ;
 
 /// Inputs per row: q, qd, qdd.
 pub const NIN: usize = 3 * NJ;
@@ -58,6 +66,16 @@ impl Dataset {
 
     pub fn len(&self) -> usize {
         self.episode.len()
+    }
+    /// The rows `idx` as a dataset.
+    pub fn subset(&self, idx: &[usize]) -> Dataset {
+        let mut d = Dataset::with_capacity(idx.len());
+        for &i in idx {
+            d.inputs.extend_from_slice(self.input(i));
+            d.targets.extend_from_slice(self.target(i));
+            d.episode.push(self.episode[i]);
+        }
+        d
     }
     pub fn is_empty(&self) -> bool {
         self.episode.is_empty()
@@ -327,6 +345,15 @@ pub const SARCOS_FILES: [&str; 4] = ["sarcos_inv.mat", "sarcos_inv_test.mat", "s
 /// How to get the SARCOS data, for error messages.
 pub const SARCOS_HOWTO: &str = "pass --sarcos PATH, set [sarcos] path in the scenario, or set HARNESS_SARCOS to a SARCOS .mat/.csv file or a directory holding sarcos_inv.mat or sarcos_inv_test.mat (the GPML inverse-dynamics data)";
 
+/// `[sarcos]`: where the real SARCOS data is.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SarcosSection {
+    /// A SARCOS `.mat`/`.csv` file or a directory holding one, relative to the
+    /// scenario file. When absent, `--sarcos` or `HARNESS_SARCOS` is used.
+    pub path: Option<PathBuf>,
+}
+
 /// Finds the SARCOS file: an explicit path (flag), else the scenario's
 /// `[sarcos] path`, else `HARNESS_SARCOS`. A directory is searched for
 /// [`SARCOS_FILES`]. `Ok(None)` when nothing is configured.
@@ -350,76 +377,17 @@ pub fn locate_sarcos(flag: Option<&Path>, scenario: Option<&Path>) -> Result<Opt
     Ok(Some(p))
 }
 
-/// How rows are divided into training, validation and test parts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SplitKind {
-    /// The paper's protocol: a random 90/10 train/test split, 5 % of train held out for validation.
-    Random,
-    /// Train and test are different time segments: the test part is a contiguous
-    /// block (a different one per repeat), the validation part the contiguous block
-    /// just before it; a random split of a 100 Hz series puts near-duplicate
-    /// neighbours on both sides.
-    Contiguous,
+/// Independent random streams derived from the scenario seed.
+pub mod stream {
+    pub const EXCITATION: u64 = 1;
+    pub const NOISE: u64 = 2;
+    pub const FIGURE8: u64 = 3;
 }
 
-impl SplitKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            SplitKind::Random => "random",
-            SplitKind::Contiguous => "contiguous",
-        }
-    }
-}
-
-/// Row indices of one split.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Split {
-    pub train: Vec<usize>,
-    pub val: Vec<usize>,
-    pub test: Vec<usize>,
-}
-
-/// Fraction of the rows in the test part.
-pub const TEST_FRACTION: f64 = 0.10;
-/// Fraction of the training part held out for validation.
-pub const VAL_FRACTION: f64 = 0.05;
-
-/// Split number `repeat` of `n` rows, seeded, with the paper's fractions.
-pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Split {
-    split_with(n, kind, seed, repeat, TEST_FRACTION)
-}
-
-/// Like [`split`] with another test fraction (validation stays 5 % of the rest).
-pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_fraction: f64) -> Split {
-    use rand::seq::SliceRandom;
-    let n_test = ((n as f64) * test_fraction).round().max(1.0) as usize;
-    let n_rest = n - n_test.min(n);
-    let n_val = ((n_rest as f64) * VAL_FRACTION).round() as usize;
-    match kind {
-        SplitKind::Random => {
-            let mut rng = crate::data::generate::rng_for(seed, 1000 + repeat as u64);
-            let mut idx: Vec<usize> = (0..n).collect();
-            idx.shuffle(&mut rng);
-            let test = idx[..n_test].to_vec();
-            let val = idx[n_test..n_test + n_val].to_vec();
-            let train = idx[n_test + n_val..].to_vec();
-            Split { train, val, test }
-        }
-        SplitKind::Contiguous => {
-            // ten test blocks cover the data; repeat k uses block k mod 10, shifted by the seed
-            let blocks = ((1.0 / test_fraction).round() as usize).max(1);
-            let shift = (seed as usize).wrapping_mul(7919) % n.max(1);
-            let start = (shift + (repeat % blocks) * n / blocks) % n.max(1);
-            let test: Vec<usize> = (0..n_test).map(|k| (start + k) % n).collect();
-            let vstart = (start + n - n_val) % n.max(1);
-            let val: Vec<usize> = (0..n_val).map(|k| (vstart + k) % n).collect();
-            let mut used = vec![false; n];
-            for &i in test.iter().chain(&val) {
-                used[i] = true;
-            }
-            let train = (0..n).filter(|&i| !used[i]).collect();
-            Split { train, val, test }
-        }
-    }
+/// A seeded RNG for one purpose: the same seed and stream give the same numbers.
+pub fn rng_for(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
+    use rand::SeedableRng as _;
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
 }

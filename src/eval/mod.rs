@@ -1,5 +1,9 @@
-//! The run pipeline and its verdict.
+//! Stage 5, the verdict: the `run` pipeline, offline scoring (the paper's
+//! protocol), the report and thresholds, the Rerun recording and plots. Uses
+//! every stage below it; `report` and `record` only read finished values.
+
 pub mod offline;
 pub mod plot;
 pub mod record;
+pub mod report;
 pub mod run;

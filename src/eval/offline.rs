@@ -7,9 +7,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
 use crate::data::{split, Dataset, SplitKind};
 use crate::learn::{FitData, FitError, FittedModel, ModelKind, ModelParams, ProgressFn};
-use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
 use crate::sim::arm::NJ;
 
 /// Results of one model over all splits.
@@ -85,7 +85,7 @@ pub fn evaluate(
         let data = FitData::new(ds, &sp.train, &sp.val);
         let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).iter().copied()).collect();
         let var = variance_per_joint(&train_y);
-        let test = subset(ds, &sp.test);
+        let test = ds.subset(&sp.test);
         for (k, (label, params)) in cfg.models.iter().enumerate() {
             on_model(label, s);
             let t0 = Instant::now();
@@ -106,17 +106,6 @@ pub fn evaluate(
         .zip(n_params)
         .map(|(((label, p), r), np)| ModelResult::from_runs(p.kind(), label.clone(), r, np))
         .collect())
-}
-
-/// The rows `idx` of `ds` as a dataset.
-pub fn subset(ds: &Dataset, idx: &[usize]) -> Dataset {
-    let mut d = Dataset::with_capacity(idx.len());
-    for &i in idx {
-        d.inputs.extend_from_slice(ds.input(i));
-        d.targets.extend_from_slice(ds.target(i));
-        d.episode.push(ds.episode[i]);
-    }
-    d
 }
 
 /// The paper's Table 1 layout: methods as rows, nMSE % per joint, mean ± std, times.

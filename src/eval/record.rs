@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 
 use rerun::{RecordingStream, TimeColumn};
 
-use crate::control::Rollout;
 use crate::control::reference::Sampled;
+use crate::control::Rollout;
 use crate::sim::arm::{SerialArm, Shape, NJ};
 
 /// The exact rerun crate version the recordings are written with (they are version-bound).

@@ -1,22 +1,89 @@
-//! `harness run`: scenario → arm → training data → fitted models → closed-loop
+//! `harness run`: plan → arm → training data → fitted models → closed-loop
 //! tracking of the reference with every controller → report, thresholds.
+//! Uses every stage below it; owns `[evaluation]` and `[output]`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use serde::Deserialize;
 use serde_json::{json, Value};
 
+use crate::control::closed_loop::ControllerSection;
+use crate::control::reference::{generate_options, ReferenceSection};
 use crate::control::{run_closed_loop, tracking, Feedforward, Rollout};
-use crate::data::{self, split_with, Dataset, SplitKind};
-use crate::eval::offline::subset;
-use crate::data::generate::{generate, GenerateOptions};
-use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
+use crate::data::generate::{generate, rigid_body_nmse, DataSection};
 use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
-use crate::sim::plant::{Plant, PlantConfig};
+use crate::data::{self, split_with, Dataset, SplitKind};
 use crate::eval::record::Recorder;
+use crate::eval::report::{check_thresholds, markdown, ThresholdSpec};
+use crate::learn::params::ModelsSection;
+use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
 use crate::sim::arm::{SerialArm, NJ};
-use crate::scenario::Scenario;
+use crate::sim::plant::{Plant, PlantConfig};
+use crate::sim::settings::{range, Checked};
+
+/// `[evaluation]`: offline scores next to the closed loop.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSection {
+    /// Share of the generated rows held out for the offline sim nMSE (random split).
+    pub sim_test_fraction: f64,
+    /// Fit and score every model on one paper-protocol split of the SARCOS data when it is found.
+    pub sarcos: bool,
+}
+
+impl Default for EvaluationSection {
+    fn default() -> Self {
+        EvaluationSection { sim_test_fraction: 0.1, sarcos: true }
+    }
+}
+
+impl EvaluationSection {
+    /// Range checks, keys under `evaluation.`.
+    pub fn check(&self) -> Checked {
+        range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)
+    }
+}
+
+/// `[output]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSection {
+    /// Run directory, relative to the working directory (default: runs/<name>).
+    pub dir: Option<PathBuf>,
+    /// Write a Rerun recording of the run.
+    pub recording: bool,
+    /// Where (default: recording.rrd in the run directory).
+    pub recording_path: Option<PathBuf>,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        OutputSection { dir: None, recording: true, recording_path: None }
+    }
+}
+
+/// Everything a run needs, resolved from a scenario (and the command line) by the caller.
+pub struct RunPlan<'a> {
+    /// Name used in reports and the default run directory.
+    pub name: &'a str,
+    /// The scenario file the plan came from.
+    pub source: &'a Path,
+    /// Its text, copied into the run directory and the recording.
+    pub text: &'a str,
+    pub seed: u64,
+    pub plant: PlantConfig,
+    pub data: &'a DataSection,
+    pub reference: &'a ReferenceSection,
+    pub controller: &'a ControllerSection,
+    pub models: &'a ModelsSection,
+    pub evaluation: &'a EvaluationSection,
+    pub output: &'a OutputSection,
+    pub thresholds: &'a [ThresholdSpec],
+    /// The configured SARCOS file or directory, if any.
+    pub sarcos: Option<&'a Path>,
+}
 
 /// Options from the command line.
 pub struct RunOptions {
@@ -39,9 +106,9 @@ pub struct RunOutcome {
 }
 
 /// Where the run's files go, checked before any work.
-pub fn run_dir(sc: &Scenario, opt: &RunOptions) -> anyhow::Result<PathBuf> {
+pub fn run_dir(plan: &RunPlan, opt: &RunOptions) -> anyhow::Result<PathBuf> {
     let dir =
-        opt.out.clone().or_else(|| sc.file.output.dir.clone()).unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+        opt.out.clone().or_else(|| plan.output.dir.clone()).unwrap_or_else(|| PathBuf::from("runs").join(plan.name));
     if dir.exists() && !opt.force {
         anyhow::bail!("run directory exists (pass --force to replace it): {}", dir.display());
     }
@@ -59,14 +126,14 @@ fn stage(quiet: bool, msg: &str) {
 
 /// Runs a scenario end to end. `progress` receives training progress.
 pub fn run(
-    sc: &Scenario,
+    plan: &RunPlan,
     arm: &SerialArm,
     opt: &RunOptions,
     progress: Option<ProgressFn>,
 ) -> anyhow::Result<RunOutcome> {
     use anyhow::Context as _;
     let t_all = Instant::now();
-    let dir = run_dir(sc, opt)?;
+    let dir = run_dir(plan, opt)?;
     let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
     // everything is written into a fresh directory beside the target and moved into place at the end
@@ -75,16 +142,15 @@ pub fn run(
         .tempdir_in(parent)
         .with_context(|| format!("cannot write in {}", parent.display()))?;
     // a SARCOS file that is configured but missing is reported as skipped, not an error
-    let (sarcos_path, sarcos_missing) = match data::locate_sarcos(opt.sarcos.as_deref(), sc.sarcos.as_deref()) {
+    let (sarcos_path, sarcos_missing) = match data::locate_sarcos(opt.sarcos.as_deref(), plan.sarcos) {
         Ok(p) => (p, None),
         Err(e) => (None, Some(e.to_string())),
     };
-    let f = &sc.file;
     // the recording opens before any work, so an unwritable path fails now
-    let rrd_path = if opt.no_rrd || (!f.output.recording && opt.rrd.is_none()) {
+    let rrd_path = if opt.no_rrd || (!plan.output.recording && opt.rrd.is_none()) {
         None
     } else {
-        Some(opt.rrd.clone().or_else(|| f.output.recording_path.clone()))
+        Some(opt.rrd.clone().or_else(|| plan.output.recording_path.clone()))
     };
     let rrd_final = rrd_path.as_ref().map(|p| p.clone().unwrap_or_else(|| dir.join("recording.rrd")));
     let recorder = match &rrd_path {
@@ -93,23 +159,23 @@ pub fn run(
         None => None,
     };
     if let Some(r) = &recorder {
-        r.text(crate::eval::record::DOC_SCENARIO, &sc.text, false)?;
+        r.text(crate::eval::record::DOC_SCENARIO, plan.text, false)?;
     }
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
-    let kinds: Vec<ModelKind> = f.models.fit.clone();
+    let kinds: Vec<ModelKind> = plan.models.fit.clone();
     let q = opt.quiet;
 
     // 1. plant and reference (an unreachable reference fails here, before any work)
     let t = Instant::now();
-    let mut plant = Plant::new(arm, PlantConfig::from_scenario(sc, arm))?;
-    let reference =
-        crate::control::reference::build(sc, &mut plant).with_context(|| format!("reference of {}", sc.path.display()))?;
+    let mut plant = Plant::new(arm, plan.plant.clone())?;
+    let reference = crate::control::reference::build(plan.reference, plan.controller.control_rate_hz, &mut plant)
+        .with_context(|| format!("reference of {}", plan.source.display()))?;
     timing.insert("reference".into(), t.elapsed().as_secs_f64());
     stage(
         q,
         &format!(
             "[1/5] reference: {} with {} samples ({:.1} s)",
-            f.reference.kind,
+            plan.reference.kind,
             reference.len(),
             reference.duration()
         ),
@@ -117,17 +183,18 @@ pub fn run(
 
     // 2. training data
     let t = Instant::now();
-    stage(q, &format!("[2/5] generating {} rows of training data", f.data.rows));
-    let ds = generate(sc, &mut plant, &GenerateOptions { rows: f.data.rows, seed: f.seed }, &mut |_, _| {})
-        .with_context(|| format!("generating data for {}", sc.path.display()))?;
+    stage(q, &format!("[2/5] generating {} rows of training data", plan.data.rows));
+    let gen_opt = generate_options(plan.data, plan.reference, &mut plant, plan.data.rows, plan.seed)?;
+    let ds = generate(plan.data, &mut plant, &gen_opt, &mut |_, _| {})
+        .with_context(|| format!("generating data for {}", plan.source.display()))?;
     ds.write_csv(&tmp.path().join("train.csv"))?;
     timing.insert("generate".into(), t.elapsed().as_secs_f64());
-    let rb = plant.rigid_body_nmse(&ds);
+    let rb = rigid_body_nmse(&mut plant, &ds);
 
     // 3. fit on the simulated data; offline nMSE on its held-out rows
-    let sp = split_with(ds.len(), SplitKind::Random, f.seed, 0, f.evaluation.sim_test_fraction);
+    let sp = split_with(ds.len(), SplitKind::Random, plan.seed, 0, plan.evaluation.sim_test_fraction);
     let fd = FitData::new(&ds, &sp.train, &sp.val);
-    let test = subset(&ds, &sp.test);
+    let test = ds.subset(&sp.test);
     let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     let var = variance_per_joint(&train_y);
     std::fs::create_dir_all(tmp.path().join("models"))?;
@@ -136,7 +203,8 @@ pub fn run(
     for (i, &k) in kinds.iter().enumerate() {
         stage(q, &format!("[3/5] fitting {} on {} simulated rows ({}/{})", k, fd.n(), i + 1, kinds.len()));
         let t = Instant::now();
-        let m = FittedModel::fit(&f.models.params(k), &fd, f.seed, progress).with_context(|| format!("fitting {k}"))?;
+        let m = FittedModel::fit(&plan.models.params(k), &fd, plan.seed, progress)
+            .with_context(|| format!("fitting {k}"))?;
         timing.insert(format!("fit.{k}"), t.elapsed().as_secs_f64());
         let pred = m.predict_dataset(&test);
         if let Some(r) = &recorder {
@@ -150,19 +218,19 @@ pub fn run(
     sim.insert("rigid_body".into(), json!({"nmse_mean": mean(&rb), "nmse_per_joint": rb}));
 
     // 4. offline on SARCOS: one paper-protocol split
-    let sarcos = match (&sarcos_path, f.evaluation.sarcos) {
+    let sarcos = match (&sarcos_path, plan.evaluation.sarcos) {
         (Some(p), true) => {
             let sds = Dataset::from_path(p)?;
-            let sp = data::split(sds.len(), SplitKind::Random, f.seed, 0);
+            let sp = data::split(sds.len(), SplitKind::Random, plan.seed, 0);
             let sfd = FitData::new(&sds, &sp.train, &sp.val);
-            let stest = subset(&sds, &sp.test);
+            let stest = sds.subset(&sp.test);
             let ty: Vec<f64> = sp.train.iter().flat_map(|&i| sds.target(i).to_vec()).collect();
             let svar = variance_per_joint(&ty);
             let mut m = serde_json::Map::new();
             for (i, &k) in kinds.iter().enumerate() {
                 stage(q, &format!("[4/5] fitting {k} on {} SARCOS rows ({}/{})", sfd.n(), i + 1, kinds.len()));
                 let t = Instant::now();
-                let fm = FittedModel::fit(&f.models.params(k), &sfd, f.seed, progress)
+                let fm = FittedModel::fit(&plan.models.params(k), &sfd, plan.seed, progress)
                     .with_context(|| format!("fitting {k} on {}", p.display()))?;
                 timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
                 let pred = fm.predict_dataset(&stest);
@@ -211,11 +279,11 @@ pub fn run(
     }
 
     // 5. closed loop
-    let kp = f.controller.kp.0;
-    let kd = f.controller.kd.0;
-    let substeps = (1.0 / (f.controller.control_rate_hz * f.robot.timestep)).round() as usize;
+    let kp = plan.controller.kp.0;
+    let kd = plan.controller.kd.0;
+    let substeps = (1.0 / (plan.controller.control_rate_hz * plan.plant.timestep)).round() as usize;
     let mut controllers: Vec<(String, Feedforward)> = Vec::new();
-    for b in &f.controller.baselines {
+    for b in &plan.controller.baselines {
         let ff = match b.as_str() {
             "pd" => Feedforward::None,
             "rigid_body" => Feedforward::RigidBody,
@@ -280,16 +348,16 @@ pub fn run(
     }
     timing.insert("total".into(), t_all.elapsed().as_secs_f64());
     let mut report = json!({
-        "scenario": sc.name,
-        "scenario_file": sc.path.display().to_string(),
-        "seed": f.seed,
+        "scenario": plan.name,
+        "scenario_file": plan.source.display().to_string(),
+        "seed": plan.seed,
         "versions": {
             "harness": crate::VERSION,
             "mujoco": crate::sim::mujoco::version_string(),
                         "libsvm": crate::learn::libsvm::version(),
             "rerun": crate::eval::record::RERUN_VERSION,
         },
-        "reference": {"kind": f.reference.kind, "duration_s": reference.duration(), "samples": reference.len()},
+        "reference": {"kind": plan.reference.kind, "duration_s": reference.duration(), "samples": reference.len()},
         "data": {"rows": ds.len(), "train_rows": fd.n(), "validation_rows": fd.nv(), "test_rows": test.len()},
         "tracking": track,
         "improvement": improvement,
@@ -297,7 +365,7 @@ pub fn run(
         "loop_timing": loop_timing,
         "timing_s": timing,
     });
-    let (results, pass) = check_thresholds(sc, &report);
+    let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);
     if let Some(r) = recorder {
@@ -329,7 +397,7 @@ pub fn run(
     };
     write("report.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
     write("report.md", markdown(&report).as_bytes())?;
-    write("scenario.toml", sc.text.as_bytes())?;
+    write("scenario.toml", plan.text.as_bytes())?;
     // move into place: the old directory (only with --force) goes last
     let tmp_path = tmp.keep();
     if dir.exists() {
@@ -341,148 +409,4 @@ pub fn run(
         std::fs::rename(&tmp_path, &dir).with_context(|| format!("cannot move the run into {}", dir.display()))?;
     }
     Ok(RunOutcome { report, dir, pass, rollouts })
-}
-
-/// A number in the report by dotted path.
-pub fn lookup(report: &Value, path: &str) -> Option<f64> {
-    let mut v = report;
-    for part in path.split('.') {
-        v = v.get(part)?;
-    }
-    v.as_f64()
-}
-
-/// Evaluates `[[thresholds]]`: one result per bound.
-pub fn check_thresholds(sc: &Scenario, report: &Value) -> (Vec<Value>, bool) {
-    let mut out = Vec::new();
-    let mut pass = true;
-    for t in &sc.file.thresholds {
-        let value = lookup(report, &t.metric);
-        for (op, limit) in [("<=", t.max), (">=", t.min)] {
-            let Some(limit) = limit else { continue };
-            let ok = match value {
-                Some(v) => (op == "<=" && v <= limit) || (op == ">=" && v >= limit),
-                None => false,
-            };
-            pass &= ok;
-            let note = if value.is_some() {
-                String::new()
-            } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
-                "SARCOS evaluation skipped".into()
-            } else if t.metric.starts_with("tracking.")
-                && report["tracking"]
-                    .get(t.metric.split('.').nth(1).unwrap_or(""))
-                    .and_then(|v| v.get("diverged"))
-                    .is_some()
-            {
-                "controller diverged".into()
-            } else {
-                "no such number in the report".into()
-            };
-            out.push(json!({"name": format!("{} {op} {limit}", t.metric), "metric": t.metric, "limit": limit, "value": value, "pass": ok, "note": note}));
-        }
-    }
-    (out, pass)
-}
-
-fn num(v: &Value) -> String {
-    v.as_f64().map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into())
-}
-
-/// The stdout table.
-pub fn table(report: &Value) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "closed-loop tracking ({} reference, {:.1} s):",
-        report["reference"]["kind"].as_str().unwrap_or(""),
-        report["reference"]["duration_s"].as_f64().unwrap_or(0.0)
-    );
-    let _ = writeln!(
-        s,
-        "{:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
-        "controller", "RMSE [rad]", "max [rad]", "EE RMSE [mm]", "RMS u [N m]", "vs pd", "vs rigid"
-    );
-    if let Some(t) = report["tracking"].as_object() {
-        for (name, v) in t {
-            if v.get("diverged").is_some() {
-                let _ = writeln!(
-                    s,
-                    "{name:<16} diverged at t = {:.3} s: {}",
-                    v["diverged_at_s"].as_f64().unwrap_or(0.0),
-                    v["message"].as_str().unwrap_or("")
-                );
-                continue;
-            }
-            let imp = &report["improvement"][name];
-            let _ = writeln!(
-                s,
-                "{name:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
-                num(&v["rmse_rad"]),
-                num(&v["max_abs_rad"]),
-                v["ee_rmse_mm"].as_f64().map(|x| format!("{x:.2}")).unwrap_or_default(),
-                v["rms_command_nm"].as_f64().map(|x| format!("{x:.2}")).unwrap_or_default(),
-                imp.get("over_pd").map(|x| format!("{:.2}×", x.as_f64().unwrap_or(0.0))).unwrap_or_default(),
-                imp.get("over_rigid_body").map(|x| format!("{:.2}×", x.as_f64().unwrap_or(0.0))).unwrap_or_default(),
-            );
-        }
-    }
-    let _ = writeln!(s, "offline torque nMSE [%]:");
-    let _ = writeln!(s, "{:<16} {:>14} {:>14}", "model", "simulated", "SARCOS");
-    if let Some(m) = report["offline"]["sim"].as_object() {
-        for (name, v) in m {
-            let sar = &report["offline"]["sarcos"];
-            let sv = if sar.is_string() {
-                "skipped".to_string()
-            } else {
-                sar[name]["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_else(|| "-".into())
-            };
-            let _ = writeln!(
-                s,
-                "{name:<16} {:>14} {:>14}",
-                v["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_default(),
-                sv
-            );
-        }
-    }
-    if let Some(msg) = report["offline"]["sarcos"].as_str() {
-        let _ = writeln!(s, "SARCOS: {msg}");
-    }
-    if let Some(th) = report["thresholds"].as_array() {
-        if !th.is_empty() {
-            let _ = writeln!(s, "thresholds:");
-        }
-        for t in th {
-            let _ = writeln!(
-                s,
-                "  {} {}  (value {}{})",
-                if t["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" },
-                t["name"].as_str().unwrap_or(""),
-                num(&t["value"]),
-                t["note"].as_str().filter(|n| !n.is_empty()).map(|n| format!(", {n}")).unwrap_or_default()
-            );
-        }
-    }
-    s
-}
-
-/// report.md
-pub fn markdown(report: &Value) -> String {
-    let mut s = format!(
-        "# harness run: {}\n\nseed {}, harness {}, MuJoCo {}\n\n```\n",
-        report["scenario"].as_str().unwrap_or(""),
-        report["seed"],
-        report["versions"]["harness"].as_str().unwrap_or(""),
-        report["versions"]["mujoco"].as_str().unwrap_or("")
-    );
-    s.push_str(&table(report));
-    s.push_str("```\n\n## Time per stage (s)\n\n| stage | seconds |\n| --- | --- |\n");
-    if let Some(t) = report["timing_s"].as_object() {
-        for (k, v) in t {
-            s.push_str(&format!("| {k} | {:.2} |\n", v.as_f64().unwrap_or(0.0)));
-        }
-    }
-    s.push_str(&format!("\n**{}**\n", if report["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" }));
-    s
 }

@@ -20,8 +20,8 @@ use super::rbf::Rbf;
 use super::tensor::{Core, TensorModel};
 use super::Standardizer;
 use crate::data::NIN;
+use crate::data::NJ;
 use crate::learn::libsvm::TrainedSvr;
-use crate::sim::arm::NJ;
 
 pub const MAGIC: &[u8; 14] = b"HARNESS-MODEL\n";
 pub const FORMAT_VERSION: u32 = 1;

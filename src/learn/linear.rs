@@ -4,7 +4,7 @@ use super::linalg::solve_spd;
 use super::params::LinearParams;
 use super::{FitData, FitError};
 use crate::data::NIN;
-use crate::sim::arm::NJ;
+use crate::data::NJ;
 
 /// Weights (7 × 21) and bias (7) in standardised units.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,3 +1,4 @@
+//! Stage 3, learning (never sees MuJoCo; depends on `data` types only):
 //! Learned inverse-dynamics models (linfa style: params → check → fit →
 //! fitted model with `predict_to`). Every fitted model takes raw inputs
 //! (q, qd, qdd; 21 values) and returns raw torques (7 values); the
@@ -15,8 +16,8 @@ pub mod rbf;
 pub mod svr;
 pub mod tensor;
 
+use crate::data::NJ;
 use crate::data::{Dataset, NIN};
-use crate::sim::arm::NJ;
 
 pub use model::{FittedModel, ModelKind};
 pub use params::ModelParams;

@@ -8,9 +8,9 @@ use super::params::ModelParams;
 use super::rbf::Rbf;
 use super::tensor::{self, Core, TensorModel, TensorTask};
 use super::{parallel_map, FitData, FitError, ProgressFn, Standardizer};
+use crate::data::NJ;
 use crate::data::{Dataset, NIN};
 use crate::learn::libsvm::TrainedSvr;
-use crate::sim::arm::NJ;
 
 /// The model kinds, in the order of the paper's table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

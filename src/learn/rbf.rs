@@ -13,7 +13,7 @@ use super::linalg::gemm;
 use super::params::RbfParams;
 use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
-use crate::sim::arm::NJ;
+use crate::data::NJ;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rbf {

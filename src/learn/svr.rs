@@ -4,8 +4,8 @@
 use super::params::SvrParams;
 use super::{parallel_map, FitData, FitError};
 use crate::data::NIN;
+use crate::data::NJ;
 use crate::learn::libsvm::{train_svr, SvrSettings, TrainedSvr};
-use crate::sim::arm::NJ;
 
 pub fn fit(p: &SvrParams, data: &FitData, threads: usize) -> Result<Vec<TrainedSvr>, FitError> {
     let n = data.n();

@@ -16,8 +16,146 @@
 //! The map u → τ_a is inverted exactly for |τ_a| < τ_max ([`Nonlinearity::invert`]);
 //! beyond it the command is clamped and the joint reported as saturated.
 
+use serde::Deserialize;
+
 use crate::sim::arm::{SerialArm, NJ};
-use crate::scenario::Scenario;
+use crate::sim::settings::{joints, range, yes, Checked, PerJoint};
+
+/// `[friction]`: joint friction τ_f(qd), subtracted from the actuator torque.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FrictionSection {
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Viscous coefficient b, N m s/rad.
+    pub viscous: PerJoint,
+    /// Coulomb level F_c, N m.
+    pub coulomb: PerJoint,
+    /// Static (breakaway) level F_s, N m.
+    pub stribeck: PerJoint,
+    /// Stribeck velocity v_s, rad/s.
+    pub stribeck_velocity: PerJoint,
+    /// Smoothing velocity ε of tanh(qd/ε), rad/s.
+    pub smoothing_velocity: f64,
+}
+
+impl Default for FrictionSection {
+    fn default() -> Self {
+        FrictionSection {
+            enabled: true,
+            viscous: PerJoint([1.0, 1.0, 0.6, 0.6, 0.12, 0.12, 0.12]),
+            coulomb: PerJoint([2.0, 2.0, 1.2, 1.2, 0.25, 0.25, 0.25]),
+            stribeck: PerJoint([3.0, 3.0, 1.8, 1.8, 0.40, 0.40, 0.40]),
+            stribeck_velocity: PerJoint::all(0.15),
+            smoothing_velocity: 0.05,
+        }
+    }
+}
+
+/// `[actuator.deadzone]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeadzoneSection {
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Half-width d of the deadzone, N m.
+    pub width: PerJoint,
+}
+impl Default for DeadzoneSection {
+    fn default() -> Self {
+        DeadzoneSection { enabled: true, width: PerJoint([1.0, 1.0, 0.6, 0.6, 0.10, 0.10, 0.10]) }
+    }
+}
+
+/// `[actuator.derating]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeratingSection {
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Torque lost at the URDF velocity limit, fraction (0..0.9).
+    pub fraction: PerJoint,
+}
+impl Default for DeratingSection {
+    fn default() -> Self {
+        DeratingSection { enabled: true, fraction: PerJoint::all(0.3) }
+    }
+}
+
+/// `[actuator.ripple]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RippleSection {
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Relative amplitude a of the ripple (0..0.5).
+    pub amplitude: PerJoint,
+    /// Spatial frequency k of the ripple, cycles per rad.
+    pub cycles_per_rad: PerJoint,
+    /// Phase φ, rad.
+    pub phase: PerJoint,
+}
+impl Default for RippleSection {
+    fn default() -> Self {
+        RippleSection {
+            enabled: true,
+            amplitude: PerJoint::all(0.08),
+            cycles_per_rad: PerJoint::all(1.0),
+            phase: PerJoint([0.0, 0.9, 1.8, 2.7, 3.6, 4.5, 5.4]),
+        }
+    }
+}
+
+/// `[actuator.saturation]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SaturationSection {
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Torque limit, N m (default: the URDF effort limits).
+    pub limit: Option<PerJoint>,
+}
+impl Default for SaturationSection {
+    fn default() -> Self {
+        SaturationSection { enabled: true, limit: None }
+    }
+}
+
+/// `[actuator]`: the map from commanded torque u to applied torque.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorSection {
+    pub deadzone: DeadzoneSection,
+    pub derating: DeratingSection,
+    pub ripple: RippleSection,
+    pub saturation: SaturationSection,
+}
+
+impl FrictionSection {
+    /// Range checks, keys under `friction.`.
+    pub fn check(&self) -> Checked {
+        joints("friction.viscous", &self.viscous, 0.0, 1e3)?;
+        joints("friction.coulomb", &self.coulomb, 0.0, 1e3)?;
+        joints("friction.stribeck", &self.stribeck, 0.0, 1e3)?;
+        joints("friction.stribeck_velocity", &self.stribeck_velocity, 1e-4, 100.0)?;
+        range("friction.smoothing_velocity", self.smoothing_velocity, 1e-4, 10.0)
+    }
+}
+
+impl ActuatorSection {
+    /// Range checks, keys under `actuator.`.
+    pub fn check(&self) -> Checked {
+        joints("actuator.deadzone.width", &self.deadzone.width, 0.0, 1e3)?;
+        joints("actuator.derating.fraction", &self.derating.fraction, 0.0, 0.9)?;
+        joints("actuator.ripple.amplitude", &self.ripple.amplitude, 0.0, 0.5)?;
+        joints("actuator.ripple.cycles_per_rad", &self.ripple.cycles_per_rad, 0.0, 100.0)?;
+        joints("actuator.ripple.phase", &self.ripple.phase, -1e3, 1e3)?;
+        if let Some(l) = &self.saturation.limit {
+            joints("actuator.saturation.limit", l, 1e-6, 1e6)?;
+        }
+        Ok(())
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Friction {
@@ -52,9 +190,8 @@ impl Nonlinearity {
         Nonlinearity { friction: None, deadzone: None, derating: None, ripple: None, saturation: None }
     }
 
-    pub fn from_scenario(sc: &Scenario, arm: &SerialArm) -> Nonlinearity {
-        let f = &sc.file.friction;
-        let a = &sc.file.actuator;
+    /// The model a scenario's `[friction]` and `[actuator]` describe for `arm`.
+    pub fn from_settings(f: &FrictionSection, a: &ActuatorSection, arm: &SerialArm) -> Nonlinearity {
         Nonlinearity {
             friction: f.enabled.then_some(Friction {
                 viscous: f.viscous.0,

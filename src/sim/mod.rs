@@ -1,6 +1,11 @@
-//! The simulated arm: MuJoCo layer, URDF arm, plant and the effects the
-//! nominal model does not know.
+//! Stage 1, the simulated arm: the MuJoCo layer (the only `unsafe` besides the
+//! libsvm bindings), the URDF arm and its MJCF, the plant with every effect the
+//! nominal rigid-body model does not know, and the nominal and oracle inverse
+//! dynamics. Also the settings building blocks every stage uses. Depends on
+//! nothing else in the crate.
+
 pub mod arm;
 pub mod effects;
 pub mod mujoco;
 pub mod plant;
+pub mod settings;

@@ -7,12 +7,16 @@
 //! 3. the plant itself: [`Plant::step`] with a command, then read q, qd, qdd,
 //!    end-effector pose and Jacobian.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 
-use crate::sim::mujoco::{Data, Model, MujocoError, ObjKind};
-use crate::sim::effects::Nonlinearity;
 use crate::sim::arm::{MjcfOptions, SerialArm, EE_SITE, NJ};
-use crate::scenario::Scenario;
+use crate::sim::effects::Nonlinearity;
+use crate::sim::mujoco::{Data, Model, MujocoError, ObjKind};
+use serde::Deserialize;
+
+use crate::sim::effects::{ActuatorSection, FrictionSection};
+use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
@@ -24,6 +28,68 @@ pub enum PlantError {
     Diverged { step: u64, time: f64, what: String },
     #[error("non-finite {what} for joint {joint} at step {step} (t = {time:.3} s)")]
     NonFiniteInput { what: &'static str, joint: usize, step: u64, time: f64 },
+}
+
+/// `[robot]`: the arm and the simulation.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSection {
+    /// URDF of a 7-DoF serial arm, relative to the scenario file.
+    pub urdf: PathBuf,
+    /// Simulation step, s.
+    pub timestep: f64,
+    /// Gravity, m/s².
+    pub gravity: [f64; 3],
+    /// Reflected rotor inertia per joint, kg m².
+    pub armature: PerJoint,
+}
+
+impl Default for RobotSection {
+    fn default() -> Self {
+        RobotSection {
+            urdf: PathBuf::from("../models/sarcos7.urdf"),
+            timestep: 0.001,
+            gravity: [0.0, 0.0, -9.81],
+            armature: PerJoint([0.10, 0.10, 0.05, 0.05, 0.03, 0.03, 0.03]),
+        }
+    }
+}
+
+/// `[nominal]`: the rigid-body model the controllers believe in.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NominalSection {
+    /// Scale of each moving link's mass and inertia in the nominal model (1 = exact).
+    pub mass_scale: PerJoint,
+    /// Scale of the armature in the nominal model (1 = exact).
+    pub armature_scale: f64,
+}
+
+impl Default for NominalSection {
+    fn default() -> Self {
+        NominalSection { mass_scale: PerJoint::all(1.0), armature_scale: 1.0 }
+    }
+}
+
+impl RobotSection {
+    /// Range checks, keys under `robot.`.
+    pub fn check(&self) -> Checked {
+        range("robot.timestep", self.timestep, 1e-5, 0.01)?;
+        for (i, g) in self.gravity.iter().enumerate() {
+            if !g.is_finite() || g.abs() > 100.0 {
+                return Err(invalid("robot.gravity", format!("component {i}: expected |g| ≤ 100 m/s², got {g}")));
+            }
+        }
+        joints("robot.armature", &self.armature, 0.0, 10.0)
+    }
+}
+
+impl NominalSection {
+    /// Range checks, keys under `nominal.`.
+    pub fn check(&self) -> Checked {
+        joints("nominal.mass_scale", &self.mass_scale, 0.01, 10.0)?;
+        range("nominal.armature_scale", self.armature_scale, 0.0, 10.0)
+    }
 }
 
 /// Physical parameters for building a plant (from a scenario or by hand).
@@ -43,15 +109,21 @@ pub struct PlantConfig {
 }
 
 impl PlantConfig {
-    pub fn from_scenario(sc: &Scenario, arm: &SerialArm) -> PlantConfig {
-        let f = &sc.file;
+    /// The plant a scenario's `[robot]`, `[nominal]`, `[friction]` and `[actuator]` describe.
+    pub fn from_settings(
+        robot: &RobotSection,
+        nominal: &NominalSection,
+        friction: &FrictionSection,
+        actuator: &ActuatorSection,
+        arm: &SerialArm,
+    ) -> PlantConfig {
         PlantConfig {
-            timestep: f.robot.timestep,
-            gravity: f.robot.gravity,
-            armature: f.robot.armature.0,
-            nonlinearity: Nonlinearity::from_scenario(sc, arm),
-            nominal_mass_scale: f.nominal.mass_scale.0,
-            nominal_armature_scale: f.nominal.armature_scale,
+            timestep: robot.timestep,
+            gravity: robot.gravity,
+            armature: robot.armature.0,
+            nonlinearity: Nonlinearity::from_settings(friction, actuator, arm),
+            nominal_mass_scale: nominal.mass_scale.0,
+            nominal_armature_scale: nominal.armature_scale,
             joint_limits: true,
         }
     }
@@ -299,23 +371,6 @@ impl Plant {
     /// produces qdd at (q, qd) — `mj_inverse` with no friction or actuator model.
     pub fn rigid_body_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
         inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
-    }
-
-    /// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint
-    /// (relative to the variance of the dataset's torques).
-    pub fn rigid_body_nmse(&mut self, ds: &crate::data::Dataset) -> [f64; NJ] {
-        let mut pred = Vec::with_capacity(ds.targets.len());
-        let mut tau = [0.0; NJ];
-        for i in 0..ds.len() {
-            let x = ds.input(i);
-            let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-            let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-            let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
-            self.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
-            pred.extend_from_slice(&tau);
-        }
-        let var = crate::data::metrics::variance_per_joint(&ds.targets);
-        crate::data::metrics::nmse_percent(&pred, &ds.targets, &var)
     }
 
     /// Oracle: the command u that produces qdd at (q, qd) on the true plant.

@@ -1,0 +1,296 @@
+//! The clap types: every subcommand and flag, apart from the work they start.
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use clap::{Parser, Subcommand};
+
+use crate::learn::params::WidthInit;
+use crate::learn::{ModelKind, ModelParams};
+use crate::scenario::Scenario;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "harness",
+    version,
+    about = "Evaluate learned inverse-dynamics models in closed loop on a simulated SARCOS-like arm"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// The main job: generate data, fit the models, track the reference with every
+    /// controller, report; exit code 0 when every threshold holds, 1 when one fails.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Run directory (default: [output] dir, else runs/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// SARCOS file or directory (else [sarcos] path or HARNESS_SARCOS).
+        #[arg(long)]
+        sarcos: Option<PathBuf>,
+        /// Replace an existing run directory.
+        #[arg(long)]
+        force: bool,
+        /// Rerun recording to write (default: [output] recording_path, else OUT/recording.rrd).
+        #[arg(long)]
+        rrd: Option<PathBuf>,
+        /// Write no recording.
+        #[arg(long)]
+        no_rrd: bool,
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Generate inverse-dynamics training data (28-column SARCOS layout CSV).
+    Generate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output CSV (q 1-7, qd 1-7, qdd 1-7, commanded torque 1-7; no header).
+        #[arg(long)]
+        out: PathBuf,
+        /// Rows to generate (default: the scenario's data.rows).
+        #[arg(long)]
+        rows: Option<usize>,
+        /// Seed (default: the scenario's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// SARCOS file or directory for the comparison table (else [sarcos] path or HARNESS_SARCOS).
+        #[arg(long)]
+        sarcos: Option<PathBuf>,
+        /// Replace an existing output file.
+        #[arg(long)]
+        force: bool,
+        /// Also write the data as a Rerun recording.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
+        /// No progress output.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Fit one model on a SARCOS-layout file (.mat or 28-column CSV); 5 % of the rows validate.
+    Fit {
+        /// Training data.
+        #[arg(long)]
+        data: PathBuf,
+        /// linear, rbf, svr, tucker, parafac or tucker_shared.
+        #[arg(long)]
+        model: String,
+        /// Model file to write.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[command(flatten)]
+        hyper: HyperArgs,
+        #[arg(long)]
+        force: bool,
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Predict torques for every row of a SARCOS-layout file; writes a 7-column CSV.
+    Predict {
+        /// Model file from `harness fit`.
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        force: bool,
+    },
+    /// The paper's Table 1 (and, with --ranks, Figure 2) on SARCOS data.
+    Sarcos {
+        /// SARCOS file or directory (else HARNESS_SARCOS).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Number of repeated splits.
+        #[arg(long, default_value_t = 10)]
+        splits: usize,
+        /// random (the paper's) or contiguous (train and test are different time segments).
+        #[arg(long, default_value = "random")]
+        split: String,
+        /// Comma-separated model kinds.
+        #[arg(long, value_delimiter = ',', default_value = "linear,rbf,svr,tucker,parafac")]
+        models: Vec<String>,
+        /// Ranks for the nMSE-against-rank figure (Tucker and PARAFAC), comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        ranks: Vec<usize>,
+        /// Output directory for sarcos.csv, sarcos.json (and rank.csv, rank.png).
+        #[arg(long, default_value = "runs/sarcos")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[command(flatten)]
+        hyper: HyperArgs,
+        /// Replace existing outputs in the directory.
+        #[arg(long)]
+        force: bool,
+        /// Also write predicted against true torques of the first split as a Rerun recording.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Benchmarks that print numbers.
+    Bench {
+        /// plant (steps per second, generation time), fit (Tucker rank 30 on the SARCOS
+        /// training part), predict (one 7-joint sample per model), or all.
+        #[arg(default_value = "all")]
+        what: String,
+        /// Scenario file (TOML).
+        #[arg(long, default_value = "scenarios/figure8.toml")]
+        scenario: PathBuf,
+        /// Rows for the generation benchmark.
+        #[arg(long, default_value_t = 44_484)]
+        rows: usize,
+        /// SARCOS data for the fit and predict benchmarks (else HARNESS_SARCOS).
+        #[arg(long)]
+        data: Option<PathBuf>,
+    },
+}
+
+/// Hyperparameters settable on the command line (they override the scenario's `[models]`).
+#[derive(clap::Args, Debug, Default, Clone)]
+pub struct HyperArgs {
+    /// Scenario whose [models.<kind>] sections give the hyperparameters.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Rank of every mode (tucker, parafac, tucker_shared).
+    #[arg(long)]
+    pub rank: Option<usize>,
+    /// Ranks per mode, e.g. 30,30,10 (tucker, tucker_shared).
+    #[arg(long, value_delimiter = ',')]
+    pub mode_ranks: Option<Vec<usize>>,
+    /// Adam step size (tensor models, rbf).
+    #[arg(long)]
+    pub learning_rate: Option<f64>,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    #[arg(long)]
+    pub patience: Option<usize>,
+    /// identity (the paper) or spread (tensor models).
+    #[arg(long)]
+    pub width_init: Option<String>,
+    /// L2 penalty on the core (tensor models).
+    #[arg(long)]
+    pub core_l2: Option<f64>,
+    /// Modes with affine terms [1, x] in their basis, e.g. "3" or "1,3" (1 positions,
+    /// 2 velocities, 3 accelerations; Tucker); "none" for none.
+    #[arg(long)]
+    pub linear_terms: Option<String>,
+    /// RBF centres.
+    #[arg(long)]
+    pub centres: Option<usize>,
+    /// SVR penalty C.
+    #[arg(long)]
+    pub c: Option<f64>,
+    /// SVR tube width ε (standardised units).
+    #[arg(long)]
+    pub epsilon: Option<f64>,
+    /// SVR kernel γ (standardised inputs).
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Linear ridge penalty.
+    #[arg(long)]
+    pub ridge: Option<f64>,
+    /// Worker threads (0 = all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl HyperArgs {
+    /// The parameters of `kind`: scenario (or defaults), then the flags.
+    pub fn params(&self, kind: ModelKind) -> Result<ModelParams> {
+        let base = match &self.scenario {
+            Some(p) => Scenario::from_path(p)?.file.models.params(kind),
+            None => ModelParams::default_for(kind),
+        };
+        let mut mp = base;
+        match &mut mp {
+            ModelParams::Linear(p) => {
+                if let Some(v) = self.ridge {
+                    p.ridge = v;
+                }
+            }
+            ModelParams::Rbf(p) => {
+                set(&mut p.centres, self.centres);
+                set(&mut p.learning_rate, self.learning_rate);
+                set(&mut p.max_epochs, self.epochs);
+                set(&mut p.batch_size, self.batch_size);
+                set(&mut p.patience, self.patience);
+                set(&mut p.threads, self.threads);
+            }
+            ModelParams::Svr(p) => {
+                set(&mut p.c, self.c);
+                set(&mut p.epsilon, self.epsilon);
+                if self.gamma.is_some() {
+                    p.gamma = self.gamma;
+                }
+                set(&mut p.threads, self.threads);
+            }
+            ModelParams::Tensor(k, p) => {
+                if self.rank.is_some() {
+                    p.rank = self.rank;
+                    p.ranks = None;
+                }
+                if let Some(r) = &self.mode_ranks {
+                    if *k == ModelKind::Parafac {
+                        // PARAFAC has a single rank; --mode-ranks is for Tucker
+                    } else if r.len() != 3 {
+                        bail!("--mode-ranks takes three ranks (positions, velocities, accelerations), got {}", r.len());
+                    } else {
+                        p.ranks = Some([r[0], r[1], r[2]]);
+                    }
+                }
+                set(&mut p.learning_rate, self.learning_rate);
+                set(&mut p.max_epochs, self.epochs);
+                set(&mut p.batch_size, self.batch_size);
+                set(&mut p.patience, self.patience);
+                if self.core_l2.is_some() {
+                    p.core_l2 = self.core_l2;
+                }
+                if let Some(l) = &self.linear_terms {
+                    let mut f = [false; 3];
+                    if l != "none" {
+                        for part in l.split(',') {
+                            match part.trim() {
+                                "1" => f[0] = true,
+                                "2" => f[1] = true,
+                                "3" => f[2] = true,
+                                other => bail!("--linear-terms: expected modes 1, 2, 3 or none, got '{other}'"),
+                            }
+                        }
+                    }
+                    p.linear_terms = Some(f);
+                }
+                set(&mut p.threads, self.threads);
+                if let Some(w) = &self.width_init {
+                    p.width_init = match w.as_str() {
+                        "identity" => WidthInit::Identity,
+                        "spread" => WidthInit::Spread,
+                        other => bail!("--width-init: expected identity or spread, got '{other}'"),
+                    };
+                }
+            }
+        }
+        mp.check().map_err(|e| {
+            anyhow::anyhow!(
+                "{e} (from the command line{})",
+                self.scenario.as_ref().map(|p| format!(" or {}", p.display())).unwrap_or_default()
+            )
+        })?;
+        Ok(mp)
+    }
+}
+
+fn set<T>(slot: &mut T, v: Option<T>) {
+    if let Some(v) = v {
+        *slot = v;
+    }
+}

@@ -1,0 +1,136 @@
+//! `harness bench`: benchmarks that print numbers (plant, generation, fit, predict).
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+
+use super::load;
+use crate::data::generate::generate;
+use crate::data::{self, Dataset, SplitKind, NIN, NJ};
+use crate::learn::{FitData, FittedModel, ModelKind, ModelParams};
+use crate::scenario::Scenario;
+use crate::sim::effects::Nonlinearity;
+use crate::sim::plant::Plant;
+
+pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Option<&Path>) -> Result<()> {
+    let all = what == "all";
+    if !matches!(what, "all" | "plant" | "fit" | "predict") {
+        bail!("bench: expected plant, fit, predict or all, got '{what}'");
+    }
+    println!(
+        "harness {} bench, MuJoCo {}, {} threads",
+        crate::VERSION,
+        crate::sim::mujoco::version_string(),
+        crate::learn::default_threads()
+    );
+    if all || what == "plant" {
+        bench_plant(scenario, rows)?;
+    }
+    if all || what == "fit" || what == "predict" {
+        let path = data::locate_sarcos(data_arg, Scenario::from_path(scenario)?.sarcos.as_deref())?
+            .ok_or_else(|| anyhow::anyhow!("no SARCOS data for the fit benchmark: {}", data::SARCOS_HOWTO))?;
+        let ds = Dataset::from_path(&path)?;
+        let sp = data::split(ds.len(), SplitKind::Random, 0, 0);
+        let fd = FitData::new(&ds, &sp.train, &sp.val);
+        let kinds: &[ModelKind] = if all || what == "fit" { &[ModelKind::Tucker] } else { &[] };
+        for &k in kinds {
+            let p = ModelParams::default_for(k);
+            let t0 = Instant::now();
+            let m = FittedModel::fit(&p, &fd, 0, None)?;
+            println!(
+                "fit {} (rank {:?}, all 7 joints) on {} training rows ({} validation): {:.2} s",
+                k.name(),
+                match &p {
+                    ModelParams::Tensor(k, tp) => tp.mode_ranks(*k),
+                    _ => [0; 3],
+                },
+                fd.n(),
+                fd.nv(),
+                t0.elapsed().as_secs_f64()
+            );
+            bench_predict(&m, &ds);
+        }
+        if all || what == "predict" {
+            for k in [
+                ModelKind::Linear,
+                ModelKind::Svr,
+                ModelKind::Parafac,
+                ModelKind::TuckerShared,
+                ModelKind::TuckerAffine,
+            ] {
+                let mut p = ModelParams::default_for(k);
+                if let ModelParams::Tensor(_, tp) = &mut p {
+                    tp.max_epochs = 1;
+                }
+                let m = FittedModel::fit(&p, &fd, 0, None)?;
+                bench_predict(&m, &ds);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Time of one 7-joint `predict_to` (the cost per control tick).
+fn bench_predict(m: &FittedModel, ds: &Dataset) {
+    let n = ds.len().min(1000);
+    let xs: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
+    let mut y = [0.0; NJ];
+    let mut sink = 0.0;
+    let reps = 20;
+    let t0 = Instant::now();
+    for _ in 0..reps {
+        for x in &xs {
+            m.predict_to(x, &mut y);
+            sink += y[0];
+        }
+    }
+    let us = 1e6 * t0.elapsed().as_secs_f64() / (reps * n) as f64;
+    println!(
+        "predict_to {} ({} parameters), one 7-joint sample: {us:.2} µs{}",
+        m.kind.name(),
+        m.n_params(),
+        if sink.is_nan() { " (NaN)" } else { "" }
+    );
+}
+
+fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
+    let (sc, arm) = load(scenario)?;
+    let steps = 200_000u64;
+    for (label, nl) in [
+        ("bare rigid body (no friction/actuator model)", Nonlinearity::none()),
+        ("with friction + actuator model", Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &arm)),
+    ] {
+        let mut cfg = sc.plant_config(&arm);
+        cfg.nonlinearity = nl;
+        let mut plant = Plant::new(&arm, cfg)?;
+        let q0: [f64; NJ] = sc.file.data.excitation.centre.0;
+        plant.reset(&q0, &[0.0; NJ]);
+        let mut g = [0.0; NJ];
+        plant.rigid_body_inverse(&q0, &[0.0; NJ], &[0.0; NJ], &mut g);
+        let t0 = Instant::now();
+        for _ in 0..steps {
+            // gravity compensation plus a PD hold keeps the arm in range
+            let q = plant.q();
+            let qd = plant.qd();
+            let u: [f64; NJ] = std::array::from_fn(|j| g[j] + 50.0 * (q0[j] - q[j]) - 2.0 * qd[j]);
+            plant.step(&u)?;
+        }
+        let s = t0.elapsed().as_secs_f64();
+        println!("plant step, {label}: {:.0} steps/s ({:.2} µs/step)", steps as f64 / s, 1e6 * s / steps as f64);
+    }
+    let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
+    let t0 = Instant::now();
+    let ds = {
+        let gen_opt = sc.generate_options(&mut plant, rows, sc.file.seed)?;
+        generate(&sc.file.data, &mut plant, &gen_opt, &mut |_, _| {})?
+    };
+    let s = t0.elapsed().as_secs_f64();
+    println!(
+        "generate {} rows ({:.0} s simulated, PD + rigid-body feedforward at {} Hz): {:.2} s",
+        ds.len(),
+        ds.len() as f64 / sc.file.data.record_rate_hz,
+        sc.file.data.control_rate_hz,
+        s
+    );
+    Ok(())
+}

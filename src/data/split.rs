@@ -1,0 +1,78 @@
+//! Splits of a dataset into training, validation and test rows: random (the
+//! paper's protocol for SARCOS) or contiguous blocks of a time series.
+
+use super::rng_for;
+
+/// How rows are divided into training, validation and test parts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitKind {
+    /// The paper's protocol: a random 90/10 train/test split, 5 % of train held out for validation.
+    Random,
+    /// Train and test are different time segments: the test part is a contiguous
+    /// block (a different one per repeat), the validation part the contiguous block
+    /// just before it; a random split of a 100 Hz series puts near-duplicate
+    /// neighbours on both sides.
+    Contiguous,
+}
+
+impl SplitKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SplitKind::Random => "random",
+            SplitKind::Contiguous => "contiguous",
+        }
+    }
+}
+
+/// Row indices of one split.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Split {
+    pub train: Vec<usize>,
+    pub val: Vec<usize>,
+    pub test: Vec<usize>,
+}
+
+/// Fraction of the rows in the test part.
+pub const TEST_FRACTION: f64 = 0.10;
+/// Fraction of the training part held out for validation.
+pub const VAL_FRACTION: f64 = 0.05;
+
+/// Split number `repeat` of `n` rows, seeded, with the paper's fractions.
+pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Split {
+    split_with(n, kind, seed, repeat, TEST_FRACTION)
+}
+
+/// Like [`split`] with another test fraction (validation stays 5 % of the rest).
+pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_fraction: f64) -> Split {
+    use rand::seq::SliceRandom;
+    let n_test = ((n as f64) * test_fraction).round().max(1.0) as usize;
+    let n_rest = n - n_test.min(n);
+    let n_val = ((n_rest as f64) * VAL_FRACTION).round() as usize;
+    match kind {
+        SplitKind::Random => {
+            let mut rng = rng_for(seed, 1000 + repeat as u64);
+            let mut idx: Vec<usize> = (0..n).collect();
+            idx.shuffle(&mut rng);
+            let test = idx[..n_test].to_vec();
+            let val = idx[n_test..n_test + n_val].to_vec();
+            let train = idx[n_test + n_val..].to_vec();
+            Split { train, val, test }
+        }
+        SplitKind::Contiguous => {
+            // ten test blocks cover the data; repeat k uses block k mod 10, shifted by the seed
+            let blocks = ((1.0 / test_fraction).round() as usize).max(1);
+            let shift = (seed as usize).wrapping_mul(7919) % n.max(1);
+            let start = (shift + (repeat % blocks) * n / blocks) % n.max(1);
+            let test: Vec<usize> = (0..n_test).map(|k| (start + k) % n).collect();
+            let vstart = (start + n - n_val) % n.max(1);
+            let val: Vec<usize> = (0..n_val).map(|k| (vstart + k) % n).collect();
+            let mut used = vec![false; n];
+            for &i in test.iter().chain(&val) {
+                used[i] = true;
+            }
+            let train = (0..n).filter(|&i| !used[i]).collect();
+            Split { train, val, test }
+        }
+    }
+}
