@@ -10,14 +10,14 @@ use serde::Deserialize;
 
 use crate::control::closed_loop::ControllerSection;
 use crate::control::reference::ReferenceSection;
-use crate::data::generate::{DataSection, GenerateError, GenerateOptions};
+use crate::data::generate::DataSection;
 use crate::data::SarcosSection;
 use crate::eval::report::ThresholdSpec;
 use crate::eval::run::{EvaluationSection, OutputSection, RunPlan};
 use crate::learn::params::ModelsSection;
 use crate::sim::arm::SerialArm;
 use crate::sim::effects::{ActuatorSection, FrictionSection};
-use crate::sim::plant::{NominalSection, Plant, PlantConfig, RobotSection};
+use crate::sim::plant::{NominalSection, PlantConfig, RobotSection};
 use crate::sim::settings::{steps_per_period, SettingsError};
 
 pub use crate::sim::settings::PerJoint;
@@ -128,6 +128,16 @@ impl Scenario {
         }
     }
 
+    /// An error in `[[thresholds]]` entry `i`, at the line of its `metric`.
+    fn threshold_error(&self, i: usize, msg: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.path.clone(),
+            key: format!("thresholds[{i}].metric"),
+            line: key_line(&self.text, &format!("thresholds[{i}].metric")),
+            msg,
+        }
+    }
+
     /// The key's error with its line in this file.
     fn located(&self, e: SettingsError) -> ScenarioError {
         self.invalid(&e.key, e.msg)
@@ -149,8 +159,18 @@ impl Scenario {
         for c in checks {
             c.map_err(|e| self.located(e))?;
         }
+        let learned = crate::eval::seed::learned_of(&f.models.fit, f.models.residual);
+        let controllers = crate::eval::seed::controller_names(&f.controller.baselines, &learned);
+        let models: Vec<String> = learned.iter().map(|l| l.name()).collect();
+        let references: Vec<String> = if f.evaluation.references.is_empty() {
+            vec![f.reference.label().to_string()]
+        } else {
+            f.evaluation.references.iter().map(|r| r.label().to_string()).collect()
+        };
         for (i, t) in f.thresholds.iter().enumerate() {
             t.check(i).map_err(|e| self.located(e))?;
+            crate::eval::report::validate_metric(&t.metric, &controllers, &models, &references)
+                .map_err(|msg| self.threshold_error(i, msg))?;
         }
         for kind in crate::learn::ModelKind::ALL {
             if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {
@@ -171,17 +191,6 @@ impl Scenario {
         PlantConfig::from_settings(&f.robot, &f.nominal, &f.friction, &f.actuator, arm)
     }
 
-    /// Options for [`crate::data::generate::generate`] (see
-    /// [`crate::control::reference::generate_options`]).
-    pub fn generate_options(
-        &self,
-        plant: &mut Plant,
-        rows: usize,
-        seed: u64,
-    ) -> Result<GenerateOptions, GenerateError> {
-        crate::control::reference::generate_options(&self.file.data, &self.file.reference, plant, rows, seed)
-    }
-
     /// The plan of `harness run` for this scenario on `arm`.
     pub fn run_plan<'a>(&'a self, arm: &SerialArm) -> RunPlan<'a> {
         let f = &self.file;
@@ -192,7 +201,12 @@ impl Scenario {
             seed: f.seed,
             plant: self.plant_config(arm),
             data: &f.data,
-            reference: &f.reference,
+            references: if f.evaluation.references.is_empty() {
+                vec![f.reference.clone()]
+            } else {
+                f.evaluation.references.clone()
+            },
+            seeds: (0..f.evaluation.seeds as u64).map(|k| f.seed.wrapping_add(k)).collect(),
             controller: &f.controller,
             models: &f.models,
             evaluation: &f.evaluation,
@@ -217,18 +231,35 @@ fn line_of(text: &str, offset: usize) -> usize {
     text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
-/// The line of a dotted key (`data.excitation.rows`) in the TOML text, if present.
+/// The line of a dotted key (`data.excitation.rows`, `evaluation.references[1].width`)
+/// in the TOML text, if present.
 pub fn key_line(text: &str, key: &str) -> Option<usize> {
     let doc = toml_edit::ImDocument::parse(text).ok()?;
     let parts: Vec<&str> = key.split('.').collect();
     let mut table: &dyn toml_edit::TableLike = doc.as_table();
     for (i, part) in parts.iter().enumerate() {
-        let (k, item) = table.get_key_value(part)?;
-        if i + 1 == parts.len() {
-            let span = k.span().or_else(|| item.span())?;
-            return Some(line_of(text, span.start));
+        let (name, index) = match part.split_once('[') {
+            Some((n, rest)) => (n, rest.trim_end_matches(']').parse::<usize>().ok()),
+            None => (*part, None),
+        };
+        let (k, item) = table.get_key_value(name)?;
+        let last = i + 1 == parts.len();
+        match index {
+            Some(ix) => {
+                let entry = item.as_array_of_tables()?.get(ix)?;
+                if last {
+                    return entry.span().map(|s| line_of(text, s.start));
+                }
+                table = entry;
+            }
+            None => {
+                if last {
+                    let span = k.span().or_else(|| item.span())?;
+                    return Some(line_of(text, span.start));
+                }
+                table = item.as_table_like()?;
+            }
         }
-        table = item.as_table_like()?;
     }
     None
 }

@@ -103,6 +103,6 @@ pub fn generate_with(
     rows: usize,
     seed: u64,
 ) -> harness::data::Dataset {
-    let opt = sc.generate_options(plant, rows, seed).expect("generate options");
+    let opt = harness::data::generate::GenerateOptions { rows, seed };
     harness::data::generate::generate(&sc.file.data, plant, &opt, &mut |_, _| {}).expect("generate")
 }

@@ -41,6 +41,9 @@ pub enum Command {
         /// Write no recording.
         #[arg(long)]
         no_rrd: bool,
+        /// Seeds to run the whole pipeline with (overrides [evaluation] seeds).
+        #[arg(long)]
+        seeds: Option<usize>,
         #[arg(long, short)]
         quiet: bool,
     },

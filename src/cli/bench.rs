@@ -5,7 +5,7 @@ use std::time::Instant;
 use anyhow::{bail, Result};
 
 use super::load;
-use crate::data::generate::generate;
+use crate::data::generate::{generate, GenerateOptions};
 use crate::data::{self, Dataset, SplitKind, NIN, NJ};
 use crate::learn::{FitData, FittedModel, ModelKind, ModelParams};
 use crate::scenario::Scenario;
@@ -120,10 +120,7 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
     }
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
-    let ds = {
-        let gen_opt = sc.generate_options(&mut plant, rows, sc.file.seed)?;
-        generate(&sc.file.data, &mut plant, &gen_opt, &mut |_, _| {})?
-    };
+    let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed: sc.file.seed }, &mut |_, _| {})?;
     let s = t0.elapsed().as_secs_f64();
     println!(
         "generate {} rows ({:.0} s simulated, PD + rigid-body feedforward at {} Hz): {:.2} s",

@@ -5,7 +5,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 
 use super::{load, prepare_output, Progress};
-use crate::data::generate::{generate, rigid_body_nmse};
+use crate::data::generate::{generate, rigid_body_nmse, GenerateOptions};
 use crate::data::{self, Dataset, NJ};
 use crate::sim::plant::Plant;
 
@@ -33,8 +33,7 @@ pub(super) fn cmd_generate(
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
     let mut prog = Progress::new(quiet);
-    let gen_opt = sc.generate_options(&mut plant, rows, seed)?;
-    let ds = generate(&sc.file.data, &mut plant, &gen_opt, &mut |d, t| prog.update("generating rows", d, t))
+    let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| prog.update("generating rows", d, t))
         .with_context(|| format!("generating data for {}", sc.path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;

@@ -29,9 +29,9 @@ use crate::sim::arm::SerialArm;
 pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, quiet } => {
+        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, quiet } => {
             let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, quiet };
-            return run::cmd_run(&scenario, &opt);
+            return run::cmd_run(&scenario, &opt, seeds);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
             generate::cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, rrd.as_deref(), quiet)?;

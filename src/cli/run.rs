@@ -3,16 +3,23 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 
 use super::{load, TrainProgress};
 use crate::eval::report::table;
 use crate::eval::run::{run, RunOptions};
 
-pub(super) fn cmd_run(scenario: &Path, opt: &RunOptions) -> Result<ExitCode> {
+pub(super) fn cmd_run(scenario: &Path, opt: &RunOptions, seeds: Option<usize>) -> Result<ExitCode> {
     let (sc, arm) = load(scenario)?;
+    let mut plan = sc.run_plan(&arm);
+    if let Some(n) = seeds {
+        if n == 0 || n > 1000 {
+            bail!("--seeds: expected 1 to 1000, got {n}");
+        }
+        plan.seeds = (0..n as u64).map(|k| plan.seed.wrapping_add(k)).collect();
+    }
     let prog = TrainProgress::new(opt.quiet);
-    let o = run(&sc.run_plan(&arm), &arm, opt, Some(&|p| prog.report(p)))?;
+    let o = run(&plan, &arm, opt, Some(&|p| prog.report(p)))?;
     prog.line("");
     print!("{}", table(&o.report));
     println!(

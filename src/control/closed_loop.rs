@@ -1,15 +1,19 @@
 //! PD + feedforward control of the simulated arm along a sampled reference.
 //!
 //! u = u_FF(q_d, qd_d, qdd_d) + Kp·(q_d − q) + Kd·(qd_d − qd), held for one
-//! control period. The feedforward is none (PD alone), the nominal rigid-body
-//! model, a fitted model (`predict_to`, no allocation) or the oracle (the exact
-//! inverse of the true plant). The loop writes into buffers reserved up front.
+//! control period. The feedforward is none (PD alone), nominal gravity
+//! compensation g(q), the nominal rigid-body model (alone or with identified
+//! friction/deadzone compensation), a fitted model (`predict_to`, no
+//! allocation), a fitted residual on top of the rigid-body model, or the
+//! oracle (the exact inverse of the true plant). The loop writes into buffers
+//! reserved up front.
 
 use std::time::Instant;
 
 use serde::Deserialize;
 
-use crate::sim::settings::{invalid, joints, whole_steps, Checked, PerJoint};
+use crate::control::baselines::FrictionCompensation;
+use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
 use crate::control::reference::Sampled;
 use crate::learn::FittedModel;
@@ -26,8 +30,12 @@ pub struct ControllerSection {
     pub kp: PerJoint,
     /// Derivative gains, N m s/rad.
     pub kd: PerJoint,
-    /// Controllers without a learned model to run: any of pd, rigid_body, oracle.
+    /// Controllers without a learned model to run: any of pd, gravity,
+    /// rigid_body, rigid_body_friction, oracle.
     pub baselines: Vec<String>,
+    /// Smoothing velocity ε of the Coulomb term tanh(qd/ε) that
+    /// `rigid_body_friction` identifies (a user's choice, not the plant's), rad/s.
+    pub friction_smoothing_velocity: f64,
 }
 
 impl Default for ControllerSection {
@@ -36,7 +44,8 @@ impl Default for ControllerSection {
             control_rate_hz: 1000.0,
             kp: PerJoint([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0]),
             kd: PerJoint([6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]),
-            baselines: vec!["pd".into(), "rigid_body".into(), "oracle".into()],
+            baselines: BASELINES.iter().map(|s| s.to_string()).collect(),
+            friction_smoothing_velocity: 0.02,
         }
     }
 }
@@ -48,22 +57,45 @@ impl ControllerSection {
         whole_steps("controller.control_rate_hz", c.control_rate_hz, timestep)?;
         joints("controller.kp", &c.kp, 0.0, 1e5)?;
         joints("controller.kd", &c.kd, 0.0, 1e4)?;
-        for b in &c.baselines {
-            if !matches!(b.as_str(), "pd" | "rigid_body" | "oracle") {
-                return Err(invalid("controller.baselines", format!("expected pd, rigid_body or oracle, got '{b}'")));
+        for (i, b) in c.baselines.iter().enumerate() {
+            if !BASELINES.contains(&b.as_str()) {
+                return Err(invalid(
+                    "controller.baselines",
+                    format!("expected any of {}, got '{b}'", BASELINES.join(", ")),
+                ));
+            }
+            if c.baselines[..i].contains(b) {
+                return Err(invalid("controller.baselines", format!("'{b}' is listed twice")));
             }
         }
+        range("controller.friction_smoothing_velocity", c.friction_smoothing_velocity, 1e-4, 10.0)?;
         Ok(())
     }
 }
 
 /// The feedforward of one controller.
 pub enum Feedforward<'a> {
+    /// PD alone.
     None,
+    /// Nominal gravity compensation g(q) at the measured position.
+    Gravity,
+    /// Nominal rigid-body inverse dynamics of the desired movement.
     RigidBody,
+    /// Nominal rigid body plus identified friction and deadzone compensation.
+    RigidBodyFriction(&'a FrictionCompensation),
+    /// The exact inverse of the true plant (the lower bound).
     Oracle,
+    /// A learned model of the whole command.
     Model(&'a FittedModel),
+    /// Semi-parametric: nominal rigid body plus a learned model of the rest.
+    Residual(&'a FittedModel),
 }
+
+/// The baseline controllers (no learned model), in the order reports list them.
+pub const BASELINES: [&str; 5] = ["pd", "gravity", "rigid_body", "rigid_body_friction", "oracle"];
+
+/// Model-based baselines: the best of them is what a learned model must beat.
+pub const MODEL_BASED: [&str; 2] = ["rigid_body", "rigid_body_friction"];
 
 /// Everything one closed-loop run produced, one entry per control tick.
 #[derive(Clone, Debug, Default)]
@@ -126,6 +158,7 @@ pub fn run_closed_loop(
     }
     plant.reset(&r.q[0], &r.qd[0]);
     let mut uff = [0.0; NJ];
+    let mut res = [0.0; NJ];
     let mut x = [0.0; 3 * NJ];
     for k in 0..n {
         let q = plant.q();
@@ -134,7 +167,12 @@ pub fn run_closed_loop(
         let t0 = Instant::now();
         match ff {
             Feedforward::None => uff = [0.0; NJ],
+            Feedforward::Gravity => plant.rigid_body_inverse(&q, &[0.0; NJ], &[0.0; NJ], &mut uff),
             Feedforward::RigidBody => plant.rigid_body_inverse(qr, qdr, qddr, &mut uff),
+            Feedforward::RigidBodyFriction(fc) => {
+                plant.rigid_body_inverse(qr, qdr, qddr, &mut uff);
+                fc.add_to(qdr, &mut uff);
+            }
             Feedforward::Oracle => {
                 plant.oracle_inverse(qr, qdr, qddr, &mut uff);
             }
@@ -143,6 +181,16 @@ pub fn run_closed_loop(
                 x[NJ..2 * NJ].copy_from_slice(qdr);
                 x[2 * NJ..].copy_from_slice(qddr);
                 m.predict_to(&x, &mut uff);
+            }
+            Feedforward::Residual(m) => {
+                x[..NJ].copy_from_slice(qr);
+                x[NJ..2 * NJ].copy_from_slice(qdr);
+                x[2 * NJ..].copy_from_slice(qddr);
+                m.predict_to(&x, &mut res);
+                plant.rigid_body_inverse(qr, qdr, qddr, &mut uff);
+                for j in 0..NJ {
+                    uff[j] += res[j];
+                }
             }
         }
         out.feedforward_seconds += t0.elapsed().as_secs_f64();
@@ -191,6 +239,8 @@ pub struct Tracking {
     pub rms_command_nm_per_joint: [f64; NJ],
     /// Share of the command's mean square that came from the feedforward.
     pub feedforward_share: f64,
+    /// Control ticks the figures cover (the weight when pooling references).
+    pub ticks: usize,
 }
 
 pub fn tracking(ro: &Rollout, r: &Sampled) -> Tracking {
@@ -224,5 +274,6 @@ pub fn tracking(ro: &Rollout, r: &Sampled) -> Tracking {
         rms_command_nm: (u2.iter().sum::<f64>() / (n * NJ as f64)).sqrt(),
         rms_command_nm_per_joint: std::array::from_fn(|j| (u2[j] / n).sqrt()),
         feedforward_share: if all2 > 0.0 { ff2 / all2 } else { 0.0 },
+        ticks: ro.len(),
     }
 }

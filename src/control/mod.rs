@@ -3,6 +3,7 @@
 //! nominal rigid body, a fitted model, the oracle) → [`Rollout`]. Depends on
 //! `sim`, `data` (movement types) and `learn` (fitted models).
 
+pub mod baselines;
 pub mod closed_loop;
 pub mod reference;
 

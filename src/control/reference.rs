@@ -1,38 +1,46 @@
-//! Evaluation references, sampled at the control rate: a figure-eight of the
-//! end effector (lemniscate of Gerono, see [`crate::data::motion`]) turned into
-//! joints by inverse kinematics, or joint-space sines. Depends on `data`
+//! Evaluation references, sampled at the control rate: a figure-eight or a
+//! circle of the end effector (see [`crate::data::motion`]) turned into joints
+//! by inverse kinematics, minimum-jerk point-to-point moves between random
+//! postures with rests, or joint-space sines. Depends on `data`
 //! (movement types) and `sim` (kinematics).
 
+use rand::Rng as _;
 use serde::Deserialize;
 
 use crate::data::excitation::{Reference, Sine, SineSum};
-use crate::data::generate::{DataSection, GenerateError, GenerateOptions};
-pub use crate::data::motion::{figure8_path, Figure8, ReferenceError, Sampled};
-use crate::sim::arm::NJ;
+pub use crate::data::motion::{figure8_path, point_to_point, Figure8, PathShape, ReferenceError, Sampled};
+use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::plant::{Plant, PlantError};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
-/// `[reference]`: what the arm tracks.
+/// One evaluation reference: `[reference]`, or an entry of
+/// `[[evaluation.references]]` (then `name` is required and unique).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReferenceSection {
-    /// figure8 (end-effector lemniscate of Gerono, by inverse kinematics) or joint_sines.
+    /// Name in reports (`tracking_by_reference.<name>`); default: the kind.
+    pub name: Option<String>,
+    /// figure8 (end-effector lemniscate of Gerono by inverse kinematics),
+    /// circle (end-effector circle/ellipse by inverse kinematics),
+    /// point_to_point (minimum-jerk moves between random postures, with rests)
+    /// or joint_sines.
     pub kind: String,
-    /// Centre of the figure-eight in the base frame, m (default: the end effector at `posture`).
+    /// figure8, circle: centre in the base frame, m (default: the end effector at `posture`).
     pub centre: Option<[f64; 3]>,
-    /// Width of the figure-eight, m.
+    /// figure8, circle: width of the figure (circle: diameter), m.
     pub width: f64,
-    /// Height of the figure-eight, m.
+    /// figure8, circle: height of the figure (circle: diameter), m.
     pub height: f64,
-    /// Orientation (roll, pitch, yaw) of the figure's plane; 0 = the x–z plane, rad.
+    /// figure8, circle: orientation (roll, pitch, yaw) of the figure's plane; 0 = the x–z plane, rad.
     pub plane_rpy: [f64; 3],
-    /// Time of one cycle, s.
+    /// figure8, circle, joint_sines: time of one cycle, s.
     pub period_s: f64,
-    /// Number of cycles.
+    /// figure8, circle, joint_sines: number of cycles.
     pub cycles: f64,
-    /// Smooth start (quintic ramp of the phase rate), s.
+    /// figure8, circle, joint_sines: smooth start (quintic ramp), s.
     pub ramp_s: f64,
-    /// Posture the inverse kinematics is drawn to (null-space term), rad.
+    /// Posture: IK null-space target (figure8, circle), centre (joint_sines),
+    /// first posture and centre of the random ones (point_to_point), rad.
     pub posture: PerJoint,
     /// Damping λ of the damped least squares, m.
     pub ik_damping: f64,
@@ -40,11 +48,24 @@ pub struct ReferenceSection {
     pub amplitude: PerJoint,
     /// joint_sines: frequency per joint, Hz.
     pub frequency_hz: PerJoint,
+    /// point_to_point: number of moves.
+    pub moves: usize,
+    /// point_to_point: duration of one move, s.
+    pub move_s: f64,
+    /// point_to_point: rest before each move and at the end, s.
+    pub rest_s: f64,
+    /// point_to_point: postures are drawn uniformly in `posture` ± `spread`
+    /// (kept 0.05 rad inside the joint limits), rad.
+    pub spread: PerJoint,
+    /// point_to_point: seed of the posture draw (the reference is the same for
+    /// every scenario seed, so seeds vary the training data, not the task).
+    pub seed: u64,
 }
 
 impl Default for ReferenceSection {
     fn default() -> Self {
         ReferenceSection {
+            name: None,
             kind: "figure8".into(),
             centre: None,
             width: 0.24,
@@ -57,36 +78,85 @@ impl Default for ReferenceSection {
             ik_damping: 1e-3,
             amplitude: PerJoint([0.3, 0.15, 0.2, 0.3, 0.3, 0.2, 0.2]),
             frequency_hz: PerJoint([0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55]),
+            moves: 6,
+            move_s: 1.2,
+            rest_s: 0.5,
+            spread: PerJoint([0.6, 0.3, 0.4, 0.4, 0.6, 0.4, 0.4]),
+            seed: 0,
         }
     }
 }
 
+/// The reference kinds.
+pub const KINDS: [&str; 4] = ["figure8", "circle", "point_to_point", "joint_sines"];
+
 impl ReferenceSection {
+    /// The name in reports.
+    pub fn label(&self) -> &str {
+        self.name.as_deref().unwrap_or(&self.kind)
+    }
+
     /// Range checks, keys under `reference.`.
     pub fn check(&self) -> Checked {
+        self.check_at("reference")
+    }
+
+    /// Range checks with keys under `prefix` (e.g. `evaluation.references[1]`).
+    pub fn check_at(&self, prefix: &str) -> Checked {
         let rf = self;
-        if !matches!(rf.kind.as_str(), "figure8" | "joint_sines") {
-            return Err(invalid("reference.kind", format!("expected figure8 or joint_sines, got '{}'", rf.kind)));
+        let k = |name: &str| format!("{prefix}.{name}");
+        if !KINDS.contains(&rf.kind.as_str()) {
+            return Err(invalid(&k("kind"), format!("expected one of {}, got '{}'", KINDS.join(", "), rf.kind)));
         }
-        range("reference.width", rf.width, 0.0, 2.0)?;
-        range("reference.height", rf.height, 0.0, 2.0)?;
-        range("reference.period_s", rf.period_s, 0.1, 1000.0)?;
-        range("reference.cycles", rf.cycles, 0.1, 1000.0)?;
-        range("reference.ramp_s", rf.ramp_s, 0.0, 100.0)?;
-        range("reference.ik_damping", rf.ik_damping, 1e-9, 1.0)?;
-        joints("reference.posture", &rf.posture, -100.0, 100.0)?;
-        joints("reference.amplitude", &rf.amplitude, 0.0, 10.0)?;
-        joints("reference.frequency_hz", &rf.frequency_hz, 0.0, 20.0)?;
+        if let Some(n) = &rf.name {
+            if n.trim().is_empty() || n.contains(['.', '/', '[', ']']) || n.trim() != n {
+                return Err(invalid(
+                    &k("name"),
+                    format!("expected a non-empty name without '.', '/', '[', ']' or outer spaces, got '{n}'"),
+                ));
+            }
+        }
+        range(&k("width"), rf.width, 0.0, 2.0)?;
+        range(&k("height"), rf.height, 0.0, 2.0)?;
+        range(&k("period_s"), rf.period_s, 0.1, 1000.0)?;
+        range(&k("cycles"), rf.cycles, 0.1, 1000.0)?;
+        range(&k("ramp_s"), rf.ramp_s, 0.0, 100.0)?;
+        range(&k("ik_damping"), rf.ik_damping, 1e-9, 1.0)?;
+        joints(&k("posture"), &rf.posture, -100.0, 100.0)?;
+        joints(&k("amplitude"), &rf.amplitude, 0.0, 10.0)?;
+        joints(&k("frequency_hz"), &rf.frequency_hz, 0.0, 20.0)?;
+        if rf.moves == 0 || rf.moves > 1000 {
+            return Err(invalid(&k("moves"), format!("expected 1 to 1000 moves, got {}", rf.moves)));
+        }
+        range(&k("move_s"), rf.move_s, 0.05, 100.0)?;
+        range(&k("rest_s"), rf.rest_s, 0.0, 100.0)?;
+        joints(&k("spread"), &rf.spread, 0.0, 10.0)?;
         for (i, v) in rf.plane_rpy.iter().chain(rf.centre.iter().flatten()).enumerate() {
             if !v.is_finite() {
                 return Err(invalid(
-                    if i < 3 { "reference.plane_rpy" } else { "reference.centre" },
+                    &if i < 3 { k("plane_rpy") } else { k("centre") },
                     format!("value {v} is not finite"),
                 ));
             }
         }
         Ok(())
     }
+}
+
+/// Postures of a point-to-point reference: `posture`, then `moves` draws.
+pub fn point_postures(rf: &ReferenceSection, arm: &SerialArm) -> Vec<[f64; NJ]> {
+    let mut rng = crate::data::rng_for(rf.seed, crate::data::stream::POINT_TO_POINT);
+    let mut out = vec![rf.posture.0];
+    for _ in 0..rf.moves {
+        out.push(std::array::from_fn(|j| {
+            let (lo, hi) = (arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05);
+            let c = rf.posture.0[j];
+            let s = rf.spread.0[j];
+            let v = if s > 0.0 { rng.random_range(c - s..=c + s) } else { c };
+            v.clamp(lo.min(hi), hi.max(lo))
+        }));
+    }
+    out
 }
 
 /// Builds the reference of `[reference]` at the controller rate.
@@ -118,6 +188,7 @@ pub fn build(rf: &ReferenceSection, control_rate_hz: f64, plant: &mut Plant) -> 
             }
             s
         }
+        "point_to_point" => point_to_point(&point_postures(rf, &arm), rf.move_s, rf.rest_s, dt, plant)?,
         _ => figure8_path(&figure8_of(rf, plant)?, plant, dt, None)?,
     };
     // limits
@@ -151,6 +222,7 @@ pub fn figure8_of(rf: &ReferenceSection, plant: &mut Plant) -> Result<Figure8, P
     let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
     plant.fk_jacobian(&rf.posture.0, &mut p, &mut jac)?;
     Ok(Figure8 {
+        shape: if rf.kind == "circle" { PathShape::Circle } else { PathShape::Figure8 },
         centre: rf.centre.unwrap_or(p),
         width: rf.width,
         height: rf.height,
@@ -161,22 +233,4 @@ pub fn figure8_of(rf: &ReferenceSection, plant: &mut Plant) -> Result<Figure8, P
         posture: rf.posture.0,
         ik_damping: rf.ik_damping,
     })
-}
-
-/// Options for [`crate::data::generate::generate`]: `rows` rows from `seed`,
-/// with the figure-eight of `[reference]` as the base of the randomised
-/// figure-eight episodes (when `data.excitation.figure8_fraction` > 0).
-pub fn generate_options(
-    data: &DataSection,
-    rf: &ReferenceSection,
-    plant: &mut Plant,
-    rows: usize,
-    seed: u64,
-) -> Result<GenerateOptions, GenerateError> {
-    let figure8_base = if data.excitation.figure8_fraction > 0.0 {
-        Some(figure8_of(rf, plant).map_err(|source| GenerateError { episode: 0, source })?)
-    } else {
-        None
-    };
-    Ok(GenerateOptions { rows, seed, figure8_base })
 }

@@ -11,7 +11,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::data::motion::{figure8_path, Figure8, Sampled};
+use crate::data::motion::{figure8_path, Figure8, PathShape, Sampled};
 use crate::data::{rng_for, stream, Dataset};
 use crate::sim::arm::NJ;
 use crate::sim::plant::{Plant, PlantError};
@@ -108,28 +108,41 @@ impl DataSection {
     }
 }
 
-/// A figure-eight episode randomised around `base`, or None when the draw
-/// leaves the workspace or the joint bounds (then a multi-sine episode runs).
-fn random_figure8(
-    base: &Figure8,
+/// A task-space figure-eight episode drawn across the workspace from the
+/// seed alone (no evaluation reference enters): its centre is the end
+/// effector at a random posture of the excitation box, its plane orientation
+/// uniform, width 0.08–0.30 m, height 0.05–0.20 m, period 2–6 s. None when the
+/// draw leaves the workspace or the joint bounds (then a multi-sine episode runs).
+fn workspace_figure8(
+    ex: &ExcitationSection,
     rng: &mut ChaCha8Rng,
     plant: &mut Plant,
-    arm: &crate::sim::arm::SerialArm,
     bounds: &[JointBounds; NJ],
     dt: f64,
     episode_s: f64,
 ) -> Option<Sampled> {
-    let mut f = base.clone();
-    f.width *= rng.random_range(0.5..1.5);
-    f.height *= rng.random_range(0.5..1.5);
-    f.period_s *= rng.random_range(0.5..1.5);
-    for c in &mut f.centre {
-        *c += rng.random_range(-0.06..0.06);
-    }
-    for a in &mut f.plane_rpy {
-        *a += rng.random_range(-0.4..0.4);
-    }
-    f.phase_duration_s = episode_s + f.period_s;
+    let arm = plant.arm().clone();
+    let posture: [f64; NJ] = std::array::from_fn(|j| {
+        let half = ex.amplitude.0[j] + ex.centre_jitter.0[j];
+        let v = ex.centre.0[j] + if half > 0.0 { rng.random_range(-half..=half) } else { 0.0 };
+        v.clamp(arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05)
+    });
+    let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
+    plant.fk_jacobian(&posture, &mut p, &mut jac).ok()?;
+    let pi = std::f64::consts::PI;
+    let period_s = rng.random_range(2.0..6.0);
+    let f = Figure8 {
+        shape: PathShape::Figure8,
+        centre: p,
+        width: rng.random_range(0.08..0.30),
+        height: rng.random_range(0.05..0.20),
+        plane_rpy: [rng.random_range(-pi..pi), rng.random_range(-pi / 2.0..pi / 2.0), rng.random_range(-pi..pi)],
+        period_s,
+        phase_duration_s: episode_s + period_s,
+        ramp_s: ex.ramp_s,
+        posture,
+        ik_damping: 1e-3,
+    };
     let s = figure8_path(&f, plant, dt, Some(episode_s)).ok()?;
     for (q, qd) in s.q.iter().zip(&s.qd) {
         for (j, jt) in arm.joints.iter().enumerate() {
@@ -154,9 +167,6 @@ pub struct GenerateError {
 pub struct GenerateOptions {
     pub rows: usize,
     pub seed: u64,
-    /// The figure-eight that `data.excitation.figure8_fraction` of the episodes
-    /// are randomised around (needed only when that fraction is positive).
-    pub figure8_base: Option<Figure8>,
 }
 
 /// Generates `opt.rows` rows. `progress(rows_done, rows_total)` is called after each episode.
@@ -192,19 +202,14 @@ pub fn generate(
     let mut ff = [0.0; NJ];
     let mut u = [0.0; NJ];
     let mut episode = 0u32;
-    let base_f8 = match (&opt.figure8_base, ex.figure8_fraction > 0.0) {
-        (Some(b), true) => Some(b),
-        _ => None,
-    };
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
     while out.len() < opt.rows {
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
-        // with probability figure8_fraction, a randomised task-space figure-eight replaces it
-        let sampled = match &base_f8 {
-            Some(b) if f8_rng.random::<f64>() < ex.figure8_fraction => {
-                random_figure8(b, &mut f8_rng, plant, &arm, &bounds, dt, d.episode_s)
-            }
-            _ => None,
+        // with probability figure8_fraction, a task-space figure-eight drawn across the workspace replaces it
+        let sampled = if ex.figure8_fraction > 0.0 && f8_rng.random::<f64>() < ex.figure8_fraction {
+            workspace_figure8(ex, &mut f8_rng, plant, &bounds, dt, d.episode_s)
+        } else {
+            None
         };
         let at = |tick: usize, q: &mut [f64; NJ], qd: &mut [f64; NJ], qdd: &mut [f64; NJ]| match &sampled {
             Some(s) => {

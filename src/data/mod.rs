@@ -14,7 +14,7 @@ pub mod metrics;
 pub mod motion;
 pub mod split;
 
-pub use split::{split, split_with, Split, SplitKind, TEST_FRACTION, VAL_FRACTION};
+pub use split::{split, split_episodes, split_with, EpisodeSplit, Split, SplitKind, TooFewEpisodes, TEST_FRACTION, VAL_FRACTION};
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -382,6 +382,8 @@ pub mod stream {
     pub const EXCITATION: u64 = 1;
     pub const NOISE: u64 = 2;
     pub const FIGURE8: u64 = 3;
+    pub const POINT_TO_POINT: u64 = 4;
+    pub const EPISODE_SPLIT: u64 = 5;
 }
 
 /// A seeded RNG for one purpose: the same seed and stream give the same numbers.

@@ -76,3 +76,52 @@ pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_frac
         }
     }
 }
+
+/// Too few episodes to hold whole ones out.
+#[derive(Debug, thiserror::Error)]
+#[error("an episode-wise split needs at least 3 episodes (train, validation, test), got {0}; generate more rows or shorter episodes (data.rows, data.episode_s)")]
+pub struct TooFewEpisodes(pub usize);
+
+/// Whole episodes held out: `test_fraction` of the episodes (at least one)
+/// for testing, 5 % of the rest (at least one) for validation, the others for
+/// training — so no test or validation row has a neighbour 10 ms away in the
+/// training part. `episode[i]` is row i's episode id; the assignment is seeded.
+pub fn split_episodes(episode: &[u32], seed: u64, test_fraction: f64) -> Result<EpisodeSplit, TooFewEpisodes> {
+    use rand::seq::SliceRandom;
+    let mut ids: Vec<u32> = episode.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    let e = ids.len();
+    if e < 3 {
+        return Err(TooFewEpisodes(e));
+    }
+    let n_test = ((e as f64 * test_fraction).round() as usize).clamp(1, e - 2);
+    let n_val = (((e - n_test) as f64 * VAL_FRACTION).round() as usize).clamp(1, e - n_test - 1);
+    let mut rng = rng_for(seed, super::stream::EPISODE_SPLIT);
+    ids.shuffle(&mut rng);
+    let mut test_ep = ids[..n_test].to_vec();
+    let mut val_ep = ids[n_test..n_test + n_val].to_vec();
+    test_ep.sort_unstable();
+    val_ep.sort_unstable();
+    let mut split = Split { train: Vec::new(), val: Vec::new(), test: Vec::new() };
+    for (i, ep) in episode.iter().enumerate() {
+        if test_ep.binary_search(ep).is_ok() {
+            split.test.push(i);
+        } else if val_ep.binary_search(ep).is_ok() {
+            split.val.push(i);
+        } else {
+            split.train.push(i);
+        }
+    }
+    Ok(EpisodeSplit { split, test_episodes: test_ep, val_episodes: val_ep, episodes: e })
+}
+
+/// A split by whole episodes and which episodes went where.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EpisodeSplit {
+    pub split: Split,
+    pub test_episodes: Vec<u32>,
+    pub val_episodes: Vec<u32>,
+    /// Episodes in the data.
+    pub episodes: usize,
+}

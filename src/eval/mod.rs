@@ -2,8 +2,11 @@
 //! protocol), the report and thresholds, the Rerun recording and plots. Uses
 //! every stage below it; `report` and `record` only read finished values.
 
+pub mod aggregate;
+pub mod coverage;
 pub mod offline;
 pub mod plot;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod seed;

@@ -34,13 +34,18 @@ impl ThresholdSpec {
     }
 }
 
-/// A number in the report by dotted path.
-pub fn lookup(report: &Value, path: &str) -> Option<f64> {
+/// A value in the report by dotted path.
+pub fn lookup_value<'a>(report: &'a Value, path: &str) -> Option<&'a Value> {
     let mut v = report;
     for part in path.split('.') {
         v = v.get(part)?;
     }
-    v.as_f64()
+    Some(v)
+}
+
+/// A number in the report by dotted path.
+pub fn lookup(report: &Value, path: &str) -> Option<f64> {
+    lookup_value(report, path)?.as_f64()
 }
 
 /// Evaluates `[[thresholds]]`: one result per bound.
@@ -56,16 +61,14 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
                 None => false,
             };
             pass &= ok;
+            let parts: Vec<&str> = t.metric.split('.').collect();
             let note = if value.is_some() {
                 String::new()
+            } else if lookup_value(report, &t.metric).is_some_and(Value::is_null) {
+                "metric is NaN".into()
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
                 "SARCOS evaluation skipped".into()
-            } else if t.metric.starts_with("tracking.")
-                && report["tracking"]
-                    .get(t.metric.split('.').nth(1).unwrap_or(""))
-                    .and_then(|v| v.get("diverged"))
-                    .is_some()
-            {
+            } else if diverged(report, &parts) {
                 "controller diverged".into()
             } else {
                 "no such number in the report".into()
@@ -76,83 +79,216 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
     (out, pass)
 }
 
+/// Whether the controller a tracking/improvement path names diverged.
+fn diverged(report: &Value, parts: &[&str]) -> bool {
+    let c = match parts {
+        ["tracking" | "improvement", c, ..] => Some(*c),
+        ["tracking_by_reference", r, c, ..] => {
+            return report["tracking_by_reference"][r][c].get("diverged").is_some();
+        }
+        _ => None,
+    };
+    c.is_some_and(|c| report["tracking"][c].get("diverged").is_some())
+}
+
+/// Number fields of a tracking entry.
+pub const TRACKING_FIELDS: [&str; 8] = [
+    "rmse_rad",
+    "max_abs_rad",
+    "ee_rmse_mm",
+    "ee_max_mm",
+    "rms_command_nm",
+    "feedforward_share",
+    "ticks",
+    "seeds_diverged",
+];
+/// Improvement keys.
+pub const IMPROVEMENT_FIELDS: [&str; 6] =
+    ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based", "oracle_ratio"];
+/// Coverage keys.
+pub const COVERAGE_FIELDS: [&str; 7] = [
+    "nn_distance_median",
+    "nn_distance_p95",
+    "held_out_median",
+    "held_out_p95",
+    "speed_ratio",
+    "acceleration_ratio",
+    "samples",
+];
+
+/// Checks before a run that a threshold's dotted path can match a number of
+/// the report: known section, controller, reference and field names (a field
+/// may end in `_std` or `_worst`). `controllers` and `models` list the names
+/// the run will have, `references` the evaluation references.
+pub fn validate_metric(metric: &str, controllers: &[String], models: &[String], references: &[String]) -> Result<(), String> {
+    let parts: Vec<&str> = metric.split('.').collect();
+    let field_ok = |f: &str, known: &[&str]| {
+        let base = f.strip_suffix("_std").or_else(|| f.strip_suffix("_worst")).unwrap_or(f);
+        known.contains(&base)
+    };
+    let one_of = |what: &str, v: &str, list: &[String]| {
+        if list.iter().any(|x| x == v) {
+            Ok(())
+        } else {
+            Err(format!("`{metric}`: no {what} '{v}' in this run (expected one of {})", list.join(", ")))
+        }
+    };
+    let field = |f: &str, known: &[&str]| {
+        if field_ok(f, known) {
+            Ok(())
+        } else {
+            Err(format!(
+                "`{metric}`: unknown field '{f}' (expected one of {}, optionally with _std or _worst)",
+                known.join(", ")
+            ))
+        }
+    };
+    let mut offline_models: Vec<String> = models.to_vec();
+    offline_models.extend(["rigid_body".to_string(), "rigid_body_friction".to_string()]);
+    match parts.as_slice() {
+        ["tracking", c, f] => one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS)),
+        ["tracking_by_reference", r, c, f] => {
+            one_of("reference", r, references)?;
+            one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS))
+        }
+        ["improvement", c, f] => one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS)),
+        ["offline", "sim", m, f] => one_of("model", m, &offline_models).and(field(f, &["nmse_mean"])),
+        ["offline", "sarcos", m, f] => one_of("model", m, models).and(field(f, &["nmse_mean"])),
+        ["offline", "reference", r, m, f] => {
+            one_of("reference", r, references)?;
+            one_of("model", m, &offline_models).and(field(f, &["nmse_mean"]))
+        }
+        ["coverage", r, f] => one_of("reference", r, references).and(field(f, &COVERAGE_FIELDS)),
+        ["timing_s", ..] | ["loop_timing", ..] | ["identified", ..] | ["seeds", ..] => Ok(()),
+        _ => Err(format!(
+            "`{metric}`: expected tracking.<controller>.<field>, tracking_by_reference.<reference>.<controller>.<field>, improvement.<model>.<field>, offline.{{sim,sarcos}}.<model>.nmse_mean, offline.reference.<reference>.<model>.nmse_mean or coverage.<reference>.<field>"
+        )),
+    }
+}
+
 fn num(v: &Value) -> String {
     v.as_f64().map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into())
+}
+
+fn fmt(v: &Value, digits: usize) -> String {
+    v.as_f64().map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "-".into())
+}
+
+/// The controllers in report order (by role).
+fn controllers(report: &Value) -> Vec<String> {
+    report["controllers"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
+        .unwrap_or_default()
 }
 
 /// The stdout table.
 pub fn table(report: &Value) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
+    let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
+    let refs: Vec<String> = report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    let names = controllers(report);
     let _ = writeln!(
         s,
-        "closed-loop tracking ({} reference, {:.1} s):",
-        report["reference"]["kind"].as_str().unwrap_or(""),
-        report["reference"]["duration_s"].as_f64().unwrap_or(0.0)
+        "closed-loop tracking, pooled over {} reference{} ({}), {seeds} seed{} ({}): mean ± std over seeds, worst seed",
+        refs.len(),
+        if refs.len() == 1 { "" } else { "s" },
+        refs.join(", "),
+        if seeds == 1 { "" } else { "s" },
+        report["seeds"]["list"].as_array().map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
     );
     let _ = writeln!(
         s,
-        "{:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
-        "controller", "RMSE [rad]", "max [rad]", "EE RMSE [mm]", "RMS u [N m]", "vs pd", "vs rigid"
+        "{:<26} {:>20} {:>10} {:>13} {:>8} {:>20} {:>9}",
+        "controller", "RMSE [rad]", "worst", "EE RMSE [mm]", "vs pd", "vs best model-based", "worst"
     );
-    if let Some(t) = report["tracking"].as_object() {
-        for (name, v) in t {
-            if v.get("diverged").is_some() {
-                let _ = writeln!(
-                    s,
-                    "{name:<16} diverged at t = {:.3} s: {}",
-                    v["diverged_at_s"].as_f64().unwrap_or(0.0),
-                    v["message"].as_str().unwrap_or("")
-                );
-                continue;
-            }
-            let imp = &report["improvement"][name];
+    for name in &names {
+        let v = &report["tracking"][name];
+        if v.get("diverged").is_some() {
             let _ = writeln!(
                 s,
-                "{name:<16} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
-                num(&v["rmse_rad"]),
-                num(&v["max_abs_rad"]),
-                v["ee_rmse_mm"].as_f64().map(|x| format!("{x:.2}")).unwrap_or_default(),
-                v["rms_command_nm"].as_f64().map(|x| format!("{x:.2}")).unwrap_or_default(),
-                imp.get("over_pd").map(|x| format!("{:.2}×", x.as_f64().unwrap_or(0.0))).unwrap_or_default(),
-                imp.get("over_rigid_body").map(|x| format!("{:.2}×", x.as_f64().unwrap_or(0.0))).unwrap_or_default(),
+                "{name:<26} diverged{}: {}",
+                v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
+                v["message"].as_str().unwrap_or("")
             );
+            continue;
         }
+        let imp = &report["improvement"][name];
+        let ratio = |k: &str| imp.get(k).and_then(Value::as_f64).map(|x| format!("{x:.2}×")).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{name:<26} {:>20} {:>10} {:>13} {:>8} {:>20} {:>9}",
+            format!("{} ± {}", fmt(&v["rmse_rad"], 4), fmt(&v["rmse_rad_std"], 4)),
+            fmt(&v["rmse_rad_worst"], 4),
+            fmt(&v["ee_rmse_mm"], 2),
+            ratio("over_pd"),
+            ratio("over_best_model_based"),
+            ratio("over_best_model_based_worst"),
+        );
     }
-    let _ = writeln!(s, "offline torque nMSE [%]:");
-    let _ = writeln!(s, "{:<16} {:>14} {:>14}", "model", "simulated", "SARCOS");
-    if let Some(m) = report["offline"]["sim"].as_object() {
-        for (name, v) in m {
-            let sar = &report["offline"]["sarcos"];
-            let sv = if sar.is_string() {
-                "skipped".to_string()
-            } else {
-                sar[name]["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_else(|| "-".into())
-            };
-            let _ = writeln!(
-                s,
-                "{name:<16} {:>14} {:>14}",
-                v["nmse_mean"].as_f64().map(|x| format!("{x:.3}")).unwrap_or_default(),
-                sv
-            );
+    let _ = writeln!(s, "RMSE [rad] per reference (mean over seeds):");
+    let _ = write!(s, "{:<26}", "controller");
+    for r in &refs {
+        let _ = write!(s, " {r:>16}");
+    }
+    let _ = writeln!(s);
+    for name in &names {
+        let _ = write!(s, "{name:<26}");
+        for r in &refs {
+            let v = &report["tracking_by_reference"][r][name];
+            let cell = if v.get("diverged").is_some() { "diverged".to_string() } else { fmt(&v["rmse_rad"], 4) };
+            let _ = write!(s, " {cell:>16}");
         }
+        let _ = writeln!(s);
     }
-    if let Some(msg) = report["offline"]["sarcos"].as_str() {
+    let _ = writeln!(s, "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed):");
+    let _ = writeln!(s, "{:<26} {:>16} {:>16}", "model", "simulated", "SARCOS");
+    let sar = &report["offline"]["sarcos"];
+    for name in names.iter().filter(|n| report["offline"]["sim"].get(n.as_str()).is_some()) {
+        let v = &report["offline"]["sim"][name];
+        let sv = if sar.is_string() { "skipped".to_string() } else { fmt(&sar[name]["nmse_mean"], 3) };
+        let _ = writeln!(
+            s,
+            "{name:<26} {:>16} {:>16}",
+            format!("{} ± {}", fmt(&v["nmse_mean"], 3), fmt(&v["nmse_mean_std"], 3)),
+            sv
+        );
+    }
+    if let Some(msg) = sar.as_str() {
         let _ = writeln!(s, "SARCOS: {msg}");
     }
-    if let Some(th) = report["thresholds"].as_array() {
-        if !th.is_empty() {
+    let _ = writeln!(
+        s,
+        "coverage: distance to the nearest training row (standardised inputs), median / 95th percentile; held-out training episodes for comparison; peak speed over the training data's:"
+    );
+    let _ = writeln!(s, "{:<26} {:>16} {:>16} {:>12}", "reference", "reference", "held-out", "speed ratio");
+    for r in &refs {
+        let c = &report["coverage"][r];
+        let _ = writeln!(
+            s,
+            "{r:<26} {:>16} {:>16} {:>12}",
+            format!("{} / {}", fmt(&c["nn_distance_median"], 2), fmt(&c["nn_distance_p95"], 2)),
+            format!("{} / {}", fmt(&c["held_out_median"], 2), fmt(&c["held_out_p95"], 2)),
+            fmt(&c["speed_ratio"], 2)
+        );
+    }
+    match report["thresholds"].as_array() {
+        Some(th) if !th.is_empty() => {
             let _ = writeln!(s, "thresholds:");
+            for t in th {
+                let _ = writeln!(
+                    s,
+                    "  {} {}  (value {}{})",
+                    if t["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" },
+                    t["name"].as_str().unwrap_or(""),
+                    num(&t["value"]),
+                    t["note"].as_str().filter(|n| !n.is_empty()).map(|n| format!(", {n}")).unwrap_or_default()
+                );
+            }
         }
-        for t in th {
-            let _ = writeln!(
-                s,
-                "  {} {}  (value {}{})",
-                if t["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" },
-                t["name"].as_str().unwrap_or(""),
-                num(&t["value"]),
-                t["note"].as_str().filter(|n| !n.is_empty()).map(|n| format!(", {n}")).unwrap_or_default()
-            );
+        _ => {
+            let _ = writeln!(s, "thresholds: none (this scenario gates nothing)");
         }
     }
     s
@@ -161,14 +297,28 @@ pub fn table(report: &Value) -> String {
 /// report.md
 pub fn markdown(report: &Value) -> String {
     let mut s = format!(
-        "# harness run: {}\n\nseed {}, harness {}, MuJoCo {}\n\n```\n",
+        "# harness run: {}\n\nseed {} ({} seed(s)), harness {}, MuJoCo {}\n\n```\n",
         report["scenario"].as_str().unwrap_or(""),
         report["seed"],
+        report["seeds"]["count"],
         report["versions"]["harness"].as_str().unwrap_or(""),
         report["versions"]["mujoco"].as_str().unwrap_or("")
     );
     s.push_str(&table(report));
-    s.push_str("```\n\n## Time per stage (s)\n\n| stage | seconds |\n| --- | --- |\n");
+    s.push_str("```\n\n## Identified friction and deadzone compensation (rigid_body_friction, mean over seeds)\n\n");
+    let id = &report["identified"]["rigid_body_friction"];
+    s.push_str("| joint | viscous [N m s/rad] | Coulomb [N m] | deadzone [N m] | offset [N m] |\n| --- | --- | --- | --- | --- |\n");
+    for j in 0..7 {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            j + 1,
+            fmt(&id["viscous"][j], 3),
+            fmt(&id["coulomb"][j], 3),
+            fmt(&id["deadzone"][j], 3),
+            fmt(&id["offset"][j], 3)
+        ));
+    }
+    s.push_str("\n## Time per stage (s, summed over seeds)\n\n| stage | seconds |\n| --- | --- |\n");
     if let Some(t) = report["timing_s"].as_object() {
         for (k, v) in t {
             s.push_str(&format!("| {k} | {:.2} |\n", v.as_f64().unwrap_or(0.0)));

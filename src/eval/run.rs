@@ -1,5 +1,6 @@
-//! `harness run`: plan → arm → training data → fitted models → closed-loop
-//! tracking of the reference with every controller → report, thresholds.
+//! `harness run`: plan → evaluation suite → per seed (training data, fitted
+//! models, closed-loop tracking of every reference by every controller) →
+//! aggregate over seeds → report, thresholds.
 //! Uses every stage below it; owns `[evaluation]` and `[output]`.
 
 use std::collections::BTreeMap;
@@ -10,24 +11,31 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::control::closed_loop::ControllerSection;
-use crate::control::reference::{generate_options, ReferenceSection};
-use crate::control::{run_closed_loop, tracking, Feedforward, Rollout};
-use crate::data::generate::{generate, rigid_body_nmse, DataSection};
-use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
-use crate::data::{self, split_with, Dataset, SplitKind};
+use crate::control::reference::{build, ReferenceSection, Sampled};
+use crate::control::Rollout;
+use crate::data::generate::DataSection;
+use crate::data::{self, Dataset};
+use crate::eval::aggregate::aggregate;
 use crate::eval::record::Recorder;
 use crate::eval::report::{check_thresholds, markdown, ThresholdSpec};
+use crate::eval::seed::{controller_names, learned, run_seed, SeedOutcome};
 use crate::learn::params::ModelsSection;
-use crate::learn::{FitData, FittedModel, ModelKind, ProgressFn};
-use crate::sim::arm::{SerialArm, NJ};
+use crate::learn::ProgressFn;
+use crate::sim::arm::SerialArm;
 use crate::sim::plant::{Plant, PlantConfig};
-use crate::sim::settings::{range, Checked};
+use crate::sim::settings::{invalid, range, Checked};
 
-/// `[evaluation]`: offline scores next to the closed loop.
+/// `[evaluation]`: the evaluation suite, the seeds and the offline scores.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvaluationSection {
-    /// Share of the generated rows held out for the offline sim nMSE (random split).
+    /// `[[evaluation.references]]`: the named references every controller
+    /// tracks (each a `[reference]` table with a `name`). Empty: `[reference]` alone.
+    pub references: Vec<ReferenceSection>,
+    /// How many seeds the whole pipeline (data, fits, closed loop) runs with:
+    /// the scenario's `seed`, `seed + 1`, …; reports give mean, std and worst.
+    pub seeds: usize,
+    /// Share of the generated episodes held out (whole) for the offline sim nMSE.
     pub sim_test_fraction: f64,
     /// Fit and score every model on one paper-protocol split of the SARCOS data when it is found.
     pub sarcos: bool,
@@ -35,14 +43,28 @@ pub struct EvaluationSection {
 
 impl Default for EvaluationSection {
     fn default() -> Self {
-        EvaluationSection { sim_test_fraction: 0.1, sarcos: true }
+        EvaluationSection { references: Vec::new(), seeds: 1, sim_test_fraction: 0.1, sarcos: true }
     }
 }
 
 impl EvaluationSection {
     /// Range checks, keys under `evaluation.`.
     pub fn check(&self) -> Checked {
-        range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)
+        range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(invalid("evaluation.seeds", format!("expected 1 to 1000 seeds, got {}", self.seeds)));
+        }
+        for (i, r) in self.references.iter().enumerate() {
+            let key = format!("evaluation.references[{i}]");
+            let Some(name) = &r.name else {
+                return Err(invalid(&key, "every evaluation reference needs a `name`"));
+            };
+            r.check_at(&key)?;
+            if self.references[..i].iter().any(|o| o.name.as_deref() == Some(name)) {
+                return Err(invalid(&format!("{key}.name"), format!("the name '{name}' is used twice")));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -75,7 +97,10 @@ pub struct RunPlan<'a> {
     pub seed: u64,
     pub plant: PlantConfig,
     pub data: &'a DataSection,
-    pub reference: &'a ReferenceSection,
+    /// The evaluation suite (at least one reference, names unique).
+    pub references: Vec<ReferenceSection>,
+    /// The seeds to run (the scenario's seed first).
+    pub seeds: Vec<u64>,
     pub controller: &'a ControllerSection,
     pub models: &'a ModelsSection,
     pub evaluation: &'a EvaluationSection,
@@ -124,13 +149,10 @@ fn stage(quiet: bool, msg: &str) {
     }
 }
 
-/// Runs a scenario end to end. `progress` receives training progress.
-pub fn run(
-    plan: &RunPlan,
-    arm: &SerialArm,
-    opt: &RunOptions,
-    progress: Option<ProgressFn>,
-) -> anyhow::Result<RunOutcome> {
+/// Runs a plan end to end: every seed (in parallel where cores allow; the
+/// numbers do not depend on it), then the aggregate, thresholds and files.
+/// `progress` receives training progress.
+pub fn run(plan: &RunPlan, arm: &SerialArm, opt: &RunOptions, progress: Option<ProgressFn>) -> anyhow::Result<RunOutcome> {
     use anyhow::Context as _;
     let t_all = Instant::now();
     let dir = run_dir(plan, opt)?;
@@ -161,192 +183,84 @@ pub fn run(
     if let Some(r) = &recorder {
         r.text(crate::eval::record::DOC_SCENARIO, plan.text, false)?;
     }
-    let mut timing: BTreeMap<String, f64> = BTreeMap::new();
-    let kinds: Vec<ModelKind> = plan.models.fit.clone();
     let q = opt.quiet;
 
-    // 1. plant and reference (an unreachable reference fails here, before any work)
+    // 1. the evaluation suite (an unreachable reference fails here, before any work)
     let t = Instant::now();
     let mut plant = Plant::new(arm, plan.plant.clone())?;
-    let reference = crate::control::reference::build(plan.reference, plan.controller.control_rate_hz, &mut plant)
-        .with_context(|| format!("reference of {}", plan.source.display()))?;
-    timing.insert("reference".into(), t.elapsed().as_secs_f64());
-    stage(
-        q,
-        &format!(
-            "[1/5] reference: {} with {} samples ({:.1} s)",
-            plan.reference.kind,
-            reference.len(),
-            reference.duration()
-        ),
-    );
-
-    // 2. training data
-    let t = Instant::now();
-    stage(q, &format!("[2/5] generating {} rows of training data", plan.data.rows));
-    let gen_opt = generate_options(plan.data, plan.reference, &mut plant, plan.data.rows, plan.seed)?;
-    let ds = generate(plan.data, &mut plant, &gen_opt, &mut |_, _| {})
-        .with_context(|| format!("generating data for {}", plan.source.display()))?;
-    ds.write_csv(&tmp.path().join("train.csv"))?;
-    timing.insert("generate".into(), t.elapsed().as_secs_f64());
-    let rb = rigid_body_nmse(&mut plant, &ds);
-
-    // 3. fit on the simulated data; offline nMSE on its held-out rows
-    let sp = split_with(ds.len(), SplitKind::Random, plan.seed, 0, plan.evaluation.sim_test_fraction);
-    let fd = FitData::new(&ds, &sp.train, &sp.val);
-    let test = ds.subset(&sp.test);
-    let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
-    let var = variance_per_joint(&train_y);
-    std::fs::create_dir_all(tmp.path().join("models"))?;
-    let mut models: Vec<(ModelKind, FittedModel)> = Vec::new();
-    let mut sim = serde_json::Map::new();
-    for (i, &k) in kinds.iter().enumerate() {
-        stage(q, &format!("[3/5] fitting {} on {} simulated rows ({}/{})", k, fd.n(), i + 1, kinds.len()));
-        let t = Instant::now();
-        let m = FittedModel::fit(&plan.models.params(k), &fd, plan.seed, progress)
-            .with_context(|| format!("fitting {k}"))?;
-        timing.insert(format!("fit.{k}"), t.elapsed().as_secs_f64());
-        let pred = m.predict_dataset(&test);
-        if let Some(r) = &recorder {
-            r.offline("sim", k.name(), &arm.joint_names(), &test.targets, &pred)?;
-        }
-        let nmse = nmse_percent(&pred, &test.targets, &var);
-        sim.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
-        crate::learn::file::save(&m, &tmp.path().join("models").join(format!("{k}.model")))?;
-        models.push((k, m));
+    let mut references: Vec<(String, Sampled)> = Vec::new();
+    for rf in &plan.references {
+        let name = rf.label().to_string();
+        let r = build(rf, plan.controller.control_rate_hz, &mut plant)
+            .with_context(|| format!("evaluation reference '{name}' of {}", plan.source.display()))?;
+        stage(q, &format!("reference {name}: {} with {} samples ({:.1} s)", rf.kind, r.len(), r.duration()));
+        references.push((name, r));
     }
-    sim.insert("rigid_body".into(), json!({"nmse_mean": mean(&rb), "nmse_per_joint": rb}));
-
-    // 4. offline on SARCOS: one paper-protocol split
-    let sarcos = match (&sarcos_path, plan.evaluation.sarcos) {
-        (Some(p), true) => {
-            let sds = Dataset::from_path(p)?;
-            let sp = data::split(sds.len(), SplitKind::Random, plan.seed, 0);
-            let sfd = FitData::new(&sds, &sp.train, &sp.val);
-            let stest = sds.subset(&sp.test);
-            let ty: Vec<f64> = sp.train.iter().flat_map(|&i| sds.target(i).to_vec()).collect();
-            let svar = variance_per_joint(&ty);
-            let mut m = serde_json::Map::new();
-            for (i, &k) in kinds.iter().enumerate() {
-                stage(q, &format!("[4/5] fitting {k} on {} SARCOS rows ({}/{})", sfd.n(), i + 1, kinds.len()));
-                let t = Instant::now();
-                let fm = FittedModel::fit(&plan.models.params(k), &sfd, plan.seed, progress)
-                    .with_context(|| format!("fitting {k} on {}", p.display()))?;
-                timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
-                let pred = fm.predict_dataset(&stest);
-                if let Some(r) = &recorder {
-                    r.offline("sarcos", k.name(), &crate::sim::arm::SARCOS_JOINTS, &stest.targets, &pred)?;
-                }
-                let nmse = nmse_percent(&pred, &stest.targets, &svar);
-                m.insert(k.name().into(), json!({"nmse_mean": mean(&nmse), "nmse_per_joint": nmse}));
-            }
-            m.insert("file".into(), json!(p.display().to_string()));
-            Value::Object(m)
-        }
-        (None, true) => json!(match &sarcos_missing {
-            Some(e) => format!("skipped: {e}"),
-            None => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
-        }),
-        (_, false) => json!("skipped: evaluation.sarcos = false"),
+    let t_ref = t.elapsed().as_secs_f64();
+    let sarcos_ds = match (&sarcos_path, plan.evaluation.sarcos) {
+        (Some(p), true) => Some(Dataset::from_path(p)?),
+        _ => None,
     };
 
-    // feedforward along the reference against the oracle's (the exact command)
-    let mut oracle_ff = Vec::with_capacity(reference.len() * NJ);
-    let mut rb_ff = Vec::with_capacity(reference.len() * NJ);
-    let mut u = [0.0; NJ];
-    for k in 0..reference.len() {
-        plant.oracle_inverse(&reference.q[k], &reference.qd[k], &reference.qdd[k], &mut u);
-        oracle_ff.extend_from_slice(&u);
-        plant.rigid_body_inverse(&reference.q[k], &reference.qd[k], &reference.qdd[k], &mut u);
-        rb_ff.extend_from_slice(&u);
-    }
-    let ovar = variance_per_joint(&oracle_ff);
-    let mut along = serde_json::Map::new();
-    let rbn = nmse_percent(&rb_ff, &oracle_ff, &ovar);
-    along.insert("rigid_body".into(), json!({"nmse_mean": mean(&rbn), "nmse_per_joint": rbn}));
-    for (k, m) in &models {
-        let mut pred = Vec::with_capacity(oracle_ff.len());
-        let mut x = [0.0; 3 * NJ];
-        for i in 0..reference.len() {
-            x[..NJ].copy_from_slice(&reference.q[i]);
-            x[NJ..2 * NJ].copy_from_slice(&reference.qd[i]);
-            x[2 * NJ..].copy_from_slice(&reference.qdd[i]);
-            m.predict_to(&x, &mut u);
-            pred.extend_from_slice(&u);
+    // 2. every seed: data, fits, offline scores, closed loop
+    let n = plan.seeds.len();
+    let workers = n.min(crate::learn::default_threads()).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut outcomes: Vec<Option<anyhow::Result<SeedOutcome>>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if i >= n {
+                            break;
+                        }
+                        let rec = if i == 0 { recorder.as_ref() } else { None };
+                        let o =
+                            run_seed(plan, arm, plan.seeds[i], &references, sarcos_ds.as_ref(), rec, q, progress);
+                        done.push((i, o));
+                    }
+                    done
+                })
+            })
+            .collect();
+        for h in handles {
+            for (i, o) in h.join().expect("a seed's thread panicked") {
+                outcomes[i] = Some(o);
+            }
         }
-        let nm = nmse_percent(&pred, &oracle_ff, &ovar);
-        along.insert(k.name().into(), json!({"nmse_mean": mean(&nm), "nmse_per_joint": nm}));
+    });
+    let mut seeds: Vec<SeedOutcome> = Vec::with_capacity(n);
+    for o in outcomes {
+        seeds.push(o.expect("every seed ran")?);
     }
 
-    // 5. closed loop
-    let kp = plan.controller.kp.0;
-    let kd = plan.controller.kd.0;
-    let substeps = (1.0 / (plan.controller.control_rate_hz * plan.plant.timestep)).round() as usize;
-    let mut controllers: Vec<(String, Feedforward)> = Vec::new();
-    for b in &plan.controller.baselines {
-        let ff = match b.as_str() {
-            "pd" => Feedforward::None,
-            "rigid_body" => Feedforward::RigidBody,
-            _ => Feedforward::Oracle,
-        };
-        controllers.push((b.clone(), ff));
+    // 3. aggregate over seeds
+    let per_seed: Vec<&Value> = seeds.iter().map(|s| &s.values).collect();
+    let part = |key: &str, smaller_is_worse: bool| {
+        let v: Vec<&Value> = per_seed.iter().map(|s| &s[key]).collect();
+        aggregate(&v, smaller_is_worse)
+    };
+    let mut offline = part("offline", false);
+    if sarcos_ds.is_none() {
+        offline["sarcos"] = json!(match (&sarcos_missing, plan.evaluation.sarcos) {
+            (_, false) => "skipped: evaluation.sarcos = false".to_string(),
+            (Some(e), true) => format!("skipped: {e}"),
+            (None, true) => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
+        });
+    } else if let Some(p) = &sarcos_path {
+        offline["sarcos"]["file"] = json!(p.display().to_string());
     }
-    for (k, m) in &models {
-        controllers.push((k.name().to_string(), Feedforward::Model(m)));
-    }
-    let mut rollouts = Vec::new();
-    let mut track = serde_json::Map::new();
-    let mut loop_timing = serde_json::Map::new();
-    for (i, (name, ff)) in controllers.iter().enumerate() {
-        stage(q, &format!("[5/5] closed loop: {name} ({}/{})", i + 1, controllers.len()));
-        let t = Instant::now();
-        let ro = run_closed_loop(&mut plant, &reference, &kp, &kd, ff, substeps, name);
-        timing.insert(format!("rollout.{name}"), t.elapsed().as_secs_f64());
-        if let Some(r) = &recorder {
-            let t = Instant::now();
-            r.rollout(arm, &ro, &reference)?;
-            *timing.entry("recording".into()).or_insert(0.0) += t.elapsed().as_secs_f64();
-        }
-        let tr = tracking(&ro, &reference);
-        let mut v = serde_json::to_value(&tr)?;
-        if let Some((at, msg)) = &ro.diverged {
-            v = json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()});
-        }
-        track.insert(name.clone(), v);
-        let sim_s = (ro.len().max(1) as f64) * reference.dt;
-        loop_timing.insert(
-            name.clone(),
-            json!({
-                "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
-                "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
-                "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
-            }),
-        );
-        rollouts.push(ro);
-    }
-    // improvements: RMSE ratios (bigger is better)
-    let rmse = |name: &str| track.get(name).and_then(|v| v.get("rmse_rad")).and_then(Value::as_f64);
-    let mut improvement = serde_json::Map::new();
-    for (k, _) in &models {
-        let mut e = serde_json::Map::new();
-        if let Some(me) = rmse(k.name()) {
-            for (base, key) in [("pd", "over_pd"), ("rigid_body", "over_rigid_body")] {
-                if let Some(b) = rmse(base) {
-                    e.insert(key.into(), json!(b / me));
-                }
-            }
-            if let Some(o) = rmse("oracle") {
-                e.insert("oracle_ratio".into(), json!(me / o));
-            }
-        }
-        improvement.insert(k.name().into(), Value::Object(e));
-    }
-    for (base, key) in [("pd", "over_pd")] {
-        if let (Some(b), Some(r)) = (rmse(base), rmse("rigid_body")) {
-            improvement.insert("rigid_body".into(), json!({ key: b / r }));
+    let mut timing: BTreeMap<String, f64> = BTreeMap::new();
+    timing.insert("reference".into(), t_ref);
+    for s in &seeds {
+        for (k, v) in &s.timing {
+            *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
-    timing.insert("total".into(), t_all.elapsed().as_secs_f64());
+    let first = &seeds[0];
     let mut report = json!({
         "scenario": plan.name,
         "scenario_file": plan.source.display().to_string(),
@@ -354,23 +268,49 @@ pub fn run(
         "versions": {
             "harness": crate::VERSION,
             "mujoco": crate::sim::mujoco::version_string(),
-                        "libsvm": crate::learn::libsvm::version(),
+            "libsvm": crate::learn::libsvm::version(),
             "rerun": crate::eval::record::RERUN_VERSION,
         },
-        "reference": {"kind": plan.reference.kind, "duration_s": reference.duration(), "samples": reference.len()},
-        "data": {"rows": ds.len(), "train_rows": fd.n(), "validation_rows": fd.nv(), "test_rows": test.len()},
-        "tracking": track,
-        "improvement": improvement,
-                "offline": {"sim": sim, "sarcos": sarcos, "reference": along},
-        "loop_timing": loop_timing,
-        "timing_s": timing,
+        "references": references.iter().zip(&plan.references).map(|((name, r), rf)| {
+            (name.clone(), json!({"kind": rf.kind, "duration_s": r.duration(), "samples": r.len()}))
+        }).collect::<serde_json::Map<_, _>>(),
+        "split": {
+            "kind": "episodes",
+            "note": "the offline sim test set and the early-stopping validation set are whole held-out episodes of the generated data",
+            "test_fraction": plan.evaluation.sim_test_fraction,
+        },
+        "controllers": controller_names(&plan.controller.baselines, &learned(plan)),
+        "data": first.values["data"],
+        "tracking": part("tracking", false),
+        "tracking_by_reference": part("tracking_by_reference", false),
+        "improvement": part("improvement", true),
+        "offline": offline,
+        "coverage": part("coverage", false),
+        "identified": part("identified", false),
+        "seeds": {
+            "count": n,
+            "list": plan.seeds,
+            "runs": per_seed,
+        },
+        "loop_timing": first.loop_timing,
     });
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);
+    timing.insert("total".into(), t_all.elapsed().as_secs_f64());
+    report["timing_s"] = json!(timing);
+
+    // 4. files: the first seed's data and models, the report
+    let t = Instant::now();
+    first.data.write_csv(&tmp.path().join("train.csv"))?;
+    std::fs::create_dir_all(tmp.path().join("models"))?;
+    for (name, m) in &first.models {
+        crate::learn::file::save(m, &tmp.path().join("models").join(format!("{name}.model")))?;
+    }
     if let Some(r) = recorder {
-        let t = Instant::now();
-        r.reference(&reference)?;
+        if let Some((_, r0)) = references.first() {
+            r.reference(r0)?;
+        }
         for t in &results {
             let ok = t["pass"].as_bool() == Some(true);
             r.event(
@@ -385,13 +325,16 @@ pub fn run(
         }
         r.text(crate::eval::record::DOC_REPORT, &markdown(&report), true)?;
         r.finish()?;
-        *timing.entry("recording".into()).or_insert(0.0) += t.elapsed().as_secs_f64();
-        report["timing_s"]["recording"] = json!(timing["recording"]);
+        report["timing_s"]["recording"] =
+            json!(timing.get("recording").copied().unwrap_or(0.0) + t.elapsed().as_secs_f64());
     }
     if let Some(p) = &rrd_final {
-        report["recording"] = json!({"path": p.display().to_string(), "rerun": crate::eval::record::RERUN_VERSION});
+        report["recording"] = json!({
+            "path": p.display().to_string(),
+            "rerun": crate::eval::record::RERUN_VERSION,
+            "contents": "the first seed's rollouts on the first evaluation reference",
+        });
     }
-    // files
     let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
         data::write_atomic(&tmp.path().join(name), bytes).map_err(|m| anyhow::anyhow!("{m}: {name}"))
     };
@@ -408,5 +351,6 @@ pub fn run(
     } else {
         std::fs::rename(&tmp_path, &dir).with_context(|| format!("cannot move the run into {}", dir.display()))?;
     }
+    let rollouts = seeds.into_iter().next().map(|s| s.rollouts).unwrap_or_default();
     Ok(RunOutcome { report, dir, pass, rollouts })
 }

@@ -286,6 +286,9 @@ impl ModelParams {
 pub struct ModelsSection {
     /// The model kinds `harness run` fits and puts into the loop.
     pub fit: Vec<ModelKind>,
+    /// Also fit each kind as a residual over the nominal rigid-body model
+    /// (`<kind>_residual`: learns u − τ_RB, feedforward τ_RB + model).
+    pub residual: bool,
     pub linear: LinearParams,
     pub rbf: RbfParams,
     pub svr: SvrParams,
@@ -299,6 +302,7 @@ impl Default for ModelsSection {
     fn default() -> Self {
         ModelsSection {
             fit: vec![ModelKind::Linear, ModelKind::Tucker, ModelKind::Parafac],
+            residual: true,
             linear: LinearParams::default(),
             rbf: RbfParams::default(),
             svr: SvrParams::default(),
