@@ -1,4 +1,5 @@
-//! `harness run`: the main job through the binary, its report, thresholds and exit codes.
+//! `harness run`: the main job through the binary, its report, the evaluation
+//! protocol (suite, episode splits, baselines, seeds), thresholds and exit codes.
 
 use crate::common::*;
 
@@ -6,15 +7,41 @@ fn ci_scenario() -> std::path::PathBuf {
     root().join("scenarios/ci.toml")
 }
 
-/// A copy of ci.toml with `extra` appended and its paths made absolute.
-fn variant(dir: &std::path::Path, name: &str, edit: &dyn Fn(String) -> String) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(ci_scenario())
+/// A copy of a shipped scenario with `edit` applied and its paths made absolute.
+fn variant_of(
+    src: &std::path::Path,
+    dir: &std::path::Path,
+    name: &str,
+    edit: &dyn Fn(String) -> String,
+) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(src)
         .unwrap()
-        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()));
+        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()))
+        .replace("path = \"../../shared/data/sarcos\"", &format!("path = {:?}", sarcos_dir().display().to_string()));
     let p = dir.join(name);
     std::fs::write(&p, edit(text)).unwrap();
     p
 }
+
+fn variant(dir: &std::path::Path, name: &str, edit: &dyn Fn(String) -> String) -> std::path::PathBuf {
+    variant_of(&ci_scenario(), dir, name, edit)
+}
+
+fn report(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+const CONTROLLERS: [&str; 9] = [
+    "pd",
+    "gravity",
+    "rigid_body",
+    "rigid_body_friction",
+    "linear",
+    "tucker",
+    "linear_residual",
+    "tucker_residual",
+    "oracle",
+];
 
 #[test]
 fn the_ci_scenario_passes_and_writes_a_complete_report() {
@@ -28,34 +55,98 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         out.contains("PASS") && out.contains("closed-loop tracking") && out.contains("offline torque nMSE"),
         "{out}"
     );
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("r/report.json")).unwrap()).unwrap();
+    let r = report(&d.path().join("r"));
     assert_eq!(r["scenario"], "ci");
     assert_eq!(r["seed"], 11);
     assert_eq!(r["versions"]["mujoco"], "2.2.2");
-    for c in ["pd", "rigid_body", "oracle", "linear", "tucker"] {
+    assert_eq!(r["split"]["kind"], "episodes");
+    // controllers listed by role
+    let listed: Vec<&str> = r["controllers"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!(listed, CONTROLLERS);
+    // seeds 11, 12, 13, each kept, the pooled numbers their mean with spread and worst
+    assert_eq!(r["seeds"]["list"], serde_json::json!([11, 12, 13]));
+    let runs = r["seeds"]["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3);
+    for c in CONTROLLERS {
         let t = &r["tracking"][c];
         assert_eq!(t["rmse_rad_per_joint"].as_array().map(|a| a.len()), Some(7), "{c}");
-        for k in ["rmse_rad", "max_abs_rad", "ee_rmse_mm"] {
+        for k in ["rmse_rad", "rmse_rad_std", "rmse_rad_worst", "max_abs_rad", "ee_rmse_mm"] {
             assert!(t[k].as_f64().unwrap().is_finite(), "{c}.{k}");
         }
+        let per: Vec<f64> = runs.iter().map(|s| s["tracking"][c]["rmse_rad"].as_f64().unwrap()).collect();
+        let mean = per.iter().sum::<f64>() / 3.0;
+        assert!((t["rmse_rad"].as_f64().unwrap() - mean).abs() < 1e-12, "{c}: mean over seeds");
+        let worst = per.iter().copied().fold(0.0, f64::max);
+        assert_eq!(t["rmse_rad_worst"].as_f64().unwrap(), worst, "{c}: worst seed");
+        for rf in ["figure8", "point_to_point"] {
+            assert!(r["tracking_by_reference"][rf][c]["rmse_rad"].as_f64().unwrap().is_finite(), "{rf}.{c}");
+        }
     }
-    // the ordering the physics demands
+    // pooled = RMS over the references' ticks
+    let s0 = &runs[0];
+    let (a, b) =
+        (&s0["tracking_by_reference"]["figure8"]["tucker"], &s0["tracking_by_reference"]["point_to_point"]["tucker"]);
+    let (na, nb) = (a["ticks"].as_f64().unwrap(), b["ticks"].as_f64().unwrap());
+    let pooled = ((na * a["rmse_rad"].as_f64().unwrap().powi(2) + nb * b["rmse_rad"].as_f64().unwrap().powi(2))
+        / (na + nb))
+        .sqrt();
+    assert!((s0["tracking"]["tucker"]["rmse_rad"].as_f64().unwrap() - pooled).abs() < 1e-12);
+    // what the physics and the baselines demand
     let rmse = |c: &str| r["tracking"][c]["rmse_rad"].as_f64().unwrap();
     assert!(rmse("oracle") < 0.01 * rmse("pd"), "oracle {} vs pd {}", rmse("oracle"), rmse("pd"));
-    assert!(rmse("rigid_body") < rmse("pd"));
-    assert!(rmse("tucker") < rmse("pd") / 3.0);
+    // the plant's friction and deadzone are large: compensating them must help a lot
+    assert!(
+        rmse("rigid_body_friction") < 0.6 * rmse("rigid_body"),
+        "rigid_body_friction {} vs rigid_body {}",
+        rmse("rigid_body_friction"),
+        rmse("rigid_body")
+    );
+    let id = &r["identified"]["rigid_body_friction"];
+    assert!(id["viscous"][0].as_f64().unwrap() > 0.3, "shoulder viscous friction identified: {id}");
+    // improvements: ratio of pooled RMSEs per seed, worst = smallest
+    let imp = &r["improvement"]["tucker_residual"];
+    let best_mb = |s: &serde_json::Value| {
+        ["rigid_body", "rigid_body_friction"]
+            .iter()
+            .map(|c| s["tracking"][c]["rmse_rad"].as_f64().unwrap())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let per: Vec<f64> =
+        runs.iter().map(|s| best_mb(s) / s["tracking"]["tucker_residual"]["rmse_rad"].as_f64().unwrap()).collect();
+    assert!(
+        (imp["over_best_model_based_worst"].as_f64().unwrap() - per.iter().copied().fold(f64::INFINITY, f64::min))
+            .abs()
+            < 1e-12
+    );
+    for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
+        assert!(imp[k].as_f64().unwrap() > 0.0, "{k}");
+    }
+    // offline scores on whole held-out episodes, the baselines in the same column and the same way
+    for m in ["rigid_body", "rigid_body_friction", "linear", "tucker", "linear_residual", "tucker_residual"] {
+        assert!(r["offline"]["sim"][m]["nmse_mean"].as_f64().unwrap().is_finite(), "{m}");
+    }
     for m in ["linear", "tucker"] {
-        assert!(r["offline"]["sim"][m]["nmse_mean"].as_f64().unwrap().is_finite());
         assert_eq!(r["offline"]["sarcos"][m]["nmse_per_joint"].as_array().unwrap().len(), 7);
     }
+    let test_eps = runs[0]["data"]["test_episodes"].as_array().unwrap();
+    let val_eps = runs[0]["data"]["validation_episodes"].as_array().unwrap();
+    assert!(!test_eps.is_empty() && !val_eps.is_empty() && test_eps.iter().all(|e| !val_eps.contains(e)));
+    // coverage of every reference, next to a held-out episode's
+    for rf in ["figure8", "point_to_point"] {
+        let c = &r["coverage"][rf];
+        for k in ["nn_distance_median", "nn_distance_p95", "held_out_median", "speed_ratio"] {
+            assert!(c[k].as_f64().unwrap() > 0.0, "{rf}.{k}");
+        }
+        assert!(c["nn_distance_p95"].as_f64() >= c["nn_distance_median"].as_f64());
+    }
     let th = r["thresholds"].as_array().unwrap();
-    assert_eq!(th.len(), 4);
+    assert!(th.len() >= 3);
     assert!(th
         .iter()
         .all(|t| t["pass"] == true && t["value"].is_number() && t["limit"].is_number() && t["name"].is_string()));
+    assert!(th.iter().any(|t| t["metric"].as_str().unwrap().contains("over_best_model_based_worst")));
     assert_eq!(r["pass"], true);
-    for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/linear.model"] {
+    for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/tucker_residual.model"] {
         assert!(d.path().join("r").join(f).is_file(), "{f} missing");
     }
     // a saved model loads and predicts
@@ -66,22 +157,54 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
     assert_eq!(std::fs::read(d.path().join("r/report.json")).unwrap(), before);
-    // without SARCOS data the column says skipped, and the run still passes
-    let o = run(d.path(), &["run", sc.to_str().unwrap(), "--out", "r2", "-q"]);
+    // without SARCOS data the column says skipped, and the run still passes; one
+    // seed alone gives the numbers it gave among three (seeds run in parallel)
+    let o = run(d.path(), &["run", sc.to_str().unwrap(), "--out", "r2", "--seeds", "1", "-q"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let r2: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("r2/report.json")).unwrap()).unwrap();
+    let r2 = report(&d.path().join("r2"));
     assert!(r2["offline"]["sarcos"].as_str().unwrap().starts_with("skipped"), "{}", r2["offline"]["sarcos"]);
-    // same scenario and seed, same numbers
-    assert_eq!(r2["tracking"], r["tracking"]);
-    assert_eq!(r2["offline"]["sim"], r["offline"]["sim"]);
+    let alone = &r2["seeds"]["runs"][0];
+    for k in ["tracking", "tracking_by_reference", "improvement", "coverage", "identified"] {
+        assert_eq!(alone[k], runs[0][k], "{k}");
+    }
+    assert_eq!(alone["offline"]["sim"], runs[0]["offline"]["sim"]);
+}
+
+#[test]
+fn the_default_suite_runs_end_to_end() {
+    // figure8.toml's own suite, models and thresholds, on less data and with 2 epochs per fit
+    let d = tempdir();
+    let p = variant_of(&figure8(), d.path(), "suite.toml", &|t| {
+        t.replace("rows = 12000 ", "rows = 3000 ")
+            .replace("episode_s = 10.0 ", "episode_s = 5.0 ")
+            .replace("max_epochs = 60 ", "max_epochs = 2 ")
+            .replace("seeds = 5 ", "seeds = 1 ")
+    });
+    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    let shipped = scenario();
+    assert_eq!(sc.file.evaluation.references.len(), shipped.file.evaluation.references.len());
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd"]);
+    // the gates are for the full fits; on a quarter of the data and 2 epochs the run completes, pass or fail
+    assert!(matches!(o.status.code(), Some(0) | Some(1)), "{}\n{}", stdout(&o), stderr(&o));
+    let r = report(&d.path().join("r"));
+    let refs: Vec<&String> = r["references"].as_object().unwrap().keys().collect();
+    assert_eq!(refs, ["circle", "fast_figure8", "figure8", "point_to_point"]);
+    // the fast reference is faster than anything in the training data; the figure-eight is not
+    assert!(r["coverage"]["fast_figure8"]["speed_ratio"].as_f64().unwrap() > 1.0, "{}", r["coverage"]);
+    assert!(r["coverage"]["figure8"]["speed_ratio"].as_f64().unwrap() < 1.0, "{}", r["coverage"]);
+    for rf in refs {
+        for c in ["pd", "gravity", "rigid_body", "rigid_body_friction", "tucker", "tucker_affine_residual", "oracle"] {
+            assert!(r["tracking_by_reference"][rf][c]["rmse_rad"].as_f64().is_some(), "{rf}.{c}");
+        }
+    }
 }
 
 #[test]
 fn a_failing_threshold_exits_1_and_lists_value_and_limit() {
     let d = tempdir();
     let p = variant(d.path(), "strict.toml", &|t| {
-        t + "\n[[thresholds]]\nmetric = \"tracking.tucker.rmse_rad\"\nmax = 1e-9\n\n[[thresholds]]\nmetric = \"offline.sarcos.tucker.nmse_mean\"\nmax = 50.0\n"
+        t.replace("seeds = 3 ", "seeds = 1 ")
+            + "\n[[thresholds]]\nmetric = \"tracking.tucker.rmse_rad\"\nmax = 1e-9\n\n[[thresholds]]\nmetric = \"offline.sarcos.tucker.nmse_mean\"\nmax = 50.0\n"
     });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q"]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
@@ -91,27 +214,69 @@ fn a_failing_threshold_exits_1_and_lists_value_and_limit() {
         out.contains("FAIL offline.sarcos.tucker.nmse_mean <= 50") && out.contains("SARCOS evaluation skipped"),
         "{out}"
     );
-    assert!(out.contains("PASS improvement.tucker.over_pd"), "{out}");
+    assert!(out.contains("PASS tracking.oracle.rmse_rad"), "{out}");
 }
 
 #[test]
 fn bad_run_inputs_are_clear_errors() {
     let d = tempdir();
-    let unreachable = variant(d.path(), "far.toml", &|t| t.replace("[reference]\n", "[reference]\nwidth = 1.8\n"));
-    let o = run(d.path(), &["run", unreachable.to_str().unwrap(), "--out", "r", "-q"]);
+    let check = |name: &str, edit: &dyn Fn(String) -> String, wants: &[&str]| {
+        let p = variant(d.path(), name, edit);
+        let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q"]);
+        assert_eq!(o.status.code(), Some(2), "{name}: {}", stdout(&o));
+        let e = stderr(&o);
+        for w in wants {
+            assert!(e.contains(w), "{name}: wants {w:?} in: {e}");
+        }
+        assert!(!d.path().join("r").exists(), "nothing written for a failed run");
+    };
+    check(
+        "far.toml",
+        &|t| t.replace("kind = \"figure8\"            # [-]\nperiod_s", "kind = \"figure8\"\nwidth = 1.8\nperiod_s"),
+        &["evaluation reference 'figure8'", "reference unreachable at t = ", "far.toml"],
+    );
+    check(
+        "fastp2p.toml",
+        &|t| t.replace("move_s = 0.8 ", "move_s = 0.1 "),
+        &["'point_to_point'", "velocity limit", "t = "],
+    );
+    check("bad.toml", &|t| t.replace("kp = [60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0]", "kp = -1.0"), &["controller.kp"]);
+    check("th.toml", &|t| t + "\n[[thresholds]]\nmetric = \"x\"\n", &["give max, min or both"]);
+    check(
+        "path.toml",
+        &|t| t + "\n[[thresholds]]\nmetric = \"tracking.tuckr.rmse_rad\"\nmax = 1.0\n",
+        &["thresholds[", ".metric", "no controller 'tuckr'", "line "],
+    );
+    check(
+        "field.toml",
+        &|t| t + "\n[[thresholds]]\nmetric = \"improvement.tucker.over_everything\"\nmin = 1.0\n",
+        &["unknown field 'over_everything'"],
+    );
+    check("seeds.toml", &|t| t.replace("seeds = 3 ", "seeds = 0 "), &["`evaluation.seeds`", "line "]);
+    check(
+        "dup.toml",
+        &|t| t.replace("name = \"point_to_point\" ", "name = \"figure8\" "),
+        &["`evaluation.references[1].name`", "used twice", "line "],
+    );
+    check(
+        "empty.toml",
+        &|t| t.replace("name = \"point_to_point\" ", "name = \"\" "),
+        &["references[1].name", "non-empty"],
+    );
+    check(
+        "noname.toml",
+        &|t| t.replace("name = \"point_to_point\"     # minimum-jerk moves between random postures\n", ""),
+        &["`evaluation.references[1]`", "needs a `name`"],
+    );
+    check(
+        "baseline.toml",
+        &|t| t.replace("[controller]\n", "[controller]\nbaselines = [\"pd\", \"magic\"]\n"),
+        &["`controller.baselines`", "magic", "line "],
+    );
+    let p = variant(d.path(), "ok.toml", &|t| t);
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "--seeds", "0", "-q"]);
     assert_eq!(o.status.code(), Some(2));
-    let e = stderr(&o);
-    assert!(e.contains("reference unreachable at t = ") && e.contains("far.toml"), "{e}");
-    assert!(!d.path().join("r").exists(), "nothing written for a failed run");
-    let bad =
-        variant(d.path(), "bad.toml", &|t| t.replace("kp = [60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0]", "kp = -1.0"));
-    let o = run(d.path(), &["run", bad.to_str().unwrap(), "--out", "r", "-q"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("controller.kp"), "{}", stderr(&o));
-    let th = variant(d.path(), "th.toml", &|t| t + "\n[[thresholds]]\nmetric = \"x\"\n");
-    let o = run(d.path(), &["run", th.to_str().unwrap(), "--out", "r", "-q"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("give max, min or both"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--seeds"), "{}", stderr(&o));
 }
 
 #[test]
@@ -119,15 +284,16 @@ fn a_diverging_controller_is_reported_and_the_others_still_run() {
     // a derivative gain far too stiff for the 1 ms step (explicit damping unstable) with the actuator limits off
     let d = tempdir();
     let p = variant(d.path(), "stiff.toml", &|t| {
-        t.replace("kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]", "kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 500.0]")
-            .replace("[[thresholds]]\nmetric = \"improvement.tucker.over_pd\"\nmin = 3.0\n", "")
+        let i = t.find("# Gates").unwrap_or(t.len());
+        t[..i]
+            .replace("kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]", "kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 500.0]")
+            .replace("seeds = 3 ", "seeds = 1 ")
             + "\n[actuator.saturation]\nenabled = false\n"
     });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q"]);
     let out = stdout(&o);
-    assert!(out.contains("diverged at t = "), "{out}\n{}", stderr(&o));
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("r/report.json")).unwrap()).unwrap();
+    assert!(out.contains("diverged"), "{out}\n{}", stderr(&o));
+    let r = report(&d.path().join("r"));
     let diverged: Vec<&String> = r["tracking"]
         .as_object()
         .unwrap()
@@ -136,5 +302,13 @@ fn a_diverging_controller_is_reported_and_the_others_still_run() {
         .map(|(k, _)| k)
         .collect();
     assert!(!diverged.is_empty());
-    assert_eq!(r["tracking"].as_object().unwrap().len(), 5, "every controller has an entry");
+    assert_eq!(r["tracking"].as_object().unwrap().len(), CONTROLLERS.len(), "every controller has an entry");
+    // a diverged controller improves on nothing (where PD itself did not diverge)
+    if r["tracking"]["pd"].get("diverged").is_none() {
+        for (k, v) in r["improvement"].as_object().unwrap() {
+            if diverged.contains(&k) {
+                assert_eq!(v["over_pd"], 0.0, "{k}");
+            }
+        }
+    }
 }

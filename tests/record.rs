@@ -43,7 +43,9 @@ fn the_recording_holds_the_run() {
         sarcos: Some(sarcos_dir()),
         quiet: true,
     };
-    let o = harness::eval::run::run(&sc.run_plan(&arm), &arm, &opt, None).unwrap();
+    let mut plan = sc.run_plan(&arm);
+    plan.seeds.truncate(1);
+    let o = harness::eval::run::run(&plan, &arm, &opt, None).unwrap();
     let path = d.path().join("r/recording.rrd");
     let bytes = std::fs::metadata(&path).unwrap().len();
     assert!(bytes > 10_000, "{bytes} bytes");

@@ -33,8 +33,10 @@ pub(super) fn cmd_generate(
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
     let mut prog = Progress::new(quiet);
-    let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| prog.update("generating rows", d, t))
-        .with_context(|| format!("generating data for {}", sc.path.display()))?;
+    let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| {
+        prog.update("generating rows", d, t)
+    })
+    .with_context(|| format!("generating data for {}", sc.path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
     if let Some(r) = recorder {

@@ -53,7 +53,9 @@ fn features(qd: f64, tau_rb: f64, eps: f64, delta: f64) -> [f64; NP] {
 pub enum IdentifyError {
     #[error("friction identification needs at least {NP} training rows, got {0}")]
     TooFewRows(usize),
-    #[error("friction identification of joint {0}: the regressors are linearly dependent on these rows (no movement?)")]
+    #[error(
+        "friction identification of joint {0}: the regressors are linearly dependent on these rows (no movement?)"
+    )]
     Singular(usize),
 }
 
@@ -95,7 +97,8 @@ impl FrictionCompensation {
             let mut ata = SMatrix::<f64, NP, NP>::zeros();
             let mut atb = SVector::<f64, NP>::zeros();
             for (k, &i) in rows.iter().enumerate() {
-                let f = SVector::<f64, NP>::from(features(ds.input(i)[NJ + j], tau_rb[k][j], smoothing_velocity, delta));
+                let f =
+                    SVector::<f64, NP>::from(features(ds.input(i)[NJ + j], tau_rb[k][j], smoothing_velocity, delta));
                 let r = ds.target(i)[j] - tau_rb[k][j];
                 ata += f * f.transpose();
                 atb += f * r;

@@ -14,7 +14,9 @@ pub mod metrics;
 pub mod motion;
 pub mod split;
 
-pub use split::{split, split_episodes, split_with, EpisodeSplit, Split, SplitKind, TooFewEpisodes, TEST_FRACTION, VAL_FRACTION};
+pub use split::{
+    split, split_episodes, split_with, EpisodeSplit, Split, SplitKind, TooFewEpisodes, TEST_FRACTION, VAL_FRACTION,
+};
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};

@@ -174,7 +174,11 @@ pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>
 fn min_jerk(tau: f64) -> (f64, f64, f64) {
     let t = tau.clamp(0.0, 1.0);
     let (t2, t3) = (t * t, t * t * t);
-    (10.0 * t3 - 15.0 * t3 * t + 6.0 * t3 * t2, 30.0 * t2 - 60.0 * t3 + 30.0 * t3 * t, 60.0 * t - 180.0 * t2 + 120.0 * t3)
+    (
+        10.0 * t3 - 15.0 * t3 * t + 6.0 * t3 * t2,
+        30.0 * t2 - 60.0 * t3 + 30.0 * t3 * t,
+        60.0 * t - 180.0 * t2 + 120.0 * t3,
+    )
 }
 
 /// Point-to-point movement: a rest of `rest_s` at each posture, then a

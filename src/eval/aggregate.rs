@@ -18,13 +18,11 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
     }
     if let Some(arr) = first.as_array() {
         let n = arr.len();
-        let all_numeric = values.iter().all(|v| {
-            v.as_array().is_some_and(|a| a.len() == n && a.iter().all(Value::is_number))
-        });
+        let all_numeric =
+            values.iter().all(|v| v.as_array().is_some_and(|a| a.len() == n && a.iter().all(Value::is_number)));
         if all_numeric && n > 0 {
-            let out: Vec<f64> = (0..n)
-                .map(|i| mean(&values.iter().filter_map(|v| v[i].as_f64()).collect::<Vec<_>>()))
-                .collect();
+            let out: Vec<f64> =
+                (0..n).map(|i| mean(&values.iter().filter_map(|v| v[i].as_f64()).collect::<Vec<_>>())).collect();
             return json!(out);
         }
         return (*first).clone();

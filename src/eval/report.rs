@@ -120,7 +120,12 @@ pub const COVERAGE_FIELDS: [&str; 7] = [
 /// the report: known section, controller, reference and field names (a field
 /// may end in `_std` or `_worst`). `controllers` and `models` list the names
 /// the run will have, `references` the evaluation references.
-pub fn validate_metric(metric: &str, controllers: &[String], models: &[String], references: &[String]) -> Result<(), String> {
+pub fn validate_metric(
+    metric: &str,
+    controllers: &[String],
+    models: &[String],
+    references: &[String],
+) -> Result<(), String> {
     let parts: Vec<&str> = metric.split('.').collect();
     let field_ok = |f: &str, known: &[&str]| {
         let base = f.strip_suffix("_std").or_else(|| f.strip_suffix("_worst")).unwrap_or(f);
@@ -196,7 +201,10 @@ pub fn table(report: &Value) -> String {
         if refs.len() == 1 { "" } else { "s" },
         refs.join(", "),
         if seeds == 1 { "" } else { "s" },
-        report["seeds"]["list"].as_array().map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
+        report["seeds"]["list"]
+            .as_array()
+            .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
+            .unwrap_or_default()
     );
     let _ = writeln!(
         s,
@@ -242,7 +250,8 @@ pub fn table(report: &Value) -> String {
         }
         let _ = writeln!(s);
     }
-    let _ = writeln!(s, "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed):");
+    let _ =
+        writeln!(s, "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed):");
     let _ = writeln!(s, "{:<26} {:>16} {:>16}", "model", "simulated", "SARCOS");
     let sar = &report["offline"]["sarcos"];
     for name in names.iter().filter(|n| report["offline"]["sim"].get(n.as_str()).is_some()) {

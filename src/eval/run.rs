@@ -152,7 +152,12 @@ fn stage(quiet: bool, msg: &str) {
 /// Runs a plan end to end: every seed (in parallel where cores allow; the
 /// numbers do not depend on it), then the aggregate, thresholds and files.
 /// `progress` receives training progress.
-pub fn run(plan: &RunPlan, arm: &SerialArm, opt: &RunOptions, progress: Option<ProgressFn>) -> anyhow::Result<RunOutcome> {
+pub fn run(
+    plan: &RunPlan,
+    arm: &SerialArm,
+    opt: &RunOptions,
+    progress: Option<ProgressFn>,
+) -> anyhow::Result<RunOutcome> {
     use anyhow::Context as _;
     let t_all = Instant::now();
     let dir = run_dir(plan, opt)?;
@@ -218,8 +223,7 @@ pub fn run(plan: &RunPlan, arm: &SerialArm, opt: &RunOptions, progress: Option<P
                             break;
                         }
                         let rec = if i == 0 { recorder.as_ref() } else { None };
-                        let o =
-                            run_seed(plan, arm, plan.seeds[i], &references, sarcos_ds.as_ref(), rec, q, progress);
+                        let o = run_seed(plan, arm, plan.seeds[i], &references, sarcos_ds.as_ref(), rec, q, progress);
                         done.push((i, o));
                     }
                     done

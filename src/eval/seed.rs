@@ -397,9 +397,10 @@ pub fn run_seed(
 /// controller that diverged on any reference gets 0 (it did not track).
 pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) -> Value {
     let base = |n: &str| rmse.get(n).copied().flatten();
-    let best_model_based = crate::control::MODEL_BASED.iter().filter_map(|n| base(n)).fold(None, |a: Option<f64>, v| {
-        Some(a.map_or(v, |a| a.min(v)))
-    });
+    let best_model_based = crate::control::MODEL_BASED
+        .iter()
+        .filter_map(|n| base(n))
+        .fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v))));
     let mut out = serde_json::Map::new();
     for (name, me) in rmse {
         if name == "pd" || name == "oracle" {

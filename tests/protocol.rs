@@ -1,0 +1,162 @@
+//! The evaluation protocol's parts on real MuJoCo: references of every kind,
+//! episode-wise splits, the identified friction baseline, coverage.
+
+use harness::control::baselines::FrictionCompensation;
+use harness::control::reference::{build, ReferenceSection};
+use harness::data::split_episodes;
+use harness::sim::arm::NJ;
+use harness::sim::effects::{Friction, Nonlinearity};
+
+use crate::common::*;
+
+fn reference(kind: &str, edit: &dyn Fn(&mut ReferenceSection)) -> ReferenceSection {
+    let mut r = ReferenceSection { kind: kind.into(), name: Some(kind.into()), ..Default::default() };
+    edit(&mut r);
+    r.check().unwrap();
+    r
+}
+
+#[test]
+fn point_to_point_rests_at_random_postures_and_moves_with_minimum_jerk() {
+    let mut p = plant();
+    let rf = reference("point_to_point", &|r| {
+        r.moves = 4;
+        r.move_s = 0.8;
+        r.rest_s = 0.4;
+        r.seed = 3;
+    });
+    let s = build(&rf, 1000.0, &mut p).unwrap();
+    // rest + 4 × (move + rest)
+    assert_eq!(s.len(), (0.4 + 4.0 * 1.2) as usize * 1000 + 201);
+    let postures = harness::control::reference::point_postures(&rf, &arm());
+    assert_eq!(postures.len(), 5);
+    assert_eq!(postures[0], rf.posture.0);
+    // at the middle of each rest the arm stands still at the posture
+    for (i, q) in postures.iter().enumerate() {
+        let k = ((0.2 + i as f64 * 1.2) * 1000.0) as usize;
+        assert_eq!(&s.q[k], q, "rest {i}");
+        assert!(s.qd[k].iter().chain(&s.qdd[k]).all(|v| *v == 0.0));
+    }
+    // postures differ, and the draw depends on the reference's seed only
+    assert!(postures.windows(2).all(|w| w[0] != w[1]));
+    let other = reference("point_to_point", &|r| r.seed = 4);
+    assert_ne!(harness::control::reference::point_postures(&other, &arm())[1], postures[1]);
+    // velocities are the derivative of the positions (central differences)
+    for k in (1..s.len() - 1).step_by(37) {
+        for j in 0..NJ {
+            let fd = (s.q[k + 1][j] - s.q[k - 1][j]) / 0.002;
+            assert!((fd - s.qd[k][j]).abs() < 1e-3 * (1.0 + s.qd[k][j].abs()), "k {k} joint {j}");
+        }
+    }
+    // peak speed of a minimum-jerk move: 1.875 Δ/T
+    let d = (postures[1][0] - postures[0][0]).abs();
+    let peak = (400..1200).map(|k| s.qd[k][0].abs()).fold(0.0, f64::max);
+    assert!((peak - 1.875 * d / 0.8).abs() < 1e-3, "{peak} vs {}", 1.875 * d / 0.8);
+}
+
+#[test]
+fn the_circle_reference_keeps_the_end_effector_on_its_circle() {
+    let mut p = plant();
+    let rf = reference("circle", &|r| {
+        r.width = 0.16;
+        r.height = 0.16;
+        r.plane_rpy = [0.0, 0.0, 0.8];
+        r.period_s = 3.0;
+        r.cycles = 1.0;
+    });
+    let s = build(&rf, 1000.0, &mut p).unwrap();
+    let start = s.ee[0];
+    // the circle passes its start point; its centre is 8 cm above it, in the turned plane's z
+    let c = [start[0], start[1], start[2] + 0.08];
+    for (k, target) in s.ee.iter().enumerate().step_by(50) {
+        let r = ((target[0] - c[0]).powi(2) + (target[1] - c[1]).powi(2) + (target[2] - c[2]).powi(2)).sqrt();
+        assert!((r - 0.08).abs() < 1e-9, "sample {k}: radius {r}");
+        // the joints reach it
+        let (mut pe, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
+        p.fk_jacobian(&s.q[k], &mut pe, &mut jac).unwrap();
+        let e = (0..3).map(|i| (pe[i] - target[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(e < 1e-4, "IK residual {e} m at sample {k}");
+    }
+}
+
+#[test]
+fn episode_splits_hold_out_whole_episodes() {
+    let episode: Vec<u32> = (0..12u32).flat_map(|e| std::iter::repeat_n(e, 100)).collect();
+    let es = split_episodes(&episode, 5, 0.1).unwrap();
+    assert_eq!(es.episodes, 12);
+    assert_eq!(es.test_episodes.len(), 1);
+    assert_eq!(es.val_episodes.len(), 1);
+    let part = |rows: &[usize]| {
+        let mut e: Vec<u32> = rows.iter().map(|&i| episode[i]).collect();
+        e.dedup();
+        e
+    };
+    let (tr, va, te) = (part(&es.split.train), part(&es.split.val), part(&es.split.test));
+    assert_eq!(te, es.test_episodes);
+    assert_eq!(va, es.val_episodes);
+    assert!(tr.iter().all(|e| !te.contains(e) && !va.contains(e)), "no episode in two parts");
+    assert_eq!(es.split.train.len() + es.split.val.len() + es.split.test.len(), 1200);
+    // seeded: the same seed the same split, another seed another one (for some seed)
+    assert_eq!(split_episodes(&episode, 5, 0.1).unwrap(), es);
+    assert!((6..20).any(|s| split_episodes(&episode, s, 0.1).unwrap().test_episodes != es.test_episodes));
+    // too few episodes is an error that says what to do
+    let e = split_episodes(&[0, 0, 1, 1], 1, 0.1).unwrap_err().to_string();
+    assert!(e.contains("at least 3 episodes") && e.contains("data.rows"), "{e}");
+}
+
+#[test]
+fn friction_identification_recovers_viscous_and_coulomb_friction() {
+    // a plant whose only unmodelled effect is viscous + Coulomb friction with the
+    // smoothing the identification assumes: least squares must find it
+    let sc = scenario();
+    let fr = Friction {
+        viscous: [1.0, 0.8, 0.6, 0.6, 0.12, 0.12, 0.12],
+        coulomb: [2.0, 1.5, 1.2, 1.2, 0.25, 0.25, 0.25],
+        stribeck: [2.0, 1.5, 1.2, 1.2, 0.25, 0.25, 0.25],
+        stribeck_velocity: [0.15; NJ],
+        smoothing_velocity: 0.02,
+    };
+    let nl = Nonlinearity { friction: Some(fr.clone()), ..Nonlinearity::none() };
+    let mut p = plant_with(nl, G);
+    let ds = generate_with(&sc, &mut p, 3000, 21);
+    let rows: Vec<usize> = (0..ds.len()).collect();
+    let fc = FrictionCompensation::identify(&mut p, &ds, &rows, 0.02).unwrap();
+    for j in 0..NJ {
+        assert!(
+            (fc.viscous[j] - fr.viscous[j]).abs() < 0.05 * fr.viscous[j] + 0.01,
+            "joint {j}: viscous {}",
+            fc.viscous[j]
+        );
+        assert!(
+            (fc.coulomb[j] - fr.coulomb[j]).abs() < 0.05 * fr.coulomb[j] + 0.01,
+            "joint {j}: coulomb {}",
+            fc.coulomb[j]
+        );
+        assert!(fc.deadzone[j].abs() < 0.05, "joint {j}: no deadzone, got {}", fc.deadzone[j]);
+    }
+    // and the compensation it adds is the friction torque
+    let mut tau = [0.0; NJ];
+    let qd = [0.5; NJ];
+    fc.add_to(&qd, &mut tau);
+    for j in 0..NJ {
+        let truth = fr.viscous[j] * 0.5 + fr.coulomb[j] * (0.5f64 / 0.02).tanh();
+        assert!((tau[j] - truth).abs() < 0.05 * truth + 0.02, "joint {j}: {} vs {truth}", tau[j]);
+    }
+}
+
+#[test]
+fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
+    let sc = scenario();
+    let mut p = plant();
+    let ds = generate_with(&sc, &mut p, 2000, 4);
+    let train: Vec<usize> = (0..1000).collect();
+    let cloud = harness::eval::coverage::TrainingCloud::new(&ds, &train);
+    let row = |i: usize| -> [f64; 21] { ds.input(i).try_into().unwrap() };
+    assert_eq!(cloud.distances(&[row(10)]), vec![0.0]);
+    let mut far = row(10);
+    far[NJ] += 100.0; // a huge joint-1 velocity
+    assert!(cloud.distances(&[far])[0] > 10.0);
+    let c = harness::eval::coverage::coverage(&cloud, &[row(1500), far], &[row(1600)]);
+    assert!(c.speed_ratio > 10.0, "{c:?}");
+    assert_eq!(c.samples, 2);
+}
