@@ -17,7 +17,7 @@ use crate::eval::run::{EvaluationSection, OutputSection, RunPlan};
 use crate::learn::params::ModelsSection;
 use crate::sim::arm::SerialArm;
 use crate::sim::effects::{ActuatorSection, FrictionSection};
-use crate::sim::plant::{NominalSection, PlantConfig, RobotSection};
+use crate::sim::plant::{NominalSection, PayloadSection, PlantConfig, RobotSection};
 use crate::sim::settings::{steps_per_period, SettingsError};
 
 pub use crate::sim::settings::PerJoint;
@@ -54,6 +54,8 @@ pub struct ScenarioFile {
     pub friction: FrictionSection,
     #[serde(default)]
     pub actuator: ActuatorSection,
+    #[serde(default)]
+    pub payload: PayloadSection,
     #[serde(default)]
     pub data: DataSection,
     #[serde(default)]
@@ -151,6 +153,7 @@ impl Scenario {
             f.nominal.check(),
             f.friction.check(),
             f.actuator.check(),
+            f.payload.check(),
             f.data.check(ts),
             f.controller.check(ts),
             f.reference.check(),
@@ -188,7 +191,9 @@ impl Scenario {
     /// The plant this scenario describes for `arm`.
     pub fn plant_config(&self, arm: &SerialArm) -> PlantConfig {
         let f = &self.file;
-        PlantConfig::from_settings(&f.robot, &f.nominal, &f.friction, &f.actuator, arm)
+        let mut cfg = PlantConfig::from_settings(&f.robot, &f.nominal, &f.friction, &f.actuator, arm);
+        cfg.payload = f.payload.get();
+        cfg
     }
 
     /// The plan of `harness run` for this scenario on `arm`.
@@ -200,6 +205,7 @@ impl Scenario {
             text: &self.text,
             seed: f.seed,
             plant: self.plant_config(arm),
+            loop_plant: f.evaluation.drift.apply(&self.plant_config(arm)),
             data: &f.data,
             references: if f.evaluation.references.is_empty() {
                 vec![f.reference.clone()]

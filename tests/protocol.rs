@@ -115,6 +115,7 @@ fn friction_identification_recovers_viscous_and_coulomb_friction() {
         stribeck: [2.0, 1.5, 1.2, 1.2, 0.25, 0.25, 0.25],
         stribeck_velocity: [0.15; NJ],
         smoothing_velocity: 0.02,
+        stick_velocity: None,
     };
     let nl = Nonlinearity { friction: Some(fr.clone()), ..Nonlinearity::none() };
     let mut p = plant_with(nl, G);

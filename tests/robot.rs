@@ -134,6 +134,7 @@ fn mjcf_is_generated_from_the_urdf() {
         armature: sc.file.robot.armature.0,
         mass_scale: [1.0; NJ],
         joint_limits: true,
+        payload: None,
     });
     assert!(xml.contains("timestep=\"0.001\""));
     assert_eq!(xml.matches("<motor ").count(), NJ);

@@ -5,7 +5,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 
 use super::{load, prepare_output, Progress};
-use crate::data::generate::{generate, rigid_body_nmse, GenerateOptions};
+use crate::data::generate::{generate_with_exact, rigid_body_nmse, GenerateOptions};
 use crate::data::{self, Dataset, NJ};
 use crate::sim::plant::Plant;
 
@@ -33,7 +33,7 @@ pub(super) fn cmd_generate(
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
     let mut prog = Progress::new(quiet);
-    let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| {
+    let (ds, exact_qdd) = generate_with_exact(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| {
         prog.update("generating rows", d, t)
     })
     .with_context(|| format!("generating data for {}", sc.path.display()))?;
@@ -58,6 +58,18 @@ pub(super) fn cmd_generate(
         out.display()
     );
     print!("{}", std_table(&ds, reference.as_ref().map(|(p, d)| (p.as_path(), d))));
+    let measured: Vec<f64> = (0..ds.len()).flat_map(|i| ds.input(i)[2 * NJ..].to_vec()).collect();
+    let err = crate::data::metrics::nmse_percent(&measured, &exact_qdd, &crate::data::metrics::variance_per_joint(&exact_qdd));
+    println!(
+        "recorded qdd ({}) against the exact acceleration, nMSE %: {}  mean {:.2}",
+        if sc.file.data.sensors.differentiated() {
+            format!("differentiated from measured velocity, {} Hz low-pass", sc.file.data.sensors.cutoff_hz)
+        } else {
+            "exact".to_string()
+        },
+        err.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "),
+        crate::data::metrics::mean(&err)
+    );
     println!(
         "nominal rigid-body model on these rows, torque nMSE %: {}  mean {:.2}",
         rb.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "),

@@ -117,6 +117,8 @@ pub struct Rollout {
     pub mujoco_seconds: f64,
     /// Wall time spent computing the feedforward, s.
     pub feedforward_seconds: f64,
+    /// Control ticks in which some joint's actuator saturated.
+    pub saturated_ticks: usize,
 }
 
 impl Rollout {
@@ -174,7 +176,8 @@ pub fn run_closed_loop(
                 fc.add_to(qdr, &mut uff);
             }
             Feedforward::Oracle => {
-                plant.oracle_inverse(qr, qdr, qddr, &mut uff);
+                let k1 = (k + 1).min(n - 1);
+                plant.oracle_command((qr, qdr, qddr), (&r.q[k1], &r.qd[k1], &r.qdd[k1]), r.dt, &mut uff);
             }
             Feedforward::Model(m) => {
                 x[..NJ].copy_from_slice(qr);
@@ -210,13 +213,16 @@ pub fn run_closed_loop(
             break;
         }
         let t1 = Instant::now();
+        let mut saturated = false;
         for _ in 0..substeps {
             if let Err(e) = plant.step(&u) {
                 out.diverged = Some((plant.time(), e.to_string()));
                 out.mujoco_seconds += t1.elapsed().as_secs_f64();
                 return out;
             }
+            saturated |= plant.saturated().iter().any(|s| *s);
         }
+        out.saturated_ticks += saturated as usize;
         out.mujoco_seconds += t1.elapsed().as_secs_f64();
     }
     out
@@ -241,6 +247,8 @@ pub struct Tracking {
     pub feedforward_share: f64,
     /// Control ticks the figures cover (the weight when pooling references).
     pub ticks: usize,
+    /// Share of the control ticks in which some joint's actuator saturated.
+    pub saturated_fraction: f64,
 }
 
 pub fn tracking(ro: &Rollout, r: &Sampled) -> Tracking {
@@ -275,5 +283,6 @@ pub fn tracking(ro: &Rollout, r: &Sampled) -> Tracking {
         rms_command_nm_per_joint: std::array::from_fn(|j| (u2[j] / n).sqrt()),
         feedforward_share: if all2 > 0.0 { ff2 / all2 } else { 0.0 },
         ticks: ro.len(),
+        saturated_fraction: ro.saturated_ticks as f64 / n,
     }
 }

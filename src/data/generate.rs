@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::data::motion::{figure8_path, Figure8, PathShape, Sampled};
+use crate::data::sensors::{Butterworth2, SensorsSection};
 use crate::data::{rng_for, stream, Dataset};
 use crate::sim::arm::NJ;
 use crate::sim::plant::{Plant, PlantError};
@@ -52,6 +53,7 @@ pub struct DataSection {
     pub kd: PerJoint,
     pub excitation: ExcitationSection,
     pub noise: NoiseSection,
+    pub sensors: SensorsSection,
 }
 impl Default for DataSection {
     fn default() -> Self {
@@ -64,6 +66,7 @@ impl Default for DataSection {
             kd: PerJoint([30.0, 30.0, 15.0, 15.0, 1.5, 1.5, 1.5]),
             excitation: ExcitationSection::default(),
             noise: NoiseSection::default(),
+            sensors: SensorsSection::default(),
         }
     }
 }
@@ -95,6 +98,7 @@ impl DataSection {
         }
         joints("data.kp", &d.kp, 0.0, 1e5)?;
         joints("data.kd", &d.kd, 0.0, 1e4)?;
+        d.sensors.check(d.control_rate_hz)?;
         let n = &d.noise;
         range("data.noise.q", n.q, 0.0, 1.0)?;
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
@@ -176,6 +180,17 @@ pub fn generate(
     opt: &GenerateOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Dataset, GenerateError> {
+    generate_with_exact(d, plant, opt, progress).map(|(ds, _)| ds)
+}
+
+/// Like [`generate`], also returning MuJoCo's exact acceleration of every
+/// row (n × 7), to compare with the measured one.
+pub fn generate_with_exact(
+    d: &DataSection,
+    plant: &mut Plant,
+    opt: &GenerateOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(Dataset, Vec<f64>), GenerateError> {
     let ex = &d.excitation;
     let substeps = steps_per_period(d.control_rate_hz, plant.timestep());
     let decimation = d.decimation();
@@ -203,6 +218,11 @@ pub fn generate(
     let mut u = [0.0; NJ];
     let mut episode = 0u32;
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
+    let differentiated = d.sensors.differentiated();
+    let mut exact = Vec::with_capacity(opt.rows * NJ);
+    let mut filters = [Butterworth2::new(d.sensors.cutoff_hz, d.control_rate_hz); NJ];
+    let mut qd_prev = [0.0; NJ];
+    let mut qdd_meas = [0.0; NJ];
     while out.len() < opt.rows {
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
         // with probability figure8_fraction, a task-space figure-eight drawn across the workspace replaces it
@@ -222,11 +242,31 @@ pub fn generate(
         };
         at(0, &mut qr, &mut qdr, &mut qddr);
         plant.reset(&qr, &qdr);
+        if differentiated {
+            // every episode starts at rest: the filters start settled at zero acceleration
+            for f in &mut filters {
+                f.reset(0.0);
+            }
+            qd_prev = qdr;
+        }
         let rows_here = rows_per_episode.min(opt.rows - out.len());
         for tick in 0..rows_here * decimation {
             at(tick, &mut qr, &mut qdr, &mut qddr);
             let q = plant.q();
             let qd = plant.qd();
+            // the measured velocity, differentiated and filtered at every control tick
+            let mut qd_meas = qd;
+            if differentiated {
+                if noisy[1] {
+                    for v in qd_meas.iter_mut() {
+                        *v += noise[1].sample(&mut noise_rng);
+                    }
+                }
+                for j in 0..NJ {
+                    qdd_meas[j] = filters[j].update((qd_meas[j] - qd_prev[j]) / dt);
+                }
+                qd_prev = qd_meas;
+            }
             plant.rigid_body_inverse(&qr, &qdr, &qddr, &mut ff);
             for j in 0..NJ {
                 u[j] = ff[j] + kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]);
@@ -234,9 +274,12 @@ pub fn generate(
             for s in 0..substeps {
                 plant.step(&u).map_err(|source| GenerateError { episode, source })?;
                 if s == 0 && tick % decimation == 0 {
-                    let mut vals = [q, qd, plant.qdd(), u];
+                    let qdd = plant.qdd();
+                    exact.extend_from_slice(&qdd);
+                    let mut vals = if differentiated { [q, qd_meas, qdd_meas, u] } else { [q, qd, qdd, u] };
                     for (k, v) in vals.iter_mut().enumerate() {
-                        if noisy[k] {
+                        // measured velocities and accelerations already carry their noise
+                        if noisy[k] && !(differentiated && (k == 1 || k == 2)) {
                             for x in v.iter_mut() {
                                 *x += noise[k].sample(&mut noise_rng);
                             }
@@ -249,7 +292,7 @@ pub fn generate(
         episode += 1;
         progress(out.len(), opt.rows);
     }
-    Ok(out)
+    Ok((out, exact))
 }
 
 /// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint

@@ -12,6 +12,7 @@ pub mod excitation;
 pub mod generate;
 pub mod metrics;
 pub mod motion;
+pub mod sensors;
 pub mod split;
 
 pub use split::{

@@ -14,6 +14,10 @@
 //! | `docs/scenario`, `docs/report` | the scenario text and the report (TextDocument) |
 //! | `events` | threshold results and divergences (TextLog) |
 //!
+//! `harness run` records the first seed's rollouts on the first evaluation
+//! reference (the offline series of the first seed too); the other references
+//! and seeds are in `report.json`.
+//!
 //! Bulk series go out with `send_columns`. The file is complete when the
 //! [`Recorder`] is dropped (or [`Recorder::finish`] is called), which every
 //! exit path does.

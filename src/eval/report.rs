@@ -92,7 +92,8 @@ fn diverged(report: &Value, parts: &[&str]) -> bool {
 }
 
 /// Number fields of a tracking entry.
-pub const TRACKING_FIELDS: [&str; 8] = [
+pub const TRACKING_FIELDS: [&str; 9] = [
+    "saturated_fraction",
     "rmse_rad",
     "max_abs_rad",
     "ee_rmse_mm",

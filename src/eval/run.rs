@@ -39,11 +39,73 @@ pub struct EvaluationSection {
     pub sim_test_fraction: f64,
     /// Fit and score every model on one paper-protocol split of the SARCOS data when it is found.
     pub sarcos: bool,
+    /// `[evaluation.drift]`: the robot changed between training and evaluation.
+    pub drift: DriftSection,
 }
 
 impl Default for EvaluationSection {
     fn default() -> Self {
-        EvaluationSection { references: Vec::new(), seeds: 1, sim_test_fraction: 0.1, sarcos: true }
+        EvaluationSection {
+            references: Vec::new(),
+            seeds: 1,
+            sim_test_fraction: 0.1,
+            sarcos: true,
+            drift: DriftSection::default(),
+        }
+    }
+}
+
+/// `[evaluation.drift]`: scales applied to the plant of the closed loop only
+/// (the training data and every identified or learned model see the plant as
+/// it was): "does the model still help when the robot warmed up or picked up a tool?"
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriftSection {
+    pub enabled: bool,
+    /// Multiplies viscous, Coulomb and breakaway friction, [-].
+    pub friction_scale: f64,
+    /// Multiplies the payload mass (needs `[payload] enabled`), [-].
+    pub payload_scale: f64,
+    /// Multiplies the actuator lag time constants (needs `[actuator.lag] enabled`), [-].
+    pub lag_scale: f64,
+}
+
+impl Default for DriftSection {
+    fn default() -> Self {
+        DriftSection { enabled: false, friction_scale: 1.0, payload_scale: 1.0, lag_scale: 1.0 }
+    }
+}
+
+impl DriftSection {
+    /// The drifted plant (unchanged when off).
+    pub fn apply(&self, cfg: &PlantConfig) -> PlantConfig {
+        let mut c = cfg.clone();
+        if !self.enabled {
+            return c;
+        }
+        if let Some(f) = &mut c.nonlinearity.friction {
+            for j in 0..crate::sim::arm::NJ {
+                f.viscous[j] *= self.friction_scale;
+                f.coulomb[j] *= self.friction_scale;
+                f.stribeck[j] *= self.friction_scale;
+            }
+        }
+        if let Some((m, _)) = &mut c.payload {
+            *m *= self.payload_scale;
+        }
+        if let Some(t) = &mut c.nonlinearity.lag {
+            for v in t.iter_mut() {
+                *v *= self.lag_scale;
+            }
+        }
+        c
+    }
+
+    /// Range checks, keys under `evaluation.drift.`.
+    pub fn check(&self) -> Checked {
+        range("evaluation.drift.friction_scale", self.friction_scale, 0.0, 100.0)?;
+        range("evaluation.drift.payload_scale", self.payload_scale, 0.0, 100.0)?;
+        range("evaluation.drift.lag_scale", self.lag_scale, 0.01, 100.0)
     }
 }
 
@@ -51,6 +113,7 @@ impl EvaluationSection {
     /// Range checks, keys under `evaluation.`.
     pub fn check(&self) -> Checked {
         range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
+        self.drift.check()?;
         if self.seeds == 0 || self.seeds > 1000 {
             return Err(invalid("evaluation.seeds", format!("expected 1 to 1000 seeds, got {}", self.seeds)));
         }
@@ -95,7 +158,10 @@ pub struct RunPlan<'a> {
     /// Its text, copied into the run directory and the recording.
     pub text: &'a str,
     pub seed: u64,
+    /// The plant the training data comes from.
     pub plant: PlantConfig,
+    /// The plant of the closed loop: `plant` with `[evaluation.drift]` applied.
+    pub loop_plant: PlantConfig,
     pub data: &'a DataSection,
     /// The evaluation suite (at least one reference, names unique).
     pub references: Vec<ReferenceSection>,

@@ -133,6 +133,7 @@ pub fn pool(ts: &[&Tracking]) -> Tracking {
         rms_command_nm: ms(&|t| t.rms_command_nm),
         rms_command_nm_per_joint: std::array::from_fn(|j| ms(&|t| t.rms_command_nm_per_joint[j])),
         feedforward_share: ts.iter().map(|t| t.ticks as f64 * t.feedforward_share).sum::<f64>() / n,
+        saturated_fraction: ts.iter().map(|t| t.ticks as f64 * t.saturated_fraction).sum::<f64>() / n,
         ticks: ts.iter().map(|t| t.ticks).sum(),
     }
 }
@@ -245,6 +246,9 @@ pub fn run_seed(
         None => None,
     };
 
+    // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
+    let mut loop_plant = Plant::new(arm, plan.loop_plant.clone())?;
+
     // 6. coverage and feedforward accuracy along each reference
     let cloud = TrainingCloud::new(&ds, &sp.train);
     let held: Vec<[f64; NIN]> = sp.test.iter().map(|&i| ds.input(i).try_into().expect("21 inputs")).collect();
@@ -259,7 +263,8 @@ pub fn run_seed(
         let mut rbf_ff = Vec::with_capacity(r.len() * NJ);
         let mut u = [0.0; NJ];
         for k in 0..r.len() {
-            plant.oracle_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
+            let k1 = (k + 1).min(r.len() - 1);
+            loop_plant.oracle_command((&r.q[k], &r.qd[k], &r.qdd[k]), (&r.q[k1], &r.qd[k1], &r.qdd[k1]), r.dt, &mut u);
             oracle_ff.extend_from_slice(&u);
             plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
             rb_ff.extend_from_slice(&u);
@@ -318,7 +323,7 @@ pub fn run_seed(
         let mut track = serde_json::Map::new();
         for (name, ff) in &controllers {
             let t = Instant::now();
-            let ro: Rollout = run_closed_loop(&mut plant, r, &kp, &kd, ff, substeps, name);
+            let ro: Rollout = run_closed_loop(&mut loop_plant, r, &kp, &kd, ff, substeps, name);
             *timing.entry(format!("rollout.{name}")).or_insert(0.0) += t.elapsed().as_secs_f64();
             if let (Some(rec), 0) = (recorder, ri) {
                 let t = Instant::now();

@@ -131,6 +131,9 @@ pub struct MjcfOptions {
     pub mass_scale: [f64; NJ],
     /// Joint limits as constraints (`limited="true"`).
     pub joint_limits: bool,
+    /// A point mass (kg) at an offset (m, in the tool frame) from the tool
+    /// point, rigidly attached to the last link; None for no payload.
+    pub payload: Option<(f64, [f64; 3])>,
 }
 
 /// Name of the end-effector site in the generated MJCF.
@@ -438,6 +441,19 @@ impl SerialArm {
                     f(&self.tool.xyz),
                     f(&self.tool.quat_wxyz())
                 );
+                if let Some((mass, offset)) = opt.payload {
+                    // a body at the tool point (tool orientation) holding a point mass at `offset`;
+                    // a tiny isotropic inertia keeps MuJoCo's inertia checks satisfied
+                    let tiny = 1e-6 * mass.max(1e-9);
+                    let _ = writeln!(
+                        s,
+                        "{ind}  <body name=\"payload\" pos=\"{}\" quat=\"{}\"><inertial pos=\"{}\" mass=\"{:?}\" diaginertia=\"{tiny:?} {tiny:?} {tiny:?}\"/></body>",
+                        f(&self.tool.xyz),
+                        f(&self.tool.quat_wxyz()),
+                        f(&offset),
+                        mass
+                    );
+                }
             }
             depth += 2;
         }

@@ -3,18 +3,24 @@
 //! Per joint j, with commanded torque u, position q and velocity qd:
 //!
 //! ```text
-//! friction     τ_f(qd) = b·qd + (F_c + (F_s − F_c)·exp(−(qd/v_s)²))·tanh(qd/ε)
+//! friction     τ_f(qd) = b·qd + (F_c + (F_s − F_c)·exp(−(qd/v_s)²))·tanh(qd/ε)     (model = "smooth")
+//!              τ_f(qd) = b·qd + (F_c + (F_s − F_c)·exp(−(qd/v_s)²))·sign(qd)    (model = "stick_slip", |qd| ≥ v_0)
+//!              stuck   |qd| < v_0 and the torque that holds it is ≤ F_s: held at rest (see `Plant::step`)
 //! deadzone     z(u)    = sign(u)·max(|u| − d, 0)
+//! lag          T·ṗ     = z − p                            (first order, time constant T; p = z when off)
 //! derating     g(qd)   = 1 − c·min(|qd|/v_max, 1)          (c: torque lost at the URDF velocity limit)
 //! ripple       r(q)    = 1 + a·sin(2π·k·q + φ)
 //! saturation   s(x)    = clamp(x, −τ_max, τ_max)
-//! applied      τ_a     = s(g(qd)·r(q)·z(u))
+//! applied      τ_a     = s(g(qd)·r(q)·p)
 //! on the joint τ_a − τ_f(qd)
 //! ```
 //!
-//! Each part can be switched off (it then is the identity, or zero for friction).
-//! The map u → τ_a is inverted exactly for |τ_a| < τ_max ([`Nonlinearity::invert`]);
-//! beyond it the command is clamped and the joint reported as saturated.
+//! The lag models a hydraulic actuator's pressure dynamics between the valve
+//! command and the joint torque; it sits after the valve's deadzone. Each part
+//! can be switched off (it then is the identity, or zero for friction). The
+//! static map p → τ_a is inverted exactly for |τ_a| < τ_max
+//! ([`Nonlinearity::invert_gain`]); beyond it the command is clamped and the
+//! joint reported as saturated.
 
 use serde::Deserialize;
 
@@ -35,8 +41,13 @@ pub struct FrictionSection {
     pub stribeck: PerJoint,
     /// Stribeck velocity v_s, rad/s.
     pub stribeck_velocity: PerJoint,
-    /// Smoothing velocity ε of tanh(qd/ε), rad/s.
+    /// Smoothing velocity ε of tanh(qd/ε), rad/s (model = "smooth").
     pub smoothing_velocity: f64,
+    /// "smooth" (tanh, never sticks) or "stick_slip" (dry friction that holds
+    /// a joint at rest below the breakaway level F_s).
+    pub model: String,
+    /// stick_slip: below this speed a joint can stick, rad/s.
+    pub stick_velocity: f64,
 }
 
 impl Default for FrictionSection {
@@ -48,6 +59,8 @@ impl Default for FrictionSection {
             stribeck: PerJoint([3.0, 3.0, 1.8, 1.8, 0.40, 0.40, 0.40]),
             stribeck_velocity: PerJoint::all(0.15),
             smoothing_velocity: 0.05,
+            model: "smooth".into(),
+            stick_velocity: 1e-3,
         }
     }
 }
@@ -121,11 +134,27 @@ impl Default for SaturationSection {
     }
 }
 
+/// `[actuator.lag]`: first-order actuator dynamics T·ṗ = z − p.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LagSection {
+    /// Off by default; the shipped scenarios switch it on.
+    pub enabled: bool,
+    /// Time constant T per joint, s.
+    pub time_constant: PerJoint,
+}
+impl Default for LagSection {
+    fn default() -> Self {
+        LagSection { enabled: false, time_constant: PerJoint::all(0.01) }
+    }
+}
+
 /// `[actuator]`: the map from commanded torque u to applied torque.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActuatorSection {
     pub deadzone: DeadzoneSection,
+    pub lag: LagSection,
     pub derating: DeratingSection,
     pub ripple: RippleSection,
     pub saturation: SaturationSection,
@@ -138,7 +167,14 @@ impl FrictionSection {
         joints("friction.coulomb", &self.coulomb, 0.0, 1e3)?;
         joints("friction.stribeck", &self.stribeck, 0.0, 1e3)?;
         joints("friction.stribeck_velocity", &self.stribeck_velocity, 1e-4, 100.0)?;
-        range("friction.smoothing_velocity", self.smoothing_velocity, 1e-4, 10.0)
+        range("friction.smoothing_velocity", self.smoothing_velocity, 1e-4, 10.0)?;
+        if !matches!(self.model.as_str(), "smooth" | "stick_slip") {
+            return Err(crate::sim::settings::invalid(
+                "friction.model",
+                format!("expected smooth or stick_slip, got '{}'", self.model),
+            ));
+        }
+        range("friction.stick_velocity", self.stick_velocity, 1e-6, 1.0)
     }
 }
 
@@ -146,6 +182,7 @@ impl ActuatorSection {
     /// Range checks, keys under `actuator.`.
     pub fn check(&self) -> Checked {
         joints("actuator.deadzone.width", &self.deadzone.width, 0.0, 1e3)?;
+        joints("actuator.lag.time_constant", &self.lag.time_constant, 1e-4, 10.0)?;
         joints("actuator.derating.fraction", &self.derating.fraction, 0.0, 0.9)?;
         joints("actuator.ripple.amplitude", &self.ripple.amplitude, 0.0, 0.5)?;
         joints("actuator.ripple.cycles_per_rad", &self.ripple.cycles_per_rad, 0.0, 100.0)?;
@@ -164,6 +201,9 @@ pub struct Friction {
     pub stribeck: [f64; NJ],
     pub stribeck_velocity: [f64; NJ],
     pub smoothing_velocity: f64,
+    /// Some(v_0): stick-slip dry friction (sign instead of tanh above v_0,
+    /// the plant holds joints below it); None: smooth.
+    pub stick_velocity: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -182,12 +222,14 @@ pub struct Nonlinearity {
     pub derating: Option<([f64; NJ], [f64; NJ])>,
     pub ripple: Option<Ripple>,
     pub saturation: Option<[f64; NJ]>,
+    /// Actuator lag time constants, s.
+    pub lag: Option<[f64; NJ]>,
 }
 
 impl Nonlinearity {
     /// Everything off: the plant is the rigid body.
     pub fn none() -> Nonlinearity {
-        Nonlinearity { friction: None, deadzone: None, derating: None, ripple: None, saturation: None }
+        Nonlinearity { friction: None, deadzone: None, derating: None, ripple: None, saturation: None, lag: None }
     }
 
     /// The model a scenario's `[friction]` and `[actuator]` describe for `arm`.
@@ -199,6 +241,7 @@ impl Nonlinearity {
                 stribeck: f.stribeck.0,
                 stribeck_velocity: f.stribeck_velocity.0,
                 smoothing_velocity: f.smoothing_velocity,
+                stick_velocity: (f.model == "stick_slip").then_some(f.stick_velocity),
             }),
             deadzone: a.deadzone.enabled.then_some(a.deadzone.width.0),
             derating: a.derating.enabled.then(|| (a.derating.fraction.0, arm.velocity_limit())),
@@ -208,6 +251,7 @@ impl Nonlinearity {
                 phase: a.ripple.phase.0,
             }),
             saturation: a.saturation.enabled.then(|| a.saturation.limit.map(|l| l.0).unwrap_or_else(|| arm.effort())),
+            lag: a.lag.enabled.then_some(a.lag.time_constant.0),
         }
     }
 
@@ -219,12 +263,23 @@ impl Nonlinearity {
             Some(f) => {
                 let vs = f.stribeck_velocity[j];
                 let level = f.coulomb[j] + (f.stribeck[j] - f.coulomb[j]) * (-(qd / vs) * (qd / vs)).exp();
-                f.viscous[j] * qd + level * (qd / f.smoothing_velocity).tanh()
+                match f.stick_velocity {
+                    None => f.viscous[j] * qd + level * (qd / f.smoothing_velocity).tanh(),
+                    // near rest the plant decides between sticking and breaking away
+                    Some(v0) if qd.abs() < v0 => 0.0,
+                    Some(_) => f.viscous[j] * qd + level * qd.signum(),
+                }
             }
         }
     }
 
-    /// Gain g(qd)·r(q) between the deadzone output and the applied torque.
+    /// Stick-slip friction: (stick velocity v_0, breakaway levels F_s) when on.
+    pub fn stiction(&self) -> Option<(f64, [f64; NJ])> {
+        let f = self.friction.as_ref()?;
+        f.stick_velocity.map(|v| (v, f.stribeck))
+    }
+
+    /// Gain g(qd)·r(q) between the lag output and the applied torque.
     #[inline]
     fn gain(&self, j: usize, q: f64, qd: f64) -> f64 {
         let mut k = 1.0;
@@ -237,33 +292,56 @@ impl Nonlinearity {
         k
     }
 
-    /// Applied torque τ_a of joint j for command u, N m.
+    /// The valve's deadzone z(u).
     #[inline]
-    pub fn actuate(&self, j: usize, u: f64, q: f64, qd: f64) -> f64 {
-        let z = match &self.deadzone {
+    pub fn deadzone(&self, j: usize, u: f64) -> f64 {
+        match &self.deadzone {
             Some(d) => u.signum() * (u.abs() - d[j]).max(0.0),
             None => u,
-        };
-        let t = self.gain(j, q, qd) * z;
-        match &self.saturation {
-            Some(m) => t.clamp(-m[j], m[j]),
-            None => t,
         }
     }
 
-    /// The command u that makes joint j apply torque `tau`, and whether `tau`
-    /// had to be clamped to the saturation limit.
+    /// Applied torque of joint j for the lag output p, and whether it saturated.
     #[inline]
-    pub fn invert(&self, j: usize, tau: f64, q: f64, qd: f64) -> (f64, bool) {
+    pub fn apply(&self, j: usize, p: f64, q: f64, qd: f64) -> (f64, bool) {
+        let t = self.gain(j, q, qd) * p;
+        match &self.saturation {
+            Some(m) if t.abs() > m[j] => (t.clamp(-m[j], m[j]), true),
+            _ => (t, false),
+        }
+    }
+
+    /// Applied torque τ_a of joint j for command u with the lag settled (static map), N m.
+    #[inline]
+    pub fn actuate(&self, j: usize, u: f64, q: f64, qd: f64) -> f64 {
+        self.apply(j, self.deadzone(j, u), q, qd).0
+    }
+
+    /// The lag output p that makes joint j apply torque `tau`, and whether
+    /// `tau` had to be clamped to the saturation limit.
+    #[inline]
+    pub fn invert_gain(&self, j: usize, tau: f64, q: f64, qd: f64) -> (f64, bool) {
         let (t, saturated) = match &self.saturation {
             Some(m) if tau.abs() >= m[j] => (tau.clamp(-m[j], m[j]), true),
             _ => (tau, false),
         };
-        let z = t / self.gain(j, q, qd);
-        let u = match &self.deadzone {
+        (t / self.gain(j, q, qd), saturated)
+    }
+
+    /// The command u whose deadzone output is z.
+    #[inline]
+    pub fn invert_deadzone(&self, j: usize, z: f64) -> f64 {
+        match &self.deadzone {
             Some(d) if z != 0.0 => z + d[j] * z.signum(),
             _ => z,
-        };
-        (u, saturated)
+        }
+    }
+
+    /// The command u that makes joint j apply torque `tau` with the lag
+    /// settled, and whether `tau` had to be clamped to the saturation limit.
+    #[inline]
+    pub fn invert(&self, j: usize, tau: f64, q: f64, qd: f64) -> (f64, bool) {
+        let (p, saturated) = self.invert_gain(j, tau, q, qd);
+        (self.invert_deadzone(j, p), saturated)
     }
 }

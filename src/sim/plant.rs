@@ -71,6 +71,41 @@ impl Default for NominalSection {
     }
 }
 
+/// `[payload]`: a point mass at the tool, unknown to the nominal model.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PayloadSection {
+    /// Off by default (`scenarios/payload_drift.toml` switches it on).
+    pub enabled: bool,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Offset of the mass from the tool point, in the tool frame, m.
+    pub offset: [f64; 3],
+}
+
+impl Default for PayloadSection {
+    fn default() -> Self {
+        PayloadSection { enabled: false, mass: 1.0, offset: [0.0, 0.0, 0.0] }
+    }
+}
+
+impl PayloadSection {
+    /// Range checks, keys under `payload.`.
+    pub fn check(&self) -> Checked {
+        range("payload.mass", self.mass, 1e-6, 100.0)?;
+        for (i, v) in self.offset.iter().enumerate() {
+            if !v.is_finite() || v.abs() > 2.0 {
+                return Err(invalid("payload.offset", format!("component {i}: expected |offset| ≤ 2 m, got {v}")));
+            }
+        }
+        Ok(())
+    }
+    /// The payload for [`PlantConfig::payload`].
+    pub fn get(&self) -> Option<(f64, [f64; 3])> {
+        self.enabled.then_some((self.mass, self.offset))
+    }
+}
+
 impl RobotSection {
     /// Range checks, keys under `robot.`.
     pub fn check(&self) -> Checked {
@@ -106,6 +141,9 @@ pub struct PlantConfig {
     /// Joint limits as MuJoCo constraints (on for every real use; tests turn
     /// them off to check conservation laws on free swings).
     pub joint_limits: bool,
+    /// Point mass (kg) at an offset (m, tool frame) from the tool point, in
+    /// the true plant only (the nominal model does not know it).
+    pub payload: Option<(f64, [f64; 3])>,
 }
 
 impl PlantConfig {
@@ -125,6 +163,7 @@ impl PlantConfig {
             nominal_mass_scale: nominal.mass_scale.0,
             nominal_armature_scale: nominal.armature_scale,
             joint_limits: true,
+            payload: None,
         }
     }
 }
@@ -150,6 +189,12 @@ pub struct Plant {
     warnings_at_reset: i64,
     last_tau: [f64; NJ],
     last_friction: [f64; NJ],
+    last_saturated: [bool; NJ],
+    /// Lag output p per joint (None until the first step after a reset: the
+    /// lag starts settled at the first command).
+    lag_state: Option<[f64; NJ]>,
+    /// Per-step lag factor 1 − exp(−dt/T).
+    lag_alpha: [f64; NJ],
 }
 
 impl Plant {
@@ -160,6 +205,7 @@ impl Plant {
             armature: cfg.armature,
             mass_scale: [1.0; NJ],
             joint_limits: cfg.joint_limits,
+            payload: cfg.payload,
         });
         let nominal_xml = arm.to_mjcf(&MjcfOptions {
             timestep: cfg.timestep,
@@ -167,6 +213,7 @@ impl Plant {
             armature: cfg.armature.map(|a| a * cfg.nominal_armature_scale),
             mass_scale: cfg.nominal_mass_scale,
             joint_limits: cfg.joint_limits,
+            payload: None,
         });
         let model = Arc::new(Model::from_xml_str(&true_xml)?);
         let nominal = Arc::new(Model::from_xml_str(&nominal_xml)?);
@@ -203,7 +250,13 @@ impl Plant {
             warnings_at_reset: 0,
             last_tau: [0.0; NJ],
             last_friction: [0.0; NJ],
+            last_saturated: [false; NJ],
+            lag_state: None,
+            lag_alpha: [1.0; NJ],
         };
+        if let Some(t) = p.cfg.nonlinearity.lag {
+            p.lag_alpha = std::array::from_fn(|j| 1.0 - (-p.cfg.timestep / t[j]).exp());
+        }
         p.reset(&[0.0; NJ], &[0.0; NJ]);
         Ok(p)
     }
@@ -235,6 +288,8 @@ impl Plant {
         self.warnings_at_reset = self.data.bad_state_warnings();
         self.last_tau = [0.0; NJ];
         self.last_friction = [0.0; NJ];
+        self.last_saturated = [false; NJ];
+        self.lag_state = None;
     }
 
     /// Steps the simulation once with command `u` (N m) through the actuator
@@ -252,8 +307,19 @@ impl Plant {
         let mut qd = [0.0; NJ];
         q.copy_from_slice(self.data.qpos());
         qd.copy_from_slice(self.data.qvel());
+        let z: [f64; NJ] = std::array::from_fn(|j| nl.deadzone(j, u[j]));
+        let p = match (nl.lag, self.lag_state) {
+            (None, _) => z,
+            (Some(_), None) => z,
+            (Some(_), Some(prev)) => std::array::from_fn(|j| prev[j] + self.lag_alpha[j] * (z[j] - prev[j])),
+        };
+        if nl.lag.is_some() {
+            self.lag_state = Some(p);
+        }
         for j in 0..NJ {
-            self.last_tau[j] = nl.actuate(j, u[j], q[j], qd[j]);
+            let (t, sat) = nl.apply(j, p[j], q[j], qd[j]);
+            self.last_tau[j] = t;
+            self.last_saturated[j] = sat;
             self.last_friction[j] = nl.friction(j, qd[j]);
         }
         self.data.ctrl_mut().copy_from_slice(&self.last_tau);
@@ -261,9 +327,74 @@ impl Plant {
         for (a, f) in self.data.qfrc_applied_mut().iter_mut().zip(fr) {
             *a = -f;
         }
-        self.data.step();
+        match nl.stiction() {
+            None => self.data.step(),
+            Some((v0, breakaway)) => {
+                self.data.step1();
+                if qd.iter().any(|v| v.abs() < v0) {
+                    self.stick(&qd, v0, &breakaway);
+                }
+                self.data.step2();
+            }
+        }
         self.steps += 1;
         self.check_state(time)
+    }
+
+    /// Stick-slip: the dry-friction torque on the joints near rest. After
+    /// `mj_step1` (mass matrix, bias and passive forces known), the unconstrained
+    /// acceleration a₀ = M⁻¹(τ_a − τ_f + passive − bias) is computed; the joints
+    /// S with |qd| < v₀ get the torques f_S = ((M⁻¹)_SS)⁻¹ (a₀_S + qd_S/dt) that
+    /// bring them to rest in this step. A joint whose |f| would exceed its
+    /// breakaway level F_s breaks away instead (friction F_s·sign(f)), and the
+    /// rest are solved again. Joint-limit constraints are not part of a₀.
+    fn stick(&mut self, qd: &[f64; NJ], v0: f64, breakaway: &[f64; NJ]) {
+        use nalgebra::{SMatrix, SVector};
+        let mut m = [0.0; NJ * NJ];
+        if self.data.full_mass_matrix(&mut m).is_err() {
+            return;
+        }
+        let Some(minv) = SMatrix::<f64, NJ, NJ>::from_row_slice(&m).try_inverse() else { return };
+        let dt = self.cfg.timestep;
+        let force: SVector<f64, NJ> = SVector::from_fn(|j, _| {
+            self.data.ctrl()[j] + self.data.qfrc_applied()[j] + self.data.qfrc_passive()[j] - self.data.qfrc_bias()[j]
+        });
+        let mut a0 = minv * force;
+        let mut stuck: Vec<usize> = (0..NJ).filter(|&j| qd[j].abs() < v0).collect();
+        let mut extra = [0.0; NJ];
+        for _ in 0..NJ {
+            if stuck.is_empty() {
+                break;
+            }
+            let k = stuck.len();
+            let a = nalgebra::DMatrix::from_fn(k, k, |r, c| minv[(stuck[r], stuck[c])]);
+            let b = nalgebra::DVector::from_fn(k, |r, _| a0[stuck[r]] + qd[stuck[r]] / dt);
+            let Some(f) = a.lu().solve(&b) else { return };
+            // the joint that most exceeds its breakaway level slips
+            let worst = (0..k)
+                .map(|r| (r, f[r].abs() / breakaway[stuck[r]].max(1e-12)))
+                .filter(|(_, ratio)| *ratio > 1.0)
+                .max_by(|x, y| x.1.total_cmp(&y.1));
+            match worst {
+                Some((r, _)) => {
+                    let j = stuck.remove(r);
+                    let fj = breakaway[j] * f[r].signum();
+                    extra[j] = fj;
+                    a0 -= minv.column(j) * fj;
+                }
+                None => {
+                    for (r, &j) in stuck.iter().enumerate() {
+                        extra[j] = f[r];
+                    }
+                    break;
+                }
+            }
+        }
+        let applied = self.data.qfrc_applied_mut();
+        for j in 0..NJ {
+            applied[j] -= extra[j];
+            self.last_friction[j] += extra[j];
+        }
     }
 
     fn check_state(&self, time: f64) -> Result<(), PlantError> {
@@ -324,6 +455,10 @@ impl Plant {
     pub fn friction_torque(&self) -> [f64; NJ] {
         self.last_friction
     }
+    /// Joints whose actuator saturated in the last step.
+    pub fn saturated(&self) -> [bool; NJ] {
+        self.last_saturated
+    }
 
     /// End-effector position (m) and orientation (row-major 3×3) at the current state.
     pub fn ee_pose(&mut self) -> ([f64; 3], [f64; 9]) {
@@ -373,18 +508,58 @@ impl Plant {
         inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
     }
 
-    /// Oracle: the command u that produces qdd at (q, qd) on the true plant.
-    /// Returns, per joint, whether the torque needed exceeded saturation.
-    pub fn oracle_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {
+    /// The lag output p each joint needs for the desired (q, qd, qdd) on the
+    /// true plant (rigid body with payload, friction, gain, saturation), and
+    /// whether the torque had to be clamped.
+    fn oracle_lag_output(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ]) -> ([f64; NJ], [bool; NJ]) {
         let mut tau = [0.0; NJ];
         inverse_into(&mut self.oracle_data, q, qd, qdd, &mut tau);
         let nl = &self.cfg.nonlinearity;
+        let mut p = [0.0; NJ];
         let mut sat = [false; NJ];
         for j in 0..NJ {
-            let needed = tau[j] + nl.friction(j, qd[j]);
-            let (c, s) = nl.invert(j, needed, q[j], qd[j]);
-            u[j] = c;
+            let (v, s) = nl.invert_gain(j, tau[j] + nl.friction(j, qd[j]), q[j], qd[j]);
+            p[j] = v;
             sat[j] = s;
+        }
+        (p, sat)
+    }
+
+    /// The oracle with the actuator lag settled: the exact command for a
+    /// desired (q, qd, qdd) held still in time. Returns the saturated joints.
+    pub fn oracle_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {
+        let (p, sat) = self.oracle_lag_output(q, qd, qdd);
+        let nl = &self.cfg.nonlinearity;
+        for j in 0..NJ {
+            u[j] = nl.invert_deadzone(j, p[j]);
+        }
+        sat
+    }
+
+    /// The oracle along a reference: the command held for one control period
+    /// `dt` that takes the actuator from the lag output the desired state
+    /// `now` needs to the one `next` needs — the exact discrete inverse of the
+    /// lag, z = p_now + (p_next − p_now)/(1 − exp(−dt/T)) (the continuous
+    /// u = p + T·ṗ as dt → 0), then the deadzone inverted. Without a lag it is
+    /// [`Plant::oracle_inverse`] of `now`.
+    pub fn oracle_command(
+        &mut self,
+        now: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
+        next: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
+        dt: f64,
+        u: &mut [f64; NJ],
+    ) -> [bool; NJ] {
+        let (p, sat) = self.oracle_lag_output(now.0, now.1, now.2);
+        let z = match self.cfg.nonlinearity.lag {
+            None => p,
+            Some(t) => {
+                let (pn, _) = self.oracle_lag_output(next.0, next.1, next.2);
+                std::array::from_fn(|j| p[j] + (pn[j] - p[j]) / (1.0 - (-dt / t[j]).exp()))
+            }
+        };
+        let nl = &self.cfg.nonlinearity;
+        for j in 0..NJ {
+            u[j] = nl.invert_deadzone(j, z[j]);
         }
         sat
     }

@@ -327,6 +327,7 @@ impl Data {
         qfrc_applied, qfrc_applied_mut, qfrc_applied, nv;
         qfrc_inverse, qfrc_inverse_mut, qfrc_inverse, nv;
         qfrc_bias, qfrc_bias_mut, qfrc_bias, nv;
+        qfrc_passive, qfrc_passive_mut, qfrc_passive, nv;
     }
 
     pub fn time(&self) -> f64 {
@@ -346,6 +347,17 @@ impl Data {
     pub fn step(&mut self) {
         // SAFETY: valid model and data of that model.
         unsafe { sys::mj_step(self.mptr(), self.ptr.as_ptr()) }
+    }
+    /// `mj_step1`: the position- and velocity-dependent part of a step (mass
+    /// matrix, bias and passive forces); set controls and forces, then [`Data::step2`].
+    pub fn step1(&mut self) {
+        // SAFETY: valid model and data of that model.
+        unsafe { sys::mj_step1(self.mptr(), self.ptr.as_ptr()) }
+    }
+    /// `mj_step2`: actuation, acceleration, constraints and integration after [`Data::step1`].
+    pub fn step2(&mut self) {
+        // SAFETY: valid model and data of that model, after mj_step1.
+        unsafe { sys::mj_step2(self.mptr(), self.ptr.as_ptr()) }
     }
     /// `mj_forward`: forward dynamics without integration.
     pub fn forward(&mut self) {

@@ -1508,6 +1508,12 @@ unsafe extern "C" {
     pub fn mj_step(m: *const mjModel, d: *mut mjData);
 }
 unsafe extern "C" {
+    pub fn mj_step1(m: *const mjModel, d: *mut mjData);
+}
+unsafe extern "C" {
+    pub fn mj_step2(m: *const mjModel, d: *mut mjData);
+}
+unsafe extern "C" {
     pub fn mj_forward(m: *const mjModel, d: *mut mjData);
 }
 unsafe extern "C" {

@@ -1,0 +1,123 @@
+//! What the data pipeline measures: accelerations either exact (MuJoCo's
+//! acceleration for the recorded state and command) or, as for the real
+//! SARCOS data, differentiated from the measured velocity and low-pass
+//! filtered:
+//!
+//! ```text
+//! d_k    = (qd_meas,k − qd_meas,k−1) / Δ            (backward difference at the control rate, Δ = 1/f_ctrl)
+//! qdd_k  = H(z) d_k,  H = 2nd-order Butterworth low-pass, cutoff f_c (bilinear transform, prewarped)
+//! ```
+//!
+//! qd_meas carries the `[data.noise] qd` noise drawn at every control tick, so
+//! the differentiation amplifies it as on a real robot; the filter's lag
+//! (group delay ≈ √2/(2π f_c) at low frequency, 11 ms at 20 Hz) stays in the data.
+
+use serde::Deserialize;
+
+use crate::sim::settings::{invalid, range, Checked};
+
+/// `[data.sensors]`
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorsSection {
+    /// "exact" (default) or "differentiated" (from measured velocity, filtered).
+    pub acceleration: String,
+    /// Cutoff of the Butterworth low-pass on the differentiated velocity, Hz.
+    pub cutoff_hz: f64,
+}
+
+impl Default for SensorsSection {
+    fn default() -> Self {
+        SensorsSection { acceleration: "exact".into(), cutoff_hz: 20.0 }
+    }
+}
+
+impl SensorsSection {
+    /// Range checks, keys under `data.sensors.`; `rate_hz` is the rate the filter runs at.
+    pub fn check(&self, rate_hz: f64) -> Checked {
+        if !matches!(self.acceleration.as_str(), "exact" | "differentiated") {
+            return Err(invalid(
+                "data.sensors.acceleration",
+                format!("expected exact or differentiated, got '{}'", self.acceleration),
+            ));
+        }
+        range("data.sensors.cutoff_hz", self.cutoff_hz, 0.1, 0.45 * rate_hz)
+    }
+    pub fn differentiated(&self) -> bool {
+        self.acceleration == "differentiated"
+    }
+}
+
+/// A second-order Butterworth low-pass (direct form I).
+#[derive(Clone, Copy, Debug)]
+pub struct Butterworth2 {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [f64; 2],
+    y: [f64; 2],
+}
+
+impl Butterworth2 {
+    /// Cutoff `fc` (Hz) at sample rate `fs` (Hz).
+    pub fn new(fc: f64, fs: f64) -> Butterworth2 {
+        let k = (std::f64::consts::PI * fc / fs).tan();
+        let r2 = std::f64::consts::SQRT_2;
+        let norm = 1.0 / (1.0 + r2 * k + k * k);
+        let b0 = k * k * norm;
+        Butterworth2 {
+            b: [b0, 2.0 * b0, b0],
+            a: [2.0 * (k * k - 1.0) * norm, (1.0 - r2 * k + k * k) * norm],
+            x: [0.0; 2],
+            y: [0.0; 2],
+        }
+    }
+    /// Starts from a steady input `v`.
+    pub fn reset(&mut self, v: f64) {
+        self.x = [v; 2];
+        self.y = [v; 2];
+    }
+    pub fn update(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1] - self.a[0] * self.y[0] - self.a[1] * self.y[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
+    /// Frequency response H(e^{jωΔ}) at `f` Hz for sample rate `fs`: (gain, phase in rad).
+    pub fn response(&self, f: f64, fs: f64) -> (f64, f64) {
+        let w = std::f64::consts::TAU * f / fs;
+        let (c1, s1, c2, s2) = (w.cos(), -w.sin(), (2.0 * w).cos(), -(2.0 * w).sin());
+        let num = (self.b[0] + self.b[1] * c1 + self.b[2] * c2, self.b[1] * s1 + self.b[2] * s2);
+        let den = (1.0 + self.a[0] * c1 + self.a[1] * c2, self.a[0] * s1 + self.a[1] * s2);
+        let g = (num.0.hypot(num.1)) / (den.0.hypot(den.1));
+        (g, num.1.atan2(num.0) - den.1.atan2(den.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_filter_has_the_butterworth_response() {
+        let fs = 1000.0;
+        let f = Butterworth2::new(20.0, fs);
+        // −3 dB at the cutoff, unity at DC, −40 dB/decade far above
+        assert!((f.response(20.0, fs).0 - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-9);
+        assert!((f.response(1e-6, fs).0 - 1.0).abs() < 1e-9);
+        assert!(f.response(200.0, fs).0 < 0.012);
+        // a sine comes out with the predicted gain and phase
+        let mut g = f;
+        let freq = 5.0;
+        let (gain, phase) = f.response(freq, fs);
+        let mut max_err: f64 = 0.0;
+        for k in 0..4000 {
+            let t = k as f64 / fs;
+            let y = g.update((std::f64::consts::TAU * freq * t).sin());
+            if k > 2000 {
+                let want = gain * (std::f64::consts::TAU * freq * t + phase).sin();
+                max_err = max_err.max((y - want).abs());
+            }
+        }
+        assert!(max_err < 1e-6, "{max_err}");
+    }
+}
