@@ -67,17 +67,23 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
 #[test]
 fn sensor_noise_is_added_when_configured() {
     let d = tempdir();
+    // exact accelerations, no position noise; velocity noise 0.05 rad/s against none
     let text = std::fs::read_to_string(figure8())
         .unwrap()
         .replace("rows = 12000 ", "rows = 500 ")
-        .replace("\nqd = 0.0 ", "\nqd = 0.05 ")
+        .replace("\nq = 0.0002 ", "\nq = 0.0 ")
+        .replace("acceleration = \"differentiated\"", "acceleration = \"exact\"")
         .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()));
-    let p = d.path().join("noisy.toml");
-    std::fs::write(&p, text).unwrap();
-    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    let write = |name: &str, t: String| {
+        let p = d.path().join(name);
+        std::fs::write(&p, t).unwrap();
+        harness::scenario::Scenario::from_path(&p).unwrap()
+    };
+    let sc = write("noisy.toml", text.replace("\nqd = 0.003 ", "\nqd = 0.05 "));
+    let clean_sc = write("clean.toml", text.replace("\nqd = 0.003 ", "\nqd = 0.0 "));
     assert_eq!(sc.file.data.noise.qd, 0.05);
+    assert_eq!(clean_sc.file.data.noise.qd, 0.0);
     let mut plant = plant();
-    let clean_sc = scenario();
     let noisy = generate_with(&sc, &mut plant, 500, 1);
     let clean = generate_with(&clean_sc, &mut plant, 500, 1);
     let mut sq = 0.0;

@@ -93,7 +93,8 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     assert!((s0["tracking"]["tucker"]["rmse_rad"].as_f64().unwrap() - pooled).abs() < 1e-12);
     // what the physics and the baselines demand
     let rmse = |c: &str| r["tracking"][c]["rmse_rad"].as_f64().unwrap();
-    assert!(rmse("oracle") < 0.01 * rmse("pd"), "oracle {} vs pd {}", rmse("oracle"), rmse("pd"));
+    // the oracle is exact but for stick-slip at velocity reversals
+    assert!(rmse("oracle") < 0.02 * rmse("pd"), "oracle {} vs pd {}", rmse("oracle"), rmse("pd"));
     // the plant's friction and deadzone are large: compensating them must help a lot
     assert!(
         rmse("rigid_body_friction") < 0.6 * rmse("rigid_body"),

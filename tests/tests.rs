@@ -12,6 +12,7 @@ mod cli_run;
 mod data_files;
 mod learn;
 mod plant;
+mod plant_effects;
 mod protocol;
 mod record;
 mod robot;

@@ -95,28 +95,56 @@ fn bench_predict(m: &FittedModel, ds: &Dataset) {
 
 fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
     let (sc, arm) = load(scenario)?;
-    let steps = 200_000u64;
-    for (label, nl) in [
-        ("bare rigid body (no friction/actuator model)", Nonlinearity::none()),
-        ("with friction + actuator model", Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &arm)),
+    let steps = 100_000u64;
+    let every = Nonlinearity::from_settings(&sc.file.friction, &sc.file.actuator, &arm);
+    let mut smooth = every.clone();
+    smooth.lag = None;
+    if let Some(f) = &mut smooth.friction {
+        f.stick_velocity = None;
+    }
+    let mut every_on = every.clone();
+    every_on.lag.get_or_insert([0.01; NJ]);
+    if let Some(f) = &mut every_on.friction {
+        f.stick_velocity.get_or_insert(1e-3);
+    }
+    for (label, nl, payload) in [
+        ("bare rigid body (no friction/actuator model)", Nonlinearity::none(), None),
+        ("smooth friction + static actuator model (no lag, no stiction)", smooth, None),
+        ("every effect (lag, stick-slip friction, payload)", every_on, Some((1.5, [0.0, 0.0, 0.05]))),
     ] {
         let mut cfg = sc.plant_config(&arm);
         cfg.nonlinearity = nl;
+        cfg.payload = payload;
         let mut plant = Plant::new(&arm, cfg)?;
         let q0: [f64; NJ] = sc.file.data.excitation.centre.0;
-        plant.reset(&q0, &[0.0; NJ]);
-        let mut g = [0.0; NJ];
-        plant.rigid_body_inverse(&q0, &[0.0; NJ], &[0.0; NJ], &mut g);
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            // gravity compensation plus a PD hold keeps the arm in range
-            let q = plant.q();
-            let qd = plant.qd();
-            let u: [f64; NJ] = std::array::from_fn(|j| g[j] + 50.0 * (q0[j] - q[j]) - 2.0 * qd[j]);
-            plant.step(&u)?;
+        // warm-up run, then 5 timed runs: min and median
+        let mut times = Vec::new();
+        for run in 0..6 {
+            plant.reset(&q0, &[0.0; NJ]);
+            let t0 = Instant::now();
+            for k in 0..steps {
+                // gravity compensation plus PD on slow sines: the joints move and reverse
+                let t = k as f64 * plant.timestep();
+                let target: [f64; NJ] =
+                    std::array::from_fn(|j| q0[j] + 0.2 * (std::f64::consts::PI * t + j as f64).sin());
+                let mut g = [0.0; NJ];
+                plant.rigid_body_inverse(&target, &[0.0; NJ], &[0.0; NJ], &mut g);
+                let q = plant.q();
+                let qd = plant.qd();
+                let u: [f64; NJ] = std::array::from_fn(|j| g[j] + 50.0 * (target[j] - q[j]) - 2.0 * qd[j]);
+                plant.step(&u)?;
+            }
+            if run > 0 {
+                times.push(t0.elapsed().as_secs_f64() / steps as f64);
+            }
         }
-        let s = t0.elapsed().as_secs_f64();
-        println!("plant step, {label}: {:.0} steps/s ({:.2} µs/step)", steps as f64 / s, 1e6 * s / steps as f64);
+        times.sort_by(f64::total_cmp);
+        println!(
+            "plant step + rigid-body command, {label}: min {:.2} µs/step, median {:.2} µs/step ({:.0} steps/s)",
+            1e6 * times[0],
+            1e6 * times[times.len() / 2],
+            1.0 / times[times.len() / 2]
+        );
     }
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();

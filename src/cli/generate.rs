@@ -33,10 +33,11 @@ pub(super) fn cmd_generate(
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
     let mut prog = Progress::new(quiet);
-    let (ds, exact_qdd) = generate_with_exact(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| {
-        prog.update("generating rows", d, t)
-    })
-    .with_context(|| format!("generating data for {}", sc.path.display()))?;
+    let (ds, exact_qdd) =
+        generate_with_exact(&sc.file.data, &mut plant, &GenerateOptions { rows, seed }, &mut |d, t| {
+            prog.update("generating rows", d, t)
+        })
+        .with_context(|| format!("generating data for {}", sc.path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
     if let Some(r) = recorder {
@@ -59,7 +60,11 @@ pub(super) fn cmd_generate(
     );
     print!("{}", std_table(&ds, reference.as_ref().map(|(p, d)| (p.as_path(), d))));
     let measured: Vec<f64> = (0..ds.len()).flat_map(|i| ds.input(i)[2 * NJ..].to_vec()).collect();
-    let err = crate::data::metrics::nmse_percent(&measured, &exact_qdd, &crate::data::metrics::variance_per_joint(&exact_qdd));
+    let err = crate::data::metrics::nmse_percent(
+        &measured,
+        &exact_qdd,
+        &crate::data::metrics::variance_per_joint(&exact_qdd),
+    );
     println!(
         "recorded qdd ({}) against the exact acceleration, nMSE %: {}  mean {:.2}",
         if sc.file.data.sensors.differentiated() {

@@ -176,8 +176,8 @@ pub fn run_closed_loop(
                 fc.add_to(qdr, &mut uff);
             }
             Feedforward::Oracle => {
-                let k1 = (k + 1).min(n - 1);
-                plant.oracle_command((qr, qdr, qddr), (&r.q[k1], &r.qd[k1], &r.qdd[k1]), r.dt, &mut uff);
+                let k0 = k.saturating_sub(1);
+                plant.oracle_command((&r.q[k0], &r.qd[k0], &r.qdd[k0]), (qr, qdr, qddr), r.dt, &mut uff);
             }
             Feedforward::Model(m) => {
                 x[..NJ].copy_from_slice(qr);

@@ -263,8 +263,8 @@ pub fn run_seed(
         let mut rbf_ff = Vec::with_capacity(r.len() * NJ);
         let mut u = [0.0; NJ];
         for k in 0..r.len() {
-            let k1 = (k + 1).min(r.len() - 1);
-            loop_plant.oracle_command((&r.q[k], &r.qd[k], &r.qdd[k]), (&r.q[k1], &r.qd[k1], &r.qdd[k1]), r.dt, &mut u);
+            let k0 = k.saturating_sub(1);
+            loop_plant.oracle_command((&r.q[k0], &r.qd[k0], &r.qdd[k0]), (&r.q[k], &r.qd[k], &r.qdd[k]), r.dt, &mut u);
             oracle_ff.extend_from_slice(&u);
             plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
             rb_ff.extend_from_slice(&u);

@@ -273,6 +273,19 @@ impl Nonlinearity {
         }
     }
 
+    /// The friction torque a desired movement must overcome: [`Nonlinearity::friction`],
+    /// except that with stick-slip friction the oracle blends linearly through
+    /// the window |qd| < v_0, F_s·qd/v_0 (the discontinuity of the dry friction
+    /// cannot be inverted exactly from a reference: a desired and an actual
+    /// velocity that cross zero one tick apart would get a 2·F_s kick).
+    #[inline]
+    pub fn friction_to_move(&self, j: usize, qd: f64, _qdd: f64) -> f64 {
+        match self.stiction() {
+            Some((v0, fs)) if qd.abs() < v0 => fs[j] * qd / v0,
+            _ => self.friction(j, qd),
+        }
+    }
+
     /// Stick-slip friction: (stick velocity v_0, breakaway levels F_s) when on.
     pub fn stiction(&self) -> Option<(f64, [f64; NJ])> {
         let f = self.friction.as_ref()?;

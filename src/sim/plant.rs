@@ -518,7 +518,7 @@ impl Plant {
         let mut p = [0.0; NJ];
         let mut sat = [false; NJ];
         for j in 0..NJ {
-            let (v, s) = nl.invert_gain(j, tau[j] + nl.friction(j, qd[j]), q[j], qd[j]);
+            let (v, s) = nl.invert_gain(j, tau[j] + nl.friction_to_move(j, qd[j], qdd[j]), q[j], qd[j]);
             p[j] = v;
             sat[j] = s;
         }
@@ -537,15 +537,16 @@ impl Plant {
     }
 
     /// The oracle along a reference: the command held for one control period
-    /// `dt` that takes the actuator from the lag output the desired state
-    /// `now` needs to the one `next` needs — the exact discrete inverse of the
-    /// lag, z = p_now + (p_next − p_now)/(1 − exp(−dt/T)) (the continuous
-    /// u = p + T·ṗ as dt → 0), then the deadzone inverted. Without a lag it is
-    /// [`Plant::oracle_inverse`] of `now`.
+    /// `dt` that moves the actuator from the lag output the previous desired
+    /// state `prev` needed to the one the desired state `now` needs — the
+    /// exact discrete inverse of the lag (the plant updates the lag, then
+    /// applies its output), z = p_prev + (p_now − p_prev)/(1 − exp(−dt/T)),
+    /// which tends to the continuous u = p + T·ṗ; then the deadzone inverted.
+    /// Without a lag (or with `prev` = `now`) it is [`Plant::oracle_inverse`] of `now`.
     pub fn oracle_command(
         &mut self,
+        prev: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
         now: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
-        next: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
         dt: f64,
         u: &mut [f64; NJ],
     ) -> [bool; NJ] {
@@ -553,8 +554,8 @@ impl Plant {
         let z = match self.cfg.nonlinearity.lag {
             None => p,
             Some(t) => {
-                let (pn, _) = self.oracle_lag_output(next.0, next.1, next.2);
-                std::array::from_fn(|j| p[j] + (pn[j] - p[j]) / (1.0 - (-dt / t[j]).exp()))
+                let (pp, _) = self.oracle_lag_output(prev.0, prev.1, prev.2);
+                std::array::from_fn(|j| pp[j] + (p[j] - pp[j]) / (1.0 - (-dt / t[j]).exp()))
             }
         };
         let nl = &self.cfg.nonlinearity;

@@ -1,0 +1,269 @@
+//! The effects that make the plant harder than a static regressor's function
+//! class, on real MuJoCo: actuator lag, stick-slip friction, measured
+//! (differentiated) accelerations, payload; the oracle with all of them on.
+
+use harness::control::reference::{build, ReferenceSection};
+use harness::control::{run_closed_loop, tracking, Feedforward};
+use harness::data::sensors::Butterworth2;
+use harness::sim::arm::NJ;
+use harness::sim::effects::{Friction, Nonlinearity};
+
+use crate::common::*;
+
+fn lag_only(t: f64) -> Nonlinearity {
+    Nonlinearity { lag: Some([t; NJ]), ..Nonlinearity::none() }
+}
+
+fn stick_slip() -> Nonlinearity {
+    Nonlinearity {
+        friction: Some(Friction {
+            viscous: [0.5; NJ],
+            coulomb: [1.5, 1.5, 1.0, 1.0, 0.2, 0.2, 0.2],
+            stribeck: [2.5, 2.5, 1.6, 1.6, 0.35, 0.35, 0.35],
+            stribeck_velocity: [0.15; NJ],
+            smoothing_velocity: 0.05,
+            stick_velocity: Some(1e-3),
+        }),
+        ..Nonlinearity::none()
+    }
+}
+
+#[test]
+fn the_actuator_lag_step_response_reaches_63_percent_at_t() {
+    let t = 0.01;
+    let mut p = plant_with(lag_only(t), [0.0; 3]);
+    p.reset(&Q0, &[0.0; NJ]);
+    p.step(&[0.0; NJ]).unwrap(); // the lag settles at the first command
+    let u = [10.0, 10.0, 5.0, 5.0, 1.0, 1.0, 1.0];
+    let steps = (t / p.timestep()).round() as usize;
+    let mut at_t = [0.0; NJ];
+    for k in 1..=5 * steps {
+        p.step(&u).unwrap();
+        if k == steps {
+            at_t = p.applied_torque();
+        }
+    }
+    for j in 0..NJ {
+        let frac = at_t[j] / u[j];
+        assert!((frac - 0.632).abs() < 0.05 * 0.632, "joint {j}: {frac} of the step at T");
+        // and it settles
+        assert!((p.applied_torque()[j] / u[j] - 1.0).abs() < 0.01, "joint {j}");
+    }
+}
+
+#[test]
+fn stiction_holds_a_joint_below_breakaway_and_lets_it_go_above() {
+    let fs = stick_slip().friction.unwrap().stribeck;
+    for (scale, moves) in [(0.8, false), (1.2, true)] {
+        let mut p = plant_with(stick_slip(), [0.0; 3]);
+        p.reset(&Q0, &[0.0; NJ]);
+        let mut u = [0.0; NJ];
+        u[0] = scale * fs[0];
+        u[3] = -scale * fs[3];
+        for _ in 0..1000 {
+            p.step(&u).unwrap();
+        }
+        let q = p.q();
+        let d0 = (q[0] - Q0[0]).abs();
+        let d3 = (q[3] - Q0[3]).abs();
+        if moves {
+            assert!(d0 > 0.05 && d3 > 0.05, "above breakaway the joints move: {d0} {d3} rad");
+        } else {
+            assert!(d0 < 1e-4 && d3 < 1e-4, "below breakaway the joints stay: {d0} {d3} rad");
+            let drift = q.iter().zip(&Q0).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(drift < 1e-4, "every joint stays: {drift} rad");
+        }
+    }
+    // the smooth model creeps under the same torque (the difference stick-slip makes)
+    let mut smooth = stick_slip();
+    smooth.friction.as_mut().unwrap().stick_velocity = None;
+    let mut p = plant_with(smooth, [0.0; 3]);
+    p.reset(&Q0, &[0.0; NJ]);
+    let mut u = [0.0; NJ];
+    u[0] = 0.8 * fs[0];
+    for _ in 0..1000 {
+        p.step(&u).unwrap();
+    }
+    assert!((p.q()[0] - Q0[0]).abs() > 1e-3, "smooth friction creeps");
+}
+
+#[test]
+fn the_payload_adds_m_g_r_at_the_shoulder() {
+    let arm = arm();
+    let sc = scenario();
+    let m = 2.0;
+    let offset = [0.0, 0.0, 0.05];
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nonlinearity = Nonlinearity::none();
+    cfg.payload = Some((m, offset));
+    let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+    let q = Q0;
+    let zero = [0.0; NJ];
+    let (mut with, mut without) = ([0.0; NJ], [0.0; NJ]);
+    p.oracle_inverse(&q, &zero, &zero, &mut with);
+    p.rigid_body_inverse(&q, &zero, &zero, &mut without);
+    // the payload point: the tool point plus the offset in the tool frame
+    p.reset(&q, &zero);
+    let (ee, rot) = p.ee_pose();
+    let x: [f64; 3] = std::array::from_fn(|i| ee[i] + (0..3).map(|c| rot[3 * i + c] * offset[c]).sum::<f64>());
+    // joint 1's axis in the world: its origin is the base frame's child pose
+    let j = &arm.joints[0];
+    let r0 = nalgebra::UnitQuaternion::from_euler_angles(j.origin.rpy[0], j.origin.rpy[1], j.origin.rpy[2]);
+    let axis = r0 * nalgebra::Vector3::from(j.axis);
+    let lever = nalgebra::Vector3::from(x) - nalgebra::Vector3::from(j.origin.xyz);
+    let force = nalgebra::Vector3::new(0.0, 0.0, -9.81 * m);
+    // the motor must hold the payload's moment: −axis·(r × F)
+    let expected = -axis.dot(&lever.cross(&force));
+    let got = with[0] - without[0];
+    assert!(expected.abs() > 0.5, "a meaningful lever: {expected} N m");
+    assert!((got - expected).abs() < 0.01 * expected.abs(), "payload torque {got} vs m g r {expected}");
+}
+
+#[test]
+fn differentiated_accelerations_carry_the_filters_lag() {
+    // one sine per joint at 1 Hz, no noise: the recorded qdd is the exact one
+    // delayed by one control tick (backward difference) and passed through the
+    // Butterworth filter, so its error is |1 − H(f)·e^{−jωΔ}|² of the signal
+    let d = tempdir();
+    let text = std::fs::read_to_string(figure8()).unwrap();
+    let f = 1.0;
+    let sc_text = text
+        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()))
+        .replace("sines = 4 ", "sines = 1 ")
+        .replace("freq_min_hz = 0.3 ", &format!("freq_min_hz = {f} "))
+        .replace("freq_max_hz = 2.5 ", &format!("freq_max_hz = {f} "))
+        .replace("speed_min = 0.4 ", "speed_min = 1.0 ")
+        .replace("lissajous_fraction = 0.2 ", "lissajous_fraction = 0.0 ")
+        + "\n[data.sensors]\nacceleration = \"differentiated\"\ncutoff_hz = 20.0\n";
+    let p = d.path().join("sine.toml");
+    std::fs::write(&p, sc_text).unwrap();
+    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    let mut plant = plant_with(Nonlinearity::none(), G);
+    let (ds, exact) = harness::data::generate::generate_with_exact(
+        &sc.file.data,
+        &mut plant,
+        &harness::data::generate::GenerateOptions { rows: 2000, seed: 5 },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let fs = sc.file.data.control_rate_hz;
+    let (gain, phase) = Butterworth2::new(20.0, fs).response(f, fs);
+    let w = std::f64::consts::TAU * f / fs;
+    let (re, im) = (gain * (phase - w).cos(), gain * (phase - w).sin());
+    let predicted = 100.0 * ((1.0 - re).powi(2) + im * im);
+    // rows after each episode's 1 s ramp (the sine then has a constant amplitude)
+    let rows: Vec<usize> = (0..ds.len()).filter(|i| i % 1000 >= 200).collect();
+    for j in [0, 3] {
+        let (mut se, mut ss) = (0.0, 0.0);
+        for &i in &rows {
+            let e = ds.input(i)[2 * NJ + j] - exact[i * NJ + j];
+            se += e * e;
+            ss += exact[i * NJ + j].powi(2);
+        }
+        let got = 100.0 * se / ss;
+        assert!(
+            (got - predicted).abs() < 0.25 * predicted,
+            "joint {j}: measured qdd error {got:.3} % vs the filter's {predicted:.3} %"
+        );
+    }
+    assert!(predicted > 0.1, "the filter's lag is visible: {predicted} %");
+}
+
+#[test]
+fn the_oracle_recovers_recorded_commands_with_every_effect_on() {
+    // drive the plant with commands outside deadzone and saturation while every
+    // joint moves (no joint in the stick window): from the recorded states
+    // (previous and current), the oracle's discrete lag inverse gives back the
+    // commands to rounding
+    let arm = arm();
+    let sc = scenario();
+    let mut cfg = sc.plant_config(&arm);
+    let mut nl = cfg.nonlinearity.clone();
+    nl.lag = Some([0.01; NJ]);
+    if let Some(f) = &mut nl.friction {
+        f.stick_velocity = Some(1e-3);
+    }
+    cfg.nonlinearity = nl;
+    cfg.payload = Some((1.5, [0.0, 0.0, 0.05]));
+    let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+    p.reset(&Q0, &[0.5, -0.5, 0.5, -0.5, 0.5, -0.5, 0.5]);
+    let dead = p.nonlinearity().deadzone.unwrap();
+    let dt = p.timestep();
+    let mut prev: Option<([f64; NJ], [f64; NJ], [f64; NJ])> = None;
+    let mut checked = 0;
+    for k in 0..300 {
+        let u: [f64; NJ] = std::array::from_fn(|j| {
+            let g = [20.0, -25.0, 8.0, 10.0, 1.0, 1.0, 1.0][j];
+            g + (2.0 * dead[j] + 1.0) * ((k as f64) * 0.02 + j as f64).sin()
+        });
+        let (q, qd) = (p.q(), p.qd());
+        p.step(&u).unwrap();
+        let now = (q, qd, p.qdd());
+        let moving = qd.iter().all(|v| v.abs() > 1e-2) && u.iter().zip(&dead).all(|(v, d)| v.abs() > *d + 0.1);
+        if let (Some(pr), true) = (prev, moving && k > 0) {
+            let mut u_or = [0.0; NJ];
+            let sat = p.oracle_command((&pr.0, &pr.1, &pr.2), (&now.0, &now.1, &now.2), dt, &mut u_or);
+            assert_eq!(sat, [false; NJ]);
+            for j in 0..NJ {
+                assert!(
+                    (u_or[j] - u[j]).abs() < 1e-6 * (1.0 + u[j].abs()),
+                    "step {k} joint {j}: {} vs {}",
+                    u_or[j],
+                    u[j]
+                );
+            }
+            checked += 1;
+        }
+        // the lag's recursion needs an exact previous state: only consecutive moving steps count
+        prev = if moving { Some(now) } else { None };
+    }
+    assert!(checked > 50, "{checked} steps checked");
+}
+
+#[test]
+fn the_oracle_tracks_with_every_effect_on() {
+    // lag, deadzone, derating, ripple, saturation, payload; smooth and stick-slip friction
+    let arm = arm();
+    let sc = scenario();
+    for stick in [false, true] {
+        let mut cfg = sc.plant_config(&arm);
+        let mut nl = cfg.nonlinearity.clone();
+        nl.lag = Some([0.01; NJ]);
+        if let Some(f) = &mut nl.friction {
+            f.stick_velocity = stick.then_some(1e-3);
+        }
+        cfg.nonlinearity = nl;
+        cfg.payload = Some((1.5, [0.0, 0.0, 0.05]));
+        let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+        for kind in ["figure8", "point_to_point"] {
+            let rf = ReferenceSection { kind: kind.into(), name: Some(kind.into()), ..Default::default() };
+            let r = build(&rf, 1000.0, &mut p).unwrap();
+            let (kp, kd) = (sc.file.controller.kp.0, sc.file.controller.kd.0);
+            let oracle = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::Oracle, 1, "oracle"), &r);
+            let rb = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::RigidBody, 1, "rb"), &r);
+            if !stick {
+                // the reference's central differences against MuJoCo's semi-implicit
+                // Euler step leave errors of order dt²·q⃛ (1e-5 rad); the lag's
+                // discrete inverse is exact
+                assert!(oracle.rmse_rad < 5e-4, "{kind}: oracle RMSE {} rad", oracle.rmse_rad);
+            } else {
+                // dry friction's discontinuity cannot be inverted from the reference
+                // alone: where a joint's velocity reverses it sticks until the low-gain
+                // PD builds up the breakaway torque (the physics of stiction), so the
+                // oracle is only an order of magnitude better than the rigid body
+                assert!(
+                    oracle.rmse_rad < 0.1 * rb.rmse_rad,
+                    "{kind}: oracle {} vs rigid body {}",
+                    oracle.rmse_rad,
+                    rb.rmse_rad
+                );
+            }
+            assert!(
+                rb.rmse_rad > 10.0 * oracle.rmse_rad,
+                "{kind}: rigid body {} vs oracle {}",
+                rb.rmse_rad,
+                oracle.rmse_rad
+            );
+        }
+    }
+}
