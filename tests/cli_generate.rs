@@ -57,9 +57,9 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
     let nmse = harness::data::generate::rigid_body_nmse(&mut p, &ds);
     let mean = harness::data::metrics::mean(&nmse);
     assert!(mean >= 5.0, "nominal rigid-body torque nMSE {mean:.2} % (per joint {nmse:?}) must be at least 5 %");
-    // and without the added nonlinearities it would be exact
+    // and without the added nonlinearities, with perfect sensors, it would be exact
     let mut exact = plant_with(harness::sim::effects::Nonlinearity::none(), G);
-    let ds = generate_with(&sc, &mut exact, 2000, 9002);
+    let ds = generate_with(&exact_data_scenario(), &mut exact, 2000, 9002);
     let nmse = harness::data::generate::rigid_body_nmse(&mut exact, &ds);
     assert!(harness::data::metrics::mean(&nmse) < 1e-6, "{nmse:?}");
 }

@@ -102,8 +102,11 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         rmse("rigid_body_friction"),
         rmse("rigid_body")
     );
+    // from measured (noisy, filtered) accelerations the identified parameters are biased,
+    // but the shoulder's Coulomb level and deadzone come out near the plant's (F_c 2, F_s 3, d 1 N m)
     let id = &r["identified"]["rigid_body_friction"];
-    assert!(id["viscous"][0].as_f64().unwrap() > 0.3, "shoulder viscous friction identified: {id}");
+    let (fc, dz) = (id["coulomb"][0].as_f64().unwrap(), id["deadzone"][0].as_f64().unwrap());
+    assert!((1.5..=3.5).contains(&fc) && (0.5..=1.5).contains(&dz), "shoulder friction identified: {id}");
     // improvements: ratio of pooled RMSEs per seed, worst = smallest
     let imp = &r["improvement"]["tucker_residual"];
     let best_mb = |s: &serde_json::Value| {
@@ -289,6 +292,8 @@ fn a_diverging_controller_is_reported_and_the_others_still_run() {
         t[..i]
             .replace("kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]", "kd = [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 500.0]")
             .replace("seeds = 3 ", "seeds = 1 ")
+            // the actuator lag would low-pass the unstable loop; off, like the limits
+            .replace("enabled = true              # actuator.lag on", "enabled = false             # actuator.lag on")
             + "\n[actuator.saturation]\nenabled = false\n"
     });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q"]);

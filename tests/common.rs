@@ -77,6 +77,28 @@ pub fn plant() -> Plant {
     Plant::new(&arm, sc.plant_config(&arm)).expect("plant")
 }
 
+/// The shipped scenario's plant with the static effects only (no actuator
+/// lag, smooth friction): the static inverse is then exact.
+pub fn static_plant() -> Plant {
+    let sc = scenario();
+    let arm = arm();
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nonlinearity.lag = None;
+    if let Some(f) = &mut cfg.nonlinearity.friction {
+        f.stick_velocity = None;
+    }
+    Plant::new(&arm, cfg).expect("plant")
+}
+
+/// The shipped scenario with exact accelerations and no sensor noise (for
+/// tests of what the data would be with perfect sensors).
+pub fn exact_data_scenario() -> Scenario {
+    let mut sc = scenario();
+    sc.file.data.sensors.acceleration = "exact".into();
+    sc.file.data.noise = Default::default();
+    sc
+}
+
 /// A plant with the given nonlinearity and gravity.
 pub fn plant_with(nl: Nonlinearity, gravity: [f64; 3]) -> Plant {
     plant_cfg(nl, gravity, true)

@@ -178,7 +178,7 @@ fn nominal_parameter_error_changes_the_rigid_body_torque() {
 
 #[test]
 fn oracle_recovers_the_commands_of_a_recorded_run() {
-    let mut p = plant();
+    let mut p = static_plant();
     p.reset(&Q0, &[0.0; NJ]);
     let mut u_or = [0.0; NJ];
     for k in 0..500 {
@@ -254,7 +254,7 @@ fn open_loop_error(p: &mut harness::sim::plant::Plant, oracle: bool) -> f64 {
 
 #[test]
 fn driving_the_plant_with_oracle_commands_reproduces_a_trajectory() {
-    let mut p = plant();
+    let mut p = static_plant();
     let oracle = open_loop_error(&mut p, true);
     let rigid = open_loop_error(&mut p, false);
     assert!(oracle < 1e-6, "open-loop oracle tracking error {oracle} rad over 3 s");

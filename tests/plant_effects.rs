@@ -134,7 +134,9 @@ fn differentiated_accelerations_carry_the_filters_lag() {
         .replace("freq_max_hz = 2.5 ", &format!("freq_max_hz = {f} "))
         .replace("speed_min = 0.4 ", "speed_min = 1.0 ")
         .replace("lissajous_fraction = 0.2 ", "lissajous_fraction = 0.0 ")
-        + "\n[data.sensors]\nacceleration = \"differentiated\"\ncutoff_hz = 20.0\n";
+        .replace("\nq = 0.0002 ", "\nq = 0.0 ")
+        .replace("\nqd = 0.003 ", "\nqd = 0.0 ");
+    assert!(sc_text.contains("acceleration = \"differentiated\""), "the shipped scenario differentiates");
     let p = d.path().join("sine.toml");
     std::fs::write(&p, sc_text).unwrap();
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();

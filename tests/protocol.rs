@@ -108,7 +108,7 @@ fn episode_splits_hold_out_whole_episodes() {
 fn friction_identification_recovers_viscous_and_coulomb_friction() {
     // a plant whose only unmodelled effect is viscous + Coulomb friction with the
     // smoothing the identification assumes: least squares must find it
-    let sc = scenario();
+    let sc = exact_data_scenario();
     let fr = Friction {
         viscous: [1.0, 0.8, 0.6, 0.6, 0.12, 0.12, 0.12],
         coulomb: [2.0, 1.5, 1.2, 1.2, 0.25, 0.25, 0.25],
