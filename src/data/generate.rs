@@ -295,10 +295,9 @@ pub fn generate_with_exact(
     Ok((out, exact))
 }
 
-/// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint
-/// (relative to the variance of the dataset's torques).
-pub fn rigid_body_nmse(plant: &mut Plant, ds: &Dataset) -> [f64; NJ] {
-    let mut pred = Vec::with_capacity(ds.targets.len());
+/// The nominal rigid-body torque of every row of `ds` (n × 7, row-major).
+pub fn rigid_body_rows(plant: &mut Plant, ds: &Dataset) -> Vec<f64> {
+    let mut out = Vec::with_capacity(ds.targets.len());
     let mut tau = [0.0; NJ];
     for i in 0..ds.len() {
         let x = ds.input(i);
@@ -306,8 +305,15 @@ pub fn rigid_body_nmse(plant: &mut Plant, ds: &Dataset) -> [f64; NJ] {
         let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
         let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
         plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
-        pred.extend_from_slice(&tau);
+        out.extend_from_slice(&tau);
     }
+    out
+}
+
+/// Torque nMSE (%) of the nominal rigid-body model on a dataset, per joint
+/// (relative to the variance of the dataset's torques).
+pub fn rigid_body_nmse(plant: &mut Plant, ds: &Dataset) -> [f64; NJ] {
+    let pred = rigid_body_rows(plant, ds);
     let var = crate::data::metrics::variance_per_joint(&ds.targets);
     crate::data::metrics::nmse_percent(&pred, &ds.targets, &var)
 }

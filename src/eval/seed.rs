@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 use crate::control::baselines::FrictionCompensation;
 use crate::control::reference::Sampled;
 use crate::control::{run_closed_loop, tracking, Feedforward, Rollout, Tracking};
-use crate::data::generate::{generate, GenerateOptions};
+use crate::data::generate::{generate, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
 use crate::data::{self, split_episodes, Dataset, SplitKind, NIN, NJ};
 use crate::eval::coverage::{coverage, TrainingCloud};
@@ -84,21 +84,6 @@ pub struct SeedOutcome {
     pub models: Vec<(String, FittedModel)>,
     /// Rollouts on the first reference, one per controller.
     pub rollouts: Vec<Rollout>,
-}
-
-/// The rigid-body torque of every row of `ds`.
-fn rigid_body_rows(plant: &mut Plant, ds: &Dataset) -> Vec<f64> {
-    let mut out = Vec::with_capacity(ds.len() * NJ);
-    let mut tau = [0.0; NJ];
-    for i in 0..ds.len() {
-        let x = ds.input(i);
-        let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-        let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-        let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
-        plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
-        out.extend_from_slice(&tau);
-    }
-    out
 }
 
 fn nmse_json(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> Value {
