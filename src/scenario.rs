@@ -219,6 +219,7 @@ impl Scenario {
             output: &f.output,
             thresholds: &f.thresholds,
             sarcos: self.sarcos.as_deref(),
+            sarcos_required: f.sarcos.required,
         }
     }
 

@@ -7,12 +7,14 @@ pub struct Counting;
 
 thread_local! {
     static COUNT: Cell<u64> = const { Cell::new(0) };
+    static LARGEST: Cell<usize> = const { Cell::new(0) };
 }
 
 // SAFETY: forwards to the system allocator; only counts calls per thread.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+        let _ = LARGEST.try_with(|c| c.set(c.get().max(l.size())));
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -22,6 +24,7 @@ unsafe impl GlobalAlloc for Counting {
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
         let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+        let _ = LARGEST.try_with(|c| c.set(c.get().max(n)));
         // SAFETY: same contract as the caller's.
         unsafe { System.realloc(p, l, n) }
     }
@@ -30,4 +33,9 @@ unsafe impl GlobalAlloc for Counting {
 /// Allocations made by this thread so far.
 pub fn allocations() -> u64 {
     COUNT.with(|c| c.get())
+}
+
+/// The largest single allocation this thread made since the last call (and resets it), bytes.
+pub fn take_largest_allocation() -> usize {
+    LARGEST.with(|c| c.replace(0))
 }

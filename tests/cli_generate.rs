@@ -33,12 +33,15 @@ fn generate_is_deterministic_and_sarcos_like() {
     assert_eq!(ds.len(), scenario().file.data.rows);
     let ours = ds.column_std();
     let theirs = sarcos_std();
-    for (k, name) in [(1, "qd"), (2, "qdd"), (3, "torque")] {
+    // stated bands (measured on this machine: qd 0.99-1.42, qdd 0.84-1.29, torque
+    // 0.50-0.72 of SARCOS's): movements like SARCOS's; torques about 0.6 of the
+    // real arm's, whose hydraulic links are heavier than this arm's 11.4 kg (README)
+    for (k, name, lo, hi) in [(1, "qd", 0.7, 1.7), (2, "qdd", 0.7, 1.6), (3, "torque", 0.4, 0.9)] {
         for j in 0..NJ {
             let c = k * NJ + j;
             let r = ours[c] / theirs[c];
             assert!(
-                (1.0 / 3.0..=3.0).contains(&r),
+                (lo..=hi).contains(&r),
                 "{name} std of joint {}: {} vs SARCOS {} (ratio {r:.2})",
                 j + 1,
                 ours[c],
@@ -106,6 +109,26 @@ fn a_sarcos_sized_run_works() {
     assert_eq!(ds.len(), 44_484);
     assert_eq!(ds.inputs.len(), 44_484 * 21);
     assert!(ds.inputs.iter().chain(&ds.targets).all(|v| v.is_finite()));
+    // an accuracy bound on the data: linear regression on whole held-out episodes
+    // (measured 19.8 % mean nMSE on this machine; bound: a factor 2 either way)
+    let es = harness::data::split_episodes(&ds.episode, 3, 0.1).unwrap();
+    let fd = harness::learn::FitData::new(&ds, &es.split.train, &es.split.val);
+    let m = harness::learn::FittedModel::fit(
+        &harness::learn::ModelParams::default_for(harness::learn::ModelKind::Linear),
+        &fd,
+        3,
+        None,
+    )
+    .unwrap();
+    let test = ds.subset(&es.split.test);
+    let train_y: Vec<f64> = es.split.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
+    let nmse = harness::data::metrics::nmse_percent(
+        &m.predict_dataset(&test),
+        &test.targets,
+        &harness::data::metrics::variance_per_joint(&train_y),
+    );
+    let mean = harness::data::metrics::mean(&nmse);
+    assert!((10.0..=40.0).contains(&mean), "linear regression on held-out episodes: {mean:.2} % ({nmse:?})");
 }
 
 #[test]

@@ -26,9 +26,25 @@ fn fit_then_predict_round_trip() {
         &["fit", "--data", data, "--model", "tucker", "--rank", "5", "--epochs", "5", "--out", "m.model", "-q"],
     );
     ok(&o);
-    assert!(stdout(&o).contains("validation nMSE"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("early-stopping rows"), "{}", stdout(&o));
     let o = run(d.path(), &["predict", "--model", "m.model", "--data", data, "--out", "pred.csv"]);
     ok(&o);
+    // accuracy on the (mostly training) rows: measured 11.3 % mean for rank 5 after 5 epochs
+    let said = stdout(&o);
+    let mean: f64 = said.split("mean ").nth(1).and_then(|t| t.split(';').next()).unwrap().trim().parse().unwrap();
+    assert!(mean < 15.0 && said.contains("training-target variance"), "{said}");
+    let ds = harness::data::Dataset::from_path(std::path::Path::new(data)).unwrap();
+    let pred: Vec<f64> = std::fs::read_to_string(d.path().join("pred.csv"))
+        .unwrap()
+        .lines()
+        .flat_map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect::<Vec<_>>())
+        .collect();
+    let own = harness::data::metrics::nmse_percent(
+        &pred,
+        &ds.targets,
+        &harness::data::metrics::variance_per_joint(&ds.targets),
+    );
+    assert!(harness::data::metrics::mean(&own) < 15.0, "{own:?}");
     let text = std::fs::read_to_string(d.path().join("pred.csv")).unwrap();
     assert_eq!(text.lines().count(), 4449);
     assert!(text
@@ -119,7 +135,9 @@ fn the_sarcos_table_and_rank_figure_are_written() {
             assert!(r[k].as_f64().unwrap().is_finite(), "{m}.{k}");
         }
     }
-    assert!(j["models"]["linear"]["nmse_mean"].as_f64().unwrap() > 5.0);
+    // the peer figure: scikit-learn's linear regression gives 11.8 ± 0.6 % over 10 random splits
+    let lin = j["models"]["linear"]["nmse_mean"].as_f64().unwrap();
+    assert!((10.0..=13.6).contains(&lin), "linear regression {lin} % outside 11.8 ± 3·0.6 %");
     let csv = std::fs::read_to_string(d.path().join("out/rank.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
     let png = std::fs::read(d.path().join("out/rank.png")).unwrap();

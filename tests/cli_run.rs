@@ -318,3 +318,65 @@ fn a_diverging_controller_is_reported_and_the_others_still_run() {
         }
     }
 }
+
+#[test]
+fn outputs_follow_the_umask_and_an_interrupted_run_leaves_nothing() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = tempdir();
+    let p = variant(d.path(), "one.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
+    let bin = bin();
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!("umask 022; exec {:?} run {:?} --out r --no-rrd -q", bin, p))
+        .current_dir(d.path())
+        .env_remove("HARNESS_SARCOS")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // a skipped SARCOS column is said even with --quiet
+    assert!(stderr(&o).contains("warning: the SARCOS scores are skipped"), "{}", stderr(&o));
+    for f in ["r", "r/report.json", "r/report.md", "r/scenario.toml", "r/train.csv", "r/models/tucker.model"] {
+        let mode = std::fs::metadata(d.path().join(f)).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode & 0o044, 0o044, "{f}: mode {mode:o} must be readable by group and others under umask 022");
+    }
+    // --require-sarcos turns the skip into an error before any work
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r3", "--require-sarcos", "-q"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("SARCOS data is required"), "{}", stderr(&o));
+    assert!(!d.path().join("r3").exists());
+    // SIGTERM while the run is working: exit 143, the temporary directory removed
+    for (sig, code, name) in [("TERM", 143, "SIGTERM"), ("INT", 130, "SIGINT")] {
+        let child = std::process::Command::new(&bin)
+            .args(["run", p.to_str().unwrap(), "--out", "r2", "--no-rrd", "-q"])
+            .current_dir(d.path())
+            .env_remove("HARNESS_SARCOS")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let leftovers = || {
+            std::fs::read_dir(d.path())
+                .unwrap()
+                .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with(".harness-run-"))
+                .count()
+        };
+        let t0 = std::time::Instant::now();
+        while leftovers() == 0 && t0.elapsed().as_secs() < 30 {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert_eq!(leftovers(), 1, "the run directory is being written");
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        let k = std::process::Command::new("kill").args([format!("-{sig}"), child.id().to_string()]).status().unwrap();
+        assert!(k.success());
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(code), "{name}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(
+            e.contains(&format!("interrupted by {name}")) && e.contains("removed the unfinished run directory"),
+            "{e}"
+        );
+        assert_eq!(leftovers(), 0, "{name}: no hidden run directory left behind");
+        assert!(!d.path().join("r2").exists());
+    }
+}

@@ -16,7 +16,7 @@ fn sarcos() -> Dataset {
 
 /// nMSE (% of training-target variance) of `params` on split 0.
 fn score(ds: &Dataset, params: &ModelParams, seed: u64) -> ([f64; NJ], FittedModel) {
-    let sp = split(ds.len(), SplitKind::Random, seed, 0);
+    let sp = split(ds.len(), SplitKind::Random, seed, 0).unwrap();
     let fd = FitData::new(ds, &sp.train, &sp.val);
     let m = FittedModel::fit(params, &fd, seed, None).unwrap();
     let test = ds.subset(&sp.test);
@@ -32,7 +32,7 @@ fn small_tensor(epochs: usize, rank: usize) -> TensorParams {
 fn splits_follow_the_protocol() {
     let n = 4449;
     for kind in [SplitKind::Random, SplitKind::Contiguous] {
-        let s = split(n, kind, 3, 2);
+        let s = split(n, kind, 3, 2).unwrap();
         assert_eq!(s.test.len(), 445);
         assert_eq!(s.val.len(), 200, "5 % of the 4004 training rows");
         assert_eq!(s.train.len() + s.val.len() + s.test.len(), n);
@@ -40,10 +40,10 @@ fn splits_follow_the_protocol() {
         all.sort_unstable();
         all.dedup();
         assert_eq!(all.len(), n, "parts are disjoint and cover every row");
-        assert_eq!(split(n, kind, 3, 2), s, "seeded");
-        assert_ne!(split(n, kind, 3, 3).test, s.test, "another repeat is another split");
+        assert_eq!(split(n, kind, 3, 2).unwrap(), s, "seeded");
+        assert_ne!(split(n, kind, 3, 3).unwrap().test, s.test, "another repeat is another split");
     }
-    let c = split(n, SplitKind::Contiguous, 0, 4);
+    let c = split(n, SplitKind::Contiguous, 0, 4).unwrap();
     for w in c.test.windows(2) {
         assert_eq!((w[0] + 1) % n, w[1], "contiguous test block");
     }
@@ -52,7 +52,7 @@ fn splits_follow_the_protocol() {
 #[test]
 fn standardisation_is_fitted_on_training_rows_only() {
     let ds = sarcos();
-    let sp = split(ds.len(), SplitKind::Random, 0, 0);
+    let sp = split(ds.len(), SplitKind::Random, 0, 0).unwrap();
     let fd = FitData::new(&ds, &sp.train, &sp.val);
     let m0: f64 = sp.train.iter().map(|&i| ds.input(i)[0]).sum::<f64>() / sp.train.len() as f64;
     assert!((fd.std.x_mean[0] - m0).abs() < 1e-12);
@@ -96,7 +96,7 @@ fn small_data() -> (Dataset, FitData) {
     let ds = sarcos();
     let rows: Vec<usize> = (0..1500).collect();
     let small = ds.subset(&rows);
-    let sp = split(small.len(), SplitKind::Random, 5, 0);
+    let sp = split(small.len(), SplitKind::Random, 5, 0).unwrap();
     let fd = FitData::new(&small, &sp.train, &sp.val);
     (small, fd)
 }

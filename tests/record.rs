@@ -41,6 +41,7 @@ fn the_recording_holds_the_run() {
         no_rrd: false,
         force: false,
         sarcos: Some(sarcos_dir()),
+        require_sarcos: true,
         quiet: true,
     };
     let mut plan = sc.run_plan(&arm);

@@ -25,14 +25,25 @@ fn shipped_scenario_and_defaults() {
 }
 
 #[test]
-fn every_key_of_the_shipped_scenario_is_commented_with_unit_or_meaning() {
-    let text = std::fs::read_to_string(figure8()).unwrap();
-    for (n, line) in text.lines().enumerate() {
-        let l = line.trim();
-        if l.is_empty() || l.starts_with('#') || l.starts_with('[') {
-            continue;
+fn every_key_of_the_shipped_scenarios_is_commented_with_unit_or_default() {
+    for f in ["figure8.toml", "ci.toml", "joint_sines.toml", "payload_drift.toml"] {
+        let text = std::fs::read_to_string(root().join("scenarios").join(f)).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            let l = line.trim();
+            if l.is_empty() || l.starts_with('#') || l.starts_with('[') {
+                continue;
+            }
+            let comment = l
+                .split_once('#')
+                .map(|(_, c)| c)
+                .unwrap_or_else(|| panic!("{f} line {}: key without a comment: {l}", n + 1));
+            // a unit in brackets ([rad], [-], ...) or the default
+            assert!(
+                comment.contains('[') || comment.contains("default") || comment.contains("pass when"),
+                "{f} line {}: the comment gives neither a unit nor a default: {l}",
+                n + 1
+            );
         }
-        assert!(l.contains('#'), "line {}: key without a comment: {l}", n + 1);
     }
 }
 

@@ -10,6 +10,7 @@ mod cli_generate;
 mod cli_models;
 mod cli_run;
 mod data_files;
+mod fuzz;
 mod learn;
 mod plant;
 mod plant_effects;

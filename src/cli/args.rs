@@ -44,6 +44,9 @@ pub enum Command {
         /// Seeds to run the whole pipeline with (overrides [evaluation] seeds).
         #[arg(long)]
         seeds: Option<usize>,
+        /// Exit 2 when the SARCOS data is not found instead of skipping its scores.
+        #[arg(long)]
+        require_sarcos: bool,
         #[arg(long, short)]
         quiet: bool,
     },

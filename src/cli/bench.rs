@@ -30,7 +30,7 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
         let path = data::locate_sarcos(data_arg, Scenario::from_path(scenario)?.sarcos.as_deref())?
             .ok_or_else(|| anyhow::anyhow!("no SARCOS data for the fit benchmark: {}", data::SARCOS_HOWTO))?;
         let ds = Dataset::from_path(&path)?;
-        let sp = data::split(ds.len(), SplitKind::Random, 0, 0);
+        let sp = data::split(ds.len(), SplitKind::Random, 0, 0)?;
         let fd = FitData::new(&ds, &sp.train, &sp.val);
         let kinds: &[ModelKind] = if all || what == "fit" { &[ModelKind::Tucker] } else { &[] };
         for &k in kinds {

@@ -22,7 +22,7 @@ pub(super) fn cmd_fit(
     let params = hyper.params(kind)?;
     prepare_output(out, force)?;
     let ds = Dataset::from_path(data_path)?;
-    let sp = data::split(ds.len(), SplitKind::Random, seed, 0);
+    let sp = data::split(ds.len(), SplitKind::Random, seed, 0).with_context(|| data_path.display().to_string())?;
     // all but the validation rows train: the test part of the split is not held out here
     let mut train = sp.train.clone();
     train.extend_from_slice(&sp.test);
@@ -41,7 +41,7 @@ pub(super) fn cmd_fit(
         crate::data::metrics::nmse_percent(&pred, &val.targets, &crate::data::metrics::variance_per_joint(&train_y));
     crate::learn::file::save(&m, out)?;
     println!(
-        "fitted {} on {} rows in {secs:.2} s ({} parameters); validation nMSE % {}  mean {:.3}; wrote {}",
+        "fitted {} on {} rows in {secs:.2} s ({} parameters); nMSE % on the early-stopping rows (chose the epoch, not held out) {}  mean {:.3}; wrote {}",
         kind.name(),
         train.len(),
         m.n_params(),

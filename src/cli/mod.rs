@@ -25,12 +25,38 @@ use crate::learn::ModelKind;
 use crate::scenario::Scenario;
 use crate::sim::arm::SerialArm;
 
+/// Ctrl-C and SIGTERM: remove the run directory being written, say what was
+/// interrupted, exit 130 (SIGINT) or 143 (SIGTERM).
+fn install_signal_handler() -> Result<()> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let mut signals =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM]).context("cannot install signal handlers")?;
+    std::thread::spawn(move || {
+        if let Some(sig) = signals.forever().next() {
+            let dirs = crate::eval::run::take_unfinished();
+            for d in &dirs {
+                let _ = std::fs::remove_dir_all(d);
+            }
+            let name = if sig == SIGINT { "SIGINT (Ctrl-C)" } else { "SIGTERM" };
+            if dirs.is_empty() {
+                eprintln!("\ninterrupted by {name}");
+            } else {
+                let list: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+                eprintln!("\ninterrupted by {name}: removed the unfinished run directory {}", list.join(", "));
+            }
+            std::process::exit(128 + sig);
+        }
+    });
+    Ok(())
+}
+
 /// Parses the command line and runs it. `Ok` carries the exit code.
 pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
+    install_signal_handler()?;
     match cli.command {
-        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, quiet } => {
-            let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, quiet };
+        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, require_sarcos, quiet } => {
+            let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
             return run::cmd_run(&scenario, &opt, seeds);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {

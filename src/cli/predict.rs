@@ -22,10 +22,11 @@ pub(super) fn cmd_predict(model: &Path, data_path: &Path, out: &Path, force: boo
     }
     data::write_atomic(out, text.as_bytes())
         .map_err(|msg| anyhow::anyhow!("cannot write predictions: {msg}: {}", out.display()))?;
-    let nmse =
-        crate::data::metrics::nmse_percent(&pred, &ds.targets, &crate::data::metrics::variance_per_joint(&ds.targets));
+    // normalised by the variance of the model's training targets (stored in the model), as the paper and `harness sarcos` do
+    let var: [f64; NJ] = std::array::from_fn(|j| m.std.y_std[j] * m.std.y_std[j]);
+    let nmse = crate::data::metrics::nmse_percent(&pred, &ds.targets, &var);
     println!(
-        "predicted {} rows with {} in {secs:.3} s; nMSE % against the file's torques {}  mean {:.3}; wrote {}",
+        "predicted {} rows with {} in {secs:.3} s; nMSE % against the file's torques (of the training-target variance) {}  mean {:.3}; wrote {}",
         ds.len(),
         m.kind.name(),
         nmse.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" "),

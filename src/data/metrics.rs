@@ -2,9 +2,12 @@
 
 use crate::sim::arm::NJ;
 
-/// Per-joint variance of an n × 7 row-major matrix (population).
+/// Per-joint variance of an n × 7 row-major matrix (population); NaN for no rows.
 pub fn variance_per_joint(y: &[f64]) -> [f64; NJ] {
-    let n = (y.len() / NJ).max(1) as f64;
+    if y.len() < NJ {
+        return [f64::NAN; NJ];
+    }
+    let n = (y.len() / NJ) as f64;
     let mut mean = [0.0; NJ];
     for r in y.chunks_exact(NJ) {
         for j in 0..NJ {
@@ -25,9 +28,14 @@ pub fn variance_per_joint(y: &[f64]) -> [f64; NJ] {
 /// Normalised MSE per joint in percent: 100 · MSE(pred, target) / var_j,
 /// where `var` is the target variance of the training part (or of the
 /// evaluated data for models that are not fitted).
+///
+/// Empty input (or predictions and targets of different lengths, a caller's
+/// bug) gives NaN, which reports say as "metric is NaN" — never a silent 0.
 pub fn nmse_percent(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> [f64; NJ] {
-    assert_eq!(pred.len(), target.len(), "prediction and target lengths differ");
-    let n = (target.len() / NJ).max(1) as f64;
+    if pred.len() != target.len() || target.len() < NJ {
+        return [f64::NAN; NJ];
+    }
+    let n = (target.len() / NJ) as f64;
     let mut se = [0.0; NJ];
     for (p, t) in pred.chunks_exact(NJ).zip(target.chunks_exact(NJ)) {
         for j in 0..NJ {
@@ -38,8 +46,12 @@ pub fn nmse_percent(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> [f64; NJ] 
     std::array::from_fn(|j| 100.0 * se[j] / n / var[j])
 }
 
+/// The mean; NaN for no values.
 pub fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.iter().sum::<f64>() / v.len() as f64
 }
 
 #[cfg(test)]

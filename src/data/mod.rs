@@ -16,7 +16,8 @@ pub mod sensors;
 pub mod split;
 
 pub use split::{
-    split, split_episodes, split_with, EpisodeSplit, Split, SplitKind, TooFewEpisodes, TEST_FRACTION, VAL_FRACTION,
+    split, split_episodes, split_with, EpisodeSplit, Split, SplitKind, TooFewEpisodes, TooFewRows, TEST_FRACTION,
+    VAL_FRACTION,
 };
 
 use std::io::Write as _;
@@ -151,13 +152,16 @@ impl Dataset {
 
     /// Reads a 28-column CSV without header. Row numbers in errors are 1-based lines.
     pub fn from_csv(path: &Path) -> Result<Dataset, DataError> {
+        let file =
+            std::fs::File::open(path).map_err(|e| DataError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
+        Self::from_csv_reader(std::io::BufReader::new(file), path)
+    }
+
+    /// Reads CSV text from `reader`; `path` names it in errors.
+    pub fn from_csv_reader<R: std::io::Read>(reader: R, path: &Path) -> Result<Dataset, DataError> {
         let p = || path.to_path_buf();
-        let file = std::fs::File::open(path).map_err(|e| DataError::Read { path: p(), msg: e.to_string() })?;
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(false)
-            .flexible(true)
-            .trim(csv::Trim::All)
-            .from_reader(std::io::BufReader::new(file));
+        let mut rdr =
+            csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(reader);
         let mut d = Dataset::default();
         let mut rec = csv::StringRecord::new();
         let mut row = 0usize;
@@ -209,8 +213,14 @@ impl Dataset {
     /// named like the file (`sarcos_inv`, `sarcos_inv_test`) or the only
     /// 28-column matrix in it.
     pub fn from_mat(path: &Path) -> Result<Dataset, DataError> {
+        let bytes =
+            std::fs::read(path).map_err(|e| DataError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
+        Self::from_mat_bytes(&bytes, path)
+    }
+
+    /// Parses MATLAB v5 bytes; `path` names them in errors (and gives the variable name).
+    pub fn from_mat_bytes(bytes: &[u8], path: &Path) -> Result<Dataset, DataError> {
         let p = || path.to_path_buf();
-        let bytes = std::fs::read(path).map_err(|e| DataError::Read { path: p(), msg: e.to_string() })?;
         if bytes.is_empty() {
             return Err(DataError::Empty { path: p() });
         }
@@ -219,7 +229,7 @@ impl Dataset {
         }
         // matfile's parser works on untrusted input with nom; guard against a
         // panic on corrupt files all the same.
-        let parsed = std::panic::catch_unwind(|| matfile::MatFile::parse(bytes.as_slice()));
+        let parsed = std::panic::catch_unwind(|| matfile::MatFile::parse(bytes));
         let mat = match parsed {
             Ok(Ok(m)) => m,
             Ok(Err(e)) => return Err(DataError::Mat { path: p(), msg: format!("{e} (truncated or corrupt?)") }),
@@ -332,9 +342,11 @@ pub fn temp_beside(path: &Path) -> Result<tempfile::NamedTempFile, String> {
     if !dir.is_dir() {
         return Err(format!("directory {} does not exist", dir.display()));
     }
+    // 0o666 restricted by the user's umask, like any other tool's output (tempfile's default is 0o600)
     tempfile::Builder::new()
         .prefix(".harness-")
         .suffix(".tmp")
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
         .tempfile_in(dir)
         .map_err(|e| format!("cannot write in {}: {e}", dir.display()))
 }
@@ -355,6 +367,8 @@ pub struct SarcosSection {
     /// A SARCOS `.mat`/`.csv` file or a directory holding one, relative to the
     /// scenario file. When absent, `--sarcos` or `HARNESS_SARCOS` is used.
     pub path: Option<PathBuf>,
+    /// Fail (exit 2) instead of skipping the SARCOS scores when the data is not found.
+    pub required: bool,
 }
 
 /// Finds the SARCOS file: an explicit path (flag), else the scenario's

@@ -38,14 +38,28 @@ pub const TEST_FRACTION: f64 = 0.10;
 /// Fraction of the training part held out for validation.
 pub const VAL_FRACTION: f64 = 0.05;
 
+/// Too few rows for a train, validation and test part.
+#[derive(Debug, thiserror::Error)]
+#[error("a split into training, validation and test rows needs at least 3 rows, got {0}")]
+pub struct TooFewRows(pub usize);
+
 /// Split number `repeat` of `n` rows, seeded, with the paper's fractions.
-pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Split {
+pub fn split(n: usize, kind: SplitKind, seed: u64, repeat: usize) -> Result<Split, TooFewRows> {
     split_with(n, kind, seed, repeat, TEST_FRACTION)
 }
 
 /// Like [`split`] with another test fraction (validation stays 5 % of the rest).
-pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_fraction: f64) -> Split {
+pub fn split_with(
+    n: usize,
+    kind: SplitKind,
+    seed: u64,
+    repeat: usize,
+    test_fraction: f64,
+) -> Result<Split, TooFewRows> {
     use rand::seq::SliceRandom;
+    if n < 3 {
+        return Err(TooFewRows(n));
+    }
     let n_test = ((n as f64) * test_fraction).round().max(1.0) as usize;
     let n_rest = n - n_test.min(n);
     let n_val = ((n_rest as f64) * VAL_FRACTION).round() as usize;
@@ -57,7 +71,7 @@ pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_frac
             let test = idx[..n_test].to_vec();
             let val = idx[n_test..n_test + n_val].to_vec();
             let train = idx[n_test + n_val..].to_vec();
-            Split { train, val, test }
+            Ok(Split { train, val, test })
         }
         SplitKind::Contiguous => {
             // ten test blocks cover the data; repeat k uses block k mod 10, shifted by the seed
@@ -72,7 +86,7 @@ pub fn split_with(n: usize, kind: SplitKind, seed: u64, repeat: usize, test_frac
                 used[i] = true;
             }
             let train = (0..n).filter(|&i| !used[i]).collect();
-            Split { train, val, test }
+            Ok(Split { train, val, test })
         }
     }
 }

@@ -81,7 +81,8 @@ pub fn evaluate(
     let mut runs: Vec<Vec<([f64; NJ], f64, f64)>> = vec![Vec::new(); cfg.models.len()];
     let mut n_params = vec![0; cfg.models.len()];
     for s in 0..cfg.splits {
-        let sp = split(ds.len(), cfg.split, cfg.seed, s);
+        let sp = split(ds.len(), cfg.split, cfg.seed, s)
+            .map_err(|e| FitError::Data { model: "split", msg: e.to_string() })?;
         let data = FitData::new(ds, &sp.train, &sp.val);
         let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).iter().copied()).collect();
         let var = variance_per_joint(&train_y);

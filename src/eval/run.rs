@@ -174,6 +174,30 @@ pub struct RunPlan<'a> {
     pub thresholds: &'a [ThresholdSpec],
     /// The configured SARCOS file or directory, if any.
     pub sarcos: Option<&'a Path>,
+    /// `[sarcos] required`.
+    pub sarcos_required: bool,
+}
+
+/// Run directories being written (removed by the CLI's signal handler on Ctrl-C/SIGTERM).
+static UNFINISHED: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Takes the run directories that are still being written.
+pub fn take_unfinished() -> Vec<PathBuf> {
+    std::mem::take(&mut *UNFINISHED.lock().unwrap_or_else(|e| e.into_inner()))
+}
+
+/// Registers a directory as unfinished for as long as it lives.
+struct Unfinished(PathBuf);
+impl Unfinished {
+    fn new(p: &Path) -> Unfinished {
+        UNFINISHED.lock().unwrap_or_else(|e| e.into_inner()).push(p.to_path_buf());
+        Unfinished(p.to_path_buf())
+    }
+}
+impl Drop for Unfinished {
+    fn drop(&mut self) {
+        UNFINISHED.lock().unwrap_or_else(|e| e.into_inner()).retain(|p| p != &self.0);
+    }
 }
 
 /// Options from the command line.
@@ -185,6 +209,8 @@ pub struct RunOptions {
     pub no_rrd: bool,
     pub force: bool,
     pub sarcos: Option<PathBuf>,
+    /// Fail instead of skipping the SARCOS scores when the data is missing.
+    pub require_sarcos: bool,
     pub quiet: bool,
 }
 
@@ -232,13 +258,24 @@ pub fn run(
     // everything is written into a fresh directory beside the target and moved into place at the end
     let tmp = tempfile::Builder::new()
         .prefix(".harness-run-")
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o777))
         .tempdir_in(parent)
         .with_context(|| format!("cannot write in {}", parent.display()))?;
+    let _unfinished = Unfinished::new(tmp.path());
     // a SARCOS file that is configured but missing is reported as skipped, not an error
     let (sarcos_path, sarcos_missing) = match data::locate_sarcos(opt.sarcos.as_deref(), plan.sarcos) {
         Ok(p) => (p, None),
         Err(e) => (None, Some(e.to_string())),
     };
+    if sarcos_path.is_none() && plan.evaluation.sarcos {
+        let why =
+            sarcos_missing.clone().unwrap_or_else(|| format!("no SARCOS file configured ({})", data::SARCOS_HOWTO));
+        if opt.require_sarcos || plan.sarcos_required {
+            anyhow::bail!("the SARCOS data is required ([sarcos] required or --require-sarcos) but {why}");
+        }
+        // loud even with --quiet: a skipped column is easy to miss in CI
+        eprintln!("warning: the SARCOS scores are skipped: {why}");
+    }
     // the recording opens before any work, so an unwritable path fails now
     let rrd_path = if opt.no_rrd || (!plan.output.recording && opt.rrd.is_none()) {
         None

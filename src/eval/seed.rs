@@ -208,7 +208,7 @@ pub fn run_seed(
     // 5. SARCOS: one paper-protocol random split per seed (plain kinds: no rigid-body model of the real arm)
     let sarcos_v = match sarcos {
         Some(sds) => {
-            let sp = data::split(sds.len(), SplitKind::Random, seed, 0);
+            let sp = data::split(sds.len(), SplitKind::Random, seed, 0).context("splitting the SARCOS data")?;
             let sfd = FitData::new(sds, &sp.train, &sp.val);
             let stest = sds.subset(&sp.test);
             let ty: Vec<f64> = sp.train.iter().flat_map(|&i| sds.target(i).to_vec()).collect();

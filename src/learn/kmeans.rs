@@ -4,9 +4,12 @@ use rand::Rng;
 
 /// Clusters the n × d row-major `x` into k centres (k × d, row-major).
 /// With k ≥ n every point is its own centre (remaining centres are copies).
-pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut R) -> Vec<f64> {
+/// No points, k = 0 or d = 0 is an error.
+pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut R) -> Result<Vec<f64>, String> {
+    if d == 0 || k == 0 || x.len() < d {
+        return Err(format!("k-means needs points, k > 0 and d > 0 (got {} values, d = {d}, k = {k})", x.len()));
+    }
     let n = x.len() / d;
-    assert!(n > 0 && k > 0, "k-means needs points and k > 0");
     let row = |i: usize| &x[i * d..(i + 1) * d];
     let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>();
     let mut c = Vec::with_capacity(k * d);
@@ -81,7 +84,7 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
             }
         }
     }
-    c
+    Ok(c)
 }
 
 #[cfg(test)]
@@ -98,7 +101,9 @@ mod tests {
                 x.push(c[1] + (i as f64 * 0.73).cos());
             }
         }
-        let mut c = kmeans(&x, 2, 3, 100, &mut rng);
+        assert!(kmeans(&[], 2, 3, 100, &mut rng).is_err());
+        assert!(kmeans(&x, 2, 0, 100, &mut rng).is_err());
+        let mut c = kmeans(&x, 2, 3, 100, &mut rng).unwrap();
         let mut cs: Vec<[f64; 2]> = c.chunks(2).map(|p| [p[0].round(), p[1].round()]).collect();
         cs.sort_by(|a, b| a.partial_cmp(b).unwrap());
         assert_eq!(cs, vec![[0.0, 0.0], [0.0, 10.0], [10.0, 0.0]]);

@@ -118,7 +118,8 @@ impl FittedModel {
                         msg: format!("{} training rows are fewer than the rank {:?}", data.n(), ranks),
                     });
                 }
-                let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed);
+                let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed)
+                    .map_err(|msg| FitError::Data { model: kind.name(), msg })?;
                 fn task<'a>(
                     kind: ModelKind,
                     core: Core,

@@ -12,8 +12,8 @@ use super::FitError;
 pub enum WidthInit {
     /// D = I (the paper).
     Identity,
-    /// D = I / (2·s²) with s² the mean squared distance of a mode's points to their
-    /// nearest centre (an extension: kernels start as wide as the clusters).
+    /// D = I / s² (L = I / s) with s² the mean squared distance of a mode's points
+    /// to their nearest centre (an extension: kernels start as wide as the clusters).
     Spread,
 }
 

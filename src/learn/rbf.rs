@@ -101,7 +101,8 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
     let k = p.centres.min(n);
     let l = lay(k);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let centres = super::kmeans::kmeans(&data.x, NIN, k, p.kmeans_iterations, &mut rng);
+    let centres = super::kmeans::kmeans(&data.x, NIN, k, p.kmeans_iterations, &mut rng)
+        .map_err(|msg| FitError::Data { model: "rbf", msg })?;
     let mut params = vec![0.0; l.len];
     params[..k * NIN].copy_from_slice(&centres);
     for r in 0..k {

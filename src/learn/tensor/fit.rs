@@ -5,20 +5,22 @@
 use super::*;
 
 /// k-means centres of each mode (shared by the per-joint models of one fit).
-pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> [Vec<f64>; 3] {
+pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> Result<[Vec<f64>; 3], String> {
     let n = x.len() / NIN;
-    std::array::from_fn(|m| {
+    let mut out: [Vec<f64>; 3] = Default::default();
+    for (m, slot) in out.iter_mut().enumerate() {
         let mut xm = Vec::with_capacity(n * D);
         for i in 0..n {
             xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
         }
         if ranks[m] == 0 {
-            return Vec::new();
+            continue;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(100 + m as u64);
-        crate::learn::kmeans::kmeans(&xm, D, ranks[m], iters, &mut rng)
-    })
+        *slot = crate::learn::kmeans::kmeans(&xm, D, ranks[m], iters, &mut rng)?;
+    }
+    Ok(out)
 }
 
 /// Mean squared distance of each mode's points to their nearest centre.
