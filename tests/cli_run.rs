@@ -269,7 +269,7 @@ fn bad_run_inputs_are_clear_errors() {
     );
     check(
         "noname.toml",
-        &|t| t.replace("name = \"point_to_point\"     # minimum-jerk moves between random postures\n", ""),
+        &|t| t.lines().filter(|l| !l.starts_with("name = \"point_to_point\"")).map(|l| format!("{l}\n")).collect(),
         &["`evaluation.references[1]`", "needs a `name`"],
     );
     check(
