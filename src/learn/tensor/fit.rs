@@ -87,7 +87,8 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     for v in &mut params[lay.core..] {
         *v = normal.sample(&mut rng);
     }
-    let mut model = TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params };
+    let mut model =
+        TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params, core32: Vec::new() };
     // targets of the chosen outputs
     let pick = |y: &[f64], rows: usize| -> Vec<f64> {
         let mut out = Vec::with_capacity(rows * no);
@@ -160,5 +161,5 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
         }
     }
     model.params = stop.into_best();
-    Ok(model)
+    Ok(model.with_inference_copy())
 }

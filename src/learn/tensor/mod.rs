@@ -47,6 +47,11 @@ pub struct TensorModel {
     pub n_out: usize,
     /// μ (R_m × 7) and L (R_m × 7 × 7, lower triangle used) of the three modes, then the core.
     pub params: Vec<f64>,
+    /// An f32 copy of the Tucker core for the per-tick [`TensorModel::predict_row`]:
+    /// half the bytes to read (a rank-30 model's seven cores, 0.76 MB, fit in a
+    /// 1.25 MB L2 cache), accurate to ~1e-7 of the output's scale. Derived from
+    /// `params` by [`TensorModel::with_inference_copy`]; empty for PARAFAC.
+    pub core32: Vec<f32>,
 }
 
 /// Columns the affine part adds to a mode's basis: 1 and the 7 inputs.
@@ -102,7 +107,16 @@ impl TensorModel {
         if params.len() != layout(core, ranks, linear, n_out).len || params.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        Some(TensorModel { core, ranks, linear, n_out, params })
+        Some(TensorModel { core, ranks, linear, n_out, params, core32: Vec::new() }.with_inference_copy())
+    }
+
+    /// Refreshes [`TensorModel::core32`] from the parameters (after fitting or loading).
+    pub fn with_inference_copy(mut self) -> TensorModel {
+        self.core32 = match self.core {
+            Core::Tucker => self.params[self.layout().core..].iter().map(|&v| v as f32).collect(),
+            Core::Parafac => Vec::new(),
+        };
+        self
     }
 
     /// Kernel activations of mode `m` for one standardised 21-input row.
@@ -148,7 +162,7 @@ impl TensorModel {
         match self.core {
             Core::Tucker => {
                 for o in 0..self.n_out {
-                    out[o] = tucker_contract(g, &a1[..r1], &a2[..r2], &a3[..r3], self.n_out, o);
+                    out[o] = tucker_contract32(&self.core32, &a1[..r1], &a2[..r2], &a3[..r3], self.n_out, o);
                 }
             }
             Core::Parafac => {
@@ -165,14 +179,17 @@ impl TensorModel {
     }
 }
 
+
 /// Φ_o = Σ_{i,j} a1[i]·a2[j]·(G[i,o,j,:] · a3) for one sample, computed as
 /// w = Σ_{i,j} (a1[i]·a2[j])·G[i,o,j,:] (contiguous AXPYs, no reduction chain)
 /// and Φ_o = w · a3. Compiled for AVX2+FMA too and picked at run time: this is
 /// the feedforward's cost per control tick.
+/// It reads the f32 copy of the core: w accumulates in f32 (8 lanes per AVX2
+/// FMA), the products a1·a2 and the final dot with a3 in f64.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
-fn tucker_contract(g: &[f64], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
+fn tucker_contract32(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     let (r2, r3) = (a2.len(), a3.len());
-    let mut w = [0.0; MAX_RANK + AFFINE];
+    let mut w = [0.0f32; MAX_RANK + AFFINE];
     let w = &mut w[..r3];
     for (i, &ai) in a1.iter().enumerate() {
         if ai == 0.0 {
@@ -181,13 +198,13 @@ fn tucker_contract(g: &[f64], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, 
         let base = (i * n_out + o) * r2 * r3;
         let block = &g[base..base + r2 * r3];
         for (row, &aj) in block.chunks_exact(r3).zip(a2) {
-            let s = ai * aj;
+            let s = (ai * aj) as f32;
             for (wk, gk) in w.iter_mut().zip(row) {
                 *wk += s * gk;
             }
         }
     }
-    w.iter().zip(a3).map(|(a, b)| a * b).sum()
+    w.iter().zip(a3).map(|(a, b)| *a as f64 * b).sum()
 }
 
 fn layout(core: Core, ranks: [usize; 3], linear: [bool; 3], n_out: usize) -> Layout {
@@ -418,7 +435,7 @@ mod tests {
                 }
             }
         }
-        TensorModel { core, ranks, linear, n_out, params }
+        TensorModel { core, ranks, linear, n_out, params, core32: Vec::new() }.with_inference_copy()
     }
 
     /// Analytic gradients against central differences of the batch loss.
@@ -479,7 +496,10 @@ mod tests {
                 let mut one = [0.0; 2];
                 m.predict_row(&x[i * NIN..(i + 1) * NIN], &mut one);
                 for o in 0..2 {
-                    assert!((one[o] - batch[i * 2 + o]).abs() < 1e-12);
+                    // the per-tick path reads an f32 copy of the Tucker core: within 1e-5 of
+                    // the standardised output (the bound: 1e-5 of the torque's std)
+                    let tol = if core == Core::Tucker { 1e-5 } else { 1e-12 };
+                    assert!((one[o] - batch[i * 2 + o]).abs() < tol, "{} vs {}", one[o], batch[i * 2 + o]);
                 }
             }
         }
