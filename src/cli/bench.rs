@@ -70,25 +70,40 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
     Ok(())
 }
 
-/// Time of one 7-joint `predict_to` (the cost per control tick).
+/// Time of one 7-joint `predict_to` (the cost per control tick): warm-up, then
+/// min and median of 5 runs over up to 1000 rows; and how far it lies from the
+/// batched f64 path, in units of each joint's torque standard deviation.
 fn bench_predict(m: &FittedModel, ds: &Dataset) {
     let n = ds.len().min(1000);
     let xs: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
     let mut y = [0.0; NJ];
     let mut sink = 0.0;
-    let reps = 20;
-    let t0 = Instant::now();
-    for _ in 0..reps {
+    let mut times = Vec::new();
+    for run in 0..6 {
+        let t0 = Instant::now();
         for x in &xs {
             m.predict_to(x, &mut y);
             sink += y[0];
         }
+        if run > 0 {
+            times.push(1e6 * t0.elapsed().as_secs_f64() / n as f64);
+        }
     }
-    let us = 1e6 * t0.elapsed().as_secs_f64() / (reps * n) as f64;
+    times.sort_by(f64::total_cmp);
+    let batch = m.predict_dataset(&ds.subset(&(0..n).collect::<Vec<_>>()));
+    let mut worst: f64 = 0.0;
+    for (i, x) in xs.iter().enumerate() {
+        m.predict_to(x, &mut y);
+        for j in 0..NJ {
+            worst = worst.max((y[j] - batch[i * NJ + j]).abs() / m.std.y_std[j]);
+        }
+    }
     println!(
-        "predict_to {} ({} parameters), one 7-joint sample: {us:.2} µs{}",
+        "predict_to {} ({} parameters), one 7-joint sample: min {:.2} µs, median {:.2} µs; max deviation from the batched f64 path {worst:.1e} torque std{}",
         m.kind.name(),
         m.n_params(),
+        times[0],
+        times[times.len() / 2],
         if sink.is_nan() { " (NaN)" } else { "" }
     );
 }

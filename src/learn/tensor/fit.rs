@@ -87,8 +87,15 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     for v in &mut params[lay.core..] {
         *v = normal.sample(&mut rng);
     }
-    let mut model =
-        TensorModel { core: task.core, ranks: task.ranks, linear: task.linear, n_out: no, params, core32: Vec::new() };
+    let mut model = TensorModel {
+        core: task.core,
+        ranks: task.ranks,
+        linear: task.linear,
+        n_out: no,
+        params,
+        core32: Vec::new(),
+        kern_soa: Vec::new(),
+    };
     // targets of the chosen outputs
     let pick = |y: &[f64], rows: usize| -> Vec<f64> {
         let mut out = Vec::with_capacity(rows * no);

@@ -26,6 +26,13 @@ use crate::data::NJ;
 mod fit;
 pub use fit::{fit, mode_centres, TensorTask};
 
+/// Kernel-pair weights below this are skipped in the per-tick contraction
+/// (their whole contribution stays below ~1e-9 of the output's scale).
+const SKIP: f64 = 1e-12;
+
+/// f32 lanes of an AVX2 register: the padding of the inference copy's rows.
+const LANES: usize = 8;
+
 /// Inputs per mode.
 const D: usize = NJ;
 const DD: usize = D * D;
@@ -52,6 +59,11 @@ pub struct TensorModel {
     /// 1.25 MB L2 cache), accurate to ~1e-7 of the output's scale. Derived from
     /// `params` by [`TensorModel::with_inference_copy`]; empty for PARAFAC.
     pub core32: Vec<f32>,
+    /// The kernels of the three modes rearranged for [`TensorModel::predict_row`]
+    /// (structure of arrays: per mode μ as 7 × R, then the 28 lower-triangle
+    /// entries of L as 28 × R), so the per-kernel arithmetic runs across kernels
+    /// in SIMD lanes with the same operations in the same order (bit-identical).
+    pub kern_soa: Vec<f64>,
 }
 
 /// Columns the affine part adds to a mode's basis: 1 and the 7 inputs.
@@ -107,13 +119,43 @@ impl TensorModel {
         if params.len() != layout(core, ranks, linear, n_out).len || params.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        Some(TensorModel { core, ranks, linear, n_out, params, core32: Vec::new() }.with_inference_copy())
+        Some(
+            TensorModel { core, ranks, linear, n_out, params, core32: Vec::new(), kern_soa: Vec::new() }
+                .with_inference_copy(),
+        )
     }
 
     /// Refreshes [`TensorModel::core32`] from the parameters (after fitting or loading).
     pub fn with_inference_copy(mut self) -> TensorModel {
+        let lay = self.layout();
+        let mut soa = Vec::new();
+        for m in 0..3 {
+            let r = self.ranks[m];
+            let mu = &self.params[lay.mu[m]..lay.mu[m] + r * D];
+            let l = &self.params[lay.l[m]..lay.l[m] + r * DD];
+            for i in 0..D {
+                soa.extend((0..r).map(|q| mu[q * D + i]));
+            }
+            for k in 0..D {
+                for i in k..D {
+                    soa.extend((0..r).map(|q| l[q * DD + i * D + k]));
+                }
+            }
+        }
+        self.kern_soa = soa;
         self.core32 = match self.core {
-            Core::Tucker => self.params[self.layout().core..].iter().map(|&v| v as f32).collect(),
+            Core::Tucker => {
+                // rows of the last mode padded with zeros to a multiple of 8 (whole AVX2 vectors)
+                let [_, _, r3] = self.sizes();
+                let r3p = r3.div_ceil(LANES) * LANES;
+                let g = &self.params[self.layout().core..];
+                let mut out = Vec::with_capacity(g.len() / r3.max(1) * r3p);
+                for row in g.chunks_exact(r3) {
+                    out.extend(row.iter().map(|&v| v as f32));
+                    out.extend(std::iter::repeat_n(0.0f32, r3p - r3));
+                }
+                out
+            }
             Core::Parafac => Vec::new(),
         };
         self
@@ -155,9 +197,16 @@ impl TensorModel {
         let mut a2 = [0.0; MAX_RANK + AFFINE];
         let mut a3 = [0.0; MAX_RANK + AFFINE];
         let [r1, r2, r3] = self.sizes();
-        self.kernel_row(&lay, 0, x, &mut a1[..r1]);
-        self.kernel_row(&lay, 1, x, &mut a2[..r2]);
-        self.kernel_row(&lay, 2, x, &mut a3[..r3]);
+        let mut off = 0;
+        for (m, a) in [&mut a1[..r1], &mut a2[..r2], &mut a3[..r3]].into_iter().enumerate() {
+            let r = self.ranks[m];
+            kernels_soa(&self.kern_soa[off..off + 35 * r], r, &x[m * D..(m + 1) * D], a);
+            if self.linear[m] {
+                a[r] = 1.0;
+                a[r + 1..r + AFFINE].copy_from_slice(&x[m * D..(m + 1) * D]);
+            }
+            off += 35 * r;
+        }
         let g = &self.params[lay.core..];
         match self.core {
             Core::Tucker => {
@@ -179,6 +228,44 @@ impl TensorModel {
     }
 }
 
+/// Gaussian kernel activations exp(−|Lᵀ(x − μ_r)|²) of one mode's `r` kernels
+/// from the structure-of-arrays copy (see [`TensorModel::kern_soa`]), the same
+/// operations in the same order as the per-kernel loop, vectorised across kernels.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
+    // blocks of 8 kernels: small stack arrays, and full blocks vectorise
+    const B: usize = 8;
+    let mut q0 = 0;
+    while q0 < r {
+        let n = B.min(r - q0);
+        let mut diff = [[0.0; B]; D];
+        for i in 0..D {
+            let mu = &soa[i * r + q0..i * r + q0 + n];
+            for q in 0..n {
+                diff[i][q] = x[i] - mu[q];
+            }
+        }
+        let mut s = [0.0; B];
+        let mut row = D;
+        for k in 0..D {
+            let mut z = [0.0; B];
+            for d in diff.iter().skip(k) {
+                let l = &soa[row * r + q0..row * r + q0 + n];
+                row += 1;
+                for q in 0..n {
+                    z[q] += l[q] * d[q];
+                }
+            }
+            for q in 0..n {
+                s[q] += z[q] * z[q];
+            }
+        }
+        for q in 0..n {
+            a[q0 + q] = (-s[q]).exp();
+        }
+        q0 += n;
+    }
+}
 
 /// Φ_o = Σ_{i,j} a1[i]·a2[j]·(G[i,o,j,:] · a3) for one sample, computed as
 /// w = Σ_{i,j} (a1[i]·a2[j])·G[i,o,j,:] (contiguous AXPYs, no reduction chain)
@@ -189,16 +276,23 @@ impl TensorModel {
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn tucker_contract32(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     let (r2, r3) = (a2.len(), a3.len());
-    let mut w = [0.0f32; MAX_RANK + AFFINE];
-    let w = &mut w[..r3];
+    let r3p = r3.div_ceil(LANES) * LANES;
+    let mut w = [0.0f32; (MAX_RANK + AFFINE).div_ceil(LANES) * LANES];
+    let w = &mut w[..r3p];
     for (i, &ai) in a1.iter().enumerate() {
         if ai == 0.0 {
             continue;
         }
-        let base = (i * n_out + o) * r2 * r3;
-        let block = &g[base..base + r2 * r3];
-        for (row, &aj) in block.chunks_exact(r3).zip(a2) {
-            let s = (ai * aj) as f32;
+        let base = (i * n_out + o) * r2 * r3p;
+        let block = &g[base..base + r2 * r3p];
+        for (row, &aj) in block.chunks_exact(r3p).zip(a2) {
+            let s = ai * aj;
+            // a pair of far-away kernels contributes below 1e-12 of a core row: skipping it
+            // saves the row's bytes (the cost here is memory, not arithmetic)
+            if s.abs() < SKIP {
+                continue;
+            }
+            let s = s as f32;
             for (wk, gk) in w.iter_mut().zip(row) {
                 *wk += s * gk;
             }
@@ -435,7 +529,8 @@ mod tests {
                 }
             }
         }
-        TensorModel { core, ranks, linear, n_out, params, core32: Vec::new() }.with_inference_copy()
+        TensorModel { core, ranks, linear, n_out, params, core32: Vec::new(), kern_soa: Vec::new() }
+            .with_inference_copy()
     }
 
     /// Analytic gradients against central differences of the batch loss.
