@@ -173,3 +173,22 @@ fn bad_input_gives_exit_code_2_and_one_line_naming_the_file() {
         assert!(!n.ends_with(".tmp") && n != "MUJOCO_LOG.TXT", "left behind: {n}");
     }
 }
+
+#[test]
+fn workspace_figure_eights_replace_sine_episodes_when_asked() {
+    // figure8_fraction = 1: every episode whose random figure-eight fits the
+    // workspace is a task-space figure-eight drawn from the seed alone
+    let mut sc = exact_data_scenario();
+    sc.file.data.excitation.figure8_fraction = 1.0;
+    sc.file.data.excitation.lissajous_fraction = 0.0;
+    let mut p = plant();
+    let ds = generate_with(&sc, &mut p, 3000, 12);
+    let sines = generate_with(&exact_data_scenario(), &mut p, 3000, 12);
+    assert_eq!(ds.len(), 3000);
+    assert!(ds.inputs.iter().all(|v| v.is_finite()));
+    // at least one episode differs from the sine episodes of the same seed
+    let differs = (0..3).any(|e| ds.input(e * 1000 + 500) != sines.input(e * 1000 + 500));
+    assert!(differs, "figure-eight episodes were drawn");
+    // and they are the same for the same seed
+    assert_eq!(generate_with(&sc, &mut p, 3000, 12), ds);
+}

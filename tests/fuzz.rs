@@ -95,7 +95,6 @@ fn fuzz(what: &str, base: &[u8], seed: u8, load: &dyn Fn(&[u8]) -> bool) {
     let n = cases();
     let config = Config { cases: n, failure_persistence: None, ..Config::default() };
     let mut runner = TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]));
-    let (mut ok, mut err) = (0u64, 0u64);
     let counts = std::cell::Cell::new((0u64, 0u64));
     runner
         .run(&prop::collection::vec(mutation(), 1..6), |ms| {
@@ -112,9 +111,7 @@ fn fuzz(what: &str, base: &[u8], seed: u8, load: &dyn Fn(&[u8]) -> bool) {
             Ok(())
         })
         .unwrap_or_else(|e| panic!("{what}: {e}"));
-    let (a, e) = counts.get();
-    ok += a;
-    err += e;
+    let (ok, err) = counts.get();
     eprintln!("fuzzed {what}: {} cases ({ok} loaded, {err} errors), no panic, hang or absurd allocation", ok + err);
     assert_eq!(ok + err, n as u64);
 }

@@ -74,6 +74,15 @@ fn stiction_holds_a_joint_below_breakaway_and_lets_it_go_above() {
             assert!(drift < 1e-4, "every joint stays: {drift} rad");
         }
     }
+    // holding joints at rest is solved on the stack: stepping allocates nothing
+    let mut p = plant_with(stick_slip(), [0.0; 3]);
+    p.reset(&Q0, &[0.0; NJ]);
+    p.step(&[0.0; NJ]).unwrap();
+    let before = crate::alloc_count::allocations();
+    for _ in 0..100 {
+        p.step(&[0.5; NJ]).unwrap();
+    }
+    assert_eq!(crate::alloc_count::allocations(), before, "a stick-slip step allocated");
     // the smooth model creeps under the same torque (the difference stick-slip makes)
     let mut smooth = stick_slip();
     smooth.friction.as_mut().unwrap().stick_velocity = None;

@@ -157,7 +157,7 @@ fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
     let mut far = row(10);
     far[NJ] += 100.0; // a huge joint-1 velocity
     assert!(cloud.distances(&[far])[0] > 10.0);
-    let c = harness::eval::coverage::coverage(&cloud, &[row(1500), far], &[row(1600)]);
+    let c = harness::eval::coverage::coverage(&cloud, &[row(1500), far], &cloud.distances(&[row(1600)]));
     assert!(c.speed_ratio > 10.0, "{c:?}");
     assert_eq!(c.samples, 2);
 }

@@ -8,6 +8,8 @@
 
 use serde_json::{json, Map, Value};
 
+use crate::data::metrics::mean;
+
 /// Aggregates `values` (one per seed, same shape). `smaller_is_worse` picks
 /// the direction of `_worst`.
 pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
@@ -59,14 +61,6 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
         return Value::Object(out);
     }
     (*first).clone()
-}
-
-fn mean(xs: &[f64]) -> f64 {
-    if xs.is_empty() {
-        f64::NAN
-    } else {
-        xs.iter().sum::<f64>() / xs.len() as f64
-    }
 }
 
 #[cfg(test)]

@@ -104,11 +104,11 @@ pub fn quantile(v: &[f64], p: f64) -> f64 {
     s[k]
 }
 
-/// Coverage of `movement` (raw input rows) against the cloud; `held_out` are
-/// raw input rows of held-out training episodes.
-pub fn coverage(cloud: &TrainingCloud, movement: &[[f64; NIN]], held_out: &[[f64; NIN]]) -> Coverage {
+/// Coverage of `movement` (raw input rows) against the cloud;
+/// `held_out_distances` are [`TrainingCloud::distances`] of held-out training rows.
+pub fn coverage(cloud: &TrainingCloud, movement: &[[f64; NIN]], held_out_distances: &[f64]) -> Coverage {
     let d = cloud.distances(movement);
-    let h = cloud.distances(held_out);
+    let h = held_out_distances;
     let ratio = |off: usize| {
         (0..NJ)
             .map(|j| {
@@ -120,8 +120,8 @@ pub fn coverage(cloud: &TrainingCloud, movement: &[[f64; NIN]], held_out: &[[f64
     Coverage {
         nn_distance_median: quantile(&d, 0.5),
         nn_distance_p95: quantile(&d, 0.95),
-        held_out_median: quantile(&h, 0.5),
-        held_out_p95: quantile(&h, 0.95),
+        held_out_median: quantile(h, 0.5),
+        held_out_p95: quantile(h, 0.95),
         speed_ratio: ratio(NJ),
         acceleration_ratio: ratio(2 * NJ),
         samples: movement.len(),

@@ -232,17 +232,19 @@ pub fn run_seed(
     };
 
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
-    let mut loop_plant = Plant::new(arm, plan.loop_plant.clone())?;
+    let mut loop_plant = if plan.evaluation.drift.enabled { Plant::new(arm, plan.loop_plant.clone())? } else { plant };
 
     // 6. coverage and feedforward accuracy along each reference
     let cloud = TrainingCloud::new(&ds, &sp.train);
-    let held: Vec<[f64; NIN]> = sp.test.iter().map(|&i| ds.input(i).try_into().expect("21 inputs")).collect();
+    // every other held-out row; their distances are the same for every reference
+    let held: Vec<[f64; NIN]> =
+        sp.test.iter().step_by(2).map(|&i| ds.input(i).try_into().expect("21 inputs")).collect();
+    let held_d = cloud.distances(&held);
     let mut cov = serde_json::Map::new();
     let mut along = serde_json::Map::new();
     for (name, r) in references {
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
-        let held_sub: Vec<[f64; NIN]> = held.iter().step_by(2).copied().collect();
-        cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_sub))?);
+        cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
         let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
         let mut rb_ff = Vec::with_capacity(r.len() * NJ);
         let mut rbf_ff = Vec::with_capacity(r.len() * NJ);
@@ -251,7 +253,8 @@ pub fn run_seed(
             let k0 = k.saturating_sub(1);
             loop_plant.oracle_command((&r.q[k0], &r.qd[k0], &r.qdd[k0]), (&r.q[k], &r.qd[k], &r.qdd[k]), r.dt, &mut u);
             oracle_ff.extend_from_slice(&u);
-            plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
+            // the nominal model is the same with and without drift
+            loop_plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
             rb_ff.extend_from_slice(&u);
             fc.add_to(&r.qd[k], &mut u);
             rbf_ff.extend_from_slice(&u);

@@ -360,31 +360,38 @@ impl Plant {
             self.data.ctrl()[j] + self.data.qfrc_applied()[j] + self.data.qfrc_passive()[j] - self.data.qfrc_bias()[j]
         });
         let mut a0 = minv * force;
-        let mut stuck: Vec<usize> = (0..NJ).filter(|&j| qd[j].abs() < v0).collect();
+        // the stuck set as a mask; the subsystem (M⁻¹)_SS f_S = b_S is solved as a
+        // 7 × 7 system with identity rows for the free joints (on the stack: the
+        // control loop allocates nothing)
+        let mut stuck: [bool; NJ] = std::array::from_fn(|j| qd[j].abs() < v0);
         let mut extra = [0.0; NJ];
         for _ in 0..NJ {
-            if stuck.is_empty() {
+            if !stuck.iter().any(|s| *s) {
                 break;
             }
-            let k = stuck.len();
-            let a = nalgebra::DMatrix::from_fn(k, k, |r, c| minv[(stuck[r], stuck[c])]);
-            let b = nalgebra::DVector::from_fn(k, |r, _| a0[stuck[r]] + qd[stuck[r]] / dt);
+            let a = SMatrix::<f64, NJ, NJ>::from_fn(|r, c| match (stuck[r], stuck[c]) {
+                (true, true) => minv[(r, c)],
+                _ if r == c => 1.0,
+                _ => 0.0,
+            });
+            let b = SVector::<f64, NJ>::from_fn(|r, _| if stuck[r] { a0[r] + qd[r] / dt } else { 0.0 });
             let Some(f) = a.lu().solve(&b) else { return };
             // the joint that most exceeds its breakaway level slips
-            let worst = (0..k)
-                .map(|r| (r, f[r].abs() / breakaway[stuck[r]].max(1e-12)))
+            let worst = (0..NJ)
+                .filter(|&j| stuck[j])
+                .map(|j| (j, f[j].abs() / breakaway[j].max(1e-12)))
                 .filter(|(_, ratio)| *ratio > 1.0)
                 .max_by(|x, y| x.1.total_cmp(&y.1));
             match worst {
-                Some((r, _)) => {
-                    let j = stuck.remove(r);
-                    let fj = breakaway[j] * f[r].signum();
+                Some((j, _)) => {
+                    stuck[j] = false;
+                    let fj = breakaway[j] * f[j].signum();
                     extra[j] = fj;
                     a0 -= minv.column(j) * fj;
                 }
                 None => {
-                    for (r, &j) in stuck.iter().enumerate() {
-                        extra[j] = f[r];
+                    for j in (0..NJ).filter(|&j| stuck[j]) {
+                        extra[j] = f[j];
                     }
                     break;
                 }
