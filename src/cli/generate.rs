@@ -43,6 +43,7 @@ pub(super) fn cmd_generate(
     if let Some(r) = recorder {
         r.text(crate::eval::record::DOC_SCENARIO, &sc.text, false)?;
         r.dataset(&arm, &ds)?;
+        r.blueprint(crate::eval::blueprint::dataset())?;
         r.finish()?;
     }
     let rb = rigid_body_nmse(&mut plant, &ds);

@@ -81,6 +81,7 @@ pub(super) fn cmd_sarcos(
         return Err(e.into());
     }
     if let Some(r) = recorder {
+        r.blueprint(crate::eval::blueprint::sarcos(&list.iter().map(|(name, _)| name.clone()).collect::<Vec<_>>()))?;
         r.finish()?;
     }
     prog.line("");
@@ -125,10 +126,15 @@ pub(super) fn cmd_sarcos(
         }
         data::write_atomic(&files[2], csv.as_bytes()).map_err(|m| anyhow::anyhow!("{m}: {}", files[2].display()))?;
         let png = crate::eval::plot::line_plot(
-            &[("TUCKER", [31, 119, 180], &tucker), ("PARAFAC", [214, 39, 40], &parafac)],
-            "RANK",
-            "NMSE %",
-        );
+            &[
+                ("Tucker", crate::eval::style::palette().controller("tucker"), &tucker),
+                ("PARAFAC", crate::eval::style::palette().controller("parafac"), &parafac),
+            ],
+            "SARCOS: nMSE against rank (Figure 2 of the paper)",
+            "rank",
+            "mean nMSE [%]",
+        )
+        .map_err(|m| anyhow::anyhow!("{m}: {}", files[3].display()))?;
         data::write_atomic(&files[3], &png).map_err(|m| anyhow::anyhow!("{m}: {}", files[3].display()))?;
         json["ranks"] = serde_json::to_value(&rr).expect("serialises");
     }

@@ -3,10 +3,13 @@
 //! every stage below it; `report` and `record` only read finished values.
 
 pub mod aggregate;
+pub mod blueprint;
 pub mod coverage;
+pub mod figures;
 pub mod offline;
 pub mod plot;
 pub mod record;
 pub mod report;
 pub mod run;
 pub mod seed;
+pub mod style;

@@ -1,194 +1,396 @@
-//! A small PNG line plot (Figure 2 of the paper: nMSE against rank), drawn
-//! into an RGB buffer with a built-in 5×7 font and encoded with the `png` crate.
+//! PNG charts with axes, labels and legends, drawn with `plotters` into an RGB
+//! buffer and encoded with `png` (so they go to disk through the same atomic
+//! write as every other output):
+//!
+//! - [`line_plot`]: nMSE against rank (Figure 2 of the paper, `harness sarcos --ranks`);
+//! - [`tracking_png`]: the end-effector path of each controller against the
+//!   reference in the reference's own plane, and the end-effector error over time;
+//! - [`improvement_png`]: RMSE per controller per reference (bars: mean over
+//!   seeds; whiskers: best to worst seed).
+//!
+//! Colours come from [`crate::eval::style`], the same as in the recordings.
 
-const W: usize = 640;
-const H: usize = 420;
-const LEFT: usize = 72;
-const RIGHT: usize = 24;
-const TOP: usize = 40;
-const BOTTOM: usize = 56;
+use plotters::coord::combinators::IntoLogRange;
+use plotters::coord::ranged1d::SegmentValue;
+use plotters::prelude::*;
 
-struct Canvas {
-    px: Vec<u8>,
+use crate::eval::style::{self, Rgb};
+
+const FONT: &str = "sans-serif";
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, style::FONT_TTF)
+            .unwrap_or_else(|_| panic!("the compiled-in font assets/fonts/DejaVuSans.ttf is not a TrueType font"));
+    });
 }
 
-impl Canvas {
-    fn new() -> Canvas {
-        Canvas { px: vec![255; W * H * 3] }
-    }
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < W && (y as usize) < H {
-            let i = (y as usize * W + x as usize) * 3;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    fn rect(&mut self, x0: i64, y0: i64, w: i64, h: i64, c: [u8; 3]) {
-        for y in y0..y0 + h {
-            for x in x0..x0 + w {
-                self.set(x, y, c);
-            }
-        }
-    }
-    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3], thick: i64) {
-        let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-        for s in 0..=steps {
-            let t = s as f64 / steps as f64;
-            let (x, y) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
-            self.rect(x.round() as i64 - thick / 2, y.round() as i64 - thick / 2, thick, thick, c);
-        }
-    }
-    fn text(&mut self, x: i64, y: i64, s: &str, c: [u8; 3]) {
-        for (k, ch) in s.chars().enumerate() {
-            let g = glyph(ch);
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..5 {
-                    if bits & (1 << (4 - col)) != 0 {
-                        self.rect(x + k as i64 * 12 + col * 2, y + row as i64 * 2, 2, 2, c);
-                    }
-                }
-            }
-        }
-    }
+fn rgb(c: Rgb) -> RGBColor {
+    RGBColor(c[0], c[1], c[2])
 }
 
-/// Width of `s` in pixels at the font scale used.
-fn text_width(s: &str) -> i64 {
-    s.chars().count() as i64 * 12
-}
-
-fn glyph(c: char) -> [u8; 7] {
-    match c {
-        '0' => [14, 17, 19, 21, 25, 17, 14],
-        '1' => [4, 12, 4, 4, 4, 4, 14],
-        '2' => [14, 17, 1, 2, 4, 8, 31],
-        '3' => [31, 2, 4, 2, 1, 17, 14],
-        '4' => [2, 6, 10, 18, 31, 2, 2],
-        '5' => [31, 16, 30, 1, 1, 17, 14],
-        '6' => [6, 8, 16, 30, 17, 17, 14],
-        '7' => [31, 1, 2, 4, 8, 8, 8],
-        '8' => [14, 17, 17, 14, 17, 17, 14],
-        '9' => [14, 17, 17, 15, 1, 2, 12],
-        '.' => [0, 0, 0, 0, 0, 12, 12],
-        '%' => [24, 25, 2, 4, 8, 19, 3],
-        '-' => [0, 0, 0, 31, 0, 0, 0],
-        'A' => [14, 17, 17, 31, 17, 17, 17],
-        'C' => [14, 17, 16, 16, 16, 17, 14],
-        'E' => [31, 16, 16, 30, 16, 16, 31],
-        'F' => [31, 16, 16, 30, 16, 16, 16],
-        'K' => [17, 18, 20, 24, 20, 18, 17],
-        'M' => [17, 27, 21, 21, 17, 17, 17],
-        'N' => [17, 17, 25, 21, 19, 17, 17],
-        'P' => [30, 17, 17, 30, 16, 16, 16],
-        'R' => [30, 17, 17, 30, 20, 18, 17],
-        'S' => [15, 16, 16, 14, 1, 1, 30],
-        'T' => [31, 4, 4, 4, 4, 4, 4],
-        'U' => [17, 17, 17, 17, 17, 17, 14],
-        _ => [0; 7],
-    }
-}
-
-fn tick_label(v: f64) -> String {
-    if v == 0.0 {
-        "0".to_string()
-    } else if (v - v.round()).abs() < 1e-9 && v.abs() >= 1.0 {
-        format!("{}", v.round() as i64)
-    } else if v.abs() >= 1.0 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.2}")
-    }
-}
-
-/// A "nice" step for about `n` ticks over `span`.
-fn nice_step(span: f64, n: f64) -> f64 {
-    let raw = (span / n).max(1e-12);
-    let p = 10f64.powf(raw.log10().floor());
-    let m = raw / p;
-    p * if m < 1.5 {
-        1.0
-    } else if m < 3.0 {
-        2.0
-    } else if m < 7.0 {
-        5.0
-    } else {
-        10.0
-    }
-}
-
-/// Draws the series (label, RGB colour, points) and returns PNG bytes.
-/// Labels use digits, '.', '%', '-' and the capitals A C E F K M N P R S T U.
-/// One series: label, RGB colour, (x, y) points.
-pub type Series<'a> = (&'a str, [u8; 3], &'a [(f64, f64)]);
-
-pub fn line_plot(series: &[Series], xlabel: &str, ylabel: &str) -> Vec<u8> {
-    let mut cv = Canvas::new();
-    let pts = series.iter().flat_map(|s| s.2.iter());
-    let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        if y.is_finite() {
-            y1 = y1.max(y);
-        }
-    }
-    if !x0.is_finite() {
-        x0 = 0.0;
-        x1 = 1.0;
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    let ystep = nice_step(y1.max(1e-3), 5.0);
-    let ytop = (y1 / ystep).ceil().max(1.0) * ystep;
-    let pw = (W - LEFT - RIGHT) as f64;
-    let ph = (H - TOP - BOTTOM) as f64;
-    let sx = |x: f64| LEFT as f64 + (x - x0) / (x1 - x0) * pw;
-    let sy = |y: f64| TOP as f64 + ph - y / ytop * ph;
-    let grey = [200, 200, 200];
-    let black = [0, 0, 0];
-    // grid and y ticks
-    let mut y = 0.0;
-    while y <= ytop + 1e-9 {
-        cv.line((LEFT as f64, sy(y)), ((W - RIGHT) as f64, sy(y)), grey, 1);
-        let l = tick_label(y);
-        cv.text(LEFT as i64 - 8 - text_width(&l), sy(y) as i64 - 7, &l, black);
-        y += ystep;
-    }
-    // x ticks at the data's x values
-    let mut xs: Vec<f64> = series.iter().flat_map(|s| s.2.iter().map(|p| p.0)).collect();
-    xs.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
-    xs.dedup();
-    for &x in &xs {
-        cv.line((sx(x), (H - BOTTOM) as f64), (sx(x), (H - BOTTOM + 6) as f64), black, 2);
-        let l = tick_label(x);
-        cv.text(sx(x) as i64 - text_width(&l) / 2, (H - BOTTOM + 10) as i64, &l, black);
-    }
-    // axes
-    cv.line((LEFT as f64, TOP as f64), (LEFT as f64, (H - BOTTOM) as f64), black, 2);
-    cv.line((LEFT as f64, (H - BOTTOM) as f64), ((W - RIGHT) as f64, (H - BOTTOM) as f64), black, 2);
-    cv.text((W as i64 - text_width(xlabel)) / 2, (H - 22) as i64, xlabel, black);
-    cv.text(8, 6, ylabel, black);
-    // series
-    for (k, (label, c, p)) in series.iter().enumerate() {
-        let good: Vec<(f64, f64)> = p.iter().copied().filter(|q| q.1.is_finite()).collect();
-        for w in good.windows(2) {
-            cv.line((sx(w[0].0), sy(w[0].1)), (sx(w[1].0), sy(w[1].1)), *c, 3);
-        }
-        for &(x, y) in &good {
-            cv.rect(sx(x) as i64 - 4, sy(y) as i64 - 4, 9, 9, *c);
-        }
-        let lx = W as i64 - RIGHT as i64 - 150;
-        let ly = TOP as i64 + 8 + k as i64 * 22;
-        cv.rect(lx, ly + 2, 14, 10, *c);
-        cv.text(lx + 20, ly, label, black);
+/// Draws into a `w` × `h` RGB canvas and encodes it as PNG.
+fn render(
+    w: u32,
+    h: u32,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<Vec<u8>, String> {
+    register_font();
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        draw(&root)?;
+        root.present().map_err(|e| e.to_string())?;
     }
     let mut out = Vec::new();
     {
-        let mut enc = png::Encoder::new(&mut out, W as u32, H as u32);
+        let mut enc = png::Encoder::new(&mut out, w, h);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().expect("in-memory PNG header");
-        wr.write_image_data(&cv.px).expect("in-memory PNG data");
+        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+        wr.write_image_data(&buf).map_err(|e| e.to_string())?;
     }
-    out
+    Ok(out)
+}
+
+fn e2s<E: std::fmt::Debug>(e: E) -> String {
+    format!("plot: {e:?}")
+}
+
+/// `(label, colour, points)`.
+pub type Series<'a> = (&'a str, Rgb, &'a [(f64, f64)]);
+
+/// A line plot with markers (linear axes spanning the data).
+pub fn line_plot(series: &[Series], title: &str, xlabel: &str, ylabel: &str) -> Result<Vec<u8>, String> {
+    let pts = || series.iter().flat_map(|s| s.2.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (x0, x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+    let (y0, y1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+    if !x0.is_finite() || !y0.is_finite() {
+        return Err("plot: no finite points".into());
+    }
+    let pad = |a: f64, b: f64| if b > a { (b - a) * 0.06 } else { a.abs().max(1.0) * 0.1 };
+    let (px, py) = (pad(x0, x1), pad(y0, y1));
+    render(720, 460, |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 20))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+            .map_err(e2s)?;
+        chart.configure_mesh().x_desc(xlabel).y_desc(ylabel).label_style((FONT, 14)).draw().map_err(e2s)?;
+        for (label, c, p) in series {
+            let col = rgb(*c);
+            chart
+                .draw_series(LineSeries::new(p.iter().copied(), col.stroke_width(2)))
+                .map_err(e2s)?
+                .label(*label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+            chart.draw_series(p.iter().map(|&q| Circle::new(q, 4, col.filled()))).map_err(e2s)?;
+        }
+        chart
+            .configure_series_labels()
+            .label_font((FONT, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
+        Ok(())
+    })
+}
+
+/// One controller's closed-loop run on the plotted reference.
+pub struct PathRun<'a> {
+    pub name: &'a str,
+    /// End-effector positions, one per tick (m).
+    pub ee: &'a [[f64; 3]],
+    /// Tick length, s.
+    pub dt: f64,
+}
+
+/// The plane of a path: centroid and the two principal directions.
+fn plane(p: &[[f64; 3]]) -> ([f64; 3], nalgebra::Vector3<f64>, nalgebra::Vector3<f64>) {
+    let n = p.len().max(1) as f64;
+    let mut c = [0.0; 3];
+    for q in p {
+        for i in 0..3 {
+            c[i] += q[i] / n;
+        }
+    }
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for q in p {
+        let d = nalgebra::Vector3::new(q[0] - c[0], q[1] - c[1], q[2] - c[2]);
+        m += d * d.transpose();
+    }
+    let e = nalgebra::SymmetricEigen::new(m);
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| e.eigenvalues[b].total_cmp(&e.eigenvalues[a]));
+    let mut u: nalgebra::Vector3<f64> = e.eigenvectors.column(idx[0]).into();
+    let mut v: nalgebra::Vector3<f64> = e.eigenvectors.column(idx[1]).into();
+    // a stable orientation: the larger component of each axis points positive
+    for a in [&mut u, &mut v] {
+        let k = a.iamax();
+        if a[k] < 0.0 {
+            *a = -*a;
+        }
+    }
+    (c, u, v)
+}
+
+/// The tracking figure: left the paths in the reference's plane (mm), right
+/// the end-effector error over time (mm, log axis).
+pub fn tracking_png(reference_name: &str, reference: &[[f64; 3]], runs: &[PathRun]) -> Result<Vec<u8>, String> {
+    if reference.is_empty() || runs.is_empty() {
+        return Err("plot: no reference or no runs".into());
+    }
+    let pal = style::palette();
+    let (c, u, v) = plane(reference);
+    let project = |q: &[f64; 3]| {
+        let d = nalgebra::Vector3::new(q[0] - c[0], q[1] - c[1], q[2] - c[2]);
+        (1e3 * d.dot(&u), 1e3 * d.dot(&v))
+    };
+    let rp: Vec<(f64, f64)> = reference.iter().map(project).collect();
+    let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+    for p in &rp {
+        lo = (lo.0.min(p.0), lo.1.min(p.1));
+        hi = (hi.0.max(p.0), hi.1.max(p.1));
+    }
+    // the path window: the reference with a margin (runs far off it are clipped, their error is on the right)
+    let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1.0);
+    let (cx, cy) = ((lo.0 + hi.0) / 2.0, (lo.1 + hi.1) / 2.0);
+    let half = 0.5 * span * 1.25;
+    let errs: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            r.ee.iter()
+                .zip(reference)
+                .enumerate()
+                .map(|(k, (a, b))| {
+                    let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+                    (k as f64 * r.dt, (1e3 * d).max(1e-3))
+                })
+                .collect()
+        })
+        .collect();
+    let t_end = errs.iter().filter_map(|e| e.last().map(|p| p.0)).fold(0.0, f64::max).max(1e-3);
+    let e_max = errs.iter().flatten().map(|p| p.1).fold(1e-3, f64::max);
+    let e_min = errs.iter().flatten().map(|p| p.1).fold(f64::INFINITY, f64::min).max(1e-3);
+    render(1400, 620, |root| {
+        let (left, right) = root.split_horizontally(620);
+        let mut ch = ChartBuilder::on(&left)
+            .caption(format!("{reference_name}: end-effector path (plane of the reference)"), (FONT, 18))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(56)
+            .build_cartesian_2d((cx - half)..(cx + half), (cy - half)..(cy + half))
+            .map_err(e2s)?;
+        ch.configure_mesh()
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .x_desc("first principal axis [mm]")
+            .y_desc("second principal axis [mm]")
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(e2s)?;
+        let black = rgb(pal.reference);
+        ch.draw_series(DashedLineSeries::new(rp.iter().copied(), 8, 5, black.stroke_width(3)))
+            .map_err(e2s)?
+            .label("reference")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], black.stroke_width(3)));
+        let inside = |p: &(f64, f64)| (p.0 - cx).abs() <= half && (p.1 - cy).abs() <= half;
+        for r in runs {
+            let col = rgb(pal.controller(r.name));
+            let pts: Vec<(f64, f64)> = r.ee.iter().map(project).collect();
+            // the parts inside the window, each its own line (a path leaving it is not drawn along the frame)
+            let mut first = true;
+            for part in pts.split(|p| !inside(p)).filter(|s| s.len() > 1) {
+                let drawn = ch.draw_series(LineSeries::new(part.iter().copied(), col.stroke_width(2))).map_err(e2s)?;
+                if first {
+                    drawn
+                        .label(r.name)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+                    first = false;
+                }
+            }
+        }
+        ch.configure_series_labels()
+            .label_font((FONT, 13))
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
+
+        let mut ch = ChartBuilder::on(&right)
+            .caption(format!("{reference_name}: end-effector error"), (FONT, 18))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(0.0..t_end, (e_min * 0.8..e_max * 1.25).log_scale())
+            .map_err(e2s)?;
+        ch.configure_mesh()
+            .x_desc("time [s]")
+            .y_desc("|x_des − x| [mm]")
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(e2s)?;
+        for (r, e) in runs.iter().zip(&errs) {
+            let col = rgb(pal.controller(r.name));
+            ch.draw_series(LineSeries::new(e.iter().copied(), col.stroke_width(2)))
+                .map_err(e2s)?
+                .label(r.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        }
+        ch.configure_series_labels()
+            .label_font((FONT, 13))
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e2s)?;
+        Ok(())
+    })
+}
+
+/// One panel of the improvement figure: a reference (or the pool) and, per
+/// controller, the mean RMSE with the best and worst seed.
+pub struct Panel {
+    pub title: String,
+    /// `(controller, mean, best seed, worst seed)`, rad.
+    pub bars: Vec<(String, f64, f64, f64)>,
+}
+
+/// Horizontal bars, one panel per reference, log RMSE axis shared by all panels.
+pub fn improvement_png(panels: &[Panel], seeds: usize) -> Result<Vec<u8>, String> {
+    let finite = || {
+        panels.iter().flat_map(|p| p.bars.iter()).flat_map(|b| [b.1, b.2, b.3]).filter(|v| v.is_finite() && *v > 0.0)
+    };
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(f64::NEG_INFINITY, f64::max);
+    if !lo.is_finite() || panels.is_empty() {
+        return Err("plot: no finite RMSE".into());
+    }
+    let (lo, hi) = (lo / 1.6, hi * 1.6);
+    let pal = style::palette();
+    let cols = panels.len().min(3);
+    let rows = panels.len().div_ceil(cols);
+    let n_bars = panels.iter().map(|p| p.bars.len()).max().unwrap_or(1);
+    let panel_h = (60 + 26 * n_bars as u32).max(240);
+    let title = if seeds > 1 {
+        format!("tracking RMSE per controller: mean over {seeds} seeds, whiskers from best to worst seed")
+    } else {
+        "tracking RMSE per controller (one seed)".to_string()
+    };
+    render(480 * cols as u32, panel_h * rows as u32 + 40, |root| {
+        let (head, body) = root.split_vertically(40);
+        head.draw_text(&title, &(FONT, 18).into_text_style(&head), (12, 10)).map_err(e2s)?;
+        let areas = body.split_evenly((rows, cols));
+        for (p, area) in panels.iter().zip(areas.iter()) {
+            let n = p.bars.len().max(1);
+            // the first controller at the top
+            let names: Vec<String> = p.bars.iter().rev().map(|b| b.0.clone()).collect();
+            let mut ch = ChartBuilder::on(area)
+                .caption(&p.title, (FONT, 16))
+                .margin(10)
+                .x_label_area_size(40)
+                .y_label_area_size(170)
+                .build_cartesian_2d((lo..hi).log_scale(), (0..n - 1).into_segmented())
+                .map_err(e2s)?;
+            ch.configure_mesh()
+                .disable_y_mesh()
+                .x_desc("RMSE [rad]")
+                .y_labels(n)
+                .y_label_formatter(&|v| match v {
+                    SegmentValue::CenterOf(i) => names.get(*i).cloned().unwrap_or_default(),
+                    _ => String::new(),
+                })
+                .label_style((FONT, 13))
+                .draw()
+                .map_err(e2s)?;
+            for (i, b) in p.bars.iter().rev().enumerate() {
+                if !(b.1.is_finite() && b.1 > 0.0) {
+                    continue;
+                }
+                let col = rgb(pal.controller(&b.0));
+                let mut r =
+                    Rectangle::new([(lo, SegmentValue::Exact(i)), (b.1, SegmentValue::Exact(i + 1))], col.filled());
+                r.set_margin(4, 4, 0, 0);
+                ch.draw_series(std::iter::once(r)).map_err(e2s)?;
+                if seeds > 1 && b.2.is_finite() && b.3.is_finite() {
+                    let y = SegmentValue::CenterOf(i);
+                    ch.draw_series(std::iter::once(PathElement::new(
+                        vec![(b.2.min(b.3), y.clone()), (b.2.max(b.3), y)],
+                        BLACK.stroke_width(2),
+                    )))
+                    .map_err(e2s)?;
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decode(png_bytes: &[u8]) -> (u32, u32, Vec<u8>) {
+        let dec = png::Decoder::new(std::io::Cursor::new(png_bytes));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        let info = r.next_frame(&mut buf).unwrap();
+        (info.width, info.height, buf)
+    }
+
+    fn has_colour(buf: &[u8], c: Rgb) -> bool {
+        buf.chunks(3).any(|p| p == c)
+    }
+
+    #[test]
+    fn the_tracking_figure_draws_each_controller_in_its_colour() {
+        let reference: Vec<[f64; 3]> =
+            (0..400).map(|k| k as f64 * 0.0157).map(|t| [0.3 + 0.1 * t.sin(), 0.05 * (2.0 * t).sin(), 0.8]).collect();
+        let off: Vec<[f64; 3]> = reference.iter().map(|p| [p[0] + 0.01, p[1], p[2]]).collect();
+        let png = tracking_png(
+            "figure8",
+            &reference,
+            &[PathRun { name: "oracle", ee: &reference, dt: 0.002 }, PathRun { name: "pd", ee: &off, dt: 0.002 }],
+        )
+        .unwrap();
+        let (w, h, buf) = decode(&png);
+        assert_eq!((w, h), (1400, 620));
+        let pal = style::palette();
+        for c in ["oracle", "pd"] {
+            assert!(has_colour(&buf, pal.controller(c)), "{c}'s colour is not drawn");
+        }
+        assert!(!has_colour(&buf, pal.controller("tucker")));
+        assert!(tracking_png("x", &[], &[]).is_err());
+    }
+
+    #[test]
+    fn the_improvement_figure_has_a_panel_per_reference() {
+        let bars =
+            |k: f64| vec![("pd".to_string(), 0.18 * k, 0.17, 0.19), ("tucker".to_string(), 0.02 * k, 0.015, 0.03)];
+        let png = improvement_png(
+            &[
+                Panel { title: "a".into(), bars: bars(1.0) },
+                Panel { title: "b".into(), bars: bars(2.0) },
+                Panel { title: "pooled".into(), bars: bars(1.5) },
+                Panel { title: "c".into(), bars: bars(1.1) },
+            ],
+            3,
+        )
+        .unwrap();
+        let (w, h, buf) = decode(&png);
+        assert_eq!(w, 3 * 480);
+        assert!(h > 2 * 240);
+        assert!(has_colour(&buf, style::palette().controller("tucker")));
+        assert!(improvement_png(
+            &[Panel { title: "x".into(), bars: vec![("pd".into(), f64::NAN, f64::NAN, f64::NAN)] }],
+            1
+        )
+        .is_err_and(|e| e.contains("no finite")));
+    }
 }

@@ -1,18 +1,26 @@
-//! Rerun recordings (`.rrd`). All entity paths are built here.
+//! Rerun recordings (`.rrd`). All entity paths are built here, and the
+//! default blueprint (the viewer's layout) in [`blueprint`].
 //!
 //! Layout (stable; `sim_time` is a duration timeline in seconds, `sample` a
-//! sequence over held-out rows):
+//! sequence over held-out rows; colours from `assets/colors.toml`, one per
+//! controller, the same as in the PNG plots):
 //!
 //! | entity | what |
 //! | --- | --- |
-//! | `world/reference/ee_path` | desired end-effector path (static line strip) |
-//! | `world/<controller>/<link 1>/<link 2>/…` | the arm as a transform hierarchy: each link's pose relative to its parent over `sim_time` (Transform3D, every 10th tick), its URDF geometry (static) in `geometry_<k>` below it |
-//! | `world/<controller>/ee_trail` | actual end-effector path (static line strip) |
-//! | `plots/<controller>/{q_des,q,error,u_ff,u_fb,u}` | 7 series each (instance j = joint j+1, named after the URDF joints) over `sim_time`, every tick (rad, N m) |
+//! | `world/reference/ee_path` | desired end-effector path (static line strip, dark) |
+//! | `world/<controller>/<link 1>/<link 2>/…` | the arm as a transform hierarchy: each link's pose relative to its parent over `sim_time` (Transform3D, every 10th tick), its URDF geometry (static, the controller's colour) in `geometry_<k>` below it |
+//! | `world/<controller>/ee_trail` | actual end-effector path (static line strip, the controller's colour) |
+//! | `world/<controller>/ee` | the current end-effector position (a point over `sim_time`, every 10th tick) |
+//! | `plots/reference/q_des` | desired joint angles, 7 series (instance j = joint j+1, named after the URDF joints) over `sim_time`, every 2nd tick (rad) |
+//! | `plots/<controller>/{q,u_ff,u_fb,u}` | 7 series each over `sim_time`, every 2nd tick (rad, N m) |
+//! | `tracking/<joint>/<controller>` | tracking error q_des − q of one joint, named and coloured after the controller, every 2nd tick (rad) |
+//! | `tracking/ee_mm/<controller>` | end-effector error \|x_des − x\| (mm) |
+//! | `feedforward/<joint>/<controller>` | the feedforward torque of one joint (N m) |
 //! | `offline/<sim or sarcos>/<model>/{true,predicted}` | 7 torque series of the held-out rows over `sample` (N m) |
+//! | `offline_scatter/<sim or sarcos>/<model>` | predicted against true torque of the held-out rows, each joint divided by its true standard deviation (static 2-D points, y up, coloured per joint; at most 2,000 rows, evenly spaced), with axes, the diagonal and a joint legend below it |
 //! | `data/{q,qd,qdd,tau}` | a generated dataset (`harness generate --rrd`), 7 series over `sample` |
 //! | `docs/scenario`, `docs/report` | the scenario text and the report (TextDocument) |
-//! | `events` | threshold results and divergences (TextLog) |
+//! | `events` | threshold results (at the end of the recorded reference) and divergences (when they happen), a TextLog over `sim_time` |
 //!
 //! `harness run` records the first seed's rollouts on the first evaluation
 //! reference (the offline series of the first seed too); the other references
@@ -38,11 +46,18 @@ pub const SIM_TIME: &str = "sim_time";
 pub const SAMPLE: &str = "sample";
 
 pub const REFERENCE_PATH: &str = "world/reference/ee_path";
+pub const Q_DES: &str = "plots/reference/q_des";
 pub const DOC_SCENARIO: &str = "docs/scenario";
 pub const DOC_REPORT: &str = "docs/report";
 pub const EVENTS: &str = "events";
-/// The per-joint signals of a rollout, in the order they are logged.
-pub const SIGNALS: [&str; 6] = ["q_des", "q", "error", "u_ff", "u_fb", "u"];
+/// The per-joint signals of a rollout under `plots/<controller>`, in the order they are logged.
+pub const SIGNALS: [&str; 4] = ["q", "u_ff", "u_fb", "u"];
+/// The end-effector error's "joint" under `tracking/`.
+pub const EE_MM: &str = "ee_mm";
+/// The offline scatter plots span ± this many standard deviations (points beyond sit on the frame).
+pub const SCATTER_LIMIT: f32 = 4.0;
+/// At most this many held-out rows go into an offline scatter plot.
+pub const SCATTER_ROWS: usize = 2000;
 
 /// Link `i` of `arm` under `controller`: the chain of link names, so the
 /// entity tree is the kinematic tree (each transform relative to its parent link).
@@ -53,14 +68,34 @@ pub fn link_path(controller: &str, arm: &SerialArm, i: usize) -> String {
 pub fn trail_path(controller: &str) -> String {
     format!("world/{controller}/ee_trail")
 }
+pub fn ee_marker_path(controller: &str) -> String {
+    format!("world/{controller}/ee")
+}
 pub fn series_path(controller: &str, signal: &str) -> String {
     format!("plots/{controller}/{signal}")
+}
+/// The tracking error of one joint (or [`EE_MM`]) under one controller.
+pub fn error_path(joint: &str, controller: &str) -> String {
+    format!("tracking/{joint}/{controller}")
+}
+pub fn feedforward_path(joint: &str, controller: &str) -> String {
+    format!("feedforward/{joint}/{controller}")
 }
 pub fn offline_path(source: &str, model: &str, which: &str) -> String {
     format!("offline/{source}/{model}/{which}")
 }
-/// Link poses are logged every this many ticks (the series every tick).
+pub fn scatter_path(source: &str, model: &str) -> String {
+    format!("offline_scatter/{source}/{model}")
+}
+fn color(c: crate::eval::style::Rgb) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
+}
+/// Link poses and end-effector markers are logged every this many ticks.
 pub const POSE_DECIMATION: usize = 10;
+/// Time series are logged every this many ticks (500 Hz at the default
+/// 1 kHz control rate: the plots look the same and the file stays under 50 MB;
+/// every number in the report is computed from every tick).
+pub const SERIES_DECIMATION: usize = 2;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
@@ -92,6 +127,57 @@ impl Recorder {
         RecordError::Log { path: self.path.clone(), msg: e.to_string() }
     }
 
+    /// Sends the viewer layout, active and the default for this recording.
+    ///
+    /// The SDK's builder cannot set a view's camera yet, so the blueprint is
+    /// built into memory first, the camera property is logged into the same
+    /// blueprint store, and then both go into the file, followed by the
+    /// activation (which the viewer waits for).
+    pub fn blueprint(&self, built: crate::eval::blueprint::Built) -> Result<(), RecordError> {
+        use rerun::log::LogMsg;
+        let (mem, storage) = rerun::RecordingStreamBuilder::new("harness").memory().map_err(|e| self.err(e))?;
+        built
+            .blueprint
+            .send(&mem, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })
+            .map_err(|e| self.err(e))?;
+        mem.flush_blocking().map_err(|e| self.err(e))?;
+        let msgs = storage.take();
+        let bp_id = msgs
+            .iter()
+            .find(|m| m.store_id().is_blueprint())
+            .map(|m| m.store_id().clone())
+            .ok_or_else(|| self.err("the blueprint produced no messages"))?;
+        let mut activation = Vec::new();
+        for m in msgs {
+            match m {
+                LogMsg::BlueprintActivationCommand(_) => activation.push(m),
+                m if m.store_id() == &bp_id => self.rec.record_msg(m),
+                _ => {} // the memory stream's own recording
+            }
+        }
+        if !built.properties.is_empty() {
+            let (extra, st) = rerun::RecordingStreamBuilder::new("harness")
+                .recording_id(bp_id.recording_id().clone())
+                .blueprint()
+                .memory()
+                .map_err(|e| self.err(e))?;
+            extra.set_time_sequence("blueprint", 0);
+            for (view, name, prop) in &built.properties {
+                extra.log(format!("{view}/{name}"), &**prop).map_err(|e| self.err(e))?;
+            }
+            extra.flush_blocking().map_err(|e| self.err(e))?;
+            for m in st.take() {
+                if matches!(m, LogMsg::ArrowMsg(..)) && m.store_id() == &bp_id {
+                    self.rec.record_msg(m);
+                }
+            }
+        }
+        for m in activation {
+            self.rec.record_msg(m);
+        }
+        Ok(())
+    }
+
     /// Flushes and closes the file (also done on drop).
     pub fn finish(self) -> Result<(), RecordError> {
         self.rec.flush_blocking().map_err(|e| self.err(e))?;
@@ -103,17 +189,39 @@ impl Recorder {
         self.rec.log_static(entity, &doc).map_err(|e| self.err(e))
     }
 
-    pub fn event(&self, level: &str, msg: &str) -> Result<(), RecordError> {
-        self.rec.log_static(EVENTS, &rerun::TextLog::new(msg).with_level(level)).map_err(|e| self.err(e))
+    /// A line of the `events` log at `t` on `sim_time` (each call adds a row).
+    pub fn event(&self, level: &str, msg: &str, t: f64) -> Result<(), RecordError> {
+        let cols = rerun::TextLog::new(msg).with_level(level).columns_of_unit_batches().map_err(|e| self.err(e))?;
+        self.rec.send_columns(EVENTS, [TimeColumn::new_duration_secs(SIM_TIME, [t])], cols).map_err(|e| self.err(e))
     }
 
-    /// The desired end-effector path.
-    pub fn reference(&self, r: &Sampled) -> Result<(), RecordError> {
+    /// The desired end-effector path (static) and joint angles (over `sim_time`).
+    pub fn reference(&self, arm: &SerialArm, r: &Sampled) -> Result<(), RecordError> {
         let strip: Vec<[f32; 3]> = r.ee.iter().map(|p| p.map(|v| v as f32)).collect();
+        // MuJoCo's world is z-up: the viewer's default camera then looks at the arm upright
+        self.rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(|e| self.err(e))?;
         self.rec
             .log_static(
                 REFERENCE_PATH,
-                &rerun::LineStrips3D::new([strip]).with_colors([rerun::Color::from_rgb(255, 255, 255)]),
+                &rerun::LineStrips3D::new([strip])
+                    .with_colors([color(crate::eval::style::palette().reference)])
+                    .with_radii([0.004]),
+            )
+            .map_err(|e| self.err(e))?;
+        let ticks: Vec<usize> = (0..r.len()).step_by(SERIES_DECIMATION).collect();
+        let names: Vec<String> = arm.joint_names().iter().map(|j| format!("{j} desired")).collect();
+        let vals: Vec<f64> = ticks.iter().flat_map(|&k| (0..NJ).map(move |j| r.q[k][j])).collect();
+        // the joint's colour, paler than the measured angle
+        let pale =
+            |j: usize| color(crate::eval::style::palette().joint(j).map(|v| (v as u16 + 2 * 255).div_ceil(3) as u8));
+        let lines = rerun::SeriesLines::new().with_names(names).with_colors((0..NJ).map(pale)).with_widths([2.5f32]);
+        self.rec.log_static(Q_DES, &lines).map_err(|e| self.err(e))?;
+        let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, ticks.len())).map_err(|e| self.err(e))?;
+        self.rec
+            .send_columns(
+                Q_DES,
+                [TimeColumn::new_duration_secs(SIM_TIME, ticks.iter().map(|&k| k as f64 * r.dt))],
+                cols,
             )
             .map_err(|e| self.err(e))
     }
@@ -145,9 +253,13 @@ impl Recorder {
                 rerun::Quaternion::from_xyzw([qr.i as f32, qr.j as f32, qr.k as f32, qr.w as f32]),
             )
         };
+        let col = color(crate::eval::style::palette().controller(c));
+        // translucent, so arms that overlap (similar tracking) mix their colours
+        let [cr, cg, cb] = crate::eval::style::palette().controller(c);
+        let glass = rerun::Color::from_unmultiplied_rgba(cr, cg, cb, 110);
         for (i, link) in arm.links.iter().enumerate() {
             let path = link_path(c, arm, i);
-            self.link_geometry(&path, link)?;
+            self.link_geometry(&path, link, glass)?;
             let (tr, rot): (Vec<[f32; 3]>, Vec<rerun::Quaternion>) = pose_ticks.iter().map(|&k| relative(k, i)).unzip();
             let tr = rerun::Transform3D::default().with_many_translation(tr).with_many_quaternion(rot);
             self.rec
@@ -159,31 +271,85 @@ impl Recorder {
                 .map_err(|e| self.err(e))?;
         }
         let trail: Vec<[f32; 3]> = ro.ee.iter().map(|p| p.map(|v| v as f32)).collect();
-        self.rec.log_static(trail_path(c).as_str(), &rerun::LineStrips3D::new([trail])).map_err(|e| self.err(e))?;
+        self.rec
+            .log_static(
+                trail_path(c).as_str(),
+                &rerun::LineStrips3D::new([trail]).with_colors([col]).with_radii([0.0015]),
+            )
+            .map_err(|e| self.err(e))?;
+        // the current end-effector position: a marker that moves with the arm
+        let marker = ee_marker_path(c);
+        self.rec
+            .log_static(marker.as_str(), &rerun::Points3D::update_fields().with_colors([col]).with_radii([0.012]))
+            .map_err(|e| self.err(e))?;
+        let at: Vec<[f32; 3]> = pose_ticks.iter().map(|&k| ro.ee[k].map(|v| v as f32)).collect();
+        self.rec
+            .send_columns(
+                marker.as_str(),
+                [TimeColumn::new_duration_secs(SIM_TIME, pose_times.iter().copied())],
+                rerun::Points3D::new(at).columns_of_unit_batches().map_err(|e| self.err(e))?,
+            )
+            .map_err(|e| self.err(e))?;
+        let ticks: Vec<usize> = (0..n).step_by(SERIES_DECIMATION).collect();
+        let m = ticks.len();
         let flat = |f: &dyn Fn(usize, usize) -> f64| -> Vec<f64> {
-            (0..n).flat_map(|k| (0..NJ).map(move |j| (k, j))).map(|(k, j)| f(k, j)).collect()
+            ticks.iter().flat_map(|&k| (0..NJ).map(move |j| (k, j))).map(|(k, j)| f(k, j)).collect()
         };
-        let series: [Vec<f64>; 6] = [
-            flat(&|k, j| r.q[k][j]),
+        let series: [Vec<f64>; 4] = [
             flat(&|k, j| ro.q[k][j]),
-            flat(&|k, j| r.q[k][j] - ro.q[k][j]),
             flat(&|k, j| ro.u_ff[k][j]),
             flat(&|k, j| ro.u_fb[k][j]),
             flat(&|k, j| ro.u[k][j]),
         ];
+        let time = || TimeColumn::new_duration_secs(SIM_TIME, ticks.iter().map(|&k| times[k]));
         for (sig, vals) in SIGNALS.iter().zip(series) {
-            self.joint_series(
-                &arm.joint_names(),
-                &series_path(c, sig),
-                TimeColumn::new_duration_secs(SIM_TIME, times.iter().copied()),
-                vals,
-                n,
+            self.joint_series(&arm.joint_names(), &series_path(c, sig), time(), vals, m)?;
+        }
+        // one entity per joint and controller, so a view per joint can compare controllers
+        for (j, joint) in arm.joint_names().iter().enumerate() {
+            self.single_series(
+                &error_path(joint, c),
+                c,
+                col,
+                time(),
+                ticks.iter().map(|&k| r.q[k][j] - ro.q[k][j]).collect(),
+            )?;
+            self.single_series(
+                &feedforward_path(joint, c),
+                c,
+                col,
+                time(),
+                ticks.iter().map(|&k| ro.u_ff[k][j]).collect(),
             )?;
         }
+        let ee_mm = ticks
+            .iter()
+            .map(|&k| {
+                let (a, b) = (ro.ee[k], r.ee[k.min(r.len() - 1)]);
+                1e3 * ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            })
+            .collect();
+        self.single_series(&error_path(EE_MM, c), c, col, time(), ee_mm)?;
         if let Some((at, msg)) = &ro.diverged {
-            self.event("ERROR", &format!("{c} diverged at t = {at:.3} s: {msg}"))?;
+            self.event("ERROR", &format!("{c} diverged at t = {at:.3} s: {msg}"), *at)?;
         }
         Ok(())
+    }
+
+    /// One scalar series named `name` in colour `col`.
+    fn single_series(
+        &self,
+        path: &str,
+        name: &str,
+        col: rerun::Color,
+        time: TimeColumn,
+        vals: Vec<f64>,
+    ) -> Result<(), RecordError> {
+        self.rec
+            .log_static(path, &rerun::SeriesLines::new().with_names([name]).with_colors([col]))
+            .map_err(|e| self.err(e))?;
+        let cols = rerun::Scalars::new(vals).columns_of_unit_batches().map_err(|e| self.err(e))?;
+        self.rec.send_columns(path, [time], cols).map_err(|e| self.err(e))
     }
 
     /// `rows` rows of 7 values (one per joint), named after the joints.
@@ -196,7 +362,12 @@ impl Recorder {
         rows: usize,
     ) -> Result<(), RecordError> {
         self.rec
-            .log_static(path, &rerun::SeriesLines::new().with_names(names.iter().map(|n| n.to_string())))
+            .log_static(
+                path,
+                &rerun::SeriesLines::new()
+                    .with_names(names.iter().map(|n| n.to_string()))
+                    .with_colors((0..names.len()).map(|j| color(crate::eval::style::palette().joint(j)))),
+            )
             .map_err(|e| self.err(e))?;
         let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, rows)).map_err(|e| self.err(e))?;
         self.rec.send_columns(path, [time], cols).map_err(|e| self.err(e))
@@ -218,7 +389,8 @@ impl Recorder {
         Ok(())
     }
 
-    /// Predicted against true torques of held-out rows (n × 7 each).
+    /// Predicted against true torques of held-out rows (n × 7 each): the
+    /// series over `sample` and the static scatter plot.
     pub fn offline(
         &self,
         source: &str,
@@ -237,11 +409,81 @@ impl Recorder {
                 n,
             )?;
         }
-        Ok(())
+        self.scatter(&scatter_path(source, model), joints, truth, pred)
     }
 
-    fn link_geometry(&self, path: &str, link: &crate::sim::arm::LinkSpec) -> Result<(), RecordError> {
-        let grey = rerun::Color::from_rgb(180, 180, 190);
+    /// Predicted (up) against true (right), each joint over its true standard deviation.
+    fn scatter(&self, path: &str, joints: &[&str], truth: &[f64], pred: &[f64]) -> Result<(), RecordError> {
+        let pal = crate::eval::style::palette();
+        let n = truth.len() / NJ;
+        let std: Vec<f64> = (0..NJ)
+            .map(|j| {
+                let m = (0..n).map(|i| truth[i * NJ + j]).sum::<f64>() / n.max(1) as f64;
+                let v = (0..n).map(|i| (truth[i * NJ + j] - m).powi(2)).sum::<f64>() / n.max(1) as f64;
+                if v > 0.0 {
+                    v.sqrt()
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let step = n.div_ceil(SCATTER_ROWS).max(1);
+        const LIM: f32 = SCATTER_LIMIT;
+        let (mut pts, mut cols) = (Vec::new(), Vec::new());
+        for i in (0..n).step_by(step) {
+            for j in 0..NJ {
+                let (x, y) = ((truth[i * NJ + j] / std[j]) as f32, (pred[i * NJ + j] / std[j]) as f32);
+                // 2-D views put y down: store −y so that "predicted" points up
+                pts.push([x.clamp(-LIM, LIM), -y.clamp(-LIM, LIM)]);
+                cols.push(color(pal.joint(j)));
+            }
+        }
+        self.rec
+            .log_static(path, &rerun::Points2D::new(pts).with_colors(cols).with_radii([0.02]))
+            .map_err(|e| self.err(e))?;
+        let grey = rerun::Color::from_rgb(120, 120, 120);
+        let frame = vec![[-LIM, -LIM], [LIM, -LIM], [LIM, LIM], [-LIM, LIM], [-LIM, -LIM]];
+        self.rec
+            .log_static(
+                format!("{path}/axes"),
+                &rerun::LineStrips2D::new([frame, vec![[-LIM, 0.0], [LIM, 0.0]], vec![[0.0, -LIM], [0.0, LIM]]])
+                    .with_colors([grey])
+                    .with_radii([0.01]),
+            )
+            .map_err(|e| self.err(e))?;
+        self.rec
+            .log_static(
+                format!("{path}/diagonal"),
+                &rerun::LineStrips2D::new([vec![[-LIM, LIM], [LIM, -LIM]]])
+                    .with_colors([color(pal.reference)])
+                    .with_radii([0.015])
+                    .with_labels(["predicted = true"]),
+            )
+            .map_err(|e| self.err(e))?;
+        let mut labels: Vec<String> =
+            vec![format!("true torque / std → (±{LIM})"), format!("predicted / std ↑ (±{LIM})")];
+        let mut at: Vec<[f32; 2]> = vec![[LIM - 1.2, 0.35], [0.15, -LIM + 0.2]];
+        let mut lc = vec![grey, grey];
+        for (j, name) in joints.iter().enumerate() {
+            labels.push(name.to_string());
+            // top left: empty for a model that predicts at all (true < 0 and predicted > 0)
+            at.push([-LIM + 0.35, -LIM + 0.4 + 0.5 * j as f32]);
+            lc.push(color(pal.joint(j)));
+        }
+        self.rec
+            .log_static(
+                format!("{path}/legend"),
+                &rerun::Points2D::new(at).with_labels(labels).with_colors(lc).with_radii([0.08]).with_show_labels(true),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    fn link_geometry(
+        &self,
+        path: &str,
+        link: &crate::sim::arm::LinkSpec,
+        grey: rerun::Color,
+    ) -> Result<(), RecordError> {
         for (k, v) in link.visuals.iter().enumerate() {
             let q = v.origin.quat_wxyz();
             let rot = rerun::Quaternion::from_xyzw([q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32]);

@@ -306,6 +306,12 @@ pub fn table(report: &Value) -> String {
 
 /// report.md
 pub fn markdown(report: &Value) -> String {
+    markdown_with(report, &|file: &str| Some(file.to_string()))
+}
+
+/// The report in Markdown with the figures of `report["figures"]` embedded
+/// where `image` gives their address (`None`: left out).
+pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> String {
     let mut s = format!(
         "# harness run: {}\n\nseed {} ({} seed(s)), harness {}, MuJoCo {}\n\n```\n",
         report["scenario"].as_str().unwrap_or(""),
@@ -315,7 +321,13 @@ pub fn markdown(report: &Value) -> String {
         report["versions"]["mujoco"].as_str().unwrap_or("")
     );
     s.push_str(&table(report));
-    s.push_str("```\n\n## Identified friction and deadzone compensation (rigid_body_friction, mean over seeds)\n\n");
+    s.push_str("```\n\n");
+    for f in report["figures"].as_array().into_iter().flatten() {
+        if let Some(src) = f["file"].as_str().and_then(image) {
+            s.push_str(&format!("![{}]({src})\n\n", f["caption"].as_str().unwrap_or("")));
+        }
+    }
+    s.push_str("## Identified friction and deadzone compensation (rigid_body_friction, mean over seeds)\n\n");
     let id = &report["identified"]["rigid_body_friction"];
     s.push_str("| joint | viscous [N m s/rad] | Coulomb [N m] | deadzone [N m] | offset [N m] |\n| --- | --- | --- | --- | --- |\n");
     for j in 0..7 {

@@ -414,9 +414,41 @@ pub fn run(
     for (name, m) in &first.models {
         crate::learn::file::save(m, &tmp.path().join("models").join(format!("{name}.model")))?;
     }
+    let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
+        data::write_atomic(&tmp.path().join(name), bytes).map_err(|m| anyhow::anyhow!("{m}: {name}"))
+    };
+    let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
+    let t_fig = Instant::now();
+    let figures = crate::eval::figures::render(
+        &report,
+        references.first().map(|(name, r)| (name.as_str(), r)),
+        &first.rollouts,
+        &learned_names,
+    );
+    let figures = match figures {
+        Ok(f) => f,
+        Err(m) => {
+            // a picture that cannot be drawn never costs the run its numbers
+            eprintln!("warning: the figures are skipped: {m}");
+            report["figures_skipped"] = json!(m);
+            Vec::new()
+        }
+    };
+    report["figures"] = json!(figures
+        .iter()
+        .map(|(f, _)| json!({"file": f, "caption": crate::eval::figures::caption(f)}))
+        .collect::<Vec<_>>());
+    for (f, bytes) in &figures {
+        write(f, bytes)?;
+    }
+    report["timing_s"]["figures"] = json!(t_fig.elapsed().as_secs_f64());
     if let Some(r) = recorder {
+        let t_end = references.first().map(|(_, r0)| r0.duration()).unwrap_or(0.0);
         if let Some((_, r0)) = references.first() {
-            r.reference(r0)?;
+            r.reference(arm, r0)?;
+        }
+        if results.is_empty() {
+            r.event("INFO", "no thresholds in this scenario: nothing is gated", t_end)?;
         }
         for t in &results {
             let ok = t["pass"].as_bool() == Some(true);
@@ -426,11 +458,41 @@ pub fn run(
                     "{} {} (value {})",
                     if ok { "PASS" } else { "FAIL" },
                     t["name"].as_str().unwrap_or(""),
-                    t["value"]
+                    t["value"].as_f64().map(|v| format!("{v:.4}")).unwrap_or_else(|| t["value"].to_string())
                 ),
+                t_end,
             )?;
         }
-        r.text(crate::eval::record::DOC_REPORT, &markdown(&report), true)?;
+        r.text(crate::eval::record::DOC_REPORT, &crate::eval::report::markdown_with(&report, &|_| None), true)?;
+        let sarcos_models: Vec<String> = plan.models.fit.iter().map(|k| k.name().to_string()).collect();
+        let mut offline_sets = vec![crate::eval::blueprint::OfflineSet {
+            source: "sim".into(),
+            label: "simulated held-out episodes".into(),
+            models: ranked(&report["offline"]["sim"], &learned_names),
+        }];
+        if sarcos_ds.is_some() {
+            offline_sets.push(crate::eval::blueprint::OfflineSet {
+                source: "sarcos".into(),
+                label: "SARCOS test rows".into(),
+                models: ranked(&report["offline"]["sarcos"], &sarcos_models),
+            });
+        }
+        offline_sets.retain(|s| !s.models.is_empty());
+        let layout = crate::eval::blueprint::Layout {
+            reference: references.first().map(|(n, _)| n.clone()).unwrap_or_default(),
+            joints: arm.joint_names().iter().map(|j| j.to_string()).collect(),
+            controllers: controller_names(&plan.controller.baselines, &learned(plan)),
+            featured: crate::eval::figures::featured(&report, &learned_names),
+            best_learned: crate::eval::figures::bests(&report, &learned_names).1,
+            offline: offline_sets,
+            eye: match (references.first(), first.rollouts.first()) {
+                (Some((_, r0)), Some(ro)) if !ro.links.is_empty() => {
+                    crate::eval::blueprint::eye_for(ro.links[0][0].0, &r0.ee)
+                }
+                _ => None,
+            },
+        };
+        r.blueprint(crate::eval::blueprint::build(&layout))?;
         r.finish()?;
         report["timing_s"]["recording"] =
             json!(timing.get("recording").copied().unwrap_or(0.0) + t.elapsed().as_secs_f64());
@@ -442,11 +504,10 @@ pub fn run(
             "contents": "the first seed's rollouts on the first evaluation reference",
         });
     }
-    let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
-        data::write_atomic(&tmp.path().join(name), bytes).map_err(|m| anyhow::anyhow!("{m}: {name}"))
-    };
     write("report.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
     write("report.md", markdown(&report).as_bytes())?;
+    let images: BTreeMap<String, Vec<u8>> = figures.into_iter().collect();
+    write("report.html", crate::eval::figures::html(&report, &images).as_bytes())?;
     write("scenario.toml", plan.text.as_bytes())?;
     // move into place: the old directory (only with --force) goes last
     let tmp_path = tmp.keep();
@@ -460,4 +521,15 @@ pub fn run(
     }
     let rollouts = seeds.into_iter().next().map(|s| s.rollouts).unwrap_or_default();
     Ok(RunOutcome { report, dir, pass, rollouts })
+}
+
+/// The models of an offline table (`{model: {nmse_mean, …}}`) among `names`, lowest mean nMSE first.
+fn ranked(table: &Value, names: &[String]) -> Vec<String> {
+    let mut v: Vec<(f64, String)> = names
+        .iter()
+        .filter(|n| table.get(n.as_str()).is_some())
+        .map(|n| (table[n.as_str()]["nmse_mean"].as_f64().unwrap_or(f64::INFINITY), n.clone()))
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v.into_iter().map(|(_, n)| n).collect()
 }

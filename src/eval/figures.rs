@@ -1,0 +1,153 @@
+//! What a run shows besides its numbers: which controllers to feature, the
+//! PNG figures of the run directory, and the self-contained `report.html`.
+
+use std::collections::BTreeMap;
+
+use serde_json::Value;
+
+use crate::control::reference::Sampled;
+use crate::control::Rollout;
+use crate::eval::plot::{self, Panel, PathRun};
+
+/// The tracking figure of the first seed on the recorded reference.
+pub const TRACKING_PNG: &str = "tracking.png";
+/// RMSE per controller per reference.
+pub const IMPROVEMENT_PNG: &str = "improvement.png";
+
+fn rmse(v: &Value) -> f64 {
+    v["rmse_rad"].as_f64().unwrap_or(f64::NAN)
+}
+
+/// The controller with the lowest pooled mean RMSE among `names`.
+fn best(report: &Value, names: impl Iterator<Item = String>) -> Option<String> {
+    names
+        .map(|c| (rmse(&report["tracking"][&c]), c))
+        .filter(|(v, _)| v.is_finite())
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+/// `(best model-based baseline, best learned controller)`, by pooled mean RMSE.
+pub fn bests(report: &Value, learned: &[String]) -> (Option<String>, Option<String>) {
+    let present = |c: &&&str| report["tracking"].get(**c).is_some();
+    let mb = best(report, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
+    (mb, best(report, learned.iter().cloned()))
+}
+
+/// The controllers a figure or view shows by default: the best model-based
+/// baseline, the best learned one, the oracle (those that ran), else every controller.
+pub fn featured(report: &Value, learned: &[String]) -> Vec<String> {
+    let (mb, bl) = bests(report, learned);
+    let mut v: Vec<String> = [mb, bl].into_iter().flatten().collect();
+    if report["tracking"].get("oracle").is_some() {
+        v.push("oracle".into());
+    }
+    if v.is_empty() {
+        v = report["controllers"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|c| c.as_str().map(String::from))
+            .collect();
+    }
+    v
+}
+
+/// The panels of the improvement figure: one per reference, then the pool.
+pub fn improvement_panels(report: &Value) -> Vec<Panel> {
+    let controllers: Vec<String> =
+        report["controllers"].as_array().into_iter().flatten().filter_map(|c| c.as_str().map(String::from)).collect();
+    let runs: Vec<&Value> = report["seeds"]["runs"].as_array().map(|r| r.iter().collect()).unwrap_or_default();
+    let spread = |pick: &dyn Fn(&Value) -> f64| -> (f64, f64) {
+        let v: Vec<f64> = runs.iter().map(|r| pick(r)).filter(|x| x.is_finite()).collect();
+        (v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    };
+    let mut panels = Vec::new();
+    if let Some(refs) = report["tracking_by_reference"].as_object() {
+        for (name, by) in refs {
+            let bars = controllers
+                .iter()
+                .map(|c| {
+                    let (lo, hi) = spread(&|r| rmse(&r["tracking_by_reference"][name][c]));
+                    (c.clone(), rmse(&by[c]), lo, hi)
+                })
+                .collect();
+            panels.push(Panel { title: format!("reference {name}"), bars });
+        }
+    }
+    if panels.len() != 1 {
+        let bars = controllers
+            .iter()
+            .map(|c| {
+                let (lo, hi) = spread(&|r| rmse(&r["tracking"][c]));
+                (c.clone(), rmse(&report["tracking"][c]), lo, hi)
+            })
+            .collect();
+        panels.push(Panel { title: "pooled over the references".into(), bars });
+    }
+    panels
+}
+
+/// What a figure shows (the image's alt text and caption).
+pub fn caption(file: &str) -> &'static str {
+    match file {
+        TRACKING_PNG => "end-effector path of the featured controllers against the reference, and the end-effector error over time (first seed, first reference)",
+        IMPROVEMENT_PNG => "tracking RMSE per controller per reference (mean over seeds; whiskers from the best to the worst seed)",
+        _ => "",
+    }
+}
+
+/// Renders the run's figures: `(file name, PNG bytes)`.
+pub fn render(
+    report: &Value,
+    reference: Option<(&str, &Sampled)>,
+    rollouts: &[Rollout],
+    learned: &[String],
+) -> Result<Vec<(String, Vec<u8>)>, String> {
+    let mut out = Vec::new();
+    if let Some((name, r)) = reference {
+        let show = featured(report, learned);
+        let mut runs: Vec<PathRun> = Vec::new();
+        // pd and the plain rigid body first (they are drawn under the better ones)
+        for c in ["pd", "rigid_body"].iter().map(|s| s.to_string()).chain(show) {
+            if let Some(ro) = rollouts.iter().find(|ro| ro.controller == c) {
+                if !runs.iter().any(|p| p.name == c) && !ro.ee.is_empty() {
+                    runs.push(PathRun { name: &ro.controller, ee: &ro.ee, dt: ro.dt });
+                }
+            }
+        }
+        if !runs.is_empty() {
+            out.push((TRACKING_PNG.to_string(), plot::tracking_png(name, &r.ee, &runs)?));
+        }
+    }
+    let panels = improvement_panels(report);
+    if !panels.is_empty() {
+        let seeds = report["seeds"]["count"].as_u64().unwrap_or(1) as usize;
+        out.push((IMPROVEMENT_PNG.to_string(), plot::improvement_png(&panels, seeds)?));
+    }
+    Ok(out)
+}
+
+/// The report as one HTML file: the Markdown report rendered, its images
+/// inline as data URIs, no external resources.
+pub fn html(report: &Value, images: &BTreeMap<String, Vec<u8>>) -> String {
+    use base64::Engine as _;
+    let md = crate::eval::report::markdown_with(report, &|file: &str| {
+        images
+            .get(file)
+            .map(|b| format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(b)))
+    });
+    let mut body = String::new();
+    let opts = pulldown_cmark::Options::ENABLE_TABLES;
+    pulldown_cmark::html::push_html(&mut body, pulldown_cmark::Parser::new_ext(&md, opts));
+    let title = report["scenario"].as_str().unwrap_or("run");
+    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>harness run: {}</title>\n<style>\n\
+         body {{ font-family: sans-serif; max-width: 1440px; margin: 2em auto; padding: 0 1em; color: #111; }}\n\
+         pre {{ background: #f4f4f4; padding: 0.8em; overflow-x: auto; font-size: 13px; }}\n\
+         table {{ border-collapse: collapse; }} td, th {{ border: 1px solid #ccc; padding: 0.2em 0.6em; }}\n\
+         img {{ max-width: 100%; }}\n</style>\n</head>\n<body>\n{body}</body>\n</html>\n",
+        esc(title)
+    )
+}
