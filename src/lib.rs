@@ -29,6 +29,8 @@ pub mod control;
 pub mod eval;
 
 pub mod scenario;
+/// Stage 6: sweeps over scenario keys (local jobs, Slurm arrays), merge, compare.
+pub mod sweep;
 
 pub mod cli;
 

@@ -334,7 +334,7 @@ fn the_recording_opens_in_the_default_layout() {
         assert!(want.iter().all(|w| inc.contains(&w.as_str())), "{inc:?}");
         let v: Vec<&View> = find("TimeSeries", true).filter(|v| v.origin == format!("feedforward/{j}")).collect();
         assert_eq!(v.len(), 1);
-        let mut want = vec![feedforward_path(j, &best), feedforward_path(j, "oracle")];
+        let mut want = [feedforward_path(j, &best), feedforward_path(j, "oracle")];
         want.sort();
         assert_eq!(included(v[0], &rec), want.iter().map(|s| s.as_str()).collect::<Vec<_>>());
         assert!(v[0].name.contains(&best) && v[0].name.contains("oracle"), "{}", v[0].name);

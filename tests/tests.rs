@@ -18,3 +18,4 @@ mod protocol;
 mod record;
 mod robot;
 mod scenario;
+mod sweep;

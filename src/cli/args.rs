@@ -76,6 +76,65 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run a scenario over a grid of values (a sweep file: base scenario, axes by
+    /// dotted key, seed); each cell is a complete scenario in OUT/cells/<id>/.
+    /// Exit 0 when every cell completed, 1 when one failed, 2 on errors.
+    Sweep {
+        /// Sweep file (TOML).
+        sweep: PathBuf,
+        /// Sweep directory (default: sweeps/<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Cells to run at a time on this machine (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run exactly this cell (by id, e.g. rank=10,seed=3) in this process.
+        #[arg(long, conflicts_with_all = ["array_index", "slurm"])]
+        cell: Option<String>,
+        /// Run exactly the K-th cell (from 0, in the sweep's order); without K:
+        /// $SLURM_ARRAY_TASK_ID, else $JOB_COMPLETION_INDEX.
+        #[arg(long, num_args = 0..=1, default_missing_value = "", conflicts_with = "slurm")]
+        array_index: Option<String>,
+        /// Submit the incomplete cells as one Slurm job array (sbatch) and wait for it.
+        #[arg(long)]
+        slurm: bool,
+        /// With --slurm: print the job id and return at once.
+        #[arg(long, requires = "slurm")]
+        no_wait: bool,
+        /// SARCOS file or directory for every cell (else [sarcos] path or HARNESS_SARCOS).
+        #[arg(long)]
+        sarcos: Option<PathBuf>,
+        /// List the cells (index, id, status) and exit.
+        #[arg(long)]
+        list: bool,
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Merge a sweep directory: merged.csv/.json/.md (a row per cell, means ± std
+    /// over seeds) and plot_<axis>.png; exit 1 when a cell is failed or missing.
+    Merge {
+        /// Sweep directory (holds sweep.json).
+        dir: PathBuf,
+        /// Metric columns by dotted path (several allowed; default: tracking RMSE,
+        /// improvement over the best model-based baseline, offline nMSE, pass).
+        #[arg(long)]
+        metric: Vec<String>,
+        /// Metrics to plot against each axis (default: every tracking.*.rmse_rad column).
+        #[arg(long)]
+        plot: Vec<String>,
+    },
+    /// Compare two report.json files side by side; exit 1 when a --metric is
+    /// worse than BASE by more than --max-regression, 2 on errors.
+    Compare {
+        base: PathBuf,
+        new: PathBuf,
+        /// Gated metric by dotted path, e.g. tracking.tucker.rmse_rad (several allowed).
+        #[arg(long)]
+        metric: Vec<String>,
+        /// Largest allowed worsening: 10% or 0.1 (lower is better, except improvement.* and feedforward_share).
+        #[arg(long, default_value = "10%")]
+        max_regression: String,
+    },
     /// Fit one model on a SARCOS-layout file (.mat or 28-column CSV); 5 % of the rows validate.
     Fit {
         /// Training data.

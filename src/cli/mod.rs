@@ -9,6 +9,7 @@ mod predict;
 mod progress;
 mod run;
 mod sarcos;
+mod sweep;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -64,6 +65,14 @@ pub fn run() -> Result<ExitCode> {
         }
         Command::Fit { data, model, out, seed, hyper, force, quiet } => {
             fit::cmd_fit(&data, &model, &out, seed, &hyper, force, quiet)?
+        }
+        Command::Sweep { sweep, out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet } => {
+            let o = sweep::SweepArgs { out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet };
+            return sweep::cmd_sweep(&sweep, &o);
+        }
+        Command::Merge { dir, metric, plot } => return sweep::cmd_merge(&dir, &metric, &plot),
+        Command::Compare { base, new, metric, max_regression } => {
+            return sweep::cmd_compare(&base, &new, &metric, &max_regression)
         }
         Command::Predict { model, data, out, force } => predict::cmd_predict(&model, &data, &out, force)?,
         Command::Sarcos { data, splits, split, models, ranks, out, seed, hyper, force, rrd, quiet } => {

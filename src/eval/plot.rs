@@ -332,6 +332,78 @@ pub fn improvement_png(panels: &[Panel], seeds: usize) -> Result<Vec<u8>, String
     })
 }
 
+/// `(label, colour, points (x, mean, std))`.
+pub type SpreadSeries<'a> = (&'a str, Rgb, &'a [(f64, f64, f64)]);
+
+/// Means with ± std whiskers against a numeric axis; the legend to the right
+/// of the plot (never over the lines); a log y axis when `log_y` (values ≤ 0 left out).
+pub fn spread_plot(
+    series: &[SpreadSeries],
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    log_y: bool,
+) -> Result<Vec<u8>, String> {
+    let ok = |y: f64| y.is_finite() && (!log_y || y > 0.0);
+    let pts = || series.iter().flat_map(|s| s.2.iter()).filter(|p| p.0.is_finite() && ok(p.1));
+    let (x0, x1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+    let lo = pts().map(|p| if ok(p.1 - p.2) { p.1 - p.2 } else { p.1 }).fold(f64::INFINITY, f64::min);
+    let hi = pts().map(|p| p.1 + p.2).fold(f64::NEG_INFINITY, f64::max);
+    if !x0.is_finite() || !lo.is_finite() {
+        return Err("plot: no finite points".into());
+    }
+    let px = if x1 > x0 { (x1 - x0) * 0.08 } else { x0.abs().max(1.0) * 0.1 };
+    let (w, h, legend_w) = (1000u32, 480u32, 330u32);
+    let integer_x = pts().all(|p| p.0.fract() == 0.0);
+    render(w, h, |root| {
+        let (plot_area, legend_area) = root.split_horizontally(w - legend_w);
+        let mut b = ChartBuilder::on(&plot_area);
+        b.caption(title, (FONT, 18)).margin(12).x_label_area_size(44).y_label_area_size(70);
+        let xr = (x0 - px)..(x1 + px);
+        let mut entries: Vec<(String, RGBColor)> = Vec::new();
+        macro_rules! draw {
+            ($chart:expr) => {{
+                let mut ch = $chart;
+                ch.configure_mesh()
+                    .x_desc(xlabel)
+                    .y_desc(ylabel)
+                    .x_label_formatter(&|v| if integer_x { format!("{v:.0}") } else { format!("{v}") })
+                    .label_style((FONT, 13))
+                    .draw()
+                    .map_err(e2s)?;
+                for (label, c, p) in series {
+                    let col = rgb(*c);
+                    let good: Vec<(f64, f64, f64)> = p.iter().copied().filter(|q| q.0.is_finite() && ok(q.1)).collect();
+                    ch.draw_series(LineSeries::new(good.iter().map(|q| (q.0, q.1)), col.stroke_width(2)))
+                        .map_err(e2s)?;
+                    ch.draw_series(good.iter().map(|q| Circle::new((q.0, q.1), 4, col.filled()))).map_err(e2s)?;
+                    for q in good.iter().filter(|q| q.2 > 0.0) {
+                        let low = if ok(q.1 - q.2) { q.1 - q.2 } else { q.1 };
+                        ch.draw_series(std::iter::once(PathElement::new(
+                            vec![(q.0, low), (q.0, q.1 + q.2)],
+                            col.stroke_width(1),
+                        )))
+                        .map_err(e2s)?;
+                    }
+                    entries.push((label.to_string(), col));
+                }
+            }};
+        }
+        if log_y {
+            draw!(b.build_cartesian_2d(xr, ((lo / 1.3)..(hi * 1.3)).log_scale()).map_err(e2s)?);
+        } else {
+            let py = if hi > lo { (hi - lo) * 0.08 } else { lo.abs().max(1.0) * 0.1 };
+            draw!(b.build_cartesian_2d(xr, (lo - py)..(hi + py)).map_err(e2s)?);
+        }
+        for (k, (label, col)) in entries.iter().enumerate() {
+            let y = 50 + 22 * k as i32;
+            legend_area.draw(&PathElement::new(vec![(8, y), (32, y)], col.stroke_width(3))).map_err(e2s)?;
+            legend_area.draw_text(label, &(FONT, 13).into_text_style(&legend_area), (40, y - 7)).map_err(e2s)?;
+        }
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

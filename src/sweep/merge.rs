@@ -1,0 +1,309 @@
+//! `harness merge`: one table over a sweep's cells (CSV, JSON, Markdown), grouped
+//! means ± std over seeds, and a PNG of chosen metrics against each axis.
+//! Missing and failed cells are listed, never dropped silently.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Result;
+use serde_json::{json, Value};
+
+use super::exec::{run_dir, status, Status};
+use super::{Sweep, SEED};
+
+/// A metric's value in a report by dotted path (`tracking.tucker.rmse_rad`); booleans count 1/0.
+pub fn lookup(report: &Value, path: &str) -> Option<f64> {
+    let mut v = report;
+    for p in path.split('.') {
+        v = v.get(p)?;
+    }
+    v.as_f64().or_else(|| v.as_bool().map(|b| if b { 1.0 } else { 0.0 }))
+}
+
+/// The metrics a merged table shows by default, in a stable order.
+pub fn default_metrics(report: &Value) -> Vec<String> {
+    let mut m = Vec::new();
+    let names = |v: &Value| -> Vec<String> { v.as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default() };
+    let controllers: Vec<String> = report["controllers"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
+        .unwrap_or_else(|| names(&report["tracking"]));
+    for c in &controllers {
+        m.push(format!("tracking.{c}.rmse_rad"));
+    }
+    for c in &controllers {
+        if report["improvement"][c].get("over_best_model_based").is_some() {
+            m.push(format!("improvement.{c}.over_best_model_based"));
+        }
+    }
+    for src in ["sim", "sarcos"] {
+        for k in names(&report["offline"][src]) {
+            if report["offline"][src][&k].get("nmse_mean").is_some() {
+                m.push(format!("offline.{src}.{k}.nmse_mean"));
+            }
+        }
+    }
+    m.push("pass".into());
+    m
+}
+
+/// A plotted metric: `(name, (x, mean, std) per axis value)`.
+type Points = (String, Vec<(f64, f64, f64)>);
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    (m, s)
+}
+
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.6}")
+    } else {
+        String::new()
+    }
+}
+
+/// The merged sweep (what `merged.json` holds).
+pub struct Merged {
+    pub json: Value,
+    pub csv: String,
+    pub markdown: String,
+    /// `(file name, PNG)`.
+    pub plots: Vec<(String, Vec<u8>)>,
+}
+
+/// Merges the cells of a sweep directory. `metrics` empty: the defaults of
+/// the first complete cell; `plot` empty: its `tracking.*.rmse_rad`.
+pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> {
+    let sw = Sweep::from_dir(dir)?;
+    let mut reports: Vec<Option<Value>> = Vec::new();
+    let mut failed = Vec::new();
+    let mut missing = Vec::new();
+    for c in &sw.cells {
+        match status(dir, c) {
+            Status::Complete => {
+                let p = run_dir(dir, c).join("report.json");
+                let text = std::fs::read_to_string(&p)?;
+                let v: Value = serde_json::from_str(&text)
+                    .map_err(|e| anyhow::anyhow!("corrupt report ({e}): {}", p.display()))?;
+                reports.push(Some(v));
+            }
+            Status::Failed(e) => {
+                failed.push((c.id.clone(), e));
+                reports.push(None);
+            }
+            Status::Missing => {
+                missing.push(c.id.clone());
+                reports.push(None);
+            }
+        }
+    }
+    let first = reports.iter().flatten().next();
+    let metrics: Vec<String> =
+        if metrics.is_empty() { first.map(default_metrics).unwrap_or_default() } else { metrics.to_vec() };
+    let plot: Vec<String> = if plot.is_empty() {
+        metrics.iter().filter(|m| m.starts_with("tracking.") && m.ends_with(".rmse_rad")).cloned().collect()
+    } else {
+        plot.to_vec()
+    };
+    let labels: Vec<&str> = sw.axes.iter().map(|a| a.label.as_str()).collect();
+    let value_of = |c: &super::Cell, k: &str| -> String {
+        c.values.iter().find(|(key, _)| key == k).map(|(_, v)| v.trim_matches('"').to_string()).unwrap_or_default()
+    };
+    // per cell
+    let mut csv = format!("id,status,{},{}\n", labels.join(","), metrics.join(","));
+    let mut cells_json = Vec::new();
+    let mut values: Vec<Vec<f64>> = Vec::new();
+    for (c, r) in sw.cells.iter().zip(&reports) {
+        let st = match status(dir, c) {
+            Status::Complete => "complete".to_string(),
+            Status::Failed(_) => "failed".into(),
+            Status::Missing => "missing".into(),
+        };
+        let vals: Vec<f64> =
+            metrics.iter().map(|m| r.as_ref().and_then(|r| lookup(r, m)).unwrap_or(f64::NAN)).collect();
+        let axes: Vec<String> = sw.axes.iter().map(|a| value_of(c, &a.key)).collect();
+        csv.push_str(&format!(
+            "{},{st},{},{}\n",
+            c.id,
+            axes.join(","),
+            vals.iter().map(|v| num(*v)).collect::<Vec<_>>().join(",")
+        ));
+        cells_json.push(json!({
+            "id": c.id,
+            "index": c.index,
+            "status": st,
+            "axes": labels.iter().zip(&axes).map(|(l, v)| (l.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
+            "metrics": metrics.iter().zip(&vals).map(|(m, v)| (m.clone(), if v.is_finite() { json!(v) } else { Value::Null })).collect::<serde_json::Map<_, _>>(),
+        }));
+        values.push(vals);
+    }
+    // grouped over seeds: every axis but `seed`
+    let group_axes: Vec<&super::Axis> = sw.axes.iter().filter(|a| a.key != SEED).collect();
+    let mut groups: BTreeMap<Vec<String>, Vec<usize>> = BTreeMap::new();
+    let mut order: Vec<Vec<String>> = Vec::new();
+    for (i, c) in sw.cells.iter().enumerate() {
+        let key: Vec<String> = group_axes.iter().map(|a| value_of(c, &a.key)).collect();
+        if !groups.contains_key(&key) {
+            order.push(key.clone());
+        }
+        groups.entry(key).or_default().push(i);
+    }
+    let mut groups_json = Vec::new();
+    let group_name = |key: &Vec<String>| -> String {
+        if key.is_empty() {
+            "all cells".into()
+        } else {
+            group_axes.iter().zip(key).map(|(a, v)| format!("{}={v}", a.label)).collect::<Vec<_>>().join(", ")
+        }
+    };
+    let mut group_stats: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut group_counts: Vec<(usize, usize)> = Vec::new();
+    for key in &order {
+        let members = &groups[key];
+        let complete: Vec<usize> = members.iter().copied().filter(|&i| reports[i].is_some()).collect();
+        let stats: Vec<(f64, f64)> =
+            (0..metrics.len()).map(|m| mean_std(&complete.iter().map(|&i| values[i][m]).collect::<Vec<_>>())).collect();
+        group_stats.push(stats.clone());
+        group_counts.push((complete.len(), members.len()));
+        groups_json.push(json!({
+            "axes": group_axes.iter().zip(key).map(|(a, v)| (a.label.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+            "cells": members.len(),
+            "complete": complete.len(),
+            "mean": metrics.iter().zip(&stats).map(|(m, s)| (m.clone(), if s.0.is_finite() { json!(s.0) } else { Value::Null })).collect::<serde_json::Map<_, _>>(),
+            "std": metrics.iter().zip(&stats).map(|(m, s)| (m.clone(), if s.1.is_finite() { json!(s.1) } else { Value::Null })).collect::<serde_json::Map<_, _>>(),
+        }));
+    }
+    // the grouped table, transposed: a row per metric, a column per group
+    let mut md_groups = format!(
+        "| metric | {} |\n| {} |\n| complete cells | {} |\n",
+        order.iter().map(group_name).collect::<Vec<_>>().join(" | "),
+        vec!["---"; order.len() + 1].join(" | "),
+        group_counts.iter().map(|(c, n)| format!("{c}/{n}")).collect::<Vec<_>>().join(" | ")
+    );
+    for (mi, m) in metrics.iter().enumerate() {
+        md_groups.push_str(&format!(
+            "| {m} | {} |\n",
+            group_stats
+                .iter()
+                .map(|st| if st[mi].0.is_finite() {
+                    format!("{:.4} ± {:.4}", st[mi].0, st[mi].1)
+                } else {
+                    "–".into()
+                })
+                .collect::<Vec<_>>()
+                .join(" | ")
+        ));
+    }
+    // markdown
+    let mut md = format!("# sweep {}\n\n{} cells from {}\n\n", sw.name, sw.cells.len(), sw.file.display());
+    if !failed.is_empty() || !missing.is_empty() {
+        md.push_str("## Not in the means\n\n");
+        for (id, e) in &failed {
+            md.push_str(&format!("- FAILED `{id}`: {e}\n"));
+        }
+        for id in &missing {
+            md.push_str(&format!("- missing `{id}` (not run, or interrupted)\n"));
+        }
+        md.push('\n');
+    }
+    md.push_str(&format!(
+        "## Mean ± std over {}\n\n",
+        if sw.axes.iter().any(|a| a.key == SEED) { "seeds" } else { "cells" }
+    ));
+    md.push_str(&md_groups);
+    md.push_str(&format!(
+        "\n## Cells\n\n| id | status | {} |\n| {} |\n",
+        metrics.join(" | "),
+        vec!["---"; 2 + metrics.len()].join(" | ")
+    ));
+    for (cj, vals) in cells_json.iter().zip(&values) {
+        md.push_str(&format!(
+            "| {} | {} | {} |\n",
+            cj["id"].as_str().unwrap_or(""),
+            cj["status"].as_str().unwrap_or(""),
+            vals.iter()
+                .map(|v| if v.is_finite() { format!("{v:.4}") } else { "–".into() })
+                .collect::<Vec<_>>()
+                .join(" | ")
+        ));
+    }
+    // plots: each plotted metric against each axis (mean over the cells with that value)
+    let mut plots = Vec::new();
+    let plot_axes: Vec<&super::Axis> =
+        if group_axes.is_empty() { sw.axes.iter().collect() } else { group_axes.clone() };
+    for a in plot_axes {
+        let mut xs: Vec<String> = Vec::new();
+        for c in &sw.cells {
+            let v = value_of(c, &a.key);
+            if !xs.contains(&v) {
+                xs.push(v);
+            }
+        }
+        let numeric: Option<Vec<f64>> = xs.iter().map(|x| x.parse::<f64>().ok()).collect();
+        let xpos: Vec<f64> = numeric.clone().unwrap_or_else(|| (0..xs.len()).map(|i| i as f64).collect());
+        let series: Vec<Points> = plot
+            .iter()
+            .map(|m| {
+                let pts = xs
+                    .iter()
+                    .zip(&xpos)
+                    .map(|(x, &px)| {
+                        let v: Vec<f64> = sw
+                            .cells
+                            .iter()
+                            .zip(&reports)
+                            .filter(|(c, r)| r.is_some() && value_of(c, &a.key) == *x)
+                            .map(|(_, r)| r.as_ref().and_then(|r| lookup(r, m)).unwrap_or(f64::NAN))
+                            .collect();
+                        let (mean, std) = mean_std(&v);
+                        (px, mean, std)
+                    })
+                    .filter(|p| p.1.is_finite())
+                    .collect();
+                (m.clone(), pts)
+            })
+            .filter(|(_, p): &Points| !p.is_empty())
+            .collect();
+        if series.is_empty() {
+            continue;
+        }
+        let pal = crate::eval::style::palette();
+        let colour = |m: &str| pal.controller(m.split('.').nth(1).unwrap_or(m));
+        let sref: Vec<crate::eval::plot::SpreadSeries> =
+            series.iter().map(|(m, p)| (m.as_str(), colour(m), p.as_slice())).collect();
+        let xlabel = if numeric.is_some() { a.key.clone() } else { format!("{} (0 = {}, …)", a.key, xs.join(", ")) };
+        let ys: Vec<f64> = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)).collect();
+        let (ymin, ymax) = ys.iter().fold((f64::INFINITY, 0.0f64), |a, &y| (a.0.min(y), a.1.max(y)));
+        let log_y = ymin > 0.0 && ymax / ymin > 10.0;
+        let png = crate::eval::plot::spread_plot(
+            &sref,
+            &format!("sweep {}: mean ± std over the cells with each {}", sw.name, a.label),
+            &xlabel,
+            if plot.iter().all(|m| m.ends_with(".rmse_rad")) { "tracking RMSE [rad]" } else { "value" },
+            log_y,
+        )
+        .map_err(|m| anyhow::anyhow!("{m}"))?;
+        plots.push((format!("plot_{}.png", super::id_text(&a.label)), png));
+    }
+    for (f, _) in &plots {
+        md.push_str(&format!("\n![{f}]({f})\n"));
+    }
+    let json = json!({
+        "sweep": sw.name,
+        "file": sw.file.display().to_string(),
+        "axes": sw.axes.iter().map(|a| json!({"key": a.key, "label": a.label})).collect::<Vec<_>>(),
+        "metrics": metrics,
+        "cells": cells_json,
+        "groups": groups_json,
+        "failed": failed.iter().map(|(id, e)| json!({"id": id, "error": e})).collect::<Vec<_>>(),
+        "missing": missing,
+    });
+    Ok(Merged { json, csv, markdown: md, plots })
+}

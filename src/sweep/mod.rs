@@ -1,0 +1,430 @@
+//! Stage 6, sweeps: one scenario varied along axes, each cell a complete
+//! scenario file run by `harness run`'s pipeline — locally N at a time, one
+//! cell per Slurm array task (or Kubernetes indexed Job), then merged into
+//! one table. Uses `scenario` and `eval`; nothing below imports it.
+//!
+//! A sweep file:
+//!
+//! ```toml
+//! scenario = "../ci.toml"            # relative to this file
+//! name = "rank"                      # default: the file's stem
+//! [axes]                             # the cartesian product, first axis outermost
+//! seed = [1, 2]                      # `seed`: the cell runs that one seed (evaluation.seeds = 1)
+//! "models.tucker.rank" = [10, 30]    # any scenario key by dotted path
+//! [set]                              # the same in every cell (optional)
+//! "output.recording" = false
+//! [slurm]                            # for --slurm (optional)
+//! partition = "cpu"
+//! time = "00:30:00"
+//! cpus_per_task = 2
+//! extra = ["#SBATCH --mem=4G"]
+//! ```
+//!
+//! or, instead of the product, an explicit list: `[[cells]]` tables of
+//! `key = value` (every cell sets the same keys).
+//!
+//! The sweep directory holds `sweep.json` (the expansion: axes and cells in
+//! order), `cells/<id>/scenario.toml` (rerun any by hand with `harness run`),
+//! `cells/<id>/run/` (the cell's run directory, present only when complete:
+//! `harness run` writes it in a temporary directory and renames it),
+//! `cells/<id>/error.txt` (why a cell failed, removed when it succeeds) and
+//! `cells/<id>/log.txt` (its output).
+
+pub mod compare;
+pub mod exec;
+pub mod merge;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use toml_edit::{DocumentMut, Item, Value};
+
+/// Slurm options of a sweep file.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SlurmSection {
+    pub partition: Option<String>,
+    /// Wall-time limit per task (`HH:MM:SS`).
+    pub time: Option<String>,
+    pub cpus_per_task: Option<u32>,
+    /// Further lines of the batch script (e.g. `#SBATCH --mem=4G`, `module load …`).
+    #[serde(default)]
+    pub extra: Vec<String>,
+}
+
+/// One axis: a scenario key and its values (as TOML text).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Axis {
+    pub key: String,
+    /// The name in cell ids and table columns (the key's last part, or the
+    /// whole key when two axes share it).
+    pub label: String,
+}
+
+/// One cell: its id, position and the value of every axis.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Cell {
+    pub id: String,
+    pub index: usize,
+    /// `(axis key, value as TOML)`, in axis order.
+    pub values: Vec<(String, String)>,
+}
+
+/// An expanded sweep (written as `sweep.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Sweep {
+    pub name: String,
+    /// The sweep file, absolute.
+    pub file: PathBuf,
+    /// The base scenario, absolute.
+    pub scenario: PathBuf,
+    pub axes: Vec<Axis>,
+    pub cells: Vec<Cell>,
+    pub slurm: SlurmSection,
+    /// `key = value` set in every cell.
+    pub set: Vec<(String, String)>,
+}
+
+/// The axis that picks the seed.
+pub const SEED: &str = "seed";
+
+fn err_at(file: &Path, what: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("{what}: {}", file.display())
+}
+
+/// Cell-id text of a value: its TOML form without quotes, `/` and spaces replaced.
+fn id_text(v: &str) -> String {
+    v.trim_matches('"').chars().map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '_' }).collect()
+}
+
+impl Sweep {
+    /// Reads and expands a sweep file; every cell's scenario is checked later by [`Sweep::write`].
+    pub fn from_path(file: &Path) -> Result<Sweep> {
+        let text = std::fs::read_to_string(file).map_err(|e| err_at(file, format!("cannot read sweep file: {e}")))?;
+        let file = std::fs::canonicalize(file).unwrap_or_else(|_| file.to_path_buf());
+        let doc: DocumentMut = text
+            .parse()
+            .map_err(|e: toml_edit::TomlError| err_at(&file, format!("not valid TOML: {}", e.message())))?;
+        for (k, _) in doc.iter() {
+            if !["scenario", "name", "axes", "cells", "set", "slurm"].contains(&k) {
+                bail!(err_at(&file, format!("unknown key `{k}` (expected scenario, name, axes, cells, set, slurm)")));
+            }
+        }
+        let scenario = doc
+            .get("scenario")
+            .and_then(|s| s.as_str())
+            .ok_or_else(|| err_at(&file, "`scenario`: expected the base scenario's path (a string)"))?;
+        let dir = file.parent().unwrap_or(Path::new("."));
+        let scenario = dir.join(scenario);
+        if !scenario.is_file() {
+            bail!(err_at(&file, format!("`scenario`: no such file {}", scenario.display())));
+        }
+        let name = match doc.get("name") {
+            Some(n) => n.as_str().ok_or_else(|| err_at(&file, "`name`: expected a string"))?.to_string(),
+            None => file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into()),
+        };
+        let table_pairs = |key: &str| -> Result<Vec<(String, Item)>> {
+            match doc.get(key) {
+                None => Ok(Vec::new()),
+                Some(t) => Ok(t
+                    .as_table_like()
+                    .ok_or_else(|| err_at(&file, format!("`{key}`: expected a table")))?
+                    .iter()
+                    .map(|(k, v)| (k.to_string(), v.clone()))
+                    .collect()),
+            }
+        };
+        let value_text = |key: &str, v: &Item| -> Result<String> {
+            let v = v.as_value().ok_or_else(|| err_at(&file, format!("`{key}`: expected a value")))?;
+            Ok(v.clone().decorated("", "").to_string())
+        };
+        let mut set = Vec::new();
+        for (k, v) in table_pairs("set")? {
+            set.push((k.clone(), value_text(&format!("set.\"{k}\""), &v)?));
+        }
+        let slurm: SlurmSection = match doc.get("slurm") {
+            None => SlurmSection::default(),
+            Some(t) => {
+                let body =
+                    t.as_table().map(|t| t.to_string()).ok_or_else(|| err_at(&file, "[slurm]: expected a table"))?;
+                toml::from_str(&body)
+                    .map_err(|e: toml::de::Error| err_at(&file, format!("[slurm]: {}", e.message())))?
+            }
+        };
+        // axes: the product, or an explicit list
+        let axes_pairs = table_pairs("axes")?;
+        let mut rows: Vec<Vec<(String, String)>> = Vec::new();
+        let keys: Vec<String>;
+        match (axes_pairs.is_empty(), doc.get("cells")) {
+            (false, Some(_)) => bail!(err_at(&file, "give either [axes] or [[cells]], not both")),
+            (true, None) => bail!(err_at(&file, "no [axes] and no [[cells]]: nothing to sweep")),
+            (false, None) => {
+                keys = axes_pairs.iter().map(|(k, _)| k.clone()).collect();
+                rows.push(Vec::new());
+                for (k, v) in &axes_pairs {
+                    let arr = v
+                        .as_array()
+                        .filter(|a| !a.is_empty())
+                        .ok_or_else(|| err_at(&file, format!("axes.\"{k}\": expected a non-empty list of values")))?;
+                    let vals: Vec<String> = arr.iter().map(|x| x.clone().decorated("", "").to_string()).collect();
+                    rows = rows
+                        .into_iter()
+                        .flat_map(|r| {
+                            vals.iter().map(move |x| {
+                                let mut r = r.clone();
+                                r.push((k.clone(), x.clone()));
+                                r
+                            })
+                        })
+                        .collect();
+                }
+            }
+            (true, Some(c)) => {
+                let list = c
+                    .as_array_of_tables()
+                    .filter(|a| !a.is_empty())
+                    .ok_or_else(|| err_at(&file, "[[cells]]: expected a list of tables"))?;
+                let first: Vec<String> =
+                    list.get(0).map(|t| t.iter().map(|(k, _)| k.to_string()).collect()).unwrap_or_default();
+                keys = first.clone();
+                for (i, t) in list.iter().enumerate() {
+                    let ks: Vec<String> = t.iter().map(|(k, _)| k.to_string()).collect();
+                    if ks != first {
+                        bail!(err_at(
+                            &file,
+                            format!("cells[{i}]: sets {ks:?}, cells[0] sets {first:?} (every cell sets the same keys)")
+                        ));
+                    }
+                    let mut r = Vec::new();
+                    for (k, v) in t.iter() {
+                        r.push((k.to_string(), value_text(&format!("cells[{i}].\"{k}\""), v)?));
+                    }
+                    rows.push(r);
+                }
+            }
+        }
+        let last = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
+        let axes: Vec<Axis> = keys
+            .iter()
+            .map(|k| {
+                let shared = keys.iter().filter(|o| last(o) == last(k)).count() > 1;
+                Axis { key: k.clone(), label: if shared { k.clone() } else { last(k) } }
+            })
+            .collect();
+        let mut cells = Vec::new();
+        for (index, values) in rows.into_iter().enumerate() {
+            let id = values
+                .iter()
+                .zip(&axes)
+                .map(|((_, v), a)| format!("{}={}", id_text(&a.label), id_text(v)))
+                .collect::<Vec<_>>()
+                .join(",");
+            if let Some(c) = cells.iter().find(|c: &&Cell| c.id == id) {
+                bail!(err_at(&file, format!("cells {} and {index} have the same id {id}", c.index)));
+            }
+            cells.push(Cell { id, index, values });
+        }
+        Ok(Sweep { name, scenario: std::path::absolute(&scenario).unwrap_or(scenario), file, axes, cells, slurm, set })
+    }
+
+    /// The text of a cell's scenario: the base with `[set]` and the cell's
+    /// values applied, relative paths made absolute (the file lives elsewhere).
+    pub fn cell_text(&self, cell: &Cell) -> Result<String> {
+        let base = std::fs::read_to_string(&self.scenario)
+            .with_context(|| format!("cannot read the base scenario {}", self.scenario.display()))?;
+        let mut doc: DocumentMut = base
+            .parse()
+            .map_err(|e: toml_edit::TomlError| err_at(&self.scenario, format!("not valid TOML: {}", e.message())))?;
+        let dir = self.scenario.parent().unwrap_or(Path::new("."));
+        for key in ["robot.urdf", "sarcos.path"] {
+            let (t, k) = key.split_once('.').expect("dotted");
+            if let Some(p) = doc.get(t).and_then(|t| t.get(k)).and_then(|v| v.as_str()) {
+                if Path::new(p).is_relative() {
+                    let abs = dir.join(p).display().to_string();
+                    doc[t][k] = toml_edit::value(abs);
+                }
+            }
+        }
+        let at = |k: &str| format!("{} (cell {})", k, cell.id);
+        for (k, v) in self.set.iter().chain(&cell.values) {
+            let value: Value =
+                v.parse().map_err(|_| err_at(&self.file, format!("`{}`: not a TOML value: {v}", at(k))))?;
+            if k == SEED {
+                set_path(&mut doc, "seed", value).map_err(|m| err_at(&self.file, format!("`{}`: {m}", at(k))))?;
+                set_path(&mut doc, "evaluation.seeds", Value::from(1i64))
+                    .map_err(|m| err_at(&self.file, format!("`{}`: {m}", at(k))))?;
+            } else {
+                set_path(&mut doc, k, value).map_err(|m| err_at(&self.file, format!("`{}`: {m}", at(k))))?;
+            }
+        }
+        let header = format!(
+            "# cell {} of sweep {} ({}), from {}\n# rerun by hand: harness run <this file> --out <dir>\n",
+            cell.id,
+            self.name,
+            self.file.display(),
+            self.scenario.display()
+        );
+        Ok(header + &doc.to_string())
+    }
+
+    pub fn cell_dir(dir: &Path, cell: &Cell) -> PathBuf {
+        dir.join("cells").join(&cell.id)
+    }
+
+    /// Writes `sweep.json` and every cell's `scenario.toml` (each checked as a
+    /// scenario first: a bad axis value fails here, naming the cell and key).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir.join("cells")).with_context(|| format!("cannot create {}", dir.display()))?;
+        for c in &self.cells {
+            let text = self.cell_text(c)?;
+            let cd = Self::cell_dir(dir, c);
+            let path = cd.join("scenario.toml");
+            crate::scenario::Scenario::from_str_at(&text, &path)
+                .map_err(|e| anyhow::anyhow!("cell {} of {}: {e}", c.id, self.file.display()))?;
+            std::fs::create_dir_all(&cd).with_context(|| format!("cannot create {}", cd.display()))?;
+            let old = std::fs::read_to_string(&path).ok();
+            if old.as_ref().is_some_and(|t| *t != text) && exec::run_dir(dir, c).exists() {
+                bail!(
+                    "cell {} in {} was run with another scenario than the sweep now gives: use another --out, or remove {} to run it again",
+                    c.id,
+                    dir.display(),
+                    cd.display()
+                );
+            }
+            if old.as_deref() != Some(text.as_str()) {
+                crate::data::write_atomic(&path, text.as_bytes())
+                    .map_err(|m| anyhow::anyhow!("{m}: {}", path.display()))?;
+            }
+        }
+        let json = serde_json::to_string_pretty(self).expect("serialises");
+        crate::data::write_atomic(&dir.join("sweep.json"), json.as_bytes())
+            .map_err(|m| anyhow::anyhow!("{m}: {}", dir.join("sweep.json").display()))?;
+        Ok(())
+    }
+
+    /// Reads `sweep.json` of a sweep directory.
+    pub fn from_dir(dir: &Path) -> Result<Sweep> {
+        let p = dir.join("sweep.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| {
+            anyhow::anyhow!("not a sweep directory ({e}; `harness sweep` writes sweep.json): {}", p.display())
+        })?;
+        serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("corrupt sweep.json ({e}): {}", p.display()))
+    }
+}
+
+/// Sets `a.b.c` (or `a.b[i].c` in an array of tables) in a scenario document.
+fn set_path(doc: &mut DocumentMut, key: &str, value: Value) -> Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err("empty part in the dotted key".into());
+    }
+    let mut item: &mut Item = doc.as_item_mut();
+    for (n, part) in parts.iter().enumerate() {
+        let (name, index) = match part.split_once('[') {
+            Some((nm, rest)) => {
+                let i: usize =
+                    rest.strip_suffix(']').and_then(|s| s.parse().ok()).ok_or(format!("bad index in `{part}`"))?;
+                (nm, Some(i))
+            }
+            None => (*part, None),
+        };
+        let last = n + 1 == parts.len();
+        let table = item.as_table_like_mut().ok_or(format!("`{}` is not a table", parts[..n].join(".")))?;
+        if last && index.is_none() {
+            table.insert(name, Item::Value(value));
+            return Ok(());
+        }
+        if table.get(name).is_none() {
+            if index.is_some() {
+                return Err(format!("`{name}` is not in the scenario (an indexed key must exist)"));
+            }
+            let mut t = toml_edit::Table::new();
+            t.set_implicit(true);
+            table.insert(name, Item::Table(t));
+        }
+        let next = table.get_mut(name).expect("just inserted");
+        item = match index {
+            None => next,
+            Some(i) => {
+                let len =
+                    next.as_array_of_tables().map(|a| a.len()).ok_or(format!("`{name}` is not a list of tables"))?;
+                let arr = next.as_array_of_tables_mut().expect("checked");
+                let t = arr.get_mut(i).ok_or(format!("`{name}` has {len} entries, no [{i}]"))?;
+                if last {
+                    return Err(format!("`{part}` is a table, not a value"));
+                }
+                // continue inside the indexed table
+                return set_in_table(t, &parts[n + 1..], value);
+            }
+        };
+    }
+    Err("empty key".into())
+}
+
+fn set_in_table(t: &mut toml_edit::Table, rest: &[&str], value: Value) -> Result<(), String> {
+    let mut doc = DocumentMut::new();
+    std::mem::swap(doc.as_table_mut(), t);
+    let r = set_path(&mut doc, &rest.join("."), value);
+    std::mem::swap(doc.as_table_mut(), t);
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(dir: &Path, text: &str) -> Result<Sweep> {
+        let f = dir.join("s.toml");
+        std::fs::write(&f, text).unwrap();
+        Sweep::from_path(&f)
+    }
+
+    fn root() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    }
+
+    #[test]
+    fn axes_expand_to_the_product_in_order_with_readable_ids() {
+        let d = tempfile::tempdir().unwrap();
+        let base = root().join("scenarios/ci.toml");
+        let s = sweep(
+            d.path(),
+            &format!(
+                "scenario = {:?}\n[axes]\nseed = [1, 2]\n\"models.tucker.rank\" = [10, 30]\n[set]\n\"output.recording\" = false\n",
+                base.display().to_string()
+            ),
+        )
+        .unwrap();
+        let ids: Vec<&str> = s.cells.iter().map(|c| c.id.as_str()).collect();
+        assert_eq!(ids, ["seed=1,rank=10", "seed=1,rank=30", "seed=2,rank=10", "seed=2,rank=30"]);
+        let text = s.cell_text(&s.cells[3]).unwrap();
+        let sc = crate::scenario::Scenario::from_str_at(&text, &d.path().join("x/scenario.toml")).unwrap();
+        let arm = crate::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
+        let plan = sc.run_plan(&arm);
+        assert_eq!(plan.seeds, vec![2]);
+        assert_eq!(plan.models.tucker.rank, Some(30));
+        assert!(!plan.output.recording);
+        s.write(&d.path().join("out")).unwrap();
+        assert_eq!(Sweep::from_dir(&d.path().join("out")).unwrap(), s);
+    }
+
+    #[test]
+    fn bad_sweeps_are_named() {
+        let d = tempfile::tempdir().unwrap();
+        let base = root().join("scenarios/ci.toml").display().to_string();
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n")).unwrap_err().to_string();
+        assert!(e.contains("nothing to sweep") && e.contains("s.toml"), "{e}");
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\nseed = []\n")).unwrap_err().to_string();
+        assert!(e.contains("axes.\"seed\""), "{e}");
+        let e = sweep(d.path(), "scenario = \"nope.toml\"\n[axes]\nseed = [1]\n").unwrap_err().to_string();
+        assert!(e.contains("no such file"), "{e}");
+        // a key the scenario does not have: named with the cell when the cells are written
+        let s = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\n\"models.tuker.rank\" = [3]\n")).unwrap();
+        let e = s.write(&d.path().join("o")).unwrap_err().to_string();
+        assert!(e.contains("tuker") && e.contains("cell tuker.rank=3") || e.contains("rank=3"), "{e}");
+        let e =
+            sweep(d.path(), &format!("scenario = {base:?}\nbogus = 1\n[axes]\nseed = [1]\n")).unwrap_err().to_string();
+        assert!(e.contains("unknown key `bogus`"), "{e}");
+    }
+}
