@@ -427,4 +427,15 @@ mod tests {
             sweep(d.path(), &format!("scenario = {base:?}\nbogus = 1\n[axes]\nseed = [1]\n")).unwrap_err().to_string();
         assert!(e.contains("unknown key `bogus`"), "{e}");
     }
+
+    #[test]
+    fn the_shipped_sweeps_expand_to_valid_scenarios() {
+        let d = tempfile::tempdir().unwrap();
+        for e in std::fs::read_dir(root().join("scenarios/sweeps")).unwrap() {
+            let f = e.unwrap().path();
+            let s = Sweep::from_path(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert!(s.cells.len() >= 2, "{}", f.display());
+            s.write(&d.path().join(&s.name)).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        }
+    }
 }
