@@ -69,6 +69,9 @@ pub struct ScenarioFile {
     pub reference: ReferenceSection,
     #[serde(default)]
     pub evaluation: EvaluationSection,
+    /// `[practice]`: refit on the robot's own tracking runs (`eval::practice`).
+    #[serde(default)]
+    pub practice: crate::eval::practice::PracticeSection,
     /// `[[thresholds]]`: bounds on reported numbers.
     #[serde(default)]
     pub thresholds: Vec<ThresholdSpec>,
@@ -170,6 +173,7 @@ impl Scenario {
         } else {
             f.evaluation.references.iter().map(|r| r.label().to_string()).collect()
         };
+        f.practice.check(&references).map_err(|e| self.located(e))?;
         for (i, t) in f.thresholds.iter().enumerate() {
             t.check(i).map_err(|e| self.located(e))?;
             crate::eval::report::validate_metric(&t.metric, &controllers, &models, &references)
@@ -220,6 +224,7 @@ impl Scenario {
             thresholds: &f.thresholds,
             sarcos: self.sarcos.as_deref(),
             sarcos_required: f.sarcos.required,
+            practice: f.practice.clone(),
         }
     }
 
@@ -253,6 +258,11 @@ pub fn key_line(text: &str, key: &str) -> Option<usize> {
         let last = i + 1 == parts.len();
         match index {
             Some(ix) => {
+                // an element of a plain array (`references = ["a", "b"]`): the element's line
+                if let (true, Some(a)) = (last, item.as_array()) {
+                    let span = a.get(ix).and_then(|v| v.span()).or_else(|| k.span())?;
+                    return Some(line_of(text, span.start));
+                }
                 let entry = item.as_array_of_tables()?.get(ix)?;
                 if last {
                     return entry.span().map(|s| line_of(text, s.start));

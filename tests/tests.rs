@@ -14,6 +14,7 @@ mod fuzz;
 mod learn;
 mod plant;
 mod plant_effects;
+mod practice;
 mod protocol;
 mod record;
 mod robot;

@@ -47,6 +47,9 @@ pub enum Command {
         /// Exit 2 when the SARCOS data is not found instead of skipping its scores.
         #[arg(long)]
         require_sarcos: bool,
+        /// Practice runs per learned controller (overrides [practice] runs; 0: none).
+        #[arg(long)]
+        practice: Option<usize>,
         #[arg(long, short)]
         quiet: bool,
     },

@@ -56,9 +56,9 @@ pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     install_signal_handler()?;
     match cli.command {
-        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, require_sarcos, quiet } => {
+        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, require_sarcos, practice, quiet } => {
             let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
-            return run::cmd_run(&scenario, &opt, seeds);
+            return run::cmd_run(&scenario, &opt, seeds, practice);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
             generate::cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, rrd.as_deref(), quiet)?;

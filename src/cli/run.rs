@@ -9,9 +9,20 @@ use super::{load, TrainProgress};
 use crate::eval::report::table;
 use crate::eval::run::{run, RunOptions};
 
-pub(super) fn cmd_run(scenario: &Path, opt: &RunOptions, seeds: Option<usize>) -> Result<ExitCode> {
+pub(super) fn cmd_run(
+    scenario: &Path,
+    opt: &RunOptions,
+    seeds: Option<usize>,
+    practice: Option<usize>,
+) -> Result<ExitCode> {
     let (sc, arm) = load(scenario)?;
     let mut plan = sc.run_plan(&arm);
+    if let Some(n) = practice {
+        if n > 50 {
+            bail!("--practice: expected 0 to 50 runs, got {n}");
+        }
+        plan.practice.runs = n;
+    }
     if let Some(n) = seeds {
         if n == 0 || n > 1000 {
             bail!("--seeds: expected 1 to 1000, got {n}");

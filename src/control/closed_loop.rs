@@ -104,6 +104,9 @@ pub struct Rollout {
     pub dt: f64,
     pub q: Vec<[f64; NJ]>,
     pub qd: Vec<[f64; NJ]>,
+    /// MuJoCo's exact acceleration after the tick's first physics step (the
+    /// last tick, which is not stepped, repeats the one before).
+    pub qdd: Vec<[f64; NJ]>,
     pub u_ff: Vec<[f64; NJ]>,
     pub u_fb: Vec<[f64; NJ]>,
     pub u: Vec<[f64; NJ]>,
@@ -148,6 +151,7 @@ pub fn run_closed_loop(
         dt: r.dt,
         q: Vec::with_capacity(n),
         qd: Vec::with_capacity(n),
+        qdd: Vec::with_capacity(n),
         u_ff: Vec::with_capacity(n),
         u_fb: Vec::with_capacity(n),
         u: Vec::with_capacity(n),
@@ -210,15 +214,23 @@ pub fn run_closed_loop(
         out.u.push(u);
         out.ee.push(p);
         if k + 1 == n {
+            let last = out.qdd.last().copied().unwrap_or([0.0; NJ]);
+            out.qdd.push(last);
             break;
         }
         let t1 = Instant::now();
         let mut saturated = false;
-        for _ in 0..substeps {
+        for s in 0..substeps {
             if let Err(e) = plant.step(&u) {
                 out.diverged = Some((plant.time(), e.to_string()));
                 out.mujoco_seconds += t1.elapsed().as_secs_f64();
+                if out.qdd.len() < out.q.len() {
+                    out.qdd.push([0.0; NJ]);
+                }
                 return out;
+            }
+            if s == 0 {
+                out.qdd.push(plant.qdd());
             }
             saturated |= plant.saturated().iter().any(|s| *s);
         }

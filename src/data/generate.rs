@@ -174,6 +174,81 @@ pub struct GenerateOptions {
 }
 
 /// Generates `opt.rows` rows. `progress(rows_done, rows_total)` is called after each episode.
+/// What the sensors make of the arm's motion, tick by tick: noise on q and
+/// the command, and (when `[sensors]` differentiates) the velocity measured
+/// with noise and the acceleration differentiated from it and low-pass
+/// filtered; else noise on the exact velocity and acceleration. The same for
+/// generated data and for the rows a practice run adds (`eval::practice`).
+pub struct Measurement {
+    noise: [Normal<f64>; 4],
+    noisy: [bool; 4],
+    rng: rand_chacha::ChaCha8Rng,
+    differentiated: bool,
+    dt: f64,
+    filters: [Butterworth2; NJ],
+    qd_prev: [f64; NJ],
+    qd_meas: [f64; NJ],
+    qdd_meas: [f64; NJ],
+}
+
+impl Measurement {
+    pub fn new(d: &DataSection, rng: rand_chacha::ChaCha8Rng) -> Measurement {
+        let n = &d.noise;
+        Measurement {
+            noise: [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative")),
+            noisy: [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0),
+            rng,
+            differentiated: d.sensors.differentiated(),
+            dt: 1.0 / d.control_rate_hz,
+            filters: [Butterworth2::new(d.sensors.cutoff_hz, d.control_rate_hz); NJ],
+            qd_prev: [0.0; NJ],
+            qd_meas: [0.0; NJ],
+            qdd_meas: [0.0; NJ],
+        }
+    }
+
+    /// A new episode, starting at rest: the filters settle at zero acceleration.
+    pub fn start(&mut self, qd0: &[f64; NJ]) {
+        if self.differentiated {
+            for f in &mut self.filters {
+                f.reset(0.0);
+            }
+            self.qd_prev = *qd0;
+        }
+    }
+
+    /// Every control tick: the measured velocity, differentiated and filtered.
+    pub fn tick(&mut self, qd: &[f64; NJ]) {
+        if !self.differentiated {
+            return;
+        }
+        self.qd_meas = *qd;
+        if self.noisy[1] {
+            for v in self.qd_meas.iter_mut() {
+                *v += self.noise[1].sample(&mut self.rng);
+            }
+        }
+        for j in 0..NJ {
+            self.qdd_meas[j] = self.filters[j].update((self.qd_meas[j] - self.qd_prev[j]) / self.dt);
+        }
+        self.qd_prev = self.qd_meas;
+    }
+
+    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after [`Measurement::tick`]).
+    pub fn record(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &[f64; NJ]) -> [[f64; NJ]; 4] {
+        let mut vals = if self.differentiated { [*q, self.qd_meas, self.qdd_meas, *u] } else { [*q, *qd, *qdd, *u] };
+        for (k, v) in vals.iter_mut().enumerate() {
+            // measured velocities and accelerations already carry their noise
+            if self.noisy[k] && !(self.differentiated && (k == 1 || k == 2)) {
+                for x in v.iter_mut() {
+                    *x += self.noise[k].sample(&mut self.rng);
+                }
+            }
+        }
+        vals
+    }
+}
+
 pub fn generate(
     d: &DataSection,
     plant: &mut Plant,
@@ -207,10 +282,7 @@ pub fn generate_with_exact(
     let kp = d.kp.0;
     let kd = d.kd.0;
     let mut rng = rng_for(opt.seed, stream::EXCITATION);
-    let mut noise_rng = rng_for(opt.seed, stream::NOISE);
-    let n = &d.noise;
-    let noise = [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative"));
-    let noisy = [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0);
+    let mut meas = Measurement::new(d, rng_for(opt.seed, stream::NOISE));
 
     let mut out = Dataset::with_capacity(opt.rows);
     let (mut qr, mut qdr, mut qddr) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);
@@ -218,11 +290,7 @@ pub fn generate_with_exact(
     let mut u = [0.0; NJ];
     let mut episode = 0u32;
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
-    let differentiated = d.sensors.differentiated();
     let mut exact = Vec::with_capacity(opt.rows * NJ);
-    let mut filters = [Butterworth2::new(d.sensors.cutoff_hz, d.control_rate_hz); NJ];
-    let mut qd_prev = [0.0; NJ];
-    let mut qdd_meas = [0.0; NJ];
     while out.len() < opt.rows {
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
         // with probability figure8_fraction, a task-space figure-eight drawn across the workspace replaces it
@@ -242,31 +310,13 @@ pub fn generate_with_exact(
         };
         at(0, &mut qr, &mut qdr, &mut qddr);
         plant.reset(&qr, &qdr);
-        if differentiated {
-            // every episode starts at rest: the filters start settled at zero acceleration
-            for f in &mut filters {
-                f.reset(0.0);
-            }
-            qd_prev = qdr;
-        }
+        meas.start(&qdr);
         let rows_here = rows_per_episode.min(opt.rows - out.len());
         for tick in 0..rows_here * decimation {
             at(tick, &mut qr, &mut qdr, &mut qddr);
             let q = plant.q();
             let qd = plant.qd();
-            // the measured velocity, differentiated and filtered at every control tick
-            let mut qd_meas = qd;
-            if differentiated {
-                if noisy[1] {
-                    for v in qd_meas.iter_mut() {
-                        *v += noise[1].sample(&mut noise_rng);
-                    }
-                }
-                for j in 0..NJ {
-                    qdd_meas[j] = filters[j].update((qd_meas[j] - qd_prev[j]) / dt);
-                }
-                qd_prev = qd_meas;
-            }
+            meas.tick(&qd);
             plant.rigid_body_inverse(&qr, &qdr, &qddr, &mut ff);
             for j in 0..NJ {
                 u[j] = ff[j] + kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]);
@@ -276,15 +326,7 @@ pub fn generate_with_exact(
                 if s == 0 && tick % decimation == 0 {
                     let qdd = plant.qdd();
                     exact.extend_from_slice(&qdd);
-                    let mut vals = if differentiated { [q, qd_meas, qdd_meas, u] } else { [q, qd, qdd, u] };
-                    for (k, v) in vals.iter_mut().enumerate() {
-                        // measured velocities and accelerations already carry their noise
-                        if noisy[k] && !(differentiated && (k == 1 || k == 2)) {
-                            for x in v.iter_mut() {
-                                *x += noise[k].sample(&mut noise_rng);
-                            }
-                        }
-                    }
+                    let vals = meas.record(&q, &qd, &qdd, &u);
                     out.push(&vals[0], &vals[1], &vals[2], &vals[3], episode);
                 }
             }

@@ -25,8 +25,8 @@ use rerun::blueprint::{
 use rerun::external::re_sdk_types::blueprint::{archetypes as bp_archetypes, components as bp_components};
 
 use crate::eval::record::{
-    error_path, feedforward_path, scatter_path, series_path, DOC_REPORT, DOC_SCENARIO, EE_MM, EVENTS, Q_DES,
-    REFERENCE_PATH, SAMPLE, SCATTER_LIMIT, SIM_TIME,
+    error_path, feedforward_path, scatter_path, series_path, DOC_PRACTICE, DOC_REPORT, DOC_SCENARIO, EE_MM, EVENTS,
+    PRACTICE_RUN, Q_DES, REFERENCE_PATH, SAMPLE, SCATTER_LIMIT, SIM_TIME,
 };
 
 /// One offline data set in the recording.
@@ -38,6 +38,18 @@ pub struct OfflineSet {
     pub label: String,
     /// The recorded models, best (lowest nMSE) first.
     pub models: Vec<String>,
+}
+
+/// The practice part of a run.
+#[derive(Debug, Clone)]
+pub struct PracticeLayout {
+    /// The learned controllers that practised.
+    pub models: Vec<String>,
+    /// The practised references.
+    pub references: Vec<String>,
+    pub runs: usize,
+    /// The model shown by default: the lowest RMSE on the practised references after the last run.
+    pub best: Option<String>,
 }
 
 /// What the layout needs to know about the run.
@@ -52,6 +64,7 @@ pub struct Layout {
     pub featured: Vec<String>,
     pub best_learned: Option<String>,
     pub offline: Vec<OfflineSet>,
+    pub practice: Option<PracticeLayout>,
     /// Where the 3-D view's camera starts: `(eye position, look target)`, m
     /// (see [`eye_for`]); `None` leaves it to the viewer.
     pub eye: Option<([f32; 3], [f32; 3])>,
@@ -64,6 +77,15 @@ pub struct Built {
     pub blueprint: Blueprint,
     /// `(view's blueprint path, property name, archetype)`.
     pub properties: Vec<(String, &'static str, Box<dyn rerun::AsComponents + Send>)>,
+}
+
+/// A 3-D view's starting camera (z up).
+type Property = (String, &'static str, Box<dyn rerun::AsComponents + Send>);
+fn eye_property(v: &ContainerLike, eye: Option<([f32; 3], [f32; 3])>) -> Option<Property> {
+    let (pos, target) = eye?;
+    let e =
+        bp_archetypes::EyeControls3D::new().with_position(pos).with_look_target(target).with_eye_up([0.0, 0.0, 1.0]);
+    Some((view_path(v)?, "EyeControls3D", Box::new(e)))
 }
 
 fn view_path(v: &ContainerLike) -> Option<String> {
@@ -116,13 +138,7 @@ pub fn build(l: &Layout) -> Built {
         .with_contents(world)
         .into();
     let mut properties: Vec<(String, &'static str, Box<dyn rerun::AsComponents + Send>)> = Vec::new();
-    if let (Some(path), Some((pos, target))) = (view_path(&view3d), l.eye) {
-        let eye = bp_archetypes::EyeControls3D::new()
-            .with_position(pos)
-            .with_look_target(target)
-            .with_eye_up([0.0, 0.0, 1.0]);
-        properties.push((path, "EyeControls3D", Box::new(eye)));
-    }
+    properties.extend(eye_property(&view3d, l.eye));
     let overview = Horizontal::new(vec![
         view3d,
         Spatial3DView::new(format!("3-D on {r}: every controller"))
@@ -228,6 +244,47 @@ pub fn build(l: &Layout) -> Built {
             }
         }
         tabs.push(Horizontal::new(cells).with_name("Offline (held-out torques)").into());
+    }
+
+    // practice: the curve as a table (on every timeline), the runs' paths in 3-D, the curve over `practice_run` hidden
+    if let Some(p) = &l.practice {
+        let mut cells: Vec<ContainerLike> =
+            vec![TextDocumentView::new("practice: the learning curve (mean over seeds)")
+                .with_origin(DOC_PRACTICE)
+                .into()];
+        for m in &p.models {
+            let mut c = Vec::new();
+            // the recording's reference path is the first evaluation reference's
+            if p.references.contains(&l.reference) {
+                c.push(format!("+ {REFERENCE_PATH}"));
+            }
+            for k in 1..=p.runs {
+                c.push(format!("+ practice/{m}/run_{k}/**"));
+            }
+            let v: ContainerLike = Spatial3DView::new(format!(
+                "{m}: end-effector paths of its {} practice run(s) on {} (later runs darker), first seed",
+                p.runs,
+                p.references.join(", ")
+            ))
+            .with_origin("/")
+            .with_contents(c)
+            .with_visible(p.best.as_ref() == Some(m))
+            .into();
+            properties.extend(eye_property(&v, l.eye));
+            cells.push(v);
+        }
+        cells.push(
+            TimeSeriesView::new(format!(
+                "learning curve: RMSE [rad] over the '{PRACTICE_RUN}' timeline (select it in the time panel)"
+            ))
+            .with_origin("practice")
+            .with_contents(
+                p.models.iter().flat_map(|m| [format!("+ practice/{m}/practised"), format!("+ practice/{m}/held_out")]),
+            )
+            .with_visible(false)
+            .into(),
+        );
+        tabs.push(Horizontal::new(cells).with_name("Practice").into());
     }
 
     // every controller's signals

@@ -13,6 +13,8 @@ use crate::eval::plot::{self, Panel, PathRun};
 pub const TRACKING_PNG: &str = "tracking.png";
 /// RMSE per controller per reference.
 pub const IMPROVEMENT_PNG: &str = "improvement.png";
+/// The learning curve of `[practice]`.
+pub const PRACTICE_PNG: &str = "practice.png";
 
 fn rmse(v: &Value) -> f64 {
     v["rmse_rad"].as_f64().unwrap_or(f64::NAN)
@@ -93,6 +95,7 @@ pub fn caption(file: &str) -> &'static str {
     match file {
         TRACKING_PNG => "end-effector path of the featured controllers against the reference, and the end-effector error over time (first seed, first reference)",
         IMPROVEMENT_PNG => "tracking RMSE per controller per reference (mean over seeds; whiskers from the best to the worst seed)",
+        PRACTICE_PNG => "learning curve: RMSE on the practised references (and on those held out) after each practice run, mean ± std over seeds, against the best model-based baseline",
         _ => "",
     }
 }
@@ -120,12 +123,74 @@ pub fn render(
             out.push((TRACKING_PNG.to_string(), plot::tracking_png(name, &r.ee, &runs)?));
         }
     }
+    if let Some(png) = practice_png(report)? {
+        out.push((PRACTICE_PNG.to_string(), png));
+    }
     let panels = improvement_panels(report);
     if !panels.is_empty() {
         let seeds = report["seeds"]["count"].as_u64().unwrap_or(1) as usize;
         out.push((IMPROVEMENT_PNG.to_string(), plot::improvement_png(&panels, seeds)?));
     }
     Ok(out)
+}
+
+/// A plotted curve: label, colour, (x, mean, std) points.
+type Curve = (String, crate::eval::style::Rgb, Vec<(f64, f64, f64)>);
+
+/// The learning-curve figure, when the run practised.
+fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
+    let p = &report["practice"];
+    let Some(obj) = p.as_object() else { return Ok(None) };
+    let runs: Vec<&Value> = report["seeds"]["runs"].as_array().map(|r| r.iter().collect()).unwrap_or_default();
+    let n = p["runs"].as_u64().unwrap_or(0) as usize;
+    let mut series: Vec<Curve> = Vec::new();
+    for (name, v) in obj {
+        let Some(curve) = v["curve"].as_array() else { continue };
+        let col = crate::eval::style::palette().controller(name);
+        for (key, label, c) in [
+            ("practised_rmse_rad", "practised", col),
+            ("held_out_rmse_rad", "held out", col.map(|x| (x as u16 + 255).div_ceil(2) as u8)),
+        ] {
+            let pts: Vec<(f64, f64, f64)> = curve
+                .iter()
+                .enumerate()
+                .filter_map(|(k, c)| {
+                    let m = c[key].as_f64().filter(|x| x.is_finite())?;
+                    let xs: Vec<f64> =
+                        runs.iter().filter_map(|r| r["practice"][name]["curve"][k][key].as_f64()).collect();
+                    let sd = if xs.len() > 1 {
+                        let mu = xs.iter().sum::<f64>() / xs.len() as f64;
+                        (xs.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
+                    } else {
+                        0.0
+                    };
+                    Some((k as f64, m, sd))
+                })
+                .collect();
+            if !pts.is_empty() {
+                series.push((format!("{name} ({label})"), c, pts));
+            }
+        }
+    }
+    if let Some(b) = p["best_model_based_rmse_rad"].as_f64().filter(|x| x.is_finite()) {
+        let c = crate::eval::style::palette().controller("rigid_body_friction");
+        series.push(("best model-based (practised)".into(), c, (0..=n).map(|k| (k as f64, b, 0.0)).collect()));
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let refs: Vec<&Value> = p["references"].as_array().map(|a| a.iter().collect()).unwrap_or_default();
+    let refs: Vec<&str> = refs.iter().filter_map(|v| v.as_str()).collect();
+    let s: Vec<crate::eval::plot::SpreadSeries> =
+        series.iter().map(|(l, c, p)| (l.as_str(), *c, p.as_slice())).collect();
+    crate::eval::plot::spread_plot(
+        &s,
+        &format!("learning from practice on {}", refs.join(", ")),
+        "practice runs",
+        "tracking RMSE [rad]",
+        true,
+    )
+    .map(Some)
 }
 
 /// The report as one HTML file: the Markdown report rendered, its images

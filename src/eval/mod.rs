@@ -8,6 +8,7 @@ pub mod coverage;
 pub mod figures;
 pub mod offline;
 pub mod plot;
+pub mod practice;
 pub mod record;
 pub mod report;
 pub mod run;

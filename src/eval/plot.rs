@@ -355,6 +355,12 @@ pub fn spread_plot(
     let px = if x1 > x0 { (x1 - x0) * 0.08 } else { x0.abs().max(1.0) * 0.1 };
     let (w, h, legend_w) = (1000u32, 480u32, 330u32);
     let integer_x = pts().all(|p| p.0.fract() == 0.0);
+    let mut xs: Vec<f64> = pts().map(|p| p.0).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let x_ticks = if integer_x { xs.len().clamp(2, 12) } else { 10 };
+    // a log axis only across more than a decade (else plotters draws no labels on it)
+    let log_y = log_y && hi / lo > 10.0;
     render(w, h, |root| {
         let (plot_area, legend_area) = root.split_horizontally(w - legend_w);
         let mut b = ChartBuilder::on(&plot_area);
@@ -367,7 +373,16 @@ pub fn spread_plot(
                 ch.configure_mesh()
                     .x_desc(xlabel)
                     .y_desc(ylabel)
-                    .x_label_formatter(&|v| if integer_x { format!("{v:.0}") } else { format!("{v}") })
+                    .x_labels(x_ticks)
+                    .x_label_formatter(&|v| {
+                        if !integer_x {
+                            format!("{v}")
+                        } else if (v - v.round()).abs() < 1e-9 {
+                            format!("{v:.0}")
+                        } else {
+                            String::new()
+                        }
+                    })
                     .label_style((FONT, 13))
                     .draw()
                     .map_err(e2s)?;

@@ -20,6 +20,9 @@
 //! | `offline_scatter/<sim or sarcos>/<model>` | predicted against true torque of the held-out rows, each joint divided by its true standard deviation (static 2-D points, y up, coloured per joint; at most 2,000 rows, evenly spaced), with axes, the diagonal and a joint legend below it |
 //! | `data/{q,qd,qdd,tau}` | a generated dataset (`harness generate --rrd`), 7 series over `sample` |
 //! | `docs/scenario`, `docs/report` | the scenario text and the report (TextDocument) |
+//! | `practice/<model>/run_<k>/<reference>/ee_trail` | the end-effector path of practice run k (static, first seed; later runs darker) |
+//! | `practice/<model>/{practised,held_out}` | the learning curve: RMSE (rad, mean over seeds) over the `practice_run` sequence (0 = before practice) |
+//! | `docs/practice` | the learning-curve table (TextDocument) |
 //! | `events` | threshold results (at the end of the recorded reference) and divergences (when they happen), a TextLog over `sim_time` |
 //!
 //! `harness run` records the first seed's rollouts on the first evaluation
@@ -84,6 +87,13 @@ pub fn feedforward_path(joint: &str, controller: &str) -> String {
 pub fn offline_path(source: &str, model: &str, which: &str) -> String {
     format!("offline/{source}/{model}/{which}")
 }
+/// The end-effector path of practice run `k` of `model` on `reference`.
+pub fn practice_trail_path(model: &str, k: usize, reference: &str) -> String {
+    format!("practice/{model}/run_{k}/{reference}/ee_trail")
+}
+/// The sequence of practice runs (0: before any).
+pub const PRACTICE_RUN: &str = "practice_run";
+pub const DOC_PRACTICE: &str = "docs/practice";
 pub fn scatter_path(source: &str, model: &str) -> String {
     format!("offline_scatter/{source}/{model}")
 }
@@ -385,6 +395,57 @@ impl Recorder {
                 vals,
                 n,
             )?;
+        }
+        Ok(())
+    }
+
+    /// One practice run: its end-effector path (static, one entity per run).
+    pub fn practice_run(&self, model: &str, k: usize, reference: &str, ro: &Rollout) -> Result<(), RecordError> {
+        let col = crate::eval::style::palette().controller(model);
+        // later runs darker
+        let shade = (1.0 - 0.12 * k as f64).max(0.4);
+        let c = col.map(|v| (v as f64 * shade).round() as u8);
+        let strip: Vec<[f32; 3]> = ro.ee.iter().step_by(2).map(|p| p.map(|v| v as f32)).collect();
+        self.rec
+            .log_static(
+                practice_trail_path(model, k, reference),
+                &rerun::LineStrips3D::new([strip]).with_colors([color(c)]).with_radii([0.0015]),
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    /// The learning curve: practised and held-out RMSE per model over the `practice_run` sequence.
+    pub fn practice_curve(&self, practice: &serde_json::Value) -> Result<(), RecordError> {
+        let Some(obj) = practice.as_object() else { return Ok(()) };
+        for (model, v) in obj {
+            let Some(curve) = v["curve"].as_array() else { continue };
+            let col = color(crate::eval::style::palette().controller(model));
+            for (which, key) in [("practised", "practised_rmse_rad"), ("held_out", "held_out_rmse_rad")] {
+                let pts: Vec<(i64, f64)> = curve
+                    .iter()
+                    .filter_map(|c| Some((c["after_runs"].as_i64()?, c[key].as_f64().filter(|x| x.is_finite())?)))
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                let path = format!("practice/{model}/{which}");
+                self.rec
+                    .log_static(
+                        path.as_str(),
+                        &rerun::SeriesLines::new().with_names([format!("{model} ({which})")]).with_colors([col]),
+                    )
+                    .map_err(|e| self.err(e))?;
+                let cols =
+                    rerun::Scalars::new(pts.iter().map(|p| p.1)).columns_of_unit_batches().map_err(|e| self.err(e))?;
+                self.rec
+                    .send_columns(
+                        path.as_str(),
+                        [TimeColumn::new_sequence(PRACTICE_RUN, pts.iter().map(|p| p.0))],
+                        cols,
+                    )
+                    .map_err(|e| self.err(e))?;
+            }
         }
         Ok(())
     }

@@ -107,6 +107,9 @@ pub const TRACKING_FIELDS: [&str; 9] = [
 pub const IMPROVEMENT_FIELDS: [&str; 6] =
     ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based", "oracle_ratio"];
 /// Coverage keys.
+/// `practice.<model>.<field>` (see `eval::practice::aggregate`).
+pub const PRACTICE_FIELDS: [&str; 4] =
+    ["runs_to_beat_best_model_based", "improvement_over_best_model_based", "practised_change", "held_out_change"];
 pub const COVERAGE_FIELDS: [&str; 7] = [
     "nn_distance_median",
     "nn_distance_p95",
@@ -165,9 +168,10 @@ pub fn validate_metric(
             one_of("model", m, &offline_models).and(field(f, &["nmse_mean"]))
         }
         ["coverage", r, f] => one_of("reference", r, references).and(field(f, &COVERAGE_FIELDS)),
+        ["practice", m, f] => one_of("model", m, models).and(field(f, &PRACTICE_FIELDS)),
         ["timing_s", ..] | ["loop_timing", ..] | ["identified", ..] | ["seeds", ..] => Ok(()),
         _ => Err(format!(
-            "`{metric}`: expected tracking.<controller>.<field>, tracking_by_reference.<reference>.<controller>.<field>, improvement.<model>.<field>, offline.{{sim,sarcos}}.<model>.nmse_mean, offline.reference.<reference>.<model>.nmse_mean or coverage.<reference>.<field>"
+            "`{metric}`: expected tracking.<controller>.<field>, tracking_by_reference.<reference>.<controller>.<field>, improvement.<model>.<field>, offline.{{sim,sarcos}}.<model>.nmse_mean, offline.reference.<reference>.<model>.nmse_mean coverage.<reference>.<field> or practice.<model>.<field>"
         )),
     }
 }
@@ -186,6 +190,106 @@ fn controllers(report: &Value) -> Vec<String> {
         .as_array()
         .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
         .unwrap_or_default()
+}
+
+/// The learning curve of `[practice]` (empty without practice).
+pub fn practice_table(report: &Value) -> String {
+    use std::fmt::Write as _;
+    let p = &report["practice"];
+    let Some(obj) = p.as_object() else { return String::new() };
+    let runs = p["runs"].as_u64().unwrap_or(0) as usize;
+    let list = |k: &str| {
+        p[k].as_array().map(|a| a.iter().filter_map(|v| v.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
+    };
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "practice: RMSE [rad] on the practised references ({}) after 0..{runs} practice runs, mean over seeds; held out: {}; best model-based there {}:",
+        list("references"),
+        if list("held_out_references").is_empty() { "none".to_string() } else { list("held_out_references") },
+        num(&p["best_model_based_rmse_rad"])
+    );
+    let mut head = format!("{:<28}", "model");
+    for k in 0..=runs {
+        head.push_str(&format!(" {:>9}", format!("run {k}")));
+    }
+    let _ = writeln!(
+        s,
+        "{head} {:>10} {:>12} {:>10} {:>10} {:>9}",
+        "vs best", "beats after", "practised", "held out", "rows"
+    );
+    for (name, v) in obj {
+        let Some(curve) = v["curve"].as_array() else { continue };
+        let mut line = format!("{name:<28}");
+        for k in 0..=runs {
+            line.push_str(&format!(
+                " {:>9}",
+                curve.get(k).map(|c| num(&c["practised_rmse_rad"])).unwrap_or_else(|| "-".into())
+            ));
+        }
+        let pct = |k: &str| v[k].as_f64().map(|x| format!("{:+.1} %", 100.0 * x)).unwrap_or_else(|| "-".into());
+        let (practised, held) = (pct("practised_change"), pct("held_out_change"));
+        let beats = v["runs_to_beat_best_model_based"]
+            .as_u64()
+            .map(|k| format!("{k} run(s)"))
+            .unwrap_or_else(|| "never".into());
+        let rows = curve.last().map(|c| fmt(&c["rows_added"], 0)).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "{line} {:>10} {beats:>12} {practised:>10} {held:>10} {rows:>9}",
+            format!("{}×", fmt(&v["improvement_over_best_model_based"], 2))
+        );
+        if let Some(st) = v["stopped"].as_array().filter(|a| !a.is_empty()) {
+            let _ =
+                writeln!(s, "  stopped early: {}", st.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join("; "));
+        }
+    }
+    s
+}
+
+/// The learning curve as a Markdown table (the recording's practice document).
+pub fn practice_markdown(report: &Value) -> String {
+    let p = &report["practice"];
+    let Some(obj) = p.as_object() else { return String::new() };
+    let runs = p["runs"].as_u64().unwrap_or(0) as usize;
+    let list = |k: &str| {
+        p[k].as_array().map(|a| a.iter().filter_map(|v| v.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
+    };
+    let held = if list("held_out_references").is_empty() { "none".to_string() } else { list("held_out_references") };
+    let mut s = format!(
+        "# Practice: the learning curve\n\nRMSE [rad] on the practised references ({}) after 0..{runs} practice runs, \
+         mean over seeds. Best model-based baseline there: {}. Held out from practice: {held}.\n\n| model |",
+        list("references"),
+        num(&p["best_model_based_rmse_rad"]),
+    );
+    for k in 0..=runs {
+        s.push_str(&format!(" run {k} |"));
+    }
+    s.push_str(" vs best model-based | beats it after | practised change | held-out change |\n|---|");
+    s.push_str(&"---|".repeat(runs + 5));
+    s.push('\n');
+    for (name, v) in obj {
+        let Some(curve) = v["curve"].as_array() else { continue };
+        s.push_str(&format!("| {name} |"));
+        for k in 0..=runs {
+            s.push_str(&format!(
+                " {} |",
+                curve.get(k).map(|c| num(&c["practised_rmse_rad"])).unwrap_or_else(|| "-".into())
+            ));
+        }
+        let pct = |k: &str| v[k].as_f64().map(|x| format!("{:+.1} %", 100.0 * x)).unwrap_or_else(|| "-".into());
+        let beats = v["runs_to_beat_best_model_based"]
+            .as_u64()
+            .map(|k| format!("{k} run(s)"))
+            .unwrap_or_else(|| "never".into());
+        s.push_str(&format!(
+            " {}× | {beats} | {} | {} |\n",
+            fmt(&v["improvement_over_best_model_based"], 2),
+            pct("practised_change"),
+            pct("held_out_change")
+        ));
+    }
+    s
 }
 
 /// The stdout table.
@@ -283,6 +387,7 @@ pub fn table(report: &Value) -> String {
             fmt(&c["speed_ratio"], 2)
         );
     }
+    s.push_str(&practice_table(report));
     match report["thresholds"].as_array() {
         Some(th) if !th.is_empty() => {
             let _ = writeln!(s, "thresholds:");

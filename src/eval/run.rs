@@ -176,6 +176,8 @@ pub struct RunPlan<'a> {
     pub sarcos: Option<&'a Path>,
     /// `[sarcos] required`.
     pub sarcos_required: bool,
+    /// `[practice]` (`--practice N` sets its runs).
+    pub practice: crate::eval::practice::PracticeSection,
 }
 
 /// Run directories being written (removed by the CLI's signal handler on Ctrl-C/SIGTERM).
@@ -393,6 +395,11 @@ pub fn run(
         "improvement": part("improvement", true),
         "offline": offline,
         "coverage": part("coverage", false),
+        "practice": if plan.practice.runs > 0 {
+            crate::eval::practice::aggregate(&per_seed.iter().map(|s| &s["practice"]).collect::<Vec<_>>())
+        } else {
+            Value::Null
+        },
         "identified": part("identified", false),
         "seeds": {
             "count": n,
@@ -464,6 +471,10 @@ pub fn run(
             )?;
         }
         r.text(crate::eval::record::DOC_REPORT, &crate::eval::report::markdown_with(&report, &|_| None), true)?;
+        if report["practice"].is_object() {
+            r.practice_curve(&report["practice"])?;
+            r.text(crate::eval::record::DOC_PRACTICE, &crate::eval::report::practice_markdown(&report), true)?;
+        }
         let sarcos_models: Vec<String> = plan.models.fit.iter().map(|k| k.name().to_string()).collect();
         let mut offline_sets = vec![crate::eval::blueprint::OfflineSet {
             source: "sim".into(),
@@ -485,6 +496,22 @@ pub fn run(
             featured: crate::eval::figures::featured(&report, &learned_names),
             best_learned: crate::eval::figures::bests(&report, &learned_names).1,
             offline: offline_sets,
+            practice: report["practice"].as_object().map(|p| crate::eval::blueprint::PracticeLayout {
+                models: p.iter().filter(|(_, v)| v.get("curve").is_some()).map(|(k, _)| k.clone()).collect(),
+                references: report["practice"]["references"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_str().map(String::from)).collect())
+                    .unwrap_or_default(),
+                runs: plan.practice.runs,
+                best: p
+                    .iter()
+                    .filter_map(|(k, v)| {
+                        let last = v["curve"].as_array()?.last()?["practised_rmse_rad"].as_f64()?;
+                        Some((last, k.clone()))
+                    })
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|x| x.1),
+            }),
             eye: match (references.first(), first.rollouts.first()) {
                 (Some((_, r0)), Some(ro)) if !ro.links.is_empty() => {
                     crate::eval::blueprint::eye_for(ro.links[0][0].0, &r0.ee)

@@ -365,6 +365,56 @@ pub fn run_seed(
     }
     let improvement = improvements(&pooled_rmse, &list.iter().map(|l| l.name()).collect::<Vec<_>>());
 
+    // 8. practice: refit on the robot's own runs, track again
+    let practice = if plan.practice.runs > 0 && !models.is_empty() {
+        let t = Instant::now();
+        let first: BTreeMap<String, BTreeMap<String, Tracking>> = per_controller
+            .iter()
+            .map(|(c, rs)| {
+                let by: BTreeMap<String, Tracking> = references
+                    .iter()
+                    .zip(rs)
+                    .filter_map(|((n, _), r)| r.as_ref().ok().map(|t| (n.clone(), t.clone())))
+                    .collect();
+                (c.clone(), by)
+            })
+            .collect();
+        let learners: Vec<crate::eval::practice::Learner> = models
+            .iter()
+            .zip(&list)
+            .map(|((name, m), l)| crate::eval::practice::Learner {
+                name: name.clone(),
+                residual: l.residual,
+                params: plan.models.params(l.kind),
+                model: m,
+            })
+            .collect();
+        stage(quiet, seed, &format!("practice: {} run(s) per learned controller", plan.practice.runs));
+        let mut lp = crate::eval::practice::Loop { plant: &mut loop_plant, kp, kd, substeps };
+        let v = crate::eval::practice::practise(
+            &plan.practice,
+            plan.data,
+            &ds,
+            &sp.train,
+            &sp.val,
+            references,
+            &first,
+            &learners,
+            &mut lp,
+            seed,
+            &mut |model, k, rname, ro| {
+                if let Some(rec) = recorder {
+                    rec.practice_run(model, k, rname, ro)?;
+                }
+                Ok(())
+            },
+        )?;
+        timing.insert("practice".into(), t.elapsed().as_secs_f64());
+        v
+    } else {
+        Value::Null
+    };
+
     let values = json!({
         "seed": seed,
         "data": {
@@ -381,6 +431,7 @@ pub fn run_seed(
         "improvement": improvement,
         "offline": {"sim": sim, "sarcos": sarcos_v, "reference": along},
         "coverage": cov,
+        "practice": practice,
         "identified": {"rigid_body_friction": serde_json::to_value(&fc)?},
     });
     Ok(SeedOutcome { seed, values, timing, loop_timing, data: ds, models, rollouts: first_rollouts })

@@ -1,0 +1,368 @@
+//! Learning from practice (`[practice]`): after the first evaluation, every
+//! learned controller tracks the practice references `runs` times; after each
+//! run its own measured samples (q, qd, qdd as the data pipeline measures
+//! them — `data::generate::Measurement` — and the command u) join that
+//! model's training set and the model is refitted; then every evaluation
+//! reference is tracked again. The curve says how many runs a model needs to
+//! beat the best model-based baseline on the practised task and what it does
+//! to the references it did not practise.
+//!
+//! Protocol: each practice run is one episode, whole: every 4th run (counted
+//! over the practice references, in order) joins the validation set that
+//! stops the fit early, the others the training set; the generated data keep
+//! their split. Refits start from scratch with the seed (no warm start: the
+//! tensor models' Adam state and the RBF centres are not kept, so a refit is
+//! the same fit a user gets from the grown data set; the time is reported).
+//! Noise of practice run k is seeded by (seed, practice stream, k).
+//!
+//! Per model: `practised_change` and `held_out_change` are the relative RMSE
+//! change from before practice to after the last run on the practised and on
+//! the other references (negative: better); their `_worst` is the largest
+//! over seeds, `improvement_over_best_model_based_worst` the smallest.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::control::reference::Sampled;
+use crate::control::{run_closed_loop, tracking, Feedforward, Tracking};
+use crate::data::generate::{rigid_body_rows, DataSection, Measurement};
+use crate::data::{rng_for, Dataset};
+use crate::learn::{FitData, FittedModel};
+use crate::sim::arm::NJ;
+use crate::sim::plant::Plant;
+use crate::sim::settings::SettingsError;
+
+/// `[practice]`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PracticeSection {
+    /// Practice runs per learned controller (0: no practice; `--practice N` overrides).
+    pub runs: usize,
+    /// The evaluation references practised, by name (default: every evaluation
+    /// reference, i.e. task learning; name a subset to measure transfer and forgetting).
+    pub references: Vec<String>,
+}
+
+impl PracticeSection {
+    pub fn check(&self, references: &[String]) -> Result<(), SettingsError> {
+        if self.runs > 50 {
+            return Err(SettingsError {
+                key: "practice.runs".into(),
+                msg: format!("expected 0 to 50, got {}", self.runs),
+            });
+        }
+        for (i, r) in self.references.iter().enumerate() {
+            if !references.contains(r) {
+                return Err(SettingsError {
+                    key: format!("practice.references[{i}]"),
+                    msg: format!("no evaluation reference '{r}' (expected one of {})", references.join(", ")),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The practised references' names.
+    pub fn practised<'a>(&'a self, all: &'a [(String, Sampled)]) -> Vec<&'a str> {
+        if self.references.is_empty() {
+            all.iter().map(|(n, _)| n.as_str()).collect()
+        } else {
+            self.references.iter().map(String::as_str).collect()
+        }
+    }
+}
+
+/// Every 4th practice run validates.
+pub const VALIDATION_EVERY: usize = 4;
+const PRACTICE_STREAM: u64 = 100;
+
+/// The rows a rollout adds, measured as the data pipeline measures (every
+/// `decimation`-th tick, like generated data).
+pub fn measure_rollout(d: &DataSection, ro: &crate::control::Rollout, seed: u64, run: u64, episode: u32) -> Dataset {
+    let (q, qd, qdd, u) = (&ro.q, &ro.qd, &ro.qdd, &ro.u);
+    let mut m = Measurement::new(d, rng_for(seed.wrapping_add(run), PRACTICE_STREAM));
+    let dec = d.decimation().max(1);
+    let mut out = Dataset::with_capacity(q.len() / dec + 1);
+    if q.is_empty() {
+        return out;
+    }
+    m.start(&qd[0]);
+    for k in 0..q.len() {
+        m.tick(&qd[k]);
+        if k % dec == 0 {
+            let v = m.record(&q[k], &qd[k], &qdd[k], &u[k]);
+            out.push(&v[0], &v[1], &v[2], &v[3], episode);
+        }
+    }
+    out
+}
+
+/// What one learned controller needs to practise.
+pub struct Learner<'a> {
+    pub name: String,
+    pub residual: bool,
+    pub params: crate::learn::ModelParams,
+    pub model: &'a FittedModel,
+}
+
+/// The closed loop as the evaluation runs it.
+pub struct Loop<'a> {
+    pub plant: &'a mut Plant,
+    pub kp: [f64; NJ],
+    pub kd: [f64; NJ],
+    pub substeps: usize,
+}
+
+fn pooled_rmse(ts: &[&Tracking]) -> f64 {
+    crate::eval::seed::pool(ts).rmse_rad
+}
+
+/// Practises every learner; returns the `practice` section of one seed.
+#[allow(clippy::too_many_arguments)]
+pub fn practise(
+    section: &PracticeSection,
+    data: &DataSection,
+    ds: &Dataset,
+    train: &[usize],
+    val: &[usize],
+    references: &[(String, Sampled)],
+    first: &BTreeMap<String, BTreeMap<String, Tracking>>,
+    learners: &[Learner],
+    lp: &mut Loop,
+    seed: u64,
+    on_run: &mut dyn FnMut(&str, usize, &str, &crate::control::Rollout) -> anyhow::Result<()>,
+) -> anyhow::Result<Value> {
+    let practised = section.practised(references);
+    let others: Vec<&str> = references.iter().map(|(n, _)| n.as_str()).filter(|n| !practised.contains(n)).collect();
+    // the best model-based baseline on the practised references (from the first evaluation)
+    let mb: Vec<(&str, f64)> = crate::control::MODEL_BASED
+        .iter()
+        .filter_map(|b| {
+            let ts: Option<Vec<&Tracking>> = practised.iter().map(|r| first.get(*b).and_then(|m| m.get(*r))).collect();
+            ts.map(|ts| (*b, pooled_rmse(&ts)))
+        })
+        .collect();
+    let best_mb = mb.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+    let mut out = serde_json::Map::new();
+    out.insert("runs".into(), json!(section.runs));
+    out.insert("references".into(), json!(practised));
+    out.insert("held_out_references".into(), json!(others));
+    out.insert("best_model_based_rmse_rad".into(), json!(best_mb));
+    let base_rb = rigid_body_rows(lp.plant, ds);
+    for l in learners {
+        let mut grown = ds.clone();
+        if l.residual {
+            for (t, r) in grown.targets.iter_mut().zip(&base_rb) {
+                *t -= r;
+            }
+        }
+        let (mut tr, mut va) = (train.to_vec(), val.to_vec());
+        let mut episode = ds.episode.iter().copied().max().map_or(0, |e| e + 1);
+        let mut model: Option<FittedModel> = None;
+        let mut curve = Vec::new();
+        let point = |after: usize, rows: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>| -> (Value, f64) {
+            let p: Vec<&Tracking> = practised.iter().filter_map(|r| by.get(r)).collect();
+            let o: Vec<&Tracking> = others.iter().filter_map(|r| by.get(r)).collect();
+            let on_task = if p.len() == practised.len() { pooled_rmse(&p) } else { f64::NAN };
+            let held = if o.is_empty() || o.len() != others.len() { Value::Null } else { json!(pooled_rmse(&o)) };
+            (
+                json!({
+                    "after_runs": after,
+                    "rows_added": rows,
+                    "refit_s": refit_s,
+                    "rmse_rad": by.iter().map(|(r, t)| (r.to_string(), json!(t.rmse_rad))).collect::<serde_json::Map<_, _>>(),
+                    "practised_rmse_rad": on_task,
+                    "held_out_rmse_rad": held,
+                }),
+                on_task,
+            )
+        };
+        let initial: BTreeMap<&str, Tracking> = references
+            .iter()
+            .filter_map(|(n, _)| first.get(&l.name).and_then(|m| m.get(n)).map(|t| (n.as_str(), t.clone())))
+            .collect();
+        let (p0, r0) = point(0, 0, 0.0, &initial);
+        curve.push(p0);
+        let mut beat = if r0 < best_mb { Some(0) } else { None };
+        let mut rows_added = 0usize;
+        let mut run_no = 0usize;
+        let mut stopped: Option<String> = None;
+        for k in 1..=section.runs {
+            // practice: track each practised reference with the current model, keep what was measured
+            for rname in &practised {
+                let (_, r) = references.iter().find(|(n, _)| n == rname).expect("checked name");
+                let m = model.as_ref().unwrap_or(l.model);
+                let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
+                let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+                on_run(&l.name, k, rname, &ro)?;
+                if let Some((at, msg)) = &ro.diverged {
+                    stopped = Some(format!("practice run {k} on {rname} diverged at t = {at:.3} s: {msg}"));
+                    break;
+                }
+                run_no += 1;
+                let rows = measure_rollout(data, &ro, seed, run_no as u64, episode);
+                let start = grown.len();
+                let rb = if l.residual { rigid_body_rows(lp.plant, &rows) } else { Vec::new() };
+                for i in 0..rows.len() {
+                    let x = rows.input(i);
+                    let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
+                    let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
+                    let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+                    let mut t: [f64; NJ] = rows.target(i).try_into().expect("7 targets");
+                    if l.residual {
+                        for j in 0..NJ {
+                            t[j] -= rb[i * NJ + j];
+                        }
+                    }
+                    grown.push(&q, &qd, &qdd, &t, episode);
+                }
+                let idx = start..grown.len();
+                if run_no % VALIDATION_EVERY == 0 {
+                    va.extend(idx);
+                } else {
+                    tr.extend(idx);
+                }
+                rows_added += rows.len();
+                episode += 1;
+            }
+            if stopped.is_some() {
+                break;
+            }
+            let t = Instant::now();
+            let fd = FitData::new(&grown, &tr, &va);
+            let m = FittedModel::fit(&l.params, &fd, seed, None)
+                .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?;
+            let refit_s = t.elapsed().as_secs_f64();
+            model = Some(m);
+            // evaluate on every reference
+            let m = model.as_ref().expect("just fitted");
+            let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
+            let mut by: BTreeMap<&str, Tracking> = BTreeMap::new();
+            for (n, r) in references {
+                let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+                if let Some((at, msg)) = &ro.diverged {
+                    stopped = Some(format!("after practice run {k}, {n} diverged at t = {at:.3} s: {msg}"));
+                    break;
+                }
+                by.insert(n.as_str(), tracking(&ro, r));
+            }
+            if stopped.is_some() {
+                break;
+            }
+            let (pk, rk) = point(k, rows_added, refit_s, &by);
+            curve.push(pk);
+            if beat.is_none() && rk < best_mb {
+                beat = Some(k);
+            }
+        }
+        let held0 = curve[0]["held_out_rmse_rad"].as_f64();
+        let held_last = curve.last().and_then(|c| c["held_out_rmse_rad"].as_f64());
+        let improvement = curve.last().and_then(|c| c["practised_rmse_rad"].as_f64()).map(|r| best_mb / r);
+        let practised_change = match (r0, curve.last().and_then(|c| c["practised_rmse_rad"].as_f64())) {
+            (a, Some(b)) if a > 0.0 && curve.len() > 1 => json!(b / a - 1.0),
+            _ => Value::Null,
+        };
+        let held_change = match (held0, held_last) {
+            (Some(a), Some(b)) if a > 0.0 => json!(b / a - 1.0),
+            _ => Value::Null,
+        };
+        out.insert(
+            l.name.clone(),
+            json!({
+                "curve": curve,
+                "runs_to_beat_best_model_based": beat,
+                "improvement_over_best_model_based": improvement,
+                "practised_change": practised_change,
+                "held_out_change": held_change,
+                "stopped": stopped,
+            }),
+        );
+    }
+    Ok(Value::Object(out))
+}
+
+/// The practice section over seeds: per model, the curve's mean per run,
+/// `runs_to_beat_best_model_based` per seed and its worst (null when some
+/// seed never beat it), and the mean and worst of the final improvement and
+/// of the change on the references not practised.
+pub fn aggregate(seeds: &[&Value]) -> Value {
+    let Some(first) = seeds.first() else { return Value::Null };
+    let mut out = serde_json::Map::new();
+    for k in ["runs", "references", "held_out_references"] {
+        out.insert(k.into(), first[k].clone());
+    }
+    let mean = |xs: &[f64]| if xs.is_empty() { f64::NAN } else { xs.iter().sum::<f64>() / xs.len() as f64 };
+    let mbs: Vec<f64> = seeds.iter().filter_map(|s| s["best_model_based_rmse_rad"].as_f64()).collect();
+    out.insert("best_model_based_rmse_rad".into(), json!(mean(&mbs)));
+    let Some(models) = first.as_object() else { return Value::Object(out) };
+    for (name, v) in models {
+        if v.get("curve").is_none() {
+            continue;
+        }
+        let n = seeds.iter().map(|s| s[name]["curve"].as_array().map_or(0, |c| c.len())).min().unwrap_or(0);
+        let mut curve = Vec::new();
+        for k in 0..n {
+            let at = |f: &str| -> Vec<f64> { seeds.iter().filter_map(|s| s[name]["curve"][k][f].as_f64()).collect() };
+            let mut refs = serde_json::Map::new();
+            if let Some(o) = v["curve"][k]["rmse_rad"].as_object() {
+                for r in o.keys() {
+                    let xs: Vec<f64> =
+                        seeds.iter().filter_map(|s| s[name]["curve"][k]["rmse_rad"][r].as_f64()).collect();
+                    refs.insert(r.clone(), json!(mean(&xs)));
+                }
+            }
+            let p = at("practised_rmse_rad");
+            let h = at("held_out_rmse_rad");
+            let held = if h.is_empty() { Value::Null } else { json!(mean(&h)) };
+            curve.push(json!({
+                "after_runs": k,
+                "rows_added": mean(&at("rows_added")),
+                "refit_s": mean(&at("refit_s")),
+                "rmse_rad": refs,
+                "practised_rmse_rad": mean(&p),
+                "practised_rmse_rad_worst": p.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                "held_out_rmse_rad": held,
+            }));
+        }
+        let beats: Vec<Value> = seeds.iter().map(|s| s[name]["runs_to_beat_best_model_based"].clone()).collect();
+        let worst = if beats.iter().all(|b| b.is_number()) {
+            json!(beats.iter().filter_map(|b| b.as_u64()).max())
+        } else {
+            Value::Null
+        };
+        let imp: Vec<f64> =
+            seeds.iter().filter_map(|s| s[name]["improvement_over_best_model_based"].as_f64()).collect();
+        let held: Vec<f64> = seeds.iter().filter_map(|s| s[name]["held_out_change"].as_f64()).collect();
+        let pc: Vec<f64> = seeds.iter().filter_map(|s| s[name]["practised_change"].as_f64()).collect();
+        let (pc_mean, pc_worst) = if pc.is_empty() {
+            (Value::Null, Value::Null)
+        } else {
+            (json!(mean(&pc)), json!(pc.iter().copied().fold(f64::NEG_INFINITY, f64::max)))
+        };
+        let (held_mean, held_worst) = if held.is_empty() {
+            (Value::Null, Value::Null)
+        } else {
+            (json!(mean(&held)), json!(held.iter().copied().fold(f64::NEG_INFINITY, f64::max)))
+        };
+        let stopped: Vec<Value> = seeds.iter().map(|s| s[name]["stopped"].clone()).filter(|v| !v.is_null()).collect();
+        out.insert(
+            name.clone(),
+            json!({
+                "curve": curve,
+                "runs_to_beat_best_model_based": worst,
+                "runs_to_beat_best_model_based_per_seed": beats,
+                "improvement_over_best_model_based": mean(&imp),
+                "improvement_over_best_model_based_worst": imp.iter().copied().fold(f64::INFINITY, f64::min),
+                "practised_change": pc_mean,
+                "practised_change_worst": pc_worst,
+                "held_out_change": held_mean,
+                "held_out_change_worst": held_worst,
+                "stopped": stopped,
+            }),
+        );
+    }
+    Value::Object(out)
+}
