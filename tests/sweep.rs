@@ -335,3 +335,71 @@ fn compare_gates_a_regression_and_exits_by_the_bound() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("new.json"), "{}", stderr(&o));
 }
+
+/// Processes whose command line mentions `needle`.
+fn processes_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+            if String::from_utf8_lossy(&c).contains(needle) && pid != std::process::id() {
+                out.push(pid);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn a_terminated_sweep_stops_its_cells_and_leaves_nothing_half_written() {
+    let d = tempdir();
+    let f = sweep_file(d.path());
+    let sarcos = sarcos_dir();
+    let mut parent = Command::new(bin())
+        .args(["sweep", f.to_str().unwrap(), "--out", "s", "--jobs", "2", "--sarcos", sarcos.to_str().unwrap(), "-q"])
+        .current_dir(d.path())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let cells = d.path().join("s/cells");
+    let started = || {
+        std::fs::read_dir(&cells)
+            .map(|r| r.flatten().filter(|e| e.path().join("log.txt").exists()).count())
+            .unwrap_or(0)
+    };
+    let t = Instant::now();
+    while started() < 2 {
+        assert!(t.elapsed() < Duration::from_secs(30), "the cells did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(700)); // inside the cells' runs
+    // the sweep file's path (unique to this test) is on the command line of the sweep and of its cells
+    let out_dir = f.display().to_string();
+    assert_eq!(processes_with(&out_dir).len(), 3, "the sweep and its two cells run");
+    Command::new("kill").arg("-TERM").arg(parent.id().to_string()).status().unwrap();
+    let st = parent.wait().unwrap();
+    assert_eq!(st.code(), Some(143), "SIGTERM's exit code");
+    let t = Instant::now();
+    while !processes_with(&out_dir).is_empty() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "cell processes survived the sweep: {:?}",
+            processes_with(&out_dir)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    for e in std::fs::read_dir(&cells).unwrap().flatten() {
+        let names: Vec<String> = std::fs::read_dir(e.path())
+            .unwrap()
+            .flatten()
+            .map(|x| x.file_name().to_string_lossy().into_owned())
+            .collect();
+        // an interrupted cell leaves no run directory, temporary or final (a cell that had finished keeps its complete one)
+        assert!(!names.iter().any(|n| n.starts_with(".harness-")), "{}: {names:?}", e.path().display());
+        if names.iter().any(|n| n == "run") {
+            assert!(e.path().join("run/report.json").is_file(), "{}", e.path().display());
+        }
+    }
+}

@@ -34,6 +34,8 @@ fn install_signal_handler() -> Result<()> {
         signal_hook::iterator::Signals::new([SIGINT, SIGTERM]).context("cannot install signal handlers")?;
     std::thread::spawn(move || {
         if let Some(sig) = signals.forever().next() {
+            // a sweep's cells first: each removes its own unfinished run directory
+            crate::sweep::exec::stop_children();
             let dirs = crate::eval::run::take_unfinished();
             for d in &dirs {
                 let _ = std::fs::remove_dir_all(d);

@@ -11,6 +11,17 @@ use anyhow::{bail, Context, Result};
 
 use super::{Cell, Sweep};
 
+/// The cells' child processes running now (the CLI's signal handler stops them).
+static CHILDREN: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+/// Sends SIGTERM to every running cell process (each removes its unfinished run directory).
+pub fn stop_children() {
+    let pids = std::mem::take(&mut *CHILDREN.lock().unwrap_or_else(|e| e.into_inner()));
+    for pid in pids {
+        let _ = Command::new("kill").arg("-TERM").arg(pid.to_string()).status();
+    }
+}
+
 /// What became of a cell.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Status {
@@ -157,13 +168,15 @@ pub fn run_local(dir: &Path, sw: &Sweep, jobs: usize, sarcos: Option<&Path>, qui
             if !quiet {
                 eprintln!("cell {} ({}/{}) started", c.id, c.index + 1, sw.cells.len());
             }
+            CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).push(child.id());
             running.push((c, child, Instant::now()));
         }
         std::thread::sleep(Duration::from_millis(50));
         let mut k = 0;
         while k < running.len() {
             if let Some(st) = running[k].1.try_wait()? {
-                let (c, _, t) = running.remove(k);
+                let (c, child, t) = running.remove(k);
+                CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).retain(|&p| p != child.id());
                 match status(dir, c) {
                     Status::Complete if st.success() => {
                         if !quiet {
