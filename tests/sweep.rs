@@ -374,7 +374,8 @@ fn a_terminated_sweep_stops_its_cells_and_leaves_nothing_half_written() {
         assert!(t.elapsed() < Duration::from_secs(30), "the cells did not start");
         std::thread::sleep(Duration::from_millis(50));
     }
-    std::thread::sleep(Duration::from_millis(700)); // inside the cells' runs
+    // inside the cells' runs
+    std::thread::sleep(Duration::from_millis(700));
     // the sweep file's path (unique to this test) is on the command line of the sweep and of its cells
     let out_dir = f.display().to_string();
     assert_eq!(processes_with(&out_dir).len(), 3, "the sweep and its two cells run");

@@ -51,13 +51,15 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
             bench_predict(&m, &ds);
         }
         if all || what == "predict" {
-            for k in [
+            // `all` timed the fitted rank-30 Tucker above; `predict` alone takes a one-epoch one
+            let tucker: &[ModelKind] = if all { &[] } else { &[ModelKind::Tucker] };
+            for &k in tucker.iter().chain(&[
                 ModelKind::Linear,
                 ModelKind::Svr,
                 ModelKind::Parafac,
                 ModelKind::TuckerShared,
                 ModelKind::TuckerAffine,
-            ] {
+            ]) {
                 let mut p = ModelParams::default_for(k);
                 if let ModelParams::Tensor(_, tp) = &mut p {
                     tp.max_epochs = 1;

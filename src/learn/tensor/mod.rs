@@ -32,6 +32,10 @@ const SKIP: f64 = 1e-12;
 
 /// f32 lanes of an AVX2 register: the padding of the inference copy's rows.
 const LANES: usize = 8;
+/// Kernels evaluated together in [`kernels_soa`].
+const KB: usize = 8;
+/// Rows of a mode in [`TensorModel::kern_soa`]: D centre coordinates and the D(D+1)/2 entries of L.
+const SOA_ROWS: usize = D + D * (D + 1) / 2;
 
 /// Inputs per mode.
 const D: usize = NJ;
@@ -60,8 +64,9 @@ pub struct TensorModel {
     /// `params` by [`TensorModel::with_inference_copy`]; empty for PARAFAC.
     pub core32: Vec<f32>,
     /// The kernels of the three modes rearranged for [`TensorModel::predict_row`]
-    /// (structure of arrays: per mode μ as 7 × R, then the 28 lower-triangle
-    /// entries of L as 28 × R), so the per-kernel arithmetic runs across kernels
+    /// (structure of arrays: per mode μ as 7 × R', then the 28 lower-triangle
+    /// entries of L as 28 × R', R' = R padded with zeros to a multiple of 8),
+    /// so the per-kernel arithmetic runs across kernels
     /// in SIMD lanes with the same operations in the same order (bit-identical).
     pub kern_soa: Vec<f64>,
 }
@@ -131,14 +136,18 @@ impl TensorModel {
         let mut soa = Vec::new();
         for m in 0..3 {
             let r = self.ranks[m];
+            // each row padded with zeros to whole blocks of KB kernels (the padding's activations are not used)
+            let pad = r.div_ceil(KB) * KB - r;
             let mu = &self.params[lay.mu[m]..lay.mu[m] + r * D];
             let l = &self.params[lay.l[m]..lay.l[m] + r * DD];
             for i in 0..D {
                 soa.extend((0..r).map(|q| mu[q * D + i]));
+                soa.extend(std::iter::repeat_n(0.0, pad));
             }
             for k in 0..D {
                 for i in k..D {
                     soa.extend((0..r).map(|q| l[q * DD + i * D + k]));
+                    soa.extend(std::iter::repeat_n(0.0, pad));
                 }
             }
         }
@@ -200,12 +209,13 @@ impl TensorModel {
         let mut off = 0;
         for (m, a) in [&mut a1[..r1], &mut a2[..r2], &mut a3[..r3]].into_iter().enumerate() {
             let r = self.ranks[m];
-            kernels_soa(&self.kern_soa[off..off + 35 * r], r, &x[m * D..(m + 1) * D], a);
+            let rp = r.div_ceil(KB) * KB;
+            kernels_soa(&self.kern_soa[off..off + SOA_ROWS * rp], r, &x[m * D..(m + 1) * D], a);
             if self.linear[m] {
                 a[r] = 1.0;
                 a[r + 1..r + AFFINE].copy_from_slice(&x[m * D..(m + 1) * D]);
             }
-            off += 35 * r;
+            off += SOA_ROWS * rp;
         }
         let g = &self.params[lay.core..];
         match self.core {
@@ -233,37 +243,38 @@ impl TensorModel {
 /// operations in the same order as the per-kernel loop, vectorised across kernels.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
-    // blocks of 8 kernels: small stack arrays, and full blocks vectorise
-    const B: usize = 8;
-    let mut q0 = 0;
-    while q0 < r {
-        let n = B.min(r - q0);
-        let mut diff = [[0.0; B]; D];
+    // whole blocks of KB kernels (rows padded, see `with_inference_copy`): fixed-size
+    // arrays, so every loop below is unrolled into whole vectors
+    let rp = r.div_ceil(KB) * KB;
+    let block = |row: usize, q0: usize| -> &[f64; KB] {
+        soa[row * rp + q0..row * rp + q0 + KB].try_into().expect("whole blocks")
+    };
+    for q0 in (0..rp).step_by(KB) {
+        let mut diff = [[0.0; KB]; D];
         for i in 0..D {
-            let mu = &soa[i * r + q0..i * r + q0 + n];
-            for q in 0..n {
+            let mu = block(i, q0);
+            for q in 0..KB {
                 diff[i][q] = x[i] - mu[q];
             }
         }
-        let mut s = [0.0; B];
+        let mut s = [0.0; KB];
         let mut row = D;
         for k in 0..D {
-            let mut z = [0.0; B];
+            let mut z = [0.0; KB];
             for d in diff.iter().skip(k) {
-                let l = &soa[row * r + q0..row * r + q0 + n];
+                let l = block(row, q0);
                 row += 1;
-                for q in 0..n {
+                for q in 0..KB {
                     z[q] += l[q] * d[q];
                 }
             }
-            for q in 0..n {
+            for q in 0..KB {
                 s[q] += z[q] * z[q];
             }
         }
-        for q in 0..n {
+        for q in 0..KB.min(r - q0) {
             a[q0 + q] = (-s[q]).exp();
         }
-        q0 += n;
     }
 }
 
@@ -275,6 +286,66 @@ fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
 /// FMA), the products a1·a2 and the final dot with a3 in f64.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn tucker_contract32(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
+    // the common padded widths with w held in registers across the whole sum
+    // (a fixed-size accumulator: no loads and stores of w per core row)
+    match a3.len().div_ceil(LANES) * LANES {
+        8 => contract_fixed::<8>(g, a1, a2, a3, n_out, o),
+        16 => contract_fixed::<16>(g, a1, a2, a3, n_out, o),
+        24 => contract_fixed::<24>(g, a1, a2, a3, n_out, o),
+        32 => contract_fixed::<32>(g, a1, a2, a3, n_out, o),
+        40 => contract_fixed::<40>(g, a1, a2, a3, n_out, o),
+        48 => contract_fixed::<48>(g, a1, a2, a3, n_out, o),
+        _ => contract_any(g, a1, a2, a3, n_out, o),
+    }
+}
+
+/// [`tucker_contract32`] for a padded last-mode width of `P`: rows in pairs
+/// with an accumulator each, so consecutive rows' FMAs do not wait on each
+/// other (the sum is the same up to f32 rounding order); a skipped row of a
+/// pair adds exact zeros.
+#[inline(always)]
+fn contract_fixed<const P: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
+    let r2 = a2.len();
+    let mut w0 = [0.0f32; P];
+    let mut w1 = [0.0f32; P];
+    let weight = |s: f64| if s.abs() < SKIP { 0.0 } else { s as f32 };
+    for (i, &ai) in a1.iter().enumerate() {
+        if ai == 0.0 {
+            continue;
+        }
+        let base = (i * n_out + o) * r2 * P;
+        let block = &g[base..base + r2 * P];
+        let mut pairs = block.chunks_exact(2 * P);
+        let mut j = 0;
+        for pair in pairs.by_ref() {
+            let (s0, s1) = (weight(ai * a2[j]), weight(ai * a2[j + 1]));
+            j += 2;
+            if s0 == 0.0 && s1 == 0.0 {
+                continue;
+            }
+            let (r0, r1) = pair.split_at(P);
+            let (r0, r1): (&[f32; P], &[f32; P]) = (r0.try_into().expect("P"), r1.try_into().expect("P"));
+            for k in 0..P {
+                w0[k] += s0 * r0[k];
+                w1[k] += s1 * r1[k];
+            }
+        }
+        let rest = pairs.remainder();
+        if !rest.is_empty() {
+            let s0 = weight(ai * a2[j]);
+            if s0 != 0.0 {
+                let r0: &[f32; P] = rest.try_into().expect("P");
+                for k in 0..P {
+                    w0[k] += s0 * r0[k];
+                }
+            }
+        }
+    }
+    (0..a3.len()).map(|k| (w0[k] + w1[k]) as f64 * a3[k]).sum()
+}
+
+#[inline(always)]
+fn contract_any(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     let (r2, r3) = (a2.len(), a3.len());
     let r3p = r3.div_ceil(LANES) * LANES;
     let mut w = [0.0f32; (MAX_RANK + AFFINE).div_ceil(LANES) * LANES];
