@@ -186,7 +186,9 @@ pub fn practise(
             .collect();
         let (p0, r0) = point(0, 0, 0.0, &initial);
         curve.push(p0);
-        let mut beat = if r0 < best_mb { Some(0) } else { None };
+        // without a model-based baseline in the run there is nothing to beat: null
+        let beats = |r: f64| best_mb.is_finite() && r < best_mb;
+        let mut beat = if beats(r0) { Some(0) } else { None };
         let mut rows_added = 0usize;
         let mut run_no = 0usize;
         let mut stopped: Option<String> = None;
@@ -254,13 +256,14 @@ pub fn practise(
             }
             let (pk, rk) = point(k, rows_added, refit_s, &by);
             curve.push(pk);
-            if beat.is_none() && rk < best_mb {
+            if beat.is_none() && beats(rk) {
                 beat = Some(k);
             }
         }
         let held0 = curve[0]["held_out_rmse_rad"].as_f64();
         let held_last = curve.last().and_then(|c| c["held_out_rmse_rad"].as_f64());
-        let improvement = curve.last().and_then(|c| c["practised_rmse_rad"].as_f64()).map(|r| best_mb / r);
+        let improvement =
+            curve.last().and_then(|c| c["practised_rmse_rad"].as_f64()).map(|r| best_mb / r).filter(|x| x.is_finite());
         let practised_change = match (r0, curve.last().and_then(|c| c["practised_rmse_rad"].as_f64())) {
             (a, Some(b)) if a > 0.0 && curve.len() > 1 => json!(b / a - 1.0),
             _ => Value::Null,
