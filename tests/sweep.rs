@@ -377,17 +377,17 @@ fn a_terminated_sweep_stops_its_cells_and_leaves_nothing_half_written() {
     // inside the cells' runs
     std::thread::sleep(Duration::from_millis(700));
     // the sweep file's path (unique to this test) is on the command line of the sweep and of its cells
-    let out_dir = f.display().to_string();
-    assert_eq!(processes_with(&out_dir).len(), 3, "the sweep and its two cells run");
+    let needle = f.display().to_string();
+    assert_eq!(processes_with(&needle).len(), 3, "the sweep and its two cells run");
     Command::new("kill").arg("-TERM").arg(parent.id().to_string()).status().unwrap();
     let st = parent.wait().unwrap();
     assert_eq!(st.code(), Some(143), "SIGTERM's exit code");
     let t = Instant::now();
-    while !processes_with(&out_dir).is_empty() {
+    while !processes_with(&needle).is_empty() {
         assert!(
             t.elapsed() < Duration::from_secs(10),
             "cell processes survived the sweep: {:?}",
-            processes_with(&out_dir)
+            processes_with(&needle)
         );
         std::thread::sleep(Duration::from_millis(100));
     }

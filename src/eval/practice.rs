@@ -108,6 +108,16 @@ pub struct Learner<'a> {
     pub model: &'a FittedModel,
 }
 
+/// The generated training data as the first evaluation used them.
+pub struct Training<'a> {
+    pub data: &'a DataSection,
+    pub plain: &'a Dataset,
+    /// `plain` with the nominal rigid-body torque subtracted (the residual models' targets).
+    pub residual: &'a Dataset,
+    pub train: &'a [usize],
+    pub val: &'a [usize],
+}
+
 /// The closed loop as the evaluation runs it.
 pub struct Loop<'a> {
     pub plant: &'a mut Plant,
@@ -124,10 +134,7 @@ fn pooled_rmse(ts: &[&Tracking]) -> f64 {
 #[allow(clippy::too_many_arguments)]
 pub fn practise(
     section: &PracticeSection,
-    data: &DataSection,
-    ds: &Dataset,
-    train: &[usize],
-    val: &[usize],
+    training: &Training,
     references: &[(String, Sampled)],
     first: &BTreeMap<String, BTreeMap<String, Tracking>>,
     learners: &[Learner],
@@ -138,29 +145,22 @@ pub fn practise(
     let practised = section.practised(references);
     let others: Vec<&str> = references.iter().map(|(n, _)| n.as_str()).filter(|n| !practised.contains(n)).collect();
     // the best model-based baseline on the practised references (from the first evaluation)
-    let mb: Vec<(&str, f64)> = crate::control::MODEL_BASED
+    let best_mb = crate::control::MODEL_BASED
         .iter()
         .filter_map(|b| {
             let ts: Option<Vec<&Tracking>> = practised.iter().map(|r| first.get(*b).and_then(|m| m.get(*r))).collect();
-            ts.map(|ts| (*b, pooled_rmse(&ts)))
+            ts.map(|ts| pooled_rmse(&ts))
         })
-        .collect();
-    let best_mb = mb.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        .fold(f64::INFINITY, f64::min);
     let mut out = serde_json::Map::new();
     out.insert("runs".into(), json!(section.runs));
     out.insert("references".into(), json!(practised));
     out.insert("held_out_references".into(), json!(others));
     out.insert("best_model_based_rmse_rad".into(), json!(best_mb));
-    let base_rb = rigid_body_rows(lp.plant, ds);
     for l in learners {
-        let mut grown = ds.clone();
-        if l.residual {
-            for (t, r) in grown.targets.iter_mut().zip(&base_rb) {
-                *t -= r;
-            }
-        }
-        let (mut tr, mut va) = (train.to_vec(), val.to_vec());
-        let mut episode = ds.episode.iter().copied().max().map_or(0, |e| e + 1);
+        let mut grown = if l.residual { training.residual.clone() } else { training.plain.clone() };
+        let (mut tr, mut va) = (training.train.to_vec(), training.val.to_vec());
+        let mut episode = training.plain.episode.iter().copied().max().map_or(0, |e| e + 1);
         let mut model: Option<FittedModel> = None;
         let mut curve = Vec::new();
         let point = |after: usize, rows: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>| -> (Value, f64) {
@@ -205,7 +205,7 @@ pub fn practise(
                     break;
                 }
                 run_no += 1;
-                let rows = measure_rollout(data, &ro, seed, run_no as u64, episode);
+                let rows = measure_rollout(training.data, &ro, seed, run_no as u64, episode);
                 let start = grown.len();
                 let rb = if l.residual { rigid_body_rows(lp.plant, &rows) } else { Vec::new() };
                 for i in 0..rows.len() {
@@ -297,7 +297,7 @@ pub fn aggregate(seeds: &[&Value]) -> Value {
     for k in ["runs", "references", "held_out_references"] {
         out.insert(k.into(), first[k].clone());
     }
-    let mean = |xs: &[f64]| if xs.is_empty() { f64::NAN } else { xs.iter().sum::<f64>() / xs.len() as f64 };
+    use crate::data::metrics::mean;
     let mbs: Vec<f64> = seeds.iter().filter_map(|s| s["best_model_based_rmse_rad"].as_f64()).collect();
     out.insert("best_model_based_rmse_rad".into(), json!(mean(&mbs)));
     let Some(models) = first.as_object() else { return Value::Object(out) };

@@ -411,8 +411,7 @@ impl Recorder {
                 practice_trail_path(model, k, reference),
                 &rerun::LineStrips3D::new([strip]).with_colors([color(c)]).with_radii([0.0015]),
             )
-            .map_err(|e| self.err(e))?;
-        Ok(())
+            .map_err(|e| self.err(e))
     }
 
     /// The learning curve: practised and held-out RMSE per model over the `practice_run` sequence.

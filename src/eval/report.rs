@@ -192,25 +192,79 @@ fn controllers(report: &Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// The learning curve of `[practice]` (empty without practice).
-pub fn practice_table(report: &Value) -> String {
-    use std::fmt::Write as _;
+/// The learning curve of `[practice]`, formatted for both tables.
+struct PracticeView {
+    runs: usize,
+    references: String,
+    held_out: String,
+    best_model_based: String,
+    rows: Vec<PracticeRow>,
+}
+
+struct PracticeRow {
+    name: String,
+    /// Practised RMSE after 0..runs runs.
+    curve: Vec<String>,
+    vs_best: String,
+    beats: String,
+    practised: String,
+    held: String,
+    rows_added: String,
+    stopped: Option<String>,
+}
+
+fn practice_view(report: &Value) -> Option<PracticeView> {
     let p = &report["practice"];
-    let Some(obj) = p.as_object() else { return String::new() };
+    let obj = p.as_object()?;
     let runs = p["runs"].as_u64().unwrap_or(0) as usize;
     let list = |k: &str| {
         p[k].as_array().map(|a| a.iter().filter_map(|v| v.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
     };
+    let held_out = list("held_out_references");
+    let mut rows = Vec::new();
+    for (name, v) in obj {
+        let Some(curve) = v["curve"].as_array() else { continue };
+        let pct = |k: &str| v[k].as_f64().map(|x| format!("{:+.1} %", 100.0 * x)).unwrap_or_else(|| "-".into());
+        rows.push(PracticeRow {
+            name: name.clone(),
+            curve: (0..=runs)
+                .map(|k| curve.get(k).map(|c| num(&c["practised_rmse_rad"])).unwrap_or_else(|| "-".into()))
+                .collect(),
+            vs_best: format!("{}×", fmt(&v["improvement_over_best_model_based"], 2)),
+            beats: v["runs_to_beat_best_model_based"]
+                .as_u64()
+                .map(|k| format!("{k} run(s)"))
+                .unwrap_or_else(|| "never".into()),
+            practised: pct("practised_change"),
+            held: pct("held_out_change"),
+            rows_added: curve.last().map(|c| fmt(&c["rows_added"], 0)).unwrap_or_default(),
+            stopped: v["stopped"]
+                .as_array()
+                .filter(|a| !a.is_empty())
+                .map(|st| st.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join("; ")),
+        });
+    }
+    Some(PracticeView {
+        runs,
+        references: list("references"),
+        held_out: if held_out.is_empty() { "none".into() } else { held_out },
+        best_model_based: num(&p["best_model_based_rmse_rad"]),
+        rows,
+    })
+}
+
+/// The learning curve of `[practice]` (empty without practice).
+pub fn practice_table(report: &Value) -> String {
+    use std::fmt::Write as _;
+    let Some(pv) = practice_view(report) else { return String::new() };
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "practice: RMSE [rad] on the practised references ({}) after 0..{runs} practice runs, mean over seeds; held out: {}; best model-based there {}:",
-        list("references"),
-        if list("held_out_references").is_empty() { "none".to_string() } else { list("held_out_references") },
-        num(&p["best_model_based_rmse_rad"])
+        "practice: RMSE [rad] on the practised references ({}) after 0..{} practice runs, mean over seeds; held out: {}; best model-based there {}:",
+        pv.references, pv.runs, pv.held_out, pv.best_model_based
     );
     let mut head = format!("{:<28}", "model");
-    for k in 0..=runs {
+    for k in 0..=pv.runs {
         head.push_str(&format!(" {:>9}", format!("run {k}")));
     }
     let _ = writeln!(
@@ -218,30 +272,18 @@ pub fn practice_table(report: &Value) -> String {
         "{head} {:>10} {:>12} {:>10} {:>10} {:>9}",
         "vs best", "beats after", "practised", "held out", "rows"
     );
-    for (name, v) in obj {
-        let Some(curve) = v["curve"].as_array() else { continue };
-        let mut line = format!("{name:<28}");
-        for k in 0..=runs {
-            line.push_str(&format!(
-                " {:>9}",
-                curve.get(k).map(|c| num(&c["practised_rmse_rad"])).unwrap_or_else(|| "-".into())
-            ));
+    for r in &pv.rows {
+        let mut line = format!("{:<28}", r.name);
+        for c in &r.curve {
+            line.push_str(&format!(" {c:>9}"));
         }
-        let pct = |k: &str| v[k].as_f64().map(|x| format!("{:+.1} %", 100.0 * x)).unwrap_or_else(|| "-".into());
-        let (practised, held) = (pct("practised_change"), pct("held_out_change"));
-        let beats = v["runs_to_beat_best_model_based"]
-            .as_u64()
-            .map(|k| format!("{k} run(s)"))
-            .unwrap_or_else(|| "never".into());
-        let rows = curve.last().map(|c| fmt(&c["rows_added"], 0)).unwrap_or_default();
         let _ = writeln!(
             s,
-            "{line} {:>10} {beats:>12} {practised:>10} {held:>10} {rows:>9}",
-            format!("{}×", fmt(&v["improvement_over_best_model_based"], 2))
+            "{line} {:>10} {:>12} {:>10} {:>10} {:>9}",
+            r.vs_best, r.beats, r.practised, r.held, r.rows_added
         );
-        if let Some(st) = v["stopped"].as_array().filter(|a| !a.is_empty()) {
-            let _ =
-                writeln!(s, "  stopped early: {}", st.iter().filter_map(|x| x.as_str()).collect::<Vec<_>>().join("; "));
+        if let Some(st) = &r.stopped {
+            let _ = writeln!(s, "  stopped early: {st}");
         }
     }
     s
@@ -249,44 +291,27 @@ pub fn practice_table(report: &Value) -> String {
 
 /// The learning curve as a Markdown table (the recording's practice document).
 pub fn practice_markdown(report: &Value) -> String {
-    let p = &report["practice"];
-    let Some(obj) = p.as_object() else { return String::new() };
-    let runs = p["runs"].as_u64().unwrap_or(0) as usize;
-    let list = |k: &str| {
-        p[k].as_array().map(|a| a.iter().filter_map(|v| v.as_str()).collect::<Vec<_>>().join(", ")).unwrap_or_default()
-    };
-    let held = if list("held_out_references").is_empty() { "none".to_string() } else { list("held_out_references") };
+    let Some(pv) = practice_view(report) else { return String::new() };
     let mut s = format!(
-        "# Practice: the learning curve\n\nRMSE [rad] on the practised references ({}) after 0..{runs} practice runs, \
-         mean over seeds. Best model-based baseline there: {}. Held out from practice: {held}.\n\n| model |",
-        list("references"),
-        num(&p["best_model_based_rmse_rad"]),
+        "# Practice: the learning curve\n\nRMSE [rad] on the practised references ({}) after 0..{} practice runs, \
+         mean over seeds. Best model-based baseline there: {}. Held out from practice: {}.\n\n| model |",
+        pv.references, pv.runs, pv.best_model_based, pv.held_out
     );
-    for k in 0..=runs {
+    for k in 0..=pv.runs {
         s.push_str(&format!(" run {k} |"));
     }
     s.push_str(" vs best model-based | beats it after | practised change | held-out change |\n|---|");
-    s.push_str(&"---|".repeat(runs + 5));
+    s.push_str(&"---|".repeat(pv.runs + 5));
     s.push('\n');
-    for (name, v) in obj {
-        let Some(curve) = v["curve"].as_array() else { continue };
-        s.push_str(&format!("| {name} |"));
-        for k in 0..=runs {
-            s.push_str(&format!(
-                " {} |",
-                curve.get(k).map(|c| num(&c["practised_rmse_rad"])).unwrap_or_else(|| "-".into())
-            ));
-        }
-        let pct = |k: &str| v[k].as_f64().map(|x| format!("{:+.1} %", 100.0 * x)).unwrap_or_else(|| "-".into());
-        let beats = v["runs_to_beat_best_model_based"]
-            .as_u64()
-            .map(|k| format!("{k} run(s)"))
-            .unwrap_or_else(|| "never".into());
+    for r in &pv.rows {
         s.push_str(&format!(
-            " {}× | {beats} | {} | {} |\n",
-            fmt(&v["improvement_over_best_model_based"], 2),
-            pct("practised_change"),
-            pct("held_out_change")
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.name,
+            r.curve.join(" | "),
+            r.vs_best,
+            r.beats,
+            r.practised,
+            r.held
         ));
     }
     s

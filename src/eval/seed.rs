@@ -393,10 +393,13 @@ pub fn run_seed(
         let mut lp = crate::eval::practice::Loop { plant: &mut loop_plant, kp, kd, substeps };
         let v = crate::eval::practice::practise(
             &plan.practice,
-            plan.data,
-            &ds,
-            &sp.train,
-            &sp.val,
+            &crate::eval::practice::Training {
+                data: plan.data,
+                plain: &ds,
+                residual: &residual_ds,
+                train: &sp.train,
+                val: &sp.val,
+            },
             references,
             &first,
             &learners,

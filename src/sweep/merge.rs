@@ -85,11 +85,19 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
     let mut reports: Vec<Option<Value>> = Vec::new();
     let mut failed = Vec::new();
     let mut missing = Vec::new();
+    let mut states: Vec<&str> = Vec::new();
     for c in &sw.cells {
-        match status(dir, c) {
+        let st = status(dir, c);
+        states.push(match st {
+            Status::Complete => "complete",
+            Status::Failed(_) => "failed",
+            Status::Missing => "missing",
+        });
+        match st {
             Status::Complete => {
                 let p = run_dir(dir, c).join("report.json");
-                let text = std::fs::read_to_string(&p)?;
+                let text = std::fs::read_to_string(&p)
+                    .map_err(|e| anyhow::anyhow!("cannot read report ({e}): {}", p.display()))?;
                 let v: Value = serde_json::from_str(&text)
                     .map_err(|e| anyhow::anyhow!("corrupt report ({e}): {}", p.display()))?;
                 reports.push(Some(v));
@@ -120,12 +128,7 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
     let mut csv = format!("id,status,{},{}\n", labels.join(","), metrics.join(","));
     let mut cells_json = Vec::new();
     let mut values: Vec<Vec<f64>> = Vec::new();
-    for (c, r) in sw.cells.iter().zip(&reports) {
-        let st = match status(dir, c) {
-            Status::Complete => "complete".to_string(),
-            Status::Failed(_) => "failed".into(),
-            Status::Missing => "missing".into(),
-        };
+    for ((c, r), st) in sw.cells.iter().zip(&reports).zip(&states) {
         let vals: Vec<f64> =
             metrics.iter().map(|m| r.as_ref().and_then(|r| lookup(r, m)).unwrap_or(f64::NAN)).collect();
         let axes: Vec<String> = sw.axes.iter().map(|a| value_of(c, &a.key)).collect();
