@@ -4,7 +4,7 @@
 use harness::data::metrics::{mean, nmse_percent, variance_per_joint};
 use harness::data::{split, Dataset, SplitKind, NIN};
 use harness::learn::file::{from_bytes, to_bytes};
-use harness::learn::params::{RbfParams, SvrParams, TensorParams};
+use harness::learn::params::{GpParams, RbfParams, SvrParams, TensorParams};
 use harness::learn::{FitData, FittedModel, ModelKind, ModelParams};
 use harness::sim::arm::NJ;
 
@@ -85,6 +85,7 @@ fn every_kind_small() -> Vec<ModelParams> {
         ModelParams::default_for(ModelKind::Linear),
         ModelParams::Rbf(RbfParams { centres: 40, max_epochs: 3, ..RbfParams::default() }),
         ModelParams::Svr(SvrParams { c: 10.0, ..SvrParams::default() }),
+        ModelParams::Gp(GpParams { hyper_rows: 200, iterations: 8, ..GpParams::default() }),
         ModelParams::Tensor(ModelKind::Tucker, small_tensor(3, 5)),
         ModelParams::Tensor(ModelKind::Parafac, small_tensor(3, 6)),
         ModelParams::Tensor(ModelKind::TuckerShared, small_tensor(3, 5)),
@@ -200,4 +201,83 @@ fn a_non_finite_loss_is_an_error_not_a_model() {
     let p = ModelParams::Rbf(RbfParams { centres: 20, max_epochs: 2, ..RbfParams::default() });
     let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
+}
+
+#[test]
+fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
+    let (ds, fd) = small_data();
+    let p = TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() };
+    assert!(p.is_auto(ModelKind::Tucker), "no rank given: auto");
+    let m = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, p), &fd, 3, None).unwrap();
+    let sel = m.selection.as_ref().expect("auto records its selection");
+    // both penalties at the smallest rank, then at least one larger rank
+    assert!(sel.candidates.len() >= 3, "{sel:?}");
+    let best = sel.candidates.iter().map(|c| c.val_nmse).fold(f64::INFINITY, f64::min);
+    assert_eq!(sel.candidates[sel.picked].val_nmse, best, "{sel:?}");
+    let ModelParams::Tensor(_, picked) = &m.params else { panic!("tensor") };
+    assert!(!picked.is_auto(ModelKind::Tucker) && picked.core_l2.is_some(), "the stored params are the picked ones");
+    assert_eq!(m.picked().unwrap(), picked.describe(ModelKind::Tucker));
+    // the kept model is the picked candidate: its validation nMSE is the recorded one
+    let val = ds.subset(&split(ds.len(), SplitKind::Random, 5, 0).unwrap().val);
+    let pred = m.predict_dataset(&val);
+    let var: [f64; NJ] = std::array::from_fn(|j| fd.std.y_std[j] * fd.std.y_std[j]);
+    let v = mean(&nmse_percent(&pred, &val.targets, &var));
+    assert!((v - best).abs() < 1e-6 * best.max(1.0), "refitted? {v} vs recorded {best}");
+    // a file keeps the picked ranks and predicts the same
+    let back = from_bytes(&to_bytes(&m), std::path::Path::new("m")).unwrap();
+    assert_eq!(back.params, m.params);
+    assert!(back.selection.is_none());
+    // the same seed picks the same
+    let again = FittedModel::fit(
+        &ModelParams::Tensor(ModelKind::Tucker, TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() }),
+        &fd,
+        3,
+        None,
+    )
+    .unwrap();
+    let vals =
+        |m: &FittedModel| m.selection.as_ref().unwrap().candidates.iter().map(|c| c.val_nmse).collect::<Vec<_>>();
+    assert_eq!(vals(&again), vals(&m));
+    assert_eq!(again.params, m.params);
+}
+
+#[test]
+fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
+    // y depends on inputs 0 and 8 only; the ARD length scales of the other inputs grow
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let n = 700;
+    let mut rows = Vec::new();
+    for _ in 0..n {
+        let x: Vec<f64> = (0..NIN).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let f = (1.5 * x[0]).sin() + 0.5 * x[8] * x[8];
+        let mut r = [0.0; NIN + NJ];
+        r[..NIN].copy_from_slice(&x);
+        for j in 0..NJ {
+            r[NIN + j] = f * (1.0 + j as f64) + 0.01 * rng.random_range(-1.0..1.0);
+        }
+        rows.push(r);
+    }
+    let ds = Dataset::from_rows(&rows);
+    let train: Vec<usize> = (0..500).collect();
+    let val: Vec<usize> = (500..520).collect();
+    let test: Vec<usize> = (520..n).collect();
+    let fd = FitData::new(&ds, &train, &val);
+    let m = FittedModel::fit(
+        &ModelParams::Gp(GpParams { hyper_rows: 300, iterations: 60, ..GpParams::default() }),
+        &fd,
+        1,
+        None,
+    )
+    .unwrap();
+    let t = ds.subset(&test);
+    let train_y: Vec<f64> = train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
+    let nmse = nmse_percent(&m.predict_dataset(&t), &t.targets, &variance_per_joint(&train_y));
+    assert!(mean(&nmse) < 1.0, "GP nMSE {nmse:?}");
+    let harness::learn::model::Inner::Gp(gp) = &m.inner else { panic!("gp") };
+    let j = &gp.joints[0];
+    // relevance 1/ℓ² of the two used inputs above every unused one
+    let used = j.inv_l2[0].min(j.inv_l2[8]);
+    let unused = (0..NIN).filter(|&d| d != 0 && d != 8).map(|d| j.inv_l2[d]).fold(0.0, f64::max);
+    assert!(used > 10.0 * unused, "1/ℓ²: {:?}", j.inv_l2);
 }

@@ -181,7 +181,7 @@ pub enum Command {
         /// random (the paper's) or contiguous (train and test are different time segments).
         #[arg(long, default_value = "random")]
         split: String,
-        /// Comma-separated model kinds.
+        /// Comma-separated model kinds; "all" for every kind (gp and every tensor variant included).
         #[arg(long, value_delimiter = ',', default_value = "linear,rbf,svr,tucker,parafac")]
         models: Vec<String>,
         /// Ranks for the nMSE-against-rank figure (Tucker and PARAFAC), comma-separated.
@@ -221,15 +221,30 @@ pub enum Command {
     },
 }
 
+/// `--rank`: a number or "auto".
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RankArg {
+    Fixed(usize),
+    Auto,
+}
+
+fn parse_rank(s: &str) -> Result<RankArg, String> {
+    if s == "auto" {
+        return Ok(RankArg::Auto);
+    }
+    s.parse().map(RankArg::Fixed).map_err(|_| format!("expected a rank (a whole number) or auto, got '{s}'"))
+}
+
 /// Hyperparameters settable on the command line (they override the scenario's `[models]`).
 #[derive(clap::Args, Debug, Default, Clone)]
 pub struct HyperArgs {
     /// Scenario whose [models.<kind>] sections give the hyperparameters.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Rank of every mode (tucker, parafac, tucker_shared).
-    #[arg(long)]
-    pub rank: Option<usize>,
+    /// Rank of every mode (tensor models), or "auto": ranks and core penalty
+    /// picked on the validation rows (the default when no rank is given).
+    #[arg(long, value_parser = parse_rank)]
+    pub rank: Option<RankArg>,
     /// Ranks per mode, e.g. 30,30,10 (tucker, tucker_shared).
     #[arg(long, value_delimiter = ',')]
     pub mode_ranks: Option<Vec<usize>>,
@@ -242,6 +257,9 @@ pub struct HyperArgs {
     pub batch_size: Option<usize>,
     #[arg(long)]
     pub patience: Option<usize>,
+    /// Step-size halvings on a validation plateau before stopping (tensor models).
+    #[arg(long)]
+    pub lr_drops: Option<usize>,
     /// identity (the paper) or spread (tensor models).
     #[arg(long)]
     pub width_init: Option<String>,
@@ -264,6 +282,12 @@ pub struct HyperArgs {
     /// SVR kernel γ (standardised inputs).
     #[arg(long)]
     pub gamma: Option<f64>,
+    /// GP: rows of the marginal-likelihood subset.
+    #[arg(long)]
+    pub gp_hyper_rows: Option<usize>,
+    /// GP: iterations of the hyperparameter search.
+    #[arg(long)]
+    pub gp_iterations: Option<usize>,
     /// Linear ridge penalty.
     #[arg(long)]
     pub ridge: Option<f64>,
@@ -294,6 +318,11 @@ impl HyperArgs {
                 set(&mut p.patience, self.patience);
                 set(&mut p.threads, self.threads);
             }
+            ModelParams::Gp(p) => {
+                set(&mut p.hyper_rows, self.gp_hyper_rows);
+                set(&mut p.iterations, self.gp_iterations);
+                set(&mut p.threads, self.threads);
+            }
             ModelParams::Svr(p) => {
                 set(&mut p.c, self.c);
                 set(&mut p.epsilon, self.epsilon);
@@ -303,9 +332,16 @@ impl HyperArgs {
                 set(&mut p.threads, self.threads);
             }
             ModelParams::Tensor(k, p) => {
-                if self.rank.is_some() {
-                    p.rank = self.rank;
-                    p.ranks = None;
+                match self.rank {
+                    Some(RankArg::Fixed(r)) => {
+                        p.rank = Some(r);
+                        p.ranks = None;
+                    }
+                    Some(RankArg::Auto) => {
+                        p.rank = None;
+                        p.ranks = None;
+                    }
+                    None => {}
                 }
                 if let Some(r) = &self.mode_ranks {
                     if *k == ModelKind::Parafac {
@@ -320,6 +356,7 @@ impl HyperArgs {
                 set(&mut p.max_epochs, self.epochs);
                 set(&mut p.batch_size, self.batch_size);
                 set(&mut p.patience, self.patience);
+                set(&mut p.lr_drops, self.lr_drops);
                 if self.core_l2.is_some() {
                     p.core_l2 = self.core_l2;
                 }

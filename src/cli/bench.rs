@@ -32,40 +32,69 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
         let ds = Dataset::from_path(&path)?;
         let sp = data::split(ds.len(), SplitKind::Random, 0, 0)?;
         let fd = FitData::new(&ds, &sp.train, &sp.val);
-        let kinds: &[ModelKind] = if all || what == "fit" { &[ModelKind::Tucker] } else { &[] };
-        for &k in kinds {
-            let p = ModelParams::default_for(k);
-            let t0 = Instant::now();
-            let m = FittedModel::fit(&p, &fd, 0, None)?;
+        let rank30 = ModelParams::Tensor(
+            ModelKind::Tucker,
+            crate::learn::params::TensorParams { rank: Some(30), ..Default::default() },
+        );
+        if all || what == "fit" {
+            // one warm-up fit, then 3 timed ones (the same seed: the same work each time)
+            let mut times = Vec::new();
+            let mut fitted = None;
+            for run in 0..4 {
+                let t0 = Instant::now();
+                let m = FittedModel::fit(&rank30, &fd, 0, None)?;
+                if run > 0 {
+                    times.push(t0.elapsed().as_secs_f64());
+                }
+                fitted = Some(m);
+            }
+            let st = Stats::of(times);
             println!(
-                "fit {} (rank {:?}, all 7 joints) on {} training rows ({} validation): {:.2} s",
-                k.name(),
-                match &p {
-                    ModelParams::Tensor(k, tp) => tp.mode_ranks(*k),
-                    _ => [0; 3],
-                },
+                "fit tucker (rank 30, all 7 joints) on {} training rows ({} validation), 3 runs after a warm-up: {}",
                 fd.n(),
                 fd.nv(),
-                t0.elapsed().as_secs_f64()
+                st.show("s", 1.0)
             );
-            bench_predict(&m, &ds);
+            let t0 = Instant::now();
+            let auto = FittedModel::fit(&ModelParams::default_for(ModelKind::Tucker), &fd, 0, None)?;
+            println!(
+                "fit tucker (default: rank and penalty by validation, picked {}): {:.2} s for {} candidates (one run)",
+                auto.picked().unwrap_or_default(),
+                t0.elapsed().as_secs_f64(),
+                auto.selection.as_ref().map_or(0, |s| s.candidates.len())
+            );
+            bench_predict(&fitted.expect("fitted"), &ds, "rank 30");
+            bench_predict(&auto, &ds, "default (picked by validation)");
         }
         if all || what == "predict" {
-            // `all` timed the fitted rank-30 Tucker above; `predict` alone takes a one-epoch one
-            let tucker: &[ModelKind] = if all { &[] } else { &[ModelKind::Tucker] };
-            for &k in tucker.iter().chain(&[
+            // one-epoch fits: the cost of a prediction does not depend on the training
+            let one_epoch = |p: &mut ModelParams| {
+                if let ModelParams::Tensor(_, tp) = p {
+                    tp.max_epochs = 1;
+                }
+            };
+            let mut list: Vec<(ModelParams, &str)> = Vec::new();
+            if !all {
+                list.push((rank30.clone(), "rank 30"));
+            }
+            for k in [
                 ModelKind::Linear,
                 ModelKind::Svr,
                 ModelKind::Parafac,
                 ModelKind::TuckerShared,
                 ModelKind::TuckerAffine,
-            ]) {
+            ] {
                 let mut p = ModelParams::default_for(k);
-                if let ModelParams::Tensor(_, tp) = &mut p {
-                    tp.max_epochs = 1;
+                if let ModelParams::Tensor(k, tp) = &mut p {
+                    // the fixed default ranks (40 for PARAFAC, 30 for the Tucker variants)
+                    tp.rank = Some(tp.mode_ranks(*k)[0]);
                 }
+                list.push((p, "default ranks"));
+            }
+            for (mut p, what) in list {
+                one_epoch(&mut p);
                 let m = FittedModel::fit(&p, &fd, 0, None)?;
-                bench_predict(&m, &ds);
+                bench_predict(&m, &ds, what);
             }
         }
     }
@@ -75,7 +104,7 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
 /// Time of one 7-joint `predict_to` (the cost per control tick): warm-up, then
 /// min and median of 5 runs over up to 1000 rows; and how far it lies from the
 /// batched f64 path, in units of each joint's torque standard deviation.
-fn bench_predict(m: &FittedModel, ds: &Dataset) {
+fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
     let n = ds.len().min(1000);
     let xs: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
     let mut y = [0.0; NJ];
@@ -91,7 +120,7 @@ fn bench_predict(m: &FittedModel, ds: &Dataset) {
             times.push(1e6 * t0.elapsed().as_secs_f64() / n as f64);
         }
     }
-    times.sort_by(f64::total_cmp);
+    let st = Stats::of(times);
     let batch = m.predict_dataset(&ds.subset(&(0..n).collect::<Vec<_>>()));
     let mut worst: f64 = 0.0;
     for (i, x) in xs.iter().enumerate() {
@@ -101,11 +130,11 @@ fn bench_predict(m: &FittedModel, ds: &Dataset) {
         }
     }
     println!(
-        "predict_to {} ({} parameters), one 7-joint sample: min {:.2} µs, median {:.2} µs; max deviation from the batched f64 path {worst:.1e} torque std{}",
+        "predict_to {} {what}{} ({} parameters), one 7-joint sample, 5 runs after a warm-up: {}; max deviation from the batched f64 path {worst:.1e} torque std{}",
         m.kind.name(),
+        m.picked().map(|p| format!(" [{p}]")).unwrap_or_default(),
         m.n_params(),
-        times[0],
-        times[times.len() / 2],
+        st.show("µs", 1.0),
         if sink.is_nan() { " (NaN)" } else { "" }
     );
 }
@@ -124,26 +153,31 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
     if let Some(f) = &mut every_on.friction {
         f.stick_velocity.get_or_insert(1e-3);
     }
-    for (label, nl, payload) in [
+    let configs = [
         ("bare rigid body (no friction/actuator model)", Nonlinearity::none(), None),
         ("smooth friction + static actuator model (no lag, no stiction)", smooth, None),
         ("every effect (lag, stick-slip friction, payload)", every_on, Some((1.5, [0.0, 0.0, 0.05]))),
-    ] {
+    ];
+    let mut plants = Vec::new();
+    for (_, nl, payload) in &configs {
         let mut cfg = sc.plant_config(&arm);
-        cfg.nonlinearity = nl;
-        cfg.payload = payload;
-        let mut plant = Plant::new(&arm, cfg)?;
-        let q0: [f64; NJ] = sc.file.data.excitation.centre.0;
-        // warm-up run, then 5 timed runs: min and median
-        let mut times = Vec::new();
-        for run in 0..6 {
+        cfg.nonlinearity = nl.clone();
+        cfg.payload = *payload;
+        plants.push(Plant::new(&arm, cfg)?);
+    }
+    let q0: [f64; NJ] = sc.file.data.excitation.centre.0;
+    // a warm-up round, then 5 rounds; the configurations take turns within a
+    // round, so a slow spell of the host costs all of them alike
+    let mut times = vec![Vec::new(); configs.len()];
+    for round in 0..6 {
+        for (plant, t) in plants.iter_mut().zip(&mut times) {
             plant.reset(&q0, &[0.0; NJ]);
             let t0 = Instant::now();
             for k in 0..steps {
                 // gravity compensation plus PD on slow sines: the joints move and reverse
-                let t = k as f64 * plant.timestep();
+                let tt = k as f64 * plant.timestep();
                 let target: [f64; NJ] =
-                    std::array::from_fn(|j| q0[j] + 0.2 * (std::f64::consts::PI * t + j as f64).sin());
+                    std::array::from_fn(|j| q0[j] + 0.2 * (std::f64::consts::PI * tt + j as f64).sin());
                 let mut g = [0.0; NJ];
                 plant.rigid_body_inverse(&target, &[0.0; NJ], &[0.0; NJ], &mut g);
                 let q = plant.q();
@@ -151,17 +185,15 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
                 let u: [f64; NJ] = std::array::from_fn(|j| g[j] + 50.0 * (target[j] - q[j]) - 2.0 * qd[j]);
                 plant.step(&u)?;
             }
-            if run > 0 {
-                times.push(t0.elapsed().as_secs_f64() / steps as f64);
+            if round > 0 {
+                t.push(1e6 * t0.elapsed().as_secs_f64() / steps as f64);
             }
         }
-        times.sort_by(f64::total_cmp);
-        println!(
-            "plant step + rigid-body command, {label}: min {:.2} µs/step, median {:.2} µs/step ({:.0} steps/s)",
-            1e6 * times[0],
-            1e6 * times[times.len() / 2],
-            1.0 / times[times.len() / 2]
-        );
+    }
+    let stats: Vec<Stats> = times.into_iter().map(Stats::of).collect();
+    for (i, ((label, _, _), st)) in configs.iter().zip(&stats).enumerate() {
+        let vs = if i == 0 { String::new() } else { format!("; against bare: {}", st.against(&stats[0])) };
+        println!("plant step + rigid-body command, {label}: {}{vs}", st.show("µs/step", 1.0));
     }
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
@@ -175,4 +207,47 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
         s
     );
     Ok(())
+}
+
+/// Min, median and spread of repeated timings.
+struct Stats {
+    min: f64,
+    median: f64,
+    max: f64,
+}
+
+impl Stats {
+    fn of(mut t: Vec<f64>) -> Stats {
+        t.sort_by(f64::total_cmp);
+        Stats { min: t[0], median: t[t.len() / 2], max: t[t.len() - 1] }
+    }
+
+    fn show(&self, unit: &str, scale: f64) -> String {
+        format!(
+            "min {:.2} {unit}, median {:.2} {unit} (run-to-run spread {:.0} %)",
+            self.min * scale,
+            self.median * scale,
+            100.0 * self.spread()
+        )
+    }
+
+    /// (max − min) / min over the runs.
+    fn spread(&self) -> f64 {
+        (self.max - self.min) / self.min
+    }
+
+    /// The ratio of the minima, or a statement that the difference is within the runs' spread.
+    fn against(&self, base: &Stats) -> String {
+        let ratio = self.min / base.min;
+        let noise = self.spread().max(base.spread());
+        if (ratio - 1.0).abs() <= noise {
+            format!(
+                "no difference beyond the run-to-run spread ({:+.0} %, spread {:.0} %)",
+                100.0 * (ratio - 1.0),
+                100.0 * noise
+            )
+        } else {
+            format!("{ratio:.2}× (beyond the spread of {:.0} %)", 100.0 * noise)
+        }
+    }
 }

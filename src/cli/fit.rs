@@ -40,6 +40,13 @@ pub(super) fn cmd_fit(
     let nmse =
         crate::data::metrics::nmse_percent(&pred, &val.targets, &crate::data::metrics::variance_per_joint(&train_y));
     crate::learn::file::save(&m, out)?;
+    if let Some(sel) = &m.selection {
+        println!("rank and core penalty by validation (mean nMSE % on the early-stopping rows):");
+        for (i, c) in sel.candidates.iter().enumerate() {
+            let mark = if i == sel.picked { "  <- picked" } else { "" };
+            println!("  {:<24} {:>7.3}  {:>6.1} s{mark}", c.label, c.val_nmse, c.fit_s);
+        }
+    }
     println!(
         "fitted {} on {} rows in {secs:.2} s ({} parameters); nMSE % on the early-stopping rows (chose the epoch, not held out) {}  mean {:.3}; wrote {}",
         kind.name(),

@@ -105,6 +105,21 @@ pub fn load(scenario: &Path) -> Result<(Scenario, SerialArm)> {
     Ok((sc, arm))
 }
 
+/// A comma-separated model list; "all" stands for every kind harness has, in table order.
+pub(crate) fn parse_kinds(list: &[String]) -> Result<Vec<ModelKind>> {
+    let mut out = Vec::new();
+    for m in list {
+        let m = m.trim();
+        let add: Vec<ModelKind> = if m == "all" { ModelKind::ALL.to_vec() } else { vec![parse_kind(m)?] };
+        for k in add {
+            if !out.contains(&k) {
+                out.push(k);
+            }
+        }
+    }
+    Ok(out)
+}
+
 pub(crate) fn parse_kind(s: &str) -> Result<ModelKind> {
     ModelKind::parse(s).ok_or_else(|| {
         anyhow::anyhow!(

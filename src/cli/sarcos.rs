@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use super::{parse_kind, HyperArgs, TrainProgress};
+use super::{parse_kinds, HyperArgs, TrainProgress};
 use crate::data::{self, Dataset, SplitKind};
 use crate::eval::offline::{evaluate, EvalConfig};
 use crate::learn::ModelKind;
@@ -32,7 +32,7 @@ pub(super) fn cmd_sarcos(
     if splits == 0 || splits > 1000 {
         bail!("--splits: expected 1 to 1000, got {splits}");
     }
-    let kinds = models.iter().map(|m| parse_kind(m.trim())).collect::<Result<Vec<_>>>()?;
+    let kinds = parse_kinds(models)?;
     let mut list = Vec::new();
     for k in &kinds {
         list.push((k.label().to_string(), hyper.params(*k)?));
@@ -41,7 +41,7 @@ pub(super) fn cmd_sarcos(
     for &r in ranks {
         for k in [ModelKind::Tucker, ModelKind::Parafac] {
             let mut h = hyper.clone();
-            h.rank = Some(r);
+            h.rank = Some(super::args::RankArg::Fixed(r));
             h.mode_ranks = None;
             rank_list.push((format!("{} rank {r}", k.label()), h.params(k)?));
         }

@@ -30,10 +30,20 @@ pub struct ModelResult {
     /// Mean prediction time for the test part per split, s.
     pub predict_seconds: f64,
     pub n_params: usize,
+    /// Per split: the ranks and core penalty picked by validation (`auto` tensor models).
+    pub picked: Vec<Option<String>>,
+    /// Per split: every candidate tried and its validation nMSE.
+    pub selection: Vec<Option<crate::learn::model::Selection>>,
 }
 
 impl ModelResult {
-    fn from_runs(kind: ModelKind, label: String, runs: Vec<([f64; NJ], f64, f64)>, n_params: usize) -> ModelResult {
+    fn from_runs(
+        kind: ModelKind,
+        label: String,
+        runs: Vec<([f64; NJ], f64, f64)>,
+        n_params: usize,
+        selection: Vec<Option<crate::learn::model::Selection>>,
+    ) -> ModelResult {
         let per: Vec<[f64; NJ]> = runs.iter().map(|r| r.0).collect();
         let k = per.len().max(1) as f64;
         let per_joint: [f64; NJ] = std::array::from_fn(|j| per.iter().map(|p| p[j]).sum::<f64>() / k);
@@ -54,7 +64,25 @@ impl ModelResult {
             fit_seconds: runs.iter().map(|r| r.1).sum::<f64>() / k,
             predict_seconds: runs.iter().map(|r| r.2).sum::<f64>() / k,
             n_params,
+            picked: selection.iter().map(|s| s.as_ref().map(|s| s.candidates[s.picked].label.clone())).collect(),
+            selection,
         }
+    }
+
+    /// The picks over splits, most frequent first, e.g. "R 15·15·15, λ 1e-3 (7×), R 10·10·10, λ 1e-4 (3×)".
+    pub fn picks_summary(&self) -> Option<String> {
+        let mut counts: Vec<(String, usize)> = Vec::new();
+        for p in self.picked.iter().flatten() {
+            match counts.iter_mut().find(|c| &c.0 == p) {
+                Some(c) => c.1 += 1,
+                None => counts.push((p.clone(), 1)),
+            }
+        }
+        if counts.is_empty() {
+            return None;
+        }
+        counts.sort_by(|a, b| b.1.cmp(&a.1));
+        Some(counts.iter().map(|(p, k)| format!("{p} ({k}×)")).collect::<Vec<_>>().join("; "))
     }
 }
 
@@ -80,6 +108,7 @@ pub fn evaluate(
 ) -> Result<Vec<ModelResult>, FitError> {
     let mut runs: Vec<Vec<([f64; NJ], f64, f64)>> = vec![Vec::new(); cfg.models.len()];
     let mut n_params = vec![0; cfg.models.len()];
+    let mut selections: Vec<Vec<_>> = vec![Vec::new(); cfg.models.len()];
     for s in 0..cfg.splits {
         let sp = split(ds.len(), cfg.split, cfg.seed, s)
             .map_err(|e| FitError::Data { model: "split", msg: e.to_string() })?;
@@ -98,6 +127,7 @@ pub fn evaluate(
             on_predict(params.kind().name(), s, &test, &pred);
             runs[k].push((nmse_percent(&pred, &test.targets, &var), fit_s, pred_s));
             n_params[k] = m.n_params();
+            selections[k].push(m.selection.clone());
         }
     }
     Ok(cfg
@@ -105,7 +135,8 @@ pub fn evaluate(
         .iter()
         .zip(runs)
         .zip(n_params)
-        .map(|(((label, p), r), np)| ModelResult::from_runs(p.kind(), label.clone(), r, np))
+        .zip(selections)
+        .map(|((((label, p), r), np), sel)| ModelResult::from_runs(p.kind(), label.clone(), r, np, sel))
         .collect())
 }
 
@@ -131,6 +162,11 @@ pub fn table(results: &[ModelResult]) -> String {
             r.fit_seconds,
             r.predict_seconds
         );
+    }
+    for r in results {
+        if let Some(p) = r.picks_summary() {
+            let _ = writeln!(s, "  {} picked by validation: {p}", r.label);
+        }
     }
     s
 }

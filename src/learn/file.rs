@@ -13,9 +13,10 @@
 
 use std::path::{Path, PathBuf};
 
+use super::gp::{Gp, GpJoint};
 use super::linear::Linear;
 use super::model::{FittedModel, Inner, ModelKind};
-use super::params::{LinearParams, ModelParams, RbfParams, SvrParams, TensorParams};
+use super::params::{GpParams, LinearParams, ModelParams, RbfParams, SvrParams, TensorParams};
 use super::rbf::Rbf;
 use super::tensor::{Core, TensorModel};
 use super::Standardizer;
@@ -111,6 +112,7 @@ fn params_json(p: &ModelParams) -> String {
         ModelParams::Linear(p) => serde_json::to_string(p),
         ModelParams::Rbf(p) => serde_json::to_string(p),
         ModelParams::Svr(p) => serde_json::to_string(p),
+        ModelParams::Gp(p) => serde_json::to_string(p),
         ModelParams::Tensor(_, p) => serde_json::to_string(p),
     }
     .expect("params serialise")
@@ -178,6 +180,15 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
             }
         }
         Inner::Shared(t) => put_tensor(&mut p, t),
+        Inner::Gp(g) => {
+            p.f64s(&g.x);
+            p.u64(g.joints.len() as u64);
+            for j in &g.joints {
+                p.f64s(&j.inv_l2);
+                p.f64s(&[j.sf2, j.sn2, j.lml_per_row]);
+                p.f64s(&j.alpha);
+            }
+        }
     }
     let mut out = Vec::with_capacity(p.0.len() + 64);
     out.extend_from_slice(MAGIC);
@@ -246,6 +257,7 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
         ModelKind::Linear => ModelParams::Linear(serde_json::from_str::<LinearParams>(&json).map_err(bad_json)?),
         ModelKind::Rbf => ModelParams::Rbf(serde_json::from_str::<RbfParams>(&json).map_err(bad_json)?),
         ModelKind::Svr => ModelParams::Svr(serde_json::from_str::<SvrParams>(&json).map_err(bad_json)?),
+        ModelKind::Gp => ModelParams::Gp(serde_json::from_str::<GpParams>(&json).map_err(bad_json)?),
         k => ModelParams::Tensor(k, serde_json::from_str::<TensorParams>(&json).map_err(bad_json)?),
     };
     let seed = r.u64().map_err(corrupt)?;
@@ -287,6 +299,30 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
                 }
                 Inner::Svr(v)
             }
+            ModelKind::Gp => {
+                let x = r.f64s()?;
+                let n = r.u64()? as usize;
+                if n != NJ {
+                    return Err(format!("{n} joint GPs, expected {NJ}"));
+                }
+                let mut joints = Vec::with_capacity(NJ);
+                for _ in 0..NJ {
+                    let l = r.f64s()?;
+                    let h = r.f64s()?;
+                    let alpha = r.f64s()?;
+                    if l.len() != NIN || h.len() != 3 {
+                        return Err("GP hyperparameters have the wrong shape".into());
+                    }
+                    joints.push(GpJoint {
+                        inv_l2: l.try_into().expect("length checked"),
+                        sf2: h[0],
+                        sn2: h[1],
+                        lml_per_row: h[2],
+                        alpha,
+                    });
+                }
+                Inner::Gp(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?)
+            }
             ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
             ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine => {
                 let n = r.u64()? as usize;
@@ -305,7 +341,7 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     if r.at != r.b.len() {
         return Err(corrupt("unread bytes at the end of the payload".into()));
     }
-    Ok(FittedModel { kind, params, seed, std, inner })
+    Ok(FittedModel { kind, params, seed, std, inner, selection: None })
 }
 
 /// Writes a model file atomically.

@@ -6,6 +6,7 @@
 
 pub mod adam;
 pub mod file;
+pub mod gp;
 pub mod kmeans;
 pub mod libsvm;
 pub mod linalg;
@@ -176,6 +177,11 @@ impl EarlyStop {
             self.since += 1;
         }
         self.since >= self.patience
+    }
+    /// Continues from the best parameters (written into `params`) with a fresh patience.
+    pub fn restart(&mut self, params: &mut [f64]) {
+        params.copy_from_slice(&self.best);
+        self.since = 0;
     }
     /// The best parameters.
     pub fn into_best(self) -> Vec<f64> {

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::linear::Linear;
-use super::params::ModelParams;
+use super::params::{ModelParams, TensorParams, AUTO_CORE_L2};
 use super::rbf::Rbf;
 use super::tensor::{self, Core, TensorModel, TensorTask};
 use super::{parallel_map, FitData, FitError, ProgressFn, Standardizer};
@@ -19,6 +19,7 @@ pub enum ModelKind {
     Linear,
     Rbf,
     Svr,
+    Gp,
     Tucker,
     Parafac,
     TuckerShared,
@@ -26,10 +27,11 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
-    pub const ALL: [ModelKind; 7] = [
+    pub const ALL: [ModelKind; 8] = [
         ModelKind::Linear,
         ModelKind::Rbf,
         ModelKind::Svr,
+        ModelKind::Gp,
         ModelKind::Tucker,
         ModelKind::Parafac,
         ModelKind::TuckerShared,
@@ -41,6 +43,7 @@ impl ModelKind {
             ModelKind::Linear => "linear",
             ModelKind::Rbf => "rbf",
             ModelKind::Svr => "svr",
+            ModelKind::Gp => "gp",
             ModelKind::Tucker => "tucker",
             ModelKind::Parafac => "parafac",
             ModelKind::TuckerShared => "tucker_shared",
@@ -54,6 +57,7 @@ impl ModelKind {
             ModelKind::Linear => "Linear regression",
             ModelKind::Rbf => "RBF network",
             ModelKind::Svr => "SVR (Gaussian kernel)",
+            ModelKind::Gp => "GP (exact, ARD squared exp.)",
             ModelKind::Tucker => "Functional Tucker",
             ModelKind::Parafac => "Functional PARAFAC",
             ModelKind::TuckerShared => "Functional Tucker, shared basis",
@@ -79,6 +83,8 @@ pub enum Inner {
     Rbf(Rbf),
     /// One SVR per joint.
     Svr(Vec<TrainedSvr>),
+    /// One exact GP per joint over shared stored inputs.
+    Gp(super::gp::Gp),
     /// One tensor model per joint (the paper's setup).
     PerJoint(Vec<TensorModel>),
     /// One tensor model with 7 outputs sharing the kernels.
@@ -93,6 +99,138 @@ pub struct FittedModel {
     pub seed: u64,
     pub std: Standardizer,
     pub inner: Inner,
+    /// How rank and penalty were chosen when they were `auto` (not stored in model files;
+    /// the chosen values are, in `params`).
+    pub selection: Option<Selection>,
+}
+
+/// The grid searched for an `auto` tensor model and what each candidate scored.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Selection {
+    pub candidates: Vec<Candidate>,
+    /// Index of the kept candidate.
+    pub picked: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Candidate {
+    pub label: String,
+    /// Mean over joints of the nMSE (%) on the early-stopping validation rows.
+    pub val_nmse: f64,
+    pub fit_s: f64,
+}
+
+/// Mean over joints of the validation nMSE in % (targets standardised on the training rows).
+fn validation_nmse(inner: &Inner, data: &FitData) -> f64 {
+    let nv = data.nv();
+    if nv == 0 {
+        return f64::INFINITY;
+    }
+    let mut z = vec![0.0; nv * NJ];
+    match inner {
+        Inner::Shared(m) => m.predict_rows(&data.xv, &mut z),
+        Inner::PerJoint(ms) => {
+            let mut col = vec![0.0; nv];
+            for (j, m) in ms.iter().enumerate() {
+                m.predict_rows(&data.xv, &mut col);
+                for i in 0..nv {
+                    z[i * NJ + j] = col[i];
+                }
+            }
+        }
+        _ => unreachable!("tensor models only"),
+    }
+    100.0 * super::mse(&z, &data.yv)
+}
+
+/// Picks ranks and core penalty of an `auto` tensor model on the validation rows:
+/// at the smallest rank of [`TensorParams::auto_ranks`] every penalty of
+/// [`AUTO_CORE_L2`] (or the given `core_l2`) is tried; with the best one the
+/// rank then grows along the list until the validation nMSE stops improving.
+/// Every candidate is fitted with the same seed; the best fitted model is kept
+/// (no refit). At most 2 + (ranks − 1) fits.
+fn auto_fit(
+    kind: ModelKind,
+    p: &TensorParams,
+    data: &FitData,
+    seed: u64,
+    threads: usize,
+    progress: Option<ProgressFn>,
+) -> Result<(TensorParams, Inner, Selection), FitError> {
+    let ranks = TensorParams::auto_ranks(kind);
+    let l2s: Vec<f64> = p.core_l2.map(|l| vec![l]).unwrap_or_else(|| AUTO_CORE_L2.to_vec());
+    let mut tried: Vec<Candidate> = Vec::new();
+    let mut best: Option<(f64, TensorParams, Inner)> = None;
+    type Best = Option<(f64, TensorParams, Inner)>;
+    let try_one = |cand: TensorParams, tried: &mut Vec<Candidate>, best: &mut Best| -> Result<bool, FitError> {
+        let t0 = std::time::Instant::now();
+        let inner = fit_tensor(kind, &cand, data, seed, threads, progress)?;
+        let val = validation_nmse(&inner, data);
+        tried.push(Candidate { label: cand.describe(kind), val_nmse: val, fit_s: t0.elapsed().as_secs_f64() });
+        let better = best.as_ref().is_none_or(|b| val < b.0);
+        if better {
+            *best = Some((val, cand, inner));
+        }
+        Ok(better)
+    };
+    for &l in &l2s {
+        try_one(p.with(kind, ranks[0], l), &mut tried, &mut best)?;
+    }
+    let l2 = best.as_ref().map(|b| b.1.core_l2(kind)).expect("one candidate");
+    for &r in &ranks[1..] {
+        if !try_one(p.with(kind, r, l2), &mut tried, &mut best)? {
+            break;
+        }
+    }
+    let (_, cand, inner) = best.expect("one candidate");
+    let label = cand.describe(kind);
+    let picked = tried.iter().position(|c| c.label == label).expect("tried");
+    Ok((cand, inner, Selection { candidates: tried, picked }))
+}
+
+/// The joint indices, as output lists of the tensor fits.
+const JOINTS: [usize; NJ] = [0, 1, 2, 3, 4, 5, 6];
+
+/// Fits one tensor model kind with fixed ranks and penalty.
+fn fit_tensor(
+    kind: ModelKind,
+    p: &TensorParams,
+    data: &FitData,
+    seed: u64,
+    threads: usize,
+    progress: Option<ProgressFn>,
+) -> Result<Inner, FitError> {
+    let ranks = p.mode_ranks(kind);
+    let core = if kind == ModelKind::Parafac { Core::Parafac } else { Core::Tucker };
+    if data.n() < ranks.iter().copied().max().unwrap_or(1) {
+        return Err(FitError::Data {
+            model: kind.name(),
+            msg: format!("{} training rows are fewer than the rank {:?}", data.n(), ranks),
+        });
+    }
+    let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed)
+        .map_err(|msg| FitError::Data { model: kind.name(), msg })?;
+    let (linear, core_l2) = (p.linear_terms(kind), p.core_l2(kind));
+    let centres = &centres;
+    let task = |outputs: &'static [usize], seed: u64| TensorTask {
+        core,
+        params: p,
+        ranks,
+        linear,
+        core_l2,
+        outputs,
+        centres,
+        seed,
+        model_name: kind.name(),
+    };
+    Ok(if kind == ModelKind::TuckerShared {
+        Inner::Shared(tensor::fit(&task(&JOINTS, seed), data, progress)?)
+    } else {
+        let models = parallel_map(NJ, threads, &|j| {
+            tensor::fit(&task(&JOINTS[j..j + 1], seed.wrapping_add(1 + j as u64)), data, progress)
+        });
+        Inner::PerJoint(models.into_iter().collect::<Result<Vec<_>, _>>()?)
+    })
 }
 
 impl FittedModel {
@@ -109,54 +247,35 @@ impl FittedModel {
             ModelParams::Linear(p) => Inner::Linear(super::linear::fit(p, data)?),
             ModelParams::Rbf(p) => Inner::Rbf(super::rbf::fit(p, data, seed, progress)?),
             ModelParams::Svr(p) => Inner::Svr(super::svr::fit(p, data, threads)?),
-            ModelParams::Tensor(kind, p) => {
-                let ranks = p.mode_ranks(*kind);
-                let core = if *kind == ModelKind::Parafac { Core::Parafac } else { Core::Tucker };
-                if data.n() < ranks.iter().copied().max().unwrap_or(1) {
-                    return Err(FitError::Data {
-                        model: kind.name(),
-                        msg: format!("{} training rows are fewer than the rank {:?}", data.n(), ranks),
-                    });
-                }
-                let centres = tensor::mode_centres(&data.x, ranks, p.kmeans_iterations, seed)
-                    .map_err(|msg| FitError::Data { model: kind.name(), msg })?;
-                fn task<'a>(
-                    kind: ModelKind,
-                    core: Core,
-                    p: &'a super::params::TensorParams,
-                    centres: &'a [Vec<f64>; 3],
-                    outputs: &'a [usize],
-                    seed: u64,
-                ) -> TensorTask<'a> {
-                    TensorTask {
-                        core,
-                        params: p,
-                        ranks: p.mode_ranks(kind),
-                        linear: p.linear_terms(kind),
-                        core_l2: p.core_l2(kind),
-                        outputs,
-                        centres,
-                        seed,
-                        model_name: kind.name(),
-                    }
-                }
-                if *kind == ModelKind::TuckerShared {
-                    let all: Vec<usize> = (0..NJ).collect();
-                    Inner::Shared(tensor::fit(&task(*kind, core, p, &centres, &all, seed), data, progress)?)
-                } else {
-                    let models = parallel_map(NJ, threads, &|j| {
-                        let out = [j];
-                        tensor::fit(
-                            &task(*kind, core, p, &centres, &out, seed.wrapping_add(1 + j as u64)),
-                            data,
-                            progress,
-                        )
-                    });
-                    Inner::PerJoint(models.into_iter().collect::<Result<Vec<_>, _>>()?)
-                }
+            ModelParams::Gp(p) => Inner::Gp(super::gp::fit(p, data, seed, threads)?),
+            ModelParams::Tensor(kind, p) if p.is_auto(*kind) => {
+                // rank and core penalty by validation (see `auto_fit`)
+                let (cand, inner, sel) = auto_fit(*kind, p, data, seed, threads, progress)?;
+                return Ok(FittedModel {
+                    kind: *kind,
+                    params: ModelParams::Tensor(*kind, cand),
+                    seed,
+                    std: data.std.clone(),
+                    inner,
+                    selection: Some(sel),
+                });
             }
+            ModelParams::Tensor(kind, p) => fit_tensor(*kind, p, data, seed, threads, progress)?,
         };
-        Ok(FittedModel { kind: params.kind(), params: params.clone(), seed, std: data.std.clone(), inner })
+        Ok(FittedModel {
+            kind: params.kind(),
+            params: params.clone(),
+            seed,
+            std: data.std.clone(),
+            inner,
+            selection: None,
+        })
+    }
+
+    /// The hyperparameters picked by validation, e.g. "R 10·10·10, λ 1e-3" (None if fixed).
+    pub fn picked(&self) -> Option<String> {
+        let sel = self.selection.as_ref()?;
+        Some(sel.candidates[sel.picked].label.clone())
     }
 
     /// Standardised outputs for one standardised row.
@@ -176,6 +295,7 @@ impl FittedModel {
                 }
             }
             Inner::Shared(m) => m.predict_row(xs, z),
+            Inner::Gp(m) => m.predict_row(xs, z),
         }
     }
 
@@ -232,6 +352,7 @@ impl FittedModel {
             Inner::Svr(ms) => ms.iter().map(|m| m.coef.len() * (m.dim + 1) + 1).sum(),
             Inner::PerJoint(ms) => ms.iter().map(|m| m.params.len()).sum(),
             Inner::Shared(m) => m.params.len(),
+            Inner::Gp(m) => m.x.len() + m.joints.iter().map(|j| j.alpha.len() + NIN + 2).sum::<usize>(),
         }
     }
 }

@@ -21,7 +21,10 @@ pub enum WidthInit {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TensorParams {
-    /// Rank R of every mode (default: 30 for Tucker, 40 for PARAFAC, the paper's best).
+    /// Rank R of every mode, or "auto" (the default when neither `rank` nor
+    /// `ranks` is given): ranks and, unless `core_l2` is set, the core penalty are
+    /// picked on the validation rows from [`TensorParams::candidates`].
+    #[serde(deserialize_with = "rank_or_auto")]
     pub rank: Option<usize>,
     /// Ranks per mode [positions, velocities, accelerations] (Tucker only; overrides `rank`).
     pub ranks: Option<[usize; 3]>,
@@ -33,6 +36,10 @@ pub struct TensorParams {
     pub max_epochs: usize,
     /// Stop after this many epochs without a better validation error.
     pub patience: usize,
+    /// Step-size drops: when the validation error has not improved for `patience`
+    /// epochs, training continues from the best parameters with the Adam step
+    /// halved, at most this many times, before it stops (0 = plain early stopping).
+    pub lr_drops: usize,
     /// Std of the Gaussian initialisation of the core (paper: 0.05).
     pub core_init_std: f64,
     /// Lloyd iterations of each k-means clustering.
@@ -46,7 +53,8 @@ pub struct TensorParams {
     /// Default: all off; `tucker_affine`: [false, false, true].
     pub linear_terms: Option<[bool; 3]>,
     /// L2 penalty on the core per sample (0 = none, the paper).
-    /// Default: 0 (the paper); `tucker_affine`: 1e-3.
+    /// Default with fixed ranks: 0 (the paper), `tucker_affine` 1e-3; with
+    /// `auto` ranks: picked with them.
     pub core_l2: Option<f64>,
     /// Worker threads (0 = all cores).
     pub threads: usize,
@@ -61,6 +69,7 @@ impl Default for TensorParams {
             batch_size: 64,
             max_epochs: 300,
             patience: 25,
+            lr_drops: 0,
             core_init_std: 0.05,
             kmeans_iterations: 50,
             width_init: WidthInit::Identity,
@@ -130,18 +139,77 @@ impl Default for SvrParams {
     }
 }
 
+/// Exact GP regression with an ARD squared-exponential kernel, one per joint.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct GpParams {
+    /// Training rows (seeded random subset) on which the marginal likelihood is
+    /// maximised; its gradient costs O(rows³) per iteration.
+    pub hyper_rows: usize,
+    /// iRprop⁻ iterations of the hyperparameter search on a quarter of
+    /// `hyper_rows`; a quarter as many follow on half and on all of them.
+    pub iterations: usize,
+    /// Most training rows the posterior uses (a seeded random subset beyond it):
+    /// the kernel matrix takes 8·rows² bytes per joint being fitted.
+    pub max_rows: usize,
+    pub threads: usize,
+}
+
+impl Default for GpParams {
+    fn default() -> Self {
+        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, threads: 0 }
+    }
+}
+
 /// The parameters of one model kind.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ModelParams {
     Linear(LinearParams),
     Rbf(RbfParams),
     Svr(SvrParams),
+    Gp(GpParams),
     Tensor(ModelKind, TensorParams),
 }
 
 fn bad(model: &'static str, key: &'static str, msg: String) -> FitError {
     FitError::Param { model, key, msg }
 }
+
+/// `rank`: a whole number, or "auto" (None).
+fn rank_or_auto<'de, De: serde::Deserializer<'de>>(d: De) -> Result<Option<usize>, De::Error> {
+    struct V;
+    impl<'de> serde::de::Visitor<'de> for V {
+        type Value = Option<usize>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a rank (a whole number) or \"auto\"")
+        }
+        fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Self::Value, E> {
+            Ok(Some(v as usize))
+        }
+        fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Self::Value, E> {
+            usize::try_from(v).map(Some).map_err(|_| E::custom(format!("expected a rank ≥ 0 or \"auto\", got {v}")))
+        }
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Self::Value, E> {
+            match v {
+                "auto" => Ok(None),
+                _ => Err(E::custom(format!("expected a rank or \"auto\", got \"{v}\""))),
+            }
+        }
+        fn visit_unit<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_none<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+            Ok(None)
+        }
+        fn visit_some<D2: serde::Deserializer<'de>>(self, d: D2) -> Result<Self::Value, D2::Error> {
+            d.deserialize_any(V)
+        }
+    }
+    d.deserialize_any(V)
+}
+
+/// Core penalties an `auto` tensor model tries.
+pub const AUTO_CORE_L2: [f64; 2] = [1e-4, 1e-3];
 
 /// Largest rank per mode a tensor model accepts.
 pub const MAX_RANK: usize = 128;
@@ -156,6 +224,40 @@ impl TensorParams {
             (ModelKind::TuckerAffine, None) => [r, r, r / 3],
             _ => [r; 3],
         }
+    }
+
+    /// True when ranks are picked by validation (neither `rank` nor `ranks` given).
+    pub fn is_auto(&self, kind: ModelKind) -> bool {
+        let _ = kind;
+        self.rank.is_none() && self.ranks.is_none()
+    }
+
+    /// The ranks an `auto` model walks through, smallest first.
+    pub fn auto_ranks(kind: ModelKind) -> &'static [[usize; 3]] {
+        match kind {
+            ModelKind::Parafac => &[[20; 3], [40; 3], [60; 3], [80; 3]],
+            ModelKind::TuckerAffine => &[[10, 10, 4], [20, 20, 7], [30, 30, 10]],
+            _ => &[[10; 3], [15; 3], [20; 3], [30; 3]],
+        }
+    }
+
+    /// This model with fixed `ranks` and core penalty `l2`.
+    pub fn with(&self, kind: ModelKind, ranks: [usize; 3], l2: f64) -> TensorParams {
+        let mut p = self.clone();
+        if kind == ModelKind::Parafac {
+            p.rank = Some(ranks[0]);
+        } else {
+            p.ranks = Some(ranks);
+        }
+        p.core_l2 = Some(l2);
+        p
+    }
+
+    /// Short text of the resolved ranks and penalty, e.g. "R 10·10·10, λ 1e-3".
+    pub fn describe(&self, kind: ModelKind) -> String {
+        let r = self.mode_ranks(kind);
+        let rs = if kind == ModelKind::Parafac { r[0].to_string() } else { format!("{}·{}·{}", r[0], r[1], r[2]) };
+        format!("R {rs}, λ {:e}", self.core_l2(kind))
     }
 
     /// Resolved affine-term flags for `kind`.
@@ -213,6 +315,7 @@ impl ModelParams {
             ModelParams::Linear(_) => ModelKind::Linear,
             ModelParams::Rbf(_) => ModelKind::Rbf,
             ModelParams::Svr(_) => ModelKind::Svr,
+            ModelParams::Gp(_) => ModelKind::Gp,
             ModelParams::Tensor(k, _) => *k,
         }
     }
@@ -223,6 +326,7 @@ impl ModelParams {
             ModelKind::Linear => ModelParams::Linear(LinearParams::default()),
             ModelKind::Rbf => ModelParams::Rbf(RbfParams::default()),
             ModelKind::Svr => ModelParams::Svr(SvrParams::default()),
+            ModelKind::Gp => ModelParams::Gp(GpParams::default()),
             k => ModelParams::Tensor(k, TensorParams::default()),
         }
     }
@@ -261,6 +365,18 @@ impl ModelParams {
                 }
                 Ok(())
             }
+            ModelParams::Gp(p) => {
+                if p.hyper_rows < 10 || p.hyper_rows > 5000 {
+                    return Err(bad("gp", "hyper_rows", format!("expected 10 to 5000, got {}", p.hyper_rows)));
+                }
+                if p.iterations > 10_000 {
+                    return Err(bad("gp", "iterations", format!("expected 0 to 10000, got {}", p.iterations)));
+                }
+                if p.max_rows < 2 || p.max_rows > 20_000 {
+                    return Err(bad("gp", "max_rows", format!("expected 2 to 20000, got {}", p.max_rows)));
+                }
+                Ok(())
+            }
             ModelParams::Tensor(k, p) => p.check(*k),
         }
     }
@@ -270,6 +386,7 @@ impl ModelParams {
             ModelParams::Linear(_) => 1,
             ModelParams::Rbf(p) => p.threads,
             ModelParams::Svr(p) => p.threads,
+            ModelParams::Gp(p) => p.threads,
             ModelParams::Tensor(_, p) => p.threads,
         };
         if t == 0 {
@@ -292,6 +409,7 @@ pub struct ModelsSection {
     pub linear: LinearParams,
     pub rbf: RbfParams,
     pub svr: SvrParams,
+    pub gp: GpParams,
     pub tucker: TensorParams,
     pub parafac: TensorParams,
     pub tucker_shared: TensorParams,
@@ -306,6 +424,7 @@ impl Default for ModelsSection {
             linear: LinearParams::default(),
             rbf: RbfParams::default(),
             svr: SvrParams::default(),
+            gp: GpParams::default(),
             tucker: TensorParams::default(),
             parafac: TensorParams::default(),
             tucker_shared: TensorParams::default(),
@@ -320,6 +439,7 @@ impl ModelsSection {
             ModelKind::Linear => ModelParams::Linear(self.linear.clone()),
             ModelKind::Rbf => ModelParams::Rbf(self.rbf.clone()),
             ModelKind::Svr => ModelParams::Svr(self.svr.clone()),
+            ModelKind::Gp => ModelParams::Gp(self.gp.clone()),
             ModelKind::Tucker => ModelParams::Tensor(kind, self.tucker.clone()),
             ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
             ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),

@@ -116,6 +116,7 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     let mut order: Vec<usize> = (0..n).collect();
     let mut stop = EarlyStop::new(&model.params, p.patience);
     let mut pred_v = vec![0.0; yv.len()];
+    let mut drops = 0;
     for epoch in 1..=p.max_epochs {
         order.shuffle(&mut rng);
         let mut loss_sum = 0.0;
@@ -164,7 +165,12 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
             });
         }
         if done {
-            break;
+            if drops == p.lr_drops {
+                break;
+            }
+            drops += 1;
+            stop.restart(&mut model.params);
+            adam.lr *= 0.5;
         }
     }
     model.params = stop.into_best();

@@ -1,0 +1,571 @@
+//! Exact Gaussian-process regression (Rasmussen & Williams 2006, ch. 2 and 5),
+//! one GP per joint on the 21 standardised inputs and standardised targets:
+//! k(x, x') = σ_f² exp(−½ Σ_d (x_d − x'_d)² / ℓ_d²) (ARD squared exponential)
+//! plus noise σ_n² on the diagonal, zero prior mean.
+//!
+//! Hyperparameters (21 length scales, σ_f, σ_n per joint) maximise the log
+//! marginal likelihood on a seeded random subset of the training rows
+//! (`hyper_rows`; the likelihood's gradient needs K⁻¹, cubic in the rows),
+//! optimised in log space with iRprop⁻ (Igel & Hüsken 2000), which needs no
+//! line search. The posterior mean then uses every training row (up to
+//! `max_rows`, a seeded random subset beyond that): α = K⁻¹ y from a blocked
+//! Cholesky factorisation whose trailing updates are GEMMs.
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::params::GpParams;
+use super::{parallel_map, FitData, FitError};
+use crate::data::NIN;
+use crate::data::NJ;
+
+/// One joint's GP: hyperparameters and the weights α of the posterior mean.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GpJoint {
+    /// 1 / ℓ_d² per input.
+    pub inv_l2: [f64; NIN],
+    /// Signal variance σ_f².
+    pub sf2: f64,
+    /// Noise variance σ_n².
+    pub sn2: f64,
+    /// α = (K + σ_n² I)⁻¹ y over the stored inputs.
+    pub alpha: Vec<f64>,
+    /// Log marginal likelihood per row on the hyperparameter subset.
+    pub lml_per_row: f64,
+}
+
+/// Seven joint GPs over one set of stored (standardised) training inputs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gp {
+    /// n × 21 standardised training inputs.
+    pub x: Vec<f64>,
+    pub joints: Vec<GpJoint>,
+}
+
+impl Gp {
+    /// Checks arrays read from a file.
+    pub fn from_parts(x: Vec<f64>, joints: Vec<GpJoint>) -> Option<Gp> {
+        let n = x.len() / NIN;
+        let ok = !x.is_empty()
+            && x.len() % NIN == 0
+            && joints.len() == NJ
+            && x.iter().all(|v| v.is_finite())
+            && joints.iter().all(|j| {
+                j.alpha.len() == n
+                    && j.alpha.iter().all(|v| v.is_finite())
+                    && j.inv_l2.iter().all(|v| v.is_finite() && *v >= 0.0)
+                    && j.sf2.is_finite()
+                    && j.sf2 > 0.0
+                    && j.sn2.is_finite()
+                    && j.sn2 > 0.0
+            });
+        ok.then_some(Gp { x, joints })
+    }
+
+    /// Number of stored training rows.
+    pub fn n(&self) -> usize {
+        self.x.len() / NIN
+    }
+
+    /// Standardised outputs for one standardised row (no allocation).
+    pub fn predict_row(&self, xs: &[f64], out: &mut [f64]) {
+        for (j, g) in self.joints.iter().enumerate() {
+            let mut s = 0.0;
+            for (xi, a) in self.x.chunks_exact(NIN).zip(&g.alpha) {
+                let mut d = 0.0;
+                for t in 0..NIN {
+                    let e = xs[t] - xi[t];
+                    d += e * e * g.inv_l2[t];
+                }
+                s += a * (-0.5 * d).exp();
+            }
+            out[j] = g.sf2 * s;
+        }
+    }
+}
+
+/// Fits the seven joint GPs on the training rows of `data` (the validation rows are not used).
+pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp, FitError> {
+    let n = data.n();
+    if n < 2 {
+        return Err(FitError::Data { model: "gp", msg: format!("{n} training rows; a GP needs at least 2") });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut rows: Vec<usize> = (0..n).collect();
+    rows.shuffle(&mut rng);
+    let keep = if n > p.max_rows { &rows[..p.max_rows] } else { &rows[..] };
+    let mut keep = keep.to_vec();
+    keep.sort_unstable();
+    let hyper: Vec<usize> = rows[..p.hyper_rows.min(n)].to_vec();
+    let pack = |idx: &[usize]| idx.iter().flat_map(|&i| data.x[i * NIN..(i + 1) * NIN].iter().copied()).collect();
+    let x: Vec<f64> = pack(&keep);
+    let xh: Vec<f64> = pack(&hyper);
+    let joints = parallel_map(NJ, threads, &|j| {
+        let yh: Vec<f64> = hyper.iter().map(|&i| data.y[i * NJ + j]).collect();
+        let theta = optimise(&xh, &yh, p.iterations)
+            .ok_or_else(|| format!("joint {}: the marginal likelihood could not be evaluated", j + 1))?;
+        let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
+        let h = Hyper::from_theta(&theta.0);
+        let (alpha, _) = posterior(&x, &y, &h).ok_or_else(|| {
+            format!(
+                "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
+                j + 1,
+                keep.len()
+            )
+        })?;
+        Ok::<_, String>(GpJoint { inv_l2: h.inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 })
+    });
+    let joints =
+        joints.into_iter().collect::<Result<Vec<_>, _>>().map_err(|msg| FitError::Data { model: "gp", msg })?;
+    Ok(Gp { x, joints })
+}
+
+/// θ = [log ℓ_1 … log ℓ_21, log σ_f, log σ_n].
+const NT: usize = NIN + 2;
+/// Bounds of θ (log space): length scales 0.05 … 1000, σ_f 1e-3 … 1e2, σ_n 1e-3 … 10.
+const LO: [f64; 3] = [-3.0, -6.9, -6.9];
+const HI: [f64; 3] = [6.9, 4.6, 2.3];
+
+#[derive(Clone, Copy)]
+struct Hyper {
+    inv_l2: [f64; NIN],
+    sf2: f64,
+    sn2: f64,
+}
+
+impl Hyper {
+    fn from_theta(t: &[f64; NT]) -> Hyper {
+        Hyper {
+            inv_l2: std::array::from_fn(|d| (-2.0 * t[d]).exp()),
+            sf2: (2.0 * t[NIN]).exp(),
+            sn2: (2.0 * t[NIN + 1]).exp(),
+        }
+    }
+}
+
+fn clamp_theta(t: &mut [f64; NT]) {
+    for (d, v) in t.iter_mut().enumerate() {
+        let b = if d < NIN { 0 } else { d - NIN + 1 };
+        *v = v.clamp(LO[b], HI[b]);
+    }
+}
+
+/// Noise-free kernel matrix (row-major m × m, full) of the rows `x`.
+fn kernel_matrix(x: &[f64], h: &Hyper) -> Vec<f64> {
+    let m = x.len() / NIN;
+    let mut k = vec![0.0; m * m];
+    for i in 0..m {
+        let xi = &x[i * NIN..(i + 1) * NIN];
+        for j in 0..=i {
+            let xj = &x[j * NIN..(j + 1) * NIN];
+            let mut d = 0.0;
+            for t in 0..NIN {
+                let e = xi[t] - xj[t];
+                d += e * e * h.inv_l2[t];
+            }
+            let v = h.sf2 * (-0.5 * d).exp();
+            k[i * m + j] = v;
+            k[j * m + i] = v;
+        }
+    }
+    k
+}
+
+/// α = (K + σ_n² I)⁻¹ y and the factor L (lower triangle of the returned
+/// matrix). A jitter grows from 1e-8 σ_f² until the factorisation succeeds.
+fn posterior(x: &[f64], y: &[f64], h: &Hyper) -> Option<(Vec<f64>, Vec<f64>)> {
+    let m = y.len();
+    let k0 = kernel_matrix(x, h);
+    let mut jitter = 0.0;
+    for _ in 0..6 {
+        let mut a = k0.clone();
+        for i in 0..m {
+            a[i * m + i] += h.sn2 + jitter;
+        }
+        if cholesky(&mut a, m).is_ok() {
+            let mut alpha = y.to_vec();
+            solve_lower(&a, m, &mut alpha);
+            solve_upper_t(&a, m, &mut alpha);
+            return Some((alpha, a));
+        }
+        jitter = if jitter == 0.0 { 1e-8 * h.sf2 } else { jitter * 100.0 };
+    }
+    None
+}
+
+/// Negative log marginal likelihood per row and its gradient in θ.
+fn nlml(x: &[f64], y: &[f64], t: &[f64; NT]) -> Option<(f64, [f64; NT])> {
+    let m = y.len();
+    let h = Hyper::from_theta(t);
+    let (alpha, l) = posterior(x, y, &h)?;
+    let logdet: f64 = (0..m).map(|i| l[i * m + i].ln()).sum();
+    let fit: f64 = y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
+    let value = (0.5 * fit + logdet + 0.5 * m as f64 * (2.0 * std::f64::consts::PI).ln()) / m as f64;
+    let kinv = inverse_from_cholesky(&l, m);
+    // W = ααᵀ − K⁻¹; ∂(−log p)/∂θ = −½ tr(W ∂K/∂θ)
+    let mut g = [0.0; NT];
+    for i in 0..m {
+        let xi = &x[i * NIN..(i + 1) * NIN];
+        for j in 0..i {
+            let xj = &x[j * NIN..(j + 1) * NIN];
+            let w = alpha[i] * alpha[j] - kinv[i * m + j];
+            let mut e2 = [0.0; NIN];
+            let mut d = 0.0;
+            for t in 0..NIN {
+                let e = xi[t] - xj[t];
+                e2[t] = e * e * h.inv_l2[t];
+                d += e2[t];
+            }
+            let kij = h.sf2 * (-0.5 * d).exp();
+            // off-diagonal pairs count twice (symmetry)
+            let wk = 2.0 * w * kij;
+            for t in 0..NIN {
+                g[t] += wk * e2[t];
+            }
+            g[NIN] += 2.0 * wk;
+        }
+        let w = alpha[i] * alpha[i] - kinv[i * m + i];
+        g[NIN] += 2.0 * w * h.sf2;
+        g[NIN + 1] += 2.0 * w * h.sn2;
+    }
+    for v in &mut g {
+        *v *= -0.5 / m as f64;
+    }
+    Some((value, g))
+}
+
+/// The marginal likelihood is maximised on growing nested subsets of the
+/// hyperparameter rows: a quarter (`iterations` steps), a half and all of them
+/// (a quarter of the steps each, warm-started), so most steps are cheap.
+fn optimise(x: &[f64], y: &[f64], iterations: usize) -> Option<([f64; NT], f64)> {
+    let m = y.len();
+    let mut t = [0.0; NT];
+    for v in t.iter_mut().take(NIN) {
+        *v = 0.5 * (NIN as f64).ln();
+    }
+    t[NIN] = 0.0;
+    t[NIN + 1] = (0.1f64).ln();
+    let mut best = (t, f64::NAN);
+    for (frac, iters, step0) in [(4, iterations, 0.1), (2, iterations / 4, 0.05), (1, iterations / 4, 0.05)] {
+        let ms = (m / frac).max(2.min(m));
+        if frac > 1 && ms < 50 {
+            continue;
+        }
+        best = rprop(&x[..ms * NIN], &y[..ms], best.0, iters, step0)?;
+    }
+    Some((best.0, -best.1))
+}
+
+/// iRprop⁻ on θ from `t` with initial steps `step0` (log units); returns the
+/// best θ seen and its negative log marginal likelihood per row.
+fn rprop(x: &[f64], y: &[f64], mut t: [f64; NT], iterations: usize, step0: f64) -> Option<([f64; NT], f64)> {
+    let (mut f, mut g) = nlml(x, y, &t)?;
+    let mut best = (t, f);
+    let mut step = [step0; NT];
+    let mut g_prev = [0.0; NT];
+    for _ in 0..iterations {
+        for d in 0..NT {
+            let s = g[d] * g_prev[d];
+            if s > 0.0 {
+                step[d] = (step[d] * 1.2).min(1.0);
+            } else if s < 0.0 {
+                step[d] = (step[d] * 0.5).max(1e-6);
+                g[d] = 0.0;
+            }
+            t[d] -= step[d] * g[d].signum() * (g[d] != 0.0) as u8 as f64;
+        }
+        clamp_theta(&mut t);
+        g_prev = g;
+        match nlml(x, y, &t) {
+            Some((fv, gv)) => {
+                f = fv;
+                g = gv;
+            }
+            None => {
+                // not positive definite at this θ: go back to the best and shrink every step
+                t = best.0;
+                step.iter_mut().for_each(|s| *s *= 0.5);
+                g_prev = [0.0; NT];
+                let (fv, gv) = nlml(x, y, &t)?;
+                f = fv;
+                g = gv;
+            }
+        }
+        if f < best.1 {
+            best = (t, f);
+        }
+    }
+    Some(best)
+}
+
+/// Rows of the diagonal blocks of [`cholesky`].
+const NB: usize = 64;
+
+/// In-place Cholesky factorisation A = L·Lᵀ of a row-major n × n symmetric
+/// positive definite matrix: L is left in the lower triangle (the upper
+/// triangle is overwritten with scratch). Right-looking and blocked: the
+/// trailing update of each block column is one GEMM per block row.
+/// Err(i) if the leading minor of order i + 1 is not positive definite.
+pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
+    assert!(a.len() >= n * n, "cholesky: buffer too small");
+    let mut panel = Vec::new();
+    for k0 in (0..n).step_by(NB) {
+        let kb = NB.min(n - k0);
+        // factor the diagonal block (already updated by the earlier block columns)
+        for j in k0..k0 + kb {
+            for i in j..k0 + kb {
+                let mut s = a[i * n + j];
+                for p in k0..j {
+                    s -= a[i * n + p] * a[j * n + p];
+                }
+                if i == j {
+                    if !(s > 0.0 && s.is_finite()) {
+                        return Err(j);
+                    }
+                    a[j * n + j] = s.sqrt();
+                } else {
+                    a[i * n + j] = s / a[j * n + j];
+                }
+            }
+        }
+        // the panel below it: L_ik = (A_ik − Σ L_ip L_kp) / L_kk, row by row
+        for i in k0 + kb..n {
+            for j in k0..k0 + kb {
+                let mut s = a[i * n + j];
+                for p in k0..j {
+                    s -= a[i * n + p] * a[j * n + p];
+                }
+                a[i * n + j] = s / a[j * n + j];
+            }
+        }
+        // trailing update A_22 −= P·Pᵀ (lower block triangle only)
+        let r0 = k0 + kb;
+        let mrows = n - r0;
+        if mrows == 0 {
+            break;
+        }
+        panel.clear();
+        for i in r0..n {
+            panel.extend_from_slice(&a[i * n + k0..i * n + k0 + kb]);
+        }
+        for ib in (0..mrows).step_by(4 * NB) {
+            let mb = (4 * NB).min(mrows - ib);
+            let cols = ib + mb;
+            let c = &mut a[(r0 + ib) * n + r0..];
+            assert!(c.len() >= (mb - 1) * n + cols, "cholesky: update block");
+            // SAFETY: A is the panel rows ib..ib+mb (mb × kb, row stride kb), B is
+            // Pᵀ for panel rows 0..cols (read with strides 1, kb: B[p][j] = P[j][p]),
+            // C is the mb × cols block of `a` at (r0 + ib, r0) with row stride n,
+            // inside `c` (length checked above); panel and a do not alias.
+            unsafe {
+                matrixmultiply::dgemm(
+                    mb,
+                    kb,
+                    cols,
+                    -1.0,
+                    panel.as_ptr().add(ib * kb),
+                    kb as isize,
+                    1,
+                    panel.as_ptr(),
+                    1,
+                    kb as isize,
+                    1.0,
+                    c.as_mut_ptr(),
+                    n as isize,
+                    1,
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Solves L·z = b in place (L in the lower triangle of `l`).
+pub fn solve_lower(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let row = &l[i * n..i * n + i];
+        let s: f64 = row.iter().zip(&b[..i]).map(|(a, c)| a * c).sum();
+        b[i] = (b[i] - s) / l[i * n + i];
+    }
+}
+
+/// Solves Lᵀ·z = b in place (L in the lower triangle of `l`).
+pub fn solve_upper_t(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in (0..n).rev() {
+        b[i] /= l[i * n + i];
+        let bi = b[i];
+        for (bk, lk) in b[..i].iter_mut().zip(&l[i * n..i * n + i]) {
+            *bk -= lk * bi;
+        }
+    }
+}
+
+/// K⁻¹ = L⁻ᵀ·L⁻¹ (full, row-major) from the factor in the lower triangle of `l`.
+fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
+    // Y = L⁻¹ (lower triangular) by block rows I = [i0, i1):
+    // Y[I, ..i0] = −L_II⁻¹ · (L[I, ..i0] · Y[..i0, ..i0]) (one GEMM), Y[I, I] = L_II⁻¹,
+    // the L_II⁻¹ applied by forward substitution over the block's rows
+    let mut y = vec![0.0; n * n];
+    let mut tmp = Vec::new();
+    for i0 in (0..n).step_by(NB) {
+        let i1 = (i0 + NB).min(n);
+        let nb = i1 - i0;
+        tmp.clear();
+        tmp.resize(nb * i0, 0.0);
+        if i0 > 0 {
+            assert!(l.len() >= (i1 - 1) * n + i0 && y.len() >= (i0 - 1) * n + i0, "inverse rows");
+            // SAFETY: A = L[i0..i1, ..i0] (row stride n) and B = Y[..i0, ..i0] (row stride n)
+            // lie inside `l` and `y` (checked); C = tmp (nb × i0, row stride i0) is its own buffer.
+            unsafe {
+                matrixmultiply::dgemm(
+                    nb,
+                    i0,
+                    i0,
+                    1.0,
+                    l.as_ptr().add(i0 * n),
+                    n as isize,
+                    1,
+                    y.as_ptr(),
+                    n as isize,
+                    1,
+                    0.0,
+                    tmp.as_mut_ptr(),
+                    i0 as isize,
+                    1,
+                );
+            }
+        }
+        for r in 0..nb {
+            let i = i0 + r;
+            let (done, rest) = y.split_at_mut(i * n);
+            let yi = &mut rest[..i1];
+            for (v, t) in yi[..i0].iter_mut().zip(&tmp[r * i0..(r + 1) * i0]) {
+                *v = -t;
+            }
+            yi[i] = 1.0;
+            for p in 0..r {
+                let c = l[i * n + i0 + p];
+                let yp = &done[(i0 + p) * n..(i0 + p) * n + i1];
+                for (a, b) in yi.iter_mut().zip(yp) {
+                    *a -= c * b;
+                }
+            }
+            let d = l[i * n + i];
+            yi.iter_mut().for_each(|v| *v /= d);
+        }
+    }
+    // lower triangle of YᵀY by block rows: (YᵀY)_ij = Σ_{k ≥ i} Y_ki Y_kj for j ≤ i
+    // (Y_ki = 0 for k < i), so block row [i0, i1) is Y[i0.., i0..i1]ᵀ · Y[i0.., ..i1]
+    let mut out = vec![0.0; n * n];
+    for i0 in (0..n).step_by(NB) {
+        let i1 = (i0 + NB).min(n);
+        let c = &mut out[i0 * n..];
+        assert!(y.len() >= (n - 1) * n + i1 && c.len() >= (i1 - i0 - 1) * n + i1, "inverse block");
+        // SAFETY: A = Y[i0.., i0..i1]ᵀ read at (r, k) → y[(i0 + k)·n + i0 + r] with
+        // r < i1 − i0, k < n − i0; B = Y[i0.., ..i1] read at (k, j) → y[(i0 + k)·n + j],
+        // j < i1; both inside `y` (checked); C rows i0..i1, columns ..i1 of `out`, row
+        // stride n, inside `c` (checked); `out` and `y` are distinct.
+        unsafe {
+            matrixmultiply::dgemm(
+                i1 - i0,
+                n - i0,
+                i1,
+                1.0,
+                y.as_ptr().add(i0 * n + i0),
+                1,
+                n as isize,
+                y.as_ptr().add(i0 * n),
+                n as isize,
+                1,
+                0.0,
+                c.as_mut_ptr(),
+                n as isize,
+                1,
+            );
+        }
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            out[i * n + j] = out[j * n + i];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spd(n: usize) -> Vec<f64> {
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                let d = (i as f64 - j as f64) / 7.0;
+                a[i * n + j] = (-d * d).exp();
+            }
+            a[i * n + i] += 0.5;
+        }
+        a
+    }
+
+    #[test]
+    fn blocked_cholesky_matches_nalgebra_and_solves() {
+        for n in [1, 5, 64, 65, 200, 333] {
+            let a = spd(n);
+            let mut l = a.clone();
+            cholesky(&mut l, n).unwrap();
+            let na = nalgebra::Cholesky::new(nalgebra::DMatrix::from_row_slice(n, n, &a)).unwrap();
+            let nl = na.l();
+            for i in 0..n {
+                for j in 0..=i {
+                    assert!((l[i * n + j] - nl[(i, j)]).abs() < 1e-10, "n {n} ({i},{j})");
+                }
+            }
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+            let mut x = b.clone();
+            solve_lower(&l, n, &mut x);
+            solve_upper_t(&l, n, &mut x);
+            for i in 0..n {
+                let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
+                assert!((ax - b[i]).abs() < 1e-9, "n {n} row {i}: {ax} vs {}", b[i]);
+            }
+            let inv = inverse_from_cholesky(&l, n);
+            for i in 0..n {
+                for j in 0..n {
+                    let v: f64 = (0..n).map(|k| a[i * n + k] * inv[k * n + j]).sum();
+                    assert!((v - (i == j) as u8 as f64).abs() < 1e-8, "n {n} inverse ({i},{j}) {v}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_reports_an_indefinite_matrix() {
+        let mut a = vec![1.0, 2.0, 2.0, 1.0];
+        assert_eq!(cholesky(&mut a, 2), Err(1));
+    }
+
+    #[test]
+    fn likelihood_gradient_matches_finite_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        use rand::Rng;
+        let m = 40;
+        let x: Vec<f64> = (0..m * NIN).map(|_| rng.random_range(-1.5..1.5)).collect();
+        let y: Vec<f64> = (0..m).map(|i| (x[i * NIN] * 2.0).sin() + 0.3 * x[i * NIN + 5]).collect();
+        let mut t = [0.3; NT];
+        t[NIN] = 0.1;
+        t[NIN + 1] = -1.5;
+        t[4] = -0.4;
+        let (_, g) = nlml(&x, &y, &t).unwrap();
+        for d in 0..NT {
+            let h = 1e-5;
+            let mut tp = t;
+            tp[d] += h;
+            let mut tm = t;
+            tm[d] -= h;
+            let fd = (nlml(&x, &y, &tp).unwrap().0 - nlml(&x, &y, &tm).unwrap().0) / (2.0 * h);
+            assert!((fd - g[d]).abs() < 1e-6 + 1e-4 * fd.abs(), "θ_{d}: analytic {} vs numeric {fd}", g[d]);
+        }
+    }
+}
