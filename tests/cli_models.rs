@@ -86,6 +86,19 @@ fn bad_model_inputs_give_exit_code_2() {
         &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "s.toml", "--out", "m"]),
         &["models.tucker.rank", "line 2", "s.toml"],
     );
+    std::fs::write(d.path().join("u.toml"), "[models.tucker]\nrank = \"big\"\n").unwrap();
+    fails_with(
+        &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "u.toml", "--out", "m"]),
+        &["models.tucker.rank", "line 2", "auto", "big"],
+    );
+    fails_with(
+        &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--rank", "many", "--out", "m"]),
+        &["many", "auto"],
+    );
+    fails_with(
+        &run(d.path(), &["sarcos", "--data", data, "--models", "linear,gpp", "--out", "s"]),
+        &["gpp", "gp", "tucker_affine"],
+    );
     std::fs::write(d.path().join("t.toml"), "[models.tucker]\nrnak = 3\n").unwrap();
     fails_with(
         &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--scenario", "t.toml", "--out", "m"]),

@@ -90,6 +90,7 @@ fn every_kind_small() -> Vec<ModelParams> {
         ModelParams::Tensor(ModelKind::Parafac, small_tensor(3, 6)),
         ModelParams::Tensor(ModelKind::TuckerShared, small_tensor(3, 5)),
         ModelParams::Tensor(ModelKind::TuckerAffine, small_tensor(3, 6)),
+        ModelParams::Tensor(ModelKind::Tucker, TensorParams { ensemble: 3, ..small_tensor(2, 4) }),
     ]
 }
 
@@ -280,4 +281,26 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
     let used = j.inv_l2[0].min(j.inv_l2[8]);
     let unused = (0..NIN).filter(|&d| d != 0 && d != 8).map(|d| j.inv_l2[d]).fold(0.0, f64::max);
     assert!(used > 10.0 * unused, "1/ℓ²: {:?}", j.inv_l2);
+}
+
+#[test]
+fn an_ensemble_predicts_the_average_of_its_members() {
+    let (ds, fd) = small_data();
+    let one = |seed: u64| {
+        FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, small_tensor(2, 4)), &fd, seed, None).unwrap()
+    };
+    let ens = FittedModel::fit(
+        &ModelParams::Tensor(ModelKind::Tucker, TensorParams { ensemble: 2, ..small_tensor(2, 4) }),
+        &fd,
+        9,
+        None,
+    )
+    .unwrap();
+    let (a, b) = (one(9), one(harness::learn::model::member_seed(9, 1)));
+    assert_ne!(a.predict_dataset(&ds)[..7], b.predict_dataset(&ds)[..7], "members differ");
+    let (pa, pb, pe) = (a.predict_dataset(&ds), b.predict_dataset(&ds), ens.predict_dataset(&ds));
+    for i in 0..pe.len() {
+        assert!((pe[i] - 0.5 * (pa[i] + pb[i])).abs() < 1e-9 * (1.0 + pe[i].abs()), "row {} joint {}", i / NJ, i % NJ);
+    }
+    assert_eq!(ens.n_params(), a.n_params() + b.n_params());
 }

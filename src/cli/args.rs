@@ -260,6 +260,9 @@ pub struct HyperArgs {
     /// Step-size halvings on a validation plateau before stopping (tensor models).
     #[arg(long)]
     pub lr_drops: Option<usize>,
+    /// Members of a seed ensemble, predictions averaged (tensor models).
+    #[arg(long)]
+    pub ensemble: Option<usize>,
     /// identity (the paper) or spread (tensor models).
     #[arg(long)]
     pub width_init: Option<String>,
@@ -357,6 +360,7 @@ impl HyperArgs {
                 set(&mut p.batch_size, self.batch_size);
                 set(&mut p.patience, self.patience);
                 set(&mut p.lr_drops, self.lr_drops);
+                set(&mut p.ensemble, self.ensemble);
                 if self.core_l2.is_some() {
                     p.core_l2 = self.core_l2;
                 }

@@ -34,7 +34,8 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
         let fd = FitData::new(&ds, &sp.train, &sp.val);
         let rank30 = ModelParams::Tensor(
             ModelKind::Tucker,
-            crate::learn::params::TensorParams { rank: Some(30), ..Default::default() },
+            // the paper's training: plain early stopping, no step-size drops
+            crate::learn::params::TensorParams { rank: Some(30), lr_drops: 0, ..Default::default() },
         );
         if all || what == "fit" {
             // one warm-up fit, then 3 timed ones (the same seed: the same work each time)
@@ -50,7 +51,7 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
             }
             let st = Stats::of(times);
             println!(
-                "fit tucker (rank 30, all 7 joints) on {} training rows ({} validation), 3 runs after a warm-up: {}",
+                "fit tucker (rank 30, λ 0, no step-size drops: the paper's; all 7 joints) on {} training rows ({} validation), 3 runs after a warm-up: {}",
                 fd.n(),
                 fd.nv(),
                 st.show("s", 1.0)

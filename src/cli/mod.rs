@@ -143,3 +143,19 @@ pub(crate) fn prepare_output(out: &Path, force: bool) -> Result<()> {
     drop(data::temp_beside(out).map_err(|m| anyhow::anyhow!("cannot write output: {m}: {}", out.display()))?);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn all_stands_for_every_kind_once_in_table_order() {
+        let k = parse_kinds(&["svr".into(), " all".into()]).unwrap();
+        assert_eq!(k[0], ModelKind::Svr);
+        assert_eq!(k.len(), ModelKind::ALL.len());
+        for kind in ModelKind::ALL {
+            assert!(k.contains(&kind), "{kind}");
+        }
+        assert!(k.contains(&ModelKind::Gp));
+        assert!(parse_kinds(&["tucker".into(), "bogus".into()]).is_err());
+    }
+}

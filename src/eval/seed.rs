@@ -192,6 +192,9 @@ pub fn run_seed(
         let m = FittedModel::fit(&plan.models.params(l.kind), if l.residual { &fd_res } else { &fd }, seed, progress)
             .with_context(|| format!("fitting {name} (seed {seed})"))?;
         timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
+        if let Some(p) = m.picked() {
+            stage(quiet, seed, &format!("{name}: picked by validation {p}"));
+        }
         let mut pred = m.predict_dataset(&test);
         if l.residual {
             for (p, r) in pred.iter_mut().zip(&rb_test) {

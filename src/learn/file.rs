@@ -149,13 +149,8 @@ fn get_tensor(r: &mut R) -> Result<TensorModel, String> {
         .ok_or_else(|| "tensor model arrays do not match its ranks".into())
 }
 
-/// Serialises a fitted model into the file format.
-pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
-    let mut p = W::default();
-    p.str(&params_json(&m.params));
-    p.u64(m.seed);
-    p.f64s(&m.std.to_vec());
-    match &m.inner {
+fn put_inner(p: &mut W, inner: &Inner) {
+    match inner {
         Inner::Linear(l) => {
             p.f64s(&l.w);
             p.f64s(&l.b);
@@ -176,10 +171,10 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
         Inner::PerJoint(ms) => {
             p.u64(ms.len() as u64);
             for t in ms {
-                put_tensor(&mut p, t);
+                put_tensor(p, t);
             }
         }
-        Inner::Shared(t) => put_tensor(&mut p, t),
+        Inner::Shared(t) => put_tensor(p, t),
         Inner::Gp(g) => {
             p.f64s(&g.x);
             p.u64(g.joints.len() as u64);
@@ -189,7 +184,38 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
                 p.f64s(&j.alpha);
             }
         }
+        Inner::Ensemble(ms) => {
+            // members one after another, each in its kind's layout (the count is `ensemble` in the parameters)
+            for m in ms {
+                put_inner(p, m);
+            }
+        }
     }
+}
+
+/// One tensor model of `kind` (7 per-joint models, or one shared-basis model).
+fn get_tensor_inner(kind: ModelKind, r: &mut R) -> Result<Inner, String> {
+    if kind == ModelKind::TuckerShared {
+        return Ok(Inner::Shared(get_tensor(r)?));
+    }
+    let n = r.u64()? as usize;
+    if n != NJ {
+        return Err(format!("{n} per-joint models, expected {NJ}"));
+    }
+    let ms = (0..NJ).map(|_| get_tensor(r)).collect::<Result<Vec<_>, _>>()?;
+    if ms.iter().any(|m| m.n_out != 1) {
+        return Err("per-joint models must have one output".into());
+    }
+    Ok(Inner::PerJoint(ms))
+}
+
+/// Serialises a fitted model into the file format.
+pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
+    let mut p = W::default();
+    p.str(&params_json(&m.params));
+    p.u64(m.seed);
+    p.f64s(&m.std.to_vec());
+    put_inner(&mut p, &m.inner);
     let mut out = Vec::with_capacity(p.0.len() + 64);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -323,17 +349,20 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
                 }
                 Inner::Gp(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?)
             }
-            ModelKind::TuckerShared => Inner::Shared(get_tensor(&mut r)?),
-            ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine => {
-                let n = r.u64()? as usize;
-                if n != NJ {
-                    return Err(format!("{n} per-joint models, expected {NJ}"));
+            ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine | ModelKind::TuckerShared => {
+                let k = match &params {
+                    ModelParams::Tensor(_, tp) => tp.ensemble,
+                    _ => 1,
+                };
+                if k == 0 || k > 64 {
+                    return Err(format!("ensemble of {k} members, expected 1 to 64"));
                 }
-                let ms = (0..NJ).map(|_| get_tensor(&mut r)).collect::<Result<Vec<_>, _>>()?;
-                if ms.iter().any(|m| m.n_out != 1) {
-                    return Err("per-joint models must have one output".into());
+                let mut members = (0..k).map(|_| get_tensor_inner(kind, &mut r)).collect::<Result<Vec<_>, _>>()?;
+                if k == 1 {
+                    members.pop().expect("one member")
+                } else {
+                    Inner::Ensemble(members)
                 }
-                Inner::PerJoint(ms)
             }
         })
     })()

@@ -89,6 +89,80 @@ pub enum Inner {
     PerJoint(Vec<TensorModel>),
     /// One tensor model with 7 outputs sharing the kernels.
     Shared(TensorModel),
+    /// The average of tensor models fitted with different seeds (`ensemble` > 1).
+    Ensemble(Vec<Inner>),
+}
+
+impl Inner {
+    /// Standardised outputs for one standardised row (no allocation).
+    #[inline]
+    pub fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
+        match self {
+            Inner::Linear(m) => m.predict_row(xs, z),
+            Inner::Rbf(m) => m.predict_row(xs, z),
+            Inner::Svr(ms) => {
+                for (j, m) in ms.iter().enumerate() {
+                    z[j] = m.predict(xs);
+                }
+            }
+            Inner::PerJoint(ms) => {
+                for (j, m) in ms.iter().enumerate() {
+                    m.predict_row(xs, &mut z[j..j + 1]);
+                }
+            }
+            Inner::Shared(m) => m.predict_row(xs, z),
+            Inner::Gp(m) => m.predict_row(xs, z),
+            Inner::Ensemble(ms) => {
+                let mut sum = [0.0; NJ];
+                let mut zm = [0.0; NJ];
+                for m in ms {
+                    m.predict_row(xs, &mut zm);
+                    for j in 0..NJ {
+                        sum[j] += zm[j];
+                    }
+                }
+                let k = ms.len() as f64;
+                for j in 0..NJ {
+                    z[j] = sum[j] / k;
+                }
+            }
+        }
+    }
+
+    /// Standardised outputs (n × 7) for n standardised rows, batched where a model has a batched path.
+    pub fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        let n = xs.len() / NIN;
+        match self {
+            Inner::Rbf(m) => m.predict_rows(xs, z),
+            Inner::Shared(m) => m.predict_rows(xs, z),
+            Inner::PerJoint(ms) => {
+                let mut col = vec![0.0; n];
+                for (j, m) in ms.iter().enumerate() {
+                    m.predict_rows(xs, &mut col);
+                    for i in 0..n {
+                        z[i * NJ + j] = col[i];
+                    }
+                }
+            }
+            Inner::Ensemble(ms) => {
+                let mut sum = vec![0.0; n * NJ];
+                let mut zm = vec![0.0; n * NJ];
+                for m in ms {
+                    m.predict_rows(xs, &mut zm);
+                    sum.iter_mut().zip(&zm).for_each(|(a, b)| *a += b);
+                }
+                let k = ms.len() as f64;
+                z.iter_mut().zip(&sum).for_each(|(a, b)| *a = b / k);
+            }
+            _ => {
+                let mut zr = [0.0; NJ];
+                for i in 0..n {
+                    self.predict_row(&xs[i * NIN..(i + 1) * NIN], &mut zr);
+                    z[i * NJ..(i + 1) * NJ].copy_from_slice(&zr);
+                }
+            }
+        }
+    }
 }
 
 /// A fitted model: raw inputs (q, qd, qdd) → raw torques.
@@ -127,19 +201,7 @@ fn validation_nmse(inner: &Inner, data: &FitData) -> f64 {
         return f64::INFINITY;
     }
     let mut z = vec![0.0; nv * NJ];
-    match inner {
-        Inner::Shared(m) => m.predict_rows(&data.xv, &mut z),
-        Inner::PerJoint(ms) => {
-            let mut col = vec![0.0; nv];
-            for (j, m) in ms.iter().enumerate() {
-                m.predict_rows(&data.xv, &mut col);
-                for i in 0..nv {
-                    z[i * NJ + j] = col[i];
-                }
-            }
-        }
-        _ => unreachable!("tensor models only"),
-    }
+    inner.predict_rows(&data.xv, &mut z);
     100.0 * super::mse(&z, &data.yv)
 }
 
@@ -186,6 +248,32 @@ fn auto_fit(
     let label = cand.describe(kind);
     let picked = tried.iter().position(|c| c.label == label).expect("tried");
     Ok((cand, inner, Selection { candidates: tried, picked }))
+}
+
+/// Seed of ensemble member `e` (member 0 is the model's own seed).
+pub fn member_seed(seed: u64, e: usize) -> u64 {
+    seed.wrapping_add(7919 * e as u64)
+}
+
+/// With `ensemble` K > 1: fits members 1..K with their own seeds next to `first`
+/// and returns their average; else `first`.
+fn ensemble(
+    kind: ModelKind,
+    p: &TensorParams,
+    first: Inner,
+    data: &FitData,
+    seed: u64,
+    threads: usize,
+    progress: Option<ProgressFn>,
+) -> Result<Inner, FitError> {
+    if p.ensemble <= 1 {
+        return Ok(first);
+    }
+    let mut members = vec![first];
+    for e in 1..p.ensemble {
+        members.push(fit_tensor(kind, p, data, member_seed(seed, e), threads, progress)?);
+    }
+    Ok(Inner::Ensemble(members))
 }
 
 /// The joint indices, as output lists of the tensor fits.
@@ -249,8 +337,9 @@ impl FittedModel {
             ModelParams::Svr(p) => Inner::Svr(super::svr::fit(p, data, threads)?),
             ModelParams::Gp(p) => Inner::Gp(super::gp::fit(p, data, seed, threads)?),
             ModelParams::Tensor(kind, p) if p.is_auto(*kind) => {
-                // rank and core penalty by validation (see `auto_fit`)
+                // rank and core penalty by validation (see `auto_fit`), on the first member
                 let (cand, inner, sel) = auto_fit(*kind, p, data, seed, threads, progress)?;
+                let inner = ensemble(*kind, &cand, inner, data, seed, threads, progress)?;
                 return Ok(FittedModel {
                     kind: *kind,
                     params: ModelParams::Tensor(*kind, cand),
@@ -260,7 +349,10 @@ impl FittedModel {
                     selection: Some(sel),
                 });
             }
-            ModelParams::Tensor(kind, p) => fit_tensor(*kind, p, data, seed, threads, progress)?,
+            ModelParams::Tensor(kind, p) => {
+                let first = fit_tensor(*kind, p, data, seed, threads, progress)?;
+                ensemble(*kind, p, first, data, seed, threads, progress)?
+            }
         };
         Ok(FittedModel {
             kind: params.kind(),
@@ -278,34 +370,13 @@ impl FittedModel {
         Some(sel.candidates[sel.picked].label.clone())
     }
 
-    /// Standardised outputs for one standardised row.
-    #[inline]
-    fn predict_std(&self, xs: &[f64], z: &mut [f64; NJ]) {
-        match &self.inner {
-            Inner::Linear(m) => m.predict_row(xs, z),
-            Inner::Rbf(m) => m.predict_row(xs, z),
-            Inner::Svr(ms) => {
-                for (j, m) in ms.iter().enumerate() {
-                    z[j] = m.predict(xs);
-                }
-            }
-            Inner::PerJoint(ms) => {
-                for (j, m) in ms.iter().enumerate() {
-                    m.predict_row(xs, &mut z[j..j + 1]);
-                }
-            }
-            Inner::Shared(m) => m.predict_row(xs, z),
-            Inner::Gp(m) => m.predict_row(xs, z),
-        }
-    }
-
     /// Torques (N m) for one input row (q, qd, qdd), written into `y`. Allocates nothing.
     #[inline]
     pub fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
         let mut xs = [0.0; NIN];
         self.std.x_to(x, &mut xs);
         let mut z = [0.0; NJ];
-        self.predict_std(&xs, &mut z);
+        self.inner.predict_row(&xs, &mut z);
         self.std.y_from(&z, y);
     }
 
@@ -317,26 +388,7 @@ impl FittedModel {
             self.std.x_to(ds.input(i), &mut xs[i * NIN..(i + 1) * NIN]);
         }
         let mut z = vec![0.0; n * NJ];
-        match &self.inner {
-            Inner::Rbf(m) => m.predict_rows(&xs, &mut z),
-            Inner::Shared(m) => m.predict_rows(&xs, &mut z),
-            Inner::PerJoint(ms) => {
-                let mut col = vec![0.0; n];
-                for (j, m) in ms.iter().enumerate() {
-                    m.predict_rows(&xs, &mut col);
-                    for i in 0..n {
-                        z[i * NJ + j] = col[i];
-                    }
-                }
-            }
-            _ => {
-                let mut zr = [0.0; NJ];
-                for i in 0..n {
-                    self.predict_std(&xs[i * NIN..(i + 1) * NIN], &mut zr);
-                    z[i * NJ..(i + 1) * NJ].copy_from_slice(&zr);
-                }
-            }
-        }
+        self.inner.predict_rows(&xs, &mut z);
         let mut out = vec![0.0; n * NJ];
         for i in 0..n {
             self.std.y_from(&z[i * NJ..(i + 1) * NJ], &mut out[i * NJ..(i + 1) * NJ]);
@@ -346,13 +398,18 @@ impl FittedModel {
 
     /// Number of learned parameters.
     pub fn n_params(&self) -> usize {
-        match &self.inner {
+        FittedModel::inner_params(&self.inner)
+    }
+
+    fn inner_params(inner: &Inner) -> usize {
+        match inner {
             Inner::Linear(m) => m.w.len() + NJ,
             Inner::Rbf(m) => m.params.len(),
             Inner::Svr(ms) => ms.iter().map(|m| m.coef.len() * (m.dim + 1) + 1).sum(),
             Inner::PerJoint(ms) => ms.iter().map(|m| m.params.len()).sum(),
             Inner::Shared(m) => m.params.len(),
             Inner::Gp(m) => m.x.len() + m.joints.iter().map(|j| j.alpha.len() + NIN + 2).sum::<usize>(),
+            Inner::Ensemble(ms) => ms.iter().map(|m| FittedModel::inner_params(m)).sum(),
         }
     }
 }

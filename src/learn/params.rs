@@ -38,8 +38,12 @@ pub struct TensorParams {
     pub patience: usize,
     /// Step-size drops: when the validation error has not improved for `patience`
     /// epochs, training continues from the best parameters with the Adam step
-    /// halved, at most this many times, before it stops (0 = plain early stopping).
+    /// halved, at most this many times, before it stops (0 = plain early
+    /// stopping, the paper; default 2).
     pub lr_drops: usize,
+    /// Members of an ensemble: models fitted with different seeds (k-means starts,
+    /// core initialisation, batch order), predictions averaged (1 = one model, the paper).
+    pub ensemble: usize,
     /// Std of the Gaussian initialisation of the core (paper: 0.05).
     pub core_init_std: f64,
     /// Lloyd iterations of each k-means clustering.
@@ -69,7 +73,8 @@ impl Default for TensorParams {
             batch_size: 64,
             max_epochs: 300,
             patience: 25,
-            lr_drops: 0,
+            lr_drops: 2,
+            ensemble: 1,
             core_init_std: 0.05,
             kmeans_iterations: 50,
             width_init: WidthInit::Identity,
@@ -285,6 +290,12 @@ impl TensorParams {
             return Err(bad(m, "linear_terms", "affine terms need the Tucker core (mode sizes differ)".into()));
         }
         check_training(m, self.learning_rate, self.batch_size, self.max_epochs)?;
+        if self.ensemble == 0 || self.ensemble > 64 {
+            return Err(bad(m, "ensemble", format!("expected 1 to 64 members, got {}", self.ensemble)));
+        }
+        if self.lr_drops > 20 {
+            return Err(bad(m, "lr_drops", format!("expected 0 to 20, got {}", self.lr_drops)));
+        }
         if !(self.core_init_std.is_finite() && self.core_init_std > 0.0 && self.core_init_std < 10.0) {
             return Err(bad(m, "core_init_std", format!("expected a value in (0, 10), got {}", self.core_init_std)));
         }
@@ -444,6 +455,43 @@ impl ModelsSection {
             ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
             ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
             ModelKind::TuckerAffine => ModelParams::Tensor(kind, self.tucker_affine.clone()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rank_is_a_number_or_auto() {
+        let p: TensorParams = toml::from_str("rank = \"auto\"").unwrap();
+        assert!(p.is_auto(ModelKind::Tucker));
+        let p: TensorParams = toml::from_str("rank = 12").unwrap();
+        assert_eq!(p.mode_ranks(ModelKind::Tucker), [12; 3]);
+        assert!(!p.is_auto(ModelKind::Tucker));
+        assert!(TensorParams::default().is_auto(ModelKind::Parafac), "no rank given: auto");
+        let e = toml::from_str::<TensorParams>("rank = \"big\"").unwrap_err().to_string();
+        assert!(e.contains("auto") && e.contains("big"), "{e}");
+        // the model file's JSON of a picked model reads back fixed
+        let picked = TensorParams::default().with(ModelKind::Tucker, [15; 3], 1e-4);
+        let back: TensorParams = serde_json::from_str(&serde_json::to_string(&picked).unwrap()).unwrap();
+        assert_eq!(back, picked);
+        let auto: TensorParams =
+            serde_json::from_str(&serde_json::to_string(&TensorParams::default()).unwrap()).unwrap();
+        assert!(auto.is_auto(ModelKind::Tucker));
+    }
+
+    #[test]
+    fn the_auto_walk_starts_small_and_every_candidate_is_valid() {
+        for kind in [ModelKind::Tucker, ModelKind::Parafac, ModelKind::TuckerShared, ModelKind::TuckerAffine] {
+            let rs = TensorParams::auto_ranks(kind);
+            assert!(rs.windows(2).all(|w| w[0][0] < w[1][0]), "{kind}: ascending");
+            for &r in rs {
+                for l in AUTO_CORE_L2 {
+                    TensorParams::default().with(kind, r, l).check(kind).unwrap();
+                }
+            }
         }
     }
 }
