@@ -90,7 +90,8 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
                     // the fixed default ranks (40 for PARAFAC, 30 for the Tucker variants)
                     tp.rank = Some(tp.mode_ranks(*k)[0]);
                 }
-                list.push((p, "default ranks"));
+                let what = if matches!(p, ModelParams::Tensor(..)) { "default fixed ranks" } else { "" };
+                list.push((p, what));
             }
             for (mut p, what) in list {
                 one_epoch(&mut p);
@@ -131,8 +132,9 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
         }
     }
     println!(
-        "predict_to {} {what}{} ({} parameters), one 7-joint sample, 5 runs after a warm-up: {}; max deviation from the batched f64 path {worst:.1e} torque std{}",
+        "predict_to {}{}{} ({} parameters), one 7-joint sample, 5 runs after a warm-up: {}; max deviation from the batched f64 path {worst:.1e} torque std{}",
         m.kind.name(),
+        if what.is_empty() { String::new() } else { format!(" {what}") },
         m.picked().map(|p| format!(" [{p}]")).unwrap_or_default(),
         m.n_params(),
         st.show("µs", 1.0),
