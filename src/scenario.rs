@@ -102,10 +102,17 @@ impl Scenario {
 
     /// Parses and checks scenario text; relative paths resolve against `path`'s directory.
     pub fn from_str_at(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Syntax {
-            path: path.to_path_buf(),
-            line: e.span().map(|s| line_of(text, s.start)),
-            msg: e.message().replace('\n', " "),
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| {
+            let msg = e.message().replace('\n', " ");
+            ScenarioError::Syntax {
+                path: path.to_path_buf(),
+                line: e.span().map(|s| line_of(text, s.start)),
+                // a bad value: name its key too
+                msg: match e.span().and_then(|s| key_at(text, s.start)) {
+                    Some(k) => format!("{k}: {msg}"),
+                    None => msg,
+                },
+            }
         })?;
         let dir = path.parent().unwrap_or(Path::new(""));
         let name = file.name.clone().unwrap_or_else(|| {
@@ -241,6 +248,45 @@ impl Scenario {
 /// 1-based line of a byte offset.
 fn line_of(text: &str, offset: usize) -> usize {
     text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// The dotted key (`models.tucker.rank`, `evaluation.references[1].width`) whose
+/// value covers byte `offset` of the TOML text, if any.
+pub fn key_at(text: &str, offset: usize) -> Option<String> {
+    fn walk(t: &dyn toml_edit::TableLike, prefix: &str, offset: usize) -> Option<String> {
+        for (k, item) in t.iter() {
+            let path = if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
+            match item {
+                toml_edit::Item::Value(v) => {
+                    let inside = v.span().is_some_and(|s| s.contains(&offset));
+                    if let (true, Some(it)) = (inside, v.as_inline_table()) {
+                        if let Some(p) = walk(it, &path, offset) {
+                            return Some(p);
+                        }
+                    }
+                    if inside {
+                        return Some(path);
+                    }
+                }
+                toml_edit::Item::Table(tb) => {
+                    if let Some(p) = walk(tb, &path, offset) {
+                        return Some(p);
+                    }
+                }
+                toml_edit::Item::ArrayOfTables(a) => {
+                    for (ix, tb) in a.iter().enumerate() {
+                        if let Some(p) = walk(tb, &format!("{path}[{ix}]"), offset) {
+                            return Some(p);
+                        }
+                    }
+                }
+                toml_edit::Item::None => {}
+            }
+        }
+        None
+    }
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    walk(doc.as_table(), "", offset)
 }
 
 /// The line of a dotted key (`data.excitation.rows`, `evaluation.references[1].width`)

@@ -92,10 +92,6 @@ fn bad_model_inputs_give_exit_code_2() {
         &["models.tucker.rank", "line 2", "auto", "big"],
     );
     fails_with(
-        &run(d.path(), &["fit", "--data", data, "--model", "tucker", "--rank", "many", "--out", "m"]),
-        &["many", "auto"],
-    );
-    fails_with(
         &run(d.path(), &["sarcos", "--data", data, "--models", "linear,gpp", "--out", "s"]),
         &["gpp", "gp", "tucker_affine"],
     );

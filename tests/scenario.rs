@@ -89,3 +89,13 @@ fn a_missing_scenario_names_the_file() {
     let e = Scenario::from_path(&root().join("scenarios/does-not-exist.toml")).unwrap_err().to_string();
     assert!(e.contains("does-not-exist.toml"), "{e}");
 }
+
+#[test]
+fn a_bad_value_is_named_by_its_key() {
+    use harness::scenario::key_at;
+    let t = "seed = 1\n[models.tucker]\nrank = \"big\"\n[[evaluation.references]]\nname = 3\nx = { a = [1, \"q\"] }\n";
+    assert_eq!(key_at(t, t.find("\"big").unwrap()).as_deref(), Some("models.tucker.rank"));
+    assert_eq!(key_at(t, t.find("3\n").unwrap()).as_deref(), Some("evaluation.references[0].name"));
+    assert_eq!(key_at(t, t.find("\"q").unwrap()).as_deref(), Some("evaluation.references[0].x.a"));
+    assert_eq!(key_at(t, 0), None, "a key, not a value");
+}

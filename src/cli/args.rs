@@ -403,3 +403,15 @@ fn set<T>(slot: &mut T, v: Option<T>) {
         *slot = v;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn rank_flag_is_a_number_or_auto() {
+        assert_eq!(parse_rank("auto"), Ok(RankArg::Auto));
+        assert_eq!(parse_rank("12"), Ok(RankArg::Fixed(12)));
+        let e = parse_rank("many").unwrap_err();
+        assert!(e.contains("many") && e.contains("auto"), "{e}");
+    }
+}

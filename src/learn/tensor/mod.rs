@@ -309,16 +309,21 @@ fn contract_fixed<const P: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64],
     let mut w0 = [0.0f32; P];
     let mut w1 = [0.0f32; P];
     let weight = |s: f64| if s.abs() < SKIP { 0.0 } else { s as f32 };
+    // the row weights of one a1 entry, computed in one vectorisable pass
+    let mut sw = [0.0f32; MAX_RANK + AFFINE];
     for (i, &ai) in a1.iter().enumerate() {
         if ai == 0.0 {
             continue;
+        }
+        for (w, &aj) in sw[..r2].iter_mut().zip(a2) {
+            *w = weight(ai * aj);
         }
         let base = (i * n_out + o) * r2 * P;
         let block = &g[base..base + r2 * P];
         let mut pairs = block.chunks_exact(2 * P);
         let mut j = 0;
         for pair in pairs.by_ref() {
-            let (s0, s1) = (weight(ai * a2[j]), weight(ai * a2[j + 1]));
+            let (s0, s1) = (sw[j], sw[j + 1]);
             j += 2;
             if s0 == 0.0 && s1 == 0.0 {
                 continue;
@@ -332,7 +337,7 @@ fn contract_fixed<const P: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64],
         }
         let rest = pairs.remainder();
         if !rest.is_empty() {
-            let s0 = weight(ai * a2[j]);
+            let s0 = sw[j];
             if s0 != 0.0 {
                 let r0: &[f32; P] = rest.try_into().expect("P");
                 for k in 0..P {
