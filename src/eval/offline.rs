@@ -81,7 +81,7 @@ impl ModelResult {
         if counts.is_empty() {
             return None;
         }
-        counts.sort_by(|a, b| b.1.cmp(&a.1));
+        counts.sort_by_key(|c| std::cmp::Reverse(c.1));
         Some(counts.iter().map(|(p, k)| format!("{p} ({k}×)")).collect::<Vec<_>>().join("; "))
     }
 }

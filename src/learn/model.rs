@@ -211,14 +211,7 @@ fn validation_nmse(inner: &Inner, data: &FitData) -> f64 {
 /// rank then grows along the list until the validation nMSE stops improving.
 /// Every candidate is fitted with the same seed; the best fitted model is kept
 /// (no refit). At most 2 + (ranks − 1) fits.
-fn auto_fit(
-    kind: ModelKind,
-    p: &TensorParams,
-    data: &FitData,
-    seed: u64,
-    threads: usize,
-    progress: Option<ProgressFn>,
-) -> Result<(TensorParams, Inner, Selection), FitError> {
+fn auto_fit(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<(TensorParams, Inner, Selection), FitError> {
     let ranks = TensorParams::auto_ranks(kind);
     let l2s: Vec<f64> = p.core_l2.map(|l| vec![l]).unwrap_or_else(|| AUTO_CORE_L2.to_vec());
     let mut tried: Vec<Candidate> = Vec::new();
@@ -226,8 +219,8 @@ fn auto_fit(
     type Best = Option<(f64, TensorParams, Inner)>;
     let try_one = |cand: TensorParams, tried: &mut Vec<Candidate>, best: &mut Best| -> Result<bool, FitError> {
         let t0 = std::time::Instant::now();
-        let inner = fit_tensor(kind, &cand, data, seed, threads, progress)?;
-        let val = validation_nmse(&inner, data);
+        let inner = fit_tensor(kind, &cand, cx)?;
+        let val = validation_nmse(&inner, cx.data);
         tried.push(Candidate { label: cand.describe(kind), val_nmse: val, fit_s: t0.elapsed().as_secs_f64() });
         let better = best.as_ref().is_none_or(|b| val < b.0);
         if better {
@@ -257,37 +250,32 @@ pub fn member_seed(seed: u64, e: usize) -> u64 {
 
 /// With `ensemble` K > 1: fits members 1..K with their own seeds next to `first`
 /// and returns their average; else `first`.
-fn ensemble(
-    kind: ModelKind,
-    p: &TensorParams,
-    first: Inner,
-    data: &FitData,
-    seed: u64,
-    threads: usize,
-    progress: Option<ProgressFn>,
-) -> Result<Inner, FitError> {
+fn ensemble(kind: ModelKind, p: &TensorParams, first: Inner, cx: &Ctx) -> Result<Inner, FitError> {
     if p.ensemble <= 1 {
         return Ok(first);
     }
     let mut members = vec![first];
     for e in 1..p.ensemble {
-        members.push(fit_tensor(kind, p, data, member_seed(seed, e), threads, progress)?);
+        members.push(fit_tensor(kind, p, &Ctx { seed: member_seed(cx.seed, e), ..*cx })?);
     }
     Ok(Inner::Ensemble(members))
+}
+
+/// What every tensor fit of one `FittedModel::fit` shares.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    data: &'a FitData,
+    seed: u64,
+    threads: usize,
+    progress: Option<ProgressFn<'a>>,
 }
 
 /// The joint indices, as output lists of the tensor fits.
 const JOINTS: [usize; NJ] = [0, 1, 2, 3, 4, 5, 6];
 
 /// Fits one tensor model kind with fixed ranks and penalty.
-fn fit_tensor(
-    kind: ModelKind,
-    p: &TensorParams,
-    data: &FitData,
-    seed: u64,
-    threads: usize,
-    progress: Option<ProgressFn>,
-) -> Result<Inner, FitError> {
+fn fit_tensor(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<Inner, FitError> {
+    let Ctx { data, seed, threads, progress } = *cx;
     let ranks = p.mode_ranks(kind);
     let core = if kind == ModelKind::Parafac { Core::Parafac } else { Core::Tucker };
     if data.n() < ranks.iter().copied().max().unwrap_or(1) {
@@ -338,8 +326,9 @@ impl FittedModel {
             ModelParams::Gp(p) => Inner::Gp(super::gp::fit(p, data, seed, threads)?),
             ModelParams::Tensor(kind, p) if p.is_auto(*kind) => {
                 // rank and core penalty by validation (see `auto_fit`), on the first member
-                let (cand, inner, sel) = auto_fit(*kind, p, data, seed, threads, progress)?;
-                let inner = ensemble(*kind, &cand, inner, data, seed, threads, progress)?;
+                let cx = Ctx { data, seed, threads, progress };
+                let (cand, inner, sel) = auto_fit(*kind, p, &cx)?;
+                let inner = ensemble(*kind, &cand, inner, &cx)?;
                 return Ok(FittedModel {
                     kind: *kind,
                     params: ModelParams::Tensor(*kind, cand),
@@ -350,8 +339,9 @@ impl FittedModel {
                 });
             }
             ModelParams::Tensor(kind, p) => {
-                let first = fit_tensor(*kind, p, data, seed, threads, progress)?;
-                ensemble(*kind, p, first, data, seed, threads, progress)?
+                let cx = Ctx { data, seed, threads, progress };
+                let first = fit_tensor(*kind, p, &cx)?;
+                ensemble(*kind, p, first, &cx)?
             }
         };
         Ok(FittedModel {
@@ -409,7 +399,7 @@ impl FittedModel {
             Inner::PerJoint(ms) => ms.iter().map(|m| m.params.len()).sum(),
             Inner::Shared(m) => m.params.len(),
             Inner::Gp(m) => m.x.len() + m.joints.iter().map(|j| j.alpha.len() + NIN + 2).sum::<usize>(),
-            Inner::Ensemble(ms) => ms.iter().map(|m| FittedModel::inner_params(m)).sum(),
+            Inner::Ensemble(ms) => ms.iter().map(FittedModel::inner_params).sum(),
         }
     }
 }
