@@ -208,7 +208,7 @@ fn a_non_finite_loss_is_an_error_not_a_model() {
 fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
     let (ds, fd) = small_data();
     let p = TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() };
-    assert!(p.is_auto(ModelKind::Tucker), "no rank given: auto");
+    assert!(p.is_auto(), "no rank given: auto");
     let m = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, p), &fd, 3, None).unwrap();
     let sel = m.selection.as_ref().expect("auto records its selection");
     // both penalties at the smallest rank, then at least one larger rank
@@ -216,7 +216,7 @@ fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
     let best = sel.candidates.iter().map(|c| c.val_nmse).fold(f64::INFINITY, f64::min);
     assert_eq!(sel.candidates[sel.picked].val_nmse, best, "{sel:?}");
     let ModelParams::Tensor(_, picked) = &m.params else { panic!("tensor") };
-    assert!(!picked.is_auto(ModelKind::Tucker) && picked.core_l2.is_some(), "the stored params are the picked ones");
+    assert!(!picked.is_auto() && picked.core_l2.is_some(), "the stored params are the picked ones");
     assert_eq!(m.picked().unwrap(), picked.describe(ModelKind::Tucker));
     // the kept model is the picked candidate: its validation nMSE is the recorded one
     let val = ds.subset(&split(ds.len(), SplitKind::Random, 5, 0).unwrap().val);

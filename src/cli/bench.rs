@@ -54,7 +54,7 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
                 "fit tucker (rank 30, λ 0, no step-size drops: the paper's; all 7 joints) on {} training rows ({} validation), 3 runs after a warm-up: {}",
                 fd.n(),
                 fd.nv(),
-                st.show("s", 1.0)
+                st.show("s")
             );
             let t0 = Instant::now();
             let auto = FittedModel::fit(&ModelParams::default_for(ModelKind::Tucker), &fd, 0, None)?;
@@ -137,7 +137,7 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
         if what.is_empty() { String::new() } else { format!(" {what}") },
         m.picked().map(|p| format!(" [{p}]")).unwrap_or_default(),
         m.n_params(),
-        st.show("µs", 1.0),
+        st.show("µs"),
         if sink.is_nan() { " (NaN)" } else { "" }
     );
 }
@@ -196,7 +196,7 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
     let stats: Vec<Stats> = times.into_iter().map(Stats::of).collect();
     for (i, ((label, _, _), st)) in configs.iter().zip(&stats).enumerate() {
         let vs = if i == 0 { String::new() } else { format!("; against bare: {}", st.against(&stats[0])) };
-        println!("plant step + rigid-body command, {label}: {}{vs}", st.show("µs/step", 1.0));
+        println!("plant step + rigid-body command, {label}: {}{vs}", st.show("µs/step"));
     }
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
@@ -225,11 +225,11 @@ impl Stats {
         Stats { min: t[0], median: t[t.len() / 2], max: t[t.len() - 1] }
     }
 
-    fn show(&self, unit: &str, scale: f64) -> String {
+    fn show(&self, unit: &str) -> String {
         format!(
             "min {:.2} {unit}, median {:.2} {unit} (run-to-run spread {:.0} %)",
-            self.min * scale,
-            self.median * scale,
+            self.min,
+            self.median,
             100.0 * self.spread()
         )
     }

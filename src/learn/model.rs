@@ -324,7 +324,7 @@ impl FittedModel {
             ModelParams::Rbf(p) => Inner::Rbf(super::rbf::fit(p, data, seed, progress)?),
             ModelParams::Svr(p) => Inner::Svr(super::svr::fit(p, data, threads)?),
             ModelParams::Gp(p) => Inner::Gp(super::gp::fit(p, data, seed, threads)?),
-            ModelParams::Tensor(kind, p) if p.is_auto(*kind) => {
+            ModelParams::Tensor(kind, p) if p.is_auto() => {
                 // rank and core penalty by validation (see `auto_fit`), on the first member
                 let cx = Ctx { data, seed, threads, progress };
                 let (cand, inner, sel) = auto_fit(*kind, p, &cx)?;

@@ -232,8 +232,7 @@ impl TensorParams {
     }
 
     /// True when ranks are picked by validation (neither `rank` nor `ranks` given).
-    pub fn is_auto(&self, kind: ModelKind) -> bool {
-        let _ = kind;
+    pub fn is_auto(&self) -> bool {
         self.rank.is_none() && self.ranks.is_none()
     }
 
@@ -466,11 +465,11 @@ mod tests {
     #[test]
     fn rank_is_a_number_or_auto() {
         let p: TensorParams = toml::from_str("rank = \"auto\"").unwrap();
-        assert!(p.is_auto(ModelKind::Tucker));
+        assert!(p.is_auto());
         let p: TensorParams = toml::from_str("rank = 12").unwrap();
         assert_eq!(p.mode_ranks(ModelKind::Tucker), [12; 3]);
-        assert!(!p.is_auto(ModelKind::Tucker));
-        assert!(TensorParams::default().is_auto(ModelKind::Parafac), "no rank given: auto");
+        assert!(!p.is_auto());
+        assert!(TensorParams::default().is_auto(), "no rank given: auto");
         let e = toml::from_str::<TensorParams>("rank = \"big\"").unwrap_err().to_string();
         assert!(e.contains("auto") && e.contains("big"), "{e}");
         // the model file's JSON of a picked model reads back fixed
@@ -479,7 +478,7 @@ mod tests {
         assert_eq!(back, picked);
         let auto: TensorParams =
             serde_json::from_str(&serde_json::to_string(&TensorParams::default()).unwrap()).unwrap();
-        assert!(auto.is_auto(ModelKind::Tucker));
+        assert!(auto.is_auto());
     }
 
     #[test]
