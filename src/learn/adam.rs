@@ -23,12 +23,21 @@ impl Adam {
         let c1 = 1.0 - b1.powi(self.t);
         let c2 = 1.0 - b2.powi(self.t);
         let step = self.lr * c2.sqrt() / c1;
-        for i in 0..params.len() {
-            let g = grad[i];
-            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g;
-            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g * g;
-            params[i] -= step * self.m[i] / (self.v[i].sqrt() + self.eps * c2.sqrt());
-        }
+        adam_update(params, grad, &mut self.m, &mut self.v, [b1, b2, step, self.eps * c2.sqrt()]);
+    }
+}
+
+/// The element-wise update, compiled for AVX2 too and picked at run time (no
+/// fused multiply-adds are formed: the same result on every target).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn adam_update(params: &mut [f64], grad: &[f64], m: &mut [f64], v: &mut [f64], [b1, b2, step, eps]: [f64; 4]) {
+    let n = params.len();
+    let (grad, m, v) = (&grad[..n], &mut m[..n], &mut v[..n]);
+    for i in 0..n {
+        let g = grad[i];
+        m[i] = b1 * m[i] + (1.0 - b1) * g;
+        v[i] = b2 * v[i] + (1.0 - b2) * g * g;
+        params[i] -= step * m[i] / (v[i].sqrt() + eps);
     }
 }
 

@@ -64,8 +64,9 @@ pub struct TensorModel {
     /// `params` by [`TensorModel::with_inference_copy`]; empty for PARAFAC.
     pub core32: Vec<f32>,
     /// The kernels of the three modes rearranged for [`TensorModel::predict_row`]
-    /// (structure of arrays: per mode μ as 7 × R', then the 28 lower-triangle
-    /// entries of L as 28 × R', R' = R padded with zeros to a multiple of 8),
+    /// (structure of arrays: per mode blocks of 8 kernels, the last padded with
+    /// zeros; per block μ as 7 × 8, then the 28 lower-triangle entries of L
+    /// column by column as 28 × 8),
     /// so the per-kernel arithmetic runs across kernels
     /// in SIMD lanes with the same operations in the same order (bit-identical).
     pub kern_soa: Vec<f64>,
@@ -134,23 +135,7 @@ impl TensorModel {
     pub fn with_inference_copy(mut self) -> TensorModel {
         let lay = self.layout();
         let mut soa = Vec::new();
-        for m in 0..3 {
-            let r = self.ranks[m];
-            // each row padded with zeros to whole blocks of KB kernels (the padding's activations are not used)
-            let pad = r.div_ceil(KB) * KB - r;
-            let mu = &self.params[lay.mu[m]..lay.mu[m] + r * D];
-            let l = &self.params[lay.l[m]..lay.l[m] + r * DD];
-            for i in 0..D {
-                soa.extend((0..r).map(|q| mu[q * D + i]));
-                soa.extend(std::iter::repeat_n(0.0, pad));
-            }
-            for k in 0..D {
-                for i in k..D {
-                    soa.extend((0..r).map(|q| l[q * DD + i * D + k]));
-                    soa.extend(std::iter::repeat_n(0.0, pad));
-                }
-            }
-        }
+        kernels_to_soa(&self.params, &lay, self.ranks, &mut soa);
         self.kern_soa = soa;
         self.core32 = match self.core {
             Core::Tucker => {
@@ -170,8 +155,9 @@ impl TensorModel {
         self
     }
 
-    /// Kernel activations of mode `m` for one standardised 21-input row.
-    #[inline]
+    /// Kernel activations of mode `m` for one standardised 21-input row, one
+    /// kernel at a time (the reference [`kernels_soa`] is tested against).
+    #[cfg(test)]
     fn kernel_row(&self, lay: &Layout, m: usize, x: &[f64], a: &mut [f64]) {
         let xm = &x[m * D..(m + 1) * D];
         let mu = &self.params[lay.mu[m]..];
@@ -238,31 +224,71 @@ impl TensorModel {
     }
 }
 
+/// Row of the entry L[t][c] (t ≥ c) in a mode's structure-of-arrays block
+/// (μ's D rows first, then L column by column, each from the diagonal down).
+const fn soa_row_l(t: usize, c: usize) -> usize {
+    D + c * D - c * (c.saturating_sub(1)) / 2 + (t - c)
+}
+
+/// Writes the kernels of the three modes into `soa` in the layout of [`TensorModel::kern_soa`].
+fn kernels_to_soa(params: &[f64], lay: &Layout, ranks: [usize; 3], soa: &mut Vec<f64>) {
+    soa.clear();
+    for m in 0..3 {
+        let r = ranks[m];
+        let mu = &params[lay.mu[m]..lay.mu[m] + r * D];
+        let l = &params[lay.l[m]..lay.l[m] + r * DD];
+        // blocks of KB kernels, the last padded with zeros (the padding's activations are not used)
+        for q0 in (0..r).step_by(KB) {
+            let n = KB.min(r - q0);
+            for i in 0..D {
+                soa.extend((q0..q0 + n).map(|q| mu[q * D + i]));
+                soa.extend(std::iter::repeat_n(0.0, KB - n));
+            }
+            for k in 0..D {
+                for i in k..D {
+                    soa.extend((q0..q0 + n).map(|q| l[q * DD + i * D + k]));
+                    soa.extend(std::iter::repeat_n(0.0, KB - n));
+                }
+            }
+        }
+    }
+}
+
+/// Block `q` (kernels KB·q to KB·q + KB − 1) of one mode's structure-of-arrays copy.
+#[inline(always)]
+fn soa_block(soa: &[f64], q: usize) -> &[[f64; KB]; SOA_ROWS] {
+    let (rows, _) = soa[q * KB * SOA_ROWS..(q + 1) * KB * SOA_ROWS].as_chunks::<KB>();
+    rows.try_into().expect("whole blocks")
+}
+
+#[inline(always)]
+fn soa_block_mut(soa: &mut [f64], q: usize) -> &mut [[f64; KB]; SOA_ROWS] {
+    let (rows, _) = soa[q * KB * SOA_ROWS..(q + 1) * KB * SOA_ROWS].as_chunks_mut::<KB>();
+    rows.try_into().expect("whole blocks")
+}
+
 /// Gaussian kernel activations exp(−|Lᵀ(x − μ_r)|²) of one mode's `r` kernels
 /// from the structure-of-arrays copy (see [`TensorModel::kern_soa`]), the same
 /// operations in the same order as the per-kernel loop, vectorised across kernels.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
-    // whole blocks of KB kernels (rows padded, see `with_inference_copy`): fixed-size
-    // arrays, so every loop below is unrolled into whole vectors
-    let rp = r.div_ceil(KB) * KB;
-    let block = |row: usize, q0: usize| -> &[f64; KB] {
-        soa[row * rp + q0..row * rp + q0 + KB].try_into().expect("whole blocks")
-    };
-    for q0 in (0..rp).step_by(KB) {
+    // whole blocks of KB kernels (see `kernels_to_soa`): fixed-size arrays, so
+    // every loop below is unrolled into whole vectors
+    for qb in 0..r.div_ceil(KB) {
+        let k = soa_block(soa, qb);
+        let q0 = qb * KB;
         let mut diff = [[0.0; KB]; D];
         for i in 0..D {
-            let mu = block(i, q0);
             for q in 0..KB {
-                diff[i][q] = x[i] - mu[q];
+                diff[i][q] = x[i] - k[i][q];
             }
         }
         let mut s = [0.0; KB];
         let mut row = D;
-        for k in 0..D {
+        for c in 0..D {
             let mut z = [0.0; KB];
-            for d in diff.iter().skip(k) {
-                let l = block(row, q0);
+            for d in diff.iter().skip(c) {
+                let l = &k[row];
                 row += 1;
                 for q in 0..KB {
                     z[q] += l[q] * d[q];
@@ -275,6 +301,119 @@ fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
         for q in 0..KB.min(r - q0) {
             a[q0 + q] = (-s[q]).exp();
         }
+    }
+}
+
+/// Gradients of one row's loss with respect to one mode's kernels, added to
+/// `gsoa` (the layout of `soa`): with s = |Lᵀ(x − μ)|² and ∂A/∂s = −A,
+/// ∂s/∂L[t][c] = 2 diff_t z_c (t ≥ c) and ∂s/∂μ_t = −2 (L z)_t, z = Lᵀ diff.
+/// Per kernel the same operations in the same order as one kernel at a time.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn kernel_grads_soa(soa: &[f64], r: usize, x: &[f64], a: &[f64], ga: &[f64], gsoa: &mut [f64]) {
+    for qb in 0..r.div_ceil(KB) {
+        let q0 = qb * KB;
+        let mut gs = [0.0; KB];
+        let mut any = false;
+        for q in 0..KB.min(r - q0) {
+            gs[q] = -a[q0 + q] * ga[q0 + q];
+            any |= gs[q] != 0.0;
+        }
+        if !any {
+            continue;
+        }
+        let k = soa_block(soa, qb);
+        let g = soa_block_mut(gsoa, qb);
+        let mut diff = [[0.0; KB]; D];
+        for t in 0..D {
+            for q in 0..KB {
+                diff[t][q] = x[t] - k[t][q];
+            }
+        }
+        let mut z = [[0.0; KB]; D];
+        for c in 0..D {
+            // a local accumulator: the sum stays in registers
+            let mut zc = [0.0; KB];
+            for t in c..D {
+                let l = &k[soa_row_l(t, c)];
+                for q in 0..KB {
+                    zc[q] += l[q] * diff[t][q];
+                }
+            }
+            z[c] = zc;
+        }
+        for t in 0..D {
+            let mut lz = [0.0; KB];
+            for c in 0..=t {
+                let row = soa_row_l(t, c);
+                for q in 0..KB {
+                    g[row][q] += 2.0 * gs[q] * diff[t][q] * z[c][q];
+                    lz[q] += k[row][q] * z[c][q];
+                }
+            }
+            for q in 0..KB {
+                g[t][q] -= 2.0 * gs[q] * lz[q];
+            }
+        }
+    }
+}
+
+/// Φ_o = Σ_j a2[j]·(T[j,:]·a3) of one training row, keeping the partial sums
+/// T[j,:]·a3 in `dots`. Four rows of T at a time, each summed in order (four
+/// independent chains, the same result as one row at a time).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn tucker_row_forward(t: &[f64], a2: &[f64], a3: &[f64], dots: &mut [f64]) -> f64 {
+    let (r2, r3) = (a2.len(), a3.len());
+    let mut j = 0;
+    while j + 4 <= r2 {
+        let rows = &t[j * r3..(j + 4) * r3];
+        let mut d = [0.0; 4];
+        for k in 0..r3 {
+            for q in 0..4 {
+                d[q] += rows[q * r3 + k] * a3[k];
+            }
+        }
+        dots[j..j + 4].copy_from_slice(&d);
+        j += 4;
+    }
+    for jj in j..r2 {
+        let row = &t[jj * r3..(jj + 1) * r3];
+        let mut dot = 0.0;
+        for k in 0..r3 {
+            dot += row[k] * a3[k];
+        }
+        dots[jj] = dot;
+    }
+    let mut acc = 0.0;
+    for j in 0..r2 {
+        acc += a2[j] * dots[j];
+    }
+    acc
+}
+
+/// The backward pass of [`tucker_row_forward`] for ∂loss/∂Φ_o = `e`: adds to
+/// the gradients of a2 and a3 and writes W[j,k] = e·a2[j]·a3[k] (the core
+/// gradient's row, multiplied by A1 in a GEMM afterwards).
+#[allow(clippy::too_many_arguments)]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn tucker_row_backward(
+    t: &[f64],
+    a2: &[f64],
+    a3: &[f64],
+    dots: &[f64],
+    e: f64,
+    ga2: &mut [f64],
+    ga3: &mut [f64],
+    w: &mut [f64],
+) {
+    let r3 = a3.len();
+    let ga3 = &mut ga3[..r3];
+    for (j, (trow, wrow)) in t.chunks_exact(r3).zip(w.chunks_exact_mut(r3)).enumerate() {
+        let ea2 = e * a2[j];
+        for k in 0..r3 {
+            ga3[k] += ea2 * trow[k];
+            wrow[k] = ea2 * a3[k];
+        }
+        ga2[j] += e * dots[j];
     }
 }
 
@@ -401,6 +540,12 @@ struct Work {
     phi: Vec<f64>,
     e: Vec<f64>,
     grad: Vec<f64>,
+    /// The batch's kernels in structure-of-arrays form (rebuilt from the parameters by each forward pass).
+    soa: Vec<f64>,
+    /// Kernel gradients in the same form, accumulated over the batch's rows.
+    gsoa: Vec<f64>,
+    /// T·a3 per row, output and second-mode index (the forward pass's partial sums, reused backward).
+    dots: Vec<f64>,
 }
 
 impl Work {
@@ -418,6 +563,9 @@ impl Work {
             phi: vec![0.0; cap * m.n_out],
             e: vec![0.0; cap * m.n_out],
             grad: vec![0.0; m.params.len()],
+            soa: Vec::new(),
+            gsoa: Vec::new(),
+            dots: vec![0.0; cap * m.n_out * r2],
         }
     }
 }
@@ -427,11 +575,21 @@ impl TensorModel {
     fn forward(&self, lay: &Layout, x: &[f64], b: usize, w: &mut Work) {
         let sizes = self.sizes();
         let [r1, r2, r3] = sizes;
+        kernels_to_soa(&self.params, lay, self.ranks, &mut w.soa);
+        let mut off = 0;
         for m in 0..3 {
-            let r = sizes[m];
+            let (r, rk) = (sizes[m], self.ranks[m]);
+            let len = SOA_ROWS * rk.div_ceil(KB) * KB;
             for i in 0..b {
-                self.kernel_row(lay, m, &x[i * NIN..(i + 1) * NIN], &mut w.a[m][i * r..(i + 1) * r]);
+                let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
+                let a = &mut w.a[m][i * r..(i + 1) * r];
+                kernels_soa(&w.soa[off..off + len], rk, xm, a);
+                if self.linear[m] {
+                    a[rk] = 1.0;
+                    a[rk + 1..rk + AFFINE].copy_from_slice(xm);
+                }
             }
+            off += len;
         }
         let no = self.n_out;
         let g = &self.params[lay.core..];
@@ -444,15 +602,8 @@ impl TensorModel {
                     let a3 = &w.a[2][i * r3..(i + 1) * r3];
                     for o in 0..no {
                         let t = &w.t[i * cols + o * r2 * r3..i * cols + (o + 1) * r2 * r3];
-                        let mut acc = 0.0;
-                        for j in 0..r2 {
-                            let mut dot = 0.0;
-                            for k in 0..r3 {
-                                dot += t[j * r3 + k] * a3[k];
-                            }
-                            acc += a2[j] * dot;
-                        }
-                        w.phi[i * no + o] = acc;
+                        let dots = &mut w.dots[(i * no + o) * r2..(i * no + o + 1) * r2];
+                        w.phi[i * no + o] = tucker_row_forward(t, a2, a3, dots);
                     }
                 }
             }
@@ -475,7 +626,12 @@ impl TensorModel {
         let sizes = self.sizes();
         let [r1, r2, r3] = sizes;
         let no = self.n_out;
-        w.grad.iter_mut().for_each(|v| *v = 0.0);
+        // the Tucker core's gradient is written whole by its GEMM (β = 0); the rest accumulates
+        let zeroed = match self.core {
+            Core::Tucker => lay.core,
+            Core::Parafac => w.grad.len(),
+        };
+        w.grad[..zeroed].iter_mut().for_each(|v| *v = 0.0);
         let g = &self.params[lay.core..];
         match self.core {
             Core::Tucker => {
@@ -491,18 +647,10 @@ impl TensorModel {
                     for o in 0..no {
                         let e = w.e[i * no + o];
                         let off = i * cols + o * r2 * r3;
-                        for j in 0..r2 {
-                            let t = &w.t[off + j * r3..off + (j + 1) * r3];
-                            let wrow = &mut w.w[off + j * r3..off + (j + 1) * r3];
-                            let ea2 = e * a2[j];
-                            let mut dot = 0.0;
-                            for k in 0..r3 {
-                                dot += t[k] * a3[k];
-                                ga3[k] += ea2 * t[k];
-                                wrow[k] = ea2 * a3[k];
-                            }
-                            ga2[j] += e * dot;
-                        }
+                        let t = &w.t[off..off + r2 * r3];
+                        let wo = &mut w.w[off..off + r2 * r3];
+                        let dots = &w.dots[(i * no + o) * r2..(i * no + o + 1) * r2];
+                        tucker_row_backward(t, a2, a3, dots, e, ga2, ga3, wo);
                     }
                 }
                 // core gradient: A1ᵀ · W ; A1 gradient: W · Gᵀ
@@ -530,43 +678,35 @@ impl TensorModel {
                 }
             }
         }
-        // kernels: ∂A/∂s = −A with s = |Lᵀ(x − μ)|²
+        // kernels: ∂A/∂s = −A with s = |Lᵀ(x − μ)|², accumulated per row in the
+        // structure-of-arrays form (kernels across SIMD lanes), then scattered
+        w.gsoa.clear();
+        w.gsoa.resize(w.soa.len(), 0.0);
+        let mut off = 0;
         for m in 0..3 {
-            let r = sizes[m];
+            let (r, rk) = (sizes[m], self.ranks[m]);
+            let rp = rk.div_ceil(KB) * KB;
+            let len = SOA_ROWS * rp;
             for i in 0..b {
-                let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
-                for k in 0..self.ranks[m] {
-                    let a = w.a[m][i * r + k];
-                    let gs = -a * w.ga[m][i * r + k];
-                    if gs == 0.0 {
-                        continue;
-                    }
-                    let mu = &self.params[lay.mu[m] + k * D..lay.mu[m] + (k + 1) * D];
-                    let l = &self.params[lay.l[m] + k * DD..lay.l[m] + (k + 1) * DD];
-                    let mut diff = [0.0; D];
-                    for t in 0..D {
-                        diff[t] = xm[t] - mu[t];
-                    }
-                    let mut z = [0.0; D];
-                    for c in 0..D {
-                        let mut s = 0.0;
-                        for t in c..D {
-                            s += l[t * D + c] * diff[t];
-                        }
-                        z[c] = s;
-                    }
-                    // ∂s/∂L[t][c] = 2 diff_t z_c (t ≥ c); ∂s/∂μ_t = −2 (L z)_t
-                    let gl = lay.l[m] + k * DD;
-                    for t in 0..D {
-                        let mut lz = 0.0;
-                        for c in 0..=t {
-                            w.grad[gl + t * D + c] += 2.0 * gs * diff[t] * z[c];
-                            lz += l[t * D + c] * z[c];
-                        }
-                        w.grad[lay.mu[m] + k * D + t] -= 2.0 * gs * lz;
+                kernel_grads_soa(
+                    &w.soa[off..off + len],
+                    rk,
+                    &x[i * NIN + m * D..i * NIN + (m + 1) * D],
+                    &w.a[m][i * r..i * r + rk],
+                    &w.ga[m][i * r..i * r + rk],
+                    &mut w.gsoa[off..off + len],
+                );
+            }
+            for k in 0..rk {
+                let g = soa_block(&w.gsoa[off..off + len], k / KB);
+                for t in 0..D {
+                    w.grad[lay.mu[m] + k * D + t] = g[t][k % KB];
+                    for c in 0..=t {
+                        w.grad[lay.l[m] + k * DD + t * D + c] = g[soa_row_l(t, c)][k % KB];
                     }
                 }
             }
+            off += len;
         }
     }
 
