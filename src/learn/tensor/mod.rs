@@ -196,7 +196,7 @@ impl TensorModel {
         for (m, a) in [&mut a1[..r1], &mut a2[..r2], &mut a3[..r3]].into_iter().enumerate() {
             let r = self.ranks[m];
             let rp = r.div_ceil(KB) * KB;
-            kernels_soa(&self.kern_soa[off..off + SOA_ROWS * rp], r, &x[m * D..(m + 1) * D], a, true);
+            kernels_soa(&self.kern_soa[off..off + SOA_ROWS * rp], r, &x[m * D..(m + 1) * D], a);
             if self.linear[m] {
                 a[r] = 1.0;
                 a[r + 1..r + AFFINE].copy_from_slice(&x[m * D..(m + 1) * D]);
@@ -270,11 +270,8 @@ fn soa_block_mut(soa: &mut [f64], q: usize) -> &mut [[f64; KB]; SOA_ROWS] {
 /// Gaussian kernel activations exp(−|Lᵀ(x − μ_r)|²) of one mode's `r` kernels
 /// from the structure-of-arrays copy (see [`TensorModel::kern_soa`]), the same
 /// operations in the same order as the per-kernel loop, vectorised across kernels.
-/// The exponential is the C library's (training: bit-identical to the
-/// per-kernel loop) or, with `fast`, [`exp_nonpos_lanes`] (the
-/// per-tick path: within a few units in the last place, no call per kernel).
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
-fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64], fast: bool) {
+fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
     // whole blocks of KB kernels (see `kernels_to_soa`): fixed-size arrays, so
     // every loop below is unrolled into whole vectors
     for qb in 0..r.div_ceil(KB) {
@@ -301,88 +298,10 @@ fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64], fast: bool) {
                 s[q] += z[q] * z[q];
             }
         }
-        let n = KB.min(r - q0);
-        if fast {
-            let mut neg = [0.0; KB];
-            for q in 0..KB {
-                neg[q] = -s[q];
-            }
-            a[q0..q0 + n].copy_from_slice(&exp_nonpos_lanes(&neg)[..n]);
-        } else {
-            for q in 0..n {
-                a[q0 + q] = (-s[q]).exp();
-            }
+        for q in 0..KB.min(r - q0) {
+            a[q0 + q] = (-s[q]).exp();
         }
     }
-}
-
-/// e^x for x ≤ 0 (and NaN) in each of KB lanes, every step a loop over the
-/// lanes (so it vectorises): x = n·ln 2 + r with n = round(x / ln 2) and
-/// |r| ≤ ln 2 / 2 (ln 2 in two parts, so n·ln 2 is exact to 2⁻⁶⁴), e^r by its
-/// Taylor polynomial of degree 13 (truncation below 5e-18 relative), 2ⁿ put
-/// into the exponent bits. Relative error a few 1e-16; 0 below e^−708 (where
-/// e^x < 4e-308); a NaN stays NaN. No fused multiply-adds: the same result on
-/// every CPU.
-#[inline(always)]
-fn exp_nonpos_lanes(x: &[f64; KB]) -> [f64; KB] {
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
-    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
-    // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits
-    const SHIFT: f64 = 6755399441055744.0;
-    // 1/k!, k = 0..13
-    const C: [f64; 14] = [
-        1.0,
-        1.0,
-        0.5,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-        1.0 / 40320.0,
-        1.0 / 362880.0,
-        1.0 / 3628800.0,
-        1.0 / 39916800.0,
-        1.0 / 479001600.0,
-        1.0 / 6227020800.0,
-    ];
-    let mut t = [0.0; KB];
-    let mut r = [0.0; KB];
-    for q in 0..KB {
-        let xc = if x[q] < -708.0 { -708.0 } else { x[q] };
-        t[q] = xc * LOG2E + SHIFT;
-        let n = t[q] - SHIFT;
-        r[q] = (xc - n * LN2_HI) - n * LN2_LO;
-    }
-    // Estrin's scheme: pairs c₂ₖ + c₂ₖ₊₁·r, combined with r², r⁴, r⁸ (a dependency
-    // chain of 4 steps instead of Horner's 13)
-    let mut p = [0.0; KB];
-    for q in 0..KB {
-        let r1 = r[q];
-        let r2 = r1 * r1;
-        let r4 = r2 * r2;
-        let r8 = r4 * r4;
-        let pair = |k: usize| C[2 * k] + C[2 * k + 1] * r1;
-        let u0 = pair(0) + pair(1) * r2;
-        let u1 = pair(2) + pair(3) * r2;
-        let u2 = pair(4) + pair(5) * r2;
-        let u3 = pair(6);
-        p[q] = (u0 + u1 * r4) + (u2 + u3 * r4) * r8;
-    }
-    let mut out = [0.0; KB];
-    for q in 0..KB {
-        // 2ⁿ: n + 1023 in the exponent field (n ≥ −1022 after the clamp)
-        let scale = f64::from_bits((t[q].to_bits().wrapping_sub(SHIFT.to_bits()).wrapping_add(1023)) << 52);
-        out[q] = if x[q] < -708.0 { 0.0 } else { p[q] * scale };
-    }
-    out
-}
-
-/// [`exp_nonpos_lanes`] of one value (tests).
-#[cfg(test)]
-fn exp_nonpos(x: f64) -> f64 {
-    exp_nonpos_lanes(&[x; KB])[0]
 }
 
 /// Gradients of one row's loss with respect to one mode's kernels, added to
@@ -500,48 +419,35 @@ fn tucker_row_backward(
 
 /// Φ_o = Σ_{i,j} a1[i]·a2[j]·(G[i,o,j,:] · a3) for one sample, computed as
 /// w = Σ_{i,j} (a1[i]·a2[j])·G[i,o,j,:] (contiguous AXPYs, no reduction chain)
-/// and Φ_o = w · a3. Compiled for AVX-512 and AVX2 too and picked at run
-/// time: this is the feedforward's cost per control tick.
-/// It reads the f32 copy of the core: w accumulates in f32 by fused
-/// multiply-adds (one rounding each: the same sums on every CPU; without FMA
-/// hardware the library's `fmaf`, correct but slow), the products a1·a2 and
-/// the final dot with a3 in f64. A rank-30 model's seven cores are 0.8 MB of
-/// f32 read once per tick: the loop runs at about the L2 cache's bandwidth.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+/// and Φ_o = w · a3. Compiled for AVX2+FMA too and picked at run time: this is
+/// the feedforward's cost per control tick.
+/// It reads the f32 copy of the core: w accumulates in f32 (8 lanes per AVX2
+/// FMA), the products a1·a2 and the final dot with a3 in f64.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn tucker_contract32(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     // the common padded widths with w held in registers across the whole sum
     // (a fixed-size accumulator: no loads and stores of w per core row)
     match a3.len().div_ceil(LANES) * LANES {
-        8 => contract_fixed::<1>(g, a1, a2, a3, n_out, o),
-        16 => contract_fixed::<2>(g, a1, a2, a3, n_out, o),
-        24 => contract_fixed::<3>(g, a1, a2, a3, n_out, o),
-        32 => contract_fixed::<4>(g, a1, a2, a3, n_out, o),
-        40 => contract_fixed::<5>(g, a1, a2, a3, n_out, o),
-        48 => contract_fixed::<6>(g, a1, a2, a3, n_out, o),
+        8 => contract_fixed::<8>(g, a1, a2, a3, n_out, o),
+        16 => contract_fixed::<16>(g, a1, a2, a3, n_out, o),
+        24 => contract_fixed::<24>(g, a1, a2, a3, n_out, o),
+        32 => contract_fixed::<32>(g, a1, a2, a3, n_out, o),
+        40 => contract_fixed::<40>(g, a1, a2, a3, n_out, o),
+        48 => contract_fixed::<48>(g, a1, a2, a3, n_out, o),
         _ => contract_any(g, a1, a2, a3, n_out, o),
     }
 }
 
-/// [`tucker_contract32`] for a padded last-mode width of `NV` vectors of [`LANES`]: rows in pairs
+/// [`tucker_contract32`] for a padded last-mode width of `P`: rows in pairs
 /// with an accumulator each, so consecutive rows' FMAs do not wait on each
 /// other (the sum is the same up to f32 rounding order); a skipped row of a
 /// pair adds exact zeros.
 #[inline(always)]
-fn contract_fixed<const NV: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
-    let p = NV * LANES;
+fn contract_fixed<const P: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     let r2 = a2.len();
-    // w as NV vectors of LANES lanes: each FMA below is one whole vector
-    let mut w0 = [[0.0f32; LANES]; NV];
-    let mut w1 = [[0.0f32; LANES]; NV];
+    let mut w0 = [0.0f32; P];
+    let mut w1 = [0.0f32; P];
     let weight = |s: f64| if s.abs() < SKIP { 0.0 } else { s as f32 };
-    let fma = |w: &mut [[f32; LANES]; NV], s: f32, row: &[f32]| {
-        let (row, _) = row.as_chunks::<LANES>();
-        for (wv, rv) in w.iter_mut().zip(row) {
-            for k in 0..LANES {
-                wv[k] = s.mul_add(rv[k], wv[k]);
-            }
-        }
-    };
     // the row weights of one a1 entry, computed in one vectorisable pass
     let mut sw = [0.0f32; MAX_RANK + AFFINE];
     for (i, &ai) in a1.iter().enumerate() {
@@ -551,9 +457,9 @@ fn contract_fixed<const NV: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64]
         for (w, &aj) in sw[..r2].iter_mut().zip(a2) {
             *w = weight(ai * aj);
         }
-        let base = (i * n_out + o) * r2 * p;
-        let block = &g[base..base + r2 * p];
-        let mut pairs = block.chunks_exact(2 * p);
+        let base = (i * n_out + o) * r2 * P;
+        let block = &g[base..base + r2 * P];
+        let mut pairs = block.chunks_exact(2 * P);
         let mut j = 0;
         for pair in pairs.by_ref() {
             let (s0, s1) = (sw[j], sw[j + 1]);
@@ -561,16 +467,25 @@ fn contract_fixed<const NV: usize>(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64]
             if s0 == 0.0 && s1 == 0.0 {
                 continue;
             }
-            let (r0, r1) = pair.split_at(p);
-            fma(&mut w0, s0, r0);
-            fma(&mut w1, s1, r1);
+            let (r0, r1) = pair.split_at(P);
+            let (r0, r1): (&[f32; P], &[f32; P]) = (r0.try_into().expect("P"), r1.try_into().expect("P"));
+            for k in 0..P {
+                w0[k] += s0 * r0[k];
+                w1[k] += s1 * r1[k];
+            }
         }
         let rest = pairs.remainder();
-        if !rest.is_empty() && sw[j] != 0.0 {
-            fma(&mut w0, sw[j], rest);
+        if !rest.is_empty() {
+            let s0 = sw[j];
+            if s0 != 0.0 {
+                let r0: &[f32; P] = rest.try_into().expect("P");
+                for k in 0..P {
+                    w0[k] += s0 * r0[k];
+                }
+            }
         }
     }
-    (0..a3.len()).map(|k| (w0[k / LANES][k % LANES] + w1[k / LANES][k % LANES]) as f64 * a3[k]).sum()
+    (0..a3.len()).map(|k| (w0[k] + w1[k]) as f64 * a3[k]).sum()
 }
 
 #[inline(always)]
@@ -594,7 +509,7 @@ fn contract_any(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: 
             }
             let s = s as f32;
             for (wk, gk) in w.iter_mut().zip(row) {
-                *wk = s.mul_add(*gk, *wk);
+                *wk += s * gk;
             }
         }
     }
@@ -668,7 +583,7 @@ impl TensorModel {
             for i in 0..b {
                 let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
                 let a = &mut w.a[m][i * r..(i + 1) * r];
-                kernels_soa(&w.soa[off..off + len], rk, xm, a, false);
+                kernels_soa(&w.soa[off..off + len], rk, xm, a);
                 if self.linear[m] {
                     a[rk] = 1.0;
                     a[rk + 1..rk + AFFINE].copy_from_slice(xm);

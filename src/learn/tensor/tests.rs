@@ -79,7 +79,7 @@ fn the_simd_kernels_equal_the_per_kernel_loop_bit_for_bit() {
             let (mut a, mut b) = ([0.0; MAX_RANK + AFFINE], [0.0; MAX_RANK + AFFINE]);
             m.kernel_row(&lay, mode, &x, &mut a[..m.sizes()[mode]]);
             let rp = r.div_ceil(KB) * KB;
-            kernels_soa(&m.kern_soa[off..off + SOA_ROWS * rp], r, &x[mode * D..(mode + 1) * D], &mut b[..r], false);
+            kernels_soa(&m.kern_soa[off..off + SOA_ROWS * rp], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
             assert_eq!(a[..r], b[..r], "mode {mode}");
             off += SOA_ROWS * rp;
         }
@@ -105,24 +105,4 @@ fn single_row_prediction_matches_the_batch_path() {
             }
         }
     }
-}
-
-#[test]
-fn the_lane_exponential_is_within_a_few_ulps_of_the_library() {
-    let mut worst: f64 = 0.0;
-    let mut x = 0.0;
-    while x > -708.0 {
-        let (fast, libm) = (exp_nonpos(x), x.exp());
-        worst = worst.max(((fast - libm) / libm).abs());
-        x -= 0.0137;
-    }
-    for x in [-0.0, -1e-300, -1e-17, -0.5 * std::f64::consts::LN_2, -707.9, -708.0] {
-        let (fast, libm) = (exp_nonpos(x), x.exp());
-        worst = worst.max(((fast - libm) / libm).abs());
-    }
-    assert!(worst < 1e-15, "worst relative error {worst:e}");
-    assert_eq!(exp_nonpos(-708.5), 0.0);
-    assert_eq!(exp_nonpos(-1e6), 0.0);
-    assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
-    assert!(exp_nonpos(f64::NAN).is_nan());
 }
