@@ -143,7 +143,7 @@ pub enum Command {
         /// Training data.
         #[arg(long)]
         data: PathBuf,
-        /// linear, rbf, svr, tucker, parafac or tucker_shared.
+        /// linear, rbf, svr, gp, tucker, parafac, tucker_shared or tucker_affine.
         #[arg(long)]
         model: String,
         /// Model file to write.
