@@ -304,3 +304,50 @@ fn an_ensemble_predicts_the_average_of_its_members() {
     }
     assert_eq!(ens.n_params(), a.n_params() + b.n_params());
 }
+
+#[test]
+fn a_blend_averages_the_best_candidates_of_the_search() {
+    let (ds, fd) = small_data();
+    let auto = |blend: usize, ensemble: usize| {
+        let p = TensorParams { max_epochs: 6, patience: 3, blend, ensemble, ..TensorParams::default() };
+        FittedModel::fit(&ModelParams::Tensor(ModelKind::TuckerAffine, p), &fd, 3, None).unwrap()
+    };
+    let (one, two) = (auto(1, 1), auto(2, 1));
+    let sel = two.selection.as_ref().unwrap();
+    assert_eq!(sel.candidates.len(), one.selection.as_ref().unwrap().candidates.len(), "the same search");
+    assert_eq!(sel.averaged.len(), 2, "{sel:?}");
+    assert_eq!(sel.averaged[0], sel.picked);
+    let (b0, b1) = (sel.candidates[sel.averaged[0]].val_nmse, sel.candidates[sel.averaged[1]].val_nmse);
+    let others = sel.candidates.iter().enumerate().filter(|(i, _)| *i != sel.picked).map(|(_, c)| c.val_nmse);
+    assert_eq!(b1, others.fold(f64::INFINITY, f64::min), "the second best is blended in: {sel:?}");
+    assert!(b0 <= b1);
+    assert!(two.picked().unwrap().ends_with("+ next 1 averaged"), "{:?}", two.picked());
+    // the first member is the blend-1 model; the blend predicts the average of its two members
+    let harness::learn::model::Inner::Ensemble(members) = &two.inner else { panic!("an ensemble of candidates") };
+    assert_eq!(members.len(), 2);
+    assert_eq!(members[0], one.inner);
+    assert_ne!(members[0], members[1]);
+    let alone =
+        |inner: &harness::learn::model::Inner| FittedModel { inner: inner.clone(), ..two.clone() }.predict_dataset(&ds);
+    let (p2, q0, q1) = (two.predict_dataset(&ds), alone(&members[0]), alone(&members[1]));
+    for i in 0..p2.len() {
+        let avg = 0.5 * (q0[i] + q1[i]);
+        assert!((p2[i] - avg).abs() < 1e-9 * (1.0 + avg.abs()), "row {} joint {}", i / NJ, i % NJ);
+    }
+    assert_ne!(one.predict_dataset(&ds), p2);
+    // seeds and candidates together: K seeds of the best, then the next candidates
+    let both = auto(2, 2);
+    let harness::learn::model::Inner::Ensemble(m3) = &both.inner else { panic!("ensemble") };
+    assert_eq!(m3.len(), 3);
+    assert_eq!(m3[0], members[0]);
+    assert_eq!(m3[2], members[1]);
+    // files keep the members; fixed ranks and out-of-range counts are errors naming `blend`
+    let back = from_bytes(&to_bytes(&both), std::path::Path::new("m")).unwrap();
+    assert_eq!(back.inner, both.inner);
+    let fixed = TensorParams { blend: 2, ..small_tensor(2, 4) };
+    let e = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, fixed), &fd, 3, None).unwrap_err().to_string();
+    assert!(e.contains("blend") && e.contains("auto"), "{e}");
+    let zero = TensorParams { blend: 0, ..TensorParams::default() };
+    let e = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, zero), &fd, 3, None).unwrap_err().to_string();
+    assert!(e.contains("blend") && e.contains("1 to 8"), "{e}");
+}

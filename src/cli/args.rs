@@ -263,6 +263,9 @@ pub struct HyperArgs {
     /// Members of a seed ensemble, predictions averaged (tensor models).
     #[arg(long)]
     pub ensemble: Option<usize>,
+    /// With rank "auto": average the best N candidates of the search (tensor models; no extra fit time).
+    #[arg(long)]
+    pub blend: Option<usize>,
     /// identity (the paper) or spread (tensor models).
     #[arg(long)]
     pub width_init: Option<String>,
@@ -361,6 +364,7 @@ impl HyperArgs {
                 set(&mut p.patience, self.patience);
                 set(&mut p.lr_drops, self.lr_drops);
                 set(&mut p.ensemble, self.ensemble);
+                set(&mut p.blend, self.blend);
                 if self.core_l2.is_some() {
                     p.core_l2 = self.core_l2;
                 }

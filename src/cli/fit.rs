@@ -43,7 +43,13 @@ pub(super) fn cmd_fit(
     if let Some(sel) = &m.selection {
         println!("rank and core penalty by validation (mean nMSE % on the early-stopping rows):");
         for (i, c) in sel.candidates.iter().enumerate() {
-            let mark = if i == sel.picked { "  <- picked" } else { "" };
+            let mark = if i == sel.picked {
+                "  <- picked"
+            } else if sel.averaged.contains(&i) {
+                "  <- averaged in (blend)"
+            } else {
+                ""
+            };
             println!("  {:<24} {:>7.3}  {:>6.1} s{mark}", c.label, c.val_nmse, c.fit_s);
         }
     }

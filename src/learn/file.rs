@@ -185,7 +185,8 @@ fn put_inner(p: &mut W, inner: &Inner) {
             }
         }
         Inner::Ensemble(ms) => {
-            // members one after another, each in its kind's layout (the count is `ensemble` in the parameters)
+            // members one after another, each in its kind's layout (the count is
+            // `ensemble` + `blend` − 1 in the parameters; each member holds its own ranks)
             for m in ms {
                 put_inner(p, m);
             }
@@ -350,13 +351,16 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
                 Inner::Gp(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?)
             }
             ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine | ModelKind::TuckerShared => {
-                let k = match &params {
-                    ModelParams::Tensor(_, tp) => tp.ensemble,
-                    _ => 1,
+                let (e, b) = match &params {
+                    ModelParams::Tensor(_, tp) => (tp.ensemble, tp.blend),
+                    _ => (1, 1),
                 };
-                if k == 0 || k > 64 {
-                    return Err(format!("ensemble of {k} members, expected 1 to 64"));
+                if e == 0 || e > 64 || b == 0 || b > 8 {
+                    return Err(format!(
+                        "ensemble of {e} seeds and {b} blended candidates, expected 1 to 64 and 1 to 8"
+                    ));
                 }
+                let k = e + b - 1;
                 let mut members = (0..k).map(|_| get_tensor_inner(kind, &mut r)).collect::<Result<Vec<_>, _>>()?;
                 if k == 1 {
                     members.pop().expect("one member")

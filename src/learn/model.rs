@@ -184,6 +184,8 @@ pub struct Selection {
     pub candidates: Vec<Candidate>,
     /// Index of the kept candidate.
     pub picked: usize,
+    /// Indices of the candidates averaged into the model (`blend`; the picked one first).
+    pub averaged: Vec<usize>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -210,37 +212,44 @@ fn validation_nmse(inner: &Inner, data: &FitData) -> f64 {
 /// [`AUTO_CORE_L2`] (or the given `core_l2`) is tried; with the best one the
 /// rank then grows along the list until the validation nMSE stops improving.
 /// Every candidate is fitted with the same seed; the best fitted model is kept
-/// (no refit). At most 2 + (ranks − 1) fits.
-fn auto_fit(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<(TensorParams, Inner, Selection), FitError> {
+/// (no refit), followed by the next `blend` − 1 candidates in order of their
+/// validation nMSE. At most 2 + (ranks − 1) fits.
+fn auto_fit(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<(TensorParams, Vec<Inner>, Selection), FitError> {
     let ranks = TensorParams::auto_ranks(kind);
     let l2s: Vec<f64> = p.core_l2.map(|l| vec![l]).unwrap_or_else(|| AUTO_CORE_L2.to_vec());
     let mut tried: Vec<Candidate> = Vec::new();
-    let mut best: Option<(f64, TensorParams, Inner)> = None;
-    type Best = Option<(f64, TensorParams, Inner)>;
-    let try_one = |cand: TensorParams, tried: &mut Vec<Candidate>, best: &mut Best| -> Result<bool, FitError> {
+    let mut fitted: Vec<(f64, TensorParams, Inner)> = Vec::new();
+    let try_one = |cand: TensorParams, tried: &mut Vec<Candidate>, fitted: &mut Vec<(f64, TensorParams, Inner)>| {
         let t0 = std::time::Instant::now();
         let inner = fit_tensor(kind, &cand, cx)?;
         let val = validation_nmse(&inner, cx.data);
         tried.push(Candidate { label: cand.describe(kind), val_nmse: val, fit_s: t0.elapsed().as_secs_f64() });
-        let better = best.as_ref().is_none_or(|b| val < b.0);
-        if better {
-            *best = Some((val, cand, inner));
-        }
-        Ok(better)
+        let better = fitted.iter().all(|f| val < f.0);
+        fitted.push((val, cand, inner));
+        Ok::<bool, FitError>(better)
     };
     for &l in &l2s {
-        try_one(p.with(kind, ranks[0], l), &mut tried, &mut best)?;
+        try_one(p.with(kind, ranks[0], l), &mut tried, &mut fitted)?;
     }
-    let l2 = best.as_ref().map(|b| b.1.core_l2(kind)).expect("one candidate");
+    let best_l2 = |f: &[(f64, TensorParams, Inner)]| {
+        f.iter().min_by(|a, b| a.0.total_cmp(&b.0)).map(|b| b.1.core_l2(kind)).expect("one candidate")
+    };
+    let l2 = best_l2(&fitted);
     for &r in &ranks[1..] {
-        if !try_one(p.with(kind, r, l2), &mut tried, &mut best)? {
+        if !try_one(p.with(kind, r, l2), &mut tried, &mut fitted)? {
             break;
         }
     }
-    let (_, cand, inner) = best.expect("one candidate");
-    let label = cand.describe(kind);
-    let picked = tried.iter().position(|c| c.label == label).expect("tried");
-    Ok((cand, inner, Selection { candidates: tried, picked }))
+    // best first (a stable sort: ties keep the order they were tried in)
+    let mut order: Vec<usize> = (0..fitted.len()).collect();
+    order.sort_by(|&a, &b| fitted[a].0.total_cmp(&fitted[b].0));
+    let picked = order[0];
+    let blend = p.blend.min(fitted.len());
+    let mut cand = fitted[picked].1.clone();
+    cand.blend = blend;
+    let mut slots: Vec<Option<Inner>> = fitted.into_iter().map(|f| Some(f.2)).collect();
+    let members = order[..blend].iter().map(|&i| slots[i].take().expect("each once")).collect();
+    Ok((cand, members, Selection { candidates: tried, picked, averaged: order[..blend].to_vec() }))
 }
 
 /// Seed of ensemble member `e` (member 0 is the model's own seed).
@@ -327,8 +336,19 @@ impl FittedModel {
             ModelParams::Tensor(kind, p) if p.is_auto() => {
                 // rank and core penalty by validation (see `auto_fit`), on the first member
                 let cx = Ctx { data, seed, threads, progress };
-                let (cand, inner, sel) = auto_fit(*kind, p, &cx)?;
-                let inner = ensemble(*kind, &cand, inner, &cx)?;
+                let (cand, mut members, sel) = auto_fit(*kind, p, &cx)?;
+                let first = members.remove(0);
+                let inner = match (ensemble(*kind, &cand, first, &cx)?, members.is_empty()) {
+                    (inner, true) => inner,
+                    (Inner::Ensemble(mut seeds), false) => {
+                        seeds.append(&mut members);
+                        Inner::Ensemble(seeds)
+                    }
+                    (one, false) => {
+                        members.insert(0, one);
+                        Inner::Ensemble(members)
+                    }
+                };
                 return Ok(FittedModel {
                     kind: *kind,
                     params: ModelParams::Tensor(*kind, cand),
@@ -339,6 +359,16 @@ impl FittedModel {
                 });
             }
             ModelParams::Tensor(kind, p) => {
+                if p.blend > 1 {
+                    return Err(FitError::Param {
+                        model: kind.name(),
+                        key: "blend",
+                        msg: format!(
+                            "blends the best {} candidates of rank = \"auto\"; the ranks here are fixed",
+                            p.blend
+                        ),
+                    });
+                }
                 let cx = Ctx { data, seed, threads, progress };
                 let first = fit_tensor(*kind, p, &cx)?;
                 ensemble(*kind, p, first, &cx)?
@@ -357,7 +387,11 @@ impl FittedModel {
     /// The hyperparameters picked by validation, e.g. "R 10·10·10, λ 1e-3" (None if fixed).
     pub fn picked(&self) -> Option<String> {
         let sel = self.selection.as_ref()?;
-        Some(sel.candidates[sel.picked].label.clone())
+        let blend = match &self.params {
+            ModelParams::Tensor(_, p) if p.blend > 1 => format!(" + next {} averaged", p.blend - 1),
+            _ => String::new(),
+        };
+        Some(format!("{}{blend}", sel.candidates[sel.picked].label))
     }
 
     /// Torques (N m) for one input row (q, qd, qdd), written into `y`. Allocates nothing.

@@ -44,6 +44,14 @@ pub struct TensorParams {
     /// Members of an ensemble: models fitted with different seeds (k-means starts,
     /// core initialisation, batch order), predictions averaged (1 = one model, the paper).
     pub ensemble: usize,
+    /// With `auto` ranks: average the `blend` best candidates of the search
+    /// (by validation nMSE) instead of keeping the best alone. They are fitted
+    /// anyway, so this costs no fit time, only prediction time (one model per
+    /// member). With `ensemble` K the members are the K seeds of the best
+    /// candidate and the next blend − 1 candidates, all weighted alike
+    /// (1 = the best candidate alone). A fitted model stores the number of
+    /// candidates it averaged.
+    pub blend: usize,
     /// Std of the Gaussian initialisation of the core (paper: 0.05).
     pub core_init_std: f64,
     /// Lloyd iterations of each k-means clustering.
@@ -75,6 +83,7 @@ impl Default for TensorParams {
             patience: 25,
             lr_drops: 2,
             ensemble: 1,
+            blend: 1,
             core_init_std: 0.05,
             kmeans_iterations: 50,
             width_init: WidthInit::Identity,
@@ -291,6 +300,9 @@ impl TensorParams {
         check_training(m, self.learning_rate, self.batch_size, self.max_epochs)?;
         if self.ensemble == 0 || self.ensemble > 64 {
             return Err(bad(m, "ensemble", format!("expected 1 to 64 members, got {}", self.ensemble)));
+        }
+        if self.blend == 0 || self.blend > 8 {
+            return Err(bad(m, "blend", format!("expected 1 to 8 candidates, got {}", self.blend)));
         }
         if self.lr_drops > 20 {
             return Err(bad(m, "lr_drops", format!("expected 0 to 20, got {}", self.lr_drops)));
