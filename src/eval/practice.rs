@@ -222,7 +222,7 @@ pub fn practise(
                     grown.push(&q, &qd, &qdd, &t, episode);
                 }
                 let idx = start..grown.len();
-                if run_no % VALIDATION_EVERY == 0 {
+                if run_no.is_multiple_of(VALIDATION_EVERY) {
                     va.extend(idx);
                 } else {
                     tr.extend(idx);

@@ -48,7 +48,7 @@ impl Gp {
     pub fn from_parts(x: Vec<f64>, joints: Vec<GpJoint>) -> Option<Gp> {
         let n = x.len() / NIN;
         let ok = !x.is_empty()
-            && x.len() % NIN == 0
+            && x.len().is_multiple_of(NIN)
             && joints.len() == NJ
             && x.iter().all(|v| v.is_finite())
             && joints.iter().all(|j| {
