@@ -27,8 +27,8 @@ impl Adam {
     }
 }
 
-/// The element-wise update, compiled for AVX2 too and picked at run time (no
-/// fused multiply-adds are formed: the same result on every target).
+/// The element-wise update, compiled for AVX-512 and AVX2 too and picked at run
+/// time (no fused multiply-adds are formed: the same result on every target).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
 fn adam_update(params: &mut [f64], grad: &[f64], m: &mut [f64], v: &mut [f64], [b1, b2, step, eps]: [f64; 4]) {
     let n = params.len();

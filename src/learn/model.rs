@@ -231,10 +231,7 @@ fn auto_fit(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<(TensorParams
     for &l in &l2s {
         try_one(p.with(kind, ranks[0], l), &mut tried, &mut fitted)?;
     }
-    let best_l2 = |f: &[(f64, TensorParams, Inner)]| {
-        f.iter().min_by(|a, b| a.0.total_cmp(&b.0)).map(|b| b.1.core_l2(kind)).expect("one candidate")
-    };
-    let l2 = best_l2(&fitted);
+    let l2 = fitted.iter().min_by(|a, b| a.0.total_cmp(&b.0)).map(|b| b.1.core_l2(kind)).expect("one candidate");
     for &r in &ranks[1..] {
         if !try_one(p.with(kind, r, l2), &mut tried, &mut fitted)? {
             break;
@@ -257,17 +254,22 @@ pub fn member_seed(seed: u64, e: usize) -> u64 {
     seed.wrapping_add(7919 * e as u64)
 }
 
-/// With `ensemble` K > 1: fits members 1..K with their own seeds next to `first`
-/// and returns their average; else `first`.
-fn ensemble(kind: ModelKind, p: &TensorParams, first: Inner, cx: &Ctx) -> Result<Inner, FitError> {
-    if p.ensemble <= 1 {
-        return Ok(first);
-    }
+/// `first`, then with `ensemble` K > 1 members 1..K fitted with their own seeds.
+fn seed_members(kind: ModelKind, p: &TensorParams, first: Inner, cx: &Ctx) -> Result<Vec<Inner>, FitError> {
     let mut members = vec![first];
     for e in 1..p.ensemble {
         members.push(fit_tensor(kind, p, &Ctx { seed: member_seed(cx.seed, e), ..*cx })?);
     }
-    Ok(Inner::Ensemble(members))
+    Ok(members)
+}
+
+/// The average of `members`, or the one member alone.
+fn averaged(mut members: Vec<Inner>) -> Inner {
+    if members.len() == 1 {
+        members.pop().expect("one member")
+    } else {
+        Inner::Ensemble(members)
+    }
 }
 
 /// What every tensor fit of one `FittedModel::fit` shares.
@@ -336,19 +338,11 @@ impl FittedModel {
             ModelParams::Tensor(kind, p) if p.is_auto() => {
                 // rank and core penalty by validation (see `auto_fit`), on the first member
                 let cx = Ctx { data, seed, threads, progress };
-                let (cand, mut members, sel) = auto_fit(*kind, p, &cx)?;
-                let first = members.remove(0);
-                let inner = match (ensemble(*kind, &cand, first, &cx)?, members.is_empty()) {
-                    (inner, true) => inner,
-                    (Inner::Ensemble(mut seeds), false) => {
-                        seeds.append(&mut members);
-                        Inner::Ensemble(seeds)
-                    }
-                    (one, false) => {
-                        members.insert(0, one);
-                        Inner::Ensemble(members)
-                    }
-                };
+                let (cand, mut blended, sel) = auto_fit(*kind, p, &cx)?;
+                // the seeds of the best candidate, then the next blended candidates
+                let mut members = seed_members(*kind, &cand, blended.remove(0), &cx)?;
+                members.append(&mut blended);
+                let inner = averaged(members);
                 return Ok(FittedModel {
                     kind: *kind,
                     params: ModelParams::Tensor(*kind, cand),
@@ -371,7 +365,7 @@ impl FittedModel {
                 }
                 let cx = Ctx { data, seed, threads, progress };
                 let first = fit_tensor(*kind, p, &cx)?;
-                ensemble(*kind, p, first, &cx)?
+                averaged(seed_members(*kind, p, first, &cx)?)
             }
         };
         Ok(FittedModel {

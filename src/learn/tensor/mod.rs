@@ -194,14 +194,9 @@ impl TensorModel {
         let [r1, r2, r3] = self.sizes();
         let mut off = 0;
         for (m, a) in [&mut a1[..r1], &mut a2[..r2], &mut a3[..r3]].into_iter().enumerate() {
-            let r = self.ranks[m];
-            let rp = r.div_ceil(KB) * KB;
-            kernels_soa(&self.kern_soa[off..off + SOA_ROWS * rp], r, &x[m * D..(m + 1) * D], a);
-            if self.linear[m] {
-                a[r] = 1.0;
-                a[r + 1..r + AFFINE].copy_from_slice(&x[m * D..(m + 1) * D]);
-            }
-            off += SOA_ROWS * rp;
+            let len = soa_len(self.ranks[m]);
+            basis_row(&self.kern_soa[off..off + len], self.ranks[m], self.linear[m], &x[m * D..(m + 1) * D], a);
+            off += len;
         }
         let g = &self.params[lay.core..];
         match self.core {
@@ -251,6 +246,22 @@ fn kernels_to_soa(params: &[f64], lay: &Layout, ranks: [usize; 3], soa: &mut Vec
                 }
             }
         }
+    }
+}
+
+/// Length of one mode's structure-of-arrays copy for `r` kernels (whole blocks).
+fn soa_len(r: usize) -> usize {
+    SOA_ROWS * r.div_ceil(KB) * KB
+}
+
+/// One mode's basis for one row: its `r` kernel activations, then 1 and the
+/// mode's inputs when the mode is affine.
+#[inline]
+fn basis_row(soa: &[f64], r: usize, linear: bool, xm: &[f64], a: &mut [f64]) {
+    kernels_soa(soa, r, xm, a);
+    if linear {
+        a[r] = 1.0;
+        a[r + 1..r + AFFINE].copy_from_slice(xm);
     }
 }
 
@@ -579,15 +590,10 @@ impl TensorModel {
         let mut off = 0;
         for m in 0..3 {
             let (r, rk) = (sizes[m], self.ranks[m]);
-            let len = SOA_ROWS * rk.div_ceil(KB) * KB;
+            let len = soa_len(rk);
             for i in 0..b {
                 let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
-                let a = &mut w.a[m][i * r..(i + 1) * r];
-                kernels_soa(&w.soa[off..off + len], rk, xm, a);
-                if self.linear[m] {
-                    a[rk] = 1.0;
-                    a[rk + 1..rk + AFFINE].copy_from_slice(xm);
-                }
+                basis_row(&w.soa[off..off + len], rk, self.linear[m], xm, &mut w.a[m][i * r..(i + 1) * r]);
             }
             off += len;
         }
@@ -685,8 +691,7 @@ impl TensorModel {
         let mut off = 0;
         for m in 0..3 {
             let (r, rk) = (sizes[m], self.ranks[m]);
-            let rp = rk.div_ceil(KB) * KB;
-            let len = SOA_ROWS * rp;
+            let len = soa_len(rk);
             for i in 0..b {
                 kernel_grads_soa(
                     &w.soa[off..off + len],

@@ -78,10 +78,9 @@ fn the_simd_kernels_equal_the_per_kernel_loop_bit_for_bit() {
             let r = m.ranks[mode];
             let (mut a, mut b) = ([0.0; MAX_RANK + AFFINE], [0.0; MAX_RANK + AFFINE]);
             m.kernel_row(&lay, mode, &x, &mut a[..m.sizes()[mode]]);
-            let rp = r.div_ceil(KB) * KB;
-            kernels_soa(&m.kern_soa[off..off + SOA_ROWS * rp], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
+            kernels_soa(&m.kern_soa[off..off + soa_len(r)], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
             assert_eq!(a[..r], b[..r], "mode {mode}");
-            off += SOA_ROWS * rp;
+            off += soa_len(r);
         }
     }
 }
