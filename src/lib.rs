@@ -8,7 +8,11 @@
 //! 2. [`data`]: datasets, file formats, SARCOS, splits, excitation, `generate`;
 //! 3. [`learn`]: the estimators (tensor models, RBF, SVR, linear) and model files;
 //! 4. [`control`]: references and the PD + feedforward closed loop;
-//! 5. [`eval`]: the `run` pipeline, offline scores, report, thresholds, recording;
+//! 5. [`eval`]: the `run` pipeline as named phases, offline scores, coverage,
+//!    aggregation, thresholds, practice;
+//! 6. [`report`]: presentation — the Rerun recording and blueprint, figures,
+//!    colours, the report as text, Markdown and HTML, the run directory;
+//! 7. [`sweep`]: sweeps over scenario keys, merge, compare;
 //!
 //! then [`scenario`] composes the stages' settings into a TOML file and [`cli`]
 //! turns the command line into calls of the stages.
@@ -28,8 +32,10 @@ pub mod control;
 
 pub mod eval;
 
+pub mod report;
+
 pub mod scenario;
-/// Stage 6: sweeps over scenario keys (local jobs, Slurm arrays), merge, compare.
+/// Stage 7: sweeps over scenario keys (local jobs, Slurm arrays), merge, compare.
 pub mod sweep;
 
 pub mod cli;

@@ -12,8 +12,8 @@ use crate::control::closed_loop::ControllerSection;
 use crate::control::reference::ReferenceSection;
 use crate::data::generate::DataSection;
 use crate::data::SarcosSection;
-use crate::eval::report::ThresholdSpec;
 use crate::eval::run::{EvaluationSection, OutputSection, RunPlan};
+use crate::eval::thresholds::ThresholdSpec;
 use crate::learn::params::ModelsSection;
 use crate::sim::arm::SerialArm;
 use crate::sim::effects::{ActuatorSection, FrictionSection};
@@ -183,7 +183,7 @@ impl Scenario {
         f.practice.check(&references).map_err(|e| self.located(e))?;
         for (i, t) in f.thresholds.iter().enumerate() {
             t.check(i).map_err(|e| self.located(e))?;
-            crate::eval::report::validate_metric(&t.metric, &controllers, &models, &references)
+            crate::eval::thresholds::validate_metric(&t.metric, &controllers, &models, &references)
                 .map_err(|msg| self.threshold_error(i, msg))?;
         }
         for kind in crate::learn::ModelKind::ALL {

@@ -114,7 +114,7 @@ fn practice_settings_are_checked_against_the_evaluation_suite() {
     std::fs::write(&p, text.replace("../models", root().join("models").to_str().unwrap())).unwrap();
     let e = harness::scenario::Scenario::from_path(&p).unwrap_err().to_string();
     assert!(e.contains("practice.references[0]") && e.contains("figure9") && e.contains("line "), "{e}");
-    let e = harness::eval::report::validate_metric(
+    let e = harness::eval::thresholds::validate_metric(
         "practice.svr.runs_to_beat_best_model_based",
         &["tucker".into()],
         &["tucker".into()],
@@ -122,7 +122,7 @@ fn practice_settings_are_checked_against_the_evaluation_suite() {
     )
     .unwrap_err();
     assert!(e.contains("svr"), "{e}");
-    harness::eval::report::validate_metric(
+    harness::eval::thresholds::validate_metric(
         "practice.tucker.held_out_change_worst",
         &["tucker".into()],
         &["tucker".into()],

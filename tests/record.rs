@@ -2,7 +2,7 @@
 
 use std::collections::BTreeMap;
 
-use harness::eval::record::{
+use harness::report::record::{
     ee_marker_path, error_path, feedforward_path, offline_path, scatter_path, series_path, trail_path, DOC_REPORT,
     DOC_SCENARIO, EE_MM, EVENTS, POSE_DECIMATION, Q_DES, REFERENCE_PATH, SERIES_DECIMATION, SIGNALS,
 };
@@ -90,19 +90,19 @@ fn the_recording_holds_the_run() {
         let c = &ro.controller;
         assert!(chunks.contains_key(&trail_path(c)), "{c} trail");
         for i in 0..NJ {
-            let p = harness::eval::record::link_path(c, &arm, i);
+            let p = harness::report::record::link_path(c, &arm, i);
             assert!(chunks.contains_key(&p), "{p}");
             assert_eq!(p.matches('/').count(), 2 + i, "{p}: nested under its parent link");
         }
         // the first link's transform is its world pose (the base is the world frame)
         let comp = rerun::Transform3D::descriptor_translation().component;
-        let tr: Vec<[f32; 3]> = chunks[&harness::eval::record::link_path(c, &arm, 0)]
+        let tr: Vec<[f32; 3]> = chunks[&harness::report::record::link_path(c, &arm, 0)]
             .iter()
             .flat_map(|ch| ch.iter_slices::<[f32; 3]>(comp).flat_map(|s| s.to_vec()).collect::<Vec<_>>())
             .collect();
-        assert_eq!(tr.len(), ro.len().div_ceil(harness::eval::record::POSE_DECIMATION));
+        assert_eq!(tr.len(), ro.len().div_ceil(harness::report::record::POSE_DECIMATION));
         for (m, t) in tr.iter().enumerate().step_by(50) {
-            let k = m * harness::eval::record::POSE_DECIMATION;
+            let k = m * harness::report::record::POSE_DECIMATION;
             assert_eq!(*t, ro.links[k][0].0.map(|v| v as f32), "{c} link 1 at tick {k}");
         }
         let rows: BTreeMap<&str, Vec<Vec<f64>>> =
@@ -165,7 +165,7 @@ fn the_recording_holds_the_run() {
                 .sum();
             assert_eq!(
                 pts,
-                t.len().div_ceil(t.len().div_ceil(harness::eval::record::SCATTER_ROWS)) * NJ,
+                t.len().div_ceil(t.len().div_ceil(harness::report::record::SCATTER_ROWS)) * NJ,
                 "{source}/{m}"
             );
         }
@@ -297,7 +297,7 @@ fn the_recording_opens_in_the_default_layout() {
     assert_eq!(act, vec![(true, true)], "the blueprint is activated and the default");
     let views = views(&bp);
     let r = &o.report;
-    let (mb, best) = harness::eval::figures::bests(
+    let (mb, best) = harness::report::figures::bests(
         r,
         &["linear".into(), "tucker".into(), "linear_residual".into(), "tucker_residual".into()],
     );

@@ -21,7 +21,7 @@ pub(super) fn cmd_generate(
     quiet: bool,
 ) -> Result<()> {
     let (sc, arm) = load(scenario)?;
-    let recorder = rrd.map(crate::eval::record::Recorder::create).transpose()?;
+    let recorder = rrd.map(crate::report::record::Recorder::create).transpose()?;
     // fail before minutes of simulation if the output cannot be written
     prepare_output(out, force)?;
     let sarcos_path = data::locate_sarcos(sarcos, sc.sarcos.as_deref())?;
@@ -41,9 +41,9 @@ pub(super) fn cmd_generate(
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
     if let Some(r) = recorder {
-        r.text(crate::eval::record::DOC_SCENARIO, &sc.text, false)?;
+        r.text(crate::report::record::DOC_SCENARIO, &sc.text, false)?;
         r.dataset(&arm, &ds)?;
-        r.blueprint(crate::eval::blueprint::dataset())?;
+        r.blueprint(crate::report::blueprint::dataset())?;
         r.finish()?;
     }
     let rb = rigid_body_nmse(&mut plant, &ds);

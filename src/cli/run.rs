@@ -6,8 +6,8 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 
 use super::{load, TrainProgress};
-use crate::eval::report::table;
 use crate::eval::run::{run, RunOptions};
+use crate::report::text::table;
 
 pub(super) fn cmd_run(
     scenario: &Path,

@@ -23,7 +23,7 @@ pub(super) fn cmd_sarcos(
     rrd: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
-    let recorder = rrd.map(crate::eval::record::Recorder::create).transpose()?;
+    let recorder = rrd.map(crate::report::record::Recorder::create).transpose()?;
     let split = match split {
         "random" => SplitKind::Random,
         "contiguous" => SplitKind::Contiguous,
@@ -81,7 +81,7 @@ pub(super) fn cmd_sarcos(
         return Err(e.into());
     }
     if let Some(r) = recorder {
-        r.blueprint(crate::eval::blueprint::sarcos(&list.iter().map(|(name, _)| name.clone()).collect::<Vec<_>>()))?;
+        r.blueprint(crate::report::blueprint::sarcos(&list.iter().map(|(name, _)| name.clone()).collect::<Vec<_>>()))?;
         r.finish()?;
     }
     prog.line("");
@@ -125,10 +125,10 @@ pub(super) fn cmd_sarcos(
             parafac.push((r as f64, p.nmse_mean));
         }
         data::write_atomic(&files[2], csv.as_bytes()).map_err(|m| anyhow::anyhow!("{m}: {}", files[2].display()))?;
-        let png = crate::eval::plot::line_plot(
+        let png = crate::report::plot::line_plot(
             &[
-                ("Tucker", crate::eval::style::palette().controller("tucker"), &tucker),
-                ("PARAFAC", crate::eval::style::palette().controller("parafac"), &parafac),
+                ("Tucker", crate::report::style::palette().controller("tucker"), &tucker),
+                ("PARAFAC", crate::report::style::palette().controller("parafac"), &parafac),
             ],
             "SARCOS: nMSE against rank (Figure 2 of the paper)",
             "rank",

@@ -1,16 +1,13 @@
-//! Stage 5, the verdict: the `run` pipeline, offline scoring (the paper's
-//! protocol), the report and thresholds, the Rerun recording and plots. Uses
-//! every stage below it; `report` and `record` only read finished values.
+//! Stage 5, the protocol: the `run` pipeline as named phases (`run.rs`, one
+//! seed of it in `seed.rs`), offline scoring (the paper's protocol), coverage
+//! of the references, aggregation over seeds, thresholds and learning from
+//! practice. Uses every stage below it; returns finished values, which the
+//! presentation stage ([`crate::report`]) turns into files.
 
 pub mod aggregate;
-pub mod blueprint;
 pub mod coverage;
-pub mod figures;
 pub mod offline;
-pub mod plot;
 pub mod practice;
-pub mod record;
-pub mod report;
 pub mod run;
 pub mod seed;
-pub mod style;
+pub mod thresholds;

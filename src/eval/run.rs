@@ -16,11 +16,12 @@ use crate::control::Rollout;
 use crate::data::generate::DataSection;
 use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
-use crate::eval::record::Recorder;
-use crate::eval::report::{check_thresholds, markdown, ThresholdSpec};
 use crate::eval::seed::{controller_names, learned, run_seed, SeedOutcome};
+use crate::eval::thresholds::{check_thresholds, ThresholdSpec};
 use crate::learn::params::ModelsSection;
 use crate::learn::ProgressFn;
+use crate::report::record::Recorder;
+use crate::report::text::markdown;
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::{Plant, PlantConfig};
 use crate::sim::settings::{invalid, range, Checked};
@@ -291,7 +292,7 @@ pub fn run(
         None => None,
     };
     if let Some(r) = &recorder {
-        r.text(crate::eval::record::DOC_SCENARIO, plan.text, false)?;
+        r.text(crate::report::record::DOC_SCENARIO, plan.text, false)?;
     }
     let q = opt.quiet;
 
@@ -378,7 +379,7 @@ pub fn run(
             "harness": crate::VERSION,
             "mujoco": crate::sim::mujoco::version_string(),
             "libsvm": crate::learn::libsvm::version(),
-            "rerun": crate::eval::record::RERUN_VERSION,
+            "rerun": crate::report::record::RERUN_VERSION,
         },
         "references": references.iter().zip(&plan.references).map(|((name, r), rf)| {
             (name.clone(), json!({"kind": rf.kind, "duration_s": r.duration(), "samples": r.len()}))
@@ -426,7 +427,7 @@ pub fn run(
     };
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let t_fig = Instant::now();
-    let figures = crate::eval::figures::render(
+    let figures = crate::report::figures::render(
         &report,
         references.first().map(|(name, r)| (name.as_str(), r)),
         &first.rollouts,
@@ -443,7 +444,7 @@ pub fn run(
     };
     report["figures"] = json!(figures
         .iter()
-        .map(|(f, _)| json!({"file": f, "caption": crate::eval::figures::caption(f)}))
+        .map(|(f, _)| json!({"file": f, "caption": crate::report::figures::caption(f)}))
         .collect::<Vec<_>>());
     for (f, bytes) in &figures {
         write(f, bytes)?;
@@ -470,33 +471,33 @@ pub fn run(
                 t_end,
             )?;
         }
-        r.text(crate::eval::record::DOC_REPORT, &crate::eval::report::markdown_with(&report, &|_| None), true)?;
+        r.text(crate::report::record::DOC_REPORT, &crate::report::text::markdown_with(&report, &|_| None), true)?;
         if report["practice"].is_object() {
             r.practice_curve(&report["practice"])?;
-            r.text(crate::eval::record::DOC_PRACTICE, &crate::eval::report::practice_markdown(&report), true)?;
+            r.text(crate::report::record::DOC_PRACTICE, &crate::report::text::practice_markdown(&report), true)?;
         }
         let sarcos_models: Vec<String> = plan.models.fit.iter().map(|k| k.name().to_string()).collect();
-        let mut offline_sets = vec![crate::eval::blueprint::OfflineSet {
+        let mut offline_sets = vec![crate::report::blueprint::OfflineSet {
             source: "sim".into(),
             label: "simulated held-out episodes".into(),
             models: ranked(&report["offline"]["sim"], &learned_names),
         }];
         if sarcos_ds.is_some() {
-            offline_sets.push(crate::eval::blueprint::OfflineSet {
+            offline_sets.push(crate::report::blueprint::OfflineSet {
                 source: "sarcos".into(),
                 label: "SARCOS test rows".into(),
                 models: ranked(&report["offline"]["sarcos"], &sarcos_models),
             });
         }
         offline_sets.retain(|s| !s.models.is_empty());
-        let layout = crate::eval::blueprint::Layout {
+        let layout = crate::report::blueprint::Layout {
             reference: references.first().map(|(n, _)| n.clone()).unwrap_or_default(),
             joints: arm.joint_names().iter().map(|j| j.to_string()).collect(),
             controllers: controller_names(&plan.controller.baselines, &learned(plan)),
-            featured: crate::eval::figures::featured(&report, &learned_names),
-            best_learned: crate::eval::figures::bests(&report, &learned_names).1,
+            featured: crate::report::figures::featured(&report, &learned_names),
+            best_learned: crate::report::figures::bests(&report, &learned_names).1,
             offline: offline_sets,
-            practice: report["practice"].as_object().map(|p| crate::eval::blueprint::PracticeLayout {
+            practice: report["practice"].as_object().map(|p| crate::report::blueprint::PracticeLayout {
                 models: p.iter().filter(|(_, v)| v.get("curve").is_some()).map(|(k, _)| k.clone()).collect(),
                 references: report["practice"]["references"]
                     .as_array()
@@ -514,12 +515,12 @@ pub fn run(
             }),
             eye: match (references.first(), first.rollouts.first()) {
                 (Some((_, r0)), Some(ro)) if !ro.links.is_empty() => {
-                    crate::eval::blueprint::eye_for(ro.links[0][0].0, &r0.ee)
+                    crate::report::blueprint::eye_for(ro.links[0][0].0, &r0.ee)
                 }
                 _ => None,
             },
         };
-        r.blueprint(crate::eval::blueprint::build(&layout))?;
+        r.blueprint(crate::report::blueprint::build(&layout))?;
         r.finish()?;
         report["timing_s"]["recording"] =
             json!(timing.get("recording").copied().unwrap_or(0.0) + t.elapsed().as_secs_f64());
@@ -527,14 +528,14 @@ pub fn run(
     if let Some(p) = &rrd_final {
         report["recording"] = json!({
             "path": p.display().to_string(),
-            "rerun": crate::eval::record::RERUN_VERSION,
+            "rerun": crate::report::record::RERUN_VERSION,
             "contents": "the first seed's rollouts on the first evaluation reference",
         });
     }
     write("report.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
     write("report.md", markdown(&report).as_bytes())?;
     let images: BTreeMap<String, Vec<u8>> = figures.into_iter().collect();
-    write("report.html", crate::eval::figures::html(&report, &images).as_bytes())?;
+    write("report.html", crate::report::figures::html(&report, &images).as_bytes())?;
     write("scenario.toml", plan.text.as_bytes())?;
     // move into place: the old directory (only with --force) goes last
     let tmp_path = tmp.keep();

@@ -277,15 +277,15 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
         if series.is_empty() {
             continue;
         }
-        let pal = crate::eval::style::palette();
+        let pal = crate::report::style::palette();
         let colour = |m: &str| pal.controller(m.split('.').nth(1).unwrap_or(m));
-        let sref: Vec<crate::eval::plot::SpreadSeries> =
+        let sref: Vec<crate::report::plot::SpreadSeries> =
             series.iter().map(|(m, p)| (m.as_str(), colour(m), p.as_slice())).collect();
         let xlabel = if numeric.is_some() { a.key.clone() } else { format!("{} (0 = {}, …)", a.key, xs.join(", ")) };
         let ys: Vec<f64> = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.1)).collect();
         let (ymin, ymax) = ys.iter().fold((f64::INFINITY, 0.0f64), |a, &y| (a.0.min(y), a.1.max(y)));
         let log_y = ymin > 0.0 && ymax / ymin > 10.0;
-        let png = crate::eval::plot::spread_plot(
+        let png = crate::report::plot::spread_plot(
             &sref,
             &format!("sweep {}: mean ± std over the cells with each {}", sw.name, a.label),
             &xlabel,

@@ -97,7 +97,7 @@ pub const DOC_PRACTICE: &str = "docs/practice";
 pub fn scatter_path(source: &str, model: &str) -> String {
     format!("offline_scatter/{source}/{model}")
 }
-fn color(c: crate::eval::style::Rgb) -> rerun::Color {
+fn color(c: crate::report::style::Rgb) -> rerun::Color {
     rerun::Color::from_rgb(c[0], c[1], c[2])
 }
 /// Link poses and end-effector markers are logged every this many ticks.
@@ -143,7 +143,7 @@ impl Recorder {
     /// built into memory first, the camera property is logged into the same
     /// blueprint store, and then both go into the file, followed by the
     /// activation (which the viewer waits for).
-    pub fn blueprint(&self, built: crate::eval::blueprint::Built) -> Result<(), RecordError> {
+    pub fn blueprint(&self, built: crate::report::blueprint::Built) -> Result<(), RecordError> {
         use rerun::log::LogMsg;
         let (mem, storage) = rerun::RecordingStreamBuilder::new("harness").memory().map_err(|e| self.err(e))?;
         built
@@ -214,7 +214,7 @@ impl Recorder {
             .log_static(
                 REFERENCE_PATH,
                 &rerun::LineStrips3D::new([strip])
-                    .with_colors([color(crate::eval::style::palette().reference)])
+                    .with_colors([color(crate::report::style::palette().reference)])
                     .with_radii([0.004]),
             )
             .map_err(|e| self.err(e))?;
@@ -223,7 +223,7 @@ impl Recorder {
         let vals: Vec<f64> = ticks.iter().flat_map(|&k| (0..NJ).map(move |j| r.q[k][j])).collect();
         // the joint's colour, paler than the measured angle
         let pale =
-            |j: usize| color(crate::eval::style::palette().joint(j).map(|v| (v as u16 + 2 * 255).div_ceil(3) as u8));
+            |j: usize| color(crate::report::style::palette().joint(j).map(|v| (v as u16 + 2 * 255).div_ceil(3) as u8));
         let lines = rerun::SeriesLines::new().with_names(names).with_colors((0..NJ).map(pale)).with_widths([2.5f32]);
         self.rec.log_static(Q_DES, &lines).map_err(|e| self.err(e))?;
         let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, ticks.len())).map_err(|e| self.err(e))?;
@@ -263,9 +263,9 @@ impl Recorder {
                 rerun::Quaternion::from_xyzw([qr.i as f32, qr.j as f32, qr.k as f32, qr.w as f32]),
             )
         };
-        let col = color(crate::eval::style::palette().controller(c));
+        let col = color(crate::report::style::palette().controller(c));
         // translucent, so arms that overlap (similar tracking) mix their colours
-        let [cr, cg, cb] = crate::eval::style::palette().controller(c);
+        let [cr, cg, cb] = crate::report::style::palette().controller(c);
         let glass = rerun::Color::from_unmultiplied_rgba(cr, cg, cb, 110);
         for (i, link) in arm.links.iter().enumerate() {
             let path = link_path(c, arm, i);
@@ -376,7 +376,7 @@ impl Recorder {
                 path,
                 &rerun::SeriesLines::new()
                     .with_names(names.iter().map(|n| n.to_string()))
-                    .with_colors((0..names.len()).map(|j| color(crate::eval::style::palette().joint(j)))),
+                    .with_colors((0..names.len()).map(|j| color(crate::report::style::palette().joint(j)))),
             )
             .map_err(|e| self.err(e))?;
         let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, rows)).map_err(|e| self.err(e))?;
@@ -401,7 +401,7 @@ impl Recorder {
 
     /// One practice run: its end-effector path (static, one entity per run).
     pub fn practice_run(&self, model: &str, k: usize, reference: &str, ro: &Rollout) -> Result<(), RecordError> {
-        let col = crate::eval::style::palette().controller(model);
+        let col = crate::report::style::palette().controller(model);
         // later runs darker
         let shade = (1.0 - 0.12 * k as f64).max(0.4);
         let c = col.map(|v| (v as f64 * shade).round() as u8);
@@ -419,7 +419,7 @@ impl Recorder {
         let Some(obj) = practice.as_object() else { return Ok(()) };
         for (model, v) in obj {
             let Some(curve) = v["curve"].as_array() else { continue };
-            let col = color(crate::eval::style::palette().controller(model));
+            let col = color(crate::report::style::palette().controller(model));
             for (which, key) in [("practised", "practised_rmse_rad"), ("held_out", "held_out_rmse_rad")] {
                 let pts: Vec<(i64, f64)> = curve
                     .iter()
@@ -474,7 +474,7 @@ impl Recorder {
 
     /// Predicted (up) against true (right), each joint over its true standard deviation.
     fn scatter(&self, path: &str, joints: &[&str], truth: &[f64], pred: &[f64]) -> Result<(), RecordError> {
-        let pal = crate::eval::style::palette();
+        let pal = crate::report::style::palette();
         let n = truth.len() / NJ;
         let std: Vec<f64> = (0..NJ)
             .map(|j| {

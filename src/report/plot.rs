@@ -8,13 +8,13 @@
 //! - [`improvement_png`]: RMSE per controller per reference (bars: mean over
 //!   seeds; whiskers: best to worst seed).
 //!
-//! Colours come from [`crate::eval::style`], the same as in the recordings.
+//! Colours come from [`crate::report::style`], the same as in the recordings.
 
 use plotters::coord::combinators::IntoLogRange;
 use plotters::coord::ranged1d::SegmentValue;
 use plotters::prelude::*;
 
-use crate::eval::style::{self, Rgb};
+use crate::report::style::{self, Rgb};
 
 const FONT: &str = "sans-serif";
 

@@ -7,7 +7,7 @@ use serde_json::Value;
 
 use crate::control::reference::Sampled;
 use crate::control::Rollout;
-use crate::eval::plot::{self, Panel, PathRun};
+use crate::report::plot::{self, Panel, PathRun};
 
 /// The tracking figure of the first seed on the recorded reference.
 pub const TRACKING_PNG: &str = "tracking.png";
@@ -135,7 +135,7 @@ pub fn render(
 }
 
 /// A plotted curve: label, colour, (x, mean, std) points.
-type Curve = (String, crate::eval::style::Rgb, Vec<(f64, f64, f64)>);
+type Curve = (String, crate::report::style::Rgb, Vec<(f64, f64, f64)>);
 
 /// The learning-curve figure, when the run practised.
 fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
@@ -146,7 +146,7 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
     let mut series: Vec<Curve> = Vec::new();
     for (name, v) in obj {
         let Some(curve) = v["curve"].as_array() else { continue };
-        let col = crate::eval::style::palette().controller(name);
+        let col = crate::report::style::palette().controller(name);
         for (key, label, c) in [
             ("practised_rmse_rad", "practised", col),
             ("held_out_rmse_rad", "held out", col.map(|x| (x as u16 + 255).div_ceil(2) as u8)),
@@ -173,7 +173,7 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
         }
     }
     if let Some(b) = p["best_model_based_rmse_rad"].as_f64().filter(|x| x.is_finite()) {
-        let c = crate::eval::style::palette().controller("rigid_body_friction");
+        let c = crate::report::style::palette().controller("rigid_body_friction");
         series.push(("best model-based (practised)".into(), c, (0..=n).map(|k| (k as f64, b, 0.0)).collect()));
     }
     if series.is_empty() {
@@ -181,9 +181,9 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
     }
     let refs: Vec<&Value> = p["references"].as_array().map(|a| a.iter().collect()).unwrap_or_default();
     let refs: Vec<&str> = refs.iter().filter_map(|v| v.as_str()).collect();
-    let s: Vec<crate::eval::plot::SpreadSeries> =
+    let s: Vec<crate::report::plot::SpreadSeries> =
         series.iter().map(|(l, c, p)| (l.as_str(), *c, p.as_slice())).collect();
-    crate::eval::plot::spread_plot(
+    crate::report::plot::spread_plot(
         &s,
         &format!("learning from practice on {}", refs.join(", ")),
         "practice runs",
@@ -197,7 +197,7 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
 /// inline as data URIs, no external resources.
 pub fn html(report: &Value, images: &BTreeMap<String, Vec<u8>>) -> String {
     use base64::Engine as _;
-    let md = crate::eval::report::markdown_with(report, &|file: &str| {
+    let md = crate::report::text::markdown_with(report, &|file: &str| {
         images
             .get(file)
             .map(|b| format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(b)))

@@ -1,0 +1,177 @@
+//! The verdict of a run: thresholds on numbers of `report.json` by dotted
+//! path, checked before any work (`validate_metric`) and after it
+//! (`check_thresholds`). Reads only finished values.
+
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::sim::settings::{invalid, Checked};
+
+/// One `[[thresholds]]` entry: a reported number and its bound(s).
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ThresholdSpec {
+    /// Dotted path of a number in report.json, e.g. `tracking.tucker.rmse_rad`,
+    /// `improvement.tucker.over_pd`, `offline.sim.tucker.nmse_mean`.
+    pub metric: String,
+    /// Upper bound (pass when value ≤ max).
+    pub max: Option<f64>,
+    /// Lower bound (pass when value ≥ min).
+    pub min: Option<f64>,
+}
+
+impl ThresholdSpec {
+    /// Checks entry `i` of `[[thresholds]]`.
+    pub fn check(&self, i: usize) -> Checked {
+        let key = format!("thresholds[{i}]");
+        if self.max.is_none() && self.min.is_none() {
+            return Err(invalid("thresholds", format!("{key} (`{}`): give max, min or both", self.metric)));
+        }
+        if self.max.iter().chain(&self.min).any(|v| !v.is_finite()) {
+            return Err(invalid("thresholds", format!("{key} (`{}`): bounds must be finite", self.metric)));
+        }
+        Ok(())
+    }
+}
+
+/// A value in the report by dotted path.
+pub fn lookup_value<'a>(report: &'a Value, path: &str) -> Option<&'a Value> {
+    let mut v = report;
+    for part in path.split('.') {
+        v = v.get(part)?;
+    }
+    Some(v)
+}
+
+/// A number in the report by dotted path.
+pub fn lookup(report: &Value, path: &str) -> Option<f64> {
+    lookup_value(report, path)?.as_f64()
+}
+
+/// Evaluates `[[thresholds]]`: one result per bound.
+pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Value>, bool) {
+    let mut out = Vec::new();
+    let mut pass = true;
+    for t in thresholds {
+        let value = lookup(report, &t.metric);
+        for (op, limit) in [("<=", t.max), (">=", t.min)] {
+            let Some(limit) = limit else { continue };
+            let ok = match value {
+                Some(v) => (op == "<=" && v <= limit) || (op == ">=" && v >= limit),
+                None => false,
+            };
+            pass &= ok;
+            let parts: Vec<&str> = t.metric.split('.').collect();
+            let note = if value.is_some() {
+                String::new()
+            } else if lookup_value(report, &t.metric).is_some_and(Value::is_null) {
+                "metric is NaN".into()
+            } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
+                "SARCOS evaluation skipped".into()
+            } else if diverged(report, &parts) {
+                "controller diverged".into()
+            } else {
+                "no such number in the report".into()
+            };
+            out.push(json!({"name": format!("{} {op} {limit}", t.metric), "metric": t.metric, "limit": limit, "value": value, "pass": ok, "note": note}));
+        }
+    }
+    (out, pass)
+}
+
+/// Whether the controller a tracking/improvement path names diverged.
+fn diverged(report: &Value, parts: &[&str]) -> bool {
+    let c = match parts {
+        ["tracking" | "improvement", c, ..] => Some(*c),
+        ["tracking_by_reference", r, c, ..] => {
+            return report["tracking_by_reference"][r][c].get("diverged").is_some();
+        }
+        _ => None,
+    };
+    c.is_some_and(|c| report["tracking"][c].get("diverged").is_some())
+}
+
+/// Number fields of a tracking entry.
+pub const TRACKING_FIELDS: [&str; 9] = [
+    "saturated_fraction",
+    "rmse_rad",
+    "max_abs_rad",
+    "ee_rmse_mm",
+    "ee_max_mm",
+    "rms_command_nm",
+    "feedforward_share",
+    "ticks",
+    "seeds_diverged",
+];
+/// Improvement keys.
+pub const IMPROVEMENT_FIELDS: [&str; 6] =
+    ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based", "oracle_ratio"];
+/// Coverage keys.
+/// `practice.<model>.<field>` (see `eval::practice::aggregate`).
+pub const PRACTICE_FIELDS: [&str; 4] =
+    ["runs_to_beat_best_model_based", "improvement_over_best_model_based", "practised_change", "held_out_change"];
+pub const COVERAGE_FIELDS: [&str; 7] = [
+    "nn_distance_median",
+    "nn_distance_p95",
+    "held_out_median",
+    "held_out_p95",
+    "speed_ratio",
+    "acceleration_ratio",
+    "samples",
+];
+
+/// Checks before a run that a threshold's dotted path can match a number of
+/// the report: known section, controller, reference and field names (a field
+/// may end in `_std` or `_worst`). `controllers` and `models` list the names
+/// the run will have, `references` the evaluation references.
+pub fn validate_metric(
+    metric: &str,
+    controllers: &[String],
+    models: &[String],
+    references: &[String],
+) -> Result<(), String> {
+    let parts: Vec<&str> = metric.split('.').collect();
+    let field_ok = |f: &str, known: &[&str]| {
+        let base = f.strip_suffix("_std").or_else(|| f.strip_suffix("_worst")).unwrap_or(f);
+        known.contains(&base)
+    };
+    let one_of = |what: &str, v: &str, list: &[String]| {
+        if list.iter().any(|x| x == v) {
+            Ok(())
+        } else {
+            Err(format!("`{metric}`: no {what} '{v}' in this run (expected one of {})", list.join(", ")))
+        }
+    };
+    let field = |f: &str, known: &[&str]| {
+        if field_ok(f, known) {
+            Ok(())
+        } else {
+            Err(format!(
+                "`{metric}`: unknown field '{f}' (expected one of {}, optionally with _std or _worst)",
+                known.join(", ")
+            ))
+        }
+    };
+    let mut offline_models: Vec<String> = models.to_vec();
+    offline_models.extend(["rigid_body".to_string(), "rigid_body_friction".to_string()]);
+    match parts.as_slice() {
+        ["tracking", c, f] => one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS)),
+        ["tracking_by_reference", r, c, f] => {
+            one_of("reference", r, references)?;
+            one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS))
+        }
+        ["improvement", c, f] => one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS)),
+        ["offline", "sim", m, f] => one_of("model", m, &offline_models).and(field(f, &["nmse_mean"])),
+        ["offline", "sarcos", m, f] => one_of("model", m, models).and(field(f, &["nmse_mean"])),
+        ["offline", "reference", r, m, f] => {
+            one_of("reference", r, references)?;
+            one_of("model", m, &offline_models).and(field(f, &["nmse_mean"]))
+        }
+        ["coverage", r, f] => one_of("reference", r, references).and(field(f, &COVERAGE_FIELDS)),
+        ["practice", m, f] => one_of("model", m, models).and(field(f, &PRACTICE_FIELDS)),
+        ["timing_s", ..] | ["loop_timing", ..] | ["identified", ..] | ["seeds", ..] => Ok(()),
+        _ => Err(format!(
+            "`{metric}`: expected tracking.<controller>.<field>, tracking_by_reference.<reference>.<controller>.<field>, improvement.<model>.<field>, offline.{{sim,sarcos}}.<model>.nmse_mean, offline.reference.<reference>.<model>.nmse_mean coverage.<reference>.<field> or practice.<model>.<field>"
+        )),
+    }
+}

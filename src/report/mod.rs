@@ -1,0 +1,11 @@
+//! Stage 6, presentation: the Rerun recording (`record.rs`) and its default
+//! blueprint, the PNG figures (`plot.rs` with plotters, `figures.rs`), the
+//! colours (`style.rs`), the report as text, Markdown and HTML (`text.rs`).
+//! Reads finished values of `eval` and below only.
+
+pub mod blueprint;
+pub mod figures;
+pub mod plot;
+pub mod record;
+pub mod style;
+pub mod text;
