@@ -190,7 +190,8 @@ fn oracle_recovers_the_commands_of_a_recorded_run() {
         });
         let (q, qd) = (p.q(), p.qd());
         p.step(&u).unwrap();
-        let sat = p.oracle_inverse(&q, &qd, &p.qdd(), &mut u_or);
+        let qdd = p.qdd();
+        let sat = harness::control::oracle::inverse(&mut p, &q, &qd, &qdd, &mut u_or);
         assert_eq!(sat, [false; NJ]);
         for j in 0..NJ {
             assert!(
@@ -231,7 +232,7 @@ fn open_loop_error(p: &mut harness::sim::plant::Plant, oracle: bool) -> f64 {
     for k in 0..n {
         r.sample(k as f64 * dt, &mut x, &mut dx, &mut qdd);
         if oracle {
-            p.oracle_inverse(&q, &qd, &qdd, &mut u);
+            harness::control::oracle::inverse(p, &q, &qd, &qdd, &mut u);
         } else {
             p.rigid_body_inverse(&q, &qd, &qdd, &mut u);
         }

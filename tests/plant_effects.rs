@@ -109,7 +109,7 @@ fn the_payload_adds_m_g_r_at_the_shoulder() {
     let q = Q0;
     let zero = [0.0; NJ];
     let (mut with, mut without) = ([0.0; NJ], [0.0; NJ]);
-    p.oracle_inverse(&q, &zero, &zero, &mut with);
+    harness::control::oracle::inverse(&mut p, &q, &zero, &zero, &mut with);
     p.rigid_body_inverse(&q, &zero, &zero, &mut without);
     // the payload point: the tool point plus the offset in the tool frame
     p.reset(&q, &zero);
@@ -213,7 +213,13 @@ fn the_oracle_recovers_recorded_commands_with_every_effect_on() {
         let moving = qd.iter().all(|v| v.abs() > 1e-2) && u.iter().zip(&dead).all(|(v, d)| v.abs() > *d + 0.1);
         if let (Some(pr), true) = (prev, moving && k > 0) {
             let mut u_or = [0.0; NJ];
-            let sat = p.oracle_command((&pr.0, &pr.1, &pr.2), (&now.0, &now.1, &now.2), dt, &mut u_or);
+            let sat = harness::control::oracle::command(
+                &mut p,
+                (&pr.0, &pr.1, &pr.2),
+                (&now.0, &now.1, &now.2),
+                dt,
+                &mut u_or,
+            );
             assert_eq!(sat, [false; NJ]);
             for j in 0..NJ {
                 assert!(

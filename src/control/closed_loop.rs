@@ -15,7 +15,7 @@ use serde::Deserialize;
 use crate::control::baselines::FrictionCompensation;
 use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
-use crate::control::reference::Sampled;
+use crate::data::motion::Sampled;
 use crate::learn::FittedModel;
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
@@ -181,7 +181,13 @@ pub fn run_closed_loop(
             }
             Feedforward::Oracle => {
                 let k0 = k.saturating_sub(1);
-                plant.oracle_command((&r.q[k0], &r.qd[k0], &r.qdd[k0]), (qr, qdr, qddr), r.dt, &mut uff);
+                crate::control::oracle::command(
+                    plant,
+                    (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
+                    (qr, qdr, qddr),
+                    r.dt,
+                    &mut uff,
+                );
             }
             Feedforward::Model(m) => {
                 x[..NJ].copy_from_slice(qr);

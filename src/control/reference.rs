@@ -8,7 +8,7 @@ use rand::Rng as _;
 use serde::Deserialize;
 
 use crate::data::excitation::{Reference, Sine, SineSum};
-pub use crate::data::motion::{figure8_path, point_to_point, Figure8, PathShape, ReferenceError, Sampled};
+use crate::data::motion::{figure8_path, Figure8, PathShape, ReferenceError, Sampled};
 use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::plant::{Plant, PlantError};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
@@ -233,4 +233,59 @@ pub fn figure8_of(rf: &ReferenceSection, plant: &mut Plant) -> Result<Figure8, P
         posture: rf.posture.0,
         ik_damping: rf.ik_damping,
     })
+}
+
+/// Minimum-jerk blend s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its first two derivatives in τ.
+fn min_jerk(tau: f64) -> (f64, f64, f64) {
+    let t = tau.clamp(0.0, 1.0);
+    let (t2, t3) = (t * t, t * t * t);
+    (
+        10.0 * t3 - 15.0 * t3 * t + 6.0 * t3 * t2,
+        30.0 * t2 - 60.0 * t3 + 30.0 * t3 * t,
+        60.0 * t - 180.0 * t2 + 120.0 * t3,
+    )
+}
+
+/// Point-to-point movement: a rest of `rest_s` at each posture, then a
+/// minimum-jerk move of `move_s` to the next (q, qd, qdd exact; zero velocity
+/// and acceleration at every rest), sampled every `dt`; ends with a rest.
+pub fn point_to_point(
+    postures: &[[f64; NJ]],
+    move_s: f64,
+    rest_s: f64,
+    dt: f64,
+    plant: &mut Plant,
+) -> Result<Sampled, PlantError> {
+    let mut s = Sampled { dt, ..Default::default() };
+    if postures.is_empty() {
+        return Ok(s);
+    }
+    let seg = move_s + rest_s;
+    let total = rest_s + seg * (postures.len() - 1) as f64;
+    let n = (total / dt).round() as usize + 1;
+    let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
+    for k in 0..n {
+        let t = k as f64 * dt;
+        // segment i moves from posture i to i + 1 after the rest at posture i
+        let i = (((t - rest_s).max(0.0)) / seg).floor() as usize;
+        let (q, qd, qdd) = if i + 1 >= postures.len() {
+            (*postures.last().expect("non-empty"), [0.0; NJ], [0.0; NJ])
+        } else {
+            let local = t - rest_s - i as f64 * seg;
+            let (a, b) = (postures[i], postures[i + 1]);
+            let (sv, ds, dds) = min_jerk(local / move_s);
+            let on = local < move_s;
+            (
+                std::array::from_fn(|j| if on { a[j] + (b[j] - a[j]) * sv } else { b[j] }),
+                std::array::from_fn(|j| if on { (b[j] - a[j]) * ds / move_s } else { 0.0 }),
+                std::array::from_fn(|j| if on { (b[j] - a[j]) * dds / (move_s * move_s) } else { 0.0 }),
+            )
+        };
+        plant.fk_jacobian(&q, &mut p, &mut jac)?;
+        s.q.push(q);
+        s.qd.push(qd);
+        s.qdd.push(qdd);
+        s.ee.push(p);
+    }
+    Ok(s)
 }

@@ -9,10 +9,9 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 use crate::data::motion::{figure8_path, Figure8, PathShape, Sampled};
-use crate::data::sensors::{Butterworth2, SensorsSection};
+use crate::data::sensors::{Measurement, NoiseSection, SensorsSection};
 use crate::data::{rng_for, stream, Dataset};
 use crate::sim::arm::NJ;
 use crate::sim::plant::{Plant, PlantError};
@@ -20,20 +19,6 @@ use serde::Deserialize;
 
 use crate::data::excitation::{draw_episode, ExcitationSection, JointBounds, Reference};
 use crate::sim::settings::{invalid, joints, positive, range, steps_per_period, whole_steps, Checked, PerJoint};
-
-/// `[data.noise]`: Gaussian sensor noise added to the recorded values (std).
-#[derive(Clone, Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct NoiseSection {
-    /// rad
-    pub q: f64,
-    /// rad/s
-    pub qd: f64,
-    /// rad/s²
-    pub qdd: f64,
-    /// N m
-    pub tau: f64,
-}
 
 /// `[data]`: training data generation.
 #[derive(Clone, Debug, Deserialize)]
@@ -174,81 +159,6 @@ pub struct GenerateOptions {
 }
 
 /// Generates `opt.rows` rows. `progress(rows_done, rows_total)` is called after each episode.
-/// What the sensors make of the arm's motion, tick by tick: noise on q and
-/// the command, and (when `[sensors]` differentiates) the velocity measured
-/// with noise and the acceleration differentiated from it and low-pass
-/// filtered; else noise on the exact velocity and acceleration. The same for
-/// generated data and for the rows a practice run adds (`eval::practice`).
-pub struct Measurement {
-    noise: [Normal<f64>; 4],
-    noisy: [bool; 4],
-    rng: rand_chacha::ChaCha8Rng,
-    differentiated: bool,
-    dt: f64,
-    filters: [Butterworth2; NJ],
-    qd_prev: [f64; NJ],
-    qd_meas: [f64; NJ],
-    qdd_meas: [f64; NJ],
-}
-
-impl Measurement {
-    pub fn new(d: &DataSection, rng: rand_chacha::ChaCha8Rng) -> Measurement {
-        let n = &d.noise;
-        Measurement {
-            noise: [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative")),
-            noisy: [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0),
-            rng,
-            differentiated: d.sensors.differentiated(),
-            dt: 1.0 / d.control_rate_hz,
-            filters: [Butterworth2::new(d.sensors.cutoff_hz, d.control_rate_hz); NJ],
-            qd_prev: [0.0; NJ],
-            qd_meas: [0.0; NJ],
-            qdd_meas: [0.0; NJ],
-        }
-    }
-
-    /// A new episode, starting at rest: the filters settle at zero acceleration.
-    pub fn start(&mut self, qd0: &[f64; NJ]) {
-        if self.differentiated {
-            for f in &mut self.filters {
-                f.reset(0.0);
-            }
-            self.qd_prev = *qd0;
-        }
-    }
-
-    /// Every control tick: the measured velocity, differentiated and filtered.
-    pub fn tick(&mut self, qd: &[f64; NJ]) {
-        if !self.differentiated {
-            return;
-        }
-        self.qd_meas = *qd;
-        if self.noisy[1] {
-            for v in self.qd_meas.iter_mut() {
-                *v += self.noise[1].sample(&mut self.rng);
-            }
-        }
-        for j in 0..NJ {
-            self.qdd_meas[j] = self.filters[j].update((self.qd_meas[j] - self.qd_prev[j]) / self.dt);
-        }
-        self.qd_prev = self.qd_meas;
-    }
-
-    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after [`Measurement::tick`]).
-    pub fn record(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &[f64; NJ]) -> [[f64; NJ]; 4] {
-        let mut vals = if self.differentiated { [*q, self.qd_meas, self.qdd_meas, *u] } else { [*q, *qd, *qdd, *u] };
-        for (k, v) in vals.iter_mut().enumerate() {
-            // measured velocities and accelerations already carry their noise
-            if self.noisy[k] && !(self.differentiated && (k == 1 || k == 2)) {
-                for x in v.iter_mut() {
-                    *x += self.noise[k].sample(&mut self.rng);
-                }
-            }
-        }
-        vals
-    }
-}
-
 pub fn generate(
     d: &DataSection,
     plant: &mut Plant,
@@ -282,7 +192,7 @@ pub fn generate_with_exact(
     let kp = d.kp.0;
     let kd = d.kd.0;
     let mut rng = rng_for(opt.seed, stream::EXCITATION);
-    let mut meas = Measurement::new(d, rng_for(opt.seed, stream::NOISE));
+    let mut meas = Measurement::new(&d.noise, &d.sensors, d.control_rate_hz, rng_for(opt.seed, stream::NOISE));
 
     let mut out = Dataset::with_capacity(opt.rows);
     let (mut qr, mut qdr, mut qddr) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);

@@ -12,7 +12,10 @@
 //! the differentiation amplifies it as on a real robot; the filter's lag
 //! (group delay ≈ √2/(2π f_c) at low frequency, 11 ms at 20 Hz) stays in the data.
 
+use rand_distr::{Distribution, Normal};
 use serde::Deserialize;
+
+use crate::sim::arm::NJ;
 
 use crate::sim::settings::{invalid, range, Checked};
 
@@ -92,6 +95,99 @@ impl Butterworth2 {
         let den = (1.0 + self.a[0] * c1 + self.a[1] * c2, self.a[0] * s1 + self.a[1] * s2);
         let g = (num.0.hypot(num.1)) / (den.0.hypot(den.1));
         (g, num.1.atan2(num.0) - den.1.atan2(den.0))
+    }
+}
+
+/// `[data.noise]`: Gaussian sensor noise added to the recorded values (std).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSection {
+    /// rad
+    pub q: f64,
+    /// rad/s
+    pub qd: f64,
+    /// rad/s²
+    pub qdd: f64,
+    /// N m
+    pub tau: f64,
+}
+
+/// What the sensors make of the arm's motion, tick by tick: noise on q and
+/// the command, and (when `[sensors]` differentiates) the velocity measured
+/// with noise and the acceleration differentiated from it and low-pass
+/// filtered; else noise on the exact velocity and acceleration. The same for
+/// generated data and for the rows a practice run adds (`eval::practice`).
+pub struct Measurement {
+    noise: [Normal<f64>; 4],
+    noisy: [bool; 4],
+    rng: rand_chacha::ChaCha8Rng,
+    differentiated: bool,
+    dt: f64,
+    filters: [Butterworth2; NJ],
+    qd_prev: [f64; NJ],
+    qd_meas: [f64; NJ],
+    qdd_meas: [f64; NJ],
+}
+
+impl Measurement {
+    pub fn new(
+        n: &NoiseSection,
+        sensors: &SensorsSection,
+        control_rate_hz: f64,
+        rng: rand_chacha::ChaCha8Rng,
+    ) -> Measurement {
+        Measurement {
+            noise: [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative")),
+            noisy: [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0),
+            rng,
+            differentiated: sensors.differentiated(),
+            dt: 1.0 / control_rate_hz,
+            filters: [Butterworth2::new(sensors.cutoff_hz, control_rate_hz); NJ],
+            qd_prev: [0.0; NJ],
+            qd_meas: [0.0; NJ],
+            qdd_meas: [0.0; NJ],
+        }
+    }
+
+    /// A new episode, starting at rest: the filters settle at zero acceleration.
+    pub fn start(&mut self, qd0: &[f64; NJ]) {
+        if self.differentiated {
+            for f in &mut self.filters {
+                f.reset(0.0);
+            }
+            self.qd_prev = *qd0;
+        }
+    }
+
+    /// Every control tick: the measured velocity, differentiated and filtered.
+    pub fn tick(&mut self, qd: &[f64; NJ]) {
+        if !self.differentiated {
+            return;
+        }
+        self.qd_meas = *qd;
+        if self.noisy[1] {
+            for v in self.qd_meas.iter_mut() {
+                *v += self.noise[1].sample(&mut self.rng);
+            }
+        }
+        for j in 0..NJ {
+            self.qdd_meas[j] = self.filters[j].update((self.qd_meas[j] - self.qd_prev[j]) / self.dt);
+        }
+        self.qd_prev = self.qd_meas;
+    }
+
+    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after [`Measurement::tick`]).
+    pub fn record(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &[f64; NJ]) -> [[f64; NJ]; 4] {
+        let mut vals = if self.differentiated { [*q, self.qd_meas, self.qdd_meas, *u] } else { [*q, *qd, *qdd, *u] };
+        for (k, v) in vals.iter_mut().enumerate() {
+            // measured velocities and accelerations already carry their noise
+            if self.noisy[k] && !(self.differentiated && (k == 1 || k == 2)) {
+                for x in v.iter_mut() {
+                    *x += self.noise[k].sample(&mut self.rng);
+                }
+            }
+        }
+        vals
     }
 }
 

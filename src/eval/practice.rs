@@ -1,7 +1,7 @@
 //! Learning from practice (`[practice]`): after the first evaluation, every
 //! learned controller tracks the practice references `runs` times; after each
 //! run its own measured samples (q, qd, qdd as the data pipeline measures
-//! them — `data::generate::Measurement` — and the command u) join that
+//! them — `data::sensors::Measurement` — and the command u) join that
 //! model's training set and the model is refitted; then every evaluation
 //! reference is tracked again. The curve says how many runs a model needs to
 //! beat the best model-based baseline on the practised task and what it does
@@ -26,9 +26,10 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use crate::control::reference::Sampled;
 use crate::control::{run_closed_loop, tracking, Feedforward, Tracking};
-use crate::data::generate::{rigid_body_rows, DataSection, Measurement};
+use crate::data::generate::{rigid_body_rows, DataSection};
+use crate::data::motion::Sampled;
+use crate::data::sensors::Measurement;
 use crate::data::{rng_for, Dataset};
 use crate::learn::{FitData, FittedModel};
 use crate::sim::arm::NJ;
@@ -83,7 +84,8 @@ const PRACTICE_STREAM: u64 = 100;
 /// `decimation`-th tick, like generated data).
 pub fn measure_rollout(d: &DataSection, ro: &crate::control::Rollout, seed: u64, run: u64, episode: u32) -> Dataset {
     let (q, qd, qdd, u) = (&ro.q, &ro.qd, &ro.qdd, &ro.u);
-    let mut m = Measurement::new(d, rng_for(seed.wrapping_add(run), PRACTICE_STREAM));
+    let mut m =
+        Measurement::new(&d.noise, &d.sensors, d.control_rate_hz, rng_for(seed.wrapping_add(run), PRACTICE_STREAM));
     let dec = d.decimation().max(1);
     let mut out = Dataset::with_capacity(q.len() / dec + 1);
     if q.is_empty() {

@@ -11,9 +11,10 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::control::closed_loop::ControllerSection;
-use crate::control::reference::{build, ReferenceSection, Sampled};
+use crate::control::reference::{build, ReferenceSection};
 use crate::control::Rollout;
 use crate::data::generate::DataSection;
+use crate::data::motion::Sampled;
 use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
 use crate::eval::seed::{controller_names, learned, run_seed, SeedOutcome};

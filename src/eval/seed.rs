@@ -11,10 +11,10 @@ use anyhow::Context as _;
 use serde_json::{json, Value};
 
 use crate::control::baselines::FrictionCompensation;
-use crate::control::reference::Sampled;
 use crate::control::{run_closed_loop, tracking, Feedforward, Rollout, Tracking};
 use crate::data::generate::{generate, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::{mean, nmse_percent, variance_per_joint};
+use crate::data::motion::Sampled;
 use crate::data::{self, split_episodes, Dataset, SplitKind, NIN, NJ};
 use crate::eval::coverage::{coverage, TrainingCloud};
 use crate::eval::run::RunPlan;
@@ -254,7 +254,13 @@ pub fn run_seed(
         let mut u = [0.0; NJ];
         for k in 0..r.len() {
             let k0 = k.saturating_sub(1);
-            loop_plant.oracle_command((&r.q[k0], &r.qd[k0], &r.qdd[k0]), (&r.q[k], &r.qd[k], &r.qdd[k]), r.dt, &mut u);
+            crate::control::oracle::command(
+                &mut loop_plant,
+                (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
+                (&r.q[k], &r.qd[k], &r.qdd[k]),
+                r.dt,
+                &mut u,
+            );
             oracle_ff.extend_from_slice(&u);
             // the nominal model is the same with and without drift
             loop_plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);

@@ -5,8 +5,8 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 
-use crate::control::reference::Sampled;
 use crate::control::Rollout;
+use crate::data::motion::Sampled;
 use crate::report::plot::{self, Panel, PathRun};
 
 /// The tracking figure of the first seed on the recorded reference.

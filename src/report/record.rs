@@ -37,8 +37,8 @@ use std::path::{Path, PathBuf};
 
 use rerun::{RecordingStream, TimeColumn};
 
-use crate::control::reference::Sampled;
 use crate::control::Rollout;
+use crate::data::motion::Sampled;
 use crate::sim::arm::{SerialArm, Shape, NJ};
 
 /// The exact rerun crate version the recordings are written with (they are version-bound).

@@ -1,7 +1,7 @@
 //! Stage 1, the simulated arm: the MuJoCo layer (the only `unsafe` besides the
 //! libsvm bindings), the URDF arm and its MJCF, the plant with every effect the
-//! nominal rigid-body model does not know, and the nominal and oracle inverse
-//! dynamics. Also the settings building blocks every stage uses. Depends on
+//! nominal rigid-body model does not know, the nominal and the true rigid
+//! body's inverse dynamics. Also the settings building blocks every stage uses. Depends on
 //! nothing else in the crate.
 
 pub mod arm;

@@ -1,9 +1,9 @@
-//! The simulated arm: MuJoCo rigid body + [`Nonlinearity`], and the three
-//! inverse-dynamics references the controllers need:
+//! The simulated arm: MuJoCo rigid body + [`Nonlinearity`], and what the
+//! controllers can ask of it:
 //! 1. [`Plant::rigid_body_inverse`]: `mj_inverse` on the nominal model (no
 //!    friction, no actuator model, optional parameter error);
-//! 2. [`Plant::oracle_inverse`]: the exact command for a desired (q, qd, qdd)
-//!    on the true plant;
+//! 2. [`Plant::true_inverse`] and [`Plant::nonlinearity`]: the true rigid body
+//!    and its effects, from which `control::oracle` builds the exact command;
 //! 3. the plant itself: [`Plant::step`] with a command, then read q, qd, qdd,
 //!    end-effector pose and Jacobian.
 
@@ -176,8 +176,8 @@ pub struct Plant {
     arm: SerialArm,
     cfg: PlantConfig,
     data: Data,
-    /// Data of the true model for the oracle's `mj_inverse`.
-    oracle_data: Data,
+    /// Data of the true model for `true_inverse` (the oracle's `mj_inverse`).
+    true_data: Data,
     nominal_data: Data,
     /// Data for kinematics queries (inverse kinematics) that leave the simulation alone.
     kin_data: Data,
@@ -232,7 +232,7 @@ impl Plant {
             *b = model.name_to_id(ObjKind::Body, &l.name)?;
         }
         let data = Data::new(model.clone())?;
-        let oracle_data = Data::new(model.clone())?;
+        let true_data = Data::new(model.clone())?;
         let kin_data = Data::new(model)?;
         let nominal_data = Data::new(nominal)?;
         let vel_bound = arm.velocity_limit().map(|v| v * DIVERGE_VELOCITY_FACTOR);
@@ -240,7 +240,7 @@ impl Plant {
             arm: arm.clone(),
             cfg,
             data,
-            oracle_data,
+            true_data,
             nominal_data,
             kin_data,
             ee_site,
@@ -515,61 +515,11 @@ impl Plant {
         inverse_into(&mut self.nominal_data, q, qd, qdd, tau);
     }
 
-    /// The lag output p each joint needs for the desired (q, qd, qdd) on the
-    /// true plant (rigid body with payload, friction, gain, saturation), and
-    /// whether the torque had to be clamped.
-    fn oracle_lag_output(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ]) -> ([f64; NJ], [bool; NJ]) {
-        let mut tau = [0.0; NJ];
-        inverse_into(&mut self.oracle_data, q, qd, qdd, &mut tau);
-        let nl = &self.cfg.nonlinearity;
-        let mut p = [0.0; NJ];
-        let mut sat = [false; NJ];
-        for j in 0..NJ {
-            let (v, s) = nl.invert_gain(j, tau[j] + nl.friction_to_move(j, qd[j], qdd[j]), q[j], qd[j]);
-            p[j] = v;
-            sat[j] = s;
-        }
-        (p, sat)
-    }
-
-    /// The oracle with the actuator lag settled: the exact command for a
-    /// desired (q, qd, qdd) held still in time. Returns the saturated joints.
-    pub fn oracle_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {
-        let (p, sat) = self.oracle_lag_output(q, qd, qdd);
-        let nl = &self.cfg.nonlinearity;
-        for j in 0..NJ {
-            u[j] = nl.invert_deadzone(j, p[j]);
-        }
-        sat
-    }
-
-    /// The oracle along a reference: the command held for one control period
-    /// `dt` that moves the actuator from the lag output the previous desired
-    /// state `prev` needed to the one the desired state `now` needs — the
-    /// exact discrete inverse of the lag (the plant updates the lag, then
-    /// applies its output), z = p_prev + (p_now − p_prev)/(1 − exp(−dt/T)),
-    /// which tends to the continuous u = p + T·ṗ; then the deadzone inverted.
-    /// Without a lag (or with `prev` = `now`) it is [`Plant::oracle_inverse`] of `now`.
-    pub fn oracle_command(
-        &mut self,
-        prev: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
-        now: (&[f64; NJ], &[f64; NJ], &[f64; NJ]),
-        dt: f64,
-        u: &mut [f64; NJ],
-    ) -> [bool; NJ] {
-        let (p, sat) = self.oracle_lag_output(now.0, now.1, now.2);
-        let z = match self.cfg.nonlinearity.lag {
-            None => p,
-            Some(t) => {
-                let (pp, _) = self.oracle_lag_output(prev.0, prev.1, prev.2);
-                std::array::from_fn(|j| pp[j] + (p[j] - pp[j]) / (1.0 - (-dt / t[j]).exp()))
-            }
-        };
-        let nl = &self.cfg.nonlinearity;
-        for j in 0..NJ {
-            u[j] = nl.invert_deadzone(j, z[j]);
-        }
-        sat
+    /// Inverse dynamics of the true rigid body (with the payload, without
+    /// friction or the actuator model): the torque the joints must receive
+    /// for qdd at (q, qd). The oracle controller builds on it.
+    pub fn true_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
+        inverse_into(&mut self.true_data, q, qd, qdd, tau);
     }
 }
 
