@@ -12,9 +12,10 @@ use crate::control::closed_loop::ControllerSection;
 use crate::control::reference::ReferenceSection;
 use crate::data::generate::DataSection;
 use crate::data::SarcosSection;
-use crate::eval::run::{EvaluationSection, OutputSection, RunPlan};
+use crate::eval::run::{EvaluationSection, RunPlan};
 use crate::eval::thresholds::ThresholdSpec;
 use crate::learn::params::ModelsSection;
+use crate::report::run::OutputSection;
 use crate::sim::arm::SerialArm;
 use crate::sim::effects::{ActuatorSection, FrictionSection};
 use crate::sim::plant::{NominalSection, PayloadSection, PlantConfig, RobotSection};
@@ -172,8 +173,8 @@ impl Scenario {
         for c in checks {
             c.map_err(|e| self.located(e))?;
         }
-        let learned = crate::eval::seed::learned_of(&f.models.fit, f.models.residual);
-        let controllers = crate::eval::seed::controller_names(&f.controller.baselines, &learned);
+        let learned = crate::eval::scores::learned_of(&f.models.fit, f.models.residual);
+        let controllers = crate::eval::scores::controller_names(&f.controller.baselines, &learned);
         let models: Vec<String> = learned.iter().map(|l| l.name()).collect();
         let references: Vec<String> = if f.evaluation.references.is_empty() {
             vec![f.reference.label().to_string()]
@@ -227,7 +228,6 @@ impl Scenario {
             controller: &f.controller,
             models: &f.models,
             evaluation: &f.evaluation,
-            output: &f.output,
             thresholds: &f.thresholds,
             sarcos: self.sarcos.as_deref(),
             sarcos_required: f.sarcos.required,

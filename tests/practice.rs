@@ -14,7 +14,7 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
     let mut plan = sc.run_plan(&arm);
     plan.seeds.truncate(1);
     plan.practice.runs = 2;
-    let opt = harness::eval::run::RunOptions {
+    let opt = harness::report::run::RunOptions {
         out: Some(d.path().join("r")),
         rrd: None,
         no_rrd: false,
@@ -23,7 +23,7 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
         require_sarcos: false,
         quiet: true,
     };
-    let o = harness::eval::run::run(&plan, &arm, &opt, None).unwrap();
+    let o = harness::report::run::run(&plan, &sc.file.output, &arm, &opt, None).unwrap();
     let p = &o.report["practice"];
     assert_eq!(p["references"], serde_json::json!(["figure8"]));
     assert_eq!(p["held_out_references"], serde_json::json!(["joint_sines", "point_to_point"]));

@@ -55,10 +55,10 @@ fn scalar_rows(chunks: &[Chunk]) -> Vec<Vec<f64>> {
 }
 
 /// `scenarios/ci.toml` with its first seed, SARCOS included, recorded.
-fn recorded_ci_run(d: &std::path::Path) -> (harness::sim::arm::SerialArm, harness::eval::run::RunOutcome) {
+fn recorded_ci_run(d: &std::path::Path) -> (harness::sim::arm::SerialArm, harness::report::run::RunOutcome) {
     let sc = harness::scenario::Scenario::from_path(&root().join("scenarios/ci.toml")).unwrap();
     let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
-    let opt = harness::eval::run::RunOptions {
+    let opt = harness::report::run::RunOptions {
         out: Some(d.join("r")),
         rrd: None,
         no_rrd: false,
@@ -69,7 +69,7 @@ fn recorded_ci_run(d: &std::path::Path) -> (harness::sim::arm::SerialArm, harnes
     };
     let mut plan = sc.run_plan(&arm);
     plan.seeds.truncate(1);
-    let o = harness::eval::run::run(&plan, &arm, &opt, None).unwrap();
+    let o = harness::report::run::run(&plan, &sc.file.output, &arm, &opt, None).unwrap();
     (arm, o)
 }
 

@@ -36,7 +36,7 @@ fn install_signal_handler() -> Result<()> {
         if let Some(sig) = signals.forever().next() {
             // a sweep's cells first: each removes its own unfinished run directory
             crate::sweep::exec::stop_children();
-            let dirs = crate::eval::run::take_unfinished();
+            let dirs = crate::report::run::take_unfinished();
             for d in &dirs {
                 let _ = std::fs::remove_dir_all(d);
             }
@@ -59,7 +59,7 @@ pub fn run() -> Result<ExitCode> {
     install_signal_handler()?;
     match cli.command {
         Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, require_sarcos, practice, quiet } => {
-            let opt = crate::eval::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
+            let opt = crate::report::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
             return run::cmd_run(&scenario, &opt, seeds, practice);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {

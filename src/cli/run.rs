@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 
 use super::{load, TrainProgress};
-use crate::eval::run::{run, RunOptions};
+use crate::report::run::{run, RunOptions};
 use crate::report::text::table;
 
 pub(super) fn cmd_run(
@@ -30,7 +30,7 @@ pub(super) fn cmd_run(
         plan.seeds = (0..n as u64).map(|k| plan.seed.wrapping_add(k)).collect();
     }
     let prog = TrainProgress::new(opt.quiet);
-    let o = run(&plan, &arm, opt, Some(&|p| prog.report(p)))?;
+    let o = run(&plan, &sc.file.output, &arm, opt, Some(&|p| prog.report(p)))?;
     prog.line("");
     print!("{}", table(&o.report));
     println!(

@@ -6,8 +6,11 @@
 
 pub mod aggregate;
 pub mod coverage;
+pub mod loops;
 pub mod offline;
+pub mod plan;
 pub mod practice;
 pub mod run;
+pub mod scores;
 pub mod seed;
 pub mod thresholds;

@@ -129,7 +129,7 @@ pub struct Loop<'a> {
 }
 
 fn pooled_rmse(ts: &[&Tracking]) -> f64 {
-    crate::eval::seed::pool(ts).rmse_rad
+    crate::eval::scores::pool(ts).rmse_rad
 }
 
 /// Practises every learner; returns the `practice` section of one seed.

@@ -400,12 +400,12 @@ impl Recorder {
     }
 
     /// One practice run: its end-effector path (static, one entity per run).
-    pub fn practice_run(&self, model: &str, k: usize, reference: &str, ro: &Rollout) -> Result<(), RecordError> {
+    pub fn practice_run(&self, model: &str, k: usize, reference: &str, ee: &[[f64; 3]]) -> Result<(), RecordError> {
         let col = crate::report::style::palette().controller(model);
         // later runs darker
         let shade = (1.0 - 0.12 * k as f64).max(0.4);
         let c = col.map(|v| (v as f64 * shade).round() as u8);
-        let strip: Vec<[f32; 3]> = ro.ee.iter().step_by(2).map(|p| p.map(|v| v as f32)).collect();
+        let strip: Vec<[f32; 3]> = ee.iter().step_by(2).map(|p| p.map(|v| v as f32)).collect();
         self.rec
             .log_static(
                 practice_trail_path(model, k, reference),

@@ -1,7 +1,7 @@
 //! Running a sweep's cells: one in this process (`--cell`, `--array-index`),
 //! N at a time as child processes (`--jobs`), or as one Slurm job array.
 //! Every way runs a cell the same: `harness sweep … --cell ID` → the cell's
-//! scenario through `eval::run` into `cells/<id>/run`.
+//! scenario through `report::run` into `cells/<id>/run`.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -82,7 +82,7 @@ pub fn run_cell(dir: &Path, sw: &Sweep, c: &Cell, sarcos: Option<&Path>) -> Resu
         let sc = crate::scenario::Scenario::from_path(&scen)?;
         let arm = crate::sim::arm::SerialArm::from_path(&sc.urdf)?;
         let plan = sc.run_plan(&arm);
-        let opt = crate::eval::run::RunOptions {
+        let opt = crate::report::run::RunOptions {
             out: Some(run_dir(dir, c)),
             rrd: None,
             no_rrd: false,
@@ -91,7 +91,7 @@ pub fn run_cell(dir: &Path, sw: &Sweep, c: &Cell, sarcos: Option<&Path>) -> Resu
             require_sarcos: false,
             quiet: true,
         };
-        crate::eval::run::run(&plan, &arm, &opt, None)
+        crate::report::run::run(&plan, &sc.file.output, &arm, &opt, None)
             .with_context(|| format!("cell {} of sweep {}", c.id, sw.name))?;
         Ok(())
     })();

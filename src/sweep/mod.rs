@@ -404,7 +404,7 @@ mod tests {
         let plan = sc.run_plan(&arm);
         assert_eq!(plan.seeds, vec![2]);
         assert_eq!(plan.models.tucker.rank, Some(30));
-        assert!(!plan.output.recording);
+        assert!(!sc.file.output.recording);
         s.write(&d.path().join("out")).unwrap();
         assert_eq!(Sweep::from_dir(&d.path().join("out")).unwrap(), s);
     }

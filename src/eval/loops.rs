@@ -1,0 +1,302 @@
+//! The phases of a seed along the evaluation references, after the fits:
+//! coverage of every reference and the feedforward's accuracy along it
+//! ([`along_references`]), the closed loop of every controller on every
+//! reference ([`closed_loops`]), the pooled scores and improvements
+//! ([`scores`]), and learning from practice ([`practice_phase`]).
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use serde_json::{json, Map, Value};
+
+use crate::control::{run_closed_loop, tracking, Feedforward, Rollout, Tracking};
+use crate::data::metrics::variance_per_joint;
+use crate::data::motion::Sampled;
+use crate::data::{NIN, NJ};
+use crate::eval::coverage::{coverage, TrainingCloud};
+use crate::eval::practice::{self, Learner, Loop, Training};
+use crate::eval::scores::{improvements, nmse_json, pool};
+use crate::eval::seed::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
+use crate::sim::plant::Plant;
+use crate::sim::settings::steps_per_period;
+
+/// Raw inputs of a reference, every `every`-th sample.
+fn reference_inputs(r: &Sampled, every: usize) -> Vec<[f64; NIN]> {
+    (0..r.len())
+        .step_by(every.max(1))
+        .map(|k| {
+            let mut x = [0.0; NIN];
+            x[..NJ].copy_from_slice(&r.q[k]);
+            x[NJ..2 * NJ].copy_from_slice(&r.qd[k]);
+            x[2 * NJ..].copy_from_slice(&r.qdd[k]);
+            x
+        })
+        .collect()
+}
+
+/// Phase 5: how far each reference lies from the training rows, and each
+/// feedforward's nMSE against the oracle's along it.
+pub struct Along {
+    /// `coverage.<reference>`.
+    pub coverage: Map<String, Value>,
+    /// `offline.reference.<reference>.<model>`.
+    pub feedforward: Map<String, Value>,
+}
+
+pub fn along_references(
+    plant: &mut Plant,
+    references: &[(String, Sampled)],
+    d: &SeedData,
+    base: &Baselines,
+    fits: &Fits,
+) -> anyhow::Result<Along> {
+    let cloud = TrainingCloud::new(&d.ds, d.train());
+    // every other held-out row; their distances are the same for every reference
+    let held: Vec<[f64; NIN]> =
+        d.episodes.split.test.iter().step_by(2).map(|&i| d.ds.input(i).try_into().expect("21 inputs")).collect();
+    let held_d = cloud.distances(&held);
+    let mut cov = Map::new();
+    let mut along = Map::new();
+    for (name, r) in references {
+        let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
+        cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
+        along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, base, fits)));
+    }
+    Ok(Along { coverage: cov, feedforward: along })
+}
+
+/// Every feedforward along one reference against the oracle's command.
+fn feedforward_accuracy(plant: &mut Plant, r: &Sampled, base: &Baselines, fits: &Fits) -> Map<String, Value> {
+    let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
+    let mut rb_ff = Vec::with_capacity(r.len() * NJ);
+    let mut rbf_ff = Vec::with_capacity(r.len() * NJ);
+    let mut u = [0.0; NJ];
+    for k in 0..r.len() {
+        let k0 = k.saturating_sub(1);
+        crate::control::oracle::command(
+            plant,
+            (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
+            (&r.q[k], &r.qd[k], &r.qdd[k]),
+            r.dt,
+            &mut u,
+        );
+        oracle_ff.extend_from_slice(&u);
+        // the nominal model is the same with and without drift
+        plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
+        rb_ff.extend_from_slice(&u);
+        base.friction.add_to(&r.qd[k], &mut u);
+        rbf_ff.extend_from_slice(&u);
+    }
+    let ovar = variance_per_joint(&oracle_ff);
+    let mut a = Map::new();
+    a.insert("rigid_body".into(), nmse_json(&rb_ff, &oracle_ff, &ovar));
+    a.insert("rigid_body_friction".into(), nmse_json(&rbf_ff, &oracle_ff, &ovar));
+    let inputs = reference_inputs(r, 1);
+    for ((name, m), l) in fits.models.iter().zip(&fits.list) {
+        let mut pred = Vec::with_capacity(oracle_ff.len());
+        for (k, x) in inputs.iter().enumerate() {
+            m.predict_to(x, &mut u);
+            if l.residual {
+                for j in 0..NJ {
+                    u[j] += rb_ff[k * NJ + j];
+                }
+            }
+            pred.extend_from_slice(&u);
+        }
+        a.insert(name.clone(), nmse_json(&pred, &oracle_ff, &ovar));
+    }
+    a
+}
+
+/// Phase 6: every controller's closed loop on every reference.
+pub struct ClosedLoops {
+    /// `tracking_by_reference.<reference>.<controller>`.
+    pub by_reference: Map<String, Value>,
+    /// Per controller, per reference in suite order: its tracking or why it diverged.
+    pub per_controller: BTreeMap<String, Vec<Result<Tracking, String>>>,
+    /// The controllers in report order.
+    pub names: Vec<String>,
+    /// Closed-loop cost per controller on the first reference.
+    pub loop_timing: Map<String, Value>,
+    /// Rollouts on the first reference, one per controller.
+    pub first_rollouts: Vec<Rollout>,
+}
+
+/// The controllers of a seed, by role: the configured baselines, the learned
+/// ones, the oracle.
+fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec<(String, Feedforward<'a>)> {
+    let baselines = &cx.plan.controller.baselines;
+    let mut v: Vec<(String, Feedforward)> = Vec::new();
+    for b in crate::control::BASELINES {
+        if !baselines.iter().any(|x| x == b) || b == "oracle" {
+            continue;
+        }
+        let ff = match b {
+            "pd" => Feedforward::None,
+            "gravity" => Feedforward::Gravity,
+            "rigid_body" => Feedforward::RigidBody,
+            _ => Feedforward::RigidBodyFriction(&base.friction),
+        };
+        v.push((b.to_string(), ff));
+    }
+    for ((name, m), l) in fits.models.iter().zip(&fits.list) {
+        v.push((name.clone(), if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) }));
+    }
+    if baselines.iter().any(|x| x == "oracle") {
+        v.push(("oracle".into(), Feedforward::Oracle));
+    }
+    v
+}
+
+pub fn closed_loops(
+    cx: &SeedContext,
+    plant: &mut Plant,
+    references: &[(String, Sampled)],
+    base: &Baselines,
+    fits: &Fits,
+    timing: &mut BTreeMap<String, f64>,
+) -> anyhow::Result<ClosedLoops> {
+    let c = cx.plan.controller;
+    let (kp, kd) = (c.kp.0, c.kd.0);
+    let substeps = steps_per_period(c.control_rate_hz, cx.plan.plant.timestep);
+    let controllers = controllers(cx, base, fits);
+    let mut out = ClosedLoops {
+        by_reference: Map::new(),
+        per_controller: BTreeMap::new(),
+        names: controllers.iter().map(|(n, _)| n.clone()).collect(),
+        loop_timing: Map::new(),
+        first_rollouts: Vec::new(),
+    };
+    for (ri, (rname, r)) in references.iter().enumerate() {
+        let mut track = Map::new();
+        for (name, ff) in &controllers {
+            let t = Instant::now();
+            let ro: Rollout = run_closed_loop(plant, r, &kp, &kd, ff, substeps, name);
+            *timing.entry(format!("rollout.{name}")).or_insert(0.0) += t.elapsed().as_secs_f64();
+            let entry = out.per_controller.entry(name.clone()).or_default();
+            let v = match &ro.diverged {
+                Some((at, msg)) => {
+                    entry.push(Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")));
+                    json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()})
+                }
+                None => {
+                    let tr = tracking(&ro, r);
+                    let v = serde_json::to_value(&tr)?;
+                    entry.push(Ok(tr));
+                    v
+                }
+            };
+            track.insert(name.clone(), v);
+            if ri == 0 {
+                let sim_s = (ro.len().max(1) as f64) * r.dt;
+                out.loop_timing.insert(
+                    name.clone(),
+                    json!({
+                        "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
+                        "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
+                        "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
+                    }),
+                );
+                out.first_rollouts.push(ro);
+            }
+        }
+        out.by_reference.insert(rname.clone(), Value::Object(track));
+    }
+    Ok(out)
+}
+
+/// Phase 7: pooled over the references (a controller that diverged on one is
+/// marked diverged), and the RMSE ratios between controllers.
+pub struct Scores {
+    /// `tracking.<controller>`.
+    pub pooled: Map<String, Value>,
+    /// `improvement.<controller>`.
+    pub improvement: Value,
+}
+
+pub fn scores(closed: &ClosedLoops, fits: &Fits) -> anyhow::Result<Scores> {
+    let mut pooled = Map::new();
+    let mut pooled_rmse: BTreeMap<String, Option<f64>> = BTreeMap::new();
+    for name in &closed.names {
+        let rs = &closed.per_controller[name];
+        let v = if let Some(Err(msg)) = rs.iter().find(|r| r.is_err()) {
+            pooled_rmse.insert(name.clone(), None);
+            json!({"diverged": true, "message": msg})
+        } else {
+            let ts: Vec<&Tracking> = rs.iter().filter_map(|r| r.as_ref().ok()).collect();
+            let p = pool(&ts);
+            pooled_rmse.insert(name.clone(), Some(p.rmse_rad));
+            serde_json::to_value(&p)?
+        };
+        pooled.insert(name.clone(), v);
+    }
+    let improvement = improvements(&pooled_rmse, &fits.list.iter().map(|l| l.name()).collect::<Vec<_>>());
+    Ok(Scores { pooled, improvement })
+}
+
+/// Phase 8: the `practice` value (null without practice) and its wall time.
+pub struct Practice {
+    pub value: Value,
+    pub seconds: Option<f64>,
+}
+
+/// Refits every learned model on the robot's own runs and tracks again
+/// (`[practice]`); `on_trace` receives every practice run's end-effector path.
+pub fn practice_phase(
+    cx: &SeedContext,
+    plant: &mut Plant,
+    references: &[(String, Sampled)],
+    d: &SeedData,
+    fits: &Fits,
+    closed: &ClosedLoops,
+    on_trace: &mut dyn FnMut(PracticeTrace),
+) -> anyhow::Result<Practice> {
+    let plan = cx.plan;
+    if plan.practice.runs == 0 || fits.models.is_empty() {
+        return Ok(Practice { value: Value::Null, seconds: None });
+    }
+    let t = Instant::now();
+    // the first evaluation, per controller and reference
+    let first: BTreeMap<String, BTreeMap<String, Tracking>> = closed
+        .per_controller
+        .iter()
+        .map(|(c, rs)| {
+            let by: BTreeMap<String, Tracking> = references
+                .iter()
+                .zip(rs)
+                .filter_map(|((n, _), r)| r.as_ref().ok().map(|t| (n.clone(), t.clone())))
+                .collect();
+            (c.clone(), by)
+        })
+        .collect();
+    let learners: Vec<Learner> = fits
+        .models
+        .iter()
+        .zip(&fits.list)
+        .map(|((name, m), l)| Learner {
+            name: name.clone(),
+            residual: l.residual,
+            params: plan.models.params(l.kind),
+            model: m,
+        })
+        .collect();
+    cx.stage(&format!("practice: {} run(s) per learned controller", plan.practice.runs));
+    let c = plan.controller;
+    let substeps = steps_per_period(c.control_rate_hz, plan.plant.timestep);
+    let mut lp = Loop { plant, kp: c.kp.0, kd: c.kd.0, substeps };
+    let training = Training { data: plan.data, plain: &d.ds, residual: &d.residual, train: d.train(), val: d.val() };
+    let value = practice::practise(
+        &plan.practice,
+        &training,
+        references,
+        &first,
+        &learners,
+        &mut lp,
+        cx.seed,
+        &mut |model, k, rname, ro| {
+            on_trace(PracticeTrace { model: model.into(), run: k, reference: rname.into(), ee: ro.ee.clone() });
+            Ok(())
+        },
+    )?;
+    Ok(Practice { value, seconds: Some(t.elapsed().as_secs_f64()) })
+}

@@ -1,0 +1,151 @@
+//! What a run is asked to do: `[evaluation]` (the suite, the seeds, the
+//! offline scores, the drift between training and evaluation) and the
+//! resolved [`RunPlan`] every phase reads.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::control::closed_loop::ControllerSection;
+use crate::control::reference::ReferenceSection;
+use crate::data::generate::DataSection;
+use crate::eval::thresholds::ThresholdSpec;
+use crate::learn::params::ModelsSection;
+use crate::sim::plant::PlantConfig;
+use crate::sim::settings::{invalid, range, Checked};
+
+/// `[evaluation]`: the evaluation suite, the seeds and the offline scores.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSection {
+    /// `[[evaluation.references]]`: the named references every controller
+    /// tracks (each a `[reference]` table with a `name`). Empty: `[reference]` alone.
+    pub references: Vec<ReferenceSection>,
+    /// How many seeds the whole pipeline (data, fits, closed loop) runs with:
+    /// the scenario's `seed`, `seed + 1`, …; reports give mean, std and worst.
+    pub seeds: usize,
+    /// Share of the generated episodes held out (whole) for the offline sim nMSE.
+    pub sim_test_fraction: f64,
+    /// Fit and score every model on one paper-protocol split of the SARCOS data when it is found.
+    pub sarcos: bool,
+    /// `[evaluation.drift]`: the robot changed between training and evaluation.
+    pub drift: DriftSection,
+}
+
+impl Default for EvaluationSection {
+    fn default() -> Self {
+        EvaluationSection {
+            references: Vec::new(),
+            seeds: 1,
+            sim_test_fraction: 0.1,
+            sarcos: true,
+            drift: DriftSection::default(),
+        }
+    }
+}
+
+/// `[evaluation.drift]`: scales applied to the plant of the closed loop only
+/// (the training data and every identified or learned model see the plant as
+/// it was): "does the model still help when the robot warmed up or picked up a tool?"
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriftSection {
+    pub enabled: bool,
+    /// Multiplies viscous, Coulomb and breakaway friction, [-].
+    pub friction_scale: f64,
+    /// Multiplies the payload mass (needs `[payload] enabled`), [-].
+    pub payload_scale: f64,
+    /// Multiplies the actuator lag time constants (needs `[actuator.lag] enabled`), [-].
+    pub lag_scale: f64,
+}
+
+impl Default for DriftSection {
+    fn default() -> Self {
+        DriftSection { enabled: false, friction_scale: 1.0, payload_scale: 1.0, lag_scale: 1.0 }
+    }
+}
+
+impl DriftSection {
+    /// The drifted plant (unchanged when off).
+    pub fn apply(&self, cfg: &PlantConfig) -> PlantConfig {
+        let mut c = cfg.clone();
+        if !self.enabled {
+            return c;
+        }
+        if let Some(f) = &mut c.nonlinearity.friction {
+            for j in 0..crate::sim::arm::NJ {
+                f.viscous[j] *= self.friction_scale;
+                f.coulomb[j] *= self.friction_scale;
+                f.stribeck[j] *= self.friction_scale;
+            }
+        }
+        if let Some((m, _)) = &mut c.payload {
+            *m *= self.payload_scale;
+        }
+        if let Some(t) = &mut c.nonlinearity.lag {
+            for v in t.iter_mut() {
+                *v *= self.lag_scale;
+            }
+        }
+        c
+    }
+
+    /// Range checks, keys under `evaluation.drift.`.
+    pub fn check(&self) -> Checked {
+        range("evaluation.drift.friction_scale", self.friction_scale, 0.0, 100.0)?;
+        range("evaluation.drift.payload_scale", self.payload_scale, 0.0, 100.0)?;
+        range("evaluation.drift.lag_scale", self.lag_scale, 0.01, 100.0)
+    }
+}
+
+impl EvaluationSection {
+    /// Range checks, keys under `evaluation.`.
+    pub fn check(&self) -> Checked {
+        range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
+        self.drift.check()?;
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(invalid("evaluation.seeds", format!("expected 1 to 1000 seeds, got {}", self.seeds)));
+        }
+        for (i, r) in self.references.iter().enumerate() {
+            let key = format!("evaluation.references[{i}]");
+            let Some(name) = &r.name else {
+                return Err(invalid(&key, "every evaluation reference needs a `name`"));
+            };
+            r.check_at(&key)?;
+            if self.references[..i].iter().any(|o| o.name.as_deref() == Some(name)) {
+                return Err(invalid(&format!("{key}.name"), format!("the name '{name}' is used twice")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Everything a run needs, resolved from a scenario (and the command line) by the caller.
+pub struct RunPlan<'a> {
+    /// Name used in reports and the default run directory.
+    pub name: &'a str,
+    /// The scenario file the plan came from.
+    pub source: &'a Path,
+    /// Its text, copied into the run directory and the recording.
+    pub text: &'a str,
+    pub seed: u64,
+    /// The plant the training data comes from.
+    pub plant: PlantConfig,
+    /// The plant of the closed loop: `plant` with `[evaluation.drift]` applied.
+    pub loop_plant: PlantConfig,
+    pub data: &'a DataSection,
+    /// The evaluation suite (at least one reference, names unique).
+    pub references: Vec<ReferenceSection>,
+    /// The seeds to run (the scenario's seed first).
+    pub seeds: Vec<u64>,
+    pub controller: &'a ControllerSection,
+    pub models: &'a ModelsSection,
+    pub evaluation: &'a EvaluationSection,
+    pub thresholds: &'a [ThresholdSpec],
+    /// The configured SARCOS file or directory, if any.
+    pub sarcos: Option<&'a Path>,
+    /// `[sarcos] required`.
+    pub sarcos_required: bool,
+    /// `[practice]` (`--practice N` sets its runs).
+    pub practice: crate::eval::practice::PracticeSection,
+}

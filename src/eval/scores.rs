@@ -1,0 +1,120 @@
+//! Scoring shared by the phases of a seed: which controllers a run has (by
+//! role), the pooled tracking figures over references, the RMSE ratios
+//! between controllers, and the offline nMSE entry of the report.
+
+use std::collections::BTreeMap;
+
+use serde_json::{json, Value};
+
+use crate::control::Tracking;
+use crate::data::metrics::{mean, nmse_percent};
+use crate::data::NJ;
+use crate::eval::run::RunPlan;
+use crate::learn::ModelKind;
+
+/// A learned controller: the kind and whether it learns the residual over the rigid-body model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Learned {
+    pub kind: ModelKind,
+    pub residual: bool,
+}
+
+impl Learned {
+    pub fn name(&self) -> String {
+        if self.residual {
+            format!("{}_residual", self.kind.name())
+        } else {
+            self.kind.name().to_string()
+        }
+    }
+}
+
+/// The learned controllers of a plan, in report order (plain kinds, then residuals).
+pub fn learned(plan: &RunPlan) -> Vec<Learned> {
+    learned_of(&plan.models.fit, plan.models.residual)
+}
+
+/// The learned controllers of `fit` (plain, then residual when `residual`).
+pub fn learned_of(fit: &[ModelKind], residual: bool) -> Vec<Learned> {
+    let mut v: Vec<Learned> = fit.iter().map(|&kind| Learned { kind, residual: false }).collect();
+    if residual {
+        v.extend(fit.iter().map(|&kind| Learned { kind, residual: true }));
+    }
+    v
+}
+
+/// Every controller of a plan, by role: pd, gravity, rigid_body,
+/// rigid_body_friction (those configured), the learned ones, oracle.
+pub fn controller_names(baselines: &[String], learned: &[Learned]) -> Vec<String> {
+    let mut v: Vec<String> = crate::control::BASELINES
+        .iter()
+        .filter(|b| **b != "oracle" && baselines.iter().any(|x| x == *b))
+        .map(|b| b.to_string())
+        .collect();
+    v.extend(learned.iter().map(Learned::name));
+    if baselines.iter().any(|x| x == "oracle") {
+        v.push("oracle".into());
+    }
+    v
+}
+
+/// The offline score of predictions against targets: `{nmse_mean, nmse_per_joint}` (% of `var`).
+pub fn nmse_json(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> Value {
+    let n = nmse_percent(pred, target, var);
+    json!({"nmse_mean": mean(&n), "nmse_per_joint": n})
+}
+
+/// Pools per-reference tracking figures (weighted by ticks).
+pub fn pool(ts: &[&Tracking]) -> Tracking {
+    let n: f64 = ts.iter().map(|t| t.ticks as f64).sum::<f64>().max(1.0);
+    let ms = |f: &dyn Fn(&Tracking) -> f64| (ts.iter().map(|t| t.ticks as f64 * f(t).powi(2)).sum::<f64>() / n).sqrt();
+    Tracking {
+        rmse_rad: ms(&|t| t.rmse_rad),
+        rmse_rad_per_joint: std::array::from_fn(|j| ms(&|t| t.rmse_rad_per_joint[j])),
+        max_abs_rad: ts.iter().map(|t| t.max_abs_rad).fold(0.0, f64::max),
+        ee_rmse_mm: ms(&|t| t.ee_rmse_mm),
+        ee_max_mm: ts.iter().map(|t| t.ee_max_mm).fold(0.0, f64::max),
+        rms_command_nm: ms(&|t| t.rms_command_nm),
+        rms_command_nm_per_joint: std::array::from_fn(|j| ms(&|t| t.rms_command_nm_per_joint[j])),
+        feedforward_share: ts.iter().map(|t| t.ticks as f64 * t.feedforward_share).sum::<f64>() / n,
+        saturated_fraction: ts.iter().map(|t| t.ticks as f64 * t.saturated_fraction).sum::<f64>() / n,
+        ticks: ts.iter().map(|t| t.ticks).sum(),
+    }
+}
+
+/// RMSE ratios (bigger is better) of every controller over the baselines; a
+/// controller that diverged on any reference gets 0 (it did not track).
+pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) -> Value {
+    let base = |n: &str| rmse.get(n).copied().flatten();
+    let best_model_based = crate::control::MODEL_BASED
+        .iter()
+        .filter_map(|n| base(n))
+        .fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v))));
+    let mut out = serde_json::Map::new();
+    for (name, me) in rmse {
+        if name == "pd" || name == "oracle" {
+            continue;
+        }
+        let is_learned = learned.contains(name);
+        let mut e = serde_json::Map::new();
+        let mut ratio = |key: &str, b: Option<f64>| {
+            if let Some(b) = b {
+                e.insert(key.into(), json!(me.map_or(0.0, |m| b / m)));
+            }
+        };
+        ratio("over_pd", base("pd"));
+        ratio("over_gravity", base("gravity"));
+        if is_learned || name == "rigid_body_friction" {
+            ratio("over_rigid_body", base("rigid_body"));
+        }
+        if is_learned {
+            ratio("over_rigid_body_friction", base("rigid_body_friction"));
+            ratio("over_best_model_based", best_model_based);
+            if let (Some(o), Some(m)) = (base("oracle"), me) {
+                e.insert("oracle_ratio".into(), json!(m / o));
+            }
+        }
+        out.insert(name.clone(), Value::Object(e));
+    }
+    Value::Object(out)
+}
