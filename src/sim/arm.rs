@@ -136,6 +136,157 @@ pub struct MjcfOptions {
     pub payload: Option<(f64, [f64; 3])>,
 }
 
+fn invalid(path: &Path, what: &'static str, name: &str, msg: String) -> RobotError {
+    RobotError::Invalid { path: path.to_path_buf(), what, name: name.to_string(), msg }
+}
+
+fn pose(o: &urdf_rs::Pose) -> Pose {
+    Pose { xyz: o.xyz.0, rpy: o.rpy.0 }
+}
+
+/// Link and joint names unique; every joint names links that exist.
+fn check_names(robot: &urdf_rs::Robot, path: &Path) -> Result<(), RobotError> {
+    let mut seen = std::collections::BTreeSet::new();
+    for l in &robot.links {
+        if !seen.insert(l.name.as_str()) {
+            return Err(invalid(path, "link", &l.name, "name is used twice".into()));
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for j in &robot.joints {
+        if !seen.insert(j.name.as_str()) {
+            return Err(invalid(path, "joint", &j.name, "name is used twice".into()));
+        }
+        for l in [&j.parent.link, &j.child.link] {
+            if !robot.links.iter().any(|k| &k.name == l) {
+                return Err(invalid(path, "joint", &j.name, format!("refers to unknown link '{l}'")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The root link and the joints from it to the tip: one root, every link
+/// parent of at most one joint and child of at most one, all connected.
+fn serial_chain<'a>(robot: &'a urdf_rs::Robot, path: &Path) -> Result<(&'a str, Vec<&'a urdf_rs::Joint>), RobotError> {
+    let not_serial = |msg: String| RobotError::NotSerial { path: path.to_path_buf(), msg };
+    let roots: Vec<&str> = robot
+        .links
+        .iter()
+        .filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name))
+        .map(|l| l.name.as_str())
+        .collect();
+    if roots.len() != 1 {
+        return Err(not_serial(format!("expected one root link, found {} ({})", roots.len(), roots.join(", "))));
+    }
+    for l in &robot.links {
+        let children: Vec<&str> =
+            robot.joints.iter().filter(|j| j.parent.link == l.name).map(|j| j.name.as_str()).collect();
+        if children.len() > 1 {
+            return Err(not_serial(format!("link '{}' branches into joints {}", l.name, children.join(", "))));
+        }
+        if robot.joints.iter().filter(|j| j.child.link == l.name).count() > 1 {
+            return Err(invalid(path, "link", &l.name, "is the child of more than one joint".into()));
+        }
+    }
+    let mut chain = Vec::new();
+    let mut cur = roots[0];
+    while let Some(j) = robot.joints.iter().find(|j| j.parent.link == cur) {
+        if chain.len() > robot.joints.len() {
+            return Err(not_serial("the joints form a cycle".into()));
+        }
+        chain.push(j);
+        cur = j.child.link.as_str();
+    }
+    if chain.len() != robot.joints.len() {
+        return Err(not_serial("some joints are not connected to the root link".into()));
+    }
+    Ok((roots[0], chain))
+}
+
+/// A link's mass, centre of mass, inertia (checked for a moving link:
+/// positive mass, positive-definite inertia obeying the triangle inequality)
+/// and its primitive visuals (meshes are not drawn).
+fn link_spec(l: &urdf_rs::Link, moving: bool, path: &Path) -> Result<LinkSpec, RobotError> {
+    let m = l.inertial.mass.value;
+    let i = &l.inertial.inertia;
+    let inertia = [i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz];
+    if moving {
+        if !(m.is_finite() && m > 0.0) {
+            return Err(invalid(path, "link", &l.name, format!("mass must be positive, got {m}")));
+        }
+        let mat = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+        if inertia.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(path, "link", &l.name, "inertia has a non-finite entry".into()));
+        }
+        let ev = mat.symmetric_eigenvalues();
+        let (a, b, c) = (ev[0], ev[1], ev[2]);
+        if ev.iter().any(|&e| e <= 0.0) {
+            return Err(invalid(
+                path,
+                "link",
+                &l.name,
+                format!("inertia must be positive definite, principal moments are {a:.3e}, {b:.3e}, {c:.3e}"),
+            ));
+        }
+        let tol = 1e-9 * (a + b + c);
+        if a + b + tol < c || a + c + tol < b || b + c + tol < a {
+            return Err(invalid(
+                path,
+                "link",
+                &l.name,
+                format!("principal moments {a:.3e}, {b:.3e}, {c:.3e} violate the triangle inequality"),
+            ));
+        }
+    }
+    let mut visuals = Vec::new();
+    for v in &l.visual {
+        let shape = match &v.geometry {
+            urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
+            urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder { radius: *radius, length: *length },
+            urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule { radius: *radius, length: *length },
+            urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
+            // meshes are not drawn; the dynamics do not depend on visuals
+            urdf_rs::Geometry::Mesh { .. } => continue,
+        };
+        visuals.push(Visual { origin: pose(&v.origin), shape });
+    }
+    Ok(LinkSpec { name: l.name.clone(), mass: m, com: pose(&l.inertial.origin), inertia, visuals })
+}
+
+/// A revolute joint with a unit axis and finite, positive limits.
+fn revolute(j: &urdf_rs::Joint, path: &Path) -> Result<JointSpec, RobotError> {
+    let lim = &j.limit;
+    let ax = j.axis.xyz.0;
+    let norm = (ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]).sqrt();
+    if !(norm.is_finite() && norm > 1e-9) {
+        return Err(invalid(path, "joint", &j.name, "axis is zero".into()));
+    }
+    if !(lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper) {
+        return Err(invalid(
+            path,
+            "joint",
+            &j.name,
+            format!("limit lower < upper expected, got {} and {}", lim.lower, lim.upper),
+        ));
+    }
+    if !(lim.effort > 0.0 && lim.effort.is_finite()) {
+        return Err(invalid(path, "joint", &j.name, format!("effort limit must be positive, got {}", lim.effort)));
+    }
+    if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
+        return Err(invalid(path, "joint", &j.name, format!("velocity limit must be positive, got {}", lim.velocity)));
+    }
+    Ok(JointSpec {
+        name: j.name.clone(),
+        origin: pose(&j.origin),
+        axis: [ax[0] / norm, ax[1] / norm, ax[2] / norm],
+        lower: lim.lower,
+        upper: lim.upper,
+        effort: lim.effort,
+        velocity: lim.velocity,
+    })
+}
+
 /// Name of the end-effector site in the generated MJCF.
 pub const EE_SITE: &str = "end_effector";
 
@@ -157,131 +308,12 @@ impl SerialArm {
 
     /// Parses and checks URDF text; `path` is used in error messages.
     pub fn from_urdf_str(text: &str, path: &Path) -> Result<SerialArm, RobotError> {
-        let p = || path.to_path_buf();
         let robot = urdf_rs::read_from_string(text)
-            .map_err(|e| RobotError::Parse { path: p(), msg: e.to_string().replace('\n', " ") })?;
-        let invalid = |what: &'static str, name: &str, msg: String| RobotError::Invalid {
-            path: p(),
-            what,
-            name: name.to_string(),
-            msg,
-        };
-
-        // unique names
-        let mut seen = std::collections::BTreeSet::new();
-        for l in &robot.links {
-            if !seen.insert(l.name.as_str()) {
-                return Err(invalid("link", &l.name, "name is used twice".into()));
-            }
-        }
-        let mut seen = std::collections::BTreeSet::new();
-        for j in &robot.joints {
-            if !seen.insert(j.name.as_str()) {
-                return Err(invalid("joint", &j.name, "name is used twice".into()));
-            }
-            for l in [&j.parent.link, &j.child.link] {
-                if !robot.links.iter().any(|k| &k.name == l) {
-                    return Err(invalid("joint", &j.name, format!("refers to unknown link '{l}'")));
-                }
-            }
-        }
-
-        // serial chain: one root, every link parent of at most one joint and
-        // child of at most one joint, all links connected.
-        let roots: Vec<&str> = robot
-            .links
-            .iter()
-            .filter(|l| !robot.joints.iter().any(|j| j.child.link == l.name))
-            .map(|l| l.name.as_str())
-            .collect();
-        if roots.len() != 1 {
-            return Err(RobotError::NotSerial {
-                path: p(),
-                msg: format!("expected one root link, found {} ({})", roots.len(), roots.join(", ")),
-            });
-        }
-        for l in &robot.links {
-            let children: Vec<&str> =
-                robot.joints.iter().filter(|j| j.parent.link == l.name).map(|j| j.name.as_str()).collect();
-            if children.len() > 1 {
-                return Err(RobotError::NotSerial {
-                    path: p(),
-                    msg: format!("link '{}' branches into joints {}", l.name, children.join(", ")),
-                });
-            }
-            if robot.joints.iter().filter(|j| j.child.link == l.name).count() > 1 {
-                return Err(invalid("link", &l.name, "is the child of more than one joint".into()));
-            }
-        }
-        // walk the chain
-        let mut chain = Vec::new();
-        let mut cur = roots[0].to_string();
-        while let Some(j) = robot.joints.iter().find(|j| j.parent.link == cur) {
-            if chain.len() > robot.joints.len() {
-                return Err(RobotError::NotSerial { path: p(), msg: "the joints form a cycle".into() });
-            }
-            chain.push(j);
-            cur = j.child.link.clone();
-        }
-        if chain.len() != robot.joints.len() {
-            return Err(RobotError::NotSerial {
-                path: p(),
-                msg: "some joints are not connected to the root link".into(),
-            });
-        }
-
+            .map_err(|e| RobotError::Parse { path: path.to_path_buf(), msg: e.to_string().replace('\n', " ") })?;
+        check_names(&robot, path)?;
+        let (root, chain) = serial_chain(&robot, path)?;
         let link_of = |name: &str| robot.links.iter().find(|l| l.name == name).expect("checked above");
-        let pose = |o: &urdf_rs::Pose| Pose { xyz: o.xyz.0, rpy: o.rpy.0 };
-        let to_link = |l: &urdf_rs::Link, moving: bool| -> Result<LinkSpec, RobotError> {
-            let m = l.inertial.mass.value;
-            let i = &l.inertial.inertia;
-            let inertia = [i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz];
-            if moving {
-                if !(m.is_finite() && m > 0.0) {
-                    return Err(invalid("link", &l.name, format!("mass must be positive, got {m}")));
-                }
-                let mat = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
-                if inertia.iter().any(|v| !v.is_finite()) {
-                    return Err(invalid("link", &l.name, "inertia has a non-finite entry".into()));
-                }
-                let ev = mat.symmetric_eigenvalues();
-                let (a, b, c) = (ev[0], ev[1], ev[2]);
-                if ev.iter().any(|&e| e <= 0.0) {
-                    return Err(invalid(
-                        "link",
-                        &l.name,
-                        format!("inertia must be positive definite, principal moments are {a:.3e}, {b:.3e}, {c:.3e}"),
-                    ));
-                }
-                let tol = 1e-9 * (a + b + c);
-                if a + b + tol < c || a + c + tol < b || b + c + tol < a {
-                    return Err(invalid(
-                        "link",
-                        &l.name,
-                        format!("principal moments {a:.3e}, {b:.3e}, {c:.3e} violate the triangle inequality"),
-                    ));
-                }
-            }
-            let mut visuals = Vec::new();
-            for v in &l.visual {
-                let shape = match &v.geometry {
-                    urdf_rs::Geometry::Box { size } => Shape::Box { size: size.0 },
-                    urdf_rs::Geometry::Cylinder { radius, length } => {
-                        Shape::Cylinder { radius: *radius, length: *length }
-                    }
-                    urdf_rs::Geometry::Capsule { radius, length } => {
-                        Shape::Capsule { radius: *radius, length: *length }
-                    }
-                    urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
-                    // meshes are not drawn; the dynamics do not depend on visuals
-                    urdf_rs::Geometry::Mesh { .. } => continue,
-                };
-                visuals.push(Visual { origin: pose(&v.origin), shape });
-            }
-            Ok(LinkSpec { name: l.name.clone(), mass: m, com: pose(&l.inertial.origin), inertia, visuals })
-        };
-
-        let base = to_link(link_of(roots[0]), false)?;
+        let base = link_spec(link_of(root), false, path)?;
         let mut joints = Vec::new();
         let mut links = Vec::new();
         let mut tool = Pose { xyz: [0.0; 3], rpy: [0.0; 3] };
@@ -291,53 +323,20 @@ impl SerialArm {
                 urdf_rs::JointType::Revolute => {
                     if in_tool {
                         return Err(invalid(
+                            path,
                             "joint",
                             &j.name,
                             "revolute joint after a fixed joint; fixed joints are only allowed at the tip (tool frame)"
                                 .into(),
                         ));
                     }
-                    let lim = &j.limit;
-                    let ax = j.axis.xyz.0;
-                    let norm = (ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]).sqrt();
-                    if !(norm.is_finite() && norm > 1e-9) {
-                        return Err(invalid("joint", &j.name, "axis is zero".into()));
-                    }
-                    if !(lim.lower.is_finite() && lim.upper.is_finite() && lim.lower < lim.upper) {
-                        return Err(invalid(
-                            "joint",
-                            &j.name,
-                            format!("limit lower < upper expected, got {} and {}", lim.lower, lim.upper),
-                        ));
-                    }
-                    if !(lim.effort > 0.0 && lim.effort.is_finite()) {
-                        return Err(invalid(
-                            "joint",
-                            &j.name,
-                            format!("effort limit must be positive, got {}", lim.effort),
-                        ));
-                    }
-                    if !(lim.velocity > 0.0 && lim.velocity.is_finite()) {
-                        return Err(invalid(
-                            "joint",
-                            &j.name,
-                            format!("velocity limit must be positive, got {}", lim.velocity),
-                        ));
-                    }
-                    joints.push(JointSpec {
-                        name: j.name.clone(),
-                        origin: pose(&j.origin),
-                        axis: [ax[0] / norm, ax[1] / norm, ax[2] / norm],
-                        lower: lim.lower,
-                        upper: lim.upper,
-                        effort: lim.effort,
-                        velocity: lim.velocity,
-                    });
-                    links.push(to_link(link_of(&j.child.link), true)?);
+                    joints.push(revolute(j, path)?);
+                    links.push(link_spec(link_of(&j.child.link), true, path)?);
                 }
                 urdf_rs::JointType::Fixed => {
                     if joints.is_empty() {
                         return Err(invalid(
+                            path,
                             "joint",
                             &j.name,
                             "fixed joint before the first revolute joint; put the base pose in the base link".into(),
@@ -346,6 +345,7 @@ impl SerialArm {
                     let child = link_of(&j.child.link);
                     if child.inertial.mass.value > 0.0 {
                         return Err(invalid(
+                            path,
                             "link",
                             &child.name,
                             "links after the last revolute joint (the tool frame) must be massless; merge their mass into the last link".into(),
@@ -356,6 +356,7 @@ impl SerialArm {
                 }
                 ref other => {
                     return Err(invalid(
+                        path,
                         "joint",
                         &j.name,
                         format!("type {other:?} is not supported; harness needs revolute joints with limits"),
@@ -364,7 +365,7 @@ impl SerialArm {
             }
         }
         if joints.len() != NJ {
-            return Err(RobotError::DofCount { path: p(), expected: NJ, got: joints.len() });
+            return Err(RobotError::DofCount { path: path.to_path_buf(), expected: NJ, got: joints.len() });
         }
         Ok(SerialArm { name: robot.name.clone(), source: path.to_path_buf(), base, joints, links, tool })
     }
