@@ -76,7 +76,7 @@ pub struct Layout {
 pub struct Built {
     pub blueprint: Blueprint,
     /// `(view's blueprint path, property name, archetype)`.
-    pub properties: Vec<(String, &'static str, Box<dyn rerun::AsComponents + Send>)>,
+    pub properties: Vec<Property>,
 }
 
 /// A 3-D view's starting camera (z up).
@@ -124,22 +124,51 @@ pub fn eye_for(base: [f64; 3], path: &[[f64; 3]]) -> Option<([f32; 3], [f32; 3])
     Some((eye.map(|v| v as f32), [c[0] as f32, c[1] as f32, c[2] as f32]))
 }
 
-/// The blueprint of a run recording.
+/// View properties the builder cannot set: `(view's blueprint path, name, archetype)`.
+type Properties = Vec<Property>;
+
+/// The blueprint of a run recording: one tab each for the overview, the
+/// tracking error, the feedforward, the offline scores, practice, the
+/// controllers' signals and the report.
 pub fn build(l: &Layout) -> Built {
+    let mut properties: Properties = Vec::new();
+    let mut tabs: Vec<ContainerLike> = vec![overview_tab(l, &mut properties), tracking_tab(l)];
+    tabs.extend(feedforward_tab(l));
+    tabs.extend(offline_tab(l, &mut properties));
+    tabs.extend(practice_tab(l, &mut properties));
+    tabs.push(controllers_tab(l));
+    tabs.push(
+        Horizontal::new(vec![
+            TextDocumentView::new("report").with_origin(DOC_REPORT).into(),
+            TextDocumentView::new("scenario").with_origin(DOC_SCENARIO).into(),
+        ])
+        .with_column_shares([0.65, 0.35])
+        .with_name("Report")
+        .into(),
+    );
+    let blueprint = Blueprint::new(Tabs::new(tabs))
+        .with_auto_layout(false)
+        .with_auto_views(false)
+        .with_time_panel(
+            TimePanel::new().with_timeline(SIM_TIME).with_state(rerun::blueprint::components::PanelState::Collapsed),
+        )
+        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed));
+    Built { blueprint, properties }
+}
+
+/// The featured controllers in 3-D (every controller in a hidden view),
+/// their end-effector error and the events log.
+fn overview_tab(l: &Layout, properties: &mut Properties) -> ContainerLike {
     let featured = l.featured.join(", ");
     let r = &l.reference;
-    let has_oracle = l.controllers.iter().any(|c| c == "oracle");
-
-    // Overview
     let mut world = vec![format!("+ {REFERENCE_PATH}")];
     world.extend(l.featured.iter().map(|c| format!("+ world/{c}/**")));
     let view3d: ContainerLike = Spatial3DView::new(format!("3-D on {r}: reference path (black) and {featured}"))
         .with_origin("world")
         .with_contents(world)
         .into();
-    let mut properties: Vec<(String, &'static str, Box<dyn rerun::AsComponents + Send>)> = Vec::new();
     properties.extend(eye_property(&view3d, l.eye));
-    let overview = Horizontal::new(vec![
+    Horizontal::new(vec![
         view3d,
         Spatial3DView::new(format!("3-D on {r}: every controller"))
             .with_origin("world")
@@ -157,9 +186,13 @@ pub fn build(l: &Layout) -> Built {
         .into(),
     ])
     .with_column_shares([0.55, 0.45])
-    .with_name("Overview");
+    .with_name("Overview")
+    .into()
+}
 
-    // tracking error per joint
+/// The tracking error per joint of the featured controllers, and every controller's end-effector error.
+fn tracking_tab(l: &Layout) -> ContainerLike {
+    let r = &l.reference;
     let mut cells: Vec<ContainerLike> = l
         .joints
         .iter()
@@ -176,118 +209,125 @@ pub fn build(l: &Layout) -> Built {
             .with_contents(["+ $origin/**"])
             .into(),
     );
-    let tracking = Grid::new(cells).with_grid_columns(4).with_name("Tracking error");
+    Grid::new(cells).with_grid_columns(4).with_name("Tracking error").into()
+}
 
-    // feedforward of the best learned model against the oracle's
-    let mut tabs: Vec<ContainerLike> = vec![overview.into(), tracking.into()];
-    if let Some(b) = &l.best_learned {
-        let against = if has_oracle { format!("{b} vs oracle") } else { b.clone() };
-        let cells: Vec<ContainerLike> = l
-            .joints
-            .iter()
-            .map(|j| {
-                let mut c = vec![format!("+ {}", feedforward_path(j, b))];
-                if has_oracle {
-                    c.push(format!("+ {}", feedforward_path(j, "oracle")));
-                }
-                TimeSeriesView::new(format!("{j}: u_ff [N m] on {r}, {against}"))
-                    .with_origin(format!("feedforward/{j}"))
-                    .with_contents(c)
-                    .into()
-            })
-            .collect();
-        tabs.push(Grid::new(cells).with_grid_columns(4).with_name("Feedforward").into());
-    }
-
-    // offline: scatter plots (static: they show on every timeline), the rest hidden
-    if !l.offline.is_empty() {
-        let mut cells: Vec<ContainerLike> = Vec::new();
-        for set in &l.offline {
-            for (i, m) in set.models.iter().enumerate() {
-                let best = if i == 0 { " (best nMSE)" } else { "" };
-                let v: ContainerLike = Spatial2DView::new(format!(
-                    "{}: {m}{best}, predicted ↑ vs true → torque ÷ std, per joint",
-                    set.label
-                ))
-                .with_origin(scatter_path(&set.source, m))
-                .with_contents(["+ $origin/**"])
-                .with_visible(i == 0)
-                .into();
-                if let Some(path) = view_path(&v) {
-                    // the frame of the plot, its legend (left) and axis labels, a little margin
-                    let (lo, hi) = (-SCATTER_LIMIT as f64 - 0.4, SCATTER_LIMIT as f64 + 0.4);
-                    let range = rerun::external::re_sdk_types::datatypes::Range2D {
-                        x_range: [lo, hi].into(),
-                        y_range: [lo, hi].into(),
-                    };
-                    properties.push((
-                        path,
-                        "VisualBounds2D",
-                        Box::new(bp_archetypes::VisualBounds2D::new(bp_components::VisualBounds2D(range))),
-                    ));
-                }
-                cells.push(v);
+/// The feedforward of the best learned model against the oracle's, per joint.
+fn feedforward_tab(l: &Layout) -> Option<ContainerLike> {
+    let b = l.best_learned.as_ref()?;
+    let r = &l.reference;
+    let has_oracle = l.controllers.iter().any(|c| c == "oracle");
+    let against = if has_oracle { format!("{b} vs oracle") } else { b.clone() };
+    let cells: Vec<ContainerLike> = l
+        .joints
+        .iter()
+        .map(|j| {
+            let mut c = vec![format!("+ {}", feedforward_path(j, b))];
+            if has_oracle {
+                c.push(format!("+ {}", feedforward_path(j, "oracle")));
             }
-        }
-        for set in &l.offline {
-            for m in &set.models {
-                cells.push(
-                    TimeSeriesView::new(format!(
-                        "{}: {m}, true and predicted torque [N m] over the '{SAMPLE}' timeline (select it in the time panel)",
-                        set.label
-                    ))
-                    .with_origin(format!("offline/{}/{m}", set.source))
+            TimeSeriesView::new(format!("{j}: u_ff [N m] on {r}, {against}"))
+                .with_origin(format!("feedforward/{j}"))
+                .with_contents(c)
+                .into()
+        })
+        .collect();
+    Some(Grid::new(cells).with_grid_columns(4).with_name("Feedforward").into())
+}
+
+/// Scatter plots of the held-out torques (static: they show on every
+/// timeline), the best model's visible; the series over `sample` hidden.
+fn offline_tab(l: &Layout, properties: &mut Properties) -> Option<ContainerLike> {
+    if l.offline.is_empty() {
+        return None;
+    }
+    let mut cells: Vec<ContainerLike> = Vec::new();
+    for set in &l.offline {
+        for (i, m) in set.models.iter().enumerate() {
+            let best = if i == 0 { " (best nMSE)" } else { "" };
+            let v: ContainerLike =
+                Spatial2DView::new(format!("{}: {m}{best}, predicted ↑ vs true → torque ÷ std, per joint", set.label))
+                    .with_origin(scatter_path(&set.source, m))
                     .with_contents(["+ $origin/**"])
-                    .with_visible(false)
-                    .into(),
-                );
+                    .with_visible(i == 0)
+                    .into();
+            if let Some(path) = view_path(&v) {
+                // the frame of the plot, its legend (left) and axis labels, a little margin
+                let (lo, hi) = (-SCATTER_LIMIT as f64 - 0.4, SCATTER_LIMIT as f64 + 0.4);
+                let range = rerun::external::re_sdk_types::datatypes::Range2D {
+                    x_range: [lo, hi].into(),
+                    y_range: [lo, hi].into(),
+                };
+                properties.push((
+                    path,
+                    "VisualBounds2D",
+                    Box::new(bp_archetypes::VisualBounds2D::new(bp_components::VisualBounds2D(range))),
+                ));
             }
-        }
-        tabs.push(Horizontal::new(cells).with_name("Offline (held-out torques)").into());
-    }
-
-    // practice: the curve as a table (on every timeline), the runs' paths in 3-D, the curve over `practice_run` hidden
-    if let Some(p) = &l.practice {
-        let mut cells: Vec<ContainerLike> =
-            vec![TextDocumentView::new("practice: the learning curve (mean over seeds)")
-                .with_origin(DOC_PRACTICE)
-                .into()];
-        for m in &p.models {
-            let mut c = Vec::new();
-            // the recording's reference path is the first evaluation reference's
-            if p.references.contains(&l.reference) {
-                c.push(format!("+ {REFERENCE_PATH}"));
-            }
-            for k in 1..=p.runs {
-                c.push(format!("+ practice/{m}/run_{k}/**"));
-            }
-            let v: ContainerLike = Spatial3DView::new(format!(
-                "{m}: end-effector paths of its {} practice run(s) on {} (later runs darker), first seed",
-                p.runs,
-                p.references.join(", ")
-            ))
-            .with_origin("/")
-            .with_contents(c)
-            .with_visible(p.best.as_ref() == Some(m))
-            .into();
-            properties.extend(eye_property(&v, l.eye));
             cells.push(v);
         }
-        cells.push(
-            TimeSeriesView::new(format!(
-                "learning curve: RMSE [rad] over the '{PRACTICE_RUN}' timeline (select it in the time panel)"
-            ))
-            .with_origin("practice")
-            .with_contents(
-                p.models.iter().flat_map(|m| [format!("+ practice/{m}/practised"), format!("+ practice/{m}/held_out")]),
-            )
-            .with_visible(false)
-            .into(),
-        );
-        tabs.push(Horizontal::new(cells).with_name("Practice").into());
     }
+    for set in &l.offline {
+        for m in &set.models {
+            cells.push(
+                TimeSeriesView::new(format!(
+                    "{}: {m}, true and predicted torque [N m] over the '{SAMPLE}' timeline (select it in the time panel)",
+                    set.label
+                ))
+                .with_origin(format!("offline/{}/{m}", set.source))
+                .with_contents(["+ $origin/**"])
+                .with_visible(false)
+                .into(),
+            );
+        }
+    }
+    Some(Horizontal::new(cells).with_name("Offline (held-out torques)").into())
+}
 
-    // every controller's signals
+/// The learning curve as a table (on every timeline), each model's practice
+/// paths in 3-D (the best one's visible), the curve over `practice_run` hidden.
+fn practice_tab(l: &Layout, properties: &mut Properties) -> Option<ContainerLike> {
+    let p = l.practice.as_ref()?;
+    let mut cells: Vec<ContainerLike> =
+        vec![TextDocumentView::new("practice: the learning curve (mean over seeds)").with_origin(DOC_PRACTICE).into()];
+    for m in &p.models {
+        let mut c = Vec::new();
+        // the recording's reference path is the first evaluation reference's
+        if p.references.contains(&l.reference) {
+            c.push(format!("+ {REFERENCE_PATH}"));
+        }
+        for k in 1..=p.runs {
+            c.push(format!("+ practice/{m}/run_{k}/**"));
+        }
+        let v: ContainerLike = Spatial3DView::new(format!(
+            "{m}: end-effector paths of its {} practice run(s) on {} (later runs darker), first seed",
+            p.runs,
+            p.references.join(", ")
+        ))
+        .with_origin("/")
+        .with_contents(c)
+        .with_visible(p.best.as_ref() == Some(m))
+        .into();
+        properties.extend(eye_property(&v, l.eye));
+        cells.push(v);
+    }
+    cells.push(
+        TimeSeriesView::new(format!(
+            "learning curve: RMSE [rad] over the '{PRACTICE_RUN}' timeline (select it in the time panel)"
+        ))
+        .with_origin("practice")
+        .with_contents(
+            p.models.iter().flat_map(|m| [format!("+ practice/{m}/practised"), format!("+ practice/{m}/held_out")]),
+        )
+        .with_visible(false)
+        .into(),
+    );
+    Some(Horizontal::new(cells).with_name("Practice").into())
+}
+
+/// A tab per controller: q with q_des, u_ff, u_fb, u.
+fn controllers_tab(l: &Layout) -> ContainerLike {
+    let r = &l.reference;
     let per: Vec<ContainerLike> = l
         .controllers
         .iter()
@@ -310,24 +350,7 @@ pub fn build(l: &Layout) -> Built {
             .into()
         })
         .collect();
-    tabs.push(Tabs::new(per).with_name("Controllers").into());
-    tabs.push(
-        Horizontal::new(vec![
-            TextDocumentView::new("report").with_origin(DOC_REPORT).into(),
-            TextDocumentView::new("scenario").with_origin(DOC_SCENARIO).into(),
-        ])
-        .with_column_shares([0.65, 0.35])
-        .with_name("Report")
-        .into(),
-    );
-    let blueprint = Blueprint::new(Tabs::new(tabs))
-        .with_auto_layout(false)
-        .with_auto_views(false)
-        .with_time_panel(
-            TimePanel::new().with_timeline(SIM_TIME).with_state(rerun::blueprint::components::PanelState::Collapsed),
-        )
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed));
-    Built { blueprint, properties }
+    Tabs::new(per).with_name("Controllers").into()
 }
 
 fn on_sample(root: ContainerLike) -> Built {
