@@ -132,7 +132,101 @@ fn pooled_rmse(ts: &[&Tracking]) -> f64 {
     crate::eval::scores::pool(ts).rmse_rad
 }
 
-/// Practises every learner; returns the `practice` section of one seed.
+/// What every learner practises: the practised and held-out references and
+/// the best model-based baseline's RMSE on the practised ones (from the first evaluation).
+struct Task<'a> {
+    section: &'a PracticeSection,
+    training: &'a Training<'a>,
+    references: &'a [(String, Sampled)],
+    practised: Vec<&'a str>,
+    others: Vec<&'a str>,
+    best_mb: f64,
+}
+
+impl Task<'_> {
+    /// One point of the curve after `after` runs, and the RMSE on the practised references.
+    fn point(&self, after: usize, rows: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>) -> (Value, f64) {
+        let p: Vec<&Tracking> = self.practised.iter().filter_map(|r| by.get(r)).collect();
+        let o: Vec<&Tracking> = self.others.iter().filter_map(|r| by.get(r)).collect();
+        let on_task = if p.len() == self.practised.len() { pooled_rmse(&p) } else { f64::NAN };
+        let held = if o.is_empty() || o.len() != self.others.len() { Value::Null } else { json!(pooled_rmse(&o)) };
+        (
+            json!({
+                "after_runs": after,
+                "rows_added": rows,
+                "refit_s": refit_s,
+                "rmse_rad": by.iter().map(|(r, t)| (r.to_string(), json!(t.rmse_rad))).collect::<serde_json::Map<_, _>>(),
+                "practised_rmse_rad": on_task,
+                "held_out_rmse_rad": held,
+            }),
+            on_task,
+        )
+    }
+
+    /// Whether an RMSE on the practised references beats the best model-based
+    /// baseline (never, without a model-based baseline in the run).
+    fn beats(&self, r: f64) -> bool {
+        self.best_mb.is_finite() && r < self.best_mb
+    }
+}
+
+/// A learner's training set as it grows by its practice runs.
+struct Grown {
+    data: Dataset,
+    train: Vec<usize>,
+    val: Vec<usize>,
+    /// The next episode id.
+    episode: u32,
+    /// Practice runs so far (every `VALIDATION_EVERY`-th validates).
+    runs: usize,
+    rows_added: usize,
+}
+
+impl Grown {
+    fn new(l: &Learner, t: &Training) -> Grown {
+        Grown {
+            data: if l.residual { t.residual.clone() } else { t.plain.clone() },
+            train: t.train.to_vec(),
+            val: t.val.to_vec(),
+            episode: t.plain.episode.iter().copied().max().map_or(0, |e| e + 1),
+            runs: 0,
+            rows_added: 0,
+        }
+    }
+
+    /// Adds a practice run's measured rows as one episode (residual
+    /// learners get u − τ_RB of the nominal model).
+    fn add(&mut self, l: &Learner, training: &Training, ro: &crate::control::Rollout, plant: &mut Plant, seed: u64) {
+        self.runs += 1;
+        let rows = measure_rollout(training.data, ro, seed, self.runs as u64, self.episode);
+        let start = self.data.len();
+        let rb = if l.residual { rigid_body_rows(plant, &rows) } else { Vec::new() };
+        for i in 0..rows.len() {
+            let x = rows.input(i);
+            let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
+            let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
+            let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+            let mut t: [f64; NJ] = rows.target(i).try_into().expect("7 targets");
+            if l.residual {
+                for j in 0..NJ {
+                    t[j] -= rb[i * NJ + j];
+                }
+            }
+            self.data.push(&q, &qd, &qdd, &t, self.episode);
+        }
+        let idx = start..self.data.len();
+        if self.runs.is_multiple_of(VALIDATION_EVERY) {
+            self.val.extend(idx);
+        } else {
+            self.train.extend(idx);
+        }
+        self.rows_added += rows.len();
+        self.episode += 1;
+    }
+}
+
+/// Practises every learner (see the module docs); `on_run(model, run,
+/// reference, rollout)` sees every practice run.
 #[allow(clippy::too_many_arguments)]
 pub fn practise(
     section: &PracticeSection,
@@ -146,7 +240,6 @@ pub fn practise(
 ) -> anyhow::Result<Value> {
     let practised = section.practised(references);
     let others: Vec<&str> = references.iter().map(|(n, _)| n.as_str()).filter(|n| !practised.contains(n)).collect();
-    // the best model-based baseline on the practised references (from the first evaluation)
     let best_mb = crate::control::MODEL_BASED
         .iter()
         .filter_map(|b| {
@@ -154,139 +247,100 @@ pub fn practise(
             ts.map(|ts| pooled_rmse(&ts))
         })
         .fold(f64::INFINITY, f64::min);
+    let task = Task { section, training, references, practised, others, best_mb };
     let mut out = serde_json::Map::new();
     out.insert("runs".into(), json!(section.runs));
-    out.insert("references".into(), json!(practised));
-    out.insert("held_out_references".into(), json!(others));
+    out.insert("references".into(), json!(task.practised));
+    out.insert("held_out_references".into(), json!(task.others));
     out.insert("best_model_based_rmse_rad".into(), json!(best_mb));
     for l in learners {
-        let mut grown = if l.residual { training.residual.clone() } else { training.plain.clone() };
-        let (mut tr, mut va) = (training.train.to_vec(), training.val.to_vec());
-        let mut episode = training.plain.episode.iter().copied().max().map_or(0, |e| e + 1);
-        let mut model: Option<FittedModel> = None;
-        let mut curve = Vec::new();
-        let point = |after: usize, rows: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>| -> (Value, f64) {
-            let p: Vec<&Tracking> = practised.iter().filter_map(|r| by.get(r)).collect();
-            let o: Vec<&Tracking> = others.iter().filter_map(|r| by.get(r)).collect();
-            let on_task = if p.len() == practised.len() { pooled_rmse(&p) } else { f64::NAN };
-            let held = if o.is_empty() || o.len() != others.len() { Value::Null } else { json!(pooled_rmse(&o)) };
-            (
-                json!({
-                    "after_runs": after,
-                    "rows_added": rows,
-                    "refit_s": refit_s,
-                    "rmse_rad": by.iter().map(|(r, t)| (r.to_string(), json!(t.rmse_rad))).collect::<serde_json::Map<_, _>>(),
-                    "practised_rmse_rad": on_task,
-                    "held_out_rmse_rad": held,
-                }),
-                on_task,
-            )
-        };
         let initial: BTreeMap<&str, Tracking> = references
             .iter()
             .filter_map(|(n, _)| first.get(&l.name).and_then(|m| m.get(n)).map(|t| (n.as_str(), t.clone())))
             .collect();
-        let (p0, r0) = point(0, 0, 0.0, &initial);
-        curve.push(p0);
-        // without a model-based baseline in the run there is nothing to beat: null
-        let beats = |r: f64| best_mb.is_finite() && r < best_mb;
-        let mut beat = if beats(r0) { Some(0) } else { None };
-        let mut rows_added = 0usize;
-        let mut run_no = 0usize;
-        let mut stopped: Option<String> = None;
-        for k in 1..=section.runs {
-            // practice: track each practised reference with the current model, keep what was measured
-            for rname in &practised {
-                let (_, r) = references.iter().find(|(n, _)| n == rname).expect("checked name");
-                let m = model.as_ref().unwrap_or(l.model);
-                let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
-                let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
-                on_run(&l.name, k, rname, &ro)?;
-                if let Some((at, msg)) = &ro.diverged {
-                    stopped = Some(format!("practice run {k} on {rname} diverged at t = {at:.3} s: {msg}"));
-                    break;
-                }
-                run_no += 1;
-                let rows = measure_rollout(training.data, &ro, seed, run_no as u64, episode);
-                let start = grown.len();
-                let rb = if l.residual { rigid_body_rows(lp.plant, &rows) } else { Vec::new() };
-                for i in 0..rows.len() {
-                    let x = rows.input(i);
-                    let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-                    let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-                    let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
-                    let mut t: [f64; NJ] = rows.target(i).try_into().expect("7 targets");
-                    if l.residual {
-                        for j in 0..NJ {
-                            t[j] -= rb[i * NJ + j];
-                        }
-                    }
-                    grown.push(&q, &qd, &qdd, &t, episode);
-                }
-                let idx = start..grown.len();
-                if run_no.is_multiple_of(VALIDATION_EVERY) {
-                    va.extend(idx);
-                } else {
-                    tr.extend(idx);
-                }
-                rows_added += rows.len();
-                episode += 1;
-            }
-            if stopped.is_some() {
-                break;
-            }
-            let t = Instant::now();
-            let fd = FitData::new(&grown, &tr, &va);
-            let m = FittedModel::fit(&l.params, &fd, seed, None)
-                .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?;
-            let refit_s = t.elapsed().as_secs_f64();
-            model = Some(m);
-            // evaluate on every reference
-            let m = model.as_ref().expect("just fitted");
+        out.insert(l.name.clone(), practise_one(&task, l, &initial, lp, seed, on_run)?);
+    }
+    Ok(Value::Object(out))
+}
+
+/// One learner's practice: `runs` rounds of practice runs, refit, evaluation
+/// on every reference; stops at a divergence. Returns its curve and summary.
+fn practise_one(
+    task: &Task,
+    l: &Learner,
+    initial: &BTreeMap<&str, Tracking>,
+    lp: &mut Loop,
+    seed: u64,
+    on_run: &mut dyn FnMut(&str, usize, &str, &crate::control::Rollout) -> anyhow::Result<()>,
+) -> anyhow::Result<Value> {
+    let mut grown = Grown::new(l, task.training);
+    let mut model: Option<FittedModel> = None;
+    let (p0, r0) = task.point(0, 0, 0.0, initial);
+    let mut curve = vec![p0];
+    let mut beat = if task.beats(r0) { Some(0) } else { None };
+    let mut stopped: Option<String> = None;
+    'runs: for k in 1..=task.section.runs {
+        // practice: track each practised reference with the current model, keep what was measured
+        for rname in &task.practised {
+            let (_, r) = task.references.iter().find(|(n, _)| n == rname).expect("checked name");
+            let m = model.as_ref().unwrap_or(l.model);
             let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
-            let mut by: BTreeMap<&str, Tracking> = BTreeMap::new();
-            for (n, r) in references {
-                let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
-                if let Some((at, msg)) = &ro.diverged {
-                    stopped = Some(format!("after practice run {k}, {n} diverged at t = {at:.3} s: {msg}"));
-                    break;
-                }
-                by.insert(n.as_str(), tracking(&ro, r));
+            let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+            on_run(&l.name, k, rname, &ro)?;
+            if let Some((at, msg)) = &ro.diverged {
+                stopped = Some(format!("practice run {k} on {rname} diverged at t = {at:.3} s: {msg}"));
+                break 'runs;
             }
-            if stopped.is_some() {
-                break;
-            }
-            let (pk, rk) = point(k, rows_added, refit_s, &by);
-            curve.push(pk);
-            if beat.is_none() && beats(rk) {
-                beat = Some(k);
-            }
+            grown.add(l, task.training, &ro, lp.plant, seed);
         }
-        let held0 = curve[0]["held_out_rmse_rad"].as_f64();
-        let held_last = curve.last().and_then(|c| c["held_out_rmse_rad"].as_f64());
-        let improvement =
-            curve.last().and_then(|c| c["practised_rmse_rad"].as_f64()).map(|r| best_mb / r).filter(|x| x.is_finite());
-        let practised_change = match (r0, curve.last().and_then(|c| c["practised_rmse_rad"].as_f64())) {
-            (a, Some(b)) if a > 0.0 && curve.len() > 1 => json!(b / a - 1.0),
-            _ => Value::Null,
-        };
-        let held_change = match (held0, held_last) {
+        let t = Instant::now();
+        let fd = FitData::new(&grown.data, &grown.train, &grown.val);
+        let m = FittedModel::fit(&l.params, &fd, seed, None)
+            .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?;
+        let refit_s = t.elapsed().as_secs_f64();
+        let m = model.insert(m);
+        // evaluate on every reference
+        let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
+        let mut by: BTreeMap<&str, Tracking> = BTreeMap::new();
+        for (n, r) in task.references {
+            let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+            if let Some((at, msg)) = &ro.diverged {
+                stopped = Some(format!("after practice run {k}, {n} diverged at t = {at:.3} s: {msg}"));
+                break 'runs;
+            }
+            by.insert(n.as_str(), tracking(&ro, r));
+        }
+        let (pk, rk) = task.point(k, grown.rows_added, refit_s, &by);
+        curve.push(pk);
+        if beat.is_none() && task.beats(rk) {
+            beat = Some(k);
+        }
+    }
+    Ok(summary(task, curve, beat, r0, stopped))
+}
+
+/// A learner's curve with its summary: runs to beat the best model-based
+/// baseline, the final improvement, the change on the practised and held-out references.
+fn summary(task: &Task, curve: Vec<Value>, beat: Option<usize>, r0: f64, stopped: Option<String>) -> Value {
+    let last_practised = curve.last().and_then(|c| c["practised_rmse_rad"].as_f64());
+    let improvement = last_practised.map(|r| task.best_mb / r).filter(|x| x.is_finite());
+    let practised_change = match (r0, last_practised) {
+        (a, Some(b)) if a > 0.0 && curve.len() > 1 => json!(b / a - 1.0),
+        _ => Value::Null,
+    };
+    let held_change =
+        match (curve[0]["held_out_rmse_rad"].as_f64(), curve.last().and_then(|c| c["held_out_rmse_rad"].as_f64())) {
             (Some(a), Some(b)) if a > 0.0 => json!(b / a - 1.0),
             _ => Value::Null,
         };
-        out.insert(
-            l.name.clone(),
-            json!({
-                "curve": curve,
-                "runs_to_beat_best_model_based": beat,
-                "improvement_over_best_model_based": improvement,
-                "practised_change": practised_change,
-                "held_out_change": held_change,
-                "stopped": stopped,
-            }),
-        );
-    }
-    Ok(Value::Object(out))
+    json!({
+        "curve": curve,
+        "runs_to_beat_best_model_based": beat,
+        "improvement_over_best_model_based": improvement,
+        "practised_change": practised_change,
+        "held_out_change": held_change,
+        "stopped": stopped,
+    })
 }
 
 /// The practice section over seeds: per model, the curve's mean per run,
