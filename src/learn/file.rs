@@ -230,8 +230,9 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
     out
 }
 
-/// Parses the file format; `path` is used in errors.
-pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> {
+/// Checks a file's envelope (magic, format version, lengths, checksum) and
+/// returns the kind's name and the payload; `path` is used in errors.
+fn envelope<'b>(b: &'b [u8], path: &Path) -> Result<(String, &'b [u8]), ModelFileError> {
     let p = || path.to_path_buf();
     if b.len() < MAGIC.len() || &b[..MAGIC.len()] != MAGIC {
         return Err(ModelFileError::Magic { path: p() });
@@ -274,107 +275,116 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     if fnv1a(&b[..body_end]) != sum {
         return Err(ModelFileError::Checksum { path: p() });
     }
-    let kind = ModelKind::parse(&kind_s)
-        .ok_or_else(|| ModelFileError::Corrupt { path: p(), msg: format!("unknown model kind '{kind_s}'") })?;
-    let corrupt = |msg: String| ModelFileError::Corrupt { path: p(), msg };
-    let mut r = R { b: &b[at..body_end], at: 0 };
+    Ok((kind_s, &b[at..body_end]))
+}
+
+/// Parses the file format; `path` is used in errors.
+pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> {
+    let (kind_s, body) = envelope(b, path)?;
+    let corrupt = |msg: String| ModelFileError::Corrupt { path: path.to_path_buf(), msg };
+    let kind = ModelKind::parse(&kind_s).ok_or_else(|| corrupt(format!("unknown model kind '{kind_s}'")))?;
+    let mut r = R { b: body, at: 0 };
     let json = r.str().map_err(corrupt)?;
-    let bad_json = |e: serde_json::Error| ModelFileError::Corrupt { path: p(), msg: format!("parameters: {e}") };
-    let params = match kind {
-        ModelKind::Linear => ModelParams::Linear(serde_json::from_str::<LinearParams>(&json).map_err(bad_json)?),
-        ModelKind::Rbf => ModelParams::Rbf(serde_json::from_str::<RbfParams>(&json).map_err(bad_json)?),
-        ModelKind::Svr => ModelParams::Svr(serde_json::from_str::<SvrParams>(&json).map_err(bad_json)?),
-        ModelKind::Gp => ModelParams::Gp(serde_json::from_str::<GpParams>(&json).map_err(bad_json)?),
-        k => ModelParams::Tensor(k, serde_json::from_str::<TensorParams>(&json).map_err(bad_json)?),
-    };
+    let params = read_params(kind, &json).map_err(|e| corrupt(format!("parameters: {e}")))?;
     let seed = r.u64().map_err(corrupt)?;
     let std =
         Standardizer::from_slice(&r.f64s().map_err(corrupt)?).ok_or_else(|| corrupt("bad standardisation".into()))?;
-    let inner = (|| -> Result<Inner, String> {
-        Ok(match kind {
-            ModelKind::Linear => {
-                let w = r.f64s()?;
-                let bv = r.f64s()?;
-                if w.len() != NJ * NIN || bv.len() != NJ || w.iter().chain(&bv).any(|v| !v.is_finite()) {
-                    return Err("linear weights have the wrong shape".into());
-                }
-                Inner::Linear(Linear { w, b: bv.try_into().expect("length checked") })
-            }
-            ModelKind::Rbf => {
-                let k = r.u64()? as usize;
-                Inner::Rbf(Rbf::from_parts(k, r.f64s()?).ok_or("rbf arrays do not match its size")?)
-            }
-            ModelKind::Svr => {
-                let n = r.u64()? as usize;
-                if n != NJ {
-                    return Err(format!("{n} SVRs, expected {NJ}"));
-                }
-                let mut v = Vec::with_capacity(NJ);
-                for _ in 0..NJ {
-                    let dim = r.u64()? as usize;
-                    let rg = r.f64s()?;
-                    let coef = r.f64s()?;
-                    let sv = r.f64s()?;
-                    if dim != NIN
-                        || rg.len() != 2
-                        || sv.len() != coef.len() * dim
-                        || sv.iter().chain(&coef).chain(&rg).any(|x| !x.is_finite())
-                    {
-                        return Err("SVR arrays have the wrong shape".into());
-                    }
-                    v.push(TrainedSvr { dim, sv, coef, rho: rg[0], gamma: rg[1] });
-                }
-                Inner::Svr(v)
-            }
-            ModelKind::Gp => {
-                let x = r.f64s()?;
-                let n = r.u64()? as usize;
-                if n != NJ {
-                    return Err(format!("{n} joint GPs, expected {NJ}"));
-                }
-                let mut joints = Vec::with_capacity(NJ);
-                for _ in 0..NJ {
-                    let l = r.f64s()?;
-                    let h = r.f64s()?;
-                    let alpha = r.f64s()?;
-                    if l.len() != NIN || h.len() != 3 {
-                        return Err("GP hyperparameters have the wrong shape".into());
-                    }
-                    joints.push(GpJoint {
-                        inv_l2: l.try_into().expect("length checked"),
-                        sf2: h[0],
-                        sn2: h[1],
-                        lml_per_row: h[2],
-                        alpha,
-                    });
-                }
-                Inner::Gp(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?)
-            }
-            ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine | ModelKind::TuckerShared => {
-                let (e, b) = match &params {
-                    ModelParams::Tensor(_, tp) => (tp.ensemble, tp.blend),
-                    _ => (1, 1),
-                };
-                if e == 0 || e > 64 || b == 0 || b > 8 {
-                    return Err(format!(
-                        "ensemble of {e} seeds and {b} blended candidates, expected 1 to 64 and 1 to 8"
-                    ));
-                }
-                let k = e + b - 1;
-                let mut members = (0..k).map(|_| get_tensor_inner(kind, &mut r)).collect::<Result<Vec<_>, _>>()?;
-                if k == 1 {
-                    members.pop().expect("one member")
-                } else {
-                    Inner::Ensemble(members)
-                }
-            }
-        })
-    })()
-    .map_err(corrupt)?;
+    let inner = read_inner(kind, &params, &mut r).map_err(corrupt)?;
     if r.at != r.b.len() {
         return Err(corrupt("unread bytes at the end of the payload".into()));
     }
     Ok(FittedModel { kind, params, seed, std, inner, selection: None })
+}
+
+/// The stored hyperparameters of a kind (JSON).
+fn read_params(kind: ModelKind, json: &str) -> Result<ModelParams, serde_json::Error> {
+    Ok(match kind {
+        ModelKind::Linear => ModelParams::Linear(serde_json::from_str::<LinearParams>(json)?),
+        ModelKind::Rbf => ModelParams::Rbf(serde_json::from_str::<RbfParams>(json)?),
+        ModelKind::Svr => ModelParams::Svr(serde_json::from_str::<SvrParams>(json)?),
+        ModelKind::Gp => ModelParams::Gp(serde_json::from_str::<GpParams>(json)?),
+        k => ModelParams::Tensor(k, serde_json::from_str::<TensorParams>(json)?),
+    })
+}
+
+/// The fitted parameters of a kind, checked for shape and finiteness.
+fn read_inner(kind: ModelKind, params: &ModelParams, r: &mut R) -> Result<Inner, String> {
+    Ok(match kind {
+        ModelKind::Linear => {
+            let w = r.f64s()?;
+            let bv = r.f64s()?;
+            if w.len() != NJ * NIN || bv.len() != NJ || w.iter().chain(&bv).any(|v| !v.is_finite()) {
+                return Err("linear weights have the wrong shape".into());
+            }
+            Inner::Linear(Linear { w, b: bv.try_into().expect("length checked") })
+        }
+        ModelKind::Rbf => {
+            let k = r.u64()? as usize;
+            Inner::Rbf(Rbf::from_parts(k, r.f64s()?).ok_or("rbf arrays do not match its size")?)
+        }
+        ModelKind::Svr => {
+            let n = r.u64()? as usize;
+            if n != NJ {
+                return Err(format!("{n} SVRs, expected {NJ}"));
+            }
+            let mut v = Vec::with_capacity(NJ);
+            for _ in 0..NJ {
+                let dim = r.u64()? as usize;
+                let rg = r.f64s()?;
+                let coef = r.f64s()?;
+                let sv = r.f64s()?;
+                if dim != NIN
+                    || rg.len() != 2
+                    || sv.len() != coef.len() * dim
+                    || sv.iter().chain(&coef).chain(&rg).any(|x| !x.is_finite())
+                {
+                    return Err("SVR arrays have the wrong shape".into());
+                }
+                v.push(TrainedSvr { dim, sv, coef, rho: rg[0], gamma: rg[1] });
+            }
+            Inner::Svr(v)
+        }
+        ModelKind::Gp => {
+            let x = r.f64s()?;
+            let n = r.u64()? as usize;
+            if n != NJ {
+                return Err(format!("{n} joint GPs, expected {NJ}"));
+            }
+            let mut joints = Vec::with_capacity(NJ);
+            for _ in 0..NJ {
+                let l = r.f64s()?;
+                let h = r.f64s()?;
+                let alpha = r.f64s()?;
+                if l.len() != NIN || h.len() != 3 {
+                    return Err("GP hyperparameters have the wrong shape".into());
+                }
+                joints.push(GpJoint {
+                    inv_l2: l.try_into().expect("length checked"),
+                    sf2: h[0],
+                    sn2: h[1],
+                    lml_per_row: h[2],
+                    alpha,
+                });
+            }
+            Inner::Gp(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?)
+        }
+        ModelKind::Tucker | ModelKind::Parafac | ModelKind::TuckerAffine | ModelKind::TuckerShared => {
+            let (e, b) = match params {
+                ModelParams::Tensor(_, tp) => (tp.ensemble, tp.blend),
+                _ => (1, 1),
+            };
+            if e == 0 || e > 64 || b == 0 || b > 8 {
+                return Err(format!("ensemble of {e} seeds and {b} blended candidates, expected 1 to 64 and 1 to 8"));
+            }
+            let k = e + b - 1;
+            let mut members = (0..k).map(|_| get_tensor_inner(kind, r)).collect::<Result<Vec<_>, _>>()?;
+            if k == 1 {
+                members.pop().expect("one member")
+            } else {
+                Inner::Ensemble(members)
+            }
+        }
+    })
 }
 
 /// Writes a model file atomically.
