@@ -98,6 +98,82 @@ fn id_text(v: &str) -> String {
     v.trim_matches('"').chars().map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '_' }).collect()
 }
 
+/// The `(key, item)` pairs of a top-level table of a sweep file (none when it is absent).
+fn table_pairs(doc: &DocumentMut, file: &Path, key: &str) -> Result<Vec<(String, Item)>> {
+    match doc.get(key) {
+        None => Ok(Vec::new()),
+        Some(t) => Ok(t
+            .as_table_like()
+            .ok_or_else(|| err_at(file, format!("`{key}`: expected a table")))?
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect()),
+    }
+}
+
+/// A value's TOML text, without decoration.
+fn value_text(file: &Path, key: &str, v: &Item) -> Result<String> {
+    let v = v.as_value().ok_or_else(|| err_at(file, format!("`{key}`: expected a value")))?;
+    Ok(v.clone().decorated("", "").to_string())
+}
+
+/// The swept keys and each cell's `(key, value)` pairs: the cartesian
+/// product of `[axes]` (first axis outermost), or the `[[cells]]` list.
+type Rows = (Vec<String>, Vec<Vec<(String, String)>>);
+fn cell_rows(doc: &DocumentMut, file: &Path) -> Result<Rows> {
+    let axes_pairs = table_pairs(doc, file, "axes")?;
+    match (axes_pairs.is_empty(), doc.get("cells")) {
+        (false, Some(_)) => bail!(err_at(file, "give either [axes] or [[cells]], not both")),
+        (true, None) => bail!(err_at(file, "no [axes] and no [[cells]]: nothing to sweep")),
+        (false, None) => {
+            let keys = axes_pairs.iter().map(|(k, _)| k.clone()).collect();
+            let mut rows: Vec<Vec<(String, String)>> = vec![Vec::new()];
+            for (k, v) in &axes_pairs {
+                let arr = v
+                    .as_array()
+                    .filter(|a| !a.is_empty())
+                    .ok_or_else(|| err_at(file, format!("axes.\"{k}\": expected a non-empty list of values")))?;
+                let vals: Vec<String> = arr.iter().map(|x| x.clone().decorated("", "").to_string()).collect();
+                rows = rows
+                    .into_iter()
+                    .flat_map(|r| {
+                        vals.iter().map(move |x| {
+                            let mut r = r.clone();
+                            r.push((k.clone(), x.clone()));
+                            r
+                        })
+                    })
+                    .collect();
+            }
+            Ok((keys, rows))
+        }
+        (true, Some(c)) => {
+            let list = c
+                .as_array_of_tables()
+                .filter(|a| !a.is_empty())
+                .ok_or_else(|| err_at(file, "[[cells]]: expected a list of tables"))?;
+            let first: Vec<String> =
+                list.get(0).map(|t| t.iter().map(|(k, _)| k.to_string()).collect()).unwrap_or_default();
+            let mut rows = Vec::new();
+            for (i, t) in list.iter().enumerate() {
+                let ks: Vec<String> = t.iter().map(|(k, _)| k.to_string()).collect();
+                if ks != first {
+                    bail!(err_at(
+                        file,
+                        format!("cells[{i}]: sets {ks:?}, cells[0] sets {first:?} (every cell sets the same keys)")
+                    ));
+                }
+                let mut r = Vec::new();
+                for (k, v) in t.iter() {
+                    r.push((k.to_string(), value_text(file, &format!("cells[{i}].\"{k}\""), v)?));
+                }
+                rows.push(r);
+            }
+            Ok((first, rows))
+        }
+    }
+}
+
 impl Sweep {
     /// Reads and expands a sweep file; every cell's scenario is checked later by [`Sweep::write`].
     pub fn from_path(file: &Path) -> Result<Sweep> {
@@ -124,24 +200,9 @@ impl Sweep {
             Some(n) => n.as_str().ok_or_else(|| err_at(&file, "`name`: expected a string"))?.to_string(),
             None => file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into()),
         };
-        let table_pairs = |key: &str| -> Result<Vec<(String, Item)>> {
-            match doc.get(key) {
-                None => Ok(Vec::new()),
-                Some(t) => Ok(t
-                    .as_table_like()
-                    .ok_or_else(|| err_at(&file, format!("`{key}`: expected a table")))?
-                    .iter()
-                    .map(|(k, v)| (k.to_string(), v.clone()))
-                    .collect()),
-            }
-        };
-        let value_text = |key: &str, v: &Item| -> Result<String> {
-            let v = v.as_value().ok_or_else(|| err_at(&file, format!("`{key}`: expected a value")))?;
-            Ok(v.clone().decorated("", "").to_string())
-        };
         let mut set = Vec::new();
-        for (k, v) in table_pairs("set")? {
-            set.push((k.clone(), value_text(&format!("set.\"{k}\""), &v)?));
+        for (k, v) in table_pairs(&doc, &file, "set")? {
+            set.push((k.clone(), value_text(&file, &format!("set.\"{k}\""), &v)?));
         }
         let slurm: SlurmSection = match doc.get("slurm") {
             None => SlurmSection::default(),
@@ -152,58 +213,7 @@ impl Sweep {
                     .map_err(|e: toml::de::Error| err_at(&file, format!("[slurm]: {}", e.message())))?
             }
         };
-        // axes: the product, or an explicit list
-        let axes_pairs = table_pairs("axes")?;
-        let mut rows: Vec<Vec<(String, String)>> = Vec::new();
-        let keys: Vec<String>;
-        match (axes_pairs.is_empty(), doc.get("cells")) {
-            (false, Some(_)) => bail!(err_at(&file, "give either [axes] or [[cells]], not both")),
-            (true, None) => bail!(err_at(&file, "no [axes] and no [[cells]]: nothing to sweep")),
-            (false, None) => {
-                keys = axes_pairs.iter().map(|(k, _)| k.clone()).collect();
-                rows.push(Vec::new());
-                for (k, v) in &axes_pairs {
-                    let arr = v
-                        .as_array()
-                        .filter(|a| !a.is_empty())
-                        .ok_or_else(|| err_at(&file, format!("axes.\"{k}\": expected a non-empty list of values")))?;
-                    let vals: Vec<String> = arr.iter().map(|x| x.clone().decorated("", "").to_string()).collect();
-                    rows = rows
-                        .into_iter()
-                        .flat_map(|r| {
-                            vals.iter().map(move |x| {
-                                let mut r = r.clone();
-                                r.push((k.clone(), x.clone()));
-                                r
-                            })
-                        })
-                        .collect();
-                }
-            }
-            (true, Some(c)) => {
-                let list = c
-                    .as_array_of_tables()
-                    .filter(|a| !a.is_empty())
-                    .ok_or_else(|| err_at(&file, "[[cells]]: expected a list of tables"))?;
-                let first: Vec<String> =
-                    list.get(0).map(|t| t.iter().map(|(k, _)| k.to_string()).collect()).unwrap_or_default();
-                keys = first.clone();
-                for (i, t) in list.iter().enumerate() {
-                    let ks: Vec<String> = t.iter().map(|(k, _)| k.to_string()).collect();
-                    if ks != first {
-                        bail!(err_at(
-                            &file,
-                            format!("cells[{i}]: sets {ks:?}, cells[0] sets {first:?} (every cell sets the same keys)")
-                        ));
-                    }
-                    let mut r = Vec::new();
-                    for (k, v) in t.iter() {
-                        r.push((k.to_string(), value_text(&format!("cells[{i}].\"{k}\""), v)?));
-                    }
-                    rows.push(r);
-                }
-            }
-        }
+        let (keys, rows) = cell_rows(&doc, &file)?;
         let last = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
         let axes: Vec<Axis> = keys
             .iter()
