@@ -1,0 +1,154 @@
+//! The Gaussian kernels of the three modes in a block-major structure of
+//! arrays (blocks of `KB` kernels: μ's rows, then L column by column), their
+//! evaluation across SIMD lanes and their gradients.
+
+use super::{Layout, AFFINE, D, DD, KB, SOA_ROWS};
+
+/// Row of the entry L[t][c] (t ≥ c) in a mode's structure-of-arrays block
+/// (μ's D rows first, then L column by column, each from the diagonal down).
+pub(super) const fn soa_row_l(t: usize, c: usize) -> usize {
+    D + c * D - c * (c.saturating_sub(1)) / 2 + (t - c)
+}
+
+/// Writes the kernels of the three modes into `soa` in the layout of [`TensorModel::kern_soa`].
+pub(super) fn kernels_to_soa(params: &[f64], lay: &Layout, ranks: [usize; 3], soa: &mut Vec<f64>) {
+    soa.clear();
+    for m in 0..3 {
+        let r = ranks[m];
+        let mu = &params[lay.mu[m]..lay.mu[m] + r * D];
+        let l = &params[lay.l[m]..lay.l[m] + r * DD];
+        // blocks of KB kernels, the last padded with zeros (the padding's activations are not used)
+        for q0 in (0..r).step_by(KB) {
+            let n = KB.min(r - q0);
+            for i in 0..D {
+                soa.extend((q0..q0 + n).map(|q| mu[q * D + i]));
+                soa.extend(std::iter::repeat_n(0.0, KB - n));
+            }
+            for k in 0..D {
+                for i in k..D {
+                    soa.extend((q0..q0 + n).map(|q| l[q * DD + i * D + k]));
+                    soa.extend(std::iter::repeat_n(0.0, KB - n));
+                }
+            }
+        }
+    }
+}
+
+/// Length of one mode's structure-of-arrays copy for `r` kernels (whole blocks).
+pub(super) fn soa_len(r: usize) -> usize {
+    SOA_ROWS * r.div_ceil(KB) * KB
+}
+
+/// One mode's basis for one row: its `r` kernel activations, then 1 and the
+/// mode's inputs when the mode is affine.
+#[inline]
+pub(super) fn basis_row(soa: &[f64], r: usize, linear: bool, xm: &[f64], a: &mut [f64]) {
+    kernels_soa(soa, r, xm, a);
+    if linear {
+        a[r] = 1.0;
+        a[r + 1..r + AFFINE].copy_from_slice(xm);
+    }
+}
+
+/// Block `q` (kernels KB·q to KB·q + KB − 1) of one mode's structure-of-arrays copy.
+#[inline(always)]
+pub(super) fn soa_block(soa: &[f64], q: usize) -> &[[f64; KB]; SOA_ROWS] {
+    let (rows, _) = soa[q * KB * SOA_ROWS..(q + 1) * KB * SOA_ROWS].as_chunks::<KB>();
+    rows.try_into().expect("whole blocks")
+}
+
+#[inline(always)]
+pub(super) fn soa_block_mut(soa: &mut [f64], q: usize) -> &mut [[f64; KB]; SOA_ROWS] {
+    let (rows, _) = soa[q * KB * SOA_ROWS..(q + 1) * KB * SOA_ROWS].as_chunks_mut::<KB>();
+    rows.try_into().expect("whole blocks")
+}
+
+/// Gaussian kernel activations exp(−|Lᵀ(x − μ_r)|²) of one mode's `r` kernels
+/// from the structure-of-arrays copy (see [`TensorModel::kern_soa`]), the same
+/// operations in the same order as the per-kernel loop, vectorised across kernels.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+pub(super) fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
+    // whole blocks of KB kernels (see `kernels_to_soa`): fixed-size arrays, so
+    // every loop below is unrolled into whole vectors
+    for qb in 0..r.div_ceil(KB) {
+        let k = soa_block(soa, qb);
+        let q0 = qb * KB;
+        let mut diff = [[0.0; KB]; D];
+        for i in 0..D {
+            for q in 0..KB {
+                diff[i][q] = x[i] - k[i][q];
+            }
+        }
+        let mut s = [0.0; KB];
+        let mut row = D;
+        for c in 0..D {
+            let mut z = [0.0; KB];
+            for d in diff.iter().skip(c) {
+                let l = &k[row];
+                row += 1;
+                for q in 0..KB {
+                    z[q] += l[q] * d[q];
+                }
+            }
+            for q in 0..KB {
+                s[q] += z[q] * z[q];
+            }
+        }
+        for q in 0..KB.min(r - q0) {
+            a[q0 + q] = (-s[q]).exp();
+        }
+    }
+}
+
+/// Gradients of one row's loss with respect to one mode's kernels, added to
+/// `gsoa` (the layout of `soa`): with s = |Lᵀ(x − μ)|² and ∂A/∂s = −A,
+/// ∂s/∂L[t][c] = 2 diff_t z_c (t ≥ c) and ∂s/∂μ_t = −2 (L z)_t, z = Lᵀ diff.
+/// Per kernel the same operations in the same order as one kernel at a time.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
+pub(super) fn kernel_grads_soa(soa: &[f64], r: usize, x: &[f64], a: &[f64], ga: &[f64], gsoa: &mut [f64]) {
+    for qb in 0..r.div_ceil(KB) {
+        let q0 = qb * KB;
+        let mut gs = [0.0; KB];
+        let mut any = false;
+        for q in 0..KB.min(r - q0) {
+            gs[q] = -a[q0 + q] * ga[q0 + q];
+            any |= gs[q] != 0.0;
+        }
+        if !any {
+            continue;
+        }
+        let k = soa_block(soa, qb);
+        let g = soa_block_mut(gsoa, qb);
+        let mut diff = [[0.0; KB]; D];
+        for t in 0..D {
+            for q in 0..KB {
+                diff[t][q] = x[t] - k[t][q];
+            }
+        }
+        let mut z = [[0.0; KB]; D];
+        for c in 0..D {
+            // a local accumulator: the sum stays in registers
+            let mut zc = [0.0; KB];
+            for t in c..D {
+                let l = &k[soa_row_l(t, c)];
+                for q in 0..KB {
+                    zc[q] += l[q] * diff[t][q];
+                }
+            }
+            z[c] = zc;
+        }
+        for t in 0..D {
+            let mut lz = [0.0; KB];
+            for c in 0..=t {
+                let row = soa_row_l(t, c);
+                for q in 0..KB {
+                    g[row][q] += 2.0 * gs[q] * diff[t][q] * z[c][q];
+                    lz[q] += k[row][q] * z[c][q];
+                }
+            }
+            for q in 0..KB {
+                g[t][q] -= 2.0 * gs[q] * lz[q];
+            }
+        }
+    }
+}
