@@ -70,14 +70,23 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     for c in CONTROLLERS {
         let t = &r["tracking"][c];
         assert_eq!(t["rmse_rad_per_joint"].as_array().map(|a| a.len()), Some(7), "{c}");
-        for k in ["rmse_rad", "rmse_rad_std", "rmse_rad_worst", "max_abs_rad", "ee_rmse_mm"] {
-            assert!(t[k].as_f64().unwrap().is_finite(), "{c}.{k}");
-        }
         let per: Vec<f64> = runs.iter().map(|s| s["tracking"][c]["rmse_rad"].as_f64().unwrap()).collect();
         let mean = per.iter().sum::<f64>() / 3.0;
         assert!((t["rmse_rad"].as_f64().unwrap() - mean).abs() < 1e-12, "{c}: mean over seeds");
         let worst = per.iter().copied().fold(0.0, f64::max);
         assert_eq!(t["rmse_rad_worst"].as_f64().unwrap(), worst, "{c}: worst seed");
+        let std = (per.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 3.0).sqrt();
+        assert!((t["rmse_rad_std"].as_f64().unwrap() - std).abs() < 1e-12, "{c}: population std over seeds");
+        for s in runs {
+            // the RMSE over all joints is the RMS of the per-joint RMSEs; the largest error bounds it
+            let e = &s["tracking"][c];
+            let pj: Vec<f64> =
+                e["rmse_rad_per_joint"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let rms = (pj.iter().map(|x| x * x).sum::<f64>() / 7.0).sqrt();
+            let v = e["rmse_rad"].as_f64().unwrap();
+            assert!((v - rms).abs() < 1e-12 * rms.max(1e-300), "{c}: {v} vs RMS of the joints {rms}");
+            assert!(e["max_abs_rad"].as_f64().unwrap() >= v && v > 0.0, "{c}: {e}");
+        }
         for rf in ["figure8", "point_to_point"] {
             assert!(r["tracking_by_reference"][rf][c]["rmse_rad"].as_f64().unwrap().is_finite(), "{rf}.{c}");
         }
@@ -122,16 +131,41 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
             .abs()
             < 1e-12
     );
-    for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
-        assert!(imp[k].as_f64().unwrap() > 0.0, "{k}");
+    // every ratio is baseline RMSE over the controller's, per seed, then averaged
+    for (k, b) in [
+        ("over_pd", "pd"),
+        ("over_gravity", "gravity"),
+        ("over_rigid_body", "rigid_body"),
+        ("over_rigid_body_friction", "rigid_body_friction"),
+    ] {
+        let per: Vec<f64> = runs
+            .iter()
+            .map(|s| {
+                s["tracking"][b]["rmse_rad"].as_f64().unwrap()
+                    / s["tracking"]["tucker_residual"]["rmse_rad"].as_f64().unwrap()
+            })
+            .collect();
+        assert!((imp[k].as_f64().unwrap() - per.iter().sum::<f64>() / 3.0).abs() < 1e-12, "{k}");
     }
-    // offline scores on whole held-out episodes, the baselines in the same column and the same way
+    // offline scores on whole held-out episodes, the baselines in the same column and the same way:
+    // the mean is over the joints; SARCOS is scored for the plain kinds only
     for m in ["rigid_body", "rigid_body_friction", "linear", "tucker", "linear_residual", "tucker_residual"] {
-        assert!(r["offline"]["sim"][m]["nmse_mean"].as_f64().unwrap().is_finite(), "{m}");
+        let e = &runs[0]["offline"]["sim"][m];
+        let pj: Vec<f64> = e["nmse_per_joint"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(pj.len(), 7, "{m}");
+        assert!((e["nmse_mean"].as_f64().unwrap() - pj.iter().sum::<f64>() / 7.0).abs() < 1e-9, "{m}");
     }
     for m in ["linear", "tucker"] {
         assert_eq!(r["offline"]["sarcos"][m]["nmse_per_joint"].as_array().unwrap().len(), 7);
     }
+    assert!(r["offline"]["sarcos"].get("linear_residual").is_none());
+    // on the real SARCOS rows, linear regression lands near the paper's 11.03 % (its full data set)
+    let lin = r["offline"]["sarcos"]["linear"]["nmse_mean"].as_f64().unwrap();
+    assert!((8.0..15.0).contains(&lin), "linear on SARCOS: {lin} %");
+    // every generated row is in exactly one of training, validation and test
+    let dd = &runs[0]["data"];
+    let n = |k: &str| dd[k].as_u64().unwrap();
+    assert_eq!(n("train_rows") + n("validation_rows") + n("test_rows"), n("rows"), "{dd}");
     let test_eps = runs[0]["data"]["test_episodes"].as_array().unwrap();
     let val_eps = runs[0]["data"]["validation_episodes"].as_array().unwrap();
     assert!(!test_eps.is_empty() && !val_eps.is_empty() && test_eps.iter().all(|e| !val_eps.contains(e)));
@@ -145,9 +179,15 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     }
     let th = r["thresholds"].as_array().unwrap();
     assert!(th.len() >= 3);
-    assert!(th
-        .iter()
-        .all(|t| t["pass"] == true && t["value"].is_number() && t["limit"].is_number() && t["name"].is_string()));
+    for t in th {
+        // each result carries the number the report holds at its path
+        let mut v = &r;
+        for part in t["metric"].as_str().unwrap().split('.') {
+            v = &v[part];
+        }
+        assert_eq!(&t["value"], v, "{t}");
+        assert_eq!(t["pass"], true, "{t}");
+    }
     assert!(th.iter().any(|t| t["metric"].as_str().unwrap().contains("over_best_model_based_worst")));
     assert_eq!(r["pass"], true);
     for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/tucker_residual.model"] {
@@ -188,18 +228,37 @@ fn the_default_suite_runs_end_to_end() {
     let shipped = scenario();
     assert_eq!(sc.file.evaluation.references.len(), shipped.file.evaluation.references.len());
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd"]);
-    // the gates are for the full fits; on a quarter of the data and 2 epochs the run completes, pass or fail
-    assert!(matches!(o.status.code(), Some(0) | Some(1)), "{}\n{}", stdout(&o), stderr(&o));
     let r = report(&d.path().join("r"));
+    // the gates are for the full fits, so on a quarter of the data and 2 epochs this run may
+    // fail them: the exit code is the verdict of the shipped gates, every one of them evaluated
+    let th = r["thresholds"].as_array().unwrap();
+    assert_eq!(
+        th.len(),
+        shipped.file.thresholds.iter().map(|t| t.max.is_some() as usize + t.min.is_some() as usize).sum::<usize>()
+    );
+    let pass = th.iter().all(|t| t["pass"] == true);
+    assert_eq!(r["pass"], pass);
+    assert_eq!(o.status.code(), Some(if pass { 0 } else { 1 }), "{}\n{}", stdout(&o), stderr(&o));
     let refs: Vec<&String> = r["references"].as_object().unwrap().keys().collect();
     assert_eq!(refs, ["circle", "fast_figure8", "figure8", "point_to_point"]);
     // the fast reference is faster than anything in the training data; the figure-eight is not
     assert!(r["coverage"]["fast_figure8"]["speed_ratio"].as_f64().unwrap() > 1.0, "{}", r["coverage"]);
     assert!(r["coverage"]["figure8"]["speed_ratio"].as_f64().unwrap() < 1.0, "{}", r["coverage"]);
+    let rmse = |rf: &str, c: &str| {
+        r["tracking_by_reference"][rf][c]["rmse_rad"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{rf}.{c}: {}", r["tracking_by_reference"][rf][c]))
+    };
     for rf in refs {
-        for c in ["pd", "gravity", "rigid_body", "rigid_body_friction", "tucker", "tucker_affine_residual", "oracle"] {
-            assert!(r["tracking_by_reference"][rf][c]["rmse_rad"].as_f64().is_some(), "{rf}.{c}");
+        for c in ["tucker", "tucker_affine", "linear_residual", "tucker_affine_residual"] {
+            assert!(rmse(rf, c).is_finite(), "{rf}.{c}");
         }
+        // what the model-based side must show on every reference, however little the
+        // learned models trained: the oracle is the bound, the identified friction helps the
+        // rigid body, the rigid body helps PD
+        assert!(rmse(rf, "oracle") < rmse(rf, "rigid_body_friction"), "{rf}");
+        assert!(rmse(rf, "rigid_body_friction") < rmse(rf, "rigid_body"), "{rf}");
+        assert!(rmse(rf, "rigid_body") < rmse(rf, "pd") && rmse(rf, "gravity") < rmse(rf, "pd"), "{rf}");
     }
 }
 
@@ -297,25 +356,35 @@ fn a_diverging_controller_is_reported_and_the_others_still_run() {
             + "\n[actuator.saturation]\nenabled = false\n"
     });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q"]);
+    // no thresholds are left in this variant: the run completes and passes, with every divergence reported
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
     let out = stdout(&o);
-    assert!(out.contains("diverged"), "{out}\n{}", stderr(&o));
     let r = report(&d.path().join("r"));
-    let diverged: Vec<&String> = r["tracking"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .filter(|(_, v)| v.get("diverged").is_some())
-        .map(|(k, _)| k)
-        .collect();
-    assert!(!diverged.is_empty());
+    // the unstable derivative gain is the same for every controller, so every one of
+    // them diverges (the rule that a diverged controller improves on nothing is tested
+    // in eval::scores); each is reported with its reference, time and cause, and the run
+    // still tracks every controller on every reference
     assert_eq!(r["tracking"].as_object().unwrap().len(), CONTROLLERS.len(), "every controller has an entry");
-    // a diverged controller improves on nothing (where PD itself did not diverge)
-    if r["tracking"]["pd"].get("diverged").is_none() {
-        for (k, v) in r["improvement"].as_object().unwrap() {
-            if diverged.contains(&k) {
-                assert_eq!(v["over_pd"], 0.0, "{k}");
-            }
+    for c in CONTROLLERS {
+        let t = &r["tracking"][c];
+        assert_eq!(t["diverged"], true, "{c}: {t}");
+        let msg = t["message"].as_str().unwrap_or_else(|| panic!("{c}: no message: {t}"));
+        assert!(
+            msg.starts_with("figure8: diverged at t = ") || msg.starts_with("point_to_point: diverged at t = "),
+            "{c}: {msg}"
+        );
+        for rf in ["figure8", "point_to_point"] {
+            let e = &r["tracking_by_reference"][rf][c];
+            assert_eq!(e["diverged"], true, "{rf}.{c}: {e}");
+            let at = e["diverged_at_s"].as_f64().unwrap();
+            let dur = r["references"][rf]["duration_s"].as_f64().unwrap();
+            assert!(at > 0.0 && at < dur, "{rf}.{c}: diverged at {at} s of {dur} s");
+            assert!(e["ticks_completed"].as_u64().unwrap() > 0, "{rf}.{c}");
         }
+        assert!(
+            out.lines().any(|l| l.starts_with(&format!("{c} ")) && l.contains("diverged")),
+            "{c} not shown as diverged in:\n{out}"
+        );
     }
 }
 

@@ -242,6 +242,7 @@ fn the_oracle_tracks_with_every_effect_on() {
     // lag, deadzone, derating, ripple, saturation, payload; smooth and stick-slip friction
     let arm = arm();
     let sc = scenario();
+    let mut oracle_rmse = std::collections::BTreeMap::new();
     for stick in [false, true] {
         let mut cfg = sc.plant_config(&arm);
         let mut nl = cfg.nonlinearity.clone();
@@ -258,29 +259,27 @@ fn the_oracle_tracks_with_every_effect_on() {
             let (kp, kd) = (sc.file.controller.kp.0, sc.file.controller.kd.0);
             let oracle = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::Oracle, 1, "oracle"), &r);
             let rb = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::RigidBody, 1, "rb"), &r);
-            if !stick {
-                // the reference's central differences against MuJoCo's semi-implicit
-                // Euler step leave errors of order dt²·q⃛ (1e-5 rad); the lag's
-                // discrete inverse is exact
-                assert!(oracle.rmse_rad < 5e-4, "{kind}: oracle RMSE {} rad", oracle.rmse_rad);
-            } else {
-                // dry friction's discontinuity cannot be inverted from the reference
-                // alone: where a joint's velocity reverses it sticks until the low-gain
-                // PD builds up the breakaway torque (the physics of stiction), so the
-                // oracle is only an order of magnitude better than the rigid body
-                assert!(
-                    oracle.rmse_rad < 0.1 * rb.rmse_rad,
-                    "{kind}: oracle {} vs rigid body {}",
-                    oracle.rmse_rad,
-                    rb.rmse_rad
-                );
-            }
+            // whatever the friction, the exact inverse is an order of magnitude better than
+            // the rigid body, which knows neither friction, actuator nor payload
             assert!(
                 rb.rmse_rad > 10.0 * oracle.rmse_rad,
-                "{kind}: rigid body {} vs oracle {}",
+                "{kind}, stick-slip {stick}: rigid body {} vs oracle {}",
                 rb.rmse_rad,
                 oracle.rmse_rad
             );
+            oracle_rmse.insert((kind, stick), oracle.rmse_rad);
         }
+    }
+    for kind in ["figure8", "point_to_point"] {
+        let (smooth, stick) = (oracle_rmse[&(kind, false)], oracle_rmse[&(kind, true)]);
+        // smooth friction: the reference's central differences against MuJoCo's
+        // semi-implicit Euler step leave errors of order dt²·q⃛ (1e-5 rad); the lag's
+        // discrete inverse is exact
+        assert!(smooth < 5e-4, "{kind}: oracle RMSE {smooth} rad with smooth friction");
+        // dry friction's discontinuity cannot be inverted from the reference alone: where a
+        // joint's velocity reverses it sticks until the low-gain PD builds up the breakaway
+        // torque (the physics of stiction), so with stick-slip on the oracle tracks several
+        // times worse than with the smooth model (README: ~2e-3 against 1e-4 rad)
+        assert!(stick > 3.0 * smooth, "{kind}: oracle {stick} rad with stick-slip, {smooth} rad with smooth friction");
     }
 }

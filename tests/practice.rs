@@ -50,17 +50,21 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
             assert!(c["practised_rmse_rad"].as_f64().unwrap().is_finite());
             assert!(c["held_out_rmse_rad"].as_f64().unwrap().is_finite());
         }
-        let beat = &v["runs_to_beat_best_model_based"];
-        assert!(beat.is_null() || beat.as_u64().unwrap() <= 2, "{m}: {beat}");
-        if let Some(k) = beat.as_u64() {
-            assert!(curve[k as usize]["practised_rmse_rad"].as_f64().unwrap() < mb);
-        }
+        // the first run after which the practised error is below the best model-based
+        // baseline's (0 = before practice), from the curve itself; null if none is
+        let first_beat = curve.iter().position(|c| c["practised_rmse_rad"].as_f64().unwrap() < mb);
+        assert_eq!(v["runs_to_beat_best_model_based"], serde_json::json!(first_beat), "{m}: {v}");
         let imp = v["improvement_over_best_model_based"].as_f64().unwrap();
         assert!((imp - mb / curve[2]["practised_rmse_rad"].as_f64().unwrap()).abs() < 1e-9);
     }
-    // practice changes the learned models: the residual tucker's figure-eight error moves
-    let t = &p["tucker_residual"]["curve"];
-    assert_ne!(t[0]["practised_rmse_rad"], t[2]["practised_rmse_rad"]);
+    // practising the figure-eight makes the locally supported models track it better: two
+    // runs cut the residual Tucker's error there (by 22-61 % per seed over 20 seeds with three
+    // runs, README), and its practised_change says by how much
+    let t = &p["tucker_residual"];
+    let (e0, e2) =
+        (t["curve"][0]["practised_rmse_rad"].as_f64().unwrap(), t["curve"][2]["practised_rmse_rad"].as_f64().unwrap());
+    assert!(e2 < 0.9 * e0, "tucker_residual on the figure-eight: {e0} -> {e2} after 2 runs");
+    assert!((t["practised_change"].as_f64().unwrap() - (e2 / e0 - 1.0)).abs() < 1e-12);
     // the curve in the report, the figure, the table
     for f in ["practice.png", "report.md", "report.html"] {
         assert!(d.path().join("r").join(f).is_file(), "{f}");

@@ -146,6 +146,57 @@ fn friction_identification_recovers_viscous_and_coulomb_friction() {
 }
 
 #[test]
+fn friction_identification_on_the_shipped_measured_lagged_data() {
+    // the default scenario's own plant and data: stick-slip friction with a Stribeck
+    // hump, deadzone, derating, ripple, the 10 ms actuator lag, sensor noise and
+    // accelerations differentiated and low-pass filtered (20 Hz, ~11 ms lag)
+    let sc = scenario();
+    let arm = arm();
+    let mut p = harness::sim::plant::Plant::new(&arm, sc.plant_config(&arm)).unwrap();
+    let ds = generate_with(&sc, &mut p, sc.file.data.rows, sc.file.seed);
+    let es = split_episodes(&ds.episode, sc.file.seed, sc.file.evaluation.sim_test_fraction).unwrap();
+    let fc =
+        FrictionCompensation::identify(&mut p, &ds, &es.split.train, sc.file.controller.friction_smoothing_velocity)
+            .unwrap();
+    let fr = &sc.file.friction;
+    let dz = &sc.file.actuator.deadzone.width;
+    for j in 0..NJ {
+        // the regression's single Coulomb level stands for friction that falls from the
+        // breakaway level F_s at rest to F_c when sliding (Stribeck), and for the torque
+        // the actuator loses to derating (up to 30 %) and ripple (8 %), which a command
+        // must make up (1/(0.7·0.92) ≈ 1.55): it lies between F_c and about 1.5·F_s, less
+        // what lagged, noisy accelerations shift into the other regressors (down to 0.5·F_c)
+        let (c, lo, hi) = (fc.coulomb[j], 0.5 * fr.coulomb.0[j], 1.5 * fr.stribeck.0[j]);
+        assert!((lo..=hi).contains(&c), "joint {j}: Coulomb {c:.3} N m outside [{lo:.3}, {hi:.3}]");
+        // the deadzone term tanh(τ_RB/δ) shares its sign with the offset wherever gravity
+        // holds τ_RB's sign, so the two trade: the half-width comes out within a factor 2
+        let (d, lo, hi) = (fc.deadzone[j], 0.5 * dz.0[j], 2.0 * dz.0[j]);
+        assert!((lo..=hi).contains(&d), "joint {j}: deadzone {d:.3} N m outside [{lo:.3}, {hi:.3}]");
+        // no band on the viscous coefficient: the actuator lag and the filter's lag put
+        // torque that depends on qdd and its history into the qd regressor, which biases b
+        // (it even comes out negative on some joints); the held-out check below judges it
+    }
+    // held-out episodes: the rigid body with and without the identified compensation
+    let test = ds.subset(&es.split.test);
+    let rb = harness::data::generate::rigid_body_rows(&mut p, &test);
+    let mut rbf = rb.clone();
+    for i in 0..test.len() {
+        let qd: [f64; NJ] = std::array::from_fn(|j| test.input(i)[NJ + j]);
+        let mut tau: [f64; NJ] = std::array::from_fn(|j| rb[i * NJ + j]);
+        fc.add_to(&qd, &mut tau);
+        rbf[i * NJ..(i + 1) * NJ].copy_from_slice(&tau);
+    }
+    let var = harness::data::metrics::variance_per_joint(&test.targets);
+    let mean = |v: [f64; NJ]| v.iter().sum::<f64>() / NJ as f64;
+    let n_rb = mean(harness::data::metrics::nmse_percent(&rb, &test.targets, &var));
+    let n_rbf = mean(harness::data::metrics::nmse_percent(&rbf, &test.targets, &var));
+    // friction and deadzone are the largest part of what the rigid body misses on this plant
+    // (the lag and the gain effects are the rest): compensating them must remove at least
+    // 30 % of the rigid body's held-out error
+    assert!(n_rbf < 0.7 * n_rb, "held-out torque nMSE: rigid body {n_rb:.2} %, with friction {n_rbf:.2} %");
+}
+
+#[test]
 fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
     let sc = scenario();
     let mut p = plant();

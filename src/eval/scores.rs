@@ -118,3 +118,37 @@ pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) ->
     }
     Value::Object(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_diverged_controller_improves_on_nothing_and_ratios_are_rmse_over_rmse() {
+        let rmse: BTreeMap<String, Option<f64>> = [
+            ("pd", Some(0.2)),
+            ("gravity", Some(0.05)),
+            ("rigid_body", Some(0.04)),
+            ("rigid_body_friction", Some(0.02)),
+            ("tucker", None),
+            ("linear", Some(0.01)),
+            ("oracle", Some(0.002)),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let v = improvements(&rmse, &["tucker".into(), "linear".into()]);
+        for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
+            assert_eq!(v["tucker"][k], 0.0, "diverged tucker: {k}");
+        }
+        assert!(v["tucker"].get("oracle_ratio").is_none(), "no oracle ratio for a controller that did not track");
+        let l = &v["linear"];
+        assert!((l["over_pd"].as_f64().unwrap() - 20.0).abs() < 1e-12);
+        assert!((l["over_best_model_based"].as_f64().unwrap() - 2.0).abs() < 1e-12, "the better of rb and rbf");
+        assert!((l["oracle_ratio"].as_f64().unwrap() - 5.0).abs() < 1e-12);
+        // baselines get only the ratios that describe them; pd and the oracle none
+        assert!(v["rigid_body"].get("over_best_model_based").is_none());
+        assert!((v["rigid_body_friction"]["over_rigid_body"].as_f64().unwrap() - 2.0).abs() < 1e-12);
+        assert!(v.get("pd").is_none() && v.get("oracle").is_none());
+    }
+}

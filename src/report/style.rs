@@ -99,7 +99,18 @@ mod tests {
             }
             assert_ne!(colours[i], p.reference, "{} looks like the reference", names[i]);
         }
-        assert_eq!(p.controller("my_model"), p.controller("my_model"));
+        // residual twins: the plain kind's colour, darker
+        let (t, tr) = (p.controller("tucker"), p.controller("tucker_residual"));
+        assert_eq!(tr, t.map(|x| (x as f64 * 0.6).round() as u8));
+        // a name the table does not know: one of the fallback colours, picked from the
+        // name alone, so a fresh palette (another run, another process) gives it the same
+        let fresh = Palette::parse(COLORS_TOML).unwrap();
+        for n in ["my_model", "mlp", "lagrangian_net"] {
+            assert!(p.fallback.contains(&p.controller(n)), "{n}: {:?} is not a fallback colour", p.controller(n));
+            assert_eq!(p.controller(n), fresh.controller(n), "{n}");
+        }
+        // and not all unknown names alike
+        assert_ne!(p.controller("my_model"), p.controller("lagrangian_net"));
     }
 
     #[test]

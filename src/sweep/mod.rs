@@ -432,7 +432,7 @@ mod tests {
         // a key the scenario does not have: named with the cell when the cells are written
         let s = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\n\"models.tuker.rank\" = [3]\n")).unwrap();
         let e = s.write(&d.path().join("o")).unwrap_err().to_string();
-        assert!(e.contains("tuker") && e.contains("cell tuker.rank=3") || e.contains("rank=3"), "{e}");
+        assert!(e.contains("cell rank=3 of ") && e.contains("s.toml") && e.contains("tuker"), "{e}");
         let e =
             sweep(d.path(), &format!("scenario = {base:?}\nbogus = 1\n[axes]\nseed = [1]\n")).unwrap_err().to_string();
         assert!(e.contains("unknown key `bogus`"), "{e}");
