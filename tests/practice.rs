@@ -57,9 +57,9 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
         let imp = v["improvement_over_best_model_based"].as_f64().unwrap();
         assert!((imp - mb / curve[2]["practised_rmse_rad"].as_f64().unwrap()).abs() < 1e-9);
     }
-    // practising the figure-eight makes the locally supported models track it better: two
-    // runs cut the residual Tucker's error there (by 22-61 % per seed over 20 seeds with three
-    // runs, README), and its practised_change says by how much
+    // practising the figure-eight makes a locally supported model track it better: after
+    // two runs the residual Tucker's error there is at least 10 % lower (a refit that ignored
+    // the practice rows would leave it unchanged), and its practised_change says by how much
     let t = &p["tucker_residual"];
     let (e0, e2) =
         (t["curve"][0]["practised_rmse_rad"].as_f64().unwrap(), t["curve"][2]["practised_rmse_rad"].as_f64().unwrap());

@@ -38,9 +38,11 @@ pub struct ExcitationSection {
     pub ramp_s: f64,
     /// Fraction of episodes that are joint-space Lissajous (figure-eight-like) movements.
     pub lissajous_fraction: f64,
-    /// Fraction of episodes that are task-space figure-eights by IK, randomised
-    /// around the scenario's reference (size and period ×0.5–1.5, centre ±6 cm,
-    /// plane ±0.4 rad): like the evaluation movement, never the same one.
+    /// Fraction of episodes that are task-space figure-eights by IK, drawn
+    /// across the workspace (see `data::generate`: centre at a random posture of
+    /// the excitation box, plane uniform, width 0.08–0.30 m, height 0.05–0.20 m,
+    /// period 2–6 s), never derived from an evaluation reference. Off (0) in
+    /// the shipped scenarios.
     pub figure8_fraction: f64,
     /// Each multi-sine or Lissajous episode runs at a random speed factor in
     /// [speed_min, 1] (all its frequencies scaled), so slow movements near rest

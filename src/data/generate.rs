@@ -2,10 +2,14 @@
 //! PD + nominal rigid-body feedforward, simulated at the scenario's rate and
 //! recorded (q, qd, qdd, commanded torque) at the recording rate.
 //!
-//! Row k of an episode holds the measured state before control tick 10·k (at
-//! 1 kHz / 100 Hz), the acceleration MuJoCo computed from that state for the
-//! command, and the command itself: an exact sample of the plant's inverse
-//! dynamics (plus optional sensor noise).
+//! Row k of an episode holds the state before control tick 10·k (at 1 kHz /
+//! 100 Hz) as the sensors measure it (`data::sensors`), and the command. With
+//! `acceleration = "exact"` and no noise, qdd is the acceleration MuJoCo
+//! computed from that state for that command and the row is an exact sample
+//! of the plant's inverse dynamics. Otherwise it is not: q and qd carry
+//! sensor noise, a differentiated qdd lags the state by the low-pass filter's
+//! group delay (~11 ms at 20 Hz), and with an actuator lag the command acts on
+//! the joints only some 10 ms later — every shipped scenario records data so.
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -98,7 +102,8 @@ impl DataSection {
 }
 
 /// A task-space figure-eight episode drawn across the workspace from the
-/// seed alone (no evaluation reference enters): its centre is the end
+/// seed and the `[data.excitation]` box (no evaluation reference enters: not
+/// its centre, size, plane or period): its centre is the end
 /// effector at a random posture of the excitation box, its plane orientation
 /// uniform, width 0.08–0.30 m, height 0.05–0.20 m, period 2–6 s. None when the
 /// draw leaves the workspace or the joint bounds (then a multi-sine episode runs).
