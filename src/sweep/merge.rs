@@ -164,9 +164,17 @@ fn cell_rows(sw: &Sweep, cells: &Cells, metrics: &[String]) -> (String, Vec<Valu
 /// each metric's mean and std over the group's complete cells.
 struct Groups<'a> {
     axes: Vec<&'a super::Axis>,
-    /// (axis values, name, (complete, members), per-metric (mean, std)).
-    rows: Vec<(Vec<String>, String, (usize, usize), Vec<(f64, f64)>)>,
+    rows: Vec<GroupRow>,
     json: Vec<Value>,
+}
+
+/// One group: its name ("rank=10", or "all cells"), complete and member
+/// cells, and per metric (mean, std) over the complete ones.
+struct GroupRow {
+    name: String,
+    complete: usize,
+    members: usize,
+    stats: Vec<(f64, f64)>,
 }
 
 fn groups<'a>(sw: &'a Sweep, cells: &Cells, metrics: &[String], values: &[Vec<f64>]) -> Groups<'a> {
@@ -198,7 +206,7 @@ fn groups<'a>(sw: &'a Sweep, cells: &Cells, metrics: &[String], values: &[Vec<f6
         } else {
             g.axes.iter().zip(&key).map(|(a, v)| format!("{}={v}", a.label)).collect::<Vec<_>>().join(", ")
         };
-        g.rows.push((key, name, (complete.len(), m.len()), stats));
+        g.rows.push(GroupRow { name, complete: complete.len(), members: m.len(), stats });
     }
     g
 }
@@ -230,9 +238,9 @@ fn markdown(
     ));
     md.push_str(&format!(
         "| metric | {} |\n| {} |\n| complete cells | {} |\n",
-        g.rows.iter().map(|r| r.1.as_str()).collect::<Vec<_>>().join(" | "),
+        g.rows.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(" | "),
         vec!["---"; g.rows.len() + 1].join(" | "),
-        g.rows.iter().map(|r| format!("{}/{}", r.2 .0, r.2 .1)).collect::<Vec<_>>().join(" | ")
+        g.rows.iter().map(|r| format!("{}/{}", r.complete, r.members)).collect::<Vec<_>>().join(" | ")
     ));
     let cell = |v: f64, text: String| if v.is_finite() { text } else { "–".into() };
     for (mi, m) in metrics.iter().enumerate() {
@@ -240,7 +248,7 @@ fn markdown(
             "| {m} | {} |\n",
             g.rows
                 .iter()
-                .map(|r| cell(r.3[mi].0, format!("{:.4} ± {:.4}", r.3[mi].0, r.3[mi].1)))
+                .map(|r| cell(r.stats[mi].0, format!("{:.4} ± {:.4}", r.stats[mi].0, r.stats[mi].1)))
                 .collect::<Vec<_>>()
                 .join(" | ")
         ));
