@@ -12,9 +12,9 @@
 //!    aggregation, thresholds, practice;
 //! 6. [`report`]: presentation — the Rerun recording and blueprint, figures,
 //!    colours, the report as text, Markdown and HTML, the run directory;
-//! 7. [`sweep`]: sweeps over scenario keys, merge, compare;
 //!
-//! then [`scenario`] composes the stages' settings into a TOML file and [`cli`]
+//! then [`scenario`] composes the stages' settings into a TOML file,
+//! [`sweep`] runs sweeps over scenario keys (merge, compare), and [`cli`]
 //! turns the command line into calls of the stages.
 //! `unsafe` code lives only in the FFI layers [`sim::mujoco`] and [`learn::libsvm`], plus
 //! one bounds-checked `matrixmultiply` call in `learn::linalg::gemm`.
@@ -35,7 +35,7 @@ pub mod eval;
 pub mod report;
 
 pub mod scenario;
-/// Stage 7: sweeps over scenario keys (local jobs, Slurm arrays), merge, compare.
+/// Sweeps over scenario keys (local jobs, Slurm arrays), merge, compare.
 pub mod sweep;
 
 pub mod cli;
