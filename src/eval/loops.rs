@@ -15,6 +15,7 @@ use crate::data::motion::Sampled;
 use crate::data::{NIN, NJ};
 use crate::eval::coverage::{coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
+use crate::eval::run::RunPlan;
 use crate::eval::scores::{improvements, nmse_json, pool};
 use crate::eval::seed::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::sim::plant::Plant;
@@ -148,6 +149,12 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
     v
 }
 
+/// The evaluation's PD gains and plant steps per control tick, the same for every controller.
+fn loop_of<'p>(plan: &RunPlan, plant: &'p mut Plant) -> Loop<'p> {
+    let c = plan.controller;
+    Loop { plant, kp: c.kp.0, kd: c.kd.0, substeps: steps_per_period(c.control_rate_hz, plan.plant.timestep) }
+}
+
 pub fn closed_loops(
     cx: &SeedContext,
     plant: &mut Plant,
@@ -156,9 +163,7 @@ pub fn closed_loops(
     fits: &Fits,
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<ClosedLoops> {
-    let c = cx.plan.controller;
-    let (kp, kd) = (c.kp.0, c.kd.0);
-    let substeps = steps_per_period(c.control_rate_hz, cx.plan.plant.timestep);
+    let lp = loop_of(cx.plan, plant);
     let controllers = controllers(cx, base, fits);
     let mut out = ClosedLoops {
         by_reference: Map::new(),
@@ -171,7 +176,7 @@ pub fn closed_loops(
         let mut track = Map::new();
         for (name, ff) in &controllers {
             let t = Instant::now();
-            let ro: Rollout = run_closed_loop(plant, r, &kp, &kd, ff, substeps, name);
+            let ro: Rollout = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, ff, lp.substeps, name);
             *timing.entry(format!("rollout.{name}")).or_insert(0.0) += t.elapsed().as_secs_f64();
             let entry = out.per_controller.entry(name.clone()).or_default();
             let v = match &ro.diverged {
@@ -281,9 +286,7 @@ pub fn practice_phase(
         })
         .collect();
     cx.stage(&format!("practice: {} run(s) per learned controller", plan.practice.runs));
-    let c = plan.controller;
-    let substeps = steps_per_period(c.control_rate_hz, plan.plant.timestep);
-    let mut lp = Loop { plant, kp: c.kp.0, kd: c.kd.0, substeps };
+    let mut lp = loop_of(plan, plant);
     let training = Training { data: plan.data, plain: &d.ds, residual: &d.residual, train: d.train(), val: d.val() };
     let value = practice::practise(
         &plan.practice,

@@ -108,8 +108,9 @@ pub fn run_seeds(
                         if i >= n {
                             break;
                         }
-                        let cx = SeedContext { plan, arm, seed: plan.seeds[i], quiet, progress };
-                        let o = run_seed(&cx, &suite.references, suite.sarcos.as_ref(), keep_traces && i == 0);
+                        let keep_traces = keep_traces && i == 0;
+                        let cx = SeedContext { plan, arm, seed: plan.seeds[i], quiet, progress, keep_traces };
+                        let o = run_seed(&cx, &suite.references, suite.sarcos.as_ref());
                         done.push((i, o));
                     }
                     done

@@ -80,6 +80,8 @@ pub struct SeedContext<'a> {
     pub seed: u64,
     pub quiet: bool,
     pub progress: Option<ProgressFn<'a>>,
+    /// Keep what the recording shows ([`Traces`]; the first seed's, when recording).
+    pub keep_traces: bool,
 }
 
 impl SeedContext<'_> {
@@ -100,9 +102,7 @@ pub struct SeedData {
     pub test: Dataset,
     /// Per-joint variance of the training targets (the nMSE's denominator).
     pub var: [f64; NJ],
-    /// Nominal rigid-body torque of every row (n × 7).
-    pub rb_all: Vec<f64>,
-    /// ... of the test rows.
+    /// Nominal rigid-body torque of the test rows (n × 7).
     pub rb_test: Vec<f64>,
     /// `ds` with the targets u − τ_RB.
     pub residual: Dataset,
@@ -136,14 +136,13 @@ pub struct Fits {
     pub trace: OfflineTrace,
 }
 
-/// Runs the pipeline for one seed. `references` are built once for all
-/// seeds; `keep_traces` keeps what the recording shows (the first seed's).
+/// Runs the pipeline for one seed. `references` are built once for all seeds.
 pub fn run_seed(
     cx: &SeedContext,
     references: &[(String, Sampled)],
     sarcos: Option<&Dataset>,
-    keep_traces: bool,
 ) -> anyhow::Result<SeedOutcome> {
+    let keep_traces = cx.keep_traces;
     let mut timing = BTreeMap::new();
     let mut plant = Plant::new(cx.arm, cx.plan.plant.clone())?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
@@ -227,7 +226,7 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
     for (t, r) in residual.targets.iter_mut().zip(&rb_all) {
         *t -= r;
     }
-    Ok(SeedData { ds, episodes, test, var, rb_all, rb_test, residual })
+    Ok(SeedData { ds, episodes, test, var, rb_test, residual })
 }
 
 /// Phase 2: friction and deadzone identified on the training rows
@@ -258,7 +257,8 @@ pub fn fit_phase(cx: &SeedContext, d: &SeedData, timing: &mut BTreeMap<String, f
     let list = learned(plan);
     let mut models = Vec::new();
     let mut offline = Map::new();
-    let mut trace = OfflineTrace { source: "sim", truth: d.test.targets.clone(), predictions: Vec::new() };
+    let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
+    let mut trace = OfflineTrace { source: "sim", truth, predictions: Vec::new() };
     for (i, l) in list.iter().enumerate() {
         let name = l.name();
         cx.stage(&format!("fitting {name} on {} rows ({}/{})", fd.n(), i + 1, list.len()));
@@ -277,7 +277,9 @@ pub fn fit_phase(cx: &SeedContext, d: &SeedData, timing: &mut BTreeMap<String, f
             }
         }
         offline.insert(name.clone(), nmse_json(&pred, &d.test.targets, &d.var));
-        trace.predictions.push((name.clone(), pred));
+        if cx.keep_traces {
+            trace.predictions.push((name.clone(), pred));
+        }
         models.push((name, m));
     }
     Ok(Fits { list, models, offline, trace })
@@ -298,7 +300,8 @@ pub fn sarcos_phase(
     let ty: Vec<f64> = sp.train.iter().flat_map(|&i| sds.target(i).to_vec()).collect();
     let svar = variance_per_joint(&ty);
     let mut m = Map::new();
-    let mut trace = OfflineTrace { source: "sarcos", truth: stest.targets.clone(), predictions: Vec::new() };
+    let truth = if cx.keep_traces { stest.targets.clone() } else { Vec::new() };
+    let mut trace = OfflineTrace { source: "sarcos", truth, predictions: Vec::new() };
     for &k in &plan.models.fit {
         cx.stage(&format!("fitting {k} on {} SARCOS rows", sfd.n()));
         let t = Instant::now();
@@ -307,7 +310,9 @@ pub fn sarcos_phase(
         timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
         let pred = fm.predict_dataset(&stest);
         m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
-        trace.predictions.push((k.name().to_string(), pred));
+        if cx.keep_traces {
+            trace.predictions.push((k.name().to_string(), pred));
+        }
     }
     Ok((Value::Object(m), trace))
 }

@@ -181,7 +181,7 @@ pub fn run(
     let mut report = std::mem::take(&mut ev.report);
     report["versions"]["rerun"] = json!(RERUN_VERSION);
     write_first_seed(&staging, &ev)?;
-    let figures = draw_figures(&mut report, &ev, plan)?;
+    let figures = draw_figures(&mut report, &ev, plan);
     for (f, bytes) in &figures {
         staging.write(f, bytes)?;
     }
@@ -217,7 +217,7 @@ fn write_first_seed(staging: &Staging, ev: &Evaluation) -> anyhow::Result<()> {
 
 /// The PNG figures; a figure that cannot be drawn never costs the run its
 /// numbers (`figures_skipped` says why).
-fn draw_figures(report: &mut Value, ev: &Evaluation, plan: &RunPlan) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
+fn draw_figures(report: &mut Value, ev: &Evaluation, plan: &RunPlan) -> Vec<(String, Vec<u8>)> {
     let t = Instant::now();
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let first_ref = ev.suite.references.first().map(|(name, r)| (name.as_str(), r));
@@ -232,7 +232,7 @@ fn draw_figures(report: &mut Value, ev: &Evaluation, plan: &RunPlan) -> anyhow::
     report["figures"] =
         json!(figures.iter().map(|(f, _)| json!({"file": f, "caption": figures::caption(f)})).collect::<Vec<_>>());
     report["timing_s"]["figures"] = json!(t.elapsed().as_secs_f64());
-    Ok(figures)
+    figures
 }
 
 /// report.json, report.md, report.html and the scenario as run.
