@@ -205,6 +205,7 @@ impl Scenario {
         let f = &self.file;
         let mut cfg = PlantConfig::from_settings(&f.robot, &f.nominal, &f.friction, &f.actuator, arm);
         cfg.payload = f.payload.get();
+        cfg.nominal_error = f.nominal.error.draw(arm, f.seed);
         cfg
     }
 
@@ -218,6 +219,7 @@ impl Scenario {
             seed: f.seed,
             plant: self.plant_config(arm),
             loop_plant: f.evaluation.drift.apply(&self.plant_config(arm)),
+            nominal_error: &f.nominal.error,
             data: &f.data,
             references: if f.evaluation.references.is_empty() {
                 vec![f.reference.clone()]

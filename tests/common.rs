@@ -112,6 +112,8 @@ pub fn plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Pla
     cfg.nonlinearity = nl;
     cfg.gravity = gravity;
     cfg.joint_limits = joint_limits;
+    // the description is the true arm: these plants test one effect at a time
+    cfg.nominal_error = None;
     Plant::new(&arm, cfg).expect("plant")
 }
 

@@ -133,7 +133,7 @@ fn friction_identification_recovers_viscous_and_coulomb_friction() {
             "joint {j}: coulomb {}",
             fc.coulomb[j]
         );
-        assert!(fc.deadzone[j].abs() < 0.05, "joint {j}: no deadzone, got {}", fc.deadzone[j]);
+        assert!(fc.offset[j].abs() < 0.05, "joint {j}: no offset, got {}", fc.offset[j]);
     }
     // and the compensation it adds is the friction torque
     let mut tau = [0.0; NJ];
@@ -159,7 +159,6 @@ fn friction_identification_on_the_shipped_measured_lagged_data() {
         FrictionCompensation::identify(&mut p, &ds, &es.split.train, sc.file.controller.friction_smoothing_velocity)
             .unwrap();
     let fr = &sc.file.friction;
-    let dz = &sc.file.actuator.deadzone.width;
     for j in 0..NJ {
         // the regression's single Coulomb level stands for friction that falls from the
         // breakaway level F_s at rest to F_c when sliding (Stribeck), and for the torque
@@ -168,10 +167,6 @@ fn friction_identification_on_the_shipped_measured_lagged_data() {
         // what lagged, noisy accelerations shift into the other regressors (down to 0.5·F_c)
         let (c, lo, hi) = (fc.coulomb[j], 0.5 * fr.coulomb.0[j], 1.5 * fr.stribeck.0[j]);
         assert!((lo..=hi).contains(&c), "joint {j}: Coulomb {c:.3} N m outside [{lo:.3}, {hi:.3}]");
-        // the deadzone term tanh(τ_RB/δ) shares its sign with the offset wherever gravity
-        // holds τ_RB's sign, so the two trade: the half-width comes out within a factor 2
-        let (d, lo, hi) = (fc.deadzone[j], 0.5 * dz.0[j], 2.0 * dz.0[j]);
-        assert!((lo..=hi).contains(&d), "joint {j}: deadzone {d:.3} N m outside [{lo:.3}, {hi:.3}]");
         // no band on the viscous coefficient: the actuator lag and the filter's lag put
         // torque that depends on qdd and its history into the qd regressor, which biases b
         // (it even comes out negative on some joints); the held-out check below judges it

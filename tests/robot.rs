@@ -135,6 +135,7 @@ fn mjcf_is_generated_from_the_urdf() {
         mass_scale: [1.0; NJ],
         joint_limits: true,
         payload: None,
+        extra_bodies: Vec::new(),
     });
     assert!(xml.contains("timestep=\"0.001\""));
     assert_eq!(xml.matches("<motor ").count(), NJ);

@@ -11,6 +11,7 @@ mod cli_models;
 mod cli_run;
 mod data_files;
 mod fuzz;
+mod identified;
 mod learn;
 mod plant;
 mod plant_effects;

@@ -69,7 +69,12 @@ pub(super) fn cmd_generate(
     println!(
         "recorded qdd ({}) against the exact acceleration, nMSE %: {}  mean {:.2}",
         if sc.file.data.sensors.differentiated() {
-            format!("differentiated from measured velocity, {} Hz low-pass", sc.file.data.sensors.cutoff_hz)
+            let se = &sc.file.data.sensors;
+            if se.zero_phase() {
+                format!("differentiated from measured velocity, {} Hz zero-phase low-pass", se.cutoff_hz)
+            } else {
+                format!("differentiated from measured velocity, {} Hz causal low-pass", se.cutoff_hz)
+            }
         } else {
             "exact".to_string()
         },

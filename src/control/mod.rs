@@ -5,6 +5,7 @@
 
 pub mod baselines;
 pub mod closed_loop;
+pub mod identified;
 pub mod oracle;
 pub mod reference;
 

@@ -246,6 +246,7 @@ pub fn generate_with_exact(
                 }
             }
         }
+        meas.finish(&mut out);
         episode += 1;
         progress(out.len(), opt.rows);
     }

@@ -9,8 +9,19 @@
 //! ```
 //!
 //! qd_meas carries the `[data.noise] qd` noise drawn at every control tick, so
-//! the differentiation amplifies it as on a real robot; the filter's lag
-//! (group delay ≈ √2/(2π f_c) at low frequency, 11 ms at 20 Hz) stays in the data.
+//! the differentiation amplifies it as on a real robot. With `filter =
+//! "causal"` the filter's lag (group delay ≈ √2/(2π f_c) at low frequency,
+//! 11 ms at 20 Hz) stays in the data, as in an estimate made online. With
+//! `filter = "zero_phase"` (how recorded data are processed offline) each
+//! episode's measured velocity is differentiated by central differences and
+//! filtered forward and backward with the same Butterworth (scipy's
+//! `filtfilt`: |H|², no phase, −6 dB at f_c), after an odd reflection of
+//! [`PAD_S`] at both ends.
+//!
+//! ```text
+//! d_k    = (qd_meas,k+1 − qd_meas,k−1) / 2Δ        (one-sided at the ends)
+//! qdd    = reverse(H reverse(H d))
+//! ```
 
 use rand_distr::{Distribution, Normal};
 use serde::Deserialize;
@@ -27,13 +38,20 @@ pub struct SensorsSection {
     pub acceleration: String,
     /// Cutoff of the Butterworth low-pass on the differentiated velocity, Hz.
     pub cutoff_hz: f64,
+    /// "causal" (default: the filter runs forward, with its lag) or
+    /// "zero_phase" (offline: central differences, filtered forward and backward).
+    pub filter: String,
 }
 
 impl Default for SensorsSection {
     fn default() -> Self {
-        SensorsSection { acceleration: "exact".into(), cutoff_hz: 20.0 }
+        SensorsSection { acceleration: "exact".into(), cutoff_hz: 20.0, filter: "causal".into() }
     }
 }
+
+/// Reflected padding at each end of an episode before zero-phase filtering, s
+/// (ten time constants of a 20 Hz Butterworth).
+pub const PAD_S: f64 = 0.1;
 
 impl SensorsSection {
     /// Range checks, keys under `data.sensors.`; `rate_hz` is the rate the filter runs at.
@@ -44,11 +62,52 @@ impl SensorsSection {
                 format!("expected exact or differentiated, got '{}'", self.acceleration),
             ));
         }
+        if !matches!(self.filter.as_str(), "causal" | "zero_phase") {
+            return Err(invalid(
+                "data.sensors.filter",
+                format!("expected causal or zero_phase, got '{}'", self.filter),
+            ));
+        }
         range("data.sensors.cutoff_hz", self.cutoff_hz, 0.1, 0.45 * rate_hz)
     }
     pub fn differentiated(&self) -> bool {
         self.acceleration == "differentiated"
     }
+    pub fn zero_phase(&self) -> bool {
+        self.filter == "zero_phase"
+    }
+}
+
+/// Zero-phase low-pass of the derivative of `v` (one signal, sampled every
+/// `dt`): central differences, then `f` forward and backward over the signal
+/// padded by odd reflection of `pad` samples at both ends.
+pub fn zero_phase_derivative(v: &[f64], dt: f64, f: &Butterworth2, pad: usize) -> Vec<f64> {
+    let n = v.len();
+    if n < 2 {
+        return vec![0.0; n];
+    }
+    let d: Vec<f64> = (0..n)
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            (v[b] - v[a]) / ((b - a) as f64 * dt)
+        })
+        .collect();
+    let pad = pad.min(n - 1);
+    // odd reflection about the end points keeps value and slope continuous
+    let mut x = Vec::with_capacity(n + 2 * pad);
+    x.extend((1..=pad).rev().map(|k| 2.0 * d[0] - d[k]));
+    x.extend_from_slice(&d);
+    x.extend((1..=pad).map(|k| 2.0 * d[n - 1] - d[n - 1 - k]));
+    let mut g = *f;
+    g.reset(x[0]);
+    for v in x.iter_mut() {
+        *v = g.update(*v);
+    }
+    g.reset(x[x.len() - 1]);
+    for v in x.iter_mut().rev() {
+        *v = g.update(*v);
+    }
+    x[pad..pad + n].to_vec()
 }
 
 /// A second-order Butterworth low-pass (direct form I).
@@ -122,8 +181,12 @@ pub struct Measurement {
     noisy: [bool; 4],
     rng: rand_chacha::ChaCha8Rng,
     differentiated: bool,
+    zero_phase: bool,
     dt: f64,
     filters: [Butterworth2; NJ],
+    /// zero phase: this episode's measured velocity at every tick, and the tick of each recorded row
+    episode_qd: Vec<[f64; NJ]>,
+    recorded_ticks: Vec<usize>,
     qd_prev: [f64; NJ],
     qd_meas: [f64; NJ],
     qdd_meas: [f64; NJ],
@@ -141,8 +204,11 @@ impl Measurement {
             noisy: [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0),
             rng,
             differentiated: sensors.differentiated(),
+            zero_phase: sensors.differentiated() && sensors.zero_phase(),
             dt: 1.0 / control_rate_hz,
             filters: [Butterworth2::new(sensors.cutoff_hz, control_rate_hz); NJ],
+            episode_qd: Vec::new(),
+            recorded_ticks: Vec::new(),
             qd_prev: [0.0; NJ],
             qd_meas: [0.0; NJ],
             qdd_meas: [0.0; NJ],
@@ -151,6 +217,8 @@ impl Measurement {
 
     /// A new episode, starting at rest: the filters settle at zero acceleration.
     pub fn start(&mut self, qd0: &[f64; NJ]) {
+        self.episode_qd.clear();
+        self.recorded_ticks.clear();
         if self.differentiated {
             for f in &mut self.filters {
                 f.reset(0.0);
@@ -170,14 +238,24 @@ impl Measurement {
                 *v += self.noise[1].sample(&mut self.rng);
             }
         }
+        if self.zero_phase {
+            // the acceleration is computed over the whole episode in `finish`
+            self.episode_qd.push(self.qd_meas);
+            return;
+        }
         for j in 0..NJ {
             self.qdd_meas[j] = self.filters[j].update((self.qd_meas[j] - self.qd_prev[j]) / self.dt);
         }
         self.qd_prev = self.qd_meas;
     }
 
-    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after [`Measurement::tick`]).
+    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after
+    /// [`Measurement::tick`]). With zero-phase processing its qdd is a
+    /// placeholder until [`Measurement::finish`] ends the episode.
     pub fn record(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &[f64; NJ]) -> [[f64; NJ]; 4] {
+        if self.zero_phase {
+            self.recorded_ticks.push(self.episode_qd.len().saturating_sub(1));
+        }
         let mut vals = if self.differentiated { [*q, self.qd_meas, self.qdd_meas, *u] } else { [*q, *qd, *qdd, *u] };
         for (k, v) in vals.iter_mut().enumerate() {
             // measured velocities and accelerations already carry their noise
@@ -189,11 +267,57 @@ impl Measurement {
         }
         vals
     }
+
+    /// The end of an episode whose recorded rows are the last ones of `ds`:
+    /// with zero-phase processing, their accelerations from the whole episode's
+    /// measured velocity; otherwise nothing to do.
+    pub fn finish(&mut self, ds: &mut crate::data::Dataset) {
+        if !self.zero_phase || self.recorded_ticks.is_empty() {
+            return;
+        }
+        let pad = (PAD_S / self.dt).round() as usize;
+        let first = ds.len() - self.recorded_ticks.len();
+        for j in 0..NJ {
+            let v: Vec<f64> = self.episode_qd.iter().map(|r| r[j]).collect();
+            let a = zero_phase_derivative(&v, self.dt, &self.filters[j], pad);
+            for (r, &t) in self.recorded_ticks.iter().enumerate() {
+                ds.inputs[(first + r) * crate::data::NIN + 2 * NJ + j] = a[t];
+            }
+        }
+        self.recorded_ticks.clear();
+        self.episode_qd.clear();
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zero_phase_differentiation_has_no_lag() {
+        // the derivative of a 2 Hz sine: the causal filter lags it, the zero-phase one does not
+        let (fs, freq) = (1000.0, 2.0);
+        let w = std::f64::consts::TAU * freq;
+        let v: Vec<f64> = (0..3000).map(|k| (w * k as f64 / fs).sin()).collect();
+        let f = Butterworth2::new(20.0, fs);
+        let a = zero_phase_derivative(&v, 1.0 / fs, &f, 100);
+        let (gain, _) = f.response(freq, fs);
+        let mut max_err: f64 = 0.0;
+        let mut causal = f;
+        causal.reset(w);
+        let mut max_causal: f64 = 0.0;
+        for k in 1..v.len() {
+            let want = w * (w * k as f64 / fs).cos();
+            let c = causal.update((v[k] - v[k - 1]) * fs);
+            if k > 200 && k < 2800 {
+                max_err = max_err.max((a[k] - gain * gain * want).abs());
+                max_causal = max_causal.max((c - want).abs());
+            }
+        }
+        assert!(max_err < 2e-3 * w, "zero-phase error {max_err}");
+        // 11 ms of lag at 2 Hz is ~0.14 rad of phase: an error of ~14 % of the amplitude
+        assert!(max_causal > 0.1 * w, "causal error {max_causal}");
+    }
 
     #[test]
     fn the_filter_has_the_butterworth_response() {

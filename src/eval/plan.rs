@@ -133,6 +133,8 @@ pub struct RunPlan<'a> {
     pub plant: PlantConfig,
     /// The plant of the closed loop: `plant` with `[evaluation.drift]` applied.
     pub loop_plant: PlantConfig,
+    /// `[nominal.error]`, drawn anew for every seed into both plants.
+    pub nominal_error: &'a crate::sim::nominal::NominalErrorSection,
     pub data: &'a DataSection,
     /// The evaluation suite (at least one reference, names unique).
     pub references: Vec<ReferenceSection>,

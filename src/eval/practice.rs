@@ -99,6 +99,7 @@ pub fn measure_rollout(d: &DataSection, ro: &crate::control::Rollout, seed: u64,
             out.push(&v[0], &v[1], &v[2], &v[3], episode);
         }
     }
+    m.finish(&mut out);
     out
 }
 

@@ -144,14 +144,22 @@ pub fn run_seed(
 ) -> anyhow::Result<SeedOutcome> {
     let keep_traces = cx.keep_traces;
     let mut timing = BTreeMap::new();
-    let mut plant = Plant::new(cx.arm, cx.plan.plant.clone())?;
+    let error = cx.plan.nominal_error.draw(cx.arm, cx.seed);
+    let mut cfg = cx.plan.plant.clone();
+    cfg.nominal_error = error.clone();
+    let mut plant = Plant::new(cx.arm, cfg)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
     let fits = fit_phase(cx, &d, &mut timing)?;
     let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &mut timing)).transpose()?;
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
-    let mut loop_plant =
-        if cx.plan.evaluation.drift.enabled { Plant::new(cx.arm, cx.plan.loop_plant.clone())? } else { plant };
+    let mut loop_plant = if cx.plan.evaluation.drift.enabled {
+        let mut cfg = cx.plan.loop_plant.clone();
+        cfg.nominal_error = error.clone();
+        Plant::new(cx.arm, cfg)?
+    } else {
+        plant
+    };
     let along = loops::along_references(&mut loop_plant, references, &d, &base, &fits)?;
     let closed = loops::closed_loops(cx, &mut loop_plant, references, &base, &fits, &mut timing)?;
     let scores = loops::scores(&closed, &fits)?;
@@ -188,6 +196,7 @@ pub fn run_seed(
         "coverage": along.coverage,
         "practice": practice.value,
         "identified": {"rigid_body_friction": serde_json::to_value(&base.friction)?},
+        "nominal_error": error,
     });
     let traces = keep_traces.then(|| Traces {
         offline: std::iter::once(fits.trace).chain(sarcos_trace).collect(),

@@ -134,6 +134,8 @@ pub struct MjcfOptions {
     /// A point mass (kg) at an offset (m, in the tool frame) from the tool
     /// point, rigidly attached to the last link; None for no payload.
     pub payload: Option<(f64, [f64; 3])>,
+    /// Point masses rigidly on links (bodies the nominal description lacks).
+    pub extra_bodies: Vec<crate::sim::nominal::UnmodelledBody>,
 }
 
 fn invalid(path: &Path, what: &'static str, name: &str, msg: String) -> RobotError {
@@ -435,6 +437,15 @@ impl SerialArm {
                 opt.armature[i]
             );
             write_geoms(&mut s, &l.visuals, depth + 2);
+            for (k, b) in opt.extra_bodies.iter().enumerate().filter(|(_, b)| b.link == i) {
+                let tiny = 1e-6 * b.mass.max(1e-9);
+                let _ = writeln!(
+                    s,
+                    "{ind}  <body name=\"unmodelled_{k}\" pos=\"{}\"><inertial pos=\"0 0 0\" mass=\"{:?}\" diaginertia=\"{tiny:?} {tiny:?} {tiny:?}\"/></body>",
+                    f(&b.at),
+                    b.mass
+                );
+            }
             if i == NJ - 1 {
                 let _ = writeln!(
                     s,

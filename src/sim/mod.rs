@@ -7,5 +7,6 @@
 pub mod arm;
 pub mod effects;
 pub mod mujoco;
+pub mod nominal;
 pub mod plant;
 pub mod settings;

@@ -63,11 +63,17 @@ pub struct NominalSection {
     pub mass_scale: PerJoint,
     /// Scale of the armature in the nominal model (1 = exact).
     pub armature_scale: f64,
+    /// `[nominal.error]`: per-seed parameter errors and unmodelled bodies.
+    pub error: crate::sim::nominal::NominalErrorSection,
 }
 
 impl Default for NominalSection {
     fn default() -> Self {
-        NominalSection { mass_scale: PerJoint::all(1.0), armature_scale: 1.0 }
+        NominalSection {
+            mass_scale: PerJoint::all(1.0),
+            armature_scale: 1.0,
+            error: crate::sim::nominal::NominalErrorSection::default(),
+        }
     }
 }
 
@@ -123,7 +129,8 @@ impl NominalSection {
     /// Range checks, keys under `nominal.`.
     pub fn check(&self) -> Checked {
         joints("nominal.mass_scale", &self.mass_scale, 0.01, 10.0)?;
-        range("nominal.armature_scale", self.armature_scale, 0.0, 10.0)
+        range("nominal.armature_scale", self.armature_scale, 0.0, 10.0)?;
+        self.error.check()
     }
 }
 
@@ -144,6 +151,10 @@ pub struct PlantConfig {
     /// Point mass (kg) at an offset (m, tool frame) from the tool point, in
     /// the true plant only (the nominal model does not know it).
     pub payload: Option<(f64, [f64; 3])>,
+    /// One seed's `[nominal.error]` draw (None: the nominal model is the
+    /// URDF times the `[nominal]` scales). Its unmodelled bodies are in the
+    /// true plant, its parameter errors in the nominal model.
+    pub nominal_error: Option<crate::sim::nominal::NominalError>,
 }
 
 impl PlantConfig {
@@ -164,6 +175,7 @@ impl PlantConfig {
             nominal_armature_scale: nominal.armature_scale,
             joint_limits: true,
             payload: None,
+            nominal_error: None,
         }
     }
 }
@@ -174,6 +186,9 @@ const DIVERGE_VELOCITY_FACTOR: f64 = 20.0;
 /// The simulated arm.
 pub struct Plant {
     arm: SerialArm,
+    /// The description the nominal model is built from (errors and `[nominal]` scales applied).
+    nominal_arm: SerialArm,
+    nominal_armature: [f64; NJ],
     cfg: PlantConfig,
     data: Data,
     /// Data of the true model for `true_inverse` (the oracle's `mj_inverse`).
@@ -206,14 +221,25 @@ impl Plant {
             mass_scale: [1.0; NJ],
             joint_limits: cfg.joint_limits,
             payload: cfg.payload,
+            extra_bodies: cfg.nominal_error.as_ref().map(|e| e.unmodelled.clone()).unwrap_or_default(),
         });
-        let nominal_xml = arm.to_mjcf(&MjcfOptions {
+        let (mut described, armature) = match &cfg.nominal_error {
+            Some(e) => (e.apply(arm), e.apply_armature(&cfg.armature)),
+            None => (arm.clone(), cfg.armature),
+        };
+        for (l, k) in described.links.iter_mut().zip(cfg.nominal_mass_scale) {
+            l.mass *= k;
+            l.inertia.iter_mut().for_each(|v| *v *= k);
+        }
+        let nominal_armature = armature.map(|a| a * cfg.nominal_armature_scale);
+        let nominal_xml = described.to_mjcf(&MjcfOptions {
             timestep: cfg.timestep,
             gravity: cfg.gravity,
-            armature: cfg.armature.map(|a| a * cfg.nominal_armature_scale),
-            mass_scale: cfg.nominal_mass_scale,
+            armature: nominal_armature,
+            mass_scale: [1.0; NJ],
             joint_limits: cfg.joint_limits,
             payload: None,
+            extra_bodies: Vec::new(),
         });
         let model = Arc::new(Model::from_xml_str(&true_xml)?);
         let nominal = Arc::new(Model::from_xml_str(&nominal_xml)?);
@@ -238,6 +264,8 @@ impl Plant {
         let vel_bound = arm.velocity_limit().map(|v| v * DIVERGE_VELOCITY_FACTOR);
         let mut p = Plant {
             arm: arm.clone(),
+            nominal_arm: described,
+            nominal_armature,
             cfg,
             data,
             true_data,
@@ -263,6 +291,10 @@ impl Plant {
 
     pub fn arm(&self) -> &SerialArm {
         &self.arm
+    }
+    /// The nominal description: links with the parameters the nominal model uses, and its armature.
+    pub fn nominal_description(&self) -> (&SerialArm, &[f64; NJ]) {
+        (&self.nominal_arm, &self.nominal_armature)
     }
     pub fn config(&self) -> &PlantConfig {
         &self.cfg
