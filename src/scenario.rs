@@ -173,6 +173,12 @@ impl Scenario {
         for c in checks {
             c.map_err(|e| self.located(e))?;
         }
+        if !matches!(f.models.residual_base.as_str(), "nominal" | "identified") {
+            return Err(self.invalid(
+                "models.residual_base",
+                format!("expected nominal or identified, got '{}'", f.models.residual_base),
+            ));
+        }
         let learned = crate::eval::scores::learned_of(&f.models.fit, f.models.residual);
         let controllers = crate::eval::scores::controller_names(&f.controller.baselines, &learned);
         let models: Vec<String> = learned.iter().map(|l| l.name()).collect();

@@ -31,11 +31,12 @@ fn report(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
 }
 
-const CONTROLLERS: [&str; 9] = [
+const CONTROLLERS: [&str; 10] = [
     "pd",
     "gravity",
     "rigid_body",
     "rigid_body_friction",
+    "rigid_body_identified",
     "linear",
     "tucker",
     "linear_residual",
@@ -219,10 +220,12 @@ fn the_default_suite_runs_end_to_end() {
     // figure8.toml's own suite, models and thresholds, on less data and with 2 epochs per fit
     let d = tempdir();
     let p = variant_of(&figure8(), d.path(), "suite.toml", &|t| {
-        t.replace("rows = 12000 ", "rows = 3000 ")
-            .replace("episode_s = 10.0 ", "episode_s = 5.0 ")
+        let v = t
+            .replace("rows = 16000 ", "rows = 3000 ")
             .replace("max_epochs = 60 ", "max_epochs = 2 ")
-            .replace("seeds = 5 ", "seeds = 1 ")
+            .replace("seeds = 5 ", "seeds = 1 ");
+        assert!(v.contains("rows = 3000 ") && v.contains("seeds = 1 "), "figure8.toml changed its keys");
+        v
     });
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();
     let shipped = scenario();
@@ -257,7 +260,9 @@ fn the_default_suite_runs_end_to_end() {
         // learned models trained: the oracle is the bound, the identified friction helps the
         // rigid body, the rigid body helps PD
         assert!(rmse(rf, "oracle") < rmse(rf, "rigid_body_friction"), "{rf}");
+        assert!(rmse(rf, "oracle") < rmse(rf, "rigid_body_identified"), "{rf}");
         assert!(rmse(rf, "rigid_body_friction") < rmse(rf, "rigid_body"), "{rf}");
+        assert!(rmse(rf, "rigid_body_identified") < rmse(rf, "rigid_body"), "{rf}");
         assert!(rmse(rf, "rigid_body") < rmse(rf, "pd") && rmse(rf, "gravity") < rmse(rf, "pd"), "{rf}");
     }
 }

@@ -3,7 +3,7 @@
 //! (differentiated) accelerations, payload; the oracle with all of them on.
 
 use harness::control::reference::{build, ReferenceSection};
-use harness::control::{run_closed_loop, tracking, Feedforward};
+use harness::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
 use harness::data::sensors::Butterworth2;
 use harness::sim::arm::NJ;
 use harness::sim::effects::{Friction, Nonlinearity};
@@ -105,6 +105,8 @@ fn the_payload_adds_m_g_r_at_the_shoulder() {
     let mut cfg = sc.plant_config(&arm);
     cfg.nonlinearity = Nonlinearity::none();
     cfg.payload = Some((m, offset));
+    // the description is the true arm here: the payload is the only difference
+    cfg.nominal_error = None;
     let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
     let q = Q0;
     let zero = [0.0; NJ];
@@ -144,8 +146,12 @@ fn differentiated_accelerations_carry_the_filters_lag() {
         .replace("speed_min = 0.4 ", "speed_min = 1.0 ")
         .replace("lissajous_fraction = 0.2 ", "lissajous_fraction = 0.0 ")
         .replace("\nq = 0.0002 ", "\nq = 0.0 ")
-        .replace("\nqd = 0.003 ", "\nqd = 0.0 ");
+        .replace("\nqd = 0.003 ", "\nqd = 0.0 ")
+        .replace("episode_s = 3.0 ", "episode_s = 10.0 ")
+        // the online estimate: its lag is what this test measures (zero phase: tests/fair_fight.rs)
+        .replace("filter = \"zero_phase\"", "filter = \"causal\"");
     assert!(sc_text.contains("acceleration = \"differentiated\""), "the shipped scenario differentiates");
+    assert!(sc_text.contains("episode_s = 10.0 ") && sc_text.contains("filter = \"causal\""), "10 s causal episodes");
     let p = d.path().join("sine.toml");
     std::fs::write(&p, sc_text).unwrap();
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();
@@ -257,8 +263,14 @@ fn the_oracle_tracks_with_every_effect_on() {
             let rf = ReferenceSection { kind: kind.into(), name: Some(kind.into()), ..Default::default() };
             let r = build(&rf, 1000.0, &mut p).unwrap();
             let (kp, kd) = (sc.file.controller.kp.0, sc.file.controller.kd.0);
-            let oracle = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::Oracle, 1, "oracle"), &r);
-            let rb = tracking(&run_closed_loop(&mut p, &r, &kp, &kd, &Feedforward::RigidBody, 1, "rb"), &r);
+            let oracle = tracking(
+                &run_closed_loop(&mut p, &r, &LoopSettings::exact(kp, kd, 1), &Feedforward::Oracle, "oracle"),
+                &r,
+            );
+            let rb = tracking(
+                &run_closed_loop(&mut p, &r, &LoopSettings::exact(kp, kd, 1), &Feedforward::RigidBody, "rb"),
+                &r,
+            );
             // whatever the friction, the exact inverse is an order of magnitude better than
             // the rigid body, which knows neither friction, actuator nor payload
             assert!(

@@ -31,7 +31,8 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
     // the best model-based baseline on the practised reference, as the main table has it
     let rbf = o.report["tracking_by_reference"]["figure8"]["rigid_body_friction"]["rmse_rad"].as_f64().unwrap();
     let rb = o.report["tracking_by_reference"]["figure8"]["rigid_body"]["rmse_rad"].as_f64().unwrap();
-    assert!((mb - rbf.min(rb)).abs() < 1e-12, "{mb} vs {rbf} / {rb}");
+    let rbi = o.report["tracking_by_reference"]["figure8"]["rigid_body_identified"]["rmse_rad"].as_f64().unwrap();
+    assert!((mb - rbf.min(rb).min(rbi)).abs() < 1e-12, "{mb} vs {rbf} / {rb} / {rbi}");
     for m in ["linear", "tucker", "linear_residual", "tucker_residual"] {
         let v = &p[m];
         let curve = v["curve"].as_array().unwrap_or_else(|| panic!("{m}: {v}"));
@@ -40,9 +41,13 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
         let first = o.report["tracking_by_reference"]["figure8"][m]["rmse_rad"].as_f64().unwrap();
         assert!((curve[0]["practised_rmse_rad"].as_f64().unwrap() - first).abs() < 1e-12, "{m}");
         assert_eq!(curve[0]["rows_added"], 0.0);
-        // each run adds one figure-eight, recorded every `decimation`-th tick like generated data
-        let rows =
-            o.report["references"]["figure8"]["samples"].as_u64().unwrap().div_ceil(sc.decimation() as u64) as f64;
+        // each run adds one figure-eight, recorded every `decimation`-th tick like generated
+        // data and aligned for the preview like them: the rows whose state at t + preview
+        // is past the run's end are dropped
+        let recorded = o.report["references"]["figure8"]["samples"].as_u64().unwrap().div_ceil(sc.decimation() as u64);
+        let ahead = o.report["identified"]["preview"]["preview_s"].as_f64().unwrap() * sc.file.data.record_rate_hz;
+        assert!(ahead > 0.5, "practice.toml previews by the identified delay: {ahead} rows");
+        let rows = (recorded - (ahead - 1e-9).ceil() as u64) as f64;
         assert_eq!(curve[1]["rows_added"], rows, "{m}");
         assert_eq!(curve[2]["rows_added"], 2.0 * rows, "{m}");
         assert!(curve[1]["refit_s"].as_f64().unwrap() > 0.0);

@@ -22,7 +22,10 @@ fn a_second_different_arm_loads_and_simulates() {
     assert_eq!(a.joints[0].name, "a1");
     assert!((a.tool.rpy[2] - 1.57).abs() < 1e-12 && (a.tool.xyz[2] - 0.05).abs() < 1e-12);
     let sc = scenario();
-    let mut p = Plant::new(&a, sc.plant_config(&a)).expect("plant of alt7");
+    let mut cfg = sc.plant_config(&a);
+    // alt7's own description, without the shipped scenario's nominal error
+    cfg.nominal_error = None;
+    let mut p = Plant::new(&a, cfg).expect("plant of alt7");
     let q0 = [0.1, 0.5, -0.2, -0.8, 0.3, 0.4, 0.0];
     p.reset(&q0, &[0.0; NJ]);
     // gravity compensation by the nominal model holds it (friction and deadzone aside)

@@ -99,3 +99,24 @@ fn a_bad_value_is_named_by_its_key() {
     assert_eq!(key_at(t, t.find("\"q").unwrap()).as_deref(), Some("evaluation.references[0].x.a"));
     assert_eq!(key_at(t, 0), None, "a key, not a value");
 }
+
+#[test]
+fn the_fair_fight_settings_are_checked_by_key() {
+    let e = parse("[controller]\npreview_s = \"soon\"\n").unwrap_err();
+    assert!(e.contains("`controller.preview_s`") && e.contains("auto") && e.contains("line 2"), "{e}");
+    let e = parse("[controller]\npreview_s = 0.5\n").unwrap_err();
+    assert!(e.contains("`controller.preview_s`") && e.contains("got 0.5"), "{e}");
+    assert!(parse("[controller]\npreview_s = \"auto\"\n").unwrap().file.controller.preview_s.is_auto());
+    let e = parse("[data.sensors]\nfilter = \"acausal\"\n").unwrap_err();
+    assert!(e.contains("`data.sensors.filter`") && e.contains("zero_phase") && e.contains("line 2"), "{e}");
+    let e = parse("[models]\nresidual_base = \"oracle\"\n").unwrap_err();
+    assert!(e.contains("`models.residual_base`") && e.contains("identified") && e.contains("line 2"), "{e}");
+    let e = parse("[nominal.error]\nmass = 2.0\n").unwrap_err();
+    assert!(e.contains("`nominal.error.mass`") && e.contains("line 2"), "{e}");
+    let e = parse("[nominal.error]\nunmodelled_mass = [0, 0, -1, 0, 0, 0, 0]\n").unwrap_err();
+    assert!(e.contains("`nominal.error.unmodelled_mass`") && e.contains("joint 3"), "{e}");
+    let e = parse("[evaluation.sensors]\nqd = -1.0\n").unwrap_err();
+    assert!(e.contains("`evaluation.sensors.qd`") && e.contains("line 2"), "{e}");
+    let e = parse("[controller]\nbaselines = [\"rigid_body_identified\", \"rigid_body_guessed\"]\n").unwrap_err();
+    assert!(e.contains("`controller.baselines`") && e.contains("rigid_body_guessed"), "{e}");
+}

@@ -10,6 +10,7 @@ mod cli_generate;
 mod cli_models;
 mod cli_run;
 mod data_files;
+mod fair_fight;
 mod fuzz;
 mod identified;
 mod learn;

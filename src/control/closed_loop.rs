@@ -1,18 +1,23 @@
 //! PD + feedforward control of the simulated arm along a sampled reference.
 //!
-//! u = u_FF(q_d, qd_d, qdd_d) + Kp·(q_d − q) + Kd·(qd_d − qd), held for one
-//! control period. The feedforward is none (PD alone), nominal gravity
-//! compensation g(q), the nominal rigid-body model (alone or with identified
-//! friction/deadzone compensation), a fitted model (`predict_to`, no
-//! allocation), a fitted residual on top of the rigid-body model, or the
-//! oracle (the exact inverse of the true plant). The loop writes into buffers
-//! reserved up front.
+//! u_k = u_FF(q_d, qd_d, qdd_d at t_k + preview) + Kp·(q_d,k − q̃_k) + Kd·(qd_d,k − q̃d_k),
+//! held for one control period, where q̃, q̃d are the measured joint state
+//! (`[evaluation.sensors]` noise, the same draw for every controller). The
+//! feedforward is none (PD alone), nominal gravity compensation g(q̃), the
+//! nominal rigid-body model (alone or with identified friction
+//! compensation), the identified rigid body (`rigid_body_identified`), a
+//! fitted model (`predict_to`, no allocation), a fitted residual on top of a
+//! parametric base (nominal or identified), or the oracle (the exact inverse
+//! of the true plant, at t_k: it needs no preview). Every feedforward but the
+//! oracle and gravity reads the reference `preview` ticks ahead. The loop
+//! writes into buffers reserved up front.
 
 use std::time::Instant;
 
 use serde::Deserialize;
 
 use crate::control::baselines::FrictionCompensation;
+use crate::control::identified::IdentifiedModel;
 use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
 use crate::data::motion::Sampled;
@@ -34,8 +39,28 @@ pub struct ControllerSection {
     /// rigid_body, rigid_body_friction, oracle.
     pub baselines: Vec<String>,
     /// Smoothing velocity ε of the Coulomb term tanh(qd/ε) that
-    /// `rigid_body_friction` identifies (a user's choice, not the plant's), rad/s.
+    /// `rigid_body_friction` and `rigid_body_identified` identify (a user's
+    /// choice, not the plant's), rad/s.
     pub friction_smoothing_velocity: f64,
+    /// Ridge λ of `rigid_body_identified` towards the nominal description [-].
+    pub identification_ridge: f64,
+    /// How far ahead every feedforward reads the reference: seconds, or
+    /// "auto" (the command-to-response delay identified on the training rows).
+    pub preview_s: Preview,
+}
+
+/// `[controller] preview_s`: a number of seconds or "auto".
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Preview {
+    Seconds(f64),
+    Named(String),
+}
+
+impl Preview {
+    pub fn is_auto(&self) -> bool {
+        matches!(self, Preview::Named(s) if s == "auto")
+    }
 }
 
 impl Default for ControllerSection {
@@ -46,6 +71,8 @@ impl Default for ControllerSection {
             kd: PerJoint([6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]),
             baselines: BASELINES.iter().map(|s| s.to_string()).collect(),
             friction_smoothing_velocity: 0.02,
+            identification_ridge: 1e-4,
+            preview_s: Preview::Seconds(0.0),
         }
     }
 }
@@ -69,7 +96,38 @@ impl ControllerSection {
             }
         }
         range("controller.friction_smoothing_velocity", c.friction_smoothing_velocity, 1e-4, 10.0)?;
-        Ok(())
+        range("controller.identification_ridge", c.identification_ridge, 1e-12, 1.0)?;
+        match &c.preview_s {
+            Preview::Seconds(v) => range("controller.preview_s", *v, 0.0, MAX_PREVIEW_S),
+            Preview::Named(s) if s == "auto" => Ok(()),
+            Preview::Named(s) => Err(invalid(
+                "controller.preview_s",
+                format!("expected seconds (0 to {MAX_PREVIEW_S}) or \"auto\", got '{s}'"),
+            )),
+        }
+    }
+}
+
+/// The largest preview, s.
+pub const MAX_PREVIEW_S: f64 = 0.2;
+
+/// The parametric model a residual learner learns on top of.
+#[derive(Clone, Copy)]
+pub enum Base<'a> {
+    /// The nominal rigid-body model τ_RB.
+    Nominal,
+    /// The identified rigid body with friction (`rigid_body_identified`).
+    Identified(&'a IdentifiedModel),
+}
+
+impl Base<'_> {
+    /// The base torque for (q, qd, qdd).
+    #[inline]
+    pub fn torque(&self, plant: &mut Plant, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
+        match self {
+            Base::Nominal => plant.rigid_body_inverse(q, qd, qdd, tau),
+            Base::Identified(m) => m.torque(q, qd, qdd, tau),
+        }
     }
 }
 
@@ -77,25 +135,110 @@ impl ControllerSection {
 pub enum Feedforward<'a> {
     /// PD alone.
     None,
-    /// Nominal gravity compensation g(q) at the measured position.
+    /// Nominal gravity compensation g(q̃) at the measured position.
     Gravity,
     /// Nominal rigid-body inverse dynamics of the desired movement.
     RigidBody,
-    /// Nominal rigid body plus identified friction and deadzone compensation.
+    /// Nominal rigid body plus identified friction compensation.
     RigidBodyFriction(&'a FrictionCompensation),
+    /// Identified inertial parameters, armature and friction.
+    RigidBodyIdentified(&'a IdentifiedModel),
     /// The exact inverse of the true plant (the lower bound).
     Oracle,
     /// A learned model of the whole command.
     Model(&'a FittedModel),
-    /// Semi-parametric: nominal rigid body plus a learned model of the rest.
-    Residual(&'a FittedModel),
+    /// Semi-parametric: a parametric base plus a learned model of the rest.
+    Residual(&'a FittedModel, Base<'a>),
+}
+
+impl Feedforward<'_> {
+    /// The feedforward at tick `k` of `r`: the reference read `preview` ticks
+    /// ahead (the oracle at `k`), gravity at the measured position `q_meas`.
+    /// `x` and `res` are scratch.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn at(
+        &self,
+        plant: &mut Plant,
+        r: &Sampled,
+        k: usize,
+        preview: usize,
+        q_meas: &[f64; NJ],
+        x: &mut [f64; 3 * NJ],
+        res: &mut [f64; NJ],
+        uff: &mut [f64; NJ],
+    ) {
+        let kp = (k + preview).min(r.len() - 1);
+        let (qr, qdr, qddr) = (&r.q[kp], &r.qd[kp], &r.qdd[kp]);
+        let input = |x: &mut [f64; 3 * NJ]| {
+            x[..NJ].copy_from_slice(qr);
+            x[NJ..2 * NJ].copy_from_slice(qdr);
+            x[2 * NJ..].copy_from_slice(qddr);
+        };
+        match self {
+            Feedforward::None => *uff = [0.0; NJ],
+            Feedforward::Gravity => plant.rigid_body_inverse(q_meas, &[0.0; NJ], &[0.0; NJ], uff),
+            Feedforward::RigidBody => plant.rigid_body_inverse(qr, qdr, qddr, uff),
+            Feedforward::RigidBodyFriction(fc) => {
+                plant.rigid_body_inverse(qr, qdr, qddr, uff);
+                fc.add_to(qdr, uff);
+            }
+            Feedforward::RigidBodyIdentified(m) => m.torque(qr, qdr, qddr, uff),
+            Feedforward::Oracle => {
+                let k0 = k.saturating_sub(1);
+                crate::control::oracle::command(
+                    plant,
+                    (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
+                    (&r.q[k], &r.qd[k], &r.qdd[k]),
+                    r.dt,
+                    uff,
+                );
+            }
+            Feedforward::Model(m) => {
+                input(x);
+                m.predict_to(x, uff);
+            }
+            Feedforward::Residual(m, base) => {
+                input(x);
+                m.predict_to(x, res);
+                base.torque(plant, qr, qdr, qddr, uff);
+                for j in 0..NJ {
+                    uff[j] += res[j];
+                }
+            }
+        }
+    }
 }
 
 /// The baseline controllers (no learned model), in the order reports list them.
-pub const BASELINES: [&str; 5] = ["pd", "gravity", "rigid_body", "rigid_body_friction", "oracle"];
+pub const BASELINES: [&str; 6] =
+    ["pd", "gravity", "rigid_body", "rigid_body_friction", "rigid_body_identified", "oracle"];
 
 /// Model-based baselines: the best of them is what a learned model must beat.
-pub const MODEL_BASED: [&str; 2] = ["rigid_body", "rigid_body_friction"];
+pub const MODEL_BASED: [&str; 3] = ["rigid_body", "rigid_body_friction", "rigid_body_identified"];
+
+/// What every controller's loop shares: the PD gains, plant steps per
+/// control tick, the preview of the feedforward and the feedback's sensors.
+#[derive(Clone, Debug)]
+pub struct LoopSettings {
+    pub kp: [f64; NJ],
+    pub kd: [f64; NJ],
+    pub substeps: usize,
+    /// Feedforward preview, control ticks.
+    pub preview: usize,
+    /// Noise std of the measured position (rad) and velocity (rad/s) the feedback uses.
+    pub noise_q: f64,
+    pub noise_qd: f64,
+    /// Seed of the feedback noise: the same sequence for every controller and reference.
+    pub noise_seed: u64,
+}
+
+impl LoopSettings {
+    /// Exact feedback, no preview.
+    pub fn exact(kp: [f64; NJ], kd: [f64; NJ], substeps: usize) -> LoopSettings {
+        LoopSettings { kp, kd, substeps, preview: 0, noise_q: 0.0, noise_qd: 0.0, noise_seed: 0 }
+    }
+}
 
 /// Everything one closed-loop run produced, one entry per control tick.
 #[derive(Clone, Debug, Default)]
@@ -136,15 +279,10 @@ impl Rollout {
 
 /// Runs the closed loop along `r` from its first sample; `substeps` simulation
 /// steps per control tick.
-pub fn run_closed_loop(
-    plant: &mut Plant,
-    r: &Sampled,
-    kp: &[f64; NJ],
-    kd: &[f64; NJ],
-    ff: &Feedforward,
-    substeps: usize,
-    name: &str,
-) -> Rollout {
+pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &Feedforward, name: &str) -> Rollout {
+    use rand::SeedableRng as _;
+    use rand_distr::Distribution as _;
+    let (kp, kd, substeps) = (&ls.kp, &ls.kd, ls.substeps);
     let n = r.len();
     let mut out = Rollout {
         controller: name.to_string(),
@@ -166,48 +304,26 @@ pub fn run_closed_loop(
     let mut uff = [0.0; NJ];
     let mut res = [0.0; NJ];
     let mut x = [0.0; 3 * NJ];
+    // the feedback's sensors: one stream per seed, the same for every controller
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ls.noise_seed ^ 0x6665_6564_6261_636b);
+    let nq = rand_distr::Normal::new(0.0, ls.noise_q).expect("checked std");
+    let nqd = rand_distr::Normal::new(0.0, ls.noise_qd).expect("checked std");
+    let noisy = ls.noise_q > 0.0 || ls.noise_qd > 0.0;
     for k in 0..n {
         let q = plant.q();
         let qd = plant.qd();
-        let (qr, qdr, qddr) = (&r.q[k], &r.qd[k], &r.qdd[k]);
-        let t0 = Instant::now();
-        match ff {
-            Feedforward::None => uff = [0.0; NJ],
-            Feedforward::Gravity => plant.rigid_body_inverse(&q, &[0.0; NJ], &[0.0; NJ], &mut uff),
-            Feedforward::RigidBody => plant.rigid_body_inverse(qr, qdr, qddr, &mut uff),
-            Feedforward::RigidBodyFriction(fc) => {
-                plant.rigid_body_inverse(qr, qdr, qddr, &mut uff);
-                fc.add_to(qdr, &mut uff);
-            }
-            Feedforward::Oracle => {
-                let k0 = k.saturating_sub(1);
-                crate::control::oracle::command(
-                    plant,
-                    (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
-                    (qr, qdr, qddr),
-                    r.dt,
-                    &mut uff,
-                );
-            }
-            Feedforward::Model(m) => {
-                x[..NJ].copy_from_slice(qr);
-                x[NJ..2 * NJ].copy_from_slice(qdr);
-                x[2 * NJ..].copy_from_slice(qddr);
-                m.predict_to(&x, &mut uff);
-            }
-            Feedforward::Residual(m) => {
-                x[..NJ].copy_from_slice(qr);
-                x[NJ..2 * NJ].copy_from_slice(qdr);
-                x[2 * NJ..].copy_from_slice(qddr);
-                m.predict_to(&x, &mut res);
-                plant.rigid_body_inverse(qr, qdr, qddr, &mut uff);
-                for j in 0..NJ {
-                    uff[j] += res[j];
-                }
+        let (mut qm, mut qdm) = (q, qd);
+        if noisy {
+            for j in 0..NJ {
+                qm[j] += nq.sample(&mut rng);
+                qdm[j] += nqd.sample(&mut rng);
             }
         }
+        let (qr, qdr) = (&r.q[k], &r.qd[k]);
+        let t0 = Instant::now();
+        ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut uff);
         out.feedforward_seconds += t0.elapsed().as_secs_f64();
-        let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - q[j]) + kd[j] * (qdr[j] - qd[j]));
+        let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
         let (p, _) = plant.ee_pose();
         let mut lp = [([0.0; 3], [0.0; 4]); NJ];

@@ -197,9 +197,15 @@ pub struct IdentifiedModel {
     #[serde(skip)]
     kin: Kinematics,
     /// Inertial parameters per link (see the module docs).
+    #[serde(skip)]
     pub links: Vec<[f64; NPL]>,
     /// The nominal description's, for comparison.
+    #[serde(skip)]
     pub nominal_links: Vec<[f64; NPL]>,
+    /// Identified mass per link, kg (the first of each link's parameters).
+    pub mass: [f64; NJ],
+    /// The nominal description's mass per link, kg.
+    pub nominal_mass: [f64; NJ],
     /// Armature per joint, kg m².
     pub armature: [f64; NJ],
     /// Viscous coefficient b, N m s/rad.
@@ -295,6 +301,8 @@ impl IdentifiedModel {
             kin,
             links: theta[..NPHI].chunks(NPL).map(|c| c.try_into().expect("10")).collect(),
             nominal_links: phi0.chunks(NPL).map(|c| c.try_into().expect("10")).collect(),
+            mass: std::array::from_fn(|i| theta[i * NPL]),
+            nominal_mass: std::array::from_fn(|i| phi0[i * NPL]),
             armature: std::array::from_fn(|j| theta[NPHI + j]),
             viscous: std::array::from_fn(|j| theta[NPHI + NJ + 3 * j]),
             coulomb: std::array::from_fn(|j| theta[NPHI + NJ + 3 * j + 1]),
@@ -343,4 +351,50 @@ impl IdentifiedModel {
 pub fn state(ds: &Dataset, i: usize) -> ([f64; NJ], [f64; NJ], [f64; NJ]) {
     let x = ds.input(i);
     (std::array::from_fn(|j| x[j]), std::array::from_fn(|j| x[NJ + j]), std::array::from_fn(|j| x[2 * NJ + j]))
+}
+
+/// The command-to-response delay identified on training rows: the preview
+/// whose realigned rows the identified model explains best.
+#[derive(Clone, Debug, Serialize)]
+pub struct DelayFit {
+    /// The identified delay, s.
+    pub delay_s: f64,
+    /// (candidate s, training-row nMSE % of the identified model), the curve it was picked from.
+    pub curve: Vec<(f64, f64)>,
+    /// Rows each candidate's fit used.
+    pub rows: usize,
+}
+
+/// Candidates of the delay search: 0 to 40 ms in 2 ms steps.
+pub const DELAY_CANDIDATES_MS: std::ops::RangeInclusive<u32> = 0..=20;
+
+/// Picks the delay (see [`DelayFit`]) on the training episodes `train` of `ds`
+/// (rows every `dt` s), fitting `rigid_body_identified` on at most
+/// `max_rows` of each realignment.
+#[allow(clippy::too_many_arguments)]
+pub fn identify_delay(
+    nominal: &SerialArm,
+    armature: &[f64; NJ],
+    gravity: [f64; 3],
+    ds: &Dataset,
+    train: &[usize],
+    dt: f64,
+    smoothing_velocity: f64,
+    ridge: f64,
+    max_rows: usize,
+) -> Result<DelayFit, IdentifiedError> {
+    let sub = ds.subset(train);
+    let mut curve = Vec::new();
+    let mut rows = 0;
+    for c in DELAY_CANDIDATES_MS {
+        let s = 2e-3 * c as f64;
+        let aligned = crate::data::align(&sub, s, dt);
+        let stride = aligned.len().div_ceil(max_rows.max(1)).max(1);
+        let idx: Vec<usize> = (0..aligned.len()).step_by(stride).collect();
+        rows = idx.len();
+        let m = IdentifiedModel::identify(nominal, armature, gravity, &aligned, &idx, smoothing_velocity, ridge)?;
+        curve.push((s, m.train_nmse));
+    }
+    let best = curve.iter().copied().fold((0.0, f64::INFINITY), |b, c| if c.1 < b.1 { c } else { b });
+    Ok(DelayFit { delay_s: best.0, curve, rows })
 }

@@ -410,3 +410,30 @@ pub fn rng_for(seed: u64, stream: u64) -> rand_chacha::ChaCha8Rng {
     r.set_stream(stream);
     r
 }
+
+/// The rows of `ds` realigned for a feedforward that reads the reference
+/// `shift_s` ahead: row i keeps its command u(t_i) and takes the state
+/// (q, qd, qdd) at t_i + shift_s, linearly interpolated between the episode's
+/// rows (every `dt` s). Rows whose shifted time falls after their episode's
+/// last row are dropped; episode numbers stay. `shift_s = 0` is a copy.
+pub fn align(ds: &Dataset, shift_s: f64, dt: f64) -> Dataset {
+    if shift_s <= 0.0 {
+        return ds.clone();
+    }
+    let whole = (shift_s / dt).floor() as usize;
+    let frac = shift_s / dt - whole as f64;
+    let mut out = Dataset::with_capacity(ds.len());
+    let n = ds.len();
+    for i in 0..n {
+        let (a, b) = (i + whole, i + whole + usize::from(frac > 1e-9));
+        if b >= n || ds.episode[b] != ds.episode[i] {
+            continue;
+        }
+        let (xa, xb) = (ds.input(a), ds.input(b));
+        let x: [f64; NIN] = std::array::from_fn(|c| xa[c] + frac * (xb[c] - xa[c]));
+        out.inputs.extend_from_slice(&x);
+        out.targets.extend_from_slice(ds.target(i));
+        out.episode.push(ds.episode[i]);
+    }
+    out
+}

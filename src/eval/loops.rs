@@ -9,13 +9,12 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use crate::control::{run_closed_loop, tracking, Feedforward, Rollout, Tracking};
+use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Rollout, Tracking};
 use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
 use crate::data::{NIN, NJ};
 use crate::eval::coverage::{coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
-use crate::eval::run::RunPlan;
 use crate::eval::scores::{improvements, nmse_json, pool};
 use crate::eval::seed::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::sim::plant::Plant;
@@ -45,12 +44,15 @@ pub struct Along {
 }
 
 pub fn along_references(
+    cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
     d: &SeedData,
     base: &Baselines,
     fits: &Fits,
 ) -> anyhow::Result<Along> {
+    let preview = loop_settings(cx, d).preview;
+    let controllers = controllers(cx, base, fits);
     let cloud = TrainingCloud::new(&d.ds, d.train());
     // every other held-out row; their distances are the same for every reference
     let held: Vec<[f64; NIN]> =
@@ -61,47 +63,36 @@ pub fn along_references(
     for (name, r) in references {
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
         cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
-        along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, base, fits)));
+        along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, &controllers, preview)));
     }
     Ok(Along { coverage: cov, feedforward: along })
 }
 
-/// Every feedforward along one reference against the oracle's command.
-fn feedforward_accuracy(plant: &mut Plant, r: &Sampled, base: &Baselines, fits: &Fits) -> Map<String, Value> {
+/// Every feedforward but PD's, gravity's and the oracle's along one
+/// reference (with the loop's preview), against the oracle's command: what
+/// each would command on a robot that tracked the reference exactly.
+fn feedforward_accuracy(
+    plant: &mut Plant,
+    r: &Sampled,
+    controllers: &[(String, Feedforward)],
+    preview: usize,
+) -> Map<String, Value> {
     let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
-    let mut rb_ff = Vec::with_capacity(r.len() * NJ);
-    let mut rbf_ff = Vec::with_capacity(r.len() * NJ);
-    let mut u = [0.0; NJ];
+    let (mut u, mut x, mut res) = ([0.0; NJ], [0.0; NIN], [0.0; NJ]);
     for k in 0..r.len() {
-        let k0 = k.saturating_sub(1);
-        crate::control::oracle::command(
-            plant,
-            (&r.q[k0], &r.qd[k0], &r.qdd[k0]),
-            (&r.q[k], &r.qd[k], &r.qdd[k]),
-            r.dt,
-            &mut u,
-        );
+        Feedforward::Oracle.at(plant, r, k, 0, &r.q[k], &mut x, &mut res, &mut u);
         oracle_ff.extend_from_slice(&u);
-        // the nominal model is the same with and without drift
-        plant.rigid_body_inverse(&r.q[k], &r.qd[k], &r.qdd[k], &mut u);
-        rb_ff.extend_from_slice(&u);
-        base.friction.add_to(&r.qd[k], &mut u);
-        rbf_ff.extend_from_slice(&u);
     }
     let ovar = variance_per_joint(&oracle_ff);
     let mut a = Map::new();
-    a.insert("rigid_body".into(), nmse_json(&rb_ff, &oracle_ff, &ovar));
-    a.insert("rigid_body_friction".into(), nmse_json(&rbf_ff, &oracle_ff, &ovar));
-    let inputs = reference_inputs(r, 1);
-    for ((name, m), l) in fits.models.iter().zip(&fits.list) {
+    for (name, ff) in controllers {
+        if matches!(ff, Feedforward::None | Feedforward::Gravity | Feedforward::Oracle) {
+            continue;
+        }
+        // the nominal model is the same with and without drift
         let mut pred = Vec::with_capacity(oracle_ff.len());
-        for (k, x) in inputs.iter().enumerate() {
-            m.predict_to(x, &mut u);
-            if l.residual {
-                for j in 0..NJ {
-                    u[j] += rb_ff[k * NJ + j];
-                }
-            }
+        for k in 0..r.len() {
+            ff.at(plant, r, k, preview, &r.q[k], &mut x, &mut res, &mut u);
             pred.extend_from_slice(&u);
         }
         a.insert(name.clone(), nmse_json(&pred, &oracle_ff, &ovar));
@@ -136,12 +127,13 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
             "pd" => Feedforward::None,
             "gravity" => Feedforward::Gravity,
             "rigid_body" => Feedforward::RigidBody,
+            "rigid_body_identified" => Feedforward::RigidBodyIdentified(&base.identified),
             _ => Feedforward::RigidBodyFriction(&base.friction),
         };
         v.push((b.to_string(), ff));
     }
     for ((name, m), l) in fits.models.iter().zip(&fits.list) {
-        v.push((name.clone(), if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) }));
+        v.push((name.clone(), if l.residual { Feedforward::Residual(m, base.base()) } else { Feedforward::Model(m) }));
     }
     if baselines.iter().any(|x| x == "oracle") {
         v.push(("oracle".into(), Feedforward::Oracle));
@@ -149,21 +141,34 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
     v
 }
 
-/// The evaluation's PD gains and plant steps per control tick, the same for every controller.
-fn loop_of<'p>(plan: &RunPlan, plant: &'p mut Plant) -> Loop<'p> {
-    let c = plan.controller;
-    Loop { plant, kp: c.kp.0, kd: c.kd.0, substeps: steps_per_period(c.control_rate_hz, plan.plant.timestep) }
+/// The evaluation's loop, the same for every controller: PD gains, plant
+/// steps per control tick, the preview (the seed's, in control ticks) and the
+/// feedback's sensors (`[evaluation.sensors]`, else the data's noise; seeded by the seed).
+fn loop_settings(cx: &SeedContext, d: &SeedData) -> LoopSettings {
+    let (plan, c) = (cx.plan, cx.plan.controller);
+    let s = &plan.evaluation.sensors;
+    LoopSettings {
+        kp: c.kp.0,
+        kd: c.kd.0,
+        substeps: steps_per_period(c.control_rate_hz, plan.plant.timestep),
+        preview: (d.preview_s * c.control_rate_hz).round() as usize,
+        noise_q: s.q.unwrap_or(plan.data.noise.q),
+        noise_qd: s.qd.unwrap_or(plan.data.noise.qd),
+        noise_seed: cx.seed,
+    }
 }
 
+#[allow(clippy::too_many_arguments)]
 pub fn closed_loops(
     cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
+    d: &SeedData,
     base: &Baselines,
     fits: &Fits,
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<ClosedLoops> {
-    let lp = loop_of(cx.plan, plant);
+    let lp = Loop { plant, settings: loop_settings(cx, d) };
     let controllers = controllers(cx, base, fits);
     let mut out = ClosedLoops {
         by_reference: Map::new(),
@@ -176,7 +181,7 @@ pub fn closed_loops(
         let mut track = Map::new();
         for (name, ff) in &controllers {
             let t = Instant::now();
-            let ro: Rollout = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, ff, lp.substeps, name);
+            let ro: Rollout = run_closed_loop(lp.plant, r, &lp.settings, ff, name);
             *timing.entry(format!("rollout.{name}")).or_insert(0.0) += t.elapsed().as_secs_f64();
             let entry = out.per_controller.entry(name.clone()).or_default();
             let v = match &ro.diverged {
@@ -247,11 +252,13 @@ pub struct Practice {
 
 /// Refits every learned model on the robot's own runs and tracks again
 /// (`[practice]`); `on_trace` receives every practice run's end-effector path.
+#[allow(clippy::too_many_arguments)]
 pub fn practice_phase(
     cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
     d: &SeedData,
+    base: &Baselines,
     fits: &Fits,
     closed: &ClosedLoops,
     on_trace: &mut dyn FnMut(PracticeTrace),
@@ -286,8 +293,16 @@ pub fn practice_phase(
         })
         .collect();
     cx.stage(&format!("practice: {} run(s) per learned controller", plan.practice.runs));
-    let mut lp = loop_of(plan, plant);
-    let training = Training { data: plan.data, plain: &d.ds, residual: &d.residual, train: d.train(), val: d.val() };
+    let mut lp = Loop { plant, settings: loop_settings(cx, d) };
+    let training = Training {
+        data: plan.data,
+        plain: &d.ds,
+        residual: &base.residual,
+        base: base.base(),
+        preview_s: d.preview_s,
+        train: d.train(),
+        val: d.val(),
+    };
     let value = practice::practise(
         &plan.practice,
         &training,

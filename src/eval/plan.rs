@@ -30,6 +30,21 @@ pub struct EvaluationSection {
     pub sarcos: bool,
     /// `[evaluation.drift]`: the robot changed between training and evaluation.
     pub drift: DriftSection,
+    /// `[evaluation.sensors]`: what the closed loop's feedback measures.
+    pub sensors: FeedbackSensorsSection,
+}
+
+/// `[evaluation.sensors]`: Gaussian noise (std) on the joint position and
+/// velocity the PD feedback (and gravity compensation) of every controller
+/// reads; the same draw for every controller. Unset: the data's
+/// `[data.noise] q` and `qd`, as on the robot the data came from.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeedbackSensorsSection {
+    /// rad
+    pub q: Option<f64>,
+    /// rad/s
+    pub qd: Option<f64>,
 }
 
 impl Default for EvaluationSection {
@@ -40,6 +55,7 @@ impl Default for EvaluationSection {
             sim_test_fraction: 0.1,
             sarcos: true,
             drift: DriftSection::default(),
+            sensors: FeedbackSensorsSection::default(),
         }
     }
 }
@@ -103,6 +119,12 @@ impl EvaluationSection {
     pub fn check(&self) -> Checked {
         range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
         self.drift.check()?;
+        if let Some(v) = self.sensors.q {
+            range("evaluation.sensors.q", v, 0.0, 1.0)?;
+        }
+        if let Some(v) = self.sensors.qd {
+            range("evaluation.sensors.qd", v, 0.0, 10.0)?;
+        }
         if self.seeds == 0 || self.seeds > 1000 {
             return Err(invalid("evaluation.seeds", format!("expected 1 to 1000 seeds, got {}", self.seeds)));
         }

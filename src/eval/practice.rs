@@ -26,8 +26,8 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-use crate::control::{run_closed_loop, tracking, Feedforward, Tracking};
-use crate::data::generate::{rigid_body_rows, DataSection};
+use crate::control::{run_closed_loop, tracking, Base, Feedforward, LoopSettings, Tracking};
+use crate::data::generate::DataSection;
 use crate::data::motion::Sampled;
 use crate::data::sensors::Measurement;
 use crate::data::{rng_for, Dataset};
@@ -115,8 +115,12 @@ pub struct Learner<'a> {
 pub struct Training<'a> {
     pub data: &'a DataSection,
     pub plain: &'a Dataset,
-    /// `plain` with the nominal rigid-body torque subtracted (the residual models' targets).
+    /// `plain` with the residual base's torque subtracted (the residual models' targets).
     pub residual: &'a Dataset,
+    /// What the residual models learn on top of.
+    pub base: Base<'a>,
+    /// The preview the rows are aligned for (state at t + preview, command at t), s.
+    pub preview_s: f64,
     pub train: &'a [usize],
     pub val: &'a [usize],
 }
@@ -124,9 +128,7 @@ pub struct Training<'a> {
 /// The closed loop as the evaluation runs it.
 pub struct Loop<'a> {
     pub plant: &'a mut Plant,
-    pub kp: [f64; NJ],
-    pub kd: [f64; NJ],
-    pub substeps: usize,
+    pub settings: LoopSettings,
 }
 
 fn pooled_rmse(ts: &[&Tracking]) -> f64 {
@@ -195,22 +197,21 @@ impl Grown {
         }
     }
 
-    /// Adds a practice run's measured rows as one episode (residual
-    /// learners get u − τ_RB of the nominal model).
+    /// Adds a practice run's measured rows as one episode, aligned for the
+    /// preview like the generated rows (residual learners get u minus the base).
     fn add(&mut self, l: &Learner, training: &Training, ro: &crate::control::Rollout, plant: &mut Plant, seed: u64) {
         self.runs += 1;
-        let rows = measure_rollout(training.data, ro, seed, self.runs as u64, self.episode);
+        let measured = measure_rollout(training.data, ro, seed, self.runs as u64, self.episode);
+        let rows = crate::data::align(&measured, training.preview_s, 1.0 / training.data.record_rate_hz);
         let start = self.data.len();
-        let rb = if l.residual { rigid_body_rows(plant, &rows) } else { Vec::new() };
+        let mut b = [0.0; NJ];
         for i in 0..rows.len() {
-            let x = rows.input(i);
-            let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-            let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-            let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+            let (q, qd, qdd) = crate::control::identified::state(&rows, i);
             let mut t: [f64; NJ] = rows.target(i).try_into().expect("7 targets");
             if l.residual {
+                training.base.torque(plant, &q, &qd, &qdd, &mut b);
                 for j in 0..NJ {
-                    t[j] -= rb[i * NJ + j];
+                    t[j] -= b[j];
                 }
             }
             self.data.push(&q, &qd, &qdd, &t, self.episode);
@@ -285,8 +286,8 @@ fn practise_one(
         for rname in &task.practised {
             let (_, r) = task.references.iter().find(|(n, _)| n == rname).expect("checked name");
             let m = model.as_ref().unwrap_or(l.model);
-            let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
-            let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+            let ff = if l.residual { Feedforward::Residual(m, task.training.base) } else { Feedforward::Model(m) };
+            let ro = run_closed_loop(lp.plant, r, &lp.settings, &ff, &l.name);
             on_run(&l.name, k, rname, &ro)?;
             if let Some((at, msg)) = &ro.diverged {
                 stopped = Some(format!("practice run {k} on {rname} diverged at t = {at:.3} s: {msg}"));
@@ -301,10 +302,10 @@ fn practise_one(
         let refit_s = t.elapsed().as_secs_f64();
         let m = model.insert(m);
         // evaluate on every reference
-        let ff = if l.residual { Feedforward::Residual(m) } else { Feedforward::Model(m) };
+        let ff = if l.residual { Feedforward::Residual(m, task.training.base) } else { Feedforward::Model(m) };
         let mut by: BTreeMap<&str, Tracking> = BTreeMap::new();
         for (n, r) in task.references {
-            let ro = run_closed_loop(lp.plant, r, &lp.kp, &lp.kd, &ff, lp.substeps, &l.name);
+            let ro = run_closed_loop(lp.plant, r, &lp.settings, &ff, &l.name);
             if let Some((at, msg)) = &ro.diverged {
                 stopped = Some(format!("after practice run {k}, {n} diverged at t = {at:.3} s: {msg}"));
                 break 'runs;

@@ -104,11 +104,12 @@ pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) ->
         };
         ratio("over_pd", base("pd"));
         ratio("over_gravity", base("gravity"));
-        if is_learned || name == "rigid_body_friction" {
+        if is_learned || name == "rigid_body_friction" || name == "rigid_body_identified" {
             ratio("over_rigid_body", base("rigid_body"));
         }
         if is_learned {
             ratio("over_rigid_body_friction", base("rigid_body_friction"));
+            ratio("over_rigid_body_identified", base("rigid_body_identified"));
             ratio("over_best_model_based", best_model_based);
             if let (Some(o), Some(m)) = (base("oracle"), me) {
                 e.insert("oracle_ratio".into(), json!(m / o));

@@ -15,7 +15,8 @@ use anyhow::Context as _;
 use serde_json::{json, Map, Value};
 
 use crate::control::baselines::FrictionCompensation;
-use crate::control::Rollout;
+use crate::control::identified::{identify_delay, DelayFit, IdentifiedModel};
+use crate::control::{Base, Rollout};
 use crate::data::generate::{generate, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
@@ -93,8 +94,9 @@ impl SeedContext<'_> {
     }
 }
 
-/// Phase 1: the seed's training data, split by whole episodes, with the
-/// nominal rigid body's torque for every row and the residual targets u − τ_RB.
+/// Phase 1: the seed's training data, aligned for the feedforward's preview
+/// (state at t + preview, command at t) and split by whole episodes, with the
+/// nominal rigid body's torque of the test rows.
 pub struct SeedData {
     pub ds: Dataset,
     pub episodes: EpisodeSplit,
@@ -104,8 +106,10 @@ pub struct SeedData {
     pub var: [f64; NJ],
     /// Nominal rigid-body torque of the test rows (n × 7).
     pub rb_test: Vec<f64>,
-    /// `ds` with the targets u − τ_RB.
-    pub residual: Dataset,
+    /// The preview every feedforward uses, s (`[controller] preview_s`, resolved).
+    pub preview_s: f64,
+    /// How "auto" picked it.
+    pub delay: Option<DelayFit>,
 }
 
 impl SeedData {
@@ -118,11 +122,30 @@ impl SeedData {
 }
 
 /// Phase 2: the model-based baselines identified on the training episodes,
-/// with their offline scores on the held-out episodes.
+/// with their offline scores on the held-out episodes, and the residual
+/// models' targets u minus the `[models] residual_base`.
 pub struct Baselines {
     pub friction: FrictionCompensation,
-    /// `offline.sim` entries of rigid_body and rigid_body_friction.
+    pub identified: IdentifiedModel,
+    /// `offline.sim` entries of rigid_body, rigid_body_friction and rigid_body_identified.
     pub offline: Map<String, Value>,
+    /// Whether residual models learn on top of `identified` (else the nominal model).
+    pub on_identified: bool,
+    /// `SeedData::ds` with the targets u − base.
+    pub residual: Dataset,
+    /// The base's torque on the test rows (n × 7).
+    pub base_test: Vec<f64>,
+}
+
+impl Baselines {
+    /// What the residual models learn on top of.
+    pub fn base(&self) -> Base<'_> {
+        if self.on_identified {
+            Base::Identified(&self.identified)
+        } else {
+            Base::Nominal
+        }
+    }
 }
 
 /// Phase 3: the learned controllers, fitted, with their offline scores.
@@ -150,7 +173,7 @@ pub fn run_seed(
     let mut plant = Plant::new(cx.arm, cfg)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
-    let fits = fit_phase(cx, &d, &mut timing)?;
+    let fits = fit_phase(cx, &d, &base, &mut timing)?;
     let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &mut timing)).transpose()?;
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
     let mut loop_plant = if cx.plan.evaluation.drift.enabled {
@@ -160,11 +183,11 @@ pub fn run_seed(
     } else {
         plant
     };
-    let along = loops::along_references(&mut loop_plant, references, &d, &base, &fits)?;
-    let closed = loops::closed_loops(cx, &mut loop_plant, references, &base, &fits, &mut timing)?;
+    let along = loops::along_references(cx, &mut loop_plant, references, &d, &base, &fits)?;
+    let closed = loops::closed_loops(cx, &mut loop_plant, references, &d, &base, &fits, &mut timing)?;
     let scores = loops::scores(&closed, &fits)?;
     let mut practice_trails = Vec::new();
-    let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &fits, &closed, &mut |t| {
+    let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
         if keep_traces {
             practice_trails.push(t);
         }
@@ -195,7 +218,17 @@ pub fn run_seed(
         "offline": {"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward},
         "coverage": along.coverage,
         "practice": practice.value,
-        "identified": {"rigid_body_friction": serde_json::to_value(&base.friction)?},
+        "identified": {
+            "rigid_body_friction": serde_json::to_value(&base.friction)?,
+            "rigid_body_identified": serde_json::to_value(&base.identified)?,
+            "residual_base": if base.on_identified { "identified" } else { "nominal" },
+            "preview": {
+                "preview_s": d.preview_s,
+                "auto": d.delay.is_some(),
+                "delay_search": d.delay,
+                "plant_lag_s": cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
+            },
+        },
         "nominal_error": error,
     });
     let traces = keep_traces.then(|| Traces {
@@ -220,30 +253,81 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
     let (plan, seed) = (cx.plan, cx.seed);
     let t = Instant::now();
     cx.stage(&format!("generating {} rows of training data", plan.data.rows));
-    let ds = generate(plan.data, plant, &GenerateOptions { rows: plan.data.rows, seed }, &mut |_, _| {})
+    let raw = generate(plan.data, plant, &GenerateOptions { rows: plan.data.rows, seed }, &mut |_, _| {})
         .with_context(|| format!("generating data for {} (seed {seed})", plan.source.display()))?;
     timing.insert("generate".into(), t.elapsed().as_secs_f64());
-    let episodes = split_episodes(&ds.episode, seed, plan.evaluation.sim_test_fraction)
-        .with_context(|| format!("splitting the training data of {}", plan.source.display()))?;
+    let split = |ds: &Dataset| {
+        split_episodes(&ds.episode, seed, plan.evaluation.sim_test_fraction)
+            .with_context(|| format!("splitting the training data of {}", plan.source.display()))
+    };
+    let raw_episodes = split(&raw)?;
+    let dt = 1.0 / plan.data.record_rate_hz;
+    let c = plan.controller;
+    let (preview_s, delay) = match &c.preview_s {
+        crate::control::Preview::Seconds(s) => (*s, None),
+        _ => {
+            let t = Instant::now();
+            let (desc, armature) = plant.nominal_description();
+            let g = plant.config().gravity;
+            let f = identify_delay(
+                desc,
+                armature,
+                g,
+                &raw,
+                &raw_episodes.split.train,
+                dt,
+                c.friction_smoothing_velocity,
+                c.identification_ridge,
+                DELAY_SEARCH_ROWS,
+            )
+            .context("identifying the command-to-response delay for preview_s = \"auto\"")?;
+            timing.insert("identify_delay".into(), t.elapsed().as_secs_f64());
+            cx.stage(&format!("preview: identified delay {:.0} ms", 1e3 * f.delay_s));
+            (f.delay_s, Some(f))
+        }
+    };
+    // every row pairs the command at t with the state at t + preview; the same episodes stay out
+    let (ds, episodes) = if preview_s > 0.0 {
+        let ds = crate::data::align(&raw, preview_s, dt);
+        let e = split(&ds)?;
+        anyhow::ensure!(
+            e.test_episodes == raw_episodes.test_episodes,
+            "aligning the rows for the preview changed the held-out episodes"
+        );
+        (ds, e)
+    } else {
+        (raw, raw_episodes)
+    };
     let sp = &episodes.split;
     let test = ds.subset(&sp.test);
     let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     let var = variance_per_joint(&train_y);
-    let rb_all = rigid_body_rows(plant, &ds);
-    let rb_test: Vec<f64> = sp.test.iter().flat_map(|&i| rb_all[i * NJ..(i + 1) * NJ].to_vec()).collect();
-    let mut residual = ds.clone();
-    for (t, r) in residual.targets.iter_mut().zip(&rb_all) {
-        *t -= r;
-    }
-    Ok(SeedData { ds, episodes, test, var, rb_test, residual })
+    let rb_test = rigid_body_rows(plant, &test);
+    Ok(SeedData { ds, episodes, test, var, rb_test, preview_s, delay })
 }
 
-/// Phase 2: friction and deadzone identified on the training rows
-/// (`rigid_body_friction`); both baselines scored on the held-out episodes.
+/// Training rows the delay search fits on, per candidate.
+const DELAY_SEARCH_ROWS: usize = 3000;
+
+/// Phase 2: friction identified on the training rows over the nominal model
+/// (`rigid_body_friction`), the rigid body's inertial parameters with friction
+/// (`rigid_body_identified`); all three model-based baselines scored on the
+/// held-out episodes; the residual targets.
 pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> anyhow::Result<Baselines> {
-    let friction =
-        FrictionCompensation::identify(plant, &d.ds, d.train(), cx.plan.controller.friction_smoothing_velocity)
-            .context("identifying friction for rigid_body_friction")?;
+    let c = cx.plan.controller;
+    let friction = FrictionCompensation::identify(plant, &d.ds, d.train(), c.friction_smoothing_velocity)
+        .context("identifying friction for rigid_body_friction")?;
+    let (desc, armature) = plant.nominal_description();
+    let identified = IdentifiedModel::identify(
+        desc,
+        armature,
+        plant.config().gravity,
+        &d.ds,
+        d.train(),
+        c.friction_smoothing_velocity,
+        c.identification_ridge,
+    )
+    .context("identifying the rigid body's parameters for rigid_body_identified")?;
     let mut offline = Map::new();
     offline.insert("rigid_body".into(), nmse_json(&d.rb_test, &d.test.targets, &d.var));
     let mut rbf_test = d.rb_test.clone();
@@ -254,15 +338,31 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         rbf_test[k * NJ..(k + 1) * NJ].copy_from_slice(&tau);
     }
     offline.insert("rigid_body_friction".into(), nmse_json(&rbf_test, &d.test.targets, &d.var));
-    Ok(Baselines { friction, offline })
+    let all: Vec<usize> = (0..d.test.len()).collect();
+    let id_test = identified.predict_rows(&d.test, &all);
+    offline.insert("rigid_body_identified".into(), nmse_json(&id_test, &d.test.targets, &d.var));
+    let on_identified = cx.plan.models.residual_base == "identified";
+    let every: Vec<usize> = (0..d.ds.len()).collect();
+    let base_all = if on_identified { identified.predict_rows(&d.ds, &every) } else { rigid_body_rows(plant, &d.ds) };
+    let mut residual = d.ds.clone();
+    for (t, r) in residual.targets.iter_mut().zip(&base_all) {
+        *t -= r;
+    }
+    let base_test = if on_identified { id_test } else { d.rb_test.clone() };
+    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test })
 }
 
 /// Phase 3: every learned controller of the plan fitted on the training
 /// episodes (residual twins on u − τ_RB) and scored on the held-out ones.
-pub fn fit_phase(cx: &SeedContext, d: &SeedData, timing: &mut BTreeMap<String, f64>) -> anyhow::Result<Fits> {
+pub fn fit_phase(
+    cx: &SeedContext,
+    d: &SeedData,
+    base: &Baselines,
+    timing: &mut BTreeMap<String, f64>,
+) -> anyhow::Result<Fits> {
     let (plan, seed) = (cx.plan, cx.seed);
     let fd = FitData::new(&d.ds, d.train(), d.val());
-    let fd_res = FitData::new(&d.residual, d.train(), d.val());
+    let fd_res = FitData::new(&base.residual, d.train(), d.val());
     let list = learned(plan);
     let mut models = Vec::new();
     let mut offline = Map::new();
@@ -281,7 +381,7 @@ pub fn fit_phase(cx: &SeedContext, d: &SeedData, timing: &mut BTreeMap<String, f
         }
         let mut pred = m.predict_dataset(&d.test);
         if l.residual {
-            for (p, r) in pred.iter_mut().zip(&d.rb_test) {
+            for (p, r) in pred.iter_mut().zip(&base.base_test) {
                 *p += r;
             }
         }

@@ -104,8 +104,15 @@ pub const TRACKING_FIELDS: [&str; 9] = [
     "seeds_diverged",
 ];
 /// Improvement keys.
-pub const IMPROVEMENT_FIELDS: [&str; 6] =
-    ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based", "oracle_ratio"];
+pub const IMPROVEMENT_FIELDS: [&str; 7] = [
+    "over_pd",
+    "over_gravity",
+    "over_rigid_body",
+    "over_rigid_body_friction",
+    "over_rigid_body_identified",
+    "over_best_model_based",
+    "oracle_ratio",
+];
 /// Coverage keys.
 /// `practice.<model>.<field>` (see `eval::practice::aggregate`).
 pub const PRACTICE_FIELDS: [&str; 4] =

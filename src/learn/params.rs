@@ -428,6 +428,9 @@ pub struct ModelsSection {
     /// Also fit each kind as a residual over the nominal rigid-body model
     /// (`<kind>_residual`: learns u − τ_RB, feedforward τ_RB + model).
     pub residual: bool,
+    /// What the residual twins learn on top of: "nominal" (the nominal
+    /// rigid-body model τ_RB) or "identified" (`rigid_body_identified`).
+    pub residual_base: String,
     pub linear: LinearParams,
     pub rbf: RbfParams,
     pub svr: SvrParams,
@@ -443,6 +446,7 @@ impl Default for ModelsSection {
         ModelsSection {
             fit: vec![ModelKind::Linear, ModelKind::Tucker, ModelKind::Parafac],
             residual: true,
+            residual_base: "nominal".into(),
             linear: LinearParams::default(),
             rbf: RbfParams::default(),
             svr: SvrParams::default(),

@@ -239,6 +239,7 @@ pub fn table(report: &Value) -> String {
             fmt(&c["speed_ratio"], 2)
         );
     }
+    let _ = writeln!(s, "{}", preview_line(report));
     s.push_str(&practice_table(report));
     match report["thresholds"].as_array() {
         Some(th) if !th.is_empty() => {
@@ -266,6 +267,29 @@ pub fn markdown(report: &Value) -> String {
     markdown_with(report, &|file: &str| Some(file.to_string()))
 }
 
+/// Seconds as milliseconds (null stays null).
+fn json_ms(v: &Value) -> Value {
+    v.as_f64().map_or(Value::Null, |x| serde_json::json!(1e3 * x))
+}
+
+/// The preview every feedforward used, next to the plant's actuator lag.
+fn preview_line(report: &Value) -> String {
+    let pv = &report["identified"]["preview"];
+    let mean = pv["preview_s"].as_f64().unwrap_or(f64::NAN);
+    let worst = pv["preview_s_worst"].as_f64().filter(|w| (w - mean).abs() > 5e-5);
+    format!(
+        "preview of every feedforward but the oracle's: {} ms{}{}; the plant's actuator lag: {}",
+        fmt(&json_ms(&pv["preview_s"]), 1),
+        if pv["auto"].as_bool() == Some(true) {
+            " (\"auto\": identified on each seed's training rows"
+        } else {
+            " (set"
+        },
+        worst.map_or(")".to_string(), |w| format!(", mean over seeds; largest {:.1} ms)", 1e3 * w)),
+        pv["plant_lag_s"].as_f64().map_or("none".to_string(), |t| format!("{:.1} ms", 1e3 * t))
+    )
+}
+
 /// The report in Markdown with the figures of `report["figures"]` embedded
 /// where `image` gives their address (`None`: left out).
 pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> String {
@@ -284,19 +308,27 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
             s.push_str(&format!("![{}]({src})\n\n", f["caption"].as_str().unwrap_or("")));
         }
     }
-    s.push_str("## Identified friction and deadzone compensation (rigid_body_friction, mean over seeds)\n\n");
+    s.push_str("## Identified model-based baselines (mean over seeds)\n\n");
     let id = &report["identified"]["rigid_body_friction"];
-    s.push_str("| joint | viscous [N m s/rad] | Coulomb [N m] | deadzone [N m] | offset [N m] |\n| --- | --- | --- | --- | --- |\n");
+    let ii = &report["identified"]["rigid_body_identified"];
+    s.push_str("rigid_body_friction: friction over the nominal model; rigid_body_identified: inertial parameters, armature and friction by least squares.\n\n");
+    s.push_str("| joint | friction: viscous [N m s/rad] | Coulomb [N m] | offset [N m] | identified: viscous | Coulomb | offset | armature [kg m²] | link mass [kg], nominal → identified |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for j in 0..7 {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} → {} |\n",
             j + 1,
             fmt(&id["viscous"][j], 3),
             fmt(&id["coulomb"][j], 3),
-            fmt(&id["deadzone"][j], 3),
-            fmt(&id["offset"][j], 3)
+            fmt(&id["offset"][j], 3),
+            fmt(&ii["viscous"][j], 3),
+            fmt(&ii["coulomb"][j], 3),
+            fmt(&ii["offset"][j], 3),
+            fmt(&ii["armature"][j], 3),
+            fmt(&ii["nominal_mass"][j], 2),
+            fmt(&ii["mass"][j], 2)
         ));
     }
+    s.push_str(&format!("\n{}\n", preview_line(report)));
     s.push_str("\n## Time per stage (s, summed over seeds)\n\n| stage | seconds |\n| --- | --- |\n");
     if let Some(t) = report["timing_s"].as_object() {
         for (k, v) in t {

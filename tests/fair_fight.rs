@@ -1,0 +1,133 @@
+//! What makes the comparison fair: the nominal model's error, offline data
+//! processed without lag, the feedforward's preview and its identified delay,
+//! feedback that measures like the robot.
+
+use harness::control::identified::identify_delay;
+use harness::control::reference::{build, ReferenceSection};
+use harness::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
+use harness::data::{align, Dataset};
+use harness::sim::arm::NJ;
+use harness::sim::effects::Nonlinearity;
+use harness::sim::plant::Plant;
+
+use crate::common::*;
+
+fn error_section() -> harness::sim::nominal::NominalErrorSection {
+    let mut e = scenario().file.nominal.error.clone();
+    e.enabled = true;
+    e
+}
+
+#[test]
+fn the_nominal_error_is_drawn_per_seed_and_leaves_the_oracle_exact() {
+    let arm = arm();
+    let sec = error_section();
+    let (a, b) = (sec.draw(&arm, 7).unwrap(), sec.draw(&arm, 8).unwrap());
+    assert_eq!(sec.draw(&arm, 7).unwrap(), a, "the same seed draws the same error");
+    assert_ne!(a, b, "another seed draws another error");
+    let mut off = sec.clone();
+    off.enabled = false;
+    assert!(off.draw(&arm, 7).is_none());
+    // the nominal model then predicts the true rigid body's torque with an error, the oracle does not
+    let sc = scenario();
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nonlinearity = Nonlinearity::none();
+    cfg.nominal_error = Some(a.clone());
+    let mut p = Plant::new(&arm, cfg).unwrap();
+    let (q, qd, qdd) = (Q0, [0.5; NJ], [2.0; NJ]);
+    let (mut nominal, mut truth) = ([0.0; NJ], [0.0; NJ]);
+    p.rigid_body_inverse(&q, &qd, &qdd, &mut nominal);
+    p.true_inverse(&q, &qd, &qdd, &mut truth);
+    let rel = (0..NJ).map(|j| (nominal[j] - truth[j]).abs()).sum::<f64>() / truth.iter().map(|t| t.abs()).sum::<f64>();
+    assert!(rel > 0.02, "the description must be off by the drawn error: {rel:.4}");
+    assert!(!a.unmodelled.is_empty(), "the shipped level includes bodies the description lacks");
+    // the oracle tracks as well as without the error: it inverts the true plant, unmodelled bodies included
+    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
+    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let ls = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, 1);
+    let with = tracking(&run_closed_loop(&mut p, &r, &ls, &Feedforward::Oracle, "oracle"), &r).rmse_rad;
+    let rb = tracking(&run_closed_loop(&mut p, &r, &ls, &Feedforward::RigidBody, "rb"), &r).rmse_rad;
+    assert!(with < 1e-4, "oracle with the nominal error: {with:e} rad");
+    assert!(rb > 10.0 * with, "the erroneous nominal model tracks worse: {rb:e} rad");
+    // `[nominal] mass_scale` still scales the (erroneous) description
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nominal_error = Some(a);
+    let base = Plant::new(&arm, cfg.clone()).unwrap().nominal_description().0.links[3].mass;
+    cfg.nominal_mass_scale[3] = 1.5;
+    let scaled = Plant::new(&arm, cfg).unwrap().nominal_description().0.links[3].mass;
+    assert!((scaled - 1.5 * base).abs() < 1e-12, "{scaled} vs 1.5 × {base}");
+}
+
+#[test]
+fn aligning_rows_pairs_the_command_with_the_later_state_within_each_episode() {
+    // inputs that are the row's time, targets its index; two episodes of 5 rows
+    let rows: Vec<[f64; 28]> =
+        (0..10).map(|i| std::array::from_fn(|c| if c < 21 { i as f64 * 0.01 } else { i as f64 })).collect();
+    let mut ds = Dataset::from_rows(&rows);
+    ds.episode = vec![0, 0, 0, 0, 0, 1, 1, 1, 1, 1];
+    let a = align(&ds, 0.015, 0.01);
+    // 1.5 rows ahead: each episode loses its last two rows
+    assert_eq!(a.len(), 6);
+    assert_eq!(a.episode, vec![0, 0, 0, 1, 1, 1]);
+    for (k, &i) in [0usize, 1, 2, 5, 6, 7].iter().enumerate() {
+        assert_eq!(a.target(k)[0], i as f64, "the command stays");
+        assert!((a.input(k)[0] - (i as f64 * 0.01 + 0.015)).abs() < 1e-12, "the state is 15 ms later");
+    }
+    assert_eq!(align(&ds, 0.0, 0.01), ds);
+}
+
+#[test]
+fn the_identified_delay_follows_the_actuator_lag() {
+    // exact accelerations and no noise: the delay that best explains the rows is
+    // the plant's lag (10 ms) with it, and about nothing without it
+    let sc = exact_data_scenario();
+    let arm = arm();
+    let delay = |lag: Option<[f64; NJ]>| {
+        let mut p = plant_with(Nonlinearity { lag, ..Nonlinearity::none() }, G);
+        let ds = generate_with(&sc, &mut p, 3000, 4);
+        let rows: Vec<usize> = (0..ds.len()).collect();
+        let (desc, armature) = p.nominal_description();
+        identify_delay(desc, armature, G, &ds, &rows, 0.01, 0.02, 1e-6, 3000).unwrap()
+    };
+    let with = delay(Some([0.01; NJ]));
+    let without = delay(None);
+    assert!((0.006..=0.016).contains(&with.delay_s), "with a 10 ms lag: {:?}", with.curve);
+    assert!(without.delay_s <= 0.004, "without lag: {:?}", without.curve);
+    let _ = arm;
+}
+
+#[test]
+fn zero_phase_processing_removes_the_filters_lag_from_the_data() {
+    // the recorded acceleration against MuJoCo's, causal and zero-phase, on the shipped sensors
+    let mut sc = scenario();
+    let err = |filter: &str, sc: &mut harness::scenario::Scenario| {
+        sc.file.data.sensors.filter = filter.into();
+        let mut p = plant();
+        let opt = harness::data::generate::GenerateOptions { rows: 2000, seed: 3 };
+        let (ds, exact) =
+            harness::data::generate::generate_with_exact(&sc.file.data, &mut p, &opt, &mut |_, _| {}).unwrap();
+        let measured: Vec<f64> = (0..ds.len()).flat_map(|i| ds.input(i)[2 * NJ..].to_vec()).collect();
+        let var = harness::data::metrics::variance_per_joint(&exact);
+        harness::data::metrics::mean(&harness::data::metrics::nmse_percent(&measured, &exact, &var))
+    };
+    let causal = err("causal", &mut sc);
+    let zero = err("zero_phase", &mut sc);
+    assert!(zero < 0.5 * causal, "acceleration nMSE: causal {causal:.2} %, zero phase {zero:.2} %");
+}
+
+#[test]
+fn measured_feedback_is_the_same_draw_for_every_controller() {
+    let sc = scenario();
+    let mut p = static_plant();
+    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
+    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let exact = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, 1);
+    let noisy = LoopSettings { noise_q: 2e-4, noise_qd: 3e-3, noise_seed: 11, ..exact.clone() };
+    let a = run_closed_loop(&mut p, &r, &noisy, &Feedforward::None, "pd");
+    let b = run_closed_loop(&mut p, &r, &noisy, &Feedforward::None, "pd");
+    let c = run_closed_loop(&mut p, &r, &exact, &Feedforward::None, "pd");
+    assert_eq!(a.u, b.u, "the same seed gives the same measurements");
+    let d: f64 = a.u_fb.iter().zip(&c.u_fb).map(|(x, y)| (x[0] - y[0]).abs()).fold(0.0, f64::max);
+    // kd·3e-3 rad/s + kp·2e-4 rad of noise on joint 1 is ~0.03 N m: visible in the feedback
+    assert!(d > 0.01, "the noise reaches the feedback: {d}");
+}
