@@ -221,7 +221,7 @@ fn the_default_suite_runs_end_to_end() {
     let d = tempdir();
     let p = variant_of(&figure8(), d.path(), "suite.toml", &|t| {
         let v = t
-            .replace("rows = 16000 ", "rows = 3000 ")
+            .replace("rows = 14000 ", "rows = 3000 ")
             .replace("max_epochs = 60 ", "max_epochs = 2 ")
             .replace("seeds = 5 ", "seeds = 1 ");
         assert!(v.contains("rows = 3000 ") && v.contains("seeds = 1 "), "figure8.toml changed its keys");

@@ -50,7 +50,7 @@ fn least_squares_recovers_the_true_rigid_body_from_an_erroneous_description() {
     cfg.nonlinearity = Nonlinearity::none();
     let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
     let ds = generate_with(&sc, &mut p, 4000, 9);
-    let (train, test): (Vec<usize>, Vec<usize>) = (0..ds.len()).partition(|&i| ds.episode[i] % 4 != 0);
+    let (train, test): (Vec<usize>, Vec<usize>) = (0..ds.len()).partition(|&i| !ds.episode[i].is_multiple_of(4));
     let (desc, armature) = p.nominal_description();
     let id = IdentifiedModel::identify(desc, armature, G, &ds, &train, 0.02, 1e-6).unwrap();
     let truth: Vec<f64> = test.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
