@@ -112,15 +112,25 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         rmse("rigid_body_friction"),
         rmse("rigid_body")
     );
-    // from measured (noisy, filtered) accelerations the identified parameters are biased,
-    // but the shoulder's Coulomb level and deadzone come out near the plant's (F_c 2, F_s 3, d 1 N m)
-    let id = &r["identified"]["rigid_body_friction"];
-    let (fc, dz) = (id["coulomb"][0].as_f64().unwrap(), id["deadzone"][0].as_f64().unwrap());
-    assert!((1.5..=3.5).contains(&fc) && (0.5..=1.5).contains(&dz), "shoulder friction identified: {id}");
+    // the identified rigid body fixes most of what the erroneous description gets wrong
+    assert!(
+        rmse("rigid_body_identified") < 0.6 * rmse("rigid_body"),
+        "rigid_body_identified {} vs rigid_body {}",
+        rmse("rigid_body_identified"),
+        rmse("rigid_body")
+    );
+    // the shoulder's single Coulomb level stands for Stribeck friction between F_c = 2 and
+    // F_s = 3 N m, the deadzone (d = 1 N m) and the actuator's derating; both identifications
+    // put it near there
+    for b in ["rigid_body_friction", "rigid_body_identified"] {
+        let id = &r["identified"][b];
+        let fc = id["coulomb"][0].as_f64().unwrap();
+        assert!((1.5..=3.5).contains(&fc), "{b}: shoulder Coulomb level {fc}: {id}");
+    }
     // improvements: ratio of pooled RMSEs per seed, worst = smallest
     let imp = &r["improvement"]["tucker_residual"];
     let best_mb = |s: &serde_json::Value| {
-        ["rigid_body", "rigid_body_friction"]
+        ["rigid_body", "rigid_body_friction", "rigid_body_identified"]
             .iter()
             .map(|c| s["tracking"][c]["rmse_rad"].as_f64().unwrap())
             .fold(f64::INFINITY, f64::min)
@@ -138,6 +148,7 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         ("over_gravity", "gravity"),
         ("over_rigid_body", "rigid_body"),
         ("over_rigid_body_friction", "rigid_body_friction"),
+        ("over_rigid_body_identified", "rigid_body_identified"),
     ] {
         let per: Vec<f64> = runs
             .iter()
