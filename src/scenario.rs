@@ -240,6 +240,7 @@ impl Scenario {
             sarcos: self.sarcos.as_deref(),
             sarcos_required: f.sarcos.required,
             practice: f.practice.clone(),
+            null_models: false,
         }
     }
 

@@ -465,3 +465,54 @@ fn outputs_follow_the_umask_and_an_interrupted_run_leaves_nothing() {
         assert!(!d.path().join("r2").exists());
     }
 }
+
+#[test]
+fn a_null_model_control_run_is_pd_alone_and_the_base_alone() {
+    // ci.toml with --null-models: nothing is fitted, a plain model is PD alone and a
+    // residual its base (rigid_body_identified here), to the last digit
+    let d = tempdir();
+    let p = variant(d.path(), "null.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd", "--null-models"]);
+    assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
+    assert!(stdout(&o).contains("CONTROL RUN (--null-models)"), "{}", stdout(&o));
+    let r = report(&d.path().join("r"));
+    assert_eq!(r["control"]["kind"], "null_models");
+    for (m, b) in [
+        ("linear", "pd"),
+        ("tucker", "pd"),
+        ("linear_residual", "rigid_body_identified"),
+        ("tucker_residual", "rigid_body_identified"),
+    ] {
+        let (x, y) = (&r["tracking"][m]["rmse_rad"], &r["tracking"][b]["rmse_rad"]);
+        assert!(x.is_number() && x == y, "{m} {x} vs {b} {y}");
+    }
+    assert_eq!(
+        r["offline"]["sim"]["tucker_residual"]["nmse_mean"],
+        r["offline"]["sim"]["rigid_body_identified"]["nmse_mean"]
+    );
+    assert!(r["timing_s"].as_object().unwrap().keys().all(|k| !k.starts_with("fit.")), "{}", r["timing_s"]);
+    // a model that learned nothing tracks no better than PD: the gate over PD fails
+    let th = r["thresholds"].as_array().unwrap();
+    let over_pd = th.iter().find(|t| t["metric"] == "improvement.tucker.over_pd_worst").unwrap();
+    assert_eq!(over_pd["pass"], false, "{over_pd}");
+    assert_eq!(o.status.code(), Some(1));
+}
+
+#[test]
+fn check_gates_warns_about_gates_the_null_model_passes() {
+    // ci.toml's residual gates do not claim a win (see its comment): the null model
+    // passes them, and --check-gates says so; the gate over PD discriminates
+    let d = tempdir();
+    let p = variant(d.path(), "check.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd", "--check-gates"]);
+    let err = stderr(&o);
+    assert!(
+        err.contains("warning: gate `improvement.linear_residual.over_best_model_based_worst >= 0.72` also holds for the null-model control"),
+        "{err}"
+    );
+    assert!(!err.contains("gate `improvement.tucker.over_pd_worst"), "{err}");
+    assert!(!err.contains("gate `tracking.oracle"), "the oracle's gate is not on a learned model: {err}");
+    assert!(err.contains("check-gates: 1 of 4 gates on learned models fail for the null models"), "{err}");
+    // the real run's verdict is unchanged and its directory the real run's
+    assert_eq!(report(&d.path().join("r"))["control"], serde_json::Value::Null);
+}

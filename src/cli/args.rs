@@ -50,6 +50,14 @@ pub enum Command {
         /// Practice runs per learned controller (overrides [practice] runs; 0: none).
         #[arg(long)]
         practice: Option<usize>,
+        /// A control run: fit nothing, every learned model predicts zero (a plain
+        /// model is PD alone, a residual its base); the gates are checked as usual.
+        #[arg(long, conflicts_with = "check_gates")]
+        null_models: bool,
+        /// After the run, run the null-model control too (no files written) and
+        /// warn about every gate on a learned model that also holds there.
+        #[arg(long)]
+        check_gates: bool,
         #[arg(long, short)]
         quiet: bool,
     },

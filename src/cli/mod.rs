@@ -58,9 +58,23 @@ pub fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     install_signal_handler()?;
     match cli.command {
-        Command::Run { scenario, out, sarcos, force, rrd, no_rrd, seeds, require_sarcos, practice, quiet } => {
+        Command::Run {
+            scenario,
+            out,
+            sarcos,
+            force,
+            rrd,
+            no_rrd,
+            seeds,
+            require_sarcos,
+            practice,
+            null_models,
+            check_gates,
+            quiet,
+        } => {
             let opt = crate::report::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
-            return run::cmd_run(&scenario, &opt, seeds, practice);
+            let control = run::Control { null_models, check_gates };
+            return run::cmd_run(&scenario, &opt, seeds, practice, control);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
             generate::cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, rrd.as_deref(), quiet)?;

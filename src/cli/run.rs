@@ -1,22 +1,35 @@
-//! `harness run`: the main job, from a scenario to a verdict (exit code 0 pass, 1 fail).
+//! `harness run`: the main job, from a scenario to a verdict (exit code 0 pass,
+//! 1 fail); `--null-models` makes it a control run, `--check-gates` adds one
+//! after the real run and warns about gates that do not discriminate.
 
 use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{bail, Result};
+use serde_json::Value;
 
 use super::{load, TrainProgress};
+use crate::eval::run::{evaluate, locate_sarcos, RunPlan};
 use crate::report::run::{run, RunOptions};
 use crate::report::text::table;
+use crate::scenario::Scenario;
+use crate::sim::arm::SerialArm;
 
-pub(super) fn cmd_run(
-    scenario: &Path,
-    opt: &RunOptions,
+/// What kind of run: the real one, a null-model control, or the real one checked against a control.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Control {
+    pub null_models: bool,
+    pub check_gates: bool,
+}
+
+fn plan_of<'a>(
+    sc: &'a Scenario,
+    arm: &SerialArm,
     seeds: Option<usize>,
     practice: Option<usize>,
-) -> Result<ExitCode> {
-    let (sc, arm) = load(scenario)?;
-    let mut plan = sc.run_plan(&arm);
+    null_models: bool,
+) -> Result<RunPlan<'a>> {
+    let mut plan = sc.run_plan(arm);
     if let Some(n) = practice {
         if n > 50 {
             bail!("--practice: expected 0 to 50 runs, got {n}");
@@ -29,6 +42,19 @@ pub(super) fn cmd_run(
         }
         plan.seeds = (0..n as u64).map(|k| plan.seed.wrapping_add(k)).collect();
     }
+    plan.null_models = null_models;
+    Ok(plan)
+}
+
+pub(super) fn cmd_run(
+    scenario: &Path,
+    opt: &RunOptions,
+    seeds: Option<usize>,
+    practice: Option<usize>,
+    control: Control,
+) -> Result<ExitCode> {
+    let (sc, arm) = load(scenario)?;
+    let plan = plan_of(&sc, &arm, seeds, practice, control.null_models)?;
     let prog = TrainProgress::new(opt.quiet);
     let o = run(&plan, &sc.file.output, &arm, opt, Some(&|p| prog.report(p)))?;
     prog.line("");
@@ -39,5 +65,62 @@ pub(super) fn cmd_run(
         o.report["timing_s"]["total"].as_f64().unwrap_or(0.0),
         o.dir.display()
     );
+    if control.check_gates {
+        let null = plan_of(&sc, &arm, seeds, practice, true)?;
+        let sarcos = locate_sarcos(&null, opt.sarcos.as_deref(), opt.require_sarcos)?;
+        if !opt.quiet {
+            eprintln!("check-gates: the null-model control run of {}", scenario.display());
+        }
+        let ev = evaluate(&null, &arm, &sarcos, true, None, false, std::time::Instant::now())?;
+        for line in gate_check(&o.report, &ev.report) {
+            eprintln!("{line}");
+        }
+    }
     Ok(if o.pass { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// The learned controllers of a report (its controllers that are no baseline).
+fn learned_names(report: &Value) -> Vec<String> {
+    report["controllers"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|v| v.as_str())
+        .filter(|n| !crate::control::BASELINES.contains(n))
+        .map(String::from)
+        .collect()
+}
+
+/// Whether a threshold's metric is about a learned controller (one of its path's keys names one).
+fn on_learned(metric: &str, learned: &[String]) -> bool {
+    metric.split('.').any(|k| learned.iter().any(|l| l == k))
+}
+
+/// One line per gate on a learned model: a warning where it also holds for
+/// the null-model control run, and a summary line.
+pub fn gate_check(real: &Value, null: &Value) -> Vec<String> {
+    let learned = learned_names(real);
+    let (a, b) = (real["thresholds"].as_array(), null["thresholds"].as_array());
+    let (Some(a), Some(b)) = (a, b) else { return vec!["check-gates: this scenario has no gates".into()] };
+    let mut out = Vec::new();
+    let mut checked = 0;
+    for (t, n) in a.iter().zip(b) {
+        let metric = t["metric"].as_str().unwrap_or("");
+        if !on_learned(metric, &learned) {
+            continue;
+        }
+        checked += 1;
+        if n["pass"].as_bool() == Some(true) {
+            out.push(format!(
+                "warning: gate `{}` also holds for the null-model control (value {}): it does not tell a model that learned from one that did not",
+                t["name"].as_str().unwrap_or(metric),
+                n["value"]
+            ));
+        }
+    }
+    out.push(format!(
+        "check-gates: {} of {checked} gates on learned models fail for the null models",
+        checked - out.len()
+    ));
+    out
 }

@@ -86,7 +86,7 @@ fn feedforward_accuracy(
     let ovar = variance_per_joint(&oracle_ff);
     let mut a = Map::new();
     for (name, ff) in controllers {
-        if matches!(ff, Feedforward::None | Feedforward::Gravity | Feedforward::Oracle) {
+        if matches!(name.as_str(), "pd" | "gravity" | "oracle") {
             continue;
         }
         // the nominal model is the same with and without drift
@@ -131,6 +131,17 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
             _ => Feedforward::RigidBodyFriction(&base.friction),
         };
         v.push((b.to_string(), ff));
+    }
+    if fits.null {
+        // a model that learned nothing: a plain one leaves PD alone, a residual its base
+        for l in &fits.list {
+            let ff = match (l.residual, base.on_identified) {
+                (false, _) => Feedforward::None,
+                (true, true) => Feedforward::RigidBodyIdentified(&base.identified),
+                (true, false) => Feedforward::RigidBody,
+            };
+            v.push((l.name(), ff));
+        }
     }
     for ((name, m), l) in fits.models.iter().zip(&fits.list) {
         v.push((name.clone(), if l.residual { Feedforward::Residual(m, base.base()) } else { Feedforward::Model(m) }));

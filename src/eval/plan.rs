@@ -172,4 +172,8 @@ pub struct RunPlan<'a> {
     pub sarcos_required: bool,
     /// `[practice]` (`--practice N` sets its runs).
     pub practice: crate::eval::practice::PracticeSection,
+    /// A null-model control run (`--null-models`): nothing is fitted, every
+    /// learned model predicts zero — a plain model is PD alone, a residual its
+    /// base — and everything else is as in the real run.
+    pub null_models: bool,
 }

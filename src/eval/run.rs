@@ -195,6 +195,14 @@ pub fn aggregate_report(
             "runs": per_seed,
         },
         "loop_timing": first.loop_timing,
+        "control": if plan.null_models {
+            json!({
+                "kind": "null_models",
+                "note": "a control run: nothing was fitted and every learned model predicts zero (a plain model is PD alone, a residual its base); a gate that holds here does not tell a model that learned from one that did not",
+            })
+        } else {
+            Value::Null
+        },
     });
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);

@@ -151,8 +151,10 @@ impl Baselines {
 /// Phase 3: the learned controllers, fitted, with their offline scores.
 pub struct Fits {
     pub list: Vec<Learned>,
-    /// (name, model), in the order of `list`.
+    /// (name, model), in the order of `list`; empty in a null-model control run.
     pub models: Vec<(String, FittedModel)>,
+    /// A null-model control run: `list` predicts zero, nothing was fitted.
+    pub null: bool,
     /// `offline.sim` entries of the learned models.
     pub offline: Map<String, Value>,
     /// Their predictions on the test rows.
@@ -368,6 +370,17 @@ pub fn fit_phase(
     let mut offline = Map::new();
     let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sim", truth, predictions: Vec::new() };
+    if plan.null_models {
+        // a model that learned nothing: zero, and a residual's prediction is its base's
+        for l in &list {
+            let pred = if l.residual { base.base_test.clone() } else { vec![0.0; d.test.targets.len()] };
+            offline.insert(l.name(), nmse_json(&pred, &d.test.targets, &d.var));
+            if cx.keep_traces {
+                trace.predictions.push((l.name(), pred));
+            }
+        }
+        return Ok(Fits { list, models, null: true, offline, trace });
+    }
     for (i, l) in list.iter().enumerate() {
         let name = l.name();
         cx.stage(&format!("fitting {name} on {} rows ({}/{})", fd.n(), i + 1, list.len()));
@@ -391,7 +404,7 @@ pub fn fit_phase(
         }
         models.push((name, m));
     }
-    Ok(Fits { list, models, offline, trace })
+    Ok(Fits { list, models, null: false, offline, trace })
 }
 
 /// Phase 4: one paper-protocol random split of the SARCOS data per seed,
@@ -412,6 +425,14 @@ pub fn sarcos_phase(
     let truth = if cx.keep_traces { stest.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sarcos", truth, predictions: Vec::new() };
     for &k in &plan.models.fit {
+        if plan.null_models {
+            let pred = vec![0.0; stest.targets.len()];
+            m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
+            if cx.keep_traces {
+                trace.predictions.push((k.name().to_string(), pred));
+            }
+            continue;
+        }
         cx.stage(&format!("fitting {k} on {} SARCOS rows", sfd.n()));
         let t = Instant::now();
         let fm = FittedModel::fit(&plan.models.params(k), &sfd, seed, cx.progress)

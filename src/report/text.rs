@@ -151,6 +151,9 @@ pub fn table(report: &Value) -> String {
     let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
     let refs: Vec<String> = report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
     let names = controllers(report);
+    if let Some(note) = report["control"]["note"].as_str() {
+        let _ = writeln!(s, "CONTROL RUN (--null-models): {note}");
+    }
     let _ = writeln!(
         s,
         "closed-loop tracking, pooled over {} reference{} ({}), {seeds} seed{} ({}): mean ± std over seeds, worst seed",
@@ -301,6 +304,9 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
         report["versions"]["harness"].as_str().unwrap_or(""),
         report["versions"]["mujoco"].as_str().unwrap_or("")
     );
+    if let Some(note) = report["control"]["note"].as_str() {
+        s.push_str(&format!("**Control run (`--null-models`)**: {note}.\n\n"));
+    }
     s.push_str(&table(report));
     s.push_str("```\n\n");
     for f in report["figures"].as_array().into_iter().flatten() {
