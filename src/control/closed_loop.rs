@@ -36,7 +36,7 @@ pub struct ControllerSection {
     /// Derivative gains, N m s/rad.
     pub kd: PerJoint,
     /// Controllers without a learned model to run: any of pd, gravity,
-    /// rigid_body, rigid_body_friction, oracle.
+    /// rigid_body, rigid_body_friction, rigid_body_identified, oracle.
     pub baselines: Vec<String>,
     /// Smoothing velocity ε of the Coulomb term tanh(qd/ε) that
     /// `rigid_body_friction` and `rigid_body_identified` identify (a user's
