@@ -300,6 +300,32 @@ fn failed_cells_are_reported_and_the_rest_runs_and_resumes() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("array index 7 is out of range"), "{}", stderr(&o));
+    // the same sweep file after its base scenario changed: the complete cell is not silently
+    // reused (its numbers are of the old scenario), the sweep says which cell and what to do
+    let base = d.path().join("base.toml");
+    let text = std::fs::read_to_string(root().join("scenarios/ci.toml"))
+        .unwrap()
+        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()));
+    let text = text[..text.find("# Gates").unwrap()].to_string();
+    std::fs::write(&base, &text).unwrap();
+    let f2 = d.path().join("stale.toml");
+    std::fs::write(
+        &f2,
+        format!(
+            "scenario = {:?}\n[set]\n\"output.recording\" = false\n\"evaluation.seeds\" = 1\n\
+             \"models.fit\" = [\"linear\"]\n[axes]\nseed = [1]\n",
+            base.display().to_string()
+        ),
+    )
+    .unwrap();
+    let sarcos = sarcos_dir();
+    let args = ["sweep", f2.to_str().unwrap(), "--out", "st", "-q", "--sarcos", sarcos.to_str().unwrap()];
+    let o = harness(d.path(), &args, None);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+    std::fs::write(&base, text.replace("rows = 6000 ", "rows = 5000 ")).unwrap();
+    let o = harness(d.path(), &args, None);
+    assert_eq!(o.status.code(), Some(2), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(stderr(&o).contains("was run with another scenario than the sweep now gives"), "{}", stderr(&o));
 }
 
 #[test]

@@ -44,8 +44,11 @@ pub(super) fn cmd_sweep(file: &Path, a: &SweepArgs) -> Result<ExitCode> {
     let t = std::time::Instant::now();
     let sw = Sweep::from_path(file)?;
     let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("sweeps").join(&sw.name));
-    // a child (--cell, --array-index) finds the directory written by its parent
-    if Sweep::from_dir(&dir).ok().as_ref() != Some(&sw) {
+    // a child (--cell, --array-index) finds the directory written by its parent;
+    // a parent always writes it: that checks every complete cell against the
+    // scenario the sweep gives now (the base scenario may have changed since)
+    let child = a.cell.is_some() || a.array_index.is_some();
+    if !child || Sweep::from_dir(&dir).ok().as_ref() != Some(&sw) {
         sw.write(&dir)?;
         if !a.quiet {
             eprintln!(
