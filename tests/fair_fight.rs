@@ -81,7 +81,6 @@ fn the_identified_delay_follows_the_actuator_lag() {
     // exact accelerations and no noise: the delay that best explains the rows is
     // the plant's lag (10 ms) with it, and about nothing without it
     let sc = exact_data_scenario();
-    let arm = arm();
     let delay = |lag: Option<[f64; NJ]>| {
         let mut p = plant_with(Nonlinearity { lag, ..Nonlinearity::none() }, G);
         let ds = generate_with(&sc, &mut p, 3000, 4);
@@ -93,7 +92,6 @@ fn the_identified_delay_follows_the_actuator_lag() {
     let without = delay(None);
     assert!((0.006..=0.016).contains(&with.delay_s), "with a 10 ms lag: {:?}", with.curve);
     assert!(without.delay_s <= 0.004, "without lag: {:?}", without.curve);
-    let _ = arm;
 }
 
 #[test]

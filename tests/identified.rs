@@ -62,3 +62,22 @@ fn least_squares_recovers_the_true_rigid_body_from_an_erroneous_description() {
     assert!(n_rb > 0.5, "the erroneous description must miss something: {n_rb:.3} %");
     assert!(n_id < 0.05 * n_rb && n_id < 0.1, "held-out nMSE: identified {n_id:.4} %, description {n_rb:.3} %");
 }
+
+#[test]
+fn the_identified_feedforward_allocates_nothing() {
+    // it runs every control tick of rigid_body_identified and of the residuals on it
+    let sc = exact_data_scenario();
+    let mut p = plant_with(Nonlinearity::none(), G);
+    let ds = generate_with(&sc, &mut p, 600, 2);
+    let rows: Vec<usize> = (0..ds.len()).collect();
+    let (desc, armature) = p.nominal_description();
+    let id = IdentifiedModel::identify(desc, armature, G, &ds, &rows, 0.02, 1e-4).unwrap();
+    let mut tau = [0.0; NJ];
+    let before = crate::alloc_count::allocations();
+    for i in 0..50 {
+        let (q, qd, qdd) = ds.state(i);
+        id.torque(&q, &qd, &qdd, &mut tau);
+    }
+    assert_eq!(crate::alloc_count::allocations(), before, "IdentifiedModel::torque allocates");
+    assert!(tau.iter().all(|t| t.is_finite()));
+}

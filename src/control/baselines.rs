@@ -72,10 +72,7 @@ impl FrictionCompensation {
         }
         let mut tau_rb = vec![[0.0; NJ]; rows.len()];
         for (k, &i) in rows.iter().enumerate() {
-            let x = ds.input(i);
-            let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-            let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-            let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+            let (q, qd, qdd) = ds.state(i);
             plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau_rb[k]);
         }
         let mut out = FrictionCompensation {

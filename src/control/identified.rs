@@ -139,7 +139,7 @@ impl Kinematics {
         y.iter_mut().for_each(|v| *v = 0.0);
         let m = self.forward(q, qd, qdd);
         // backward: F (6 × 70) of the subtree at link i, carried to the parent's frame
-        let mut f = vec![[0.0; NPHI]; 6];
+        let mut f = [[0.0; NPHI]; 6];
         for i in (0..NJ).rev() {
             let a = Self::link_force_map(&m.w[i], &m.v[i], &m.alpha[i], &m.a[i]);
             for (r, row) in a.iter().enumerate() {
@@ -196,12 +196,6 @@ pub fn link_parameters(arm: &SerialArm) -> [f64; NPHI] {
 pub struct IdentifiedModel {
     #[serde(skip)]
     kin: Kinematics,
-    /// Inertial parameters per link (see the module docs).
-    #[serde(skip)]
-    pub links: Vec<[f64; NPL]>,
-    /// The nominal description's, for comparison.
-    #[serde(skip)]
-    pub nominal_links: Vec<[f64; NPL]>,
     /// Identified mass per link, kg (the first of each link's parameters).
     pub mass: [f64; NJ],
     /// The nominal description's mass per link, kg.
@@ -260,8 +254,9 @@ impl IdentifiedModel {
         let mut atb = DVector::<f64>::zeros(NTHETA);
         let mut y = vec![0.0; NJ * NPHI];
         let mut row = vec![0.0; NTHETA];
+        let mut nz: Vec<usize> = Vec::with_capacity(NTHETA);
         for &i in rows {
-            let (q, qd, qdd) = state(ds, i);
+            let (q, qd, qdd) = ds.state(i);
             kin.regressor(&q, &qd, &qdd, &mut y);
             for j in 0..NJ {
                 row.iter_mut().for_each(|v| *v = 0.0);
@@ -271,7 +266,8 @@ impl IdentifiedModel {
                 row[NPHI + NJ + 3 * j..NPHI + NJ + 3 * j + 3].copy_from_slice(&fr);
                 let u = ds.target(i)[j];
                 // rank-one update on the non-zero columns only
-                let nz: Vec<usize> = (0..NTHETA).filter(|&c| row[c] != 0.0).collect();
+                nz.clear();
+                nz.extend((0..NTHETA).filter(|&c| row[c] != 0.0));
                 for &a in &nz {
                     atb[a] += row[a] * u;
                     for &b in &nz {
@@ -299,8 +295,6 @@ impl IdentifiedModel {
         }
         let mut m = IdentifiedModel {
             kin,
-            links: theta[..NPHI].chunks(NPL).map(|c| c.try_into().expect("10")).collect(),
-            nominal_links: phi0.chunks(NPL).map(|c| c.try_into().expect("10")).collect(),
             mass: std::array::from_fn(|i| theta[i * NPL]),
             nominal_mass: std::array::from_fn(|i| phi0[i * NPL]),
             armature: std::array::from_fn(|j| theta[NPHI + j]),
@@ -339,18 +333,12 @@ impl IdentifiedModel {
         let mut out = Vec::with_capacity(rows.len() * NJ);
         let mut tau = [0.0; NJ];
         for &i in rows {
-            let (q, qd, qdd) = state(ds, i);
+            let (q, qd, qdd) = ds.state(i);
             self.torque(&q, &qd, &qdd, &mut tau);
             out.extend_from_slice(&tau);
         }
         out
     }
-}
-
-/// (q, qd, qdd) of row `i`.
-pub fn state(ds: &Dataset, i: usize) -> ([f64; NJ], [f64; NJ], [f64; NJ]) {
-    let x = ds.input(i);
-    (std::array::from_fn(|j| x[j]), std::array::from_fn(|j| x[NJ + j]), std::array::from_fn(|j| x[2 * NJ + j]))
 }
 
 /// The command-to-response delay identified on training rows: the preview
@@ -365,8 +353,10 @@ pub struct DelayFit {
     pub rows: usize,
 }
 
-/// Candidates of the delay search: 0 to 40 ms in 2 ms steps.
-pub const DELAY_CANDIDATES_MS: std::ops::RangeInclusive<u32> = 0..=20;
+/// Step of the delay search, s.
+pub const DELAY_STEP_S: f64 = 2e-3;
+/// Candidates of the delay search, in steps: 0 to 40 ms.
+pub const DELAY_STEPS: std::ops::RangeInclusive<u32> = 0..=20;
 
 /// Picks the delay (see [`DelayFit`]) on the training episodes `train` of `ds`
 /// (rows every `dt` s), fitting `rigid_body_identified` on at most
@@ -386,8 +376,8 @@ pub fn identify_delay(
     let sub = ds.subset(train);
     let mut curve = Vec::new();
     let mut rows = 0;
-    for c in DELAY_CANDIDATES_MS {
-        let s = 2e-3 * c as f64;
+    for c in DELAY_STEPS {
+        let s = DELAY_STEP_S * c as f64;
         let aligned = crate::data::align(&sub, s, dt);
         let stride = aligned.len().div_ceil(max_rows.max(1)).max(1);
         let idx: Vec<usize> = (0..aligned.len()).step_by(stride).collect();

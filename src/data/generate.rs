@@ -258,10 +258,7 @@ pub fn rigid_body_rows(plant: &mut Plant, ds: &Dataset) -> Vec<f64> {
     let mut out = Vec::with_capacity(ds.targets.len());
     let mut tau = [0.0; NJ];
     for i in 0..ds.len() {
-        let x = ds.input(i);
-        let q: [f64; NJ] = std::array::from_fn(|j| x[j]);
-        let qd: [f64; NJ] = std::array::from_fn(|j| x[NJ + j]);
-        let qdd: [f64; NJ] = std::array::from_fn(|j| x[2 * NJ + j]);
+        let (q, qd, qdd) = ds.state(i);
         plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau);
         out.extend_from_slice(&tau);
     }

@@ -93,6 +93,12 @@ impl Dataset {
         self.episode.push(episode);
     }
 
+    /// (q, qd, qdd) of row `i`.
+    pub fn state(&self, i: usize) -> ([f64; NJ], [f64; NJ], [f64; NJ]) {
+        let x = self.input(i);
+        (std::array::from_fn(|j| x[j]), std::array::from_fn(|j| x[NJ + j]), std::array::from_fn(|j| x[2 * NJ + j]))
+    }
+
     pub fn input(&self, i: usize) -> &[f64] {
         &self.inputs[i * NIN..(i + 1) * NIN]
     }

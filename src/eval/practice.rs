@@ -206,7 +206,7 @@ impl Grown {
         let start = self.data.len();
         let mut b = [0.0; NJ];
         for i in 0..rows.len() {
-            let (q, qd, qdd) = crate::control::identified::state(&rows, i);
+            let (q, qd, qdd) = rows.state(i);
             let mut t: [f64; NJ] = rows.target(i).try_into().expect("7 targets");
             if l.residual {
                 training.base.torque(plant, &q, &qd, &qdd, &mut b);

@@ -355,7 +355,7 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
 }
 
 /// Phase 3: every learned controller of the plan fitted on the training
-/// episodes (residual twins on u − τ_RB) and scored on the held-out ones.
+/// episodes (residual twins on u − base) and scored on the held-out ones.
 pub fn fit_phase(
     cx: &SeedContext,
     d: &SeedData,
