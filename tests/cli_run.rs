@@ -159,6 +159,20 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
             .collect();
         assert!((imp[k].as_f64().unwrap() - per.iter().sum::<f64>() / 3.0).abs() < 1e-12, "{k}");
     }
+    // a residual's gain over its own base (rigid_body_identified here); plain models have none
+    assert_eq!(imp["over_base"], imp["over_rigid_body_identified"]);
+    assert!(r["improvement"]["tucker"].get("over_base").is_none());
+    // the verdict: the best of each kind by pooled mean RMSE, and their ratio
+    let v = &r["verdict"];
+    fn best_of<'a>(names: &[&'a str], rmse: &dyn Fn(&str) -> f64) -> &'a str {
+        names.iter().copied().min_by(|a, b| rmse(a).total_cmp(&rmse(b))).unwrap()
+    }
+    let bl = best_of(&["linear", "tucker", "linear_residual", "tucker_residual"], &rmse);
+    let mb = best_of(&["rigid_body", "rigid_body_friction", "rigid_body_identified"], &rmse);
+    assert_eq!(v["best_learned"]["name"], bl);
+    assert_eq!(v["best_residual"]["name"], best_of(&["linear_residual", "tucker_residual"], &rmse));
+    assert_eq!(v["best_model_based"]["name"], mb);
+    assert!((v["learned_over_model_based_rmse"].as_f64().unwrap() - rmse(bl) / rmse(mb)).abs() < 1e-12);
     // offline scores on whole held-out episodes, the baselines in the same column and the same way:
     // the mean is over the joints; SARCOS is scored for the plain kinds only
     for m in ["rigid_body", "rigid_body_friction", "linear", "tucker", "linear_residual", "tucker_residual"] {
@@ -167,6 +181,14 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         assert_eq!(pj.len(), 7, "{m}");
         assert!((e["nmse_mean"].as_f64().unwrap() - pj.iter().sum::<f64>() / 7.0).abs() < 1e-9, "{m}");
     }
+    // a residual twin is also scored on its own target, u - base: below 100 % when it learned something
+    for m in ["linear", "tucker"] {
+        assert!(runs[0]["offline"]["sim"][m].get("residual_nmse_mean").is_none(), "{m}");
+        let e = &runs[0]["offline"]["sim"][&format!("{m}_residual")];
+        assert_eq!(e["residual_nmse_per_joint"].as_array().map(|a| a.len()), Some(7), "{m}_residual");
+    }
+    let tr = r["offline"]["sim"]["tucker_residual"]["residual_nmse_mean"].as_f64().unwrap();
+    assert!(tr > 1.0 && tr < 100.0, "the residual Tucker explains part of u - rigid_body_identified: {tr} %");
     for m in ["linear", "tucker"] {
         assert_eq!(r["offline"]["sarcos"][m]["nmse_per_joint"].as_array().unwrap().len(), 7);
     }
@@ -200,7 +222,7 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         assert_eq!(&t["value"], v, "{t}");
         assert_eq!(t["pass"], true, "{t}");
     }
-    assert!(th.iter().any(|t| t["metric"].as_str().unwrap().contains("over_best_model_based_worst")));
+    assert!(th.iter().any(|t| t["metric"].as_str().unwrap().contains("over_pd_worst")));
     assert_eq!(r["pass"], true);
     for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/tucker_residual.model"] {
         assert!(d.path().join("r").join(f).is_file(), "{f} missing");
@@ -500,19 +522,78 @@ fn a_null_model_control_run_is_pd_alone_and_the_base_alone() {
 
 #[test]
 fn check_gates_warns_about_gates_the_null_model_passes() {
-    // ci.toml's residual gates do not claim a win (see its comment): the null model
-    // passes them, and --check-gates says so; the gate over PD discriminates
+    // ci.toml's gates plus one a residual that learned nothing passes (its
+    // base alone is 1.00x rigid_body_identified): --check-gates names that
+    // one, and only that one
     let d = tempdir();
-    let p = variant(d.path(), "check.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
+    let p = variant(d.path(), "check.toml", &|t| {
+        t.replace("seeds = 3 ", "seeds = 1 ")
+            + "\n[[thresholds]]\nmetric = \"improvement.linear_residual.over_best_model_based_worst\"\nmin = 0.5\n"
+    });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd", "--check-gates"]);
     let err = stderr(&o);
     assert!(
-        err.contains("warning: gate `improvement.linear_residual.over_best_model_based_worst >= 0.72` also holds for the null-model control"),
+        err.contains("warning: gate `improvement.linear_residual.over_best_model_based_worst >= 0.5` also holds for the null-model control"),
         "{err}"
     );
-    assert!(!err.contains("gate `improvement.tucker.over_pd_worst"), "{err}");
+    assert_eq!(err.matches("warning: gate").count(), 1, "only the added gate passes for the null models: {err}");
     assert!(!err.contains("gate `tracking.oracle"), "the oracle's gate is not on a learned model: {err}");
-    assert!(err.contains("check-gates: 1 of 4 gates on learned models fail for the null models"), "{err}");
+    let summary = err.lines().find(|l| l.starts_with("check-gates: ")).expect("a summary line");
+    let n: Vec<usize> = summary.split(' ').filter_map(|w| w.parse().ok()).collect();
+    assert!(n.len() == 2 && n[0] + 1 == n[1] && n[1] >= 3, "{summary}");
     // the real run's verdict is unchanged and its directory the real run's
     assert_eq!(report(&d.path().join("r"))["control"], serde_json::Value::Null);
+}
+
+/// The learned controllers of a report (its controllers less the baselines).
+fn learned_controllers(r: &serde_json::Value) -> Vec<String> {
+    r["controllers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c.as_str())
+        .filter(|c| !harness::control::BASELINES.contains(c))
+        .map(String::from)
+        .collect()
+}
+
+#[test]
+fn every_shipped_gate_on_a_learned_model_fails_for_the_null_models() {
+    // Each shipped scenario's gates checked against its null-model control
+    // run: every gate naming a learned model must fail there, with a value
+    // (a gate failing for a number the control lacks would tell nothing).
+    // ci.toml runs in full; the others with one seed, which is enough: a
+    // null model's value on every shipped learned-model metric is the same on
+    // every seed (1 for a ratio over PD, as a plain null model is PD alone;
+    // >= 100 % for a residual's nMSE on its own target; 0 for a change
+    // through practice), so more seeds cannot turn a failing gate into a
+    // passing one. No SARCOS gates are on learned models.
+    let d = tempdir();
+    let dir = ci_scenario().parent().unwrap().to_path_buf();
+    let mut checked = 0;
+    for name in ["ci", "figure8", "joint_sines", "payload_drift", "practice"] {
+        let p = variant_of(&dir.join(format!("{name}.toml")), d.path(), &format!("{name}.toml"), &|t| t);
+        let out = format!("r_{name}");
+        let mut args = vec!["run", p.to_str().unwrap(), "--out", &out, "-q", "--no-rrd", "--null-models"];
+        if name != "ci" {
+            args.extend(["--seeds", "1"]);
+        }
+        let o = run(d.path(), &args);
+        assert_eq!(o.status.code(), Some(1), "{name}: the null models must fail the gates: {}", stderr(&o));
+        let r = report(&d.path().join(&out));
+        let learned = learned_controllers(&r);
+        let gates: Vec<&serde_json::Value> = r["thresholds"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|t| t["metric"].as_str().unwrap().split('.').any(|k| learned.iter().any(|l| l == k)))
+            .collect();
+        assert!(!gates.is_empty(), "{name}: no gate on a learned model");
+        for g in gates {
+            assert!(g["value"].is_number(), "{name}: `{}` has no value in the control run: {g}", g["name"]);
+            assert_eq!(g["pass"], false, "{name}: `{}` holds for a model that learned nothing: {g}", g["name"]);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "{checked} gates checked");
 }

@@ -19,6 +19,44 @@ fn error_section() -> harness::sim::nominal::NominalErrorSection {
 }
 
 #[test]
+fn the_error_scale_scales_one_draw_and_zero_is_an_exact_description() {
+    let arm = arm();
+    let sec = error_section();
+    let one = sec.draw(&arm, 7).unwrap();
+    let mut twice = sec.clone();
+    twice.scale = 2.0;
+    let two = twice.draw(&arm, 7).unwrap();
+    for i in 0..NJ {
+        // the same normal draw, twice as far from 1 (unless clamped at 0.3 / 3)
+        let (a, b) = (one.mass[i] - 1.0, two.mass[i] - 1.0);
+        if two.mass[i] > 0.3 && two.mass[i] < 3.0 {
+            assert!(
+                (b - 2.0 * a).abs() < 1e-12,
+                "link {i}: mass factor {} at scale 1, {} at 2",
+                one.mass[i],
+                two.mass[i]
+            );
+        }
+        for k in 0..3 {
+            assert!((two.com[i][k] - 2.0 * one.com[i][k]).abs() < 1e-12);
+        }
+    }
+    assert_eq!(one.unmodelled.len(), two.unmodelled.len());
+    for (a, b) in one.unmodelled.iter().zip(&two.unmodelled) {
+        assert!((b.mass - 2.0 * a.mass).abs() < 1e-12 && a.at == b.at, "the same bodies, twice the mass");
+    }
+    let mut zero = sec.clone();
+    zero.scale = 0.0;
+    let z = zero.draw(&arm, 7).unwrap();
+    assert!(z.unmodelled.is_empty());
+    assert!((0..NJ).all(|i| z.mass[i] == 1.0 && z.inertia[i] == 1.0 && z.armature[i] == 1.0 && z.com[i] == [0.0; 3]));
+    let mut bad = sec.clone();
+    bad.scale = -1.0;
+    let e = bad.check().unwrap_err().to_string();
+    assert!(e.contains("nominal.error.scale"), "{e}");
+}
+
+#[test]
 fn the_nominal_error_is_drawn_per_seed_and_leaves_the_oracle_exact() {
     let arm = arm();
     let sec = error_section();

@@ -351,3 +351,17 @@ fn a_blend_averages_the_best_candidates_of_the_search() {
     let e = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, zero), &fd, 3, None).unwrap_err().to_string();
     assert!(e.contains("blend") && e.contains("1 to 8"), "{e}");
 }
+
+#[test]
+fn a_null_model_predicts_zero_for_every_input() {
+    let ds = sarcos();
+    for p in every_kind_small() {
+        let kind = p.kind();
+        let m = FittedModel::null(kind, p);
+        assert_eq!(m.kind, kind);
+        assert!(m.predict_dataset(&ds).iter().all(|&y| y == 0.0), "{kind}");
+        let mut y = [1.0; NJ];
+        m.predict_to(&[3.0; NIN], &mut y);
+        assert_eq!(y, [0.0; NJ], "{kind}");
+    }
+}

@@ -430,3 +430,56 @@ fn a_terminated_sweep_stops_its_cells_and_leaves_nothing_half_written() {
         }
     }
 }
+
+#[test]
+fn merge_draws_the_crossover_of_a_two_axis_sweep() {
+    // a small crossover sweep: error level x rows, one seed a cell, linear models only
+    let d = tempdir();
+    let f = d.path().join("cross.toml");
+    std::fs::write(
+        &f,
+        format!(
+            "scenario = {:?}\nname = \"cross\"\n[axes]\n\"nominal.error.scale\" = [0.0, 2.0]\n\"data.rows\" = [2000, 3000]\n\
+             [set]\n\"output.recording\" = false\n\"evaluation.sarcos\" = false\n\"evaluation.seeds\" = 1\n\
+             \"models.fit\" = [\"linear\"]\nthresholds = []\n",
+            root().join("scenarios/ci.toml").display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = harness(d.path(), &["sweep", f.to_str().unwrap(), "--out", "cross", "--jobs", "2", "-q"], None);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let o = harness(d.path(), &["merge", "cross"], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = d.path().join("cross");
+    for png in ["crossover.png", "crossover_scale.png", "crossover_rows.png"] {
+        let b = std::fs::read(dir.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert!(b.starts_with(b"\x89PNG"), "{png}");
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("merged.json")).unwrap()).unwrap();
+    let c = &j["crossover"];
+    assert_eq!(c["y_axis"], "nominal.error.scale");
+    assert_eq!(c["x_axis"], "data.rows");
+    let values = c["panels"][0]["values"].as_array().unwrap();
+    assert_eq!(values.len(), 2);
+    // each heat-map cell is its cell's best learned RMSE over best model-based RMSE
+    for (yi, scale) in ["0.0", "2.0"].iter().enumerate() {
+        for (xi, rows) in ["2000", "3000"].iter().enumerate() {
+            let r: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(dir.join(format!("cells/scale={scale},rows={rows}/run/report.json"))).unwrap(),
+            )
+            .unwrap();
+            let v = &r["verdict"];
+            let (bl, mb) =
+                (v["best_learned"]["name"].as_str().unwrap(), v["best_model_based"]["name"].as_str().unwrap());
+            assert!(["linear", "linear_residual"].contains(&bl), "{bl}");
+            let ratio =
+                r["tracking"][bl]["rmse_rad"].as_f64().unwrap() / r["tracking"][mb]["rmse_rad"].as_f64().unwrap();
+            let got = values[yi][xi].as_f64().unwrap();
+            assert!((got - ratio).abs() < 1e-12, "scale {scale}, rows {rows}: {got} vs {ratio}");
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("merged.md")).unwrap();
+    assert!(md.contains("## Crossover") && md.contains("| nominal.error.scale \\ data.rows | 2000 | 3000 |"), "{md}");
+    assert!(md.contains("![crossover.png](crossover.png)"), "{md}");
+}

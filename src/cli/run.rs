@@ -110,7 +110,14 @@ pub fn gate_check(real: &Value, null: &Value) -> Vec<String> {
             continue;
         }
         checked += 1;
-        if n["pass"].as_bool() == Some(true) {
+        if n["value"].is_null() {
+            // failing for a missing number tells nothing about the model
+            out.push(format!(
+                "warning: gate `{}` has no value in the null-model control ({}): it cannot be checked against it",
+                t["name"].as_str().unwrap_or(metric),
+                n["note"].as_str().unwrap_or("")
+            ));
+        } else if n["pass"].as_bool() == Some(true) {
             out.push(format!(
                 "warning: gate `{}` also holds for the null-model control (value {}): it does not tell a model that learned from one that did not",
                 t["name"].as_str().unwrap_or(metric),

@@ -132,17 +132,6 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
         };
         v.push((b.to_string(), ff));
     }
-    if fits.null {
-        // a model that learned nothing: a plain one leaves PD alone, a residual its base
-        for l in &fits.list {
-            let ff = match (l.residual, base.on_identified) {
-                (false, _) => Feedforward::None,
-                (true, true) => Feedforward::RigidBodyIdentified(&base.identified),
-                (true, false) => Feedforward::RigidBody,
-            };
-            v.push((l.name(), ff));
-        }
-    }
     for ((name, m), l) in fits.models.iter().zip(&fits.list) {
         v.push((name.clone(), if l.residual { Feedforward::Residual(m, base.base()) } else { Feedforward::Model(m) }));
     }
@@ -235,7 +224,8 @@ pub struct Scores {
     pub improvement: Value,
 }
 
-pub fn scores(closed: &ClosedLoops, fits: &Fits) -> anyhow::Result<Scores> {
+/// `base` is the residual twins' base controller (see `Baselines::on_identified`).
+pub fn scores(closed: &ClosedLoops, fits: &Fits, base: &Baselines) -> anyhow::Result<Scores> {
     let mut pooled = Map::new();
     let mut pooled_rmse: BTreeMap<String, Option<f64>> = BTreeMap::new();
     for name in &closed.names {
@@ -251,7 +241,8 @@ pub fn scores(closed: &ClosedLoops, fits: &Fits) -> anyhow::Result<Scores> {
         };
         pooled.insert(name.clone(), v);
     }
-    let improvement = improvements(&pooled_rmse, &fits.list.iter().map(|l| l.name()).collect::<Vec<_>>());
+    let base_name = if base.on_identified { "rigid_body_identified" } else { "rigid_body" };
+    let improvement = improvements(&pooled_rmse, &fits.list.iter().map(|l| l.name()).collect::<Vec<_>>(), base_name);
     Ok(Scores { pooled, improvement })
 }
 
@@ -301,6 +292,7 @@ pub fn practice_phase(
             residual: l.residual,
             params: plan.models.params(l.kind),
             model: m,
+            null: fits.null,
         })
         .collect();
     cx.stage(&format!("practice: {} run(s) per learned controller", plan.practice.runs));

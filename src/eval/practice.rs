@@ -109,6 +109,8 @@ pub struct Learner<'a> {
     pub residual: bool,
     pub params: crate::learn::ModelParams,
     pub model: &'a FittedModel,
+    /// A null-model control run: never refitted, it stays at zero.
+    pub null: bool,
 }
 
 /// The generated training data as the first evaluation used them.
@@ -296,9 +298,13 @@ fn practise_one(
             grown.add(l, task.training, &ro, lp.plant, seed);
         }
         let t = Instant::now();
-        let fd = FitData::new(&grown.data, &grown.train, &grown.val);
-        let m = FittedModel::fit(&l.params, &fd, seed, None)
-            .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?;
+        let m = if l.null {
+            l.model.clone()
+        } else {
+            let fd = FitData::new(&grown.data, &grown.train, &grown.val);
+            FittedModel::fit(&l.params, &fd, seed, None)
+                .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?
+        };
         let refit_s = t.elapsed().as_secs_f64();
         let m = model.insert(m);
         // evaluate on every reference

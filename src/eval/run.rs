@@ -204,6 +204,8 @@ pub fn aggregate_report(
             Value::Null
         },
     });
+    let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
+    report["verdict"] = crate::eval::scores::verdict(&report, &learned_names);
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);

@@ -83,8 +83,10 @@ pub fn pool(ts: &[&Tracking]) -> Tracking {
 }
 
 /// RMSE ratios (bigger is better) of every controller over the baselines; a
-/// controller that diverged on any reference gets 0 (it did not track).
-pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) -> Value {
+/// controller that diverged on any reference gets 0 (it did not track). A
+/// learned `<kind>_residual` also gets `over_base`: over `residual_base`, the
+/// controller whose feedforward it adds to (1 exactly for a residual of zero).
+pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String], residual_base: &str) -> Value {
     let base = |n: &str| rmse.get(n).copied().flatten();
     let best_model_based = crate::control::MODEL_BASED
         .iter()
@@ -111,6 +113,9 @@ pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) ->
             ratio("over_rigid_body_friction", base("rigid_body_friction"));
             ratio("over_rigid_body_identified", base("rigid_body_identified"));
             ratio("over_best_model_based", best_model_based);
+            if name.ends_with("_residual") {
+                ratio("over_base", base(residual_base));
+            }
             if let (Some(o), Some(m)) = (base("oracle"), me) {
                 e.insert("oracle_ratio".into(), json!(m / o));
             }
@@ -118,6 +123,55 @@ pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String]) ->
         out.insert(name.clone(), Value::Object(e));
     }
     Value::Object(out)
+}
+
+/// The controller with the lowest pooled mean RMSE among `names` in an
+/// aggregated `tracking` section (diverged ones have none and are skipped).
+pub fn best_by_rmse(tracking: &Value, names: impl Iterator<Item = String>) -> Option<String> {
+    names
+        .filter_map(|c| tracking[&c]["rmse_rad"].as_f64().filter(|v| v.is_finite()).map(|v| (v, c)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| c)
+}
+
+/// The run's answer in one place (`verdict` of report.json): the best
+/// learned, best residual and best model-based controller by pooled mean
+/// RMSE, and the ratios of their RMSEs (`*_over_model_based_rmse` < 1: the
+/// learned one tracks better). `report` has the aggregated `tracking` and
+/// `improvement` sections; `learned` names the learned controllers.
+pub fn verdict(report: &Value, learned: &[String]) -> Value {
+    let tracking = &report["tracking"];
+    let present = |c: &&&str| tracking.get(**c).is_some();
+    let mb = best_by_rmse(tracking, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
+    let bl = best_by_rmse(tracking, learned.iter().cloned());
+    let br = best_by_rmse(tracking, learned.iter().filter(|n| n.ends_with("_residual")).cloned());
+    let rmse = |c: &Option<String>| c.as_ref().and_then(|c| tracking[c]["rmse_rad"].as_f64());
+    let entry = |c: &Option<String>| match c {
+        None => Value::Null,
+        Some(n) => {
+            let t = &tracking[n];
+            let mut e = json!({"name": n, "rmse_rad": rmse(c), "rmse_rad_std": t["rmse_rad_std"], "rmse_rad_worst": t["rmse_rad_worst"]});
+            let imp = &report["improvement"][n];
+            for k in ["over_best_model_based", "over_best_model_based_worst", "over_base", "over_base_worst"] {
+                if let Some(v) = imp.get(k) {
+                    e[k] = v.clone();
+                }
+            }
+            e
+        }
+    };
+    let ratio = |a: &Option<String>| match (rmse(a), rmse(&mb)) {
+        (Some(x), Some(y)) if y > 0.0 => json!(x / y),
+        _ => Value::Null,
+    };
+    json!({
+        "best_learned": entry(&bl),
+        "best_residual": entry(&br),
+        "best_model_based": entry(&mb),
+        "oracle_rmse_rad": tracking["oracle"]["rmse_rad"],
+        "learned_over_model_based_rmse": ratio(&bl),
+        "residual_over_model_based_rmse": ratio(&br),
+    })
 }
 
 #[cfg(test)]
@@ -133,12 +187,13 @@ mod tests {
             ("rigid_body_friction", Some(0.02)),
             ("tucker", None),
             ("linear", Some(0.01)),
+            ("linear_residual", Some(0.008)),
             ("oracle", Some(0.002)),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect();
-        let v = improvements(&rmse, &["tucker".into(), "linear".into()]);
+        let v = improvements(&rmse, &["tucker".into(), "linear".into(), "linear_residual".into()], "rigid_body");
         for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
             assert_eq!(v["tucker"][k], 0.0, "diverged tucker: {k}");
         }
@@ -147,6 +202,8 @@ mod tests {
         assert!((l["over_pd"].as_f64().unwrap() - 20.0).abs() < 1e-12);
         assert!((l["over_best_model_based"].as_f64().unwrap() - 2.0).abs() < 1e-12, "the better of rb and rbf");
         assert!((l["oracle_ratio"].as_f64().unwrap() - 5.0).abs() < 1e-12);
+        assert!(l.get("over_base").is_none(), "a plain model has no base");
+        assert!((v["linear_residual"]["over_base"].as_f64().unwrap() - 5.0).abs() < 1e-12, "over rigid_body, its base");
         // baselines get only the ratios that describe them; pd and the oracle none
         assert!(v["rigid_body"].get("over_best_model_based").is_none());
         assert!((v["rigid_body_friction"]["over_rigid_body"].as_f64().unwrap() - 2.0).abs() < 1e-12);

@@ -151,9 +151,9 @@ impl Baselines {
 /// Phase 3: the learned controllers, fitted, with their offline scores.
 pub struct Fits {
     pub list: Vec<Learned>,
-    /// (name, model), in the order of `list`; empty in a null-model control run.
+    /// (name, model), in the order of `list`; models that predict zero in a null-model control run.
     pub models: Vec<(String, FittedModel)>,
-    /// A null-model control run: `list` predicts zero, nothing was fitted.
+    /// A null-model control run: `models` predict zero, nothing was fitted (nor refitted in practice).
     pub null: bool,
     /// `offline.sim` entries of the learned models.
     pub offline: Map<String, Value>,
@@ -187,7 +187,7 @@ pub fn run_seed(
     };
     let along = loops::along_references(cx, &mut loop_plant, references, &d, &base, &fits)?;
     let closed = loops::closed_loops(cx, &mut loop_plant, references, &d, &base, &fits, &mut timing)?;
-    let scores = loops::scores(&closed, &fits)?;
+    let scores = loops::scores(&closed, &fits, &base)?;
     let mut practice_trails = Vec::new();
     let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
         if keep_traces {
@@ -243,7 +243,8 @@ pub fn run_seed(
         timing,
         loop_timing: closed.loop_timing,
         data: d.ds,
-        models: fits.models,
+        // a null-model control fitted nothing: no model files
+        models: if fits.null { Vec::new() } else { fits.models },
         rollouts: closed.first_rollouts,
         traces,
     })
@@ -370,14 +371,32 @@ pub fn fit_phase(
     let mut offline = Map::new();
     let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sim", truth, predictions: Vec::new() };
+    // a residual twin is also scored on what it was fitted to: u - base on the
+    // held-out rows, as % of that target's variance on the training rows (a
+    // residual of zero scores >= 100)
+    let res_test = base.residual.subset(&d.episodes.split.test);
+    let res_train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
+    let res_var = variance_per_joint(&res_train);
+    let residual_score = |entry: &mut Value, pred_residual: &[f64]| {
+        let r = nmse_json(pred_residual, &res_test.targets, &res_var);
+        entry["residual_nmse_mean"] = r["nmse_mean"].clone();
+        entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
+    };
     if plan.null_models {
-        // a model that learned nothing: zero, and a residual's prediction is its base's
+        // a model that learned nothing predicts zero: a plain one leaves PD
+        // alone, a residual its base (practice, if any, keeps it at zero)
         for l in &list {
+            let m = FittedModel::null(l.kind, plan.models.params(l.kind));
             let pred = if l.residual { base.base_test.clone() } else { vec![0.0; d.test.targets.len()] };
-            offline.insert(l.name(), nmse_json(&pred, &d.test.targets, &d.var));
+            let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
+            if l.residual {
+                residual_score(&mut entry, &vec![0.0; pred.len()]);
+            }
+            offline.insert(l.name(), entry);
             if cx.keep_traces {
                 trace.predictions.push((l.name(), pred));
             }
+            models.push((l.name(), m));
         }
         return Ok(Fits { list, models, null: true, offline, trace });
     }
@@ -393,12 +412,17 @@ pub fn fit_phase(
             cx.stage(&format!("{name}: picked by validation {p}"));
         }
         let mut pred = m.predict_dataset(&d.test);
+        let residual_pred = l.residual.then(|| pred.clone());
         if l.residual {
             for (p, r) in pred.iter_mut().zip(&base.base_test) {
                 *p += r;
             }
         }
-        offline.insert(name.clone(), nmse_json(&pred, &d.test.targets, &d.var));
+        let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
+        if let Some(rp) = residual_pred {
+            residual_score(&mut entry, &rp);
+        }
+        offline.insert(name.clone(), entry);
         if cx.keep_traces {
             trace.predictions.push((name.clone(), pred));
         }

@@ -104,13 +104,14 @@ pub const TRACKING_FIELDS: [&str; 9] = [
     "seeds_diverged",
 ];
 /// Improvement keys.
-pub const IMPROVEMENT_FIELDS: [&str; 7] = [
+pub const IMPROVEMENT_FIELDS: [&str; 8] = [
     "over_pd",
     "over_gravity",
     "over_rigid_body",
     "over_rigid_body_friction",
     "over_rigid_body_identified",
     "over_best_model_based",
+    "over_base",
     "oracle_ratio",
 ];
 /// Coverage keys.
@@ -168,6 +169,12 @@ pub fn validate_metric(
             one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS))
         }
         ["improvement", c, f] => one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS)),
+        ["offline", "sim", m, f] if f.starts_with("residual_") => {
+            if !m.ends_with("_residual") {
+                return Err(format!("`{metric}`: '{f}' is a residual twin's score, and '{m}' is not one (<kind>_residual)"));
+            }
+            one_of("model", m, models).and(field(f, &["residual_nmse_mean"]))
+        }
         ["offline", "sim", m, f] => one_of("model", m, &offline_models).and(field(f, &["nmse_mean"])),
         ["offline", "sarcos", m, f] => one_of("model", m, models).and(field(f, &["nmse_mean"])),
         ["offline", "reference", r, m, f] => {

@@ -321,6 +321,20 @@ fn fit_tensor(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<Inner, FitE
 }
 
 impl FittedModel {
+    /// A model that learned nothing: it predicts exactly zero torque for
+    /// every input (`harness run --null-models`), labelled with `kind` and
+    /// `params` so it stands in for that kind everywhere a fitted one goes.
+    pub fn null(kind: ModelKind, params: ModelParams) -> FittedModel {
+        FittedModel {
+            kind,
+            params,
+            seed: 0,
+            std: Standardizer { x_mean: [0.0; NIN], x_std: [1.0; NIN], y_mean: [0.0; NJ], y_std: [1.0; NJ] },
+            inner: Inner::Linear(super::linear::Linear { w: vec![0.0; NIN * NJ], b: [0.0; NJ] }),
+            selection: None,
+        }
+    }
+
     /// Checks the parameters and fits on `data` (training + validation rows).
     pub fn fit(
         params: &ModelParams,

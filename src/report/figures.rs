@@ -7,6 +7,7 @@ use serde_json::Value;
 
 use crate::control::Rollout;
 use crate::data::motion::Sampled;
+use crate::eval::scores::best_by_rmse;
 use crate::report::plot::{self, Panel, PathRun};
 
 /// The tracking figure of the first seed on the recorded reference.
@@ -20,20 +21,12 @@ fn rmse(v: &Value) -> f64 {
     v["rmse_rad"].as_f64().unwrap_or(f64::NAN)
 }
 
-/// The controller with the lowest pooled mean RMSE among `names`.
-fn best(report: &Value, names: impl Iterator<Item = String>) -> Option<String> {
-    names
-        .map(|c| (rmse(&report["tracking"][&c]), c))
-        .filter(|(v, _)| v.is_finite())
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, c)| c)
-}
-
 /// `(best model-based baseline, best learned controller)`, by pooled mean RMSE.
 pub fn bests(report: &Value, learned: &[String]) -> (Option<String>, Option<String>) {
     let present = |c: &&&str| report["tracking"].get(**c).is_some();
-    let mb = best(report, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
-    (mb, best(report, learned.iter().cloned()))
+    let t = &report["tracking"];
+    let mb = best_by_rmse(t, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
+    (mb, best_by_rmse(t, learned.iter().cloned()))
 }
 
 /// The controllers a figure or view shows by default: the best model-based

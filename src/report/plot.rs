@@ -16,7 +16,7 @@ use plotters::prelude::*;
 
 use crate::report::style::{self, Rgb};
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -26,12 +26,12 @@ fn register_font() {
     });
 }
 
-fn rgb(c: Rgb) -> RGBColor {
+pub(crate) fn rgb(c: Rgb) -> RGBColor {
     RGBColor(c[0], c[1], c[2])
 }
 
 /// Draws into a `w` × `h` RGB canvas and encodes it as PNG.
-fn render(
+pub(crate) fn render(
     w: u32,
     h: u32,
     draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
@@ -55,7 +55,7 @@ fn render(
     Ok(out)
 }
 
-fn e2s<E: std::fmt::Debug>(e: E) -> String {
+pub(crate) fn e2s<E: std::fmt::Debug>(e: E) -> String {
     format!("plot: {e:?}")
 }
 

@@ -31,6 +31,9 @@ use crate::sim::settings::{joints, range, Checked, PerJoint};
 pub struct NominalErrorSection {
     /// Off by default: the nominal model is the URDF (times `[nominal]` scales).
     pub enabled: bool,
+    /// One factor on every level below (σ's and unmodelled masses): the
+    /// error level a sweep varies; 0 = an exact description [-].
+    pub scale: f64,
     /// Relative standard deviation of each link's mass, σ_m [-].
     pub mass: f64,
     /// Standard deviation of each centre-of-mass coordinate, σ_c [m].
@@ -51,6 +54,7 @@ impl Default for NominalErrorSection {
     fn default() -> Self {
         NominalErrorSection {
             enabled: false,
+            scale: 1.0,
             mass: 0.1,
             com: 0.01,
             inertia: 0.2,
@@ -65,6 +69,7 @@ impl Default for NominalErrorSection {
 impl NominalErrorSection {
     /// Range checks, keys under `nominal.error.`.
     pub fn check(&self) -> Checked {
+        range("nominal.error.scale", self.scale, 0.0, 10.0)?;
         range("nominal.error.mass", self.mass, 0.0, 1.0)?;
         range("nominal.error.com", self.com, 0.0, 0.5)?;
         range("nominal.error.inertia", self.inertia, 0.0, 1.0)?;
@@ -82,15 +87,19 @@ impl NominalErrorSection {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x6e6f_6d69_6e61_6c00);
         let mut n = || -> f64 { StandardNormal.sample(&mut rng) };
         let mut e = NominalError::default();
+        // the same normal draws at every scale: a sweep over the level moves one error, not a new one
+        let k = self.scale;
+        let (sm, sc, si, sr, sa) =
+            (k * self.mass, k * self.com, k * self.inertia, k * self.inertia_axes, k * self.armature);
         for i in 0..NJ {
-            e.mass[i] = (1.0 + self.mass * n()).clamp(0.3, 3.0);
-            e.com[i] = [self.com * n(), self.com * n(), self.com * n()];
-            e.inertia[i] = (1.0 + self.inertia * n()).clamp(0.3, 3.0);
-            e.inertia_axes[i] = [self.inertia_axes * n(), self.inertia_axes * n(), self.inertia_axes * n()];
-            e.armature[i] = (1.0 + self.armature * n()).clamp(0.0, 3.0);
+            e.mass[i] = (1.0 + sm * n()).clamp(0.3, 3.0);
+            e.com[i] = [sc * n(), sc * n(), sc * n()];
+            e.inertia[i] = (1.0 + si * n()).clamp(0.3, 3.0);
+            e.inertia_axes[i] = [sr * n(), sr * n(), sr * n()];
+            e.armature[i] = (1.0 + sa * n()).clamp(0.0, 3.0);
         }
         for i in 0..NJ {
-            let u = self.unmodelled_mass.0[i];
+            let u = k * self.unmodelled_mass.0[i];
             if u <= 0.0 {
                 continue;
             }

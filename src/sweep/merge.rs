@@ -342,6 +342,11 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
     for a in plot_axes {
         plots.extend(axis_plot(&sw, &cells, a, &plot)?);
     }
+    let cross = super::crossover::crossover(&sw, &cells.reports)?;
+    if let Some(c) = &cross {
+        md.push_str(&c.markdown);
+        plots.extend(c.plots.iter().cloned());
+    }
     for (f, _) in &plots {
         md.push_str(&format!("\n![{f}]({f})\n"));
     }
@@ -354,6 +359,7 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
         "groups": g.json,
         "failed": cells.failed.iter().map(|(id, e)| json!({"id": id, "error": e})).collect::<Vec<_>>(),
         "missing": cells.missing,
+        "crossover": cross.map(|c| c.json),
     });
     Ok(Merged { json, csv, markdown: md, plots })
 }

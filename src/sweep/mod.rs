@@ -31,6 +31,7 @@
 //! `cells/<id>/log.txt` (its output).
 
 pub mod compare;
+pub mod crossover;
 pub mod exec;
 pub mod merge;
 
