@@ -241,6 +241,7 @@ impl Scenario {
             sarcos_required: f.sarcos.required,
             practice: f.practice.clone(),
             null_models: false,
+            cache: None,
         }
     }
 

@@ -439,6 +439,7 @@ fn outputs_follow_the_umask_and_an_interrupted_run_leaves_nothing() {
         .arg("-c")
         .arg(format!("umask 022; exec {:?} run {:?} --out r --no-rrd -q", bin, p))
         .current_dir(d.path())
+        .env("XDG_CACHE_HOME", fresh_cache(d.path()))
         .env_remove("HARNESS_SARCOS")
         .output()
         .unwrap();
@@ -459,6 +460,7 @@ fn outputs_follow_the_umask_and_an_interrupted_run_leaves_nothing() {
         let child = std::process::Command::new(&bin)
             .args(["run", p.to_str().unwrap(), "--out", "r2", "--no-rrd", "-q"])
             .current_dir(d.path())
+            .env("XDG_CACHE_HOME", fresh_cache(d.path()))
             .env_remove("HARNESS_SARCOS")
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
@@ -599,4 +601,93 @@ fn every_shipped_gate_on_a_learned_model_fails_for_the_null_models() {
         }
     }
     assert!(checked >= 10, "{checked} gates checked");
+}
+
+#[test]
+fn the_fit_cache_refits_only_what_changed_and_never_uses_a_bad_entry() {
+    let d = tempdir();
+    let cache = d.path().join("cache");
+    let c = cache.to_str().unwrap();
+    let one = |t: String| t.replace("seeds = 3 ", "seeds = 1 ");
+    let p = variant(d.path(), "a.toml", &one);
+    let go = |p: &std::path::Path, out: &str, extra: &[&str]| {
+        let mut args = vec!["run", p.to_str().unwrap(), "--out", out, "--no-rrd", "--force"];
+        args.extend_from_slice(extra);
+        let o = run(d.path(), &args);
+        assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
+        (o, report(&d.path().join(out)))
+    };
+    let same = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
+        for k in ["tracking", "improvement", "offline", "verdict", "identified"] {
+            assert_eq!(a[k], b[k], "{what}: {k}");
+        }
+    };
+    let (_, cold) = go(&p, "cold", &["--cache", c, "-q"]);
+    let n = cold["fit_cache"]["fits"].as_u64().unwrap();
+    assert!(n >= 4, "{}", cold["fit_cache"]);
+    assert_eq!(cold["fit_cache"]["cached"], 0);
+    assert_eq!(cold["fit_cache"]["dir"], c);
+    // the same scenario again: every model from the cache, the same numbers as uncached
+    let (o, warm) = go(&p, "warm", &["--cache", c]);
+    assert_eq!(warm["fit_cache"]["cached"].as_u64(), Some(n), "{}", warm["fit_cache"]);
+    assert!(stdout(&o).contains(&format!("fit cache ({c}): {n} of {n} fits cached")), "{}", stdout(&o));
+    assert!(stderr(&o).contains("tucker_residual: from the fit cache"), "{}", stderr(&o));
+    let (_, off) = go(&p, "off", &["--no-cache", "-q"]);
+    assert_eq!(off["fit_cache"]["dir"], serde_json::Value::Null);
+    same(&cold, &warm, "cached vs fitted");
+    same(&cold, &off, "with a cache vs --no-cache");
+    // a controller gain changes no fit; one hyperparameter refits that kind only
+    let gains = variant(d.path(), "gains.toml", &|t| one(t).replace("kp = [60.0, 60.0,", "kp = [50.0, 60.0,"));
+    let (_, g) = go(&gains, "gains", &["--cache", c, "-q"]);
+    assert_eq!(g["fit_cache"]["cached"].as_u64(), Some(n));
+    assert_ne!(g["tracking"], cold["tracking"], "the gain changed the loop");
+    let epochs = variant(d.path(), "epochs.toml", &|t| one(t).replace("max_epochs = 40 ", "max_epochs = 39 "));
+    let (_, e) = go(&epochs, "epochs", &["--cache", c, "-q"]);
+    let fc = &e["seeds"]["runs"][0]["fit_cache"];
+    for m in ["tucker", "tucker_residual"] {
+        assert!(fc[m].as_str().unwrap().starts_with("fitted"), "{m}: {fc}");
+    }
+    for m in ["linear", "linear_residual"] {
+        assert_eq!(fc[m], "cached", "{m}: {fc}");
+    }
+    // a damaged entry is reported, refitted and replaced; the numbers stay the same
+    let entries: Vec<std::path::PathBuf> =
+        walk(&cache).into_iter().filter(|p| p.extension().is_some_and(|x| x == "fit")).collect();
+    assert!(entries.len() as u64 >= n + 2, "{entries:?}");
+    for f in &entries {
+        let mut b = std::fs::read(f).unwrap();
+        let mid = b.len() / 2;
+        b[mid] ^= 0x5a;
+        std::fs::write(f, b).unwrap();
+    }
+    let (o, again) = go(&p, "again", &["--cache", c]);
+    assert!(stderr(&o).contains("the fit-cache entry was unusable (checksum mismatch"), "{}", stderr(&o));
+    assert_eq!(again["fit_cache"]["refitted"].as_u64(), Some(n), "{}", again["fit_cache"]);
+    same(&cold, &again, "refitted after damage");
+    let (_, fixed) = go(&p, "fixed", &["--cache", c, "-q"]);
+    assert_eq!(fixed["fit_cache"]["cached"].as_u64(), Some(n), "the entries were replaced");
+    // harness cache: size, then clear
+    let o = run(d.path(), &["cache", "--cache", c]);
+    assert!(o.status.success() && stdout(&o).contains(&format!("{} entries", entries.len())), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "clear", "--cache", c]);
+    assert!(stdout(&o).contains(&format!("removed {} entries", entries.len())), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "--cache", c]);
+    assert!(stdout(&o).contains(": 0 entries"), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "sweep", "--cache", c]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("expected `info` or `clear`"), "{}", stderr(&o));
+}
+
+/// Every file under `dir`.
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
 }

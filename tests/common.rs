@@ -44,11 +44,20 @@ pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_harness"))
 }
 
-/// Runs the binary in `cwd` with the given arguments.
+/// A fit-cache home of its own for one invocation under `cwd`: every run a
+/// test starts fits from scratch unless the test shares a cache on purpose
+/// (`--cache DIR`), so no test depends on which ran first.
+pub fn fresh_cache(cwd: &Path) -> PathBuf {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    cwd.join(format!(".xdg-cache-{}", N.fetch_add(1, std::sync::atomic::Ordering::Relaxed)))
+}
+
+/// Runs the binary in `cwd` with the given arguments (a fresh fit cache).
 pub fn run(cwd: &Path, args: &[&str]) -> Output {
     std::process::Command::new(bin())
         .args(args)
         .current_dir(cwd)
+        .env("XDG_CACHE_HOME", fresh_cache(cwd))
         .env_remove("HARNESS_SARCOS")
         .stdin(std::process::Stdio::null())
         .output()

@@ -179,7 +179,11 @@ fn sweep_file(d: &Path) -> PathBuf {
 
 fn harness(cwd: &Path, args: &[&str], slurm_conf: Option<&Path>) -> std::process::Output {
     let mut c = Command::new(bin());
-    c.args(args).current_dir(cwd).env_remove("HARNESS_SARCOS").stdin(Stdio::null());
+    c.args(args)
+        .current_dir(cwd)
+        .env("XDG_CACHE_HOME", fresh_cache(cwd))
+        .env_remove("HARNESS_SARCOS")
+        .stdin(Stdio::null());
     if let Some(conf) = slurm_conf {
         c.env("SLURM_CONF", conf);
     }
@@ -295,6 +299,7 @@ fn failed_cells_are_reported_and_the_rest_runs_and_resumes() {
     let o = Command::new(bin())
         .args(["sweep", f.to_str().unwrap(), "--out", "s", "--array-index"])
         .current_dir(d.path())
+        .env("XDG_CACHE_HOME", fresh_cache(d.path()))
         .env("JOB_COMPLETION_INDEX", "7")
         .output()
         .unwrap();
@@ -384,6 +389,7 @@ fn a_terminated_sweep_stops_its_cells_and_leaves_nothing_half_written() {
     let mut parent = Command::new(bin())
         .args(["sweep", f.to_str().unwrap(), "--out", "s", "--jobs", "2", "--sarcos", sarcos.to_str().unwrap(), "-q"])
         .current_dir(d.path())
+        .env("XDG_CACHE_HOME", fresh_cache(d.path()))
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -58,8 +58,23 @@ pub enum Command {
         /// warn about every gate on a learned model that also holds there.
         #[arg(long)]
         check_gates: bool,
+        /// Fit cache directory (else [output] cache, else $XDG_CACHE_HOME/harness or ~/.cache/harness).
+        #[arg(long, conflicts_with = "no_cache")]
+        cache: Option<PathBuf>,
+        /// Fit every model anew and store nothing.
+        #[arg(long)]
+        no_cache: bool,
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// The fit cache: its directory, entries and size; `clear` removes every entry.
+    Cache {
+        /// `info` (default) or `clear`.
+        #[arg(default_value = "info")]
+        action: String,
+        /// Cache directory (else $XDG_CACHE_HOME/harness or ~/.cache/harness).
+        #[arg(long)]
+        cache: Option<PathBuf>,
     },
     /// Generate inverse-dynamics training data (28-column SARCOS layout CSV).
     Generate {

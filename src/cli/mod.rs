@@ -70,10 +70,13 @@ pub fn run() -> Result<ExitCode> {
             practice,
             null_models,
             check_gates,
+            cache,
+            no_cache,
             quiet,
         } => {
             let opt = crate::report::run::RunOptions { out, rrd, no_rrd, force, sarcos, require_sarcos, quiet };
-            let control = run::Control { null_models, check_gates };
+            let control =
+                run::Control { null_models, check_gates, cache: run::CacheChoice { dir: cache, off: no_cache } };
             return run::cmd_run(&scenario, &opt, seeds, practice, control);
         }
         Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
@@ -86,6 +89,7 @@ pub fn run() -> Result<ExitCode> {
             let o = sweep::SweepArgs { out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet };
             return sweep::cmd_sweep(&sweep, &o);
         }
+        Command::Cache { action, cache } => run::cmd_cache(&action, cache)?,
         Command::Merge { dir, metric, plot } => return sweep::cmd_merge(&dir, &metric, &plot),
         Command::Compare { base, new, metric, max_regression } => {
             return sweep::cmd_compare(&base, &new, &metric, &max_regression)

@@ -2,24 +2,73 @@
 //! 1 fail); `--null-models` makes it a control run, `--check-gates` adds one
 //! after the real run and warns about gates that do not discriminate.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context as _, Result};
 use serde_json::Value;
 
 use super::{load, TrainProgress};
 use crate::eval::run::{evaluate, locate_sarcos, RunPlan};
-use crate::report::run::{run, RunOptions};
+use crate::learn::cache::FitCache;
+use crate::report::run::{run, CacheSetting, RunOptions};
 use crate::report::text::table;
 use crate::scenario::Scenario;
 use crate::sim::arm::SerialArm;
 
-/// What kind of run: the real one, a null-model control, or the real one checked against a control.
-#[derive(Clone, Copy, Debug, Default)]
+/// What kind of run: the real one, a null-model control, or the real one
+/// checked against a control; and where its fits come from.
 pub(super) struct Control {
     pub null_models: bool,
     pub check_gates: bool,
+    pub cache: CacheChoice,
+}
+
+/// `--cache DIR` / `--no-cache`.
+pub(super) struct CacheChoice {
+    pub dir: Option<PathBuf>,
+    pub off: bool,
+}
+
+/// The fit cache of a run: `--no-cache` or `[output] cache = false` turn it
+/// off; else `--cache`, `[output] cache = "DIR"`, the default directory.
+fn fit_cache(choice: &CacheChoice, output: &CacheSetting) -> Result<Option<FitCache>> {
+    if choice.off || matches!(output, CacheSetting::On(false)) {
+        return Ok(None);
+    }
+    let dir = match (&choice.dir, output) {
+        (Some(d), _) => d.clone(),
+        (None, CacheSetting::Dir(d)) => d.clone(),
+        (None, CacheSetting::On(_)) => match crate::learn::cache::default_dir() {
+            Some(d) => d,
+            None => {
+                eprintln!("warning: no fit cache (neither XDG_CACHE_HOME nor HOME is set; give --cache DIR)");
+                return Ok(None);
+            }
+        },
+    };
+    Ok(Some(FitCache { dir }))
+}
+
+/// `harness cache [info|clear]`.
+pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
+    let Some(dir) = dir.or_else(crate::learn::cache::default_dir) else {
+        bail!("no cache directory: neither XDG_CACHE_HOME nor HOME is set (give --cache DIR)");
+    };
+    let c = FitCache { dir };
+    let size = |c: &FitCache| c.size().with_context(|| format!("cannot read the fit cache {}", c.dir.display()));
+    match action {
+        "info" => {
+            let (n, bytes) = size(&c)?;
+            println!("fit cache {}: {n} entries, {:.1} MB", c.dir.display(), bytes as f64 / 1e6);
+        }
+        "clear" => {
+            let n = c.clear().with_context(|| format!("cannot clear the fit cache {}", c.dir.display()))?;
+            println!("fit cache {}: removed {n} entries", c.dir.display());
+        }
+        other => bail!("harness cache: expected `info` or `clear`, got '{other}'"),
+    }
+    Ok(())
 }
 
 fn plan_of<'a>(
@@ -54,7 +103,8 @@ pub(super) fn cmd_run(
     control: Control,
 ) -> Result<ExitCode> {
     let (sc, arm) = load(scenario)?;
-    let plan = plan_of(&sc, &arm, seeds, practice, control.null_models)?;
+    let mut plan = plan_of(&sc, &arm, seeds, practice, control.null_models)?;
+    plan.cache = fit_cache(&control.cache, &sc.file.output.cache)?;
     let prog = TrainProgress::new(opt.quiet);
     let o = run(&plan, &sc.file.output, &arm, opt, Some(&|p| prog.report(p)))?;
     prog.line("");

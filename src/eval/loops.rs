@@ -293,6 +293,7 @@ pub fn practice_phase(
             params: plan.models.params(l.kind),
             model: m,
             null: fits.null,
+            cache: cx.plan.cache.as_ref(),
         })
         .collect();
     cx.stage(&format!("practice: {} run(s) per learned controller", plan.practice.runs));

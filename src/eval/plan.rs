@@ -176,4 +176,6 @@ pub struct RunPlan<'a> {
     /// learned model predicts zero — a plain model is PD alone, a residual its
     /// base — and everything else is as in the real run.
     pub null_models: bool,
+    /// The fit cache (`[output] cache`, `--cache`, `--no-cache`); None: fit everything.
+    pub cache: Option<crate::learn::cache::FitCache>,
 }

@@ -111,6 +111,8 @@ pub struct Learner<'a> {
     pub model: &'a FittedModel,
     /// A null-model control run: never refitted, it stays at zero.
     pub null: bool,
+    /// The run's fit cache (refits on the same grown data are cached too).
+    pub cache: Option<&'a crate::learn::cache::FitCache>,
 }
 
 /// The generated training data as the first evaluation used them.
@@ -302,7 +304,8 @@ fn practise_one(
             l.model.clone()
         } else {
             let fd = FitData::new(&grown.data, &grown.train, &grown.val);
-            FittedModel::fit(&l.params, &fd, seed, None)
+            crate::learn::cache::fit_with(l.cache, &l.params, &fd, seed, None)
+                .map(|(m, _)| m)
                 .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?
         };
         let refit_s = t.elapsed().as_secs_f64();

@@ -204,6 +204,7 @@ pub fn aggregate_report(
             Value::Null
         },
     });
+    report["fit_cache"] = fit_cache_summary(plan, &per_seed);
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     report["verdict"] = crate::eval::scores::verdict(&report, &learned_names);
     let (results, pass) = check_thresholds(plan.thresholds, &report);
@@ -212,6 +213,25 @@ pub fn aggregate_report(
     timing.insert("total".into(), started.elapsed().as_secs_f64());
     report["timing_s"] = json!(timing);
     report
+}
+
+/// `fit_cache` of the report: the directory and how many of the run's fits
+/// came from it (per seed and model in `seeds.runs[].fit_cache`).
+fn fit_cache_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
+    let statuses: Vec<&str> = per_seed
+        .iter()
+        .filter_map(|s| s["fit_cache"].as_object())
+        .flat_map(|m| m.values().filter_map(|v| v.as_str()))
+        .collect();
+    let count = |p: &str| statuses.iter().filter(|s| s.starts_with(p)).count();
+    json!({
+        "dir": plan.cache.as_ref().map(|c| c.dir.display().to_string()),
+        "fits": statuses.len(),
+        "cached": count("cached"),
+        "fitted": count("fitted"),
+        "refitted": count("refitted"),
+        "not_stored": statuses.iter().filter(|s| s.contains("not stored")).count(),
+    })
 }
 
 /// What the protocol produced: the report (verdict included), the suite and every seed.

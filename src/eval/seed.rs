@@ -92,6 +92,43 @@ impl SeedContext<'_> {
             eprintln!("[seed {}] {msg}", self.seed);
         }
     }
+
+    /// Fits `name` through the plan's fit cache (if any), says where the
+    /// model came from, and records it in `log` (`fit_cache` of the seed's
+    /// values). A cache that cannot be written or an entry that does not
+    /// read back is said even with `--quiet`; neither stops the run.
+    pub fn fit(
+        &self,
+        name: &str,
+        params: &crate::learn::ModelParams,
+        data: &FitData,
+        log: &mut Map<String, Value>,
+    ) -> Result<FittedModel, crate::learn::FitError> {
+        use crate::learn::cache::{fit_with, Source};
+        let (m, src) = fit_with(self.plan.cache.as_ref(), params, data, self.seed, self.progress)?;
+        let warn = |msg: String| eprintln!("[seed {}] warning: {msg}", self.seed);
+        let status = match src {
+            Source::Uncached => "fitted".to_string(),
+            Source::Cached => {
+                self.stage(&format!("{name}: from the fit cache"));
+                "cached".to_string()
+            }
+            Source::Fitted { stored: Ok(()) } => "fitted, stored in the cache".to_string(),
+            Source::Fitted { stored: Err(e) } => {
+                warn(format!("{name}: not stored in the fit cache: {e}"));
+                format!("fitted, not stored: {e}")
+            }
+            Source::Refitted { corrupt, stored } => {
+                warn(format!("{name}: the fit-cache entry was unusable ({corrupt}); refitted"));
+                match stored {
+                    Ok(()) => format!("refitted, entry unusable ({corrupt}) and replaced"),
+                    Err(e) => format!("refitted, entry unusable ({corrupt}), not stored: {e}"),
+                }
+            }
+        };
+        log.insert(name.to_string(), json!(status));
+        Ok(m)
+    }
 }
 
 /// Phase 1: the seed's training data, aligned for the feedforward's preview
@@ -175,8 +212,9 @@ pub fn run_seed(
     let mut plant = Plant::new(cx.arm, cfg)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
-    let fits = fit_phase(cx, &d, &base, &mut timing)?;
-    let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &mut timing)).transpose()?;
+    let mut fit_cache = Map::new();
+    let fits = fit_phase(cx, &d, &base, &mut timing, &mut fit_cache)?;
+    let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &mut timing, &mut fit_cache)).transpose()?;
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
     let mut loop_plant = if cx.plan.evaluation.drift.enabled {
         let mut cfg = cx.plan.loop_plant.clone();
@@ -232,6 +270,7 @@ pub fn run_seed(
             },
         },
         "nominal_error": error,
+        "fit_cache": fit_cache,
     });
     let traces = keep_traces.then(|| Traces {
         offline: std::iter::once(fits.trace).chain(sarcos_trace).collect(),
@@ -362,6 +401,7 @@ pub fn fit_phase(
     d: &SeedData,
     base: &Baselines,
     timing: &mut BTreeMap<String, f64>,
+    cache_log: &mut Map<String, Value>,
 ) -> anyhow::Result<Fits> {
     let (plan, seed) = (cx.plan, cx.seed);
     let fd = FitData::new(&d.ds, d.train(), d.val());
@@ -404,9 +444,9 @@ pub fn fit_phase(
         let name = l.name();
         cx.stage(&format!("fitting {name} on {} rows ({}/{})", fd.n(), i + 1, list.len()));
         let t = Instant::now();
-        let m =
-            FittedModel::fit(&plan.models.params(l.kind), if l.residual { &fd_res } else { &fd }, seed, cx.progress)
-                .with_context(|| format!("fitting {name} (seed {seed})"))?;
+        let m = cx
+            .fit(&name, &plan.models.params(l.kind), if l.residual { &fd_res } else { &fd }, cache_log)
+            .with_context(|| format!("fitting {name} (seed {seed})"))?;
         timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
         if let Some(p) = m.picked() {
             cx.stage(&format!("{name}: picked by validation {p}"));
@@ -438,6 +478,7 @@ pub fn sarcos_phase(
     cx: &SeedContext,
     sds: &Dataset,
     timing: &mut BTreeMap<String, f64>,
+    cache_log: &mut Map<String, Value>,
 ) -> anyhow::Result<(Value, OfflineTrace)> {
     let (plan, seed) = (cx.plan, cx.seed);
     let sp = data::split(sds.len(), SplitKind::Random, seed, 0).context("splitting the SARCOS data")?;
@@ -459,7 +500,8 @@ pub fn sarcos_phase(
         }
         cx.stage(&format!("fitting {k} on {} SARCOS rows", sfd.n()));
         let t = Instant::now();
-        let fm = FittedModel::fit(&plan.models.params(k), &sfd, seed, cx.progress)
+        let fm = cx
+            .fit(&format!("sarcos.{k}"), &plan.models.params(k), &sfd, cache_log)
             .with_context(|| format!("fitting {k} on SARCOS (seed {seed})"))?;
         timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
         let pred = fm.predict_dataset(&stest);

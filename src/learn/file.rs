@@ -107,7 +107,7 @@ impl<'a> R<'a> {
     }
 }
 
-fn params_json(p: &ModelParams) -> String {
+pub(crate) fn params_json(p: &ModelParams) -> String {
     match p {
         ModelParams::Linear(p) => serde_json::to_string(p),
         ModelParams::Rbf(p) => serde_json::to_string(p),

@@ -5,6 +5,7 @@
 //! standardisation fitted on the training rows travels inside the model.
 
 pub mod adam;
+pub mod cache;
 pub mod file;
 pub mod gp;
 pub mod kmeans;

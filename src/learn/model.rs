@@ -179,7 +179,7 @@ pub struct FittedModel {
 }
 
 /// The grid searched for an `auto` tensor model and what each candidate scored.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Selection {
     pub candidates: Vec<Candidate>,
     /// Index of the kept candidate.
@@ -188,12 +188,18 @@ pub struct Selection {
     pub averaged: Vec<usize>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     pub label: String,
-    /// Mean over joints of the nMSE (%) on the early-stopping validation rows.
+    /// Mean over joints of the nMSE (%) on the early-stopping validation rows
+    /// (infinite without validation rows; JSON null, read back as infinite).
+    #[serde(deserialize_with = "infinite_if_null")]
     pub val_nmse: f64,
     pub fit_s: f64,
+}
+
+fn infinite_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 /// Mean over joints of the validation nMSE in % (targets standardised on the training rows).

@@ -34,11 +34,21 @@ pub struct OutputSection {
     pub recording: bool,
     /// Where (default: recording.rrd in the run directory).
     pub recording_path: Option<PathBuf>,
+    /// The fit cache: `true` (the default directory), `false` (off) or a directory.
+    pub cache: CacheSetting,
+}
+
+/// `[output] cache`: on or off, or a directory (relative to the working directory).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum CacheSetting {
+    On(bool),
+    Dir(PathBuf),
 }
 
 impl Default for OutputSection {
     fn default() -> Self {
-        OutputSection { dir: None, recording: true, recording_path: None }
+        OutputSection { dir: None, recording: true, recording_path: None, cache: CacheSetting::On(true) }
     }
 }
 

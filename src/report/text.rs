@@ -243,6 +243,9 @@ pub fn table(report: &Value) -> String {
         );
     }
     let _ = writeln!(s, "{}", preview_line(report));
+    if let Some(line) = cache_line(report) {
+        let _ = writeln!(s, "{line}");
+    }
     s.push_str(&practice_table(report));
     match report["thresholds"].as_array() {
         Some(th) if !th.is_empty() => {
@@ -273,6 +276,26 @@ pub fn markdown(report: &Value) -> String {
 /// Seconds as milliseconds (null stays null).
 fn json_ms(v: &Value) -> Value {
     v.as_f64().map_or(Value::Null, |x| serde_json::json!(1e3 * x))
+}
+
+/// Where the fits came from (None for a run that fitted nothing).
+fn cache_line(report: &Value) -> Option<String> {
+    let c = &report["fit_cache"];
+    let n = c["fits"].as_u64().filter(|&n| n > 0)?;
+    let Some(dir) = c["dir"].as_str() else {
+        return Some(format!("fit cache: off, {n} fits"));
+    };
+    let mut parts = vec![format!("{} of {n} fits cached", c["cached"].as_u64().unwrap_or(0))];
+    for (k, what) in [("fitted", "fitted and stored"), ("refitted", "refitted (entry unusable)")] {
+        let v = c[k].as_u64().unwrap_or(0);
+        if v > 0 {
+            parts.push(format!("{v} {what}"));
+        }
+    }
+    if let Some(v) = c["not_stored"].as_u64().filter(|&v| v > 0) {
+        parts.push(format!("{v} not stored"));
+    }
+    Some(format!("fit cache ({dir}): {}", parts.join(", ")))
 }
 
 /// The preview every feedforward used, next to the plant's actuator lag.
