@@ -168,8 +168,31 @@ pub fn closed_loops(
     fits: &Fits,
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<ClosedLoops> {
-    let lp = Loop { plant, settings: loop_settings(cx, d) };
+    let settings = loop_settings(cx, d);
     let controllers = controllers(cx, base, fits);
+    // every (reference, controller) rollout starts from a reset plant, so they
+    // can run on plants of their own: on a core no other seed uses, half of
+    // them run on a second copy of the plant (the numbers are the same)
+    let tasks: Vec<(usize, usize)> =
+        (0..references.len()).flat_map(|ri| (0..controllers.len()).map(move |ci| (ri, ci))).collect();
+    let run = |plant: &mut Plant, (ri, ci): (usize, usize)| -> (usize, usize, Rollout, f64) {
+        let t = Instant::now();
+        let ro = run_closed_loop(plant, &references[ri].1, &settings, &controllers[ci].1, &controllers[ci].0);
+        (ri, ci, ro, t.elapsed().as_secs_f64())
+    };
+    let mut done: Vec<(usize, usize, Rollout, f64)> = Vec::with_capacity(tasks.len());
+    if cx.spare_threads > 0 && tasks.len() > 1 {
+        let mut second = Plant::new(cx.arm, plant.config().clone())?;
+        let (mine, theirs): (Vec<_>, Vec<_>) = tasks.iter().enumerate().partition(|(k, _)| k % 2 == 0);
+        std::thread::scope(|s| {
+            let h = s.spawn(|| theirs.into_iter().map(|(_, &t)| run(&mut second, t)).collect::<Vec<_>>());
+            done.extend(mine.into_iter().map(|(_, &t)| run(plant, t)));
+            done.extend(h.join().expect("a closed-loop thread panicked"));
+        });
+        done.sort_by_key(|(ri, ci, _, _)| (*ri, *ci));
+    } else {
+        done.extend(tasks.iter().map(|&t| run(plant, t)));
+    }
     let mut out = ClosedLoops {
         by_reference: Map::new(),
         per_controller: BTreeMap::new(),
@@ -177,40 +200,40 @@ pub fn closed_loops(
         loop_timing: Map::new(),
         first_rollouts: Vec::new(),
     };
-    for (ri, (rname, r)) in references.iter().enumerate() {
-        let mut track = Map::new();
-        for (name, ff) in &controllers {
-            let t = Instant::now();
-            let ro: Rollout = run_closed_loop(lp.plant, r, &lp.settings, ff, name);
-            *timing.entry(format!("rollout.{name}")).or_insert(0.0) += t.elapsed().as_secs_f64();
-            let entry = out.per_controller.entry(name.clone()).or_default();
-            let v = match &ro.diverged {
-                Some((at, msg)) => {
-                    entry.push(Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")));
-                    json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()})
-                }
-                None => {
-                    let tr = tracking(&ro, r);
-                    let v = serde_json::to_value(&tr)?;
-                    entry.push(Ok(tr));
-                    v
-                }
-            };
-            track.insert(name.clone(), v);
-            if ri == 0 {
-                let sim_s = (ro.len().max(1) as f64) * r.dt;
-                out.loop_timing.insert(
-                    name.clone(),
-                    json!({
-                        "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
-                        "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
-                        "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
-                    }),
-                );
-                out.first_rollouts.push(ro);
+    let mut track = Map::new();
+    for (ri, ci, ro, secs) in done {
+        let (rname, r) = &references[ri];
+        let name = &controllers[ci].0;
+        *timing.entry(format!("rollout.{name}")).or_insert(0.0) += secs;
+        let entry = out.per_controller.entry(name.clone()).or_default();
+        let v = match &ro.diverged {
+            Some((at, msg)) => {
+                entry.push(Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")));
+                json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()})
             }
+            None => {
+                let tr = tracking(&ro, r);
+                let v = serde_json::to_value(&tr)?;
+                entry.push(Ok(tr));
+                v
+            }
+        };
+        track.insert(name.clone(), v);
+        if ri == 0 {
+            let sim_s = (ro.len().max(1) as f64) * r.dt;
+            out.loop_timing.insert(
+                name.clone(),
+                json!({
+                    "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
+                    "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
+                    "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
+                }),
+            );
+            out.first_rollouts.push(ro);
         }
-        out.by_reference.insert(rname.clone(), Value::Object(track));
+        if ci + 1 == controllers.len() {
+            out.by_reference.insert(rname.clone(), Value::Object(std::mem::take(&mut track)));
+        }
     }
     Ok(out)
 }

@@ -109,7 +109,10 @@ pub fn run_seeds(
                             break;
                         }
                         let keep_traces = keep_traces && i == 0;
-                        let cx = SeedContext { plan, arm, seed: plan.seeds[i], quiet, progress, keep_traces };
+                        // the last seeds leave workers idle: give them the spare cores
+                        let spare_threads = crate::learn::default_threads().saturating_sub(n - i);
+                        let cx =
+                            SeedContext { plan, arm, seed: plan.seeds[i], quiet, progress, keep_traces, spare_threads };
                         let o = run_seed(&cx, &suite.references, suite.sarcos.as_ref());
                         done.push((i, o));
                     }

@@ -83,6 +83,9 @@ pub struct SeedContext<'a> {
     pub progress: Option<ProgressFn<'a>>,
     /// Keep what the recording shows ([`Traces`]; the first seed's, when recording).
     pub keep_traces: bool,
+    /// Cores no other seed will use while this one runs (its closed loops
+    /// then share them; the numbers do not depend on it).
+    pub spare_threads: usize,
 }
 
 impl SeedContext<'_> {

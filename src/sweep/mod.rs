@@ -236,7 +236,53 @@ impl Sweep {
             }
             cells.push(Cell { id, index, values });
         }
-        Ok(Sweep { name, scenario: std::path::absolute(&scenario).unwrap_or(scenario), file, axes, cells, slurm, set })
+        let sw =
+            Sweep { name, scenario: std::path::absolute(&scenario).unwrap_or(scenario), file, axes, cells, slurm, set };
+        sw.check_keys(&text)?;
+        Ok(sw)
+    }
+
+    /// Each `[set]` entry, then each axis value, applied alone (after
+    /// `[set]`) to the base scenario and checked as a scenario: a key the
+    /// scenario does not have or a bad value is an error naming the entry and
+    /// its line in the sweep file (`text`) and what the scenario expected.
+    fn check_keys(&self, text: &str) -> Result<()> {
+        let base = std::fs::read_to_string(&self.scenario)
+            .with_context(|| format!("cannot read the base scenario {}", self.scenario.display()))?;
+        let check = |pairs: &[(String, String)], what: String| -> Result<()> {
+            let t = self.text_of(&base, pairs, &what)?;
+            match crate::scenario::Scenario::from_str_at(&t, &self.scenario) {
+                Ok(_) => Ok(()),
+                Err(e) => {
+                    let why = match e {
+                        crate::scenario::ScenarioError::Syntax { msg, .. } => msg,
+                        crate::scenario::ScenarioError::Invalid { key, msg, .. } => format!("{key}: {msg}"),
+                        other => other.to_string(),
+                    };
+                    bail!("{what}: {why} (base scenario {}): {}", self.scenario.display(), self.file.display())
+                }
+            }
+        };
+        for (i, (k, v)) in self.set.iter().enumerate() {
+            let line = line_of_key(text, "set", k).map(|l| format!(" (line {l})")).unwrap_or_default();
+            check(&self.set[..=i], format!("[set] \"{k}\" = {v}{line}"))?;
+        }
+        let mut seen: Vec<&(String, String)> = Vec::new();
+        for c in &self.cells {
+            for kv in &c.values {
+                if seen.contains(&kv) {
+                    continue;
+                }
+                seen.push(kv);
+                let (k, v) = kv;
+                let table = if text_has_table(text, "axes") { "axes" } else { "cells" };
+                let line = line_of_key(text, table, k).map(|l| format!(" (line {l})")).unwrap_or_default();
+                let mut pairs = self.set.clone();
+                pairs.push(kv.clone());
+                check(&pairs, format!("[{table}] \"{k}\", value {v}{line}"))?;
+            }
+        }
+        Ok(())
     }
 
     /// The text of a cell's scenario: the base with `[set]` and the cell's
@@ -244,6 +290,21 @@ impl Sweep {
     pub fn cell_text(&self, cell: &Cell) -> Result<String> {
         let base = std::fs::read_to_string(&self.scenario)
             .with_context(|| format!("cannot read the base scenario {}", self.scenario.display()))?;
+        let pairs: Vec<(String, String)> = self.set.iter().chain(&cell.values).cloned().collect();
+        let body = self.text_of(&base, &pairs, &format!("cell {}", cell.id))?;
+        let header = format!(
+            "# cell {} of sweep {} ({}), from {}\n# rerun by hand: harness run <this file> --out <dir>\n",
+            cell.id,
+            self.name,
+            self.file.display(),
+            self.scenario.display()
+        );
+        Ok(header + &body)
+    }
+
+    /// The base scenario's text with `pairs` set (relative paths made
+    /// absolute); `what` names them in errors.
+    fn text_of(&self, base: &str, pairs: &[(String, String)], what: &str) -> Result<String> {
         let mut doc: DocumentMut = base
             .parse()
             .map_err(|e: toml_edit::TomlError| err_at(&self.scenario, format!("not valid TOML: {}", e.message())))?;
@@ -257,8 +318,8 @@ impl Sweep {
                 }
             }
         }
-        let at = |k: &str| format!("{} (cell {})", k, cell.id);
-        for (k, v) in self.set.iter().chain(&cell.values) {
+        let at = |k: &str| format!("{k} ({what})");
+        for (k, v) in pairs {
             let value: Value =
                 v.parse().map_err(|_| err_at(&self.file, format!("`{}`: not a TOML value: {v}", at(k))))?;
             if k == SEED {
@@ -269,14 +330,7 @@ impl Sweep {
                 set_path(&mut doc, k, value).map_err(|m| err_at(&self.file, format!("`{}`: {m}", at(k))))?;
             }
         }
-        let header = format!(
-            "# cell {} of sweep {} ({}), from {}\n# rerun by hand: harness run <this file> --out <dir>\n",
-            cell.id,
-            self.name,
-            self.file.display(),
-            self.scenario.display()
-        );
-        Ok(header + &doc.to_string())
+        Ok(doc.to_string())
     }
 
     pub fn cell_dir(dir: &Path, cell: &Cell) -> PathBuf {
@@ -322,6 +376,31 @@ impl Sweep {
         })?;
         serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("corrupt sweep.json ({e}): {}", p.display()))
     }
+}
+
+/// Whether a sweep file's text has a `[table]` header.
+fn text_has_table(text: &str, table: &str) -> bool {
+    text.lines().any(|l| l.trim() == format!("[{table}]"))
+}
+
+/// The 1-based line of `key` (bare or quoted) under `[table]` (or `[[table]]`) of a sweep file.
+fn line_of_key(text: &str, table: &str, key: &str) -> Option<usize> {
+    let mut inside = false;
+    for (i, l) in text.lines().enumerate() {
+        let t = l.trim();
+        if t.starts_with('[') {
+            inside = t == format!("[{table}]") || t == format!("[[{table}]]");
+            continue;
+        }
+        if !inside {
+            continue;
+        }
+        let rest = t.strip_prefix(&format!("\"{key}\"")).or_else(|| t.strip_prefix(key));
+        if rest.is_some_and(|r| r.trim_start().starts_with('=')) {
+            return Some(i + 1);
+        }
+    }
+    None
 }
 
 /// Sets `a.b.c` (or `a.b[i].c` in an array of tables) in a scenario document.
@@ -430,10 +509,38 @@ mod tests {
         assert!(e.contains("axes.\"seed\""), "{e}");
         let e = sweep(d.path(), "scenario = \"nope.toml\"\n[axes]\nseed = [1]\n").unwrap_err().to_string();
         assert!(e.contains("no such file"), "{e}");
-        // a key the scenario does not have: named with the cell when the cells are written
-        let s = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\n\"models.tuker.rank\" = [3]\n")).unwrap();
-        let e = s.write(&d.path().join("o")).unwrap_err().to_string();
-        assert!(e.contains("cell rank=3 of ") && e.contains("s.toml") && e.contains("tuker"), "{e}");
+        // a key the scenario does not have: the axis, its line in the sweep file, the keys there are
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n\n[axes]\nseed = [1]\n\"no.such.key\" = [1, 2]\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(
+                "[axes] \"no.such.key\", value 1 (line 5): unknown field `no`, expected one of `name`, `seed`"
+            ),
+            "{e}"
+        );
+        assert!(e.ends_with("s.toml") && !e.contains("cells/"), "the user's file, not a generated one: {e}");
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\n\"models.tuker.rank\" = [3]\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("(line 3): unknown field `tuker`, expected one of") && e.contains("`tucker`"), "{e}");
+        // a bad value: the axis, the value and what was expected
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\n\"models.tucker.rank\" = [10, -1]\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("[axes] \"models.tucker.rank\", value -1 (line 3): models.tucker.rank: expected a rank"),
+            "{e}"
+        );
+        // [set] and [[cells]] entries alike
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n[axes]\nseed = [1]\n[set]\n\"controller.kpp\" = 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("[set] \"controller.kpp\" = 3 (line 5): unknown field `kpp`, expected one of"), "{e}");
+        let e = sweep(d.path(), &format!("scenario = {base:?}\n[[cells]]\nseed = 1\n\"data.rowz\" = 5\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("[cells] \"data.rowz\", value 5 (line 4): unknown field `rowz`"), "{e}");
         let e =
             sweep(d.path(), &format!("scenario = {base:?}\nbogus = 1\n[axes]\nseed = [1]\n")).unwrap_err().to_string();
         assert!(e.contains("unknown key `bogus`"), "{e}");
