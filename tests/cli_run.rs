@@ -227,6 +227,15 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     }
     assert!(th.iter().any(|t| t["metric"].as_str().unwrap().contains("over_pd_worst")));
     assert_eq!(r["pass"], true);
+    // report.md: the verdict first, then real Markdown tables (no preformatted block)
+    let md = std::fs::read_to_string(d.path().join("r/report.md")).unwrap();
+    let first = md.lines().next().unwrap();
+    assert!(first.starts_with("# harness run: ci — PASS: all ") && first.ends_with(" gates hold"), "{first}");
+    let best = md.lines().nth(2).unwrap();
+    assert!(best.starts_with(&format!("Best learned {bl} ")) && best.contains(&format!("best model-based {mb} ")), "{best}");
+    assert!(md.contains("| controller | RMSE [rad] | worst | EE RMSE [mm] |") && md.contains("| --- | ---: |"), "{md}");
+    assert!(md.contains("| `improvement.tucker.over_pd_worst >= 2.5` | "), "{md}");
+    assert!(!md.contains("```"), "{md}");
     for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/tucker_residual.model"] {
         assert!(d.path().join("r").join(f).is_file(), "{f} missing");
     }

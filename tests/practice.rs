@@ -76,7 +76,8 @@ fn practice_refits_on_the_robots_own_runs_and_reports_the_curve() {
         assert!(d.path().join("r").join(f).is_file(), "{f}");
     }
     let md = std::fs::read_to_string(d.path().join("r/report.md")).unwrap();
-    assert!(md.contains("practice: RMSE [rad] on the practised references (figure8)"), "{md}");
+    assert!(md.contains("## Practice: the learning curve"), "{md}");
+    assert!(md.contains("RMSE [rad] on the practised references (figure8)") && md.contains("| tucker | "), "{md}");
     assert!(md.contains("](practice.png)"));
 }
 

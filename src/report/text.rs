@@ -144,109 +144,227 @@ pub fn practice_markdown(report: &Value) -> String {
     s
 }
 
-/// The stdout table.
-pub fn table(report: &Value) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
-    let refs: Vec<String> = report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
-    let names = controllers(report);
-    if let Some(note) = report["control"]["note"].as_str() {
-        let _ = writeln!(s, "CONTROL RUN (--null-models): {note}");
+/// A table of the report, rendered for the terminal ([`Table::text`]) and
+/// as a Markdown table ([`Table::markdown`]) from the same cells.
+struct Table {
+    title: String,
+    head: Vec<String>,
+    rows: Vec<Row>,
+}
+
+enum Row {
+    Cells(Vec<String>),
+    /// The first cell, then one note across the rest (a diverged controller).
+    Note(String, String),
+}
+
+impl Table {
+    fn new(title: impl Into<String>, head: &[&str]) -> Table {
+        Table { title: title.into(), head: head.iter().map(|h| h.to_string()).collect(), rows: Vec::new() }
     }
-    let _ = writeln!(
-        s,
-        "closed-loop tracking, pooled over {} reference{} ({}), {seeds} seed{} ({}): mean ± std over seeds, worst seed",
-        refs.len(),
-        if refs.len() == 1 { "" } else { "s" },
-        refs.join(", "),
-        if seeds == 1 { "" } else { "s" },
-        report["seeds"]["list"]
-            .as_array()
-            .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
-            .unwrap_or_default()
-    );
-    let _ = writeln!(
-        s,
-        "{:<26} {:>20} {:>10} {:>13} {:>8} {:>20} {:>9}",
-        "controller", "RMSE [rad]", "worst", "EE RMSE [mm]", "vs pd", "vs best model-based", "worst"
+
+    fn push(&mut self, cells: Vec<String>) {
+        self.rows.push(Row::Cells(cells));
+    }
+
+    /// Fixed-width columns: the first left-aligned (at least 26 wide), the others right-aligned.
+    fn text(&self) -> String {
+        let mut w: Vec<usize> = self.head.iter().map(|h| h.chars().count()).collect();
+        w[0] = w[0].max(26);
+        for r in &self.rows {
+            match r {
+                Row::Cells(c) => {
+                    for (k, x) in c.iter().enumerate() {
+                        w[k] = w[k].max(x.chars().count());
+                    }
+                }
+                Row::Note(first, _) => w[0] = w[0].max(first.chars().count()),
+            }
+        }
+        let line = |c: &[String]| {
+            let mut l = format!("{:<w0$}", c[0], w0 = w[0]);
+            for (k, x) in c.iter().enumerate().skip(1) {
+                l.push_str(&format!(" {x:>wk$}", wk = w[k]));
+            }
+            l.trim_end().to_string() + "\n"
+        };
+        let mut s = format!("{}:\n", self.title);
+        s.push_str(&line(&self.head));
+        for r in &self.rows {
+            match r {
+                Row::Cells(c) => s.push_str(&line(c)),
+                Row::Note(first, note) => s.push_str(&format!("{first:<w0$} {note}\n", w0 = w[0])),
+            }
+        }
+        s
+    }
+
+    /// A Markdown table under a bold title; numbers right-aligned.
+    fn markdown(&self) -> String {
+        let esc = |x: &str| x.replace('|', "\\|");
+        let mut s = format!(
+            "**{}**\n\n| {} |\n|",
+            esc(&self.title),
+            self.head.iter().map(|h| esc(h)).collect::<Vec<_>>().join(" | ")
+        );
+        for k in 0..self.head.len() {
+            s.push_str(if k == 0 { " --- |" } else { " ---: |" });
+        }
+        s.push('\n');
+        for r in &self.rows {
+            let cells: Vec<String> = match r {
+                Row::Cells(c) => c.iter().map(|x| esc(x)).collect(),
+                Row::Note(first, note) => {
+                    let mut c = vec![esc(first), esc(note)];
+                    c.resize(self.head.len(), String::new());
+                    c
+                }
+            };
+            s.push_str(&format!("| {} |\n", cells.join(" | ")));
+        }
+        s
+    }
+}
+
+fn references(report: &Value) -> Vec<String> {
+    report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+}
+
+/// The report's tables in order: tracking pooled, per reference, offline nMSE, coverage.
+fn tables(report: &Value) -> Vec<Table> {
+    let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
+    let refs = references(report);
+    let names = controllers(report);
+    let mut tracking = Table::new(
+        format!(
+            "closed-loop tracking, pooled over {} reference{} ({}), {seeds} seed{} ({}): mean ± std over seeds, worst seed",
+            refs.len(),
+            if refs.len() == 1 { "" } else { "s" },
+            refs.join(", "),
+            if seeds == 1 { "" } else { "s" },
+            report["seeds"]["list"]
+                .as_array()
+                .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
+                .unwrap_or_default()
+        ),
+        &["controller", "RMSE [rad]", "worst", "EE RMSE [mm]", "vs pd", "vs best model-based", "worst"],
     );
     for name in &names {
         let v = &report["tracking"][name];
         if v.get("diverged").is_some() {
-            let _ = writeln!(
-                s,
-                "{name:<26} diverged{}: {}",
-                v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
-                v["message"].as_str().unwrap_or("")
-            );
+            tracking.rows.push(Row::Note(
+                name.clone(),
+                format!(
+                    "diverged{}: {}",
+                    v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
+                    v["message"].as_str().unwrap_or("")
+                ),
+            ));
             continue;
         }
         let imp = &report["improvement"][name];
         let ratio = |k: &str| imp.get(k).and_then(Value::as_f64).map(|x| format!("{x:.2}×")).unwrap_or_default();
-        let _ = writeln!(
-            s,
-            "{name:<26} {:>20} {:>10} {:>13} {:>8} {:>20} {:>9}",
+        tracking.push(vec![
+            name.clone(),
             format!("{} ± {}", fmt(&v["rmse_rad"], 4), fmt(&v["rmse_rad_std"], 4)),
             fmt(&v["rmse_rad_worst"], 4),
             fmt(&v["ee_rmse_mm"], 2),
             ratio("over_pd"),
             ratio("over_best_model_based"),
             ratio("over_best_model_based_worst"),
-        );
+        ]);
     }
-    let _ = writeln!(s, "RMSE [rad] per reference (mean over seeds):");
-    let _ = write!(s, "{:<26}", "controller");
-    for r in &refs {
-        let _ = write!(s, " {r:>16}");
-    }
-    let _ = writeln!(s);
+    let mut head = vec!["controller"];
+    head.extend(refs.iter().map(|r| r.as_str()));
+    let mut by_ref = Table::new("RMSE [rad] per reference (mean over seeds)", &head);
     for name in &names {
-        let _ = write!(s, "{name:<26}");
+        let mut row = vec![name.clone()];
         for r in &refs {
             let v = &report["tracking_by_reference"][r][name];
-            let cell = if v.get("diverged").is_some() { "diverged".to_string() } else { fmt(&v["rmse_rad"], 4) };
-            let _ = write!(s, " {cell:>16}");
+            row.push(if v.get("diverged").is_some() { "diverged".to_string() } else { fmt(&v["rmse_rad"], 4) });
         }
-        let _ = writeln!(s);
+        by_ref.push(row);
     }
-    let _ =
-        writeln!(s, "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed):");
-    let _ = writeln!(s, "{:<26} {:>16} {:>16}", "model", "simulated", "SARCOS");
     let sar = &report["offline"]["sarcos"];
+    let mut offline = Table::new(
+        "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed)",
+        &["model", "simulated", "SARCOS"],
+    );
     for name in names.iter().filter(|n| report["offline"]["sim"].get(n.as_str()).is_some()) {
         let v = &report["offline"]["sim"][name];
         let sv = if sar.is_string() { "skipped".to_string() } else { fmt(&sar[name]["nmse_mean"], 3) };
-        let _ = writeln!(
-            s,
-            "{name:<26} {:>16} {:>16}",
-            format!("{} ± {}", fmt(&v["nmse_mean"], 3), fmt(&v["nmse_mean_std"], 3)),
-            sv
-        );
+        offline.push(vec![name.clone(), format!("{} ± {}", fmt(&v["nmse_mean"], 3), fmt(&v["nmse_mean_std"], 3)), sv]);
     }
-    if let Some(msg) = sar.as_str() {
-        let _ = writeln!(s, "SARCOS: {msg}");
-    }
-    let _ = writeln!(
-        s,
-        "coverage: distance to the nearest training row (standardised inputs), median / 95th percentile; held-out training episodes for comparison; peak speed over the training data's:"
+    let mut coverage = Table::new(
+        "coverage: distance to the nearest training row (standardised inputs), median / 95th percentile; held-out training episodes for comparison; peak speed over the training data's",
+        &["reference", "reference", "held-out", "speed ratio"],
     );
-    let _ = writeln!(s, "{:<26} {:>16} {:>16} {:>12}", "reference", "reference", "held-out", "speed ratio");
     for r in &refs {
         let c = &report["coverage"][r];
-        let _ = writeln!(
-            s,
-            "{r:<26} {:>16} {:>16} {:>12}",
+        coverage.push(vec![
+            r.clone(),
             format!("{} / {}", fmt(&c["nn_distance_median"], 2), fmt(&c["nn_distance_p95"], 2)),
             format!("{} / {}", fmt(&c["held_out_median"], 2), fmt(&c["held_out_p95"], 2)),
-            fmt(&c["speed_ratio"], 2)
-        );
+            fmt(&c["speed_ratio"], 2),
+        ]);
+    }
+    vec![tracking, by_ref, offline, coverage]
+}
+
+/// The run's answer in two lines: the verdict of the gates, and the best
+/// learned controller against the best model-based one and the oracle.
+pub fn verdict_lines(report: &Value) -> Vec<String> {
+    let th = report["thresholds"].as_array().map(|a| a.as_slice()).unwrap_or(&[]);
+    let failed: Vec<&str> = th.iter().filter(|t| t["pass"] != true).filter_map(|t| t["name"].as_str()).collect();
+    let pass = report["pass"].as_bool() == Some(true);
+    let mut out = vec![if th.is_empty() {
+        format!("{}: this scenario gates nothing", if pass { "PASS" } else { "FAIL" })
+    } else if failed.is_empty() {
+        format!("PASS: all {} gates hold", th.len())
+    } else {
+        format!("FAIL: {} of {} gates fail ({})", failed.len(), th.len(), failed.join("; "))
+    }];
+    let v = &report["verdict"];
+    let (bl, mb) = (&v["best_learned"], &v["best_model_based"]);
+    if let (Some(l), Some(m)) = (bl["name"].as_str(), mb["name"].as_str()) {
+        let oracle = v["oracle_rmse_rad"].as_f64();
+        out.push(format!(
+            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{}",
+            fmt(&bl["rmse_rad"], 4),
+            fmt(&bl["rmse_rad_worst"], 4),
+            fmt(&mb["rmse_rad"], 4),
+            fmt(&bl["over_best_model_based"], 2),
+            fmt(&bl["over_best_model_based_worst"], 2),
+            match (oracle, bl["rmse_rad"].as_f64()) {
+                (Some(o), Some(r)) if o > 0.0 => format!("; the oracle {o:.4} rad (the best learned is {:.2}× its RMSE)", r / o),
+                _ => String::new(),
+            }
+        ));
+    }
+    out
+}
+
+/// The stdout table.
+pub fn table(report: &Value) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    if let Some(note) = report["control"]["note"].as_str() {
+        let _ = writeln!(s, "CONTROL RUN (--null-models): {note}");
+    }
+    for t in tables(report) {
+        s.push_str(&t.text());
+    }
+    if let Some(msg) = report["offline"]["sarcos"].as_str() {
+        let _ = writeln!(s, "SARCOS: {msg}");
     }
     let _ = writeln!(s, "{}", preview_line(report));
     if let Some(line) = cache_line(report) {
         let _ = writeln!(s, "{line}");
     }
     s.push_str(&practice_table(report));
+    if let Some(line) = verdict_lines(report).get(1) {
+        let _ = writeln!(s, "verdict: {line}");
+    }
     match report["thresholds"].as_array() {
         Some(th) if !th.is_empty() => {
             let _ = writeln!(s, "thresholds:");
@@ -319,19 +437,49 @@ fn preview_line(report: &Value) -> String {
 /// The report in Markdown with the figures of `report["figures"]` embedded
 /// where `image` gives their address (`None`: left out).
 pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> String {
-    let mut s = format!(
-        "# harness run: {}\n\nseed {} ({} seed(s)), harness {}, MuJoCo {}\n\n```\n",
-        report["scenario"].as_str().unwrap_or(""),
+    let verdict = verdict_lines(report);
+    let mut s = format!("# harness run: {} — {}\n\n", report["scenario"].as_str().unwrap_or(""), verdict[0]);
+    if let Some(note) = report["control"]["note"].as_str() {
+        s.push_str(&format!("**Control run (`--null-models`)**: {note}.\n\n"));
+    }
+    for line in &verdict[1..] {
+        s.push_str(&format!("{}\n\n", line.replacen("best learned ", "Best learned ", 1)));
+    }
+    s.push_str(&format!(
+        "seed {} ({} seed(s)), harness {}, MuJoCo {}\n\n",
         report["seed"],
         report["seeds"]["count"],
         report["versions"]["harness"].as_str().unwrap_or(""),
         report["versions"]["mujoco"].as_str().unwrap_or("")
-    );
-    if let Some(note) = report["control"]["note"].as_str() {
-        s.push_str(&format!("**Control run (`--null-models`)**: {note}.\n\n"));
+    ));
+    if let Some(th) = report["thresholds"].as_array().filter(|t| !t.is_empty()) {
+        s.push_str("| gate | value | |\n| --- | ---: | --- |\n");
+        for t in th {
+            let note = t["note"].as_str().filter(|n| !n.is_empty()).map(|n| format!(" ({n})")).unwrap_or_default();
+            s.push_str(&format!(
+                "| `{}` | {} | {}{note} |\n",
+                t["name"].as_str().unwrap_or(""),
+                num(&t["value"]),
+                if t["pass"].as_bool() == Some(true) { "PASS" } else { "**FAIL**" }
+            ));
+        }
+        s.push('\n');
     }
-    s.push_str(&table(report));
-    s.push_str("```\n\n");
+    for t in tables(report) {
+        s.push_str(&t.markdown());
+        s.push('\n');
+    }
+    if let Some(msg) = report["offline"]["sarcos"].as_str() {
+        s.push_str(&format!("SARCOS: {msg}\n\n"));
+    }
+    if let Some(line) = cache_line(report) {
+        s.push_str(&format!("{line}\n\n"));
+    }
+    let practice = practice_markdown(report);
+    if !practice.is_empty() {
+        s.push_str(&practice.replacen("# Practice", "## Practice", 1));
+        s.push('\n');
+    }
     for f in report["figures"].as_array().into_iter().flatten() {
         if let Some(src) = f["file"].as_str().and_then(image) {
             s.push_str(&format!("![{}]({src})\n\n", f["caption"].as_str().unwrap_or("")));

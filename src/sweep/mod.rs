@@ -263,9 +263,13 @@ impl Sweep {
                 }
             }
         };
-        for (i, (k, v)) in self.set.iter().enumerate() {
-            let line = line_of_key(text, "set", k).map(|l| format!(" (line {l})")).unwrap_or_default();
-            check(&self.set[..=i], format!("[set] \"{k}\" = {v}{line}"))?;
+        // [set] as a whole (its entries may need each other, as `models.fit`
+        // and `thresholds` do); when it fails, the first entry that breaks it
+        if check(&self.set, String::new()).is_err() {
+            for (i, (k, v)) in self.set.iter().enumerate() {
+                let line = line_of_key(text, "set", k).map(|l| format!(" (line {l})")).unwrap_or_default();
+                check(&self.set[..=i], format!("[set] \"{k}\" = {v}{line}"))?;
+            }
         }
         let mut seen: Vec<&(String, String)> = Vec::new();
         for c in &self.cells {
