@@ -242,6 +242,7 @@ impl Scenario {
             practice: f.practice.clone(),
             null_models: false,
             cache: None,
+            observer: None,
         }
     }
 

@@ -232,7 +232,10 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
     let first = md.lines().next().unwrap();
     assert!(first.starts_with("# harness run: ci — PASS: all ") && first.ends_with(" gates hold"), "{first}");
     let best = md.lines().nth(2).unwrap();
-    assert!(best.starts_with(&format!("Best learned {bl} ")) && best.contains(&format!("best model-based {mb} ")), "{best}");
+    assert!(
+        best.starts_with(&format!("Best learned {bl} ")) && best.contains(&format!("best model-based {mb} ")),
+        "{best}"
+    );
     assert!(md.contains("| controller | RMSE [rad] | worst | EE RMSE [mm] |") && md.contains("| --- | ---: |"), "{md}");
     assert!(md.contains("| `improvement.tucker.over_pd_worst >= 2.5` | "), "{md}");
     assert!(!md.contains("```"), "{md}");

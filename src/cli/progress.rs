@@ -82,3 +82,110 @@ impl TrainProgress {
         eprintln!("{msg}");
     }
 }
+
+/// `harness run`'s progress: on a terminal one live line per seed (its
+/// stage, the model being fitted with its epoch and validation score, the
+/// seed's elapsed time) drawn with indicatif; otherwise plain lines, each
+/// naming its seed (a fit's progress at most every 5 s per seed), as CI
+/// logs want them. Nothing but warnings with `--quiet`.
+pub struct SeedLines {
+    quiet: bool,
+    multi: Option<indicatif::MultiProgress>,
+    seeds: std::sync::Mutex<std::collections::BTreeMap<u64, SeedLine>>,
+}
+
+struct SeedLine {
+    bar: Option<indicatif::ProgressBar>,
+    stage: String,
+    started: Instant,
+    last_plain: Instant,
+}
+
+impl SeedLines {
+    pub fn new(quiet: bool) -> SeedLines {
+        let multi = (!quiet && std::io::stderr().is_terminal()).then(indicatif::MultiProgress::new);
+        SeedLines { quiet, multi, seeds: std::sync::Mutex::new(Default::default()) }
+    }
+
+    fn with<R>(&self, seed: u64, f: impl FnOnce(&mut SeedLine) -> R) -> R {
+        let mut seeds = self.seeds.lock().unwrap_or_else(|e| e.into_inner());
+        let line = seeds.entry(seed).or_insert_with(|| {
+            let bar = self.multi.as_ref().map(|m| {
+                let b = m.add(indicatif::ProgressBar::new_spinner());
+                b.set_style(
+                    indicatif::ProgressStyle::with_template("{prefix:.bold} {elapsed:>4} {spinner} {wide_msg}")
+                        .expect("a valid template"),
+                );
+                b.set_prefix(format!("[seed {seed}]"));
+                b.enable_steady_tick(std::time::Duration::from_millis(200));
+                b
+            });
+            SeedLine { bar, stage: String::new(), started: Instant::now(), last_plain: Instant::now() }
+        });
+        f(line)
+    }
+
+    /// Removes the live lines (before the report is printed).
+    pub fn clear(&self) {
+        if let Some(m) = &self.multi {
+            let _ = m.clear();
+        }
+    }
+}
+
+impl crate::eval::plan::SeedObserver for SeedLines {
+    fn stage(&self, seed: u64, msg: &str) {
+        if self.quiet {
+            return;
+        }
+        self.with(seed, |l| {
+            l.stage = msg.to_string();
+            match &l.bar {
+                Some(b) => b.set_message(msg.to_string()),
+                None => eprintln!("[seed {seed}] {msg}"),
+            }
+        });
+    }
+
+    fn warn(&self, seed: u64, msg: &str) {
+        let line = format!("[seed {seed}] warning: {msg}");
+        match &self.multi {
+            Some(m) => {
+                let _ = m.println(line);
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+
+    fn fit(&self, seed: u64, p: &crate::learn::Progress) {
+        if self.quiet {
+            return;
+        }
+        let who = match p.joint {
+            Some(j) => format!("{} joint {}", p.model, j + 1),
+            None => p.model.to_string(),
+        };
+        let what = format!("{who}: epoch {}/{}, val nMSE {:.2} %", p.epoch, p.max_epochs, p.val_nmse);
+        self.with(seed, |l| match &l.bar {
+            Some(b) => b.set_message(format!("{} · {what}", l.stage)),
+            None if l.last_plain.elapsed().as_secs_f64() >= 5.0 => {
+                l.last_plain = Instant::now();
+                eprintln!("[seed {seed}] {what} ({:.0} s)", l.started.elapsed().as_secs_f64());
+            }
+            None => {}
+        });
+    }
+
+    fn done(&self, seed: u64, ok: bool) {
+        if self.quiet {
+            return;
+        }
+        self.with(seed, |l| {
+            let msg = format!("{} in {:.1} s", if ok { "done" } else { "failed" }, l.started.elapsed().as_secs_f64());
+            match &l.bar {
+                Some(b) => b.finish_with_message(msg),
+                None => eprintln!("[seed {seed}] {msg}"),
+            }
+        });
+    }
+}

@@ -8,10 +8,11 @@ use std::process::ExitCode;
 use anyhow::{bail, Context as _, Result};
 use serde_json::Value;
 
-use super::{load, TrainProgress};
+use super::load;
+use super::progress::SeedLines;
 use crate::eval::run::{evaluate, locate_sarcos, RunPlan};
 use crate::learn::cache::FitCache;
-use crate::report::run::{run, CacheSetting, RunOptions};
+use crate::report::run::{resolve_cache, run, RunOptions};
 use crate::report::text::table;
 use crate::scenario::Scenario;
 use crate::sim::arm::SerialArm;
@@ -28,26 +29,6 @@ pub(super) struct Control {
 pub(super) struct CacheChoice {
     pub dir: Option<PathBuf>,
     pub off: bool,
-}
-
-/// The fit cache of a run: `--no-cache` or `[output] cache = false` turn it
-/// off; else `--cache`, `[output] cache = "DIR"`, the default directory.
-fn fit_cache(choice: &CacheChoice, output: &CacheSetting) -> Result<Option<FitCache>> {
-    if choice.off || matches!(output, CacheSetting::On(false)) {
-        return Ok(None);
-    }
-    let dir = match (&choice.dir, output) {
-        (Some(d), _) => d.clone(),
-        (None, CacheSetting::Dir(d)) => d.clone(),
-        (None, CacheSetting::On(_)) => match crate::learn::cache::default_dir() {
-            Some(d) => d,
-            None => {
-                eprintln!("warning: no fit cache (neither XDG_CACHE_HOME nor HOME is set; give --cache DIR)");
-                return Ok(None);
-            }
-        },
-    };
-    Ok(Some(FitCache { dir }))
 }
 
 /// `harness cache [info|clear]`.
@@ -104,10 +85,12 @@ pub(super) fn cmd_run(
 ) -> Result<ExitCode> {
     let (sc, arm) = load(scenario)?;
     let mut plan = plan_of(&sc, &arm, seeds, practice, control.null_models)?;
-    plan.cache = fit_cache(&control.cache, &sc.file.output.cache)?;
-    let prog = TrainProgress::new(opt.quiet);
-    let o = run(&plan, &sc.file.output, &arm, opt, Some(&|p| prog.report(p)))?;
-    prog.line("");
+    plan.cache = resolve_cache(control.cache.dir.as_deref(), control.cache.off, &sc.file.output.cache);
+    let lines = SeedLines::new(opt.quiet);
+    plan.observer = Some(&lines);
+    let o = run(&plan, &sc.file.output, &arm, opt, None);
+    lines.clear();
+    let o = o?;
     print!("{}", table(&o.report));
     println!(
         "{} in {:.1} s; wrote {}",

@@ -178,4 +178,19 @@ pub struct RunPlan<'a> {
     pub null_models: bool,
     /// The fit cache (`[output] cache`, `--cache`, `--no-cache`); None: fit everything.
     pub cache: Option<crate::learn::cache::FitCache>,
+    /// Who shows what each seed is doing (None: plain `[seed N]` lines on stderr).
+    pub observer: Option<&'a dyn SeedObserver>,
+}
+
+/// What each seed of a run is doing, for a progress display: every call
+/// names its seed; calls come from the seeds' threads at once.
+pub trait SeedObserver: Sync {
+    /// The seed entered a stage ("fitting tucker on 11820 rows (2/6)").
+    fn stage(&self, seed: u64, msg: &str);
+    /// Something the user must see even with `--quiet`.
+    fn warn(&self, seed: u64, msg: &str);
+    /// A fit's progress (epoch, validation score).
+    fn fit(&self, seed: u64, p: &crate::learn::Progress);
+    /// The seed is done (`ok`: without an error).
+    fn done(&self, seed: u64, ok: bool);
 }

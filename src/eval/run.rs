@@ -111,9 +111,18 @@ pub fn run_seeds(
                         let keep_traces = keep_traces && i == 0;
                         // the last seeds leave workers idle: give them the spare cores
                         let spare_threads = crate::learn::default_threads().saturating_sub(n - i);
-                        let cx =
-                            SeedContext { plan, arm, seed: plan.seeds[i], quiet, progress, keep_traces, spare_threads };
+                        let seed = plan.seeds[i];
+                        // with an observer, a fit's progress is told with its seed
+                        let told = plan.observer.map(|o| move |p: &crate::learn::Progress| o.fit(seed, p));
+                        let progress: Option<ProgressFn> = match &told {
+                            Some(f) => Some(f),
+                            None => progress,
+                        };
+                        let cx = SeedContext { plan, arm, seed, quiet, progress, keep_traces, spare_threads };
                         let o = run_seed(&cx, &suite.references, suite.sarcos.as_ref());
+                        if let Some(obs) = plan.observer {
+                            obs.done(seed, o.is_ok());
+                        }
                         done.push((i, o));
                     }
                     done

@@ -89,10 +89,21 @@ pub struct SeedContext<'a> {
 }
 
 impl SeedContext<'_> {
-    /// A progress line naming the seed (nothing with `--quiet`).
+    /// A progress line naming the seed (nothing with `--quiet`), or the
+    /// plan's observer told.
     pub fn stage(&self, msg: &str) {
-        if !self.quiet {
-            eprintln!("[seed {}] {msg}", self.seed);
+        match self.plan.observer {
+            Some(o) => o.stage(self.seed, msg),
+            None if !self.quiet => eprintln!("[seed {}] {msg}", self.seed),
+            None => {}
+        }
+    }
+
+    /// A warning naming the seed, shown even with `--quiet`.
+    pub fn warn(&self, msg: &str) {
+        match self.plan.observer {
+            Some(o) => o.warn(self.seed, msg),
+            None => eprintln!("[seed {}] warning: {msg}", self.seed),
         }
     }
 
@@ -109,7 +120,7 @@ impl SeedContext<'_> {
     ) -> Result<FittedModel, crate::learn::FitError> {
         use crate::learn::cache::{fit_with, Source};
         let (m, src) = fit_with(self.plan.cache.as_ref(), params, data, self.seed, self.progress)?;
-        let warn = |msg: String| eprintln!("[seed {}] warning: {msg}", self.seed);
+        let warn = |msg: String| self.warn(&msg);
         let status = match src {
             Source::Uncached => "fitted".to_string(),
             Source::Cached => {

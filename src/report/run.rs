@@ -46,6 +46,27 @@ pub enum CacheSetting {
     Dir(PathBuf),
 }
 
+/// The fit cache of a run: `off` (`--no-cache`) or `[output] cache = false`
+/// turn it off; else `dir` (`--cache`), `[output] cache = "DIR"`, the
+/// default directory (`learn::cache::default_dir`).
+pub fn resolve_cache(dir: Option<&Path>, off: bool, setting: &CacheSetting) -> Option<crate::learn::cache::FitCache> {
+    if off || matches!(setting, CacheSetting::On(false)) {
+        return None;
+    }
+    let dir = match (dir, setting) {
+        (Some(d), _) => d.to_path_buf(),
+        (None, CacheSetting::Dir(d)) => d.clone(),
+        (None, CacheSetting::On(_)) => match crate::learn::cache::default_dir() {
+            Some(d) => d,
+            None => {
+                eprintln!("warning: no fit cache (neither XDG_CACHE_HOME nor HOME is set; give --cache DIR)");
+                return None;
+            }
+        },
+    };
+    Some(crate::learn::cache::FitCache { dir })
+}
+
 impl Default for OutputSection {
     fn default() -> Self {
         OutputSection { dir: None, recording: true, recording_path: None, cache: CacheSetting::On(true) }

@@ -167,7 +167,8 @@ impl Table {
         self.rows.push(Row::Cells(cells));
     }
 
-    /// Fixed-width columns: the first left-aligned (at least 26 wide), the others right-aligned.
+    /// Fixed-width columns two spaces apart: the first left-aligned (at least
+    /// 26 wide), the others right-aligned.
     fn text(&self) -> String {
         let mut w: Vec<usize> = self.head.iter().map(|h| h.chars().count()).collect();
         w[0] = w[0].max(26);
@@ -184,7 +185,7 @@ impl Table {
         let line = |c: &[String]| {
             let mut l = format!("{:<w0$}", c[0], w0 = w[0]);
             for (k, x) in c.iter().enumerate().skip(1) {
-                l.push_str(&format!(" {x:>wk$}", wk = w[k]));
+                l.push_str(&format!("  {x:>wk$}", wk = w[k]));
             }
             l.trim_end().to_string() + "\n"
         };
@@ -193,7 +194,7 @@ impl Table {
         for r in &self.rows {
             match r {
                 Row::Cells(c) => s.push_str(&line(c)),
-                Row::Note(first, note) => s.push_str(&format!("{first:<w0$} {note}\n", w0 = w[0])),
+                Row::Note(first, note) => s.push_str(&format!("{first:<w0$}  {note}\n", w0 = w[0])),
             }
         }
         s

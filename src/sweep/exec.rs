@@ -81,7 +81,9 @@ pub fn run_cell(dir: &Path, sw: &Sweep, c: &Cell, sarcos: Option<&Path>) -> Resu
         let scen = cd.join("scenario.toml");
         let sc = crate::scenario::Scenario::from_path(&scen)?;
         let arm = crate::sim::arm::SerialArm::from_path(&sc.urdf)?;
-        let plan = sc.run_plan(&arm);
+        let mut plan = sc.run_plan(&arm);
+        // the cell's [output] cache, else the default one: cells of a sweep share their fits
+        plan.cache = crate::report::run::resolve_cache(None, false, &sc.file.output.cache);
         let opt = crate::report::run::RunOptions {
             out: Some(run_dir(dir, c)),
             rrd: None,
