@@ -405,14 +405,15 @@ fn cache_line(report: &Value) -> Option<String> {
         return Some(format!("fit cache: off, {n} fits"));
     };
     let mut parts = vec![format!("{} of {n} fits cached", c["cached"].as_u64().unwrap_or(0))];
-    for (k, what) in [("fitted", "fitted and stored"), ("refitted", "refitted (entry unusable)")] {
+    let not_stored = c["not_stored"].as_u64().unwrap_or(0);
+    for (k, what) in [("fitted", "fitted"), ("refitted", "refitted (entry unusable)")] {
         let v = c[k].as_u64().unwrap_or(0);
         if v > 0 {
-            parts.push(format!("{v} {what}"));
+            parts.push(format!("{v} {what}{}", if not_stored == 0 && k == "fitted" { " and stored" } else { "" }));
         }
     }
-    if let Some(v) = c["not_stored"].as_u64().filter(|&v| v > 0) {
-        parts.push(format!("{v} not stored"));
+    if not_stored > 0 {
+        parts.push(format!("{not_stored} not stored"));
     }
     Some(format!("fit cache ({dir}): {}", parts.join(", ")))
 }
