@@ -175,23 +175,45 @@ pub fn closed_loops(
     // them run on a second copy of the plant (the numbers are the same)
     let tasks: Vec<(usize, usize)> =
         (0..references.len()).flat_map(|ri| (0..controllers.len()).map(move |ci| (ri, ci))).collect();
-    let run = |plant: &mut Plant, (ri, ci): (usize, usize)| -> (usize, usize, Rollout, f64) {
+    // a rollout is reduced to its tracking figures where it ran; only the
+    // first reference's rollouts are kept (the recording and loop timing)
+    let run = |plant: &mut Plant, (ri, ci): (usize, usize)| -> anyhow::Result<Done> {
+        let (rname, r) = &references[ri];
+        let name = &controllers[ci].0;
         let t = Instant::now();
-        let ro = run_closed_loop(plant, &references[ri].1, &settings, &controllers[ci].1, &controllers[ci].0);
-        (ri, ci, ro, t.elapsed().as_secs_f64())
+        let ro = run_closed_loop(plant, r, &settings, &controllers[ci].1, name);
+        let secs = t.elapsed().as_secs_f64();
+        let (entry, value) = match &ro.diverged {
+            Some((at, msg)) => (
+                Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")),
+                json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()}),
+            ),
+            None => {
+                let tr = tracking(&ro, r);
+                let v = serde_json::to_value(&tr)?;
+                (Ok(tr), v)
+            }
+        };
+        Ok(Done { ri, ci, secs, entry, value, first: (ri == 0).then_some(ro) })
     };
-    let mut done: Vec<(usize, usize, Rollout, f64)> = Vec::with_capacity(tasks.len());
+    let mut done: Vec<Done> = Vec::with_capacity(tasks.len());
     if cx.spare_threads > 0 && tasks.len() > 1 {
         let mut second = Plant::new(cx.arm, plant.config().clone())?;
         let (mine, theirs): (Vec<_>, Vec<_>) = tasks.iter().enumerate().partition(|(k, _)| k % 2 == 0);
-        std::thread::scope(|s| {
-            let h = s.spawn(|| theirs.into_iter().map(|(_, &t)| run(&mut second, t)).collect::<Vec<_>>());
-            done.extend(mine.into_iter().map(|(_, &t)| run(plant, t)));
-            done.extend(h.join().expect("a closed-loop thread panicked"));
-        });
-        done.sort_by_key(|(ri, ci, _, _)| (*ri, *ci));
+        std::thread::scope(|s| -> anyhow::Result<()> {
+            let h =
+                s.spawn(|| theirs.into_iter().map(|(_, &t)| run(&mut second, t)).collect::<anyhow::Result<Vec<_>>>());
+            for (_, &t) in mine {
+                done.push(run(plant, t)?);
+            }
+            done.extend(h.join().expect("a closed-loop thread panicked")?);
+            Ok(())
+        })?;
+        done.sort_by_key(|d| (d.ri, d.ci));
     } else {
-        done.extend(tasks.iter().map(|&t| run(plant, t)));
+        for &t in &tasks {
+            done.push(run(plant, t)?);
+        }
     }
     let mut out = ClosedLoops {
         by_reference: Map::new(),
@@ -201,25 +223,13 @@ pub fn closed_loops(
         first_rollouts: Vec::new(),
     };
     let mut track = Map::new();
-    for (ri, ci, ro, secs) in done {
-        let (rname, r) = &references[ri];
-        let name = &controllers[ci].0;
-        *timing.entry(format!("rollout.{name}")).or_insert(0.0) += secs;
-        let entry = out.per_controller.entry(name.clone()).or_default();
-        let v = match &ro.diverged {
-            Some((at, msg)) => {
-                entry.push(Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")));
-                json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()})
-            }
-            None => {
-                let tr = tracking(&ro, r);
-                let v = serde_json::to_value(&tr)?;
-                entry.push(Ok(tr));
-                v
-            }
-        };
-        track.insert(name.clone(), v);
-        if ri == 0 {
+    for d in done {
+        let (rname, r) = &references[d.ri];
+        let name = &controllers[d.ci].0;
+        *timing.entry(format!("rollout.{name}")).or_insert(0.0) += d.secs;
+        out.per_controller.entry(name.clone()).or_default().push(d.entry);
+        track.insert(name.clone(), d.value);
+        if let Some(ro) = d.first {
             let sim_s = (ro.len().max(1) as f64) * r.dt;
             out.loop_timing.insert(
                 name.clone(),
@@ -231,11 +241,22 @@ pub fn closed_loops(
             );
             out.first_rollouts.push(ro);
         }
-        if ci + 1 == controllers.len() {
+        if d.ci + 1 == controllers.len() {
             out.by_reference.insert(rname.clone(), Value::Object(std::mem::take(&mut track)));
         }
     }
     Ok(out)
+}
+
+/// One (reference, controller) rollout reduced to what the report keeps.
+struct Done {
+    ri: usize,
+    ci: usize,
+    secs: f64,
+    entry: Result<Tracking, String>,
+    value: Value,
+    /// The rollout itself, on the first reference only.
+    first: Option<Rollout>,
 }
 
 /// Phase 7: pooled over the references (a controller that diverged on one is

@@ -4,8 +4,8 @@
 
 use serde_json::{json, Value};
 
-use super::merge::lookup;
-use super::{Axis, Cell, Sweep, SEED};
+use super::merge::{lookup, mean_std, value_of};
+use super::{Axis, Sweep, SEED};
 use crate::report::crossover::{heat_map, role_panels, HeatAxes, HeatPanel, RoleSeries};
 
 /// The heat map's metric: best learned RMSE ÷ best model-based RMSE.
@@ -25,10 +25,6 @@ pub struct Crossover {
     pub plots: Vec<(String, Vec<u8>)>,
     pub markdown: String,
     pub json: Value,
-}
-
-fn value_of(c: &Cell, k: &str) -> String {
-    c.values.iter().find(|(key, _)| key == k).map(|(_, v)| v.trim_matches('"').to_string()).unwrap_or_default()
 }
 
 /// Each axis's values in first-seen order.
@@ -89,17 +85,11 @@ fn stat(
         .filter_map(|(_, r)| r.as_ref())
         .collect();
     let v: Vec<f64> = hits.iter().filter_map(|r| lookup(r, metric)).filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
+    let (m, s) = mean_std(&v);
+    match (v.len(), hits.first()) {
+        (1, Some(only)) => (m, std_metric.and_then(|k| lookup(only, k)).unwrap_or(0.0)),
+        _ => (m, s),
     }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        std_metric.and_then(|k| lookup(hits[0], k)).unwrap_or(0.0)
-    };
-    (m, s)
 }
 
 /// The crossover view, when the cells report a verdict (else None).

@@ -50,7 +50,8 @@ pub fn default_metrics(report: &Value) -> Vec<String> {
 /// A plotted metric: `(name, (x, mean, std) per axis value)`.
 type Points = (String, Vec<(f64, f64, f64)>);
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+/// Mean and sample std of the finite values (NaN, NaN when none).
+pub(super) fn mean_std(v: &[f64]) -> (f64, f64) {
     let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return (f64::NAN, f64::NAN);
@@ -120,7 +121,7 @@ fn read_cells(dir: &Path, sw: &Sweep) -> Result<Cells> {
 }
 
 /// The value a cell gives an axis key (quotes of strings removed).
-fn value_of(c: &super::Cell, k: &str) -> String {
+pub(super) fn value_of(c: &super::Cell, k: &str) -> String {
     c.values.iter().find(|(key, _)| key == k).map(|(_, v)| v.trim_matches('"').to_string()).unwrap_or_default()
 }
 
