@@ -179,7 +179,13 @@ impl Scenario {
                 format!("expected nominal or identified, got '{}'", f.models.residual_base),
             ));
         }
-        let learned = crate::eval::scores::learned_of(&f.models.fit, f.models.residual);
+        let builtin: Vec<String> = crate::control::BASELINES
+            .iter()
+            .map(|b| b.to_string())
+            .chain(crate::learn::ModelKind::ALL.iter().flat_map(|k| [k.name().to_string(), format!("{k}_residual")]))
+            .collect();
+        crate::eval::external::check_specs(&f.models.external, &builtin).map_err(|(k, m)| self.invalid(&k, m))?;
+        let learned = crate::eval::scores::learned_of(&f.models);
         let controllers = crate::eval::scores::controller_names(&f.controller.baselines, &learned);
         let models: Vec<String> = learned.iter().map(|l| l.name()).collect();
         let references: Vec<String> = if f.evaluation.references.is_empty() {
@@ -199,6 +205,11 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// The arm of `[robot]`: its URDF, the chain `base_link` / `tip_link` select.
+    pub fn arm(&self) -> Result<SerialArm, crate::sim::arm::RobotError> {
+        SerialArm::from_path_chain(&self.urdf, &self.file.robot.chain())
     }
 
     /// Checks the parts of the scenario that depend on the arm (joint limits).

@@ -175,3 +175,9 @@ fn fuzz_mat_and_csv_data() {
     let pc = d.path().join("fuzz.csv");
     fuzz("CSV data", csv.as_bytes(), 5, &|b| harness::data::Dataset::from_csv_reader(b, &pc).is_ok());
 }
+
+#[test]
+fn fuzz_onnx_model() {
+    let base = crate::onnx::fixture_bytes();
+    fuzz("ONNX model", &base, 7, &|b| crate::onnx::load_bytes(b));
+}

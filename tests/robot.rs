@@ -165,3 +165,102 @@ fn mujoco_reports_a_bad_model_as_an_error() {
     let msg = e.err().expect("a massless moving body is rejected").to_string();
     assert!(msg.contains("MuJoCo rejected the model"), "{msg}");
 }
+
+/// A URDF shaped like the Panda of pybullet_data: 7 revolute joints, a fixed
+/// flange, a hand with two prismatic fingers and a fixed grasp target.
+fn panda_like() -> String {
+    let link = |name: &str, m: f64, com: &str, i: f64| {
+        format!(
+            r#"<link name="{name}"><inertial><origin xyz="{com}" rpy="0 0 0"/><mass value="{m}"/><inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"/></inertial></link>"#
+        )
+    };
+    let mut s = String::from(r#"<?xml version="1.0"?><robot name="panda_like">"#);
+    s += &link("panda_link0", 2.0, "0 0 0.05", 0.01);
+    let axes = ["0 0 1", "0 1 0", "0 0 1", "0 -1 0", "0 0 1", "0 -1 0", "0 0 1"];
+    for k in 1..=7 {
+        s += &link(&format!("panda_link{k}"), 2.5 - 0.2 * k as f64, "0 0 0.08", 0.02);
+        s += &format!(
+            r#"<joint name="panda_joint{k}" type="revolute"><parent link="panda_link{}"/><child link="panda_link{k}"/><origin xyz="0 0 {}" rpy="0 0 0"/><axis xyz="{}"/><limit lower="-2.8" upper="2.8" effort="80" velocity="2.5"/></joint>"#,
+            k - 1,
+            if k == 1 { 0.333 } else { 0.15 },
+            axes[k - 1]
+        );
+    }
+    s += &link("panda_link8", 0.0, "0 0 0", 0.0);
+    s += r#"<joint name="panda_joint8" type="fixed"><parent link="panda_link7"/><child link="panda_link8"/><origin xyz="0 0 0.107" rpy="0 0 0"/></joint>"#;
+    s += &link("panda_hand", 0.7, "0 0 0.03", 0.002);
+    s += r#"<joint name="panda_hand_joint" type="fixed"><parent link="panda_link8"/><child link="panda_hand"/><origin xyz="0 0 0" rpy="0 0 -0.785"/></joint>"#;
+    for f in [1, 2] {
+        s += &link(&format!("panda_leftfinger{f}"), 0.1, "0 0.01 0.02", 0.0001);
+        s += &format!(
+            r#"<joint name="panda_finger_joint{f}" type="prismatic"><parent link="panda_hand"/><child link="panda_leftfinger{f}"/><origin xyz="0 0 0.0584" rpy="0 0 0"/><axis xyz="0 {} 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>"#,
+            if f == 1 { 1 } else { -1 }
+        );
+    }
+    s += &link("panda_grasptarget", 0.0, "0 0 0", 0.0);
+    s += r#"<joint name="panda_grasptarget_hand" type="fixed"><parent link="panda_hand"/><child link="panda_grasptarget"/><origin xyz="0 0 0.105" rpy="0 0 0"/></joint>"#;
+    s += "</robot>";
+    s
+}
+
+#[test]
+fn a_panda_like_urdf_needs_its_chain_chosen_and_then_welds_the_hand_on() {
+    use harness::sim::arm::ChainSelect;
+    let d = tempdir();
+    let p = d.path().join("panda_like.urdf");
+    std::fs::write(&p, panda_like()).unwrap();
+    // refused as a whole, naming the branching link and the links to choose from
+    let e = SerialArm::from_path(&p).unwrap_err().to_string();
+    assert!(e.contains("panda_hand") && e.contains("branches") && e.contains("tip_link"), "{e}");
+    assert!(e.contains("panda_link8") && e.contains("panda_grasptarget"), "links to choose from: {e}");
+    // a tip that is not a link, or a chain without 7 revolute joints, is refused naming the links
+    let sel = |b: Option<&str>, t: &str| ChainSelect { base_link: b.map(String::from), tip_link: Some(t.into()) };
+    let e = SerialArm::from_path_chain(&p, &sel(None, "panda_palm")).unwrap_err().to_string();
+    assert!(e.contains("panda_palm") && e.contains("panda_link0"), "{e}");
+    let e = SerialArm::from_path_chain(&p, &sel(Some("panda_link1"), "panda_link8")).unwrap_err().to_string();
+    assert!(e.contains("6 revolute joints") && e.contains("links:"), "{e}");
+    let e = SerialArm::from_path_chain(&p, &sel(None, "panda_leftfinger1")).unwrap_err().to_string();
+    assert!(e.contains("panda_finger_joint1") && e.contains("Prismatic"), "{e}");
+    // the 7-joint chain to the flange: the hand and fingers welded to link 7
+    let a = SerialArm::from_path_chain(&p, &sel(None, "panda_link8")).expect("the chain loads");
+    assert_eq!(a.joints.len(), NJ);
+    assert_eq!(a.joints[6].name, "panda_joint7");
+    assert!((a.tool.xyz[2] - 0.107).abs() < 1e-12, "tool at the flange: {:?}", a.tool);
+    let own = a.last_unwelded.clone().expect("link 7 carries welded parts");
+    let hand = 0.7 + 2.0 * 0.1;
+    assert!((own.mass - 1.1).abs() < 1e-12);
+    assert!((a.links[6].mass - (1.1 + hand)).abs() < 1e-12, "{}", a.links[6].mass);
+    // the combined centre of mass, worked out by hand along z
+    let z = (1.1 * 0.08 + 0.7 * (0.107 + 0.03) + 2.0 * 0.1 * (0.107 + 0.0584 + 0.02)) / (1.1 + hand);
+    assert!((a.links[6].com.xyz[2] - z).abs() < 1e-9, "{} vs {z}", a.links[6].com.xyz[2]);
+    let mut welded: Vec<&str> = a.welded.iter().map(|(n, _)| n.as_str()).collect();
+    welded.sort();
+    assert_eq!(welded, ["panda_grasptarget", "panda_hand", "panda_leftfinger1", "panda_leftfinger2", "panda_link8"]);
+    // the same tip with the hand as the tool point
+    let b = SerialArm::from_path_chain(&p, &sel(Some("panda_link0"), "panda_grasptarget")).unwrap();
+    assert!((b.tool.xyz[2] - (0.107 + 0.105)).abs() < 1e-9, "{:?}", b.tool);
+    assert!((b.links[6].mass - a.links[6].mass).abs() < 1e-12);
+
+    // the welded mass is in the plant; the nominal model knows it or not, as set
+    let sc = scenario();
+    let q = [0.3, 0.6, -0.2, -1.2, 0.3, 0.9, 0.0];
+    let gravity = |welded_in_nominal: bool| {
+        let mut cfg = sc.plant_config(&a);
+        cfg.nominal_error = None;
+        cfg.welded_in_nominal = welded_in_nominal;
+        let mut pl = Plant::new(&a, cfg).unwrap();
+        let mut nominal = [0.0; NJ];
+        pl.rigid_body_inverse(&q, &[0.0; NJ], &[0.0; NJ], &mut nominal);
+        let mut truth = [0.0; NJ];
+        pl.true_inverse(&q, &[0.0; NJ], &[0.0; NJ], &mut truth);
+        (nominal, truth)
+    };
+    let (with, truth) = gravity(true);
+    let (without, truth2) = gravity(false);
+    for j in 0..NJ {
+        assert!((with[j] - truth[j]).abs() < 1e-6, "joint {j}: nominal {} vs true {}", with[j], truth[j]);
+        assert!((truth[j] - truth2[j]).abs() < 1e-9, "the plant is the same");
+    }
+    let gap = (0..NJ).map(|j| (without[j] - truth[j]).abs()).fold(0.0, f64::max);
+    assert!(gap > 0.5, "the nominal model without the hand misses its weight: {gap} N m");
+}

@@ -14,6 +14,7 @@ mod fair_fight;
 mod fuzz;
 mod identified;
 mod learn;
+mod onnx;
 mod plant;
 mod plant_effects;
 mod practice;

@@ -181,6 +181,21 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Export each seed's training, validation and held-out episodes exactly as the
+    /// built-in models see them (28-column CSVs, residual targets, manifest.json),
+    /// for a model trained elsewhere: OUT/seed-<N>/.
+    Export {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Export directory (must not exist or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Export N seeds from the scenario's seed (default: the scenario's seeds).
+        #[arg(long)]
+        seeds: Option<usize>,
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Predict torques for every row of a SARCOS-layout file; writes a 7-column CSV.
     Predict {
         /// Model file from `harness fit`.
@@ -241,6 +256,9 @@ pub enum Command {
         /// SARCOS data for the fit and predict benchmarks (else HARNESS_SARCOS).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// An ONNX model to time next to the built-in ones (predict).
+        #[arg(long)]
+        onnx: Option<PathBuf>,
     },
 }
 

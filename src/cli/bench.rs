@@ -12,7 +12,13 @@ use crate::scenario::Scenario;
 use crate::sim::effects::Nonlinearity;
 use crate::sim::plant::Plant;
 
-pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Option<&Path>) -> Result<()> {
+pub(super) fn cmd_bench(
+    what: &str,
+    scenario: &Path,
+    rows: usize,
+    data_arg: Option<&Path>,
+    onnx: Option<&Path>,
+) -> Result<()> {
     let all = what == "all";
     if !matches!(what, "all" | "plant" | "fit" | "predict") {
         bail!("bench: expected plant, fit, predict or all, got '{what}'");
@@ -98,6 +104,10 @@ pub(super) fn cmd_bench(what: &str, scenario: &Path, rows: usize, data_arg: Opti
                 let m = FittedModel::fit(&p, &fd, 0, None)?;
                 bench_predict(&m, &ds, what);
             }
+            if let Some(path) = onnx {
+                let m = crate::learn::onnx::OnnxModel::load("onnx", path, None)?;
+                bench_onnx(&m, &ds)?;
+            }
         }
     }
     Ok(())
@@ -140,6 +150,42 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
         st.show("µs"),
         if sink.is_nan() { " (NaN)" } else { "" }
     );
+}
+
+/// Time of one external model's per-tick call (as the control loop makes
+/// it: one [1, 21] input through tract), min/median/p99 over up to 1000 rows
+/// after a warm-up, and of the batched path per row.
+fn bench_onnx(m: &crate::learn::onnx::OnnxModel, ds: &Dataset) -> Result<()> {
+    let n = ds.len().min(1000);
+    let xs: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
+    let mut y = [0.0; NJ];
+    for x in &xs {
+        m.try_predict(x, &mut y)?;
+    }
+    let mut ticks = Vec::with_capacity(5 * n);
+    for _ in 0..5 {
+        for x in &xs {
+            let t0 = Instant::now();
+            m.try_predict(x, &mut y)?;
+            ticks.push(1e6 * t0.elapsed().as_secs_f64());
+        }
+    }
+    ticks.sort_by(f64::total_cmp);
+    let q = |p: f64| ticks[((ticks.len() - 1) as f64 * p).round() as usize];
+    let sub = ds.subset(&(0..n).collect::<Vec<_>>());
+    let t0 = Instant::now();
+    m.try_predict_dataset(&sub)?;
+    let batch_us = 1e6 * t0.elapsed().as_secs_f64() / n as f64;
+    println!(
+        "predict onnx {} (tract-onnx, one [1, 21] call per tick), {} calls after a warm-up: min {:.2} median {:.2} p99 {:.2} µs; batched ({}): {batch_us:.2} µs per row",
+        m.path.display(),
+        ticks.len(),
+        q(0.0),
+        q(0.5),
+        q(0.99),
+        if m.batched() { format!("[{}, 21] calls", crate::learn::onnx::BATCH) } else { "row by row: the model takes one row".into() }
+    );
+    Ok(())
 }
 
 fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {

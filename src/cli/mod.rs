@@ -3,6 +3,7 @@
 //! the work. The only layer besides `main.rs` that uses `anyhow`.
 mod args;
 mod bench;
+mod export;
 mod fit;
 mod generate;
 mod predict;
@@ -110,7 +111,10 @@ pub fn run() -> Result<ExitCode> {
                 quiet,
             )?
         }
-        Command::Bench { what, scenario, rows, data } => bench::cmd_bench(&what, &scenario, rows, data.as_deref())?,
+        Command::Bench { what, scenario, rows, data, onnx } => {
+            bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref())?
+        }
+        Command::Export { scenario, out, seeds, quiet } => export::cmd_export(&scenario, &out, seeds, quiet)?,
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -118,7 +122,7 @@ pub fn run() -> Result<ExitCode> {
 /// Loads the scenario and its arm, checked against each other.
 pub fn load(scenario: &Path) -> Result<(Scenario, SerialArm)> {
     let sc = Scenario::from_path(scenario)?;
-    let arm = SerialArm::from_path(&sc.urdf)?;
+    let arm = sc.arm()?;
     sc.check_against(&arm)?;
     Ok((sc, arm))
 }

@@ -52,7 +52,7 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-fn plan_of<'a>(
+pub(super) fn plan_of<'a>(
     sc: &'a Scenario,
     arm: &SerialArm,
     seeds: Option<usize>,

@@ -21,7 +21,7 @@ use crate::control::identified::IdentifiedModel;
 use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
 use crate::data::motion::Sampled;
-use crate::learn::FittedModel;
+use crate::learn::Predictor;
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 
@@ -145,10 +145,10 @@ pub enum Feedforward<'a> {
     RigidBodyIdentified(&'a IdentifiedModel),
     /// The exact inverse of the true plant (the lower bound).
     Oracle,
-    /// A learned model of the whole command.
-    Model(&'a FittedModel),
+    /// A learned model of the whole command (fitted here or an external ONNX model).
+    Model(&'a dyn Predictor),
     /// Semi-parametric: a parametric base plus a learned model of the rest.
-    Residual(&'a FittedModel, Base<'a>),
+    Residual(&'a dyn Predictor, Base<'a>),
 }
 
 impl Feedforward<'_> {
@@ -263,11 +263,24 @@ pub struct Rollout {
     pub mujoco_seconds: f64,
     /// Wall time spent computing the feedforward, s.
     pub feedforward_seconds: f64,
+    /// The feedforward's wall time of every tick, ns.
+    pub feedforward_ns: Vec<u32>,
     /// Control ticks in which some joint's actuator saturated.
     pub saturated_ticks: usize,
 }
 
 impl Rollout {
+    /// The feedforward's per-tick wall time: (min, median, p99), µs.
+    pub fn feedforward_quantiles_us(&self) -> (f64, f64, f64) {
+        let mut v = self.feedforward_ns.clone();
+        if v.is_empty() {
+            return (0.0, 0.0, 0.0);
+        }
+        v.sort_unstable();
+        let at = |q: f64| 1e-3 * v[((v.len() - 1) as f64 * q).round() as usize] as f64;
+        (at(0.0), at(0.5), at(0.99))
+    }
+
     /// Ticks completed.
     pub fn len(&self) -> usize {
         self.q.len()
@@ -295,6 +308,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         u: Vec::with_capacity(n),
         ee: Vec::with_capacity(n),
         links: Vec::with_capacity(n),
+        feedforward_ns: Vec::with_capacity(n),
         ..Default::default()
     };
     if n == 0 {
@@ -322,7 +336,29 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let (qr, qdr) = (&r.q[k], &r.qd[k]);
         let t0 = Instant::now();
         ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut uff);
-        out.feedforward_seconds += t0.elapsed().as_secs_f64();
+        let spent = t0.elapsed();
+        out.feedforward_seconds += spent.as_secs_f64();
+        out.feedforward_ns.push(spent.as_nanos().min(u32::MAX as u128) as u32);
+        if let Some(j) = uff.iter().position(|v| !v.is_finite()) {
+            let t = k as f64 * r.dt;
+            out.diverged =
+                Some((t, format!("the feedforward returned a non-finite torque on joint {} at t = {t:.3} s", j + 1)));
+            if out.q.is_empty() {
+                // keep one tick so the run has a state to show
+                out.q.push(q);
+                out.qd.push(qd);
+                out.qdd.push([0.0; NJ]);
+                out.u_ff.push([0.0; NJ]);
+                out.u_fb.push([0.0; NJ]);
+                out.u.push([0.0; NJ]);
+                let (p, _) = plant.ee_pose();
+                out.ee.push(p);
+                let mut lp = [([0.0; 3], [0.0; 4]); NJ];
+                plant.link_poses(&mut lp);
+                out.links.push(lp);
+            }
+            return out;
+        }
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
         let (p, _) = plant.ee_pose();

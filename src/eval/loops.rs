@@ -132,7 +132,10 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
         };
         v.push((b.to_string(), ff));
     }
-    for ((name, m), l) in fits.models.iter().zip(&fits.list) {
+    // the fitted kinds come first in the list, then the external models
+    let fitted = fits.models.iter().map(|(n, m)| (n, m as &dyn crate::learn::Predictor));
+    let external = fits.external.iter().map(|(n, m)| (n, &**m));
+    for ((name, m), l) in fitted.chain(external).zip(&fits.list) {
         v.push((name.clone(), if l.residual { Feedforward::Residual(m, base.base()) } else { Feedforward::Model(m) }));
     }
     if baselines.iter().any(|x| x == "oracle") {
@@ -231,12 +234,16 @@ pub fn closed_loops(
         track.insert(name.clone(), d.value);
         if let Some(ro) = d.first {
             let sim_s = (ro.len().max(1) as f64) * r.dt;
+            let (min, median, p99) = ro.feedforward_quantiles_us();
             out.loop_timing.insert(
                 name.clone(),
                 json!({
                     "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
                     "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
                     "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
+                    "feedforward_us_min": min,
+                    "feedforward_us_median": median,
+                    "feedforward_us_p99": p99,
                 }),
             );
             out.first_rollouts.push(ro);
@@ -334,7 +341,7 @@ pub fn practice_phase(
         .map(|((name, m), l)| Learner {
             name: name.clone(),
             residual: l.residual,
-            params: plan.models.params(l.kind),
+            params: plan.models.params(l.kind().expect("the fitted kinds come first")),
             model: m,
             null: fits.null,
             cache: cx.plan.cache.as_ref(),

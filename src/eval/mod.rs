@@ -6,6 +6,7 @@
 
 pub mod aggregate;
 pub mod coverage;
+pub mod external;
 pub mod loops;
 pub mod offline;
 pub mod plan;

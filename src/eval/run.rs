@@ -56,6 +56,8 @@ pub struct Suite {
     /// The named references, in the scenario's order.
     pub references: Vec<(String, Sampled)>,
     pub sarcos: Option<Dataset>,
+    /// `[[models.external]]`, loaded.
+    pub external: crate::eval::external::Externals,
     /// Wall time of building the references, s.
     pub seconds: f64,
 }
@@ -80,7 +82,9 @@ pub fn build_suite(plan: &RunPlan, arm: &SerialArm, sarcos: &SarcosSource, quiet
         (Some(p), true) => Some(Dataset::from_path(p)?),
         _ => None,
     };
-    Ok(Suite { references, sarcos, seconds })
+    let external = crate::eval::external::Externals::load(plan)
+        .with_context(|| format!("loading the external models of {}", plan.source.display()))?;
+    Ok(Suite { references, sarcos, external, seconds })
 }
 
 /// Phase 2: every seed of the plan, in parallel where cores allow (the
@@ -119,7 +123,7 @@ pub fn run_seeds(
                             None => progress,
                         };
                         let cx = SeedContext { plan, arm, seed, quiet, progress, keep_traces, spare_threads };
-                        let o = run_seed(&cx, &suite.references, suite.sarcos.as_ref());
+                        let o = run_seed(&cx, suite);
                         if let Some(obs) = plan.observer {
                             obs.done(seed, o.is_ok());
                         }

@@ -12,34 +12,58 @@ use crate::data::NJ;
 use crate::eval::run::RunPlan;
 use crate::learn::ModelKind;
 
-/// A learned controller: the kind and whether it learns the residual over the rigid-body model.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// A learned controller: a kind fitted here or an external model, and
+/// whether it learns the residual over the parametric base.
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Learned {
-    pub kind: ModelKind,
+    pub source: Source,
     pub residual: bool,
+}
+
+/// Where a learned controller's model comes from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// A kind fitted by the harness on the seed's training episodes.
+    Fitted(ModelKind),
+    /// `[[models.external]]` entry `index`, named `name`.
+    External { index: usize, name: String },
 }
 
 impl Learned {
     pub fn name(&self) -> String {
-        if self.residual {
-            format!("{}_residual", self.kind.name())
-        } else {
-            self.kind.name().to_string()
+        match &self.source {
+            Source::External { name, .. } => name.clone(),
+            Source::Fitted(kind) if self.residual => format!("{}_residual", kind.name()),
+            Source::Fitted(kind) => kind.name().to_string(),
+        }
+    }
+
+    /// The fitted kind (None for an external model).
+    pub fn kind(&self) -> Option<ModelKind> {
+        match self.source {
+            Source::Fitted(k) => Some(k),
+            Source::External { .. } => None,
         }
     }
 }
 
-/// The learned controllers of a plan, in report order (plain kinds, then residuals).
+/// The learned controllers of a plan, in report order (plain kinds, then
+/// residuals, then external models).
 pub fn learned(plan: &RunPlan) -> Vec<Learned> {
-    learned_of(&plan.models.fit, plan.models.residual)
+    learned_of(plan.models)
 }
 
-/// The learned controllers of `fit` (plain, then residual when `residual`).
-pub fn learned_of(fit: &[ModelKind], residual: bool) -> Vec<Learned> {
-    let mut v: Vec<Learned> = fit.iter().map(|&kind| Learned { kind, residual: false }).collect();
-    if residual {
-        v.extend(fit.iter().map(|&kind| Learned { kind, residual: true }));
+/// The learned controllers of a `[models]` section, in report order.
+pub fn learned_of(models: &crate::learn::params::ModelsSection) -> Vec<Learned> {
+    let fit = &models.fit;
+    let mut v: Vec<Learned> = fit.iter().map(|&k| Learned { source: Source::Fitted(k), residual: false }).collect();
+    if models.residual {
+        v.extend(fit.iter().map(|&k| Learned { source: Source::Fitted(k), residual: true }));
     }
+    v.extend(models.external.iter().enumerate().map(|(index, e)| Learned {
+        source: Source::External { index, name: e.name.clone() },
+        residual: e.residual(),
+    }));
     v
 }
 

@@ -19,13 +19,12 @@ use crate::control::identified::{identify_delay, DelayFit, IdentifiedModel};
 use crate::control::{Base, Rollout};
 use crate::data::generate::{generate, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::variance_per_joint;
-use crate::data::motion::Sampled;
 use crate::data::split::EpisodeSplit;
 use crate::data::{self, split_episodes, Dataset, SplitKind, NJ};
 use crate::eval::loops;
 use crate::eval::run::RunPlan;
-use crate::eval::scores::{learned, nmse_json, Learned};
-use crate::learn::{FitData, FittedModel, ProgressFn};
+use crate::eval::scores::{learned, nmse_json, Learned, Source};
+use crate::learn::{FitData, FittedModel, Predictor, ProgressFn};
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::Plant;
 
@@ -202,8 +201,11 @@ impl Baselines {
 /// Phase 3: the learned controllers, fitted, with their offline scores.
 pub struct Fits {
     pub list: Vec<Learned>,
-    /// (name, model), in the order of `list`; models that predict zero in a null-model control run.
+    /// (name, model) of the fitted kinds, in the order of `list` (which
+    /// names them first); models that predict zero in a null-model control run.
     pub models: Vec<(String, FittedModel)>,
+    /// (name, model) of the external models, in the order of `list`.
+    pub external: Vec<(String, std::sync::Arc<dyn Predictor>)>,
     /// A null-model control run: `models` predict zero, nothing was fitted (nor refitted in practice).
     pub null: bool,
     /// `offline.sim` entries of the learned models.
@@ -213,11 +215,8 @@ pub struct Fits {
 }
 
 /// Runs the pipeline for one seed. `references` are built once for all seeds.
-pub fn run_seed(
-    cx: &SeedContext,
-    references: &[(String, Sampled)],
-    sarcos: Option<&Dataset>,
-) -> anyhow::Result<SeedOutcome> {
+pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Result<SeedOutcome> {
+    let (references, sarcos) = (&suite.references[..], suite.sarcos.as_ref());
     let keep_traces = cx.keep_traces;
     let mut timing = BTreeMap::new();
     let error = cx.plan.nominal_error.draw(cx.arm, cx.seed);
@@ -227,8 +226,8 @@ pub fn run_seed(
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
     let mut fit_cache = Map::new();
-    let fits = fit_phase(cx, &d, &base, &mut timing, &mut fit_cache)?;
-    let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &mut timing, &mut fit_cache)).transpose()?;
+    let fits = fit_phase(cx, &d, &base, &suite.external, &mut timing, &mut fit_cache)?;
+    let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &suite.external, &mut timing, &mut fit_cache)).transpose()?;
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
     let mut loop_plant = if cx.plan.evaluation.drift.enabled {
         let mut cfg = cx.plan.loop_plant.clone();
@@ -414,6 +413,7 @@ pub fn fit_phase(
     cx: &SeedContext,
     d: &SeedData,
     base: &Baselines,
+    external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
     cache_log: &mut Map<String, Value>,
 ) -> anyhow::Result<Fits> {
@@ -440,7 +440,8 @@ pub fn fit_phase(
         // a model that learned nothing predicts zero: a plain one leaves PD
         // alone, a residual its base (practice, if any, keeps it at zero)
         for l in &list {
-            let m = FittedModel::null(l.kind, plan.models.params(l.kind));
+            let Some(kind) = l.kind() else { continue };
+            let m = FittedModel::null(kind, plan.models.params(kind));
             let pred = if l.residual { base.base_test.clone() } else { vec![0.0; d.test.targets.len()] };
             let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
             if l.residual {
@@ -452,14 +453,17 @@ pub fn fit_phase(
             }
             models.push((l.name(), m));
         }
-        return Ok(Fits { list, models, null: true, offline, trace });
+        let external = external_phase(cx, d, base, external, &list, &mut offline, &mut trace, timing)?;
+        return Ok(Fits { list, models, external, null: true, offline, trace });
     }
+    let nfit = list.iter().filter(|l| l.kind().is_some()).count();
     for (i, l) in list.iter().enumerate() {
+        let Some(kind) = l.kind() else { continue };
         let name = l.name();
-        cx.stage(&format!("fitting {name} on {} rows ({}/{})", fd.n(), i + 1, list.len()));
+        cx.stage(&format!("fitting {name} on {} rows ({}/{nfit})", fd.n(), i + 1));
         let t = Instant::now();
         let m = cx
-            .fit(&name, &plan.models.params(l.kind), if l.residual { &fd_res } else { &fd }, cache_log)
+            .fit(&name, &plan.models.params(kind), if l.residual { &fd_res } else { &fd }, cache_log)
             .with_context(|| format!("fitting {name} (seed {seed})"))?;
         timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
         if let Some(p) = m.picked() {
@@ -482,7 +486,68 @@ pub fn fit_phase(
         }
         models.push((name, m));
     }
-    Ok(Fits { list, models, null: false, offline, trace })
+    let external = external_phase(cx, d, base, external, &list, &mut offline, &mut trace, timing)?;
+    Ok(Fits { list, models, external, null: false, offline, trace })
+}
+
+/// The external models of `list` for this seed, scored on the held-out
+/// episodes like the fitted ones (entries in `offline`, predictions in
+/// `trace`); in a null-model control run they predict zero.
+#[allow(clippy::too_many_arguments)]
+fn external_phase(
+    cx: &SeedContext,
+    d: &SeedData,
+    base: &Baselines,
+    external: &crate::eval::external::Externals,
+    list: &[Learned],
+    offline: &mut Map<String, Value>,
+    trace: &mut OfflineTrace,
+    timing: &mut BTreeMap<String, f64>,
+) -> anyhow::Result<Vec<(String, std::sync::Arc<dyn Predictor>)>> {
+    let (plan, seed) = (cx.plan, cx.seed);
+    let res_test = base.residual.subset(&d.episodes.split.test);
+    let res_train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
+    let res_var = variance_per_joint(&res_train);
+    let mut ext: Vec<(String, std::sync::Arc<dyn Predictor>)> = Vec::new();
+    for l in list {
+        let Source::External { index, name } = &l.source else { continue };
+        let m = external.model(*index, seed);
+        let (model, mut pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if plan.null_models {
+            let kind = crate::learn::ModelKind::Linear;
+            (std::sync::Arc::new(FittedModel::null(kind, plan.models.params(kind))), vec![0.0; d.test.targets.len()])
+        } else {
+            let t = Instant::now();
+            let pred = m.try_predict_dataset(&d.test).with_context(|| format!("scoring {name} (seed {seed})"))?;
+            timing.insert(format!("predict.{name}"), t.elapsed().as_secs_f64());
+            if let Some(i) = pred.iter().position(|v| !v.is_finite()) {
+                anyhow::bail!(
+                    "external model '{name}' ({}) returned a non-finite torque for held-out row {} (seed {seed}), joint {}",
+                    m.path.display(),
+                    i / NJ,
+                    i % NJ + 1
+                );
+            }
+            (m.clone(), pred)
+        };
+        let residual_pred = l.residual.then(|| pred.clone());
+        if l.residual {
+            for (p, r) in pred.iter_mut().zip(&base.base_test) {
+                *p += r;
+            }
+        }
+        let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
+        if let Some(rp) = residual_pred {
+            let r = nmse_json(&rp, &res_test.targets, &res_var);
+            entry["residual_nmse_mean"] = r["nmse_mean"].clone();
+            entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
+        }
+        offline.insert(name.clone(), entry);
+        if cx.keep_traces {
+            trace.predictions.push((name.clone(), pred));
+        }
+        ext.push((name.clone(), model));
+    }
+    Ok(ext)
 }
 
 /// Phase 4: one paper-protocol random split of the SARCOS data per seed,
@@ -491,6 +556,7 @@ pub fn fit_phase(
 pub fn sarcos_phase(
     cx: &SeedContext,
     sds: &Dataset,
+    external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
     cache_log: &mut Map<String, Value>,
 ) -> anyhow::Result<(Value, OfflineTrace)> {
@@ -522,6 +588,33 @@ pub fn sarcos_phase(
         m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
         if cx.keep_traces {
             trace.predictions.push((k.name().to_string(), pred));
+        }
+    }
+    // an external model is scored on the same rows when the entry names a SARCOS file
+    for (index, e) in plan.models.external.iter().enumerate() {
+        let Some(em) = external.sarcos(index, seed) else {
+            m.insert(e.name.clone(), json!("not given (no sarcos_onnx)"));
+            continue;
+        };
+        let pred = if plan.null_models {
+            vec![0.0; stest.targets.len()]
+        } else {
+            let p = em
+                .try_predict_dataset(&stest)
+                .with_context(|| format!("scoring {} on SARCOS (seed {seed})", e.name))?;
+            if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+                anyhow::bail!(
+                    "external model '{}' ({}) returned a non-finite torque for SARCOS test row {} (seed {seed})",
+                    e.name,
+                    em.path.display(),
+                    i / NJ
+                );
+            }
+            p
+        };
+        m.insert(e.name.clone(), nmse_json(&pred, &stest.targets, &svar));
+        if cx.keep_traces {
+            trace.predictions.push((e.name.clone(), pred));
         }
     }
     Ok((Value::Object(m), trace))

@@ -68,6 +68,11 @@ fn params_text(p: &ModelParams) -> String {
     format!("{}:{}", p.kind().name(), super::file::params_json(p))
 }
 
+/// SHA-256 of `bytes`, as lowercase hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The content address of a fit.
 pub fn address(params: &ModelParams, data: &FitData, seed: u64) -> String {
     let mut h = Sha256::new();

@@ -13,6 +13,7 @@ pub mod libsvm;
 pub mod linalg;
 pub mod linear;
 pub mod model;
+pub mod onnx;
 pub mod params;
 pub mod rbf;
 pub mod svr;
@@ -22,6 +23,29 @@ use crate::data::NJ;
 use crate::data::{Dataset, NIN};
 
 pub use model::{FittedModel, ModelKind};
+
+/// What a controller's feedforward needs of a learned model, fitted here or
+/// loaded from a file: raw inputs (q, qd, qdd) → raw torques, once per tick.
+pub trait Predictor: Send + Sync {
+    /// Torques (N m) for one input row, written into `y`; non-finite values
+    /// when the model fails (the closed loop then reports it as diverged).
+    fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]);
+}
+
+impl Predictor for FittedModel {
+    #[inline]
+    fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
+        FittedModel::predict_to(self, x, y)
+    }
+}
+
+impl Predictor for onnx::OnnxModel {
+    fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
+        if self.try_predict(x, y).is_err() {
+            *y = [f64::NAN; NJ];
+        }
+    }
+}
 pub use params::ModelParams;
 
 /// Errors while checking parameters or fitting.

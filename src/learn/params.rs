@@ -439,6 +439,42 @@ pub struct ModelsSection {
     pub parafac: TensorParams,
     pub tucker_shared: TensorParams,
     pub tucker_affine: TensorParams,
+    /// `[[models.external]]`: ONNX models trained elsewhere, evaluated like the fitted kinds.
+    pub external: Vec<ExternalSpec>,
+}
+
+/// One `[[models.external]]` entry: an ONNX model in the loop, offline and in every table.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalSpec {
+    /// Controller name in every table (not a built-in kind's or a baseline's name).
+    pub name: String,
+    /// The ONNX file, relative to the scenario's directory; `{seed}` is replaced
+    /// by the seed (one model per seed's training data).
+    pub onnx: String,
+    /// "command" (the model predicts the whole command u) or "residual" (it
+    /// predicts u minus the `residual_base`, which the loop adds).
+    #[serde(default = "command")]
+    pub target: String,
+    /// Optional standardisation JSON (x_mean, x_std, y_mean, y_std) the
+    /// network's inputs and outputs are scaled by; without it both are in
+    /// physical units. Relative to the scenario's directory; `{seed}` as above.
+    pub standardisation: Option<String>,
+    /// Optional second ONNX file trained on the SARCOS training data, scored
+    /// in the SARCOS column (else "not given"). A command model.
+    pub sarcos_onnx: Option<String>,
+    /// Its standardisation, as `standardisation`.
+    pub sarcos_standardisation: Option<String>,
+}
+
+fn command() -> String {
+    "command".into()
+}
+
+impl ExternalSpec {
+    pub fn residual(&self) -> bool {
+        self.target == "residual"
+    }
 }
 
 impl Default for ModelsSection {
@@ -455,6 +491,7 @@ impl Default for ModelsSection {
             parafac: TensorParams::default(),
             tucker_shared: TensorParams::default(),
             tucker_affine: TensorParams::default(),
+            external: Vec::new(),
         }
     }
 }

@@ -116,6 +116,18 @@ pub struct SerialArm {
     pub links: Vec<LinkSpec>,
     /// End-effector frame relative to the last link (from trailing fixed joints).
     pub tool: Pose,
+    /// The last link as the URDF gives it, when `links[NJ - 1]` also carries
+    /// the rigid parts welded to it (what hangs beyond `[robot] tip_link`).
+    pub last_unwelded: Option<LinkSpec>,
+    /// Links welded to a moving link: (name, moving link index).
+    pub welded: Vec<(String, usize)>,
+}
+
+/// Which part of a URDF is the arm: `[robot] base_link` / `tip_link`.
+#[derive(Clone, Debug, Default)]
+pub struct ChainSelect {
+    pub base_link: Option<String>,
+    pub tip_link: Option<String>,
 }
 
 /// Options for the MJCF that is generated from the arm.
@@ -185,7 +197,13 @@ fn serial_chain<'a>(robot: &'a urdf_rs::Robot, path: &Path) -> Result<(&'a str, 
         let children: Vec<&str> =
             robot.joints.iter().filter(|j| j.parent.link == l.name).map(|j| j.name.as_str()).collect();
         if children.len() > 1 {
-            return Err(not_serial(format!("link '{}' branches into joints {}", l.name, children.join(", "))));
+            let links: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+            return Err(not_serial(format!(
+                "link '{}' branches into joints {}; choose the {NJ}-joint chain with [robot] base_link and tip_link (links: {})",
+                l.name,
+                children.join(", "),
+                links.join(", ")
+            )));
         }
         if robot.joints.iter().filter(|j| j.child.link == l.name).count() > 1 {
             return Err(invalid(path, "link", &l.name, "is the child of more than one joint".into()));
@@ -301,18 +319,35 @@ fn compose(a: &Pose, b: &Pose) -> Pose {
 }
 
 impl SerialArm {
-    /// Reads and checks a URDF file.
+    /// Reads and checks a URDF file (the whole file is the arm).
     pub fn from_path(path: &Path) -> Result<SerialArm, RobotError> {
+        Self::from_path_chain(path, &ChainSelect::default())
+    }
+
+    /// Reads a URDF file and selects the arm's chain from it.
+    pub fn from_path_chain(path: &Path, sel: &ChainSelect) -> Result<SerialArm, RobotError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| RobotError::Read { path: path.to_path_buf(), msg: e.to_string() })?;
-        Self::from_urdf_str(&text, path)
+        Self::from_urdf_chain(&text, path, sel)
     }
 
     /// Parses and checks URDF text; `path` is used in error messages.
     pub fn from_urdf_str(text: &str, path: &Path) -> Result<SerialArm, RobotError> {
+        Self::from_urdf_chain(text, path, &ChainSelect::default())
+    }
+
+    /// Parses URDF text and takes the chain from `sel.base_link` to
+    /// `sel.tip_link` as the arm: everything beyond the tip (and any part
+    /// fixed to a moving link off the chain) is welded to its link — mass,
+    /// centre of mass and inertia added, at the joints' zero position;
+    /// links above the base are dropped (the base is fixed to the world).
+    pub fn from_urdf_chain(text: &str, path: &Path, sel: &ChainSelect) -> Result<SerialArm, RobotError> {
         let robot = urdf_rs::read_from_string(text)
             .map_err(|e| RobotError::Parse { path: path.to_path_buf(), msg: e.to_string().replace('\n', " ") })?;
         check_names(&robot, path)?;
+        if sel.base_link.is_some() || sel.tip_link.is_some() {
+            return chain_arm(&robot, path, sel);
+        }
         let (root, chain) = serial_chain(&robot, path)?;
         let link_of = |name: &str| robot.links.iter().find(|l| l.name == name).expect("checked above");
         let base = link_spec(link_of(root), false, path)?;
@@ -369,7 +404,16 @@ impl SerialArm {
         if joints.len() != NJ {
             return Err(RobotError::DofCount { path: path.to_path_buf(), expected: NJ, got: joints.len() });
         }
-        Ok(SerialArm { name: robot.name.clone(), source: path.to_path_buf(), base, joints, links, tool })
+        Ok(SerialArm {
+            name: robot.name.clone(),
+            source: path.to_path_buf(),
+            base,
+            joints,
+            links,
+            tool,
+            last_unwelded: None,
+            welded: Vec::new(),
+        })
     }
 
     pub fn joint_names(&self) -> Vec<&str> {
@@ -506,4 +550,192 @@ fn write_geoms(s: &mut String, visuals: &[Visual], depth: usize) {
 
 fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// The arm between `sel.base_link` (default: the root) and `sel.tip_link`
+/// of a URDF tree, with what hangs off it welded on.
+fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<SerialArm, RobotError> {
+    let not_serial = |msg: String| RobotError::NotSerial { path: path.to_path_buf(), msg };
+    let names: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    let choose = || names.join(", ");
+    let link_of = |name: &str| robot.links.iter().find(|l| l.name == name);
+    for (key, v) in [("base_link", &sel.base_link), ("tip_link", &sel.tip_link)] {
+        if let Some(n) = v {
+            if link_of(n).is_none() {
+                return Err(not_serial(format!("[robot] {key} '{n}' is not a link of the URDF (links: {})", choose())));
+            }
+        }
+    }
+    for l in &robot.links {
+        if robot.joints.iter().filter(|j| j.child.link == l.name).count() > 1 {
+            return Err(invalid(path, "link", &l.name, "is the child of more than one joint".into()));
+        }
+    }
+    let parent_joint = |link: &str| robot.joints.iter().find(|j| j.child.link == link);
+    let roots: Vec<&str> = names.iter().copied().filter(|n| parent_joint(n).is_none()).collect();
+    let base = match &sel.base_link {
+        Some(b) => b.as_str(),
+        None if roots.len() == 1 => roots[0],
+        None => return Err(not_serial(format!("several root links ({}); set [robot] base_link", roots.join(", ")))),
+    };
+    let Some(tip) = sel.tip_link.as_deref() else {
+        return Err(not_serial(format!("[robot] base_link is set without tip_link (links: {})", choose())));
+    };
+    // from the tip up to the base
+    let mut up: Vec<&urdf_rs::Joint> = Vec::new();
+    let mut cur = tip;
+    while cur != base {
+        let Some(j) = parent_joint(cur) else {
+            return Err(not_serial(format!("tip_link '{tip}' is not below base_link '{base}' (links: {})", choose())));
+        };
+        if up.len() > robot.joints.len() {
+            return Err(not_serial("the joints form a cycle".into()));
+        }
+        up.push(j);
+        cur = j.parent.link.as_str();
+    }
+    up.reverse();
+    let chain = up;
+    let base_spec = link_spec(link_of(base).expect("checked"), false, path)?;
+    let mut joints = Vec::new();
+    let mut links: Vec<LinkSpec> = Vec::new();
+    let mut tool = Pose { xyz: [0.0; 3], rpy: [0.0; 3] };
+    let mut tip_parts: Vec<(Pose, &urdf_rs::Link)> = Vec::new();
+    for j in &chain {
+        match j.joint_type {
+            urdf_rs::JointType::Revolute => {
+                if !tip_parts.is_empty() {
+                    return Err(invalid(
+                        path,
+                        "joint",
+                        &j.name,
+                        "revolute joint after a fixed joint of the chain; fixed joints are only allowed after the last revolute joint".into(),
+                    ));
+                }
+                joints.push(revolute(j, path)?);
+                links.push(link_spec(link_of(&j.child.link).expect("checked"), true, path)?);
+            }
+            urdf_rs::JointType::Fixed if !joints.is_empty() => {
+                tool = compose(&tool, &pose(&j.origin));
+                tip_parts.push((tool, link_of(&j.child.link).expect("checked")));
+            }
+            urdf_rs::JointType::Fixed => {
+                return Err(invalid(
+                    path,
+                    "joint",
+                    &j.name,
+                    "fixed joint between base_link and the first revolute joint; choose the link it carries as base_link".into(),
+                ))
+            }
+            ref other => {
+                return Err(invalid(
+                    path,
+                    "joint",
+                    &j.name,
+                    format!("type {other:?} on the chain from base_link to tip_link; the arm needs revolute joints (choose another tip_link: links {})", choose()),
+                ))
+            }
+        }
+    }
+    if joints.len() != NJ {
+        return Err(not_serial(format!(
+            "the chain from '{base}' to '{tip}' has {} revolute joints, harness needs {NJ} (links: {})",
+            joints.len(),
+            choose()
+        )));
+    }
+    // what hangs off the chain: below the tip, anything (welded at zero joint
+    // positions); off a moving link, fixed parts only
+    let on_chain: Vec<&str> = std::iter::once(base).chain(chain.iter().map(|j| j.child.link.as_str())).collect();
+    let mut welded: Vec<(String, usize)> = Vec::new();
+    let mut parts: Vec<Vec<(Pose, &urdf_rs::Link)>> = vec![Vec::new(); NJ];
+    parts[NJ - 1] = tip_parts;
+    let last_moving =
+        chain.iter().rposition(|j| matches!(j.joint_type, urdf_rs::JointType::Revolute)).expect("7 joints");
+    for (ci, owner) in on_chain.iter().enumerate().skip(1) {
+        // the moving link a chain link belongs to, and its pose there
+        let (link_ix, at) = if ci - 1 <= last_moving {
+            (
+                joints.iter().position(|jj| jj.name == chain[ci - 1].name).expect("revolute"),
+                Pose { xyz: [0.0; 3], rpy: [0.0; 3] },
+            )
+        } else {
+            (NJ - 1, parts[NJ - 1].iter().find(|(_, l)| l.name == *owner).map(|p| p.0).expect("tip part"))
+        };
+        let below_tip = ci + 1 >= on_chain.len() || ci > last_moving;
+        let mut stack: Vec<(Pose, &str)> = vec![(at, owner)];
+        while let Some((p, name)) = stack.pop() {
+            for j in robot.joints.iter().filter(|j| j.parent.link == name && !on_chain.contains(&j.child.link.as_str()))
+            {
+                if !below_tip && !matches!(j.joint_type, urdf_rs::JointType::Fixed) {
+                    return Err(not_serial(format!(
+                        "link '{name}' carries the moving joint '{}' off the chain from '{base}' to '{tip}'; only fixed parts can be welded to the arm's middle links",
+                        j.name
+                    )));
+                }
+                let cp = compose(&p, &pose(&j.origin));
+                let child = link_of(&j.child.link).expect("checked");
+                parts[link_ix].push((cp, child));
+                stack.push((cp, child.name.as_str()));
+            }
+        }
+    }
+    let mut last_unwelded = None;
+    for (i, ps) in parts.iter().enumerate() {
+        if ps.is_empty() {
+            continue;
+        }
+        if i == NJ - 1 {
+            last_unwelded = Some(links[i].clone());
+        }
+        for (p, l) in ps {
+            let spec = link_spec(l, false, path)?;
+            if !(spec.mass.is_finite() && spec.mass >= 0.0) {
+                return Err(invalid(
+                    path,
+                    "link",
+                    &l.name,
+                    format!("mass must be zero or positive, got {}", spec.mass),
+                ));
+            }
+            links[i] = weld(&links[i], &spec, p);
+            welded.push((l.name.clone(), i));
+        }
+    }
+    let name = format!("{} ({base} to {tip})", robot.name);
+    Ok(SerialArm { name, source: path.to_path_buf(), base: base_spec, joints, links, tool, last_unwelded, welded })
+}
+
+/// `a` with the rigid body `b` (whose frame sits at `at` in `a`'s frame)
+/// welded on: masses added, centre of mass and inertia about it combined
+/// (parallel axes); `b`'s visuals move into `a`'s frame.
+pub fn weld(a: &LinkSpec, b: &LinkSpec, at: &Pose) -> LinkSpec {
+    use nalgebra::Vector3;
+    let rot = |p: &Pose| UnitQuaternion::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2]).to_rotation_matrix();
+    let full = |s: &LinkSpec| {
+        let [xx, yy, zz, xy, xz, yz] = s.body_frame_inertia();
+        Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+    };
+    let ra = rot(at);
+    let ca = Vector3::from(a.com.xyz);
+    let cb = Vector3::from(at.xyz) + ra * Vector3::from(b.com.xyz);
+    let m = a.mass + b.mass;
+    if b.mass <= 0.0 {
+        let mut out = a.clone();
+        out.visuals.extend(b.visuals.iter().map(|v| Visual { origin: compose(at, &v.origin), shape: v.shape.clone() }));
+        return out;
+    }
+    let c = (a.mass * ca + b.mass * cb) / m;
+    let shift = |mass: f64, d: Vector3<f64>| mass * (Matrix3::identity() * d.dot(&d) - d * d.transpose());
+    let ib = ra.matrix() * full(b) * ra.matrix().transpose();
+    let i = full(a) + shift(a.mass, ca - c) + ib + shift(b.mass, cb - c);
+    let mut visuals = a.visuals.clone();
+    visuals.extend(b.visuals.iter().map(|v| Visual { origin: compose(at, &v.origin), shape: v.shape.clone() }));
+    LinkSpec {
+        name: a.name.clone(),
+        mass: m,
+        com: Pose { xyz: [c.x, c.y, c.z], rpy: [0.0; 3] },
+        inertia: [i[(0, 0)], i[(1, 1)], i[(2, 2)], i[(0, 1)], i[(0, 2)], i[(1, 2)]],
+        visuals,
+    }
 }

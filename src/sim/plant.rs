@@ -42,6 +42,22 @@ pub struct RobotSection {
     pub gravity: [f64; 3],
     /// Reflected rotor inertia per joint, kg m².
     pub armature: PerJoint,
+    /// The link the arm starts at (fixed to the world; default: the URDF's root).
+    pub base_link: Option<String>,
+    /// The link the arm ends at: what hangs beyond it (a hand, fingers,
+    /// sensors) is welded to it, its mass kept in the plant. Needed when the
+    /// URDF is not one serial chain.
+    pub tip_link: Option<String>,
+    /// Whether the nominal rigid-body model knows the welded parts' mass
+    /// (true) or believes in the tip link alone (false).
+    pub welded_in_nominal: bool,
+}
+
+impl RobotSection {
+    /// The chain `base_link` / `tip_link` select.
+    pub fn chain(&self) -> crate::sim::arm::ChainSelect {
+        crate::sim::arm::ChainSelect { base_link: self.base_link.clone(), tip_link: self.tip_link.clone() }
+    }
 }
 
 impl Default for RobotSection {
@@ -51,6 +67,9 @@ impl Default for RobotSection {
             timestep: 0.001,
             gravity: [0.0, 0.0, -9.81],
             armature: PerJoint([0.10, 0.10, 0.05, 0.05, 0.03, 0.03, 0.03]),
+            base_link: None,
+            tip_link: None,
+            welded_in_nominal: true,
         }
     }
 }
@@ -155,6 +174,8 @@ pub struct PlantConfig {
     /// URDF times the `[nominal]` scales). Its unmodelled bodies are in the
     /// true plant, its parameter errors in the nominal model.
     pub nominal_error: Option<crate::sim::nominal::NominalError>,
+    /// `[robot] welded_in_nominal`: the nominal model includes what is welded beyond the tip.
+    pub welded_in_nominal: bool,
 }
 
 impl PlantConfig {
@@ -176,6 +197,7 @@ impl PlantConfig {
             joint_limits: true,
             payload: None,
             nominal_error: None,
+            welded_in_nominal: robot.welded_in_nominal,
         }
     }
 }
@@ -223,9 +245,17 @@ impl Plant {
             payload: cfg.payload,
             extra_bodies: cfg.nominal_error.as_ref().map(|e| e.unmodelled.clone()).unwrap_or_default(),
         });
+        let believed = match (&arm.last_unwelded, cfg.welded_in_nominal) {
+            (Some(own), false) => {
+                let mut a = arm.clone();
+                a.links[NJ - 1] = own.clone();
+                a
+            }
+            _ => arm.clone(),
+        };
         let (mut described, armature) = match &cfg.nominal_error {
-            Some(e) => (e.apply(arm), e.apply_armature(&cfg.armature)),
-            None => (arm.clone(), cfg.armature),
+            Some(e) => (e.apply(&believed), e.apply_armature(&cfg.armature)),
+            None => (believed, cfg.armature),
         };
         for (l, k) in described.links.iter_mut().zip(cfg.nominal_mass_scale) {
             l.mass *= k;

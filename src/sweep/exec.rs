@@ -80,7 +80,7 @@ pub fn run_cell(dir: &Path, sw: &Sweep, c: &Cell, sarcos: Option<&Path>) -> Resu
     let result = (|| -> Result<()> {
         let scen = cd.join("scenario.toml");
         let sc = crate::scenario::Scenario::from_path(&scen)?;
-        let arm = crate::sim::arm::SerialArm::from_path(&sc.urdf)?;
+        let arm = sc.arm()?;
         let mut plan = sc.run_plan(&arm);
         // the cell's [output] cache, else the default one: cells of a sweep share their fits
         plan.cache = crate::report::run::resolve_cache(None, false, &sc.file.output.cache);

@@ -494,7 +494,7 @@ mod tests {
         assert_eq!(ids, ["seed=1,rank=10", "seed=1,rank=30", "seed=2,rank=10", "seed=2,rank=30"]);
         let text = s.cell_text(&s.cells[3]).unwrap();
         let sc = crate::scenario::Scenario::from_str_at(&text, &d.path().join("x/scenario.toml")).unwrap();
-        let arm = crate::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
+        let arm = sc.arm().unwrap();
         let plan = sc.run_plan(&arm);
         assert_eq!(plan.seeds, vec![2]);
         assert_eq!(plan.models.tucker.rank, Some(30));

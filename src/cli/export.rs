@@ -1,0 +1,124 @@
+//! `harness export`: each seed's training, validation and held-out episodes
+//! exactly as the built-in models see them, for a model trained elsewhere.
+//!
+//! `OUT/seed-<N>/` holds `train.csv`, `val.csv`, `test.csv` (28 columns in
+//! the SARCOS layout, no header: q 1-7 rad, qd 1-7 rad/s, qdd 1-7 rad/s²,
+//! commanded torque 1-7 N m), `train_residual.csv` … (7 columns: the command
+//! minus the `[models] residual_base` torque, what `target = "residual"`
+//! models predict) and `manifest.json`. Nothing in them depends on the
+//! machine or the time: the same scenario and seed export the same bytes.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde_json::json;
+
+use super::load;
+use crate::data::{write_atomic, Dataset, NJ};
+use crate::eval::seed::{baselines_phase, data_phase, SeedContext};
+use crate::learn::onnx::StdFile;
+use crate::learn::FitData;
+use crate::sim::plant::Plant;
+
+pub(super) fn cmd_export(scenario: &Path, out: &Path, seeds: Option<usize>, quiet: bool) -> Result<()> {
+    let (sc, arm) = load(scenario)?;
+    let plan = super::run::plan_of(&sc, &arm, seeds, None, false)?;
+    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        bail!("export directory exists and is not empty (choose another --out): {}", out.display());
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create export directory {}", out.display()))?;
+    let scenario_json: serde_json::Value =
+        serde_json::to_value(toml::from_str::<toml::Value>(&sc.text).context("re-reading the scenario")?)?;
+    for &seed in &plan.seeds {
+        let cx =
+            SeedContext { plan: &plan, arm: &arm, seed, quiet, progress: None, keep_traces: false, spare_threads: 0 };
+        let mut cfg = plan.plant.clone();
+        cfg.nominal_error = plan.nominal_error.draw(&arm, seed);
+        let mut plant = Plant::new(&arm, cfg)?;
+        let mut timing = BTreeMap::new();
+        let d = data_phase(&cx, &mut plant, &mut timing)?;
+        let base = baselines_phase(&cx, &mut plant, &d)?;
+        let dir = out.join(format!("seed-{seed}"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let sp = &d.episodes.split;
+        let mut splits = serde_json::Map::new();
+        for (name, rows) in [("train", &sp.train), ("val", &sp.val), ("test", &sp.test)] {
+            d.ds.subset(rows).write_csv(&dir.join(format!("{name}.csv")))?;
+            write_residual(&base.residual, rows, &dir.join(format!("{name}_residual.csv")))?;
+            let mut episodes: Vec<(u32, usize)> = Vec::new();
+            for &i in rows.iter() {
+                match episodes.last_mut() {
+                    Some((e, n)) if *e == d.ds.episode[i] => *n += 1,
+                    _ => episodes.push((d.ds.episode[i], 1)),
+                }
+            }
+            splits.insert(
+                name.into(),
+                json!({
+                    "file": format!("{name}.csv"),
+                    "residual_file": format!("{name}_residual.csv"),
+                    "rows": rows.len(),
+                    "episodes": episodes.iter().map(|e| e.0).collect::<Vec<_>>(),
+                    "rows_per_episode": episodes.iter().map(|e| e.1).collect::<Vec<_>>(),
+                }),
+            );
+        }
+        let fd = FitData::new(&d.ds, d.train(), d.val());
+        let fd_res = FitData::new(&base.residual, d.train(), d.val());
+        let manifest = json!({
+            "harness_version": crate::VERSION,
+            "scenario": sc.name,
+            "scenario_sha256": crate::learn::cache::sha256_hex(sc.text.as_bytes()),
+            "seed": seed,
+            "columns": {
+                "inputs": "q 1-7 (rad), qd 1-7 (rad/s), qdd 1-7 (rad/s^2): the SARCOS layout, columns 1-21",
+                "targets": "commanded torque 1-7 (N m), columns 22-28",
+                "residual_targets": "commanded torque minus the residual base's torque 1-7 (N m), the *_residual.csv files",
+            },
+            "residual_base": if base.on_identified { "identified (rigid_body_identified, fitted on this seed's training episodes)" } else { "nominal (the nominal rigid-body model)" },
+            "splits": splits,
+            "standardisation": StdFile::of(&fd.std),
+            "standardisation_residual": StdFile::of(&fd_res.std),
+            "standardisation_note": "fitted on the training rows (the built-in models' own standardisation); an ONNX model may take it as its `standardisation` file",
+            "preview_s": d.preview_s,
+            "preview_note": "every row pairs the command at t with the state at t + preview_s",
+            "data": {
+                "rows": d.ds.len(),
+                "record_rate_hz": plan.data.record_rate_hz,
+                "episodes": d.episodes.episodes,
+            },
+            "settings": scenario_json,
+        });
+        let text = serde_json::to_string_pretty(&manifest)? + "\n";
+        let path = dir.join("manifest.json");
+        write_atomic(&path, text.as_bytes()).map_err(|m| anyhow::anyhow!("cannot write {}: {m}", path.display()))?;
+        if !quiet {
+            eprintln!(
+                "seed {seed}: {} training, {} validation, {} held-out rows -> {}",
+                sp.train.len(),
+                sp.val.len(),
+                sp.test.len(),
+                dir.display()
+            );
+        }
+    }
+    println!("exported {} seed(s) of {} to {}", plan.seeds.len(), sc.name, out.display());
+    Ok(())
+}
+
+/// The 7 residual targets of `rows`, one line each.
+fn write_residual(ds: &Dataset, rows: &[usize], path: &Path) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(rows.len() * NJ * 22);
+    for &i in rows {
+        for (j, v) in ds.target(i).iter().enumerate() {
+            if j > 0 {
+                s.push(',');
+            }
+            let _ = write!(s, "{v}");
+        }
+        s.push('\n');
+    }
+    write_atomic(path, s.as_bytes()).map_err(|m| anyhow::anyhow!("cannot write {}: {m}", path.display()))
+}

@@ -1,0 +1,282 @@
+//! External inverse-dynamics models in ONNX, run with `tract-onnx` (pure
+//! Rust). A model takes one input of shape [N, 21] — q (rad), qd (rad/s),
+//! qdd (rad/s²) in the SARCOS column order — and returns one output of shape
+//! [N, 7], torques in N m. Either both sides are in physical units, or a
+//! standardisation file beside the model says how the network's inputs and
+//! outputs were scaled (JSON: `x_mean`, `x_std` of 21 values, `y_mean`,
+//! `y_std` of 7: the network sees (x − x_mean)/x_std and its output z means
+//! z·y_std + y_mean), the layout of `harness export`'s `standardisation`.
+//!
+//! The graph is optimised twice when loaded: for a [1, 21] input (the
+//! control loop's per-tick call) and for a [`BATCH`, 21] input (offline
+//! scoring; the last chunk is padded). A model that only accepts batch 1 is
+//! scored row by row. Float32 and float64 inputs are accepted (the model's
+//! declared type; float32 when it declares none).
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::infer::Factoid as _;
+
+use super::Standardizer;
+use crate::data::{Dataset, NIN, NJ};
+
+/// Rows per call of the batch plan.
+pub const BATCH: usize = 256;
+
+#[derive(Debug, thiserror::Error)]
+pub enum OnnxError {
+    #[error("model '{name}': cannot read {path}: {msg}")]
+    Read { name: String, path: PathBuf, msg: String },
+    #[error("model '{name}': {path} is not a usable ONNX model: {msg}")]
+    NotOnnx { name: String, path: PathBuf, msg: String },
+    #[error("model '{name}': {path}: {msg}")]
+    Shape { name: String, path: PathBuf, msg: String },
+    #[error("model '{name}': standardisation {path}: {msg}")]
+    Standardisation { name: String, path: PathBuf, msg: String },
+    #[error("model '{name}': running {path} failed: {msg}")]
+    Run { name: String, path: PathBuf, msg: String },
+}
+
+type Plan = Arc<TypedRunnableModel>;
+type State = TypedSimpleState;
+
+/// A loaded ONNX model: raw inputs (q, qd, qdd) → raw torques.
+pub struct OnnxModel {
+    pub name: String,
+    pub path: PathBuf,
+    /// Input element type the network takes (f32 or f64).
+    dt: DatumType,
+    tick: Plan,
+    /// Idle per-tick states (one per thread that used the model at once).
+    states: Mutex<Vec<State>>,
+    batch: Option<Plan>,
+    std: Option<Standardizer>,
+}
+
+impl std::fmt::Debug for OnnxModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxModel").field("name", &self.name).field("path", &self.path).finish()
+    }
+}
+
+fn chain(e: &anyhow::Error) -> String {
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+impl OnnxModel {
+    /// Loads `path` for the controller `name`, with the standardisation file
+    /// `std_path` if given. Checks that the graph takes [N, 21] and returns [N, 7].
+    pub fn load(name: &str, path: &Path, std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
+        let bytes = std::fs::read(path).map_err(|e| OnnxError::Read {
+            name: name.into(),
+            path: path.into(),
+            msg: e.to_string(),
+        })?;
+        OnnxModel::from_bytes(name, path, &bytes, std_path)
+    }
+
+    /// As [`OnnxModel::load`], from the file's bytes (`path` only names it).
+    pub fn from_bytes(name: &str, path: &Path, bytes: &[u8], std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
+        let shape_err = |msg: String| OnnxError::Shape { name: name.into(), path: path.into(), msg };
+        let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(|e| OnnxError::NotOnnx {
+            name: name.into(),
+            path: path.into(),
+            msg: chain(&e),
+        })?;
+        let (ni, no) = (model.inputs.len(), model.outputs.len());
+        if ni != 1 {
+            return Err(shape_err(format!("expected one input [N, 21] (q, qd, qdd), the graph has {ni}")));
+        }
+        if no == 0 {
+            return Err(shape_err("expected one output [N, 7] (torques), the graph has none".into()));
+        }
+        let fact = model.input_fact(0).map_err(|e| shape_err(chain(&e)))?.clone();
+        let dt = fact.datum_type.concretize().unwrap_or(f32::datum_type());
+        if dt != f32::datum_type() && dt != f64::datum_type() {
+            return Err(shape_err(format!("expected a float32 or float64 input, the graph declares {dt:?}")));
+        }
+        let declared = fact.format_dt_shape();
+        if let Some(rank) = fact.shape.rank().concretize() {
+            let last = fact.shape.dim(rank.max(1) as usize - 1).and_then(|d| d.concretize());
+            let last = last.and_then(|d| d.as_i64()).map(|v| v as usize);
+            if rank != 2 || last.is_some_and(|l| l != NIN) {
+                return Err(shape_err(format!(
+                    "expected an input of shape [N, {NIN}] (q, qd, qdd), the graph declares {declared}"
+                )));
+            }
+        }
+        let plan_for = |rows: usize| -> Result<Plan, String> {
+            let m = model
+                .clone()
+                .with_input_fact(0, InferenceFact::dt_shape(dt, tvec![rows, NIN]))
+                .map_err(|e| chain(&e))?;
+            let mut typed = m.into_typed().map_err(|e| chain(&e))?;
+            // the first output only
+            let out = typed.output_outlets().map_err(|e| chain(&e))?[0];
+            typed.select_output_outlets(&[out]).map_err(|e| chain(&e))?;
+            let of = typed.output_fact(0).map_err(|e| chain(&e))?;
+            let shape = of.shape.as_concrete().map(|s| s.to_vec());
+            let ok = shape.as_ref().is_some_and(|s| s.iter().product::<usize>() == rows * NJ && s[0] == rows);
+            if !ok {
+                return Err(format!(
+                    "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got {:?}",
+                    of.shape
+                ));
+            }
+            typed.into_optimized().map_err(|e| chain(&e))?.into_runnable().map_err(|e| chain(&e))
+        };
+        let tick = plan_for(1).map_err(shape_err)?;
+        let batch = plan_for(BATCH).ok();
+        let std = std_path.map(|p| read_standardisation(name, p)).transpose()?;
+        let m =
+            OnnxModel { name: name.into(), path: path.into(), dt, tick, states: Mutex::new(Vec::new()), batch, std };
+        // one call proves the plan runs
+        let mut y = [0.0; NJ];
+        m.try_predict(&[0.0; NIN], &mut y)?;
+        Ok(m)
+    }
+
+    fn run_err(&self, msg: String) -> OnnxError {
+        OnnxError::Run { name: self.name.clone(), path: self.path.clone(), msg }
+    }
+
+    fn input(&self, rows: usize, x: &[f64]) -> Result<TValue, OnnxError> {
+        let t = if self.dt == f64::datum_type() {
+            Tensor::from_shape(&[rows, NIN], x)
+        } else {
+            let v: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+            Tensor::from_shape(&[rows, NIN], &v)
+        };
+        t.map(TValue::from).map_err(|e| self.run_err(chain(&e)))
+    }
+
+    fn output(&self, out: &TValue, y: &mut [f64]) -> Result<(), OnnxError> {
+        let n = y.len();
+        let t = out.cast_to::<f64>().map_err(|e| self.run_err(chain(&e)))?;
+        let view = t.try_as_plain_ram().map_err(|e| self.run_err(chain(&e)))?;
+        let v = view.as_slice::<f64>().map_err(|e| self.run_err(chain(&e)))?;
+        if v.len() != n {
+            return Err(self.run_err(format!("expected {n} output values, got {}", v.len())));
+        }
+        y.copy_from_slice(v);
+        Ok(())
+    }
+
+    /// Torques (N m) for one raw input row; an error if tract fails.
+    /// (tract allocates the input and output tensors of every call.)
+    pub fn try_predict(&self, x: &[f64; NIN], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
+        let mut xs = *x;
+        if let Some(s) = &self.std {
+            s.x_to(x, &mut xs);
+        }
+        let mut state = match self.states.lock().unwrap_or_else(|e| e.into_inner()).pop() {
+            Some(s) => s,
+            None => self.tick.spawn().map_err(|e| self.run_err(chain(&e)))?,
+        };
+        let input = self.input(1, &xs)?;
+        let r = state.run(tvec![input]).map_err(|e| self.run_err(chain(&e)));
+        self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
+        let mut z = [0.0; NJ];
+        self.output(&r?[0], &mut z)?;
+        match &self.std {
+            Some(s) => s.y_from(&z, y),
+            None => *y = z,
+        }
+        Ok(())
+    }
+
+    /// Torques for every row of `ds` (n × 7, row-major), in chunks of [`BATCH`].
+    pub fn try_predict_dataset(&self, ds: &Dataset) -> Result<Vec<f64>, OnnxError> {
+        let n = ds.len();
+        let mut out = vec![0.0; n * NJ];
+        let Some(batch) = &self.batch else {
+            for i in 0..n {
+                let x: [f64; NIN] = ds.input(i).try_into().expect("21 inputs");
+                let mut y = [0.0; NJ];
+                self.try_predict(&x, &mut y)?;
+                out[i * NJ..(i + 1) * NJ].copy_from_slice(&y);
+            }
+            return Ok(out);
+        };
+        let mut xs = vec![0.0; BATCH * NIN];
+        let mut z = vec![0.0; BATCH * NJ];
+        for start in (0..n).step_by(BATCH) {
+            let rows = (n - start).min(BATCH);
+            xs.fill(0.0);
+            for k in 0..rows {
+                let x = ds.input(start + k);
+                let dst = &mut xs[k * NIN..(k + 1) * NIN];
+                match &self.std {
+                    Some(s) => s.x_to(x, dst),
+                    None => dst.copy_from_slice(x),
+                }
+            }
+            let r = batch.run(tvec![self.input(BATCH, &xs)?]).map_err(|e| self.run_err(chain(&e)))?;
+            self.output(&r[0], &mut z)?;
+            for k in 0..rows {
+                let dst = &mut out[(start + k) * NJ..(start + k + 1) * NJ];
+                match &self.std {
+                    Some(s) => s.y_from(&z[k * NJ..(k + 1) * NJ], dst),
+                    None => dst.copy_from_slice(&z[k * NJ..(k + 1) * NJ]),
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Whether offline scoring runs in batches (else row by row).
+    pub fn batched(&self) -> bool {
+        self.batch.is_some()
+    }
+
+    /// The standardisation applied around the network, if any.
+    pub fn standardisation(&self) -> Option<&Standardizer> {
+        self.std.as_ref()
+    }
+}
+
+/// The standardisation JSON beside a model: `x_mean`, `x_std` (21 values),
+/// `y_mean`, `y_std` (7), every std > 0.
+#[derive(serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StdFile {
+    pub x_mean: Vec<f64>,
+    pub x_std: Vec<f64>,
+    pub y_mean: Vec<f64>,
+    pub y_std: Vec<f64>,
+}
+
+impl StdFile {
+    pub fn of(s: &Standardizer) -> StdFile {
+        StdFile {
+            x_mean: s.x_mean.to_vec(),
+            x_std: s.x_std.to_vec(),
+            y_mean: s.y_mean.to_vec(),
+            y_std: s.y_std.to_vec(),
+        }
+    }
+}
+
+fn read_standardisation(name: &str, path: &Path) -> Result<Standardizer, OnnxError> {
+    let err = |msg: String| OnnxError::Standardisation { name: name.into(), path: path.into(), msg };
+    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let f: StdFile = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+    for (key, v, n) in
+        [("x_mean", &f.x_mean, NIN), ("x_std", &f.x_std, NIN), ("y_mean", &f.y_mean, NJ), ("y_std", &f.y_std, NJ)]
+    {
+        if v.len() != n {
+            return Err(err(format!("`{key}`: expected {n} values, got {}", v.len())));
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite() || (key.ends_with("std") && *x <= 0.0)) {
+            return Err(err(format!(
+                "`{key}`[{i}]: expected a finite value{}, got {}",
+                if key.ends_with("std") { " > 0" } else { "" },
+                v[i]
+            )));
+        }
+    }
+    Standardizer::from_slice(&[f.x_mean, f.x_std, f.y_mean, f.y_std].concat())
+        .ok_or_else(|| err("not a valid standardisation".into()))
+}

@@ -1,0 +1,86 @@
+"""Writes the ONNX fixtures of the tests (run from this directory:
+python3 make_fixtures.py; needs the `onnx` and `numpy` packages).
+
+mlp.onnx: tau = tanh(x W1 + b1) W2 + b2, float32, input x [N, 21] (q, qd, qdd),
+output tau [N, 7], with weights given by formulas so that the Rust test
+computes the same network independently (tests/onnx.rs, `fixture_mlp`):
+    W1[i, h] = 0.2 sin(0.7 i + 1.3 h + 0.5)     i < 21, h < 16
+    b1[h]    = 0.1 cos(0.9 h)
+    W2[h, j] = 0.5 cos(0.4 h - 1.1 j + 0.2)     j < 7
+    b2[j]    = 0.3 j - 1.0
+mlp_batch1.onnx: the same network declared for one row, [1, 21].
+mlp_f64.onnx: the same network in float64.
+wrong_inputs.onnx: input [N, 20].   wrong_outputs.onnx: output [N, 6].
+nan_above.onnx: the network times sqrt(0.5 - q1) / sqrt(0.5 - q1): the same
+while q1 < 0.5 rad, NaN beyond (a model that fails mid-run; a product with
+zero would be folded away by the optimiser).
+"""
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+H = 16
+
+
+def weights(nin=21, nout=7):
+    i = np.arange(nin)[:, None]
+    h = np.arange(H)[None, :]
+    w1 = 0.2 * np.sin(0.7 * i + 1.3 * h + 0.5)
+    b1 = 0.1 * np.cos(0.9 * np.arange(H))
+    hh = np.arange(H)[:, None]
+    j = np.arange(nout)[None, :]
+    w2 = 0.5 * np.cos(0.4 * hh - 1.1 * j + 0.2)
+    b2 = 0.3 * np.arange(nout) - 1.0
+    return w1, b1, w2, b2
+
+
+def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False):
+    elem = TensorProto.FLOAT if dtype == np.float32 else TensorProto.DOUBLE
+    w1, b1, w2, b2 = (a.astype(dtype) for a in weights(nin, nout))
+    inits = [
+        numpy_helper.from_array(w1, "W1"),
+        numpy_helper.from_array(b1, "b1"),
+        numpy_helper.from_array(w2, "W2"),
+        numpy_helper.from_array(b2, "b2"),
+    ]
+    nodes = [
+        helper.make_node("Gemm", ["x", "W1", "b1"], ["h1"]),
+        helper.make_node("Tanh", ["h1"], ["a1"]),
+    ]
+    out = "tau"
+    if nan_above:
+        out = "y"
+        inits += [
+            numpy_helper.from_array(np.array([0.5], dtype=dtype), "c"),
+            numpy_helper.from_array(np.array([0], dtype=np.int64), "s0"),
+            numpy_helper.from_array(np.array([1], dtype=np.int64), "s1"),
+            numpy_helper.from_array(np.array([1], dtype=np.int64), "axis"),
+        ]
+        nodes += [
+            helper.make_node("Slice", ["x", "s0", "s1", "axis"], ["q1"]),
+            helper.make_node("Sub", ["c", "q1"], ["d"]),
+            helper.make_node("Sqrt", ["d"], ["r"]),
+            helper.make_node("Div", ["r", "r"], ["z"]),
+        ]
+    nodes.append(helper.make_node("Gemm", ["a1", "W2", "b2"], [out]))
+    if nan_above:
+        nodes.append(helper.make_node("Mul", ["y", "z"], ["tau"]))
+    graph = helper.make_graph(
+        nodes,
+        "mlp",
+        [helper.make_tensor_value_info("x", elem, [batch, nin])],
+        [helper.make_tensor_value_info("tau", elem, [batch, nout])],
+        inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)], producer_name="harness-fixture")
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, path)
+
+
+mlp("mlp.onnx")
+mlp("mlp_batch1.onnx", batch=1)
+mlp("mlp_f64.onnx", dtype=np.float64)
+mlp("wrong_inputs.onnx", nin=20)
+mlp("wrong_outputs.onnx", nout=6)
+mlp("nan_above.onnx", nan_above=True)
