@@ -188,6 +188,7 @@ impl Scenario {
         let learned = crate::eval::scores::learned_of(&f.models);
         let controllers = crate::eval::scores::controller_names(&f.controller.baselines, &learned);
         let models: Vec<String> = learned.iter().map(|l| l.name()).collect();
+        let residuals: Vec<String> = learned.iter().filter(|l| l.residual).map(|l| l.name()).collect();
         let references: Vec<String> = if f.evaluation.references.is_empty() {
             vec![f.reference.label().to_string()]
         } else {
@@ -196,7 +197,7 @@ impl Scenario {
         f.practice.check(&references).map_err(|e| self.located(e))?;
         for (i, t) in f.thresholds.iter().enumerate() {
             t.check(i).map_err(|e| self.located(e))?;
-            crate::eval::thresholds::validate_metric(&t.metric, &controllers, &models, &references)
+            crate::eval::thresholds::validate_metric(&t.metric, &controllers, &models, &residuals, &references)
                 .map_err(|msg| self.threshold_error(i, msg))?;
         }
         for kind in crate::learn::ModelKind::ALL {

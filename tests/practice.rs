@@ -129,6 +129,7 @@ fn practice_settings_are_checked_against_the_evaluation_suite() {
         "practice.svr.runs_to_beat_best_model_based",
         &["tucker".into()],
         &["tucker".into()],
+        &[],
         &["figure8".into()],
     )
     .unwrap_err();
@@ -137,6 +138,7 @@ fn practice_settings_are_checked_against_the_evaluation_suite() {
         "practice.tucker.held_out_change_worst",
         &["tucker".into()],
         &["tucker".into()],
+        &[],
         &["figure8".into()],
     )
     .unwrap();

@@ -293,7 +293,9 @@ pub fn scores(closed: &ClosedLoops, fits: &Fits, base: &Baselines) -> anyhow::Re
         pooled.insert(name.clone(), v);
     }
     let base_name = if base.on_identified { "rigid_body_identified" } else { "rigid_body" };
-    let improvement = improvements(&pooled_rmse, &fits.list.iter().map(|l| l.name()).collect::<Vec<_>>(), base_name);
+    let names: Vec<String> = fits.list.iter().map(|l| l.name()).collect();
+    let residual: Vec<String> = fits.list.iter().filter(|l| l.residual).map(|l| l.name()).collect();
+    let improvement = improvements(&pooled_rmse, &names, &residual, base_name);
     Ok(Scores { pooled, improvement })
 }
 

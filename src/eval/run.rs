@@ -222,7 +222,8 @@ pub fn aggregate_report(
     });
     report["fit_cache"] = fit_cache_summary(plan, &per_seed);
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
-    report["verdict"] = crate::eval::scores::verdict(&report, &learned_names);
+    let residual_names: Vec<String> = learned(plan).iter().filter(|l| l.residual).map(|l| l.name()).collect();
+    report["verdict"] = crate::eval::scores::verdict(&report, &learned_names, &residual_names);
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);

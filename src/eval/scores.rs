@@ -110,7 +110,14 @@ pub fn pool(ts: &[&Tracking]) -> Tracking {
 /// controller that diverged on any reference gets 0 (it did not track). A
 /// learned `<kind>_residual` also gets `over_base`: over `residual_base`, the
 /// controller whose feedforward it adds to (1 exactly for a residual of zero).
-pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String], residual_base: &str) -> Value {
+/// `learned` names the learned controllers, `residual` those of them that
+/// learn on top of `residual_base`.
+pub fn improvements(
+    rmse: &BTreeMap<String, Option<f64>>,
+    learned: &[String],
+    residual: &[String],
+    residual_base: &str,
+) -> Value {
     let base = |n: &str| rmse.get(n).copied().flatten();
     let best_model_based = crate::control::MODEL_BASED
         .iter()
@@ -137,7 +144,7 @@ pub fn improvements(rmse: &BTreeMap<String, Option<f64>>, learned: &[String], re
             ratio("over_rigid_body_friction", base("rigid_body_friction"));
             ratio("over_rigid_body_identified", base("rigid_body_identified"));
             ratio("over_best_model_based", best_model_based);
-            if name.ends_with("_residual") {
+            if residual.contains(name) {
                 ratio("over_base", base(residual_base));
             }
             if let (Some(o), Some(m)) = (base("oracle"), me) {
@@ -162,13 +169,14 @@ pub fn best_by_rmse(tracking: &Value, names: impl Iterator<Item = String>) -> Op
 /// learned, best residual and best model-based controller by pooled mean
 /// RMSE, and the ratios of their RMSEs (`*_over_model_based_rmse` < 1: the
 /// learned one tracks better). `report` has the aggregated `tracking` and
-/// `improvement` sections; `learned` names the learned controllers.
-pub fn verdict(report: &Value, learned: &[String]) -> Value {
+/// `improvement` sections; `learned` names the learned controllers,
+/// `residual` those of them that learn a residual.
+pub fn verdict(report: &Value, learned: &[String], residual: &[String]) -> Value {
     let tracking = &report["tracking"];
     let present = |c: &&&str| tracking.get(**c).is_some();
     let mb = best_by_rmse(tracking, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
     let bl = best_by_rmse(tracking, learned.iter().cloned());
-    let br = best_by_rmse(tracking, learned.iter().filter(|n| n.ends_with("_residual")).cloned());
+    let br = best_by_rmse(tracking, residual.iter().cloned());
     let rmse = |c: &Option<String>| c.as_ref().and_then(|c| tracking[c]["rmse_rad"].as_f64());
     let entry = |c: &Option<String>| match c {
         None => Value::Null,
@@ -217,7 +225,12 @@ mod tests {
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect();
-        let v = improvements(&rmse, &["tucker".into(), "linear".into(), "linear_residual".into()], "rigid_body");
+        let v = improvements(
+            &rmse,
+            &["tucker".into(), "linear".into(), "linear_residual".into()],
+            &["linear_residual".into()],
+            "rigid_body",
+        );
         for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
             assert_eq!(v["tucker"][k], 0.0, "diverged tucker: {k}");
         }

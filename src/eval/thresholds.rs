@@ -131,11 +131,13 @@ pub const COVERAGE_FIELDS: [&str; 7] = [
 /// Checks before a run that a threshold's dotted path can match a number of
 /// the report: known section, controller, reference and field names (a field
 /// may end in `_std` or `_worst`). `controllers` and `models` list the names
-/// the run will have, `references` the evaluation references.
+/// the run will have, `residuals` which of the models learn a residual,
+/// `references` the evaluation references.
 pub fn validate_metric(
     metric: &str,
     controllers: &[String],
     models: &[String],
+    residuals: &[String],
     references: &[String],
 ) -> Result<(), String> {
     let parts: Vec<&str> = metric.split('.').collect();
@@ -170,8 +172,10 @@ pub fn validate_metric(
         }
         ["improvement", c, f] => one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS)),
         ["offline", "sim", m, f] if f.starts_with("residual_") => {
-            if !m.ends_with("_residual") {
-                return Err(format!("`{metric}`: '{f}' is a residual twin's score, and '{m}' is not one (<kind>_residual)"));
+            if !residuals.iter().any(|r| r == m) {
+                return Err(format!(
+                    "`{metric}`: '{f}' is a residual model's score, and '{m}' is not one (<kind>_residual or an external model with target = \"residual\")"
+                ));
             }
             one_of("model", m, models).and(field(f, &["residual_nmse_mean"]))
         }

@@ -118,7 +118,12 @@ impl OnnxModel {
             typed.select_output_outlets(&[out]).map_err(|e| chain(&e))?;
             let of = typed.output_fact(0).map_err(|e| chain(&e))?;
             let shape = of.shape.as_concrete().map(|s| s.to_vec());
-            let ok = shape.as_ref().is_some_and(|s| s.iter().product::<usize>() == rows * NJ && s[0] == rows);
+            // [rows, 7], or the same values flattened row by row ([rows·7, 1], as
+            // skl2onnx writes a multi-output MLPRegressor); never joint-major
+            let ok = shape.as_ref().is_some_and(|s| {
+                s.iter().product::<usize>() == rows * NJ
+                    && (s.first() == Some(&rows) || s.first() == Some(&(rows * NJ)))
+            });
             if !ok {
                 return Err(format!(
                     "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got {:?}",

@@ -293,7 +293,12 @@ fn tables(report: &Value) -> Vec<Table> {
     );
     for name in names.iter().filter(|n| report["offline"]["sim"].get(n.as_str()).is_some()) {
         let v = &report["offline"]["sim"][name];
-        let sv = if sar.is_string() { "skipped".to_string() } else { fmt(&sar[name]["nmse_mean"], 3) };
+        let sv = match &sar[name] {
+            _ if sar.is_string() => "skipped".to_string(),
+            // an external model without a SARCOS file
+            Value::String(_) => "not given".to_string(),
+            v => fmt(&v["nmse_mean"], 3),
+        };
         offline.push(vec![name.clone(), format!("{} ± {}", fmt(&v["nmse_mean"], 3), fmt(&v["nmse_mean_std"], 3)), sv]);
     }
     let mut coverage = Table::new(

@@ -1,0 +1,219 @@
+//! `[[models.external]]` through `harness run`, and `harness export`: the
+//! external model's offline score recomputed from the export with the
+//! fixture network written out in Rust, its place in every table, gates and
+//! the null-model control, exit codes for bad entries, byte-identical exports.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use crate::common::*;
+use crate::onnx::{fixture, fixture_mlp};
+
+/// ci.toml with the fixture network as a command model and as a residual
+/// model (with a SARCOS file), a gate on each, in `dir`.
+fn scenario_with_externals(dir: &Path, extra: &str) -> PathBuf {
+    let mut s = std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap();
+    s = s.replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", root().join("models/sarcos7.urdf")));
+    let at = s.find("[controller]").unwrap();
+    let mlp = fixture("mlp.onnx");
+    let ext = format!(
+        "[[models.external]]\nname = \"ext_cmd\"\nonnx = {mlp:?}\n\n[[models.external]]\nname = \"ext_res\"\nonnx = {mlp:?}\ntarget = \"residual\"\nsarcos_onnx = {mlp:?}\n{extra}\n"
+    );
+    s.insert_str(at, &ext);
+    let at = s.find("[[thresholds]]").unwrap();
+    s.insert_str(
+        at,
+        "[[thresholds]]\nmetric = \"tracking.ext_cmd.rmse_rad\"\nmax = 0.5\n\n[[thresholds]]\nmetric = \"improvement.ext_res.over_pd\"\nmin = 1.5\n\n",
+    );
+    let p = dir.join("ext.toml");
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+fn report(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+fn read_rows(p: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .collect()
+}
+
+#[test]
+fn an_external_model_runs_in_every_table_gate_and_score_as_the_export_says() {
+    let d = tempdir();
+    let sc = scenario_with_externals(d.path(), "");
+    let sc_s = sc.to_str().unwrap();
+    let sarcos = sarcos_dir();
+    let o = run(d.path(), &["run", sc_s, "--seeds", "1", "--out", "out", "--sarcos", sarcos.to_str().unwrap(), "-q"]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let r = report(&d.path().join("out"));
+    let names: Vec<&str> = r["controllers"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    assert!(names.contains(&"ext_cmd") && names.contains(&"ext_res"), "{names:?}");
+    for c in ["ext_cmd", "ext_res"] {
+        assert!(r["tracking"][c]["rmse_rad"].as_f64().unwrap() > 0.0, "{c}");
+        let lt = &r["loop_timing"][c];
+        let (min, med, p99) = (
+            lt["feedforward_us_min"].as_f64().unwrap(),
+            lt["feedforward_us_median"].as_f64().unwrap(),
+            lt["feedforward_us_p99"].as_f64().unwrap(),
+        );
+        assert!(0.0 < min && min <= med && med <= p99, "{c}: {lt}");
+    }
+    assert!(r["thresholds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|t| t["metric"] == "tracking.ext_cmd.rmse_rad" && t["value"].is_number()));
+    assert!(r["improvement"]["ext_res"]["over_base"].is_number(), "{}", r["improvement"]["ext_res"]);
+    assert!(r["offline"]["sim"]["ext_res"]["residual_nmse_mean"].is_number());
+    assert!(r["offline"]["sarcos"]["ext_cmd"].as_str().unwrap().starts_with("not given"));
+    assert!(r["offline"]["sarcos"]["ext_res"]["nmse_mean"].is_number());
+    let table = stdout(&o);
+    assert!(table.contains("ext_cmd") && table.contains("not given"), "{table}");
+    let md = std::fs::read_to_string(d.path().join("out/report.md")).unwrap();
+    assert!(md.contains("ext_res"), "report.md names the external model");
+
+    // the offline score, recomputed from the export of the same seed with the network written out here
+    let o = run(d.path(), &["export", sc_s, "--out", "export", "--seeds", "1", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let seed = r["seeds"]["list"][0].as_u64().unwrap();
+    let dir = d.path().join(format!("export/seed-{seed}"));
+    let (train, test) = (read_rows(&dir.join("train.csv")), read_rows(&dir.join("test.csv")));
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["splits"]["test"]["rows"].as_u64().unwrap() as usize, test.len());
+    let mut nmse = 0.0;
+    for j in 0..7 {
+        let mean = train.iter().map(|row| row[21 + j]).sum::<f64>() / train.len() as f64;
+        let var = train.iter().map(|row| (row[21 + j] - mean).powi(2)).sum::<f64>() / train.len() as f64;
+        let se: f64 = test
+            .iter()
+            .map(|row| {
+                let x: [f64; 21] = row[..21].try_into().unwrap();
+                (fixture_mlp(&x)[j] - row[21 + j]).powi(2)
+            })
+            .sum::<f64>()
+            / test.len() as f64;
+        nmse += 100.0 * se / var / 7.0;
+    }
+    let got = r["offline"]["sim"]["ext_cmd"]["nmse_mean"].as_f64().unwrap();
+    assert!((got - nmse).abs() < 1e-6 * nmse.max(1.0), "report {got} vs recomputed {nmse}");
+
+    // a model that learned nothing: the command model is PD alone, the residual its base
+    let o = run(d.path(), &["run", sc_s, "--seeds", "1", "--out", "null", "--null-models", "-q"]);
+    assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
+    let n = report(&d.path().join("null"));
+    assert_eq!(n["tracking"]["ext_cmd"]["rmse_rad"], n["tracking"]["pd"]["rmse_rad"]);
+    assert_eq!(n["tracking"]["ext_res"]["rmse_rad"], n["tracking"]["rigid_body_identified"]["rmse_rad"]);
+}
+
+#[test]
+fn bad_external_entries_exit_2_naming_the_model_and_what_was_expected() {
+    let d = tempdir();
+    // a missing file for one seed ({seed} substituted): nothing runs
+    let sc = scenario_with_externals(
+        d.path(),
+        &format!(
+            "\n[[models.external]]\nname = \"per_seed\"\nonnx = \"{}/mlp_seed{{seed}}.onnx\"\n",
+            d.path().display()
+        ),
+    );
+    std::fs::copy(fixture("mlp.onnx"), d.path().join("mlp_seed11.onnx")).unwrap();
+    let o = run(d.path(), &["run", sc.to_str().unwrap(), "--seeds", "2", "--out", "out", "-q"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("'per_seed'") && e.contains("mlp_seed12.onnx") && e.contains("cannot read"), "{e}");
+    assert!(!d.path().join("out/report.json").exists(), "stopped before any seed ran");
+    // wrong shapes and a file that is not ONNX
+    for (file, needle) in [
+        ("wrong_inputs.onnx", "[N, 21]"),
+        ("wrong_outputs.onnx", "[1, 7]"),
+        ("make_fixtures.py", "not a usable ONNX model"),
+    ] {
+        let sc = scenario_with_externals(
+            d.path(),
+            &format!("\n[[models.external]]\nname = \"bad\"\nonnx = {:?}\n", fixture(file)),
+        );
+        let o = run(d.path(), &["run", sc.to_str().unwrap(), "--seeds", "1", "--out", "bad", "-q"]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{file}: {e}");
+        assert!(e.contains("'bad'") && e.contains(file) && e.contains(needle), "{file}: {e}");
+    }
+    // a name that is a built-in controller's, an unknown target
+    for (entry, needle) in [
+        ("name = \"linear\"\nonnx = \"x.onnx\"", "models.external[2].name"),
+        ("name = \"x\"\nonnx = \"x.onnx\"\ntarget = \"torque\"", "expected command or residual"),
+    ] {
+        let sc = scenario_with_externals(d.path(), &format!("\n[[models.external]]\n{entry}\n"));
+        let o = run(d.path(), &["run", sc.to_str().unwrap(), "--seeds", "1", "--out", "bad", "-q"]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(e.contains(needle), "{e}");
+    }
+}
+
+#[test]
+fn the_same_seed_exports_byte_identical_files_and_a_full_directory_is_left_alone() {
+    let d = tempdir();
+    let sc = root().join("scenarios/ci.toml");
+    let sc_s = sc.to_str().unwrap();
+    for out in ["a", "b"] {
+        let o = run(d.path(), &["export", sc_s, "--out", out, "--seeds", "2", "-q"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let mut files = 0;
+    for seed in ["seed-11", "seed-12"] {
+        for f in [
+            "train.csv",
+            "val.csv",
+            "test.csv",
+            "train_residual.csv",
+            "val_residual.csv",
+            "test_residual.csv",
+            "manifest.json",
+        ] {
+            let a = std::fs::read(d.path().join("a").join(seed).join(f)).unwrap();
+            let b = std::fs::read(d.path().join("b").join(seed).join(f)).unwrap();
+            assert!(a == b, "{seed}/{f} differs between two exports");
+            files += 1;
+        }
+        let m: Value = serde_json::from_str(
+            &std::fs::read_to_string(d.path().join("a").join(seed).join("manifest.json")).unwrap(),
+        )
+        .unwrap();
+        let sp = &m["splits"];
+        let total: u64 = ["train", "val", "test"].iter().map(|s| sp[s]["rows"].as_u64().unwrap()).sum();
+        assert_eq!(total, m["data"]["rows"].as_u64().unwrap());
+        // whole episodes: no episode in two parts
+        let eps =
+            |s: &str| sp[s]["episodes"].as_array().unwrap().iter().map(|e| e.as_u64().unwrap()).collect::<Vec<_>>();
+        for e in eps("test") {
+            assert!(!eps("train").contains(&e) && !eps("val").contains(&e), "episode {e} split");
+        }
+        assert_eq!(m["standardisation"]["x_mean"].as_array().unwrap().len(), 21);
+        assert!(m["harness_version"].is_string() && m["seed"].is_u64());
+        // the residual targets are the command minus the base: 7 columns, as many rows
+        let rows = read_rows(&d.path().join("a").join(seed).join("train_residual.csv"));
+        assert_eq!(rows.len() as u64, sp["train"]["rows"].as_u64().unwrap());
+        assert!(rows.iter().all(|r| r.len() == 7));
+        let data = read_rows(&d.path().join("a").join(seed).join("train.csv"));
+        assert!(data.iter().all(|r| r.len() == 28));
+    }
+    assert_eq!(files, 14);
+    // the two seeds differ
+    assert!(
+        std::fs::read(d.path().join("a/seed-11/train.csv")).unwrap()
+            != std::fs::read(d.path().join("a/seed-12/train.csv")).unwrap()
+    );
+    // an export into a directory that holds something is refused, the file kept
+    std::fs::create_dir(d.path().join("full")).unwrap();
+    std::fs::write(d.path().join("full/mine.txt"), "keep").unwrap();
+    let o = run(d.path(), &["export", sc_s, "--out", "full", "-q"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not empty"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(d.path().join("full/mine.txt")).unwrap(), "keep");
+}
