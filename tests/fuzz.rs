@@ -181,3 +181,15 @@ fn fuzz_onnx_model() {
     let base = crate::onnx::fixture_bytes();
     fuzz("ONNX model", &base, 7, &|b| crate::onnx::load_bytes(b));
 }
+
+#[test]
+fn fuzz_urdf_chain_selection() {
+    // a tree with a hand and fingers, the chain chosen by base_link / tip_link
+    let base = crate::robot::panda_like().into_bytes();
+    let sel =
+        harness::sim::arm::ChainSelect { base_link: Some("panda_link0".into()), tip_link: Some("panda_link8".into()) };
+    fuzz("URDF with base_link/tip_link", &base, 8, &|b| {
+        let text = String::from_utf8_lossy(b);
+        harness::sim::arm::SerialArm::from_urdf_chain(&text, Path::new("fuzz.urdf"), &sel).is_ok()
+    });
+}

@@ -168,7 +168,7 @@ fn mujoco_reports_a_bad_model_as_an_error() {
 
 /// A URDF shaped like the Panda of pybullet_data: 7 revolute joints, a fixed
 /// flange, a hand with two prismatic fingers and a fixed grasp target.
-fn panda_like() -> String {
+pub fn panda_like() -> String {
     let link = |name: &str, m: f64, com: &str, i: f64| {
         format!(
             r#"<link name="{name}"><inertial><origin xyz="{com}" rpy="0 0 0"/><mass value="{m}"/><inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" izz="{i}"/></inertial></link>"#

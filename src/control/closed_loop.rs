@@ -339,25 +339,10 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let spent = t0.elapsed();
         out.feedforward_seconds += spent.as_secs_f64();
         out.feedforward_ns.push(spent.as_nanos().min(u32::MAX as u128) as u32);
-        if let Some(j) = uff.iter().position(|v| !v.is_finite()) {
-            let t = k as f64 * r.dt;
-            out.diverged =
-                Some((t, format!("the feedforward returned a non-finite torque on joint {} at t = {t:.3} s", j + 1)));
-            if out.q.is_empty() {
-                // keep one tick so the run has a state to show
-                out.q.push(q);
-                out.qd.push(qd);
-                out.qdd.push([0.0; NJ]);
-                out.u_ff.push([0.0; NJ]);
-                out.u_fb.push([0.0; NJ]);
-                out.u.push([0.0; NJ]);
-                let (p, _) = plant.ee_pose();
-                out.ee.push(p);
-                let mut lp = [([0.0; 3], [0.0; 4]); NJ];
-                plant.link_poses(&mut lp);
-                out.links.push(lp);
-            }
-            return out;
+        // a model that returns NaN or inf stops the run here (the tick is kept, without feedforward)
+        let bad = uff.iter().position(|v| !v.is_finite());
+        if bad.is_some() {
+            uff = [0.0; NJ];
         }
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
@@ -371,6 +356,13 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         out.u_fb.push(ufb);
         out.u.push(u);
         out.ee.push(p);
+        if let Some(j) = bad {
+            let t = k as f64 * r.dt;
+            out.diverged =
+                Some((t, format!("the feedforward returned a non-finite torque on joint {} at t = {t:.3} s", j + 1)));
+            out.qdd.push([0.0; NJ]);
+            return out;
+        }
         if k + 1 == n {
             let last = out.qdd.last().copied().unwrap_or([0.0; NJ]);
             out.qdd.push(last);

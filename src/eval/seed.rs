@@ -425,17 +425,8 @@ pub fn fit_phase(
     let mut offline = Map::new();
     let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sim", truth, predictions: Vec::new() };
-    // a residual twin is also scored on what it was fitted to: u - base on the
-    // held-out rows, as % of that target's variance on the training rows (a
-    // residual of zero scores >= 100)
-    let res_test = base.residual.subset(&d.episodes.split.test);
-    let res_train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
-    let res_var = variance_per_joint(&res_train);
-    let residual_score = |entry: &mut Value, pred_residual: &[f64]| {
-        let r = nmse_json(pred_residual, &res_test.targets, &res_var);
-        entry["residual_nmse_mean"] = r["nmse_mean"].clone();
-        entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
-    };
+    let target = ResidualTarget::new(d, base);
+    let residual_score = |entry: &mut Value, pred_residual: &[f64]| target.score(entry, pred_residual);
     if plan.null_models {
         // a model that learned nothing predicts zero: a plain one leaves PD
         // alone, a residual its base (practice, if any, keeps it at zero)
@@ -490,6 +481,28 @@ pub fn fit_phase(
     Ok(Fits { list, models, external, null: false, offline, trace })
 }
 
+/// What a residual model is also scored on: what it was fitted to, u − base
+/// on the held-out rows, as % of that target's variance on the training rows
+/// (a residual of zero scores ≥ 100).
+struct ResidualTarget {
+    test: Dataset,
+    var: [f64; NJ],
+}
+
+impl ResidualTarget {
+    fn new(d: &SeedData, base: &Baselines) -> ResidualTarget {
+        let train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
+        ResidualTarget { test: base.residual.subset(&d.episodes.split.test), var: variance_per_joint(&train) }
+    }
+
+    /// Adds `residual_nmse_mean` and `_per_joint` of the predicted residuals to `entry`.
+    fn score(&self, entry: &mut Value, pred_residual: &[f64]) {
+        let r = nmse_json(pred_residual, &self.test.targets, &self.var);
+        entry["residual_nmse_mean"] = r["nmse_mean"].clone();
+        entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
+    }
+}
+
 /// The external models of `list` for this seed, scored on the held-out
 /// episodes like the fitted ones (entries in `offline`, predictions in
 /// `trace`); in a null-model control run they predict zero.
@@ -505,9 +518,7 @@ fn external_phase(
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<Vec<(String, std::sync::Arc<dyn Predictor>)>> {
     let (plan, seed) = (cx.plan, cx.seed);
-    let res_test = base.residual.subset(&d.episodes.split.test);
-    let res_train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
-    let res_var = variance_per_joint(&res_train);
+    let target = ResidualTarget::new(d, base);
     let mut ext: Vec<(String, std::sync::Arc<dyn Predictor>)> = Vec::new();
     for l in list {
         let Source::External { index, name } = &l.source else { continue };
@@ -537,9 +548,7 @@ fn external_phase(
         }
         let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
         if let Some(rp) = residual_pred {
-            let r = nmse_json(&rp, &res_test.targets, &res_var);
-            entry["residual_nmse_mean"] = r["nmse_mean"].clone();
-            entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
+            target.score(&mut entry, &rp);
         }
         offline.insert(name.clone(), entry);
         if cx.keep_traces {
