@@ -264,3 +264,24 @@ fn a_panda_like_urdf_needs_its_chain_chosen_and_then_welds_the_hand_on() {
     let gap = (0..NJ).map(|j| (without[j] - truth[j]).abs()).fold(0.0, f64::max);
     assert!(gap > 0.5, "the nominal model without the hand misses its weight: {gap} N m");
 }
+
+#[test]
+fn a_scenario_selects_the_panda_like_chain_with_robot_tip_link() {
+    let d = tempdir();
+    std::fs::write(d.path().join("panda_like.urdf"), panda_like()).unwrap();
+    let ci = std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap();
+    let write = |name: &str, robot: &str| {
+        let p = d.path().join(name);
+        std::fs::write(&p, ci.replace("urdf = \"../models/sarcos7.urdf\"", robot)).unwrap();
+        p
+    };
+    let whole = write("whole.toml", "urdf = \"panda_like.urdf\"");
+    let o = run(d.path(), &["generate", whole.to_str().unwrap(), "--out", "w.csv", "--rows", "300", "-q"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("tip_link") && stderr(&o).contains("panda_grasptarget"), "{}", stderr(&o));
+    let chain = write("chain.toml", "urdf = \"panda_like.urdf\"\ntip_link = \"panda_link8\"\nwelded_in_nominal = false");
+    let o = run(d.path(), &["generate", chain.to_str().unwrap(), "--out", "c.csv", "--rows", "300", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = std::fs::read_to_string(d.path().join("c.csv")).unwrap().lines().count();
+    assert_eq!(rows, 300);
+}
