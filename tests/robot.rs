@@ -279,7 +279,8 @@ fn a_scenario_selects_the_panda_like_chain_with_robot_tip_link() {
     let o = run(d.path(), &["generate", whole.to_str().unwrap(), "--out", "w.csv", "--rows", "300", "-q"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("tip_link") && stderr(&o).contains("panda_grasptarget"), "{}", stderr(&o));
-    let chain = write("chain.toml", "urdf = \"panda_like.urdf\"\ntip_link = \"panda_link8\"\nwelded_in_nominal = false");
+    let chain =
+        write("chain.toml", "urdf = \"panda_like.urdf\"\ntip_link = \"panda_link8\"\nwelded_in_nominal = false");
     let o = run(d.path(), &["generate", chain.to_str().unwrap(), "--out", "c.csv", "--rows", "300", "-q"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows = std::fs::read_to_string(d.path().join("c.csv")).unwrap().lines().count();

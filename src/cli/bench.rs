@@ -172,12 +172,20 @@ fn bench_onnx(m: &crate::learn::onnx::OnnxModel, ds: &Dataset) -> Result<()> {
     }
     ticks.sort_by(f64::total_cmp);
     let q = |p: f64| ticks[((ticks.len() - 1) as f64 * p).round() as usize];
+    // what 10 small heap allocations (as many as tract makes per call) cost alone
+    let t0 = Instant::now();
+    for _ in 0..ticks.len() {
+        for k in 0..10 {
+            std::hint::black_box(vec![0.0f32; 21 + k]);
+        }
+    }
+    let alloc_us = 1e6 * t0.elapsed().as_secs_f64() / ticks.len() as f64;
     let sub = ds.subset(&(0..n).collect::<Vec<_>>());
     let t0 = Instant::now();
     m.try_predict_dataset(&sub)?;
     let batch_us = 1e6 * t0.elapsed().as_secs_f64() / n as f64;
     println!(
-        "predict onnx {} (tract-onnx, one [1, 21] call per tick), {} calls after a warm-up: min {:.2} median {:.2} p99 {:.2} µs; batched ({}): {batch_us:.2} µs per row",
+        "predict onnx {} (tract-onnx, one [1, 21] call per tick), {} calls after a warm-up: min {:.2} median {:.2} p99 {:.2} µs (10 small allocations alone: {alloc_us:.2} µs); batched ({}): {batch_us:.2} µs per row",
         m.path.display(),
         ticks.len(),
         q(0.0),

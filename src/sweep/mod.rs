@@ -322,6 +322,19 @@ impl Sweep {
                 }
             }
         }
+        // and the files of every [[models.external]] entry
+        if let Some(entries) =
+            doc.get_mut("models").and_then(|m| m.get_mut("external")).and_then(|e| e.as_array_of_tables_mut())
+        {
+            for e in entries.iter_mut() {
+                for k in ["onnx", "standardisation", "sarcos_onnx", "sarcos_standardisation"] {
+                    if let Some(p) = e.get(k).and_then(|v| v.as_str()).filter(|p| Path::new(p).is_relative()) {
+                        let abs = dir.join(p).display().to_string();
+                        e[k] = toml_edit::value(abs);
+                    }
+                }
+            }
+        }
         let at = |k: &str| format!("{k} ({what})");
         for (k, v) in pairs {
             let value: Value =
@@ -501,6 +514,29 @@ mod tests {
         assert!(!sc.file.output.recording);
         s.write(&d.path().join("out")).unwrap();
         assert_eq!(Sweep::from_dir(&d.path().join("out")).unwrap(), s);
+    }
+
+    #[test]
+    fn a_cell_keeps_finding_the_external_models_of_its_base_scenario() {
+        let d = tempfile::tempdir().unwrap();
+        let ci = std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap();
+        let at = ci.find("[controller]").unwrap();
+        let text = format!(
+            "{}[[models.external]]\nname = \"mine\"\nonnx = \"nets/mine.onnx\"\nstandardisation = \"nets/mine.json\"\n\n{}",
+            &ci[..at],
+            &ci[at..]
+        )
+        .replace("../models/sarcos7.urdf", &root().join("models/sarcos7.urdf").display().to_string());
+        std::fs::create_dir(d.path().join("base")).unwrap();
+        let base = d.path().join("base/ext.toml");
+        std::fs::write(&base, text).unwrap();
+        let s =
+            sweep(d.path(), &format!("scenario = {:?}\n[axes]\nseed = [1, 2]\n", base.display().to_string())).unwrap();
+        let cell = s.cell_text(&s.cells[0]).unwrap();
+        let sc = crate::scenario::Scenario::from_str_at(&cell, &d.path().join("out/cells/x/scenario.toml")).unwrap();
+        let e = &sc.file.models.external[0];
+        assert_eq!(Path::new(&e.onnx), d.path().join("base/nets/mine.onnx"));
+        assert_eq!(Path::new(e.standardisation.as_deref().unwrap()), d.path().join("base/nets/mine.json"));
     }
 
     #[test]
