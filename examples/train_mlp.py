@@ -10,8 +10,8 @@ episodes, as the built-in models do; no row-wise split of a time series),
 and writes OUT_DIR/my_mlp_seed<N>.onnx (input x [N, 21] standardised,
 output [N, 7] standardised) with OUT_DIR/my_mlp_seed<N>.std.json, the
 standardisation harness applies around it. The held-out test episodes are
-not read. Needs numpy, scikit-learn and skl2onnx (pip install scikit-learn
-skl2onnx).
+not read. Needs numpy, scikit-learn and skl2onnx (in a virtual environment:
+python3 -m venv .venv && .venv/bin/pip install scikit-learn skl2onnx).
 """
 import copy
 import json
