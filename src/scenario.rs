@@ -182,7 +182,7 @@ impl Scenario {
         let builtin: Vec<String> = crate::control::BASELINES
             .iter()
             .map(|b| b.to_string())
-            .chain(crate::learn::ModelKind::ALL.iter().flat_map(|k| [k.name().to_string(), format!("{k}_residual")]))
+            .chain(crate::learn::ModelKind::all().flat_map(|k| [k.name().to_string(), format!("{k}_residual")]))
             .collect();
         crate::eval::external::check_specs(&f.models.external, &builtin).map_err(|(k, m)| self.invalid(&k, m))?;
         let learned = crate::eval::scores::learned_of(&f.models);
@@ -200,7 +200,7 @@ impl Scenario {
             crate::eval::thresholds::validate_metric(&t.metric, &controllers, &models, &residuals, &references)
                 .map_err(|msg| self.threshold_error(i, msg))?;
         }
-        for kind in crate::learn::ModelKind::ALL {
+        for kind in crate::learn::ModelKind::all() {
             if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {
                 return Err(self.invalid(&format!("models.{}.{key}", kind.name()), msg));
             }

@@ -142,7 +142,7 @@ fn fuzz_model_file() {
     let rows: Vec<usize> = (0..400).collect();
     let fd = harness::learn::FitData::new(&ds, &rows[..350], &rows[350..]);
     let mut p = harness::learn::ModelParams::default_for(harness::learn::ModelKind::Tucker);
-    if let harness::learn::ModelParams::Tensor(_, tp) = &mut p {
+    if let Some(tp) = p.get_mut::<harness::learn::params::TensorParams>() {
         tp.rank = Some(3);
         tp.max_epochs = 1;
     }

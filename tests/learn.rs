@@ -75,7 +75,7 @@ fn linear_regression_matches_the_known_sarcos_figure() {
 fn a_small_tucker_model_beats_linear_regression() {
     let ds = sarcos();
     let (lin, _) = score(&ds, &ModelParams::default_for(ModelKind::Linear), 1);
-    let (tk, _) = score(&ds, &ModelParams::Tensor(ModelKind::Tucker, small_tensor(40, 8)), 1);
+    let (tk, _) = score(&ds, &ModelParams::new(ModelKind::Tucker, small_tensor(40, 8)), 1);
     assert!(mean(&tk) < 0.6 * mean(&lin), "tucker {:.2} % vs linear {:.2} %", mean(&tk), mean(&lin));
 }
 
@@ -83,14 +83,14 @@ fn a_small_tucker_model_beats_linear_regression() {
 fn every_kind_small() -> Vec<ModelParams> {
     vec![
         ModelParams::default_for(ModelKind::Linear),
-        ModelParams::Rbf(RbfParams { centres: 40, max_epochs: 3, ..RbfParams::default() }),
-        ModelParams::Svr(SvrParams { c: 10.0, ..SvrParams::default() }),
-        ModelParams::Gp(GpParams { hyper_rows: 200, iterations: 8, ..GpParams::default() }),
-        ModelParams::Tensor(ModelKind::Tucker, small_tensor(3, 5)),
-        ModelParams::Tensor(ModelKind::Parafac, small_tensor(3, 6)),
-        ModelParams::Tensor(ModelKind::TuckerShared, small_tensor(3, 5)),
-        ModelParams::Tensor(ModelKind::TuckerAffine, small_tensor(3, 6)),
-        ModelParams::Tensor(ModelKind::Tucker, TensorParams { ensemble: 3, ..small_tensor(2, 4) }),
+        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 40, max_epochs: 3, ..RbfParams::default() }),
+        ModelParams::new(ModelKind::Svr, SvrParams { c: 10.0, ..SvrParams::default() }),
+        ModelParams::new(ModelKind::Gp, GpParams { hyper_rows: 200, iterations: 8, ..GpParams::default() }),
+        ModelParams::new(ModelKind::Tucker, small_tensor(3, 5)),
+        ModelParams::new(ModelKind::Parafac, small_tensor(3, 6)),
+        ModelParams::new(ModelKind::TuckerShared, small_tensor(3, 5)),
+        ModelParams::new(ModelKind::TuckerAffine, small_tensor(3, 6)),
+        ModelParams::new(ModelKind::Tucker, TensorParams { ensemble: 3, ..small_tensor(2, 4) }),
     ]
 }
 
@@ -143,8 +143,8 @@ fn model_files_round_trip_bit_identically_and_reject_damage() {
 fn fitting_is_deterministic_for_a_seed() {
     let (_, fd) = small_data();
     for p in [
-        ModelParams::Tensor(ModelKind::Tucker, small_tensor(3, 5)),
-        ModelParams::Rbf(RbfParams { centres: 30, max_epochs: 2, ..RbfParams::default() }),
+        ModelParams::new(ModelKind::Tucker, small_tensor(3, 5)),
+        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 30, max_epochs: 2, ..RbfParams::default() }),
     ] {
         let a = FittedModel::fit(&p, &fd, 4, None).unwrap();
         let b = FittedModel::fit(&p, &fd, 4, None).unwrap();
@@ -175,13 +175,13 @@ fn predict_to_allocates_nothing() {
 fn bad_hyperparameters_are_errors_naming_the_key() {
     let (_, fd) = small_data();
     let cases = [
-        (ModelParams::Tensor(ModelKind::Tucker, TensorParams { rank: Some(0), ..TensorParams::default() }), "rank"),
+        (ModelParams::new(ModelKind::Tucker, TensorParams { rank: Some(0), ..TensorParams::default() }), "rank"),
         (
-            ModelParams::Tensor(ModelKind::Parafac, TensorParams { learning_rate: 5.0, ..TensorParams::default() }),
+            ModelParams::new(ModelKind::Parafac, TensorParams { learning_rate: 5.0, ..TensorParams::default() }),
             "learning_rate",
         ),
-        (ModelParams::Svr(SvrParams { c: -1.0, ..SvrParams::default() }), "`c`"),
-        (ModelParams::Rbf(RbfParams { centres: 0, ..RbfParams::default() }), "centres"),
+        (ModelParams::new(ModelKind::Svr, SvrParams { c: -1.0, ..SvrParams::default() }), "`c`"),
+        (ModelParams::new(ModelKind::Rbf, RbfParams { centres: 0, ..RbfParams::default() }), "centres"),
     ];
     for (p, key) in cases {
         let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
@@ -195,11 +195,11 @@ fn a_non_finite_loss_is_an_error_not_a_model() {
     // a poisoned target (data files cannot hold one: loading rejects them)
     fd.y[5] = f64::INFINITY;
     for kind in [ModelKind::Tucker, ModelKind::Parafac] {
-        let p = ModelParams::Tensor(kind, small_tensor(3, 4));
+        let p = ModelParams::new(kind, small_tensor(3, 4));
         let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
         assert!(e.contains("non-finite loss at epoch 1"), "{e}");
     }
-    let p = ModelParams::Rbf(RbfParams { centres: 20, max_epochs: 2, ..RbfParams::default() });
+    let p = ModelParams::new(ModelKind::Rbf, RbfParams { centres: 20, max_epochs: 2, ..RbfParams::default() });
     let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
 }
@@ -209,13 +209,13 @@ fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
     let (ds, fd) = small_data();
     let p = TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() };
     assert!(p.is_auto(), "no rank given: auto");
-    let m = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, p), &fd, 3, None).unwrap();
+    let m = FittedModel::fit(&ModelParams::new(ModelKind::Tucker, p), &fd, 3, None).unwrap();
     let sel = m.selection.as_ref().expect("auto records its selection");
     // both penalties at the smallest rank, then at least one larger rank
     assert!(sel.candidates.len() >= 3, "{sel:?}");
     let best = sel.candidates.iter().map(|c| c.val_nmse).fold(f64::INFINITY, f64::min);
     assert_eq!(sel.candidates[sel.picked].val_nmse, best, "{sel:?}");
-    let ModelParams::Tensor(_, picked) = &m.params else { panic!("tensor") };
+    let Some(picked) = m.params.get::<TensorParams>() else { panic!("tensor") };
     assert!(!picked.is_auto() && picked.core_l2.is_some(), "the stored params are the picked ones");
     assert_eq!(m.picked().unwrap(), picked.describe(ModelKind::Tucker));
     // the kept model is the picked candidate: its validation nMSE is the recorded one
@@ -230,7 +230,7 @@ fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
     assert!(back.selection.is_none());
     // the same seed picks the same
     let again = FittedModel::fit(
-        &ModelParams::Tensor(ModelKind::Tucker, TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() }),
+        &ModelParams::new(ModelKind::Tucker, TensorParams { max_epochs: 6, patience: 3, ..TensorParams::default() }),
         &fd,
         3,
         None,
@@ -265,7 +265,7 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
     let test: Vec<usize> = (520..n).collect();
     let fd = FitData::new(&ds, &train, &val);
     let m = FittedModel::fit(
-        &ModelParams::Gp(GpParams { hyper_rows: 300, iterations: 60, ..GpParams::default() }),
+        &ModelParams::new(ModelKind::Gp, GpParams { hyper_rows: 300, iterations: 60, ..GpParams::default() }),
         &fd,
         1,
         None,
@@ -275,7 +275,7 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
     let train_y: Vec<f64> = train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     let nmse = nmse_percent(&m.predict_dataset(&t), &t.targets, &variance_per_joint(&train_y));
     assert!(mean(&nmse) < 1.0, "GP nMSE {nmse:?}");
-    let harness::learn::model::Inner::Gp(gp) = &m.inner else { panic!("gp") };
+    let Some(gp) = m.inner.as_any().downcast_ref::<harness::learn::gp::Gp>() else { panic!("gp") };
     let j = &gp.joints[0];
     // relevance 1/ℓ² of the two used inputs above every unused one
     let used = j.inv_l2[0].min(j.inv_l2[8]);
@@ -287,16 +287,16 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
 fn an_ensemble_predicts_the_average_of_its_members() {
     let (ds, fd) = small_data();
     let one = |seed: u64| {
-        FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, small_tensor(2, 4)), &fd, seed, None).unwrap()
+        FittedModel::fit(&ModelParams::new(ModelKind::Tucker, small_tensor(2, 4)), &fd, seed, None).unwrap()
     };
     let ens = FittedModel::fit(
-        &ModelParams::Tensor(ModelKind::Tucker, TensorParams { ensemble: 2, ..small_tensor(2, 4) }),
+        &ModelParams::new(ModelKind::Tucker, TensorParams { ensemble: 2, ..small_tensor(2, 4) }),
         &fd,
         9,
         None,
     )
     .unwrap();
-    let (a, b) = (one(9), one(harness::learn::model::member_seed(9, 1)));
+    let (a, b) = (one(9), one(harness::learn::tensor::kind::member_seed(9, 1)));
     assert_ne!(a.predict_dataset(&ds)[..7], b.predict_dataset(&ds)[..7], "members differ");
     let (pa, pb, pe) = (a.predict_dataset(&ds), b.predict_dataset(&ds), ens.predict_dataset(&ds));
     for i in 0..pe.len() {
@@ -310,7 +310,7 @@ fn a_blend_averages_the_best_candidates_of_the_search() {
     let (ds, fd) = small_data();
     let auto = |blend: usize, ensemble: usize| {
         let p = TensorParams { max_epochs: 6, patience: 3, blend, ensemble, ..TensorParams::default() };
-        FittedModel::fit(&ModelParams::Tensor(ModelKind::TuckerAffine, p), &fd, 3, None).unwrap()
+        FittedModel::fit(&ModelParams::new(ModelKind::TuckerAffine, p), &fd, 3, None).unwrap()
     };
     let (one, two) = (auto(1, 1), auto(2, 1));
     let sel = two.selection.as_ref().unwrap();
@@ -323,13 +323,16 @@ fn a_blend_averages_the_best_candidates_of_the_search() {
     assert!(b0 <= b1);
     assert!(two.picked().unwrap().ends_with("+ next 1 averaged"), "{:?}", two.picked());
     // the first member is the blend-1 model; the blend predicts the average of its two members
-    let harness::learn::model::Inner::Ensemble(members) = &two.inner else { panic!("an ensemble of candidates") };
+    use harness::learn::kind::{Ensemble, Learned};
+    use harness::learn::model::learned_bytes as bytes;
+    let Some(Ensemble(members)) = two.inner.as_any().downcast_ref::<Ensemble>() else {
+        panic!("an ensemble of candidates")
+    };
     assert_eq!(members.len(), 2);
-    assert_eq!(members[0], one.inner);
-    assert_ne!(members[0], members[1]);
-    let alone =
-        |inner: &harness::learn::model::Inner| FittedModel { inner: inner.clone(), ..two.clone() }.predict_dataset(&ds);
-    let (p2, q0, q1) = (two.predict_dataset(&ds), alone(&members[0]), alone(&members[1]));
+    assert_eq!(bytes(&*members[0]), bytes(&*one.inner));
+    assert_ne!(bytes(&*members[0]), bytes(&*members[1]));
+    let alone = |inner: &dyn Learned| FittedModel { inner: inner.clone_box(), ..two.clone() }.predict_dataset(&ds);
+    let (p2, q0, q1) = (two.predict_dataset(&ds), alone(&*members[0]), alone(&*members[1]));
     for i in 0..p2.len() {
         let avg = 0.5 * (q0[i] + q1[i]);
         assert!((p2[i] - avg).abs() < 1e-9 * (1.0 + avg.abs()), "row {} joint {}", i / NJ, i % NJ);
@@ -337,18 +340,18 @@ fn a_blend_averages_the_best_candidates_of_the_search() {
     assert_ne!(one.predict_dataset(&ds), p2);
     // seeds and candidates together: K seeds of the best, then the next candidates
     let both = auto(2, 2);
-    let harness::learn::model::Inner::Ensemble(m3) = &both.inner else { panic!("ensemble") };
+    let Some(Ensemble(m3)) = both.inner.as_any().downcast_ref::<Ensemble>() else { panic!("ensemble") };
     assert_eq!(m3.len(), 3);
-    assert_eq!(m3[0], members[0]);
-    assert_eq!(m3[2], members[1]);
+    assert_eq!(bytes(&*m3[0]), bytes(&*members[0]));
+    assert_eq!(bytes(&*m3[2]), bytes(&*members[1]));
     // files keep the members; fixed ranks and out-of-range counts are errors naming `blend`
     let back = from_bytes(&to_bytes(&both), std::path::Path::new("m")).unwrap();
-    assert_eq!(back.inner, both.inner);
+    assert_eq!(bytes(&*back.inner), bytes(&*both.inner));
     let fixed = TensorParams { blend: 2, ..small_tensor(2, 4) };
-    let e = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, fixed), &fd, 3, None).unwrap_err().to_string();
+    let e = FittedModel::fit(&ModelParams::new(ModelKind::Tucker, fixed), &fd, 3, None).unwrap_err().to_string();
     assert!(e.contains("blend") && e.contains("auto"), "{e}");
     let zero = TensorParams { blend: 0, ..TensorParams::default() };
-    let e = FittedModel::fit(&ModelParams::Tensor(ModelKind::Tucker, zero), &fd, 3, None).unwrap_err().to_string();
+    let e = FittedModel::fit(&ModelParams::new(ModelKind::Tucker, zero), &fd, 3, None).unwrap_err().to_string();
     assert!(e.contains("blend") && e.contains("1 to 8"), "{e}");
 }
 

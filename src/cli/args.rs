@@ -351,34 +351,36 @@ impl HyperArgs {
             None => ModelParams::default_for(kind),
         };
         let mut mp = base;
-        match &mut mp {
-            ModelParams::Linear(p) => {
-                if let Some(v) = self.ridge {
-                    p.ridge = v;
-                }
+        let k = mp.kind();
+        use crate::learn::params::{GpParams, LinearParams, RbfParams, SvrParams, TensorParams};
+        if let Some(p) = mp.get_mut::<LinearParams>() {
+            if let Some(v) = self.ridge {
+                p.ridge = v;
             }
-            ModelParams::Rbf(p) => {
-                set(&mut p.centres, self.centres);
-                set(&mut p.learning_rate, self.learning_rate);
-                set(&mut p.max_epochs, self.epochs);
-                set(&mut p.batch_size, self.batch_size);
-                set(&mut p.patience, self.patience);
-                set(&mut p.threads, self.threads);
+        }
+        if let Some(p) = mp.get_mut::<RbfParams>() {
+            set(&mut p.centres, self.centres);
+            set(&mut p.learning_rate, self.learning_rate);
+            set(&mut p.max_epochs, self.epochs);
+            set(&mut p.batch_size, self.batch_size);
+            set(&mut p.patience, self.patience);
+            set(&mut p.threads, self.threads);
+        }
+        if let Some(p) = mp.get_mut::<GpParams>() {
+            set(&mut p.hyper_rows, self.gp_hyper_rows);
+            set(&mut p.iterations, self.gp_iterations);
+            set(&mut p.threads, self.threads);
+        }
+        if let Some(p) = mp.get_mut::<SvrParams>() {
+            set(&mut p.c, self.c);
+            set(&mut p.epsilon, self.epsilon);
+            if self.gamma.is_some() {
+                p.gamma = self.gamma;
             }
-            ModelParams::Gp(p) => {
-                set(&mut p.hyper_rows, self.gp_hyper_rows);
-                set(&mut p.iterations, self.gp_iterations);
-                set(&mut p.threads, self.threads);
-            }
-            ModelParams::Svr(p) => {
-                set(&mut p.c, self.c);
-                set(&mut p.epsilon, self.epsilon);
-                if self.gamma.is_some() {
-                    p.gamma = self.gamma;
-                }
-                set(&mut p.threads, self.threads);
-            }
-            ModelParams::Tensor(k, p) => {
+            set(&mut p.threads, self.threads);
+        }
+        if let Some(p) = mp.get_mut::<TensorParams>() {
+            {
                 match self.rank {
                     Some(RankArg::Fixed(r)) => {
                         p.rank = Some(r);
@@ -391,7 +393,7 @@ impl HyperArgs {
                     None => {}
                 }
                 if let Some(r) = &self.mode_ranks {
-                    if *k == ModelKind::Parafac {
+                    if k == ModelKind::Parafac {
                         // PARAFAC has a single rank; --mode-ranks is for Tucker
                     } else if r.len() != 3 {
                         bail!("--mode-ranks takes three ranks (positions, velocities, accelerations), got {}", r.len());

@@ -38,7 +38,7 @@ pub(super) fn cmd_bench(
         let ds = Dataset::from_path(&path)?;
         let sp = data::split(ds.len(), SplitKind::Random, 0, 0)?;
         let fd = FitData::new(&ds, &sp.train, &sp.val);
-        let rank30 = ModelParams::Tensor(
+        let rank30 = ModelParams::new(
             ModelKind::Tucker,
             // the paper's training: plain early stopping, no step-size drops
             crate::learn::params::TensorParams { rank: Some(30), lr_drops: 0, ..Default::default() },
@@ -76,7 +76,7 @@ pub(super) fn cmd_bench(
         if all || what == "predict" {
             // one-epoch fits: the cost of a prediction does not depend on the training
             let one_epoch = |p: &mut ModelParams| {
-                if let ModelParams::Tensor(_, tp) = p {
+                if let Some(tp) = p.get_mut::<crate::learn::params::TensorParams>() {
                     tp.max_epochs = 1;
                 }
             };
@@ -92,11 +92,12 @@ pub(super) fn cmd_bench(
                 ModelKind::TuckerAffine,
             ] {
                 let mut p = ModelParams::default_for(k);
-                if let ModelParams::Tensor(k, tp) = &mut p {
+                if let Some(tp) = p.get_mut::<crate::learn::params::TensorParams>() {
                     // the fixed default ranks (40 for PARAFAC, 30 for the Tucker variants)
-                    tp.rank = Some(tp.mode_ranks(*k)[0]);
+                    tp.rank = Some(tp.mode_ranks(k)[0]);
                 }
-                let what = if matches!(p, ModelParams::Tensor(..)) { "default fixed ranks" } else { "" };
+                let what =
+                    if p.get::<crate::learn::params::TensorParams>().is_some() { "default fixed ranks" } else { "" };
                 list.push((p, what));
             }
             for (mut p, what) in list {

@@ -132,7 +132,7 @@ pub(crate) fn parse_kinds(list: &[String]) -> Result<Vec<ModelKind>> {
     let mut out = Vec::new();
     for m in list {
         let m = m.trim();
-        let add: Vec<ModelKind> = if m == "all" { ModelKind::ALL.to_vec() } else { vec![parse_kind(m)?] };
+        let add: Vec<ModelKind> = if m == "all" { ModelKind::all().collect() } else { vec![parse_kind(m)?] };
         for k in add {
             if !out.contains(&k) {
                 out.push(k);
@@ -146,7 +146,7 @@ pub(crate) fn parse_kind(s: &str) -> Result<ModelKind> {
     ModelKind::parse(s).ok_or_else(|| {
         anyhow::anyhow!(
             "unknown model '{s}'; expected one of {}",
-            ModelKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
+            ModelKind::all().map(|k| k.name()).collect::<Vec<_>>().join(", ")
         )
     })
 }
@@ -173,8 +173,8 @@ mod tests {
     fn all_stands_for_every_kind_once_in_table_order() {
         let k = parse_kinds(&["svr".into(), " all".into()]).unwrap();
         assert_eq!(k[0], ModelKind::Svr);
-        assert_eq!(k.len(), ModelKind::ALL.len());
-        for kind in ModelKind::ALL {
+        assert_eq!(k.len(), ModelKind::all().count());
+        for kind in ModelKind::all() {
             assert!(k.contains(&kind), "{kind}");
         }
         assert!(k.contains(&ModelKind::Gp));

@@ -15,7 +15,8 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::params::GpParams;
+use super::kind::{from_json, hyper, Fitted, Learned, ModelKind, ModelParams, Reader, Writer};
+use super::params::{bad, GpParams, ModelsSection};
 use super::{parallel_map, FitData, FitError};
 use crate::data::NIN;
 use crate::data::NJ;
@@ -491,6 +492,98 @@ fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
         }
     }
     out
+}
+
+/// `gp`: exact GP regression per joint.
+pub struct GpKind;
+
+impl super::kind::Kind for GpKind {
+    fn name(&self) -> &'static str {
+        "gp"
+    }
+    fn label(&self) -> &'static str {
+        "GP (exact, ARD squared exp.)"
+    }
+    fn params_in(&self, me: ModelKind, models: &ModelsSection) -> ModelParams {
+        ModelParams::new(me, models.gp.clone())
+    }
+    fn params_from_json(&self, me: ModelKind, json: &str) -> Result<ModelParams, String> {
+        from_json::<GpParams>(me, json)
+    }
+    fn check(&self, p: &ModelParams) -> Result<(), FitError> {
+        let p: &GpParams = hyper(p);
+        if p.hyper_rows < 10 || p.hyper_rows > 5000 {
+            return Err(bad("gp", "hyper_rows", format!("expected 10 to 5000, got {}", p.hyper_rows)));
+        }
+        if p.iterations > 10_000 {
+            return Err(bad("gp", "iterations", format!("expected 0 to 10000, got {}", p.iterations)));
+        }
+        if p.max_rows < 2 || p.max_rows > 20_000 {
+            return Err(bad("gp", "max_rows", format!("expected 2 to 20000, got {}", p.max_rows)));
+        }
+        Ok(())
+    }
+    fn threads(&self, p: &ModelParams) -> usize {
+        hyper::<GpParams>(p).threads
+    }
+    fn fit(
+        &self,
+        p: &ModelParams,
+        data: &FitData,
+        seed: u64,
+        threads: usize,
+        _: Option<super::ProgressFn>,
+    ) -> Result<Fitted, FitError> {
+        Ok(Fitted { inner: Box::new(fit(hyper(p), data, seed, threads)?), params: p.clone(), selection: None })
+    }
+    fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
+        let x = r.f64s()?;
+        let n = r.u64()? as usize;
+        if n != NJ {
+            return Err(format!("{n} joint GPs, expected {NJ}"));
+        }
+        let mut joints = Vec::with_capacity(NJ);
+        for _ in 0..NJ {
+            let l = r.f64s()?;
+            let h = r.f64s()?;
+            let alpha = r.f64s()?;
+            if l.len() != NIN || h.len() != 3 {
+                return Err("GP hyperparameters have the wrong shape".into());
+            }
+            joints.push(GpJoint {
+                inv_l2: l.try_into().expect("length checked"),
+                sf2: h[0],
+                sn2: h[1],
+                lml_per_row: h[2],
+                alpha,
+            });
+        }
+        Ok(Box::new(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?))
+    }
+}
+
+impl Learned for Gp {
+    fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
+        Gp::predict_row(self, xs, z)
+    }
+    fn n_params(&self) -> usize {
+        self.x.len() + self.joints.iter().map(|j| j.alpha.len() + NIN + 2).sum::<usize>()
+    }
+    fn write(&self, w: &mut Writer) {
+        w.f64s(&self.x);
+        w.u64(self.joints.len() as u64);
+        for j in &self.joints {
+            w.f64s(&j.inv_l2);
+            w.f64s(&[j.sf2, j.sn2, j.lml_per_row]);
+            w.f64s(&j.alpha);
+        }
+    }
+    fn clone_box(&self) -> Box<dyn Learned> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
 }
 
 #[cfg(test)]

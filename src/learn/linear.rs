@@ -1,8 +1,9 @@
 //! Linear regression with bias, y = W x + b, by (ridge) least squares on standardised data.
 
+use super::kind::{from_json, hyper, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Writer};
 use super::linalg::solve_spd;
-use super::params::LinearParams;
-use super::{FitData, FitError};
+use super::params::{bad, LinearParams, ModelsSection};
+use super::{FitData, FitError, ProgressFn};
 use crate::data::NIN;
 use crate::data::NJ;
 
@@ -62,5 +63,68 @@ impl Linear {
             let wj = &self.w[j * NIN..(j + 1) * NIN];
             out[j] = self.b[j] + wj.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
         }
+    }
+}
+
+/// `linear`: least squares, or ridge with `ridge` > 0.
+pub struct LinearKind;
+
+impl Kind for LinearKind {
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+    fn label(&self) -> &'static str {
+        "Linear regression"
+    }
+    fn params_in(&self, me: ModelKind, models: &ModelsSection) -> ModelParams {
+        ModelParams::new(me, models.linear.clone())
+    }
+    fn params_from_json(&self, me: ModelKind, json: &str) -> Result<ModelParams, String> {
+        from_json::<LinearParams>(me, json)
+    }
+    fn check(&self, p: &ModelParams) -> Result<(), FitError> {
+        let p: &LinearParams = hyper(p);
+        if !(p.ridge.is_finite() && p.ridge >= 0.0) {
+            return Err(bad("linear", "ridge", format!("expected ≥ 0, got {}", p.ridge)));
+        }
+        Ok(())
+    }
+    fn fit(
+        &self,
+        p: &ModelParams,
+        data: &FitData,
+        _: u64,
+        _: usize,
+        _: Option<ProgressFn>,
+    ) -> Result<Fitted, FitError> {
+        Ok(Fitted { inner: Box::new(fit(hyper(p), data)?), params: p.clone(), selection: None })
+    }
+    fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
+        let w = r.f64s()?;
+        let bv = r.f64s()?;
+        if w.len() != NJ * NIN || bv.len() != NJ || w.iter().chain(&bv).any(|v| !v.is_finite()) {
+            return Err("linear weights have the wrong shape".into());
+        }
+        Ok(Box::new(Linear { w, b: bv.try_into().expect("length checked") }))
+    }
+}
+
+impl Learned for Linear {
+    #[inline]
+    fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
+        Linear::predict_row(self, xs, z)
+    }
+    fn n_params(&self) -> usize {
+        self.w.len() + NJ
+    }
+    fn write(&self, w: &mut Writer) {
+        w.f64s(&self.w);
+        w.f64s(&self.b);
+    }
+    fn clone_box(&self) -> Box<dyn Learned> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }

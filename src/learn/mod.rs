@@ -8,6 +8,7 @@ pub mod adam;
 pub mod cache;
 pub mod file;
 pub mod gp;
+pub mod kind;
 pub mod kmeans;
 pub mod libsvm;
 pub mod linalg;

@@ -3,7 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::model::ModelKind;
+use super::kind::ModelKind;
+pub use super::kind::ModelParams;
 use super::FitError;
 
 /// How the kernel metrics D = L·Lᵀ start.
@@ -175,17 +176,7 @@ impl Default for GpParams {
     }
 }
 
-/// The parameters of one model kind.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ModelParams {
-    Linear(LinearParams),
-    Rbf(RbfParams),
-    Svr(SvrParams),
-    Gp(GpParams),
-    Tensor(ModelKind, TensorParams),
-}
-
-fn bad(model: &'static str, key: &'static str, msg: String) -> FitError {
+pub(crate) fn bad(model: &'static str, key: &'static str, msg: String) -> FitError {
     FitError::Param { model, key, msg }
 }
 
@@ -318,7 +309,7 @@ impl TensorParams {
     }
 }
 
-fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usize) -> Result<(), FitError> {
+pub(crate) fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usize) -> Result<(), FitError> {
     if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
         return Err(bad(m, "learning_rate", format!("expected a value in (0, 1], got {lr}")));
     }
@@ -329,94 +320,6 @@ fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usize) -> Resu
         return Err(bad(m, "max_epochs", format!("expected 1 to 1000000, got {epochs}")));
     }
     Ok(())
-}
-
-impl ModelParams {
-    pub fn kind(&self) -> ModelKind {
-        match self {
-            ModelParams::Linear(_) => ModelKind::Linear,
-            ModelParams::Rbf(_) => ModelKind::Rbf,
-            ModelParams::Svr(_) => ModelKind::Svr,
-            ModelParams::Gp(_) => ModelKind::Gp,
-            ModelParams::Tensor(k, _) => *k,
-        }
-    }
-
-    /// Defaults of a kind.
-    pub fn default_for(kind: ModelKind) -> ModelParams {
-        match kind {
-            ModelKind::Linear => ModelParams::Linear(LinearParams::default()),
-            ModelKind::Rbf => ModelParams::Rbf(RbfParams::default()),
-            ModelKind::Svr => ModelParams::Svr(SvrParams::default()),
-            ModelKind::Gp => ModelParams::Gp(GpParams::default()),
-            k => ModelParams::Tensor(k, TensorParams::default()),
-        }
-    }
-
-    pub fn check(&self) -> Result<(), FitError> {
-        match self {
-            ModelParams::Linear(p) => {
-                if !(p.ridge.is_finite() && p.ridge >= 0.0) {
-                    return Err(bad("linear", "ridge", format!("expected ≥ 0, got {}", p.ridge)));
-                }
-                Ok(())
-            }
-            ModelParams::Rbf(p) => {
-                if p.centres == 0 || p.centres > 100_000 {
-                    return Err(bad("rbf", "centres", format!("expected 1 to 100000, got {}", p.centres)));
-                }
-                check_training("rbf", p.learning_rate, p.batch_size, p.max_epochs)
-            }
-            ModelParams::Svr(p) => {
-                if !(p.c.is_finite() && p.c > 0.0) {
-                    return Err(bad("svr", "c", format!("expected > 0, got {}", p.c)));
-                }
-                if !(p.epsilon.is_finite() && p.epsilon >= 0.0) {
-                    return Err(bad("svr", "epsilon", format!("expected ≥ 0, got {}", p.epsilon)));
-                }
-                if let Some(g) = p.gamma {
-                    if !(g.is_finite() && g > 0.0) {
-                        return Err(bad("svr", "gamma", format!("expected > 0, got {g}")));
-                    }
-                }
-                if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
-                    return Err(bad("svr", "tolerance", format!("expected > 0, got {}", p.tolerance)));
-                }
-                if !(p.cache_mb.is_finite() && p.cache_mb >= 1.0) {
-                    return Err(bad("svr", "cache_mb", format!("expected ≥ 1, got {}", p.cache_mb)));
-                }
-                Ok(())
-            }
-            ModelParams::Gp(p) => {
-                if p.hyper_rows < 10 || p.hyper_rows > 5000 {
-                    return Err(bad("gp", "hyper_rows", format!("expected 10 to 5000, got {}", p.hyper_rows)));
-                }
-                if p.iterations > 10_000 {
-                    return Err(bad("gp", "iterations", format!("expected 0 to 10000, got {}", p.iterations)));
-                }
-                if p.max_rows < 2 || p.max_rows > 20_000 {
-                    return Err(bad("gp", "max_rows", format!("expected 2 to 20000, got {}", p.max_rows)));
-                }
-                Ok(())
-            }
-            ModelParams::Tensor(k, p) => p.check(*k),
-        }
-    }
-
-    pub fn threads(&self) -> usize {
-        let t = match self {
-            ModelParams::Linear(_) => 1,
-            ModelParams::Rbf(p) => p.threads,
-            ModelParams::Svr(p) => p.threads,
-            ModelParams::Gp(p) => p.threads,
-            ModelParams::Tensor(_, p) => p.threads,
-        };
-        if t == 0 {
-            super::default_threads()
-        } else {
-            t
-        }
-    }
 }
 
 /// `[models]` of a scenario: the hyperparameters of every kind.
@@ -497,17 +400,9 @@ impl Default for ModelsSection {
 }
 
 impl ModelsSection {
+    /// The hyperparameters of `kind` (its `[models.<kind>]` table, or the defaults).
     pub fn params(&self, kind: ModelKind) -> ModelParams {
-        match kind {
-            ModelKind::Linear => ModelParams::Linear(self.linear.clone()),
-            ModelKind::Rbf => ModelParams::Rbf(self.rbf.clone()),
-            ModelKind::Svr => ModelParams::Svr(self.svr.clone()),
-            ModelKind::Gp => ModelParams::Gp(self.gp.clone()),
-            ModelKind::Tucker => ModelParams::Tensor(kind, self.tucker.clone()),
-            ModelKind::Parafac => ModelParams::Tensor(kind, self.parafac.clone()),
-            ModelKind::TuckerShared => ModelParams::Tensor(kind, self.tucker_shared.clone()),
-            ModelKind::TuckerAffine => ModelParams::Tensor(kind, self.tucker_affine.clone()),
-        }
+        kind.spec().params_in(kind, self)
     }
 }
 

@@ -9,8 +9,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::adam::Adam;
+use super::kind::{from_json, hyper, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Writer};
 use super::linalg::gemm;
-use super::params::RbfParams;
+use super::params::{bad, check_training, ModelsSection, RbfParams};
 use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
 use crate::data::NJ;
@@ -197,4 +198,69 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
     }
     model.params = stop.into_best();
     Ok(model)
+}
+
+/// `rbf`: the RBF network of the paper's table.
+pub struct RbfKind;
+
+impl Kind for RbfKind {
+    fn name(&self) -> &'static str {
+        "rbf"
+    }
+    fn label(&self) -> &'static str {
+        "RBF network"
+    }
+    fn params_in(&self, me: ModelKind, models: &ModelsSection) -> ModelParams {
+        ModelParams::new(me, models.rbf.clone())
+    }
+    fn params_from_json(&self, me: ModelKind, json: &str) -> Result<ModelParams, String> {
+        from_json::<RbfParams>(me, json)
+    }
+    fn check(&self, p: &ModelParams) -> Result<(), FitError> {
+        let p: &RbfParams = hyper(p);
+        if p.centres == 0 || p.centres > 100_000 {
+            return Err(bad("rbf", "centres", format!("expected 1 to 100000, got {}", p.centres)));
+        }
+        check_training("rbf", p.learning_rate, p.batch_size, p.max_epochs)
+    }
+    fn threads(&self, p: &ModelParams) -> usize {
+        hyper::<RbfParams>(p).threads
+    }
+    fn fit(
+        &self,
+        p: &ModelParams,
+        data: &FitData,
+        seed: u64,
+        _: usize,
+        progress: Option<ProgressFn>,
+    ) -> Result<Fitted, FitError> {
+        Ok(Fitted { inner: Box::new(fit(hyper(p), data, seed, progress)?), params: p.clone(), selection: None })
+    }
+    fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
+        let k = r.u64()? as usize;
+        Ok(Box::new(Rbf::from_parts(k, r.f64s()?).ok_or("rbf arrays do not match its size")?))
+    }
+}
+
+impl Learned for Rbf {
+    #[inline]
+    fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
+        Rbf::predict_row(self, xs, z)
+    }
+    fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        Rbf::predict_rows(self, xs, z)
+    }
+    fn n_params(&self) -> usize {
+        self.params.len()
+    }
+    fn write(&self, w: &mut Writer) {
+        w.u64(self.k as u64);
+        w.f64s(&self.params);
+    }
+    fn clone_box(&self) -> Box<dyn Learned> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
 }

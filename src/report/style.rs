@@ -88,7 +88,7 @@ mod tests {
     fn every_shipped_controller_has_its_own_colour() {
         let p = Palette::parse(COLORS_TOML).unwrap();
         let mut names: Vec<String> = crate::control::BASELINES.iter().map(|s| s.to_string()).collect();
-        for k in crate::learn::ModelKind::ALL {
+        for k in crate::learn::ModelKind::all() {
             names.push(k.name().to_string());
             names.push(format!("{}_residual", k.name()));
         }

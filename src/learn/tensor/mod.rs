@@ -26,6 +26,7 @@ use crate::data::NJ;
 mod contract;
 mod fit;
 mod kernels;
+pub mod kind;
 use contract::*;
 pub use fit::{fit, mode_centres, TensorTask};
 use kernels::*;

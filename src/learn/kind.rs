@@ -1,0 +1,391 @@
+//! A model kind behind one trait. Each kind's file implements [`Kind`]
+//! (name, its `[models.<kind>]` table, parameter checks, fit, reading its
+//! fitted arrays back) and [`Learned`] for what it fits (allocation-free
+//! per-row predict, batched predict, parameter count, writing its arrays);
+//! [`KINDS`] lists them, one line each. Everything else — the run, the fit
+//! cache, model files, the tables — goes through these two traits and
+//! [`ModelKind`], an index into [`KINDS`].
+
+use std::any::Any;
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use super::model::Selection;
+use super::params::ModelsSection;
+use super::{FitData, FitError, ProgressFn};
+use crate::data::{NIN, NJ};
+
+/// Every model kind harness fits, in the order of the paper's table. A new
+/// kind is its own file and one line here.
+pub static KINDS: [&dyn Kind; 8] = [
+    &super::linear::LinearKind,
+    &super::rbf::RbfKind,
+    &super::svr::SvrKind,
+    &super::gp::GpKind,
+    &super::tensor::kind::TUCKER,
+    &super::tensor::kind::PARAFAC,
+    &super::tensor::kind::TUCKER_SHARED,
+    &super::tensor::kind::TUCKER_AFFINE,
+];
+
+/// What harness does with a model kind.
+pub trait Kind: Sync {
+    /// Name in scenarios, tables and model files, e.g. "tucker".
+    fn name(&self) -> &'static str;
+    /// Human-readable label for tables.
+    fn label(&self) -> &'static str;
+    /// The kind's hyperparameters in a scenario's `[models]` (its
+    /// `[models.<name>]` table, or the defaults).
+    fn params_in(&self, me: ModelKind, models: &ModelsSection) -> ModelParams;
+    /// Its hyperparameters from a model file's JSON.
+    fn params_from_json(&self, me: ModelKind, json: &str) -> Result<ModelParams, String>;
+    /// Range checks, errors naming the key.
+    fn check(&self, p: &ModelParams) -> Result<(), FitError>;
+    /// Worker threads the parameters ask for (0 = all cores).
+    fn threads(&self, _p: &ModelParams) -> usize {
+        1
+    }
+    /// Fits on the standardised rows of `data`.
+    fn fit(
+        &self,
+        p: &ModelParams,
+        data: &FitData,
+        seed: u64,
+        threads: usize,
+        progress: Option<ProgressFn>,
+    ) -> Result<Fitted, FitError>;
+    /// Reads what [`Learned::write`] wrote, checked for shape and finiteness.
+    fn read(&self, p: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String>;
+    /// The hyperparameters picked by validation, as text (tensor kinds add what they averaged).
+    fn picked(&self, _p: &ModelParams, sel: &Selection) -> String {
+        sel.candidates[sel.picked].label.clone()
+    }
+}
+
+/// What a fit returns: the learned part, the parameters as fitted (the
+/// picked ones where the kind chose by validation) and how it chose.
+pub struct Fitted {
+    pub inner: Box<dyn Learned>,
+    pub params: ModelParams,
+    pub selection: Option<Selection>,
+}
+
+/// The learned part of a fitted model, in standardised units.
+pub trait Learned: Send + Sync + fmt::Debug {
+    /// Standardised outputs for one standardised row. Allocates nothing.
+    fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]);
+    /// Standardised outputs (n × 7) for n standardised rows (batched where the kind can).
+    fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        let mut zr = [0.0; NJ];
+        for (x, out) in xs.chunks_exact(NIN).zip(z.chunks_exact_mut(NJ)) {
+            self.predict_row(x, &mut zr);
+            out.copy_from_slice(&zr);
+        }
+    }
+    /// Number of learned parameters.
+    fn n_params(&self) -> usize;
+    /// Its arrays in the model-file layout ([`Kind::read`] reads them back).
+    fn write(&self, w: &mut Writer);
+    fn clone_box(&self) -> Box<dyn Learned>;
+    /// For tests that look inside a kind.
+    fn as_any(&self) -> &dyn Any;
+}
+
+impl Clone for Box<dyn Learned> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
+
+/// The average of models fitted with different seeds or hyperparameters
+/// (tensor kinds' `ensemble` and `blend`). Written as its members one after
+/// another; the kind knows how many from its parameters.
+#[derive(Clone, Debug)]
+pub struct Ensemble(pub Vec<Box<dyn Learned>>);
+
+impl Learned for Ensemble {
+    fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
+        let mut sum = [0.0; NJ];
+        let mut zm = [0.0; NJ];
+        for m in &self.0 {
+            m.predict_row(xs, &mut zm);
+            for j in 0..NJ {
+                sum[j] += zm[j];
+            }
+        }
+        let k = self.0.len() as f64;
+        for j in 0..NJ {
+            z[j] = sum[j] / k;
+        }
+    }
+    fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        let mut sum = vec![0.0; z.len()];
+        let mut zm = vec![0.0; z.len()];
+        for m in &self.0 {
+            m.predict_rows(xs, &mut zm);
+            sum.iter_mut().zip(&zm).for_each(|(a, b)| *a += b);
+        }
+        let k = self.0.len() as f64;
+        z.iter_mut().zip(&sum).for_each(|(a, b)| *a = b / k);
+    }
+    fn n_params(&self) -> usize {
+        self.0.iter().map(|m| m.n_params()).sum()
+    }
+    fn write(&self, w: &mut Writer) {
+        for m in &self.0 {
+            m.write(w);
+        }
+    }
+    fn clone_box(&self) -> Box<dyn Learned> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
+
+/// The members averaged, or the one member alone.
+pub fn averaged(mut members: Vec<Box<dyn Learned>>) -> Box<dyn Learned> {
+    if members.len() == 1 {
+        members.pop().expect("one member")
+    } else {
+        Box::new(Ensemble(members))
+    }
+}
+
+/// A model kind: an index into [`KINDS`].
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ModelKind(u8);
+
+#[allow(non_upper_case_globals)]
+impl ModelKind {
+    pub const Linear: ModelKind = ModelKind(0);
+    pub const Rbf: ModelKind = ModelKind(1);
+    pub const Svr: ModelKind = ModelKind(2);
+    pub const Gp: ModelKind = ModelKind(3);
+    pub const Tucker: ModelKind = ModelKind(4);
+    pub const Parafac: ModelKind = ModelKind(5);
+    pub const TuckerShared: ModelKind = ModelKind(6);
+    pub const TuckerAffine: ModelKind = ModelKind(7);
+
+    /// Every kind, in table order.
+    pub fn all() -> impl Iterator<Item = ModelKind> {
+        (0..KINDS.len()).map(|i| ModelKind(i as u8))
+    }
+
+    /// What the kind does.
+    pub fn spec(self) -> &'static dyn Kind {
+        KINDS[self.0 as usize]
+    }
+
+    pub fn name(self) -> &'static str {
+        self.spec().name()
+    }
+
+    pub fn label(self) -> &'static str {
+        self.spec().label()
+    }
+
+    pub fn parse(s: &str) -> Option<ModelKind> {
+        ModelKind::all().find(|k| k.name() == s)
+    }
+}
+
+impl fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl fmt::Debug for ModelKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Serialize for ModelKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for ModelKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        ModelKind::parse(&s).ok_or_else(|| {
+            let names: Vec<&str> = ModelKind::all().map(|k| k.name()).collect();
+            serde::de::Error::custom(format!("unknown model kind `{s}`, expected one of {}", names.join(", ")))
+        })
+    }
+}
+
+/// A kind's hyperparameters, whatever their type.
+pub trait Hyper: Any + Send + Sync + fmt::Debug {
+    /// As a model file and the fit cache store them (the struct's own field order).
+    fn json(&self) -> String;
+    fn clone_box(&self) -> Box<dyn Hyper>;
+    fn as_any(&self) -> &dyn Any;
+    fn as_any_mut(&mut self) -> &mut dyn Any;
+}
+
+impl<T: Serialize + Clone + fmt::Debug + Send + Sync + 'static> Hyper for T {
+    fn json(&self) -> String {
+        serde_json::to_string(self).expect("parameters serialise")
+    }
+    fn clone_box(&self) -> Box<dyn Hyper> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+}
+
+/// The hyperparameters of one kind.
+#[derive(Debug)]
+pub struct ModelParams {
+    kind: ModelKind,
+    hyper: Box<dyn Hyper>,
+}
+
+impl Clone for ModelParams {
+    fn clone(&self) -> Self {
+        ModelParams { kind: self.kind, hyper: self.hyper.clone_box() }
+    }
+}
+
+impl PartialEq for ModelParams {
+    fn eq(&self, o: &Self) -> bool {
+        self.kind == o.kind && self.hyper.json() == o.hyper.json()
+    }
+}
+
+impl ModelParams {
+    /// `p` as the parameters of `kind` (the type the kind expects; checked by [`ModelParams::get`]).
+    pub fn new<T: Hyper>(kind: ModelKind, p: T) -> ModelParams {
+        ModelParams { kind, hyper: Box::new(p) }
+    }
+    pub fn kind(&self) -> ModelKind {
+        self.kind
+    }
+    /// The parameters as their type (None for another kind's type).
+    pub fn get<T: 'static>(&self) -> Option<&T> {
+        self.hyper.as_any().downcast_ref()
+    }
+    pub fn get_mut<T: 'static>(&mut self) -> Option<&mut T> {
+        self.hyper.as_any_mut().downcast_mut()
+    }
+    /// As stored in model files and hashed by the fit cache.
+    pub fn json(&self) -> String {
+        self.hyper.json()
+    }
+    /// The defaults of a kind.
+    pub fn default_for(kind: ModelKind) -> ModelParams {
+        kind.spec().params_in(kind, &ModelsSection::default())
+    }
+    pub fn check(&self) -> Result<(), FitError> {
+        self.kind.spec().check(self)
+    }
+    /// Worker threads (0 in the parameters = all cores).
+    pub fn threads(&self) -> usize {
+        match self.kind.spec().threads(self) {
+            0 => super::default_threads(),
+            t => t,
+        }
+    }
+}
+
+/// Writes the model-file layout: little-endian u64 and length-prefixed f64 arrays.
+#[derive(Default)]
+pub struct Writer(pub Vec<u8>);
+
+impl Writer {
+    pub fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    pub fn f64s(&mut self, v: &[f64]) {
+        self.u64(v.len() as u64);
+        for x in v {
+            self.0.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    pub fn str(&mut self, s: &str) {
+        self.u64(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
+    }
+}
+
+/// Reads what [`Writer`] wrote, every length checked against what is left.
+pub struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    pub fn new(b: &'a [u8]) -> Reader<'a> {
+        Reader { b, at: 0 }
+    }
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        if self.b.len() - self.at < n {
+            return Err("payload ends early".into());
+        }
+        let s = &self.b[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    pub fn u64(&mut self) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn len(&mut self, max: usize) -> Result<usize, String> {
+        let n = self.u64()? as usize;
+        if n > max {
+            return Err(format!("array length {n} exceeds {max}"));
+        }
+        Ok(n)
+    }
+    pub fn f64s(&mut self) -> Result<Vec<f64>, String> {
+        let n = self.len((self.b.len() - self.at) / 8)?;
+        let raw = self.take(n * 8)?;
+        Ok(raw.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
+    }
+    pub fn str(&mut self) -> Result<String, String> {
+        let n = self.len(self.b.len() - self.at)?;
+        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| "text is not UTF-8".to_string())
+    }
+    /// Whether everything was read.
+    pub fn at_end(&self) -> bool {
+        self.at == self.b.len()
+    }
+}
+
+/// `p`'s parameters as the kind's type `T`; a kind's code calls this on
+/// parameters that [`Kind::params_in`] or [`Kind::params_from_json`] made.
+pub fn hyper<T: 'static>(p: &ModelParams) -> &T {
+    p.get::<T>().unwrap_or_else(|| panic!("{} was given another kind's parameters", p.kind()))
+}
+
+/// A kind's parameters from a model file's JSON, as type `T`.
+pub fn from_json<T: Hyper + serde::de::DeserializeOwned>(kind: ModelKind, json: &str) -> Result<ModelParams, String> {
+    serde_json::from_str::<T>(json).map(|p| ModelParams::new(kind, p)).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_registry_and_the_named_kinds_agree() {
+        let names: Vec<&str> = ModelKind::all().map(|k| k.name()).collect();
+        assert_eq!(names, ["linear", "rbf", "svr", "gp", "tucker", "parafac", "tucker_shared", "tucker_affine"]);
+        assert_eq!(ModelKind::TuckerAffine.name(), "tucker_affine");
+        assert_eq!(ModelKind::Gp.name(), "gp");
+        for k in ModelKind::all() {
+            assert_eq!(ModelKind::parse(k.name()), Some(k));
+            assert_eq!(ModelParams::default_for(k).kind(), k);
+            ModelParams::default_for(k).check().unwrap();
+        }
+    }
+}
