@@ -578,12 +578,6 @@ impl Learned for Gp {
             w.f64s(&j.alpha);
         }
     }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
 }
 
 #[cfg(test)]

@@ -71,8 +71,24 @@ pub struct Fitted {
     pub selection: Option<Selection>,
 }
 
+/// What every [`Learned`] type gets for free (from `Clone`).
+pub trait LearnedBase {
+    fn clone_box(&self) -> Box<dyn Learned>;
+    /// For tests that look inside a kind.
+    fn as_any(&self) -> &dyn Any;
+}
+
+impl<T: Learned + Clone + 'static> LearnedBase for T {
+    fn clone_box(&self) -> Box<dyn Learned> {
+        Box::new(self.clone())
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
+
 /// The learned part of a fitted model, in standardised units.
-pub trait Learned: Send + Sync + fmt::Debug {
+pub trait Learned: LearnedBase + Send + Sync + fmt::Debug {
     /// Standardised outputs for one standardised row. Allocates nothing.
     fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]);
     /// Standardised outputs (n × 7) for n standardised rows (batched where the kind can).
@@ -87,9 +103,6 @@ pub trait Learned: Send + Sync + fmt::Debug {
     fn n_params(&self) -> usize;
     /// Its arrays in the model-file layout ([`Kind::read`] reads them back).
     fn write(&self, w: &mut Writer);
-    fn clone_box(&self) -> Box<dyn Learned>;
-    /// For tests that look inside a kind.
-    fn as_any(&self) -> &dyn Any;
 }
 
 impl Clone for Box<dyn Learned> {
@@ -136,12 +149,6 @@ impl Learned for Ensemble {
         for m in &self.0 {
             m.write(w);
         }
-    }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn Any {
-        self
     }
 }
 

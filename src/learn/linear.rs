@@ -121,10 +121,4 @@ impl Learned for Linear {
         w.f64s(&self.w);
         w.f64s(&self.b);
     }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
 }

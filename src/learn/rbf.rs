@@ -257,10 +257,4 @@ impl Learned for Rbf {
         w.u64(self.k as u64);
         w.f64s(&self.params);
     }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
 }

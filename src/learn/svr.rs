@@ -123,10 +123,4 @@ impl Learned for Svrs {
             w.f64s(&s.sv);
         }
     }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
 }

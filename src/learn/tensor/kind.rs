@@ -3,8 +3,6 @@
 //! picked on the validation rows (`auto`), ensembles over seeds, blends of
 //! candidates; their model-file layout.
 
-use std::any::Any;
-
 use super::{Core, TensorModel, TensorTask};
 use crate::data::NJ;
 use crate::learn::kind::{averaged, from_json, hyper, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Writer};
@@ -123,12 +121,6 @@ impl Learned for PerJoint {
             put_tensor(w, t);
         }
     }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn Any {
-        self
-    }
 }
 
 /// One tensor model with 7 outputs sharing the kernels (`tucker_shared`).
@@ -145,12 +137,6 @@ impl Learned for TensorModel {
     }
     fn write(&self, w: &mut Writer) {
         put_tensor(w, self)
-    }
-    fn clone_box(&self) -> Box<dyn Learned> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn Any {
-        self
     }
 }
 
