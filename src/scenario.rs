@@ -199,6 +199,16 @@ impl Scenario {
             t.check(i).map_err(|e| self.located(e))?;
             crate::eval::thresholds::validate_metric(&t.metric, &controllers, &models, &residuals, &references)
                 .map_err(|msg| self.threshold_error(i, msg))?;
+            // practice refits models; an external one is never refitted
+            if let Some(e) = f.models.external.iter().find(|e| t.metric.starts_with(&format!("practice.{}.", e.name))) {
+                return Err(self.threshold_error(
+                    i,
+                    format!(
+                        "`{}`: '{}' is an external model, which practice does not refit (it has no practice entry)",
+                        t.metric, e.name
+                    ),
+                ));
+            }
         }
         for kind in crate::learn::ModelKind::all() {
             if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {

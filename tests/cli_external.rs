@@ -217,3 +217,15 @@ fn the_same_seed_exports_byte_identical_files_and_a_full_directory_is_left_alone
     assert!(stderr(&o).contains("not empty"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(d.path().join("full/mine.txt")).unwrap(), "keep");
 }
+
+#[test]
+fn a_practice_gate_on_an_external_model_is_refused_before_the_run() {
+    let d = tempdir();
+    let sc = scenario_with_externals(d.path(), "");
+    let text = std::fs::read_to_string(&sc).unwrap()
+        + "\n[[thresholds]]\nmetric = \"practice.ext_cmd.held_out_change\"\nmax = 1.0\n";
+    std::fs::write(&sc, text).unwrap();
+    let o = run(d.path(), &["run", sc.to_str().unwrap(), "--seeds", "1", "--out", "out", "-q"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("external model") && stderr(&o).contains("practice.ext_cmd"), "{}", stderr(&o));
+}
