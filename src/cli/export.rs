@@ -16,10 +16,9 @@ use serde_json::json;
 
 use super::load;
 use crate::data::{write_atomic, Dataset, NJ};
-use crate::eval::seed::{baselines_phase, data_phase, SeedContext};
+use crate::eval::seed::{baselines_phase, data_phase, training_plant, SeedContext};
 use crate::learn::onnx::StdFile;
 use crate::learn::FitData;
-use crate::sim::plant::Plant;
 
 pub(super) fn cmd_export(scenario: &Path, out: &Path, seeds: Option<usize>, quiet: bool) -> Result<()> {
     let (sc, arm) = load(scenario)?;
@@ -33,9 +32,7 @@ pub(super) fn cmd_export(scenario: &Path, out: &Path, seeds: Option<usize>, quie
     for &seed in &plan.seeds {
         let cx =
             SeedContext { plan: &plan, arm: &arm, seed, quiet, progress: None, keep_traces: false, spare_threads: 0 };
-        let mut cfg = plan.plant.clone();
-        cfg.nominal_error = plan.nominal_error.draw(&arm, seed);
-        let mut plant = Plant::new(&arm, cfg)?;
+        let (mut plant, _) = training_plant(&cx)?;
         let mut timing = BTreeMap::new();
         let d = data_phase(&cx, &mut plant, &mut timing)?;
         let base = baselines_phase(&cx, &mut plant, &d)?;

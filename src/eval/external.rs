@@ -29,15 +29,17 @@ pub fn resolve(scenario: &Path, path: &str, seed: u64) -> PathBuf {
 impl Externals {
     /// Loads every entry of the plan for every seed (a file shared by seeds once).
     pub fn load(plan: &RunPlan) -> anyhow::Result<Externals> {
-        let mut loaded: BTreeMap<(PathBuf, Option<PathBuf>), Arc<OnnxModel>> = BTreeMap::new();
+        // by model name (errors name it) and files
+        let mut loaded: BTreeMap<(String, PathBuf, Option<PathBuf>), Arc<OnnxModel>> = BTreeMap::new();
         let mut get = |name: &str, onnx: &str, std: Option<&String>, seed: u64| -> anyhow::Result<Arc<OnnxModel>> {
             let p = resolve(plan.source, onnx, seed);
             let s = std.map(|s| resolve(plan.source, s, seed));
-            if let Some(m) = loaded.get(&(p.clone(), s.clone())) {
+            let key = (name.to_string(), p, s);
+            if let Some(m) = loaded.get(&key) {
                 return Ok(m.clone());
             }
-            let m = Arc::new(OnnxModel::load(name, &p, s.as_deref())?);
-            loaded.insert((p, s), m.clone());
+            let m = Arc::new(OnnxModel::load(name, &key.1, key.2.as_deref())?);
+            loaded.insert(key, m.clone());
             Ok(m)
         };
         let mut entries = Vec::new();

@@ -219,10 +219,7 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
     let (references, sarcos) = (&suite.references[..], suite.sarcos.as_ref());
     let keep_traces = cx.keep_traces;
     let mut timing = BTreeMap::new();
-    let error = cx.plan.nominal_error.draw(cx.arm, cx.seed);
-    let mut cfg = cx.plan.plant.clone();
-    cfg.nominal_error = error.clone();
-    let mut plant = Plant::new(cx.arm, cfg)?;
+    let (mut plant, error) = training_plant(cx)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
     let mut fit_cache = Map::new();
@@ -300,6 +297,15 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
         rollouts: closed.first_rollouts,
         traces,
     })
+}
+
+/// The plant the seed's training data come from, with the seed's draw of
+/// the nominal description's error (returned too: the loop plant gets it).
+pub fn training_plant(cx: &SeedContext) -> anyhow::Result<(Plant, Option<crate::sim::nominal::NominalError>)> {
+    let error = cx.plan.nominal_error.draw(cx.arm, cx.seed);
+    let mut cfg = cx.plan.plant.clone();
+    cfg.nominal_error = error.clone();
+    Ok((Plant::new(cx.arm, cfg)?, error))
 }
 
 /// Phase 1: generate the seed's data, hold out whole episodes for test and
@@ -418,112 +424,109 @@ pub fn fit_phase(
     cache_log: &mut Map<String, Value>,
 ) -> anyhow::Result<Fits> {
     let (plan, seed) = (cx.plan, cx.seed);
-    let fd = FitData::new(&d.ds, d.train(), d.val());
-    let fd_res = FitData::new(&base.residual, d.train(), d.val());
     let list = learned(plan);
     let mut models = Vec::new();
-    let mut offline = Map::new();
-    let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
-    let mut trace = OfflineTrace { source: "sim", truth, predictions: Vec::new() };
-    let target = ResidualTarget::new(d, base);
-    let residual_score = |entry: &mut Value, pred_residual: &[f64]| target.score(entry, pred_residual);
+    let mut scores = OfflineScores::new(cx, d, base);
     if plan.null_models {
         // a model that learned nothing predicts zero: a plain one leaves PD
         // alone, a residual its base (practice, if any, keeps it at zero)
         for l in &list {
             let Some(kind) = l.kind() else { continue };
-            let m = FittedModel::null(kind, plan.models.params(kind));
-            let pred = if l.residual { base.base_test.clone() } else { vec![0.0; d.test.targets.len()] };
-            let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
-            if l.residual {
-                residual_score(&mut entry, &vec![0.0; pred.len()]);
-            }
-            offline.insert(l.name(), entry);
-            if cx.keep_traces {
-                trace.predictions.push((l.name(), pred));
-            }
-            models.push((l.name(), m));
+            scores.add(&l.name(), vec![0.0; d.test.targets.len()], l.residual);
+            models.push((l.name(), FittedModel::null(kind, plan.models.params(kind))));
         }
-        let external = external_phase(cx, d, base, external, &list, &mut offline, &mut trace, timing)?;
-        return Ok(Fits { list, models, external, null: true, offline, trace });
+    } else {
+        let fd = FitData::new(&d.ds, d.train(), d.val());
+        let fd_res = FitData::new(&base.residual, d.train(), d.val());
+        let nfit = list.iter().filter(|l| l.kind().is_some()).count();
+        for (i, l) in list.iter().enumerate() {
+            let Some(kind) = l.kind() else { continue };
+            let name = l.name();
+            cx.stage(&format!("fitting {name} on {} rows ({}/{nfit})", fd.n(), i + 1));
+            let t = Instant::now();
+            let m = cx
+                .fit(&name, &plan.models.params(kind), if l.residual { &fd_res } else { &fd }, cache_log)
+                .with_context(|| format!("fitting {name} (seed {seed})"))?;
+            timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
+            if let Some(p) = m.picked() {
+                cx.stage(&format!("{name}: picked by validation {p}"));
+            }
+            scores.add(&name, m.predict_dataset(&d.test), l.residual);
+            models.push((name, m));
+        }
     }
-    let nfit = list.iter().filter(|l| l.kind().is_some()).count();
-    for (i, l) in list.iter().enumerate() {
-        let Some(kind) = l.kind() else { continue };
-        let name = l.name();
-        cx.stage(&format!("fitting {name} on {} rows ({}/{nfit})", fd.n(), i + 1));
-        let t = Instant::now();
-        let m = cx
-            .fit(&name, &plan.models.params(kind), if l.residual { &fd_res } else { &fd }, cache_log)
-            .with_context(|| format!("fitting {name} (seed {seed})"))?;
-        timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
-        if let Some(p) = m.picked() {
-            cx.stage(&format!("{name}: picked by validation {p}"));
+    let external = external_phase(cx, d, external, &list, &mut scores, timing)?;
+    Ok(Fits { list, models, external, null: plan.null_models, offline: scores.entries, trace: scores.trace })
+}
+
+/// The learned controllers' offline scores on the held-out episodes, added
+/// one model at a time: `offline.sim` entries and, when the recording keeps
+/// them, the predictions.
+struct OfflineScores<'a> {
+    d: &'a SeedData,
+    base: &'a Baselines,
+    /// What a residual model is also scored on: what it was fitted to, u −
+    /// base on the held-out rows, as % of that target's variance on the
+    /// training rows (a residual of zero scores ≥ 100).
+    residual_test: Dataset,
+    residual_var: [f64; NJ],
+    keep: bool,
+    entries: Map<String, Value>,
+    trace: OfflineTrace,
+}
+
+impl<'a> OfflineScores<'a> {
+    fn new(cx: &SeedContext, d: &'a SeedData, base: &'a Baselines) -> OfflineScores<'a> {
+        let train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
+        let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
+        OfflineScores {
+            d,
+            base,
+            residual_test: base.residual.subset(&d.episodes.split.test),
+            residual_var: variance_per_joint(&train),
+            keep: cx.keep_traces,
+            entries: Map::new(),
+            trace: OfflineTrace { source: "sim", truth, predictions: Vec::new() },
         }
-        let mut pred = m.predict_dataset(&d.test);
-        let residual_pred = l.residual.then(|| pred.clone());
-        if l.residual {
-            for (p, r) in pred.iter_mut().zip(&base.base_test) {
+    }
+
+    /// Scores `name` from its predictions of the test rows (a residual
+    /// model's without its base, which is added here).
+    fn add(&mut self, name: &str, mut pred: Vec<f64>, residual: bool) {
+        let own = residual.then(|| nmse_json(&pred, &self.residual_test.targets, &self.residual_var));
+        if residual {
+            for (p, r) in pred.iter_mut().zip(&self.base.base_test) {
                 *p += r;
             }
         }
-        let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
-        if let Some(rp) = residual_pred {
-            residual_score(&mut entry, &rp);
+        let mut entry = nmse_json(&pred, &self.d.test.targets, &self.d.var);
+        if let Some(r) = own {
+            entry["residual_nmse_mean"] = r["nmse_mean"].clone();
+            entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
         }
-        offline.insert(name.clone(), entry);
-        if cx.keep_traces {
-            trace.predictions.push((name.clone(), pred));
+        self.entries.insert(name.to_string(), entry);
+        if self.keep {
+            self.trace.predictions.push((name.to_string(), pred));
         }
-        models.push((name, m));
-    }
-    let external = external_phase(cx, d, base, external, &list, &mut offline, &mut trace, timing)?;
-    Ok(Fits { list, models, external, null: false, offline, trace })
-}
-
-/// What a residual model is also scored on: what it was fitted to, u − base
-/// on the held-out rows, as % of that target's variance on the training rows
-/// (a residual of zero scores ≥ 100).
-struct ResidualTarget {
-    test: Dataset,
-    var: [f64; NJ],
-}
-
-impl ResidualTarget {
-    fn new(d: &SeedData, base: &Baselines) -> ResidualTarget {
-        let train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
-        ResidualTarget { test: base.residual.subset(&d.episodes.split.test), var: variance_per_joint(&train) }
-    }
-
-    /// Adds `residual_nmse_mean` and `_per_joint` of the predicted residuals to `entry`.
-    fn score(&self, entry: &mut Value, pred_residual: &[f64]) {
-        let r = nmse_json(pred_residual, &self.test.targets, &self.var);
-        entry["residual_nmse_mean"] = r["nmse_mean"].clone();
-        entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
     }
 }
 
 /// The external models of `list` for this seed, scored on the held-out
-/// episodes like the fitted ones (entries in `offline`, predictions in
-/// `trace`); in a null-model control run they predict zero.
-#[allow(clippy::too_many_arguments)]
+/// episodes like the fitted ones; in a null-model control run they predict zero.
 fn external_phase(
     cx: &SeedContext,
     d: &SeedData,
-    base: &Baselines,
     external: &crate::eval::external::Externals,
     list: &[Learned],
-    offline: &mut Map<String, Value>,
-    trace: &mut OfflineTrace,
+    scores: &mut OfflineScores,
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<Vec<(String, std::sync::Arc<dyn Predictor>)>> {
     let (plan, seed) = (cx.plan, cx.seed);
-    let target = ResidualTarget::new(d, base);
     let mut ext: Vec<(String, std::sync::Arc<dyn Predictor>)> = Vec::new();
     for l in list {
         let Source::External { index, name } = &l.source else { continue };
         let m = external.model(*index, seed);
-        let (model, mut pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if plan.null_models {
+        let (model, pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if plan.null_models {
             let kind = crate::learn::ModelKind::Linear;
             (std::sync::Arc::new(FittedModel::null(kind, plan.models.params(kind))), vec![0.0; d.test.targets.len()])
         } else {
@@ -540,20 +543,7 @@ fn external_phase(
             }
             (m.clone(), pred)
         };
-        let residual_pred = l.residual.then(|| pred.clone());
-        if l.residual {
-            for (p, r) in pred.iter_mut().zip(&base.base_test) {
-                *p += r;
-            }
-        }
-        let mut entry = nmse_json(&pred, &d.test.targets, &d.var);
-        if let Some(rp) = residual_pred {
-            target.score(&mut entry, &rp);
-        }
-        offline.insert(name.clone(), entry);
-        if cx.keep_traces {
-            trace.predictions.push((name.clone(), pred));
-        }
+        scores.add(name, pred, l.residual);
         ext.push((name.clone(), model));
     }
     Ok(ext)

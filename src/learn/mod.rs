@@ -72,6 +72,11 @@ pub struct Standardizer {
 }
 
 impl Standardizer {
+    /// No scaling: means 0, standard deviations 1 (exact: x − 0 and z·1 + 0 are x and z).
+    pub fn identity() -> Standardizer {
+        Standardizer { x_mean: [0.0; NIN], x_std: [1.0; NIN], y_mean: [0.0; NJ], y_std: [1.0; NJ] }
+    }
+
     /// Fits on `rows` of `ds`. Constant columns get std 1.
     pub fn fit(ds: &Dataset, rows: &[usize]) -> Standardizer {
         let n = rows.len().max(1) as f64;

@@ -78,7 +78,7 @@ impl FittedModel {
             kind,
             params,
             seed: 0,
-            std: Standardizer { x_mean: [0.0; NIN], x_std: [1.0; NIN], y_mean: [0.0; NJ], y_std: [1.0; NJ] },
+            std: Standardizer::identity(),
             inner: Box::new(super::linear::Linear { w: vec![0.0; NIN * NJ], b: [0.0; NJ] }),
             selection: None,
         }

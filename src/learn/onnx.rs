@@ -52,7 +52,8 @@ pub struct OnnxModel {
     /// Idle per-tick states (one per thread that used the model at once).
     states: Mutex<Vec<State>>,
     batch: Option<Plan>,
-    std: Option<Standardizer>,
+    /// Around the network (the identity without a standardisation file).
+    std: Standardizer,
 }
 
 impl std::fmt::Debug for OnnxModel {
@@ -134,7 +135,10 @@ impl OnnxModel {
         };
         let tick = plan_for(1).map_err(shape_err)?;
         let batch = plan_for(BATCH).ok();
-        let std = std_path.map(|p| read_standardisation(name, p)).transpose()?;
+        let std = match std_path {
+            Some(p) => read_standardisation(name, p)?,
+            None => Standardizer::identity(),
+        };
         let m =
             OnnxModel { name: name.into(), path: path.into(), dt, tick, states: Mutex::new(Vec::new()), batch, std };
         // one call proves the plan runs
@@ -172,10 +176,8 @@ impl OnnxModel {
     /// Torques (N m) for one raw input row; an error if tract fails.
     /// (tract allocates the input and output tensors of every call.)
     pub fn try_predict(&self, x: &[f64; NIN], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
-        let mut xs = *x;
-        if let Some(s) = &self.std {
-            s.x_to(x, &mut xs);
-        }
+        let mut xs = [0.0; NIN];
+        self.std.x_to(x, &mut xs);
         let mut state = match self.states.lock().unwrap_or_else(|e| e.into_inner()).pop() {
             Some(s) => s,
             None => self.tick.spawn().map_err(|e| self.run_err(chain(&e)))?,
@@ -185,10 +187,7 @@ impl OnnxModel {
         self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
         let mut z = [0.0; NJ];
         self.output(&r?[0], &mut z)?;
-        match &self.std {
-            Some(s) => s.y_from(&z, y),
-            None => *y = z,
-        }
+        self.std.y_from(&z, y);
         Ok(())
     }
 
@@ -211,21 +210,12 @@ impl OnnxModel {
             let rows = (n - start).min(BATCH);
             xs.fill(0.0);
             for k in 0..rows {
-                let x = ds.input(start + k);
-                let dst = &mut xs[k * NIN..(k + 1) * NIN];
-                match &self.std {
-                    Some(s) => s.x_to(x, dst),
-                    None => dst.copy_from_slice(x),
-                }
+                self.std.x_to(ds.input(start + k), &mut xs[k * NIN..(k + 1) * NIN]);
             }
             let r = batch.run(tvec![self.input(BATCH, &xs)?]).map_err(|e| self.run_err(chain(&e)))?;
             self.output(&r[0], &mut z)?;
             for k in 0..rows {
-                let dst = &mut out[(start + k) * NJ..(start + k + 1) * NJ];
-                match &self.std {
-                    Some(s) => s.y_from(&z[k * NJ..(k + 1) * NJ], dst),
-                    None => dst.copy_from_slice(&z[k * NJ..(k + 1) * NJ]),
-                }
+                self.std.y_from(&z[k * NJ..(k + 1) * NJ], &mut out[(start + k) * NJ..(start + k + 1) * NJ]);
             }
         }
         Ok(out)
@@ -234,11 +224,6 @@ impl OnnxModel {
     /// Whether offline scoring runs in batches (else row by row).
     pub fn batched(&self) -> bool {
         self.batch.is_some()
-    }
-
-    /// The standardisation applied around the network, if any.
-    pub fn standardisation(&self) -> Option<&Standardizer> {
-        self.std.as_ref()
     }
 }
 

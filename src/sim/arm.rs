@@ -650,19 +650,16 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
     let mut welded: Vec<(String, usize)> = Vec::new();
     let mut parts: Vec<Vec<(Pose, &urdf_rs::Link)>> = vec![Vec::new(); NJ];
     parts[NJ - 1] = tip_parts;
-    let last_moving =
-        chain.iter().rposition(|j| matches!(j.joint_type, urdf_rs::JointType::Revolute)).expect("7 joints");
+    // chain[k] is the k-th revolute joint for k < NJ (fixed joints only follow them)
     for (ci, owner) in on_chain.iter().enumerate().skip(1) {
         // the moving link a chain link belongs to, and its pose there
-        let (link_ix, at) = if ci - 1 <= last_moving {
-            (
-                joints.iter().position(|jj| jj.name == chain[ci - 1].name).expect("revolute"),
-                Pose { xyz: [0.0; 3], rpy: [0.0; 3] },
-            )
+        let (link_ix, at) = if ci <= NJ {
+            (ci - 1, Pose { xyz: [0.0; 3], rpy: [0.0; 3] })
         } else {
             (NJ - 1, parts[NJ - 1].iter().find(|(_, l)| l.name == *owner).map(|p| p.0).expect("tip part"))
         };
-        let below_tip = ci + 1 >= on_chain.len() || ci > last_moving;
+        // from the last moving link on, anything hanging off is welded
+        let below_tip = ci >= NJ;
         let mut stack: Vec<(Pose, &str)> = vec![(at, owner)];
         while let Some((p, name)) = stack.pop() {
             for j in robot.joints.iter().filter(|j| j.parent.link == name && !on_chain.contains(&j.child.link.as_str()))
@@ -719,18 +716,17 @@ pub fn weld(a: &LinkSpec, b: &LinkSpec, at: &Pose) -> LinkSpec {
     let ra = rot(at);
     let ca = Vector3::from(a.com.xyz);
     let cb = Vector3::from(at.xyz) + ra * Vector3::from(b.com.xyz);
-    let m = a.mass + b.mass;
+    let mut visuals = a.visuals.clone();
+    visuals.extend(b.visuals.iter().map(|v| Visual { origin: compose(at, &v.origin), shape: v.shape.clone() }));
     if b.mass <= 0.0 {
-        let mut out = a.clone();
-        out.visuals.extend(b.visuals.iter().map(|v| Visual { origin: compose(at, &v.origin), shape: v.shape.clone() }));
-        return out;
+        // a frame or a sensor without mass: only its shapes move over
+        return LinkSpec { visuals, ..a.clone() };
     }
+    let m = a.mass + b.mass;
     let c = (a.mass * ca + b.mass * cb) / m;
     let shift = |mass: f64, d: Vector3<f64>| mass * (Matrix3::identity() * d.dot(&d) - d * d.transpose());
     let ib = ra.matrix() * full(b) * ra.matrix().transpose();
     let i = full(a) + shift(a.mass, ca - c) + ib + shift(b.mass, cb - c);
-    let mut visuals = a.visuals.clone();
-    visuals.extend(b.visuals.iter().map(|v| Visual { origin: compose(at, &v.origin), shape: v.shape.clone() }));
     LinkSpec {
         name: a.name.clone(),
         mass: m,
