@@ -78,6 +78,94 @@ pub struct ScenarioFile {
     pub thresholds: Vec<ThresholdSpec>,
     #[serde(default)]
     pub output: OutputSection,
+    /// `[effects]`: plant effects switched off by name.
+    #[serde(default)]
+    pub effects: EffectsSection,
+}
+
+/// `[effects]`: switches plant effects off by name, on top of the sections
+/// that describe them — the axis of the error budget
+/// (`scenarios/sweeps/effects.toml`). Each name stands for these keys:
+///
+/// | name | keys |
+/// | --- | --- |
+/// | lag | `actuator.lag.enabled = false` |
+/// | sticking | `friction.model = "smooth"` (tanh(qd/ε): friction never holds a joint) |
+/// | stribeck | `friction.stribeck = friction.coulomb` (no breakaway hump) |
+/// | deadzone | `actuator.deadzone.enabled = false` |
+/// | derating | `actuator.derating.enabled = false` |
+/// | ripple | `actuator.ripple.enabled = false` |
+/// | description_error | `nominal.error` mass, com, inertia, inertia_axes, armature = 0 |
+/// | unmodelled_bodies | `nominal.error.unmodelled_mass = 0` |
+/// | sensor_noise | `data.noise` q, qd, qdd, tau = 0 and `evaluation.sensors` q, qd = 0 |
+/// | all | every one of them |
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EffectsSection {
+    pub off: Vec<String>,
+}
+
+/// The effects `[effects] off` can name, in the error budget's order.
+pub const EFFECTS: [&str; 9] = [
+    "lag",
+    "sticking",
+    "stribeck",
+    "deadzone",
+    "derating",
+    "ripple",
+    "description_error",
+    "unmodelled_bodies",
+    "sensor_noise",
+];
+
+impl ScenarioFile {
+    /// Switches off what `[effects] off` names (checked names).
+    fn apply_effects_off(&mut self) {
+        let all = self.effects.off.iter().any(|e| e == "all");
+        let off = |name: &str| all || self.effects.off.iter().any(|e| e == name);
+        let (lag, stick, stribeck, dz, der, rip, desc, unm, noise) = (
+            off("lag"),
+            off("sticking"),
+            off("stribeck"),
+            off("deadzone"),
+            off("derating"),
+            off("ripple"),
+            off("description_error"),
+            off("unmodelled_bodies"),
+            off("sensor_noise"),
+        );
+        if lag {
+            self.actuator.lag.enabled = false;
+        }
+        if stick {
+            self.friction.model = "smooth".into();
+        }
+        if stribeck {
+            self.friction.stribeck = self.friction.coulomb;
+        }
+        if dz {
+            self.actuator.deadzone.enabled = false;
+        }
+        if der {
+            self.actuator.derating.enabled = false;
+        }
+        if rip {
+            self.actuator.ripple.enabled = false;
+        }
+        let e = &mut self.nominal.error;
+        if desc {
+            (e.mass, e.com, e.inertia, e.inertia_axes, e.armature) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        }
+        if unm {
+            e.unmodelled_mass = PerJoint::all(0.0);
+        }
+        if noise {
+            let n = &mut self.data.noise;
+            (n.q, n.qd, n.qdd, n.tau) = (0.0, 0.0, 0.0, 0.0);
+            self.evaluation.sensors.q = Some(0.0);
+            self.evaluation.sensors.qd = Some(0.0);
+        }
+    }
 }
 
 /// A loaded and checked scenario.
@@ -115,6 +203,16 @@ impl Scenario {
                 },
             }
         })?;
+        let mut file = file;
+        if let Some(bad) = file.effects.off.iter().find(|e| *e != "all" && !EFFECTS.contains(&e.as_str())) {
+            return Err(ScenarioError::Invalid {
+                path: path.to_path_buf(),
+                key: "effects.off".into(),
+                line: key_line(text, "effects.off"),
+                msg: format!("expected any of {}, all; got '{bad}'", EFFECTS.join(", ")),
+            });
+        }
+        file.apply_effects_off();
         let dir = path.parent().unwrap_or(Path::new(""));
         let name = file.name.clone().unwrap_or_else(|| {
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into())

@@ -31,7 +31,7 @@ fn report(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
 }
 
-const CONTROLLERS: [&str; 10] = [
+const CONTROLLERS: [&str; 12] = [
     "pd",
     "gravity",
     "rigid_body",
@@ -41,6 +41,8 @@ const CONTROLLERS: [&str; 10] = [
     "tucker",
     "linear_residual",
     "tucker_residual",
+    "static_oracle",
+    "ilc",
     "oracle",
 ];
 
@@ -159,6 +161,48 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
             .collect();
         assert!((imp[k].as_f64().unwrap() - per.iter().sum::<f64>() / 3.0).abs() < 1e-12, "{k}");
     }
+    // the bounds: the static oracle (no model of q, qd, qdd does better) between the
+    // identified rigid body and the oracle, which inverts the lag too
+    assert!(rmse("static_oracle") < 0.6 * rmse("rigid_body_identified"), "static_oracle {}", rmse("static_oracle"));
+    assert!(
+        rmse("oracle") < rmse("static_oracle"),
+        "oracle {} vs static_oracle {}",
+        rmse("oracle"),
+        rmse("static_oracle")
+    );
+    // ilc: trial 0 is rigid_body_identified alone (the same sensor noise), the last is ilc's entry
+    for s in runs {
+        for rf in ["figure8", "point_to_point"] {
+            let curve: Vec<f64> = s["ilc"]["by_reference"][rf]["rmse_rad_by_trial"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(curve.len(), 11, "{rf}: trial 0 and 10 learning trials");
+            let by = &s["tracking_by_reference"][rf];
+            assert_eq!(curve[0], by["rigid_body_identified"]["rmse_rad"].as_f64().unwrap(), "{rf}: trial 0");
+            assert_eq!(curve[10], by["ilc"]["rmse_rad"].as_f64().unwrap(), "{rf}: the last trial");
+            // practising the very motion pays: a bound well below its start
+            assert!(curve[10] < 0.5 * curve[0], "{rf}: ilc {curve:?}");
+        }
+    }
+    // the share of the static headroom, per seed, then averaged; worst = smallest
+    let shares: Vec<f64> = runs
+        .iter()
+        .map(|s| {
+            let t = |c: &str| s["tracking"][c]["rmse_rad"].as_f64().unwrap();
+            (t("rigid_body_identified") - t("tucker_residual")) / (t("rigid_body_identified") - t("static_oracle"))
+        })
+        .collect();
+    assert!((imp["static_headroom_share"].as_f64().unwrap() - shares.iter().sum::<f64>() / 3.0).abs() < 1e-12);
+    let worst = shares.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!((imp["static_headroom_share_worst"].as_f64().unwrap() - worst).abs() < 1e-12);
+    assert!(
+        r["improvement"]["tucker"]["static_headroom_share"].is_number(),
+        "plain models: over rigid_body_identified"
+    );
+    assert!(r["improvement"]["static_oracle"].get("static_headroom_share").is_none(), "a bound has no share");
     // a residual's gain over its own base (rigid_body_identified here); plain models have none
     assert_eq!(imp["over_base"], imp["over_rigid_body_identified"]);
     assert!(r["improvement"]["tucker"].get("over_base").is_none());

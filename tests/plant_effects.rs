@@ -295,3 +295,58 @@ fn the_oracle_tracks_with_every_effect_on() {
         assert!(stick > 3.0 * smooth, "{kind}: oracle {stick} rad with stick-slip, {smooth} rad with smooth friction");
     }
 }
+
+#[test]
+fn the_static_oracle_is_the_oracle_without_history_and_measurably_worse_with_it() {
+    let arm = arm();
+    let sc = scenario();
+    let (kp, kd) = (sc.file.controller.kp.0, sc.file.controller.kd.0);
+    let base = {
+        let mut cfg = sc.plant_config(&arm);
+        cfg.payload = Some((1.5, [0.0, 0.0, 0.05]));
+        cfg
+    };
+    assert!(base.nominal_error.as_ref().is_some_and(|e| !e.unmodelled.is_empty()), "the unmodelled bodies are on");
+    for kind in ["figure8", "point_to_point"] {
+        let rf = ReferenceSection { kind: kind.into(), name: Some(kind.into()), ..Default::default() };
+        // history off: no lag, friction that never sticks; deadzone, derating, ripple,
+        // saturation, payload and unmodelled bodies on
+        let mut cfg = base.clone();
+        cfg.nonlinearity.lag = None;
+        if let Some(f) = &mut cfg.nonlinearity.friction {
+            f.stick_velocity = None;
+        }
+        let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+        let r = build(&rf, 1000.0, &mut p).unwrap();
+        let ls = LoopSettings::exact(kp, kd, 1);
+        let a = run_closed_loop(&mut p, &r, &ls, &Feedforward::Oracle, "oracle");
+        let b = run_closed_loop(&mut p, &r, &ls, &Feedforward::StaticOracle, "static_oracle");
+        assert!(a.diverged.is_none() && b.diverged.is_none());
+        let du =
+            a.u_ff.iter().zip(&b.u_ff).flat_map(|(x, y)| (0..NJ).map(move |j| (x[j] - y[j]).abs())).fold(0.0, f64::max);
+        let dq = a.q.iter().zip(&b.q).flat_map(|(x, y)| (0..NJ).map(move |j| (x[j] - y[j]).abs())).fold(0.0, f64::max);
+        assert!(
+            du < 1e-9 && dq < 1e-12,
+            "{kind}: static oracle differs from the oracle without history: {du} N m, {dq} rad"
+        );
+        // the lag on (friction smooth, so the oracle's inverse stays exact): the static
+        // inverse, read ahead by the lag, cannot invert the lag's dynamics
+        let mut cfg = base.clone();
+        if let Some(f) = &mut cfg.nonlinearity.friction {
+            f.stick_velocity = None;
+        }
+        let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+        let r = build(&rf, 1000.0, &mut p).unwrap();
+        let oracle = tracking(&run_closed_loop(&mut p, &r, &ls, &Feedforward::Oracle, "oracle"), &r).rmse_rad;
+        let ahead = LoopSettings { preview: 10, ..ls.clone() };
+        let st = tracking(&run_closed_loop(&mut p, &r, &ahead, &Feedforward::StaticOracle, "s"), &r).rmse_rad;
+        assert!(st > 2.0 * oracle, "{kind}: static oracle {st} rad vs oracle {oracle} rad with the lag");
+        // and sticking on too: neither inverse is exact where joints reverse (the oracle's
+        // lag inverse turns the friction's jump into a spike), but the static one stays far
+        // better than the description's rigid body
+        let mut p = harness::sim::plant::Plant::new(&arm, base.clone()).unwrap();
+        let st = tracking(&run_closed_loop(&mut p, &r, &ahead, &Feedforward::StaticOracle, "s"), &r).rmse_rad;
+        let rb = tracking(&run_closed_loop(&mut p, &r, &ahead, &Feedforward::RigidBody, "rb"), &r).rmse_rad;
+        assert!(st < 0.5 * rb, "{kind}: static oracle {st} rad vs the description's rigid body {rb} rad");
+    }
+}

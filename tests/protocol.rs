@@ -207,3 +207,35 @@ fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
     assert!(c.speed_ratio > 10.0, "{c:?}");
     assert_eq!(c.samples, 2);
 }
+
+#[test]
+fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
+    use harness::control::drawn::{draw, DrawnSection};
+    let mut p = plant();
+    let s = DrawnSection { count: 6, attempts: 200, ..Default::default() };
+    let a = draw(&s, 7, 1000.0, &mut p).unwrap();
+    let b = draw(&s, 7, 1000.0, &mut p).unwrap();
+    let c = draw(&s, 8, 1000.0, &mut p).unwrap();
+    let kinds: Vec<&str> = a.iter().map(|d| d.section.kind.as_str()).collect();
+    assert_eq!(kinds, ["figure8", "circle", "point_to_point", "figure8", "circle", "point_to_point"]);
+    let arm = arm();
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.sampled.q, y.sampled.q, "{}: the same seed draws the same reference", x.name);
+        for (k, (q, qd)) in x.sampled.q.iter().zip(&x.sampled.qd).enumerate() {
+            for j in 0..7 {
+                let jt = &arm.joints[j];
+                assert!(q[j] >= jt.lower && q[j] <= jt.upper, "{} tick {k} joint {j}", x.name);
+                assert!(qd[j].abs() <= s.velocity_fraction * jt.velocity + 1e-12, "{} tick {k} joint {j}", x.name);
+            }
+        }
+    }
+    assert!(a.iter().zip(&c).all(|(x, y)| x.sampled.q != y.sampled.q), "another seed draws other references");
+    // figure-eights in different planes, sizes and speeds
+    let f8: Vec<_> = a.iter().filter(|d| d.section.kind == "figure8").collect();
+    assert_ne!(f8[0].section.plane_rpy, f8[1].section.plane_rpy);
+    assert!(f8.iter().all(|d| (0.08..=0.30).contains(&d.section.width) && (1.0..=5.0).contains(&d.section.period_s)));
+    // a distribution nothing reachable comes from: an error naming the section and the draws
+    let far = DrawnSection { count: 1, size_m: [1.8, 2.0], attempts: 3, ..Default::default() };
+    let e = draw(&far, 7, 1000.0, &mut p).err().expect("a 2 m figure is out of reach").to_string();
+    assert!(e.contains("evaluation.drawn") && e.contains("3 draws") && e.contains("seed 7"), "{e}");
+}

@@ -120,3 +120,68 @@ fn the_fair_fight_settings_are_checked_by_key() {
     let e = parse("[controller]\nbaselines = [\"rigid_body_identified\", \"rigid_body_guessed\"]\n").unwrap_err();
     assert!(e.contains("`controller.baselines`") && e.contains("rigid_body_guessed"), "{e}");
 }
+
+#[test]
+fn effects_off_switch_each_named_effect_off_and_nothing_else() {
+    let all_on = parse("[actuator.lag]\nenabled = true\n[friction]\nmodel = \"stick_slip\"\n").unwrap();
+    let arm = arm();
+    let on = all_on.plant_config(&arm);
+    assert!(on.nonlinearity.lag.is_some() && on.nonlinearity.stiction().is_some());
+    let with = |off: &str| {
+        parse(&format!(
+            "[actuator.lag]\nenabled = true\n[friction]\nmodel = \"stick_slip\"\n[nominal.error]\nenabled = true\nunmodelled_mass = 0.2\n[data.noise]\nq = 0.0002\nqd = 0.003\n[effects]\noff = [{off}]\n"
+        ))
+        .unwrap()
+    };
+    let lag = with("\"lag\"").plant_config(&arm).nonlinearity;
+    assert!(lag.lag.is_none() && lag.stiction().is_some() && lag.deadzone.is_some());
+    let stick = with("\"sticking\"").plant_config(&arm).nonlinearity;
+    assert!(stick.stiction().is_none() && stick.lag.is_some());
+    let f = with("\"stribeck\"").file.friction;
+    assert_eq!(f.stribeck, f.coulomb);
+    for (name, off) in [("deadzone", 0), ("derating", 1), ("ripple", 2)] {
+        let nl = with(&format!("\"{name}\"")).plant_config(&arm).nonlinearity;
+        let gone = [nl.deadzone.is_none(), nl.derating.is_none(), nl.ripple.is_none()];
+        assert_eq!(gone, std::array::from_fn(|k| k == off), "{name}");
+    }
+    let e = with("\"description_error\"").file.nominal.error;
+    assert_eq!([e.mass, e.com, e.inertia, e.inertia_axes, e.armature], [0.0; 5]);
+    assert_eq!(e.unmodelled_mass.0, [0.2; 7], "the unmodelled bodies stay");
+    let u = with("\"unmodelled_bodies\"").file.nominal.error;
+    assert_eq!(u.unmodelled_mass.0, [0.0; 7]);
+    assert!(u.mass > 0.0, "the parameter errors stay");
+    let n = with("\"sensor_noise\"").file;
+    assert_eq!((n.data.noise.q, n.data.noise.qd), (0.0, 0.0));
+    assert_eq!((n.evaluation.sensors.q, n.evaluation.sensors.qd), (Some(0.0), Some(0.0)));
+    let all = with("\"all\"");
+    let nl = all.plant_config(&arm).nonlinearity;
+    assert!(nl.lag.is_none() && nl.stiction().is_none() && nl.deadzone.is_none() && nl.derating.is_none());
+    assert!(nl.ripple.is_none() && nl.friction.is_some(), "friction itself is no listed effect");
+    assert_eq!(all.file.nominal.error.unmodelled_mass.0, [0.0; 7]);
+    // a name it does not know: the key, its line and the names it knows
+    let e = parse("seed = 1\n[effects]\noff = [\"lag\", \"backlash\"]\n").unwrap_err();
+    assert!(
+        e.contains("effects.off") && e.contains("line 3") && e.contains("backlash") && e.contains("sticking"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_bounds_and_the_drawn_references_are_checked_by_key() {
+    for (text, key) in [
+        ("[controller.ilc]\ntrials = 0\n", "controller.ilc.trials"),
+        ("[controller.ilc]\ngain = 5.0\n", "controller.ilc.gain"),
+        ("[controller.ilc]\nlead_s = \"soon\"\n", "controller.ilc.lead_s"),
+        ("[controller.ilc]\ncutoff_hz = 900.0\n", "controller.ilc.cutoff_hz"),
+        ("[evaluation.drawn]\ncount = 500\n", "evaluation.drawn.count"),
+        ("[evaluation.drawn]\nkinds = [\"spiral\"]\n", "evaluation.drawn.kinds"),
+        ("[evaluation.drawn]\nsize_m = [0.3, 0.1]\n", "evaluation.drawn.size_m"),
+        ("[controller]\nbaselines = [\"pd\", \"static_oracl\"]\n", "controller.baselines"),
+    ] {
+        let e = parse(text).unwrap_err();
+        assert!(e.contains(key) && e.contains("line"), "{text}: {e}");
+    }
+    let d = parse("").unwrap();
+    assert_eq!(d.file.controller.baselines.len(), 8, "every baseline and bound by default");
+    assert_eq!(d.file.evaluation.drawn.count, 0, "no drawn references unless asked for");
+}

@@ -7,10 +7,14 @@
 //! nominal rigid-body model (alone or with identified friction
 //! compensation), the identified rigid body (`rigid_body_identified`), a
 //! fitted model (`predict_to`, no allocation), a fitted residual on top of a
-//! parametric base (nominal or identified), or the oracle (the exact inverse
-//! of the true plant, at t_k: it needs no preview). Every feedforward but the
-//! oracle and gravity reads the reference `preview` ticks ahead. The loop
-//! writes into buffers reserved up front.
+//! parametric base (nominal or identified), or one of the bounds: the
+//! static oracle (the true plant's static inverse, the best any model of
+//! (q, qd, qdd) can do), ILC (`rigid_body_identified` plus a correction
+//! learned over trials of the same motion, [`crate::control::ilc`]) and the
+//! oracle (the exact inverse of the true plant with its lag, at t_k: it
+//! needs no preview). Every feedforward but the oracle's and gravity's reads
+//! the reference `preview` ticks ahead. The loop writes into buffers
+//! reserved up front.
 
 use std::time::Instant;
 
@@ -36,7 +40,8 @@ pub struct ControllerSection {
     /// Derivative gains, N m s/rad.
     pub kd: PerJoint,
     /// Controllers without a learned model to run: any of pd, gravity,
-    /// rigid_body, rigid_body_friction, rigid_body_identified, oracle.
+    /// rigid_body, rigid_body_friction, rigid_body_identified (the
+    /// model-based side) and the bounds static_oracle, ilc, oracle.
     pub baselines: Vec<String>,
     /// Smoothing velocity ε of the Coulomb term tanh(qd/ε) that
     /// `rigid_body_friction` and `rigid_body_identified` identify (a user's
@@ -47,6 +52,8 @@ pub struct ControllerSection {
     /// How far ahead every feedforward reads the reference: seconds, or
     /// "auto" (the command-to-response delay identified on the training rows).
     pub preview_s: Preview,
+    /// `[controller.ilc]`: the learning-control bound `ilc`.
+    pub ilc: crate::control::ilc::IlcSection,
 }
 
 /// `[controller] preview_s`: a number of seconds or "auto".
@@ -73,6 +80,7 @@ impl Default for ControllerSection {
             friction_smoothing_velocity: 0.02,
             identification_ridge: 1e-4,
             preview_s: Preview::Seconds(0.0),
+            ilc: crate::control::ilc::IlcSection::default(),
         }
     }
 }
@@ -97,6 +105,7 @@ impl ControllerSection {
         }
         range("controller.friction_smoothing_velocity", c.friction_smoothing_velocity, 1e-4, 10.0)?;
         range("controller.identification_ridge", c.identification_ridge, 1e-12, 1.0)?;
+        c.ilc.check(c.control_rate_hz)?;
         match &c.preview_s {
             Preview::Seconds(v) => range("controller.preview_s", *v, 0.0, MAX_PREVIEW_S),
             Preview::Named(s) if s == "auto" => Ok(()),
@@ -143,8 +152,15 @@ pub enum Feedforward<'a> {
     RigidBodyFriction(&'a FrictionCompensation),
     /// Identified inertial parameters, armature and friction.
     RigidBodyIdentified(&'a IdentifiedModel),
-    /// The exact inverse of the true plant (the lower bound).
+    /// The exact inverse of the true plant with its lag (the lower bound).
     Oracle,
+    /// The true plant's static inverse at the previewed desired state: rigid
+    /// body with every body, friction's sliding form, deadzone, derating,
+    /// ripple and saturation, the lag settled and no stick state — the best
+    /// any model of (q, qd, qdd) at one instant can do.
+    StaticOracle,
+    /// ILC: the identified rigid body plus a learned correction per tick.
+    Ilc(&'a IdentifiedModel, &'a [[f64; NJ]]),
     /// A learned model of the whole command (fitted here or an external ONNX model).
     Model(&'a dyn Predictor),
     /// Semi-parametric: a parametric base plus a learned model of the rest.
@@ -194,6 +210,16 @@ impl Feedforward<'_> {
                     uff,
                 );
             }
+            Feedforward::StaticOracle => {
+                crate::control::oracle::inverse(plant, qr, qdr, qddr, uff);
+            }
+            Feedforward::Ilc(m, delta) => {
+                m.torque(qr, qdr, qddr, uff);
+                let d = delta[k.min(delta.len() - 1)];
+                for j in 0..NJ {
+                    uff[j] += d[j];
+                }
+            }
             Feedforward::Model(m) => {
                 input(x);
                 m.predict_to(x, uff);
@@ -210,9 +236,16 @@ impl Feedforward<'_> {
     }
 }
 
-/// The baseline controllers (no learned model), in the order reports list them.
-pub const BASELINES: [&str; 6] =
-    ["pd", "gravity", "rigid_body", "rigid_body_friction", "rigid_body_identified", "oracle"];
+/// The baseline controllers (no learned model): the model-based side, then
+/// the bounds ([`BOUNDS`], listed after the learned controllers in reports).
+pub const BASELINES: [&str; 8] =
+    ["pd", "gravity", "rigid_body", "rigid_body_friction", "rigid_body_identified", "static_oracle", "ilc", "oracle"];
+
+/// The bounds: never a learned or a model-based controller. The static
+/// oracle knows the true plant's parameters (no model of (q, qd, qdd) does
+/// better), ILC has practised the very motion, the oracle inverts the
+/// plant with its history (lag).
+pub const BOUNDS: [&str; 3] = ["static_oracle", "ilc", "oracle"];
 
 /// Model-based baselines: the best of them is what a learned model must beat.
 pub const MODEL_BASED: [&str; 3] = ["rigid_body", "rigid_body_friction", "rigid_body_identified"];
@@ -250,6 +283,9 @@ pub struct Rollout {
     /// MuJoCo's exact acceleration after the tick's first physics step (the
     /// last tick, which is not stepped, repeats the one before).
     pub qdd: Vec<[f64; NJ]>,
+    /// The measured position and velocity the feedback read (with `[evaluation.sensors]` noise).
+    pub q_meas: Vec<[f64; NJ]>,
+    pub qd_meas: Vec<[f64; NJ]>,
     pub u_ff: Vec<[f64; NJ]>,
     pub u_fb: Vec<[f64; NJ]>,
     pub u: Vec<[f64; NJ]>,
@@ -303,6 +339,8 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         q: Vec::with_capacity(n),
         qd: Vec::with_capacity(n),
         qdd: Vec::with_capacity(n),
+        q_meas: Vec::with_capacity(n),
+        qd_meas: Vec::with_capacity(n),
         u_ff: Vec::with_capacity(n),
         u_fb: Vec::with_capacity(n),
         u: Vec::with_capacity(n),
@@ -352,6 +390,8 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         out.links.push(lp);
         out.q.push(q);
         out.qd.push(qd);
+        out.q_meas.push(qm);
+        out.qd_meas.push(qdm);
         out.u_ff.push(uff);
         out.u_fb.push(ufb);
         out.u.push(u);

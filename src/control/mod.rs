@@ -1,11 +1,13 @@
 //! Stage 4, control: evaluation references (figure-eight by IK, joint sines)
 //! and the PD + feedforward closed loop with its feedforward sources (none,
-//! nominal rigid body, a fitted model, the oracle) → [`Rollout`]. Depends on
+//! nominal rigid body, a fitted model, the bounds: static oracle, ILC, oracle) → [`Rollout`]. Depends on
 //! `sim`, `data` (movement types) and `learn` (fitted models).
 
 pub mod baselines;
 pub mod closed_loop;
+pub mod drawn;
 pub mod identified;
+pub mod ilc;
 pub mod oracle;
 pub mod reference;
 

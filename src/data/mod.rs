@@ -407,6 +407,7 @@ pub mod stream {
     pub const FIGURE8: u64 = 3;
     pub const POINT_TO_POINT: u64 = 4;
     pub const EPISODE_SPLIT: u64 = 5;
+    pub const DRAWN_REFERENCES: u64 = 6;
 }
 
 /// A seeded RNG for one purpose: the same seed and stream give the same numbers.

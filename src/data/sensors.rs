@@ -79,8 +79,7 @@ impl SensorsSection {
 }
 
 /// Zero-phase low-pass of the derivative of `v` (one signal, sampled every
-/// `dt`): central differences, then `f` forward and backward over the signal
-/// padded by odd reflection of `pad` samples at both ends.
+/// `dt`): central differences, then [`zero_phase_lowpass`].
 pub fn zero_phase_derivative(v: &[f64], dt: f64, f: &Butterworth2, pad: usize) -> Vec<f64> {
     let n = v.len();
     if n < 2 {
@@ -92,11 +91,21 @@ pub fn zero_phase_derivative(v: &[f64], dt: f64, f: &Butterworth2, pad: usize) -
             (v[b] - v[a]) / ((b - a) as f64 * dt)
         })
         .collect();
+    zero_phase_lowpass(&d, f, pad)
+}
+
+/// `f` run forward and backward over `d` (no phase lag, gain |H|²), the
+/// signal padded by odd reflection of `pad` samples at both ends, which
+/// keeps value and slope continuous there.
+pub fn zero_phase_lowpass(d: &[f64], f: &Butterworth2, pad: usize) -> Vec<f64> {
+    let n = d.len();
+    if n < 2 {
+        return d.to_vec();
+    }
     let pad = pad.min(n - 1);
-    // odd reflection about the end points keeps value and slope continuous
     let mut x = Vec::with_capacity(n + 2 * pad);
     x.extend((1..=pad).rev().map(|k| 2.0 * d[0] - d[k]));
-    x.extend_from_slice(&d);
+    x.extend_from_slice(d);
     x.extend((1..=pad).map(|k| 2.0 * d[n - 1] - d[n - 1 - k]));
     let mut g = *f;
     g.reset(x[0]);

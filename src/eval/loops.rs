@@ -35,7 +35,8 @@ fn reference_inputs(r: &Sampled, every: usize) -> Vec<[f64; NIN]> {
 }
 
 /// Phase 5: how far each reference lies from the training rows, and each
-/// feedforward's nMSE against the oracle's along it.
+/// feedforward's nMSE against the oracle's along the first `named` of them
+/// (the named ones; drawn references get their coverage only).
 pub struct Along {
     /// `coverage.<reference>`.
     pub coverage: Map<String, Value>,
@@ -47,6 +48,7 @@ pub fn along_references(
     cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
+    named: usize,
     d: &SeedData,
     base: &Baselines,
     fits: &Fits,
@@ -60,15 +62,17 @@ pub fn along_references(
     let held_d = cloud.distances(&held);
     let mut cov = Map::new();
     let mut along = Map::new();
-    for (name, r) in references {
+    for (i, (name, r)) in references.iter().enumerate() {
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
         cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
-        along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, &controllers, preview)));
+        if i < named {
+            along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, &controllers, preview)));
+        }
     }
     Ok(Along { coverage: cov, feedforward: along })
 }
 
-/// Every feedforward but PD's, gravity's and the oracle's along one
+/// Every feedforward but PD's, gravity's, ILC's and the oracle's along one
 /// reference (with the loop's preview), against the oracle's command: what
 /// each would command on a robot that tracked the reference exactly.
 fn feedforward_accuracy(
@@ -86,7 +90,7 @@ fn feedforward_accuracy(
     let ovar = variance_per_joint(&oracle_ff);
     let mut a = Map::new();
     for (name, ff) in controllers {
-        if matches!(name.as_str(), "pd" | "gravity" | "oracle") {
+        if matches!(name.as_str(), "pd" | "gravity" | "oracle" | "ilc") {
             continue;
         }
         // the nominal model is the same with and without drift
@@ -104,23 +108,30 @@ fn feedforward_accuracy(
 pub struct ClosedLoops {
     /// `tracking_by_reference.<reference>.<controller>`.
     pub by_reference: Map<String, Value>,
-    /// Per controller, per reference in suite order: its tracking or why it diverged.
-    pub per_controller: BTreeMap<String, Vec<Result<Tracking, String>>>,
+    /// Per controller, per reference in suite order: its tracking or why it
+    /// diverged (None: not run there, as `ilc` on drawn references unless asked for).
+    pub per_controller: BTreeMap<String, Vec<Option<Result<Tracking, String>>>>,
     /// The controllers in report order.
     pub names: Vec<String>,
     /// Closed-loop cost per controller on the first reference.
     pub loop_timing: Map<String, Value>,
     /// Rollouts on the first reference, one per controller.
     pub first_rollouts: Vec<Rollout>,
+    /// `ilc`: the learning curve per reference and pooled (null without ilc).
+    pub ilc: Value,
+    /// The named references are the first this many (the drawn ones follow).
+    pub named: usize,
 }
 
-/// The controllers of a seed, by role: the configured baselines, the learned
-/// ones, the oracle.
+/// The controllers of a seed, by role: the configured model-based
+/// baselines, the learned ones, the bounds. `ilc` stands in the list with
+/// its first trial's feedforward (`rigid_body_identified`); its trials run
+/// in [`closed_loops`].
 fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec<(String, Feedforward<'a>)> {
     let baselines = &cx.plan.controller.baselines;
     let mut v: Vec<(String, Feedforward)> = Vec::new();
     for b in crate::control::BASELINES {
-        if !baselines.iter().any(|x| x == b) || b == "oracle" {
+        if !baselines.iter().any(|x| x == b) || crate::control::BOUNDS.contains(&b) {
             continue;
         }
         let ff = match b {
@@ -138,8 +149,13 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
     for ((name, m), l) in fitted.chain(external).zip(&fits.list) {
         v.push((name.clone(), if l.residual { Feedforward::Residual(m, base.base()) } else { Feedforward::Model(m) }));
     }
-    if baselines.iter().any(|x| x == "oracle") {
-        v.push(("oracle".into(), Feedforward::Oracle));
+    for b in crate::control::BOUNDS.iter().filter(|b| baselines.iter().any(|x| x == *b)) {
+        let ff = match *b {
+            "static_oracle" => Feedforward::StaticOracle,
+            "ilc" => Feedforward::RigidBodyIdentified(&base.identified),
+            _ => Feedforward::Oracle,
+        };
+        v.push((b.to_string(), ff));
     }
     v
 }
@@ -166,6 +182,7 @@ pub fn closed_loops(
     cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
+    named: usize,
     d: &SeedData,
     base: &Baselines,
     fits: &Fits,
@@ -173,18 +190,28 @@ pub fn closed_loops(
 ) -> anyhow::Result<ClosedLoops> {
     let settings = loop_settings(cx, d);
     let controllers = controllers(cx, base, fits);
+    let ilc = &cx.plan.controller.ilc;
+    let lead = ilc.lead_ticks(settings.preview, 1.0 / cx.plan.controller.control_rate_hz);
     // every (reference, controller) rollout starts from a reset plant, so they
     // can run on plants of their own: on a core no other seed uses, half of
     // them run on a second copy of the plant (the numbers are the same)
-    let tasks: Vec<(usize, usize)> =
-        (0..references.len()).flat_map(|ri| (0..controllers.len()).map(move |ci| (ri, ci))).collect();
+    let skip = |ri: usize, ci: usize| ri >= named && controllers[ci].0 == "ilc" && !ilc.on_drawn;
+    let tasks: Vec<(usize, usize)> = (0..references.len())
+        .flat_map(|ri| (0..controllers.len()).map(move |ci| (ri, ci)))
+        .filter(|&(ri, ci)| !skip(ri, ci))
+        .collect();
     // a rollout is reduced to its tracking figures where it ran; only the
     // first reference's rollouts are kept (the recording and loop timing)
     let run = |plant: &mut Plant, (ri, ci): (usize, usize)| -> anyhow::Result<Done> {
         let (rname, r) = &references[ri];
         let name = &controllers[ci].0;
         let t = Instant::now();
-        let ro = run_closed_loop(plant, r, &settings, &controllers[ci].1, name);
+        let (ro, curve) = if name == "ilc" {
+            let o = crate::control::ilc::run_ilc(plant, r, &settings, &base.identified, ilc, lead, name);
+            (o.last, Some((o.rmse_by_trial, o.diverged_trial)))
+        } else {
+            (run_closed_loop(plant, r, &settings, &controllers[ci].1, name), None)
+        };
         let secs = t.elapsed().as_secs_f64();
         let (entry, value) = match &ro.diverged {
             Some((at, msg)) => (
@@ -197,7 +224,7 @@ pub fn closed_loops(
                 (Ok(tr), v)
             }
         };
-        Ok(Done { ri, ci, secs, entry, value, first: (ri == 0).then_some(ro) })
+        Ok(Done { ri, ci, secs, entry, value, first: (ri == 0).then_some(ro), curve })
     };
     let mut done: Vec<Done> = Vec::with_capacity(tasks.len());
     if cx.spare_threads > 0 && tasks.len() > 1 {
@@ -224,14 +251,23 @@ pub fn closed_loops(
         names: controllers.iter().map(|(n, _)| n.clone()).collect(),
         loop_timing: Map::new(),
         first_rollouts: Vec::new(),
+        ilc: Value::Null,
+        named,
     };
-    let mut track = Map::new();
+    for (name, _) in &controllers {
+        out.per_controller.insert(name.clone(), vec![None; references.len()]);
+    }
+    let mut track: BTreeMap<usize, Map<String, Value>> = BTreeMap::new();
+    let mut curves: Vec<(String, usize, Vec<f64>, Option<usize>)> = Vec::new();
     for d in done {
         let (rname, r) = &references[d.ri];
         let name = &controllers[d.ci].0;
         *timing.entry(format!("rollout.{name}")).or_insert(0.0) += d.secs;
-        out.per_controller.entry(name.clone()).or_default().push(d.entry);
-        track.insert(name.clone(), d.value);
+        if let Some((c, div)) = d.curve {
+            curves.push((rname.clone(), r.len(), c, div));
+        }
+        out.per_controller.get_mut(name).expect("every controller")[d.ri] = Some(d.entry);
+        track.entry(d.ri).or_default().insert(name.clone(), d.value);
         if let Some(ro) = d.first {
             let sim_s = (ro.len().max(1) as f64) * r.dt;
             let (min, median, p99) = ro.feedforward_quantiles_us();
@@ -248,11 +284,48 @@ pub fn closed_loops(
             );
             out.first_rollouts.push(ro);
         }
-        if d.ci + 1 == controllers.len() {
-            out.by_reference.insert(rname.clone(), Value::Object(std::mem::take(&mut track)));
-        }
+    }
+    for (ri, t) in track {
+        out.by_reference.insert(references[ri].0.clone(), Value::Object(t));
+    }
+    if !curves.is_empty() {
+        out.ilc = ilc_curves(&curves, named, ilc, lead as f64 / cx.plan.controller.control_rate_hz);
     }
     Ok(out)
+}
+
+/// One reference's ILC learning curve: (reference, ticks, RMSE per trial, the trial that diverged).
+type Curve = (String, usize, Vec<f64>, Option<usize>);
+
+/// `ilc` of a seed: RMSE after each trial per reference (trial 0 is
+/// `rigid_body_identified` alone) and pooled like the tracking figures
+/// (weighted by ticks) over the verdict's references (the drawn ones when
+/// there are any, else the named ones, which are the first `named`) and
+/// over the named ones; null where a trial diverged.
+fn ilc_curves(curves: &[Curve], named: usize, s: &crate::control::ilc::IlcSection, lead_s: f64) -> Value {
+    let mut by = Map::new();
+    for (name, _, c, div) in curves {
+        by.insert(name.clone(), json!({"rmse_rad_by_trial": c, "diverged_trial": div}));
+    }
+    let pooled = |cs: &[Curve]| -> Value {
+        if cs.is_empty() || cs.iter().any(|(_, _, c, _)| c.len() != s.trials + 1) {
+            return Value::Null;
+        }
+        let w: f64 = cs.iter().map(|c| c.1 as f64).sum::<f64>().max(1.0);
+        json!((0..=s.trials)
+            .map(|t| (cs.iter().map(|(_, n, c, _)| *n as f64 * c[t] * c[t]).sum::<f64>() / w).sqrt())
+            .collect::<Vec<f64>>())
+    };
+    let (first, rest) = curves.split_at(named.min(curves.len()));
+    json!({
+        "trials": s.trials,
+        "gain": s.gain,
+        "lead_s": lead_s,
+        "cutoff_hz": s.cutoff_hz,
+        "rmse_rad_by_trial": pooled(if rest.is_empty() { first } else { rest }),
+        "named_rmse_rad_by_trial": pooled(first),
+        "by_reference": by,
+    })
 }
 
 /// One (reference, controller) rollout reduced to what the report keeps.
@@ -264,6 +337,8 @@ struct Done {
     value: Value,
     /// The rollout itself, on the first reference only.
     first: Option<Rollout>,
+    /// ILC: RMSE per trial and the trial that diverged.
+    curve: Option<(Vec<f64>, Option<usize>)>,
 }
 
 /// Phase 7: pooled over the references (a controller that diverged on one is
@@ -275,12 +350,21 @@ pub struct Scores {
     pub improvement: Value,
 }
 
-/// `base` is the residual twins' base controller (see `Baselines::on_identified`).
-pub fn scores(closed: &ClosedLoops, fits: &Fits, base: &Baselines) -> anyhow::Result<Scores> {
+/// `base` is the residual twins' base controller (see `Baselines::on_identified`);
+/// `refs` the indices of the references pooled (in suite order).
+pub fn scores(
+    closed: &ClosedLoops,
+    fits: &Fits,
+    base: &Baselines,
+    refs: std::ops::Range<usize>,
+) -> anyhow::Result<Scores> {
     let mut pooled = Map::new();
     let mut pooled_rmse: BTreeMap<String, Option<f64>> = BTreeMap::new();
     for name in &closed.names {
-        let rs = &closed.per_controller[name];
+        let rs: Vec<&Result<Tracking, String>> = closed.per_controller[name][refs.clone()].iter().flatten().collect();
+        if rs.is_empty() {
+            continue; // not run on these references
+        }
         let v = if let Some(Err(msg)) = rs.iter().find(|r| r.is_err()) {
             pooled_rmse.insert(name.clone(), None);
             json!({"diverged": true, "message": msg})
@@ -331,7 +415,7 @@ pub fn practice_phase(
             let by: BTreeMap<String, Tracking> = references
                 .iter()
                 .zip(rs)
-                .filter_map(|((n, _), r)| r.as_ref().ok().map(|t| (n.clone(), t.clone())))
+                .filter_map(|((n, _), r)| r.as_ref()?.as_ref().ok().map(|t| (n.clone(), t.clone())))
                 .collect();
             (c.clone(), by)
         })

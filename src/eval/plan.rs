@@ -32,6 +32,9 @@ pub struct EvaluationSection {
     pub drift: DriftSection,
     /// `[evaluation.sensors]`: what the closed loop's feedback measures.
     pub sensors: FeedbackSensorsSection,
+    /// `[evaluation.drawn]`: references drawn per seed from a stated
+    /// distribution; when on, the verdict, the shares and the gates are over them.
+    pub drawn: crate::control::drawn::DrawnSection,
 }
 
 /// `[evaluation.sensors]`: Gaussian noise (std) on the joint position and
@@ -56,6 +59,7 @@ impl Default for EvaluationSection {
             sarcos: true,
             drift: DriftSection::default(),
             sensors: FeedbackSensorsSection::default(),
+            drawn: crate::control::drawn::DrawnSection::default(),
         }
     }
 }
@@ -119,6 +123,7 @@ impl EvaluationSection {
     pub fn check(&self) -> Checked {
         range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
         self.drift.check()?;
+        self.drawn.check()?;
         if let Some(v) = self.sensors.q {
             range("evaluation.sensors.q", v, 0.0, 1.0)?;
         }

@@ -197,6 +197,9 @@ pub fn aggregate_report(
         "tracking": part("tracking", false),
         "tracking_by_reference": part("tracking_by_reference", false),
         "improvement": part("improvement", true),
+        "tracking_named": part("tracking_named", false),
+        "improvement_named": part("improvement_named", true),
+        "drawn": drawn_summary(plan, &per_seed),
         "offline": offline,
         "coverage": part("coverage", false),
         "practice": if plan.practice.runs > 0 {
@@ -204,6 +207,7 @@ pub fn aggregate_report(
         } else {
             Value::Null
         },
+        "ilc": part("ilc", false),
         "identified": part("identified", false),
         "seeds": {
             "count": seeds.len(),
@@ -224,12 +228,41 @@ pub fn aggregate_report(
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let residual_names: Vec<String> = learned(plan).iter().filter(|l| l.residual).map(|l| l.name()).collect();
     report["verdict"] = crate::eval::scores::verdict(&report, &learned_names, &residual_names);
+    report["verdict"]["over"] = json!(if plan.evaluation.drawn.count > 0 { "drawn" } else { "named" });
+    if plan.evaluation.drawn.count > 0 {
+        // the same verdict on the named references, reported beside it
+        let named = json!({"tracking": report["tracking_named"], "improvement": report["improvement_named"]});
+        report["verdict_named"] = crate::eval::scores::verdict(&named, &learned_names, &residual_names);
+    }
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);
     timing.insert("total".into(), started.elapsed().as_secs_f64());
     report["timing_s"] = json!(timing);
     report
+}
+
+/// `drawn` of the report: the distribution the references were drawn from
+/// and how many per seed (each seed's in `seeds.runs[].drawn`); null when off.
+fn drawn_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
+    let s = &plan.evaluation.drawn;
+    if s.count == 0 {
+        return Value::Null;
+    }
+    let kinds: std::collections::BTreeMap<String, usize> = per_seed
+        .iter()
+        .filter_map(|v| v["drawn"]["references"].as_object())
+        .flat_map(|o| o.values())
+        .fold(std::collections::BTreeMap::new(), |mut m, r| {
+            *m.entry(r["kind"].as_str().unwrap_or("").to_string()).or_insert(0) += 1;
+            m
+        });
+    json!({
+        "count_per_seed": s.count,
+        "kinds": kinds,
+        "distribution": serde_json::to_value(s).unwrap_or(Value::Null),
+        "note": "references drawn per seed from their own random stream (never from the training data's generator); the verdict, the shares and the gates are over them, the named references are reported beside them (tracking_named, improvement_named, verdict_named)",
+    })
 }
 
 /// `fit_cache` of the report: the directory and how many of the run's fits

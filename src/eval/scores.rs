@@ -68,17 +68,15 @@ pub fn learned_of(models: &crate::learn::params::ModelsSection) -> Vec<Learned> 
 }
 
 /// Every controller of a plan, by role: pd, gravity, rigid_body,
-/// rigid_body_friction (those configured), the learned ones, oracle.
+/// rigid_body_friction, rigid_body_identified (those configured), the
+/// learned ones, then the bounds static_oracle, ilc, oracle (those configured).
 pub fn controller_names(baselines: &[String], learned: &[Learned]) -> Vec<String> {
-    let mut v: Vec<String> = crate::control::BASELINES
-        .iter()
-        .filter(|b| **b != "oracle" && baselines.iter().any(|x| x == *b))
-        .map(|b| b.to_string())
-        .collect();
+    let on = |b: &&str| baselines.iter().any(|x| x == *b);
+    let bound = |b: &&str| crate::control::BOUNDS.contains(b);
+    let mut v: Vec<String> =
+        crate::control::BASELINES.iter().filter(|b| on(b) && !bound(b)).map(|b| b.to_string()).collect();
     v.extend(learned.iter().map(Learned::name));
-    if baselines.iter().any(|x| x == "oracle") {
-        v.push("oracle".into());
-    }
+    v.extend(crate::control::BOUNDS.iter().filter(|b| on(b)).map(|b| b.to_string()));
     v
 }
 
@@ -110,6 +108,13 @@ pub fn pool(ts: &[&Tracking]) -> Tracking {
 /// controller that diverged on any reference gets 0 (it did not track). A
 /// learned `<kind>_residual` also gets `over_base`: over `residual_base`, the
 /// controller whose feedforward it adds to (1 exactly for a residual of zero).
+/// Every learned controller gets `static_headroom_share`, the share of the
+/// static headroom it captured: (RMSE_base − RMSE) / (RMSE_base −
+/// RMSE_static_oracle), base = `residual_base` for a residual,
+/// `rigid_body_identified` for a plain model (1: as good as the true static
+/// inverse, 0: no better than its base, negative: worse than it; absent
+/// when the static oracle does not beat the base or a controller diverged).
+/// The bounds static_oracle and ilc get `over_rigid_body_identified` only.
 /// `learned` names the learned controllers, `residual` those of them that
 /// learn on top of `residual_base`.
 pub fn improvements(
@@ -126,6 +131,14 @@ pub fn improvements(
     let mut out = serde_json::Map::new();
     for (name, me) in rmse {
         if name == "pd" || name == "oracle" {
+            continue;
+        }
+        if crate::control::BOUNDS.contains(&name.as_str()) {
+            let mut e = serde_json::Map::new();
+            if let (Some(b), Some(m)) = (base("rigid_body_identified"), me) {
+                e.insert("over_rigid_body_identified".into(), json!(b / m));
+            }
+            out.insert(name.clone(), Value::Object(e));
             continue;
         }
         let is_learned = learned.contains(name);
@@ -150,10 +163,21 @@ pub fn improvements(
             if let (Some(o), Some(m)) = (base("oracle"), me) {
                 e.insert("oracle_ratio".into(), json!(m / o));
             }
+            let own_base = if residual.contains(name) { residual_base } else { "rigid_body_identified" };
+            if let Some(share) = headroom_share(base(own_base), *me, base("static_oracle")) {
+                e.insert("static_headroom_share".into(), json!(share));
+            }
         }
         out.insert(name.clone(), Value::Object(e));
     }
     Value::Object(out)
+}
+
+/// (RMSE_base − RMSE) / (RMSE_base − RMSE_static_oracle), when the static
+/// oracle beats the base and every figure is there.
+pub fn headroom_share(base: Option<f64>, me: Option<f64>, static_oracle: Option<f64>) -> Option<f64> {
+    let (b, m, s) = (base?, me?, static_oracle?);
+    (b - s > 0.0).then(|| (b - m) / (b - s))
 }
 
 /// The controller with the lowest pooled mean RMSE among `names` in an
@@ -184,7 +208,14 @@ pub fn verdict(report: &Value, learned: &[String], residual: &[String]) -> Value
             let t = &tracking[n];
             let mut e = json!({"name": n, "rmse_rad": rmse(c), "rmse_rad_std": t["rmse_rad_std"], "rmse_rad_worst": t["rmse_rad_worst"]});
             let imp = &report["improvement"][n];
-            for k in ["over_best_model_based", "over_best_model_based_worst", "over_base", "over_base_worst"] {
+            for k in [
+                "over_best_model_based",
+                "over_best_model_based_worst",
+                "over_base",
+                "over_base_worst",
+                "static_headroom_share",
+                "static_headroom_share_worst",
+            ] {
                 if let Some(v) = imp.get(k) {
                     e[k] = v.clone();
                 }
@@ -201,6 +232,8 @@ pub fn verdict(report: &Value, learned: &[String], residual: &[String]) -> Value
         "best_residual": entry(&br),
         "best_model_based": entry(&mb),
         "oracle_rmse_rad": tracking["oracle"]["rmse_rad"],
+        "static_oracle_rmse_rad": tracking["static_oracle"]["rmse_rad"],
+        "ilc_rmse_rad": tracking["ilc"]["rmse_rad"],
         "learned_over_model_based_rmse": ratio(&bl),
         "residual_over_model_based_rmse": ratio(&br),
     })

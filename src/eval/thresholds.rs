@@ -104,7 +104,7 @@ pub const TRACKING_FIELDS: [&str; 9] = [
     "seeds_diverged",
 ];
 /// Improvement keys.
-pub const IMPROVEMENT_FIELDS: [&str; 8] = [
+pub const IMPROVEMENT_FIELDS: [&str; 9] = [
     "over_pd",
     "over_gravity",
     "over_rigid_body",
@@ -113,6 +113,7 @@ pub const IMPROVEMENT_FIELDS: [&str; 8] = [
     "over_best_model_based",
     "over_base",
     "oracle_ratio",
+    "static_headroom_share",
 ];
 /// Coverage keys.
 /// `practice.<model>.<field>` (see `eval::practice::aggregate`).
@@ -165,12 +166,14 @@ pub fn validate_metric(
     let mut offline_models: Vec<String> = models.to_vec();
     offline_models.extend(["rigid_body".to_string(), "rigid_body_friction".to_string()]);
     match parts.as_slice() {
-        ["tracking", c, f] => one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS)),
+        ["tracking" | "tracking_named", c, f] => one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS)),
         ["tracking_by_reference", r, c, f] => {
             one_of("reference", r, references)?;
             one_of("controller", c, controllers).and(field(f, &TRACKING_FIELDS))
         }
-        ["improvement", c, f] => one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS)),
+        ["improvement" | "improvement_named", c, f] => {
+            one_of("controller", c, controllers).and(field(f, &IMPROVEMENT_FIELDS))
+        }
         ["offline", "sim", m, f] if f.starts_with("residual_") => {
             if !residuals.iter().any(|r| r == m) {
                 return Err(format!(
@@ -187,7 +190,9 @@ pub fn validate_metric(
         }
         ["coverage", r, f] => one_of("reference", r, references).and(field(f, &COVERAGE_FIELDS)),
         ["practice", m, f] => one_of("model", m, models).and(field(f, &PRACTICE_FIELDS)),
-        ["timing_s", ..] | ["loop_timing", ..] | ["identified", ..] | ["seeds", ..] => Ok(()),
+        ["timing_s", ..] | ["loop_timing", ..] | ["identified", ..] | ["seeds", ..] | ["ilc", ..] | ["verdict", ..] => {
+            Ok(())
+        }
         _ => Err(format!(
             "`{metric}`: expected tracking.<controller>.<field>, tracking_by_reference.<reference>.<controller>.<field>, improvement.<model>.<field>, offline.{{sim,sarcos}}.<model>.nmse_mean, offline.reference.<reference>.<model>.nmse_mean coverage.<reference>.<field> or practice.<model>.<field>"
         )),

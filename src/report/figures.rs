@@ -16,6 +16,8 @@ pub const TRACKING_PNG: &str = "tracking.png";
 pub const IMPROVEMENT_PNG: &str = "improvement.png";
 /// The learning curve of `[practice]`.
 pub const PRACTICE_PNG: &str = "practice.png";
+/// The learning curve of `ilc`.
+pub const ILC_PNG: &str = "ilc.png";
 
 fn rmse(v: &Value) -> f64 {
     v["rmse_rad"].as_f64().unwrap_or(f64::NAN)
@@ -77,8 +79,12 @@ pub fn improvement_panels(report: &Value) -> Vec<Panel> {
                 let (lo, hi) = spread(&|r| rmse(&r["tracking"][c]));
                 (c.clone(), rmse(&report["tracking"][c]), lo, hi)
             })
+            // a controller not run on these references (ilc on drawn ones) has no bar
+            .filter(|b| b.1.is_finite() || report["tracking"][&b.0].get("diverged").is_some())
             .collect();
-        panels.push(Panel { title: "pooled over the references".into(), bars });
+        let title =
+            if report["drawn"].is_object() { "pooled over the drawn references" } else { "pooled over the references" };
+        panels.push(Panel { title: title.into(), bars });
     }
     panels
 }
@@ -88,6 +94,7 @@ pub fn caption(file: &str) -> &'static str {
     match file {
         TRACKING_PNG => "end-effector path of the featured controllers against the reference, and the end-effector error over time (first seed, first reference)",
         IMPROVEMENT_PNG => "tracking RMSE per controller per reference (mean over seeds; whiskers from the best to the worst seed)",
+        ILC_PNG => "iterative learning control on rigid_body_identified: tracking RMSE after each trial of the same motion, per named reference and pooled (mean ± std over seeds), against the static oracle and the oracle pooled",
         PRACTICE_PNG => "learning curve: RMSE on the practised references (and on those held out) after each practice run, mean ± std over seeds, against the best model-based baseline",
         _ => "",
     }
@@ -118,6 +125,9 @@ pub fn render(
     }
     if let Some(png) = practice_png(report)? {
         out.push((PRACTICE_PNG.to_string(), png));
+    }
+    if let Some(png) = ilc_png(report)? {
+        out.push((ILC_PNG.to_string(), png));
     }
     let panels = improvement_panels(report);
     if !panels.is_empty() {
@@ -180,6 +190,74 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
         &s,
         &format!("learning from practice on {}", refs.join(", ")),
         "practice runs",
+        "tracking RMSE [rad]",
+        true,
+    )
+    .map(Some)
+}
+
+/// Mean and sample std.
+fn mean_sd(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len().max(1) as f64;
+    let mu = xs.iter().sum::<f64>() / n;
+    let sd = if xs.len() > 1 { (xs.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    (mu, sd)
+}
+
+/// The ILC figure: RMSE after each trial per named reference and pooled,
+/// the static oracle and the oracle as flat lines (pooled over the same references).
+fn ilc_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
+    let c = &report["ilc"];
+    let Some(trials) = c["trials"].as_u64().map(|t| t as usize) else { return Ok(None) };
+    let runs: Vec<&Value> = report["seeds"]["runs"].as_array().map(|r| r.iter().collect()).unwrap_or_default();
+    let pal = crate::report::style::palette();
+    let base = pal.controller("ilc");
+    let curve = |pick: &dyn Fn(&Value) -> &Value| -> Vec<(f64, f64, f64)> {
+        (0..=trials)
+            .filter_map(|t| {
+                let xs: Vec<f64> = runs.iter().filter_map(|r| pick(&r["ilc"])[t].as_f64()).collect();
+                (!xs.is_empty()).then(|| {
+                    let (m, s) = mean_sd(&xs);
+                    (t as f64, m, s)
+                })
+            })
+            .collect()
+    };
+    let mut series: Vec<Curve> = Vec::new();
+    let refs: Vec<String> = report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
+    let joints = &pal.joints;
+    for (i, name) in refs.iter().enumerate() {
+        let pts = curve(&|v: &Value| &v["by_reference"][name.as_str()]["rmse_rad_by_trial"]);
+        if !pts.is_empty() {
+            series.push((name.clone(), joints[i % joints.len()], pts));
+        }
+    }
+    let drawn = report["drawn"].is_object();
+    let (key, section, label) = if drawn {
+        ("named_rmse_rad_by_trial", "tracking_named", "pooled (named)")
+    } else {
+        ("rmse_rad_by_trial", "tracking", "pooled")
+    };
+    let pooled = curve(&|v: &Value| &v[key]);
+    if pooled.is_empty() {
+        return Ok(None);
+    }
+    series.push((label.into(), base, pooled));
+    for b in ["static_oracle", "oracle"] {
+        if let Some(v) = report[section][b]["rmse_rad"].as_f64() {
+            series.push((
+                format!("{b} (pooled)"),
+                pal.controller(b),
+                (0..=trials).map(|t| (t as f64, v, 0.0)).collect(),
+            ));
+        }
+    }
+    let s: Vec<crate::report::plot::SpreadSeries> =
+        series.iter().map(|(l, c, p)| (l.as_str(), *c, p.as_slice())).collect();
+    crate::report::plot::spread_plot(
+        &s,
+        "ilc: iterative learning control on rigid_body_identified, trial after trial of the same motion",
+        "trial (0: rigid_body_identified alone)",
         "tracking RMSE [rad]",
         true,
     )

@@ -231,49 +231,49 @@ fn references(report: &Value) -> Vec<String> {
     report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
 }
 
-/// The report's tables in order: tracking pooled, per reference, offline nMSE, coverage.
+/// The report's tables in order: tracking pooled over the verdict's
+/// references (and over the named ones when those are not the verdict's),
+/// per reference, the ILC learning curve, offline nMSE, coverage.
 fn tables(report: &Value) -> Vec<Table> {
     let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
     let refs = references(report);
     let names = controllers(report);
-    let mut tracking = Table::new(
-        format!(
-            "closed-loop tracking, pooled over {} reference{} ({}), {seeds} seed{} ({}): mean ± std over seeds, worst seed",
-            refs.len(),
-            if refs.len() == 1 { "" } else { "s" },
-            refs.join(", "),
-            if seeds == 1 { "" } else { "s" },
-            report["seeds"]["list"]
-                .as_array()
-                .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
-                .unwrap_or_default()
-        ),
-        &["controller", "RMSE [rad]", "worst", "EE RMSE [mm]", "vs pd", "vs best model-based", "worst"],
-    );
-    for name in &names {
-        let v = &report["tracking"][name];
-        if v.get("diverged").is_some() {
-            tracking.rows.push(Row::Note(
-                name.clone(),
+    let seed_list = report["seeds"]["list"]
+        .as_array()
+        .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
+        .unwrap_or_default();
+    let seeds_text = format!("{seeds} seed{} ({seed_list})", if seeds == 1 { "" } else { "s" });
+    let named_text =
+        format!("{} named reference{} ({})", refs.len(), if refs.len() == 1 { "" } else { "s" }, refs.join(", "));
+    let drawn = report["drawn"]["count_per_seed"].as_u64();
+    let mut out = Vec::new();
+    match drawn {
+        Some(n) => {
+            out.push(tracking_table(
+                report,
+                &names,
+                "tracking",
+                "improvement",
                 format!(
-                    "diverged{}: {}",
-                    v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
-                    v["message"].as_str().unwrap_or("")
+                    "closed-loop tracking, pooled over {n} references drawn per seed ({}), {seeds_text}: mean ± std over seeds, worst seed",
+                    drawn_kinds(report)
                 ),
             ));
-            continue;
+            out.push(tracking_table(
+                report,
+                &names,
+                "tracking_named",
+                "improvement_named",
+                format!("the same, pooled over the {named_text}"),
+            ));
         }
-        let imp = &report["improvement"][name];
-        let ratio = |k: &str| imp.get(k).and_then(Value::as_f64).map(|x| format!("{x:.2}×")).unwrap_or_default();
-        tracking.push(vec![
-            name.clone(),
-            format!("{} ± {}", fmt(&v["rmse_rad"], 4), fmt(&v["rmse_rad_std"], 4)),
-            fmt(&v["rmse_rad_worst"], 4),
-            fmt(&v["ee_rmse_mm"], 2),
-            ratio("over_pd"),
-            ratio("over_best_model_based"),
-            ratio("over_best_model_based_worst"),
-        ]);
+        None => out.push(tracking_table(
+            report,
+            &names,
+            "tracking",
+            "improvement",
+            format!("closed-loop tracking, pooled over {named_text}, {seeds_text}: mean ± std over seeds, worst seed"),
+        )),
     }
     let mut head = vec!["controller"];
     head.extend(refs.iter().map(|r| r.as_str()));
@@ -314,11 +314,114 @@ fn tables(report: &Value) -> Vec<Table> {
             fmt(&c["speed_ratio"], 2),
         ]);
     }
-    vec![tracking, by_ref, offline, coverage]
+    out.push(by_ref);
+    out.extend(ilc_table(report, &refs));
+    out.extend([offline, coverage]);
+    out
+}
+
+/// "figure8 ×14, circle ×13, …" of the drawn references, over every seed.
+fn drawn_kinds(report: &Value) -> String {
+    report["drawn"]["kinds"]
+        .as_object()
+        .map(|o| o.iter().map(|(k, v)| format!("{k} ×{v}")).collect::<Vec<_>>().join(", "))
+        .unwrap_or_default()
+}
+
+/// The tracking table of `report[section]` with the ratios of `report[improvement]`.
+fn tracking_table(report: &Value, names: &[String], section: &str, improvement: &str, title: String) -> Table {
+    let mut tracking = Table::new(
+        title,
+        &[
+            "controller",
+            "RMSE [rad]",
+            "worst",
+            "EE RMSE [mm]",
+            "vs pd",
+            "vs best model-based",
+            "worst",
+            "static headroom",
+            "worst",
+        ],
+    );
+    for name in names {
+        let v = &report[section][name];
+        if v.is_null() {
+            continue; // not run on these references (ilc on drawn ones unless asked for)
+        }
+        if v.get("diverged").is_some() {
+            tracking.rows.push(Row::Note(
+                name.clone(),
+                format!(
+                    "diverged{}: {}",
+                    v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
+                    v["message"].as_str().unwrap_or("")
+                ),
+            ));
+            continue;
+        }
+        let imp = &report[improvement][name];
+        let ratio = |k: &str| imp.get(k).and_then(Value::as_f64).map(|x| format!("{x:.2}×")).unwrap_or_default();
+        let share = |k: &str| imp.get(k).and_then(Value::as_f64).map(percent).unwrap_or_default();
+        tracking.push(vec![
+            name.clone(),
+            format!("{} ± {}", fmt(&v["rmse_rad"], 4), fmt(&v["rmse_rad_std"], 4)),
+            fmt(&v["rmse_rad_worst"], 4),
+            fmt(&v["ee_rmse_mm"], 2),
+            ratio("over_pd"),
+            ratio("over_best_model_based"),
+            ratio("over_best_model_based_worst"),
+            share("static_headroom_share"),
+            share("static_headroom_share_worst"),
+        ]);
+    }
+    tracking
+}
+
+/// The learning curve of `ilc`: RMSE after trials 0 (rigid_body_identified
+/// alone), 1, 2, 5 and the last, per reference and pooled (None without ilc).
+fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
+    let c = &report["ilc"];
+    let trials = c["trials"].as_u64()? as usize;
+    let mut shown: Vec<usize> = [0, 1, 2, 5, trials].into_iter().filter(|&t| t <= trials).collect();
+    shown.dedup();
+    let heads: Vec<String> = shown.iter().map(|t| format!("trial {t}")).collect();
+    let mut head = vec!["reference"];
+    head.extend(heads.iter().map(|h| h.as_str()));
+    let mut t = Table::new(
+        format!(
+            "ilc: RMSE [rad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds; gain {}, lead {} ms, Q-filter {} Hz",
+            fmt(&c["gain"], 2),
+            fmt(&json_ms(&c["lead_s"]), 0),
+            fmt(&c["cutoff_hz"], 1)
+        ),
+        &head,
+    );
+    let row = |name: &str, curve: &Value| {
+        let mut r = vec![name.to_string()];
+        r.extend(shown.iter().map(|&k| fmt(&curve[k], 4)));
+        r
+    };
+    for name in refs {
+        let e = &c["by_reference"][name];
+        if let Some(k) = e["diverged_trial"].as_u64() {
+            t.rows.push(Row::Note(name.clone(), format!("diverged in trial {k}")));
+        } else {
+            t.push(row(name, &e["rmse_rad_by_trial"]));
+        }
+    }
+    t.push(row("pooled", &c["rmse_rad_by_trial"]));
+    Some(t)
+}
+
+/// A share as a percentage with its sign ("+24 %", "−5 %").
+fn percent(x: f64) -> String {
+    format!("{:+.0} %", 100.0 * x).replace('-', "−")
 }
 
 /// The run's answer in two lines: the verdict of the gates, and the best
-/// learned controller against the best model-based one and the oracle.
+/// learned controller against the best model-based one, with its share of
+/// the static headroom and the bounds (static oracle, ILC, oracle).
 pub fn verdict_lines(report: &Value) -> Vec<String> {
     let th = report["thresholds"].as_array().map(|a| a.as_slice()).unwrap_or(&[]);
     let failed: Vec<&str> = th.iter().filter(|t| t["pass"] != true).filter_map(|t| t["name"].as_str()).collect();
@@ -330,24 +433,41 @@ pub fn verdict_lines(report: &Value) -> Vec<String> {
     } else {
         format!("FAIL: {} of {} gates fail ({})", failed.len(), th.len(), failed.join("; "))
     }];
-    let v = &report["verdict"];
+    let over = if report["verdict"]["over"] == "drawn" { "over the drawn references: " } else { "" };
+    out.extend(verdict_line(&report["verdict"]).map(|l| format!("{over}{l}")));
+    out.extend(verdict_line(&report["verdict_named"]).map(|l| format!("over the named references: {l}")));
+    out
+}
+
+/// The best learned controller against the best model-based one, its share
+/// of the static headroom and the bounds, from a `verdict` block.
+fn verdict_line(v: &Value) -> Option<String> {
     let (bl, mb) = (&v["best_learned"], &v["best_model_based"]);
-    if let (Some(l), Some(m)) = (bl["name"].as_str(), mb["name"].as_str()) {
-        let oracle = v["oracle_rmse_rad"].as_f64();
-        out.push(format!(
-            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{}",
+    let (Some(l), Some(m)) = (bl["name"].as_str(), mb["name"].as_str()) else { return None };
+    {
+        let share = match (bl["static_headroom_share"].as_f64(), bl["static_headroom_share_worst"].as_f64()) {
+            (Some(s), Some(w)) => format!(
+                "; it captured {} of the static headroom over its base ({} on the worst seed)",
+                percent(s),
+                percent(w)
+            ),
+            _ => String::new(),
+        };
+        let bounds: Vec<String> =
+            [("static_oracle", "static_oracle_rmse_rad"), ("ilc", "ilc_rmse_rad"), ("oracle", "oracle_rmse_rad")]
+                .iter()
+                .filter_map(|(n, k)| v[*k].as_f64().map(|x| format!("{n} {x:.4}")))
+                .collect();
+        Some(format!(
+            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{share}{}",
             fmt(&bl["rmse_rad"], 4),
             fmt(&bl["rmse_rad_worst"], 4),
             fmt(&mb["rmse_rad"], 4),
             fmt(&bl["over_best_model_based"], 2),
             fmt(&bl["over_best_model_based_worst"], 2),
-            match (oracle, bl["rmse_rad"].as_f64()) {
-                (Some(o), Some(r)) if o > 0.0 => format!("; the oracle {o:.4} rad (the best learned is {:.2}× its RMSE)", r / o),
-                _ => String::new(),
-            }
-        ));
+            if bounds.is_empty() { String::new() } else { format!("; bounds: {} rad", bounds.join(", ")) }
+        ))
     }
-    out
 }
 
 /// The stdout table.
@@ -368,7 +488,7 @@ pub fn table(report: &Value) -> String {
         let _ = writeln!(s, "{line}");
     }
     s.push_str(&practice_table(report));
-    if let Some(line) = verdict_lines(report).get(1) {
+    for line in verdict_lines(report).iter().skip(1) {
         let _ = writeln!(s, "verdict: {line}");
     }
     match report["thresholds"].as_array() {
@@ -450,7 +570,9 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
         s.push_str(&format!("**Control run (`--null-models`)**: {note}.\n\n"));
     }
     for line in &verdict[1..] {
-        s.push_str(&format!("{}\n\n", line.replacen("best learned ", "Best learned ", 1)));
+        let mut c = line.chars();
+        let cap: String = c.next().map(|f| f.to_uppercase().chain(c).collect()).unwrap_or_default();
+        s.push_str(&format!("{cap}\n\n"));
     }
     s.push_str(&format!(
         "seed {} ({} seed(s)), harness {}, MuJoCo {}\n\n",

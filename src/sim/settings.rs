@@ -81,8 +81,9 @@ pub(crate) fn yes() -> bool {
     true
 }
 
-/// A per-joint value: one number for all joints, or an array of exactly 7.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// A per-joint value: one number for all joints, or an array of exactly 7
+/// (written as the array).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct PerJoint(pub [f64; NJ]);
 
 impl PerJoint {

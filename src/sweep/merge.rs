@@ -348,6 +348,11 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
         md.push_str(&c.markdown);
         plots.extend(c.plots.iter().cloned());
     }
+    let budget = super::effects::budget(&sw, &cells.reports)?;
+    if let Some(b) = &budget {
+        md.push_str(&b.markdown);
+        plots.push(b.plot.clone());
+    }
     for (f, _) in &plots {
         md.push_str(&format!("\n![{f}]({f})\n"));
     }
@@ -361,6 +366,7 @@ pub fn merge(dir: &Path, metrics: &[String], plot: &[String]) -> Result<Merged> 
         "failed": cells.failed.iter().map(|(id, e)| json!({"id": id, "error": e})).collect::<Vec<_>>(),
         "missing": cells.missing,
         "crossover": cross.map(|c| c.json),
+        "effects": budget.map(|b| b.json),
     });
     Ok(Merged { json, csv, markdown: md, plots })
 }

@@ -32,6 +32,7 @@
 
 pub mod compare;
 pub mod crossover;
+pub mod effects;
 pub mod exec;
 pub mod merge;
 
@@ -95,8 +96,25 @@ fn err_at(file: &Path, what: impl std::fmt::Display) -> anyhow::Error {
 }
 
 /// Cell-id text of a value: its TOML form without quotes, `/` and spaces replaced.
+/// A list's items are joined by `+` (`["lag", "ripple"]` → `lag+ripple`; `[]` → `none`).
 fn id_text(v: &str) -> String {
-    v.trim_matches('"').chars().map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '_' }).collect()
+    let v = v.trim();
+    let text = match v.strip_prefix('[').and_then(|x| x.strip_suffix(']')) {
+        Some(inner) => {
+            let items: Vec<&str> = inner
+                .split(',')
+                .map(|x| x.trim().trim_matches('"').trim_matches('\''))
+                .filter(|x| !x.is_empty())
+                .collect();
+            if items.is_empty() {
+                "none".to_string()
+            } else {
+                items.join("+")
+            }
+        }
+        None => v.trim_matches('"').to_string(),
+    };
+    text.chars().map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '_' }).collect()
 }
 
 /// The `(key, item)` pairs of a top-level table of a sweep file (none when it is absent).

@@ -1,0 +1,252 @@
+//! `[evaluation.drawn]`: references nobody picked. Per seed, `count`
+//! references drawn from a stated distribution over the workspace, from a
+//! random stream of their own (never from the training data's generator, nor
+//! from its episodes):
+//!
+//! ```text
+//! kind        kinds[i mod len]                      (figure8, circle, point_to_point in turn)
+//! posture     U(centre_j − spread_j, centre_j + spread_j) per joint, 0.05 rad inside the limits
+//! plane       roll, pitch ~ U(−π/2, π/2), yaw ~ U(−π, π)
+//! figure8     width ~ U(size), height = width · U(0.4, 1); circle: diameter ~ U(size)
+//! period      ~ U(period_s), `cycles` cycles, a 1 s ramp
+//! point moves `moves` minimum-jerk moves of U(move_s) each between postures
+//!             drawn like the posture, `rest_s` rests
+//! ```
+//!
+//! A draw is kept when it is reachable: inverse kinematics converges along
+//! the whole path, every joint stays inside its position limits, below
+//! `velocity_fraction` of its velocity limit and below `max_acceleration`;
+//! else it is drawn again (at most `attempts` times per reference).
+
+use rand::Rng as _;
+use serde::Deserialize;
+
+use crate::control::reference::{build, ReferenceSection};
+use crate::data::motion::Sampled;
+use crate::sim::arm::NJ;
+use crate::sim::plant::Plant;
+use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
+
+/// `[evaluation.drawn]`
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct DrawnSection {
+    /// References drawn per seed (0: off; the verdict is then over the named ones).
+    pub count: usize,
+    /// The kinds, taken in turn.
+    pub kinds: Vec<String>,
+    /// Centre of the posture draw, rad.
+    pub centre: PerJoint,
+    /// Half-width of the posture draw per joint, rad.
+    pub spread: PerJoint,
+    /// figure8 width / circle diameter range [min, max], m.
+    pub size_m: [f64; 2],
+    /// Period range [min, max], s.
+    pub period_s: [f64; 2],
+    /// Cycles of a figure-eight or circle.
+    pub cycles: f64,
+    /// point_to_point: moves per reference.
+    pub moves: usize,
+    /// point_to_point: duration range of one move [min, max], s.
+    pub move_s: [f64; 2],
+    /// point_to_point: rest before each move and at the end, s.
+    pub rest_s: f64,
+    /// Largest joint speed, fraction of the URDF velocity limit.
+    pub velocity_fraction: f64,
+    /// Largest joint acceleration, rad/s².
+    pub max_acceleration: PerJoint,
+    /// Draws per reference before giving up.
+    pub attempts: usize,
+}
+
+impl Default for DrawnSection {
+    fn default() -> Self {
+        DrawnSection {
+            count: 0,
+            kinds: vec!["figure8".into(), "circle".into(), "point_to_point".into()],
+            centre: PerJoint([0.3, -0.5, 0.0, 1.3, 0.0, 0.0, 0.1]),
+            spread: PerJoint([0.6, 0.3, 0.5, 0.5, 0.6, 0.4, 0.4]),
+            size_m: [0.08, 0.30],
+            period_s: [1.0, 5.0],
+            cycles: 2.0,
+            moves: 4,
+            move_s: [0.5, 1.5],
+            rest_s: 0.4,
+            velocity_fraction: 0.8,
+            max_acceleration: PerJoint::all(60.0),
+            attempts: 50,
+        }
+    }
+}
+
+fn pair(key: &str, v: [f64; 2], lo: f64, hi: f64) -> Checked {
+    range(key, v[0], lo, hi)?;
+    range(key, v[1], lo, hi)?;
+    if v[0] > v[1] {
+        return Err(invalid(key, format!("expected [min, max] with min ≤ max, got [{}, {}]", v[0], v[1])));
+    }
+    Ok(())
+}
+
+impl DrawnSection {
+    /// Range checks, keys under `evaluation.drawn.`.
+    pub fn check(&self) -> Checked {
+        if self.count > 200 {
+            return Err(invalid("evaluation.drawn.count", format!("expected 0 to 200, got {}", self.count)));
+        }
+        if self.kinds.is_empty() {
+            return Err(invalid("evaluation.drawn.kinds", "expected at least one kind"));
+        }
+        for k in &self.kinds {
+            if !["figure8", "circle", "point_to_point"].contains(&k.as_str()) {
+                return Err(invalid(
+                    "evaluation.drawn.kinds",
+                    format!("expected figure8, circle or point_to_point, got '{k}'"),
+                ));
+            }
+        }
+        joints("evaluation.drawn.centre", &self.centre, -10.0, 10.0)?;
+        joints("evaluation.drawn.spread", &self.spread, 0.0, 10.0)?;
+        pair("evaluation.drawn.size_m", self.size_m, 0.01, 2.0)?;
+        pair("evaluation.drawn.period_s", self.period_s, 0.2, 100.0)?;
+        range("evaluation.drawn.cycles", self.cycles, 0.5, 100.0)?;
+        if self.moves == 0 || self.moves > 100 {
+            return Err(invalid("evaluation.drawn.moves", format!("expected 1 to 100, got {}", self.moves)));
+        }
+        pair("evaluation.drawn.move_s", self.move_s, 0.1, 100.0)?;
+        range("evaluation.drawn.rest_s", self.rest_s, 0.0, 100.0)?;
+        range("evaluation.drawn.velocity_fraction", self.velocity_fraction, 0.05, 1.0)?;
+        joints("evaluation.drawn.max_acceleration", &self.max_acceleration, 0.1, 1e4)?;
+        if self.attempts == 0 || self.attempts > 10_000 {
+            return Err(invalid("evaluation.drawn.attempts", format!("expected 1 to 10000, got {}", self.attempts)));
+        }
+        Ok(())
+    }
+}
+
+/// One drawn reference: its name (`drawn_00`, …), what was drawn, the samples.
+pub struct Drawn {
+    pub name: String,
+    pub section: ReferenceSection,
+    pub sampled: Sampled,
+    /// Draws rejected before this one.
+    pub rejected: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "evaluation.drawn: no reachable {kind} reference for drawn reference {index} of seed {seed} in {attempts} draws (last: {last}); widen the limits or narrow the distribution"
+)]
+pub struct DrawError {
+    pub kind: String,
+    pub index: usize,
+    pub seed: u64,
+    pub attempts: usize,
+    pub last: String,
+}
+
+/// The `count` references of `seed`, drawn from their own random stream.
+pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant) -> Result<Vec<Drawn>, DrawError> {
+    let mut rng = crate::data::rng_for(seed, crate::data::stream::DRAWN_REFERENCES);
+    let arm = plant.arm().clone();
+    let mut out = Vec::with_capacity(s.count);
+    for i in 0..s.count {
+        let kind = s.kinds[i % s.kinds.len()].clone();
+        let mut last = String::new();
+        let mut found = None;
+        for rejected in 0..s.attempts {
+            let mut posture = || -> [f64; NJ] {
+                std::array::from_fn(|j| {
+                    let (lo, hi) = (arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05);
+                    let (c, w) = (s.centre.0[j], s.spread.0[j]);
+                    let v = if w > 0.0 { rng.random_range(c - w..=c + w) } else { c };
+                    v.clamp(lo.min(hi), hi.max(lo))
+                })
+            };
+            let p0 = posture();
+            let mut rf = ReferenceSection {
+                name: Some(format!("drawn_{i:02}")),
+                kind: kind.clone(),
+                posture: PerJoint(p0),
+                ..ReferenceSection::default()
+            };
+            let u = |rng: &mut rand_chacha::ChaCha8Rng, r: [f64; 2]| {
+                if r[1] > r[0] {
+                    rng.random_range(r[0]..=r[1])
+                } else {
+                    r[0]
+                }
+            };
+            if kind == "point_to_point" {
+                rf.moves = s.moves;
+                rf.move_s = u(&mut rng, s.move_s);
+                rf.rest_s = s.rest_s;
+                rf.spread = s.spread;
+                rf.posture = PerJoint(s.centre.0);
+                rf.seed = rng.random();
+            } else {
+                let h = std::f64::consts::FRAC_PI_2;
+                rf.plane_rpy =
+                    [rng.random_range(-h..=h), rng.random_range(-h..=h), rng.random_range(-2.0 * h..=2.0 * h)];
+                rf.width = u(&mut rng, s.size_m);
+                rf.height = if kind == "circle" { rf.width } else { rf.width * rng.random_range(0.4..=1.0) };
+                rf.period_s = u(&mut rng, s.period_s);
+                rf.cycles = s.cycles;
+                rf.ramp_s = 1.0;
+            }
+            match build(&rf, control_rate_hz, plant) {
+                Err(e) => last = e.to_string(),
+                Ok(r) => match too_fast(&r, s, &arm) {
+                    Some(why) => last = why,
+                    None => {
+                        found = Some(Drawn { name: format!("drawn_{i:02}"), section: rf, sampled: r, rejected });
+                        break;
+                    }
+                },
+            }
+        }
+        match found {
+            Some(d) => out.push(d),
+            None => return Err(DrawError { kind, index: i, seed, attempts: s.attempts, last }),
+        }
+    }
+    Ok(out)
+}
+
+/// Why a reference is faster than the draw allows (None: it is not).
+fn too_fast(r: &Sampled, s: &DrawnSection, arm: &crate::sim::arm::SerialArm) -> Option<String> {
+    for j in 0..NJ {
+        let vmax = s.velocity_fraction * arm.joints[j].velocity;
+        let v = r.qd.iter().map(|x| x[j].abs()).fold(0.0, f64::max);
+        if v > vmax {
+            return Some(format!("joint {} speed {v:.2} rad/s over {vmax:.2}", j + 1));
+        }
+        let a = r.qdd.iter().map(|x| x[j].abs()).fold(0.0, f64::max);
+        if a > s.max_acceleration.0[j] {
+            return Some(format!("joint {} acceleration {a:.1} rad/s² over {:.1}", j + 1, s.max_acceleration.0[j]));
+        }
+    }
+    None
+}
+
+/// The report's description of a drawn reference.
+pub fn describe(d: &Drawn) -> serde_json::Value {
+    let rf = &d.section;
+    let mut v = serde_json::json!({
+        "kind": rf.kind,
+        "duration_s": d.sampled.duration(),
+        "rejected_draws": d.rejected,
+    });
+    if rf.kind == "point_to_point" {
+        v["moves"] = serde_json::json!(rf.moves);
+        v["move_s"] = serde_json::json!(rf.move_s);
+        v["posture_seed"] = serde_json::json!(rf.seed);
+    } else {
+        v["posture"] = serde_json::json!(rf.posture.0);
+        v["plane_rpy"] = serde_json::json!(rf.plane_rpy);
+        v["width"] = serde_json::json!(rf.width);
+        v["height"] = serde_json::json!(rf.height);
+        v["period_s"] = serde_json::json!(rf.period_s);
+    }
+    v
+}
