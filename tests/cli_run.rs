@@ -58,6 +58,8 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         out.contains("PASS") && out.contains("closed-loop tracking") && out.contains("offline torque nMSE"),
         "{out}"
     );
+    assert!(out.contains("ilc: RMSE [rad] after each trial") && out.contains("static headroom"), "{out}");
+    assert!(d.path().join("r/ilc.png").exists(), "the learning curve of ilc is drawn");
     let r = report(&d.path().join("r"));
     assert_eq!(r["scenario"], "ci");
     assert_eq!(r["seed"], 11);

@@ -400,13 +400,13 @@ fn the_recording_opens_in_the_default_layout() {
         bp.keys().filter(|k| !k.starts_with("view/")).collect::<Vec<_>>()
     );
     // the figures are in the run directory and the report
-    for f in ["tracking.png", "improvement.png"] {
+    for f in ["tracking.png", "improvement.png", "ilc.png"] {
         let b = std::fs::read(d.path().join("r").join(f)).unwrap();
         assert_eq!(&b[1..4], b"PNG", "{f}");
         assert!(std::fs::read_to_string(d.path().join("r/report.md")).unwrap().contains(&format!("]({f})")));
     }
     let html = std::fs::read_to_string(d.path().join("r/report.html")).unwrap();
-    assert_eq!(html.matches("<img src=\"data:image/png;base64,").count(), 2);
+    assert_eq!(html.matches("<img src=\"data:image/png;base64,").count(), 3);
     assert!(!html.contains("http://") && !html.contains("https://"), "self-contained");
     assert!(html.contains("<table>") || html.contains("<pre>"));
 }

@@ -489,3 +489,21 @@ fn merge_draws_the_crossover_of_a_two_axis_sweep() {
     assert!(md.contains("## Crossover") && md.contains("| nominal.error.scale \\ data.rows | 2000 | 3000 |"), "{md}");
     assert!(md.contains("![crossover.png](crossover.png)"), "{md}");
 }
+
+#[test]
+fn the_shipped_effects_sweep_switches_one_effect_off_per_cell() {
+    let sw = harness::sweep::Sweep::from_path(&root().join("scenarios/sweeps/effects.toml")).unwrap();
+    let ids: Vec<&str> = sw.cells.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(ids.len(), 11, "{ids:?}");
+    assert!(ids[0].ends_with("none") && ids[1].ends_with("lag") && ids[10].ends_with("all"), "{ids:?}");
+    let arm = arm();
+    for (i, c) in sw.cells.iter().enumerate() {
+        let text = sw.cell_text(c).unwrap();
+        let sc = harness::scenario::Scenario::from_str_at(&text, &sw.scenario).unwrap();
+        let nl = sc.plant_config(&arm).nonlinearity;
+        // the lag is on in figure8.toml, off in the cells that switch it off
+        assert_eq!(nl.lag.is_none(), i == 1 || i == 10, "{}", c.id);
+        assert_eq!(nl.stiction().is_none(), i == 2 || i == 10, "{}", c.id);
+        assert_eq!(sc.file.evaluation.seeds, 3);
+    }
+}

@@ -208,7 +208,7 @@ fn mean_sd(xs: &[f64]) -> (f64, f64) {
 /// the static oracle and the oracle as flat lines (pooled over the same references).
 fn ilc_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
     let c = &report["ilc"];
-    let Some(trials) = c["trials"].as_u64().map(|t| t as usize) else { return Ok(None) };
+    let Some(trials) = c["trials"].as_f64().map(|t| t as usize) else { return Ok(None) };
     let runs: Vec<&Value> = report["seeds"]["runs"].as_array().map(|r| r.iter().collect()).unwrap_or_default();
     let pal = crate::report::style::palette();
     let base = pal.controller("ilc");
@@ -225,11 +225,12 @@ fn ilc_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
     };
     let mut series: Vec<Curve> = Vec::new();
     let refs: Vec<String> = report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default();
-    let joints = &pal.joints;
+    // the references in the fallback colours (the joints' would repeat the oracle's green)
+    let colours = &pal.fallback;
     for (i, name) in refs.iter().enumerate() {
         let pts = curve(&|v: &Value| &v["by_reference"][name.as_str()]["rmse_rad_by_trial"]);
         if !pts.is_empty() {
-            series.push((name.clone(), joints[i % joints.len()], pts));
+            series.push((name.clone(), colours[i % colours.len()], pts));
         }
     }
     let drawn = report["drawn"].is_object();
@@ -256,10 +257,10 @@ fn ilc_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
         series.iter().map(|(l, c, p)| (l.as_str(), *c, p.as_slice())).collect();
     crate::report::plot::spread_plot(
         &s,
-        "ilc: iterative learning control on rigid_body_identified, trial after trial of the same motion",
+        "ilc: RMSE trial after trial of the same motion",
         "trial (0: rigid_body_identified alone)",
         "tracking RMSE [rad]",
-        true,
+        false,
     )
     .map(Some)
 }

@@ -382,7 +382,7 @@ fn tracking_table(report: &Value, names: &[String], section: &str, improvement: 
 /// alone), 1, 2, 5 and the last, per reference and pooled (None without ilc).
 fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
     let c = &report["ilc"];
-    let trials = c["trials"].as_u64()? as usize;
+    let trials = c["trials"].as_f64()? as usize;
     let mut shown: Vec<usize> = [0, 1, 2, 5, trials].into_iter().filter(|&t| t <= trials).collect();
     shown.dedup();
     let heads: Vec<String> = shown.iter().map(|t| format!("trial {t}")).collect();

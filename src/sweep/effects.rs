@@ -113,10 +113,68 @@ pub fn budget(sw: &Sweep, reports: &[Option<Value>]) -> anyhow::Result<Option<Bu
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::sweep::{Axis, Cell, SlurmSection};
+
     #[test]
     fn axis_values_become_effect_names() {
-        assert_eq!(super::label("[]"), "");
-        assert_eq!(super::label("[\"lag\"]"), "lag");
-        assert_eq!(super::label("[\"lag\", \"ripple\"]"), "lag, ripple");
+        assert_eq!(label("[]"), "");
+        assert_eq!(label("[\"lag\"]"), "lag");
+        assert_eq!(label("[\"lag\", \"ripple\"]"), "lag, ripple");
+    }
+
+    fn report(id: f64, learned: f64, so: f64) -> Value {
+        json!({
+            "tracking": {
+                "rigid_body_identified": {"rmse_rad": id},
+                "tucker_residual": {"rmse_rad": learned},
+                "static_oracle": {"rmse_rad": so},
+                "oracle": {"rmse_rad": 0.001},
+            },
+            "verdict": {"best_learned": {"name": "tucker_residual"}, "best_residual": {"name": "tucker_residual"}},
+        })
+    }
+
+    #[test]
+    fn the_budget_is_all_on_minus_each_effect_off() {
+        let values = ["[]", "[\"lag\"]", "[\"ripple\"]", "[\"all\"]"];
+        let sw = Sweep {
+            name: "effects".into(),
+            file: "e.toml".into(),
+            scenario: "s.toml".into(),
+            axes: vec![Axis { key: AXIS.into(), label: "off".into() }],
+            cells: values
+                .iter()
+                .enumerate()
+                .map(|(index, v)| Cell { id: format!("c{index}"), index, values: vec![(AXIS.into(), v.to_string())] })
+                .collect(),
+            slurm: SlurmSection::default(),
+            set: Vec::new(),
+        };
+        let reports = vec![
+            Some(report(0.020, 0.016, 0.006)),
+            Some(report(0.018, 0.015, 0.004)),
+            None, // a cell that did not complete is left out
+            Some(report(0.010, 0.011, 0.001)),
+        ];
+        let b = budget(&sw, &reports).unwrap().expect("an effects axis with its all-on cell");
+        assert!(b.plot.1.starts_with(b"\x89PNG"));
+        let c = &b.json["controllers"];
+        assert_eq!(c, &json!(["rigid_body_identified", "tucker_residual", "static_oracle", "oracle"]));
+        let rows = b.json["cost_rad"].as_array().unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0]["off"], "lag");
+        let lag: Vec<f64> = rows[0]["cost"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        for (got, want) in lag.iter().zip([0.002, 0.001, 0.002, 0.0]) {
+            assert!((got - want).abs() < 1e-12, "{lag:?}");
+        }
+        assert_eq!(rows[1]["off"], "all");
+        // `all` is no single effect: the sum is over lag alone here
+        assert!((b.json["sum_of_single_effects_rad"][0].as_f64().unwrap() - 0.002).abs() < 1e-12);
+        assert!(b.markdown.contains("| lag | +2.00 | +1.00 | +2.00 | +0.00 |"), "{}", b.markdown);
+        // without the all-on cell there is nothing to subtract from
+        let mut no_base = reports.clone();
+        no_base[0] = None;
+        assert!(budget(&sw, &no_base).unwrap().is_none());
     }
 }
