@@ -104,6 +104,46 @@ fn feedforward_accuracy(
     a
 }
 
+/// The references of a seed: the named ones, then those `[evaluation.drawn]`
+/// draws for it (none when off), with the drawn ones' descriptions.
+pub fn seed_references(
+    cx: &SeedContext,
+    plant: &mut Plant,
+    references: &[(String, Sampled)],
+    timing: &mut BTreeMap<String, f64>,
+) -> anyhow::Result<(Vec<(String, Sampled)>, Vec<crate::control::drawn::Drawn>)> {
+    let t = Instant::now();
+    let plan = cx.plan;
+    let drawn = crate::control::drawn::draw(&plan.evaluation.drawn, cx.seed, plan.controller.control_rate_hz, plant)?;
+    if !drawn.is_empty() {
+        timing.insert("draw_references".into(), t.elapsed().as_secs_f64());
+    }
+    let mut all: Vec<(String, Sampled)> = references.to_vec();
+    all.extend(drawn.iter().map(|d| (d.name.clone(), d.sampled.clone())));
+    Ok((all, drawn))
+}
+
+/// `drawn` of a seed's values: each drawn reference's description, tracking
+/// and coverage, moved out of `by_reference` and `coverage` (which keep the
+/// named ones); null without drawn references.
+pub fn drawn_value(
+    drawn: &[crate::control::drawn::Drawn],
+    by_reference: &mut Map<String, Value>,
+    coverage: &mut Map<String, Value>,
+) -> Value {
+    if drawn.is_empty() {
+        return Value::Null;
+    }
+    let mut refs = Map::new();
+    let (mut track, mut cov) = (Map::new(), Map::new());
+    for dr in drawn {
+        refs.insert(dr.name.clone(), crate::control::drawn::describe(dr));
+        track.extend(by_reference.remove(&dr.name).map(|v| (dr.name.clone(), v)));
+        cov.extend(coverage.remove(&dr.name).map(|v| (dr.name.clone(), v)));
+    }
+    json!({"references": refs, "tracking_by_reference": track, "coverage": cov})
+}
+
 /// Phase 6: every controller's closed loop on every reference.
 pub struct ClosedLoops {
     /// `tracking_by_reference.<reference>.<controller>`.

@@ -233,20 +233,8 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
     } else {
         plant
     };
-    // the references nobody picked: drawn for this seed, after the named ones
-    let t = Instant::now();
-    let drawn = crate::control::drawn::draw(
-        &cx.plan.evaluation.drawn,
-        cx.seed,
-        cx.plan.controller.control_rate_hz,
-        &mut loop_plant,
-    )?;
-    if !drawn.is_empty() {
-        timing.insert("draw_references".into(), t.elapsed().as_secs_f64());
-    }
+    let (all, drawn) = loops::seed_references(cx, &mut loop_plant, references, &mut timing)?;
     let named = references.len();
-    let mut all: Vec<(String, crate::data::motion::Sampled)> = references.to_vec();
-    all.extend(drawn.iter().map(|d| (d.name.clone(), d.sampled.clone())));
     let along = loops::along_references(cx, &mut loop_plant, &all, named, &d, &base, &fits)?;
     let closed = loops::closed_loops(cx, &mut loop_plant, &all, named, &d, &base, &fits, &mut timing)?;
     // the verdict's references: the drawn ones when there are any
@@ -254,18 +242,7 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
     let scores = loops::scores(&closed, &fits, &base, verdict_refs)?;
     let named_scores = if drawn.is_empty() { None } else { Some(loops::scores(&closed, &fits, &base, 0..named)?) };
     let (mut by_reference, mut coverage) = (closed.by_reference.clone(), along.coverage.clone());
-    let drawn_v = if drawn.is_empty() {
-        Value::Null
-    } else {
-        let mut refs = Map::new();
-        let (mut track, mut cov) = (Map::new(), Map::new());
-        for dr in &drawn {
-            refs.insert(dr.name.clone(), crate::control::drawn::describe(dr));
-            track.extend(by_reference.remove(&dr.name).map(|v| (dr.name.clone(), v)));
-            cov.extend(coverage.remove(&dr.name).map(|v| (dr.name.clone(), v)));
-        }
-        json!({"references": refs, "tracking_by_reference": track, "coverage": cov})
-    };
+    let drawn_v = loops::drawn_value(&drawn, &mut by_reference, &mut coverage);
     let mut practice_trails = Vec::new();
     let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
         if keep_traces {

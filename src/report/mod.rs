@@ -2,7 +2,7 @@
 //! blueprint, the PNG figures (`plot.rs` with plotters, `figures.rs`, a crossover
 //! sweep's heat map in `crossover.rs`, the error budget's bars in
 //! `budget.rs`), the
-//! colours (`style.rs`), the report as text, Markdown and HTML (`text.rs`),
+//! colours (`style.rs`), the report as text, Markdown and HTML (`text.rs`, its tables in `tables.rs`),
 //! and `harness run` end to end with its run directory (`run.rs`).
 //! Reads finished values of `eval` and below only.
 
@@ -14,4 +14,5 @@ pub mod plot;
 pub mod record;
 pub mod run;
 pub mod style;
+pub mod tables;
 pub mod text;

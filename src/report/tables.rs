@@ -1,0 +1,302 @@
+//! The report's tables, each rendered for the terminal and as Markdown from
+//! the same cells: tracking pooled over the verdict's references (and over
+//! the named ones beside), per reference, the ILC learning curve, offline
+//! nMSE, coverage; and the number formats they share. Reads only finished values.
+
+use serde_json::Value;
+
+pub(crate) fn num(v: &Value) -> String {
+    v.as_f64().map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into())
+}
+
+pub(crate) fn fmt(v: &Value, digits: usize) -> String {
+    v.as_f64().map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "-".into())
+}
+
+/// The controllers in report order (by role).
+pub(crate) fn controllers(report: &Value) -> Vec<String> {
+    report["controllers"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
+        .unwrap_or_default()
+}
+
+/// Seconds as milliseconds (null stays null).
+pub(crate) fn json_ms(v: &Value) -> Value {
+    v.as_f64().map_or(Value::Null, |x| serde_json::json!(1e3 * x))
+}
+
+/// A table of the report, rendered for the terminal ([`Table::text`]) and
+/// as a Markdown table ([`Table::markdown`]) from the same cells.
+pub(crate) struct Table {
+    title: String,
+    head: Vec<String>,
+    rows: Vec<Row>,
+}
+
+enum Row {
+    Cells(Vec<String>),
+    /// The first cell, then one note across the rest (a diverged controller).
+    Note(String, String),
+}
+
+impl Table {
+    fn new(title: impl Into<String>, head: &[&str]) -> Table {
+        Table { title: title.into(), head: head.iter().map(|h| h.to_string()).collect(), rows: Vec::new() }
+    }
+
+    fn push(&mut self, cells: Vec<String>) {
+        self.rows.push(Row::Cells(cells));
+    }
+
+    /// Fixed-width columns two spaces apart: the first left-aligned (at least
+    /// 26 wide), the others right-aligned.
+    pub(crate) fn text(&self) -> String {
+        let mut w: Vec<usize> = self.head.iter().map(|h| h.chars().count()).collect();
+        w[0] = w[0].max(26);
+        for r in &self.rows {
+            match r {
+                Row::Cells(c) => {
+                    for (k, x) in c.iter().enumerate() {
+                        w[k] = w[k].max(x.chars().count());
+                    }
+                }
+                Row::Note(first, _) => w[0] = w[0].max(first.chars().count()),
+            }
+        }
+        let line = |c: &[String]| {
+            let mut l = format!("{:<w0$}", c[0], w0 = w[0]);
+            for (k, x) in c.iter().enumerate().skip(1) {
+                l.push_str(&format!("  {x:>wk$}", wk = w[k]));
+            }
+            l.trim_end().to_string() + "\n"
+        };
+        let mut s = format!("{}:\n", self.title);
+        s.push_str(&line(&self.head));
+        for r in &self.rows {
+            match r {
+                Row::Cells(c) => s.push_str(&line(c)),
+                Row::Note(first, note) => s.push_str(&format!("{first:<w0$}  {note}\n", w0 = w[0])),
+            }
+        }
+        s
+    }
+
+    /// A Markdown table under a bold title; numbers right-aligned.
+    pub(crate) fn markdown(&self) -> String {
+        let esc = |x: &str| x.replace('|', "\\|");
+        let mut s = format!(
+            "**{}**\n\n| {} |\n|",
+            esc(&self.title),
+            self.head.iter().map(|h| esc(h)).collect::<Vec<_>>().join(" | ")
+        );
+        for k in 0..self.head.len() {
+            s.push_str(if k == 0 { " --- |" } else { " ---: |" });
+        }
+        s.push('\n');
+        for r in &self.rows {
+            let cells: Vec<String> = match r {
+                Row::Cells(c) => c.iter().map(|x| esc(x)).collect(),
+                Row::Note(first, note) => {
+                    let mut c = vec![esc(first), esc(note)];
+                    c.resize(self.head.len(), String::new());
+                    c
+                }
+            };
+            s.push_str(&format!("| {} |\n", cells.join(" | ")));
+        }
+        s
+    }
+}
+
+fn references(report: &Value) -> Vec<String> {
+    report["references"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+}
+
+/// The report's tables in order: tracking pooled over the verdict's
+/// references (and over the named ones when those are not the verdict's),
+/// per reference, the ILC learning curve, offline nMSE, coverage.
+pub(crate) fn tables(report: &Value) -> Vec<Table> {
+    let seeds = report["seeds"]["count"].as_u64().unwrap_or(1);
+    let refs = references(report);
+    let names = controllers(report);
+    let seed_list = report["seeds"]["list"]
+        .as_array()
+        .map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", "))
+        .unwrap_or_default();
+    let seeds_text = format!("{seeds} seed{} ({seed_list})", if seeds == 1 { "" } else { "s" });
+    let named_text =
+        format!("{} named reference{} ({})", refs.len(), if refs.len() == 1 { "" } else { "s" }, refs.join(", "));
+    let drawn = report["drawn"]["count_per_seed"].as_u64();
+    let mut out = Vec::new();
+    match drawn {
+        Some(n) => {
+            out.push(tracking_table(
+                report,
+                &names,
+                "tracking",
+                "improvement",
+                format!(
+                    "closed-loop tracking, pooled over {n} references drawn per seed ({}), {seeds_text}: mean ± std over seeds, worst seed",
+                    drawn_kinds(report)
+                ),
+            ));
+            out.push(tracking_table(
+                report,
+                &names,
+                "tracking_named",
+                "improvement_named",
+                format!("the same, pooled over the {named_text}"),
+            ));
+        }
+        None => out.push(tracking_table(
+            report,
+            &names,
+            "tracking",
+            "improvement",
+            format!("closed-loop tracking, pooled over {named_text}, {seeds_text}: mean ± std over seeds, worst seed"),
+        )),
+    }
+    let mut head = vec!["controller"];
+    head.extend(refs.iter().map(|r| r.as_str()));
+    let mut by_ref = Table::new("RMSE [rad] per reference (mean over seeds)", &head);
+    for name in &names {
+        let mut row = vec![name.clone()];
+        for r in &refs {
+            let v = &report["tracking_by_reference"][r][name];
+            row.push(if v.get("diverged").is_some() { "diverged".to_string() } else { fmt(&v["rmse_rad"], 4) });
+        }
+        by_ref.push(row);
+    }
+    let sar = &report["offline"]["sarcos"];
+    let mut offline = Table::new(
+        "offline torque nMSE [%] (sim: whole held-out episodes; SARCOS: a random 90/10 split per seed)",
+        &["model", "simulated", "SARCOS"],
+    );
+    for name in names.iter().filter(|n| report["offline"]["sim"].get(n.as_str()).is_some()) {
+        let v = &report["offline"]["sim"][name];
+        let sv = match &sar[name] {
+            _ if sar.is_string() => "skipped".to_string(),
+            // an external model without a SARCOS file
+            Value::String(_) => "not given".to_string(),
+            v => fmt(&v["nmse_mean"], 3),
+        };
+        offline.push(vec![name.clone(), format!("{} ± {}", fmt(&v["nmse_mean"], 3), fmt(&v["nmse_mean_std"], 3)), sv]);
+    }
+    let mut coverage = Table::new(
+        "coverage: distance to the nearest training row (standardised inputs), median / 95th percentile; held-out training episodes for comparison; peak speed over the training data's",
+        &["reference", "reference", "held-out", "speed ratio"],
+    );
+    for r in &refs {
+        let c = &report["coverage"][r];
+        coverage.push(vec![
+            r.clone(),
+            format!("{} / {}", fmt(&c["nn_distance_median"], 2), fmt(&c["nn_distance_p95"], 2)),
+            format!("{} / {}", fmt(&c["held_out_median"], 2), fmt(&c["held_out_p95"], 2)),
+            fmt(&c["speed_ratio"], 2),
+        ]);
+    }
+    out.push(by_ref);
+    out.extend(ilc_table(report, &refs));
+    out.extend([offline, coverage]);
+    out
+}
+
+/// "figure8 ×14, circle ×13, …" of the drawn references, over every seed.
+fn drawn_kinds(report: &Value) -> String {
+    report["drawn"]["kinds"]
+        .as_object()
+        .map(|o| o.iter().map(|(k, v)| format!("{k} ×{v}")).collect::<Vec<_>>().join(", "))
+        .unwrap_or_default()
+}
+
+/// The tracking table of `report[section]` with the ratios of `report[improvement]`.
+fn tracking_table(report: &Value, names: &[String], section: &str, improvement: &str, title: String) -> Table {
+    let mut tracking = Table::new(
+        title,
+        &[
+            "controller",
+            "RMSE [rad]",
+            "worst",
+            "EE RMSE [mm]",
+            "vs pd",
+            "vs best model-based",
+            "worst",
+            "static headroom",
+            "worst",
+        ],
+    );
+    for name in names {
+        let v = &report[section][name];
+        if v.is_null() {
+            continue; // not run on these references (ilc on drawn ones unless asked for)
+        }
+        if v.get("diverged").is_some() {
+            tracking.rows.push(Row::Note(
+                name.clone(),
+                format!(
+                    "diverged{}: {}",
+                    v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
+                    v["message"].as_str().unwrap_or("")
+                ),
+            ));
+            continue;
+        }
+        let imp = &report[improvement][name];
+        let ratio = |k: &str| imp.get(k).and_then(Value::as_f64).map(|x| format!("{x:.2}×")).unwrap_or_default();
+        let share = |k: &str| imp.get(k).and_then(Value::as_f64).map(percent).unwrap_or_default();
+        tracking.push(vec![
+            name.clone(),
+            format!("{} ± {}", fmt(&v["rmse_rad"], 4), fmt(&v["rmse_rad_std"], 4)),
+            fmt(&v["rmse_rad_worst"], 4),
+            fmt(&v["ee_rmse_mm"], 2),
+            ratio("over_pd"),
+            ratio("over_best_model_based"),
+            ratio("over_best_model_based_worst"),
+            share("static_headroom_share"),
+            share("static_headroom_share_worst"),
+        ]);
+    }
+    tracking
+}
+
+/// The learning curve of `ilc`: RMSE after trials 0 (rigid_body_identified
+/// alone), 1, 2, 5 and the last, per reference and pooled (None without ilc).
+fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
+    let c = &report["ilc"];
+    let trials = c["trials"].as_f64()? as usize;
+    let mut shown: Vec<usize> = [0, 1, 2, 5, trials].into_iter().filter(|&t| t <= trials).collect();
+    shown.dedup();
+    let heads: Vec<String> = shown.iter().map(|t| format!("trial {t}")).collect();
+    let mut head = vec!["reference"];
+    head.extend(heads.iter().map(|h| h.as_str()));
+    let mut t = Table::new(
+        format!(
+            "ilc: RMSE [rad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds; gain {}, lead {} ms, Q-filter {} Hz",
+            fmt(&c["gain"], 2),
+            fmt(&json_ms(&c["lead_s"]), 0),
+            fmt(&c["cutoff_hz"], 1)
+        ),
+        &head,
+    );
+    let row = |name: &str, curve: &Value| {
+        let mut r = vec![name.to_string()];
+        r.extend(shown.iter().map(|&k| fmt(&curve[k], 4)));
+        r
+    };
+    for name in refs {
+        let e = &c["by_reference"][name];
+        if let Some(k) = e["diverged_trial"].as_u64() {
+            t.rows.push(Row::Note(name.clone(), format!("diverged in trial {k}")));
+        } else {
+            t.push(row(name, &e["rmse_rad_by_trial"]));
+        }
+    }
+    t.push(row("pooled", &c["rmse_rad_by_trial"]));
+    Some(t)
+}
+
+/// A share as a percentage with its sign ("+24 %", "−5 %").
+pub(crate) fn percent(x: f64) -> String {
+    format!("{:+.0} %", 100.0 * x).replace('-', "−")
+}
