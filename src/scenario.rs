@@ -121,50 +121,40 @@ pub const EFFECTS: [&str; 9] = [
 impl ScenarioFile {
     /// Switches off what `[effects] off` names (checked names).
     fn apply_effects_off(&mut self) {
-        let all = self.effects.off.iter().any(|e| e == "all");
-        let off = |name: &str| all || self.effects.off.iter().any(|e| e == name);
-        let (lag, stick, stribeck, dz, der, rip, desc, unm, noise) = (
-            off("lag"),
-            off("sticking"),
-            off("stribeck"),
-            off("deadzone"),
-            off("derating"),
-            off("ripple"),
-            off("description_error"),
-            off("unmodelled_bodies"),
-            off("sensor_noise"),
-        );
-        if lag {
+        let names = std::mem::take(&mut self.effects.off);
+        let off = |name: &str| names.iter().any(|e| e == "all" || e == name);
+        if off("lag") {
             self.actuator.lag.enabled = false;
         }
-        if stick {
+        if off("sticking") {
             self.friction.model = "smooth".into();
         }
-        if stribeck {
+        if off("stribeck") {
             self.friction.stribeck = self.friction.coulomb;
         }
-        if dz {
+        if off("deadzone") {
             self.actuator.deadzone.enabled = false;
         }
-        if der {
+        if off("derating") {
             self.actuator.derating.enabled = false;
         }
-        if rip {
+        if off("ripple") {
             self.actuator.ripple.enabled = false;
         }
         let e = &mut self.nominal.error;
-        if desc {
+        if off("description_error") {
             (e.mass, e.com, e.inertia, e.inertia_axes, e.armature) = (0.0, 0.0, 0.0, 0.0, 0.0);
         }
-        if unm {
+        if off("unmodelled_bodies") {
             e.unmodelled_mass = PerJoint::all(0.0);
         }
-        if noise {
+        if off("sensor_noise") {
             let n = &mut self.data.noise;
             (n.q, n.qd, n.qdd, n.tau) = (0.0, 0.0, 0.0, 0.0);
             self.evaluation.sensors.q = Some(0.0);
             self.evaluation.sensors.qd = Some(0.0);
         }
+        self.effects.off = names;
     }
 }
 

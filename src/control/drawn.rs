@@ -163,6 +163,8 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
                     v.clamp(lo.min(hi), hi.max(lo))
                 })
             };
+            // drawn for every kind (a point-to-point reference draws its own
+            // postures from its seed), so each kind takes the same draws from the stream
             let p0 = posture();
             let mut rf = ReferenceSection {
                 name: Some(format!("drawn_{i:02}")),

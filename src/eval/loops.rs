@@ -104,6 +104,9 @@ fn feedforward_accuracy(
     a
 }
 
+/// Every reference of a seed in suite order (named, then drawn) and the drawn ones.
+pub type SeedReferences = (Vec<(String, Sampled)>, Vec<crate::control::drawn::Drawn>);
+
 /// The references of a seed: the named ones, then those `[evaluation.drawn]`
 /// draws for it (none when off), with the drawn ones' descriptions.
 pub fn seed_references(
@@ -111,7 +114,7 @@ pub fn seed_references(
     plant: &mut Plant,
     references: &[(String, Sampled)],
     timing: &mut BTreeMap<String, f64>,
-) -> anyhow::Result<(Vec<(String, Sampled)>, Vec<crate::control::drawn::Drawn>)> {
+) -> anyhow::Result<SeedReferences> {
     let t = Instant::now();
     let plan = cx.plan;
     let drawn = crate::control::drawn::draw(&plan.evaluation.drawn, cx.seed, plan.controller.control_rate_hz, plant)?;

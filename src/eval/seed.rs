@@ -236,12 +236,17 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
     let (all, drawn) = loops::seed_references(cx, &mut loop_plant, references, &mut timing)?;
     let named = references.len();
     let along = loops::along_references(cx, &mut loop_plant, &all, named, &d, &base, &fits)?;
-    let closed = loops::closed_loops(cx, &mut loop_plant, &all, named, &d, &base, &fits, &mut timing)?;
+    let mut closed = loops::closed_loops(cx, &mut loop_plant, &all, named, &d, &base, &fits, &mut timing)?;
     // the verdict's references: the drawn ones when there are any
     let verdict_refs = if drawn.is_empty() { 0..named } else { named..all.len() };
     let scores = loops::scores(&closed, &fits, &base, verdict_refs)?;
-    let named_scores = if drawn.is_empty() { None } else { Some(loops::scores(&closed, &fits, &base, 0..named)?) };
-    let (mut by_reference, mut coverage) = (closed.by_reference.clone(), along.coverage.clone());
+    let (tracking_named, improvement_named) = if drawn.is_empty() {
+        (Value::Null, Value::Null)
+    } else {
+        let s = loops::scores(&closed, &fits, &base, 0..named)?;
+        (Value::Object(s.pooled), s.improvement)
+    };
+    let (mut by_reference, mut coverage) = (std::mem::take(&mut closed.by_reference), along.coverage);
     let drawn_v = loops::drawn_value(&drawn, &mut by_reference, &mut coverage);
     let mut practice_trails = Vec::new();
     let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
@@ -272,13 +277,13 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
         "tracking": scores.pooled,
         "tracking_by_reference": by_reference,
         "improvement": scores.improvement,
-        "tracking_named": named_scores.as_ref().map(|s| Value::Object(s.pooled.clone())),
-        "improvement_named": named_scores.map(|s| s.improvement),
+        "tracking_named": tracking_named,
+        "improvement_named": improvement_named,
         "drawn": drawn_v,
         "offline": {"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward},
         "coverage": coverage,
         "practice": practice.value,
-        "ilc": closed.ilc,
+        "ilc": std::mem::take(&mut closed.ilc),
         "identified": {
             "rigid_body_friction": serde_json::to_value(&base.friction)?,
             "rigid_body_identified": serde_json::to_value(&base.identified)?,

@@ -161,12 +161,7 @@ fn practice_png(report: &Value) -> Result<Option<Vec<u8>>, String> {
                     let m = c[key].as_f64().filter(|x| x.is_finite())?;
                     let xs: Vec<f64> =
                         runs.iter().filter_map(|r| r["practice"][name]["curve"][k][key].as_f64()).collect();
-                    let sd = if xs.len() > 1 {
-                        let mu = xs.iter().sum::<f64>() / xs.len() as f64;
-                        (xs.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
-                    } else {
-                        0.0
-                    };
+                    let sd = mean_sd(&xs).1;
                     Some((k as f64, m, sd))
                 })
                 .collect();

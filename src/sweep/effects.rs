@@ -23,12 +23,7 @@ pub struct Budget {
 
 /// The effect names of an axis value (`["lag", "ripple"]` → "lag, ripple"; `[]` → "").
 fn label(v: &str) -> String {
-    v.trim_matches(|c| c == '[' || c == ']')
-        .split(',')
-        .map(|x| x.trim().trim_matches('"').trim_matches('\''))
-        .filter(|x| !x.is_empty())
-        .collect::<Vec<_>>()
-        .join(", ")
+    super::list_items(v).unwrap_or_default().join(", ")
 }
 
 /// The budget, when the sweep has an `effects.off` axis and its all-on cell (`[]`) completed.
@@ -42,12 +37,8 @@ pub fn budget(sw: &Sweep, reports: &[Option<Value>]) -> anyhow::Result<Option<Bu
         return Ok(None);
     };
     let mut controllers: Vec<String> = vec!["rigid_body_identified".into()];
-    for k in ["verdict.best_learned", "verdict.best_residual"] {
-        let mut v = *base;
-        for p in k.split('.') {
-            v = &v[p];
-        }
-        if let Some(n) = v["name"].as_str() {
+    for role in ["best_learned", "best_residual"] {
+        if let Some(n) = base["verdict"][role]["name"].as_str() {
             if !controllers.iter().any(|c| c == n) {
                 controllers.push(n.to_string());
             }

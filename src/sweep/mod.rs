@@ -95,24 +95,20 @@ fn err_at(file: &Path, what: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("{what}: {}", file.display())
 }
 
+/// The items of a list-valued axis value as TOML text (`["lag", "ripple"]`
+/// → lag, ripple; `[]` → none), or None for a value that is no list.
+pub(crate) fn list_items(v: &str) -> Option<Vec<&str>> {
+    let inner = v.trim().strip_prefix('[')?.strip_suffix(']')?;
+    Some(inner.split(',').map(|x| x.trim().trim_matches('"').trim_matches('\'')).filter(|x| !x.is_empty()).collect())
+}
+
 /// Cell-id text of a value: its TOML form without quotes, `/` and spaces replaced.
 /// A list's items are joined by `+` (`["lag", "ripple"]` → `lag+ripple`; `[]` → `none`).
 fn id_text(v: &str) -> String {
-    let v = v.trim();
-    let text = match v.strip_prefix('[').and_then(|x| x.strip_suffix(']')) {
-        Some(inner) => {
-            let items: Vec<&str> = inner
-                .split(',')
-                .map(|x| x.trim().trim_matches('"').trim_matches('\''))
-                .filter(|x| !x.is_empty())
-                .collect();
-            if items.is_empty() {
-                "none".to_string()
-            } else {
-                items.join("+")
-            }
-        }
-        None => v.trim_matches('"').to_string(),
+    let text = match list_items(v) {
+        Some(items) if items.is_empty() => "none".to_string(),
+        Some(items) => items.join("+"),
+        None => v.trim().trim_matches('"').to_string(),
     };
     text.chars().map(|c| if c.is_ascii_alphanumeric() || "._-+".contains(c) { c } else { '_' }).collect()
 }
