@@ -252,6 +252,7 @@ impl Scenario {
             f.nominal.check(),
             f.friction.check(),
             f.actuator.check(),
+            f.actuator.check_timestep(ts),
             f.payload.check(),
             f.data.check(ts),
             f.controller.check(ts),

@@ -24,3 +24,4 @@ mod record;
 mod robot;
 mod scenario;
 mod sweep;
+mod torque;

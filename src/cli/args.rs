@@ -80,9 +80,14 @@ pub enum Command {
     Generate {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Output CSV (q 1-7, qd 1-7, qdd 1-7, commanded torque 1-7; no header).
+        /// Output CSV (q 1-7, qd 1-7, qdd 1-7, torque 1-7; no header); OUT.json beside
+        /// it says what the torque columns hold.
         #[arg(long)]
         out: PathBuf,
+        /// What the torque columns hold: command or joint_torque (default: the
+        /// scenario's data.target).
+        #[arg(long)]
+        target: Option<String>,
         /// Rows to generate (default: the scenario's data.rows).
         #[arg(long)]
         rows: Option<usize>,
@@ -193,6 +198,10 @@ pub enum Command {
         /// Export N seeds from the scenario's seed (default: the scenario's seeds).
         #[arg(long)]
         seeds: Option<usize>,
+        /// What the torque columns hold: command or joint_torque (default: the
+        /// scenario's data.target); manifest.json says which.
+        #[arg(long)]
+        target: Option<String>,
         #[arg(long, short)]
         quiet: bool,
     },
@@ -207,6 +216,51 @@ pub enum Command {
         out: PathBuf,
         #[arg(long)]
         force: bool,
+    },
+    /// The scenario's arm against the real SARCOS sample on the sample's protocol
+    /// (one movement recorded like it, the paper's models with the scenario's settings
+    /// on both, command and joint-torque targets, signal statistics): a table,
+    /// OUT/calibration.json and OUT/calibration.png. Exit 0 when every band holds,
+    /// 1 when one is missed, 2 on errors.
+    Calibrate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory for calibration.json and calibration.png.
+        #[arg(long, default_value = "runs/calibration")]
+        out: PathBuf,
+        /// SARCOS file or directory (else [sarcos] path or HARNESS_SARCOS).
+        #[arg(long)]
+        sarcos: Option<PathBuf>,
+        /// Comma-separated model kinds (the paper's Table 1 and the GP by default).
+        #[arg(long, value_delimiter = ',', default_value = "linear,rbf,svr,gp,tucker,tucker_affine")]
+        models: Vec<String>,
+        /// Repeats of each split.
+        #[arg(long, default_value_t = 3)]
+        splits: usize,
+        /// Split kinds, comma-separated: random (the paper's; the bands are checked on it) and contiguous.
+        #[arg(long, value_delimiter = ',', default_value = "random,contiguous")]
+        split: Vec<String>,
+        /// Seed of the recording (default: the scenario's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Seed of the splits (the same splits on every data set).
+        #[arg(long, default_value_t = 0)]
+        split_seed: u64,
+        /// Length of each recorded episode, s (default: the scenario's data.episode_s;
+        /// the recording's length for one continuous movement).
+        #[arg(long)]
+        episode_s: Option<f64>,
+        /// Band of the std ratios (simulated ÷ real), a share: 0.25 = ±25 %.
+        #[arg(long, default_value_t = 0.25)]
+        std_band: f64,
+        /// Band of the joint-torque nMSE ratios, a factor either way.
+        #[arg(long, default_value_t = 1.5)]
+        nmse_factor: f64,
+        /// Replace existing outputs in the directory.
+        #[arg(long)]
+        force: bool,
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// The paper's Table 1 (and, with --ranks, Figure 2) on SARCOS data.
     Sarcos {

@@ -3,9 +3,10 @@
 //!
 //! `OUT/seed-<N>/` holds `train.csv`, `val.csv`, `test.csv` (28 columns in
 //! the SARCOS layout, no header: q 1-7 rad, qd 1-7 rad/s, qdd 1-7 rad/s²,
-//! commanded torque 1-7 N m), `train_residual.csv` … (7 columns: the command
+//! torque 1-7 N m: the command, or the joint torque with `[data] target` /
+//! `--target joint_torque`), `train_residual.csv` … (7 columns: that torque
 //! minus the `[models] residual_base` torque, what `target = "residual"`
-//! models predict) and `manifest.json`. Nothing in them depends on the
+//! models predict) and `manifest.json` (its `target` says which). Nothing in them depends on the
 //! machine or the time: the same scenario and seed export the same bytes.
 
 use std::collections::BTreeMap;
@@ -20,8 +21,15 @@ use crate::eval::seed::{baselines_phase, data_phase, training_plant, SeedContext
 use crate::learn::onnx::StdFile;
 use crate::learn::FitData;
 
-pub(super) fn cmd_export(scenario: &Path, out: &Path, seeds: Option<usize>, quiet: bool) -> Result<()> {
-    let (sc, arm) = load(scenario)?;
+pub(super) fn cmd_export(
+    scenario: &Path,
+    out: &Path,
+    seeds: Option<usize>,
+    target: Option<&str>,
+    quiet: bool,
+) -> Result<()> {
+    let (mut sc, arm) = load(scenario)?;
+    let target = super::generate::target_of(&mut sc, target)?;
     let plan = super::run::plan_of(&sc, &arm, seeds, None, false)?;
     if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         bail!("export directory exists and is not empty (choose another --out): {}", out.display());
@@ -68,10 +76,12 @@ pub(super) fn cmd_export(scenario: &Path, out: &Path, seeds: Option<usize>, quie
             "scenario": sc.name,
             "scenario_sha256": crate::learn::cache::sha256_hex(sc.text.as_bytes()),
             "seed": seed,
+            "target": target.name(),
             "columns": {
+                "all": super::generate::columns_note(target),
                 "inputs": "q 1-7 (rad), qd 1-7 (rad/s), qdd 1-7 (rad/s^2): the SARCOS layout, columns 1-21",
-                "targets": "commanded torque 1-7 (N m), columns 22-28",
-                "residual_targets": "commanded torque minus the residual base's torque 1-7 (N m), the *_residual.csv files",
+                "targets": format!("{} 1-7 (N m), columns 22-28", target.name()),
+                "residual_targets": format!("{} minus the residual base's torque 1-7 (N m), the *_residual.csv files", target.name()),
             },
             "residual_base": if base.on_identified { "identified (rigid_body_identified, fitted on this seed's training episodes)" } else { "nominal (the nominal rigid-body model)" },
             "splits": splits,

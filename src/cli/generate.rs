@@ -1,30 +1,55 @@
 //! `harness generate`: training data from the simulated arm into a CSV.
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
 use super::{load, prepare_output, Progress};
 use crate::data::generate::{generate_with_exact, rigid_body_nmse, GenerateOptions};
+use crate::data::sensors::Target;
 use crate::data::{self, Dataset, NJ};
 use crate::sim::plant::Plant;
 
-#[allow(clippy::too_many_arguments)]
-pub(super) fn cmd_generate(
-    scenario: &Path,
-    out: &Path,
-    rows: Option<usize>,
-    seed: Option<u64>,
-    sarcos: Option<&Path>,
-    force: bool,
-    rrd: Option<&Path>,
-    quiet: bool,
-) -> Result<()> {
-    let (sc, arm) = load(scenario)?;
-    let recorder = rrd.map(crate::report::record::Recorder::create).transpose()?;
+/// `harness generate`'s options.
+pub(super) struct GenerateArgs {
+    pub out: PathBuf,
+    pub target: Option<String>,
+    pub rows: Option<usize>,
+    pub seed: Option<u64>,
+    pub sarcos: Option<PathBuf>,
+    pub force: bool,
+    pub rrd: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+/// The scenario's `[data] target`, or `flag` when given (checked).
+pub(super) fn target_of(sc: &mut crate::scenario::Scenario, flag: Option<&str>) -> Result<Target> {
+    if let Some(t) = flag {
+        if Target::parse(t).is_none() {
+            bail!("--target: expected command or joint_torque, got '{t}'");
+        }
+        sc.file.data.target = t.to_string();
+    }
+    Ok(sc.file.data.target())
+}
+
+/// The sidecar of a generated CSV: `OUT.json`.
+pub fn sidecar(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+pub(super) fn cmd_generate(scenario: &Path, a: &GenerateArgs) -> Result<()> {
+    let (out, rows, seed, quiet) = (a.out.as_path(), a.rows, a.seed, a.quiet);
+    let (mut sc, arm) = load(scenario)?;
+    let target = target_of(&mut sc, a.target.as_deref())?;
+    let recorder = a.rrd.as_deref().map(crate::report::record::Recorder::create).transpose()?;
     // fail before minutes of simulation if the output cannot be written
-    prepare_output(out, force)?;
-    let sarcos_path = data::locate_sarcos(sarcos, sc.sarcos.as_deref())?;
+    prepare_output(out, a.force)?;
+    let side = sidecar(out);
+    prepare_output(&side, a.force)?;
+    let sarcos_path = data::locate_sarcos(a.sarcos.as_deref(), sc.sarcos.as_deref())?;
     let rows = rows.unwrap_or(sc.file.data.rows);
     if rows == 0 {
         bail!("--rows must be at least 1");
@@ -40,6 +65,18 @@ pub(super) fn cmd_generate(
         .with_context(|| format!("generating data for {}", sc.path.display()))?;
     let secs = t0.elapsed().as_secs_f64();
     ds.write_csv(out)?;
+    let manifest = serde_json::json!({
+        "harness_version": crate::VERSION,
+        "scenario": sc.path.display().to_string(),
+        "scenario_sha256": crate::learn::cache::sha256_hex(sc.text.as_bytes()),
+        "seed": seed,
+        "rows": ds.len(),
+        "record_rate_hz": sc.file.data.record_rate_hz,
+        "target": target.name(),
+        "columns": columns_note(target),
+    });
+    data::write_atomic(&side, (serde_json::to_string_pretty(&manifest)? + "\n").as_bytes())
+        .map_err(|m| anyhow::anyhow!("cannot write {}: {m}", side.display()))?;
     if let Some(r) = recorder {
         r.text(crate::report::record::DOC_SCENARIO, &sc.text, false)?;
         r.dataset(&arm, &ds)?;
@@ -52,12 +89,14 @@ pub(super) fn cmd_generate(
         None => None,
     };
     println!(
-        "wrote {} rows ({} episodes, {:.1} s of simulated time) in {:.2} s: {}",
+        "wrote {} rows ({} episodes, {:.1} s of simulated time, target {}) in {:.2} s: {} and {}",
         ds.len(),
         ds.episode.last().map(|e| e + 1).unwrap_or(0),
         ds.len() as f64 / sc.file.data.record_rate_hz,
+        target.name(),
         secs,
-        out.display()
+        out.display(),
+        side.display()
     );
     print!("{}", std_table(&ds, reference.as_ref().map(|(p, d)| (p.as_path(), d))));
     let measured: Vec<f64> = (0..ds.len()).flat_map(|i| ds.input(i)[2 * NJ..].to_vec()).collect();
@@ -87,6 +126,15 @@ pub(super) fn cmd_generate(
         crate::data::metrics::mean(&rb)
     );
     Ok(())
+}
+
+/// What the 28 columns of a row hold for `target`.
+pub fn columns_note(target: Target) -> String {
+    let t = match target {
+        Target::Command => "commanded torque 1-7 (N m)",
+        Target::JointTorque => "joint torque 1-7 as the torque sensor reads it ([actuator.torque_sensor], N m)",
+    };
+    format!("q 1-7 (rad), qd 1-7 (rad/s), qdd 1-7 (rad/s^2), {t}: the SARCOS layout, no header")
 }
 
 /// The per-joint standard deviation table, next to a SARCOS reference when given.

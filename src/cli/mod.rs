@@ -3,6 +3,7 @@
 //! the work. The only layer besides `main.rs` that uses `anyhow`.
 mod args;
 mod bench;
+mod calibrate;
 mod export;
 mod fit;
 mod generate;
@@ -80,8 +81,9 @@ pub fn run() -> Result<ExitCode> {
                 run::Control { null_models, check_gates, cache: run::CacheChoice { dir: cache, off: no_cache } };
             return run::cmd_run(&scenario, &opt, seeds, practice, control);
         }
-        Command::Generate { scenario, out, rows, seed, sarcos, force, rrd, quiet } => {
-            generate::cmd_generate(&scenario, &out, rows, seed, sarcos.as_deref(), force, rrd.as_deref(), quiet)?;
+        Command::Generate { scenario, out, target, rows, seed, sarcos, force, rrd, quiet } => {
+            let o = generate::GenerateArgs { out, target, rows, seed, sarcos, force, rrd, quiet };
+            generate::cmd_generate(&scenario, &o)?;
         }
         Command::Fit { data, model, out, seed, hyper, force, quiet } => {
             fit::cmd_fit(&data, &model, &out, seed, &hyper, force, quiet)?
@@ -89,6 +91,37 @@ pub fn run() -> Result<ExitCode> {
         Command::Sweep { sweep, out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet } => {
             let o = sweep::SweepArgs { out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet };
             return sweep::cmd_sweep(&sweep, &o);
+        }
+        Command::Calibrate {
+            scenario,
+            out,
+            sarcos,
+            models,
+            splits,
+            split,
+            seed,
+            split_seed,
+            episode_s,
+            std_band,
+            nmse_factor,
+            force,
+            quiet,
+        } => {
+            let a = calibrate::CalibrateArgs {
+                out,
+                sarcos,
+                models,
+                splits,
+                split,
+                seed,
+                split_seed,
+                episode_s,
+                std_band,
+                nmse_factor,
+                force,
+                quiet,
+            };
+            return calibrate::cmd_calibrate(&scenario, &a);
         }
         Command::Cache { action, cache } => run::cmd_cache(&action, cache)?,
         Command::Merge { dir, metric, plot } => return sweep::cmd_merge(&dir, &metric, &plot),
@@ -114,7 +147,9 @@ pub fn run() -> Result<ExitCode> {
         Command::Bench { what, scenario, rows, data, onnx } => {
             bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref())?
         }
-        Command::Export { scenario, out, seeds, quiet } => export::cmd_export(&scenario, &out, seeds, quiet)?,
+        Command::Export { scenario, out, seeds, target, quiet } => {
+            export::cmd_export(&scenario, &out, seeds, target.as_deref(), quiet)?
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

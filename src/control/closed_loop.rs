@@ -289,6 +289,9 @@ pub struct Rollout {
     pub u_ff: Vec<[f64; NJ]>,
     pub u_fb: Vec<[f64; NJ]>,
     pub u: Vec<[f64; NJ]>,
+    /// The joint-torque sensor's reading after the tick's first physics step
+    /// (noise-free; the last tick repeats the one before, like `qdd`).
+    pub tau_joint: Vec<[f64; NJ]>,
     /// Actual end-effector position, m.
     pub ee: Vec<[f64; 3]>,
     /// World pose of every link: position (m), quaternion (w, x, y, z).
@@ -344,6 +347,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         u_ff: Vec::with_capacity(n),
         u_fb: Vec::with_capacity(n),
         u: Vec::with_capacity(n),
+        tau_joint: Vec::with_capacity(n),
         ee: Vec::with_capacity(n),
         links: Vec::with_capacity(n),
         feedforward_ns: Vec::with_capacity(n),
@@ -401,11 +405,14 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
             out.diverged =
                 Some((t, format!("the feedforward returned a non-finite torque on joint {} at t = {t:.3} s", j + 1)));
             out.qdd.push([0.0; NJ]);
+            out.tau_joint.push([0.0; NJ]);
             return out;
         }
         if k + 1 == n {
             let last = out.qdd.last().copied().unwrap_or([0.0; NJ]);
             out.qdd.push(last);
+            let last = out.tau_joint.last().copied().unwrap_or([0.0; NJ]);
+            out.tau_joint.push(last);
             break;
         }
         let t1 = Instant::now();
@@ -416,11 +423,13 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
                 out.mujoco_seconds += t1.elapsed().as_secs_f64();
                 if out.qdd.len() < out.q.len() {
                     out.qdd.push([0.0; NJ]);
+                    out.tau_joint.push([0.0; NJ]);
                 }
                 return out;
             }
             if s == 0 {
                 out.qdd.push(plant.qdd());
+                out.tau_joint.push(plant.joint_torque());
             }
             saturated |= plant.saturated().iter().any(|s| *s);
         }

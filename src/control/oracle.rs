@@ -10,7 +10,9 @@ use crate::sim::plant::Plant;
 
 /// The lag output p each joint needs for the desired (q, qd, qdd) on the
 /// true plant (rigid body with payload, friction, gain, saturation), and
-/// whether the torque had to be clamped.
+/// whether the torque had to be clamped. With `[actuator.torque_loop]` the
+/// loop's set-point instead: the torque the sensor must read (friction
+/// included unless the sensor sits after it), clamped at saturation.
 fn lag_output(plant: &mut Plant, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ]) -> ([f64; NJ], [bool; NJ]) {
     let mut tau = [0.0; NJ];
     plant.true_inverse(q, qd, qdd, &mut tau);
@@ -18,20 +20,49 @@ fn lag_output(plant: &mut Plant, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ])
     let mut p = [0.0; NJ];
     let mut sat = [false; NJ];
     for j in 0..NJ {
-        let (v, s) = nl.invert_gain(j, tau[j] + nl.friction_to_move(j, qd[j], qdd[j]), q[j], qd[j]);
+        let fr = nl.friction_to_move(j, qd[j], qdd[j]);
+        let (v, s) = match nl.torque_loop {
+            None => nl.invert_gain(j, tau[j] + fr, q[j], qd[j]),
+            Some(_) => {
+                let limit = nl.saturation.map_or(f64::INFINITY, |m| m[j]);
+                // the applied torque τ + friction stays within the limit
+                let t = (tau[j] + fr).clamp(-limit, limit);
+                let reading = if nl.sensor_after_friction { t - fr } else { t };
+                (reading, (tau[j] + fr).abs() >= limit)
+            }
+        };
         p[j] = v;
         sat[j] = s;
     }
     (p, sat)
 }
 
+/// The command for lag output (or set-point) z: the deadzone inverted, or
+/// z itself with a torque loop (the loop works through the deadzone).
+fn command_for(plant: &Plant, j: usize, z: f64) -> f64 {
+    match plant.nonlinearity().torque_loop {
+        Some(_) => z,
+        None => plant.nonlinearity().invert_deadzone(j, z),
+    }
+}
+
+/// The time constants between command and applied torque: the actuator's
+/// lag, or with a torque loop its closed-loop response 1/ω_c (a first-order
+/// approximation of the discrete loop).
+fn response_time(plant: &Plant) -> Option<[f64; NJ]> {
+    let nl = plant.nonlinearity();
+    match nl.torque_loop {
+        Some(wc) => Some([1.0 / wc; NJ]),
+        None => nl.lag,
+    }
+}
+
 /// The oracle with the actuator lag settled: the exact command for a
 /// desired (q, qd, qdd) held still in time. Returns the saturated joints.
 pub fn inverse(plant: &mut Plant, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &mut [f64; NJ]) -> [bool; NJ] {
     let (p, sat) = lag_output(plant, q, qd, qdd);
-    let nl = plant.nonlinearity();
     for j in 0..NJ {
-        u[j] = nl.invert_deadzone(j, p[j]);
+        u[j] = command_for(plant, j, p[j]);
     }
     sat
 }
@@ -51,16 +82,15 @@ pub fn command(
     u: &mut [f64; NJ],
 ) -> [bool; NJ] {
     let (p, sat) = lag_output(plant, now.0, now.1, now.2);
-    let z = match plant.nonlinearity().lag {
+    let z = match response_time(plant) {
         None => p,
         Some(t) => {
             let (pp, _) = lag_output(plant, prev.0, prev.1, prev.2);
             std::array::from_fn(|j| pp[j] + (p[j] - pp[j]) / (1.0 - (-dt / t[j]).exp()))
         }
     };
-    let nl = plant.nonlinearity();
     for j in 0..NJ {
-        u[j] = nl.invert_deadzone(j, z[j]);
+        u[j] = command_for(plant, j, z[j]);
     }
     sat
 }

@@ -1,6 +1,7 @@
 //! Training data from the simulated arm: seeded excitation episodes tracked by
 //! PD + nominal rigid-body feedforward, simulated at the scenario's rate and
-//! recorded (q, qd, qdd, commanded torque) at the recording rate.
+//! recorded (q, qd, qdd, torque) at the recording rate, the torque being
+//! the command or the joint-torque sensor's reading (`[data] target`).
 //!
 //! Row k of an episode holds the state before control tick 10·k (at 1 kHz /
 //! 100 Hz) as the sensors measure it (`data::sensors`), and the command. With
@@ -15,7 +16,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::data::motion::{figure8_path, Figure8, PathShape, Sampled};
-use crate::data::sensors::{Measurement, NoiseSection, SensorsSection};
+use crate::data::sensors::{Measurement, NoiseSection, SensorsSection, Target};
 use crate::data::{rng_for, stream, Dataset};
 use crate::sim::arm::NJ;
 use crate::sim::plant::{Plant, PlantError};
@@ -43,6 +44,9 @@ pub struct DataSection {
     pub excitation: ExcitationSection,
     pub noise: NoiseSection,
     pub sensors: SensorsSection,
+    /// What the rows' torque columns hold: "command" (u) or "joint_torque"
+    /// (the torque sensor's reading, `[actuator.torque_sensor]`).
+    pub target: String,
 }
 impl Default for DataSection {
     fn default() -> Self {
@@ -56,6 +60,7 @@ impl Default for DataSection {
             excitation: ExcitationSection::default(),
             noise: NoiseSection::default(),
             sensors: SensorsSection::default(),
+            target: "command".into(),
         }
     }
 }
@@ -92,7 +97,17 @@ impl DataSection {
         range("data.noise.q", n.q, 0.0, 1.0)?;
         range("data.noise.qd", n.qd, 0.0, 10.0)?;
         range("data.noise.qdd", n.qdd, 0.0, 100.0)?;
-        range("data.noise.tau", n.tau, 0.0, 100.0)
+        range("data.noise.tau", n.tau, 0.0, 100.0)?;
+        range("data.noise.joint_torque", n.joint_torque, 0.0, 100.0)?;
+        if Target::parse(&d.target).is_none() {
+            return Err(invalid("data.target", format!("expected command or joint_torque, got '{}'", d.target)));
+        }
+        Ok(())
+    }
+
+    /// `target` parsed (checked by [`DataSection::check`]).
+    pub fn target(&self) -> Target {
+        Target::parse(&self.target).unwrap_or(Target::Command)
     }
 
     /// Control ticks per recorded row.
@@ -197,7 +212,8 @@ pub fn generate_with_exact(
     let kp = d.kp.0;
     let kd = d.kd.0;
     let mut rng = rng_for(opt.seed, stream::EXCITATION);
-    let mut meas = Measurement::new(&d.noise, &d.sensors, d.control_rate_hz, rng_for(opt.seed, stream::NOISE));
+    let target = d.target();
+    let mut meas = Measurement::new(&d.noise, &d.sensors, target, d.control_rate_hz, rng_for(opt.seed, stream::NOISE));
 
     let mut out = Dataset::with_capacity(opt.rows);
     let (mut qr, mut qdr, mut qddr) = ([0.0; NJ], [0.0; NJ], [0.0; NJ]);
@@ -241,7 +257,11 @@ pub fn generate_with_exact(
                 if s == 0 && tick % decimation == 0 {
                     let qdd = plant.qdd();
                     exact.extend_from_slice(&qdd);
-                    let vals = meas.record(&q, &qd, &qdd, &u);
+                    let tau = match target {
+                        Target::Command => u,
+                        Target::JointTorque => plant.joint_torque(),
+                    };
+                    let vals = meas.record(&q, &qd, &qdd, &tau);
                     out.push(&vals[0], &vals[1], &vals[2], &vals[3], episode);
                 }
             }

@@ -176,8 +176,36 @@ pub struct NoiseSection {
     pub qd: f64,
     /// rad/s²
     pub qdd: f64,
-    /// N m
+    /// On the recorded command (`[data] target = "command"`), N m.
     pub tau: f64,
+    /// The joint-torque sensor's noise on the recorded joint torque
+    /// (`[data] target = "joint_torque"`), N m.
+    pub joint_torque: f64,
+}
+
+/// What a recorded row's torque columns hold (`[data] target`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    /// The controller's command u (what the feedforward sends).
+    Command,
+    /// The joint-torque sensor's reading (`Plant::joint_torque`), as in the SARCOS data.
+    JointTorque,
+}
+
+impl Target {
+    pub fn parse(s: &str) -> Option<Target> {
+        match s {
+            "command" => Some(Target::Command),
+            "joint_torque" => Some(Target::JointTorque),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Target::Command => "command",
+            Target::JointTorque => "joint_torque",
+        }
+    }
 }
 
 /// What the sensors make of the arm's motion, tick by tick: noise on q and
@@ -205,12 +233,17 @@ impl Measurement {
     pub fn new(
         n: &NoiseSection,
         sensors: &SensorsSection,
+        target: Target,
         control_rate_hz: f64,
         rng: rand_chacha::ChaCha8Rng,
     ) -> Measurement {
+        let tau = match target {
+            Target::Command => n.tau,
+            Target::JointTorque => n.joint_torque,
+        };
         Measurement {
-            noise: [n.q, n.qd, n.qdd, n.tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative")),
-            noisy: [n.q, n.qd, n.qdd, n.tau].map(|s| s > 0.0),
+            noise: [n.q, n.qd, n.qdd, tau].map(|s| Normal::new(0.0, s).expect("std checked non-negative")),
+            noisy: [n.q, n.qd, n.qdd, tau].map(|s| s > 0.0),
             rng,
             differentiated: sensors.differentiated(),
             zero_phase: sensors.differentiated() && sensors.zero_phase(),
@@ -258,7 +291,7 @@ impl Measurement {
         self.qd_prev = self.qd_meas;
     }
 
-    /// A recorded row `[q, qd, qdd, tau]` as measured at this tick (after
+    /// A recorded row `[q, qd, qdd, tau]` (tau: the command or the joint torque) as measured at this tick (after
     /// [`Measurement::tick`]). With zero-phase processing its qdd is a
     /// placeholder until [`Measurement::finish`] ends the episode.
     pub fn record(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], u: &[f64; NJ]) -> [[f64; NJ]; 4] {

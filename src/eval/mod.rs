@@ -5,6 +5,7 @@
 //! presentation stage ([`crate::report`]) turns into files.
 
 pub mod aggregate;
+pub mod calibration;
 pub mod coverage;
 pub mod external;
 pub mod loops;

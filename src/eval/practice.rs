@@ -83,9 +83,19 @@ const PRACTICE_STREAM: u64 = 100;
 /// The rows a rollout adds, measured as the data pipeline measures (every
 /// `decimation`-th tick, like generated data).
 pub fn measure_rollout(d: &DataSection, ro: &crate::control::Rollout, seed: u64, run: u64, episode: u32) -> Dataset {
-    let (q, qd, qdd, u) = (&ro.q, &ro.qd, &ro.qdd, &ro.u);
-    let mut m =
-        Measurement::new(&d.noise, &d.sensors, d.control_rate_hz, rng_for(seed.wrapping_add(run), PRACTICE_STREAM));
+    let target = d.target();
+    let (q, qd, qdd) = (&ro.q, &ro.qd, &ro.qdd);
+    let u = match target {
+        crate::data::sensors::Target::Command => &ro.u,
+        crate::data::sensors::Target::JointTorque => &ro.tau_joint,
+    };
+    let mut m = Measurement::new(
+        &d.noise,
+        &d.sensors,
+        target,
+        d.control_rate_hz,
+        rng_for(seed.wrapping_add(run), PRACTICE_STREAM),
+    );
     let dec = d.decimation().max(1);
     let mut out = Dataset::with_capacity(q.len() / dec + 1);
     if q.is_empty() {

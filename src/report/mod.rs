@@ -8,6 +8,7 @@
 
 pub mod blueprint;
 pub mod budget;
+pub mod calibration;
 pub mod crossover;
 pub mod figures;
 pub mod plot;

@@ -149,6 +149,46 @@ impl Default for LagSection {
     }
 }
 
+/// `[actuator.torque_sensor]`: the joint-torque sensor (strain gauge or load
+/// cell) between the actuator's output and the link.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueSensorSection {
+    /// "actuator_output" (default): the sensor reads the torque the actuator
+    /// applies, τ_a, and the joint's friction acts downstream of it, so the
+    /// reading holds the friction the movement overcomes (τ_a = rigid body +
+    /// friction), as a load cell on a hydraulic actuator's rod does.
+    /// "link": it sits after the friction (τ_a − τ_f, the rigid body's
+    /// torque alone), as the output-side sensor of a geared torque-controlled
+    /// arm whose friction is in the gearbox.
+    pub site: String,
+}
+impl Default for TorqueSensorSection {
+    fn default() -> Self {
+        TorqueSensorSection { site: "actuator_output".into() }
+    }
+}
+
+/// `[actuator.torque_loop]`: an inner joint-torque loop. The command is then
+/// a joint-torque set-point τ*, tracked with the torque sensor by a PI loop
+/// at the simulation rate (v = K_p e + K_i ∫e, e = τ* − τ_s, K_i = ω_c,
+/// K_p = ω_c·T with T the lag's time constant, so the loop cancels the lag's
+/// pole and the set-point is followed like a first-order system of
+/// bandwidth ω_c = 2π·bandwidth_hz); v passes through every actuator effect.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueLoopSection {
+    /// Off by default: the command drives the actuator directly.
+    pub enabled: bool,
+    /// Closed-loop bandwidth, Hz.
+    pub bandwidth_hz: f64,
+}
+impl Default for TorqueLoopSection {
+    fn default() -> Self {
+        TorqueLoopSection { enabled: false, bandwidth_hz: 30.0 }
+    }
+}
+
 /// `[actuator]`: the map from commanded torque u to applied torque.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -158,6 +198,8 @@ pub struct ActuatorSection {
     pub derating: DeratingSection,
     pub ripple: RippleSection,
     pub saturation: SaturationSection,
+    pub torque_sensor: TorqueSensorSection,
+    pub torque_loop: TorqueLoopSection,
 }
 
 impl FrictionSection {
@@ -189,6 +231,29 @@ impl ActuatorSection {
         joints("actuator.ripple.phase", &self.ripple.phase, -1e3, 1e3)?;
         if let Some(l) = &self.saturation.limit {
             joints("actuator.saturation.limit", l, 1e-6, 1e6)?;
+        }
+        if !matches!(self.torque_sensor.site.as_str(), "actuator_output" | "link") {
+            return Err(crate::sim::settings::invalid(
+                "actuator.torque_sensor.site",
+                format!("expected actuator_output or link, got '{}'", self.torque_sensor.site),
+            ));
+        }
+        range("actuator.torque_loop.bandwidth_hz", self.torque_loop.bandwidth_hz, 0.1, 1e4)
+    }
+
+    /// The torque loop against the simulation step: ω_c·dt ≤ 0.25 keeps the
+    /// discrete loop (with its one-step sensor delay) well damped.
+    pub fn check_timestep(&self, timestep: f64) -> Checked {
+        let l = &self.torque_loop;
+        let max = 0.25 / (std::f64::consts::TAU * timestep);
+        if l.enabled && l.bandwidth_hz > max {
+            return Err(crate::sim::settings::invalid(
+                "actuator.torque_loop.bandwidth_hz",
+                format!(
+                    "expected at most {max:.1} Hz at robot.timestep = {timestep} s (ω_c·dt ≤ 0.25), got {}",
+                    l.bandwidth_hz
+                ),
+            ));
         }
         Ok(())
     }
@@ -224,12 +289,25 @@ pub struct Nonlinearity {
     pub saturation: Option<[f64; NJ]>,
     /// Actuator lag time constants, s.
     pub lag: Option<[f64; NJ]>,
+    /// The torque sensor reads after the friction (`link`) instead of the actuator's output.
+    pub sensor_after_friction: bool,
+    /// The inner torque loop's bandwidth ω_c, rad/s (None: no torque loop).
+    pub torque_loop: Option<f64>,
 }
 
 impl Nonlinearity {
     /// Everything off: the plant is the rigid body.
     pub fn none() -> Nonlinearity {
-        Nonlinearity { friction: None, deadzone: None, derating: None, ripple: None, saturation: None, lag: None }
+        Nonlinearity {
+            friction: None,
+            deadzone: None,
+            derating: None,
+            ripple: None,
+            saturation: None,
+            lag: None,
+            sensor_after_friction: false,
+            torque_loop: None,
+        }
     }
 
     /// The model a scenario's `[friction]` and `[actuator]` describe for `arm`.
@@ -252,6 +330,8 @@ impl Nonlinearity {
             }),
             saturation: a.saturation.enabled.then(|| a.saturation.limit.map(|l| l.0).unwrap_or_else(|| arm.effort())),
             lag: a.lag.enabled.then_some(a.lag.time_constant.0),
+            sensor_after_friction: a.torque_sensor.site == "link",
+            torque_loop: a.torque_loop.enabled.then(|| std::f64::consts::TAU * a.torque_loop.bandwidth_hz),
         }
     }
 

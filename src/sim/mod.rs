@@ -5,6 +5,7 @@
 //! nothing else in the crate.
 
 pub mod arm;
+pub mod config;
 pub mod effects;
 pub mod mujoco;
 pub mod nominal;

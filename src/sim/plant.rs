@@ -7,16 +7,13 @@
 //! 3. the plant itself: [`Plant::step`] with a command, then read q, qd, qdd,
 //!    end-effector pose and Jacobian.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use crate::sim::arm::{MjcfOptions, SerialArm, EE_SITE, NJ};
 use crate::sim::effects::Nonlinearity;
 use crate::sim::mujoco::{Data, Model, MujocoError, ObjKind};
-use serde::Deserialize;
 
-use crate::sim::effects::{ActuatorSection, FrictionSection};
-use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
+pub use crate::sim::config::{NominalSection, PayloadSection, PlantConfig, RobotSection};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlantError {
@@ -28,178 +25,6 @@ pub enum PlantError {
     Diverged { step: u64, time: f64, what: String },
     #[error("non-finite {what} for joint {joint} at step {step} (t = {time:.3} s)")]
     NonFiniteInput { what: &'static str, joint: usize, step: u64, time: f64 },
-}
-
-/// `[robot]`: the arm and the simulation.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RobotSection {
-    /// URDF of a 7-DoF serial arm, relative to the scenario file.
-    pub urdf: PathBuf,
-    /// Simulation step, s.
-    pub timestep: f64,
-    /// Gravity, m/s².
-    pub gravity: [f64; 3],
-    /// Reflected rotor inertia per joint, kg m².
-    pub armature: PerJoint,
-    /// The link the arm starts at (fixed to the world; default: the URDF's root).
-    pub base_link: Option<String>,
-    /// The link the arm ends at: what hangs beyond it (a hand, fingers,
-    /// sensors) is welded to it, its mass kept in the plant. Needed when the
-    /// URDF is not one serial chain.
-    pub tip_link: Option<String>,
-    /// Whether the nominal rigid-body model knows the welded parts' mass
-    /// (true) or believes in the tip link alone (false).
-    pub welded_in_nominal: bool,
-}
-
-impl RobotSection {
-    /// The chain `base_link` / `tip_link` select.
-    pub fn chain(&self) -> crate::sim::arm::ChainSelect {
-        crate::sim::arm::ChainSelect { base_link: self.base_link.clone(), tip_link: self.tip_link.clone() }
-    }
-}
-
-impl Default for RobotSection {
-    fn default() -> Self {
-        RobotSection {
-            urdf: PathBuf::from("../models/sarcos7.urdf"),
-            timestep: 0.001,
-            gravity: [0.0, 0.0, -9.81],
-            armature: PerJoint([0.10, 0.10, 0.05, 0.05, 0.03, 0.03, 0.03]),
-            base_link: None,
-            tip_link: None,
-            welded_in_nominal: true,
-        }
-    }
-}
-
-/// `[nominal]`: the rigid-body model the controllers believe in.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct NominalSection {
-    /// Scale of each moving link's mass and inertia in the nominal model (1 = exact).
-    pub mass_scale: PerJoint,
-    /// Scale of the armature in the nominal model (1 = exact).
-    pub armature_scale: f64,
-    /// `[nominal.error]`: per-seed parameter errors and unmodelled bodies.
-    pub error: crate::sim::nominal::NominalErrorSection,
-}
-
-impl Default for NominalSection {
-    fn default() -> Self {
-        NominalSection {
-            mass_scale: PerJoint::all(1.0),
-            armature_scale: 1.0,
-            error: crate::sim::nominal::NominalErrorSection::default(),
-        }
-    }
-}
-
-/// `[payload]`: a point mass at the tool, unknown to the nominal model.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PayloadSection {
-    /// Off by default (`scenarios/payload_drift.toml` switches it on).
-    pub enabled: bool,
-    /// Mass, kg.
-    pub mass: f64,
-    /// Offset of the mass from the tool point, in the tool frame, m.
-    pub offset: [f64; 3],
-}
-
-impl Default for PayloadSection {
-    fn default() -> Self {
-        PayloadSection { enabled: false, mass: 1.0, offset: [0.0, 0.0, 0.0] }
-    }
-}
-
-impl PayloadSection {
-    /// Range checks, keys under `payload.`.
-    pub fn check(&self) -> Checked {
-        range("payload.mass", self.mass, 1e-6, 100.0)?;
-        for (i, v) in self.offset.iter().enumerate() {
-            if !v.is_finite() || v.abs() > 2.0 {
-                return Err(invalid("payload.offset", format!("component {i}: expected |offset| ≤ 2 m, got {v}")));
-            }
-        }
-        Ok(())
-    }
-    /// The payload for [`PlantConfig::payload`].
-    pub fn get(&self) -> Option<(f64, [f64; 3])> {
-        self.enabled.then_some((self.mass, self.offset))
-    }
-}
-
-impl RobotSection {
-    /// Range checks, keys under `robot.`.
-    pub fn check(&self) -> Checked {
-        range("robot.timestep", self.timestep, 1e-5, 0.01)?;
-        for (i, g) in self.gravity.iter().enumerate() {
-            if !g.is_finite() || g.abs() > 100.0 {
-                return Err(invalid("robot.gravity", format!("component {i}: expected |g| ≤ 100 m/s², got {g}")));
-            }
-        }
-        joints("robot.armature", &self.armature, 0.0, 10.0)
-    }
-}
-
-impl NominalSection {
-    /// Range checks, keys under `nominal.`.
-    pub fn check(&self) -> Checked {
-        joints("nominal.mass_scale", &self.mass_scale, 0.01, 10.0)?;
-        range("nominal.armature_scale", self.armature_scale, 0.0, 10.0)?;
-        self.error.check()
-    }
-}
-
-/// Physical parameters for building a plant (from a scenario or by hand).
-#[derive(Clone, Debug)]
-pub struct PlantConfig {
-    pub timestep: f64,
-    pub gravity: [f64; 3],
-    pub armature: [f64; NJ],
-    pub nonlinearity: Nonlinearity,
-    /// Mass/inertia scale of each link in the nominal model.
-    pub nominal_mass_scale: [f64; NJ],
-    /// Armature scale in the nominal model.
-    pub nominal_armature_scale: f64,
-    /// Joint limits as MuJoCo constraints (on for every real use; tests turn
-    /// them off to check conservation laws on free swings).
-    pub joint_limits: bool,
-    /// Point mass (kg) at an offset (m, tool frame) from the tool point, in
-    /// the true plant only (the nominal model does not know it).
-    pub payload: Option<(f64, [f64; 3])>,
-    /// One seed's `[nominal.error]` draw (None: the nominal model is the
-    /// URDF times the `[nominal]` scales). Its unmodelled bodies are in the
-    /// true plant, its parameter errors in the nominal model.
-    pub nominal_error: Option<crate::sim::nominal::NominalError>,
-    /// `[robot] welded_in_nominal`: the nominal model includes what is welded beyond the tip.
-    pub welded_in_nominal: bool,
-}
-
-impl PlantConfig {
-    /// The plant a scenario's `[robot]`, `[nominal]`, `[friction]` and `[actuator]` describe.
-    pub fn from_settings(
-        robot: &RobotSection,
-        nominal: &NominalSection,
-        friction: &FrictionSection,
-        actuator: &ActuatorSection,
-        arm: &SerialArm,
-    ) -> PlantConfig {
-        PlantConfig {
-            timestep: robot.timestep,
-            gravity: robot.gravity,
-            armature: robot.armature.0,
-            nonlinearity: Nonlinearity::from_settings(friction, actuator, arm),
-            nominal_mass_scale: nominal.mass_scale.0,
-            nominal_armature_scale: nominal.armature_scale,
-            joint_limits: true,
-            payload: None,
-            nominal_error: None,
-            welded_in_nominal: robot.welded_in_nominal,
-        }
-    }
 }
 
 /// Velocities beyond this multiple of the URDF limit count as divergence.
@@ -232,6 +57,11 @@ pub struct Plant {
     lag_state: Option<[f64; NJ]>,
     /// Per-step lag factor 1 − exp(−dt/T).
     lag_alpha: [f64; NJ],
+    /// The torque sensor's reading after the last step, N m.
+    last_sensor: [f64; NJ],
+    /// The torque loop's integral term (None until the first step after a
+    /// reset: the loop starts settled at the first set-point).
+    loop_integral: Option<[f64; NJ]>,
 }
 
 impl Plant {
@@ -311,6 +141,8 @@ impl Plant {
             last_saturated: [false; NJ],
             lag_state: None,
             lag_alpha: [1.0; NJ],
+            last_sensor: [0.0; NJ],
+            loop_integral: None,
         };
         if let Some(t) = p.cfg.nonlinearity.lag {
             p.lag_alpha = std::array::from_fn(|j| 1.0 - (-p.cfg.timestep / t[j]).exp());
@@ -352,6 +184,37 @@ impl Plant {
         self.last_friction = [0.0; NJ];
         self.last_saturated = [false; NJ];
         self.lag_state = None;
+        self.last_sensor = [0.0; NJ];
+        self.loop_integral = None;
+    }
+
+    /// What drives the actuator for command `u` at (q, qd): `u` itself, or
+    /// with `[actuator.torque_loop]` the PI loop's output for set-point `u`
+    /// against the last sensor reading (settled at the first step after a
+    /// reset: the integral starts at the static inverse of the set-point).
+    fn drive(&mut self, u: &[f64; NJ], q: &[f64; NJ], qd: &[f64; NJ]) -> [f64; NJ] {
+        let nl = &self.cfg.nonlinearity;
+        let Some(wc) = nl.torque_loop else { return *u };
+        let dt = self.cfg.timestep;
+        let integral: [f64; NJ] = match self.loop_integral {
+            Some(i) => std::array::from_fn(|j| i[j] + wc * dt * (u[j] - self.last_sensor[j])),
+            None => {
+                self.last_sensor = *u;
+                std::array::from_fn(|j| {
+                    let fr = if nl.sensor_after_friction { nl.friction(j, qd[j]) } else { 0.0 };
+                    nl.invert(j, u[j] + fr, q[j], qd[j]).0
+                })
+            }
+        };
+        // anti-windup: the integral stays within twice what the actuator can apply
+        let bound: [f64; NJ] =
+            std::array::from_fn(|j| 2.0 * (nl.saturation.map_or(1e4, |m| m[j]) + nl.deadzone.map_or(0.0, |d| d[j])));
+        let integral: [f64; NJ] = std::array::from_fn(|j| integral[j].clamp(-bound[j], bound[j]));
+        self.loop_integral = Some(integral);
+        std::array::from_fn(|j| {
+            let kp = nl.lag.map_or(0.0, |t| wc * t[j]);
+            kp * (u[j] - self.last_sensor[j]) + integral[j]
+        })
     }
 
     /// Steps the simulation once with command `u` (N m) through the actuator
@@ -364,12 +227,13 @@ impl Plant {
                 return Err(PlantError::NonFiniteInput { what: "command", joint: j + 1, step: self.steps, time });
             }
         }
-        let nl = &self.cfg.nonlinearity;
         let mut q = [0.0; NJ];
         let mut qd = [0.0; NJ];
         q.copy_from_slice(self.data.qpos());
         qd.copy_from_slice(self.data.qvel());
-        let z: [f64; NJ] = std::array::from_fn(|j| nl.deadzone(j, u[j]));
+        let v = self.drive(u, &q, &qd);
+        let nl = &self.cfg.nonlinearity;
+        let z: [f64; NJ] = std::array::from_fn(|j| nl.deadzone(j, v[j]));
         let p = match (nl.lag, self.lag_state) {
             (None, _) => z,
             (Some(_), None) => z,
@@ -399,6 +263,8 @@ impl Plant {
                 self.data.step2();
             }
         }
+        let after = self.cfg.nonlinearity.sensor_after_friction;
+        self.last_sensor = std::array::from_fn(|j| self.last_tau[j] - if after { self.last_friction[j] } else { 0.0 });
         self.steps += 1;
         self.check_state(time)
     }
@@ -519,6 +385,12 @@ impl Plant {
     /// Torque the actuators applied in the last step, N m.
     pub fn applied_torque(&self) -> [f64; NJ] {
         self.last_tau
+    }
+    /// The joint-torque sensor's reading of the last step (noise-free), N m:
+    /// the actuator's output τ_a, or τ_a − τ_f with `[actuator.torque_sensor]
+    /// site = "link"`.
+    pub fn joint_torque(&self) -> [f64; NJ] {
+        self.last_sensor
     }
     /// Friction torque of the last step, N m.
     pub fn friction_torque(&self) -> [f64; NJ] {
