@@ -86,6 +86,17 @@ fn an_external_model_runs_in_every_table_gate_and_score_as_the_export_says() {
     let (train, test) = (read_rows(&dir.join("train.csv")), read_rows(&dir.join("test.csv")));
     let m: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["splits"]["test"]["rows"].as_u64().unwrap() as usize, test.len());
+    assert_eq!(m["target"], "command");
+    // the same episodes with the joint torque in the torque columns, and the manifest says so
+    let o = run(d.path(), &["export", sc_s, "--out", "export_jt", "--seeds", "1", "--target", "joint_torque", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let jt_dir = d.path().join(format!("export_jt/seed-{seed}"));
+    let mj: Value = serde_json::from_str(&std::fs::read_to_string(jt_dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(mj["target"], "joint_torque");
+    let jt = read_rows(&jt_dir.join("test.csv"));
+    // the rows are realigned by the preview identified on them, so only the torques' scale compares
+    assert!(jt.len() as f64 > 0.9 * test.len() as f64 && jt.iter().all(|r| r.len() == 28));
+    assert_ne!(jt[0][21..], test[0][21..]);
     let mut nmse = 0.0;
     for j in 0..7 {
         let mean = train.iter().map(|row| row[21 + j]).sum::<f64>() / train.len() as f64;

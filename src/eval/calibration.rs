@@ -75,13 +75,18 @@ pub struct Calibration {
     pub episode_s: f64,
     pub models: Vec<String>,
     /// nMSE results: `nmse[dataset][split]`, datasets "real", "command", "joint_torque".
-    pub nmse: BTreeMap<String, BTreeMap<String, Vec<ModelResult>>>,
+    pub nmse: Scores,
     /// Column standard deviations (q 1-7, qd 1-7, qdd 1-7, torque 1-7) per dataset.
-    pub std: BTreeMap<String, Vec<f64>>,
+    pub std: Spreads,
     pub bands: Bands,
     pub checks: Vec<Check>,
     pub pass: bool,
 }
+
+/// nMSE results by dataset, then split kind.
+pub type Scores = BTreeMap<String, BTreeMap<String, Vec<ModelResult>>>;
+/// Column standard deviations by dataset.
+pub type Spreads = BTreeMap<String, Vec<f64>>;
 
 /// The dataset names in table order.
 pub const DATASETS: [&str; 3] = ["real", "command", "joint_torque"];
@@ -128,7 +133,7 @@ pub fn run(
     setup: &Setup,
     on_model: &mut dyn FnMut(&str, &str, usize),
     progress: Option<ProgressFn>,
-) -> Result<(BTreeMap<String, BTreeMap<String, Vec<ModelResult>>>, BTreeMap<String, Vec<f64>>), FitError> {
+) -> Result<(Scores, Spreads), FitError> {
     let mut nmse = BTreeMap::new();
     let mut std = BTreeMap::new();
     for (name, ds) in sets {
@@ -149,11 +154,7 @@ pub fn run(
 /// real sample's (q, qd, qdd and torque per joint), every model's mean nMSE
 /// ratio on the joint-torque target with the random split, and the order
 /// of the models.
-pub fn checks(
-    nmse: &BTreeMap<String, BTreeMap<String, Vec<ModelResult>>>,
-    std: &BTreeMap<String, Vec<f64>>,
-    bands: &Bands,
-) -> Vec<Check> {
+pub fn checks(nmse: &Scores, std: &Spreads, bands: &Bands) -> Vec<Check> {
     let mut out = Vec::new();
     if let (Some(sim), Some(real)) = (std.get("joint_torque"), std.get("real")) {
         let (lo, hi) = (1.0 - bands.std_band, 1.0 + bands.std_band);

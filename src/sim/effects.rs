@@ -331,7 +331,7 @@ impl Nonlinearity {
             saturation: a.saturation.enabled.then(|| a.saturation.limit.map(|l| l.0).unwrap_or_else(|| arm.effort())),
             lag: a.lag.enabled.then_some(a.lag.time_constant.0),
             sensor_after_friction: a.torque_sensor.site == "link",
-            torque_loop: a.torque_loop.enabled.then(|| std::f64::consts::TAU * a.torque_loop.bandwidth_hz),
+            torque_loop: a.torque_loop.enabled.then_some(std::f64::consts::TAU * a.torque_loop.bandwidth_hz),
         }
     }
 
