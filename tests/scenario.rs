@@ -26,7 +26,7 @@ fn shipped_scenario_and_defaults() {
 
 #[test]
 fn every_key_of_the_shipped_scenarios_is_commented_with_unit_or_default() {
-    for f in ["figure8.toml", "ci.toml", "joint_sines.toml", "payload_drift.toml"] {
+    for f in ["figure8.toml", "sarcos_calibrated.toml", "ci.toml", "joint_sines.toml", "payload_drift.toml"] {
         let text = std::fs::read_to_string(root().join("scenarios").join(f)).unwrap();
         for (n, line) in text.lines().enumerate() {
             let l = line.trim();

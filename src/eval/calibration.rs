@@ -178,8 +178,13 @@ pub fn checks(nmse: &Scores, std: &Spreads, bands: &Bands) -> Vec<Check> {
             });
         }
         let swapped = order_swaps(real, sim, bands.tie_share);
+        let pairs: Vec<String> = swapped.iter().map(|(a, b)| format!("{a}/{b}")).collect();
         out.push(Check {
-            name: "model order kept (pairs swapped)".into(),
+            name: if pairs.is_empty() {
+                "model order kept (pairs swapped)".into()
+            } else {
+                format!("model order kept (pairs swapped: {})", pairs.join(", "))
+            },
             value: swapped.len() as f64,
             lo: 0.0,
             hi: 0.0,
@@ -263,7 +268,7 @@ pub fn table(c: &Calibration) -> String {
         if failed.is_empty() { String::new() } else { "; missed:".into() }
     );
     for k in failed {
-        let _ = writeln!(s, "  {:<40} {:>8.3}  (band {:.3} to {:.3})", k.name, k.value, k.lo, k.hi);
+        let _ = writeln!(s, "  {:<44} {:>8.3}  (band {:.3} to {:.3})", k.name, k.value, k.lo, k.hi);
     }
     s
 }
