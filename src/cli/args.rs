@@ -225,42 +225,8 @@ pub enum Command {
     Calibrate {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Output directory for calibration.json and calibration.png.
-        #[arg(long, default_value = "runs/calibration")]
-        out: PathBuf,
-        /// SARCOS file or directory (else [sarcos] path or HARNESS_SARCOS).
-        #[arg(long)]
-        sarcos: Option<PathBuf>,
-        /// Comma-separated model kinds (the paper's Table 1 and the GP by default).
-        #[arg(long, value_delimiter = ',', default_value = "linear,rbf,svr,gp,tucker,tucker_affine")]
-        models: Vec<String>,
-        /// Repeats of each split.
-        #[arg(long, default_value_t = 3)]
-        splits: usize,
-        /// Split kinds, comma-separated: random (the paper's; the bands are checked on it) and contiguous.
-        #[arg(long, value_delimiter = ',', default_value = "random,contiguous")]
-        split: Vec<String>,
-        /// Seed of the recording (default: the scenario's seed).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Seed of the splits (the same splits on every data set).
-        #[arg(long, default_value_t = 0)]
-        split_seed: u64,
-        /// Length of each recorded episode, s (default: the scenario's data.episode_s;
-        /// the recording's length for one continuous movement).
-        #[arg(long)]
-        episode_s: Option<f64>,
-        /// Band of the std ratios (simulated ÷ real), a share: 0.25 = ±25 %.
-        #[arg(long, default_value_t = 0.25)]
-        std_band: f64,
-        /// Band of the joint-torque nMSE ratios, a factor either way.
-        #[arg(long, default_value_t = 1.5)]
-        nmse_factor: f64,
-        /// Replace existing outputs in the directory.
-        #[arg(long)]
-        force: bool,
-        #[arg(long, short)]
-        quiet: bool,
+        #[command(flatten)]
+        args: CalibrateArgs,
     },
     /// The paper's Table 1 (and, with --ranks, Figure 2) on SARCOS data.
     Sarcos {
@@ -503,6 +469,47 @@ fn set<T>(slot: &mut T, v: Option<T>) {
     if let Some(v) = v {
         *slot = v;
     }
+}
+
+/// `harness calibrate`'s options.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CalibrateArgs {
+    /// Output directory for calibration.json and calibration.png.
+    #[arg(long, default_value = "runs/calibration")]
+    pub out: PathBuf,
+    /// SARCOS file or directory (else [sarcos] path or HARNESS_SARCOS).
+    #[arg(long)]
+    pub sarcos: Option<PathBuf>,
+    /// Comma-separated model kinds (the paper's Table 1 and the GP by default).
+    #[arg(long, value_delimiter = ',', default_value = "linear,rbf,svr,gp,tucker,tucker_affine")]
+    pub models: Vec<String>,
+    /// Repeats of each split.
+    #[arg(long, default_value_t = 3)]
+    pub splits: usize,
+    /// Split kinds, comma-separated: random (the paper's; the bands are checked on it) and contiguous.
+    #[arg(long, value_delimiter = ',', default_value = "random,contiguous")]
+    pub split: Vec<String>,
+    /// Seed of the recording (default: the scenario's seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Seed of the splits (the same splits on every data set).
+    #[arg(long, default_value_t = 0)]
+    pub split_seed: u64,
+    /// Length of each recorded episode, s (default: the scenario's data.episode_s;
+    /// the recording's length for one continuous movement).
+    #[arg(long)]
+    pub episode_s: Option<f64>,
+    /// Band of the std ratios (simulated ÷ real), a share: 0.25 = ±25 %.
+    #[arg(long, default_value_t = 0.25)]
+    pub std_band: f64,
+    /// Band of the joint-torque nMSE ratios, a factor either way.
+    #[arg(long, default_value_t = 1.5)]
+    pub nmse_factor: f64,
+    /// Replace existing outputs in the directory.
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 #[cfg(test)]

@@ -1,33 +1,17 @@
 //! `harness calibrate`: the scenario's arm against the real SARCOS sample on
 //! the sample's protocol (`eval::calibration`). Exit 0 when every band holds,
 //! 1 when one is missed, 2 on errors.
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use super::{load, parse_kinds, Progress, TrainProgress};
+use super::{load, parse_kinds, CalibrateArgs, Progress, TrainProgress};
 use crate::data::sensors::Target;
 use crate::data::{self, Dataset, SplitKind, NJ};
 use crate::eval::calibration::{self, Bands, Calibration, Setup, DATASETS};
 use crate::sim::plant::Plant;
-
-/// `harness calibrate`'s options.
-pub(super) struct CalibrateArgs {
-    pub out: PathBuf,
-    pub sarcos: Option<PathBuf>,
-    pub models: Vec<String>,
-    pub splits: usize,
-    pub split: Vec<String>,
-    pub seed: Option<u64>,
-    pub split_seed: u64,
-    pub episode_s: Option<f64>,
-    pub std_band: f64,
-    pub nmse_factor: f64,
-    pub force: bool,
-    pub quiet: bool,
-}
 
 pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
     let (sc, arm) = load(scenario)?;

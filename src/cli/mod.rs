@@ -19,7 +19,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::Parser as _;
 
-pub use args::{Cli, Command, HyperArgs};
+pub use args::{CalibrateArgs, Cli, Command, HyperArgs};
 pub use generate::std_table;
 pub use progress::{Progress, TrainProgress};
 
@@ -92,37 +92,7 @@ pub fn run() -> Result<ExitCode> {
             let o = sweep::SweepArgs { out, jobs, cell, array_index, slurm, no_wait, sarcos, list, quiet };
             return sweep::cmd_sweep(&sweep, &o);
         }
-        Command::Calibrate {
-            scenario,
-            out,
-            sarcos,
-            models,
-            splits,
-            split,
-            seed,
-            split_seed,
-            episode_s,
-            std_band,
-            nmse_factor,
-            force,
-            quiet,
-        } => {
-            let a = calibrate::CalibrateArgs {
-                out,
-                sarcos,
-                models,
-                splits,
-                split,
-                seed,
-                split_seed,
-                episode_s,
-                std_band,
-                nmse_factor,
-                force,
-                quiet,
-            };
-            return calibrate::cmd_calibrate(&scenario, &a);
-        }
+        Command::Calibrate { scenario, args } => return calibrate::cmd_calibrate(&scenario, &args),
         Command::Cache { action, cache } => run::cmd_cache(&action, cache)?,
         Command::Merge { dir, metric, plot } => return sweep::cmd_merge(&dir, &metric, &plot),
         Command::Compare { base, new, metric, max_regression } => {

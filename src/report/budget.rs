@@ -4,7 +4,7 @@
 
 use plotters::prelude::*;
 
-use crate::report::plot::{e2s, render, rgb, FONT};
+use crate::report::plot::{e2s, legend, render, rgb, FONT};
 use crate::report::style::Rgb;
 
 /// `cost[effect][controller]` in rad (drawn in mrad); NaN bars are left out.
@@ -66,13 +66,7 @@ pub fn budget_chart(
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], rgb(*col).filled()));
         }
         ch.draw_series(LineSeries::new([(0.0, 0.0), (0.0, n as f64)], BLACK.stroke_width(1))).map_err(e2s)?;
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut ch, SeriesLabelPosition::LowerRight)?;
         Ok(())
     })
 }

@@ -6,7 +6,7 @@
 use plotters::coord::combinators::IntoLogRange;
 use plotters::prelude::*;
 
-use crate::report::plot::{e2s, render, rgb, FONT};
+use crate::report::plot::{e2s, legend, render, rgb, FONT};
 use crate::sim::arm::NJ;
 
 /// `nmse[model] = [real, command, joint_torque]` (%, NaN = not run);
@@ -70,13 +70,7 @@ pub fn calibration_png(
                 .label(*name)
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], col.filled()));
         }
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut ch, SeriesLabelPosition::UpperRight)?;
 
         let rv = || ratios.iter().flat_map(|(_, r)| r.iter().copied()).filter(|v| v.is_finite());
         let top = rv().fold(1.0 + band, f64::max) * 1.1;
@@ -113,13 +107,7 @@ pub fn calibration_png(
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 14, y)], col.stroke_width(2)));
             ch.draw_series(pts.iter().map(|p| Circle::new(*p, 4, col.filled()))).map_err(e2s)?;
         }
-        ch.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(e2s)?;
+        legend(&mut ch, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }

@@ -59,6 +59,20 @@ pub(crate) fn e2s<E: std::fmt::Debug>(e: E) -> String {
     format!("plot: {e:?}")
 }
 
+/// The series' legend at `pos`: a white, framed box, 13 pt labels.
+pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    ch: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String> {
+    ch.configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(e2s)
+}
+
 /// `(label, colour, points)`.
 pub type Series<'a> = (&'a str, Rgb, &'a [(f64, f64)]);
 
