@@ -17,6 +17,10 @@ fn variant_of(
     let text = std::fs::read_to_string(src)
         .unwrap()
         .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()))
+        .replace(
+            "urdf = \"../models/sarcos7_calibrated.urdf\"",
+            &format!("urdf = {:?}", root().join("models/sarcos7_calibrated.urdf").display().to_string()),
+        )
         .replace("path = \"../../shared/data/sarcos\"", &format!("path = {:?}", sarcos_dir().display().to_string()));
     let p = dir.join(name);
     std::fs::write(&p, edit(text)).unwrap();
@@ -634,7 +638,7 @@ fn every_shipped_gate_on_a_learned_model_fails_for_the_null_models() {
     let d = tempdir();
     let dir = ci_scenario().parent().unwrap().to_path_buf();
     let mut checked = 0;
-    for name in ["ci", "figure8", "joint_sines", "payload_drift", "practice"] {
+    for name in ["ci", "figure8", "sarcos_calibrated", "joint_sines", "payload_drift", "practice"] {
         let p = variant_of(&dir.join(format!("{name}.toml")), d.path(), &format!("{name}.toml"), &|t| t);
         let out = format!("r_{name}");
         let mut args = vec!["run", p.to_str().unwrap(), "--out", &out, "-q", "--no-rrd", "--null-models"];
