@@ -27,10 +27,6 @@ pub struct ExcitationSection {
     /// Per joint, a factor on every frequency drawn for that joint (1 = the
     /// band as given): joints that move faster or slower than the others.
     pub freq_scale: PerJoint,
-    /// Exponent p of the sines' amplitude fall-off with frequency: each
-    /// sine's amplitude is drawn from U(0.2, 1) times (f / freq_min_hz)^−p
-    /// (0 = no fall-off: every frequency moves the joint as far).
-    pub amplitude_falloff: f64,
     /// Centre of the movement per joint, rad.
     pub centre: PerJoint,
     /// Largest excursion from the centre per joint, rad.
@@ -63,7 +59,6 @@ impl Default for ExcitationSection {
             freq_min_hz: 0.2,
             freq_max_hz: 1.5,
             freq_scale: PerJoint::all(1.0),
-            amplitude_falloff: 0.0,
             centre: PerJoint([0.0, -0.4, 0.0, 1.4, 0.0, 0.0, 0.1]),
             amplitude: PerJoint([0.7, 0.45, 0.5, 0.6, 0.7, 0.5, 0.5]),
             centre_jitter: PerJoint([0.2, 0.1, 0.15, 0.2, 0.2, 0.1, 0.1]),
@@ -88,7 +83,6 @@ impl ExcitationSection {
         range("data.excitation.freq_min_hz", e.freq_min_hz, 1e-3, 20.0)?;
         range("data.excitation.freq_max_hz", e.freq_max_hz, e.freq_min_hz, 20.0)?;
         joints("data.excitation.freq_scale", &e.freq_scale, 0.01, 100.0)?;
-        range("data.excitation.amplitude_falloff", e.amplitude_falloff, 0.0, 4.0)?;
         joints("data.excitation.centre", &e.centre, -100.0, 100.0)?;
         joints("data.excitation.amplitude", &e.amplitude, 0.0, 10.0)?;
         joints("data.excitation.centre_jitter", &e.centre_jitter, 0.0, 10.0)?;
@@ -239,11 +233,10 @@ pub fn draw_episode<R: Rng>(rng: &mut R, ex: &ExcitationSection, bounds: &[Joint
             }]
         } else {
             (0..ex.sines)
-                .map(|_| {
-                    let a: f64 = rng.random_range(0.2..=1.0);
-                    let f: f64 = rng.random_range(fmin..=fmax.max(fmin));
-                    let a = if ex.amplitude_falloff > 0.0 { a * (f / fmin).powf(-ex.amplitude_falloff) } else { a };
-                    Sine { a, w: std::f64::consts::TAU * f, phi: rng.random_range(0.0..std::f64::consts::TAU) }
+                .map(|_| Sine {
+                    a: rng.random_range(0.2..=1.0),
+                    w: std::f64::consts::TAU * rng.random_range(fmin..=fmax.max(fmin)),
+                    phi: rng.random_range(0.0..std::f64::consts::TAU),
                 })
                 .collect()
         };
@@ -259,6 +252,24 @@ pub fn draw_episode<R: Rng>(rng: &mut R, ex: &ExcitationSection, bounds: &[Joint
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn freq_scale_speeds_up_one_joint_and_leaves_the_draws_alone() {
+        use rand::SeedableRng;
+        let ex = ExcitationSection { lissajous_fraction: 0.0, ..Default::default() };
+        let bounds = [JointBounds { position: 10.0, velocity: 1e3, acceleration: 1e6 }; NJ];
+        let mut scaled = ex.clone();
+        scaled.freq_scale.0[2] = 2.0;
+        let a = draw_episode(&mut rand_chacha::ChaCha8Rng::seed_from_u64(5), &ex, &bounds, 5.0);
+        let b = draw_episode(&mut rand_chacha::ChaCha8Rng::seed_from_u64(5), &scaled, &bounds, 5.0);
+        for j in 0..NJ {
+            for (x, y) in a.sines[j].iter().zip(&b.sines[j]) {
+                let k = if j == 2 { 2.0 } else { 1.0 };
+                assert_eq!(y.w, k * x.w, "joint {j}");
+                assert_eq!(y.phi, x.phi, "joint {j}");
+            }
+        }
+    }
 
     #[test]
     fn derivatives_match_finite_differences() {
