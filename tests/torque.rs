@@ -27,7 +27,7 @@ fn the_torque_sensor_reads_the_rigid_body_plus_friction_or_the_rigid_body_alone(
     for after in [false, true] {
         let mut p = shipped_plant(after, None);
         p.reset(&Q0, &[0.5, -0.5, 0.5, -0.5, 0.5, -0.5, 0.5]);
-        let mut checked = 0;
+        let mut with_friction = 0;
         for k in 0..200 {
             let u: [f64; NJ] = std::array::from_fn(|j| {
                 [20.0, -25.0, 8.0, 10.0, 1.0, 1.0, 1.0][j] * (1.0 + 0.5 * (k as f64 * 0.03).sin())
@@ -49,10 +49,10 @@ fn the_torque_sensor_reads_the_rigid_body_plus_friction_or_the_rigid_body_alone(
                     assert_eq!(s[j], p.applied_torque()[j], "the actuator-output sensor reads the applied torque");
                 }
             }
-            checked += 1;
+            with_friction += f.iter().any(|v| v.abs() > 0.1) as usize;
         }
-        assert_eq!(checked, 200);
-        // and the friction is real: the two sites differ by it
+        // and the friction is real on most steps: the two sites differ by it
+        assert!(with_friction > 150, "friction above 0.1 N m on {with_friction} of 200 steps");
         assert!(p.friction_torque().iter().any(|f| f.abs() > 0.1), "{:?}", p.friction_torque());
     }
 }
@@ -97,13 +97,12 @@ fn the_torque_loop_tracks_set_points_through_deadzone_ripple_and_derating() {
     // every shipped actuator effect on: the sensor follows a 1 Hz set-point with the loop
     // and misses it by the deadzone, ripple and derating without it
     let mut err = Vec::new();
+    let arm = arm();
     for loop_hz in [Some(30.0), None] {
-        let mut p = shipped_plant(false, loop_hz);
-        let arm = arm();
         let mut cfg = scenario().plant_config(&arm);
         cfg.gravity = [0.0; 3];
-        cfg.nonlinearity.torque_loop = p.nonlinearity().torque_loop;
-        p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+        cfg.nonlinearity.torque_loop = loop_hz.map(|f: f64| std::f64::consts::TAU * f);
+        let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
         p.reset(&Q0, &[0.0; NJ]);
         let amp = [3.0, 3.0, 1.5, 1.5, 0.3, 0.3, 0.3];
         let (mut e2, mut s2) = (0.0, 0.0);
@@ -217,7 +216,6 @@ fn calibrate_exits_1_when_a_band_is_missed_and_writes_its_files() {
         assert!(m["nmse_mean"].as_f64().unwrap() > 0.0, "{set}");
         assert_eq!(c["std"][set].as_array().unwrap().len(), 28, "{set}");
     }
-    // the real sample's linear nMSE is the one `harness sarcos` reports with the same split seed
     assert!(c["checks"].as_array().unwrap().iter().any(|k| k["pass"] == false));
     assert!(std::fs::metadata(cwd.join("cal/calibration.png")).unwrap().len() > 10_000);
     // outputs are not replaced without --force
