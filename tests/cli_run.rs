@@ -728,16 +728,28 @@ fn the_fit_cache_refits_only_what_changed_and_never_uses_a_bad_entry() {
     same(&cold, &again, "refitted after damage");
     let (_, fixed) = go(&p, "fixed", &["--cache", c, "-q"]);
     assert_eq!(fixed["fit_cache"]["cached"].as_u64(), Some(n), "the entries were replaced");
-    // harness cache: size, then clear
+    // harness cache: size and identities; an entry of the format before identities is named and pruned
     let o = run(d.path(), &["cache", "--cache", c]);
     assert!(o.status.success() && stdout(&o).contains(&format!("{} entries", entries.len())), "{}", stdout(&o));
+    let id = &cold["fit_cache"]["identity"];
+    let line = format!("code {}", &id["sources"].as_str().unwrap()[..12]);
+    assert!(stdout(&o).contains(&format!("this build: {line}")), "{}", stdout(&o));
+    assert!(stdout(&o).contains("this build's: used") && !stdout(&o).contains("prune"), "{}", stdout(&o));
+    let old = cache.join("fits/00").join(format!("{}.fit", "0".repeat(64)));
+    std::fs::create_dir_all(old.parent().unwrap()).unwrap();
+    std::fs::write(&old, [&b"HARNESS-FIT\n"[..], &1u32.to_le_bytes(), &[b'0'; 72]].concat()).unwrap();
+    let o = run(d.path(), &["cache", "--cache", c]);
+    assert!(stdout(&o).contains("no identity (an older entry format)"), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "prune", "--cache", c]);
+    assert!(stdout(&o).contains("removed 1 entries"), "{}", stdout(&o));
+    assert!(!old.exists() && entries.iter().all(|e| e.exists()));
     let o = run(d.path(), &["cache", "clear", "--cache", c]);
     assert!(stdout(&o).contains(&format!("removed {} entries", entries.len())), "{}", stdout(&o));
     let o = run(d.path(), &["cache", "--cache", c]);
     assert!(stdout(&o).contains(": 0 entries"), "{}", stdout(&o));
     let o = run(d.path(), &["cache", "sweep", "--cache", c]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("expected `info` or `clear`"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("expected `info`, `prune` or `clear`"), "{}", stderr(&o));
 }
 
 /// Every file under `dir`.

@@ -368,3 +368,74 @@ fn a_null_model_predicts_zero_for_every_input() {
         assert_eq!(y, [0.0; NJ], "{kind}");
     }
 }
+
+#[test]
+fn the_fit_cache_misses_when_the_code_or_numeric_path_differs() {
+    use harness::learn::cache::{FitCache, Identity, Source};
+    let (_, fd) = small_data();
+    let p = ModelParams::default_for(ModelKind::Linear);
+    let d = tempfile::tempdir().unwrap();
+    let here = FitCache::new(d.path().to_path_buf());
+    let (a, s) = here.fit(&p, &fd, 1, None).unwrap();
+    assert!(matches!(s, Source::Fitted { stored: Ok(()) }), "{s:?}");
+    assert_eq!(here.fit(&p, &fd, 1, None).unwrap().1, Source::Cached);
+    // each part of the identity, changed alone, is another address: a miss, then a fit of its own
+    type Change = (&'static str, fn(&mut Identity));
+    let changes: [Change; 6] = [
+        ("sources", |i| i.sources = "0".repeat(64)),
+        ("rustc", |i| i.rustc.push_str(" (patched)")),
+        ("target", |i| i.target = "aarch64-unknown-linux-gnu".into()),
+        ("libsvm", |i| i.libsvm += 1),
+        ("libc", |i| i.libc.push_str(".1")),
+        ("cpu", |i| i.cpu = "x86_64+sse4.2".into()),
+    ];
+    for (what, change) in changes {
+        let mut other = here.clone();
+        change(&mut other.identity);
+        let (b, s) = other.fit(&p, &fd, 1, None).unwrap();
+        assert!(matches!(s, Source::Fitted { .. }), "{what}: {s:?}");
+        assert_eq!(to_bytes(&a), to_bytes(&b), "{what}: the same code refits the same model");
+        assert_eq!(other.fit(&p, &fd, 1, None).unwrap().1, Source::Cached, "{what}");
+    }
+    // the identities present, this build's first; prune keeps only them
+    let (ids, bad) = here.identities().unwrap();
+    assert!(bad.is_empty(), "{bad:?}");
+    assert_eq!(ids.len(), 7, "{ids:?}");
+    assert_eq!(ids[0].identity.as_ref(), Some(&here.identity));
+    assert!(ids.iter().all(|g| g.entries == 1 && g.bytes > 0), "{ids:?}");
+    assert_eq!(here.prune().unwrap().0, 6);
+    assert_eq!(here.size().unwrap().0, 1);
+    assert_eq!(here.fit(&p, &fd, 1, None).unwrap().1, Source::Cached);
+}
+
+#[test]
+fn the_builds_code_identity_is_the_hash_of_the_sources_it_was_built_from() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let files = harness::learn::code_id::fitting_sources(root).unwrap();
+    for f in ["Cargo.lock", "src/learn/tensor/kernels.rs", "src/learn/gp.rs", "src/learn/cache.rs"] {
+        assert!(files.contains(&std::path::PathBuf::from(f)), "{f} not covered: {files:?}");
+    }
+    let id = harness::learn::cache::Identity::current();
+    assert_eq!(
+        id.sources,
+        harness::learn::code_id::sources_hash(root).unwrap(),
+        "the build's hash is stale: build.rs did not rerun after src/learn or Cargo.lock changed"
+    );
+    assert!(id.rustc.starts_with("rustc 1."), "{}", id.rustc);
+    // every CPU feature a multiversion kernel of src/learn dispatches on is probed
+    for f in &files {
+        let text = std::fs::read_to_string(root.join(f)).unwrap();
+        for line in text.lines().filter(|l| l.contains("multiversion(targets(")) {
+            for target in line.split('"').skip(1).step_by(2) {
+                for feature in target.split('+').skip(1) {
+                    assert!(
+                        harness::learn::cache::CPU_FEATURES.contains(&feature),
+                        "{}: {feature} is not part of the cache's CPU path",
+                        f.display()
+                    );
+                }
+            }
+        }
+    }
+    assert!(id.cpu.starts_with(std::env::consts::ARCH), "{}", id.cpu);
+}

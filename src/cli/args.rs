@@ -67,9 +67,10 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
-    /// The fit cache: its directory, entries and size; `clear` removes every entry.
+    /// The fit cache: its directory, entries, size and the code identities
+    /// present; `prune` removes the entries this build never reads, `clear` every entry.
     Cache {
-        /// `info` (default) or `clear`.
+        /// `info` (default), `prune` or `clear`.
         #[arg(default_value = "info")]
         action: String,
         /// Cache directory (else $XDG_CACHE_HOME/harness or ~/.cache/harness).

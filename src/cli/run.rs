@@ -36,18 +36,40 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
     let Some(dir) = dir.or_else(crate::learn::cache::default_dir) else {
         bail!("no cache directory: neither XDG_CACHE_HOME nor HOME is set (give --cache DIR)");
     };
-    let c = FitCache { dir };
+    let c = FitCache::new(dir);
     let size = |c: &FitCache| c.size().with_context(|| format!("cannot read the fit cache {}", c.dir.display()));
+    let mb = |b: u64| b as f64 / 1e6;
     match action {
         "info" => {
             let (n, bytes) = size(&c)?;
-            println!("fit cache {}: {n} entries, {:.1} MB", c.dir.display(), bytes as f64 / 1e6);
+            println!("fit cache {}: {n} entries, {:.1} MB", c.dir.display(), mb(bytes));
+            println!("this build: {}", c.identity.summary());
+            let (ids, bad) =
+                c.identities().with_context(|| format!("cannot read the fit cache {}", c.dir.display()))?;
+            for g in &ids {
+                let (who, note) = match &g.identity {
+                    Some(id) if *id == c.identity => (id.summary(), "this build's: used"),
+                    Some(id) => (id.summary(), "another build or CPU: never read by this one"),
+                    None => ("no identity (an older entry format)".to_string(), "never read by this build"),
+                };
+                println!("  {:>5} entries, {:>8.1} MB  {who}  [{note}]", g.entries, mb(g.bytes));
+            }
+            for (p, why) in &bad {
+                println!("  unreadable: {} ({why})", p.display());
+            }
+            if ids.iter().any(|g| g.identity.as_ref() != Some(&c.identity)) || !bad.is_empty() {
+                println!("`harness cache prune` removes the entries this build never reads");
+            }
+        }
+        "prune" => {
+            let (n, bytes) = c.prune().with_context(|| format!("cannot prune the fit cache {}", c.dir.display()))?;
+            println!("fit cache {}: removed {n} entries ({:.1} MB) this build never reads", c.dir.display(), mb(bytes));
         }
         "clear" => {
             let n = c.clear().with_context(|| format!("cannot clear the fit cache {}", c.dir.display()))?;
             println!("fit cache {}: removed {n} entries", c.dir.display());
         }
-        other => bail!("harness cache: expected `info` or `clear`, got '{other}'"),
+        other => bail!("harness cache: expected `info`, `prune` or `clear`, got '{other}'"),
     }
     Ok(())
 }

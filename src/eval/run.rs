@@ -276,6 +276,7 @@ fn fit_cache_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
     let count = |p: &str| statuses.iter().filter(|s| s.starts_with(p)).count();
     json!({
         "dir": plan.cache.as_ref().map(|c| c.dir.display().to_string()),
+        "identity": plan.cache.as_ref().map(|c| json!(c.identity)),
         "fits": statuses.len(),
         "cached": count("cached"),
         "fitted": count("fitted"),

@@ -6,6 +6,8 @@
 
 pub mod adam;
 pub mod cache;
+/// The hash of the code that fits (shared with build.rs).
+pub mod code_id;
 pub mod file;
 pub mod gp;
 pub mod kind;

@@ -64,7 +64,7 @@ pub fn resolve_cache(dir: Option<&Path>, off: bool, setting: &CacheSetting) -> O
             }
         },
     };
-    Some(crate::learn::cache::FitCache { dir })
+    Some(crate::learn::cache::FitCache::new(dir))
 }
 
 impl Default for OutputSection {
