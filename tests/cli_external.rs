@@ -114,12 +114,34 @@ fn an_external_model_runs_in_every_table_gate_and_score_as_the_export_says() {
     let got = r["offline"]["sim"]["ext_cmd"]["nmse_mean"].as_f64().unwrap();
     assert!((got - nmse).abs() < 1e-6 * nmse.max(1.0), "report {got} vs recomputed {nmse}");
 
-    // a model that learned nothing: the command model is PD alone, the residual its base
-    let o = run(d.path(), &["run", sc_s, "--seeds", "1", "--out", "null", "--null-models", "-q"]);
+    // a model that learned nothing: the command model is PD alone, the residual its base;
+    // with the SARCOS rows from a file named like the training file, sarcos_onnx is not scored
+    let train_named = d.path().join("sarcos_inv.mat");
+    std::fs::copy(sarcos.join("sarcos_inv_test.mat"), &train_named).unwrap();
+    let args = [
+        "run",
+        sc_s,
+        "--seeds",
+        "1",
+        "--out",
+        "null",
+        "--null-models",
+        "--sarcos",
+        train_named.to_str().unwrap(),
+        "-q",
+    ];
+    let o = run(d.path(), &args);
     assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
     let n = report(&d.path().join("null"));
     assert_eq!(n["tracking"]["ext_cmd"]["rmse_rad"], n["tracking"]["pd"]["rmse_rad"]);
     assert_eq!(n["tracking"]["ext_res"]["rmse_rad"], n["tracking"]["rigid_body_identified"]["rmse_rad"]);
+    let refused = n["offline"]["sarcos"]["ext_res"].as_str().unwrap_or_default();
+    assert!(refused.starts_with("refused: in-sample") && refused.contains("sarcos_inv_test"), "{refused}");
+    assert!(n["offline"]["sarcos"]["linear"]["nmse_mean"].is_number(), "the fitted kinds split the file as ever");
+    for table in [stdout(&o), std::fs::read_to_string(d.path().join("null/report.md")).unwrap()] {
+        let row = table.lines().find(|l| l.contains("ext_res") && l.contains("refused: in-sample"));
+        assert!(row.is_some(), "{table}");
+    }
 }
 
 #[test]

@@ -56,6 +56,10 @@ pub struct Suite {
     /// The named references, in the scenario's order.
     pub references: Vec<(String, Sampled)>,
     pub sarcos: Option<Dataset>,
+    /// Whether the SARCOS file is the paper's test file (`sarcos_inv_test.*`):
+    /// only then can a `sarcos_onnx` model, trained on the training file as
+    /// docs/models.md says, be scored on its rows out of sample.
+    pub sarcos_is_test_file: bool,
     /// `[[models.external]]`, loaded.
     pub external: crate::eval::external::Externals,
     /// Wall time of building the references, s.
@@ -78,13 +82,15 @@ pub fn build_suite(plan: &RunPlan, arm: &SerialArm, sarcos: &SarcosSource, quiet
         references.push((name, r));
     }
     let seconds = t.elapsed().as_secs_f64();
+    let sarcos_path = sarcos.path.clone();
     let sarcos = match (&sarcos.path, plan.evaluation.sarcos) {
         (Some(p), true) => Some(Dataset::from_path(p)?),
         _ => None,
     };
     let external = crate::eval::external::Externals::load(plan)
         .with_context(|| format!("loading the external models of {}", plan.source.display()))?;
-    Ok(Suite { references, sarcos, external, seconds })
+    let sarcos_is_test_file = sarcos_path.as_deref().is_some_and(data::is_sarcos_test_file);
+    Ok(Suite { references, sarcos, sarcos_is_test_file, external, seconds })
 }
 
 /// Phase 2: every seed of the plan, in parallel where cores allow (the

@@ -224,7 +224,9 @@ pub fn run_seed(cx: &SeedContext, suite: &crate::eval::run::Suite) -> anyhow::Re
     let base = baselines_phase(cx, &mut plant, &d)?;
     let mut fit_cache = Map::new();
     let fits = fit_phase(cx, &d, &base, &suite.external, &mut timing, &mut fit_cache)?;
-    let sarcos = sarcos.map(|s| sarcos_phase(cx, s, &suite.external, &mut timing, &mut fit_cache)).transpose()?;
+    let sarcos = sarcos
+        .map(|s| sarcos_phase(cx, s, suite.sarcos_is_test_file, &suite.external, &mut timing, &mut fit_cache))
+        .transpose()?;
     // the closed loop runs on the plant after `[evaluation.drift]` (the same plant without drift)
     let mut loop_plant = if cx.plan.evaluation.drift.enabled {
         let mut cfg = cx.plan.loop_plant.clone();
@@ -565,12 +567,17 @@ fn external_phase(
     Ok(ext)
 }
 
+/// The `offline.sarcos` entry of a `sarcos_onnx` model when the SARCOS file
+/// is not the test file: not scored.
+pub const IN_SAMPLE: &str = "refused: in-sample (the SARCOS file is not sarcos_inv_test, and sarcos_onnx models are trained on the SARCOS training file; give --sarcos .../sarcos_inv_test.mat)";
+
 /// Phase 4: one paper-protocol random split of the SARCOS data per seed,
 /// every plain kind fitted and scored (no rigid-body model of the real arm,
 /// so no residual twins).
 pub fn sarcos_phase(
     cx: &SeedContext,
     sds: &Dataset,
+    test_file: bool,
     external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
     cache_log: &mut Map<String, Value>,
@@ -611,6 +618,11 @@ pub fn sarcos_phase(
             m.insert(e.name.clone(), json!("not given (no sarcos_onnx)"));
             continue;
         };
+        if !test_file {
+            // the rows may be the very ones it was trained on
+            m.insert(e.name.clone(), json!(IN_SAMPLE));
+            continue;
+        }
         let pred = if plan.null_models {
             vec![0.0; stest.targets.len()]
         } else {

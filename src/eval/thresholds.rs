@@ -68,6 +68,13 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
                 "metric is NaN".into()
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
                 "SARCOS evaluation skipped".into()
+            } else if let Some(why) = parts
+                .get(2)
+                .and_then(|m| report["offline"]["sarcos"][*m].as_str())
+                .filter(|_| parts[..2] == ["offline", "sarcos"])
+            {
+                // an external model's SARCOS entry: not given, or refused as in-sample
+                why.to_string()
             } else if diverged(report, &parts) {
                 "controller diverged".into()
             } else {

@@ -177,7 +177,8 @@ pub(crate) fn tables(report: &Value) -> Vec<Table> {
         let v = &report["offline"]["sim"][name];
         let sv = match &sar[name] {
             _ if sar.is_string() => "skipped".to_string(),
-            // an external model without a SARCOS file
+            // an external model without a SARCOS file, or one that could be scored in sample only
+            Value::String(s) if s.starts_with("refused") => "refused: in-sample".to_string(),
             Value::String(_) => "not given".to_string(),
             v => fmt(&v["nmse_mean"], 3),
         };
