@@ -83,9 +83,24 @@ pub struct ScenarioFile {
     pub effects: EffectsSection,
 }
 
-/// `[effects]`: switches plant effects off by name, on top of the sections
-/// that describe them — the axis of the error budget
-/// (`scenarios/sweeps/effects.toml`). Each name stands for these keys:
+/// `[effects]`: the level of what a rigid body with textbook friction lacks
+/// (`level`, the regime axis of `scenarios/sweeps/crossover.toml`), and plant
+/// effects switched off by name (`off`, the axis of the error budget,
+/// `scenarios/sweeps/effects.toml`), on top of the sections that describe
+/// them; `level` applies first.
+///
+/// `level` = L (0 to 3, default 1: the sections as written) scales every
+/// amplitude of the actuator and of the unmodelled effects by L: the
+/// deadzone's width, the lag's time constant, the derating's fraction, the
+/// ripple's amplitude, friction's breakaway hump above the Coulomb level
+/// (`stribeck = coulomb + L·(stribeck − coulomb)`) and the unmodelled bodies'
+/// mass. The textbook part of friction (viscous b and Coulomb F_c), the
+/// description's own error (`nominal.error.scale` is its axis), saturation
+/// and the sensors stay as written. L = 0 is the rigid body with textbook
+/// friction: those effects off, friction `smooth` (viscous plus Coulomb,
+/// never sticking). L = 2 doubles them.
+///
+/// Each name of `off` stands for these keys:
 ///
 /// | name | keys |
 /// | --- | --- |
@@ -99,10 +114,17 @@ pub struct ScenarioFile {
 /// | unmodelled_bodies | `nominal.error.unmodelled_mass = 0` |
 /// | sensor_noise | `data.noise` q, qd, qdd, tau = 0 and `evaluation.sensors` q, qd = 0 |
 /// | all | every one of them |
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EffectsSection {
+    pub level: f64,
     pub off: Vec<String>,
+}
+
+impl Default for EffectsSection {
+    fn default() -> Self {
+        EffectsSection { level: 1.0, off: Vec::new() }
+    }
 }
 
 /// The effects `[effects] off` can name, in the error budget's order.
@@ -119,6 +141,48 @@ pub const EFFECTS: [&str; 9] = [
 ];
 
 impl ScenarioFile {
+    /// Scales what `[effects] level` scales (see [`EffectsSection`]); an
+    /// amplitude scaled past its section's range is an error naming the level.
+    fn apply_effects_level(&mut self) -> Result<(), String> {
+        let l = self.effects.level;
+        if !(0.0..=3.0).contains(&l) {
+            return Err(format!(
+                "expected 0 to 3 (0: a rigid body with textbook friction, 1: the sections as written), got {l}"
+            ));
+        }
+        if l == 1.0 {
+            return Ok(());
+        }
+        let a = &mut self.actuator;
+        let f = &mut self.friction;
+        if l == 0.0 {
+            // off, the amplitudes left as written (a lag's time constant of 0 is no lag but out of its range)
+            (a.deadzone.enabled, a.lag.enabled, a.derating.enabled, a.ripple.enabled) = (false, false, false, false);
+            f.model = "smooth".into();
+            f.stribeck = f.coulomb;
+            self.nominal.error.unmodelled_mass = PerJoint::all(0.0);
+            return Ok(());
+        }
+        let scale = |v: &mut PerJoint| v.0.iter_mut().for_each(|x| *x *= l);
+        scale(&mut a.deadzone.width);
+        scale(&mut a.lag.time_constant);
+        scale(&mut a.derating.fraction);
+        scale(&mut a.ripple.amplitude);
+        for j in 0..f.stribeck.0.len() {
+            f.stribeck.0[j] = f.coulomb.0[j] + l * (f.stribeck.0[j] - f.coulomb.0[j]);
+        }
+        scale(&mut self.nominal.error.unmodelled_mass);
+        for (key, v, max) in [
+            ("actuator.derating.fraction", &a.derating.fraction, 0.9),
+            ("actuator.ripple.amplitude", &a.ripple.amplitude, 0.5),
+        ] {
+            if let Some(x) = v.0.iter().find(|&&x| x > max) {
+                return Err(format!("{l} scales {key} to {x}, past its bound {max}"));
+            }
+        }
+        Ok(())
+    }
+
     /// Switches off what `[effects] off` names (checked names).
     fn apply_effects_off(&mut self) {
         let names = std::mem::take(&mut self.effects.off);
@@ -202,6 +266,12 @@ impl Scenario {
                 msg: format!("expected any of {}, all; got '{bad}'", EFFECTS.join(", ")),
             });
         }
+        file.apply_effects_level().map_err(|msg| ScenarioError::Invalid {
+            path: path.to_path_buf(),
+            key: "effects.level".into(),
+            line: key_line(text, "effects.level"),
+            msg,
+        })?;
         file.apply_effects_off();
         let dir = path.parent().unwrap_or(Path::new(""));
         let name = file.name.clone().unwrap_or_else(|| {

@@ -167,6 +167,49 @@ fn effects_off_switch_each_named_effect_off_and_nothing_else() {
 }
 
 #[test]
+fn the_effects_level_scales_what_a_rigid_body_with_textbook_friction_lacks() {
+    let base = "[actuator.lag]\nenabled = true\n[friction]\nmodel = \"stick_slip\"\n[nominal.error]\nenabled = true\nunmodelled_mass = 0.2\n";
+    let at = |level: &str| parse(&format!("{base}[effects]\nlevel = {level}\n"));
+    let one = at("1").unwrap().file;
+    let plain = parse(base).unwrap().file;
+    assert_eq!(
+        format!("{:?}{:?}{:?}", one.actuator, one.friction, one.nominal),
+        format!("{:?}{:?}{:?}", plain.actuator, plain.friction, plain.nominal)
+    );
+    let arm = arm();
+    // 0: every actuator effect and the unmodelled bodies off, friction viscous + Coulomb and smooth
+    let zero = at("0").unwrap();
+    let nl = zero.plant_config(&arm).nonlinearity;
+    assert!(nl.lag.is_none() && nl.deadzone.is_none() && nl.derating.is_none() && nl.ripple.is_none());
+    assert!(nl.stiction().is_none() && nl.friction.is_some());
+    let f = &zero.file.friction;
+    assert_eq!((f.viscous, f.coulomb, f.stribeck), (one.friction.viscous, one.friction.coulomb, one.friction.coulomb));
+    assert_eq!(zero.file.nominal.error.unmodelled_mass.0, [0.0; 7]);
+    assert_eq!(zero.file.nominal.error.mass, one.nominal.error.mass, "the description's error is its own axis");
+    // 2: each amplitude doubled, the textbook part and the rest as written
+    let two = at("2").unwrap().file;
+    let twice = |a: &harness::sim::settings::PerJoint, b: &harness::sim::settings::PerJoint| {
+        a.0.iter().zip(&b.0).all(|(x, y)| (x - 2.0 * y).abs() < 1e-12)
+    };
+    let (a2, a1) = (&two.actuator, &one.actuator);
+    assert!(twice(&a2.deadzone.width, &a1.deadzone.width) && twice(&a2.lag.time_constant, &a1.lag.time_constant));
+    assert!(twice(&a2.derating.fraction, &a1.derating.fraction) && twice(&a2.ripple.amplitude, &a1.ripple.amplitude));
+    assert!(twice(&two.nominal.error.unmodelled_mass, &one.nominal.error.unmodelled_mass));
+    for j in 0..7 {
+        let (f2, f1) = (&two.friction, &one.friction);
+        assert!((f2.stribeck.0[j] - f2.coulomb.0[j] - 2.0 * (f1.stribeck.0[j] - f1.coulomb.0[j])).abs() < 1e-12);
+    }
+    assert_eq!((two.friction.viscous, two.friction.coulomb), (one.friction.viscous, one.friction.coulomb));
+    assert_eq!(two.friction.model, "stick_slip");
+    assert_eq!(format!("{:?}", two.actuator.saturation), format!("{:?}", one.actuator.saturation));
+    // out of range, or scaling an amplitude past its bound: errors naming effects.level and its line
+    let e = at("3.5").unwrap_err();
+    assert!(e.contains("effects.level") && e.contains("line 9") && e.contains("0 to 3"), "{e}");
+    let e = parse(&format!("{base}[actuator.derating]\nfraction = 0.5\n[effects]\nlevel = 2\n")).unwrap_err();
+    assert!(e.contains("effects.level") && e.contains("actuator.derating.fraction") && e.contains("0.9"), "{e}");
+}
+
+#[test]
 fn the_bounds_and_the_drawn_references_are_checked_by_key() {
     for (text, key) in [
         ("[controller.ilc]\ntrials = 0\n", "controller.ilc.trials"),

@@ -447,7 +447,9 @@ fn merge_draws_the_crossover_of_a_two_axis_sweep() {
         format!(
             "scenario = {:?}\nname = \"cross\"\n[axes]\n\"nominal.error.scale\" = [0.0, 2.0]\n\"data.rows\" = [2000, 3000]\n\
              [set]\n\"output.recording\" = false\n\"evaluation.sarcos\" = false\n\"evaluation.seeds\" = 1\n\
-             \"models.fit\" = [\"linear\"]\nthresholds = []\n",
+             \"models.fit\" = [\"linear\"]\nthresholds = []\n\
+             [[marks]]\nlabel = \"between\"\nnote = \"a test point\"\nat = {{ \"nominal.error.scale\" = 1.0, \"data.rows\" = 2500 }}\n\
+             [[marks]]\nlabel = \"beyond\"\nat = {{ \"nominal.error.scale\" = 1.0, \"data.rows\" = 9000 }}\n",
             root().join("scenarios/ci.toml").display().to_string()
         ),
     )
@@ -488,6 +490,36 @@ fn merge_draws_the_crossover_of_a_two_axis_sweep() {
     let md = std::fs::read_to_string(dir.join("merged.md")).unwrap();
     assert!(md.contains("## Crossover") && md.contains("| nominal.error.scale \\ data.rows | 2000 | 3000 |"), "{md}");
     assert!(md.contains("![crossover.png](crossover.png)"), "{md}");
+    assert!(md.contains("Marked ○ between: nominal.error.scale = 1.0, data.rows = 2500 (a test point)"), "{md}");
+    assert!(md.contains("Not marked: beyond (nominal.error.scale = 1.0, data.rows = 9000)"), "{md}");
+}
+
+#[test]
+fn the_shipped_crossover_sweep_spans_the_effects_levels_and_marks_the_calibrated_arm_where_it_is() {
+    let sw = harness::sweep::Sweep::from_path(&root().join("scenarios/sweeps/crossover.toml")).unwrap();
+    let arm = arm();
+    let mut levels = std::collections::BTreeSet::new();
+    for c in &sw.cells {
+        let sc = harness::scenario::Scenario::from_str_at(&sw.cell_text(c).unwrap(), &sw.scenario).unwrap();
+        let level = sc.file.effects.level;
+        levels.insert((level * 10.0) as i64);
+        let nl = sc.plant_config(&arm).nonlinearity;
+        assert_eq!(nl.lag.is_none() && nl.deadzone.is_none() && nl.stiction().is_none(), level == 0.0, "{}", c.id);
+        if level == 2.0 {
+            // ci.toml leaves the deadzone at its default width
+            let d = harness::sim::effects::DeadzoneSection::default().width.0;
+            assert_eq!(nl.deadzone.unwrap(), d.map(|w| 2.0 * w), "{}", c.id);
+        }
+    }
+    assert_eq!(levels.into_iter().collect::<Vec<_>>(), [0, 10, 20]);
+    // the mark of the calibrated arm holds that scenario's values of the axes
+    let m = sw.marks.iter().find(|m| m.label == "sarcos_calibrated.toml").expect("the calibrated arm is marked");
+    let cal = harness::scenario::Scenario::from_path(&root().join("scenarios/sarcos_calibrated.toml")).unwrap().file;
+    let at = |k: &str| m.at.iter().find(|(a, _)| a == k).map(|(_, v)| v.clone()).unwrap();
+    assert_eq!(at("nominal.error.scale").parse::<f64>().unwrap(), cal.nominal.error.scale);
+    assert_eq!(at("data.rows").parse::<usize>().unwrap(), cal.data.rows);
+    assert_eq!(at("effects.level").parse::<f64>().unwrap(), cal.effects.level);
+    assert_eq!(at("controller.preview_s") == "\"auto\"", cal.controller.preview_s.is_auto());
 }
 
 #[test]

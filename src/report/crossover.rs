@@ -14,6 +14,9 @@ use crate::report::style::Rgb;
 pub struct HeatPanel {
     pub title: String,
     pub values: Vec<Vec<f64>>,
+    /// Points drawn on top: `(x, y, label)`, x and y as fractional cell
+    /// indices (0 = the first cell's centre).
+    pub marks: Vec<(f64, f64, String)>,
 }
 
 /// The two axes of a heat map: `(name, value labels)`.
@@ -70,13 +73,16 @@ pub fn heat_map(title: &str, axes: &HeatAxes, panels: &[HeatPanel]) -> Result<Ve
     let cols = panels.len().min(2);
     let rows = panels.len().div_ceil(cols);
     let (pw, ph) = (150 + 110 * xs.len() as u32, 130 + 70 * ys.len() as u32);
-    render(pw * cols as u32, ph * rows as u32 + 90, |root| {
+    render(pw * cols as u32, ph * rows as u32 + 110, |root| {
         let (head, rest) = root.split_vertically(40);
         let (body, foot) = rest.split_vertically(ph * rows as u32);
         head.draw_text(title, &(FONT, 18).into_text_style(&head), (12, 10)).map_err(e2s)?;
         let legend = "ratio = best learned RMSE ÷ best model-based RMSE, mean over the cell's seeds. \
                       Blue < 1: the learned controller tracks better; red > 1: the model-based one does; \
                       black line: ratio = 1 (the crossover); grey: no complete cell.";
+        let marked = " ○: where a marked scenario's settings of these axes fall (its row; along x between the cells its value lies between; see merged.md).";
+        let legend =
+            if panels.iter().any(|p| !p.marks.is_empty()) { format!("{legend}{marked}") } else { legend.to_string() };
         let style = (FONT, 13).into_text_style(&foot);
         let mut line = String::new();
         let mut y = 8;
@@ -139,6 +145,13 @@ pub fn heat_map(title: &str, axes: &HeatAxes, panels: &[HeatPanel]) -> Result<Ve
                     .map_err(e2s)?;
                 }
             }
+            // a mark: a ringed dot, placed by interpolating the cells' pixel centres
+            let a = ch.backend_coord(&(SegmentValue::CenterOf(0), SegmentValue::CenterOf(0)));
+            let b = ch.backend_coord(&(SegmentValue::CenterOf(1.min(nx - 1)), SegmentValue::CenterOf(1.min(ny - 1))));
+            let px = move |x: f64, y: f64| {
+                let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+                ((a.0 as f64 + x * dx).round() as i32, (a.1 as f64 + y * dy).round() as i32)
+            };
             for ((x0, y0), (x1, y1)) in crossover_edges(&p.values) {
                 ch.draw_series(std::iter::once(PathElement::new(
                     vec![
@@ -148,6 +161,19 @@ pub fn heat_map(title: &str, axes: &HeatAxes, panels: &[HeatPanel]) -> Result<Ve
                     BLACK.stroke_width(5),
                 )))
                 .map_err(e2s)?;
+            }
+            for (x, y, text) in &p.marks {
+                // a third of a cell below its row's centre, clear of the cell's number
+                let c = px(*x, *y - 0.3);
+                root.draw(&Circle::new(c, 9, WHITE.filled())).map_err(e2s)?;
+                root.draw(&Circle::new(c, 9, BLACK.stroke_width(3))).map_err(e2s)?;
+                root.draw(&Circle::new(c, 3, BLACK.filled())).map_err(e2s)?;
+                let (tx, ty) = (c.0 + 12, c.1 + 8);
+                let w = 7 * text.chars().count() as i32 + 6;
+                root.draw(&Rectangle::new([(tx - 3, ty - 2), (tx + w, ty + 15)], WHITE.mix(0.85).filled()))
+                    .map_err(e2s)?;
+                let ts = (FONT, 13).into_font().color(&BLACK);
+                root.draw(&Text::new(text.clone(), (tx, ty), ts)).map_err(e2s)?;
             }
         }
         Ok(())
@@ -180,7 +206,7 @@ pub fn role_panels(
     let cols = panels.len().clamp(1, 4);
     let rows = panels.len().div_ceil(cols).max(1);
     let (pw, ph) = (380u32, 300u32);
-    render(pw * cols as u32, ph * rows as u32 + 90, |root| {
+    render(pw * cols as u32, ph * rows as u32 + 110, |root| {
         let (head, rest) = root.split_vertically(40);
         let (body, foot) = rest.split_vertically(ph * rows as u32);
         head.draw_text(title, &(FONT, 18).into_text_style(&head), (12, 10)).map_err(e2s)?;

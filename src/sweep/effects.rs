@@ -141,6 +141,7 @@ mod tests {
                 .collect(),
             slurm: SlurmSection::default(),
             set: Vec::new(),
+            marks: Vec::new(),
         };
         let reports = vec![
             Some(report(0.020, 0.016, 0.006)),

@@ -34,6 +34,7 @@ pub mod compare;
 pub mod crossover;
 pub mod effects;
 pub mod exec;
+pub mod marks;
 pub mod merge;
 
 use std::path::{Path, PathBuf};
@@ -86,12 +87,15 @@ pub struct Sweep {
     pub slurm: SlurmSection,
     /// `key = value` set in every cell.
     pub set: Vec<(String, String)>,
+    /// Points to place on the crossover heat map (`[[marks]]`).
+    #[serde(default)]
+    pub marks: Vec<marks::Mark>,
 }
 
 /// The axis that picks the seed.
 pub const SEED: &str = "seed";
 
-fn err_at(file: &Path, what: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn err_at(file: &Path, what: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("{what}: {}", file.display())
 }
 
@@ -198,8 +202,11 @@ impl Sweep {
             .parse()
             .map_err(|e: toml_edit::TomlError| err_at(&file, format!("not valid TOML: {}", e.message())))?;
         for (k, _) in doc.iter() {
-            if !["scenario", "name", "axes", "cells", "set", "slurm"].contains(&k) {
-                bail!(err_at(&file, format!("unknown key `{k}` (expected scenario, name, axes, cells, set, slurm)")));
+            if !["scenario", "name", "axes", "cells", "set", "slurm", "marks"].contains(&k) {
+                bail!(err_at(
+                    &file,
+                    format!("unknown key `{k}` (expected scenario, name, axes, cells, set, slurm, marks)")
+                ));
             }
         }
         let scenario = doc
@@ -250,8 +257,9 @@ impl Sweep {
             }
             cells.push(Cell { id, index, values });
         }
-        let sw =
-            Sweep { name, scenario: std::path::absolute(&scenario).unwrap_or(scenario), file, axes, cells, slurm, set };
+        let marks = marks::parse(&doc, &file, &axes)?;
+        let scenario = std::path::absolute(&scenario).unwrap_or(scenario);
+        let sw = Sweep { name, scenario, file, axes, cells, slurm, set, marks };
         sw.check_keys(&text)?;
         Ok(sw)
     }
