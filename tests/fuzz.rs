@@ -178,8 +178,11 @@ fn fuzz_mat_and_csv_data() {
 
 #[test]
 fn fuzz_onnx_model() {
-    let base = crate::onnx::fixture_bytes();
-    fuzz("ONNX model", &base, 7, &|b| crate::onnx::load_bytes(b));
+    // several valid graphs: float32 and float64, an output flattened row by row, Slice/Sqrt/Div nodes
+    for (k, file) in ["mlp.onnx", "mlp_f64.onnx", "flat_rows.onnx", "nan_above.onnx"].iter().enumerate() {
+        let base = std::fs::read(crate::onnx::fixture(file)).unwrap();
+        fuzz(&format!("ONNX model {file}"), &base, 7 + 10 * k as u8, &|b| crate::onnx::load_bytes(b));
+    }
 }
 
 #[test]

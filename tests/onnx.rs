@@ -122,7 +122,34 @@ fn missing_foreign_and_wrong_shaped_files_are_refused_naming_the_model_and_the_e
     let e = OnnxModel::load("mine", &fixture("wrong_inputs.onnx"), None).unwrap_err().to_string();
     assert!(e.contains("'mine'") && e.contains("[N, 21]") && e.contains("20"), "{e}");
     let e = OnnxModel::load("mine", &fixture("wrong_outputs.onnx"), None).unwrap_err().to_string();
-    assert!(e.contains("'mine'") && e.contains("[1, 7]"), "{e}");
+    assert!(e.contains("'mine'") && e.contains("[1, 7]") && e.contains("[1, 6]"), "{e}");
+    // more than one output: refused, not the first one used
+    let e = OnnxModel::load("mine", &fixture("two_outputs.onnx"), None).unwrap_err().to_string();
+    assert!(e.contains("two_outputs.onnx") && e.contains("expected one output [N, 7]") && e.contains("has 2"), "{e}");
+}
+
+#[test]
+fn a_flattened_output_is_batched_only_when_its_rows_come_out_row_by_row() {
+    let xs = inputs(300);
+    let ds = dataset(&xs);
+    for (file, batched) in [("flat_rows.onnx", true), ("flat_joints.onnx", false)] {
+        let m = OnnxModel::load("flat", &fixture(file), None).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert_eq!(m.batched(), batched, "{file}: {:?}", m.batch_note());
+        if !batched {
+            let why = m.batch_note().unwrap();
+            // row 0 of a joint-major flattening holds joint 1 of rows 0-6: right at joint 1, wrong from joint 2
+            assert!(why.contains("not row by row") && why.contains("row 0 ") && why.contains("joint 2:"), "{why}");
+        }
+        // either way the offline score holds each row's own torques
+        let got = m.try_predict_dataset(&ds).unwrap();
+        let worst = xs
+            .iter()
+            .enumerate()
+            .flat_map(|(k, x)| (0..NJ).map(move |j| (k, j, x)))
+            .map(|(k, j, x)| (got[k * NJ + j] - fixture_mlp(x)[j]).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "{file}: largest deviation {worst:e}");
+    }
 }
 
 #[test]
@@ -177,10 +204,6 @@ fn tract_allocates_a_bounded_number_of_times_per_tick() {
 }
 
 /// Bytes of a fixture, for the fuzzer.
-pub fn fixture_bytes() -> Vec<u8> {
-    std::fs::read(fixture("mlp.onnx")).unwrap()
-}
-
 pub fn load_bytes(b: &[u8]) -> bool {
     OnnxModel::from_bytes("fuzz", Path::new("fuzz.onnx"), b, None).is_ok()
 }

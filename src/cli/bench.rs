@@ -192,7 +192,7 @@ fn bench_onnx(m: &crate::learn::onnx::OnnxModel, ds: &Dataset) -> Result<()> {
         q(0.0),
         q(0.5),
         q(0.99),
-        if m.batched() { format!("[{}, 21] calls", crate::learn::onnx::BATCH) } else { "row by row: the model takes one row".into() }
+        if m.batched() { format!("[{}, 21] calls", crate::learn::onnx::BATCH) } else { format!("row by row: {}", m.batch_note().unwrap_or("no batch plan")) }
     );
     Ok(())
 }

@@ -39,6 +39,10 @@ impl Externals {
                 return Ok(m.clone());
             }
             let m = Arc::new(OnnxModel::load(name, &key.1, key.2.as_deref())?);
+            if let Some(why) = m.batch_note() {
+                // loud even with --quiet: the offline score is slower, not wrong
+                eprintln!("warning: model '{name}' ({}): offline scoring runs row by row: {why}", key.1.display());
+            }
             loaded.insert(key, m.clone());
             Ok(m)
         };

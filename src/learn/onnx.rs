@@ -9,9 +9,16 @@
 //!
 //! The graph is optimised twice when loaded: for a [1, 21] input (the
 //! control loop's per-tick call) and for a [`BATCH`, 21] input (offline
-//! scoring; the last chunk is padded). A model that only accepts batch 1 is
-//! scored row by row. Float32 and float64 inputs are accepted (the model's
-//! declared type; float32 when it declares none).
+//! scoring; the last chunk is padded). The batch plan is checked when loaded:
+//! a batch of rows that differ must give each row the torques that row gives
+//! alone, so an output flattened joint by joint (`[7·N, 1]`, the same as row
+//! by row for one row) is caught. A model whose batch plan does not build or
+//! fails that check is scored row by row, and [`OnnxModel::batch_note`] says
+//! why (the run prints it as a warning naming the file). Float32 and float64
+//! inputs are accepted (the model's declared type; float32 when it declares
+//! none). A graph with more than one output is refused. tract runs under a
+//! panic guard: a panic while reading or running a model is an error naming
+//! the file.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -52,6 +59,9 @@ pub struct OnnxModel {
     /// Idle per-tick states (one per thread that used the model at once).
     states: Mutex<Vec<State>>,
     batch: Option<Plan>,
+    /// Why there is no batch plan (it did not build, or its rows came out in
+    /// another order than row by row).
+    batch_note: Option<String>,
     /// Around the network (the identity without a standardisation file).
     std: Standardizer,
 }
@@ -64,6 +74,22 @@ impl std::fmt::Debug for OnnxModel {
 
 fn chain(e: &anyhow::Error) -> String {
     e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+/// What a caught panic said.
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned()).unwrap_or_default()
+}
+
+/// Runs tract under a panic guard: a panic becomes an error message.
+fn guarded<T>(f: impl FnOnce() -> Result<T, String>) -> Result<T, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|p| Err(format!("tract panicked: {}", panic_text(&*p))))
+}
+
+/// Rows that differ in every column, for the batch plan's check.
+fn probe_rows() -> Vec<[f64; NIN]> {
+    (0..BATCH).map(|k| std::array::from_fn(|i| 0.45 * (0.37 * k as f64 + 1.1 * i as f64).sin())).collect()
 }
 
 impl OnnxModel {
@@ -80,6 +106,17 @@ impl OnnxModel {
 
     /// As [`OnnxModel::load`], from the file's bytes (`path` only names it).
     pub fn from_bytes(name: &str, path: &Path, bytes: &[u8], std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
+        let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::read(name, path, bytes, std_path)));
+        read.unwrap_or_else(|p| {
+            Err(OnnxError::NotOnnx {
+                name: name.into(),
+                path: path.into(),
+                msg: format!("tract panicked while reading it: {}", panic_text(&*p)),
+            })
+        })
+    }
+
+    fn read(name: &str, path: &Path, bytes: &[u8], std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
         let shape_err = |msg: String| OnnxError::Shape { name: name.into(), path: path.into(), msg };
         let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(|e| OnnxError::NotOnnx {
             name: name.into(),
@@ -90,8 +127,8 @@ impl OnnxModel {
         if ni != 1 {
             return Err(shape_err(format!("expected one input [N, 21] (q, qd, qdd), the graph has {ni}")));
         }
-        if no == 0 {
-            return Err(shape_err("expected one output [N, 7] (torques), the graph has none".into()));
+        if no != 1 {
+            return Err(shape_err(format!("expected one output [N, {NJ}] (torques), the graph has {no}")));
         }
         let fact = model.input_fact(0).map_err(|e| shape_err(chain(&e)))?.clone();
         let dt = fact.datum_type.concretize().unwrap_or(f32::datum_type());
@@ -113,10 +150,7 @@ impl OnnxModel {
                 .clone()
                 .with_input_fact(0, InferenceFact::dt_shape(dt, tvec![rows, NIN]))
                 .map_err(|e| chain(&e))?;
-            let mut typed = m.into_typed().map_err(|e| chain(&e))?;
-            // the first output only
-            let out = typed.output_outlets().map_err(|e| chain(&e))?[0];
-            typed.select_output_outlets(&[out]).map_err(|e| chain(&e))?;
+            let typed = m.into_typed().map_err(|e| chain(&e))?;
             let of = typed.output_fact(0).map_err(|e| chain(&e))?;
             let shape = of.shape.as_concrete().map(|s| s.to_vec());
             // [rows, 7], or the same values flattened row by row ([rows·7, 1], as
@@ -127,24 +161,85 @@ impl OnnxModel {
             });
             if !ok {
                 return Err(format!(
-                    "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got {:?}",
-                    of.shape
+                    "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got [{}]",
+                    of.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
                 ));
             }
             typed.into_optimized().map_err(|e| chain(&e))?.into_runnable().map_err(|e| chain(&e))
         };
         let tick = plan_for(1).map_err(shape_err)?;
-        let batch = plan_for(BATCH).ok();
+        let (batch, batch_note) = match plan_for(BATCH) {
+            Ok(p) => (Some(p), None),
+            Err(e) => (None, Some(format!("no [{BATCH}, {NIN}] batch plan ({e})"))),
+        };
         let std = match std_path {
             Some(p) => read_standardisation(name, p)?,
             None => Standardizer::identity(),
         };
-        let m =
-            OnnxModel { name: name.into(), path: path.into(), dt, tick, states: Mutex::new(Vec::new()), batch, std };
+        let states = Mutex::new(Vec::new());
+        let mut m = OnnxModel { name: name.into(), path: path.into(), dt, tick, states, batch, batch_note, std };
         // one call proves the plan runs
         let mut y = [0.0; NJ];
         m.try_predict(&[0.0; NIN], &mut y)?;
+        if let Some(why) = m.batch_disagrees()? {
+            m.batch = None;
+            m.batch_note = Some(why);
+        }
         Ok(m)
+    }
+
+    /// Why the batch plan cannot be trusted (None: it gives every row of a
+    /// batch of differing rows the torques that row gives alone, to 1e-4
+    /// relative, as f32 arithmetic in another order allows).
+    fn batch_disagrees(&self) -> Result<Option<String>, OnnxError> {
+        let Some(batch) = &self.batch else { return Ok(None) };
+        let rows = probe_rows();
+        let mut z = vec![0.0; BATCH * NJ];
+        if let Err(e) = self.run_batch(batch, &rows, &mut z) {
+            return Ok(Some(format!("its [{BATCH}, {NIN}] batch plan fails ({e})")));
+        }
+        for (k, x) in rows.iter().enumerate() {
+            let mut y = [0.0; NJ];
+            self.try_predict(x, &mut y)?;
+            for j in 0..NJ {
+                let b = z[k * NJ + j];
+                let same = (b - y[j]).abs() <= 1e-4 * (1.0 + y[j].abs()) || (b.is_nan() && y[j].is_nan());
+                if !same {
+                    return Ok(Some(format!(
+                        "a [{BATCH}, {NIN}] batch of differing rows gives row {k} another torque than that row alone \
+                         (joint {}: {b} against {}): its batched output is not row by row (flattened joint by joint?)",
+                        j + 1,
+                        y[j]
+                    )));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Why offline scoring runs row by row, when it does.
+    pub fn batch_note(&self) -> Option<&str> {
+        self.batch_note.as_deref()
+    }
+
+    /// Raw rows through the batch plan in chunks of [`BATCH`] (the last padded), raw torques into `out`.
+    fn run_batch(&self, batch: &Plan, rows: &[[f64; NIN]], out: &mut [f64]) -> Result<(), OnnxError> {
+        let mut xs = vec![0.0; BATCH * NIN];
+        let mut z = vec![0.0; BATCH * NJ];
+        for start in (0..rows.len()).step_by(BATCH) {
+            let n = (rows.len() - start).min(BATCH);
+            xs.fill(0.0);
+            for k in 0..n {
+                self.std.x_to(&rows[start + k], &mut xs[k * NIN..(k + 1) * NIN]);
+            }
+            let input = self.input(BATCH, &xs)?;
+            let r = guarded(|| batch.run(tvec![input]).map_err(|e| chain(&e))).map_err(|m| self.run_err(m))?;
+            self.output(&r[0], &mut z)?;
+            for k in 0..n {
+                self.std.y_from(&z[k * NJ..(k + 1) * NJ], &mut out[(start + k) * NJ..(start + k + 1) * NJ]);
+            }
+        }
+        Ok(())
     }
 
     fn run_err(&self, msg: String) -> OnnxError {
@@ -183,8 +278,11 @@ impl OnnxModel {
             None => self.tick.spawn().map_err(|e| self.run_err(chain(&e)))?,
         };
         let input = self.input(1, &xs)?;
-        let r = state.run(tvec![input]).map_err(|e| self.run_err(chain(&e)));
-        self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
+        let r = guarded(|| state.run(tvec![input]).map_err(|e| chain(&e))).map_err(|m| self.run_err(m));
+        if r.is_ok() {
+            // a state that failed (or panicked) mid-run is not used again
+            self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
+        }
         let mut z = [0.0; NJ];
         self.output(&r?[0], &mut z)?;
         self.std.y_from(&z, y);
@@ -204,20 +302,8 @@ impl OnnxModel {
             }
             return Ok(out);
         };
-        let mut xs = vec![0.0; BATCH * NIN];
-        let mut z = vec![0.0; BATCH * NJ];
-        for start in (0..n).step_by(BATCH) {
-            let rows = (n - start).min(BATCH);
-            xs.fill(0.0);
-            for k in 0..rows {
-                self.std.x_to(ds.input(start + k), &mut xs[k * NIN..(k + 1) * NIN]);
-            }
-            let r = batch.run(tvec![self.input(BATCH, &xs)?]).map_err(|e| self.run_err(chain(&e)))?;
-            self.output(&r[0], &mut z)?;
-            for k in 0..rows {
-                self.std.y_from(&z[k * NJ..(k + 1) * NJ], &mut out[(start + k) * NJ..(start + k + 1) * NJ]);
-            }
-        }
+        let rows: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
+        self.run_batch(batch, &rows, &mut out)?;
         Ok(out)
     }
 

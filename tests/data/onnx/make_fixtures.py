@@ -14,6 +14,11 @@ wrong_inputs.onnx: input [N, 20].   wrong_outputs.onnx: output [N, 6].
 nan_above.onnx: the network times sqrt(0.5 - q1) / sqrt(0.5 - q1): the same
 while q1 < 0.5 rad, NaN beyond (a model that fails mid-run; a product with
 zero would be folded away by the optimiser).
+two_outputs.onnx: the network with its hidden layer as a second output.
+flat_rows.onnx: the output flattened row by row, [N*7, 1] (as skl2onnx writes
+a multi-output MLPRegressor).
+flat_joints.onnx: the output flattened joint by joint, [7*N, 1]: the same as
+flat_rows for one row, a different order for a batch.
 """
 import numpy as np
 import onnx
@@ -34,7 +39,7 @@ def weights(nin=21, nout=7):
     return w1, b1, w2, b2
 
 
-def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False):
+def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False, extra=None):
     elem = TensorProto.FLOAT if dtype == np.float32 else TensorProto.DOUBLE
     w1, b1, w2, b2 = (a.astype(dtype) for a in weights(nin, nout))
     inits = [
@@ -65,13 +70,19 @@ def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False):
     nodes.append(helper.make_node("Gemm", ["a1", "W2", "b2"], [out]))
     if nan_above:
         nodes.append(helper.make_node("Mul", ["y", "z"], ["tau"]))
-    graph = helper.make_graph(
-        nodes,
-        "mlp",
-        [helper.make_tensor_value_info("x", elem, [batch, nin])],
-        [helper.make_tensor_value_info("tau", elem, [batch, nout])],
-        inits,
-    )
+    outputs = [helper.make_tensor_value_info("tau", elem, [batch, nout])]
+    if extra == "two_outputs":
+        outputs.append(helper.make_tensor_value_info("a1", elem, [batch, H]))
+    if extra in ("flat_rows", "flat_joints"):
+        nodes[-1].output[0] = "t"
+        inits.append(numpy_helper.from_array(np.array([-1, 1], dtype=np.int64), "flat"))
+        src = "t"
+        if extra == "flat_joints":
+            nodes.append(helper.make_node("Transpose", ["t"], ["tt"], perm=[1, 0]))
+            src = "tt"
+        nodes.append(helper.make_node("Reshape", [src, "flat"], ["tau"]))
+        outputs = [helper.make_tensor_value_info("tau", elem, [None, 1])]
+    graph = helper.make_graph(nodes, "mlp", [helper.make_tensor_value_info("x", elem, [batch, nin])], outputs, inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)], producer_name="harness-fixture")
     model.ir_version = 8
     onnx.checker.check_model(model)
@@ -84,3 +95,6 @@ mlp("mlp_f64.onnx", dtype=np.float64)
 mlp("wrong_inputs.onnx", nin=20)
 mlp("wrong_outputs.onnx", nout=6)
 mlp("nan_above.onnx", nan_above=True)
+mlp("two_outputs.onnx", extra="two_outputs")
+mlp("flat_rows.onnx", extra="flat_rows")
+mlp("flat_joints.onnx", extra="flat_joints")
