@@ -59,6 +59,10 @@ def main(export_dir, out_dir):
             if init.name == "shape_tensor":
                 init.CopyFrom(numpy_helper.from_array(np.array([-1, 7], dtype=np.int64), "shape_tensor"))
         onx.graph.output[0].type.tensor_type.shape.dim[1].dim_value = 7
+        # declare the input columns' order as the export names it (harness refuses another)
+        for key, value in manifest["columns"].get("onnx_metadata", {}).items():
+            entry = onx.metadata_props.add()
+            entry.key, entry.value = key, value
         name = f"my_mlp_seed{manifest['seed']}"
         (out / f"{name}.onnx").write_bytes(onx.SerializeToString())
         (out / f"{name}.std.json").write_text(json.dumps(std, indent=1) + "\n")

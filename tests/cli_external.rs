@@ -87,6 +87,11 @@ fn an_external_model_runs_in_every_table_gate_and_score_as_the_export_says() {
     let m: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["splits"]["test"]["rows"].as_u64().unwrap() as usize, test.len());
     assert_eq!(m["target"], "command");
+    // the input columns named, and the metadata that declares their order to harness
+    let names: Vec<&str> =
+        m["columns"]["input_names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert_eq!((names.len(), names[0], names[7], names[20]), (21, "q1", "qd1", "qdd7"));
+    assert_eq!(m["columns"]["onnx_metadata"]["harness_inputs"], names.join(","));
     // the same episodes with the joint torque in the torque columns, and the manifest says so
     let o = run(d.path(), &["export", sc_s, "--out", "export_jt", "--seeds", "1", "--target", "joint_torque", "-q"]);
     assert!(o.status.success(), "{}", stderr(&o));

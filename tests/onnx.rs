@@ -123,6 +123,10 @@ fn missing_foreign_and_wrong_shaped_files_are_refused_naming_the_model_and_the_e
     assert!(e.contains("'mine'") && e.contains("[N, 21]") && e.contains("20"), "{e}");
     let e = OnnxModel::load("mine", &fixture("wrong_outputs.onnx"), None).unwrap_err().to_string();
     assert!(e.contains("'mine'") && e.contains("[1, 7]") && e.contains("[1, 6]"), "{e}");
+    // a declared input order: harness's is accepted, another refused
+    assert!(OnnxModel::load("mine", &fixture("declared.onnx"), None).is_ok());
+    let e = OnnxModel::load("mine", &fixture("declared_other.onnx"), None).unwrap_err().to_string();
+    assert!(e.contains("declared_other.onnx") && e.contains("harness_inputs") && e.contains("\"qd1,qd2"), "{e}");
     // more than one output: refused, not the first one used
     let e = OnnxModel::load("mine", &fixture("two_outputs.onnx"), None).unwrap_err().to_string();
     assert!(e.contains("two_outputs.onnx") && e.contains("expected one output [N, 7]") && e.contains("has 2"), "{e}");

@@ -80,6 +80,8 @@ pub(super) fn cmd_export(
             "columns": {
                 "all": super::generate::columns_note(target),
                 "inputs": "q 1-7 (rad), qd 1-7 (rad/s), qdd 1-7 (rad/s^2): the SARCOS layout, columns 1-21",
+                "input_names": crate::learn::onnx::INPUT_COLUMNS.split(',').collect::<Vec<_>>(),
+                "onnx_metadata": {crate::learn::onnx::INPUT_KEY: crate::learn::onnx::INPUT_COLUMNS},
                 "targets": format!("{} 1-7 (N m), columns 22-28", target.name()),
                 "residual_targets": format!("{} minus the residual base's torque 1-7 (N m), the *_residual.csv files", target.name()),
             },

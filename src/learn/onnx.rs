@@ -32,6 +32,20 @@ use crate::data::{Dataset, NIN, NJ};
 /// Rows per call of the batch plan.
 pub const BATCH: usize = 256;
 
+/// The ONNX metadata key (`metadata_props`) under which a model may declare
+/// the order of its 21 input columns, comma-separated; a declaration other
+/// than [`INPUT_COLUMNS`] is refused. `harness export`'s manifest names it.
+pub const INPUT_KEY: &str = "harness_inputs";
+
+/// The input columns in the order harness feeds them: the SARCOS layout.
+pub const INPUT_COLUMNS: &str = "q1,q2,q3,q4,q5,q6,q7,qd1,qd2,qd3,qd4,qd5,qd6,qd7,qdd1,qdd2,qdd3,qdd4,qdd5,qdd6,qdd7";
+
+/// The declared input order of a model's properties, if it declares one.
+fn declared_inputs(model: &InferenceModel) -> Option<String> {
+    let t = model.properties.get(&format!("onnx.metadata_props.{INPUT_KEY}"))?;
+    t.try_as_plain_ram().ok()?.as_slice::<String>().ok()?.first().cloned()
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum OnnxError {
     #[error("model '{name}': cannot read {path}: {msg}")]
@@ -123,6 +137,14 @@ impl OnnxModel {
             path: path.into(),
             msg: chain(&e),
         })?;
+        if let Some(d) = declared_inputs(&model) {
+            let names: Vec<&str> = d.split(',').map(str::trim).collect();
+            if names != INPUT_COLUMNS.split(',').collect::<Vec<_>>() {
+                return Err(shape_err(format!(
+                    "declares its input columns (metadata {INPUT_KEY}) as \"{d}\"; harness feeds \"{INPUT_COLUMNS}\" in that order"
+                )));
+            }
+        }
         let (ni, no) = (model.inputs.len(), model.outputs.len());
         if ni != 1 {
             return Err(shape_err(format!("expected one input [N, 21] (q, qd, qdd), the graph has {ni}")));

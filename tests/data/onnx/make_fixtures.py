@@ -19,6 +19,8 @@ flat_rows.onnx: the output flattened row by row, [N*7, 1] (as skl2onnx writes
 a multi-output MLPRegressor).
 flat_joints.onnx: the output flattened joint by joint, [7*N, 1]: the same as
 flat_rows for one row, a different order for a batch.
+declared.onnx: mlp.onnx declaring its input columns in harness's order
+(metadata harness_inputs); declared_other.onnx: declaring qd before q.
 """
 import numpy as np
 import onnx
@@ -39,7 +41,11 @@ def weights(nin=21, nout=7):
     return w1, b1, w2, b2
 
 
-def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False, extra=None):
+INPUTS = ",".join(f"{v}{j}" for v in ("q", "qd", "qdd") for j in range(1, 8))
+OTHER = ",".join(f"{v}{j}" for v in ("qd", "q", "qdd") for j in range(1, 8))
+
+
+def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False, extra=None, inputs=None):
     elem = TensorProto.FLOAT if dtype == np.float32 else TensorProto.DOUBLE
     w1, b1, w2, b2 = (a.astype(dtype) for a in weights(nin, nout))
     inits = [
@@ -85,6 +91,8 @@ def mlp(path, nin=21, nout=7, batch="N", dtype=np.float32, nan_above=False, extr
     graph = helper.make_graph(nodes, "mlp", [helper.make_tensor_value_info("x", elem, [batch, nin])], outputs, inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)], producer_name="harness-fixture")
     model.ir_version = 8
+    if inputs is not None:
+        helper.set_model_props(model, {"harness_inputs": inputs})
     onnx.checker.check_model(model)
     onnx.save(model, path)
 
@@ -98,3 +106,5 @@ mlp("nan_above.onnx", nan_above=True)
 mlp("two_outputs.onnx", extra="two_outputs")
 mlp("flat_rows.onnx", extra="flat_rows")
 mlp("flat_joints.onnx", extra="flat_joints")
+mlp("declared.onnx", inputs=INPUTS)
+mlp("declared_other.onnx", inputs=OTHER)
