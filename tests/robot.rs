@@ -263,6 +263,74 @@ fn a_panda_like_urdf_needs_its_chain_chosen_and_then_welds_the_hand_on() {
     }
     let gap = (0..NJ).map(|j| (without[j] - truth[j]).abs()).fold(0.0, f64::max);
     assert!(gap > 0.5, "the nominal model without the hand misses its weight: {gap} N m");
+
+    // the whole lump against a hand computation: every part's centre of mass in link 7's
+    // frame (the hand turned by -0.785 rad about z, the fingers with it), their combined
+    // centre, and the inertia about it by the parallel-axis theorem
+    let th: f64 = -0.785;
+    let finger = [-th.sin() * 0.01, th.cos() * 0.01, 0.107 + 0.0584 + 0.02];
+    let parts =
+        [(1.1, [0.0, 0.0, 0.08], 0.02), (0.7, [0.0, 0.0, 0.137], 0.002), (0.1, finger, 0.0001), (0.1, finger, 0.0001)];
+    let total: f64 = parts.iter().map(|p| p.0).sum();
+    let c: [f64; 3] = std::array::from_fn(|k| parts.iter().map(|p| p.0 * p.1[k]).sum::<f64>() / total);
+    let mut inertia = [[0.0; 3]; 3];
+    for (m, pc, i) in parts {
+        let d: [f64; 3] = std::array::from_fn(|k| pc[k] - c[k]);
+        let dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        for r in 0..3 {
+            for k in 0..3 {
+                inertia[r][k] += if r == k { i + m * dd } else { 0.0 } - m * d[r] * d[k];
+            }
+        }
+    }
+    let l7 = &a.links[6];
+    for k in 0..3 {
+        assert!((l7.com.xyz[k] - c[k]).abs() < 1e-12, "com {k}: {:?} vs {c:?}", l7.com.xyz);
+    }
+    let want = [inertia[0][0], inertia[1][1], inertia[2][2], inertia[0][1], inertia[0][2], inertia[1][2]];
+    for k in 0..6 {
+        assert!((l7.inertia[k] - want[k]).abs() < 1e-12, "inertia {k}: {:?} vs {want:?}", l7.inertia);
+    }
+    assert!(want[3].abs() > 1e-6, "the fingers' offset gives a product of inertia to check");
+    // and in the dynamics: the welded arm moves like an arm whose link 7 is that lump,
+    // written by hand into a URDF of its own and simulated on its own
+    let arm7 = panda_like().split("<link name=\"panda_link8\">").next().unwrap().to_string();
+    let at = arm7.find("<link name=\"panda_link7\">").unwrap();
+    let end = at + arm7[at..].find("</link>").unwrap() + "</link>".len();
+    let lumped = format!(
+        r#"{}<link name="panda_link7"><inertial><origin xyz="{} {} {}" rpy="0 0 0"/><mass value="{total}"/><inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/></inertial></link>{}</robot>"#,
+        &arm7[..at],
+        c[0],
+        c[1],
+        c[2],
+        want[0],
+        want[3],
+        want[4],
+        want[1],
+        want[5],
+        want[2],
+        &arm7[end..]
+    );
+    let lp = d.path().join("lumped.urdf");
+    std::fs::write(&lp, &lumped).unwrap();
+    let lump = SerialArm::from_path(&lp).expect("the lumped arm loads");
+    assert!(lump.welded.is_empty() && (lump.links[6].mass - total).abs() < 1e-12, "the lump is link 7 itself");
+    let (qd, qdd) = ([0.4, -0.3, 0.5, 0.2, -0.6, 0.7, 1.1], [1.0, -2.0, 1.5, 3.0, -2.5, 2.0, 4.0]);
+    let inverse = |arm: &SerialArm| {
+        let mut cfg = sc.plant_config(arm);
+        cfg.nominal_error = None;
+        let mut pl = Plant::new(arm, cfg).unwrap();
+        let mut t = [0.0; NJ];
+        pl.true_inverse(&q, &qd, &qdd, &mut t);
+        t
+    };
+    let (welded_t, lump_t) = (inverse(&a), inverse(&lump));
+    for j in 0..NJ {
+        assert!(
+            (welded_t[j] - lump_t[j]).abs() < 1e-9 * (1.0 + lump_t[j].abs()),
+            "joint {j}: {welded_t:?} vs {lump_t:?}"
+        );
+    }
 }
 
 #[test]
