@@ -239,3 +239,27 @@ fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
     let e = draw(&far, 7, 1000.0, &mut p).err().expect("a 2 m figure is out of reach").to_string();
     assert!(e.contains("evaluation.drawn") && e.contains("3 draws") && e.contains("seed 7"), "{e}");
 }
+
+#[test]
+fn zero_phase_differentiation_matches_scipy_filtfilt_to_both_ends() {
+    // the reference: numpy.gradient, then scipy.signal.filtfilt with butter(2, 20 Hz), odd padding
+    // of 100 samples (tests/data/filter/make_reference.py); every sample, the ends included
+    use harness::data::sensors::{zero_phase_derivative, Butterworth2, PAD_S};
+    let text = std::fs::read_to_string(root().join("tests/data/filter/zero_phase_reference.csv")).unwrap();
+    let (v, want): (Vec<f64>, Vec<f64>) = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let (a, b) = l.split_once(',').unwrap();
+            (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap())
+        })
+        .unzip();
+    assert_eq!(v.len(), 600);
+    let (fs, pad) = (1000.0, (PAD_S * 1000.0).round() as usize);
+    assert_eq!(pad, 100, "the padding the recorder uses at 1 kHz");
+    let got = zero_phase_derivative(&v, 1.0 / fs, &Butterworth2::new(20.0, fs), pad);
+    let scale = want.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert!((g - w).abs() < 1e-9 * scale, "sample {k}: {g} vs scipy {w}");
+    }
+}

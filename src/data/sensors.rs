@@ -362,6 +362,44 @@ mod tests {
     }
 
     #[test]
+    fn zero_phase_rows_get_the_acceleration_of_the_tick_they_were_recorded_at() {
+        // every 10th tick of 1 kHz recorded; the velocity a 1 Hz sine per joint (phase by joint),
+        // whose derivative is known: a row one tick off would be w²·dt ≈ 0.6 % of the amplitude wrong
+        let sensors =
+            SensorsSection { acceleration: "differentiated".into(), cutoff_hz: 20.0, filter: "zero_phase".into() };
+        let rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+        let mut m = Measurement::new(&NoiseSection::default(), &sensors, Target::Command, 1000.0, rng);
+        let (w, dt) = (std::f64::consts::TAU, 1e-3);
+        let mut ds = crate::data::Dataset::with_capacity(300);
+        let mut ticks = Vec::new();
+        for episode in 0..2 {
+            for k in 0..1500 {
+                let t = k as f64 * dt;
+                let qd: [f64; NJ] = std::array::from_fn(|j| (w * t + 0.7 * j as f64).sin());
+                m.tick(&qd);
+                if k % 10 == 3 {
+                    let row = m.record(&[0.0; NJ], &qd, &[f64::NAN; NJ], &[0.0; NJ]);
+                    ds.push(&row[0], &row[1], &row[2], &row[3], episode);
+                    ticks.push(t);
+                }
+            }
+            m.finish(&mut ds);
+        }
+        assert_eq!(ds.len(), 300);
+        let (gain, _) = Butterworth2::new(20.0, 1000.0).response(1.0, 1000.0);
+        let mut worst: f64 = 0.0;
+        // away from the episode's ends, whose odd reflection the scipy test (tests/protocol.rs) checks
+        for (r, &t) in ticks.iter().enumerate().filter(|(_, &t)| (0.2..1.3).contains(&t)) {
+            for j in 0..NJ {
+                let want = gain * gain * w * (w * t + 0.7 * j as f64).cos();
+                worst = worst.max((ds.input(r)[2 * NJ + j] - want).abs());
+            }
+        }
+        // central differences of a 1 Hz sine at 1 kHz are exact to ~1e-5 of the amplitude w
+        assert!(worst < 1e-4 * w, "largest error {worst} (a tick off would be ~{:.3})", w * w * dt);
+    }
+
+    #[test]
     fn the_filter_has_the_butterworth_response() {
         let fs = 1000.0;
         let f = Butterworth2::new(20.0, fs);
