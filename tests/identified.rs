@@ -3,7 +3,7 @@
 
 use harness::control::identified::{link_parameters, IdentifiedModel, Kinematics, NPHI};
 use harness::sim::arm::NJ;
-use harness::sim::effects::Nonlinearity;
+use harness::sim::effects::{Friction, Nonlinearity};
 use rand::{Rng, SeedableRng};
 
 use crate::common::*;
@@ -38,9 +38,9 @@ fn the_regressor_times_the_true_parameters_is_mujocos_inverse_dynamics() {
 
 #[test]
 fn least_squares_recovers_the_true_rigid_body_from_an_erroneous_description() {
-    // exact data from a plant with viscous friction only; the description is off by
-    // the shipped error level: the identified model predicts the held-out torque far
-    // better than the description it started from
+    // exact data from a plant with no friction and no actuator effects; the description
+    // is off by the shipped error level: the identified model predicts the held-out
+    // torque far better than the description it started from
     let sc = exact_data_scenario();
     let arm = arm();
     let mut cfg = sc.plant_config(&arm);
@@ -61,6 +61,69 @@ fn least_squares_recovers_the_true_rigid_body_from_an_erroneous_description() {
     let n_rb = harness::data::metrics::mean(&harness::data::generate::rigid_body_nmse(&mut p, &sub));
     assert!(n_rb > 0.5, "the erroneous description must miss something: {n_rb:.3} %");
     assert!(n_id < 0.05 * n_rb && n_id < 0.1, "held-out nMSE: identified {n_id:.4} %, description {n_rb:.3} %");
+}
+
+#[test]
+fn on_exact_data_least_squares_recovers_the_friction_and_the_dynamics_everywhere() {
+    // exact data from a plant with an erroneous description (seed 5 of the shipped error
+    // level) and viscous + Coulomb friction with the smoothing the identification assumes:
+    // the model class holds the truth, so what the data determine must come out exactly.
+    // Recovered within stated bounds (measured: 5e-6 relative and better): each joint's viscous
+    // b and Coulomb F_c within 0.01 % (and 1e-4), the offset within 1e-4 N m; and, since link
+    // masses, moments and the armature are only identifiable in combination, those
+    // combinations through the torque itself on 200 random states over the joint range (not
+    // the training motion): within 1e-4 of the torque's largest value per joint (measured 2e-5)
+    let sc = exact_data_scenario();
+    let arm = arm();
+    let (b, fc) = ([1.0, 0.8, 0.6, 0.6, 0.12, 0.12, 0.12], [2.0, 1.5, 1.2, 1.2, 0.25, 0.25, 0.25]);
+    let fr = Friction {
+        viscous: b,
+        coulomb: fc,
+        stribeck: fc,
+        stribeck_velocity: [0.15; NJ],
+        smoothing_velocity: 0.02,
+        stick_velocity: None,
+    };
+    let mut cfg = sc.plant_config(&arm);
+    let mut err = sc.file.nominal.error.clone();
+    err.enabled = true;
+    cfg.nominal_error = err.draw(&arm, 5);
+    cfg.nonlinearity = Nonlinearity { friction: Some(fr), ..Nonlinearity::none() };
+    let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+    let ds = generate_with(&sc, &mut p, 6000, 9);
+    let rows: Vec<usize> = (0..ds.len()).collect();
+    let (desc, armature) = p.nominal_description();
+    let id = IdentifiedModel::identify(desc, armature, G, &ds, &rows, 0.02, 1e-6).unwrap();
+    for j in 0..NJ {
+        assert!((id.viscous[j] - b[j]).abs() < 1e-4 * b[j] + 1e-4, "joint {j}: viscous {} vs {}", id.viscous[j], b[j]);
+        assert!(
+            (id.coulomb[j] - fc[j]).abs() < 1e-4 * fc[j] + 1e-4,
+            "joint {j}: Coulomb {} vs {}",
+            id.coulomb[j],
+            fc[j]
+        );
+        assert!(id.offset[j].abs() < 1e-4, "joint {j}: offset {}", id.offset[j]);
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut worst, mut peak) = ([0.0f64; NJ], [0.0f64; NJ]);
+    for _ in 0..200 {
+        let q: [f64; NJ] =
+            std::array::from_fn(|j| rng.random_range(arm.joints[j].lower.max(-2.0)..arm.joints[j].upper.min(2.0)));
+        let qd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
+        let qdd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-10.0..10.0));
+        let mut want = [0.0; NJ];
+        p.true_inverse(&q, &qd, &qdd, &mut want);
+        let mut got = [0.0; NJ];
+        id.torque(&q, &qd, &qdd, &mut got);
+        for j in 0..NJ {
+            let w = want[j] + b[j] * qd[j] + fc[j] * (qd[j] / 0.02).tanh();
+            worst[j] = worst[j].max((got[j] - w).abs());
+            peak[j] = peak[j].max(w.abs());
+        }
+    }
+    for j in 0..NJ {
+        assert!(worst[j] < 1e-4 * peak[j], "joint {j}: torque off by {:.4} N m of {:.2}", worst[j], peak[j]);
+    }
 }
 
 #[test]
