@@ -31,6 +31,23 @@ fn scenario_with_externals(dir: &Path, extra: &str) -> PathBuf {
     p
 }
 
+/// The identified rigid body that `harness export` subtracts for `seed` of scenario `sc`
+/// (ci.toml's `residual_base = "identified"`), made as a run makes it.
+fn base_of(sc: &Path, seed: u64) -> harness::control::identified::IdentifiedModel {
+    use harness::eval::seed::{baselines_phase, data_phase, training_plant, SeedContext};
+    let sc = harness::scenario::Scenario::from_path(sc).unwrap();
+    assert_eq!(sc.file.models.residual_base, "identified");
+    let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
+    let plan = sc.run_plan(&arm);
+    let cx =
+        SeedContext { plan: &plan, arm: &arm, seed, quiet: true, progress: None, keep_traces: false, spare_threads: 0 };
+    let (mut plant, _) = training_plant(&cx).unwrap();
+    let d = data_phase(&cx, &mut plant, &mut Default::default()).unwrap();
+    let b = baselines_phase(&cx, &mut plant, &d).unwrap();
+    assert!(b.on_identified);
+    b.identified
+}
+
 fn report(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
 }
@@ -234,12 +251,27 @@ fn the_same_seed_exports_byte_identical_files_and_a_full_directory_is_left_alone
         }
         assert_eq!(m["standardisation"]["x_mean"].as_array().unwrap().len(), 21);
         assert!(m["harness_version"].is_string() && m["seed"].is_u64());
-        // the residual targets are the command minus the base: 7 columns, as many rows
+        // the residual targets are the command minus the base: 7 columns, as many rows, and
+        // each value the row's exported command minus the identified rigid body's torque at
+        // the row's exported state, the base identified anew here for that seed as a run does
         let rows = read_rows(&d.path().join("a").join(seed).join("train_residual.csv"));
         assert_eq!(rows.len() as u64, sp["train"]["rows"].as_u64().unwrap());
         assert!(rows.iter().all(|r| r.len() == 7));
         let data = read_rows(&d.path().join("a").join(seed).join("train.csv"));
         assert!(data.iter().all(|r| r.len() == 28));
+        let s: u64 = seed.trim_start_matches("seed-").parse().unwrap();
+        let base = base_of(&sc, s);
+        let mut worst: f64 = 0.0;
+        for (row, res) in data.iter().zip(&rows) {
+            let (q, qd, qdd) =
+                (row[..7].try_into().unwrap(), row[7..14].try_into().unwrap(), row[14..21].try_into().unwrap());
+            let mut tau = [0.0; 7];
+            base.torque(&q, &qd, &qdd, &mut tau);
+            for j in 0..7 {
+                worst = worst.max((res[j] - (row[21 + j] - tau[j])).abs() / (1.0 + row[21 + j].abs()));
+            }
+        }
+        assert!(worst < 1e-9, "{seed}: residual against command - base: worst relative error {worst:e}");
     }
     assert_eq!(files, 14);
     // the two seeds differ
