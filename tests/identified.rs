@@ -8,6 +8,14 @@ use rand::{Rng, SeedableRng};
 
 use crate::common::*;
 
+/// A state drawn uniformly: positions within the joint range (and ±2 rad),
+/// velocities within ±`qd`, accelerations within ±`qdd`.
+type State = ([f64; NJ], [f64; NJ], [f64; NJ]);
+fn random_state(rng: &mut rand_chacha::ChaCha8Rng, arm: &harness::sim::arm::SerialArm, qd: f64, qdd: f64) -> State {
+    let q = std::array::from_fn(|j| rng.random_range(arm.joints[j].lower.max(-2.0)..arm.joints[j].upper.min(2.0)));
+    (q, std::array::from_fn(|_| rng.random_range(-qd..qd)), std::array::from_fn(|_| rng.random_range(-qdd..qdd)))
+}
+
 #[test]
 fn the_regressor_times_the_true_parameters_is_mujocos_inverse_dynamics() {
     // nominal = true here: Y(q, qd, qdd)·φ + armature·qdd must be mj_inverse to rounding
@@ -21,10 +29,7 @@ fn the_regressor_times_the_true_parameters_is_mujocos_inverse_dynamics() {
     let mut y = vec![0.0; NJ * NPHI];
     let mut worst: f64 = 0.0;
     for _ in 0..50 {
-        let q: [f64; NJ] =
-            std::array::from_fn(|j| rng.random_range(arm.joints[j].lower.max(-2.0)..arm.joints[j].upper.min(2.0)));
-        let qd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-2.0..2.0));
-        let qdd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-20.0..20.0));
+        let (q, qd, qdd) = random_state(&mut rng, &arm, 2.0, 20.0);
         let mut want = [0.0; NJ];
         p.rigid_body_inverse(&q, &qd, &qdd, &mut want);
         kin.regressor(&q, &qd, &qdd, &mut y);
@@ -107,10 +112,7 @@ fn on_exact_data_least_squares_recovers_the_friction_and_the_dynamics_everywhere
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (mut worst, mut peak) = ([0.0f64; NJ], [0.0f64; NJ]);
     for _ in 0..200 {
-        let q: [f64; NJ] =
-            std::array::from_fn(|j| rng.random_range(arm.joints[j].lower.max(-2.0)..arm.joints[j].upper.min(2.0)));
-        let qd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
-        let qdd: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-10.0..10.0));
+        let (q, qd, qdd) = random_state(&mut rng, &arm, 1.5, 10.0);
         let mut want = [0.0; NJ];
         p.true_inverse(&q, &qd, &qdd, &mut want);
         let mut got = [0.0; NJ];

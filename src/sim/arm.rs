@@ -555,14 +555,38 @@ fn xml_escape(s: &str) -> String {
 /// The arm between `sel.base_link` (default: the root) and `sel.tip_link`
 /// of a URDF tree, with what hangs off it welded on.
 fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<SerialArm, RobotError> {
-    let not_serial = |msg: String| RobotError::NotSerial { path: path.to_path_buf(), msg };
-    let names: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
-    let choose = || names.join(", ");
-    let link_of = |name: &str| robot.links.iter().find(|l| l.name == name);
+    let (base, tip, chain) = chain_of(robot, path, sel)?;
+    let base_spec = link_spec(link_in(robot, base).expect("checked"), false, path)?;
+    let (joints, mut links, tool, tip_parts) = moving_links(robot, path, base, tip, &chain)?;
+    let (last_unwelded, welded) = weld_hanging(robot, path, (base, tip), &chain, tip_parts, &mut links)?;
+    let name = format!("{} ({base} to {tip})", robot.name);
+    Ok(SerialArm { name, source: path.to_path_buf(), base: base_spec, joints, links, tool, last_unwelded, welded })
+}
+
+/// The links of a URDF, comma-separated (for errors that ask to choose one).
+fn link_names(robot: &urdf_rs::Robot) -> String {
+    robot.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+fn link_in<'r>(robot: &'r urdf_rs::Robot, name: &str) -> Option<&'r urdf_rs::Link> {
+    robot.links.iter().find(|l| l.name == name)
+}
+
+fn not_serial(path: &Path, msg: String) -> RobotError {
+    RobotError::NotSerial { path: path.to_path_buf(), msg }
+}
+
+/// The base link, the tip link and the joints between them, base first.
+fn chain_of<'r>(
+    robot: &'r urdf_rs::Robot,
+    path: &Path,
+    sel: &'r ChainSelect,
+) -> Result<(&'r str, &'r str, Vec<&'r urdf_rs::Joint>), RobotError> {
     for (key, v) in [("base_link", &sel.base_link), ("tip_link", &sel.tip_link)] {
         if let Some(n) = v {
-            if link_of(n).is_none() {
-                return Err(not_serial(format!("[robot] {key} '{n}' is not a link of the URDF (links: {})", choose())));
+            if link_in(robot, n).is_none() {
+                let msg = format!("[robot] {key} '{n}' is not a link of the URDF (links: {})", link_names(robot));
+                return Err(not_serial(path, msg));
             }
         }
     }
@@ -572,36 +596,53 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
         }
     }
     let parent_joint = |link: &str| robot.joints.iter().find(|j| j.child.link == link);
-    let roots: Vec<&str> = names.iter().copied().filter(|n| parent_joint(n).is_none()).collect();
+    let roots: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).filter(|n| parent_joint(n).is_none()).collect();
     let base = match &sel.base_link {
         Some(b) => b.as_str(),
         None if roots.len() == 1 => roots[0],
-        None => return Err(not_serial(format!("several root links ({}); set [robot] base_link", roots.join(", ")))),
+        None => {
+            return Err(not_serial(path, format!("several root links ({}); set [robot] base_link", roots.join(", "))))
+        }
     };
     let Some(tip) = sel.tip_link.as_deref() else {
-        return Err(not_serial(format!("[robot] base_link is set without tip_link (links: {})", choose())));
+        let msg = format!("[robot] base_link is set without tip_link (links: {})", link_names(robot));
+        return Err(not_serial(path, msg));
     };
     // from the tip up to the base
     let mut up: Vec<&urdf_rs::Joint> = Vec::new();
     let mut cur = tip;
     while cur != base {
         let Some(j) = parent_joint(cur) else {
-            return Err(not_serial(format!("tip_link '{tip}' is not below base_link '{base}' (links: {})", choose())));
+            let msg = format!("tip_link '{tip}' is not below base_link '{base}' (links: {})", link_names(robot));
+            return Err(not_serial(path, msg));
         };
         if up.len() > robot.joints.len() {
-            return Err(not_serial("the joints form a cycle".into()));
+            return Err(not_serial(path, "the joints form a cycle".into()));
         }
         up.push(j);
         cur = j.parent.link.as_str();
     }
     up.reverse();
-    let chain = up;
-    let base_spec = link_spec(link_of(base).expect("checked"), false, path)?;
+    Ok((base, tip, up))
+}
+
+/// Parts below the tip, with their pose on the last moving link.
+type TipParts<'r> = Vec<(Pose, &'r urdf_rs::Link)>;
+
+/// The chain's revolute joints and moving links, the tool pose and the
+/// parts fixed below the last revolute joint; exactly [`NJ`] revolute joints.
+fn moving_links<'r>(
+    robot: &'r urdf_rs::Robot,
+    path: &Path,
+    base: &str,
+    tip: &str,
+    chain: &[&'r urdf_rs::Joint],
+) -> Result<(Vec<JointSpec>, Vec<LinkSpec>, Pose, TipParts<'r>), RobotError> {
     let mut joints = Vec::new();
     let mut links: Vec<LinkSpec> = Vec::new();
     let mut tool = Pose { xyz: [0.0; 3], rpy: [0.0; 3] };
-    let mut tip_parts: Vec<(Pose, &urdf_rs::Link)> = Vec::new();
-    for j in &chain {
+    let mut tip_parts: TipParts<'r> = Vec::new();
+    for j in chain {
         match j.joint_type {
             urdf_rs::JointType::Revolute => {
                 if !tip_parts.is_empty() {
@@ -613,11 +654,11 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
                     ));
                 }
                 joints.push(revolute(j, path)?);
-                links.push(link_spec(link_of(&j.child.link).expect("checked"), true, path)?);
+                links.push(link_spec(link_in(robot, &j.child.link).expect("checked"), true, path)?);
             }
             urdf_rs::JointType::Fixed if !joints.is_empty() => {
                 tool = compose(&tool, &pose(&j.origin));
-                tip_parts.push((tool, link_of(&j.child.link).expect("checked")));
+                tip_parts.push((tool, link_in(robot, &j.child.link).expect("checked")));
             }
             urdf_rs::JointType::Fixed => {
                 return Err(invalid(
@@ -632,23 +673,39 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
                     path,
                     "joint",
                     &j.name,
-                    format!("type {other:?} on the chain from base_link to tip_link; the arm needs revolute joints (choose another tip_link: links {})", choose()),
+                    format!("type {other:?} on the chain from base_link to tip_link; the arm needs revolute joints (choose another tip_link: links {})", link_names(robot)),
                 ))
             }
         }
     }
     if joints.len() != NJ {
-        return Err(not_serial(format!(
-            "the chain from '{base}' to '{tip}' has {} revolute joints, harness needs {NJ} (links: {})",
-            joints.len(),
-            choose()
-        )));
+        return Err(not_serial(
+            path,
+            format!(
+                "the chain from '{base}' to '{tip}' has {} revolute joints, harness needs {NJ} (links: {})",
+                joints.len(),
+                link_names(robot)
+            ),
+        ));
     }
-    // what hangs off the chain: below the tip, anything (welded at zero joint
-    // positions); off a moving link, fixed parts only
+    Ok((joints, links, tool, tip_parts))
+}
+
+/// Welds what hangs off the chain into the moving links: below the tip,
+/// anything (at zero joint positions); off a moving link, fixed parts only.
+/// Returns the last link as it was before welding (if anything was welded to
+/// it) and the welded links with the index of the link they went into.
+fn weld_hanging<'r>(
+    robot: &'r urdf_rs::Robot,
+    path: &Path,
+    (base, tip): (&str, &str),
+    chain: &[&'r urdf_rs::Joint],
+    tip_parts: TipParts<'r>,
+    links: &mut [LinkSpec],
+) -> Result<WeldResult, RobotError> {
     let on_chain: Vec<&str> = std::iter::once(base).chain(chain.iter().map(|j| j.child.link.as_str())).collect();
     let mut welded: Vec<(String, usize)> = Vec::new();
-    let mut parts: Vec<Vec<(Pose, &urdf_rs::Link)>> = vec![Vec::new(); NJ];
+    let mut parts: Vec<TipParts<'r>> = vec![Vec::new(); NJ];
     parts[NJ - 1] = tip_parts;
     // chain[k] is the k-th revolute joint for k < NJ (fixed joints only follow them)
     for (ci, owner) in on_chain.iter().enumerate().skip(1) {
@@ -665,13 +722,13 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
             for j in robot.joints.iter().filter(|j| j.parent.link == name && !on_chain.contains(&j.child.link.as_str()))
             {
                 if !below_tip && !matches!(j.joint_type, urdf_rs::JointType::Fixed) {
-                    return Err(not_serial(format!(
+                    return Err(not_serial(path, format!(
                         "link '{name}' carries the moving joint '{}' off the chain from '{base}' to '{tip}'; only fixed parts can be welded to the arm's middle links",
                         j.name
                     )));
                 }
                 let cp = compose(&p, &pose(&j.origin));
-                let child = link_of(&j.child.link).expect("checked");
+                let child = link_in(robot, &j.child.link).expect("checked");
                 parts[link_ix].push((cp, child));
                 stack.push((cp, child.name.as_str()));
             }
@@ -699,9 +756,11 @@ fn chain_arm(robot: &urdf_rs::Robot, path: &Path, sel: &ChainSelect) -> Result<S
             welded.push((l.name.clone(), i));
         }
     }
-    let name = format!("{} ({base} to {tip})", robot.name);
-    Ok(SerialArm { name, source: path.to_path_buf(), base: base_spec, joints, links, tool, last_unwelded, welded })
+    Ok((last_unwelded, welded))
 }
+
+/// What welding leaves: the last link before it, and each welded link with its link index.
+type WeldResult = (Option<LinkSpec>, Vec<(String, usize)>);
 
 /// `a` with the rigid body `b` (whose frame sits at `at` in `a`'s frame)
 /// welded on: masses added, centre of mass and inertia about it combined

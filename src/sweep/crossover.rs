@@ -92,6 +92,40 @@ fn stat(
     }
 }
 
+/// The marks of the panel whose fixed axes hold `fixed`, as `(x, y, label)`
+/// in cell indices; each mark's place (or that it lies outside) said in `md`.
+fn panel_marks(
+    sw: &Sweep,
+    axes: &[&Axis],
+    vals: &[Vec<String>],
+    fixed: &[(String, String)],
+    md: &mut String,
+) -> Vec<(f64, f64, String)> {
+    let mut marks = Vec::new();
+    for m in &sw.marks {
+        let at = |k: &str| m.at.iter().find(|(a, _)| a == k).map(|(_, v)| v.as_str()).unwrap_or("");
+        if !fixed.iter().all(|(k, v)| super::marks::same_value(at(k), v)) {
+            continue;
+        }
+        let (xv, yv) = (at(&axes[1].key), at(&axes[0].key));
+        match (super::marks::position(&vals[1], xv), super::marks::position(&vals[0], yv)) {
+            (Some(x), Some(y)) => {
+                let note = if m.note.is_empty() { String::new() } else { format!(" ({})", m.note) };
+                md.push_str(&format!(
+                    "Marked ○ {}: {} = {yv}, {} = {xv}{note}.\n\n",
+                    m.label, axes[0].key, axes[1].key
+                ));
+                marks.push((x, y, m.label.clone()));
+            }
+            _ => md.push_str(&format!(
+                "Not marked: {} ({} = {yv}, {} = {xv}) lies outside this map's axes.\n\n",
+                m.label, axes[0].key, axes[1].key
+            )),
+        }
+    }
+    marks
+}
+
 /// The crossover view, when the cells report a verdict (else None).
 pub fn crossover(sw: &Sweep, reports: &[Option<Value>]) -> anyhow::Result<Option<Crossover>> {
     if !reports.iter().flatten().any(|r| lookup(r, RATIO).is_some()) {
@@ -145,30 +179,7 @@ pub fn crossover(sw: &Sweep, reports: &[Option<Value>]) -> anyhow::Result<Option
             }
             md.push('\n');
             panels_json.push(json!({"title": t, "values": values.iter().map(|r| r.iter().map(|v| if v.is_finite() { json!(v) } else { Value::Null }).collect::<Vec<_>>()).collect::<Vec<_>>()}));
-            let mut marks = Vec::new();
-            for m in &sw.marks {
-                let at = |k: &str| m.at.iter().find(|(a, _)| a == k).map(|(_, v)| v.as_str()).unwrap_or("");
-                if !fixed.iter().all(|(k, v)| super::marks::same_value(at(k), v)) {
-                    continue;
-                }
-                let (xv, yv) = (at(&axes[1].key), at(&axes[0].key));
-                match (super::marks::position(&vals[1], xv), super::marks::position(&vals[0], yv)) {
-                    (Some(x), Some(y)) => {
-                        md.push_str(&format!(
-                            "Marked ○ {}: {} = {yv}, {} = {xv}{}.\n\n",
-                            m.label,
-                            axes[0].key,
-                            axes[1].key,
-                            if m.note.is_empty() { String::new() } else { format!(" ({})", m.note) }
-                        ));
-                        marks.push((x, y, m.label.clone()));
-                    }
-                    _ => md.push_str(&format!(
-                        "Not marked: {} ({} = {yv}, {} = {xv}) lies outside this map's axes.\n\n",
-                        m.label, axes[0].key, axes[1].key
-                    )),
-                }
-            }
+            let marks = panel_marks(sw, &axes, &vals, fixed, &mut md);
             panels.push(HeatPanel { title: t, values, marks });
         }
         let png = heat_map(
