@@ -153,6 +153,10 @@ impl ScenarioFile {
         if l == 1.0 {
             return Ok(());
         }
+        // a section already out of range is reported under its own key by the scenario's checks
+        if self.actuator.check().is_err() || self.friction.check().is_err() {
+            return Ok(());
+        }
         let a = &mut self.actuator;
         let f = &mut self.friction;
         if l == 0.0 {
@@ -172,15 +176,8 @@ impl ScenarioFile {
             f.stribeck.0[j] = f.coulomb.0[j] + l * (f.stribeck.0[j] - f.coulomb.0[j]);
         }
         scale(&mut self.nominal.error.unmodelled_mass);
-        for (key, v, max) in [
-            ("actuator.derating.fraction", &a.derating.fraction, 0.9),
-            ("actuator.ripple.amplitude", &a.ripple.amplitude, 0.5),
-        ] {
-            if let Some(x) = v.0.iter().find(|&&x| x > max) {
-                return Err(format!("{l} scales {key} to {x}, past its bound {max}"));
-            }
-        }
-        Ok(())
+        // the sections' own ranges, on the scaled amplitudes
+        self.actuator.check().and(self.friction.check()).map_err(|e| format!("{l} scales past a bound: {e}"))
     }
 
     /// Switches off what `[effects] off` names (checked names).

@@ -360,13 +360,13 @@ pub fn temp_beside(path: &Path) -> Result<tempfile::NamedTempFile, String> {
 /// Environment variable naming a SARCOS file or a directory holding one.
 pub const SARCOS_ENV: &str = "HARNESS_SARCOS";
 
-/// File names looked for inside a SARCOS directory, in order of preference.
 /// Whether `path` is the SARCOS test file (`sarcos_inv_test.mat` or `.csv`),
 /// the one file a model trained on the SARCOS training file has not seen.
 pub fn is_sarcos_test_file(path: &Path) -> bool {
     path.file_stem().is_some_and(|s| s == "sarcos_inv_test")
 }
 
+/// File names looked for inside a SARCOS directory, in order of preference.
 pub const SARCOS_FILES: [&str; 4] = ["sarcos_inv.mat", "sarcos_inv_test.mat", "sarcos_inv.csv", "sarcos_inv_test.csv"];
 
 /// How to get the SARCOS data, for error messages.

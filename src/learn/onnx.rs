@@ -217,7 +217,7 @@ impl OnnxModel {
         let Some(batch) = &self.batch else { return Ok(None) };
         let rows = probe_rows();
         let mut z = vec![0.0; BATCH * NJ];
-        if let Err(e) = self.run_batch(batch, &rows, &mut z) {
+        if let Err(e) = self.run_batch(batch, rows.len(), |k| &rows[k][..], &mut z) {
             return Ok(Some(format!("its [{BATCH}, {NIN}] batch plan fails ({e})")));
         }
         for (k, x) in rows.iter().enumerate() {
@@ -245,14 +245,20 @@ impl OnnxModel {
     }
 
     /// Raw rows through the batch plan in chunks of [`BATCH`] (the last padded), raw torques into `out`.
-    fn run_batch(&self, batch: &Plan, rows: &[[f64; NIN]], out: &mut [f64]) -> Result<(), OnnxError> {
+    fn run_batch<'r>(
+        &self,
+        batch: &Plan,
+        rows: usize,
+        row: impl Fn(usize) -> &'r [f64],
+        out: &mut [f64],
+    ) -> Result<(), OnnxError> {
         let mut xs = vec![0.0; BATCH * NIN];
         let mut z = vec![0.0; BATCH * NJ];
-        for start in (0..rows.len()).step_by(BATCH) {
-            let n = (rows.len() - start).min(BATCH);
+        for start in (0..rows).step_by(BATCH) {
+            let n = (rows - start).min(BATCH);
             xs.fill(0.0);
             for k in 0..n {
-                self.std.x_to(&rows[start + k], &mut xs[k * NIN..(k + 1) * NIN]);
+                self.std.x_to(row(start + k), &mut xs[k * NIN..(k + 1) * NIN]);
             }
             let input = self.input(BATCH, &xs)?;
             let r = guarded(|| batch.run(tvec![input]).map_err(|e| chain(&e))).map_err(|m| self.run_err(m))?;
@@ -324,8 +330,7 @@ impl OnnxModel {
             }
             return Ok(out);
         };
-        let rows: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
-        self.run_batch(batch, &rows, &mut out)?;
+        self.run_batch(batch, n, |i| ds.input(i), &mut out)?;
         Ok(out)
     }
 
