@@ -418,7 +418,7 @@ impl Scenario {
             sarcos: self.sarcos.as_deref(),
             sarcos_required: f.sarcos.required,
             practice: f.practice.clone(),
-            null_models: false,
+            null_models: None,
             cache: None,
             observer: None,
         }

@@ -34,7 +34,8 @@ fn scenario_with_externals(dir: &Path, extra: &str) -> PathBuf {
 /// The identified rigid body that `harness export` subtracts for `seed` of scenario `sc`
 /// (ci.toml's `residual_base = "identified"`), made as a run makes it.
 fn base_of(sc: &Path, seed: u64) -> harness::control::identified::IdentifiedModel {
-    use harness::eval::seed::{baselines_phase, data_phase, training_plant, SeedContext};
+    use harness::eval::context::SeedContext;
+    use harness::eval::seed::{baselines_phase, data_phase, training_plant};
     let sc = harness::scenario::Scenario::from_path(sc).unwrap();
     assert_eq!(sc.file.models.residual_base, "identified");
     let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();

@@ -287,7 +287,7 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         "{best}"
     );
     assert!(md.contains("| controller | RMSE [rad] | worst | EE RMSE [mm] |") && md.contains("| --- | ---: |"), "{md}");
-    assert!(md.contains("| `improvement.tucker.over_pd_worst >= 2.5` | "), "{md}");
+    assert!(md.contains("| `improvement.linear.over_pd_worst >= 3.48` | "), "{md}");
     assert!(!md.contains("```"), "{md}");
     for f in ["report.md", "scenario.toml", "train.csv", "models/tucker.model", "models/tucker_residual.model"] {
         assert!(d.path().join("r").join(f).is_file(), "{f} missing");
@@ -563,9 +563,10 @@ fn a_null_model_control_run_is_pd_alone_and_the_base_alone() {
     let p = variant(d.path(), "null.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd", "--null-models"]);
     assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
-    assert!(stdout(&o).contains("CONTROL RUN (--null-models)"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("CONTROL RUN (--null-models=zero)"), "{}", stdout(&o));
     let r = report(&d.path().join("r"));
     assert_eq!(r["control"]["kind"], "null_models");
+    assert_eq!(r["control"]["null_models"], "zero");
     for (m, b) in [
         ("linear", "pd"),
         ("tucker", "pd"),
@@ -582,16 +583,59 @@ fn a_null_model_control_run_is_pd_alone_and_the_base_alone() {
     assert!(r["timing_s"].as_object().unwrap().keys().all(|k| !k.starts_with("fit.")), "{}", r["timing_s"]);
     // a model that learned nothing tracks no better than PD: the gate over PD fails
     let th = r["thresholds"].as_array().unwrap();
-    let over_pd = th.iter().find(|t| t["metric"] == "improvement.tucker.over_pd_worst").unwrap();
+    let over_pd = th.iter().find(|t| t["metric"] == "improvement.linear.over_pd_worst").unwrap();
     assert_eq!(over_pd["pass"], false, "{over_pd}");
     assert_eq!(o.status.code(), Some(1));
 }
 
 #[test]
+fn the_mean_and_shuffled_controls_learn_nothing_from_the_rows() {
+    // ci.toml, one seed. `mean`: every plain model is one constant (the
+    // training mean of u), so they all track alike, and every residual the
+    // same (its base plus the mean residual), each unlike the zero control;
+    // no fit. `shuffled`: every kind fitted, on permuted targets: a residual
+    // explains none of its own held-out target and a plain model none of u.
+    let d = tempdir();
+    let p = variant(d.path(), "null.toml", &|t| t.replace("seeds = 3 ", "seeds = 1 "));
+    let go = |kind: &str, out: &str| {
+        let flag = format!("--null-models={kind}");
+        let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", out, "-q", "--no-rrd", &flag]);
+        assert_eq!(o.status.code(), Some(1), "{kind}: {}", stderr(&o));
+        assert!(stdout(&o).contains(&format!("CONTROL RUN ({flag})")), "{}", stdout(&o));
+        let r = report(&d.path().join(out));
+        assert_eq!(r["control"]["null_models"], kind);
+        r
+    };
+    let (zero, mean, shuffled) = (go("zero", "z"), go("mean", "m"), go("shuffled", "s"));
+    let rmse = |r: &serde_json::Value, m: &str| r["tracking"][m]["rmse_rad"].as_f64().unwrap();
+    for group in [["linear", "tucker"], ["linear_residual", "tucker_residual"]] {
+        assert_eq!(rmse(&mean, group[0]), rmse(&mean, group[1]), "{group:?}: one constant");
+        assert_ne!(rmse(&mean, group[0]), rmse(&zero, group[0]), "{group:?}: the mean is not zero");
+    }
+    assert!(mean["timing_s"].as_object().unwrap().keys().all(|k| !k.starts_with("fit.")), "{}", mean["timing_s"]);
+    let timing = shuffled["timing_s"].as_object().unwrap();
+    // on its own held-out target a model fitted on shuffled targets does no
+    // better than the training mean (which, on whole held-out episodes, need
+    // not score 100 %)
+    let own = |r: &serde_json::Value, m: &str| {
+        let sim = &r["offline"]["sim"][m];
+        let v = if m.ends_with("_residual") { &sim["residual_nmse_mean"] } else { &sim["nmse_mean"] };
+        v["mean"].as_f64().or(v.as_f64()).unwrap()
+    };
+    for m in ["linear", "tucker", "linear_residual", "tucker_residual"] {
+        assert!(timing.contains_key(&format!("fit.{m}")), "{m} is fitted in the shuffled control: {timing:?}");
+        let (s, c) = (own(&shuffled, m), own(&mean, m));
+        assert!(s > c - 1.0, "{m}: fitted on shuffled targets {s:.2} %, the training mean {c:.2} %");
+    }
+    // the same control, the same numbers
+    assert_eq!(go("shuffled", "s2")["tracking"], shuffled["tracking"]);
+}
+
+#[test]
 fn check_gates_warns_about_gates_the_null_model_passes() {
     // ci.toml's gates plus one a residual that learned nothing passes (its
-    // base alone is 1.00x rigid_body_identified): --check-gates names that
-    // one, and only that one
+    // base alone is 1.00x rigid_body_identified): --check-gates runs the three
+    // controls and names that one gate in each, and only that one
     let d = tempdir();
     let p = variant(d.path(), "check.toml", &|t| {
         t.replace("seeds = 3 ", "seeds = 1 ")
@@ -599,15 +643,20 @@ fn check_gates_warns_about_gates_the_null_model_passes() {
     });
     let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd", "--check-gates"]);
     let err = stderr(&o);
-    assert!(
-        err.contains("warning: gate `improvement.linear_residual.over_best_model_based_worst >= 0.5` also holds for the null-model control"),
-        "{err}"
-    );
-    assert_eq!(err.matches("warning: gate").count(), 1, "only the added gate passes for the null models: {err}");
+    for kind in ["zero", "mean", "shuffled"] {
+        assert!(
+            err.contains(&format!("warning: gate `improvement.linear_residual.over_best_model_based_worst >= 0.5` also holds for the null-model control `{kind}`")),
+            "{kind}: {err}"
+        );
+        let summary = err
+            .lines()
+            .find(|l| l.starts_with(&format!("check-gates ({kind}): ")))
+            .expect("a summary line per control");
+        let n: Vec<usize> = summary.split(' ').filter_map(|w| w.parse().ok()).collect();
+        assert!(n.len() == 2 && n[0] + 1 == n[1] && n[1] >= 2, "{summary}");
+    }
+    assert_eq!(err.matches("warning: gate").count(), 3, "only the added gate passes for the null models: {err}");
     assert!(!err.contains("gate `tracking.oracle"), "the oracle's gate is not on a learned model: {err}");
-    let summary = err.lines().find(|l| l.starts_with("check-gates: ")).expect("a summary line");
-    let n: Vec<usize> = summary.split(' ').filter_map(|w| w.parse().ok()).collect();
-    assert!(n.len() == 2 && n[0] + 1 == n[1] && n[1] >= 3, "{summary}");
     // the real run's verdict is unchanged and its directory the real run's
     assert_eq!(report(&d.path().join("r"))["control"], serde_json::Value::Null);
 }
@@ -624,30 +673,31 @@ fn learned_controllers(r: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn every_shipped_gate_on_a_learned_model_fails_for_the_null_models() {
-    // Each shipped scenario's gates checked against its null-model control
-    // run: every gate naming a learned model must fail there, with a value
-    // (a gate failing for a number the control lacks would tell nothing).
-    // ci.toml runs in full; the others with one seed, which is enough: a
-    // null model's value on every shipped learned-model metric is the same on
-    // every seed (1 for a ratio over PD, as a plain null model is PD alone;
-    // >= 100 % for a residual's nMSE on its own target; 0 for a change
-    // through practice), so more seeds cannot turn a failing gate into a
-    // passing one. No SARCOS gates are on learned models.
+/// Each shipped scenario's gates checked against its null-model control
+/// `kind`: every gate naming a learned model must fail there, with a value
+/// (a gate failing for a number the control lacks would tell nothing).
+/// ci.toml runs in full; the others with one seed, which is enough: every
+/// shipped gate on a learned model is on a value's worst over the seeds, and
+/// the worst over more seeds is only worse, so more seeds cannot turn a
+/// failing gate into a passing one. No SARCOS gates are on learned models
+/// (and the SARCOS rows are not given here). A scenario may gate no learned
+/// model, where none can be told from the controls.
+fn every_shipped_gate_on_a_learned_model_fails_for(kind: &str) {
     let d = tempdir();
     let dir = ci_scenario().parent().unwrap().to_path_buf();
+    let flag = format!("--null-models={kind}");
     let mut checked = 0;
     for name in ["ci", "figure8", "sarcos_calibrated", "joint_sines", "payload_drift", "practice"] {
         let p = variant_of(&dir.join(format!("{name}.toml")), d.path(), &format!("{name}.toml"), &|t| t);
         let out = format!("r_{name}");
-        let mut args = vec!["run", p.to_str().unwrap(), "--out", &out, "-q", "--no-rrd", "--null-models"];
+        let mut args = vec!["run", p.to_str().unwrap(), "--out", &out, "-q", "--no-rrd", &flag];
         if name != "ci" {
             args.extend(["--seeds", "1"]);
         }
         let o = run(d.path(), &args);
-        assert_eq!(o.status.code(), Some(1), "{name}: the null models must fail the gates: {}", stderr(&o));
+        assert!(o.status.code().is_some_and(|c| c <= 1), "{name}: {}", stderr(&o));
         let r = report(&d.path().join(&out));
+        assert_eq!(r["control"]["null_models"], kind);
         let learned = learned_controllers(&r);
         let gates: Vec<&serde_json::Value> = r["thresholds"]
             .as_array()
@@ -655,14 +705,37 @@ fn every_shipped_gate_on_a_learned_model_fails_for_the_null_models() {
             .iter()
             .filter(|t| t["metric"].as_str().unwrap().split('.').any(|k| learned.iter().any(|l| l == k)))
             .collect();
-        assert!(!gates.is_empty(), "{name}: no gate on a learned model");
+        if !gates.is_empty() {
+            assert_eq!(o.status.code(), Some(1), "{name}: the {kind} null models must fail the gates");
+        }
         for g in gates {
-            assert!(g["value"].is_number(), "{name}: `{}` has no value in the control run: {g}", g["name"]);
-            assert_eq!(g["pass"], false, "{name}: `{}` holds for a model that learned nothing: {g}", g["name"]);
+            assert!(g["value"].is_number(), "{name} ({kind}): `{}` has no value in the control run: {g}", g["name"]);
+            assert_eq!(
+                g["pass"], false,
+                "{name} ({kind}): `{}` holds for a model that learned nothing: {g}",
+                g["name"]
+            );
             checked += 1;
         }
     }
-    assert!(checked >= 10, "{checked} gates checked");
+    // ci 1, figure8 1, joint_sines 3, practice 4; payload_drift and
+    // sarcos_calibrated gate no learned model (their comments say why)
+    assert!(checked >= 9, "{checked} gates checked");
+}
+
+#[test]
+fn every_shipped_gate_on_a_learned_model_fails_for_the_zero_models() {
+    every_shipped_gate_on_a_learned_model_fails_for("zero");
+}
+
+#[test]
+fn every_shipped_gate_on_a_learned_model_fails_for_the_mean_models() {
+    every_shipped_gate_on_a_learned_model_fails_for("mean");
+}
+
+#[test]
+fn every_shipped_gate_on_a_learned_model_fails_for_models_fitted_on_shuffled_targets() {
+    every_shipped_gate_on_a_learned_model_fails_for("shuffled");
 }
 
 #[test]

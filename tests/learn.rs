@@ -356,16 +356,18 @@ fn a_blend_averages_the_best_candidates_of_the_search() {
 }
 
 #[test]
-fn a_null_model_predicts_zero_for_every_input() {
+fn a_constant_model_predicts_its_torque_for_every_input() {
     let ds = sarcos();
+    let c: [f64; NJ] = std::array::from_fn(|j| j as f64 - 2.5);
     for p in every_kind_small() {
         let kind = p.kind();
-        let m = FittedModel::null(kind, p);
+        let m = FittedModel::constant(kind, p, c);
         assert_eq!(m.kind, kind);
-        assert!(m.predict_dataset(&ds).iter().all(|&y| y == 0.0), "{kind}");
+        let all = m.predict_dataset(&ds);
+        assert!(all.chunks(NJ).all(|r| r == c), "{kind}");
         let mut y = [1.0; NJ];
         m.predict_to(&[3.0; NIN], &mut y);
-        assert_eq!(y, [0.0; NJ], "{kind}");
+        assert_eq!(y, c, "{kind}");
     }
 }
 

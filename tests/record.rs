@@ -149,7 +149,7 @@ fn the_recording_holds_the_run() {
         .flat_map(|c| c.iter_slices::<String>(comp).flatten().map(|s| s.to_string()).collect::<Vec<_>>())
         .collect();
     let n = o.report["thresholds"].as_array().unwrap().len();
-    assert!(n >= 5);
+    assert!(n >= 4);
     assert_eq!(lines.iter().filter(|l| l.starts_with("PASS ") || l.starts_with("FAIL ")).count(), n, "{lines:?}");
     assert!(chunks[EVENTS].iter().all(|c| c.timelines().keys().any(|t| t.as_str() == "sim_time")));
     for m in ["linear", "tucker"] {

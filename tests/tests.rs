@@ -13,6 +13,7 @@ mod cli_run;
 mod data_files;
 mod fair_fight;
 mod fuzz;
+mod house;
 mod identified;
 mod learn;
 mod onnx;

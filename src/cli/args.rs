@@ -50,12 +50,15 @@ pub enum Command {
         /// Practice runs per learned controller (overrides [practice] runs; 0: none).
         #[arg(long)]
         practice: Option<usize>,
-        /// A control run: fit nothing, every learned model predicts zero (a plain
-        /// model is PD alone, a residual its base); the gates are checked as usual.
-        #[arg(long, conflicts_with = "check_gates")]
-        null_models: bool,
-        /// After the run, run the null-model control too (no files written) and
-        /// warn about every gate on a learned model that also holds there.
+        /// A control run, the gates checked as usual: `zero` (alone: the
+        /// default) every learned model predicts zero (a plain model is PD alone, a
+        /// residual its base); `mean` its target's training mean; `shuffled` fitted
+        /// as usual on targets permuted across the training rows.
+        #[arg(long, conflicts_with = "check_gates", num_args = 0..=1, require_equals = true,
+              default_missing_value = "zero", value_name = "KIND")]
+        null_models: Option<crate::eval::null::NullModels>,
+        /// After the run, run the three null-model controls too (no files written)
+        /// and warn about every gate on a learned model that also holds in one.
         #[arg(long)]
         check_gates: bool,
         /// Fit cache directory (else [output] cache, else $XDG_CACHE_HOME/harness or ~/.cache/harness).

@@ -17,7 +17,8 @@ use serde_json::json;
 
 use super::load;
 use crate::data::{write_atomic, Dataset, NJ};
-use crate::eval::seed::{baselines_phase, data_phase, training_plant, SeedContext};
+use crate::eval::context::SeedContext;
+use crate::eval::seed::{baselines_phase, data_phase, training_plant};
 use crate::learn::onnx::StdFile;
 use crate::learn::FitData;
 
@@ -30,7 +31,7 @@ pub(super) fn cmd_export(
 ) -> Result<()> {
     let (mut sc, arm) = load(scenario)?;
     let target = super::generate::target_of(&mut sc, target)?;
-    let plan = super::run::plan_of(&sc, &arm, seeds, None, false)?;
+    let plan = super::run::plan_of(&sc, &arm, seeds, None, None)?;
     if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
         bail!("export directory exists and is not empty (choose another --out): {}", out.display());
     }

@@ -1,6 +1,7 @@
 //! `harness run`: the main job, from a scenario to a verdict (exit code 0 pass,
-//! 1 fail); `--null-models` makes it a control run, `--check-gates` adds one
-//! after the real run and warns about gates that do not discriminate.
+//! 1 fail); `--null-models[=KIND]` makes it a control run, `--check-gates`
+//! adds the three after the real run and warns about gates that do not
+//! discriminate.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -10,6 +11,7 @@ use serde_json::Value;
 
 use super::load;
 use super::progress::SeedLines;
+use crate::eval::null::NullModels;
 use crate::eval::run::{evaluate, locate_sarcos, RunPlan};
 use crate::learn::cache::FitCache;
 use crate::report::run::{resolve_cache, run, RunOptions};
@@ -20,7 +22,7 @@ use crate::sim::arm::SerialArm;
 /// What kind of run: the real one, a null-model control, or the real one
 /// checked against a control; and where its fits come from.
 pub(super) struct Control {
-    pub null_models: bool,
+    pub null_models: Option<NullModels>,
     pub check_gates: bool,
     pub cache: CacheChoice,
 }
@@ -79,7 +81,7 @@ pub(super) fn plan_of<'a>(
     arm: &SerialArm,
     seeds: Option<usize>,
     practice: Option<usize>,
-    null_models: bool,
+    null_models: Option<NullModels>,
 ) -> Result<RunPlan<'a>> {
     let mut plan = sc.run_plan(arm);
     if let Some(n) = practice {
@@ -121,14 +123,16 @@ pub(super) fn cmd_run(
         o.dir.display()
     );
     if control.check_gates {
-        let null = plan_of(&sc, &arm, seeds, practice, true)?;
-        let sarcos = locate_sarcos(&null, opt.sarcos.as_deref(), opt.require_sarcos)?;
-        if !opt.quiet {
-            eprintln!("check-gates: the null-model control run of {}", scenario.display());
-        }
-        let ev = evaluate(&null, &arm, &sarcos, true, None, false, std::time::Instant::now())?;
-        for line in gate_check(&o.report, &ev.report) {
-            eprintln!("{line}");
+        for kind in NullModels::ALL {
+            let null = plan_of(&sc, &arm, seeds, practice, Some(kind))?;
+            let sarcos = locate_sarcos(&null, opt.sarcos.as_deref(), opt.require_sarcos)?;
+            if !opt.quiet {
+                eprintln!("check-gates: the null-model control `{kind}` of {}", scenario.display());
+            }
+            let ev = evaluate(&null, &arm, &sarcos, true, None, false, std::time::Instant::now())?;
+            for line in gate_check(&o.report, &ev.report, kind) {
+                eprintln!("{line}");
+            }
         }
     }
     Ok(if o.pass { ExitCode::SUCCESS } else { ExitCode::from(1) })
@@ -151,12 +155,12 @@ fn on_learned(metric: &str, learned: &[String]) -> bool {
     metric.split('.').any(|k| learned.iter().any(|l| l == k))
 }
 
-/// One line per gate on a learned model: a warning where it also holds for
-/// the null-model control run, and a summary line.
-pub fn gate_check(real: &Value, null: &Value) -> Vec<String> {
+/// One line per gate on a learned model that does not fail for the
+/// null-model control `kind` (a warning), and a summary line.
+pub fn gate_check(real: &Value, null: &Value, kind: NullModels) -> Vec<String> {
     let learned = learned_names(real);
     let (a, b) = (real["thresholds"].as_array(), null["thresholds"].as_array());
-    let (Some(a), Some(b)) = (a, b) else { return vec!["check-gates: this scenario has no gates".into()] };
+    let (Some(a), Some(b)) = (a, b) else { return vec![format!("check-gates ({kind}): this scenario has no gates")] };
     let mut out = Vec::new();
     let mut checked = 0;
     for (t, n) in a.iter().zip(b) {
@@ -168,20 +172,20 @@ pub fn gate_check(real: &Value, null: &Value) -> Vec<String> {
         if n["value"].is_null() {
             // failing for a missing number tells nothing about the model
             out.push(format!(
-                "warning: gate `{}` has no value in the null-model control ({}): it cannot be checked against it",
+                "warning: gate `{}` has no value in the null-model control `{kind}` ({}): it cannot be checked against it",
                 t["name"].as_str().unwrap_or(metric),
                 n["note"].as_str().unwrap_or("")
             ));
         } else if n["pass"].as_bool() == Some(true) {
             out.push(format!(
-                "warning: gate `{}` also holds for the null-model control (value {}): it does not tell a model that learned from one that did not",
+                "warning: gate `{}` also holds for the null-model control `{kind}` (value {}): it does not tell a model that learned from one that did not",
                 t["name"].as_str().unwrap_or(metric),
                 n["value"]
             ));
         }
     }
     out.push(format!(
-        "check-gates: {} of {checked} gates on learned models fail for the null models",
+        "check-gates ({kind}): {} of {checked} gates on learned models fail for the null models",
         checked - out.len()
     ));
     out

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::eval::run::RunPlan;
+use crate::eval::plan::RunPlan;
 use crate::learn::onnx::OnnxModel;
 use crate::learn::params::ExternalSpec;
 

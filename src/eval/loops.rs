@@ -13,10 +13,10 @@ use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Rollo
 use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
 use crate::data::{NIN, NJ};
+use crate::eval::context::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::eval::coverage::{coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
 use crate::eval::scores::{improvements, nmse_json, pool};
-use crate::eval::seed::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::sim::plant::Plant;
 use crate::sim::settings::steps_per_period;
 

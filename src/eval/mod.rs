@@ -1,14 +1,20 @@
-//! Stage 5, the protocol: the `run` pipeline as named phases (`run.rs`, one
-//! seed of it in `seed.rs`), offline scoring (the paper's protocol), coverage
-//! of the references, aggregation over seeds, thresholds and learning from
-//! practice. Uses every stage below it; returns finished values, which the
-//! presentation stage ([`crate::report`]) turns into files.
+//! Stage 5, the protocol: the `run` pipeline as named phases (`run.rs`; one
+//! seed of it in `seed.rs`, which drives the phases of `fits.rs` and
+//! `loops.rs`; they pass the types of `context.rs` and import neither each
+//! other nor `seed.rs`; the plan in `plan.rs`, the null-model controls in
+//! `null.rs`), offline scoring (the paper's protocol),
+//! coverage of the references, aggregation over seeds, thresholds and
+//! learning from practice. Uses every stage below it; returns finished
+//! values, which the presentation stage ([`crate::report`]) turns into files.
 
 pub mod aggregate;
 pub mod calibration;
+pub mod context;
 pub mod coverage;
 pub mod external;
+pub mod fits;
 pub mod loops;
+pub mod null;
 pub mod offline;
 pub mod plan;
 pub mod practice;

@@ -9,10 +9,11 @@ use serde::Deserialize;
 use crate::control::closed_loop::ControllerSection;
 use crate::control::reference::ReferenceSection;
 use crate::data::generate::DataSection;
+use crate::data::motion::Sampled;
 use crate::eval::thresholds::ThresholdSpec;
 use crate::learn::params::ModelsSection;
 use crate::sim::plant::PlantConfig;
-use crate::sim::settings::{invalid, range, Checked};
+use crate::sim::settings::{invalid, range, Checked, SettingsError};
 
 /// `[evaluation]`: the evaluation suite, the seeds and the offline scores.
 #[derive(Clone, Debug, Deserialize)]
@@ -176,11 +177,11 @@ pub struct RunPlan<'a> {
     /// `[sarcos] required`.
     pub sarcos_required: bool,
     /// `[practice]` (`--practice N` sets its runs).
-    pub practice: crate::eval::practice::PracticeSection,
-    /// A null-model control run (`--null-models`): nothing is fitted, every
-    /// learned model predicts zero — a plain model is PD alone, a residual its
-    /// base — and everything else is as in the real run.
-    pub null_models: bool,
+    pub practice: PracticeSection,
+    /// A null-model control run (`--null-models[=KIND]`, see
+    /// [`crate::eval::null`]): the learned models are the control's and
+    /// everything else is as in the real run. None: the real run.
+    pub null_models: Option<crate::eval::null::NullModels>,
     /// The fit cache (`[output] cache`, `--cache`, `--no-cache`); None: fit everything.
     pub cache: Option<crate::learn::cache::FitCache>,
     /// Who shows what each seed is doing (None: plain `[seed N]` lines on stderr).
@@ -198,4 +199,44 @@ pub trait SeedObserver: Sync {
     fn fit(&self, seed: u64, p: &crate::learn::Progress);
     /// The seed is done (`ok`: without an error).
     fn done(&self, seed: u64, ok: bool);
+}
+
+/// `[practice]`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PracticeSection {
+    /// Practice runs per learned controller (0: no practice; `--practice N` overrides).
+    pub runs: usize,
+    /// The evaluation references practised, by name (default: every evaluation
+    /// reference, i.e. task learning; name a subset to measure transfer and forgetting).
+    pub references: Vec<String>,
+}
+
+impl PracticeSection {
+    pub fn check(&self, references: &[String]) -> Result<(), SettingsError> {
+        if self.runs > 50 {
+            return Err(SettingsError {
+                key: "practice.runs".into(),
+                msg: format!("expected 0 to 50, got {}", self.runs),
+            });
+        }
+        for (i, r) in self.references.iter().enumerate() {
+            if !references.contains(r) {
+                return Err(SettingsError {
+                    key: format!("practice.references[{i}]"),
+                    msg: format!("no evaluation reference '{r}' (expected one of {})", references.join(", ")),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The practised references' names.
+    pub fn practised<'a>(&'a self, all: &'a [(String, Sampled)]) -> Vec<&'a str> {
+        if self.references.is_empty() {
+            all.iter().map(|(n, _)| n.as_str()).collect()
+        } else {
+            self.references.iter().map(String::as_str).collect()
+        }
+    }
 }

@@ -23,7 +23,6 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde::Deserialize;
 use serde_json::{json, Value};
 
 use crate::control::{run_closed_loop, tracking, Base, Feedforward, LoopSettings, Tracking};
@@ -31,50 +30,10 @@ use crate::data::generate::DataSection;
 use crate::data::motion::Sampled;
 use crate::data::sensors::Measurement;
 use crate::data::{rng_for, Dataset};
+pub use crate::eval::plan::PracticeSection;
 use crate::learn::{FitData, FittedModel};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
-use crate::sim::settings::SettingsError;
-
-/// `[practice]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct PracticeSection {
-    /// Practice runs per learned controller (0: no practice; `--practice N` overrides).
-    pub runs: usize,
-    /// The evaluation references practised, by name (default: every evaluation
-    /// reference, i.e. task learning; name a subset to measure transfer and forgetting).
-    pub references: Vec<String>,
-}
-
-impl PracticeSection {
-    pub fn check(&self, references: &[String]) -> Result<(), SettingsError> {
-        if self.runs > 50 {
-            return Err(SettingsError {
-                key: "practice.runs".into(),
-                msg: format!("expected 0 to 50, got {}", self.runs),
-            });
-        }
-        for (i, r) in self.references.iter().enumerate() {
-            if !references.contains(r) {
-                return Err(SettingsError {
-                    key: format!("practice.references[{i}]"),
-                    msg: format!("no evaluation reference '{r}' (expected one of {})", references.join(", ")),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// The practised references' names.
-    pub fn practised<'a>(&'a self, all: &'a [(String, Sampled)]) -> Vec<&'a str> {
-        if self.references.is_empty() {
-            all.iter().map(|(n, _)| n.as_str()).collect()
-        } else {
-            self.references.iter().map(String::as_str).collect()
-        }
-    }
-}
 
 /// Every 4th practice run validates.
 pub const VALIDATION_EVERY: usize = 4;

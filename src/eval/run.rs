@@ -13,11 +13,11 @@ use anyhow::Context as _;
 use serde_json::{json, Value};
 
 use crate::control::reference::build;
-use crate::data::motion::Sampled;
 use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
+use crate::eval::context::{SeedContext, SeedOutcome, Suite};
 use crate::eval::scores::{controller_names, learned};
-use crate::eval::seed::{run_seed, SeedContext, SeedOutcome};
+use crate::eval::seed::run_seed;
 use crate::eval::thresholds::check_thresholds;
 use crate::learn::ProgressFn;
 use crate::sim::arm::SerialArm;
@@ -49,21 +49,6 @@ pub fn locate_sarcos(plan: &RunPlan, cli: Option<&Path>, require: bool) -> anyho
         eprintln!("warning: the SARCOS scores are skipped: {why}");
     }
     Ok(SarcosSource { path, missing })
-}
-
-/// Phase 1: the evaluation suite, built once for every seed, and the SARCOS data.
-pub struct Suite {
-    /// The named references, in the scenario's order.
-    pub references: Vec<(String, Sampled)>,
-    pub sarcos: Option<Dataset>,
-    /// Whether the SARCOS file is the paper's test file (`sarcos_inv_test.*`):
-    /// only then can a `sarcos_onnx` model, trained on the training file as
-    /// docs/models.md says, be scored on its rows out of sample.
-    pub sarcos_is_test_file: bool,
-    /// `[[models.external]]`, loaded.
-    pub external: crate::eval::external::Externals,
-    /// Wall time of building the references, s.
-    pub seconds: f64,
 }
 
 /// Builds every reference (an unreachable one fails here, before any work)
@@ -221,13 +206,13 @@ pub fn aggregate_report(
             "runs": per_seed,
         },
         "loop_timing": first.loop_timing,
-        "control": if plan.null_models {
-            json!({
+        "control": match plan.null_models {
+            Some(null) => json!({
                 "kind": "null_models",
-                "note": "a control run: nothing was fitted and every learned model predicts zero (a plain model is PD alone, a residual its base); a gate that holds here does not tell a model that learned from one that did not",
-            })
-        } else {
-            Value::Null
+                "null_models": (null.name()),
+                "note": (format!("{}; a gate that holds here does not tell a model that learned from one that did not", null.note())),
+            }),
+            None => Value::Null,
         },
     });
     report["fit_cache"] = fit_cache_summary(plan, &per_seed);

@@ -9,7 +9,7 @@ use serde_json::{json, Value};
 use crate::control::Tracking;
 use crate::data::metrics::{mean, nmse_percent};
 use crate::data::NJ;
-use crate::eval::run::RunPlan;
+use crate::eval::plan::RunPlan;
 use crate::learn::ModelKind;
 
 /// A learned controller: a kind fitted here or an external model, and

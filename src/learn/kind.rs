@@ -2,32 +2,19 @@
 //! (name, its `[models.<kind>]` table, parameter checks, fit, reading its
 //! fitted arrays back) and [`Learned`] for what it fits (allocation-free
 //! per-row predict, batched predict, parameter count, writing its arrays);
-//! [`KINDS`] lists them, one line each. Everything else — the run, the fit
-//! cache, model files, the tables — goes through these two traits and
-//! [`ModelKind`], an index into [`KINDS`].
+//! the registry ([`crate::learn::registry`]) lists them, one line each.
+//! Everything else — the run, the fit cache, model files, the tables — goes
+//! through these two traits and [`ModelKind`], an index into the registry.
 
 use std::any::Any;
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use super::model::Selection;
+pub use super::id::{Hyper, ModelKind, ModelParams};
 use super::params::ModelsSection;
 use super::{FitData, FitError, ProgressFn};
 use crate::data::{NIN, NJ};
-
-/// Every model kind harness fits, in the order of the paper's table. A new
-/// kind is its own file and one line here.
-pub static KINDS: [&dyn Kind; 8] = [
-    &super::linear::LinearKind,
-    &super::rbf::RbfKind,
-    &super::svr::SvrKind,
-    &super::gp::GpKind,
-    &super::tensor::kind::TUCKER,
-    &super::tensor::kind::PARAFAC,
-    &super::tensor::kind::TUCKER_SHARED,
-    &super::tensor::kind::TUCKER_AFFINE,
-];
 
 /// What harness does with a model kind.
 pub trait Kind: Sync {
@@ -161,150 +148,6 @@ pub fn averaged(mut members: Vec<Box<dyn Learned>>) -> Box<dyn Learned> {
     }
 }
 
-/// A model kind: an index into [`KINDS`].
-#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct ModelKind(u8);
-
-#[allow(non_upper_case_globals)]
-impl ModelKind {
-    pub const Linear: ModelKind = ModelKind(0);
-    pub const Rbf: ModelKind = ModelKind(1);
-    pub const Svr: ModelKind = ModelKind(2);
-    pub const Gp: ModelKind = ModelKind(3);
-    pub const Tucker: ModelKind = ModelKind(4);
-    pub const Parafac: ModelKind = ModelKind(5);
-    pub const TuckerShared: ModelKind = ModelKind(6);
-    pub const TuckerAffine: ModelKind = ModelKind(7);
-
-    /// Every kind, in table order.
-    pub fn all() -> impl Iterator<Item = ModelKind> {
-        (0..KINDS.len()).map(|i| ModelKind(i as u8))
-    }
-
-    /// What the kind does.
-    pub fn spec(self) -> &'static dyn Kind {
-        KINDS[self.0 as usize]
-    }
-
-    pub fn name(self) -> &'static str {
-        self.spec().name()
-    }
-
-    pub fn label(self) -> &'static str {
-        self.spec().label()
-    }
-
-    pub fn parse(s: &str) -> Option<ModelKind> {
-        ModelKind::all().find(|k| k.name() == s)
-    }
-}
-
-impl fmt::Display for ModelKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl fmt::Debug for ModelKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl Serialize for ModelKind {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.name())
-    }
-}
-
-impl<'de> Deserialize<'de> for ModelKind {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let s = String::deserialize(d)?;
-        ModelKind::parse(&s).ok_or_else(|| {
-            let names: Vec<&str> = ModelKind::all().map(|k| k.name()).collect();
-            serde::de::Error::custom(format!("unknown model kind `{s}`, expected one of {}", names.join(", ")))
-        })
-    }
-}
-
-/// A kind's hyperparameters, whatever their type.
-pub trait Hyper: Any + Send + Sync + fmt::Debug {
-    /// As a model file and the fit cache store them (the struct's own field order).
-    fn json(&self) -> String;
-    fn clone_box(&self) -> Box<dyn Hyper>;
-    fn as_any(&self) -> &dyn Any;
-    fn as_any_mut(&mut self) -> &mut dyn Any;
-}
-
-impl<T: Serialize + Clone + fmt::Debug + Send + Sync + 'static> Hyper for T {
-    fn json(&self) -> String {
-        serde_json::to_string(self).expect("parameters serialise")
-    }
-    fn clone_box(&self) -> Box<dyn Hyper> {
-        Box::new(self.clone())
-    }
-    fn as_any(&self) -> &dyn Any {
-        self
-    }
-    fn as_any_mut(&mut self) -> &mut dyn Any {
-        self
-    }
-}
-
-/// The hyperparameters of one kind.
-#[derive(Debug)]
-pub struct ModelParams {
-    kind: ModelKind,
-    hyper: Box<dyn Hyper>,
-}
-
-impl Clone for ModelParams {
-    fn clone(&self) -> Self {
-        ModelParams { kind: self.kind, hyper: self.hyper.clone_box() }
-    }
-}
-
-impl PartialEq for ModelParams {
-    fn eq(&self, o: &Self) -> bool {
-        self.kind == o.kind && self.hyper.json() == o.hyper.json()
-    }
-}
-
-impl ModelParams {
-    /// `p` as the parameters of `kind` (the type the kind expects; checked by [`ModelParams::get`]).
-    pub fn new<T: Hyper>(kind: ModelKind, p: T) -> ModelParams {
-        ModelParams { kind, hyper: Box::new(p) }
-    }
-    pub fn kind(&self) -> ModelKind {
-        self.kind
-    }
-    /// The parameters as their type (None for another kind's type).
-    pub fn get<T: 'static>(&self) -> Option<&T> {
-        self.hyper.as_any().downcast_ref()
-    }
-    pub fn get_mut<T: 'static>(&mut self) -> Option<&mut T> {
-        self.hyper.as_any_mut().downcast_mut()
-    }
-    /// As stored in model files and hashed by the fit cache.
-    pub fn json(&self) -> String {
-        self.hyper.json()
-    }
-    /// The defaults of a kind.
-    pub fn default_for(kind: ModelKind) -> ModelParams {
-        kind.spec().params_in(kind, &ModelsSection::default())
-    }
-    pub fn check(&self) -> Result<(), FitError> {
-        self.kind.spec().check(self)
-    }
-    /// Worker threads (0 in the parameters = all cores).
-    pub fn threads(&self) -> usize {
-        match self.kind.spec().threads(self) {
-            0 => super::default_threads(),
-            t => t,
-        }
-    }
-}
-
 /// Writes the model-file layout: little-endian u64 and length-prefixed f64 arrays.
 #[derive(Default)]
 pub struct Writer(pub Vec<u8>);
@@ -379,20 +222,26 @@ pub fn from_json<T: Hyper + serde::de::DeserializeOwned>(kind: ModelKind, json: 
     serde_json::from_str::<T>(json).map(|p| ModelParams::new(kind, p)).map_err(|e| e.to_string())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// The grid searched for an `auto` tensor model and what each candidate scored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    pub candidates: Vec<Candidate>,
+    /// Index of the kept candidate.
+    pub picked: usize,
+    /// Indices of the candidates averaged into the model (`blend`; the picked one first).
+    pub averaged: Vec<usize>,
+}
 
-    #[test]
-    fn the_registry_and_the_named_kinds_agree() {
-        let names: Vec<&str> = ModelKind::all().map(|k| k.name()).collect();
-        assert_eq!(names, ["linear", "rbf", "svr", "gp", "tucker", "parafac", "tucker_shared", "tucker_affine"]);
-        assert_eq!(ModelKind::TuckerAffine.name(), "tucker_affine");
-        assert_eq!(ModelKind::Gp.name(), "gp");
-        for k in ModelKind::all() {
-            assert_eq!(ModelKind::parse(k.name()), Some(k));
-            assert_eq!(ModelParams::default_for(k).kind(), k);
-            ModelParams::default_for(k).check().unwrap();
-        }
-    }
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    pub label: String,
+    /// Mean over joints of the nMSE (%) on the early-stopping validation rows
+    /// (infinite without validation rows; JSON null, read back as infinite).
+    #[serde(deserialize_with = "infinite_if_null")]
+    pub val_nmse: f64,
+    pub fit_s: f64,
+}
+
+fn infinite_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }

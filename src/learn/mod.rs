@@ -6,10 +6,12 @@
 
 pub mod adam;
 pub mod cache;
+pub mod cholesky;
 /// The hash of the code that fits (shared with build.rs).
 pub mod code_id;
 pub mod file;
 pub mod gp;
+pub mod id;
 pub mod kind;
 pub mod kmeans;
 pub mod libsvm;
@@ -19,6 +21,7 @@ pub mod model;
 pub mod onnx;
 pub mod params;
 pub mod rbf;
+pub mod registry;
 pub mod svr;
 pub mod tensor;
 

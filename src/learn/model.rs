@@ -2,9 +2,7 @@
 //! [`Learned`](super::kind::Learned), the standardisation fitted on the
 //! training rows, allocation-free `predict_to` and batch prediction.
 
-use serde::{Deserialize, Serialize};
-
-pub use super::kind::ModelKind;
+pub use super::kind::{Candidate, ModelKind, Selection};
 use super::kind::{Learned, Writer};
 use super::params::ModelParams;
 use super::{FitData, FitError, ProgressFn, Standardizer};
@@ -45,41 +43,18 @@ pub fn learned_bytes(l: &dyn Learned) -> Vec<u8> {
     w.0
 }
 
-/// The grid searched for an `auto` tensor model and what each candidate scored.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Selection {
-    pub candidates: Vec<Candidate>,
-    /// Index of the kept candidate.
-    pub picked: usize,
-    /// Indices of the candidates averaged into the model (`blend`; the picked one first).
-    pub averaged: Vec<usize>,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Candidate {
-    pub label: String,
-    /// Mean over joints of the nMSE (%) on the early-stopping validation rows
-    /// (infinite without validation rows; JSON null, read back as infinite).
-    #[serde(deserialize_with = "infinite_if_null")]
-    pub val_nmse: f64,
-    pub fit_s: f64,
-}
-
-fn infinite_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
-}
-
 impl FittedModel {
-    /// A model that learned nothing: it predicts exactly zero torque for
-    /// every input (`harness run --null-models`), labelled with `kind` and
-    /// `params` so it stands in for that kind everywhere a fitted one goes.
-    pub fn null(kind: ModelKind, params: ModelParams) -> FittedModel {
+    /// A model that learned nothing: it predicts the torque `c` for every
+    /// input — zero or the training mean in a control run (`harness run
+    /// --null-models`) — labelled with `kind` and `params` so it stands in
+    /// for that kind everywhere a fitted one goes.
+    pub fn constant(kind: ModelKind, params: ModelParams, c: [f64; NJ]) -> FittedModel {
         FittedModel {
             kind,
             params,
             seed: 0,
             std: Standardizer::identity(),
-            inner: Box::new(super::linear::Linear { w: vec![0.0; NIN * NJ], b: [0.0; NJ] }),
+            inner: Box::new(super::linear::Linear { w: vec![0.0; NIN * NJ], b: c }),
             selection: None,
         }
     }

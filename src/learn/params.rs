@@ -3,8 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::kind::ModelKind;
-pub use super::kind::ModelParams;
+use super::id::ModelKind;
+pub use super::id::ModelParams;
 use super::FitError;
 
 /// How the kernel metrics D = L·Lᵀ start.

@@ -24,7 +24,7 @@ use rerun::blueprint::{
 
 use rerun::external::re_sdk_types::blueprint::{archetypes as bp_archetypes, components as bp_components};
 
-use crate::report::record::{
+use crate::report::entities::{
     error_path, feedforward_path, scatter_path, series_path, DOC_PRACTICE, DOC_REPORT, DOC_SCENARIO, EE_MM, EVENTS,
     PRACTICE_RUN, Q_DES, REFERENCE_PATH, SAMPLE, SCATTER_LIMIT, SIM_TIME,
 };

@@ -10,6 +10,7 @@ pub mod blueprint;
 pub mod budget;
 pub mod calibration;
 pub mod crossover;
+pub mod entities;
 pub mod figures;
 pub mod plot;
 pub mod record;

@@ -186,7 +186,8 @@ pub fn table(report: &Value) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     if let Some(note) = report["control"]["note"].as_str() {
-        let _ = writeln!(s, "CONTROL RUN (--null-models): {note}");
+        let kind = report["control"]["null_models"].as_str().unwrap_or("zero");
+        let _ = writeln!(s, "CONTROL RUN (--null-models={kind}): {note}");
     }
     for t in tables(report) {
         s.push_str(&t.text());
@@ -273,7 +274,8 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
     let verdict = verdict_lines(report);
     let mut s = format!("# harness run: {} — {}\n\n", report["scenario"].as_str().unwrap_or(""), verdict[0]);
     if let Some(note) = report["control"]["note"].as_str() {
-        s.push_str(&format!("**Control run (`--null-models`)**: {note}.\n\n"));
+        let kind = report["control"]["null_models"].as_str().unwrap_or("zero");
+        s.push_str(&format!("**Control run (`--null-models={kind}`)**: {note}.\n\n"));
     }
     for line in &verdict[1..] {
         let mut c = line.chars();

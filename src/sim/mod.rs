@@ -11,3 +11,4 @@ pub mod mujoco;
 pub mod nominal;
 pub mod plant;
 pub mod settings;
+pub mod urdf;

@@ -22,6 +22,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+pub use crate::sim::arm::UnmodelledBody;
 use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::settings::{joints, range, Checked, PerJoint};
 
@@ -112,17 +113,6 @@ impl NominalErrorSection {
         }
         Some(e)
     }
-}
-
-/// A point mass rigidly on a link, in the true plant only.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct UnmodelledBody {
-    /// Index of the moving link (0 = the first joint's child).
-    pub link: usize,
-    /// kg
-    pub mass: f64,
-    /// Position in the link frame, m.
-    pub at: [f64; 3],
 }
 
 /// One seed's drawn error: factors and offsets applied to the true values.

@@ -4,7 +4,7 @@
 
 use serde_json::{json, Value};
 
-use super::merge::{lookup, mean_std, value_of};
+use super::values::{lookup, mean_std, value_of};
 use super::{Axis, Sweep, SEED};
 use crate::report::crossover::{heat_map, role_panels, HeatAxes, HeatPanel, RoleSeries};
 

@@ -8,7 +8,7 @@
 
 use serde_json::{json, Value};
 
-use super::merge::{lookup, value_of};
+use super::values::{lookup, value_of};
 use super::Sweep;
 
 /// The axis this view reads.

@@ -9,16 +9,9 @@ use anyhow::Result;
 use serde_json::{json, Value};
 
 use super::exec::{run_dir, status, Status};
+pub use super::values::lookup;
+use super::values::{mean_std, value_of};
 use super::{Sweep, SEED};
-
-/// A metric's value in a report by dotted path (`tracking.tucker.rmse_rad`); booleans count 1/0.
-pub fn lookup(report: &Value, path: &str) -> Option<f64> {
-    let mut v = report;
-    for p in path.split('.') {
-        v = v.get(p)?;
-    }
-    v.as_f64().or_else(|| v.as_bool().map(|b| if b { 1.0 } else { 0.0 }))
-}
 
 /// The metrics a merged table shows by default, in a stable order.
 pub fn default_metrics(report: &Value) -> Vec<String> {
@@ -49,18 +42,6 @@ pub fn default_metrics(report: &Value) -> Vec<String> {
 
 /// A plotted metric: `(name, (x, mean, std) per axis value)`.
 type Points = (String, Vec<(f64, f64, f64)>);
-
-/// Mean and sample std of the finite values (NaN, NaN when none).
-pub(super) fn mean_std(v: &[f64]) -> (f64, f64) {
-    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
-    (m, s)
-}
 
 fn num(v: f64) -> String {
     if v.is_finite() {
@@ -118,11 +99,6 @@ fn read_cells(dir: &Path, sw: &Sweep) -> Result<Cells> {
         c.reports.push(report);
     }
     Ok(c)
-}
-
-/// The value a cell gives an axis key (quotes of strings removed).
-pub(super) fn value_of(c: &super::Cell, k: &str) -> String {
-    c.values.iter().find(|(key, _)| key == k).map(|(_, v)| v.trim_matches('"').to_string()).unwrap_or_default()
 }
 
 fn json_num(v: f64) -> Value {
