@@ -73,11 +73,12 @@ pub fn heat_map(title: &str, axes: &HeatAxes, panels: &[HeatPanel]) -> Result<Ve
     let cols = panels.len().min(2);
     let rows = panels.len().div_ceil(cols);
     let (pw, ph) = (150 + 110 * xs.len() as u32, 130 + 70 * ys.len() as u32);
-    render(pw * cols as u32, ph * rows as u32 + 110, |root| {
+    render(pw * cols as u32, ph * rows as u32 + 130, |root| {
         let (head, rest) = root.split_vertically(40);
         let (body, foot) = rest.split_vertically(ph * rows as u32);
         head.draw_text(title, &(FONT, 18).into_text_style(&head), (12, 10)).map_err(e2s)?;
-        let legend = "ratio = best learned RMSE ÷ best model-based RMSE, mean over the cell's seeds. \
+        let legend = "ratio = best learned RMSE ÷ best model-based RMSE, mean over the cell's seeds: \
+                      smaller is better, the inverse of the tables' \"vs best model-based\" (bigger is better there). \
                       Blue < 1: the learned controller tracks better; red > 1: the model-based one does; \
                       black line: ratio = 1 (the crossover); grey: no complete cell.";
         let marked = " ○: where a marked scenario's settings of these axes fall (its row; along x between the cells its value lies between; see merged.md).";
