@@ -31,11 +31,6 @@ pub fn fit_phase(
     let list = learned(plan);
     let mut models = Vec::new();
     let mut scores = OfflineScores::new(cx, d, base);
-    let constant = |ds: &Dataset| match plan.null_models {
-        Some(NullModels::Zero) => Some([0.0; NJ]),
-        Some(NullModels::Mean) => Some(null::target_mean(ds, d.train())),
-        _ => None,
-    };
     // the shuffled control fits on targets permuted within the training and validation rows
     let shuffle = |ds: &Dataset| null::shuffled(ds, &[d.train(), d.val()], seed);
     let shuffled = (plan.null_models == Some(NullModels::Shuffled)).then(|| (shuffle(&d.ds), shuffle(&base.residual)));
@@ -49,7 +44,8 @@ pub fn fit_phase(
     for (i, l) in list.iter().enumerate() {
         let Some(kind) = l.kind() else { continue };
         let name = l.name();
-        if let Some(c) = constant(if l.residual { &base.residual } else { &d.ds }) {
+        let target = if l.residual { &base.residual } else { &d.ds };
+        if let Some(c) = null::constant(plan.null_models, target, d.train(), true) {
             // a model that learned nothing: a constant (practice, if any, keeps it)
             scores.add(&name, c.repeat(d.test.len()), l.residual);
             models.push((name, FittedModel::constant(kind, plan.models.params(kind), c)));
@@ -139,12 +135,10 @@ fn external_phase(
     for l in list {
         let Source::External { index, name } = &l.source else { continue };
         let m = external.model(*index, seed);
-        let (model, pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if let Some(null) = plan.null_models {
-            // harness cannot refit a file: zero, else its target's training mean
-            let c = match null {
-                NullModels::Zero => [0.0; NJ],
-                _ => null::target_mean(if l.residual { &base.residual } else { &d.ds }, d.train()),
-            };
+        let target = if l.residual { &base.residual } else { &d.ds };
+        // harness cannot refit a file: zero, else its target's training mean
+        let control = null::constant(plan.null_models, target, d.train(), false);
+        let (model, pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if let Some(c) = control {
             let kind = crate::learn::ModelKind::Linear;
             (std::sync::Arc::new(FittedModel::constant(kind, plan.models.params(kind), c)), c.repeat(d.test.len()))
         } else {
@@ -193,13 +187,8 @@ pub fn sarcos_phase(
     let mut m = Map::new();
     let truth = if cx.keep_traces { stest.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sarcos", truth, predictions: Vec::new() };
-    let constant = match plan.null_models {
-        Some(NullModels::Zero) => Some([0.0; NJ]),
-        Some(_) => Some(null::target_mean(sds, &sp.train)),
-        None => None,
-    };
     for &k in &plan.models.fit {
-        if let Some(c) = constant.filter(|_| plan.null_models != Some(NullModels::Shuffled)) {
+        if let Some(c) = null::constant(plan.null_models, sds, &sp.train, true) {
             let pred = c.repeat(stest.len());
             m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
             if cx.keep_traces {
@@ -230,7 +219,7 @@ pub fn sarcos_phase(
             m.insert(e.name.clone(), json!(IN_SAMPLE));
             continue;
         }
-        let pred = if let Some(c) = constant {
+        let pred = if let Some(c) = null::constant(plan.null_models, sds, &sp.train, false) {
             c.repeat(stest.len())
         } else {
             let p = em

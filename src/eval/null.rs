@@ -78,6 +78,18 @@ impl std::fmt::Display for NullModels {
 /// Stream of the shuffled control's permutations (apart from every other draw).
 const SHUFFLE_STREAM: u64 = 0x6e75_6c6c;
 
+/// What a model predicts in the control `null` (None: the real run): a
+/// constant — zero, or the per-joint mean of `ds`'s targets over `rows` —
+/// or None where it is fitted as usual (`shuffled`, for a model harness can
+/// refit; a file it cannot refit gets the mean).
+pub fn constant(null: Option<NullModels>, ds: &Dataset, rows: &[usize], refittable: bool) -> Option<[f64; NJ]> {
+    match null? {
+        NullModels::Zero => Some([0.0; NJ]),
+        NullModels::Shuffled if refittable => None,
+        _ => Some(target_mean(ds, rows)),
+    }
+}
+
 /// Per-joint mean of the targets of `rows` (zero without rows).
 pub fn target_mean(ds: &Dataset, rows: &[usize]) -> [f64; NJ] {
     let mut m = [0.0; NJ];
