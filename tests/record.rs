@@ -6,9 +6,12 @@ use harness::report::record::{
     ee_marker_path, error_path, feedforward_path, offline_path, scatter_path, series_path, trail_path, DOC_REPORT,
     DOC_SCENARIO, EE_MM, EVENTS, POSE_DECIMATION, Q_DES, REFERENCE_PATH, SERIES_DECIMATION, SIGNALS,
 };
+use harness::report::rr::external::re_log_encoding::DecoderApp;
+use harness::report::rr::{
+    self,
+    log::{Chunk, LogMsg},
+};
 use harness::sim::arm::NJ;
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
 
 use crate::common::*;
 
@@ -50,7 +53,7 @@ fn decode(path: &std::path::Path) -> Chunks {
 
 /// The scalar rows of an entity (7 values each).
 fn scalar_rows(chunks: &[Chunk]) -> Vec<Vec<f64>> {
-    let comp = rerun::Scalars::descriptor_scalars().component;
+    let comp = rr::Scalars::descriptor_scalars().component;
     chunks.iter().flat_map(|c| c.iter_slices::<f64>(comp).map(|s| s.to_vec()).collect::<Vec<_>>()).collect()
 }
 
@@ -95,7 +98,7 @@ fn the_recording_holds_the_run() {
             assert_eq!(p.matches('/').count(), 2 + i, "{p}: nested under its parent link");
         }
         // the first link's transform is its world pose (the base is the world frame)
-        let comp = rerun::Transform3D::descriptor_translation().component;
+        let comp = rr::Transform3D::descriptor_translation().component;
         let tr: Vec<[f32; 3]> = chunks[&harness::report::record::link_path(c, &arm, 0)]
             .iter()
             .flat_map(|ch| ch.iter_slices::<[f32; 3]>(comp).flat_map(|s| s.to_vec()).collect::<Vec<_>>())
@@ -134,7 +137,7 @@ fn the_recording_holds_the_run() {
             assert!(ee_mm[m] >= 0.0 && ee_mm[m].is_finite());
         }
         // the end-effector marker moves with the arm
-        let comp = rerun::Points3D::descriptor_positions().component;
+        let comp = rr::Points3D::descriptor_positions().component;
         let at: Vec<[f32; 3]> = chunks[&ee_marker_path(c)]
             .iter()
             .flat_map(|ch| ch.iter_slices::<[f32; 3]>(comp).flat_map(|s| s.to_vec()).collect::<Vec<_>>())
@@ -143,7 +146,7 @@ fn the_recording_holds_the_run() {
         assert_eq!(at[3], ro.ee[3 * POSE_DECIMATION].map(|v| v as f32));
     }
     // every threshold result is a row of the events log (each on sim_time, none replacing another)
-    let comp = rerun::TextLog::descriptor_text().component;
+    let comp = rr::TextLog::descriptor_text().component;
     let lines: Vec<String> = chunks[EVENTS]
         .iter()
         .flat_map(|c| c.iter_slices::<String>(comp).flatten().map(|s| s.to_string()).collect::<Vec<_>>())
@@ -158,7 +161,7 @@ fn the_recording_holds_the_run() {
             let p = scalar_rows(&chunks[&offline_path(source, m, "predicted")]);
             assert_eq!(t.len(), p.len());
             assert!(!t.is_empty() && t[0].len() == NJ, "{source}/{m}");
-            let comp = rerun::Points2D::descriptor_positions().component;
+            let comp = rr::Points2D::descriptor_positions().component;
             let pts: usize = chunks[&scatter_path(source, m)]
                 .iter()
                 .flat_map(|c| c.iter_slices::<[f32; 2]>(comp).map(|s| s.len()).collect::<Vec<_>>())
@@ -235,7 +238,7 @@ struct View {
     queries: Vec<String>,
 }
 
-fn strings(chunks: &[Chunk], comp: rerun::ComponentIdentifier) -> Vec<String> {
+fn strings(chunks: &[Chunk], comp: rr::ComponentIdentifier) -> Vec<String> {
     chunks
         .iter()
         .flat_map(|c| c.iter_slices::<String>(comp).flatten().map(|s| s.to_string()).collect::<Vec<_>>())
@@ -243,14 +246,14 @@ fn strings(chunks: &[Chunk], comp: rerun::ComponentIdentifier) -> Vec<String> {
 }
 
 fn views(bp: &Chunks) -> Vec<View> {
-    use rerun::external::re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
+    use rr::external::re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
     let mut out = Vec::new();
     for (path, chunks) in bp {
         let parts: Vec<&str> = path.split('/').collect();
         if parts.len() != 2 || parts[0] != "view" {
             continue;
         }
-        let one = |d: rerun::ComponentDescriptor| strings(chunks, d.component).into_iter().next().unwrap_or_default();
+        let one = |d: rr::ComponentDescriptor| strings(chunks, d.component).into_iter().next().unwrap_or_default();
         let visible: Vec<bool> = chunks
             .iter()
             .flat_map(|c| {
@@ -347,7 +350,7 @@ fn the_recording_opens_in_the_default_layout() {
         if v.class == "TimeSeries" {
             for e in inc {
                 let scalars = rec[e].iter().any(|c| {
-                    c.component_descriptors().any(|d| d.component == rerun::Scalars::descriptor_scalars().component)
+                    c.component_descriptors().any(|d| d.component == rr::Scalars::descriptor_scalars().component)
                 });
                 if scalars {
                     assert!(
@@ -391,7 +394,7 @@ fn the_recording_opens_in_the_default_layout() {
     // the root is a tab container, the time panel on sim_time
     let tp = strings(
         bp.get("time_panel").map(|c| c.as_slice()).unwrap_or_default(),
-        rerun::external::re_sdk_types::blueprint::archetypes::TimePanelBlueprint::descriptor_timeline().component,
+        rr::external::re_sdk_types::blueprint::archetypes::TimePanelBlueprint::descriptor_timeline().component,
     );
     assert_eq!(
         tp,

@@ -1,5 +1,5 @@
 //! The default viewer layout sent with every `harness run` recording, built
-//! with the Rust SDK's `rerun::blueprint` (not a file in `assets/`: the views
+//! with the Rust SDK's `rr::blueprint` (not a file in `assets/`: the views
 //! name the run's own controllers — which model tracked best is only known
 //! when the run is over — and a file would have to be regenerated per run).
 //!
@@ -17,12 +17,14 @@
 //! The featured controllers are the best model-based baseline, the best learned
 //! model (pooled RMSE over seeds) and the oracle, those of them that ran.
 
-use rerun::blueprint::{
+use crate::report::rr::blueprint::{
     Blueprint, ContainerLike, Grid, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView, Tabs, TextDocumentView,
     TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
 
-use rerun::external::re_sdk_types::blueprint::{archetypes as bp_archetypes, components as bp_components};
+use re_sdk_types::blueprint::{archetypes as bp_archetypes, components as bp_components};
+
+use crate::report::rr;
 
 use crate::report::entities::{
     error_path, feedforward_path, scatter_path, series_path, DOC_PRACTICE, DOC_REPORT, DOC_SCENARIO, EE_MM, EVENTS,
@@ -80,7 +82,7 @@ pub struct Built {
 }
 
 /// A 3-D view's starting camera (z up).
-type Property = (String, &'static str, Box<dyn rerun::AsComponents + Send>);
+type Property = (String, &'static str, Box<dyn rr::AsComponents + Send>);
 fn eye_property(v: &ContainerLike, eye: Option<([f32; 3], [f32; 3])>) -> Option<Property> {
     let (pos, target) = eye?;
     let e =
@@ -150,9 +152,9 @@ pub fn build(l: &Layout) -> Built {
         .with_auto_layout(false)
         .with_auto_views(false)
         .with_time_panel(
-            TimePanel::new().with_timeline(SIM_TIME).with_state(rerun::blueprint::components::PanelState::Collapsed),
+            TimePanel::new().with_timeline(SIM_TIME).with_state(rr::blueprint::components::PanelState::Collapsed),
         )
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed));
+        .with_selection_panel(SelectionPanel::new().with_state(rr::blueprint::components::PanelState::Collapsed));
     Built { blueprint, properties }
 }
 
@@ -254,7 +256,7 @@ fn offline_tab(l: &Layout, properties: &mut Properties) -> Option<ContainerLike>
             if let Some(path) = view_path(&v) {
                 // the frame of the plot, its legend (left) and axis labels, a little margin
                 let (lo, hi) = (-SCATTER_LIMIT as f64 - 0.4, SCATTER_LIMIT as f64 + 0.4);
-                let range = rerun::external::re_sdk_types::datatypes::Range2D {
+                let range = rr::external::re_sdk_types::datatypes::Range2D {
                     x_range: [lo, hi].into(),
                     y_range: [lo, hi].into(),
                 };
@@ -358,7 +360,7 @@ fn on_sample(root: ContainerLike) -> Built {
         .with_auto_layout(false)
         .with_auto_views(false)
         .with_time_panel(TimePanel::new().with_timeline(SAMPLE))
-        .with_selection_panel(SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed));
+        .with_selection_panel(SelectionPanel::new().with_state(rr::blueprint::components::PanelState::Collapsed));
     Built { blueprint, properties: Vec::new() }
 }
 

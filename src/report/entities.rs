@@ -4,7 +4,7 @@
 
 use crate::sim::arm::SerialArm;
 
-/// The exact rerun crate version the recordings are written with (they are version-bound).
+/// The exact version of the Rerun SDK (`re_sdk`) the recordings are written with (they are version-bound).
 pub const RERUN_VERSION: &str = "0.36.3";
 /// The time line of simulated time, s.
 pub const SIM_TIME: &str = "sim_time";

@@ -14,6 +14,7 @@ pub mod entities;
 pub mod figures;
 pub mod plot;
 pub mod record;
+pub mod rr;
 pub mod run;
 pub mod style;
 pub mod tables;

@@ -35,7 +35,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rerun::{RecordingStream, TimeColumn};
+use crate::report::rr::{self, log::TimeColumn, RecordingStream};
 
 use crate::control::Rollout;
 use crate::data::motion::Sampled;
@@ -43,8 +43,8 @@ use crate::sim::arm::{SerialArm, Shape, NJ};
 
 pub use crate::report::entities::*;
 
-fn color(c: crate::report::style::Rgb) -> rerun::Color {
-    rerun::Color::from_rgb(c[0], c[1], c[2])
+fn color(c: crate::report::style::Rgb) -> rr::Color {
+    rr::Color::from_rgb(c[0], c[1], c[2])
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -69,7 +69,7 @@ impl Recorder {
             return Err(open("is a directory".into()));
         }
         drop(crate::data::temp_beside(path).map_err(open)?);
-        let rec = rerun::RecordingStreamBuilder::new("harness").save(path).map_err(|e| open(e.to_string()))?;
+        let rec = rr::RecordingStreamBuilder::new("harness").save(path).map_err(|e| open(e.to_string()))?;
         Ok(Recorder { rec, path: path.to_path_buf() })
     }
 
@@ -84,11 +84,11 @@ impl Recorder {
     /// blueprint store, and then both go into the file, followed by the
     /// activation (which the viewer waits for).
     pub fn blueprint(&self, built: crate::report::blueprint::Built) -> Result<(), RecordError> {
-        use rerun::log::LogMsg;
-        let (mem, storage) = rerun::RecordingStreamBuilder::new("harness").memory().map_err(|e| self.err(e))?;
+        use rr::log::LogMsg;
+        let (mem, storage) = rr::RecordingStreamBuilder::new("harness").memory().map_err(|e| self.err(e))?;
         built
             .blueprint
-            .send(&mem, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true })
+            .send(&mem, rr::blueprint::BlueprintActivation { make_active: true, make_default: true })
             .map_err(|e| self.err(e))?;
         mem.flush_blocking().map_err(|e| self.err(e))?;
         let msgs = storage.take();
@@ -106,7 +106,7 @@ impl Recorder {
             }
         }
         if !built.properties.is_empty() {
-            let (extra, st) = rerun::RecordingStreamBuilder::new("harness")
+            let (extra, st) = rr::RecordingStreamBuilder::new("harness")
                 .recording_id(bp_id.recording_id().clone())
                 .blueprint()
                 .memory()
@@ -135,13 +135,13 @@ impl Recorder {
     }
 
     pub fn text(&self, entity: &str, text: &str, markdown: bool) -> Result<(), RecordError> {
-        let doc = if markdown { rerun::TextDocument::from_markdown(text) } else { rerun::TextDocument::new(text) };
+        let doc = if markdown { rr::TextDocument::from_markdown(text) } else { rr::TextDocument::new(text) };
         self.rec.log_static(entity, &doc).map_err(|e| self.err(e))
     }
 
     /// A line of the `events` log at `t` on `sim_time` (each call adds a row).
     pub fn event(&self, level: &str, msg: &str, t: f64) -> Result<(), RecordError> {
-        let cols = rerun::TextLog::new(msg).with_level(level).columns_of_unit_batches().map_err(|e| self.err(e))?;
+        let cols = rr::TextLog::new(msg).with_level(level).columns_of_unit_batches().map_err(|e| self.err(e))?;
         self.rec.send_columns(EVENTS, [TimeColumn::new_duration_secs(SIM_TIME, [t])], cols).map_err(|e| self.err(e))
     }
 
@@ -149,11 +149,11 @@ impl Recorder {
     pub fn reference(&self, arm: &SerialArm, r: &Sampled) -> Result<(), RecordError> {
         let strip: Vec<[f32; 3]> = r.ee.iter().map(|p| p.map(|v| v as f32)).collect();
         // MuJoCo's world is z-up: the viewer's default camera then looks at the arm upright
-        self.rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(|e| self.err(e))?;
+        self.rec.log_static("world", &rr::ViewCoordinates::RIGHT_HAND_Z_UP()).map_err(|e| self.err(e))?;
         self.rec
             .log_static(
                 REFERENCE_PATH,
-                &rerun::LineStrips3D::new([strip])
+                &rr::LineStrips3D::new([strip])
                     .with_colors([color(crate::report::style::palette().reference)])
                     .with_radii([0.004]),
             )
@@ -164,9 +164,9 @@ impl Recorder {
         // the joint's colour, paler than the measured angle
         let pale =
             |j: usize| color(crate::report::style::palette().joint(j).map(|v| (v as u16 + 2 * 255).div_ceil(3) as u8));
-        let lines = rerun::SeriesLines::new().with_names(names).with_colors((0..NJ).map(pale)).with_widths([2.5f32]);
+        let lines = rr::SeriesLines::new().with_names(names).with_colors((0..NJ).map(pale)).with_widths([2.5f32]);
         self.rec.log_static(Q_DES, &lines).map_err(|e| self.err(e))?;
-        let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, ticks.len())).map_err(|e| self.err(e))?;
+        let cols = rr::Scalars::new(vals).columns(std::iter::repeat_n(NJ, ticks.len())).map_err(|e| self.err(e))?;
         self.rec
             .send_columns(
                 Q_DES,
@@ -184,7 +184,7 @@ impl Recorder {
         let pose_times: Vec<f64> = pose_ticks.iter().map(|&k| times[k]).collect();
         let c = &ro.controller;
         // pose of link i relative to link i−1 (the base is the world frame)
-        let relative = |k: usize, i: usize| -> ([f32; 3], rerun::Quaternion) {
+        let relative = |k: usize, i: usize| -> ([f32; 3], rr::Quaternion) {
             let world = |(p, q): ([f64; 3], [f64; 4])| {
                 (
                     nalgebra::Vector3::from(p),
@@ -200,18 +200,18 @@ impl Recorder {
             };
             (
                 [pr.x as f32, pr.y as f32, pr.z as f32],
-                rerun::Quaternion::from_xyzw([qr.i as f32, qr.j as f32, qr.k as f32, qr.w as f32]),
+                rr::Quaternion::from_xyzw([qr.i as f32, qr.j as f32, qr.k as f32, qr.w as f32]),
             )
         };
         let col = color(crate::report::style::palette().controller(c));
         // translucent, so arms that overlap (similar tracking) mix their colours
         let [cr, cg, cb] = crate::report::style::palette().controller(c);
-        let glass = rerun::Color::from_unmultiplied_rgba(cr, cg, cb, 110);
+        let glass = rr::Color::from_unmultiplied_rgba(cr, cg, cb, 110);
         for (i, link) in arm.links.iter().enumerate() {
             let path = link_path(c, arm, i);
             self.link_geometry(&path, link, glass)?;
-            let (tr, rot): (Vec<[f32; 3]>, Vec<rerun::Quaternion>) = pose_ticks.iter().map(|&k| relative(k, i)).unzip();
-            let tr = rerun::Transform3D::default().with_many_translation(tr).with_many_quaternion(rot);
+            let (tr, rot): (Vec<[f32; 3]>, Vec<rr::Quaternion>) = pose_ticks.iter().map(|&k| relative(k, i)).unzip();
+            let tr = rr::Transform3D::default().with_many_translation(tr).with_many_quaternion(rot);
             self.rec
                 .send_columns(
                     path.as_str(),
@@ -222,22 +222,19 @@ impl Recorder {
         }
         let trail: Vec<[f32; 3]> = ro.ee.iter().map(|p| p.map(|v| v as f32)).collect();
         self.rec
-            .log_static(
-                trail_path(c).as_str(),
-                &rerun::LineStrips3D::new([trail]).with_colors([col]).with_radii([0.0015]),
-            )
+            .log_static(trail_path(c).as_str(), &rr::LineStrips3D::new([trail]).with_colors([col]).with_radii([0.0015]))
             .map_err(|e| self.err(e))?;
         // the current end-effector position: a marker that moves with the arm
         let marker = ee_marker_path(c);
         self.rec
-            .log_static(marker.as_str(), &rerun::Points3D::update_fields().with_colors([col]).with_radii([0.012]))
+            .log_static(marker.as_str(), &rr::Points3D::update_fields().with_colors([col]).with_radii([0.012]))
             .map_err(|e| self.err(e))?;
         let at: Vec<[f32; 3]> = pose_ticks.iter().map(|&k| ro.ee[k].map(|v| v as f32)).collect();
         self.rec
             .send_columns(
                 marker.as_str(),
                 [TimeColumn::new_duration_secs(SIM_TIME, pose_times.iter().copied())],
-                rerun::Points3D::new(at).columns_of_unit_batches().map_err(|e| self.err(e))?,
+                rr::Points3D::new(at).columns_of_unit_batches().map_err(|e| self.err(e))?,
             )
             .map_err(|e| self.err(e))?;
         let ticks: Vec<usize> = (0..n).step_by(SERIES_DECIMATION).collect();
@@ -291,14 +288,14 @@ impl Recorder {
         &self,
         path: &str,
         name: &str,
-        col: rerun::Color,
+        col: rr::Color,
         time: TimeColumn,
         vals: Vec<f64>,
     ) -> Result<(), RecordError> {
         self.rec
-            .log_static(path, &rerun::SeriesLines::new().with_names([name]).with_colors([col]))
+            .log_static(path, &rr::SeriesLines::new().with_names([name]).with_colors([col]))
             .map_err(|e| self.err(e))?;
-        let cols = rerun::Scalars::new(vals).columns_of_unit_batches().map_err(|e| self.err(e))?;
+        let cols = rr::Scalars::new(vals).columns_of_unit_batches().map_err(|e| self.err(e))?;
         self.rec.send_columns(path, [time], cols).map_err(|e| self.err(e))
     }
 
@@ -314,12 +311,12 @@ impl Recorder {
         self.rec
             .log_static(
                 path,
-                &rerun::SeriesLines::new()
+                &rr::SeriesLines::new()
                     .with_names(names.iter().map(|n| n.to_string()))
                     .with_colors((0..names.len()).map(|j| color(crate::report::style::palette().joint(j)))),
             )
             .map_err(|e| self.err(e))?;
-        let cols = rerun::Scalars::new(vals).columns(std::iter::repeat_n(NJ, rows)).map_err(|e| self.err(e))?;
+        let cols = rr::Scalars::new(vals).columns(std::iter::repeat_n(NJ, rows)).map_err(|e| self.err(e))?;
         self.rec.send_columns(path, [time], cols).map_err(|e| self.err(e))
     }
 
@@ -349,7 +346,7 @@ impl Recorder {
         self.rec
             .log_static(
                 practice_trail_path(model, k, reference),
-                &rerun::LineStrips3D::new([strip]).with_colors([color(c)]).with_radii([0.0015]),
+                &rr::LineStrips3D::new([strip]).with_colors([color(c)]).with_radii([0.0015]),
             )
             .map_err(|e| self.err(e))
     }
@@ -372,11 +369,11 @@ impl Recorder {
                 self.rec
                     .log_static(
                         path.as_str(),
-                        &rerun::SeriesLines::new().with_names([format!("{model} ({which})")]).with_colors([col]),
+                        &rr::SeriesLines::new().with_names([format!("{model} ({which})")]).with_colors([col]),
                     )
                     .map_err(|e| self.err(e))?;
                 let cols =
-                    rerun::Scalars::new(pts.iter().map(|p| p.1)).columns_of_unit_batches().map_err(|e| self.err(e))?;
+                    rr::Scalars::new(pts.iter().map(|p| p.1)).columns_of_unit_batches().map_err(|e| self.err(e))?;
                 self.rec
                     .send_columns(
                         path.as_str(),
@@ -439,14 +436,14 @@ impl Recorder {
             }
         }
         self.rec
-            .log_static(path, &rerun::Points2D::new(pts).with_colors(cols).with_radii([0.02]))
+            .log_static(path, &rr::Points2D::new(pts).with_colors(cols).with_radii([0.02]))
             .map_err(|e| self.err(e))?;
-        let grey = rerun::Color::from_rgb(120, 120, 120);
+        let grey = rr::Color::from_rgb(120, 120, 120);
         let frame = vec![[-LIM, -LIM], [LIM, -LIM], [LIM, LIM], [-LIM, LIM], [-LIM, -LIM]];
         self.rec
             .log_static(
                 format!("{path}/axes"),
-                &rerun::LineStrips2D::new([frame, vec![[-LIM, 0.0], [LIM, 0.0]], vec![[0.0, -LIM], [0.0, LIM]]])
+                &rr::LineStrips2D::new([frame, vec![[-LIM, 0.0], [LIM, 0.0]], vec![[0.0, -LIM], [0.0, LIM]]])
                     .with_colors([grey])
                     .with_radii([0.01]),
             )
@@ -454,7 +451,7 @@ impl Recorder {
         self.rec
             .log_static(
                 format!("{path}/diagonal"),
-                &rerun::LineStrips2D::new([vec![[-LIM, LIM], [LIM, -LIM]]])
+                &rr::LineStrips2D::new([vec![[-LIM, LIM], [LIM, -LIM]]])
                     .with_colors([color(pal.reference)])
                     .with_radii([0.015])
                     .with_labels(["predicted = true"]),
@@ -473,20 +470,15 @@ impl Recorder {
         self.rec
             .log_static(
                 format!("{path}/legend"),
-                &rerun::Points2D::new(at).with_labels(labels).with_colors(lc).with_radii([0.08]).with_show_labels(true),
+                &rr::Points2D::new(at).with_labels(labels).with_colors(lc).with_radii([0.08]).with_show_labels(true),
             )
             .map_err(|e| self.err(e))
     }
 
-    fn link_geometry(
-        &self,
-        path: &str,
-        link: &crate::sim::arm::LinkSpec,
-        grey: rerun::Color,
-    ) -> Result<(), RecordError> {
+    fn link_geometry(&self, path: &str, link: &crate::sim::arm::LinkSpec, grey: rr::Color) -> Result<(), RecordError> {
         for (k, v) in link.visuals.iter().enumerate() {
             let q = v.origin.quat_wxyz();
-            let rot = rerun::Quaternion::from_xyzw([q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32]);
+            let rot = rr::Quaternion::from_xyzw([q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32]);
             let p = v.origin.xyz.map(|x| x as f32);
             let sub = format!("{path}/geometry_{k}");
             let res = match &v.shape {
@@ -498,7 +490,7 @@ impl Recorder {
                         nalgebra::Vector3::from(v.origin.xyz) + r * nalgebra::Vector3::new(0.0, 0.0, -length / 2.0);
                     self.rec.log_static(
                         sub.as_str(),
-                        &rerun::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
+                        &rr::Capsules3D::from_lengths_and_radii([*length as f32], [*radius as f32])
                             .with_translations([[start.x as f32, start.y as f32, start.z as f32]])
                             .with_quaternions([rot])
                             .with_colors([grey]),
@@ -506,14 +498,14 @@ impl Recorder {
                 }
                 Shape::Box { size } => self.rec.log_static(
                     sub.as_str(),
-                    &rerun::Boxes3D::from_half_sizes([size.map(|s| s as f32 / 2.0)])
+                    &rr::Boxes3D::from_half_sizes([size.map(|s| s as f32 / 2.0)])
                         .with_centers([p])
                         .with_quaternions([rot])
                         .with_colors([grey]),
                 ),
                 Shape::Sphere { radius } => self.rec.log_static(
                     sub.as_str(),
-                    &rerun::Ellipsoids3D::from_radii([*radius as f32]).with_centers([p]).with_colors([grey]),
+                    &rr::Ellipsoids3D::from_radii([*radius as f32]).with_centers([p]).with_colors([grey]),
                 ),
             };
             res.map_err(|e| self.err(e))?;
