@@ -239,3 +239,64 @@ fn the_circle_finder_finds_a_circle_through_super_and_crate_paths() {
     assert_eq!(long_functions("fn a() {\n    1\n}\n", 2), vec![("a".to_string(), 1, 3)]);
     assert!(long_functions("fn a() {\n    1\n}\n", 3).is_empty());
 }
+
+/// The crates Cargo.toml builds at opt-level 0 on the ground that none of
+/// their code is in the binary: the `[profile.release.package.X]` sections
+/// whose line says so.
+fn unoptimised_as_absent() -> Vec<String> {
+    let toml = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let lines: Vec<&str> = toml.lines().collect();
+    let mut out = Vec::new();
+    for w in lines.windows(2) {
+        if let Some(name) = w[0].strip_prefix("[profile.release.package.").and_then(|r| r.strip_suffix(']')) {
+            if w[1].contains("absent from the binary") {
+                assert!(
+                    w[1].starts_with("opt-level = 0"),
+                    "Cargo.toml: {name} is marked absent but not at opt-level 0"
+                );
+                out.push(name.to_string());
+            }
+        }
+    }
+    out
+}
+
+/// Whether a demangled symbol names an item of crate `ident`: `ident::` at the
+/// start of a path, not as a module of another crate (`re_types_core::arrow_string::`).
+fn names_crate(sym: &str, ident: &str) -> bool {
+    let pat = format!("{ident}::");
+    sym.match_indices(&pat)
+        .any(|(i, _)| i == 0 || !matches!(sym.as_bytes()[i - 1], b'a'..=b'z' | b'A'..=b'Z' | b'0'..=b'9' | b'_' | b':'))
+}
+
+#[test]
+fn the_crates_built_unoptimised_have_no_code_in_the_binary() {
+    let bin = env!("CARGO_BIN_EXE_harness");
+    let out = std::process::Command::new("nm")
+        .args(["-C", bin])
+        .output()
+        .expect("`nm` runs (binutils, part of the C toolchain Rust links with: apt-get install -y binutils)");
+    assert!(out.status.success(), "nm -C {bin}: {}", String::from_utf8_lossy(&out.stderr));
+    let syms = String::from_utf8_lossy(&out.stdout);
+    let sym_lines: Vec<&str> = syms.lines().collect();
+    assert!(sym_lines.len() > 10_000, "{bin} has {} symbols: stripped?", sym_lines.len());
+    // The same reading finds crates whose code is there.
+    for used in ["tract_core", "arrow_select", "re_types_core", "nalgebra", "harness"] {
+        assert!(sym_lines.iter().any(|l| names_crate(l, used)), "no symbol of {used} found in {bin}");
+    }
+    let absent = unoptimised_as_absent();
+    assert!(absent.len() >= 20, "Cargo.toml lists {} crates as absent from the binary", absent.len());
+    let mut found = Vec::new();
+    for c in &absent {
+        let ident = c.replace('-', "_");
+        if let Some(l) = sym_lines.iter().find(|l| names_crate(l, &ident)) {
+            found.push(format!("{c}: {l}"));
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "crates Cargo.toml builds at opt-level 0 as absent from the binary have code in it (give them back their \
+         optimisation):\n{}",
+        found.join("\n")
+    );
+}
