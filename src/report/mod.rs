@@ -1,4 +1,5 @@
-//! Stage 6, presentation: the Rerun recording (`record.rs`) and its default
+//! Stage 6, presentation: the Rerun recording (`record.rs`, the SDK names it
+//! uses in `rr.rs`) and its default
 //! blueprint, the PNG figures (`plot.rs` with plotters, `figures.rs`, a crossover
 //! sweep's heat map in `crossover.rs`, the error budget's bars in
 //! `budget.rs`), the
