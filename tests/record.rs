@@ -6,12 +6,12 @@ use harness::report::record::{
     ee_marker_path, error_path, feedforward_path, offline_path, scatter_path, series_path, trail_path, DOC_REPORT,
     DOC_SCENARIO, EE_MM, EVENTS, POSE_DECIMATION, Q_DES, REFERENCE_PATH, SERIES_DECIMATION, SIGNALS,
 };
-use harness::report::rr::external::re_log_encoding::DecoderApp;
 use harness::report::rr::{
     self,
     log::{Chunk, LogMsg},
 };
 use harness::sim::arm::NJ;
+use re_log_encoding::DecoderApp;
 
 use crate::common::*;
 
@@ -246,7 +246,7 @@ fn strings(chunks: &[Chunk], comp: rr::ComponentIdentifier) -> Vec<String> {
 }
 
 fn views(bp: &Chunks) -> Vec<View> {
-    use rr::external::re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
+    use re_sdk_types::blueprint::archetypes::{ViewBlueprint, ViewContents};
     let mut out = Vec::new();
     for (path, chunks) in bp {
         let parts: Vec<&str> = path.split('/').collect();
@@ -394,7 +394,7 @@ fn the_recording_opens_in_the_default_layout() {
     // the root is a tab container, the time panel on sim_time
     let tp = strings(
         bp.get("time_panel").map(|c| c.as_slice()).unwrap_or_default(),
-        rr::external::re_sdk_types::blueprint::archetypes::TimePanelBlueprint::descriptor_timeline().component,
+        re_sdk_types::blueprint::archetypes::TimePanelBlueprint::descriptor_timeline().component,
     );
     assert_eq!(
         tp,

@@ -256,10 +256,7 @@ fn offline_tab(l: &Layout, properties: &mut Properties) -> Option<ContainerLike>
             if let Some(path) = view_path(&v) {
                 // the frame of the plot, its legend (left) and axis labels, a little margin
                 let (lo, hi) = (-SCATTER_LIMIT as f64 - 0.4, SCATTER_LIMIT as f64 + 0.4);
-                let range = rr::external::re_sdk_types::datatypes::Range2D {
-                    x_range: [lo, hi].into(),
-                    y_range: [lo, hi].into(),
-                };
+                let range = re_sdk_types::datatypes::Range2D { x_range: [lo, hi].into(), y_range: [lo, hi].into() };
                 properties.push((
                     path,
                     "VisualBounds2D",

@@ -5,7 +5,8 @@
 //! crate, a facade over the same `re_sdk` whose own dependencies also compile
 //! Rerun's catalog client, its sign-in (TLS with aws-lc), a chunk store and
 //! an entity database that writing a file never uses (Cargo.toml says how
-//! much build time that saves). The names below are the facade's.
+//! much build time that saves). The names below are the facade's; what they
+//! do not cover is used from `re_sdk_types` and `re_log_encoding` directly.
 
 pub use re_sdk::{blueprint, log, RecordingStream, RecordingStreamBuilder};
 pub use re_sdk_types::archetypes::{
@@ -15,11 +16,6 @@ pub use re_sdk_types::archetypes::{
 pub use re_sdk_types::components::Color;
 pub use re_sdk_types::datatypes::Quaternion;
 pub use re_sdk_types::{AsComponents, ComponentDescriptor, ComponentIdentifier};
-
-/// Rerun's crates, for what the facade's names above do not cover.
-pub mod external {
-    pub use {re_log_encoding, re_sdk_types};
-}
 
 #[cfg(test)]
 mod tests {
