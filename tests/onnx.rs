@@ -1,5 +1,6 @@
 //! External ONNX models: the fixture networks against an independent Rust
-//! computation, standardisation, shape and file errors, a non-finite output
+//! computation, scikit-learn pipelines as skl2onnx writes them against
+//! scikit-learn's own predictions, standardisation, shape and file errors, a non-finite output
 //! in the closed loop, and the per-call allocations of tract.
 
 use std::path::{Path, PathBuf};
@@ -33,6 +34,53 @@ pub fn fixture_mlp(x: &[f64; NIN]) -> [f64; NJ] {
         }
         s
     })
+}
+
+/// The recurrent network of `make_fixtures.py` (`lstm.onnx`), computed here
+/// in f64 from the same formulas: one LSTM step (ONNX's gate order i, o, f,
+/// c) from the state (h, c), then tau = h W2 + b2.
+pub struct FixtureLstm {
+    pub h: [f64; 8],
+    pub c: [f64; 8],
+}
+
+impl FixtureLstm {
+    pub fn new() -> FixtureLstm {
+        FixtureLstm { h: [0.0; 8], c: [0.0; 8] }
+    }
+
+    /// The torques for `x`; the state takes the step's result when `advance`.
+    pub fn step(&mut self, x: &[f64; NIN], advance: bool) -> [f64; NJ] {
+        const H: usize = 8;
+        let sig = |z: f64| 1.0 / (1.0 + (-z).exp());
+        let gate = |g: usize, h: usize| {
+            let mut z = 0.1 * ((h + g) as f64).sin() + 0.05 * ((2 * h) as f64 - g as f64).cos();
+            for (i, xi) in x.iter().enumerate() {
+                z += xi * 0.3 * (0.5 * i as f64 + 0.9 * h as f64 + 1.7 * g as f64 + 0.1).sin();
+            }
+            for (k, hk) in self.h.iter().enumerate() {
+                z += hk * 0.25 * (0.6 * k as f64 - 0.8 * h as f64 + 1.1 * g as f64).cos();
+            }
+            z
+        };
+        let (mut h_next, mut c_next) = ([0.0; H], [0.0; H]);
+        for h in 0..H {
+            let (i, o, f, c) = (sig(gate(0, h)), sig(gate(1, h)), sig(gate(2, h)), gate(3, h).tanh());
+            c_next[h] = f * self.c[h] + i * c;
+            h_next[h] = o * c_next[h].tanh();
+        }
+        let tau = std::array::from_fn(|j| {
+            let mut s = 0.2 * j as f64 - 0.5;
+            for (h, hh) in h_next.iter().enumerate() {
+                s += hh * 0.6 * (0.3 * h as f64 + 0.9 * j as f64).cos();
+            }
+            s
+        });
+        if advance {
+            (self.h, self.c) = (h_next, c_next);
+        }
+        tau
+    }
 }
 
 /// Deterministic inputs of SARCOS-like magnitude.
@@ -107,6 +155,55 @@ fn a_standardisation_file_scales_inputs_and_outputs() {
         let e = OnnxModel::load("scaled", &fixture("mlp.onnx"), Some(&p)).unwrap_err().to_string();
         assert!(e.contains("scaled") && e.contains(key) && e.contains("std.json"), "{e}");
     }
+}
+
+/// A fixture of `make_sklearn_fixtures.py`: its probe rows and scikit-learn's
+/// own predictions on them.
+fn sklearn_probe(name: &str) -> Vec<([f64; NIN], Vec<f64>)> {
+    let text = std::fs::read_to_string(fixture(&format!("sklearn_{name}.csv"))).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|c| c.parse().unwrap()).collect();
+            (std::array::from_fn(|i| v[i]), v[NIN..].to_vec())
+        })
+        .collect()
+}
+
+#[test]
+fn scikit_learn_pipelines_as_skl2onnx_writes_them_predict_what_scikit_learn_predicts() {
+    // StandardScaler + MLPRegressor: an ai.onnx.ml Scaler (harness's) before
+    // the network; MinMaxScaler + Ridge: an ai.onnx.ml LinearRegressor (tract's)
+    for name in ["scaler_mlp", "minmax_ridge"] {
+        let m =
+            OnnxModel::load(name, &fixture(&format!("sklearn_{name}.onnx")), None).unwrap_or_else(|e| panic!("{e}"));
+        let probe = sklearn_probe(name);
+        assert_eq!(probe.len(), 64);
+        let ds = dataset(&probe.iter().map(|(x, _)| *x).collect::<Vec<_>>());
+        let batch = m.try_predict_dataset(&ds).unwrap();
+        let (mut worst, mut size): (f64, f64) = (0.0, 0.0);
+        for (k, (x, want)) in probe.iter().enumerate() {
+            let mut y = [0.0; NJ];
+            m.try_predict(x, &mut y).unwrap();
+            for j in 0..NJ {
+                // float32 arithmetic against scikit-learn's float64, relative to the torque's size
+                let tol = 1e-4 * (1.0 + want[j].abs());
+                worst = worst.max((y[j] - want[j]).abs() / tol).max((batch[k * NJ + j] - want[j]).abs() / tol);
+                size = size.max(want[j].abs());
+            }
+        }
+        assert!(worst <= 1.0, "{name}: largest deviation {worst} of the tolerance");
+        assert!(size > 1.0, "{name}: predictions of size {size}");
+    }
+}
+
+#[test]
+fn an_ai_onnx_ml_operator_harness_does_not_run_is_refused_by_name() {
+    // StandardScaler + SVR: a Scaler (run) and an SVMRegressor (not)
+    let e = OnnxModel::load("svr", &fixture("sklearn_scaler_svr.onnx"), None).unwrap_err().to_string();
+    assert!(e.contains("'svr'") && e.contains("sklearn_scaler_svr.onnx"), "{e}");
+    assert!(e.contains("`SVMRegressor`") && !e.contains("`Scaler`"), "{e}");
+    assert!(e.contains("it runs Scaler, Normalizer, LinearRegressor"), "{e}");
 }
 
 #[test]
@@ -184,6 +281,200 @@ fn a_non_finite_output_mid_run_stops_the_loop_as_diverged_with_the_time() {
 }
 
 #[test]
+fn a_recurrent_fixture_carries_its_state_as_a_recomputation_does_per_tick_and_through_episodes() {
+    let m = OnnxModel::load("lstm", &fixture("lstm.onnx"), None).unwrap_or_else(|e| panic!("{e}"));
+    assert!(m.has_memory() && !m.batched(), "a model with memory, scored row by row");
+    let xs = inputs(80);
+    // per tick, the state advanced every tick
+    let mut s = m.fresh_state().unwrap();
+    let mut want = FixtureLstm::new();
+    let (mut worst, mut moved): (f64, f64) = (0.0, 0.0);
+    let first = FixtureLstm::new().step(&xs[0], false);
+    for x in &xs {
+        let mut y = [0.0; NJ];
+        m.try_step(x, &mut s, true, &mut y).unwrap();
+        let w = want.step(x, true);
+        for j in 0..NJ {
+            worst = worst.max((y[j] - w[j]).abs());
+            moved = moved.max((w[j] - first[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "per tick: largest deviation {worst:e}");
+    // the state matters: the same input gives other torques later in the sequence
+    assert!(moved > 0.05, "the state changes the output by {moved}");
+    // a step that does not advance leaves the state as it was
+    let (mut a, mut b) = ([0.0; NJ], [0.0; NJ]);
+    m.try_step(&xs[3], &mut s, false, &mut a).unwrap();
+    m.try_step(&xs[3], &mut s, false, &mut b).unwrap();
+    assert_eq!(a, b);
+    let w = want.step(&xs[3], false);
+    assert!((0..NJ).all(|j| (a[j] - w[j]).abs() < 1e-5));
+    // offline: two episodes in time order, the state fresh at the second's first row
+    let mut ds = dataset(&xs);
+    for e in ds.episode.iter_mut().skip(50) {
+        *e = 1;
+    }
+    let pred = m.try_predict_dataset(&ds).unwrap();
+    let mut want = FixtureLstm::new();
+    let mut worst: f64 = 0.0;
+    for (k, x) in xs.iter().enumerate() {
+        if k == 50 {
+            want = FixtureLstm::new();
+        }
+        let w = want.step(x, true);
+        for j in 0..NJ {
+            worst = worst.max((pred[k * NJ + j] - w[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "through two episodes: largest deviation {worst:e}");
+}
+
+#[test]
+fn in_the_closed_loop_a_recurrent_model_steps_at_the_rows_rate_and_starts_fresh_each_rollout() {
+    let m = OnnxModel::load("lstm", &fixture("lstm.onnx"), None).unwrap();
+    let mut plant = static_plant();
+    let dt = 1e-3;
+    let mut r = Sampled { dt, ..Default::default() };
+    for k in 0..300 {
+        let t = k as f64 * dt;
+        let w = 2.0 * std::f64::consts::PI;
+        let q: [f64; NJ] = std::array::from_fn(|j| Q0[j] + 0.1 * (w * t + j as f64).sin());
+        let qd: [f64; NJ] = std::array::from_fn(|j| 0.1 * w * (w * t + j as f64).cos());
+        let qdd: [f64; NJ] = std::array::from_fn(|j| -0.1 * w * w * (w * t + j as f64).sin());
+        r.q.push(q);
+        r.qd.push(qd);
+        r.qdd.push(qdd);
+        r.ee.push([0.0; 3]);
+    }
+    // a 1 kHz loop over rows of 100 Hz: the state advances every 10th tick
+    let ls = LoopSettings { memory_every: 10, ..LoopSettings::exact([60.0; NJ], [6.0; NJ], 1) };
+    let ro = run_closed_loop(&mut plant, &r, &ls, &Feedforward::Model(&m), "lstm");
+    assert!(ro.diverged.is_none() && ro.len() == 300);
+    let mut want = FixtureLstm::new();
+    let mut worst: f64 = 0.0;
+    for k in 0..300 {
+        let x: [f64; NIN] = std::array::from_fn(|i| [r.q[k], r.qd[k], r.qdd[k]][i / NJ][i % NJ]);
+        let w = want.step(&x, k.is_multiple_of(10));
+        for j in 0..NJ {
+            worst = worst.max((ro.u_ff[k][j] - w[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "feedforward against the recomputation: largest deviation {worst:e}");
+    // a second rollout starts from the fresh state: the same feedforward
+    let again = run_closed_loop(&mut plant, &r, &ls, &Feedforward::Model(&m), "lstm");
+    assert_eq!(again.u_ff, ro.u_ff);
+    // stepped every tick instead, the feedforward differs
+    let every_tick = run_closed_loop(
+        &mut plant,
+        &r,
+        &LoopSettings { memory_every: 1, ..ls.clone() },
+        &Feedforward::Model(&m),
+        "lstm",
+    );
+    assert_ne!(every_tick.u_ff, ro.u_ff);
+}
+
+#[test]
+fn a_recurrent_model_that_does_not_return_its_next_state_is_refused_naming_the_states() {
+    let e = OnnxModel::load("mine", &fixture("lstm_no_next_c.onnx"), None).unwrap_err().to_string();
+    assert!(e.contains("'mine'") && e.contains("lstm_no_next_c.onnx"), "{e}");
+    assert!(e.contains("`h`, `c`") && e.contains("expected 3 outputs, the graph has 2"), "{e}");
+}
+
+/// The window network of `make_fixtures.py` (`window.onnx`) on a raw
+/// sample of 3 rows (63 values), in f64.
+fn fixture_window(x: &[f64]) -> [f64; NJ] {
+    const H: usize = 16;
+    let mut a = [0.0; H];
+    for (h, a) in a.iter_mut().enumerate() {
+        let mut s = 0.1 * (0.9 * h as f64).cos();
+        for (i, xi) in x.iter().enumerate() {
+            s += xi * 0.15 * (0.3 * i as f64 + 1.1 * h as f64 + 0.2).sin();
+        }
+        *a = s.tanh();
+    }
+    std::array::from_fn(|j| {
+        let mut s = 0.3 * j as f64 - 1.0;
+        for (h, ah) in a.iter().enumerate() {
+            s += ah * 0.5 * (0.4 * h as f64 - 1.1 * j as f64 + 0.2).cos();
+        }
+        s
+    })
+}
+
+#[test]
+fn a_window_model_sees_the_rows_around_each_row_within_its_episode_and_the_reference_around_each_tick() {
+    use harness::learn::onnx::Window;
+    let w = Window { past: 1, preview: 1, stride: 2 };
+    let xs = inputs(40);
+    let mut ds = dataset(&xs);
+    for e in ds.episode.iter_mut().skip(25) {
+        *e = 1;
+    }
+    // rows 2 apart within each episode, its first or last row beyond its ends
+    let sample = |i: usize| -> Vec<f64> {
+        let (lo, hi) = if i < 25 { (0, 24) } else { (25, 39) };
+        [i as isize - 2, i as isize, i as isize + 2].iter().flat_map(|&j| xs[j.clamp(lo, hi) as usize]).collect()
+    };
+    for file in ["window.onnx", "window_flat.onnx"] {
+        let m = OnnxModel::load_with("win", &fixture(file), None, Some(w)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(m.batched(), "{file}");
+        let pred = m.try_predict_dataset(&ds).unwrap();
+        let mut worst: f64 = 0.0;
+        for i in 0..xs.len() {
+            let want = fixture_window(&sample(i));
+            for j in 0..NJ {
+                worst = worst.max((pred[i * NJ + j] - want[j]).abs());
+            }
+        }
+        assert!(worst < 1e-5, "{file} offline: largest deviation {worst:e}");
+    }
+    // in a 1 kHz loop over 100 Hz rows: the reference 20 ticks before and after the tick
+    let m = OnnxModel::load_with("win", &fixture("window.onnx"), None, Some(w)).unwrap();
+    let mut plant = static_plant();
+    let dt = 1e-3;
+    let mut r = Sampled { dt, ..Default::default() };
+    for k in 0..200 {
+        let t = k as f64 * dt;
+        r.q.push(std::array::from_fn(|j| Q0[j] + 0.2 * (3.0 * t + j as f64).sin()));
+        r.qd.push(std::array::from_fn(|j| 0.6 * (3.0 * t + j as f64).cos()));
+        r.qdd.push(std::array::from_fn(|j| -1.8 * (3.0 * t + j as f64).sin()));
+        r.ee.push([0.0; 3]);
+    }
+    let ls = LoopSettings { memory_every: 10, ..LoopSettings::exact([60.0; NJ], [6.0; NJ], 1) };
+    let ro = run_closed_loop(&mut plant, &r, &ls, &Feedforward::Model(&m), "win");
+    assert!(ro.diverged.is_none() && ro.len() == 200);
+    let row = |t: isize| -> [f64; NIN] {
+        let t = t.clamp(0, 199) as usize;
+        std::array::from_fn(|i| [r.q[t], r.qd[t], r.qdd[t]][i / NJ][i % NJ])
+    };
+    let mut worst: f64 = 0.0;
+    for k in 0..200isize {
+        let s: Vec<f64> = [k - 20, k, k + 20].iter().flat_map(|&t| row(t)).collect();
+        let want = fixture_window(&s);
+        for j in 0..NJ {
+            worst = worst.max((ro.u_ff[k as usize][j] - want[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "closed loop: largest deviation {worst:e}");
+}
+
+#[test]
+fn a_window_that_does_not_match_the_declared_input_is_refused_naming_both_shapes() {
+    use harness::learn::onnx::Window;
+    // a [N, 3, 21] graph for a window of 5 rows; a [N, 21] graph for any window
+    let e = OnnxModel::load_with("win", &fixture("window.onnx"), None, Some(Window { past: 2, preview: 2, stride: 1 }))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'win'") && e.contains("window.onnx") && e.contains("[N, 5, 21] or [N, 105]"), "{e}");
+    assert!(e.contains("N,3,21"), "{e}");
+    let e = OnnxModel::load_with("win", &fixture("mlp.onnx"), None, Some(Window { past: 1, preview: 1, stride: 1 }))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mlp.onnx") && e.contains("[N, 3, 21] or [N, 63]") && e.contains("N,21"), "{e}");
+}
+
+#[test]
 fn tract_allocates_a_bounded_number_of_times_per_tick() {
     // the cost is stated in docs/models.md; this shows it does not grow with the run
     let m = OnnxModel::load("fixture", &fixture("mlp.onnx"), None).unwrap();
@@ -209,5 +500,5 @@ fn tract_allocates_a_bounded_number_of_times_per_tick() {
 
 /// Bytes of a fixture, for the fuzzer.
 pub fn load_bytes(b: &[u8]) -> bool {
-    OnnxModel::from_bytes("fuzz", Path::new("fuzz.onnx"), b, None).is_ok()
+    OnnxModel::from_bytes("fuzz", Path::new("fuzz.onnx"), b, None, None).is_ok()
 }

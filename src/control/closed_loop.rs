@@ -25,7 +25,7 @@ use crate::control::identified::IdentifiedModel;
 use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
 use crate::data::motion::Sampled;
-use crate::learn::Predictor;
+use crate::learn::{Memory, Predictor};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 
@@ -167,10 +167,35 @@ pub enum Feedforward<'a> {
     Residual(&'a dyn Predictor, Base<'a>),
 }
 
+/// What a feedforward with a model that has memory carries through one
+/// rollout (or one pass along a reference): the model's memory, fresh at the
+/// start, and how many control ticks lie between the model's steps (the
+/// control rate over the rate of the rows it learned from). Static models
+/// carry nothing.
+pub struct TickMemory {
+    pub mem: Option<Memory>,
+    pub every: usize,
+    /// A window model's window (W × 21 values), filled every tick.
+    pub window: Vec<f64>,
+}
+
 impl Feedforward<'_> {
+    /// A fresh memory for one rollout: the learned model's own, if it has one,
+    /// stepped every `every` control ticks.
+    pub fn fresh_memory(&self, every: usize) -> TickMemory {
+        let (mem, window) = match self {
+            Feedforward::Model(m) | Feedforward::Residual(m, _) => {
+                (m.memory(), m.window().map_or(Vec::new(), |w| vec![0.0; w.width() * 3 * NJ]))
+            }
+            _ => (None, Vec::new()),
+        };
+        TickMemory { mem, every: every.max(1), window }
+    }
+
     /// The feedforward at tick `k` of `r`: the reference read `preview` ticks
     /// ahead (the oracle at `k`), gravity at the measured position `q_meas`.
-    /// `x` and `res` are scratch.
+    /// `x` and `res` are scratch; `mem` is the rollout's memory
+    /// ([`Feedforward::fresh_memory`]), advanced at every `mem.every`-th tick.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn at(
@@ -182,6 +207,7 @@ impl Feedforward<'_> {
         q_meas: &[f64; NJ],
         x: &mut [f64; 3 * NJ],
         res: &mut [f64; NJ],
+        mem: &mut TickMemory,
         uff: &mut [f64; NJ],
     ) {
         let kp = (k + preview).min(r.len() - 1);
@@ -221,18 +247,43 @@ impl Feedforward<'_> {
                 }
             }
             Feedforward::Model(m) => {
-                input(x);
-                m.predict_to(x, uff);
+                if let Some(w) = m.window() {
+                    window_of(r, kp, &w, mem);
+                    m.predict_sample(&mem.window, uff);
+                } else {
+                    input(x);
+                    m.predict_step(x, &mut mem.mem, k.is_multiple_of(mem.every), uff);
+                }
             }
             Feedforward::Residual(m, base) => {
-                input(x);
-                m.predict_to(x, res);
+                if let Some(w) = m.window() {
+                    window_of(r, kp, &w, mem);
+                    m.predict_sample(&mem.window, res);
+                } else {
+                    input(x);
+                    m.predict_step(x, &mut mem.mem, k.is_multiple_of(mem.every), res);
+                }
                 base.torque(plant, qr, qdr, qddr, uff);
                 for j in 0..NJ {
                     uff[j] += res[j];
                 }
             }
         }
+    }
+}
+
+/// A window model's input at the (previewed) tick `kp` of `r`: the desired
+/// state at the window's rows, `every` control ticks to a row, the
+/// reference's first or last sample beyond its ends, into `mem.window`.
+#[inline]
+fn window_of(r: &Sampled, kp: usize, w: &crate::learn::onnx::Window, mem: &mut TickMemory) {
+    let last = r.len() as isize - 1;
+    for (s, off) in w.offsets().enumerate() {
+        let t = (kp as isize + off * mem.every as isize).clamp(0, last) as usize;
+        let row = &mut mem.window[s * 3 * NJ..(s + 1) * 3 * NJ];
+        row[..NJ].copy_from_slice(&r.q[t]);
+        row[NJ..2 * NJ].copy_from_slice(&r.qd[t]);
+        row[2 * NJ..].copy_from_slice(&r.qdd[t]);
     }
 }
 
@@ -264,12 +315,15 @@ pub struct LoopSettings {
     pub noise_qd: f64,
     /// Seed of the feedback noise: the same sequence for every controller and reference.
     pub noise_seed: u64,
+    /// Control ticks between two steps of a model with memory: the control
+    /// rate over the rate of the rows it learned from (1: every tick).
+    pub memory_every: usize,
 }
 
 impl LoopSettings {
     /// Exact feedback, no preview.
     pub fn exact(kp: [f64; NJ], kd: [f64; NJ], substeps: usize) -> LoopSettings {
-        LoopSettings { kp, kd, substeps, preview: 0, noise_q: 0.0, noise_qd: 0.0, noise_seed: 0 }
+        LoopSettings { kp, kd, substeps, preview: 0, noise_q: 0.0, noise_qd: 0.0, noise_seed: 0, memory_every: 1 }
     }
 }
 
@@ -360,6 +414,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
     let mut uff = [0.0; NJ];
     let mut res = [0.0; NJ];
     let mut x = [0.0; 3 * NJ];
+    let mut mem = ff.fresh_memory(ls.memory_every);
     // the feedback's sensors: one stream per seed, the same for every controller
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ls.noise_seed ^ 0x6665_6564_6261_636b);
     let nq = rand_distr::Normal::new(0.0, ls.noise_q).expect("checked std");
@@ -377,7 +432,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         }
         let (qr, qdr) = (&r.q[k], &r.qd[k]);
         let t0 = Instant::now();
-        ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut uff);
+        ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut mem, &mut uff);
         let spent = t0.elapsed();
         out.feedforward_seconds += spent.as_secs_f64();
         out.feedforward_ns.push(spent.as_nanos().min(u32::MAX as u128) as u32);

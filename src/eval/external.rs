@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::eval::plan::RunPlan;
-use crate::learn::onnx::OnnxModel;
+use crate::learn::onnx::{OnnxModel, Window};
 use crate::learn::params::ExternalSpec;
 
 /// One entry's models for one seed: the loop model and the SARCOS model, if named.
@@ -31,14 +31,19 @@ impl Externals {
     pub fn load(plan: &RunPlan) -> anyhow::Result<Externals> {
         // by model name (errors name it) and files
         let mut loaded: BTreeMap<(String, PathBuf, Option<PathBuf>), Arc<OnnxModel>> = BTreeMap::new();
-        let mut get = |name: &str, onnx: &str, std: Option<&String>, seed: u64| -> anyhow::Result<Arc<OnnxModel>> {
+        let mut get = |name: &str,
+                       onnx: &str,
+                       std: Option<&String>,
+                       window: Option<Window>,
+                       seed: u64|
+         -> anyhow::Result<Arc<OnnxModel>> {
             let p = resolve(plan.source, onnx, seed);
             let s = std.map(|s| resolve(plan.source, s, seed));
             let key = (name.to_string(), p, s);
             if let Some(m) = loaded.get(&key) {
                 return Ok(m.clone());
             }
-            let m = Arc::new(OnnxModel::load(name, &key.1, key.2.as_deref())?);
+            let m = Arc::new(OnnxModel::load_with(name, &key.1, key.2.as_deref(), window)?);
             if let Some(why) = m.batch_note() {
                 // loud even with --quiet: the offline score is slower, not wrong
                 eprintln!("warning: model '{name}' ({}): offline scoring runs row by row: {why}", key.1.display());
@@ -50,9 +55,15 @@ impl Externals {
         for e in &plan.models.external {
             let mut per = BTreeMap::new();
             for &seed in &plan.seeds {
-                let m = get(&e.name, &e.onnx, e.standardisation.as_ref(), seed)?;
+                let m = get(&e.name, &e.onnx, e.standardisation.as_ref(), e.window, seed)?;
                 let sarcos = match &e.sarcos_onnx {
-                    Some(f) => Some(get(&format!("{} (SARCOS)", e.name), f, e.sarcos_standardisation.as_ref(), seed)?),
+                    Some(f) => Some(get(
+                        &format!("{} (SARCOS)", e.name),
+                        f,
+                        e.sarcos_standardisation.as_ref(),
+                        e.window,
+                        seed,
+                    )?),
                     None => None,
                 };
                 per.insert(seed, (m, sarcos));
@@ -72,6 +83,9 @@ impl Externals {
         self.entries[index][&seed].1.as_ref()
     }
 }
+
+/// The longest window of `[[models.external]] window`, past + preview rows.
+pub const MAX_WINDOW: usize = 1000;
 
 /// Checks a scenario's external entries without loading them: names unique
 /// and not a built-in controller's, targets known. `(key, message)` on error.
@@ -93,6 +107,17 @@ pub fn check_specs(specs: &[ExternalSpec], taken: &[String]) -> Result<(), (Stri
         }
         if e.sarcos_standardisation.is_some() && e.sarcos_onnx.is_none() {
             return Err((key("sarcos_standardisation"), "given without sarcos_onnx".into()));
+        }
+        if let Some(w) = e.window {
+            if w.stride == 0 || w.past + w.preview > MAX_WINDOW {
+                return Err((
+                    key("window"),
+                    format!(
+                        "expected stride >= 1 and past + preview <= {MAX_WINDOW} rows, got past {}, preview {}, stride {}",
+                        w.past, w.preview, w.stride
+                    ),
+                ));
+            }
         }
     }
     Ok(())

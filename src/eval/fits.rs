@@ -165,6 +165,10 @@ fn external_phase(
 /// is not the test file: not scored.
 pub const IN_SAMPLE: &str = "refused: in-sample (the SARCOS file is not sarcos_inv_test, and sarcos_onnx models are trained on the SARCOS training file; give --sarcos .../sarcos_inv_test.mat)";
 
+/// The `offline.sarcos` entry of a `sarcos_onnx` model with memory or a
+/// window: not scored.
+pub const WITH_MEMORY: &str = "refused: a model with memory or a window (the paper's random split of the SARCOS rows, a 10 Hz thinning, has no time order to carry a state or take a window along)";
+
 /// Phase 4: one paper-protocol random split of the SARCOS data per seed,
 /// every plain kind fitted and scored (no rigid-body model of the real arm,
 /// so no residual twins).
@@ -217,6 +221,10 @@ pub fn sarcos_phase(
         if !test_file {
             // the rows may be the very ones it was trained on
             m.insert(e.name.clone(), json!(IN_SAMPLE));
+            continue;
+        }
+        if em.has_memory() || em.window().is_some() {
+            m.insert(e.name.clone(), json!(WITH_MEMORY));
             continue;
         }
         let pred = if let Some(c) = null::constant(plan.null_models, sds, &sp.train, false) {

@@ -53,7 +53,8 @@ pub fn along_references(
     base: &Baselines,
     fits: &Fits,
 ) -> anyhow::Result<Along> {
-    let preview = loop_settings(cx, d).preview;
+    let ls = loop_settings(cx, d);
+    let (preview, memory_every) = (ls.preview, ls.memory_every);
     let controllers = controllers(cx, base, fits);
     let cloud = TrainingCloud::new(&d.ds, d.train());
     // every other held-out row; their distances are the same for every reference
@@ -66,7 +67,10 @@ pub fn along_references(
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
         cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
         if i < named {
-            along.insert(name.clone(), Value::Object(feedforward_accuracy(plant, r, &controllers, preview)));
+            along.insert(
+                name.clone(),
+                Value::Object(feedforward_accuracy(plant, r, &controllers, preview, memory_every)),
+            );
         }
     }
     Ok(Along { coverage: cov, feedforward: along })
@@ -80,11 +84,13 @@ fn feedforward_accuracy(
     r: &Sampled,
     controllers: &[(String, Feedforward)],
     preview: usize,
+    memory_every: usize,
 ) -> Map<String, Value> {
     let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
     let (mut u, mut x, mut res) = ([0.0; NJ], [0.0; NIN], [0.0; NJ]);
+    let mut none = Feedforward::Oracle.fresh_memory(1);
     for k in 0..r.len() {
-        Feedforward::Oracle.at(plant, r, k, 0, &r.q[k], &mut x, &mut res, &mut u);
+        Feedforward::Oracle.at(plant, r, k, 0, &r.q[k], &mut x, &mut res, &mut none, &mut u);
         oracle_ff.extend_from_slice(&u);
     }
     let ovar = variance_per_joint(&oracle_ff);
@@ -95,8 +101,9 @@ fn feedforward_accuracy(
         }
         // the nominal model is the same with and without drift
         let mut pred = Vec::with_capacity(oracle_ff.len());
+        let mut mem = ff.fresh_memory(memory_every);
         for k in 0..r.len() {
-            ff.at(plant, r, k, preview, &r.q[k], &mut x, &mut res, &mut u);
+            ff.at(plant, r, k, preview, &r.q[k], &mut x, &mut res, &mut mem, &mut u);
             pred.extend_from_slice(&u);
         }
         a.insert(name.clone(), nmse_json(&pred, &oracle_ff, &ovar));
@@ -203,6 +210,12 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
     v
 }
 
+/// Control ticks between two steps of a model with memory: the loop's rate
+/// over the rate of the rows it learned from (at least 1).
+fn memory_every(control_rate_hz: f64, record_rate_hz: f64) -> usize {
+    ((control_rate_hz / record_rate_hz).round() as usize).max(1)
+}
+
 /// The evaluation's loop, the same for every controller: PD gains, plant
 /// steps per control tick, the preview (the seed's, in control ticks) and the
 /// feedback's sensors (`[evaluation.sensors]`, else the data's noise; seeded by the seed).
@@ -217,6 +230,7 @@ fn loop_settings(cx: &SeedContext, d: &SeedData) -> LoopSettings {
         noise_q: s.q.unwrap_or(plan.data.noise.q),
         noise_qd: s.qd.unwrap_or(plan.data.noise.qd),
         noise_seed: cx.seed,
+        memory_every: memory_every(c.control_rate_hz, plan.data.record_rate_hz),
     }
 }
 

@@ -19,6 +19,8 @@ pub mod linalg;
 pub mod linear;
 pub mod model;
 pub mod onnx;
+pub mod onnx_graph;
+pub mod onnx_ml;
 pub mod params;
 pub mod rbf;
 pub mod registry;
@@ -30,12 +32,45 @@ use crate::data::{Dataset, NIN};
 
 pub use model::{FittedModel, ModelKind};
 
+/// What a model with memory (a recurrent network's state) carries through
+/// one rollout or one episode: made fresh at its start by
+/// [`Predictor::memory`], advanced by [`Predictor::predict_step`]. Its
+/// content is the model's own.
+pub struct Memory(pub Box<dyn std::any::Any + Send>);
+
 /// What a controller's feedforward needs of a learned model, fitted here or
 /// loaded from a file: raw inputs (q, qd, qdd) → raw torques, once per tick.
 pub trait Predictor: Send + Sync {
     /// Torques (N m) for one input row, written into `y`; non-finite values
     /// when the model fails (the closed loop then reports it as diverged).
+    /// A model with memory answers from its fresh state.
     fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]);
+
+    /// A fresh memory for a model that has one (None: a static model, the default).
+    fn memory(&self) -> Option<Memory> {
+        None
+    }
+
+    /// One tick of a rollout: the torques for `x` from the memory `mem`,
+    /// which then takes the model's next state when `advance` (at the rate of
+    /// the rows it learned from; in between it is read and kept). A static
+    /// model ignores both.
+    fn predict_step(&self, x: &[f64; NIN], mem: &mut Option<Memory>, advance: bool, y: &mut [f64; NJ]) {
+        let _ = (mem, advance);
+        self.predict_to(x, y)
+    }
+
+    /// The window of rows a window model sees (None: one row, the default).
+    fn window(&self) -> Option<onnx::Window> {
+        None
+    }
+
+    /// Torques for one raw sample: the window's rows, oldest first (W × 21
+    /// values; 21 for a model of one row).
+    fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
+        let x: &[f64; NIN] = sample[..NIN].try_into().expect("21 inputs");
+        self.predict_to(x, y)
+    }
 }
 
 impl Predictor for FittedModel {
@@ -48,6 +83,30 @@ impl Predictor for FittedModel {
 impl Predictor for onnx::OnnxModel {
     fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
         if self.try_predict(x, y).is_err() {
+            *y = [f64::NAN; NJ];
+        }
+    }
+
+    fn memory(&self) -> Option<Memory> {
+        self.fresh_state().map(|s| Memory(Box::new(s)))
+    }
+
+    fn window(&self) -> Option<onnx::Window> {
+        onnx::OnnxModel::window(self)
+    }
+
+    fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
+        if self.try_predict_sample(sample, y).is_err() {
+            *y = [f64::NAN; NJ];
+        }
+    }
+
+    fn predict_step(&self, x: &[f64; NIN], mem: &mut Option<Memory>, advance: bool, y: &mut [f64; NJ]) {
+        let ok = match mem.as_mut().and_then(|m| m.0.downcast_mut::<onnx::RecurrentState>()) {
+            Some(s) => self.try_step(x, s, advance, y).is_ok(),
+            None => self.try_predict(x, y).is_ok(),
+        };
+        if !ok {
             *y = [f64::NAN; NJ];
         }
     }

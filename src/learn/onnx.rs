@@ -21,12 +21,14 @@
 //! the file.
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::Factoid as _;
 
-use super::Standardizer;
+use super::onnx_graph::{chain, input_layout, plan, state_slots, Plan, StateSlot};
+pub use super::onnx_graph::{window_samples, RecurrentState, Window};
+use super::{onnx_ml, Standardizer};
 use crate::data::{Dataset, NIN, NJ};
 
 /// Rows per call of the batch plan.
@@ -52,6 +54,8 @@ pub enum OnnxError {
     Read { name: String, path: PathBuf, msg: String },
     #[error("model '{name}': {path} is not a usable ONNX model: {msg}")]
     NotOnnx { name: String, path: PathBuf, msg: String },
+    #[error("model '{name}': {path} uses {what}, which harness does not run; of the {domain} operators (what skl2onnx writes for a scikit-learn pipeline) it runs {supported}")]
+    Operator { name: String, path: PathBuf, what: String, domain: &'static str, supported: String },
     #[error("model '{name}': {path}: {msg}")]
     Shape { name: String, path: PathBuf, msg: String },
     #[error("model '{name}': standardisation {path}: {msg}")]
@@ -60,7 +64,6 @@ pub enum OnnxError {
     Run { name: String, path: PathBuf, msg: String },
 }
 
-type Plan = Arc<TypedRunnableModel>;
 type State = TypedSimpleState;
 
 /// A loaded ONNX model: raw inputs (q, qd, qdd) → raw torques.
@@ -78,16 +81,20 @@ pub struct OnnxModel {
     batch_note: Option<String>,
     /// Around the network (the identity without a standardisation file).
     std: Standardizer,
+    /// The input is one tick as a sequence of one, [1, 1, 21] (else [N, 21]);
+    /// with a window, [N, W, 21] (else flattened, [N, W·21]).
+    rank3: bool,
+    /// A model of a window of rows around the one it is for.
+    window: Option<Window>,
+    /// A model with memory: its recurrent state's inputs 2, 3, ... (the
+    /// outputs 2, 3, ... are their next values); empty for a static model.
+    slots: Vec<StateSlot>,
 }
 
 impl std::fmt::Debug for OnnxModel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("OnnxModel").field("name", &self.name).field("path", &self.path).finish()
     }
-}
-
-fn chain(e: &anyhow::Error) -> String {
-    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
 }
 
 /// What a caught panic said.
@@ -110,17 +117,35 @@ impl OnnxModel {
     /// Loads `path` for the controller `name`, with the standardisation file
     /// `std_path` if given. Checks that the graph takes [N, 21] and returns [N, 7].
     pub fn load(name: &str, path: &Path, std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
+        OnnxModel::load_with(name, path, std_path, None)
+    }
+
+    /// As [`OnnxModel::load`], for a model of a window of rows when `window`
+    /// is given (input [N, W, 21] or [N, W·21]).
+    pub fn load_with(
+        name: &str,
+        path: &Path,
+        std_path: Option<&Path>,
+        window: Option<Window>,
+    ) -> Result<OnnxModel, OnnxError> {
         let bytes = std::fs::read(path).map_err(|e| OnnxError::Read {
             name: name.into(),
             path: path.into(),
             msg: e.to_string(),
         })?;
-        OnnxModel::from_bytes(name, path, &bytes, std_path)
+        OnnxModel::from_bytes(name, path, &bytes, std_path, window)
     }
 
-    /// As [`OnnxModel::load`], from the file's bytes (`path` only names it).
-    pub fn from_bytes(name: &str, path: &Path, bytes: &[u8], std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
-        let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::read(name, path, bytes, std_path)));
+    /// As [`OnnxModel::load_with`], from the file's bytes (`path` only names it).
+    pub fn from_bytes(
+        name: &str,
+        path: &Path,
+        bytes: &[u8],
+        std_path: Option<&Path>,
+        window: Option<Window>,
+    ) -> Result<OnnxModel, OnnxError> {
+        let read =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| Self::read(name, path, bytes, std_path, window)));
         read.unwrap_or_else(|p| {
             Err(OnnxError::NotOnnx {
                 name: name.into(),
@@ -130,13 +155,31 @@ impl OnnxModel {
         })
     }
 
-    fn read(name: &str, path: &Path, bytes: &[u8], std_path: Option<&Path>) -> Result<OnnxModel, OnnxError> {
+    fn read(
+        name: &str,
+        path: &Path,
+        bytes: &[u8],
+        std_path: Option<&Path>,
+        window: Option<Window>,
+    ) -> Result<OnnxModel, OnnxError> {
         let shape_err = |msg: String| OnnxError::Shape { name: name.into(), path: path.into(), msg };
-        let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(|e| OnnxError::NotOnnx {
-            name: name.into(),
-            path: path.into(),
-            msg: chain(&e),
-        })?;
+        let not_onnx = |e: anyhow::Error| OnnxError::NotOnnx { name: name.into(), path: path.into(), msg: chain(&e) };
+        let refused = onnx_ml::unsupported(bytes).map_err(not_onnx)?;
+        if !refused.is_empty() {
+            let what = refused
+                .iter()
+                .map(|(op, node)| if node.is_empty() { format!("`{op}`") } else { format!("`{op}` (node \"{node}\")") })
+                .collect::<Vec<_>>()
+                .join(", ");
+            return Err(OnnxError::Operator {
+                name: name.into(),
+                path: path.into(),
+                what: format!("the {} operator{} {what}", onnx_ml::ML_DOMAIN, if refused.len() > 1 { "s" } else { "" }),
+                domain: onnx_ml::ML_DOMAIN,
+                supported: onnx_ml::SUPPORTED.join(", "),
+            });
+        }
+        let model = onnx_ml::loader().model_for_read(&mut &bytes[..]).map_err(not_onnx)?;
         if let Some(d) = declared_inputs(&model) {
             let names: Vec<&str> = d.split(',').map(str::trim).collect();
             if names != INPUT_COLUMNS.split(',').collect::<Vec<_>>() {
@@ -146,60 +189,51 @@ impl OnnxModel {
             }
         }
         let (ni, no) = (model.inputs.len(), model.outputs.len());
-        if ni != 1 {
-            return Err(shape_err(format!("expected one input [N, 21] (q, qd, qdd), the graph has {ni}")));
-        }
-        if no != 1 {
+        if ni == 1 && no != 1 {
             return Err(shape_err(format!("expected one output [N, {NJ}] (torques), the graph has {no}")));
+        }
+        let slots = if ni > 1 { state_slots(&model).map_err(shape_err)? } else { Vec::new() };
+        if ni > 1 && no != ni {
+            return Err(shape_err(format!(
+                "its inputs after the first ({}) are taken for a recurrent state, which a model with memory returns \
+                 advanced, in the same order, after the torques: expected {ni} outputs, the graph has {no}",
+                slots.iter().map(|s| format!("`{}`", s.name)).collect::<Vec<_>>().join(", ")
+            )));
         }
         let fact = model.input_fact(0).map_err(|e| shape_err(chain(&e)))?.clone();
         let dt = fact.datum_type.concretize().unwrap_or(f32::datum_type());
         if dt != f32::datum_type() && dt != f64::datum_type() {
             return Err(shape_err(format!("expected a float32 or float64 input, the graph declares {dt:?}")));
         }
-        let declared = fact.format_dt_shape();
-        if let Some(rank) = fact.shape.rank().concretize() {
-            let last = fact.shape.dim(rank.max(1) as usize - 1).and_then(|d| d.concretize());
-            let last = last.and_then(|d| d.as_i64()).map(|v| v as usize);
-            if rank != 2 || last.is_some_and(|l| l != NIN) {
-                return Err(shape_err(format!(
-                    "expected an input of shape [N, {NIN}] (q, qd, qdd), the graph declares {declared}"
-                )));
-            }
-        }
-        let plan_for = |rows: usize| -> Result<Plan, String> {
-            let m = model
-                .clone()
-                .with_input_fact(0, InferenceFact::dt_shape(dt, tvec![rows, NIN]))
-                .map_err(|e| chain(&e))?;
-            let typed = m.into_typed().map_err(|e| chain(&e))?;
-            let of = typed.output_fact(0).map_err(|e| chain(&e))?;
-            let shape = of.shape.as_concrete().map(|s| s.to_vec());
-            // [rows, 7], or the same values flattened row by row ([rows·7, 1], as
-            // skl2onnx writes a multi-output MLPRegressor); never joint-major
-            let ok = shape.as_ref().is_some_and(|s| {
-                s.iter().product::<usize>() == rows * NJ
-                    && (s.first() == Some(&rows) || s.first() == Some(&(rows * NJ)))
-            });
-            if !ok {
-                return Err(format!(
-                    "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got [{}]",
-                    of.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
-                ));
-            }
-            typed.into_optimized().map_err(|e| chain(&e))?.into_runnable().map_err(|e| chain(&e))
-        };
+        let rank3 = input_layout(&fact, ni, &slots, window).map_err(shape_err)?;
+        let plan_for = |rows: usize| plan(&model, dt, rank3, window, &slots, rows);
         let tick = plan_for(1).map_err(shape_err)?;
-        let (batch, batch_note) = match plan_for(BATCH) {
-            Ok(p) => (Some(p), None),
-            Err(e) => (None, Some(format!("no [{BATCH}, {NIN}] batch plan ({e})"))),
+        let (batch, batch_note) = if !slots.is_empty() {
+            (None, Some("a model with memory runs through each episode in time order, one row at a time".to_string()))
+        } else {
+            match plan_for(BATCH) {
+                Ok(p) => (Some(p), None),
+                Err(e) => (None, Some(format!("no [{BATCH}, {NIN}] batch plan ({e})"))),
+            }
         };
         let std = match std_path {
             Some(p) => read_standardisation(name, p)?,
             None => Standardizer::identity(),
         };
         let states = Mutex::new(Vec::new());
-        let mut m = OnnxModel { name: name.into(), path: path.into(), dt, tick, states, batch, batch_note, std };
+        let mut m = OnnxModel {
+            name: name.into(),
+            path: path.into(),
+            dt,
+            rank3,
+            window,
+            slots,
+            tick,
+            states,
+            batch,
+            batch_note,
+            std,
+        };
         // one call proves the plan runs
         let mut y = [0.0; NJ];
         m.try_predict(&[0.0; NIN], &mut y)?;
@@ -216,13 +250,17 @@ impl OnnxModel {
     fn batch_disagrees(&self) -> Result<Option<String>, OnnxError> {
         let Some(batch) = &self.batch else { return Ok(None) };
         let rows = probe_rows();
+        // each probe sample: `width` consecutive probe rows (cyclically)
+        let w = self.width();
+        let samples: Vec<Vec<f64>> =
+            (0..rows.len()).map(|k| (0..w).flat_map(|s| rows[(k + s) % rows.len()]).collect()).collect();
         let mut z = vec![0.0; BATCH * NJ];
-        if let Err(e) = self.run_batch(batch, rows.len(), |k| &rows[k][..], &mut z) {
+        if let Err(e) = self.run_batch(batch, samples.len(), |k| &samples[k][..], &mut z) {
             return Ok(Some(format!("its [{BATCH}, {NIN}] batch plan fails ({e})")));
         }
-        for (k, x) in rows.iter().enumerate() {
+        for (k, x) in samples.iter().enumerate() {
             let mut y = [0.0; NJ];
-            self.try_predict(x, &mut y)?;
+            self.try_predict_sample(x, &mut y)?;
             for j in 0..NJ {
                 let b = z[k * NJ + j];
                 let same = (b - y[j]).abs() <= 1e-4 * (1.0 + y[j].abs()) || (b.is_nan() && y[j].is_nan());
@@ -252,13 +290,14 @@ impl OnnxModel {
         row: impl Fn(usize) -> &'r [f64],
         out: &mut [f64],
     ) -> Result<(), OnnxError> {
-        let mut xs = vec![0.0; BATCH * NIN];
+        let len = self.width() * NIN;
+        let mut xs = vec![0.0; BATCH * len];
         let mut z = vec![0.0; BATCH * NJ];
         for start in (0..rows).step_by(BATCH) {
             let n = (rows - start).min(BATCH);
             xs.fill(0.0);
             for k in 0..n {
-                self.std.x_to(row(start + k), &mut xs[k * NIN..(k + 1) * NIN]);
+                self.standardise(row(start + k), &mut xs[k * len..(k + 1) * len]);
             }
             let input = self.input(BATCH, &xs)?;
             let r = guarded(|| batch.run(tvec![input]).map_err(|e| chain(&e))).map_err(|m| self.run_err(m))?;
@@ -275,11 +314,18 @@ impl OnnxModel {
     }
 
     fn input(&self, rows: usize, x: &[f64]) -> Result<TValue, OnnxError> {
+        let w = self.width();
+        let shape: &[usize] = match (self.window.is_some(), self.rank3) {
+            (true, true) => &[rows, w, NIN],
+            (true, false) => &[rows, w * NIN],
+            (false, true) => &[1, rows, NIN],
+            (false, false) => &[rows, NIN],
+        };
         let t = if self.dt == f64::datum_type() {
-            Tensor::from_shape(&[rows, NIN], x)
+            Tensor::from_shape(shape, x)
         } else {
             let v: Vec<f32> = x.iter().map(|&v| v as f32).collect();
-            Tensor::from_shape(&[rows, NIN], &v)
+            Tensor::from_shape(shape, &v)
         };
         t.map(TValue::from).map_err(|e| self.run_err(chain(&e)))
     }
@@ -296,41 +342,151 @@ impl OnnxModel {
         Ok(())
     }
 
-    /// Torques (N m) for one raw input row; an error if tract fails.
+    /// Torques (N m) for one raw input row; an error if tract fails. A model
+    /// with memory answers from its fresh (zero) state.
     /// (tract allocates the input and output tensors of every call.)
     pub fn try_predict(&self, x: &[f64; NIN], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
-        let mut xs = [0.0; NIN];
-        self.std.x_to(x, &mut xs);
-        let mut state = match self.states.lock().unwrap_or_else(|e| e.into_inner()).pop() {
-            Some(s) => s,
-            None => self.tick.spawn().map_err(|e| self.run_err(chain(&e)))?,
-        };
-        let input = self.input(1, &xs)?;
-        let r = guarded(|| state.run(tvec![input]).map_err(|e| chain(&e))).map_err(|m| self.run_err(m));
-        if r.is_ok() {
-            // a state that failed (or panicked) mid-run is not used again
-            self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
+        if self.window.is_some() {
+            // the window of a state held still
+            let sample: Vec<f64> = (0..self.width()).flat_map(|_| *x).collect();
+            return self.try_predict_sample(&sample, y);
         }
+        match self.fresh_state() {
+            Some(mut s) => self.try_step(x, &mut s, false, y),
+            None => self.run_tick(x, &mut RecurrentState(Vec::new()), false, y),
+        }
+    }
+
+    /// A model with memory: its state at the start of a rollout or episode
+    /// (every state tensor zero). None for a static model.
+    pub fn fresh_state(&self) -> Option<RecurrentState> {
+        if self.slots.is_empty() {
+            return None;
+        }
+        Some(RecurrentState(
+            self.slots.iter().map(|sl| Tensor::zero_dt(sl.dt, &sl.shape).expect("float shape")).collect(),
+        ))
+    }
+
+    /// Rows per sample: the window's W, else 1.
+    pub fn width(&self) -> usize {
+        self.window.map_or(1, |w| w.width())
+    }
+
+    /// The window a window model sees (None: one row).
+    pub fn window(&self) -> Option<Window> {
+        self.window
+    }
+
+    /// Each row of a raw sample (W × 21 values) standardised into `out`.
+    fn standardise(&self, sample: &[f64], out: &mut [f64]) {
+        for (r, o) in sample.chunks_exact(NIN).zip(out.chunks_exact_mut(NIN)) {
+            self.std.x_to(r, o);
+        }
+    }
+
+    /// Torques for one raw sample of a static model: W × 21 values (the
+    /// window's rows, oldest first; 21 without a window).
+    pub fn try_predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
+        let w = self.width();
+        if sample.len() != w * NIN {
+            return Err(self.run_err(format!("expected {} input values, got {}", w * NIN, sample.len())));
+        }
+        let mut xs = vec![0.0; w * NIN];
+        self.standardise(sample, &mut xs);
+        let r = self.run_tick_plan(tvec![self.input(1, &xs)?])?;
         let mut z = [0.0; NJ];
-        self.output(&r?[0], &mut z)?;
+        self.output(&r[0], &mut z)?;
         self.std.y_from(&z, y);
         Ok(())
     }
 
-    /// Torques for every row of `ds` (n × 7, row-major), in chunks of [`BATCH`].
+    /// The per-tick plan on `inputs`, with an idle plan state of the pool.
+    fn run_tick_plan(&self, inputs: TVec<TValue>) -> Result<TVec<TValue>, OnnxError> {
+        let mut state = match self.states.lock().unwrap_or_else(|e| e.into_inner()).pop() {
+            Some(s) => s,
+            None => self.tick.spawn().map_err(|e| self.run_err(chain(&e)))?,
+        };
+        let r = guarded(|| state.run(inputs).map_err(|e| chain(&e))).map_err(|m| self.run_err(m));
+        if r.is_ok() {
+            // a state that failed (or panicked) mid-run is not used again
+            self.states.lock().unwrap_or_else(|e| e.into_inner()).push(state);
+        }
+        r
+    }
+
+    /// Whether the model carries a recurrent state from tick to tick.
+    pub fn has_memory(&self) -> bool {
+        !self.slots.is_empty()
+    }
+
+    /// One tick of a model with memory: the torques for `x` from the state
+    /// `s`, which takes the graph's next state when `advance`.
+    pub fn try_step(
+        &self,
+        x: &[f64; NIN],
+        s: &mut RecurrentState,
+        advance: bool,
+        y: &mut [f64; NJ],
+    ) -> Result<(), OnnxError> {
+        self.run_tick(x, s, advance, y)
+    }
+
+    fn run_tick(
+        &self,
+        x: &[f64; NIN],
+        s: &mut RecurrentState,
+        advance: bool,
+        y: &mut [f64; NJ],
+    ) -> Result<(), OnnxError> {
+        let mut xs = [0.0; NIN];
+        self.std.x_to(x, &mut xs);
+        let mut inputs: TVec<TValue> = tvec![self.input(1, &xs)?];
+        inputs.extend(s.0.iter().map(|t| TValue::from(t.clone())));
+        let r = self.run_tick_plan(inputs)?;
+        let mut z = [0.0; NJ];
+        self.output(&r[0], &mut z)?;
+        self.std.y_from(&z, y);
+        if advance {
+            for (k, t) in s.0.iter_mut().enumerate() {
+                *t = r[k + 1].clone().into_tensor();
+            }
+        }
+        Ok(())
+    }
+
+    /// Torques for every row of `ds` (n × 7, row-major), in chunks of
+    /// [`BATCH`]. A model with memory runs through the rows in their order,
+    /// its state fresh at each episode's first row and advanced every row.
     pub fn try_predict_dataset(&self, ds: &Dataset) -> Result<Vec<f64>, OnnxError> {
         let n = ds.len();
         let mut out = vec![0.0; n * NJ];
-        let Some(batch) = &self.batch else {
+        if self.has_memory() {
+            let mut s = self.fresh_state().expect("memory");
             for i in 0..n {
+                if i > 0 && ds.episode[i] != ds.episode[i - 1] {
+                    s = self.fresh_state().expect("memory");
+                }
                 let x: [f64; NIN] = ds.input(i).try_into().expect("21 inputs");
                 let mut y = [0.0; NJ];
-                self.try_predict(&x, &mut y)?;
+                self.try_step(&x, &mut s, true, &mut y)?;
+                out[i * NJ..(i + 1) * NJ].copy_from_slice(&y);
+            }
+            return Ok(out);
+        }
+        let samples: Vec<Vec<f64>> = match self.window {
+            Some(w) => window_samples(ds, &w),
+            None => (0..n).map(|i| ds.input(i).to_vec()).collect(),
+        };
+        let Some(batch) = &self.batch else {
+            for (i, x) in samples.iter().enumerate() {
+                let mut y = [0.0; NJ];
+                self.try_predict_sample(x, &mut y)?;
                 out[i * NJ..(i + 1) * NJ].copy_from_slice(&y);
             }
             return Ok(out);
         };
-        self.run_batch(batch, n, |i| ds.input(i), &mut out)?;
+        self.run_batch(batch, n, |i| &samples[i][..], &mut out)?;
         Ok(out)
     }
 

@@ -368,6 +368,9 @@ pub struct ExternalSpec {
     pub sarcos_onnx: Option<String>,
     /// Its standardisation, as `standardisation`.
     pub sarcos_standardisation: Option<String>,
+    /// A model of a window of rows (`{ past, preview, stride }`, in rows of
+    /// the data): input [N, W, 21] or [N, W·21]; without it one row, [N, 21].
+    pub window: Option<crate::learn::onnx::Window>,
 }
 
 fn command() -> String {

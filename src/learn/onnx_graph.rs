@@ -1,0 +1,225 @@
+//! The graph side of an external ONNX model: the layout of its input (one
+//! row, a window of rows), the recurrent state of a model with memory, and
+//! the plans tract optimises for them.
+
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::infer::Factoid as _;
+use tract_onnx::tract_hir::internal::DimLike as _;
+
+use std::sync::Arc;
+
+use crate::data::{Dataset, NIN, NJ};
+
+/// An optimised graph tract runs.
+pub(super) type Plan = Arc<TypedRunnableModel>;
+
+/// An error and its causes on one line.
+pub(super) fn chain(e: &anyhow::Error) -> String {
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}
+
+/// The rows a window model sees for the row (or control tick) it is for:
+/// `past` rows before it, the row, `preview` rows after it, `stride` rows
+/// apart; rows beyond an episode's (or a reference's) ends repeat its
+/// first or last row. `[[models.external]] window = { past, preview, stride }`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Window {
+    pub past: usize,
+    #[serde(default)]
+    pub preview: usize,
+    #[serde(default = "one")]
+    pub stride: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Window {
+    /// Rows in the window, W.
+    pub fn width(&self) -> usize {
+        self.past + 1 + self.preview
+    }
+
+    /// Each row's offset from the row the window is for, in rows, oldest first.
+    pub fn offsets(&self) -> impl Iterator<Item = isize> + '_ {
+        (-(self.past as isize)..=self.preview as isize).map(|s| s * self.stride as isize)
+    }
+}
+
+/// One recurrent state input of a model with memory.
+#[derive(Clone, Debug)]
+pub(super) struct StateSlot {
+    pub(super) name: String,
+    pub(super) dt: DatumType,
+    pub(super) shape: TVec<usize>,
+}
+
+/// The recurrent state of a model with memory within one rollout or
+/// episode: one tensor per state input, zeros at the start.
+pub struct RecurrentState(pub(super) Vec<Tensor>);
+
+/// The state inputs of a graph with more than one input (every input after
+/// the first), each with a concrete float shape.
+pub(super) fn state_slots(model: &InferenceModel) -> Result<Vec<StateSlot>, String> {
+    (1..model.inputs.len())
+        .map(|k| {
+            let name = model.node(model.inputs[k].node).name.clone();
+            let fact = model.input_fact(k).map_err(|e| chain(&e))?;
+            let dt = fact.datum_type.concretize().unwrap_or(f32::datum_type());
+            let shape: Option<TVec<usize>> = fact
+                .shape
+                .concretize()
+                .and_then(|dims| dims.iter().map(|d| d.to_usize().ok()).collect::<Option<TVec<usize>>>());
+            let Some(shape) = shape else {
+                return Err(format!(
+                    "input {} (`{name}`) is taken for a recurrent state and must declare a concrete shape \
+                     (e.g. [1, 1, 64]); the graph declares {}",
+                    k + 1,
+                    fact.format_dt_shape()
+                ));
+            };
+            if dt != f32::datum_type() && dt != f64::datum_type() {
+                return Err(format!("the state input `{name}` must be float32 or float64, the graph declares {dt:?}"));
+            }
+            Ok(StateSlot { name, dt, shape })
+        })
+        .collect()
+}
+
+/// Checks the first input's declared shape against the layout (one row
+/// `[N, 21]`; a model with memory may take `[1, 1, 21]`; a window `[N, W,
+/// 21]` or `[N, W·21]`): whether it has rank 3.
+pub(super) fn input_layout(
+    fact: &InferenceFact,
+    ni: usize,
+    slots: &[StateSlot],
+    window: Option<Window>,
+) -> Result<bool, String> {
+    let declared = fact.format_dt_shape();
+    if window.is_some() && !slots.is_empty() {
+        return Err(format!(
+            "a window model takes one input, the window; the graph has {ni} (a window model with a recurrent state is not supported)"
+        ));
+    }
+    let mut rank3 = false;
+    let mut flat = false;
+    if let Some(w) = window {
+        let wn = w.width();
+        let want = format!(
+            "[N, {wn}, {NIN}] or [N, {}] (a window of {wn} rows: {} past, the row, {} ahead, {} row{} apart)",
+            wn * NIN,
+            w.past,
+            w.preview,
+            w.stride,
+            if w.stride == 1 { "" } else { "s" }
+        );
+        let dims: Option<Vec<Option<usize>>> =
+            fact.shape.concretize().map(|d| d.iter().map(|x| x.to_i64().ok().map(|v| v as usize)).collect());
+        match dims.as_deref() {
+            Some([_, w1, l]) if w1.is_none_or(|v| v == wn) && l.is_none_or(|v| v == NIN) => rank3 = true,
+            Some([_, l]) if l.is_none_or(|v| v == wn * NIN) => flat = true,
+            None if fact.shape.rank().concretize() == Some(3) => rank3 = true,
+            None if fact.shape.rank().concretize() == Some(2) => flat = true,
+            _ => {
+                return Err(format!(
+                "its `window` expects an input of shape {want} (q, qd, qdd of each row), the graph declares {declared}"
+            ))
+            }
+        }
+        if !rank3 && !flat {
+            return Err(format!("its `window` expects an input of shape {want}, the graph declares {declared}"));
+        }
+    } else if let Some(rank) = fact.shape.rank().concretize() {
+        let last = fact.shape.dim(rank.max(1) as usize - 1).and_then(|d| d.concretize());
+        let last = last.and_then(|d| d.as_i64()).map(|v| v as usize);
+        // a model with memory may take one tick as a sequence of one, [1, 1, 21]
+        rank3 = rank == 3 && !slots.is_empty();
+        if !(rank == 2 || rank3) || last.is_some_and(|l| l != NIN) {
+            let want = if slots.is_empty() { format!("[N, {NIN}]") } else { format!("[1, {NIN}] or [1, 1, {NIN}]") };
+            return Err(format!("expected an input of shape {want} (q, qd, qdd), the graph declares {declared}"));
+        }
+    }
+    Ok(rank3)
+}
+
+/// The graph optimised for `rows` samples of the layout (and the state
+/// inputs' shapes), its outputs checked: the torques first ([rows, 7], or
+/// flattened row by row), then each state's next value in its own shape.
+pub(super) fn plan(
+    model: &InferenceModel,
+    dt: DatumType,
+    rank3: bool,
+    window: Option<Window>,
+    slots: &[StateSlot],
+    rows: usize,
+) -> Result<Plan, String> {
+    let width = window.map_or(1, |w| w.width());
+
+    let x_shape: TVec<usize> = match (window.is_some(), rank3) {
+        (true, true) => tvec![rows, width, NIN],
+        (true, false) => tvec![rows, width * NIN],
+        (false, true) => tvec![1, rows, NIN],
+        (false, false) => tvec![rows, NIN],
+    };
+    let mut m = model.clone().with_input_fact(0, InferenceFact::dt_shape(dt, x_shape)).map_err(|e| chain(&e))?;
+    for (k, sl) in slots.iter().enumerate() {
+        m = m.with_input_fact(k + 1, InferenceFact::dt_shape(sl.dt, sl.shape.clone())).map_err(|e| chain(&e))?;
+    }
+    let typed = m.into_typed().map_err(|e| chain(&e))?;
+    for (k, sl) in slots.iter().enumerate() {
+        let of = typed.output_fact(k + 1).map_err(|e| chain(&e))?;
+        let shape = of.shape.as_concrete().map(|s| s.to_vec());
+        if shape.as_deref() != Some(&sl.shape[..]) || of.datum_type != sl.dt {
+            return Err(format!(
+                "output {} should be the next value of the state `{}` ({:?} {:?}), got {:?} [{}]",
+                k + 2,
+                sl.name,
+                sl.dt,
+                sl.shape,
+                of.datum_type,
+                of.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            ));
+        }
+    }
+    let of = typed.output_fact(0).map_err(|e| chain(&e))?;
+    let shape = of.shape.as_concrete().map(|s| s.to_vec());
+    // [rows, 7], or the same values flattened row by row ([rows·7, 1], as
+    // skl2onnx writes a multi-output MLPRegressor); never joint-major
+    let ok = shape.as_ref().is_some_and(|s| {
+        s.iter().product::<usize>() == rows * NJ && (s.first() == Some(&rows) || s.first() == Some(&(rows * NJ)))
+    });
+    if !ok {
+        return Err(format!(
+            "for an input [{rows}, {NIN}] expected an output [{rows}, {NJ}] (torques), got [{}]",
+            of.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    typed.into_optimized().map_err(|e| chain(&e))?.into_runnable().map_err(|e| chain(&e))
+}
+
+/// Each row's window of `ds` (W × 21 raw values, oldest first): rows
+/// `stride` apart within the row's episode, the episode's first or last row
+/// repeated beyond its ends. The rows of an episode are in time order.
+pub fn window_samples(ds: &Dataset, w: &Window) -> Vec<Vec<f64>> {
+    let n = ds.len();
+    let mut out = Vec::with_capacity(n);
+    let mut start = 0;
+    while start < n {
+        let mut end = start + 1;
+        while end < n && ds.episode[end] == ds.episode[start] {
+            end += 1;
+        }
+        for i in start..end {
+            let mut sample = Vec::with_capacity(w.width() * NIN);
+            for off in w.offsets() {
+                let j = (i as isize + off).clamp(start as isize, end as isize - 1) as usize;
+                sample.extend_from_slice(ds.input(j));
+            }
+            out.push(sample);
+        }
+        start = end;
+    }
+    out
+}
