@@ -31,18 +31,29 @@ fn generate_is_deterministic_and_sarcos_like() {
 
     let ds = Dataset::from_path(&d.path().join("a.csv")).unwrap();
     assert_eq!(ds.len(), scenario().file.data.rows);
-    let ours = ds.column_std();
     let theirs = sarcos_std();
-    // stated bands (measured on this machine: qd 0.99-1.42, qdd 0.84-1.29, torque
-    // 0.50-0.72 of SARCOS's): movements like SARCOS's; torques about 0.6 of the
-    // real arm's, whose hydraulic links are heavier than this arm's 11.4 kg (README)
-    for (k, name, lo, hi) in [(1, "qd", 0.7, 1.7), (2, "qdd", 0.7, 1.6), (3, "torque", 0.4, 0.9)] {
+    // stated bands of figure8.toml's training rows, the calibrated arm (measured on
+    // this machine: qd 0.70-1.79, qdd 0.99-1.15, torque 0.87-1.27 of SARCOS's; the
+    // bands of `harness calibrate`, on a recording like the sample's, are stricter)
+    check_bands("figure8.toml", &ds.column_std(), &theirs, [(0.6, 1.9), (0.85, 1.3), (0.8, 1.35)]);
+    // the light arm it was calibrated from (measured: qd 0.99-1.42, qdd 0.84-1.29,
+    // torque 0.50-0.72): movements like SARCOS's, torques about 0.6 of the real arm's
+    let light = root().join("scenarios/figure8_light.toml");
+    let l = run(d.path(), &["generate", light.to_str().unwrap(), "--out", "l.csv", "--quiet"]);
+    assert!(l.status.success(), "{}", stderr(&l));
+    let ds = Dataset::from_path(&d.path().join("l.csv")).unwrap();
+    check_bands("figure8_light.toml", &ds.column_std(), &theirs, [(0.7, 1.7), (0.7, 1.6), (0.4, 0.9)]);
+}
+
+/// Each joint's std ratio to SARCOS's within the band of qd, qdd and torque.
+fn check_bands(what: &str, ours: &[f64; 28], theirs: &[f64; 28], bands: [(f64, f64); 3]) {
+    for (k, name, (lo, hi)) in [(1, "qd", bands[0]), (2, "qdd", bands[1]), (3, "torque", bands[2])] {
         for j in 0..NJ {
             let c = k * NJ + j;
             let r = ours[c] / theirs[c];
             assert!(
                 (lo..=hi).contains(&r),
-                "{name} std of joint {}: {} vs SARCOS {} (ratio {r:.2})",
+                "{what}: {name} std of joint {}: {} vs SARCOS {} (ratio {r:.2})",
                 j + 1,
                 ours[c],
                 theirs[c]
@@ -71,12 +82,10 @@ fn the_rigid_body_model_is_clearly_wrong_on_held_out_data() {
 fn sensor_noise_is_added_when_configured() {
     let d = tempdir();
     // exact accelerations, no position noise; velocity noise 0.05 rad/s against none
-    let text = std::fs::read_to_string(figure8())
-        .unwrap()
+    let text = absolute_paths(&std::fs::read_to_string(figure8()).unwrap())
         .replace("rows = 12000 ", "rows = 500 ")
         .replace("\nq = 0.0002 ", "\nq = 0.0 ")
-        .replace("acceleration = \"differentiated\"", "acceleration = \"exact\"")
-        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()));
+        .replace("acceleration = \"differentiated\"", "acceleration = \"exact\"");
     let write = |name: &str, t: String| {
         let p = d.path().join(name);
         std::fs::write(&p, t).unwrap();
@@ -103,8 +112,9 @@ fn sensor_noise_is_added_when_configured() {
 
 #[test]
 fn a_sarcos_sized_run_works() {
-    let sc = scenario();
-    let mut p = plant();
+    // on the light arm, where the bound below was measured
+    let sc = light_scenario();
+    let mut p = light_plant();
     let ds = generate_with(&sc, &mut p, 44_484, 3);
     assert_eq!(ds.len(), 44_484);
     assert_eq!(ds.inputs.len(), 44_484 * 21);

@@ -14,14 +14,7 @@ fn variant_of(
     name: &str,
     edit: &dyn Fn(String) -> String,
 ) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(src)
-        .unwrap()
-        .replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()))
-        .replace(
-            "urdf = \"../models/sarcos7_calibrated.urdf\"",
-            &format!("urdf = {:?}", root().join("models/sarcos7_calibrated.urdf").display().to_string()),
-        )
-        .replace("path = \"../../shared/data/sarcos\"", &format!("path = {:?}", sarcos_dir().display().to_string()));
+    let text = absolute_paths(&std::fs::read_to_string(src).unwrap());
     let p = dir.join(name);
     std::fs::write(&p, edit(text)).unwrap();
     p
@@ -687,7 +680,7 @@ fn every_shipped_gate_on_a_learned_model_fails_for(kind: &str) {
     let dir = ci_scenario().parent().unwrap().to_path_buf();
     let flag = format!("--null-models={kind}");
     let mut checked = 0;
-    for name in ["ci", "figure8", "sarcos_calibrated", "joint_sines", "payload_drift", "practice"] {
+    for name in ["ci", "figure8", "figure8_light", "joint_sines", "payload_drift", "practice"] {
         let p = variant_of(&dir.join(format!("{name}.toml")), d.path(), &format!("{name}.toml"), &|t| t);
         let out = format!("r_{name}");
         let mut args = vec!["run", p.to_str().unwrap(), "--out", &out, "-q", "--no-rrd", &flag];
@@ -718,9 +711,9 @@ fn every_shipped_gate_on_a_learned_model_fails_for(kind: &str) {
             checked += 1;
         }
     }
-    // ci 1, figure8 1, joint_sines 3, practice 4; payload_drift and
-    // sarcos_calibrated gate no learned model (their comments say why)
-    assert!(checked >= 9, "{checked} gates checked");
+    // ci 1, figure8 1, figure8_light 1, joint_sines 3, practice 4;
+    // payload_drift gates no learned model (its comment says why)
+    assert!(checked >= 10, "{checked} gates checked");
 }
 
 #[test]

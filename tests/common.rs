@@ -17,8 +17,26 @@ pub fn figure8() -> PathBuf {
     root().join("scenarios/figure8.toml")
 }
 
+/// The light arm's description (ci.toml, joint_sines.toml, payload_drift.toml,
+/// practice.toml and figure8_light.toml run on it).
 pub fn sarcos7() -> PathBuf {
     root().join("models/sarcos7.urdf")
+}
+
+/// The calibrated arm's description, figure8.toml's.
+pub fn sarcos7_calibrated() -> PathBuf {
+    root().join("models/sarcos7_calibrated.urdf")
+}
+
+/// A shipped scenario's text with its relative paths (either arm's URDF, the
+/// SARCOS directory) made absolute, so a copy of it runs from any directory.
+pub fn absolute_paths(text: &str) -> String {
+    text.replace("urdf = \"../models/sarcos7.urdf\"", &format!("urdf = {:?}", sarcos7().display().to_string()))
+        .replace(
+            "urdf = \"../models/sarcos7_calibrated.urdf\"",
+            &format!("urdf = {:?}", sarcos7_calibrated().display().to_string()),
+        )
+        .replace("path = \"../../shared/data/sarcos\"", &format!("path = {:?}", sarcos_dir().display().to_string()))
 }
 
 /// The real SARCOS data directory: `HARNESS_SARCOS`, else `../shared/data/sarcos`
@@ -75,8 +93,30 @@ pub fn scenario() -> Scenario {
     Scenario::from_path(&figure8()).expect("shipped scenario loads")
 }
 
-pub fn arm() -> SerialArm {
+/// The light arm's suite, `figure8_light.toml`.
+pub fn light_scenario() -> Scenario {
+    Scenario::from_path(&root().join("scenarios/figure8_light.toml")).expect("shipped scenario loads")
+}
+
+/// The light arm (`models/sarcos7.urdf`).
+pub fn light_arm() -> SerialArm {
     SerialArm::from_path(&sarcos7()).expect("sarcos7 loads")
+}
+
+/// `figure8_light.toml`'s plant (the light arm).
+pub fn light_plant() -> Plant {
+    let (sc, arm) = (light_scenario(), light_arm());
+    Plant::new(&arm, sc.plant_config(&arm)).expect("plant")
+}
+
+/// As [`plant_cfg`], on the light arm with `figure8_light.toml`'s settings.
+pub fn light_plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Plant {
+    plant_of(&light_scenario(), &light_arm(), nl, gravity, joint_limits)
+}
+
+/// The shipped scenario's arm (figure8.toml's: the calibrated one).
+pub fn arm() -> SerialArm {
+    SerialArm::from_path(&scenario().urdf).expect("figure8.toml's arm loads")
 }
 
 /// The shipped scenario's plant.
@@ -115,15 +155,18 @@ pub fn plant_with(nl: Nonlinearity, gravity: [f64; 3]) -> Plant {
 
 /// A plant with the given nonlinearity, gravity and joint limits on or off.
 pub fn plant_cfg(nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Plant {
-    let sc = scenario();
-    let arm = arm();
-    let mut cfg = sc.plant_config(&arm);
+    plant_of(&scenario(), &arm(), nl, gravity, joint_limits)
+}
+
+/// `sc`'s plant of `arm` with the given nonlinearity, gravity and joint limits.
+fn plant_of(sc: &Scenario, arm: &SerialArm, nl: Nonlinearity, gravity: [f64; 3], joint_limits: bool) -> Plant {
+    let mut cfg = sc.plant_config(arm);
     cfg.nonlinearity = nl;
     cfg.gravity = gravity;
     cfg.joint_limits = joint_limits;
     // the description is the true arm: these plants test one effect at a time
     cfg.nominal_error = None;
-    Plant::new(&arm, cfg).expect("plant")
+    Plant::new(arm, cfg).expect("plant")
 }
 
 pub const G: [f64; 3] = [0.0, 0.0, -9.81];

@@ -58,7 +58,9 @@ fn the_error_scale_scales_one_draw_and_zero_is_an_exact_description() {
 
 #[test]
 fn the_nominal_error_is_drawn_per_seed_and_leaves_the_oracle_exact() {
-    let arm = arm();
+    // on the light arm, where the 2 % below was measured (on the calibrated arm the
+    // same drawn error is 0.85 % of the torque at this state)
+    let arm = light_arm();
     let sec = error_section();
     let (a, b) = (sec.draw(&arm, 7).unwrap(), sec.draw(&arm, 8).unwrap());
     assert_eq!(sec.draw(&arm, 7).unwrap(), a, "the same seed draws the same error");
@@ -67,7 +69,7 @@ fn the_nominal_error_is_drawn_per_seed_and_leaves_the_oracle_exact() {
     off.enabled = false;
     assert!(off.draw(&arm, 7).is_none());
     // the nominal model then predicts the true rigid body's torque with an error, the oracle does not
-    let sc = scenario();
+    let sc = light_scenario();
     let mut cfg = sc.plant_config(&arm);
     cfg.nonlinearity = Nonlinearity::none();
     cfg.nominal_error = Some(a.clone());

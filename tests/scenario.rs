@@ -14,7 +14,7 @@ fn shipped_scenario_and_defaults() {
     let sc = scenario();
     assert_eq!(sc.name, "figure8");
     assert_eq!(sc.file.seed, 7);
-    assert!(sc.urdf.ends_with("models/sarcos7.urdf"));
+    assert!(sc.urdf.ends_with("models/sarcos7_calibrated.urdf"));
     sc.check_against(&arm()).unwrap();
     // an empty file is a valid scenario made of defaults
     let d = parse("").unwrap();
@@ -26,7 +26,7 @@ fn shipped_scenario_and_defaults() {
 
 #[test]
 fn every_key_of_the_shipped_scenarios_is_commented_with_unit_or_default() {
-    for f in ["figure8.toml", "sarcos_calibrated.toml", "ci.toml", "joint_sines.toml", "payload_drift.toml"] {
+    for f in ["figure8.toml", "figure8_light.toml", "ci.toml", "joint_sines.toml", "payload_drift.toml"] {
         let text = std::fs::read_to_string(root().join("scenarios").join(f)).unwrap();
         for (n, line) in text.lines().enumerate() {
             let l = line.trim();
@@ -81,7 +81,7 @@ fn out_of_range_values_are_errors_naming_key_and_line() {
 fn excitation_outside_the_joint_limits_is_an_error() {
     let sc = parse("[data.excitation]\ncentre = [0.0, -0.4, 0.0, 2.4, 0.0, 0.0, 0.1]\n").unwrap();
     let e = sc.check_against(&arm()).unwrap_err().to_string();
-    assert!(e.contains("joint 4 (elbow)") && e.contains("sarcos7.urdf"), "{e}");
+    assert!(e.contains("joint 4 (elbow)") && e.contains("sarcos7_calibrated.urdf"), "{e}");
 }
 
 #[test]

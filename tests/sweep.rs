@@ -513,8 +513,8 @@ fn the_shipped_crossover_sweep_spans_the_effects_levels_and_marks_the_calibrated
     }
     assert_eq!(levels.into_iter().collect::<Vec<_>>(), [0, 10, 20]);
     // the mark of the calibrated arm holds that scenario's values of the axes
-    let m = sw.marks.iter().find(|m| m.label == "sarcos_calibrated.toml").expect("the calibrated arm is marked");
-    let cal = harness::scenario::Scenario::from_path(&root().join("scenarios/sarcos_calibrated.toml")).unwrap().file;
+    let m = sw.marks.iter().find(|m| m.label == "figure8.toml").expect("the calibrated arm is marked");
+    let cal = harness::scenario::Scenario::from_path(&root().join("scenarios/figure8.toml")).unwrap().file;
     let at = |k: &str| m.at.iter().find(|(a, _)| a == k).map(|(_, v)| v.clone()).unwrap();
     assert_eq!(at("nominal.error.scale").parse::<f64>().unwrap(), cal.nominal.error.scale);
     assert_eq!(at("data.rows").parse::<usize>().unwrap(), cal.data.rows);

@@ -4,7 +4,7 @@
 //!
 //! ```toml
 //! [[marks]]
-//! label = "sarcos_calibrated.toml"
+//! label = "figure8.toml"
 //! note = "its other physics differ from the base scenario's"
 //! at = { "nominal.error.scale" = 1.0, "data.rows" = 14000, "effects.level" = 1, "controller.preview_s" = "auto" }
 //! ```
