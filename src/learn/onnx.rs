@@ -26,7 +26,7 @@ use std::sync::Mutex;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::Factoid as _;
 
-use super::onnx_graph::{chain, input_layout, plan, state_slots, Plan, StateSlot};
+use super::onnx_graph::{chain, input_layout, input_shape, plan, state_slots, Plan, StateSlot};
 pub use super::onnx_graph::{window_samples, RecurrentState, Window};
 use super::{onnx_ml, Standardizer};
 use crate::data::{Dataset, NIN, NJ};
@@ -314,13 +314,7 @@ impl OnnxModel {
     }
 
     fn input(&self, rows: usize, x: &[f64]) -> Result<TValue, OnnxError> {
-        let w = self.width();
-        let shape: &[usize] = match (self.window.is_some(), self.rank3) {
-            (true, true) => &[rows, w, NIN],
-            (true, false) => &[rows, w * NIN],
-            (false, true) => &[1, rows, NIN],
-            (false, false) => &[rows, NIN],
-        };
+        let shape = &input_shape(self.window, self.rank3, rows)[..];
         let t = if self.dt == f64::datum_type() {
             Tensor::from_shape(shape, x)
         } else {
@@ -353,7 +347,7 @@ impl OnnxModel {
         }
         match self.fresh_state() {
             Some(mut s) => self.try_step(x, &mut s, false, y),
-            None => self.run_tick(x, &mut RecurrentState(Vec::new()), false, y),
+            None => self.try_step(x, &mut RecurrentState(Vec::new()), false, y),
         }
     }
 
@@ -421,18 +415,9 @@ impl OnnxModel {
     }
 
     /// One tick of a model with memory: the torques for `x` from the state
-    /// `s`, which takes the graph's next state when `advance`.
+    /// `s`, which takes the graph's next state when `advance` (a static
+    /// model's state is empty).
     pub fn try_step(
-        &self,
-        x: &[f64; NIN],
-        s: &mut RecurrentState,
-        advance: bool,
-        y: &mut [f64; NJ],
-    ) -> Result<(), OnnxError> {
-        self.run_tick(x, s, advance, y)
-    }
-
-    fn run_tick(
         &self,
         x: &[f64; NIN],
         s: &mut RecurrentState,
@@ -474,19 +459,18 @@ impl OnnxModel {
             }
             return Ok(out);
         }
-        let samples: Vec<Vec<f64>> = match self.window {
-            Some(w) => window_samples(ds, &w),
-            None => (0..n).map(|i| ds.input(i).to_vec()).collect(),
-        };
+        // a window model's samples are gathered once; a static model's are the rows
+        let windows = self.window.map(|w| window_samples(ds, &w));
+        let sample = |i: usize| -> &[f64] { windows.as_ref().map_or_else(|| ds.input(i), |s| &s[i][..]) };
         let Some(batch) = &self.batch else {
-            for (i, x) in samples.iter().enumerate() {
+            for i in 0..n {
                 let mut y = [0.0; NJ];
-                self.try_predict_sample(x, &mut y)?;
+                self.try_predict_sample(sample(i), &mut y)?;
                 out[i * NJ..(i + 1) * NJ].copy_from_slice(&y);
             }
             return Ok(out);
         };
-        self.run_batch(batch, n, |i| &samples[i][..], &mut out)?;
+        self.run_batch(batch, n, sample, &mut out)?;
         Ok(out)
     }
 

@@ -103,8 +103,6 @@ pub(super) fn input_layout(
             "a window model takes one input, the window; the graph has {ni} (a window model with a recurrent state is not supported)"
         ));
     }
-    let mut rank3 = false;
-    let mut flat = false;
     if let Some(w) = window {
         let wn = w.width();
         let want = format!(
@@ -117,21 +115,19 @@ pub(super) fn input_layout(
         );
         let dims: Option<Vec<Option<usize>>> =
             fact.shape.concretize().map(|d| d.iter().map(|x| x.to_i64().ok().map(|v| v as usize)).collect());
-        match dims.as_deref() {
-            Some([_, w1, l]) if w1.is_none_or(|v| v == wn) && l.is_none_or(|v| v == NIN) => rank3 = true,
-            Some([_, l]) if l.is_none_or(|v| v == wn * NIN) => flat = true,
-            None if fact.shape.rank().concretize() == Some(3) => rank3 = true,
-            None if fact.shape.rank().concretize() == Some(2) => flat = true,
-            _ => {
-                return Err(format!(
+        let rank = fact.shape.rank().concretize();
+        return match dims.as_deref() {
+            Some([_, w1, l]) if w1.is_none_or(|v| v == wn) && l.is_none_or(|v| v == NIN) => Ok(true),
+            Some([_, l]) if l.is_none_or(|v| v == wn * NIN) => Ok(false),
+            None if rank == Some(3) => Ok(true),
+            None if rank == Some(2) => Ok(false),
+            _ => Err(format!(
                 "its `window` expects an input of shape {want} (q, qd, qdd of each row), the graph declares {declared}"
-            ))
-            }
-        }
-        if !rank3 && !flat {
-            return Err(format!("its `window` expects an input of shape {want}, the graph declares {declared}"));
-        }
-    } else if let Some(rank) = fact.shape.rank().concretize() {
+            )),
+        };
+    }
+    let mut rank3 = false;
+    if let Some(rank) = fact.shape.rank().concretize() {
         let last = fact.shape.dim(rank.max(1) as usize - 1).and_then(|d| d.concretize());
         let last = last.and_then(|d| d.as_i64()).map(|v| v as usize);
         // a model with memory may take one tick as a sequence of one, [1, 1, 21]
@@ -142,6 +138,18 @@ pub(super) fn input_layout(
         }
     }
     Ok(rank3)
+}
+
+/// The first input's shape for `rows` samples: [rows, 21]; a model with
+/// memory's one tick as a sequence of one, [1, rows, 21]; a window's [rows,
+/// W, 21] or, flattened, [rows, W·21].
+pub(super) fn input_shape(window: Option<Window>, rank3: bool, rows: usize) -> TVec<usize> {
+    match (window, rank3) {
+        (Some(w), true) => tvec![rows, w.width(), NIN],
+        (Some(w), false) => tvec![rows, w.width() * NIN],
+        (None, true) => tvec![1, rows, NIN],
+        (None, false) => tvec![rows, NIN],
+    }
 }
 
 /// The graph optimised for `rows` samples of the layout (and the state
@@ -155,14 +163,7 @@ pub(super) fn plan(
     slots: &[StateSlot],
     rows: usize,
 ) -> Result<Plan, String> {
-    let width = window.map_or(1, |w| w.width());
-
-    let x_shape: TVec<usize> = match (window.is_some(), rank3) {
-        (true, true) => tvec![rows, width, NIN],
-        (true, false) => tvec![rows, width * NIN],
-        (false, true) => tvec![1, rows, NIN],
-        (false, false) => tvec![rows, NIN],
-    };
+    let x_shape = input_shape(window, rank3, rows);
     let mut m = model.clone().with_input_fact(0, InferenceFact::dt_shape(dt, x_shape)).map_err(|e| chain(&e))?;
     for (k, sl) in slots.iter().enumerate() {
         m = m.with_input_fact(k + 1, InferenceFact::dt_shape(sl.dt, sl.shape.clone())).map_err(|e| chain(&e))?;
