@@ -413,3 +413,52 @@ fn the_recording_opens_in_the_default_layout() {
     assert!(!html.contains("http://") && !html.contains("https://"), "self-contained");
     assert!(html.contains("<table>") || html.contains("<pre>"));
 }
+
+/// The built-in model with memory goes everywhere a kind goes: the loop and
+/// its timing, the offline tables, the gates and the recording; the SARCOS
+/// column refuses it (no time order in the paper's random split).
+#[test]
+fn the_built_in_window_model_is_in_every_table_gate_and_the_recording() {
+    let d = tempdir();
+    let text = absolute_paths(&std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap())
+        .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\", \"window_ridge\"]")
+        + "\n[[thresholds]]\nmetric = \"tracking.window_ridge_residual.rmse_rad_worst\"\nmax = 1.0\n";
+    let p = d.path().join("w.toml");
+    std::fs::write(&p, &text).unwrap();
+    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
+    let opt = harness::report::run::RunOptions {
+        out: Some(d.path().join("r")),
+        rrd: None,
+        no_rrd: false,
+        force: false,
+        sarcos: Some(sarcos_dir()),
+        require_sarcos: true,
+        quiet: true,
+    };
+    let mut plan = sc.run_plan(&arm);
+    plan.seeds.truncate(1);
+    let o = harness::report::run::run(&plan, &sc.file.output, &arm, &opt, None).unwrap();
+    let r = &o.report;
+    for c in ["window_ridge", "window_ridge_residual"] {
+        assert!(r["tracking"][c]["rmse_rad"].as_f64().unwrap() > 0.0, "{c}");
+        let lt = &r["loop_timing"][c];
+        let (min, p99) = (lt["feedforward_us_min"].as_f64().unwrap(), lt["feedforward_us_p99"].as_f64().unwrap());
+        assert!(0.0 < min && min <= p99, "{c}: {lt}");
+        assert!(r["offline"]["sim"][c]["nmse_mean"].as_f64().unwrap() > 0.0, "{c}");
+        assert!(r["offline"]["sarcos"][c].as_str().is_none_or(|s| s.starts_with("refused")), "{c}");
+    }
+    assert!(r["offline"]["sarcos"]["window_ridge"].as_str().unwrap().starts_with("refused"));
+    assert!(r["offline"]["sim"]["window_ridge_residual"]["residual_nmse_mean"].is_number());
+    assert!(r["improvement"]["window_ridge_residual"]["over_base"].is_number());
+    let gate =
+        r["thresholds"].as_array().unwrap().iter().find(|t| t["metric"].as_str().unwrap().contains("window_ridge"));
+    assert!(gate.unwrap()["value"].is_number(), "{gate:?}");
+    let picked = &r["offline"]["sim"]["window_ridge_residual"]["picked"];
+    assert!(picked[0].as_str().unwrap().starts_with('λ'), "the penalty picked on validation, per seed: {picked}");
+    let chunks = decode(&d.path().join("r/recording.rrd"));
+    for c in ["window_ridge", "window_ridge_residual"] {
+        assert!(chunks.contains_key(&trail_path(c)), "{c} trail");
+        assert!(chunks.contains_key(&series_path(c, SIGNALS[0])), "{c} series");
+    }
+}

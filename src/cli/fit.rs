@@ -20,6 +20,11 @@ pub(super) fn cmd_fit(
 ) -> Result<()> {
     let kind = parse_kind(model)?;
     let params = hyper.params(kind)?;
+    if kind.spec().window(&params).is_some() {
+        anyhow::bail!(
+            "{model} takes a window of rows: `harness fit` splits the rows of a file at random, which has no time order to take it along; `harness run` fits it on a scenario's episodes"
+        );
+    }
     prepare_output(out, force)?;
     let ds = Dataset::from_path(data_path)?;
     let sp = data::split(ds.len(), SplitKind::Random, seed, 0).with_context(|| data_path.display().to_string())?;

@@ -24,7 +24,7 @@ pub use generate::std_table;
 pub use progress::{Progress, TrainProgress};
 
 use crate::data;
-use crate::learn::ModelKind;
+use crate::learn::{ModelKind, ModelParams};
 use crate::scenario::Scenario;
 use crate::sim::arm::SerialArm;
 
@@ -132,12 +132,18 @@ pub fn load(scenario: &Path) -> Result<(Scenario, SerialArm)> {
     Ok((sc, arm))
 }
 
-/// A comma-separated model list; "all" stands for every kind harness has, in table order.
+/// A comma-separated model list; "all" stands for every kind of one row
+/// harness has, in table order (a window kind needs time order, which the
+/// paper's random split has not; name it to use it on a contiguous split).
 pub(crate) fn parse_kinds(list: &[String]) -> Result<Vec<ModelKind>> {
     let mut out = Vec::new();
     for m in list {
         let m = m.trim();
-        let add: Vec<ModelKind> = if m == "all" { ModelKind::all().collect() } else { vec![parse_kind(m)?] };
+        let add: Vec<ModelKind> = if m == "all" {
+            ModelKind::all().filter(|k| k.spec().window(&ModelParams::default_for(*k)).is_none()).collect()
+        } else {
+            vec![parse_kind(m)?]
+        };
         for k in add {
             if !out.contains(&k) {
                 out.push(k);
@@ -178,8 +184,8 @@ mod tests {
     fn all_stands_for_every_kind_once_in_table_order() {
         let k = parse_kinds(&["svr".into(), " all".into()]).unwrap();
         assert_eq!(k[0], ModelKind::Svr);
-        assert_eq!(k.len(), ModelKind::all().count());
-        for kind in ModelKind::all() {
+        assert_eq!(k.len(), ModelKind::all().count() - 1, "every kind but window_ridge");
+        for kind in ModelKind::all().filter(|&k| k != ModelKind::WindowRidge) {
             assert!(k.contains(&kind), "{kind}");
         }
         assert!(k.contains(&ModelKind::Gp));

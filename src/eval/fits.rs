@@ -61,6 +61,9 @@ pub fn fit_phase(
             cx.stage(&format!("{name}: picked by validation {p}"));
         }
         scores.add(&name, m.predict_dataset(&d.test), l.residual);
+        if let Some(p) = m.picked() {
+            scores.entries[&name]["picked"] = json!(p);
+        }
         models.push((name, m));
     }
     let external = external_phase(cx, d, base, external, &list, &mut scores, timing)?;
@@ -167,7 +170,7 @@ pub const IN_SAMPLE: &str = "refused: in-sample (the SARCOS file is not sarcos_i
 
 /// The `offline.sarcos` entry of a `sarcos_onnx` model with memory or a
 /// window: not scored.
-pub const WITH_MEMORY: &str = "refused: a model with memory or a window (the paper's random split of the SARCOS rows, a 10 Hz thinning, has no time order to carry a state or take a window along)";
+pub const WITH_MEMORY: &str = "refused: memory or window (a model with memory or a window; the paper's random split of the SARCOS rows, a 10 Hz thinning, has no time order to carry a state or take a window along)";
 
 /// Phase 4: one paper-protocol random split of the SARCOS data per seed,
 /// every plain kind fitted and scored (no rigid-body model of the real arm,
@@ -192,6 +195,10 @@ pub fn sarcos_phase(
     let truth = if cx.keep_traces { stest.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sarcos", truth, predictions: Vec::new() };
     for &k in &plan.models.fit {
+        if k.spec().window(&plan.models.params(k)).is_some() {
+            m.insert(k.name().into(), json!(WITH_MEMORY));
+            continue;
+        }
         if let Some(c) = null::constant(plan.null_models, sds, &sp.train, true) {
             let pred = c.repeat(stest.len());
             m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));

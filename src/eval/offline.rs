@@ -109,6 +109,14 @@ pub fn evaluate(
     let mut runs: Vec<Vec<([f64; NJ], f64, f64)>> = vec![Vec::new(); cfg.models.len()];
     let mut n_params = vec![0; cfg.models.len()];
     let mut selections: Vec<Vec<_>> = vec![Vec::new(); cfg.models.len()];
+    if cfg.split == SplitKind::Random {
+        if let Some((label, _)) = cfg.models.iter().find(|(_, p)| p.kind().spec().window(p).is_some()) {
+            return Err(FitError::Data {
+                model: "split",
+                msg: format!("{label} takes a window of rows, and a random split has no time order to take it along; use the contiguous split"),
+            });
+        }
+    }
     for s in 0..cfg.splits {
         let sp = split(ds.len(), cfg.split, cfg.seed, s)
             .map_err(|e| FitError::Data { model: "split", msg: e.to_string() })?;

@@ -149,6 +149,15 @@ pub fn aggregate_report(
         aggregate(&v, smaller_is_worse)
     };
     let mut offline = part("offline", false);
+    // what validation picked, seed by seed (a mean of labels means nothing)
+    if let Some(sim) = offline["sim"].as_object_mut() {
+        for (name, entry) in sim.iter_mut() {
+            let picks: Vec<Value> = per_seed.iter().map(|s| s["offline"]["sim"][name]["picked"].clone()).collect();
+            if picks.iter().any(Value::is_string) {
+                entry["picked"] = json!(picks);
+            }
+        }
+    }
     if suite.sarcos.is_none() {
         offline["sarcos"] = json!(match (&sarcos.missing, plan.evaluation.sarcos) {
             (_, false) => "skipped: evaluation.sarcos = false".to_string(),

@@ -44,6 +44,10 @@ pub trait Kind: Sync {
     ) -> Result<Fitted, FitError>;
     /// Reads what [`Learned::write`] wrote, checked for shape and finiteness.
     fn read(&self, p: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String>;
+    /// The window of rows a model of these parameters sees (None: one row).
+    fn window(&self, _p: &ModelParams) -> Option<crate::learn::onnx::Window> {
+        None
+    }
     /// The hyperparameters picked by validation, as text (tensor kinds add what they averaged).
     fn picked(&self, _p: &ModelParams, sel: &Selection) -> String {
         sel.candidates[sel.picked].label.clone()
@@ -85,6 +89,11 @@ pub trait Learned: LearnedBase + Send + Sync + fmt::Debug {
             self.predict_row(x, &mut zr);
             out.copy_from_slice(&zr);
         }
+    }
+    /// The window of rows it sees (None: one row). A window model's `xs` is
+    /// one standardised window, W rows of 21, oldest first.
+    fn window(&self) -> Option<crate::learn::onnx::Window> {
+        None
     }
     /// Number of learned parameters.
     fn n_params(&self) -> usize;

@@ -26,6 +26,7 @@ pub mod rbf;
 pub mod registry;
 pub mod svr;
 pub mod tensor;
+pub mod window;
 
 use crate::data::NJ;
 use crate::data::{Dataset, NIN};
@@ -77,6 +78,15 @@ impl Predictor for FittedModel {
     #[inline]
     fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
         FittedModel::predict_to(self, x, y)
+    }
+
+    fn window(&self) -> Option<onnx::Window> {
+        self.inner.window()
+    }
+
+    #[inline]
+    fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
+        FittedModel::predict_sample(self, sample, y)
     }
 }
 
@@ -209,6 +219,26 @@ pub struct FitData {
     pub y: Vec<f64>,
     pub xv: Vec<f64>,
     pub yv: Vec<f64>,
+    /// The run (a stretch of consecutive rows of one episode, in time order)
+    /// of each training and validation row: what a window model takes its
+    /// windows within.
+    pub run: Vec<u32>,
+    pub runv: Vec<u32>,
+}
+
+/// The run of each of `rows`: a new one wherever a row does not follow the
+/// previous one in `ds` within the same episode.
+fn runs(ds: &Dataset, rows: &[usize]) -> Vec<u32> {
+    let mut id = 0u32;
+    rows.iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            if k > 0 && (i != rows[k - 1] + 1 || ds.episode[i] != ds.episode[rows[k - 1]]) {
+                id += 1;
+            }
+            id
+        })
+        .collect()
 }
 
 impl FitData {
@@ -227,7 +257,7 @@ impl FitData {
         };
         let (x, y) = pack(train);
         let (xv, yv) = pack(val);
-        FitData { std, x, y, xv, yv }
+        FitData { std, x, y, xv, yv, run: runs(ds, train), runv: runs(ds, val) }
     }
     pub fn n(&self) -> usize {
         self.y.len() / NJ

@@ -5,6 +5,7 @@
 pub use super::kind::{Candidate, ModelKind, Selection};
 use super::kind::{Learned, Writer};
 use super::params::ModelParams;
+use super::window::MAX_WIDTH;
 use super::{FitData, FitError, ProgressFn, Standardizer};
 use crate::data::NJ;
 use crate::data::{Dataset, NIN};
@@ -78,23 +79,68 @@ impl FittedModel {
         Some(self.kind.spec().picked(&self.params, sel))
     }
 
-    /// Torques (N m) for one input row (q, qd, qdd), written into `y`. Allocates nothing.
+    /// Torques (N m) for one input row (q, qd, qdd), written into `y`.
+    /// Allocates nothing. A window model sees that row at every row of its
+    /// window (a reference that stands still).
     #[inline]
     pub fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
         let mut xs = [0.0; NIN];
         self.std.x_to(x, &mut xs);
         let mut z = [0.0; NJ];
-        self.inner.predict_row(&xs, &mut z);
+        match self.inner.window() {
+            None => self.inner.predict_row(&xs, &mut z),
+            Some(w) => {
+                let mut buf = [0.0; MAX_WIDTH * NIN];
+                let n = w.width() * NIN;
+                for r in buf[..n].chunks_exact_mut(NIN) {
+                    r.copy_from_slice(&xs);
+                }
+                self.inner.predict_row(&buf[..n], &mut z);
+            }
+        }
         self.std.y_from(&z, y);
     }
 
-    /// Torques for every row of `ds` (n × 7, row-major), using batched paths where they exist.
+    /// Torques for one raw sample: the window's rows, oldest first (W × 21
+    /// values; 21 for a model of one row). Allocates nothing.
+    #[inline]
+    pub fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
+        let mut buf = [0.0; MAX_WIDTH * NIN];
+        let n = sample.len().min(buf.len());
+        for (r, x) in buf[..n].chunks_exact_mut(NIN).zip(sample.chunks_exact(NIN)) {
+            self.std.x_to(x, r);
+        }
+        let mut z = [0.0; NJ];
+        self.inner.predict_row(&buf[..n], &mut z);
+        self.std.y_from(&z, y);
+    }
+
+    /// Torques for every row of `ds` (n × 7, row-major), using batched paths
+    /// where they exist. A window model takes its windows within each
+    /// episode of `ds` (rows in time order), the rows beyond an episode's
+    /// ends repeating its first or last row.
     pub fn predict_dataset(&self, ds: &Dataset) -> Vec<f64> {
         let n = ds.len();
-        let mut xs = vec![0.0; n * NIN];
-        for i in 0..n {
-            self.std.x_to(ds.input(i), &mut xs[i * NIN..(i + 1) * NIN]);
-        }
+        let xs = match self.inner.window() {
+            None => {
+                let mut xs = vec![0.0; n * NIN];
+                for i in 0..n {
+                    self.std.x_to(ds.input(i), &mut xs[i * NIN..(i + 1) * NIN]);
+                }
+                xs
+            }
+            Some(w) => {
+                let mut xs = Vec::with_capacity(n * w.width() * NIN);
+                let mut r = [0.0; NIN];
+                for sample in super::onnx::window_samples(ds, &w) {
+                    for x in sample.chunks_exact(NIN) {
+                        self.std.x_to(x, &mut r);
+                        xs.extend_from_slice(&r);
+                    }
+                }
+                xs
+            }
+        };
         let mut z = vec![0.0; n * NJ];
         self.inner.predict_rows(&xs, &mut z);
         let mut out = vec![0.0; n * NJ];

@@ -342,6 +342,7 @@ pub struct ModelsSection {
     pub parafac: TensorParams,
     pub tucker_shared: TensorParams,
     pub tucker_affine: TensorParams,
+    pub window_ridge: crate::learn::window::WindowRidgeParams,
     /// `[[models.external]]`: ONNX models trained elsewhere, evaluated like the fitted kinds.
     pub external: Vec<ExternalSpec>,
 }
@@ -397,6 +398,7 @@ impl Default for ModelsSection {
             parafac: TensorParams::default(),
             tucker_shared: TensorParams::default(),
             tucker_affine: TensorParams::default(),
+            window_ridge: Default::default(),
             external: Vec::new(),
         }
     }

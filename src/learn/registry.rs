@@ -14,7 +14,7 @@ use super::FitError;
 
 /// Every model kind harness fits, in the order of the paper's table. A new
 /// kind is its own file and one line here.
-pub static KINDS: [&dyn Kind; 8] = [
+pub static KINDS: [&dyn Kind; 9] = [
     &super::linear::LinearKind,
     &super::rbf::RbfKind,
     &super::svr::SvrKind,
@@ -23,6 +23,7 @@ pub static KINDS: [&dyn Kind; 8] = [
     &super::tensor::kind::PARAFAC,
     &super::tensor::kind::TUCKER_SHARED,
     &super::tensor::kind::TUCKER_AFFINE,
+    &super::window::WindowRidgeKind,
 ];
 
 #[allow(non_upper_case_globals)]
@@ -35,6 +36,7 @@ impl ModelKind {
     pub const Parafac: ModelKind = ModelKind(5);
     pub const TuckerShared: ModelKind = ModelKind(6);
     pub const TuckerAffine: ModelKind = ModelKind(7);
+    pub const WindowRidge: ModelKind = ModelKind(8);
 
     /// Every kind, in table order.
     pub fn all() -> impl Iterator<Item = ModelKind> {
@@ -111,7 +113,10 @@ mod tests {
     #[test]
     fn the_registry_and_the_named_kinds_agree() {
         let names: Vec<&str> = ModelKind::all().map(|k| k.name()).collect();
-        assert_eq!(names, ["linear", "rbf", "svr", "gp", "tucker", "parafac", "tucker_shared", "tucker_affine"]);
+        assert_eq!(
+            names,
+            ["linear", "rbf", "svr", "gp", "tucker", "parafac", "tucker_shared", "tucker_affine", "window_ridge"]
+        );
         assert_eq!(ModelKind::TuckerAffine.name(), "tucker_affine");
         assert_eq!(ModelKind::Gp.name(), "gp");
         for k in ModelKind::all() {

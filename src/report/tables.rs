@@ -177,8 +177,9 @@ pub(crate) fn tables(report: &Value) -> Vec<Table> {
         let v = &report["offline"]["sim"][name];
         let sv = match &sar[name] {
             _ if sar.is_string() => "skipped".to_string(),
-            // an external model without a SARCOS file, or one that could be scored in sample only
-            Value::String(s) if s.starts_with("refused") => "refused: in-sample".to_string(),
+            // an external model without a SARCOS file, one that could be scored in sample
+            // only, or a model that needs time order: the reason up to its explanation
+            Value::String(s) if s.starts_with("refused") => s.split(" (").next().unwrap_or(s).to_string(),
             Value::String(_) => "not given".to_string(),
             v => fmt(&v["nmse_mean"], 3),
         };
