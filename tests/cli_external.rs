@@ -230,6 +230,9 @@ fn the_same_seed_exports_byte_identical_files_and_a_full_directory_is_left_alone
             "train_residual.csv",
             "val_residual.csv",
             "test_residual.csv",
+            "train_sequences.csv",
+            "val_sequences.csv",
+            "test_sequences.csv",
             "manifest.json",
         ] {
             let a = std::fs::read(d.path().join("a").join(seed).join(f)).unwrap();
@@ -274,7 +277,7 @@ fn the_same_seed_exports_byte_identical_files_and_a_full_directory_is_left_alone
         }
         assert!(worst < 1e-9, "{seed}: residual against command - base: worst relative error {worst:e}");
     }
-    assert_eq!(files, 14);
+    assert_eq!(files, 20);
     // the two seeds differ
     assert!(
         std::fs::read(d.path().join("a/seed-11/train.csv")).unwrap()
@@ -299,4 +302,56 @@ fn a_practice_gate_on_an_external_model_is_refused_before_the_run() {
     let o = run(d.path(), &["run", sc.to_str().unwrap(), "--seeds", "1", "--out", "out", "-q"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("external model") && stderr(&o).contains("practice.ext_cmd"), "{}", stderr(&o));
+}
+
+#[test]
+fn sequences_are_the_rows_in_time_order_beside_the_desired_state_and_the_manifest_gives_the_loop_window() {
+    let d = tempdir();
+    let text = absolute_paths(&std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap())
+        .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\", \"window_ridge\"]")
+        + "\n[models.window_ridge]\nwindow = { past = 3, preview = 1, stride = 2 }\n";
+    assert!(text.contains("window_ridge\"]"), "the fit list changed");
+    std::fs::write(d.path().join("w.toml"), text).unwrap();
+    let o = run(d.path(), &["export", "w.toml", "--out", "x", "--seeds", "1", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = d.path().join("x/seed-11");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let lp = &m["loop"];
+    assert_eq!(lp["ticks_per_row"], 10);
+    assert_eq!(lp["preview_ticks"].as_f64().unwrap(), (m["preview_s"].as_f64().unwrap() * 1000.0).round());
+    let w = &lp["windows"]["window_ridge"];
+    assert_eq!(w["row_offsets"], serde_json::json!([-6, -4, -2, 0, 2]), "{w}");
+    assert_eq!(w["time_offsets_s"][0].as_f64().unwrap(), -0.06);
+    let text = std::fs::read_to_string(dir.join("train_sequences.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 2 + 8 * 7);
+    assert_eq!(
+        (header[0], header[1], header[2], header[23], header[44], header[51]),
+        ("episode", "t_s", "q_des_1", "q_1", "u_1", "r_1")
+    );
+    assert_eq!(m["sequences"]["header"].as_str().unwrap(), header.join(","));
+    let seq: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let rows = read_rows(&dir.join("train.csv"));
+    let res = read_rows(&dir.join("train_residual.csv"));
+    assert_eq!(seq.len(), rows.len());
+    let (mut worst_q, mut worst_qd) = (0.0f64, 0.0f64);
+    for (k, s) in seq.iter().enumerate() {
+        // the measured state, the torque and the residual are the csv files' rows, in their order
+        assert_eq!(s[23..51], rows[k][..], "row {k}");
+        assert_eq!(s[51..], res[k][..], "row {k}");
+        // each episode's rows one row period apart, from 0
+        if k == 0 || s[0] != seq[k - 1][0] {
+            assert_eq!(s[1], 0.0, "row {k} starts episode {}", s[0]);
+        } else {
+            assert!((s[1] - seq[k - 1][1] - 0.01).abs() < 1e-9, "row {k}: t {} after {}", s[1], seq[k - 1][1]);
+        }
+        // the desired state is what the measured one tracked: close, never equal
+        for j in 0..7 {
+            worst_q = worst_q.max((s[2 + j] - s[23 + j]).abs());
+            worst_qd = worst_qd.max((s[9 + j] - s[30 + j]).abs());
+        }
+    }
+    assert!(worst_q > 0.0 && worst_q < 0.2, "largest |q_des - q| {worst_q} rad");
+    assert!(worst_qd > 0.0 && worst_qd < 3.0, "largest |qd_des - qd| {worst_qd} rad/s");
 }

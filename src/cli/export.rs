@@ -6,8 +6,13 @@
 //! torque 1-7 N m: the command, or the joint torque with `[data] target` /
 //! `--target joint_torque`), `train_residual.csv` … (7 columns: that torque
 //! minus the `[models] residual_base` torque, what `target = "residual"`
-//! models predict) and `manifest.json` (its `target` says which). Nothing in them depends on the
-//! machine or the time: the same scenario and seed export the same bytes.
+//! models predict), `train_sequences.csv` … (the same rows as time series,
+//! with a header: episode, time, the desired and the measured state, the
+//! torque and the residual target; for a model with memory or a window) and
+//! `manifest.json` (its `target` says which; `loop` says what the closed
+//! loop feeds a window or a recurrent model, tick by tick). Nothing in them
+//! depends on the machine or the time: the same scenario and seed export the
+//! same bytes.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -17,7 +22,7 @@ use serde_json::json;
 
 use super::load;
 use crate::data::{write_atomic, Dataset, NJ};
-use crate::eval::context::SeedContext;
+use crate::eval::context::{SeedContext, SeedData};
 use crate::eval::seed::{baselines_phase, data_phase, training_plant};
 use crate::learn::onnx::StdFile;
 use crate::learn::FitData;
@@ -52,6 +57,7 @@ pub(super) fn cmd_export(
         for (name, rows) in [("train", &sp.train), ("val", &sp.val), ("test", &sp.test)] {
             d.ds.subset(rows).write_csv(&dir.join(format!("{name}.csv")))?;
             write_residual(&base.residual, rows, &dir.join(format!("{name}_residual.csv")))?;
+            write_sequences(&d, &base.residual, rows, &dir.join(format!("{name}_sequences.csv")))?;
             let mut episodes: Vec<(u32, usize)> = Vec::new();
             for &i in rows.iter() {
                 match episodes.last_mut() {
@@ -64,6 +70,7 @@ pub(super) fn cmd_export(
                 json!({
                     "file": format!("{name}.csv"),
                     "residual_file": format!("{name}_residual.csv"),
+                    "sequences_file": format!("{name}_sequences.csv"),
                     "rows": rows.len(),
                     "episodes": episodes.iter().map(|e| e.0).collect::<Vec<_>>(),
                     "rows_per_episode": episodes.iter().map(|e| e.1).collect::<Vec<_>>(),
@@ -91,6 +98,8 @@ pub(super) fn cmd_export(
             "standardisation": StdFile::of(&fd.std),
             "standardisation_residual": StdFile::of(&fd_res.std),
             "standardisation_note": "fitted on the training rows (the built-in models' own standardisation); an ONNX model may take it as its `standardisation` file",
+            "sequences": sequences_note(target.name()),
+            "loop": loop_note(&plan, d.preview_s),
             "preview_s": d.preview_s,
             "preview_note": "every row pairs the command at t with the state at t + preview_s",
             "data": {
@@ -115,6 +124,90 @@ pub(super) fn cmd_export(
     }
     println!("exported {} seed(s) of {} to {}", plan.seeds.len(), sc.name, out.display());
     Ok(())
+}
+
+/// What the `*_sequences.csv` files hold.
+fn sequences_note(target: &str) -> serde_json::Value {
+    json!({
+        "header": sequence_header(),
+        "rows": "the rows of the split's csv file in the same order: each episode's rows in time order, one every 1 / record_rate_hz s",
+        "episode": "the episode number (the splits' `episodes`)",
+        "t_s": "time of the row's torque since the episode's first row (s); every state column is at t_s + preview_s",
+        "desired": "q_des, qd_des, qdd_des: the reference the data's excitation controller tracked, at t_s + preview_s (rad, rad/s, rad/s^2)",
+        "measured": "q, qd, qdd: the row's inputs as in the split's csv file (measured and processed as [data.sensors] says), at t_s + preview_s",
+        "torque": format!("u: {target} at t_s (N m), the csv file's columns 22-28"),
+        "residual": "r: u minus the residual base's torque of the measured state (N m), the *_residual.csv file",
+    })
+}
+
+fn sequence_header() -> String {
+    let mut h = vec!["episode".to_string(), "t_s".to_string()];
+    for group in ["q_des", "qd_des", "qdd_des", "q", "qd", "qdd", "u", "r"] {
+        h.extend((1..=NJ).map(|j| format!("{group}_{j}")));
+    }
+    h.join(",")
+}
+
+/// What the closed loop feeds a window model and a model with memory, in
+/// the terms of the exported rows, and the windows of this scenario's models.
+fn loop_note(plan: &crate::eval::plan::RunPlan, preview_s: f64) -> serde_json::Value {
+    let control = plan.controller.control_rate_hz;
+    let record = plan.data.record_rate_hz;
+    let every = crate::eval::loops::memory_every(control, record);
+    let mut windows = serde_json::Map::new();
+    for k in &plan.models.fit {
+        if let Some(w) = k.spec().window(&plan.models.params(*k)) {
+            windows.insert(k.name().into(), window_json(&w, record));
+        }
+    }
+    for e in &plan.models.external {
+        if let Some(w) = &e.window {
+            windows.insert(e.name.clone(), window_json(w, record));
+        }
+    }
+    json!({
+        "control_rate_hz": control,
+        "row_period_s": 1.0 / record,
+        "ticks_per_row": every,
+        "preview_ticks": (preview_s * control).round() as usize,
+        "one_row": "at control tick k a model of one row sees the desired state at tick k + preview_ticks (time (k + preview_ticks) / control_rate_hz, the reference's last sample beyond its end): the desired columns of a row whose t_s is tick k's time",
+        "window": "a window model with { past, preview, stride } sees the desired state at ticks k + preview_ticks + o * stride * ticks_per_row for o = -past ... preview, oldest first, beyond the reference's ends its first or last sample: in these files, the rows o * stride away within the episode, beyond its ends its first or last row",
+        "memory": "a recurrent model starts each rollout from zeros and advances its state every ticks_per_row control ticks (once per row period), on the tick's one-row input; between, it reads its state and keeps it. Offline it advances once per row, through each episode in time order, from zeros at the episode's first row",
+        "feeds": "the desired state only: neither past commands nor the measured state reach a model in the loop",
+        "windows": windows,
+    })
+}
+
+fn window_json(w: &crate::learn::onnx::Window, record: f64) -> serde_json::Value {
+    let offsets: Vec<isize> = w.offsets().collect();
+    json!({
+        "past": w.past,
+        "preview": w.preview,
+        "stride": w.stride,
+        "row_offsets": offsets,
+        "time_offsets_s": offsets.iter().map(|&o| o as f64 / record).collect::<Vec<_>>(),
+    })
+}
+
+/// Each row of `rows` as a time series line (see [`sequences_note`]).
+fn write_sequences(d: &SeedData, residual: &Dataset, rows: &[usize], path: &Path) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(rows.len() * 58 * 22);
+    s.push_str(&sequence_header());
+    s.push('\n');
+    for &i in rows {
+        let _ = write!(s, "{},{}", d.ds.episode[i], d.t[i]);
+        let values = d.desired[i * 3 * NJ..(i + 1) * 3 * NJ]
+            .iter()
+            .chain(d.ds.input(i))
+            .chain(d.ds.target(i))
+            .chain(residual.target(i));
+        for v in values {
+            let _ = write!(s, ",{v}");
+        }
+        s.push('\n');
+    }
+    write_atomic(path, s.as_bytes()).map_err(|m| anyhow::anyhow!("cannot write {}: {m}", path.display()))
 }
 
 /// The 7 residual targets of `rows`, one line each.

@@ -185,7 +185,7 @@ pub fn generate(
     opt: &GenerateOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Dataset, GenerateError> {
-    generate_with_exact(d, plant, opt, progress).map(|(ds, _)| ds)
+    generate_recorded(d, plant, opt, progress).map(|g| g.ds)
 }
 
 /// Like [`generate`], also returning MuJoCo's exact acceleration of every
@@ -196,6 +196,26 @@ pub fn generate_with_exact(
     opt: &GenerateOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(Dataset, Vec<f64>), GenerateError> {
+    generate_recorded(d, plant, opt, progress).map(|g| (g.ds, g.exact))
+}
+
+/// What [`generate_recorded`] returns beside the rows.
+pub struct Generated {
+    pub ds: Dataset,
+    /// MuJoCo's exact acceleration of every row (n × 7).
+    pub exact: Vec<f64>,
+    /// The desired state the excitation controller tracked at every row
+    /// (n × 21: q, qd, qdd of the reference).
+    pub desired: Vec<f64>,
+}
+
+/// Like [`generate`], also returning the exact accelerations and the desired states.
+pub fn generate_recorded(
+    d: &DataSection,
+    plant: &mut Plant,
+    opt: &GenerateOptions,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Generated, GenerateError> {
     let ex = &d.excitation;
     let substeps = steps_per_period(d.control_rate_hz, plant.timestep());
     let decimation = d.decimation();
@@ -222,6 +242,7 @@ pub fn generate_with_exact(
     let mut episode = 0u32;
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
     let mut exact = Vec::with_capacity(opt.rows * NJ);
+    let mut desired = Vec::with_capacity(opt.rows * 3 * NJ);
     while out.len() < opt.rows {
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
         // with probability figure8_fraction, a task-space figure-eight drawn across the workspace replaces it
@@ -257,6 +278,7 @@ pub fn generate_with_exact(
                 if s == 0 && tick % decimation == 0 {
                     let qdd = plant.qdd();
                     exact.extend_from_slice(&qdd);
+                    desired.extend(qr.iter().chain(&qdr).chain(&qddr));
                     let tau = match target {
                         Target::Command => u,
                         Target::JointTorque => plant.joint_torque(),
@@ -270,7 +292,7 @@ pub fn generate_with_exact(
         episode += 1;
         progress(out.len(), opt.rows);
     }
-    Ok((out, exact))
+    Ok(Generated { ds: out, exact, desired })
 }
 
 /// The nominal rigid-body torque of every row of `ds` (n × 7, row-major).

@@ -433,20 +433,48 @@ pub fn align(ds: &Dataset, shift_s: f64, dt: f64) -> Dataset {
     if shift_s <= 0.0 {
         return ds.clone();
     }
-    let whole = (shift_s / dt).floor() as usize;
-    let frac = shift_s / dt - whole as f64;
     let mut out = Dataset::with_capacity(ds.len());
-    let n = ds.len();
-    for i in 0..n {
-        let (a, b) = (i + whole, i + whole + usize::from(frac > 1e-9));
-        if b >= n || ds.episode[b] != ds.episode[i] {
-            continue;
-        }
-        let (xa, xb) = (ds.input(a), ds.input(b));
-        let x: [f64; NIN] = std::array::from_fn(|c| xa[c] + frac * (xb[c] - xa[c]));
-        out.inputs.extend_from_slice(&x);
+    out.inputs = align_columns(&ds.inputs, NIN, &ds.episode, shift_s, dt);
+    for (i, ..) in aligned_rows(&ds.episode, shift_s, dt) {
         out.targets.extend_from_slice(ds.target(i));
         out.episode.push(ds.episode[i]);
     }
     out
+}
+
+/// Any n × `width` table of the rows of `episode` realigned as [`align`]
+/// realigns the inputs: row i takes the values at t_i + shift_s.
+pub fn align_columns(values: &[f64], width: usize, episode: &[u32], shift_s: f64, dt: f64) -> Vec<f64> {
+    let mut out = Vec::with_capacity(values.len());
+    for (_, a, b, frac) in aligned_rows(episode, shift_s, dt) {
+        let (xa, xb) = (&values[a * width..(a + 1) * width], &values[b * width..(b + 1) * width]);
+        out.extend(xa.iter().zip(xb).map(|(va, vb)| va + frac * (vb - va)));
+    }
+    out
+}
+
+/// The time of each row [`align`] keeps (its command's), since its episode's first row, s.
+pub fn aligned_times(episode: &[u32], shift_s: f64, dt: f64) -> Vec<f64> {
+    let mut start = 0;
+    let mut out = Vec::with_capacity(episode.len());
+    for (i, ..) in aligned_rows(episode, shift_s, dt) {
+        while episode[start] != episode[i] {
+            start += 1;
+        }
+        out.push((i - start) as f64 * dt);
+    }
+    out
+}
+
+/// The rows [`align`] keeps: (row, the two rows its shifted time falls
+/// between, the fraction of the way from the first).
+fn aligned_rows(episode: &[u32], shift_s: f64, dt: f64) -> impl Iterator<Item = (usize, usize, usize, f64)> + '_ {
+    let shift_s = shift_s.max(0.0);
+    let whole = (shift_s / dt).floor() as usize;
+    let frac = shift_s / dt - whole as f64;
+    let n = episode.len();
+    (0..n).filter_map(move |i| {
+        let (a, b) = (i + whole, i + whole + usize::from(frac > 1e-9));
+        (b < n && episode[b] == episode[i]).then_some((i, a, b, frac))
+    })
 }

@@ -151,6 +151,11 @@ pub struct SeedData {
     pub preview_s: f64,
     /// How "auto" picked it.
     pub delay: Option<DelayFit>,
+    /// The desired state at each row's state time (n × 21, realigned like
+    /// the inputs): what the excitation controller tracked there.
+    pub desired: Vec<f64>,
+    /// Each row's time (its command's) since its episode's first row, s.
+    pub t: Vec<f64>,
 }
 
 impl SeedData {

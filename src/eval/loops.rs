@@ -212,7 +212,7 @@ fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec
 
 /// Control ticks between two steps of a model with memory: the loop's rate
 /// over the rate of the rows it learned from (at least 1).
-fn memory_every(control_rate_hz: f64, record_rate_hz: f64) -> usize {
+pub(crate) fn memory_every(control_rate_hz: f64, record_rate_hz: f64) -> usize {
     ((control_rate_hz / record_rate_hz).round() as usize).max(1)
 }
 

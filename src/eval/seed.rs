@@ -16,7 +16,7 @@ use serde_json::{json, Map, Value};
 
 use crate::control::baselines::FrictionCompensation;
 use crate::control::identified::{identify_delay, IdentifiedModel};
-use crate::data::generate::{generate, rigid_body_rows, GenerateOptions};
+use crate::data::generate::{generate_recorded, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::variance_per_joint;
 use crate::data::{split_episodes, Dataset, NJ};
 use crate::eval::context::{Baselines, SeedContext, SeedData, SeedOutcome, Suite, Traces};
@@ -143,8 +143,9 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
     let (plan, seed) = (cx.plan, cx.seed);
     let t = Instant::now();
     cx.stage(&format!("generating {} rows of training data", plan.data.rows));
-    let raw = generate(plan.data, plant, &GenerateOptions { rows: plan.data.rows, seed }, &mut |_, _| {})
+    let g = generate_recorded(plan.data, plant, &GenerateOptions { rows: plan.data.rows, seed }, &mut |_, _| {})
         .with_context(|| format!("generating data for {} (seed {seed})", plan.source.display()))?;
+    let raw = g.ds;
     timing.insert("generate".into(), t.elapsed().as_secs_f64());
     let split = |ds: &Dataset| {
         split_episodes(&ds.episode, seed, plan.evaluation.sim_test_fraction)
@@ -177,6 +178,8 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
         }
     };
     // every row pairs the command at t with the state at t + preview; the same episodes stay out
+    let desired = crate::data::align_columns(&g.desired, 3 * NJ, &raw.episode, preview_s, dt);
+    let t = crate::data::aligned_times(&raw.episode, preview_s, dt);
     let (ds, episodes) = if preview_s > 0.0 {
         let ds = crate::data::align(&raw, preview_s, dt);
         let e = split(&ds)?;
@@ -193,7 +196,7 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
     let train_y: Vec<f64> = sp.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     let var = variance_per_joint(&train_y);
     let rb_test = rigid_body_rows(plant, &test);
-    Ok(SeedData { ds, episodes, test, var, rb_test, preview_s, delay })
+    Ok(SeedData { ds, episodes, test, var, rb_test, preview_s, delay, desired, t })
 }
 
 /// Training rows the delay search fits on, per candidate.
