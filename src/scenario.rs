@@ -335,6 +335,17 @@ impl Scenario {
                 format!("expected nominal or identified, got '{}'", f.models.residual_base),
             ));
         }
+        if !matches!(f.models.inputs.as_str(), "measured" | "desired") {
+            return Err(
+                self.invalid("models.inputs", format!("expected measured or desired, got '{}'", f.models.inputs))
+            );
+        }
+        if f.models.desired_inputs() && f.practice.runs > 0 {
+            return Err(self.invalid(
+                "models.inputs",
+                "practice refits on the measured runs; it cannot be combined with inputs = \"desired\"",
+            ));
+        }
         let builtin: Vec<String> = crate::control::BASELINES
             .iter()
             .map(|b| b.to_string())

@@ -355,3 +355,47 @@ fn sequences_are_the_rows_in_time_order_beside_the_desired_state_and_the_manifes
     assert!(worst_q > 0.0 && worst_q < 0.2, "largest |q_des - q| {worst_q} rad");
     assert!(worst_qd > 0.0 && worst_qd < 3.0, "largest |qd_des - qd| {worst_qd} rad/s");
 }
+
+/// `[models] inputs = "desired"`: the learned kinds fit and are scored on the
+/// desired state the export's sequences give; a least-squares fit on those
+/// columns, recomputed here, scores what the report says.
+#[test]
+fn with_desired_inputs_the_models_learn_from_the_exported_desired_state() {
+    let d = tempdir();
+    let text = absolute_paths(&std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap())
+        .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\"]")
+        .replace("residual_base = \"identified\"", "residual_base = \"identified\"\ninputs = \"desired\"");
+    assert!(text.contains("inputs = \"desired\"") && text.contains("fit = [\"linear\"]"));
+    std::fs::write(d.path().join("w.toml"), &text).unwrap();
+    let o = run(d.path(), &["run", "w.toml", "--seeds", "1", "--out", "r", "-q", "--no-rrd"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&d.path().join("r"));
+    let o = run(d.path(), &["export", "w.toml", "--out", "x", "--seeds", "1", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let seq = |split: &str| -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(d.path().join(format!("x/seed-11/{split}_sequences.csv"))).unwrap();
+        text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect()
+    };
+    let (train, test) = (seq("train"), seq("test"));
+    let design = |rows: &[Vec<f64>]| {
+        nalgebra::DMatrix::from_fn(rows.len(), 22, |i, c| if c < 21 { rows[i][2 + c] } else { 1.0 })
+    };
+    let (x, xt) = (design(&train), design(&test));
+    let mut nmse = 0.0;
+    for j in 0..7 {
+        let y = nalgebra::DVector::from_fn(train.len(), |i, _| train[i][44 + j]);
+        let w = (x.transpose() * &x).cholesky().unwrap().solve(&(x.transpose() * &y));
+        let pred = &xt * w;
+        let mean = y.mean();
+        let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / y.len() as f64;
+        let se = (0..test.len()).map(|i| (pred[i] - test[i][44 + j]).powi(2)).sum::<f64>() / test.len() as f64;
+        nmse += 100.0 * se / var / 7.0;
+    }
+    let got = r["offline"]["sim"]["linear"]["nmse_mean"].as_f64().unwrap();
+    assert!((got - nmse).abs() < 1e-6 * nmse, "report {got} vs least squares on the desired columns {nmse}");
+    assert!(r["tracking"]["linear_residual"]["rmse_rad"].as_f64().unwrap() > 0.0);
+    // --practice refits on measured runs: refused with these inputs
+    let o = run(d.path(), &["run", "w.toml", "--seeds", "1", "--out", "p", "-q", "--no-rrd", "--practice", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("inputs = \"desired\""), "{}", stderr(&o));
+}

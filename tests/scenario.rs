@@ -111,6 +111,11 @@ fn the_fair_fight_settings_are_checked_by_key() {
     assert!(e.contains("`data.sensors.filter`") && e.contains("zero_phase") && e.contains("line 2"), "{e}");
     let e = parse("[models]\nresidual_base = \"oracle\"\n").unwrap_err();
     assert!(e.contains("`models.residual_base`") && e.contains("identified") && e.contains("line 2"), "{e}");
+    let e = parse("[models]\ninputs = \"reference\"\n").unwrap_err();
+    assert!(e.contains("`models.inputs`") && e.contains("measured or desired"), "{e}");
+    let e = parse("[models]\ninputs = \"desired\"\n[practice]\nruns = 2\n").unwrap_err();
+    assert!(e.contains("`models.inputs`") && e.contains("practice"), "{e}");
+    assert!(parse("[models]\ninputs = \"desired\"\n").unwrap().file.models.desired_inputs());
     let e = parse("[nominal.error]\nmass = 2.0\n").unwrap_err();
     assert!(e.contains("`nominal.error.mass`") && e.contains("line 2"), "{e}");
     let e = parse("[nominal.error]\nunmodelled_mass = [0, 0, -1, 0, 0, 0, 0]\n").unwrap_err();

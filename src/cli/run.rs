@@ -88,6 +88,9 @@ pub(super) fn plan_of<'a>(
         if n > 50 {
             bail!("--practice: expected 0 to 50 runs, got {n}");
         }
+        if n > 0 && plan.models.desired_inputs() {
+            bail!("--practice: practice refits on the measured runs, and the scenario's [models] inputs = \"desired\"");
+        }
         plan.practice.runs = n;
     }
     if let Some(n) = seeds {

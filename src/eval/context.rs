@@ -181,9 +181,44 @@ pub struct Baselines {
     pub residual: Dataset,
     /// The base's torque on the test rows (n × 7).
     pub base_test: Vec<f64>,
+    /// With `[models] inputs = "desired"`: the rows with the desired state as inputs.
+    pub desired: Option<DesiredRows>,
+}
+
+/// The rows of [`SeedData::ds`] with the desired state as their inputs
+/// (`[models] inputs = "desired"`): what the learned kinds fit and are scored on.
+pub struct DesiredRows {
+    /// Desired inputs, the torques u.
+    pub ds: Dataset,
+    /// Desired inputs, u − the base's torque at the desired state.
+    pub residual: Dataset,
+    /// The held-out rows of `ds`.
+    pub test: Dataset,
+    /// The base's torque at the desired state of the held-out rows (n × 7).
+    pub base_test: Vec<f64>,
+}
+
+/// What the learned models fit on and are scored on ([`Baselines::learned_rows`]).
+pub struct LearnedRows<'a> {
+    /// The rows with the torques u.
+    pub plain: &'a Dataset,
+    /// The rows with u − base.
+    pub residual: &'a Dataset,
+    /// The held-out rows of `plain`.
+    pub test: &'a Dataset,
+    /// The base's torque on `test` (n × 7).
+    pub base_test: &'a [f64],
 }
 
 impl Baselines {
+    /// The rows the learned models fit on and are scored on: the measured
+    /// state's, or with `[models] inputs = "desired"` the desired state's.
+    pub fn learned_rows<'a>(&'a self, d: &'a SeedData) -> LearnedRows<'a> {
+        match &self.desired {
+            Some(v) => LearnedRows { plain: &v.ds, residual: &v.residual, test: &v.test, base_test: &v.base_test },
+            None => LearnedRows { plain: &d.ds, residual: &self.residual, test: &d.test, base_test: &self.base_test },
+        }
+    }
     /// What the residual models learn on top of.
     pub fn base(&self) -> Base<'_> {
         if self.on_identified {

@@ -33,10 +33,12 @@ pub fn fit_phase(
     let mut scores = OfflineScores::new(cx, d, base);
     // the shuffled control fits on targets permuted within the training and validation rows
     let shuffle = |ds: &Dataset| null::shuffled(ds, &[d.train(), d.val()], seed);
-    let shuffled = (plan.null_models == Some(NullModels::Shuffled)).then(|| (shuffle(&d.ds), shuffle(&base.residual)));
+    let rows = base.learned_rows(d);
+    let shuffled =
+        (plan.null_models == Some(NullModels::Shuffled)).then(|| (shuffle(rows.plain), shuffle(rows.residual)));
     let (plain, residual) = match &shuffled {
         Some((p, r)) => (p, r),
-        None => (&d.ds, &base.residual),
+        None => (rows.plain, rows.residual),
     };
     let fd = FitData::new(plain, d.train(), d.val());
     let fd_res = FitData::new(residual, d.train(), d.val());
@@ -44,10 +46,10 @@ pub fn fit_phase(
     for (i, l) in list.iter().enumerate() {
         let Some(kind) = l.kind() else { continue };
         let name = l.name();
-        let target = if l.residual { &base.residual } else { &d.ds };
+        let target = if l.residual { rows.residual } else { rows.plain };
         if let Some(c) = null::constant(plan.null_models, target, d.train(), true) {
             // a model that learned nothing: a constant (practice, if any, keeps it)
-            scores.add(&name, c.repeat(d.test.len()), l.residual);
+            scores.add(&name, c.repeat(rows.test.len()), l.residual);
             models.push((name, FittedModel::constant(kind, plan.models.params(kind), c)));
             continue;
         }
@@ -60,7 +62,7 @@ pub fn fit_phase(
         if let Some(p) = m.picked() {
             cx.stage(&format!("{name}: picked by validation {p}"));
         }
-        scores.add(&name, m.predict_dataset(&d.test), l.residual);
+        scores.add(&name, m.predict_dataset(rows.test), l.residual);
         if let Some(p) = m.picked() {
             scores.entries[&name]["picked"] = json!(p);
         }
@@ -88,12 +90,13 @@ struct OfflineScores<'a> {
 
 impl<'a> OfflineScores<'a> {
     fn new(cx: &SeedContext, d: &'a SeedData, base: &'a Baselines) -> OfflineScores<'a> {
-        let train: Vec<f64> = d.train().iter().flat_map(|&i| base.residual.target(i).to_vec()).collect();
+        let rows = base.learned_rows(d);
+        let train: Vec<f64> = d.train().iter().flat_map(|&i| rows.residual.target(i).to_vec()).collect();
         let truth = if cx.keep_traces { d.test.targets.clone() } else { Vec::new() };
         OfflineScores {
             d,
             base,
-            residual_test: base.residual.subset(&d.episodes.split.test),
+            residual_test: rows.residual.subset(&d.episodes.split.test),
             residual_var: variance_per_joint(&train),
             keep: cx.keep_traces,
             entries: Map::new(),
@@ -106,7 +109,7 @@ impl<'a> OfflineScores<'a> {
     fn add(&mut self, name: &str, mut pred: Vec<f64>, residual: bool) {
         let own = residual.then(|| nmse_json(&pred, &self.residual_test.targets, &self.residual_var));
         if residual {
-            for (p, r) in pred.iter_mut().zip(&self.base.base_test) {
+            for (p, r) in pred.iter_mut().zip(self.base.learned_rows(self.d).base_test) {
                 *p += r;
             }
         }
@@ -138,15 +141,16 @@ fn external_phase(
     for l in list {
         let Source::External { index, name } = &l.source else { continue };
         let m = external.model(*index, seed);
-        let target = if l.residual { &base.residual } else { &d.ds };
+        let rows = base.learned_rows(d);
+        let target = if l.residual { rows.residual } else { rows.plain };
         // harness cannot refit a file: zero, else its target's training mean
         let control = null::constant(plan.null_models, target, d.train(), false);
         let (model, pred): (std::sync::Arc<dyn Predictor>, Vec<f64>) = if let Some(c) = control {
             let kind = crate::learn::ModelKind::Linear;
-            (std::sync::Arc::new(FittedModel::constant(kind, plan.models.params(kind), c)), c.repeat(d.test.len()))
+            (std::sync::Arc::new(FittedModel::constant(kind, plan.models.params(kind), c)), c.repeat(rows.test.len()))
         } else {
             let t = Instant::now();
-            let pred = m.try_predict_dataset(&d.test).with_context(|| format!("scoring {name} (seed {seed})"))?;
+            let pred = m.try_predict_dataset(rows.test).with_context(|| format!("scoring {name} (seed {seed})"))?;
             timing.insert(format!("predict.{name}"), t.elapsed().as_secs_f64());
             if let Some(i) = pred.iter().position(|v| !v.is_finite()) {
                 anyhow::bail!(

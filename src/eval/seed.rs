@@ -242,5 +242,16 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         *t -= r;
     }
     let base_test = if on_identified { id_test } else { d.rb_test.clone() };
-    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test })
+    let desired = cx.plan.models.desired_inputs().then(|| {
+        let ds = Dataset { inputs: d.desired.clone(), targets: d.ds.targets.clone(), episode: d.ds.episode.clone() };
+        let base_all = if on_identified { identified.predict_rows(&ds, &every) } else { rigid_body_rows(plant, &ds) };
+        let mut residual = ds.clone();
+        for (t, r) in residual.targets.iter_mut().zip(&base_all) {
+            *t -= r;
+        }
+        let test = ds.subset(&d.episodes.split.test);
+        let base_test = d.episodes.split.test.iter().flat_map(|&i| base_all[i * NJ..(i + 1) * NJ].to_vec()).collect();
+        crate::eval::context::DesiredRows { ds, residual, test, base_test }
+    });
+    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test, desired })
 }

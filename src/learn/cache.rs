@@ -208,6 +208,13 @@ pub fn address(identity: &Identity, params: &ModelParams, data: &FitData, seed: 
     floats(&data.y);
     floats(&data.xv);
     floats(&data.yv);
+    // where each run of consecutive rows starts (what a window model's windows stop at)
+    for run in [&data.run, &data.runv] {
+        h.update((run.len() as u64).to_le_bytes());
+        for r in run.iter() {
+            h.update(r.to_le_bytes());
+        }
+    }
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 

@@ -334,6 +334,12 @@ pub struct ModelsSection {
     /// What the residual twins learn on top of: "nominal" (the nominal
     /// rigid-body model τ_RB) or "identified" (`rigid_body_identified`).
     pub residual_base: String,
+    /// What the learned kinds learn from: "measured" (the state the arm
+    /// reached, as sensed and processed: inverse dynamics) or "desired" (the
+    /// reference the data's controller tracked, which is what the loop
+    /// feeds: feedback-error learning). Residual twins then learn u − base
+    /// at that state.
+    pub inputs: String,
     pub linear: LinearParams,
     pub rbf: RbfParams,
     pub svr: SvrParams,
@@ -390,6 +396,7 @@ impl Default for ModelsSection {
             fit: vec![ModelKind::Linear, ModelKind::Tucker, ModelKind::Parafac],
             residual: true,
             residual_base: "nominal".into(),
+            inputs: "measured".into(),
             linear: LinearParams::default(),
             rbf: RbfParams::default(),
             svr: SvrParams::default(),
@@ -405,6 +412,10 @@ impl Default for ModelsSection {
 }
 
 impl ModelsSection {
+    /// Whether the learned kinds learn from the desired state (`inputs = "desired"`).
+    pub fn desired_inputs(&self) -> bool {
+        self.inputs == "desired"
+    }
     /// The hyperparameters of `kind` (its `[models.<kind>]` table, or the defaults).
     pub fn params(&self, kind: ModelKind) -> ModelParams {
         kind.spec().params_in(kind, self)
