@@ -322,6 +322,33 @@ pub(crate) fn check_training(m: &'static str, lr: f64, batch: usize, epochs: usi
     Ok(())
 }
 
+/// `[models.window_ridge]` (the model: `src/learn/window.rs`).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindowRidgeParams {
+    /// The rows it sees, in rows of the data (10 ms apart at 100 Hz).
+    pub window: crate::learn::onnx::Window,
+    /// Ridge penalties to choose from on the validation episodes (per
+    /// training row, on standardised features); one value fixes it.
+    pub ridges: Vec<f64>,
+    /// Scales s of the saturated velocities tanh(qd_j / s), in units of the
+    /// joint velocity's standard deviation on the training rows.
+    pub velocity_scales: Vec<f64>,
+    /// Worker threads for the joints (0 = all cores).
+    pub threads: usize,
+}
+
+impl Default for WindowRidgeParams {
+    fn default() -> Self {
+        WindowRidgeParams {
+            window: crate::learn::onnx::Window { past: 10, preview: 2, stride: 1 },
+            ridges: vec![1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0],
+            velocity_scales: vec![0.02, 0.1, 0.5],
+            threads: 0,
+        }
+    }
+}
+
 /// `[models]` of a scenario: the hyperparameters of every kind.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -348,7 +375,7 @@ pub struct ModelsSection {
     pub parafac: TensorParams,
     pub tucker_shared: TensorParams,
     pub tucker_affine: TensorParams,
-    pub window_ridge: crate::learn::window::WindowRidgeParams,
+    pub window_ridge: WindowRidgeParams,
     /// `[[models.external]]`: ONNX models trained elsewhere, evaluated like the fitted kinds.
     pub external: Vec<ExternalSpec>,
 }

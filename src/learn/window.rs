@@ -20,13 +20,12 @@
 //! microseconds a tick. The ridge penalty is picked on the validation
 //! episodes from `ridges`.
 
-use serde::{Deserialize, Serialize};
-
 use super::kind::{
     from_json, hyper, Candidate, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Selection, Writer,
 };
 use super::linalg::{gemm, solve_spd};
 use super::onnx::Window;
+pub use super::params::WindowRidgeParams;
 use super::params::{bad, ModelsSection};
 use super::{parallel_map, FitData, FitError, ProgressFn};
 use crate::data::{NIN, NJ};
@@ -38,33 +37,6 @@ pub const MAX_SCALES: usize = 4;
 /// Features a joint may have: the bias, the row, the joint's own state at
 /// the other rows and its saturated velocities.
 const MAX_FEATURES: usize = 1 + NIN + 3 * (MAX_WIDTH - 1) + MAX_SCALES * MAX_WIDTH;
-
-/// `[models.window_ridge]`.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct WindowRidgeParams {
-    /// The rows it sees, in rows of the data (10 ms apart at 100 Hz).
-    pub window: Window,
-    /// Ridge penalties to choose from on the validation episodes (per
-    /// training row, on standardised features); one value fixes it.
-    pub ridges: Vec<f64>,
-    /// Scales s of the saturated velocities tanh(qd_j / s), in units of the
-    /// joint velocity's standard deviation on the training rows.
-    pub velocity_scales: Vec<f64>,
-    /// Worker threads for the joints (0 = all cores).
-    pub threads: usize,
-}
-
-impl Default for WindowRidgeParams {
-    fn default() -> Self {
-        WindowRidgeParams {
-            window: Window { past: 10, preview: 2, stride: 1 },
-            ridges: vec![1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0],
-            velocity_scales: vec![0.02, 0.1, 0.5],
-            threads: 0,
-        }
-    }
-}
 
 /// A fitted `window_ridge`: per joint, weights over its features.
 #[derive(Clone, Debug, PartialEq)]
