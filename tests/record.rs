@@ -59,7 +59,15 @@ fn scalar_rows(chunks: &[Chunk]) -> Vec<Vec<f64>> {
 
 /// `scenarios/ci.toml` with its first seed, SARCOS included, recorded.
 fn recorded_ci_run(d: &std::path::Path) -> (harness::sim::arm::SerialArm, harness::report::run::RunOutcome) {
-    let sc = harness::scenario::Scenario::from_path(&root().join("scenarios/ci.toml")).unwrap();
+    recorded_run(d, &root().join("scenarios/ci.toml"))
+}
+
+/// A scenario's first seed, SARCOS included, recorded into `d/r`.
+fn recorded_run(
+    d: &std::path::Path,
+    scenario: &std::path::Path,
+) -> (harness::sim::arm::SerialArm, harness::report::run::RunOutcome) {
+    let sc = harness::scenario::Scenario::from_path(scenario).unwrap();
     let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
     let opt = harness::report::run::RunOptions {
         out: Some(d.join("r")),
@@ -425,20 +433,7 @@ fn the_built_in_window_model_is_in_every_table_gate_and_the_recording() {
         + "\n[[thresholds]]\nmetric = \"tracking.window_ridge_residual.rmse_rad_worst\"\nmax = 1.0\n";
     let p = d.path().join("w.toml");
     std::fs::write(&p, &text).unwrap();
-    let sc = harness::scenario::Scenario::from_path(&p).unwrap();
-    let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
-    let opt = harness::report::run::RunOptions {
-        out: Some(d.path().join("r")),
-        rrd: None,
-        no_rrd: false,
-        force: false,
-        sarcos: Some(sarcos_dir()),
-        require_sarcos: true,
-        quiet: true,
-    };
-    let mut plan = sc.run_plan(&arm);
-    plan.seeds.truncate(1);
-    let o = harness::report::run::run(&plan, &sc.file.output, &arm, &opt, None).unwrap();
+    let (_, o) = recorded_run(d.path(), &p);
     let r = &o.report;
     for c in ["window_ridge", "window_ridge_residual"] {
         assert!(r["tracking"][c]["rmse_rad"].as_f64().unwrap() > 0.0, "{c}");
