@@ -281,6 +281,27 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
     let used = j.inv_l2[0].min(j.inv_l2[8]);
     let unused = (0..NIN).filter(|&d| d != 0 && d != 8).map(|d| j.inv_l2[d]).fold(0.0, f64::max);
     assert!(used > 10.0 * unused, "1/ℓ²: {:?}", j.inv_l2);
+    // on 60 inducing inputs (k-means centres): the same hyperparameters, a
+    // posterior of 60 weights, close to the exact one on held-out rows
+    let sparse = FittedModel::fit(
+        &ModelParams::new(
+            ModelKind::Gp,
+            GpParams { hyper_rows: 300, iterations: 60, inducing: 60, ..GpParams::default() },
+        ),
+        &fd,
+        1,
+        None,
+    )
+    .unwrap();
+    let Some(sg) = sparse.inner.as_any().downcast_ref::<harness::learn::gp::Gp>() else { panic!("gp") };
+    assert_eq!((sg.n(), sg.joints[0].alpha.len(), sg.joints[0].inv_l2), (60, 60, j.inv_l2));
+    let snmse = nmse_percent(&sparse.predict_dataset(&t), &t.targets, &variance_per_joint(&train_y));
+    assert!(mean(&snmse) < 3.0, "sparse {snmse:?} exact {nmse:?}");
+    // a model file keeps it
+    let dir = tempfile::tempdir().unwrap();
+    harness::learn::file::save(&sparse, &dir.path().join("g.model")).unwrap();
+    let back = harness::learn::file::load(&dir.path().join("g.model")).unwrap();
+    assert_eq!(back.predict_dataset(&t), sparse.predict_dataset(&t));
 }
 
 #[test]

@@ -10,6 +10,13 @@
 //! line search. The posterior mean then uses every training row (up to
 //! `max_rows`, a seeded random subset beyond that): α = K⁻¹ y from a blocked
 //! Cholesky factorisation whose trailing updates are GEMMs.
+//!
+//! With `inducing` = m > 0 the posterior mean is the subset-of-regressors
+//! (DTC) one on m inducing inputs Z, k-means centres of every training row
+//! (Quiñonero-Candela & Rasmussen 2005): μ(x) = k(x, Z) β with
+//! β = (σ_n² K_ZZ + K_Zn K_nZ)⁻¹ K_Zn y, the same hyperparameters; a
+//! prediction then costs m kernel evaluations per joint instead of n, which
+//! is what puts a GP into the 1 kHz loop.
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -43,6 +50,32 @@ pub struct Gp {
     /// n × 21 standardised training inputs.
     pub x: Vec<f64>,
     pub joints: Vec<GpJoint>,
+    /// Per joint, the inputs scaled by its 1 / ℓ_d, in blocks of [`KB`]
+    /// inputs stored column by column (derived from `x` and the length
+    /// scales, not stored in model files): what a prediction reads.
+    scaled: Vec<f64>,
+}
+
+/// Stored inputs per block of the scaled copy.
+const KB: usize = 8;
+
+impl Gp {
+    /// The model of `x` and `joints`, with its scaled copy.
+    fn new(x: Vec<f64>, joints: Vec<GpJoint>) -> Gp {
+        let n = x.len() / NIN;
+        let blocks = n.div_ceil(KB);
+        let mut scaled = vec![0.0; joints.len() * blocks * KB * NIN];
+        for (j, g) in joints.iter().enumerate() {
+            let s: [f64; NIN] = std::array::from_fn(|t| g.inv_l2[t].sqrt());
+            for (i, xi) in x.chunks_exact(NIN).enumerate() {
+                let base = (j * blocks + i / KB) * KB * NIN;
+                for t in 0..NIN {
+                    scaled[base + t * KB + i % KB] = xi[t] * s[t];
+                }
+            }
+        }
+        Gp { x, joints, scaled }
+    }
 }
 
 impl Gp {
@@ -62,7 +95,7 @@ impl Gp {
                     && j.sn2.is_finite()
                     && j.sn2 > 0.0
             });
-        ok.then_some(Gp { x, joints })
+        ok.then(|| Gp::new(x, joints))
     }
 
     /// Number of stored training rows.
@@ -70,21 +103,38 @@ impl Gp {
         self.x.len() / NIN
     }
 
-    /// Standardised outputs for one standardised row (no allocation).
+    /// Standardised outputs for one standardised row (no allocation): per
+    /// joint, the scaled distances to the stored inputs [`KB`] at a time.
     pub fn predict_row(&self, xs: &[f64], out: &mut [f64]) {
+        let n = self.n();
+        let blocks = n.div_ceil(KB);
         for (j, g) in self.joints.iter().enumerate() {
-            let mut s = 0.0;
-            for (xi, a) in self.x.chunks_exact(NIN).zip(&g.alpha) {
-                let mut d = 0.0;
-                for t in 0..NIN {
-                    let e = xs[t] - xi[t];
-                    d += e * e * g.inv_l2[t];
-                }
-                s += a * (-0.5 * d).exp();
-            }
-            out[j] = g.sf2 * s;
+            let xj: [f64; NIN] = std::array::from_fn(|t| xs[t] * g.inv_l2[t].sqrt());
+            let scaled = &self.scaled[j * blocks * KB * NIN..(j + 1) * blocks * KB * NIN];
+            out[j] = g.sf2 * weighted_kernels(scaled, &xj, &g.alpha, n);
         }
     }
+}
+
+/// Σ_i α_i exp(−½ |x − z_i|²) over the `n` scaled inputs `z` (blocks of
+/// [`KB`], column by column) for the scaled row `x`.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+fn weighted_kernels(z: &[f64], x: &[f64; NIN], alpha: &[f64], n: usize) -> f64 {
+    let mut sum = 0.0;
+    for (b, block) in z.chunks_exact(KB * NIN).enumerate() {
+        let mut d = [0.0; KB];
+        for (t, col) in block.chunks_exact(KB).enumerate() {
+            for q in 0..KB {
+                let e = x[t] - col[q];
+                d[q] += e * e;
+            }
+        }
+        let i0 = b * KB;
+        for q in 0..KB.min(n - i0) {
+            sum += alpha[i0 + q] * (-0.5 * d[q]).exp();
+        }
+    }
+    sum
 }
 
 /// Fits the seven joint GPs on the training rows of `data` (the validation rows are not used).
@@ -101,14 +151,28 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp
     keep.sort_unstable();
     let hyper: Vec<usize> = rows[..p.hyper_rows.min(n)].to_vec();
     let pack = |idx: &[usize]| idx.iter().flat_map(|&i| data.x[i * NIN..(i + 1) * NIN].iter().copied()).collect();
-    let x: Vec<f64> = pack(&keep);
+    let sparse = p.inducing > 0 && n > p.inducing;
+    let x: Vec<f64> = if sparse {
+        let mut krng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_1D0C);
+        super::kmeans::kmeans(&data.x[..n * NIN], NIN, p.inducing, 10, &mut krng)
+            .map_err(|msg| FitError::Data { model: "gp", msg })?
+    } else {
+        pack(&keep)
+    };
     let xh: Vec<f64> = pack(&hyper);
     let joints = parallel_map(NJ, threads, &|j| {
         let yh: Vec<f64> = hyper.iter().map(|&i| data.y[i * NJ + j]).collect();
         let theta = optimise(&xh, &yh, p.iterations)
             .ok_or_else(|| format!("joint {}: the marginal likelihood could not be evaluated", j + 1))?;
-        let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
         let h = Hyper::from_theta(&theta.0);
+        if sparse {
+            let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
+            let alpha = sparse_weights(&x, &data.x[..n * NIN], &y, &h).ok_or_else(|| {
+                format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
+            })?;
+            return Ok(GpJoint { inv_l2: h.inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 });
+        }
+        let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
         let (alpha, _) = posterior(&x, &y, &h).ok_or_else(|| {
             format!(
                 "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
@@ -120,7 +184,7 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp
     });
     let joints =
         joints.into_iter().collect::<Result<Vec<_>, _>>().map_err(|msg| FitError::Data { model: "gp", msg })?;
-    Ok(Gp { x, joints })
+    Ok(Gp::new(x, joints))
 }
 
 /// θ = [log ℓ_1 … log ℓ_21, log σ_f, log σ_n].
@@ -172,6 +236,45 @@ fn kernel_matrix(x: &[f64], h: &Hyper) -> Vec<f64> {
         }
     }
     k
+}
+
+/// The subset-of-regressors weights β = (σ_n² K_ZZ + K_Zn K_nZ)⁻¹ K_Zn y on
+/// the inducing inputs `z` for the training rows `x`, `y`. A jitter grows
+/// from 1e-10 of the system's largest diagonal entry until it factorises.
+fn sparse_weights(z: &[f64], x: &[f64], y: &[f64], h: &Hyper) -> Option<Vec<f64>> {
+    let (m, n) = (z.len() / NIN, y.len());
+    let mut kzn = vec![0.0; m * n];
+    for (i, zi) in z.chunks_exact(NIN).enumerate() {
+        for (c, xc) in x.chunks_exact(NIN).enumerate() {
+            let mut d = 0.0;
+            for t in 0..NIN {
+                let e = zi[t] - xc[t];
+                d += e * e * h.inv_l2[t];
+            }
+            kzn[i * n + c] = h.sf2 * (-0.5 * d).exp();
+        }
+    }
+    let mut a0 = kernel_matrix(z, h);
+    a0.iter_mut().for_each(|v| *v *= h.sn2);
+    super::linalg::gemm(m, n, m, 1.0, &kzn, false, &kzn, true, 1.0, &mut a0);
+    let mut b = vec![0.0; m];
+    super::linalg::gemm(m, n, 1, 1.0, &kzn, false, y, false, 0.0, &mut b);
+    let top = (0..m).map(|i| a0[i * m + i]).fold(0.0, f64::max);
+    let mut jitter = 0.0;
+    for _ in 0..8 {
+        let mut a = a0.clone();
+        for i in 0..m {
+            a[i * m + i] += jitter;
+        }
+        if cholesky(&mut a, m).is_ok() {
+            let mut beta = b.clone();
+            solve_lower(&a, m, &mut beta);
+            solve_upper_t(&a, m, &mut beta);
+            return beta.iter().all(|v| v.is_finite()).then_some(beta);
+        }
+        jitter = if jitter == 0.0 { 1e-10 * top } else { jitter * 100.0 };
+    }
+    None
 }
 
 /// α = (K + σ_n² I)⁻¹ y and the factor L (lower triangle of the returned
@@ -327,6 +430,13 @@ impl super::kind::Kind for GpKind {
         }
         if p.max_rows < 2 || p.max_rows > 20_000 {
             return Err(bad("gp", "max_rows", format!("expected 2 to 20000, got {}", p.max_rows)));
+        }
+        if p.inducing > 5000 {
+            return Err(bad(
+                "gp",
+                "inducing",
+                format!("expected 0 (exact) to 5000 inducing inputs, got {}", p.inducing),
+            ));
         }
         Ok(())
     }

@@ -154,7 +154,8 @@ impl Default for SvrParams {
     }
 }
 
-/// Exact GP regression with an ARD squared-exponential kernel, one per joint.
+/// GP regression with an ARD squared-exponential kernel, one per joint:
+/// exact, or on `inducing` k-means centres of the training rows.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct GpParams {
@@ -167,12 +168,17 @@ pub struct GpParams {
     /// Most training rows the posterior uses (a seeded random subset beyond it):
     /// the kernel matrix takes 8·rows² bytes per joint being fitted.
     pub max_rows: usize,
+    /// 0: the exact posterior (on up to `max_rows` rows). m > 0: the
+    /// posterior mean on m inducing inputs, k-means centres of every
+    /// training row (subset of regressors, Quiñonero-Candela & Rasmussen
+    /// 2005): a prediction costs m kernel evaluations, the fit O(n m²).
+    pub inducing: usize,
     pub threads: usize,
 }
 
 impl Default for GpParams {
     fn default() -> Self {
-        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, threads: 0 }
+        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, inducing: 0, threads: 0 }
     }
 }
 
