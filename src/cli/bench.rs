@@ -100,6 +100,10 @@ pub(super) fn cmd_bench(
                     if p.get::<crate::learn::params::TensorParams>().is_some() { "default fixed ranks" } else { "" };
                 list.push((p, what));
             }
+            // the GP as the loop runs it: 500 inducing inputs (a short hyperparameter search)
+            let gp =
+                crate::learn::params::GpParams { hyper_rows: 200, iterations: 5, inducing: 500, ..Default::default() };
+            list.push((ModelParams::new(ModelKind::Gp, gp), "500 inducing inputs"));
             for (mut p, what) in list {
                 one_epoch(&mut p);
                 let m = FittedModel::fit(&p, &fd, 0, None)?;
