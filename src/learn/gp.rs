@@ -153,8 +153,8 @@ pub fn exp_nonpositive(v: f64) -> f64 {
     // adding 1.5 · 2^52 rounds to an integer, which then sits in the low mantissa bits
     const MAGIC: f64 = 6_755_399_441_055_744.0;
     // ln 2 in two parts (fdlibm's): k · LN2_HI is exact for |k| < 2^20
-    const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
     let v = v.max(-700.0);
     let t = v * std::f64::consts::LOG2_E + MAGIC;
     let k = t - MAGIC;
