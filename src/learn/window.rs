@@ -16,8 +16,8 @@
 //! lag beyond what preview removes (a torque's rate of change, which the
 //! rows ahead say). Joint-wise history, as in Çallar & Böttger (2022) and
 //! the actuator networks of Hwangbo et al. (2019), keeps it small: about a
-//! hundred features a joint, a closed-form fit in a second and a few
-//! microseconds a tick. The ridge penalty is picked on the validation
+//! hundred features a joint, a closed-form fit in under a second and about
+//! ten microseconds a tick. The ridge penalty is picked on the validation
 //! episodes from `ridges`.
 
 use super::kind::{
