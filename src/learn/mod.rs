@@ -11,6 +11,7 @@ pub mod cholesky;
 pub mod code_id;
 pub mod file;
 pub mod gp;
+pub mod gp_kernels;
 pub mod id;
 pub mod kind;
 pub mod kmeans;
