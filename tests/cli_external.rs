@@ -399,3 +399,32 @@ fn with_desired_inputs_the_models_learn_from_the_exported_desired_state() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("inputs = \"desired\""), "{}", stderr(&o));
 }
+
+/// The GP on inducing inputs runs where every kind runs: fitted on a seed's
+/// episodes, in the closed loop with its per-tick cost, offline, and in the
+/// SARCOS column.
+#[test]
+fn a_gp_on_inducing_inputs_runs_in_the_loop_offline_and_on_sarcos() {
+    let d = tempdir();
+    let text = absolute_paths(&std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap())
+        .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\", \"gp\"]")
+        + "\n[models.gp]\ninducing = 80\nhyper_rows = 200\niterations = 10\n";
+    std::fs::write(d.path().join("g.toml"), &text).unwrap();
+    let sarcos = sarcos_dir();
+    let o = run(
+        d.path(),
+        &["run", "g.toml", "--seeds", "1", "--out", "r", "-q", "--no-rrd", "--sarcos", sarcos.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&d.path().join("r"));
+    for c in ["gp", "gp_residual"] {
+        assert!(r["tracking"][c]["rmse_rad"].as_f64().unwrap() > 0.0, "{c}");
+        let lt = &r["loop_timing"][c];
+        assert!(lt["feedforward_us_median"].as_f64().unwrap() > 0.0, "{c}: {lt}");
+        assert!(r["offline"]["sim"][c]["nmse_mean"].as_f64().unwrap() > 0.0, "{c}");
+    }
+    assert!(r["offline"]["sarcos"]["gp"]["nmse_mean"].as_f64().unwrap() < 50.0, "{}", r["offline"]["sarcos"]["gp"]);
+    // a residual that learned something from 80 inducing inputs: better than its base offline
+    let own = r["offline"]["sim"]["gp_residual"]["residual_nmse_mean"].as_f64().unwrap();
+    assert!(own < 100.0, "gp_residual explains none of its target: {own} %");
+}
