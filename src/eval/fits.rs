@@ -59,11 +59,9 @@ pub fn fit_phase(
             .fit(&name, &plan.models.params(kind), if l.residual { &fd_res } else { &fd }, cache_log)
             .with_context(|| format!("fitting {name} (seed {seed})"))?;
         timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
-        if let Some(p) = m.picked() {
-            cx.stage(&format!("{name}: picked by validation {p}"));
-        }
         scores.add(&name, m.predict_dataset(rows.test), l.residual);
         if let Some(p) = m.picked() {
+            cx.stage(&format!("{name}: picked by validation {p}"));
             scores.entries[&name]["picked"] = json!(p);
         }
         models.push((name, m));
