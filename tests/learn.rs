@@ -294,7 +294,7 @@ fn a_gp_fits_a_smooth_function_and_finds_the_irrelevant_inputs() {
     )
     .unwrap();
     let Some(sg) = sparse.inner.as_any().downcast_ref::<harness::learn::gp::Gp>() else { panic!("gp") };
-    assert_eq!((sg.n(), sg.joints[0].alpha.len(), sg.joints[0].inv_l2), (60, 60, j.inv_l2));
+    assert_eq!((sg.n(), sg.joints[0].alpha.len(), &sg.joints[0].inv_l2), (60, 60, &j.inv_l2));
     let snmse = nmse_percent(&sparse.predict_dataset(&t), &t.targets, &variance_per_joint(&train_y));
     assert!(mean(&snmse) < 3.0, "sparse {snmse:?} exact {nmse:?}");
     // a model file keeps it
@@ -462,3 +462,71 @@ fn the_builds_code_identity_is_the_hash_of_the_sources_it_was_built_from() {
     }
     assert!(id.cpu.starts_with(std::env::consts::ARCH), "{}", id.cpu);
 }
+
+#[test]
+fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_torque() {
+    // the target is a deadzone-like step in a "base torque" that is a
+    // nonlinear function of all 21 inputs: easy given the torque, hard without it
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let n = 900;
+    let (mut rows, mut base) = (Vec::new(), Vec::new());
+    for _ in 0..n {
+        let x: Vec<f64> = (0..NIN).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let mut r = [0.0; NIN + NJ];
+        r[..NIN].copy_from_slice(&x);
+        for j in 0..NJ {
+            let b = (x[j] * x[NJ + j] + (x[2 * NJ + j] + x[(j + 3) % NIN]).sin()) * (1.0 + j as f64);
+            base.push(b);
+            r[NIN + j] = (1.0 + j as f64) * b.signum() + 0.1 * b + 0.01 * rng.random_range(-1.0..1.0);
+        }
+        rows.push(r);
+    }
+    let ds = Dataset::from_rows(&rows);
+    let (train, val, test): (Vec<usize>, Vec<usize>, Vec<usize>) = ((0..600).collect(), (600..630).collect(), (630..n).collect());
+    let fd = FitData::with_base(&ds, &base, &train, &val);
+    let params = |on: bool| {
+        ModelParams::new(
+            ModelKind::Gp,
+            GpParams { hyper_rows: 300, iterations: 40, inducing: 200, base_feature: on, ..GpParams::default() },
+        )
+    };
+    let with = FittedModel::fit(&params(true), &fd, 1, None).unwrap();
+    let without = FittedModel::fit(&params(false), &fd, 1, None).unwrap();
+    assert!(with.takes_base() && !without.takes_base());
+    let t = ds.subset(&test);
+    let tb: Vec<f64> = test.iter().flat_map(|&i| base[i * NJ..(i + 1) * NJ].to_vec()).collect();
+    let var = variance_per_joint(&train.iter().flat_map(|&i| ds.target(i).to_vec()).collect::<Vec<_>>());
+    let e_with = mean(&nmse_percent(&with.predict_dataset_with_base(&t, Some(&tb)), &t.targets, &var));
+    let e_without = mean(&nmse_percent(&without.predict_dataset_with_base(&t, Some(&tb)), &t.targets, &var));
+    assert!(e_with < 0.5 * e_without, "with the base torque {e_with:.1} %, without {e_without:.1} %");
+    // one row at a time (the loop's path) gives the batch's numbers; without the torque, NaN
+    let pred = with.predict_dataset_with_base(&t, Some(&tb));
+    let mut y = [0.0; NJ];
+    for i in [0, 17, 200] {
+        let x: [f64; NIN] = t.input(i).try_into().unwrap();
+        with.predict_with_base(&x, tb[i * NJ..(i + 1) * NJ].try_into().unwrap(), &mut y);
+        assert_eq!(&y[..], &pred[i * NJ..(i + 1) * NJ]);
+        with.predict_to(&x, &mut y);
+        assert!(y.iter().all(|v| v.is_nan()), "a model that takes the base torque cannot answer without it");
+    }
+    assert!(with.predict_dataset(&t).iter().all(|v| v.is_nan()));
+    // a plain model ignores the base torque
+    assert_eq!(without.predict_dataset_with_base(&t, Some(&tb)), without.predict_dataset(&t));
+    // a model file keeps the base torque's standardisation; a damaged one is refused
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("g.model");
+    harness::learn::file::save(&with, &path).unwrap();
+    let back = harness::learn::file::load(&path).unwrap();
+    assert_eq!(back, with);
+    assert_eq!(back.predict_dataset_with_base(&t, Some(&tb)), pred);
+    // harness predict refuses it: a data file has no base torque
+    let csv = dir.path().join("rows.csv");
+    let text: String = rows.iter().map(|r| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",") + "\n").collect();
+    std::fs::write(&csv, text).unwrap();
+    let out = run(dir.path(), &["predict", "--model", "g.model", "--data", "rows.csv", "--out", "pred.csv"]);
+    let err = stderr(&out);
+    assert!(!out.status.success() && err.contains("base_feature") && err.contains("g.model"), "{err}");
+    assert!(!dir.path().join("pred.csv").exists());
+}
+

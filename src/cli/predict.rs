@@ -9,6 +9,15 @@ use crate::data::{self, Dataset, NJ};
 
 pub(super) fn cmd_predict(model: &Path, data_path: &Path, out: &Path, force: bool) -> Result<()> {
     let m = crate::learn::file::load(model)?;
+    if m.takes_base() {
+        anyhow::bail!(
+            "{}: this {} model takes the residual base's torque as an input ([models.{}] base_feature = true), \
+             which a data file does not hold; it runs in `harness run` only",
+            model.display(),
+            m.kind.name(),
+            m.kind.name()
+        );
+    }
     prepare_output(out, force)?;
     let ds = Dataset::from_path(data_path)?;
     let t0 = Instant::now();

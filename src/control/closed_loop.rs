@@ -256,14 +256,17 @@ impl Feedforward<'_> {
                 }
             }
             Feedforward::Residual(m, base) => {
+                base.torque(plant, qr, qdr, qddr, uff);
                 if let Some(w) = m.window() {
                     window_of(r, kp, &w, mem);
                     m.predict_sample(&mem.window, res);
+                } else if m.takes_base() {
+                    input(x);
+                    m.predict_with_base(x, uff, res);
                 } else {
                     input(x);
                     m.predict_step(x, &mut mem.mem, k.is_multiple_of(mem.every), res);
                 }
-                base.torque(plant, qr, qdr, qddr, uff);
                 for j in 0..NJ {
                     uff[j] += res[j];
                 }

@@ -181,6 +181,8 @@ pub struct Baselines {
     pub residual: Dataset,
     /// The base's torque on the test rows (n × 7).
     pub base_test: Vec<f64>,
+    /// The base's torque on every row of `residual` (n × 7).
+    pub base_all: Vec<f64>,
     /// With `[models] inputs = "desired"`: the rows with the desired state as inputs.
     pub desired: Option<DesiredRows>,
 }
@@ -196,6 +198,8 @@ pub struct DesiredRows {
     pub test: Dataset,
     /// The base's torque at the desired state of the held-out rows (n × 7).
     pub base_test: Vec<f64>,
+    /// The base's torque at the desired state of every row (n × 7).
+    pub base_all: Vec<f64>,
 }
 
 /// What the learned models fit on and are scored on ([`Baselines::learned_rows`]).
@@ -208,6 +212,8 @@ pub struct LearnedRows<'a> {
     pub test: &'a Dataset,
     /// The base's torque on `test` (n × 7).
     pub base_test: &'a [f64],
+    /// The base's torque on every row of `residual` (n × 7).
+    pub base_all: &'a [f64],
 }
 
 impl Baselines {
@@ -215,8 +221,20 @@ impl Baselines {
     /// state's, or with `[models] inputs = "desired"` the desired state's.
     pub fn learned_rows<'a>(&'a self, d: &'a SeedData) -> LearnedRows<'a> {
         match &self.desired {
-            Some(v) => LearnedRows { plain: &v.ds, residual: &v.residual, test: &v.test, base_test: &v.base_test },
-            None => LearnedRows { plain: &d.ds, residual: &self.residual, test: &d.test, base_test: &self.base_test },
+            Some(v) => LearnedRows {
+                plain: &v.ds,
+                residual: &v.residual,
+                test: &v.test,
+                base_test: &v.base_test,
+                base_all: &v.base_all,
+            },
+            None => LearnedRows {
+                plain: &d.ds,
+                residual: &self.residual,
+                test: &d.test,
+                base_test: &self.base_test,
+                base_all: &self.base_all,
+            },
         }
     }
     /// What the residual models learn on top of.

@@ -41,7 +41,8 @@ pub fn fit_phase(
         None => (rows.plain, rows.residual),
     };
     let fd = FitData::new(plain, d.train(), d.val());
-    let fd_res = FitData::new(residual, d.train(), d.val());
+    // residual twins also get the base's torque on their rows (what a kind's `base_feature` takes)
+    let fd_res = FitData::with_base(residual, rows.base_all, d.train(), d.val());
     let nfit = list.iter().filter(|l| l.kind().is_some()).count();
     for (i, l) in list.iter().enumerate() {
         let Some(kind) = l.kind() else { continue };
@@ -59,7 +60,8 @@ pub fn fit_phase(
             .fit(&name, &plan.models.params(kind), if l.residual { &fd_res } else { &fd }, cache_log)
             .with_context(|| format!("fitting {name} (seed {seed})"))?;
         timing.insert(format!("fit.{name}"), t.elapsed().as_secs_f64());
-        scores.add(&name, m.predict_dataset(rows.test), l.residual);
+        let pred = m.predict_dataset_with_base(rows.test, l.residual.then_some(rows.base_test));
+        scores.add(&name, pred, l.residual);
         if let Some(p) = m.picked() {
             cx.stage(&format!("{name}: picked by validation {p}"));
             scores.entries[&name]["picked"] = json!(p);

@@ -497,6 +497,7 @@ pub fn practice_phase(
         plain: &d.ds,
         residual: &base.residual,
         base: base.base(),
+        base_all: &base.base_all,
         preview_s: d.preview_s,
         train: d.train(),
         val: d.val(),

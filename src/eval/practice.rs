@@ -92,6 +92,8 @@ pub struct Training<'a> {
     pub residual: &'a Dataset,
     /// What the residual models learn on top of.
     pub base: Base<'a>,
+    /// Its torque on every row of `residual` (n × 7).
+    pub base_all: &'a [f64],
     /// The preview the rows are aligned for (state at t + preview, command at t), s.
     pub preview_s: f64,
     pub train: &'a [usize],
@@ -149,6 +151,8 @@ impl Task<'_> {
 /// A learner's training set as it grows by its practice runs.
 struct Grown {
     data: Dataset,
+    /// A residual learner's base torque on every row of `data` (n × 7; empty for a plain one).
+    base: Vec<f64>,
     train: Vec<usize>,
     val: Vec<usize>,
     /// The next episode id.
@@ -162,6 +166,7 @@ impl Grown {
     fn new(l: &Learner, t: &Training) -> Grown {
         Grown {
             data: if l.residual { t.residual.clone() } else { t.plain.clone() },
+            base: if l.residual { t.base_all.to_vec() } else { Vec::new() },
             train: t.train.to_vec(),
             val: t.val.to_vec(),
             episode: t.plain.episode.iter().copied().max().map_or(0, |e| e + 1),
@@ -186,6 +191,7 @@ impl Grown {
                 for j in 0..NJ {
                     t[j] -= b[j];
                 }
+                self.base.extend_from_slice(&b);
             }
             self.data.push(&q, &qd, &qdd, &t, self.episode);
         }
@@ -272,7 +278,11 @@ fn practise_one(
         let m = if l.null {
             l.model.clone()
         } else {
-            let fd = FitData::new(&grown.data, &grown.train, &grown.val);
+            let fd = if l.residual {
+                FitData::with_base(&grown.data, &grown.base, &grown.train, &grown.val)
+            } else {
+                FitData::new(&grown.data, &grown.train, &grown.val)
+            };
             crate::learn::cache::fit_with(l.cache, &l.params, &fd, seed, None)
                 .map(|(m, _)| m)
                 .map_err(|e| anyhow::anyhow!("refitting {} after practice run {k} (seed {seed}): {e}", l.name))?

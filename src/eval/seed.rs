@@ -251,7 +251,7 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         }
         let test = ds.subset(&d.episodes.split.test);
         let base_test = d.episodes.split.test.iter().flat_map(|&i| base_all[i * NJ..(i + 1) * NJ].to_vec()).collect();
-        crate::eval::context::DesiredRows { ds, residual, test, base_test }
+        crate::eval::context::DesiredRows { ds, residual, test, base_test, base_all }
     });
-    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test, desired })
+    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test, base_all, desired })
 }

@@ -208,6 +208,12 @@ pub fn address(identity: &Identity, params: &ModelParams, data: &FitData, seed: 
     floats(&data.y);
     floats(&data.xv);
     floats(&data.yv);
+    // the base torque a residual model may take as an input, with its standardisation
+    if let Some(b) = &data.base {
+        floats(&b.to_vec());
+        floats(&data.xb);
+        floats(&data.xbv);
+    }
     // where each run of consecutive rows starts (what a window model's windows stop at)
     for run in [&data.run, &data.runv] {
         h.update((run.len() as u64).to_le_bytes());

@@ -8,7 +8,8 @@
 //! checksum                     u64 LE, FNV-1a 64 of every byte before it
 //! ```
 //! The payload holds the parameters as JSON (provenance), the seed, the
-//! standardisation and the learned arrays as little-endian f64 — so a loaded
+//! standardisation, the base torque's (version 2; empty for a model that
+//! does not take it) and the learned arrays as little-endian f64 — so a loaded
 //! model predicts bit-identically.
 
 use std::path::{Path, PathBuf};
@@ -16,10 +17,12 @@ use std::path::{Path, PathBuf};
 use super::kind::{Reader, Writer};
 use super::model::{FittedModel, ModelKind};
 use super::params::ModelParams;
-use super::Standardizer;
+use super::{BaseScale, Standardizer};
 
 pub const MAGIC: &[u8; 14] = b"HARNESS-MODEL\n";
-pub const FORMAT_VERSION: u32 = 1;
+/// Version 2 added the base torque's standardisation after the inputs'
+/// (empty unless the model takes the base torque); version 1 files still load.
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
@@ -27,7 +30,7 @@ pub enum ModelFileError {
     Read { path: PathBuf, msg: String },
     #[error("not a harness model file (bad magic): {path}")]
     Magic { path: PathBuf },
-    #[error("model file format version {got}, this harness reads version {expected}: {path}")]
+    #[error("model file format version {got}, this harness reads versions 1 to {expected}: {path}")]
     Version { path: PathBuf, got: u32, expected: u32 },
     #[error("model file is truncated: {path}")]
     Truncated { path: PathBuf },
@@ -60,6 +63,7 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
     p.str(&params_json(&m.params));
     p.u64(m.seed);
     p.f64s(&m.std.to_vec());
+    p.f64s(&m.base.map_or(Vec::new(), |b| b.to_vec()));
     m.inner.write(&mut p);
     let mut out = Vec::with_capacity(p.0.len() + 64);
     out.extend_from_slice(MAGIC);
@@ -76,7 +80,7 @@ pub fn to_bytes(m: &FittedModel) -> Vec<u8> {
 
 /// Checks a file's envelope (magic, format version, lengths, checksum) and
 /// returns the kind's name and the payload; `path` is used in errors.
-fn envelope<'b>(b: &'b [u8], path: &Path) -> Result<(String, &'b [u8]), ModelFileError> {
+fn envelope<'b>(b: &'b [u8], path: &Path) -> Result<(String, u32, &'b [u8]), ModelFileError> {
     let p = || path.to_path_buf();
     if b.len() < MAGIC.len() || &b[..MAGIC.len()] != MAGIC {
         return Err(ModelFileError::Magic { path: p() });
@@ -85,7 +89,7 @@ fn envelope<'b>(b: &'b [u8], path: &Path) -> Result<(String, &'b [u8]), ModelFil
         return Err(ModelFileError::Truncated { path: p() });
     }
     let version = u32::from_le_bytes(b[14..18].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
+    if !(1..=FORMAT_VERSION).contains(&version) {
         return Err(ModelFileError::Version { path: p(), got: version, expected: FORMAT_VERSION });
     }
     let mut at = 18;
@@ -119,12 +123,12 @@ fn envelope<'b>(b: &'b [u8], path: &Path) -> Result<(String, &'b [u8]), ModelFil
     if fnv1a(&b[..body_end]) != sum {
         return Err(ModelFileError::Checksum { path: p() });
     }
-    Ok((kind_s, &b[at..body_end]))
+    Ok((kind_s, version, &b[at..body_end]))
 }
 
 /// Parses the file format; `path` is used in errors.
 pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> {
-    let (kind_s, body) = envelope(b, path)?;
+    let (kind_s, version, body) = envelope(b, path)?;
     let corrupt = |msg: String| ModelFileError::Corrupt { path: path.to_path_buf(), msg };
     let kind = ModelKind::parse(&kind_s).ok_or_else(|| corrupt(format!("unknown model kind '{kind_s}'")))?;
     let mut r = Reader::new(body);
@@ -133,11 +137,21 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     let seed = r.u64().map_err(corrupt)?;
     let std =
         Standardizer::from_slice(&r.f64s().map_err(corrupt)?).ok_or_else(|| corrupt("bad standardisation".into()))?;
+    let base = match version {
+        1 => None,
+        _ => match r.f64s().map_err(corrupt)? {
+            v if v.is_empty() => None,
+            v => Some(BaseScale::from_slice(&v).ok_or_else(|| corrupt("bad base-torque standardisation".into()))?),
+        },
+    };
     let inner = kind.spec().read(&params, &mut r).map_err(corrupt)?;
+    if inner.takes_base() != base.is_some() {
+        return Err(corrupt("the base-torque standardisation does not match the model's inputs".into()));
+    }
     if !r.at_end() {
         return Err(corrupt("unread bytes at the end of the payload".into()));
     }
-    Ok(FittedModel { kind, params, seed, std, inner, selection: None })
+    Ok(FittedModel { kind, params, seed, std, inner, selection: None, base })
 }
 
 /// Writes a model file atomically.

@@ -17,6 +17,11 @@
 //! β = (σ_n² K_ZZ + K_Zn K_nZ)⁻¹ K_Zn y, the same hyperparameters; a
 //! prediction then costs m kernel evaluations per joint instead of n, which
 //! is what puts a GP into the 1 kHz loop.
+//!
+//! With `base_feature` a residual GP also sees the residual base's torque
+//! (7 more standardised inputs, each with its own length scale): effects
+//! proportional to the torque (ripple, derating) and the deadzone's step in
+//! the torque are then functions of a few inputs.
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -30,11 +35,14 @@ use super::{parallel_map, FitData, FitError};
 use crate::data::NIN;
 use crate::data::NJ;
 
+/// The widest input row: the 21 inputs and the 7 base torques.
+pub const MAXD: usize = NIN + NJ;
+
 /// One joint's GP: hyperparameters and the weights α of the posterior mean.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GpJoint {
-    /// 1 / ℓ_d² per input.
-    pub inv_l2: [f64; NIN],
+    /// 1 / ℓ_d² per input (21, or 28 with the base torque).
+    pub inv_l2: Vec<f64>,
     /// Signal variance σ_f².
     pub sf2: f64,
     /// Noise variance σ_n².
@@ -48,41 +56,49 @@ pub struct GpJoint {
 /// Seven joint GPs over one set of stored (standardised) training inputs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Gp {
-    /// n × 21 standardised training inputs.
+    /// n × d standardised training inputs (d = 21, or 28 with the base torque).
     pub x: Vec<f64>,
     pub joints: Vec<GpJoint>,
     /// Per joint, the inputs scaled by its 1 / ℓ_d, in blocks of [`KB`]
     /// inputs stored column by column (derived from `x` and the length
     /// scales, not stored in model files): what a prediction reads.
     scaled: Vec<f64>,
+    /// Inputs per row.
+    d: usize,
 }
 
 impl Gp {
     /// The model of `x` and `joints`, with its scaled copy.
     fn new(x: Vec<f64>, joints: Vec<GpJoint>) -> Gp {
-        let n = x.len() / NIN;
+        let d = joints[0].inv_l2.len();
+        let n = x.len() / d;
         let blocks = n.div_ceil(KB);
-        let mut scaled = vec![0.0; joints.len() * blocks * KB * NIN];
+        let mut scaled = vec![0.0; joints.len() * blocks * KB * d];
         for (j, g) in joints.iter().enumerate() {
-            let s: [f64; NIN] = std::array::from_fn(|t| g.inv_l2[t].sqrt());
-            for (i, xi) in x.chunks_exact(NIN).enumerate() {
-                let base = (j * blocks + i / KB) * KB * NIN;
-                for t in 0..NIN {
+            let s: Vec<f64> = g.inv_l2.iter().map(|v| v.sqrt()).collect();
+            for (i, xi) in x.chunks_exact(d).enumerate() {
+                let base = (j * blocks + i / KB) * KB * d;
+                for t in 0..d {
                     scaled[base + t * KB + i % KB] = xi[t] * s[t];
                 }
             }
         }
-        Gp { x, joints, scaled }
+        Gp { x, joints, scaled, d }
     }
 }
 
 impl Gp {
     /// Checks arrays read from a file.
     pub fn from_parts(x: Vec<f64>, joints: Vec<GpJoint>) -> Option<Gp> {
-        let n = x.len() / NIN;
+        let d = joints.first().map_or(0, |j| j.inv_l2.len());
+        if d != NIN && d != MAXD {
+            return None;
+        }
+        let n = x.len() / d;
         let ok = !x.is_empty()
-            && x.len().is_multiple_of(NIN)
+            && x.len().is_multiple_of(d)
             && joints.len() == NJ
+            && joints.iter().all(|j| j.inv_l2.len() == d)
             && x.iter().all(|v| v.is_finite())
             && joints.iter().all(|j| {
                 j.alpha.len() == n
@@ -98,7 +114,12 @@ impl Gp {
 
     /// Number of stored training rows.
     pub fn n(&self) -> usize {
-        self.x.len() / NIN
+        self.x.len() / self.d
+    }
+
+    /// Whether its inputs include the base torque (28 per row).
+    pub fn takes_base(&self) -> bool {
+        self.d == MAXD
     }
 
     /// Standardised outputs for one standardised row (no allocation): per
@@ -106,10 +127,14 @@ impl Gp {
     pub fn predict_row(&self, xs: &[f64], out: &mut [f64]) {
         let n = self.n();
         let blocks = n.div_ceil(KB);
+        let d = self.d;
         for (j, g) in self.joints.iter().enumerate() {
-            let xj: [f64; NIN] = std::array::from_fn(|t| xs[t] * g.inv_l2[t].sqrt());
-            let scaled = &self.scaled[j * blocks * KB * NIN..(j + 1) * blocks * KB * NIN];
-            out[j] = g.sf2 * weighted_kernels(scaled, &xj, &g.alpha, n);
+            let mut xj = [0.0; MAXD];
+            for t in 0..d {
+                xj[t] = xs[t] * g.inv_l2[t].sqrt();
+            }
+            let scaled = &self.scaled[j * blocks * KB * d..(j + 1) * blocks * KB * d];
+            out[j] = g.sf2 * weighted_kernels(scaled, &xj[..d], &g.alpha, n);
         }
     }
 }
@@ -127,27 +152,37 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp
     let mut keep = keep.to_vec();
     keep.sort_unstable();
     let hyper: Vec<usize> = rows[..p.hyper_rows.min(n)].to_vec();
-    let pack = |idx: &[usize]| idx.iter().flat_map(|&i| data.x[i * NIN..(i + 1) * NIN].iter().copied()).collect();
+    // the rows as the GP sees them: with the base feature, each row's base torque after its inputs
+    let with_base = p.base_feature && !data.xb.is_empty();
+    let d = if with_base { MAXD } else { NIN };
+    let all: std::borrow::Cow<[f64]> = if with_base {
+        let mut v = Vec::with_capacity(n * d);
+        (0..n).for_each(|i| data.row_with_base(i, &mut v));
+        v.into()
+    } else {
+        data.x[..n * NIN].into()
+    };
+    let pack = |idx: &[usize]| idx.iter().flat_map(|&i| all[i * d..(i + 1) * d].iter().copied()).collect();
     let sparse = p.inducing > 0 && n > p.inducing;
     let x: Vec<f64> = if sparse {
         let mut krng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_1D0C);
-        super::kmeans::kmeans(&data.x[..n * NIN], NIN, p.inducing, 10, &mut krng)
-            .map_err(|msg| FitError::Data { model: "gp", msg })?
+        super::kmeans::kmeans(&all, d, p.inducing, 10, &mut krng).map_err(|msg| FitError::Data { model: "gp", msg })?
     } else {
         pack(&keep)
     };
     let xh: Vec<f64> = pack(&hyper);
     let joints = parallel_map(NJ, threads, &|j| {
         let yh: Vec<f64> = hyper.iter().map(|&i| data.y[i * NJ + j]).collect();
-        let theta = optimise(&xh, &yh, p.iterations)
+        let theta = optimise(&xh, &yh, d, p.iterations)
             .ok_or_else(|| format!("joint {}: the marginal likelihood could not be evaluated", j + 1))?;
         let h = Hyper::from_theta(&theta.0);
+        let inv_l2 = h.inv_l2[..d].to_vec();
         if sparse {
             let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
-            let alpha = sparse_weights(&x, &data.x[..n * NIN], &y, &h).ok_or_else(|| {
+            let alpha = sparse_weights(&x, &all, &y, &h).ok_or_else(|| {
                 format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
             })?;
-            return Ok(GpJoint { inv_l2: h.inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 });
+            return Ok(GpJoint { inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 });
         }
         let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
         let (alpha, _) = posterior(&x, &y, &h).ok_or_else(|| {
@@ -157,53 +192,58 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp
                 keep.len()
             )
         })?;
-        Ok::<_, String>(GpJoint { inv_l2: h.inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 })
+        Ok::<_, String>(GpJoint { inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 })
     });
     let joints =
         joints.into_iter().collect::<Result<Vec<_>, _>>().map_err(|msg| FitError::Data { model: "gp", msg })?;
     Ok(Gp::new(x, joints))
 }
 
-/// θ = [log ℓ_1 … log ℓ_21, log σ_f, log σ_n].
-const NT: usize = NIN + 2;
+/// θ = [log ℓ_1 … log ℓ_d, log σ_f, log σ_n] (d + 2 values).
+type Theta = Vec<f64>;
 /// Bounds of θ (log space): length scales 0.05 … 1000, σ_f 1e-3 … 1e2, σ_n 1e-3 … 10.
 const LO: [f64; 3] = [-3.0, -6.9, -6.9];
 const HI: [f64; 3] = [6.9, 4.6, 2.3];
 
 #[derive(Clone, Copy)]
 struct Hyper {
-    inv_l2: [f64; NIN],
+    /// 1 / ℓ² of the first `d` inputs.
+    inv_l2: [f64; MAXD],
+    d: usize,
     sf2: f64,
     sn2: f64,
 }
 
 impl Hyper {
-    fn from_theta(t: &[f64; NT]) -> Hyper {
-        Hyper {
-            inv_l2: std::array::from_fn(|d| (-2.0 * t[d]).exp()),
-            sf2: (2.0 * t[NIN]).exp(),
-            sn2: (2.0 * t[NIN + 1]).exp(),
+    fn from_theta(t: &[f64]) -> Hyper {
+        let d = t.len() - 2;
+        let mut inv_l2 = [0.0; MAXD];
+        for k in 0..d {
+            inv_l2[k] = (-2.0 * t[k]).exp();
         }
+        Hyper { inv_l2, d, sf2: (2.0 * t[d]).exp(), sn2: (2.0 * t[d + 1]).exp() }
     }
 }
 
-fn clamp_theta(t: &mut [f64; NT]) {
+fn clamp_theta(t: &mut [f64]) {
+    let nd = t.len() - 2;
     for (d, v) in t.iter_mut().enumerate() {
-        let b = if d < NIN { 0 } else { d - NIN + 1 };
+        let b = if d < nd { 0 } else { d - nd + 1 };
         *v = v.clamp(LO[b], HI[b]);
     }
 }
 
 /// Noise-free kernel matrix (row-major m × m, full) of the rows `x`.
 fn kernel_matrix(x: &[f64], h: &Hyper) -> Vec<f64> {
-    let m = x.len() / NIN;
+    let w = h.d;
+    let m = x.len() / w;
     let mut k = vec![0.0; m * m];
     for i in 0..m {
-        let xi = &x[i * NIN..(i + 1) * NIN];
+        let xi = &x[i * w..(i + 1) * w];
         for j in 0..=i {
-            let xj = &x[j * NIN..(j + 1) * NIN];
+            let xj = &x[j * w..(j + 1) * w];
             let mut d = 0.0;
-            for t in 0..NIN {
+            for t in 0..w {
                 let e = xi[t] - xj[t];
                 d += e * e * h.inv_l2[t];
             }
@@ -219,12 +259,13 @@ fn kernel_matrix(x: &[f64], h: &Hyper) -> Vec<f64> {
 /// the inducing inputs `z` for the training rows `x`, `y`. A jitter grows
 /// from 1e-10 of the system's largest diagonal entry until it factorises.
 fn sparse_weights(z: &[f64], x: &[f64], y: &[f64], h: &Hyper) -> Option<Vec<f64>> {
-    let (m, n) = (z.len() / NIN, y.len());
+    let w = h.d;
+    let (m, n) = (z.len() / w, y.len());
     let mut kzn = vec![0.0; m * n];
-    for (i, zi) in z.chunks_exact(NIN).enumerate() {
-        for (c, xc) in x.chunks_exact(NIN).enumerate() {
+    for (i, zi) in z.chunks_exact(w).enumerate() {
+        for (c, xc) in x.chunks_exact(w).enumerate() {
             let mut d = 0.0;
-            for t in 0..NIN {
+            for t in 0..w {
                 let e = zi[t] - xc[t];
                 d += e * e * h.inv_l2[t];
             }
@@ -277,24 +318,25 @@ fn posterior(x: &[f64], y: &[f64], h: &Hyper) -> Option<(Vec<f64>, Vec<f64>)> {
 }
 
 /// Negative log marginal likelihood per row and its gradient in θ.
-fn nlml(x: &[f64], y: &[f64], t: &[f64; NT]) -> Option<(f64, [f64; NT])> {
+fn nlml(x: &[f64], y: &[f64], t: &[f64]) -> Option<(f64, Theta)> {
     let m = y.len();
     let h = Hyper::from_theta(t);
+    let nd = h.d;
     let (alpha, l) = posterior(x, y, &h)?;
     let logdet: f64 = (0..m).map(|i| l[i * m + i].ln()).sum();
     let fit: f64 = y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
     let value = (0.5 * fit + logdet + 0.5 * m as f64 * (2.0 * std::f64::consts::PI).ln()) / m as f64;
     let kinv = inverse_from_cholesky(&l, m);
     // W = ααᵀ − K⁻¹; ∂(−log p)/∂θ = −½ tr(W ∂K/∂θ)
-    let mut g = [0.0; NT];
+    let mut g = vec![0.0; nd + 2];
     for i in 0..m {
-        let xi = &x[i * NIN..(i + 1) * NIN];
+        let xi = &x[i * nd..(i + 1) * nd];
         for j in 0..i {
-            let xj = &x[j * NIN..(j + 1) * NIN];
+            let xj = &x[j * nd..(j + 1) * nd];
             let w = alpha[i] * alpha[j] - kinv[i * m + j];
-            let mut e2 = [0.0; NIN];
+            let mut e2 = [0.0; MAXD];
             let mut d = 0.0;
-            for t in 0..NIN {
+            for t in 0..nd {
                 let e = xi[t] - xj[t];
                 e2[t] = e * e * h.inv_l2[t];
                 d += e2[t];
@@ -302,14 +344,14 @@ fn nlml(x: &[f64], y: &[f64], t: &[f64; NT]) -> Option<(f64, [f64; NT])> {
             let kij = h.sf2 * (-0.5 * d).exp();
             // off-diagonal pairs count twice (symmetry)
             let wk = 2.0 * w * kij;
-            for t in 0..NIN {
+            for t in 0..nd {
                 g[t] += wk * e2[t];
             }
-            g[NIN] += 2.0 * wk;
+            g[nd] += 2.0 * wk;
         }
         let w = alpha[i] * alpha[i] - kinv[i * m + i];
-        g[NIN] += 2.0 * w * h.sf2;
-        g[NIN + 1] += 2.0 * w * h.sn2;
+        g[nd] += 2.0 * w * h.sf2;
+        g[nd + 1] += 2.0 * w * h.sn2;
     }
     for v in &mut g {
         *v *= -0.5 / m as f64;
@@ -320,34 +362,35 @@ fn nlml(x: &[f64], y: &[f64], t: &[f64; NT]) -> Option<(f64, [f64; NT])> {
 /// The marginal likelihood is maximised on growing nested subsets of the
 /// hyperparameter rows: a quarter (`iterations` steps), a half and all of them
 /// (a quarter of the steps each, warm-started), so most steps are cheap.
-fn optimise(x: &[f64], y: &[f64], iterations: usize) -> Option<([f64; NT], f64)> {
+fn optimise(x: &[f64], y: &[f64], d: usize, iterations: usize) -> Option<(Theta, f64)> {
     let m = y.len();
-    let mut t = [0.0; NT];
-    for v in t.iter_mut().take(NIN) {
-        *v = 0.5 * (NIN as f64).ln();
+    let mut t = vec![0.0; d + 2];
+    for v in t.iter_mut().take(d) {
+        *v = 0.5 * (d as f64).ln();
     }
-    t[NIN] = 0.0;
-    t[NIN + 1] = (0.1f64).ln();
+    t[d] = 0.0;
+    t[d + 1] = (0.1f64).ln();
     let mut best = (t, f64::NAN);
     for (frac, iters, step0) in [(4, iterations, 0.1), (2, iterations / 4, 0.05), (1, iterations / 4, 0.05)] {
         let ms = (m / frac).max(2.min(m));
         if frac > 1 && ms < 50 {
             continue;
         }
-        best = rprop(&x[..ms * NIN], &y[..ms], best.0, iters, step0)?;
+        best = rprop(&x[..ms * d], &y[..ms], best.0, iters, step0)?;
     }
     Some((best.0, -best.1))
 }
 
 /// iRprop⁻ on θ from `t` with initial steps `step0` (log units); returns the
 /// best θ seen and its negative log marginal likelihood per row.
-fn rprop(x: &[f64], y: &[f64], mut t: [f64; NT], iterations: usize, step0: f64) -> Option<([f64; NT], f64)> {
+fn rprop(x: &[f64], y: &[f64], mut t: Theta, iterations: usize, step0: f64) -> Option<(Theta, f64)> {
+    let nt = t.len();
     let (mut f, mut g) = nlml(x, y, &t)?;
-    let mut best = (t, f);
-    let mut step = [step0; NT];
-    let mut g_prev = [0.0; NT];
+    let mut best = (t.clone(), f);
+    let mut step = vec![step0; nt];
+    let mut g_prev = vec![0.0; nt];
     for _ in 0..iterations {
-        for d in 0..NT {
+        for d in 0..nt {
             let s = g[d] * g_prev[d];
             if s > 0.0 {
                 step[d] = (step[d] * 1.2).min(1.0);
@@ -366,16 +409,16 @@ fn rprop(x: &[f64], y: &[f64], mut t: [f64; NT], iterations: usize, step0: f64) 
             }
             None => {
                 // not positive definite at this θ: go back to the best and shrink every step
-                t = best.0;
+                t = best.0.clone();
                 step.iter_mut().for_each(|s| *s *= 0.5);
-                g_prev = [0.0; NT];
+                g_prev = vec![0.0; nt];
                 let (fv, gv) = nlml(x, y, &t)?;
                 f = fv;
                 g = gv;
             }
         }
         if f < best.1 {
-            best = (t, f);
+            best = (t.clone(), f);
         }
     }
     Some(best)
@@ -441,11 +484,11 @@ impl super::kind::Kind for GpKind {
             let l = r.f64s()?;
             let h = r.f64s()?;
             let alpha = r.f64s()?;
-            if l.len() != NIN || h.len() != 3 {
+            if (l.len() != NIN && l.len() != MAXD) || h.len() != 3 {
                 return Err("GP hyperparameters have the wrong shape".into());
             }
             joints.push(GpJoint {
-                inv_l2: l.try_into().expect("length checked"),
+                inv_l2: l,
                 sf2: h[0],
                 sn2: h[1],
                 lml_per_row: h[2],
@@ -460,8 +503,18 @@ impl Learned for Gp {
     fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
         Gp::predict_row(self, xs, z)
     }
+    fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        let mut zr = [0.0; NJ];
+        for (x, out) in xs.chunks_exact(self.d).zip(z.chunks_exact_mut(NJ)) {
+            Gp::predict_row(self, x, &mut zr);
+            out.copy_from_slice(&zr);
+        }
+    }
+    fn takes_base(&self) -> bool {
+        Gp::takes_base(self)
+    }
     fn n_params(&self) -> usize {
-        self.x.len() + self.joints.iter().map(|j| j.alpha.len() + NIN + 2).sum::<usize>()
+        self.x.len() + self.joints.iter().map(|j| j.alpha.len() + self.d + 2).sum::<usize>()
     }
     fn write(&self, w: &mut Writer) {
         w.f64s(&self.x);
@@ -534,16 +587,16 @@ mod tests {
         let m = 40;
         let x: Vec<f64> = (0..m * NIN).map(|_| rng.random_range(-1.5..1.5)).collect();
         let y: Vec<f64> = (0..m).map(|i| (x[i * NIN] * 2.0).sin() + 0.3 * x[i * NIN + 5]).collect();
-        let mut t = [0.3; NT];
+        let mut t = vec![0.3; NIN + 2];
         t[NIN] = 0.1;
         t[NIN + 1] = -1.5;
         t[4] = -0.4;
         let (_, g) = nlml(&x, &y, &t).unwrap();
-        for d in 0..NT {
+        for d in 0..NIN + 2 {
             let h = 1e-5;
-            let mut tp = t;
+            let mut tp = t.clone();
             tp[d] += h;
-            let mut tm = t;
+            let mut tm = t.clone();
             tm[d] -= h;
             let fd = (nlml(&x, &y, &tp).unwrap().0 - nlml(&x, &y, &tm).unwrap().0) / (2.0 * h);
             assert!((fd - g[d]).abs() < 1e-6 + 1e-4 * fd.abs(), "θ_{d}: analytic {} vs numeric {fd}", g[d]);

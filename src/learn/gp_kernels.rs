@@ -2,17 +2,15 @@
 //! each joint's length scales, eight at a time, with an exponential made of
 //! operations a vector unit has.
 
-use crate::data::NIN;
-
 /// Stored inputs per block of a GP's scaled copy.
 pub(super) const KB: usize = 8;
 
 /// Σ_i α_i exp(−½ |x − z_i|²) over the `n` scaled inputs `z` (blocks of
-/// [`KB`], column by column) for the scaled row `x`.
+/// [`KB`] of `x.len()` columns, column by column) for the scaled row `x`.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
-pub(super) fn weighted_kernels(z: &[f64], x: &[f64; NIN], alpha: &[f64], n: usize) -> f64 {
+pub(super) fn weighted_kernels(z: &[f64], x: &[f64], alpha: &[f64], n: usize) -> f64 {
     let mut sum = 0.0;
-    for (b, block) in z.chunks_exact(KB * NIN).enumerate() {
+    for (b, block) in z.chunks_exact(KB * x.len()).enumerate() {
         // fixed-size columns: the loop over a block's inputs is whole vectors
         let (cols, _) = block.as_chunks::<KB>();
         let mut d = [0.0; KB];

@@ -95,6 +95,12 @@ pub trait Learned: LearnedBase + Send + Sync + fmt::Debug {
     fn window(&self) -> Option<crate::learn::onnx::Window> {
         None
     }
+    /// Whether it takes the residual base's torque as 7 more inputs
+    /// (`base_feature`): its `xs` are then 28 wide, the 21 standardised
+    /// inputs and the 7 standardised base torques.
+    fn takes_base(&self) -> bool {
+        false
+    }
     /// Number of learned parameters.
     fn n_params(&self) -> usize;
     /// Its arrays in the model-file layout ([`Kind::read`] reads them back).

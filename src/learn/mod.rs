@@ -67,6 +67,19 @@ pub trait Predictor: Send + Sync {
         None
     }
 
+    /// Whether it takes the residual base's torque as an input
+    /// (`base_feature`; false, the default: it is not given one).
+    fn takes_base(&self) -> bool {
+        false
+    }
+
+    /// Torques for one input row and the residual base's torque at it;
+    /// a model that does not take the base ignores it.
+    fn predict_with_base(&self, x: &[f64; NIN], tau_base: &[f64; NJ], y: &mut [f64; NJ]) {
+        let _ = tau_base;
+        self.predict_to(x, y)
+    }
+
     /// Torques for one raw sample: the window's rows, oldest first (W × 21
     /// values; 21 for a model of one row).
     fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
@@ -83,6 +96,15 @@ impl Predictor for FittedModel {
 
     fn window(&self) -> Option<onnx::Window> {
         self.inner.window()
+    }
+
+    fn takes_base(&self) -> bool {
+        FittedModel::takes_base(self)
+    }
+
+    #[inline]
+    fn predict_with_base(&self, x: &[f64; NIN], tau_base: &[f64; NJ], y: &mut [f64; NJ]) {
+        FittedModel::predict_with_base(self, x, tau_base, y)
     }
 
     #[inline]
@@ -210,6 +232,51 @@ impl Standardizer {
     }
 }
 
+/// The mean and standard deviation of the residual base's torque on the
+/// training rows: how a model that takes the base torque as an input
+/// (`base_feature`) sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BaseScale {
+    pub mean: [f64; NJ],
+    pub std: [f64; NJ],
+}
+
+impl BaseScale {
+    /// Fits on `rows` of `base` (7 per row). Constant columns get std 1.
+    pub fn fit(base: &[f64], rows: &[usize]) -> BaseScale {
+        let n = rows.len().max(1) as f64;
+        let mut s = BaseScale { mean: [0.0; NJ], std: [0.0; NJ] };
+        for &i in rows {
+            for j in 0..NJ {
+                s.mean[j] += base[i * NJ + j] / n;
+            }
+        }
+        for &i in rows {
+            for j in 0..NJ {
+                s.std[j] += (base[i * NJ + j] - s.mean[j]).powi(2) / n;
+            }
+        }
+        s.std.iter_mut().for_each(|v| *v = if *v > 1e-24 { v.sqrt() } else { 1.0 });
+        s
+    }
+    #[inline]
+    pub fn to(&self, b: &[f64], out: &mut [f64]) {
+        for j in 0..NJ {
+            out[j] = (b[j] - self.mean[j]) / self.std[j];
+        }
+    }
+    pub fn to_vec(&self) -> Vec<f64> {
+        [&self.mean[..], &self.std].concat()
+    }
+    /// From [`BaseScale::to_vec`]'s 14 values (None: wrong length, non-finite or a std ≤ 0).
+    pub fn from_slice(v: &[f64]) -> Option<BaseScale> {
+        if v.len() != 2 * NJ || v.iter().any(|x| !x.is_finite()) || v[NJ..].iter().any(|&x| x <= 0.0) {
+            return None;
+        }
+        Some(BaseScale { mean: v[..NJ].try_into().ok()?, std: v[NJ..].try_into().ok()? })
+    }
+}
+
 /// Standardised training and validation matrices, shared by every model of a split.
 #[derive(Clone, Debug)]
 pub struct FitData {
@@ -225,6 +292,12 @@ pub struct FitData {
     /// windows within.
     pub run: Vec<u32>,
     pub runv: Vec<u32>,
+    /// With [`FitData::with_base`]: the residual base's torque on the
+    /// training and validation rows (n × 7, standardised by `base`), for a
+    /// kind whose `base_feature` is on; empty otherwise.
+    pub xb: Vec<f64>,
+    pub xbv: Vec<f64>,
+    pub base: Option<BaseScale>,
 }
 
 /// The run of each of `rows`: a new one wherever a row does not follow the
@@ -258,7 +331,48 @@ impl FitData {
         };
         let (x, y) = pack(train);
         let (xv, yv) = pack(val);
-        FitData { std, x, y, xv, yv, run: runs(ds, train), runv: runs(ds, val) }
+        FitData {
+            std,
+            x,
+            y,
+            xv,
+            yv,
+            run: runs(ds, train),
+            runv: runs(ds, val),
+            xb: Vec::new(),
+            xbv: Vec::new(),
+            base: None,
+        }
+    }
+
+    /// [`FitData::new`] for a residual model's rows, with the base's torque
+    /// `base` on every row of `ds` (n × 7) beside them, standardised on the
+    /// training rows: what a kind with `base_feature` on also sees.
+    pub fn with_base(ds: &Dataset, base: &[f64], train: &[usize], val: &[usize]) -> FitData {
+        assert_eq!(base.len(), ds.len() * NJ, "one base torque per row");
+        let mut fd = FitData::new(ds, train, val);
+        let s = BaseScale::fit(base, train);
+        let pack = |rows: &[usize]| {
+            let mut b = vec![0.0; rows.len() * NJ];
+            for (k, &i) in rows.iter().enumerate() {
+                s.to(&base[i * NJ..(i + 1) * NJ], &mut b[k * NJ..(k + 1) * NJ]);
+            }
+            b
+        };
+        fd.xb = pack(train);
+        fd.xbv = pack(val);
+        fd.base = Some(s);
+        fd
+    }
+
+    /// Training row `i`'s inputs as a kind with the base feature sees them:
+    /// the 21 standardised inputs, then (when the data carry it) the 7
+    /// standardised base torques.
+    pub fn row_with_base(&self, i: usize, out: &mut Vec<f64>) {
+        out.extend_from_slice(&self.x[i * NIN..(i + 1) * NIN]);
+        if !self.xb.is_empty() {
+            out.extend_from_slice(&self.xb[i * NJ..(i + 1) * NJ]);
+        }
     }
     pub fn n(&self) -> usize {
         self.y.len() / NJ

@@ -6,7 +6,7 @@ pub use super::kind::{Candidate, ModelKind, Selection};
 use super::kind::{Learned, Writer};
 use super::params::ModelParams;
 use super::window::MAX_WIDTH;
-use super::{FitData, FitError, ProgressFn, Standardizer};
+use super::{BaseScale, FitData, FitError, ProgressFn, Standardizer};
 use crate::data::NJ;
 use crate::data::{Dataset, NIN};
 
@@ -22,6 +22,9 @@ pub struct FittedModel {
     /// How rank and penalty were chosen when they were `auto` (not stored in model files;
     /// the chosen values are, in `params`).
     pub selection: Option<Selection>,
+    /// A model that takes the residual base's torque as an input
+    /// (`base_feature`): that torque's standardisation on the training rows.
+    pub base: Option<BaseScale>,
 }
 
 impl PartialEq for FittedModel {
@@ -33,6 +36,7 @@ impl PartialEq for FittedModel {
             && self.seed == o.seed
             && self.std == o.std
             && self.selection == o.selection
+            && self.base == o.base
             && learned_bytes(&*self.inner) == learned_bytes(&*o.inner)
     }
 }
@@ -57,6 +61,7 @@ impl FittedModel {
             std: Standardizer::identity(),
             inner: Box::new(super::linear::Linear { w: vec![0.0; NIN * NJ], b: c }),
             selection: None,
+            base: None,
         }
     }
 
@@ -70,7 +75,19 @@ impl FittedModel {
         params.check()?;
         let kind = params.kind();
         let f = kind.spec().fit(params, data, seed, params.threads(), progress)?;
-        Ok(FittedModel { kind, params: f.params, seed, std: data.std.clone(), inner: f.inner, selection: f.selection })
+        let base = if f.inner.takes_base() { data.base } else { None };
+        if f.inner.takes_base() && base.is_none() {
+            return Err(FitError::Data { model: kind.name(), msg: "fitted on the base torque, which the rows lack".into() });
+        }
+        Ok(FittedModel {
+            kind,
+            params: f.params,
+            seed,
+            std: data.std.clone(),
+            inner: f.inner,
+            selection: f.selection,
+            base,
+        })
     }
 
     /// The hyperparameters picked by validation, e.g. "R 10·10·10, λ 1e-3" (None if fixed).
@@ -79,11 +96,37 @@ impl FittedModel {
         Some(self.kind.spec().picked(&self.params, sel))
     }
 
+    /// Whether it takes the residual base's torque as an input
+    /// (`base_feature`): then only [`FittedModel::predict_with_base`] and
+    /// [`FittedModel::predict_dataset_with_base`] answer, everything else
+    /// returns NaN.
+    pub fn takes_base(&self) -> bool {
+        self.base.is_some()
+    }
+
+    /// Torques for one input row and the residual base's torque `tau_base`
+    /// at it (a model with `base_feature`; any other ignores it). Allocates nothing.
+    #[inline]
+    pub fn predict_with_base(&self, x: &[f64; NIN], tau_base: &[f64; NJ], y: &mut [f64; NJ]) {
+        let Some(b) = &self.base else { return self.predict_to(x, y) };
+        let mut xs = [0.0; NIN + NJ];
+        self.std.x_to(x, &mut xs[..NIN]);
+        b.to(tau_base, &mut xs[NIN..]);
+        let mut z = [0.0; NJ];
+        self.inner.predict_row(&xs, &mut z);
+        self.std.y_from(&z, y);
+    }
+
     /// Torques (N m) for one input row (q, qd, qdd), written into `y`.
     /// Allocates nothing. A window model sees that row at every row of its
-    /// window (a reference that stands still).
+    /// window (a reference that stands still). NaN for a model that needs
+    /// the base torque ([`FittedModel::predict_with_base`]).
     #[inline]
     pub fn predict_to(&self, x: &[f64; NIN], y: &mut [f64; NJ]) {
+        if self.base.is_some() {
+            *y = [f64::NAN; NJ];
+            return;
+        }
         let mut xs = [0.0; NIN];
         self.std.x_to(x, &mut xs);
         let mut z = [0.0; NJ];
@@ -105,6 +148,10 @@ impl FittedModel {
     /// values; 21 for a model of one row). Allocates nothing.
     #[inline]
     pub fn predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) {
+        if self.base.is_some() {
+            *y = [f64::NAN; NJ];
+            return;
+        }
         let mut buf = [0.0; MAX_WIDTH * NIN];
         let n = sample.len().min(buf.len());
         for (r, x) in buf[..n].chunks_exact_mut(NIN).zip(sample.chunks_exact(NIN)) {
@@ -120,16 +167,33 @@ impl FittedModel {
     /// episode of `ds` (rows in time order), the rows beyond an episode's
     /// ends repeating its first or last row.
     pub fn predict_dataset(&self, ds: &Dataset) -> Vec<f64> {
+        self.predict_dataset_with_base(ds, None)
+    }
+
+    /// [`FittedModel::predict_dataset`] with the residual base's torque on
+    /// every row of `ds` (n × 7), which a model with `base_feature` takes as
+    /// an input (others ignore it); without it such a model returns NaN.
+    pub fn predict_dataset_with_base(&self, ds: &Dataset, base: Option<&[f64]>) -> Vec<f64> {
         let n = ds.len();
-        let xs = match self.inner.window() {
-            None => {
+        let xs = match (self.inner.window(), &self.base) {
+            (_, Some(s)) => {
+                let Some(base) = base.filter(|b| b.len() == n * NJ) else { return vec![f64::NAN; n * NJ] };
+                let w = NIN + NJ;
+                let mut xs = vec![0.0; n * w];
+                for i in 0..n {
+                    self.std.x_to(ds.input(i), &mut xs[i * w..i * w + NIN]);
+                    s.to(&base[i * NJ..(i + 1) * NJ], &mut xs[i * w + NIN..(i + 1) * w]);
+                }
+                xs
+            }
+            (None, None) => {
                 let mut xs = vec![0.0; n * NIN];
                 for i in 0..n {
                     self.std.x_to(ds.input(i), &mut xs[i * NIN..(i + 1) * NIN]);
                 }
                 xs
             }
-            Some(w) => {
+            (Some(w), None) => {
                 let mut xs = Vec::with_capacity(n * w.width() * NIN);
                 let mut r = [0.0; NIN];
                 for sample in super::onnx::window_samples(ds, &w) {

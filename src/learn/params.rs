@@ -173,12 +173,16 @@ pub struct GpParams {
     /// training row (subset of regressors, Quiñonero-Candela & Rasmussen
     /// 2005): a prediction costs m kernel evaluations, the fit O(n m²).
     pub inducing: usize,
+    /// The residual twin (`gp_residual`) also sees the residual base's
+    /// torque τ_base(q, qd, qdd): 7 more inputs with length scales of their
+    /// own. The plain `gp` has no base and fits on the 21 inputs.
+    pub base_feature: bool,
     pub threads: usize,
 }
 
 impl Default for GpParams {
     fn default() -> Self {
-        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, inducing: 0, threads: 0 }
+        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, inducing: 0, base_feature: false, threads: 0 }
     }
 }
 
