@@ -84,7 +84,7 @@ fn every_kind_small() -> Vec<ModelParams> {
     vec![
         ModelParams::default_for(ModelKind::Linear),
         ModelParams::new(ModelKind::Rbf, RbfParams { centres: 40, max_epochs: 3, ..RbfParams::default() }),
-        ModelParams::new(ModelKind::Svr, SvrParams { c: 10.0, ..SvrParams::default() }),
+        ModelParams::new(ModelKind::Svr, SvrParams { c: 10.0, ..SvrParams::paper() }),
         ModelParams::new(ModelKind::Gp, GpParams { hyper_rows: 200, iterations: 8, ..GpParams::default() }),
         ModelParams::new(ModelKind::Tucker, small_tensor(3, 5)),
         ModelParams::new(ModelKind::Parafac, small_tensor(3, 6)),
@@ -530,3 +530,36 @@ fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_to
     assert!(!dir.path().join("pred.csv").exists());
 }
 
+#[test]
+fn the_svr_picks_c_epsilon_and_gamma_on_the_validation_rows_and_stores_what_it_used() {
+    let (_, fd) = small_data();
+    let grid = SvrParams {
+        c_grid: vec![0.01, 10.0],
+        epsilon_grid: vec![0.1],
+        gamma_grid: vec![1.0 / 21.0, 5.0],
+        search_rows: 400,
+        ..SvrParams::default()
+    };
+    let m = FittedModel::fit(&ModelParams::new(ModelKind::Svr, grid.clone()), &fd, 3, None).unwrap();
+    let sel = m.selection.as_ref().expect("a search records its candidates");
+    assert_eq!(sel.candidates.len(), 4, "every combination of the grids");
+    let best = sel.candidates.iter().map(|c| c.val_nmse).fold(f64::INFINITY, f64::min);
+    assert_eq!(sel.candidates[sel.picked].val_nmse, best);
+    // a nearly unpenalised or a very narrow kernel explains little of SARCOS: the picked one is C 10, γ 1/21
+    assert_eq!(sel.candidates[sel.picked].label, "C 10, ε 0.1, γ 0.0476", "{:?}", sel.candidates);
+    let used: &SvrParams = m.params.get::<SvrParams>().unwrap();
+    assert_eq!((used.c, used.epsilon, used.gamma), (10.0, 0.1, Some(1.0 / 21.0)));
+    assert!(!used.searches(), "the model file states the values it was fitted with");
+    assert_eq!(m.picked().as_deref(), Some("C 10, ε 0.1, γ 0.0476"));
+    // the same as fitting those values directly on every row
+    let fixed = FittedModel::fit(&ModelParams::new(ModelKind::Svr, used.clone()), &fd, 3, None).unwrap();
+    let t = sarcos().subset(&(1500..1700).collect::<Vec<_>>());
+    assert_eq!(fixed.predict_dataset(&t), m.predict_dataset(&t));
+    assert!(fixed.selection.is_none());
+    // a grid value out of range names its key
+    let bad = SvrParams { gamma_grid: vec![0.1, -1.0], ..SvrParams::default() };
+    let e = FittedModel::fit(&ModelParams::new(ModelKind::Svr, bad), &fd, 3, None).unwrap_err().to_string();
+    assert!(e.contains("gamma_grid") && e.contains("-1"), "{e}");
+    // the paper's SVR searches nothing
+    assert!(!SvrParams::paper().searches() && SvrParams::default().searches());
+}

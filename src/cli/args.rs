@@ -396,6 +396,20 @@ impl HyperArgs {
             set(&mut p.threads, self.threads);
         }
         if let Some(p) = mp.get_mut::<SvrParams>() {
+            if self.scenario.is_none() {
+                // no scenario: the paper's settings (`harness sarcos`'s rows); a scenario's searches by default
+                *p = SvrParams { threads: p.threads, ..SvrParams::paper() };
+            }
+            // a value given on the command line is fixed, not searched
+            if self.c.is_some() {
+                p.c_grid.clear();
+            }
+            if self.epsilon.is_some() {
+                p.epsilon_grid.clear();
+            }
+            if self.gamma.is_some() {
+                p.gamma_grid.clear();
+            }
             set(&mut p.c, self.c);
             set(&mut p.epsilon, self.epsilon);
             if self.gamma.is_some() {

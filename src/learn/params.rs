@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::id::ModelKind;
 pub use super::id::ModelParams;
 use super::FitError;
+use crate::data::NIN;
 
 /// How the kernel metrics D = L·Lᵀ start.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
@@ -135,12 +136,24 @@ impl Default for RbfParams {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SvrParams {
-    /// Penalty C (paper: 600).
+    /// Penalty C (paper: 600), used when `c_grid` is empty.
     pub c: f64,
-    /// Tube width ε in standardised target units (paper: 0.1).
+    /// Tube width ε in standardised target units (paper: 0.1), used when `epsilon_grid` is empty.
     pub epsilon: f64,
-    /// Kernel exp(−γ|x − x'|²); default 1/21 (scikit-learn's 'scale' on standardised inputs).
+    /// Kernel exp(−γ|x − x'|²); default 1/21 (scikit-learn's 'scale' on
+    /// standardised inputs), used when `gamma_grid` is empty.
     pub gamma: Option<f64>,
+    /// The values of C, ε and γ searched: every combination is fitted on
+    /// `search_rows` training rows and scored on the validation episodes
+    /// (mean nMSE over the joints); the best one is refitted on every
+    /// training row. An empty grid keeps that parameter at its fixed value.
+    /// Default: C 1, 10, 100, 1000; ε 0.02, 0.1; γ ¼, 1, 4 × 1/21.
+    /// `harness sarcos` fits the paper's C = 600, ε = 0.1, γ = 1/21.
+    pub c_grid: Vec<f64>,
+    pub epsilon_grid: Vec<f64>,
+    pub gamma_grid: Vec<f64>,
+    /// Training rows (a seeded random subset) each candidate is fitted on.
+    pub search_rows: usize,
     /// libsvm stopping tolerance.
     pub tolerance: f64,
     /// libsvm kernel cache, MB per joint.
@@ -150,7 +163,30 @@ pub struct SvrParams {
 
 impl Default for SvrParams {
     fn default() -> Self {
-        SvrParams { c: 600.0, epsilon: 0.1, gamma: None, tolerance: 1e-3, cache_mb: 200.0, threads: 0 }
+        let g = 1.0 / NIN as f64;
+        SvrParams {
+            c: 600.0,
+            epsilon: 0.1,
+            gamma: None,
+            c_grid: vec![1.0, 10.0, 100.0, 1000.0],
+            epsilon_grid: vec![0.02, 0.1],
+            gamma_grid: vec![0.25 * g, g, 4.0 * g],
+            search_rows: 2000,
+            tolerance: 1e-3,
+            cache_mb: 200.0,
+            threads: 0,
+        }
+    }
+}
+
+impl SvrParams {
+    /// The paper's SVR: C = 600, ε = 0.1, γ = 1/21, no search.
+    pub fn paper() -> SvrParams {
+        SvrParams { c_grid: Vec::new(), epsilon_grid: Vec::new(), gamma_grid: Vec::new(), ..SvrParams::default() }
+    }
+    /// Whether C, ε or γ is chosen on the validation episodes.
+    pub fn searches(&self) -> bool {
+        self.c_grid.len() + self.epsilon_grid.len() + self.gamma_grid.len() > 0
     }
 }
 

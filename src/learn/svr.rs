@@ -1,30 +1,110 @@
 //! ε-SVR with a Gaussian kernel, one per joint, trained by libsvm on
 //! standardised inputs and targets (joints in parallel).
 
-use super::kind::{from_json, hyper, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Writer};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::kind::{from_json, hyper, Candidate, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Selection, Writer};
 use super::params::{bad, ModelsSection, SvrParams};
 use super::{parallel_map, FitData, FitError, ProgressFn};
 use crate::data::NIN;
 use crate::data::NJ;
 use crate::learn::libsvm::{train_svr, SvrSettings, TrainedSvr};
 
-pub fn fit(p: &SvrParams, data: &FitData, threads: usize) -> Result<Vec<TrainedSvr>, FitError> {
+fn settings(p: &SvrParams, c: f64, epsilon: f64, gamma: f64) -> SvrSettings {
+    SvrSettings { c, epsilon, gamma, tolerance: p.tolerance, cache_mb: p.cache_mb }
+}
+
+/// Seven SVRs on `rows` of `data` (all of them when None).
+fn fit_joints(s: &SvrSettings, data: &FitData, rows: Option<&[usize]>, threads: usize) -> Result<Vec<TrainedSvr>, FitError> {
+    let (x, ys): (std::borrow::Cow<[f64]>, Vec<Vec<f64>>) = match rows {
+        None => (data.x[..data.n() * NIN].into(), (0..NJ).map(|j| (0..data.n()).map(|i| data.y[i * NJ + j]).collect()).collect()),
+        Some(r) => (
+            r.iter().flat_map(|&i| data.x[i * NIN..(i + 1) * NIN].iter().copied()).collect::<Vec<_>>().into(),
+            (0..NJ).map(|j| r.iter().map(|&i| data.y[i * NJ + j]).collect()).collect(),
+        ),
+    };
+    let res = parallel_map(NJ, threads, &|j| train_svr(&x, &ys[j], NIN, s));
+    res.into_iter().map(|r| r.map_err(|msg| FitError::Svm { model: "svr", msg })).collect()
+}
+
+/// Mean over joints of the validation nMSE (% of each joint's validation variance).
+fn val_nmse(m: &[TrainedSvr], data: &FitData) -> f64 {
+    let nv = data.nv();
+    if nv == 0 {
+        return f64::INFINITY;
+    }
+    let mut total = 0.0;
+    for (j, svr) in m.iter().enumerate() {
+        let y: Vec<f64> = (0..nv).map(|i| data.yv[i * NJ + j]).collect();
+        let mean = y.iter().sum::<f64>() / nv as f64;
+        let var = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / nv as f64).max(1e-12);
+        let mse = (0..nv).map(|i| (svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - y[i]).powi(2)).sum::<f64>() / nv as f64;
+        total += 100.0 * mse / var;
+    }
+    let v = total / m.len() as f64;
+    if v.is_finite() { v } else { f64::INFINITY }
+}
+
+/// Fits on every training row with the fixed C, ε, γ, or, when a grid is
+/// set, with the combination that validates best after a search on
+/// `search_rows` of them; returns the SVRs, the values used and the search.
+pub fn fit(
+    p: &SvrParams,
+    data: &FitData,
+    seed: u64,
+    threads: usize,
+) -> Result<(Vec<TrainedSvr>, SvrParams, Option<Selection>), FitError> {
     let n = data.n();
     if n == 0 {
         return Err(FitError::Data { model: "svr", msg: "no training rows".into() });
     }
-    let s = SvrSettings {
-        c: p.c,
-        epsilon: p.epsilon,
-        gamma: p.gamma.unwrap_or(1.0 / NIN as f64),
-        tolerance: p.tolerance,
-        cache_mb: p.cache_mb,
+    let gamma = p.gamma.unwrap_or(1.0 / NIN as f64);
+    let grid = |g: &[f64], fixed: f64| if g.is_empty() { vec![fixed] } else { g.to_vec() };
+    let mut combos = Vec::new();
+    for &c in &grid(&p.c_grid, p.c) {
+        for &e in &grid(&p.epsilon_grid, p.epsilon) {
+            for &g in &grid(&p.gamma_grid, gamma) {
+                combos.push((c, e, g));
+            }
+        }
+    }
+    let (mut c, mut e, mut g) = combos[0];
+    let mut selection = None;
+    if combos.len() > 1 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5356_5253);
+        let mut rows: Vec<usize> = (0..n).collect();
+        rows.shuffle(&mut rng);
+        rows.truncate(p.search_rows.min(n));
+        rows.sort_unstable();
+        let mut candidates = Vec::with_capacity(combos.len());
+        for &(cc, ee, gg) in &combos {
+            let t = std::time::Instant::now();
+            let m = fit_joints(&settings(p, cc, ee, gg), data, Some(&rows), threads)?;
+            candidates.push(Candidate {
+                label: format!("C {cc}, ε {ee}, γ {gg:.4}"),
+                val_nmse: val_nmse(&m, data),
+                fit_s: t.elapsed().as_secs_f64(),
+            });
+        }
+        let picked = (0..candidates.len())
+            .min_by(|&a, &b| candidates[a].val_nmse.total_cmp(&candidates[b].val_nmse))
+            .expect("at least one candidate");
+        (c, e, g) = combos[picked];
+        selection = Some(Selection { candidates, picked, averaged: vec![picked] });
+    }
+    let m = fit_joints(&settings(p, c, e, g), data, None, threads)?;
+    let used = SvrParams {
+        c,
+        epsilon: e,
+        gamma: Some(g),
+        c_grid: Vec::new(),
+        epsilon_grid: Vec::new(),
+        gamma_grid: Vec::new(),
+        ..p.clone()
     };
-    let res = parallel_map(NJ, threads, &|j| {
-        let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
-        train_svr(&data.x, &y, NIN, &s)
-    });
-    res.into_iter().map(|r| r.map_err(|msg| FitError::Svm { model: "svr", msg })).collect()
+    Ok((m, used, selection))
 }
 
 /// One SVR per joint.
@@ -63,6 +143,17 @@ impl Kind for SvrKind {
         if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
             return Err(bad("svr", "tolerance", format!("expected > 0, got {}", p.tolerance)));
         }
+        for (key, grid, min) in [("c_grid", &p.c_grid, 0.0), ("epsilon_grid", &p.epsilon_grid, -1e-300), ("gamma_grid", &p.gamma_grid, 0.0)] {
+            if let Some(v) = grid.iter().find(|v| !(v.is_finite() && **v > min)) {
+                return Err(bad("svr", key, format!("expected values {} 0, got {v}", if min < 0.0 { "≥" } else { ">" })));
+            }
+            if grid.len() > 20 {
+                return Err(bad("svr", key, format!("expected at most 20 values, got {}", grid.len())));
+            }
+        }
+        if p.searches() && !(10..=100_000).contains(&p.search_rows) {
+            return Err(bad("svr", "search_rows", format!("expected 10 to 100000, got {}", p.search_rows)));
+        }
         if !(p.cache_mb.is_finite() && p.cache_mb >= 1.0) {
             return Err(bad("svr", "cache_mb", format!("expected ≥ 1, got {}", p.cache_mb)));
         }
@@ -75,11 +166,12 @@ impl Kind for SvrKind {
         &self,
         p: &ModelParams,
         data: &FitData,
-        _: u64,
+        seed: u64,
         threads: usize,
         _: Option<ProgressFn>,
     ) -> Result<Fitted, FitError> {
-        Ok(Fitted { inner: Box::new(Svrs(fit(hyper(p), data, threads)?)), params: p.clone(), selection: None })
+        let (m, used, selection) = fit(hyper(p), data, seed, threads)?;
+        Ok(Fitted { inner: Box::new(Svrs(m)), params: ModelParams::new(ModelKind::Svr, used), selection })
     }
     fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
         let n = r.u64()? as usize;
