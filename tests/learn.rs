@@ -483,7 +483,8 @@ fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_to
         rows.push(r);
     }
     let ds = Dataset::from_rows(&rows);
-    let (train, val, test): (Vec<usize>, Vec<usize>, Vec<usize>) = ((0..600).collect(), (600..630).collect(), (630..n).collect());
+    let (train, val, test): (Vec<usize>, Vec<usize>, Vec<usize>) =
+        ((0..600).collect(), (600..630).collect(), (630..n).collect());
     let fd = FitData::with_base(&ds, &base, &train, &val);
     let params = |on: bool| {
         ModelParams::new(
@@ -522,7 +523,8 @@ fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_to
     assert_eq!(back.predict_dataset_with_base(&t, Some(&tb)), pred);
     // harness predict refuses it: a data file has no base torque
     let csv = dir.path().join("rows.csv");
-    let text: String = rows.iter().map(|r| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",") + "\n").collect();
+    let text: String =
+        rows.iter().map(|r| r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",") + "\n").collect();
     std::fs::write(&csv, text).unwrap();
     let out = run(dir.path(), &["predict", "--model", "g.model", "--data", "rows.csv", "--out", "pred.csv"]);
     let err = stderr(&out);
@@ -562,4 +564,38 @@ fn the_svr_picks_c_epsilon_and_gamma_on_the_validation_rows_and_stores_what_it_u
     assert!(e.contains("gamma_grid") && e.contains("-1"), "{e}");
     // the paper's SVR searches nothing
     assert!(!SvrParams::paper().searches() && SvrParams::default().searches());
+}
+
+#[test]
+fn the_gp_picks_a_factor_on_its_length_scales_per_joint_on_the_validation_rows() {
+    let (_, fd) = small_data();
+    let p = |f: Vec<f64>| {
+        ModelParams::new(
+            ModelKind::Gp,
+            GpParams { hyper_rows: 200, iterations: 20, inducing: 100, scale_factors: f, ..GpParams::default() },
+        )
+    };
+    let m = FittedModel::fit(&p(vec![0.5, 1.0, 3.0]), &fd, 2, None).unwrap();
+    let sel = m.selection.as_ref().expect("several factors are a search");
+    assert_eq!(sel.candidates.len(), 4, "one per factor and the per-joint picks");
+    assert_eq!(sel.picked, 3);
+    let per_joint = sel.candidates[3].val_nmse;
+    assert!(sel.candidates[..3].iter().all(|c| per_joint <= c.val_nmse + 1e-9), "{:?}", sel.candidates);
+    assert!(sel.candidates[3].label.starts_with("ℓ × ") && sel.candidates[3].label.ends_with(" per joint"));
+    // the kept length scales are the likelihood's times the picked factor: factor 1 everywhere is the plain fit
+    let plain = FittedModel::fit(&p(Vec::new()), &fd, 2, None).unwrap();
+    assert!(plain.selection.is_none());
+    let gp = |m: &FittedModel| m.inner.as_any().downcast_ref::<harness::learn::gp::Gp>().unwrap().joints.clone();
+    let (a, b) = (gp(&m), gp(&plain));
+    let factors: Vec<&str> =
+        sel.candidates[3].label["ℓ × ".len()..].trim_end_matches(" per joint").split('·').collect();
+    for j in 0..NJ {
+        let f: f64 = factors[j].parse().unwrap();
+        for t in 0..NIN {
+            let want = b[j].inv_l2[t] / (f * f);
+            assert!((a[j].inv_l2[t] - want).abs() <= 1e-12 * want.abs().max(1e-300), "joint {j} input {t}");
+        }
+    }
+    let e = FittedModel::fit(&p(vec![1.0, 0.0]), &fd, 2, None).unwrap_err().to_string();
+    assert!(e.contains("scale_factors"), "{e}");
 }

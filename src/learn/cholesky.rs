@@ -195,3 +195,57 @@ pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spd(n: usize) -> Vec<f64> {
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                let d = (i as f64 - j as f64) / 7.0;
+                a[i * n + j] = (-d * d).exp();
+            }
+            a[i * n + i] += 0.5;
+        }
+        a
+    }
+
+    #[test]
+    fn blocked_cholesky_matches_nalgebra_and_solves() {
+        for n in [1, 5, 64, 65, 200, 333] {
+            let a = spd(n);
+            let mut l = a.clone();
+            cholesky(&mut l, n).unwrap();
+            let na = nalgebra::Cholesky::new(nalgebra::DMatrix::from_row_slice(n, n, &a)).unwrap();
+            let nl = na.l();
+            for i in 0..n {
+                for j in 0..=i {
+                    assert!((l[i * n + j] - nl[(i, j)]).abs() < 1e-10, "n {n} ({i},{j})");
+                }
+            }
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+            let mut x = b.clone();
+            solve_lower(&l, n, &mut x);
+            solve_upper_t(&l, n, &mut x);
+            for i in 0..n {
+                let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
+                assert!((ax - b[i]).abs() < 1e-9, "n {n} row {i}: {ax} vs {}", b[i]);
+            }
+            let inv = inverse_from_cholesky(&l, n);
+            for i in 0..n {
+                for j in 0..n {
+                    let v: f64 = (0..n).map(|k| a[i * n + k] * inv[k * n + j]).sum();
+                    assert!((v - (i == j) as u8 as f64).abs() < 1e-8, "n {n} inverse ({i},{j}) {v}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_reports_an_indefinite_matrix() {
+        let mut a = vec![1.0, 2.0, 2.0, 1.0];
+        assert_eq!(cholesky(&mut a, 2), Err(1));
+    }
+}

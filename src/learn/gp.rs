@@ -29,6 +29,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::cholesky::{cholesky, inverse_from_cholesky, solve_lower, solve_upper_t};
 use super::gp_kernels::{weighted_kernels, KB};
+use super::gp_select::{scale_selection, val_mse, validation_rows};
 use super::kind::{from_json, hyper, Fitted, Learned, ModelKind, ModelParams, Reader, Writer};
 use super::params::{bad, GpParams, ModelsSection};
 use super::{parallel_map, FitData, FitError};
@@ -140,7 +141,9 @@ impl Gp {
 }
 
 /// Fits the seven joint GPs on the training rows of `data` (the validation rows are not used).
-pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp, FitError> {
+/// Also returns, per joint, the validation MSE at each of `scale_factors`
+/// (empty unless there are several).
+pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(Gp, Vec<Vec<f64>>), FitError> {
     let n = data.n();
     if n < 2 {
         return Err(FitError::Data { model: "gp", msg: format!("{n} training rows; a GP needs at least 2") });
@@ -171,32 +174,52 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<Gp
         pack(&keep)
     };
     let xh: Vec<f64> = pack(&hyper);
+    let val = if p.scale_factors.len() > 1 { validation_rows(data, d) } else { Vec::new() };
     let joints = parallel_map(NJ, threads, &|j| {
         let yh: Vec<f64> = hyper.iter().map(|&i| data.y[i * NJ + j]).collect();
         let theta = optimise(&xh, &yh, d, p.iterations)
             .ok_or_else(|| format!("joint {}: the marginal likelihood could not be evaluated", j + 1))?;
-        let h = Hyper::from_theta(&theta.0);
-        let inv_l2 = h.inv_l2[..d].to_vec();
-        if sparse {
-            let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
-            let alpha = sparse_weights(&x, &all, &y, &h).ok_or_else(|| {
-                format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
-            })?;
-            return Ok(GpJoint { inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 });
+        let h0 = Hyper::from_theta(&theta.0);
+        let weights = |h: &Hyper| -> Result<Vec<f64>, String> {
+            if sparse {
+                let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
+                return sparse_weights(&x, &all, &y, h).ok_or_else(|| {
+                    format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
+                });
+            }
+            let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
+            posterior(&x, &y, h).map(|(alpha, _)| alpha).ok_or_else(|| {
+                format!(
+                    "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
+                    j + 1,
+                    keep.len()
+                )
+            })
+        };
+        // each factor on the length scales, scored on the validation rows (one: the likelihood's)
+        let mut best: Option<(f64, Hyper, Vec<f64>)> = None;
+        let mut scores = Vec::new();
+        for &f in if p.scale_factors.len() > 1 { &p.scale_factors[..] } else { &[1.0][..] } {
+            let mut h = h0;
+            h.inv_l2[..d].iter_mut().for_each(|v| *v /= f * f);
+            let alpha = weights(&h)?;
+            let e = if p.scale_factors.len() > 1 { val_mse(&x, &alpha, &h, &val, &data.yv, j) } else { 0.0 };
+            scores.push(e);
+            if best.as_ref().is_none_or(|b| e < b.0) {
+                best = Some((e, h, alpha));
+            }
         }
-        let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
-        let (alpha, _) = posterior(&x, &y, &h).ok_or_else(|| {
-            format!(
-                "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
-                j + 1,
-                keep.len()
-            )
-        })?;
-        Ok::<_, String>(GpJoint { inv_l2, sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 })
+        let (_, h, alpha) = best.expect("one factor at least");
+        let joint = GpJoint { inv_l2: h.inv_l2[..d].to_vec(), sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 };
+        Ok::<_, String>((joint, scores))
     });
-    let joints =
-        joints.into_iter().collect::<Result<Vec<_>, _>>().map_err(|msg| FitError::Data { model: "gp", msg })?;
-    Ok(Gp::new(x, joints))
+    let (joints, scores): (Vec<GpJoint>, Vec<Vec<f64>>) = joints
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|msg| FitError::Data { model: "gp", msg })?
+        .into_iter()
+        .unzip();
+    Ok((Gp::new(x, joints), scores))
 }
 
 /// θ = [log ℓ_1 … log ℓ_d, log σ_f, log σ_n] (d + 2 values).
@@ -206,12 +229,12 @@ const LO: [f64; 3] = [-3.0, -6.9, -6.9];
 const HI: [f64; 3] = [6.9, 4.6, 2.3];
 
 #[derive(Clone, Copy)]
-struct Hyper {
+pub(super) struct Hyper {
     /// 1 / ℓ² of the first `d` inputs.
-    inv_l2: [f64; MAXD],
-    d: usize,
-    sf2: f64,
-    sn2: f64,
+    pub(super) inv_l2: [f64; MAXD],
+    pub(super) d: usize,
+    pub(super) sf2: f64,
+    pub(super) sn2: f64,
 }
 
 impl Hyper {
@@ -451,6 +474,9 @@ impl super::kind::Kind for GpKind {
         if p.max_rows < 2 || p.max_rows > 20_000 {
             return Err(bad("gp", "max_rows", format!("expected 2 to 20000, got {}", p.max_rows)));
         }
+        if let Some(f) = p.scale_factors.iter().find(|f| !(f.is_finite() && **f >= 0.1 && **f <= 10.0)) {
+            return Err(bad("gp", "scale_factors", format!("expected factors 0.1 to 10, got {f}")));
+        }
         if p.inducing > 5000 {
             return Err(bad(
                 "gp",
@@ -471,7 +497,10 @@ impl super::kind::Kind for GpKind {
         threads: usize,
         _: Option<super::ProgressFn>,
     ) -> Result<Fitted, FitError> {
-        Ok(Fitted { inner: Box::new(fit(hyper(p), data, seed, threads)?), params: p.clone(), selection: None })
+        let gp: &GpParams = hyper(p);
+        let (m, scores) = fit(gp, data, seed, threads)?;
+        let selection = (gp.scale_factors.len() > 1).then(|| scale_selection(&gp.scale_factors, &scores, data));
+        Ok(Fitted { inner: Box::new(m), params: p.clone(), selection })
     }
     fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
         let x = r.f64s()?;
@@ -487,13 +516,7 @@ impl super::kind::Kind for GpKind {
             if (l.len() != NIN && l.len() != MAXD) || h.len() != 3 {
                 return Err("GP hyperparameters have the wrong shape".into());
             }
-            joints.push(GpJoint {
-                inv_l2: l,
-                sf2: h[0],
-                sn2: h[1],
-                lml_per_row: h[2],
-                alpha,
-            });
+            joints.push(GpJoint { inv_l2: l, sf2: h[0], sn2: h[1], lml_per_row: h[2], alpha });
         }
         Ok(Box::new(Gp::from_parts(x, joints).ok_or("GP arrays do not match its inputs")?))
     }
@@ -530,55 +553,6 @@ impl Learned for Gp {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn spd(n: usize) -> Vec<f64> {
-        let mut a = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                let d = (i as f64 - j as f64) / 7.0;
-                a[i * n + j] = (-d * d).exp();
-            }
-            a[i * n + i] += 0.5;
-        }
-        a
-    }
-
-    #[test]
-    fn blocked_cholesky_matches_nalgebra_and_solves() {
-        for n in [1, 5, 64, 65, 200, 333] {
-            let a = spd(n);
-            let mut l = a.clone();
-            cholesky(&mut l, n).unwrap();
-            let na = nalgebra::Cholesky::new(nalgebra::DMatrix::from_row_slice(n, n, &a)).unwrap();
-            let nl = na.l();
-            for i in 0..n {
-                for j in 0..=i {
-                    assert!((l[i * n + j] - nl[(i, j)]).abs() < 1e-10, "n {n} ({i},{j})");
-                }
-            }
-            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
-            let mut x = b.clone();
-            solve_lower(&l, n, &mut x);
-            solve_upper_t(&l, n, &mut x);
-            for i in 0..n {
-                let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
-                assert!((ax - b[i]).abs() < 1e-9, "n {n} row {i}: {ax} vs {}", b[i]);
-            }
-            let inv = inverse_from_cholesky(&l, n);
-            for i in 0..n {
-                for j in 0..n {
-                    let v: f64 = (0..n).map(|k| a[i * n + k] * inv[k * n + j]).sum();
-                    assert!((v - (i == j) as u8 as f64).abs() < 1e-8, "n {n} inverse ({i},{j}) {v}");
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn cholesky_reports_an_indefinite_matrix() {
-        let mut a = vec![1.0, 2.0, 2.0, 1.0];
-        assert_eq!(cholesky(&mut a, 2), Err(1));
-    }
 
     #[test]
     fn likelihood_gradient_matches_finite_differences() {

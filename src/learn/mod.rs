@@ -12,6 +12,7 @@ pub mod code_id;
 pub mod file;
 pub mod gp;
 pub mod gp_kernels;
+pub mod gp_select;
 pub mod id;
 pub mod kind;
 pub mod kmeans;

@@ -77,7 +77,10 @@ impl FittedModel {
         let f = kind.spec().fit(params, data, seed, params.threads(), progress)?;
         let base = if f.inner.takes_base() { data.base } else { None };
         if f.inner.takes_base() && base.is_none() {
-            return Err(FitError::Data { model: kind.name(), msg: "fitted on the base torque, which the rows lack".into() });
+            return Err(FitError::Data {
+                model: kind.name(),
+                msg: "fitted on the base torque, which the rows lack".into(),
+            });
         }
         Ok(FittedModel {
             kind,

@@ -213,12 +213,26 @@ pub struct GpParams {
     /// torque τ_base(q, qd, qdd): 7 more inputs with length scales of their
     /// own. The plain `gp` has no base and fits on the 21 inputs.
     pub base_feature: bool,
+    /// Factors on the marginal likelihood's length scales tried per joint
+    /// (the posterior refitted with each, scored on the validation
+    /// episodes), the best kept: the likelihood of 1,600 rows can pick
+    /// length scales that do not carry to other episodes. Empty: the
+    /// likelihood's alone.
+    pub scale_factors: Vec<f64>,
     pub threads: usize,
 }
 
 impl Default for GpParams {
     fn default() -> Self {
-        GpParams { hyper_rows: 1600, iterations: 80, max_rows: 6000, inducing: 0, base_feature: false, threads: 0 }
+        GpParams {
+            hyper_rows: 1600,
+            iterations: 80,
+            max_rows: 6000,
+            inducing: 0,
+            base_feature: false,
+            scale_factors: Vec::new(),
+            threads: 0,
+        }
     }
 }
 

@@ -5,7 +5,9 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::kind::{from_json, hyper, Candidate, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Selection, Writer};
+use super::kind::{
+    from_json, hyper, Candidate, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Selection, Writer,
+};
 use super::params::{bad, ModelsSection, SvrParams};
 use super::{parallel_map, FitData, FitError, ProgressFn};
 use crate::data::NIN;
@@ -17,9 +19,17 @@ fn settings(p: &SvrParams, c: f64, epsilon: f64, gamma: f64) -> SvrSettings {
 }
 
 /// Seven SVRs on `rows` of `data` (all of them when None).
-fn fit_joints(s: &SvrSettings, data: &FitData, rows: Option<&[usize]>, threads: usize) -> Result<Vec<TrainedSvr>, FitError> {
+fn fit_joints(
+    s: &SvrSettings,
+    data: &FitData,
+    rows: Option<&[usize]>,
+    threads: usize,
+) -> Result<Vec<TrainedSvr>, FitError> {
     let (x, ys): (std::borrow::Cow<[f64]>, Vec<Vec<f64>>) = match rows {
-        None => (data.x[..data.n() * NIN].into(), (0..NJ).map(|j| (0..data.n()).map(|i| data.y[i * NJ + j]).collect()).collect()),
+        None => (
+            data.x[..data.n() * NIN].into(),
+            (0..NJ).map(|j| (0..data.n()).map(|i| data.y[i * NJ + j]).collect()).collect(),
+        ),
         Some(r) => (
             r.iter().flat_map(|&i| data.x[i * NIN..(i + 1) * NIN].iter().copied()).collect::<Vec<_>>().into(),
             (0..NJ).map(|j| r.iter().map(|&i| data.y[i * NJ + j]).collect()).collect(),
@@ -40,11 +50,16 @@ fn val_nmse(m: &[TrainedSvr], data: &FitData) -> f64 {
         let y: Vec<f64> = (0..nv).map(|i| data.yv[i * NJ + j]).collect();
         let mean = y.iter().sum::<f64>() / nv as f64;
         let var = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / nv as f64).max(1e-12);
-        let mse = (0..nv).map(|i| (svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - y[i]).powi(2)).sum::<f64>() / nv as f64;
+        let mse =
+            (0..nv).map(|i| (svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - y[i]).powi(2)).sum::<f64>() / nv as f64;
         total += 100.0 * mse / var;
     }
     let v = total / m.len() as f64;
-    if v.is_finite() { v } else { f64::INFINITY }
+    if v.is_finite() {
+        v
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Fits on every training row with the fixed C, ε, γ, or, when a grid is
@@ -143,9 +158,15 @@ impl Kind for SvrKind {
         if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
             return Err(bad("svr", "tolerance", format!("expected > 0, got {}", p.tolerance)));
         }
-        for (key, grid, min) in [("c_grid", &p.c_grid, 0.0), ("epsilon_grid", &p.epsilon_grid, -1e-300), ("gamma_grid", &p.gamma_grid, 0.0)] {
+        for (key, grid, min) in
+            [("c_grid", &p.c_grid, 0.0), ("epsilon_grid", &p.epsilon_grid, -1e-300), ("gamma_grid", &p.gamma_grid, 0.0)]
+        {
             if let Some(v) = grid.iter().find(|v| !(v.is_finite() && **v > min)) {
-                return Err(bad("svr", key, format!("expected values {} 0, got {v}", if min < 0.0 { "≥" } else { ">" })));
+                return Err(bad(
+                    "svr",
+                    key,
+                    format!("expected values {} 0, got {v}", if min < 0.0 { "≥" } else { ">" }),
+                ));
             }
             if grid.len() > 20 {
                 return Err(bad("svr", key, format!("expected at most 20 values, got {}", grid.len())));

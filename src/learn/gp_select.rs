@@ -1,0 +1,81 @@
+//! The GP's length scales chosen on the validation episodes
+//! (`[models.gp] scale_factors`): the posterior mean of each factor on the
+//! marginal likelihood's length scales scored on the validation rows, per
+//! joint, and what the report says of it.
+
+use super::gp::{Hyper, MAXD};
+use super::kind::{Candidate, Selection};
+use super::FitData;
+use crate::data::{NIN, NJ};
+
+/// What the length-scale factors scored on the validation rows (nMSE % of
+/// each joint's validation variance, mean over joints): one candidate per
+/// factor for every joint alike, and the per-joint picks, which are kept.
+pub(super) fn scale_selection(factors: &[f64], scores: &[Vec<f64>], data: &FitData) -> Selection {
+    let nv = data.nv().max(1) as f64;
+    let var: Vec<f64> = (0..NJ)
+        .map(|j| {
+            let m = (0..data.nv()).map(|i| data.yv[i * NJ + j]).sum::<f64>() / nv;
+            ((0..data.nv()).map(|i| (data.yv[i * NJ + j] - m).powi(2)).sum::<f64>() / nv).max(1e-12)
+        })
+        .collect();
+    let nmse = |j: usize, k: usize| 100.0 * scores[j][k] / var[j];
+    let mut candidates: Vec<Candidate> = factors
+        .iter()
+        .enumerate()
+        .map(|(k, f)| Candidate {
+            label: format!("ℓ × {f}"),
+            val_nmse: (0..NJ).map(|j| nmse(j, k)).sum::<f64>() / NJ as f64,
+            fit_s: 0.0,
+        })
+        .collect();
+    let picks: Vec<usize> = (0..NJ)
+        .map(|j| (0..factors.len()).min_by(|&a, &b| scores[j][a].total_cmp(&scores[j][b])).expect("a factor"))
+        .collect();
+    candidates.push(Candidate {
+        label: format!("ℓ × {} per joint", picks.iter().map(|&k| factors[k].to_string()).collect::<Vec<_>>().join("·")),
+        val_nmse: (0..NJ).map(|j| nmse(j, picks[j])).sum::<f64>() / NJ as f64,
+        fit_s: 0.0,
+    });
+    let picked = candidates.len() - 1;
+    Selection { candidates, picked, averaged: vec![picked] }
+}
+
+/// Validation rows as the GP sees them (with the base torque after the inputs when it takes it).
+pub(super) fn validation_rows(data: &FitData, d: usize) -> Vec<f64> {
+    let nv = data.nv();
+    let mut v = Vec::with_capacity(nv * d);
+    for i in 0..nv {
+        v.extend_from_slice(&data.xv[i * NIN..(i + 1) * NIN]);
+        if d == MAXD {
+            v.extend_from_slice(&data.xbv[i * NJ..(i + 1) * NJ]);
+        }
+    }
+    v
+}
+
+/// Mean squared error of joint `j`'s posterior mean (weights `alpha` on
+/// the stored inputs `x`) on the validation rows `val` (standardised units;
+/// infinite without validation rows).
+pub(super) fn val_mse(x: &[f64], alpha: &[f64], h: &Hyper, val: &[f64], yv: &[f64], j: usize) -> f64 {
+    let w = h.d;
+    let nv = val.len() / w;
+    if nv == 0 {
+        return f64::INFINITY;
+    }
+    let mut se = 0.0;
+    for (i, v) in val.chunks_exact(w).enumerate() {
+        let mut mu = 0.0;
+        for (a, z) in alpha.iter().zip(x.chunks_exact(w)) {
+            let d2: f64 = (0..w).map(|t| (v[t] - z[t]).powi(2) * h.inv_l2[t]).sum();
+            mu += a * (-0.5 * d2).exp();
+        }
+        se += (h.sf2 * mu - yv[i * NJ + j]).powi(2);
+    }
+    let e = se / nv as f64;
+    if e.is_finite() {
+        e
+    } else {
+        f64::INFINITY
+    }
+}
