@@ -130,10 +130,25 @@ fn model_files_round_trip_bit_identically_and_reject_damage() {
         edited[k] ^= 0x10;
         let e = from_bytes(&edited, p).unwrap_err().to_string();
         assert!(e.contains("checksum"), "{e}");
-        let mut v2 = bytes.clone();
-        v2[14] = 2;
-        let e = from_bytes(&v2, p).unwrap_err().to_string();
-        assert!(e.contains("version 2"), "{e}");
+        // a version-1 file (before the base torque's standardisation) still loads
+        let kl = u32::from_le_bytes(bytes[18..22].try_into().unwrap()) as usize;
+        let at = 22 + kl + 8;
+        let u = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap()) as usize;
+        let std_at = at + 8 + u(at) + 8;
+        let base_at = std_at + 8 + 8 * u(std_at);
+        assert_eq!(u(base_at), 0, "no base torque: an empty block");
+        let mut v1 = bytes[..base_at].to_vec();
+        v1.extend_from_slice(&bytes[base_at + 8..bytes.len() - 8]);
+        v1[14..18].copy_from_slice(&1u32.to_le_bytes());
+        let plen = (u(22 + kl) - 8) as u64;
+        v1[22 + kl..at].copy_from_slice(&plen.to_le_bytes());
+        let sum = harness::learn::file::fnv1a(&v1);
+        v1.extend_from_slice(&sum.to_le_bytes());
+        assert_eq!(from_bytes(&v1, p).unwrap(), FittedModel { selection: None, ..m.clone() }, "{}", m.kind);
+        let mut v3 = bytes.clone();
+        v3[14] = 3;
+        let e = from_bytes(&v3, p).unwrap_err().to_string();
+        assert!(e.contains("version 3") && e.contains("versions 1 to 2"), "{e}");
         let e = from_bytes(b"q,qd,qdd\n1,2,3\n", p).unwrap_err().to_string();
         assert!(e.contains("not a harness model file"), "{e}");
     }

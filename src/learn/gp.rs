@@ -203,7 +203,11 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
             let mut h = h0;
             h.inv_l2[..d].iter_mut().for_each(|v| *v /= f * f);
             let alpha = weights(&h)?;
-            let e = if p.scale_factors.len() > 1 { val_mse(&x, &alpha, &h, &val, &data.yv, j) } else { 0.0 };
+            let e = if p.scale_factors.len() > 1 {
+                val_mse(&x, &alpha, &h.inv_l2[..d], h.sf2, &val, &data.yv, j)
+            } else {
+                0.0
+            };
             scores.push(e);
             if best.as_ref().is_none_or(|b| e < b.0) {
                 best = Some((e, h, alpha));
@@ -229,12 +233,12 @@ const LO: [f64; 3] = [-3.0, -6.9, -6.9];
 const HI: [f64; 3] = [6.9, 4.6, 2.3];
 
 #[derive(Clone, Copy)]
-pub(super) struct Hyper {
+struct Hyper {
     /// 1 / ℓ² of the first `d` inputs.
-    pub(super) inv_l2: [f64; MAXD],
-    pub(super) d: usize,
-    pub(super) sf2: f64,
-    pub(super) sn2: f64,
+    inv_l2: [f64; MAXD],
+    d: usize,
+    sf2: f64,
+    sn2: f64,
 }
 
 impl Hyper {

@@ -3,7 +3,6 @@
 //! marginal likelihood's length scales scored on the validation rows, per
 //! joint, and what the report says of it.
 
-use super::gp::{Hyper, MAXD};
 use super::kind::{Candidate, Selection};
 use super::FitData;
 use crate::data::{NIN, NJ};
@@ -47,7 +46,7 @@ pub(super) fn validation_rows(data: &FitData, d: usize) -> Vec<f64> {
     let mut v = Vec::with_capacity(nv * d);
     for i in 0..nv {
         v.extend_from_slice(&data.xv[i * NIN..(i + 1) * NIN]);
-        if d == MAXD {
+        if d == NIN + NJ {
             v.extend_from_slice(&data.xbv[i * NJ..(i + 1) * NJ]);
         }
     }
@@ -55,10 +54,10 @@ pub(super) fn validation_rows(data: &FitData, d: usize) -> Vec<f64> {
 }
 
 /// Mean squared error of joint `j`'s posterior mean (weights `alpha` on
-/// the stored inputs `x`) on the validation rows `val` (standardised units;
+/// the stored inputs `x`, length scales 1/ℓ² `inv_l2`, signal variance `sf2`) on the validation rows `val` (standardised units;
 /// infinite without validation rows).
-pub(super) fn val_mse(x: &[f64], alpha: &[f64], h: &Hyper, val: &[f64], yv: &[f64], j: usize) -> f64 {
-    let w = h.d;
+pub(super) fn val_mse(x: &[f64], alpha: &[f64], inv_l2: &[f64], sf2: f64, val: &[f64], yv: &[f64], j: usize) -> f64 {
+    let w = inv_l2.len();
     let nv = val.len() / w;
     if nv == 0 {
         return f64::INFINITY;
@@ -67,10 +66,10 @@ pub(super) fn val_mse(x: &[f64], alpha: &[f64], h: &Hyper, val: &[f64], yv: &[f6
     for (i, v) in val.chunks_exact(w).enumerate() {
         let mut mu = 0.0;
         for (a, z) in alpha.iter().zip(x.chunks_exact(w)) {
-            let d2: f64 = (0..w).map(|t| (v[t] - z[t]).powi(2) * h.inv_l2[t]).sum();
+            let d2: f64 = (0..w).map(|t| (v[t] - z[t]).powi(2) * inv_l2[t]).sum();
             mu += a * (-0.5 * d2).exp();
         }
-        se += (h.sf2 * mu - yv[i * NJ + j]).powi(2);
+        se += (sf2 * mu - yv[i * NJ + j]).powi(2);
     }
     let e = se / nv as f64;
     if e.is_finite() {
