@@ -11,13 +11,7 @@ use crate::data::{NIN, NJ};
 /// each joint's validation variance, mean over joints): one candidate per
 /// factor for every joint alike, and the per-joint picks, which are kept.
 pub(super) fn scale_selection(factors: &[f64], scores: &[Vec<f64>], data: &FitData) -> Selection {
-    let nv = data.nv().max(1) as f64;
-    let var: Vec<f64> = (0..NJ)
-        .map(|j| {
-            let m = (0..data.nv()).map(|i| data.yv[i * NJ + j]).sum::<f64>() / nv;
-            ((0..data.nv()).map(|i| (data.yv[i * NJ + j] - m).powi(2)).sum::<f64>() / nv).max(1e-12)
-        })
-        .collect();
+    let var = data.validation_variance();
     let nmse = |j: usize, k: usize| 100.0 * scores[j][k] / var[j];
     let mut candidates: Vec<Candidate> = factors
         .iter()

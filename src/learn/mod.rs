@@ -381,6 +381,16 @@ impl FitData {
     pub fn nv(&self) -> usize {
         self.yv.len() / NJ
     }
+
+    /// Each joint's target variance on the validation rows (standardised
+    /// units, at least 1e-12): what a kind's validation nMSE divides by.
+    pub fn validation_variance(&self) -> [f64; NJ] {
+        let nv = self.nv().max(1) as f64;
+        std::array::from_fn(|j| {
+            let m = (0..self.nv()).map(|i| self.yv[i * NJ + j]).sum::<f64>() / nv;
+            ((0..self.nv()).map(|i| (self.yv[i * NJ + j] - m).powi(2)).sum::<f64>() / nv).max(1e-12)
+        })
+    }
 }
 
 /// Training progress: (model, joint or None for all, epoch, train loss, validation nMSE %).

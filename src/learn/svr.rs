@@ -45,14 +45,12 @@ fn val_nmse(m: &[TrainedSvr], data: &FitData) -> f64 {
     if nv == 0 {
         return f64::INFINITY;
     }
+    let var = data.validation_variance();
     let mut total = 0.0;
     for (j, svr) in m.iter().enumerate() {
-        let y: Vec<f64> = (0..nv).map(|i| data.yv[i * NJ + j]).collect();
-        let mean = y.iter().sum::<f64>() / nv as f64;
-        let var = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / nv as f64).max(1e-12);
-        let mse =
-            (0..nv).map(|i| (svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - y[i]).powi(2)).sum::<f64>() / nv as f64;
-        total += 100.0 * mse / var;
+        let err = |i: usize| svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - data.yv[i * NJ + j];
+        let mse = (0..nv).map(|i| err(i).powi(2)).sum::<f64>() / nv as f64;
+        total += 100.0 * mse / var[j];
     }
     let v = total / m.len() as f64;
     if v.is_finite() {

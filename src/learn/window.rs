@@ -167,13 +167,7 @@ pub fn fit(p: &WindowRidgeParams, data: &FitData, threads: usize) -> Result<Fitt
     let per_joint = parallel_map(NJ, threads, &|j| fit_joint(j, p, data, &st, &sv));
     let fit_s = t0.elapsed().as_secs_f64() / p.ridges.len() as f64;
     // validation variance per joint, for the nMSE the candidates are ranked by
-    let nv = data.nv().max(1) as f64;
-    let var: Vec<f64> = (0..NJ)
-        .map(|j| {
-            let m = (0..data.nv()).map(|i| data.yv[i * NJ + j]).sum::<f64>() / nv;
-            ((0..data.nv()).map(|i| (data.yv[i * NJ + j] - m).powi(2)).sum::<f64>() / nv).max(1e-12)
-        })
-        .collect();
+    let var = data.validation_variance();
     let candidates: Vec<Candidate> = p
         .ridges
         .iter()
