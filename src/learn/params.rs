@@ -147,7 +147,7 @@ pub struct SvrParams {
     /// `search_rows` training rows and scored on the validation episodes
     /// (mean nMSE over the joints); the best one is refitted on every
     /// training row. An empty grid keeps that parameter at its fixed value.
-    /// Default: C 1, 10, 100, 1000; ε 0.02, 0.1; γ ¼, 1, 4 × 1/21.
+    /// Default: C 1, 10, 100, 1000; ε 0.02, 0.1; γ 1/16, ¼, 1, 4 × 1/21.
     /// `harness sarcos` fits the paper's C = 600, ε = 0.1, γ = 1/21.
     pub c_grid: Vec<f64>,
     pub epsilon_grid: Vec<f64>,
@@ -170,7 +170,7 @@ impl Default for SvrParams {
             gamma: None,
             c_grid: vec![1.0, 10.0, 100.0, 1000.0],
             epsilon_grid: vec![0.02, 0.1],
-            gamma_grid: vec![0.25 * g, g, 4.0 * g],
+            gamma_grid: vec![g / 16.0, 0.25 * g, g, 4.0 * g],
             search_rows: 2000,
             tolerance: 1e-3,
             cache_mb: 200.0,
