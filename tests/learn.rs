@@ -510,6 +510,10 @@ fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_to
     let with = FittedModel::fit(&params(true), &fd, 1, None).unwrap();
     let without = FittedModel::fit(&params(false), &fd, 1, None).unwrap();
     assert!(with.takes_base() && !without.takes_base());
+    // on rows without a base torque (a plain twin) the setting is not taken, and the model file says so
+    let plain = FittedModel::fit(&params(true), &FitData::new(&ds, &train, &val), 1, None).unwrap();
+    assert!(!plain.takes_base());
+    assert!(!plain.params.get::<GpParams>().unwrap().base_feature);
     let t = ds.subset(&test);
     let tb: Vec<f64> = test.iter().flat_map(|&i| base[i * NJ..(i + 1) * NJ].to_vec()).collect();
     let var = variance_per_joint(&train.iter().flat_map(|&i| ds.target(i).to_vec()).collect::<Vec<_>>());

@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::cholesky::{cholesky, inverse_from_cholesky, solve_lower, solve_upper_t};
 use super::gp_kernels::{weighted_kernels, KB};
-use super::gp_select::{scale_selection, val_mse, validation_rows};
+use super::gp_select::{scale_selection, val_mse};
 use super::kind::{from_json, hyper, Fitted, Learned, ModelKind, ModelParams, Reader, Writer};
 use super::params::{bad, GpParams, ModelsSection};
 use super::{parallel_map, FitData, FitError};
@@ -140,8 +140,8 @@ impl Gp {
     }
 }
 
-/// Fits the seven joint GPs on the training rows of `data` (the validation rows are not used).
-/// Also returns, per joint, the validation MSE at each of `scale_factors`
+/// Fits the seven joint GPs on the training rows of `data`; the validation
+/// rows only score the `scale_factors`, if there are several. Also returns, per joint, the validation MSE at each of `scale_factors`
 /// (empty unless there are several).
 pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(Gp, Vec<Vec<f64>>), FitError> {
     let n = data.n();
@@ -158,13 +158,8 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
     // the rows as the GP sees them: with the base feature, each row's base torque after its inputs
     let with_base = p.base_feature && !data.xb.is_empty();
     let d = if with_base { MAXD } else { NIN };
-    let all: std::borrow::Cow<[f64]> = if with_base {
-        let mut v = Vec::with_capacity(n * d);
-        (0..n).for_each(|i| data.row_with_base(i, &mut v));
-        v.into()
-    } else {
-        data.x[..n * NIN].into()
-    };
+    let all: std::borrow::Cow<[f64]> =
+        if with_base { data.inputs_with_base(false).into() } else { data.x[..n * NIN].into() };
     let pack = |idx: &[usize]| idx.iter().flat_map(|&i| all[i * d..(i + 1) * d].iter().copied()).collect();
     let sparse = p.inducing > 0 && n > p.inducing;
     let x: Vec<f64> = if sparse {
@@ -174,20 +169,28 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
         pack(&keep)
     };
     let xh: Vec<f64> = pack(&hyper);
-    let val = if p.scale_factors.len() > 1 { validation_rows(data, d) } else { Vec::new() };
+    let val = match (p.scale_factors.len() > 1, with_base) {
+        (false, _) => Vec::new(),
+        (true, true) => data.inputs_with_base(true),
+        (true, false) => data.xv.clone(),
+    };
     let joints = parallel_map(NJ, threads, &|j| {
         let yh: Vec<f64> = hyper.iter().map(|&i| data.y[i * NJ + j]).collect();
         let theta = optimise(&xh, &yh, d, p.iterations)
             .ok_or_else(|| format!("joint {}: the marginal likelihood could not be evaluated", j + 1))?;
         let h0 = Hyper::from_theta(&theta.0);
+        // the joint's targets on the rows the posterior uses: every training row (sparse) or the kept ones
+        let y: Vec<f64> = if sparse {
+            (0..n).map(|i| data.y[i * NJ + j]).collect()
+        } else {
+            keep.iter().map(|&i| data.y[i * NJ + j]).collect()
+        };
         let weights = |h: &Hyper| -> Result<Vec<f64>, String> {
             if sparse {
-                let y: Vec<f64> = (0..n).map(|i| data.y[i * NJ + j]).collect();
                 return sparse_weights(&x, &all, &y, h).ok_or_else(|| {
                     format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
                 });
             }
-            let y: Vec<f64> = keep.iter().map(|&i| data.y[i * NJ + j]).collect();
             posterior(&x, &y, h).map(|(alpha, _)| alpha).ok_or_else(|| {
                 format!(
                     "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
@@ -504,7 +507,9 @@ impl super::kind::Kind for GpKind {
         let gp: &GpParams = hyper(p);
         let (m, scores) = fit(gp, data, seed, threads)?;
         let selection = (gp.scale_factors.len() > 1).then(|| scale_selection(&gp.scale_factors, &scores, data));
-        Ok(Fitted { inner: Box::new(m), params: p.clone(), selection })
+        // as fitted: a GP on rows without a base torque (the plain twin) did not take it
+        let params = ModelParams::new(ModelKind::Gp, GpParams { base_feature: m.takes_base(), ..gp.clone() });
+        Ok(Fitted { inner: Box::new(m), params, selection })
     }
     fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
         let x = r.f64s()?;

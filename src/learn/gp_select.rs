@@ -5,7 +5,7 @@
 
 use super::kind::{Candidate, Selection};
 use super::FitData;
-use crate::data::{NIN, NJ};
+use crate::data::NJ;
 
 /// What the length-scale factors scored on the validation rows (nMSE % of
 /// each joint's validation variance, mean over joints): one candidate per
@@ -34,22 +34,10 @@ pub(super) fn scale_selection(factors: &[f64], scores: &[Vec<f64>], data: &FitDa
     Selection { candidates, picked, averaged: vec![picked] }
 }
 
-/// Validation rows as the GP sees them (with the base torque after the inputs when it takes it).
-pub(super) fn validation_rows(data: &FitData, d: usize) -> Vec<f64> {
-    let nv = data.nv();
-    let mut v = Vec::with_capacity(nv * d);
-    for i in 0..nv {
-        v.extend_from_slice(&data.xv[i * NIN..(i + 1) * NIN]);
-        if d == NIN + NJ {
-            v.extend_from_slice(&data.xbv[i * NJ..(i + 1) * NJ]);
-        }
-    }
-    v
-}
-
 /// Mean squared error of joint `j`'s posterior mean (weights `alpha` on
-/// the stored inputs `x`, length scales 1/ℓ² `inv_l2`, signal variance `sf2`) on the validation rows `val` (standardised units;
-/// infinite without validation rows).
+/// the stored inputs `x`, length scales 1/ℓ² `inv_l2`, signal variance
+/// `sf2`) on the validation rows `val` (standardised units; infinite
+/// without validation rows).
 pub(super) fn val_mse(x: &[f64], alpha: &[f64], inv_l2: &[f64], sf2: f64, val: &[f64], yv: &[f64], j: usize) -> f64 {
     let w = inv_l2.len();
     let nv = val.len() / w;

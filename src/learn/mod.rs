@@ -366,14 +366,20 @@ impl FitData {
         fd
     }
 
-    /// Training row `i`'s inputs as a kind with the base feature sees them:
-    /// the 21 standardised inputs, then (when the data carry it) the 7
-    /// standardised base torques.
-    pub fn row_with_base(&self, i: usize, out: &mut Vec<f64>) {
-        out.extend_from_slice(&self.x[i * NIN..(i + 1) * NIN]);
-        if !self.xb.is_empty() {
-            out.extend_from_slice(&self.xb[i * NJ..(i + 1) * NJ]);
+    /// The training (or validation) rows as a kind with the base feature
+    /// sees them: per row the 21 standardised inputs, then (when the data
+    /// carry it) the 7 standardised base torques.
+    pub fn inputs_with_base(&self, validation: bool) -> Vec<f64> {
+        let (x, xb) = if validation { (&self.xv, &self.xbv) } else { (&self.x, &self.xb) };
+        let n = x.len() / NIN;
+        let mut out = Vec::with_capacity(x.len() + xb.len());
+        for i in 0..n {
+            out.extend_from_slice(&x[i * NIN..(i + 1) * NIN]);
+            if !xb.is_empty() {
+                out.extend_from_slice(&xb[i * NJ..(i + 1) * NJ]);
+            }
         }
+        out
     }
     pub fn n(&self) -> usize {
         self.y.len() / NJ

@@ -156,15 +156,15 @@ impl Kind for SvrKind {
         if !(p.tolerance.is_finite() && p.tolerance > 0.0) {
             return Err(bad("svr", "tolerance", format!("expected > 0, got {}", p.tolerance)));
         }
-        for (key, grid, min) in
-            [("c_grid", &p.c_grid, 0.0), ("epsilon_grid", &p.epsilon_grid, -1e-300), ("gamma_grid", &p.gamma_grid, 0.0)]
-        {
-            if let Some(v) = grid.iter().find(|v| !(v.is_finite() && **v > min)) {
-                return Err(bad(
-                    "svr",
-                    key,
-                    format!("expected values {} 0, got {v}", if min < 0.0 { "≥" } else { ">" }),
-                ));
+        // ε may be 0 (no tube), C and γ must be positive
+        for (key, grid, zero_ok) in [
+            ("c_grid", &p.c_grid, false),
+            ("epsilon_grid", &p.epsilon_grid, true),
+            ("gamma_grid", &p.gamma_grid, false),
+        ] {
+            if let Some(v) = grid.iter().find(|v| !(v.is_finite() && (**v > 0.0 || (zero_ok && **v == 0.0)))) {
+                let want = if zero_ok { "≥ 0" } else { "> 0" };
+                return Err(bad("svr", key, format!("expected values {want}, got {v}")));
             }
             if grid.len() > 20 {
                 return Err(bad("svr", key, format!("expected at most 20 values, got {}", grid.len())));
