@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 
-use crate::learn::params::WidthInit;
+use crate::learn::params::{KernelShape, WidthInit};
 use crate::learn::{ModelKind, ModelParams};
 use crate::scenario::Scenario;
 
@@ -334,6 +334,10 @@ pub struct HyperArgs {
     /// identity (the paper) or spread (tensor models).
     #[arg(long)]
     pub width_init: Option<String>,
+    /// What each kernel of a tensor model sees: mode (all 7 inputs of its
+    /// mode, the paper), joint (one joint's input) or mixed (half of each).
+    #[arg(long)]
+    pub kernels: Option<String>,
     /// L2 penalty on the core (tensor models).
     #[arg(long)]
     pub core_l2: Option<f64>,
@@ -469,6 +473,14 @@ impl HyperArgs {
                         "identity" => WidthInit::Identity,
                         "spread" => WidthInit::Spread,
                         other => bail!("--width-init: expected identity or spread, got '{other}'"),
+                    };
+                }
+                if let Some(k) = &self.kernels {
+                    p.kernels = match k.as_str() {
+                        "mode" => KernelShape::Mode,
+                        "joint" => KernelShape::Joint,
+                        "mixed" => KernelShape::Mixed,
+                        other => bail!("--kernels: expected mode, joint or mixed, got '{other}'"),
                     };
                 }
             }

@@ -19,6 +19,38 @@ pub enum WidthInit {
     Spread,
 }
 
+/// What each Gaussian kernel of a tensor model's mode sees.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelShape {
+    /// All 7 inputs of its mode, with a full metric D = L·Lᵀ and a k-means
+    /// centre in 7-D (the paper).
+    #[default]
+    Mode,
+    /// One joint's input: kernel r of a mode sees joint r mod 7 alone,
+    /// exp(−d_r (x_j − μ_r)²), its centres at evenly spaced quantiles of that
+    /// joint's training values. A mode's basis then spans sums of functions
+    /// of one joint each (an extension, for effects along one joint's angle
+    /// or velocity: ripple, Stribeck friction, deadzones).
+    Joint,
+    /// Both: of a mode's R kernels the first ⌈R/2⌉ see the whole mode, the
+    /// others one joint each (in turn, joint 1 first).
+    Mixed,
+}
+
+impl KernelShape {
+    /// The joint kernel `r` of a mode with `rank` kernels sees, or `None` for
+    /// a kernel over the whole mode.
+    pub fn joint_of(self, r: usize, rank: usize) -> Option<usize> {
+        let full = rank.div_ceil(2);
+        match self {
+            KernelShape::Mode => None,
+            KernelShape::Joint => Some(r % crate::data::NJ),
+            KernelShape::Mixed => (r >= full).then(|| (r - full) % crate::data::NJ),
+        }
+    }
+}
+
 /// Functional Tucker / PARAFAC (per-joint or shared-basis).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -60,6 +92,9 @@ pub struct TensorParams {
     pub kmeans_iterations: usize,
     /// Start of the kernel metrics (paper: identity).
     pub width_init: WidthInit,
+    /// What each kernel sees: "mode" (all 7 inputs of its mode, the paper) or
+    /// "joint" (one joint's input) or "mixed" (half of each; see [`KernelShape`]).
+    pub kernels: KernelShape,
     /// Per mode [positions, velocities, accelerations]: add the affine functions
     /// [1, x_m] to that mode's basis (Tucker only; an extension: with the
     /// accelerations affine, Φ = M(q, qd)·qdd + h(q, qd) like rigid-body dynamics).
@@ -89,6 +124,7 @@ impl Default for TensorParams {
             core_init_std: 0.05,
             kmeans_iterations: 50,
             width_init: WidthInit::Identity,
+            kernels: KernelShape::Mode,
             linear_terms: None,
             core_l2: None,
             threads: 0,
@@ -296,12 +332,21 @@ impl TensorParams {
         self.rank.is_none() && self.ranks.is_none()
     }
 
-    /// The ranks an `auto` model walks through, smallest first.
-    pub fn auto_ranks(kind: ModelKind) -> &'static [[usize; 3]] {
-        match kind {
-            ModelKind::Parafac => &[[20; 3], [40; 3], [60; 3], [80; 3]],
-            ModelKind::TuckerAffine => &[[10, 10, 4], [20, 20, 7], [30, 30, 10]],
-            _ => &[[10; 3], [15; 3], [20; 3], [30; 3]],
+    /// The ranks an `auto` model walks through, smallest first; with
+    /// per-joint kernels whole multiples of the 7 joints (2 to 5 kernels per
+    /// joint and mode; 1 or 2 in tucker_affine's acceleration mode), mixed
+    /// ones as many kernels over the whole mode as of single joints.
+    pub fn auto_ranks(&self, kind: ModelKind) -> &'static [[usize; 3]] {
+        match (kind, self.kernels) {
+            (ModelKind::Parafac, KernelShape::Mode) => &[[20; 3], [40; 3], [60; 3], [80; 3]],
+            (ModelKind::TuckerAffine, KernelShape::Mode) => &[[10, 10, 4], [20, 20, 7], [30, 30, 10]],
+            (_, KernelShape::Mode) => &[[10; 3], [15; 3], [20; 3], [30; 3]],
+            (ModelKind::Parafac, KernelShape::Joint) => &[[21; 3], [42; 3], [63; 3], [84; 3]],
+            (ModelKind::TuckerAffine, KernelShape::Joint) => &[[14, 14, 7], [21, 21, 7], [28, 28, 14]],
+            (_, KernelShape::Joint) => &[[14; 3], [21; 3], [28; 3], [35; 3]],
+            (ModelKind::Parafac, KernelShape::Mixed) => &[[28; 3], [42; 3], [56; 3], [84; 3]],
+            (ModelKind::TuckerAffine, KernelShape::Mixed) => &[[14, 14, 14], [28, 28, 14], [42, 42, 14]],
+            (_, KernelShape::Mixed) => &[[14; 3], [28; 3], [42; 3]],
         }
     }
 
@@ -321,7 +366,12 @@ impl TensorParams {
     pub fn describe(&self, kind: ModelKind) -> String {
         let r = self.mode_ranks(kind);
         let rs = if kind == ModelKind::Parafac { r[0].to_string() } else { format!("{}·{}·{}", r[0], r[1], r[2]) };
-        format!("R {rs}, λ {:e}", self.core_l2(kind))
+        let shape = match self.kernels {
+            KernelShape::Mode => "",
+            KernelShape::Joint => ", per-joint kernels",
+            KernelShape::Mixed => ", mixed kernels",
+        };
+        format!("R {rs}, λ {:e}{shape}", self.core_l2(kind))
     }
 
     /// Resolved affine-term flags for `kind`.
@@ -535,11 +585,17 @@ mod tests {
     #[test]
     fn the_auto_walk_starts_small_and_every_candidate_is_valid() {
         for kind in [ModelKind::Tucker, ModelKind::Parafac, ModelKind::TuckerShared, ModelKind::TuckerAffine] {
-            let rs = TensorParams::auto_ranks(kind);
-            assert!(rs.windows(2).all(|w| w[0][0] < w[1][0]), "{kind}: ascending");
-            for &r in rs {
-                for l in AUTO_CORE_L2 {
-                    TensorParams::default().with(kind, r, l).check(kind).unwrap();
+            for kernels in [KernelShape::Mode, KernelShape::Joint, KernelShape::Mixed] {
+                let p = TensorParams { kernels, ..TensorParams::default() };
+                let rs = p.auto_ranks(kind);
+                assert!(rs.windows(2).all(|w| w[0][0] < w[1][0]), "{kind}: ascending");
+                for &r in rs {
+                    // per-joint kernels: every joint has as many kernels as the others
+                    let per_joint = |k: usize| (0..k).filter(|&i| kernels.joint_of(i, k).is_some()).count();
+                    assert!(r.iter().all(|&k| per_joint(k) % crate::data::NJ == 0), "{r:?}");
+                    for l in AUTO_CORE_L2 {
+                        p.with(kind, r, l).check(kind).unwrap();
+                    }
                 }
             }
         }

@@ -4,46 +4,125 @@
 
 use super::*;
 
-/// k-means centres of each mode (shared by the per-joint models of one fit).
-pub fn mode_centres(x: &[f64], ranks: [usize; 3], iters: usize, seed: u64) -> Result<[Vec<f64>; 3], String> {
+/// Centres of each mode's kernels (shared by the per-joint models of one fit):
+/// k-means in 7-D for the kernels over the whole mode; for a kernel of one
+/// joint ([`KernelShape::Joint`]) the `i`-th of that joint's `c` kernels sits
+/// at the (i + ½)/c quantile of the joint's training values, its other
+/// coordinates 0 (unused: its metric sees the one joint alone).
+pub fn mode_centres(
+    x: &[f64],
+    ranks: [usize; 3],
+    shape: KernelShape,
+    iters: usize,
+    seed: u64,
+) -> Result<[Vec<f64>; 3], String> {
     let n = x.len() / NIN;
     let mut out: [Vec<f64>; 3] = Default::default();
     for (m, slot) in out.iter_mut().enumerate() {
-        let mut xm = Vec::with_capacity(n * D);
-        for i in 0..n {
-            xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
+        let full = (0..ranks[m]).filter(|&r| shape.joint_of(r, ranks[m]).is_none()).count();
+        let mut kc = Vec::new();
+        if full > 0 {
+            let mut xm = Vec::with_capacity(n * D);
+            for i in 0..n {
+                xm.extend_from_slice(&x[i * NIN + m * D..i * NIN + (m + 1) * D]);
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(100 + m as u64);
+            kc = crate::learn::kmeans::kmeans(&xm, D, full, iters, &mut rng)?;
         }
-        if ranks[m] == 0 {
+        if full == ranks[m] {
+            *slot = kc;
             continue;
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        rng.set_stream(100 + m as u64);
-        *slot = crate::learn::kmeans::kmeans(&xm, D, ranks[m], iters, &mut rng)?;
+        let sorted: Vec<Vec<f64>> = (0..D)
+            .map(|t| {
+                let mut v: Vec<f64> = (0..n).map(|i| x[i * NIN + m * D + t]).collect();
+                v.sort_by(f64::total_cmp);
+                v
+            })
+            .collect();
+        if n == 0 {
+            return Err("no training rows for the kernel centres".into());
+        }
+        let mut next_full = 0;
+        for r in 0..ranks[m] {
+            let mut c = [0.0; D];
+            match shape.joint_of(r, ranks[m]) {
+                None => {
+                    c.copy_from_slice(&kc[next_full * D..(next_full + 1) * D]);
+                    next_full += 1;
+                }
+                Some(j) => {
+                    let count = (0..ranks[m]).filter(|&s| shape.joint_of(s, ranks[m]) == Some(j)).count();
+                    let i = (0..r).filter(|&s| shape.joint_of(s, ranks[m]) == Some(j)).count();
+                    let q = (i as f64 + 0.5) / count as f64;
+                    c[j] = sorted[j][((q * n as f64) as usize).min(n - 1)];
+                }
+            }
+            slot.extend_from_slice(&c);
+        }
     }
     Ok(out)
 }
 
-/// Mean squared distance of each mode's points to their nearest centre.
-fn mode_spread(x: &[f64], centres: &[Vec<f64>; 3]) -> [f64; 3] {
+/// The starting diagonal of each kernel's metric L in mode `m`: 1 (identity),
+/// or with [`WidthInit::Spread`] 1/s, s² the mean squared distance of the
+/// rows to their nearest centre, in 7-D among the kernels over the whole mode
+/// and along the joint among the kernels of one joint.
+fn start_widths(x: &[f64], centres: &[f64], rank: usize, m: usize, p: &TensorParams) -> Vec<f64> {
+    if p.width_init == WidthInit::Identity {
+        return vec![1.0; rank];
+    }
     let n = x.len() / NIN;
-    std::array::from_fn(|m| {
-        let c = &centres[m];
-        let k = c.len() / D;
-        if k == 0 {
-            return 1.0;
-        }
+    let group = |r: usize| p.kernels.joint_of(r, rank);
+    // one spread per group: None (the whole mode) and each joint
+    let spread = |g: Option<usize>| -> f64 {
+        let members: Vec<usize> = (0..rank).filter(|&r| group(r) == g).collect();
         let mut total = 0.0;
         for i in 0..n {
             let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
             let mut best = f64::INFINITY;
-            for r in 0..k {
-                let d2: f64 = (0..D).map(|t| (xm[t] - c[r * D + t]).powi(2)).sum();
+            for &r in &members {
+                let c = &centres[r * D..(r + 1) * D];
+                let d2: f64 = match g {
+                    None => (0..D).map(|t| (xm[t] - c[t]).powi(2)).sum(),
+                    Some(j) => (xm[j] - c[j]).powi(2),
+                };
                 best = best.min(d2);
             }
             total += best;
         }
         (total / n.max(1) as f64).max(1e-6)
-    })
+    };
+    let mut memo: Vec<(Option<usize>, f64)> = Vec::new();
+    (0..rank)
+        .map(|r| {
+            let g = group(r);
+            let s = match memo.iter().find(|e| e.0 == g) {
+                Some(e) => e.1,
+                None => {
+                    let s = spread(g);
+                    memo.push((g, s));
+                    s
+                }
+            };
+            1.0 / s.sqrt()
+        })
+        .collect()
+}
+
+/// Parameters a kernel of one joint leaves at zero: every entry of its L but
+/// (j, j) (its centre's other coordinates get no gradient anyway).
+fn fixed_zeros(lay: &Layout, ranks: [usize; 3], shape: KernelShape) -> Vec<usize> {
+    let mut out = Vec::new();
+    for m in 0..3 {
+        for r in 0..ranks[m] {
+            if let Some(j) = shape.joint_of(r, ranks[m]) {
+                out.extend((0..DD).filter(|&e| e != j * D + j).map(|e| lay.l[m] + r * DD + e));
+            }
+        }
+    }
+    out
 }
 
 /// What to fit: which standardised target columns are the outputs.
@@ -69,19 +148,18 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
     }
     let lay = layout(task.core, task.ranks, task.linear, no);
     let mut params = vec![0.0; lay.len];
-    let spread = mode_spread(&data.x, task.centres);
     for m in 0..3 {
-        params[lay.mu[m]..lay.mu[m] + task.ranks[m] * D].copy_from_slice(&task.centres[m][..task.ranks[m] * D]);
-        let diag = match p.width_init {
-            WidthInit::Identity => 1.0,
-            WidthInit::Spread => 1.0 / spread[m].sqrt(),
-        };
-        for r in 0..task.ranks[m] {
-            for t in 0..D {
-                params[lay.l[m] + r * DD + t * D + t] = diag;
+        let rank = task.ranks[m];
+        params[lay.mu[m]..lay.mu[m] + rank * D].copy_from_slice(&task.centres[m][..rank * D]);
+        let diag = start_widths(&data.x, &task.centres[m], rank, m, p);
+        for r in 0..rank {
+            match p.kernels.joint_of(r, rank) {
+                None => (0..D).for_each(|t| params[lay.l[m] + r * DD + t * D + t] = diag[r]),
+                Some(j) => params[lay.l[m] + r * DD + j * D + j] = diag[r],
             }
         }
     }
+    let zeros = fixed_zeros(&lay, task.ranks, p.kernels);
     let mut rng = ChaCha8Rng::seed_from_u64(task.seed);
     let normal = Normal::new(0.0, p.core_init_std).expect("checked std");
     for v in &mut params[lay.core..] {
@@ -134,6 +212,9 @@ pub fn fit(task: &TensorTask, data: &FitData, progress: Option<ProgressFn>) -> R
                 w.e[k] = scale * d;
             }
             model.backward(&lay, &xb, b, &mut w);
+            for &i in &zeros {
+                w.grad[i] = 0.0;
+            }
             if task.core_l2 > 0.0 {
                 let c = 2.0 * task.core_l2;
                 for (gv, pv) in w.grad[lay.core..].iter_mut().zip(&model.params[lay.core..]) {

@@ -212,7 +212,7 @@ type Search = (TensorParams, Vec<Box<dyn Learned>>, Selection);
 /// (no refit), followed by the next `blend` − 1 candidates in order of their
 /// validation nMSE. At most 2 + (ranks − 1) fits.
 fn auto_fit(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<Search, FitError> {
-    let ranks = TensorParams::auto_ranks(kind);
+    let ranks = p.auto_ranks(kind);
     let l2s: Vec<f64> = p.core_l2.map(|l| vec![l]).unwrap_or_else(|| AUTO_CORE_L2.to_vec());
     let mut tried: Vec<Candidate> = Vec::new();
     let mut fitted: Vec<Tried> = Vec::new();
@@ -288,7 +288,7 @@ fn fit_tensor(kind: ModelKind, p: &TensorParams, cx: &Ctx) -> Result<Box<dyn Lea
             msg: format!("{} training rows are fewer than the rank {:?}", data.n(), ranks),
         });
     }
-    let centres = super::mode_centres(&data.x, ranks, p.kmeans_iterations, seed)
+    let centres = super::mode_centres(&data.x, ranks, p.kernels, p.kmeans_iterations, seed)
         .map_err(|msg| FitError::Data { model: kind.name(), msg })?;
     let (linear, core_l2) = (p.linear_terms(kind), p.core_l2(kind));
     let centres = &centres;

@@ -18,7 +18,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::adam::Adam;
 use super::linalg::gemm;
-use super::params::{TensorParams, WidthInit, MAX_RANK};
+use super::params::{KernelShape, TensorParams, WidthInit, MAX_RANK};
 use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
 use crate::data::NIN;
 use crate::data::NJ;

@@ -105,3 +105,89 @@ fn single_row_prediction_matches_the_batch_path() {
         }
     }
 }
+
+/// Targets of one joint's input each: a Tucker model with per-joint kernels
+/// learns them, with its kernels' metrics kept to their one joint; the
+/// paper's kernels over the whole mode, at the same rank, do far worse.
+#[test]
+fn per_joint_kernels_see_one_joint_and_learn_its_effects() {
+    use crate::data::{Dataset, NCOL};
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let rows: Vec<[f64; NCOL]> = (0..2400)
+        .map(|_| {
+            let mut r = [0.0f64; NCOL];
+            for v in &mut r[..NIN] {
+                *v = rng.random_range(-1.7..1.7);
+            }
+            // a ripple along joint 2's angle and a Stribeck-like step in joint 4's velocity
+            r[NIN] = (3.0 * r[2]).sin() + (6.0 * r[D + 4]).tanh();
+            r
+        })
+        .collect();
+    let ds = Dataset::from_rows(&rows);
+    let (train, val): (Vec<usize>, Vec<usize>) = ((0..2000).collect(), (2000..2400).collect());
+    let data = FitData::new(&ds, &train, &val);
+    let fit_with = |kernels: KernelShape| {
+        let p = TensorParams { kernels, max_epochs: 150, patience: 150, lr_drops: 0, ..TensorParams::default() };
+        let ranks = [28; 3];
+        let centres = mode_centres(&data.x, ranks, kernels, 20, 1).unwrap();
+        let task = TensorTask {
+            core: Core::Tucker,
+            params: &p,
+            ranks,
+            linear: [false; 3],
+            core_l2: 0.0,
+            outputs: &[0],
+            centres: &centres,
+            seed: 1,
+            model_name: "tucker",
+        };
+        let m = fit(&task, &data, None).unwrap();
+        let mut pred = vec![0.0; data.nv()];
+        m.predict_rows(&data.xv, &mut pred);
+        let yv: Vec<f64> = (0..data.nv()).map(|i| data.yv[i * NJ]).collect();
+        (m, mse(&pred, &yv))
+    };
+    let (joint, joint_nmse) = fit_with(KernelShape::Joint);
+    let (_, mode_nmse) = fit_with(KernelShape::Mode);
+    assert!(joint_nmse < 0.15 && joint_nmse < 0.5 * mode_nmse, "per joint {joint_nmse}, whole mode {mode_nmse}");
+    // each kernel's metric sees its joint alone, and its centre sits on that joint's axis
+    let lay = joint.layout();
+    for m in 0..3 {
+        for r in 0..28 {
+            let j = r % NJ;
+            let l = &joint.params[lay.l[m] + r * DD..lay.l[m] + (r + 1) * DD];
+            assert!(l[j * D + j] != 0.0 && l.iter().enumerate().all(|(e, &v)| e == j * D + j || v == 0.0));
+            let mu = &joint.params[lay.mu[m] + r * D..lay.mu[m] + (r + 1) * D];
+            assert!(mu.iter().enumerate().all(|(t, &v)| t == j || v == 0.0), "mode {m} kernel {r}: {mu:?}");
+        }
+    }
+    // the four kernels of a joint start at its 1/8, 3/8, 5/8 and 7/8 quantiles of the training rows
+    let c = mode_centres(&data.x, [28; 3], KernelShape::Joint, 20, 1).unwrap();
+    let mut q2: Vec<f64> = (0..data.n()).map(|i| data.x[i * NIN + 2]).collect();
+    q2.sort_by(f64::total_cmp);
+    let starts: Vec<f64> = [2, 9, 16, 23].iter().map(|&r| c[0][r * D + 2]).collect();
+    assert_eq!(starts, [q2[250], q2[750], q2[1250], q2[1750]]);
+}
+
+#[test]
+fn mixed_kernels_are_half_over_the_mode_and_half_per_joint() {
+    use crate::data::{Dataset, NCOL};
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let rows: Vec<[f64; NCOL]> = (0..400)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)))
+        .collect();
+    let data = FitData::new(&Dataset::from_rows(&rows), &(0..400).collect::<Vec<_>>(), &[]);
+    let mixed = mode_centres(&data.x, [28; 3], KernelShape::Mixed, 20, 2).unwrap();
+    let whole = mode_centres(&data.x, [14; 3], KernelShape::Mode, 20, 2).unwrap();
+    let mut q0: Vec<f64> = (0..400).map(|i| data.x[i * NIN]).collect();
+    q0.sort_by(f64::total_cmp);
+    // kernels 0..14: the k-means centres of 14; kernel 14 the first of joint 1's two (quantile 1/4), 21 the second
+    assert_eq!(mixed[0][..14 * D], whole[0][..]);
+    assert_eq!(&mixed[0][14 * D..15 * D], &[q0[100], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert_eq!(mixed[0][21 * D], q0[300]);
+    assert_eq!(
+        (0..28).map(|r| KernelShape::Mixed.joint_of(r, 28)).filter(Option::is_some).count(),
+        14
+    );
+}
