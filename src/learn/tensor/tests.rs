@@ -174,9 +174,7 @@ fn per_joint_kernels_see_one_joint_and_learn_its_effects() {
 fn mixed_kernels_are_half_over_the_mode_and_half_per_joint() {
     use crate::data::{Dataset, NCOL};
     let mut rng = ChaCha8Rng::seed_from_u64(8);
-    let rows: Vec<[f64; NCOL]> = (0..400)
-        .map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)))
-        .collect();
+    let rows: Vec<[f64; NCOL]> = (0..400).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
     let data = FitData::new(&Dataset::from_rows(&rows), &(0..400).collect::<Vec<_>>(), &[]);
     let mixed = mode_centres(&data.x, [28; 3], KernelShape::Mixed, 20, 2).unwrap();
     let whole = mode_centres(&data.x, [14; 3], KernelShape::Mode, 20, 2).unwrap();
@@ -186,8 +184,5 @@ fn mixed_kernels_are_half_over_the_mode_and_half_per_joint() {
     assert_eq!(mixed[0][..14 * D], whole[0][..]);
     assert_eq!(&mixed[0][14 * D..15 * D], &[q0[100], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
     assert_eq!(mixed[0][21 * D], q0[300]);
-    assert_eq!(
-        (0..28).map(|r| KernelShape::Mixed.joint_of(r, 28)).filter(Option::is_some).count(),
-        14
-    );
+    assert_eq!((0..28).map(|r| KernelShape::Mixed.joint_of(r, 28)).filter(Option::is_some).count(), 14);
 }
