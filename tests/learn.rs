@@ -618,3 +618,45 @@ fn the_gp_picks_a_factor_on_its_length_scales_per_joint_on_the_validation_rows()
     let e = FittedModel::fit(&p(vec![1.0, 0.0]), &fd, 2, None).unwrap_err().to_string();
     assert!(e.contains("scale_factors"), "{e}");
 }
+
+#[test]
+fn a_gp_joint_worse_than_the_training_mean_on_validation_predicts_the_mean() {
+    // joint 4's effect flips sign between the training and the validation
+    // rows (it does not carry over); every other joint's carries
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let rows: Vec<[f64; NIN + NJ]> = (0..600)
+        .map(|i| {
+            let mut r = [0.0f64; NIN + NJ];
+            for v in &mut r[..NIN] {
+                *v = rng.random_range(-2.0..2.0);
+            }
+            let f = (1.5 * r[0]).sin();
+            for j in 0..NJ {
+                r[NIN + j] = if j == 3 && i >= 500 { -f } else { f };
+            }
+            r
+        })
+        .collect();
+    let ds = Dataset::from_rows(&rows);
+    let (train, val): (Vec<usize>, Vec<usize>) = ((0..500).collect(), (500..600).collect());
+    let fd = FitData::new(&ds, &train, &val);
+    let p = |mean_candidate: bool| {
+        let gp = GpParams { hyper_rows: 200, iterations: 20, inducing: 60, mean_candidate, ..GpParams::default() };
+        FittedModel::fit(&ModelParams::new(ModelKind::Gp, gp), &fd, 3, None).unwrap()
+    };
+    let (m, plain) = (p(true), p(false));
+    let sel = m.selection.as_ref().expect("the mean is a validated choice");
+    assert_eq!(sel.candidates[1].label, "mean");
+    assert_eq!(sel.candidates[sel.picked].label, "ℓ × 1·1·1·mean·1·1·1 per joint");
+    let gp = |m: &FittedModel| m.inner.as_any().downcast_ref::<harness::learn::gp::Gp>().unwrap().joints.clone();
+    let (a, b) = (gp(&m), gp(&plain));
+    assert!(a[3].alpha.iter().all(|&w| w == 0.0) && b[3].alpha.iter().any(|&w| w != 0.0));
+    for j in (0..NJ).filter(|&j| j != 3) {
+        assert_eq!(a[j].alpha, b[j].alpha, "joint {j} keeps its GP");
+    }
+    // joint 4 predicts its training mean on every row
+    let pred = m.predict_dataset(&ds);
+    let mean4 = train.iter().map(|&i| ds.target(i)[3]).sum::<f64>() / train.len() as f64;
+    assert!((0..ds.len()).all(|i| (pred[i * NJ + 3] - mean4).abs() < 1e-9), "{} vs {mean4}", pred[3]);
+}

@@ -141,8 +141,9 @@ impl Gp {
 }
 
 /// Fits the seven joint GPs on the training rows of `data`; the validation
-/// rows only score the `scale_factors`, if there are several. Also returns, per joint, the validation MSE at each of `scale_factors`
-/// (empty unless there are several).
+/// rows only score the `scale_factors`, if there are several, and the
+/// training mean (`mean_candidate`). Also returns, per joint, the validation
+/// MSE at each of `scale_factors`, then of the mean (empty unless validated).
 pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(Gp, Vec<Vec<f64>>), FitError> {
     let n = data.n();
     if n < 2 {
@@ -169,7 +170,8 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
         pack(&keep)
     };
     let xh: Vec<f64> = pack(&hyper);
-    let val = match (p.scale_factors.len() > 1, with_base) {
+    let validates = p.scale_factors.len() > 1 || p.mean_candidate;
+    let val = match (validates, with_base) {
         (false, _) => Vec::new(),
         (true, true) => data.inputs_with_base(true),
         (true, false) => data.xv.clone(),
@@ -206,17 +208,22 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
             let mut h = h0;
             h.inv_l2[..d].iter_mut().for_each(|v| *v /= f * f);
             let alpha = weights(&h)?;
-            let e = if p.scale_factors.len() > 1 {
-                val_mse(&x, &alpha, &h.inv_l2[..d], h.sf2, &val, &data.yv, j)
-            } else {
-                0.0
-            };
+            let e = if validates { val_mse(&x, &alpha, &h.inv_l2[..d], h.sf2, &val, &data.yv, j) } else { 0.0 };
             scores.push(e);
             if best.as_ref().is_none_or(|b| e < b.0) {
                 best = Some((e, h, alpha));
             }
         }
-        let (_, h, alpha) = best.expect("one factor at least");
+        let (e, h, mut alpha) = best.expect("one factor at least");
+        if p.mean_candidate {
+            // the training mean: 0 in standardised units
+            let nv = data.nv();
+            let mean_mse = (0..nv).map(|i| data.yv[i * NJ + j].powi(2)).sum::<f64>() / nv.max(1) as f64;
+            scores.push(mean_mse);
+            if nv > 0 && mean_mse <= e {
+                alpha.iter_mut().for_each(|a| *a = 0.0);
+            }
+        }
         let joint = GpJoint { inv_l2: h.inv_l2[..d].to_vec(), sf2: h.sf2, sn2: h.sn2, alpha, lml_per_row: theta.1 };
         Ok::<_, String>((joint, scores))
     });
@@ -506,7 +513,7 @@ impl super::kind::Kind for GpKind {
     ) -> Result<Fitted, FitError> {
         let gp: &GpParams = hyper(p);
         let (m, scores) = fit(gp, data, seed, threads)?;
-        let selection = (gp.scale_factors.len() > 1).then(|| scale_selection(&gp.scale_factors, &scores, data));
+        let selection = (gp.scale_factors.len() > 1 || gp.mean_candidate).then(|| scale_selection(gp, &scores, data));
         // as fitted: a GP on rows without a base torque (the plain twin) did not take it
         let params = ModelParams::new(ModelKind::Gp, GpParams { base_feature: m.takes_base(), ..gp.clone() });
         Ok(Fitted { inner: Box::new(m), params, selection })

@@ -4,29 +4,45 @@
 //! joint, and what the report says of it.
 
 use super::kind::{Candidate, Selection};
+use super::params::GpParams;
 use super::FitData;
 use crate::data::NJ;
 
-/// What the length-scale factors scored on the validation rows (nMSE % of
-/// each joint's validation variance, mean over joints): one candidate per
-/// factor for every joint alike, and the per-joint picks, which are kept.
-pub(super) fn scale_selection(factors: &[f64], scores: &[Vec<f64>], data: &FitData) -> Selection {
+/// What the length-scale factors (and with `mean_candidate` the training
+/// mean) scored on the validation rows (nMSE % of each joint's validation
+/// variance, mean over joints): one candidate per choice for every joint
+/// alike, and the per-joint picks, which are kept.
+pub(super) fn scale_selection(p: &GpParams, scores: &[Vec<f64>], data: &FitData) -> Selection {
     let var = data.validation_variance();
     let nmse = |j: usize, k: usize| 100.0 * scores[j][k] / var[j];
-    let mut candidates: Vec<Candidate> = factors
+    let factors: &[f64] = if p.scale_factors.len() > 1 { &p.scale_factors } else { &[1.0] };
+    let mut labels: Vec<String> = factors.iter().map(|f| format!("ℓ × {f}")).collect();
+    if p.mean_candidate {
+        labels.push("mean".into());
+    }
+    let mut candidates: Vec<Candidate> = labels
         .iter()
         .enumerate()
-        .map(|(k, f)| Candidate {
-            label: format!("ℓ × {f}"),
+        .map(|(k, label)| Candidate {
+            label: label.clone(),
             val_nmse: (0..NJ).map(|j| nmse(j, k)).sum::<f64>() / NJ as f64,
             fit_s: 0.0,
         })
         .collect();
+    // the GP's best factor, then the mean where it is not worse (as the fit keeps them)
     let picks: Vec<usize> = (0..NJ)
-        .map(|j| (0..factors.len()).min_by(|&a, &b| scores[j][a].total_cmp(&scores[j][b])).expect("a factor"))
+        .map(|j| {
+            let f = (0..factors.len()).min_by(|&a, &b| scores[j][a].total_cmp(&scores[j][b])).expect("a factor");
+            if p.mean_candidate && scores[j][factors.len()] <= scores[j][f] {
+                factors.len()
+            } else {
+                f
+            }
+        })
         .collect();
+    let short = |k: usize| if k == factors.len() { "mean".to_string() } else { factors[k].to_string() };
     candidates.push(Candidate {
-        label: format!("ℓ × {} per joint", picks.iter().map(|&k| factors[k].to_string()).collect::<Vec<_>>().join("·")),
+        label: format!("ℓ × {} per joint", picks.iter().map(|&k| short(k)).collect::<Vec<_>>().join("·")),
         val_nmse: (0..NJ).map(|j| nmse(j, picks[j])).sum::<f64>() / NJ as f64,
         fit_s: 0.0,
     });

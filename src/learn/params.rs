@@ -255,6 +255,11 @@ pub struct GpParams {
     /// length scales that do not carry to other episodes. Empty: the
     /// likelihood's alone.
     pub scale_factors: Vec<f64>,
+    /// Per joint, the training mean (for `gp_residual`: the base alone, plus
+    /// the mean residual) competes with the GP on the validation episodes and
+    /// replaces it where it scores better: a joint whose effects the GP
+    /// cannot learn from these rows then adds nothing rather than noise.
+    pub mean_candidate: bool,
     pub threads: usize,
 }
 
@@ -267,6 +272,7 @@ impl Default for GpParams {
             inducing: 0,
             base_feature: false,
             scale_factors: Vec::new(),
+            mean_candidate: false,
             threads: 0,
         }
     }
