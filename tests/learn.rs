@@ -83,7 +83,7 @@ fn a_small_tucker_model_beats_linear_regression() {
 fn every_kind_small() -> Vec<ModelParams> {
     vec![
         ModelParams::default_for(ModelKind::Linear),
-        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 40, max_epochs: 3, ..RbfParams::default() }),
+        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 40, max_epochs: 3, ..RbfParams::paper() }),
         ModelParams::new(ModelKind::Svr, SvrParams { c: 10.0, ..SvrParams::paper() }),
         ModelParams::new(ModelKind::Gp, GpParams { hyper_rows: 200, iterations: 8, ..GpParams::default() }),
         ModelParams::new(ModelKind::Tucker, small_tensor(3, 5)),
@@ -159,7 +159,7 @@ fn fitting_is_deterministic_for_a_seed() {
     let (_, fd) = small_data();
     for p in [
         ModelParams::new(ModelKind::Tucker, small_tensor(3, 5)),
-        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 30, max_epochs: 2, ..RbfParams::default() }),
+        ModelParams::new(ModelKind::Rbf, RbfParams { centres: 30, max_epochs: 2, ..RbfParams::paper() }),
     ] {
         let a = FittedModel::fit(&p, &fd, 4, None).unwrap();
         let b = FittedModel::fit(&p, &fd, 4, None).unwrap();
@@ -197,6 +197,10 @@ fn bad_hyperparameters_are_errors_naming_the_key() {
         ),
         (ModelParams::new(ModelKind::Svr, SvrParams { c: -1.0, ..SvrParams::default() }), "`c`"),
         (ModelParams::new(ModelKind::Rbf, RbfParams { centres: 0, ..RbfParams::default() }), "centres"),
+        (
+            ModelParams::new(ModelKind::Rbf, RbfParams { centres_grid: vec![10, 0], ..RbfParams::default() }),
+            "centres_grid",
+        ),
     ];
     for (p, key) in cases {
         let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
@@ -214,7 +218,7 @@ fn a_non_finite_loss_is_an_error_not_a_model() {
         let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
         assert!(e.contains("non-finite loss at epoch 1"), "{e}");
     }
-    let p = ModelParams::new(ModelKind::Rbf, RbfParams { centres: 20, max_epochs: 2, ..RbfParams::default() });
+    let p = ModelParams::new(ModelKind::Rbf, RbfParams { centres: 20, max_epochs: 2, ..RbfParams::paper() });
     let e = FittedModel::fit(&p, &fd, 0, None).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
 }
@@ -659,4 +663,27 @@ fn a_gp_joint_worse_than_the_training_mean_on_validation_predicts_the_mean() {
     let pred = m.predict_dataset(&ds);
     let mean4 = train.iter().map(|&i| ds.target(i)[3]).sum::<f64>() / train.len() as f64;
     assert!((0..ds.len()).all(|i| (pred[i * NJ + 3] - mean4).abs() < 1e-9), "{} vs {mean4}", pred[3]);
+}
+
+#[test]
+fn the_rbf_network_picks_its_number_of_centres_on_the_validation_rows() {
+    let (_, fd) = small_data();
+    let p = RbfParams { centres_grid: vec![3, 40], max_epochs: 4, ..RbfParams::default() };
+    let m = FittedModel::fit(&ModelParams::new(ModelKind::Rbf, p.clone()), &fd, 1, None).unwrap();
+    let sel = m.selection.as_ref().expect("a grid is a search");
+    let labels: Vec<&str> = sel.candidates.iter().map(|c| c.label.as_str()).collect();
+    assert_eq!(labels, ["3 centres", "40 centres"]);
+    let best = if sel.candidates[0].val_nmse <= sel.candidates[1].val_nmse { 0 } else { 1 };
+    assert_eq!(sel.picked, best);
+    // what is kept is the picked network itself, and its params say how many centres it has
+    let k = [3, 40][best];
+    let rbf = m.inner.as_any().downcast_ref::<harness::learn::rbf::Rbf>().expect("an rbf");
+    assert_eq!(rbf.k, k);
+    let kept: &RbfParams = m.params.get().unwrap();
+    assert_eq!((kept.centres, kept.centres_grid.is_empty()), (k, true));
+    let alone = RbfParams { centres: k, centres_grid: Vec::new(), ..p };
+    let one = FittedModel::fit(&ModelParams::new(ModelKind::Rbf, alone), &fd, 1, None).unwrap();
+    assert_eq!(one.predict_dataset(&small_data().0), m.predict_dataset(&small_data().0));
+    // the paper's network: 1000 centres, no search
+    assert!(RbfParams::paper().centres_grid.is_empty() && RbfParams::paper().centres == 1000);
 }

@@ -387,6 +387,13 @@ impl HyperArgs {
             }
         }
         if let Some(p) = mp.get_mut::<RbfParams>() {
+            if self.scenario.is_none() {
+                // no scenario: the paper's 1000 centres (`harness sarcos`'s rows); a scenario's searches by default
+                *p = RbfParams { threads: p.threads, ..RbfParams::paper() };
+            }
+            if self.centres.is_some() {
+                p.centres_grid.clear();
+            }
             set(&mut p.centres, self.centres);
             set(&mut p.learning_rate, self.learning_rate);
             set(&mut p.max_epochs, self.epochs);

@@ -144,8 +144,14 @@ pub struct LinearParams {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RbfParams {
-    /// Number of centres (paper: 1000).
+    /// Number of centres (paper: 1000), used when `centres_grid` is empty.
     pub centres: usize,
+    /// Numbers of centres tried: each network is fitted on every training
+    /// row (k-means centres, then centres, widths and weights by Adam) and
+    /// scored on the validation episodes (mean nMSE over the joints); the
+    /// best is kept. Default 250, 500, 1000; `harness sarcos` and `harness
+    /// fit` without a scenario fit the paper's 1000 alone.
+    pub centres_grid: Vec<usize>,
     pub learning_rate: f64,
     pub batch_size: usize,
     pub max_epochs: usize,
@@ -158,6 +164,7 @@ impl Default for RbfParams {
     fn default() -> Self {
         RbfParams {
             centres: 1000,
+            centres_grid: vec![250, 500, 1000],
             learning_rate: 2e-3,
             batch_size: 64,
             max_epochs: 300,
@@ -165,6 +172,13 @@ impl Default for RbfParams {
             kmeans_iterations: 30,
             threads: 0,
         }
+    }
+}
+
+impl RbfParams {
+    /// The paper's RBF network: 1000 centres, no search.
+    pub fn paper() -> RbfParams {
+        RbfParams { centres_grid: Vec::new(), ..RbfParams::default() }
     }
 }
 

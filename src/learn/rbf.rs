@@ -9,7 +9,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::adam::Adam;
-use super::kind::{from_json, hyper, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Writer};
+use super::kind::{
+    from_json, hyper, Candidate, Fitted, Kind, Learned, ModelKind, ModelParams, Reader, Selection, Writer,
+};
 use super::linalg::gemm;
 use super::params::{bad, check_training, ModelsSection, RbfParams};
 use super::{mse, EarlyStop, FitData, FitError, Progress, ProgressFn};
@@ -200,6 +202,19 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
     Ok(model)
 }
 
+/// Mean over joints of the validation nMSE in % of each joint's validation variance.
+fn validation_nmse(m: &Rbf, data: &FitData) -> f64 {
+    let nv = data.nv();
+    if nv == 0 {
+        return f64::INFINITY;
+    }
+    let var = data.validation_variance();
+    let mut z = vec![0.0; nv * NJ];
+    m.predict_rows(&data.xv, &mut z);
+    let se = |j: usize| (0..nv).map(|i| (z[i * NJ + j] - data.yv[i * NJ + j]).powi(2)).sum::<f64>() / nv as f64;
+    (0..NJ).map(|j| 100.0 * se(j) / var[j]).sum::<f64>() / NJ as f64
+}
+
 /// `rbf`: the RBF network of the paper's table.
 pub struct RbfKind;
 
@@ -221,6 +236,9 @@ impl Kind for RbfKind {
         if p.centres == 0 || p.centres > 100_000 {
             return Err(bad("rbf", "centres", format!("expected 1 to 100000, got {}", p.centres)));
         }
+        if let Some(k) = p.centres_grid.iter().find(|&&k| k == 0 || k > 100_000) {
+            return Err(bad("rbf", "centres_grid", format!("expected numbers of centres 1 to 100000, got {k}")));
+        }
         check_training("rbf", p.learning_rate, p.batch_size, p.max_epochs)
     }
     fn threads(&self, p: &ModelParams) -> usize {
@@ -234,7 +252,29 @@ impl Kind for RbfKind {
         _: usize,
         progress: Option<ProgressFn>,
     ) -> Result<Fitted, FitError> {
-        Ok(Fitted { inner: Box::new(fit(hyper(p), data, seed, progress)?), params: p.clone(), selection: None })
+        let rp: &RbfParams = hyper(p);
+        if rp.centres_grid.len() <= 1 {
+            let one = RbfParams { centres: rp.centres_grid.first().copied().unwrap_or(rp.centres), ..rp.clone() };
+            let params = ModelParams::new(ModelKind::Rbf, RbfParams { centres_grid: Vec::new(), ..one.clone() });
+            return Ok(Fitted { inner: Box::new(fit(&one, data, seed, progress)?), params, selection: None });
+        }
+        // each number of centres fitted and scored on the validation episodes; the best kept
+        let mut tried = Vec::new();
+        let mut best: Option<(f64, usize, Rbf)> = None;
+        for (i, &k) in rp.centres_grid.iter().enumerate() {
+            let t0 = std::time::Instant::now();
+            let m = fit(&RbfParams { centres: k, ..rp.clone() }, data, seed, progress)?;
+            let val = validation_nmse(&m, data);
+            tried.push(Candidate { label: format!("{k} centres"), val_nmse: val, fit_s: t0.elapsed().as_secs_f64() });
+            if best.as_ref().is_none_or(|b| val < b.0) {
+                best = Some((val, i, m));
+            }
+        }
+        let (_, picked, m) = best.expect("a grid of two or more");
+        let params =
+            ModelParams::new(ModelKind::Rbf, RbfParams { centres: m.k, centres_grid: Vec::new(), ..rp.clone() });
+        let selection = Selection { candidates: tried, picked, averaged: vec![picked] };
+        Ok(Fitted { inner: Box::new(m), params, selection: Some(selection) })
     }
     fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
         let k = r.u64()? as usize;
