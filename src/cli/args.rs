@@ -429,68 +429,7 @@ impl HyperArgs {
             set(&mut p.threads, self.threads);
         }
         if let Some(p) = mp.get_mut::<TensorParams>() {
-            {
-                match self.rank {
-                    Some(RankArg::Fixed(r)) => {
-                        p.rank = Some(r);
-                        p.ranks = None;
-                    }
-                    Some(RankArg::Auto) => {
-                        p.rank = None;
-                        p.ranks = None;
-                    }
-                    None => {}
-                }
-                if let Some(r) = &self.mode_ranks {
-                    if k == ModelKind::Parafac {
-                        // PARAFAC has a single rank; --mode-ranks is for Tucker
-                    } else if r.len() != 3 {
-                        bail!("--mode-ranks takes three ranks (positions, velocities, accelerations), got {}", r.len());
-                    } else {
-                        p.ranks = Some([r[0], r[1], r[2]]);
-                    }
-                }
-                set(&mut p.learning_rate, self.learning_rate);
-                set(&mut p.max_epochs, self.epochs);
-                set(&mut p.batch_size, self.batch_size);
-                set(&mut p.patience, self.patience);
-                set(&mut p.lr_drops, self.lr_drops);
-                set(&mut p.ensemble, self.ensemble);
-                set(&mut p.blend, self.blend);
-                if self.core_l2.is_some() {
-                    p.core_l2 = self.core_l2;
-                }
-                if let Some(l) = &self.linear_terms {
-                    let mut f = [false; 3];
-                    if l != "none" {
-                        for part in l.split(',') {
-                            match part.trim() {
-                                "1" => f[0] = true,
-                                "2" => f[1] = true,
-                                "3" => f[2] = true,
-                                other => bail!("--linear-terms: expected modes 1, 2, 3 or none, got '{other}'"),
-                            }
-                        }
-                    }
-                    p.linear_terms = Some(f);
-                }
-                set(&mut p.threads, self.threads);
-                if let Some(w) = &self.width_init {
-                    p.width_init = match w.as_str() {
-                        "identity" => WidthInit::Identity,
-                        "spread" => WidthInit::Spread,
-                        other => bail!("--width-init: expected identity or spread, got '{other}'"),
-                    };
-                }
-                if let Some(k) = &self.kernels {
-                    p.kernels = match k.as_str() {
-                        "mode" => KernelShape::Mode,
-                        "joint" => KernelShape::Joint,
-                        "mixed" => KernelShape::Mixed,
-                        other => bail!("--kernels: expected mode, joint or mixed, got '{other}'"),
-                    };
-                }
-            }
+            self.tensor_flags(k, p)?;
         }
         mp.check().map_err(|e| {
             anyhow::anyhow!(
@@ -499,6 +438,71 @@ impl HyperArgs {
             )
         })?;
         Ok(mp)
+    }
+
+    /// The tensor models' flags on `p`.
+    fn tensor_flags(&self, k: ModelKind, p: &mut crate::learn::params::TensorParams) -> Result<()> {
+        match self.rank {
+            Some(RankArg::Fixed(r)) => {
+                p.rank = Some(r);
+                p.ranks = None;
+            }
+            Some(RankArg::Auto) => {
+                p.rank = None;
+                p.ranks = None;
+            }
+            None => {}
+        }
+        if let Some(r) = &self.mode_ranks {
+            if k == ModelKind::Parafac {
+                // PARAFAC has a single rank; --mode-ranks is for Tucker
+            } else if r.len() != 3 {
+                bail!("--mode-ranks takes three ranks (positions, velocities, accelerations), got {}", r.len());
+            } else {
+                p.ranks = Some([r[0], r[1], r[2]]);
+            }
+        }
+        set(&mut p.learning_rate, self.learning_rate);
+        set(&mut p.max_epochs, self.epochs);
+        set(&mut p.batch_size, self.batch_size);
+        set(&mut p.patience, self.patience);
+        set(&mut p.lr_drops, self.lr_drops);
+        set(&mut p.ensemble, self.ensemble);
+        set(&mut p.blend, self.blend);
+        if self.core_l2.is_some() {
+            p.core_l2 = self.core_l2;
+        }
+        if let Some(l) = &self.linear_terms {
+            let mut f = [false; 3];
+            if l != "none" {
+                for part in l.split(',') {
+                    match part.trim() {
+                        "1" => f[0] = true,
+                        "2" => f[1] = true,
+                        "3" => f[2] = true,
+                        other => bail!("--linear-terms: expected modes 1, 2, 3 or none, got '{other}'"),
+                    }
+                }
+            }
+            p.linear_terms = Some(f);
+        }
+        set(&mut p.threads, self.threads);
+        if let Some(w) = &self.width_init {
+            p.width_init = match w.as_str() {
+                "identity" => WidthInit::Identity,
+                "spread" => WidthInit::Spread,
+                other => bail!("--width-init: expected identity or spread, got '{other}'"),
+            };
+        }
+        if let Some(k) = &self.kernels {
+            p.kernels = match k.as_str() {
+                "mode" => KernelShape::Mode,
+                "joint" => KernelShape::Joint,
+                "mixed" => KernelShape::Mixed,
+                other => bail!("--kernels: expected mode, joint or mixed, got '{other}'"),
+            };
+        }
+        Ok(())
     }
 }
 

@@ -14,6 +14,7 @@ pub mod gp;
 pub mod gp_kernels;
 pub mod gp_select;
 pub mod id;
+pub mod kernel_shape;
 pub mod kind;
 pub mod kmeans;
 pub mod libsvm;
