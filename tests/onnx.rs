@@ -105,7 +105,8 @@ fn the_fixture_networks_predict_what_an_independent_computation_gives() {
     let xs = inputs(300);
     let ds = dataset(&xs);
     // (a graph declared for one row is re-typed for the batch shape: its Gemm allows it)
-    for file in ["mlp.onnx", "mlp_f64.onnx", "mlp_batch1.onnx"] {
+    // (torch_mlp*.onnx: nn.Sequential(Linear, Tanh, Linear) exported by PyTorch, make_torch_fixtures.py)
+    for file in ["mlp.onnx", "mlp_f64.onnx", "mlp_batch1.onnx"].into_iter().chain(TORCH_MLP) {
         let m = OnnxModel::load("fixture", &fixture(file), None).unwrap_or_else(|e| panic!("{file}: {e}"));
         assert!(m.batched(), "{file}");
         let batch = m.try_predict_dataset(&ds).unwrap();
@@ -227,6 +228,11 @@ fn missing_foreign_and_wrong_shaped_files_are_refused_naming_the_model_and_the_e
     // more than one output: refused, not the first one used
     let e = OnnxModel::load("mine", &fixture("two_outputs.onnx"), None).unwrap_err().to_string();
     assert!(e.contains("two_outputs.onnx") && e.contains("expected one output [N, 7]") && e.contains("has 2"), "{e}");
+    // a graph whose weights are in a file beside it (torch's default export), moved without that file
+    let moved = d.path().join("torch_mlp.onnx");
+    std::fs::copy(fixture("torch_mlp.onnx"), &moved).unwrap();
+    let e = OnnxModel::load("mine", &moved, None).unwrap_err().to_string();
+    assert!(e.contains("'mine'") && e.contains("torch_mlp.onnx") && e.contains("torch_mlp.onnx.data"), "{e}");
 }
 
 #[test]
@@ -282,8 +288,28 @@ fn a_non_finite_output_mid_run_stops_the_loop_as_diverged_with_the_time() {
 
 #[test]
 fn a_recurrent_fixture_carries_its_state_as_a_recomputation_does_per_tick_and_through_episodes() {
-    let m = OnnxModel::load("lstm", &fixture("lstm.onnx"), None).unwrap_or_else(|e| panic!("{e}"));
-    assert!(m.has_memory() && !m.batched(), "a model with memory, scored row by row");
+    carries_its_state_like_the_recomputation("lstm.onnx");
+}
+
+#[test]
+fn what_torch_onnx_export_writes_for_an_lstm_with_its_state_as_inputs_runs_like_the_recomputation() {
+    // nn.LSTM(21, 8) + nn.Linear(8, 7) with lstm.onnx's weights, exported by
+    // PyTorch 2.16 (make_torch_fixtures.py): by its default exporter (opset
+    // 20, the weights in torch_lstm.onnx.data beside it; Slice, LSTM,
+    // Transpose, Reshape, Gather, Gemm) and by the TorchScript one (LSTM,
+    // Squeeze, Gather, Gemm), the gates reordered by the exporter
+    for file in TORCH_LSTM {
+        carries_its_state_like_the_recomputation(file);
+    }
+}
+
+/// The files PyTorch's exporters wrote (make_torch_fixtures.py).
+const TORCH_MLP: [&str; 2] = ["torch_mlp.onnx", "torch_mlp_script.onnx"];
+const TORCH_LSTM: [&str; 2] = ["torch_lstm.onnx", "torch_lstm_script.onnx"];
+
+fn carries_its_state_like_the_recomputation(file: &str) {
+    let m = OnnxModel::load("lstm", &fixture(file), None).unwrap_or_else(|e| panic!("{file}: {e}"));
+    assert!(m.has_memory() && !m.batched(), "{file}: a model with memory, scored row by row");
     let xs = inputs(80);
     // per tick, the state advanced every tick
     let mut s = m.fresh_state().unwrap();
@@ -299,16 +325,16 @@ fn a_recurrent_fixture_carries_its_state_as_a_recomputation_does_per_tick_and_th
             moved = moved.max((w[j] - first[j]).abs());
         }
     }
-    assert!(worst < 1e-5, "per tick: largest deviation {worst:e}");
+    assert!(worst < 1e-5, "{file} per tick: largest deviation {worst:e}");
     // the state matters: the same input gives other torques later in the sequence
-    assert!(moved > 0.05, "the state changes the output by {moved}");
+    assert!(moved > 0.05, "{file}: the state changes the output by {moved}");
     // a step that does not advance leaves the state as it was
     let (mut a, mut b) = ([0.0; NJ], [0.0; NJ]);
     m.try_step(&xs[3], &mut s, false, &mut a).unwrap();
     m.try_step(&xs[3], &mut s, false, &mut b).unwrap();
-    assert_eq!(a, b);
+    assert_eq!(a, b, "{file}");
     let w = want.step(&xs[3], false);
-    assert!((0..NJ).all(|j| (a[j] - w[j]).abs() < 1e-5));
+    assert!((0..NJ).all(|j| (a[j] - w[j]).abs() < 1e-5), "{file}");
     // offline: two episodes in time order, the state fresh at the second's first row
     let mut ds = dataset(&xs);
     for e in ds.episode.iter_mut().skip(50) {
@@ -326,7 +352,7 @@ fn a_recurrent_fixture_carries_its_state_as_a_recomputation_does_per_tick_and_th
             worst = worst.max((pred[k * NJ + j] - w[j]).abs());
         }
     }
-    assert!(worst < 1e-5, "through two episodes: largest deviation {worst:e}");
+    assert!(worst < 1e-5, "{file} through two episodes: largest deviation {worst:e}");
 }
 
 #[test]

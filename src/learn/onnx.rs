@@ -179,7 +179,7 @@ impl OnnxModel {
                 supported: onnx_ml::SUPPORTED.join(", "),
             });
         }
-        let model = onnx_ml::loader().model_for_read(&mut &bytes[..]).map_err(not_onnx)?;
+        let model = onnx_ml::model_for_bytes(bytes, path).map_err(not_onnx)?;
         if let Some(d) = declared_inputs(&model) {
             let names: Vec<&str> = d.split(',').map(str::trim).collect();
             if names != INPUT_COLUMNS.split(',').collect::<Vec<_>>() {

@@ -23,11 +23,28 @@ pub const ML_DOMAIN: &str = "ai.onnx.ml";
 /// The `ai.onnx.ml` operators harness runs (Scaler here, the others tract's).
 pub const SUPPORTED: [&str; 3] = ["Scaler", "Normalizer", "LinearRegressor"];
 
-/// tract's ONNX loader with the operators of this module registered.
+/// tract's ONNX loader with the operators of this module registered. The
+/// shapes a file annotates its inner tensors with (`value_info`) are not
+/// read: torch.onnx.export's default exporter annotates them with the batch
+/// symbol it was given, which a plan for one row would contradict; tract
+/// infers every inner shape itself.
 pub fn loader() -> tract_onnx::Onnx {
-    let mut onnx = tract_onnx::onnx();
+    let mut onnx = tract_onnx::onnx().with_ignore_value_info(true);
     onnx.op_register.insert("Scaler", scaler);
     onnx
+}
+
+/// The model in `bytes`, read from `path`: weights the file keeps outside
+/// its graph (ONNX external data, as torch.onnx.export's default exporter
+/// writes them, `<file>.onnx.data`) are read from beside `path`.
+pub fn model_for_bytes(bytes: &[u8], path: &std::path::Path) -> TractResult<InferenceModel> {
+    let onnx = loader();
+    let proto = onnx.proto_model_for_read(&mut &bytes[..])?;
+    let r = onnx.parse(&proto, path.parent().and_then(|d| d.to_str()))?;
+    if !r.unresolved_inputs.is_empty() {
+        bail!("the graph's inputs {:?} are not resolved", r.unresolved_inputs);
+    }
+    Ok(r.model)
 }
 
 /// The `ai.onnx.ml` nodes of the file's graph (subgraphs included) that
