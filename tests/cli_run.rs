@@ -308,14 +308,19 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
 
 #[test]
 fn the_default_suite_runs_end_to_end() {
-    // figure8.toml's own suite, models and thresholds, on less data and with 2 epochs per fit
+    // figure8.toml's own suite, models and thresholds, on less data, with 2 epochs per tensor
+    // fit and the GP's likelihood on 200 rows
     let d = tempdir();
     let p = variant_of(&figure8(), d.path(), "suite.toml", &|t| {
         let v = t
             .replace("rows = 14000 ", "rows = 3000 ")
             .replace("max_epochs = 60 ", "max_epochs = 2 ")
+            .replace("hyper_rows = 800 ", "hyper_rows = 200 ")
             .replace("seeds = 5 ", "seeds = 1 ");
-        assert!(v.contains("rows = 3000 ") && v.contains("seeds = 1 "), "figure8.toml changed its keys");
+        assert!(
+            v.contains("rows = 3000 ") && v.contains("seeds = 1 ") && v.contains("hyper_rows = 200 "),
+            "figure8.toml changed its keys"
+        );
         v
     });
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();
@@ -344,7 +349,7 @@ fn the_default_suite_runs_end_to_end() {
             .unwrap_or_else(|| panic!("{rf}.{c}: {}", r["tracking_by_reference"][rf][c]))
     };
     for rf in refs {
-        for c in ["tucker", "tucker_affine", "linear_residual", "tucker_affine_residual"] {
+        for c in ["tucker", "tucker_affine", "linear_residual", "tucker_affine_residual", "gp_residual"] {
             assert!(rmse(rf, c).is_finite(), "{rf}.{c}");
         }
         // what the model-based side must show on every reference, however little the
