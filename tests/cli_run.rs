@@ -716,9 +716,9 @@ fn every_shipped_gate_on_a_learned_model_fails_for(kind: &str) {
             checked += 1;
         }
     }
-    // ci 1, figure8 1, figure8_light 1, joint_sines 3, practice 4;
+    // ci 1, figure8 2, figure8_light 1, joint_sines 3, practice 4;
     // payload_drift gates no learned model (its comment says why)
-    assert!(checked >= 10, "{checked} gates checked");
+    assert!(checked >= 11, "{checked} gates checked");
 }
 
 #[test]
