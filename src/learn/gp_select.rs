@@ -33,7 +33,7 @@ pub(super) fn scale_selection(p: &GpParams, scores: &[Vec<f64>], data: &FitData)
     let picks: Vec<usize> = (0..NJ)
         .map(|j| {
             let f = (0..factors.len()).min_by(|&a, &b| scores[j][a].total_cmp(&scores[j][b])).expect("a factor");
-            if p.mean_candidate && scores[j][factors.len()] <= scores[j][f] {
+            if p.mean_candidate && data.nv() > 0 && scores[j][factors.len()] <= scores[j][f] {
                 factors.len()
             } else {
                 f

@@ -34,6 +34,9 @@ pub fn mode_centres(
             *slot = kc;
             continue;
         }
+        if n == 0 {
+            return Err("no training rows for the kernel centres".into());
+        }
         let sorted: Vec<Vec<f64>> = (0..D)
             .map(|t| {
                 let mut v: Vec<f64> = (0..n).map(|i| x[i * NIN + m * D + t]).collect();
@@ -41,9 +44,6 @@ pub fn mode_centres(
                 v
             })
             .collect();
-        if n == 0 {
-            return Err("no training rows for the kernel centres".into());
-        }
         let mut next_full = 0;
         for r in 0..ranks[m] {
             let mut c = [0.0; D];
