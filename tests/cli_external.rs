@@ -325,26 +325,33 @@ fn sequences_are_the_rows_in_time_order_beside_the_desired_state_and_the_manifes
     let text = std::fs::read_to_string(dir.join("train_sequences.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.len(), 2 + 8 * 7);
+    assert_eq!(header.len(), 2 + 11 * 7);
     assert_eq!(
-        (header[0], header[1], header[2], header[23], header[44], header[51]),
-        ("episode", "t_s", "q_des_1", "q_1", "u_1", "r_1")
+        (header[0], header[1], header[2], header[23], header[44], header[51], header[58], header[65], header[72]),
+        ("episode", "t_s", "q_des_1", "q_1", "u_1", "r_1", "qm_1", "qdm_1", "u_prev_1")
     );
     assert_eq!(m["sequences"]["header"].as_str().unwrap(), header.join(","));
     let seq: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     let rows = read_rows(&dir.join("train.csv"));
     let res = read_rows(&dir.join("train_residual.csv"));
     assert_eq!(seq.len(), rows.len());
-    let (mut worst_q, mut worst_qd) = (0.0f64, 0.0f64);
+    let (mut worst_q, mut worst_qd, mut worst_m) = (0.0f64, 0.0f64, 0.0f64);
     for (k, s) in seq.iter().enumerate() {
         // the measured state, the torque and the residual are the csv files' rows, in their order
         assert_eq!(s[23..51], rows[k][..], "row {k}");
-        assert_eq!(s[51..], res[k][..], "row {k}");
-        // each episode's rows one row period apart, from 0
+        assert_eq!(s[51..58], res[k][..], "row {k}");
+        // each episode's rows one row period apart, from 0; no command before its first
         if k == 0 || s[0] != seq[k - 1][0] {
             assert_eq!(s[1], 0.0, "row {k} starts episode {}", s[0]);
+            assert!(s[72..79].iter().all(|&v| v == 0.0), "row {k}: {:?}", &s[72..79]);
         } else {
             assert!((s[1] - seq[k - 1][1] - 0.01).abs() < 1e-9, "row {k}: t {} after {}", s[1], seq[k - 1][1]);
+            // the previous row's command (ci.toml records it without noise)
+            assert_eq!(s[72..79], seq[k - 1][44..51], "row {k}");
+        }
+        // measured at the command's time: near the state the row has at t + preview, not it
+        for j in 0..7 {
+            worst_m = worst_m.max((s[58 + j] - s[23 + j]).abs());
         }
         // the desired state is what the measured one tracked: close, never equal
         for j in 0..7 {
@@ -354,6 +361,86 @@ fn sequences_are_the_rows_in_time_order_beside_the_desired_state_and_the_manifes
     }
     assert!(worst_q > 0.0 && worst_q < 0.2, "largest |q_des - q| {worst_q} rad");
     assert!(worst_qd > 0.0 && worst_qd < 3.0, "largest |qd_des - qd| {worst_qd} rad/s");
+    assert!(worst_m > 0.0 && worst_m < 0.2, "largest |qm - q| {worst_m} rad");
+}
+
+/// An external window with the measured state and past commands: its
+/// offline score is what the fixture network gives on windows built from
+/// the export's sequences as the manifest says.
+#[test]
+fn a_window_with_a_history_is_scored_on_the_windows_the_export_describes() {
+    use harness::learn::onnx::{OnnxModel, Window};
+    let d = tempdir();
+    let hist = fixture("window_history.onnx");
+    let text = absolute_paths(&std::fs::read_to_string(root().join("scenarios/ci.toml")).unwrap())
+        .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\"]");
+    let at = text.find("[controller]").unwrap();
+    let mut text = text.clone();
+    text.insert_str(
+        at,
+        &format!(
+            "[[models.external]]\nname = \"hist\"\nonnx = {hist:?}\nwindow = {{ past = 1, preview = 1, stride = 2, measured = true, commands = true }}\n\n"
+        ),
+    );
+    std::fs::write(d.path().join("h.toml"), &text).unwrap();
+    let o = run(d.path(), &["run", "h.toml", "--seeds", "1", "--out", "r", "-q", "--no-rrd"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&d.path().join("r"));
+    assert!(r["tracking"]["hist"]["rmse_rad"].as_f64().unwrap() > 0.0, "{}", r["tracking"]["hist"]);
+    assert!(r["loop_timing"]["hist"]["feedforward_us_median"].as_f64().unwrap() > 0.0);
+    let o = run(d.path(), &["export", "h.toml", "--out", "x", "--seeds", "1", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = d.path().join("x/seed-11");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let w = &m["loop"]["windows"]["hist"];
+    assert_eq!(
+        (w["measured"].as_bool(), w["commands"].as_bool(), w["row_values"].as_u64()),
+        (Some(true), Some(true), Some(42))
+    );
+    let seq = |split: &str| -> Vec<Vec<f64>> {
+        let text = std::fs::read_to_string(dir.join(format!("{split}_sequences.csv"))).unwrap();
+        text.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect()
+    };
+    let (train, test) = (seq("train"), seq("test"));
+    // the manifest's rule: the rows' inputs (as the split's csv file) o = -2, 0, 2 rows away within
+    // the episode, the history of the row min(o, 0) away
+    let window = Window { measured: true, commands: true, ..Window::desired(1, 1, 2) };
+    let model = OnnxModel::load_with("hist", &hist, None, Some(window)).unwrap();
+    let mut pred = Vec::new();
+    for (i, row) in test.iter().enumerate() {
+        let same = |j: isize| j >= 0 && (j as usize) < test.len() && test[j as usize][0] == row[0];
+        let within = |o: isize| {
+            let mut j = i as isize;
+            while j != i as isize + o && same(j + o.signum()) {
+                j += o.signum();
+            }
+            j as usize
+        };
+        let mut s = Vec::new();
+        for o in [-2isize, 0, 2] {
+            s.extend_from_slice(&test[within(o)][23..44]);
+            s.extend_from_slice(&test[within(o.min(0))][58..79]);
+        }
+        let mut y = [0.0; 7];
+        model.try_predict_sample(&s, &mut y).unwrap();
+        pred.push(y);
+    }
+    let mut nmse = 0.0;
+    for j in 0..7 {
+        let mean = train.iter().map(|r| r[44 + j]).sum::<f64>() / train.len() as f64;
+        let var = train.iter().map(|r| (r[44 + j] - mean).powi(2)).sum::<f64>() / train.len() as f64;
+        let se = test.iter().zip(&pred).map(|(r, p)| (p[j] - r[44 + j]).powi(2)).sum::<f64>() / test.len() as f64;
+        nmse += 100.0 * se / var / 7.0;
+    }
+    let got = r["offline"]["sim"]["hist"]["nmse_mean"].as_f64().unwrap();
+    assert!((got - nmse).abs() < 1e-6 * nmse, "report {got} vs the export's windows {nmse}");
+    // a standardisation file with such a window: refused at load, naming the entry's file
+    let bad = text.replace("commands = true }", "commands = true }\nstandardisation = \"std.json\"");
+    std::fs::write(d.path().join("std.json"), "{}").unwrap();
+    std::fs::write(d.path().join("b.toml"), bad).unwrap();
+    let o = run(d.path(), &["run", "b.toml", "--seeds", "1", "--out", "b", "-q", "--no-rrd"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("takes no standardisation file"), "{}", stderr(&o));
 }
 
 /// `[models] inputs = "desired"`: the learned kinds fit and are scored on the

@@ -431,7 +431,7 @@ fn fixture_window(x: &[f64]) -> [f64; NJ] {
 #[test]
 fn a_window_model_sees_the_rows_around_each_row_within_its_episode_and_the_reference_around_each_tick() {
     use harness::learn::onnx::Window;
-    let w = Window { past: 1, preview: 1, stride: 2 };
+    let w = Window::desired(1, 1, 2);
     let xs = inputs(40);
     let mut ds = dataset(&xs);
     for e in ds.episode.iter_mut().skip(25) {
@@ -489,15 +489,122 @@ fn a_window_model_sees_the_rows_around_each_row_within_its_episode_and_the_refer
 fn a_window_that_does_not_match_the_declared_input_is_refused_naming_both_shapes() {
     use harness::learn::onnx::Window;
     // a [N, 3, 21] graph for a window of 5 rows; a [N, 21] graph for any window
-    let e = OnnxModel::load_with("win", &fixture("window.onnx"), None, Some(Window { past: 2, preview: 2, stride: 1 }))
+    let e = OnnxModel::load_with("win", &fixture("window.onnx"), None, Some(Window::desired(2, 2, 1)))
         .unwrap_err()
         .to_string();
     assert!(e.contains("'win'") && e.contains("window.onnx") && e.contains("[N, 5, 21] or [N, 105]"), "{e}");
     assert!(e.contains("N,3,21"), "{e}");
-    let e = OnnxModel::load_with("win", &fixture("mlp.onnx"), None, Some(Window { past: 1, preview: 1, stride: 1 }))
+    let e = OnnxModel::load_with("win", &fixture("mlp.onnx"), None, Some(Window::desired(1, 1, 1)))
         .unwrap_err()
         .to_string();
     assert!(e.contains("mlp.onnx") && e.contains("[N, 3, 21] or [N, 63]") && e.contains("N,21"), "{e}");
+}
+
+/// A window with the measured state and past commands, [N, 3, 42].
+fn history_window() -> harness::learn::onnx::Window {
+    harness::learn::onnx::Window { measured: true, commands: true, ..harness::learn::onnx::Window::desired(1, 1, 2) }
+}
+
+#[test]
+fn a_window_with_the_measured_state_and_past_commands_reads_them_on_the_commands_timeline() {
+    use harness::data::HIST;
+    let w = history_window();
+    let m = OnnxModel::load_with("hist", &fixture("window_history.onnx"), None, Some(w)).unwrap();
+    // offline: each row's history is its own (measured at its command's time, the command a row before)
+    let xs = inputs(40);
+    let mut ds = dataset(&xs);
+    for e in ds.episode.iter_mut().skip(25) {
+        *e = 1;
+    }
+    let hist = |i: usize| -> [f64; HIST] { std::array::from_fn(|c| 0.3 * (0.7 * i as f64 + 0.45 * c as f64).cos()) };
+    ds.history = (0..40).flat_map(hist).collect();
+    let sample = |i: usize| -> Vec<f64> {
+        let lo = if i < 25 { 0 } else { 25 };
+        let hi = if i < 25 { 24 } else { 39 };
+        let mut s = Vec::new();
+        for o in [-2isize, 0, 2] {
+            s.extend(xs[(i as isize + o).clamp(lo, hi) as usize]);
+            // rows ahead read the newest history, rows before the start the first
+            s.extend(hist((i as isize + o.min(0)).max(lo) as usize));
+        }
+        s
+    };
+    let pred = m.try_predict_dataset(&ds).unwrap();
+    let mut worst: f64 = 0.0;
+    for i in 0..40 {
+        let want = fixture_window(&sample(i));
+        for j in 0..NJ {
+            worst = worst.max((pred[i * NJ + j] - want[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "offline: largest deviation {worst:e}");
+    // rows without a history (a CSV file, the SARCOS data) are refused, not padded
+    ds.history.clear();
+    let e = m.try_predict_dataset(&ds).unwrap_err().to_string();
+    assert!(e.contains("'hist'") && e.contains("carry none"), "{e}");
+
+    // in a 1 kHz loop over 100 Hz rows, with noisy feedback and a preview of 5 ticks: the
+    // measured state 20 ticks back and now, each with the command sent 10 ticks before it
+    let mut plant = static_plant();
+    let dt = 1e-3;
+    let mut r = Sampled { dt, ..Default::default() };
+    for k in 0..200 {
+        let t = k as f64 * dt;
+        r.q.push(std::array::from_fn(|j| Q0[j] + 0.2 * (3.0 * t + j as f64).sin()));
+        r.qd.push(std::array::from_fn(|j| 0.6 * (3.0 * t + j as f64).cos()));
+        r.qdd.push(std::array::from_fn(|j| -1.8 * (3.0 * t + j as f64).sin()));
+        r.ee.push([0.0; 3]);
+    }
+    let ls = LoopSettings {
+        memory_every: 10,
+        preview: 5,
+        noise_q: 1e-3,
+        noise_qd: 1e-2,
+        noise_seed: 3,
+        ..LoopSettings::exact([60.0; NJ], [6.0; NJ], 1)
+    };
+    let ro = run_closed_loop(&mut plant, &r, &ls, &Feedforward::Model(&m), "hist");
+    assert!(ro.diverged.is_none() && ro.len() == 200);
+    assert_ne!(ro.q_meas[50], ro.q[50], "the feedback is noisy");
+    let mut worst: f64 = 0.0;
+    for k in 0..200isize {
+        let mut s = Vec::new();
+        for o in [-2isize, 0, 2] {
+            let t = (k + 5 + 10 * o).clamp(0, 199) as usize;
+            s.extend(r.q[t].iter().chain(&r.qd[t]).chain(&r.qdd[t]));
+            let tm = k + 10 * o.min(0);
+            let tq = tm.max(0) as usize;
+            s.extend(ro.q_meas[tq].iter().chain(&ro.qd_meas[tq]));
+            s.extend(if tm - 10 < 0 { [0.0; NJ] } else { ro.u[(tm - 10) as usize] });
+        }
+        let want = fixture_window(&s);
+        for j in 0..NJ {
+            worst = worst.max((ro.u_ff[k as usize][j] - want[j]).abs());
+        }
+    }
+    assert!(worst < 1e-5, "closed loop: largest deviation {worst:e}");
+}
+
+#[test]
+fn a_window_with_a_history_is_checked_against_the_file_and_takes_no_standardisation() {
+    let w = history_window();
+    // a graph of 21-value rows for a window of 42-value rows, and the other way round
+    let e = OnnxModel::load_with("hist", &fixture("window.onnx"), None, Some(w)).unwrap_err().to_string();
+    assert!(e.contains("'hist'") && e.contains("window.onnx") && e.contains("[N, 3, 42] or [N, 126]"), "{e}");
+    assert!(e.contains("N,3,21") && e.contains("measured q, qd") && e.contains("command one row before"), "{e}");
+    let plain = harness::learn::onnx::Window::desired(1, 1, 2);
+    let e = OnnxModel::load_with("hist", &fixture("window_history.onnx"), None, Some(plain)).unwrap_err().to_string();
+    assert!(e.contains("[N, 3, 21] or [N, 63]") && e.contains("N,3,42"), "{e}");
+    let only_measured = harness::learn::onnx::Window { commands: false, ..w };
+    let e = OnnxModel::load_with("hist", &fixture("window_history.onnx"), None, Some(only_measured))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("[N, 3, 35]"), "{e}");
+    let d = tempdir();
+    let std = d.path().join("std.json");
+    std::fs::write(&std, "{}").unwrap();
+    let e = OnnxModel::load_with("hist", &fixture("window_history.onnx"), Some(&std), Some(w)).unwrap_err().to_string();
+    assert!(e.contains("std.json") && e.contains("takes no standardisation file"), "{e}");
 }
 
 #[test]

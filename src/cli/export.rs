@@ -21,7 +21,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::json;
 
 use super::load;
-use crate::data::{write_atomic, Dataset, NJ};
+use crate::data::{write_atomic, Dataset, HIST, NJ};
 use crate::eval::context::{SeedContext, SeedData};
 use crate::eval::seed::{baselines_phase, data_phase, training_plant};
 use crate::learn::onnx::StdFile;
@@ -137,12 +137,13 @@ fn sequences_note(target: &str) -> serde_json::Value {
         "measured": "q, qd, qdd: the row's inputs as in the split's csv file (measured and processed as [data.sensors] says), at t_s + preview_s",
         "torque": format!("u: {target} at t_s (N m), the csv file's columns 22-28"),
         "residual": "r: u minus the residual base's torque of the measured state (N m), the *_residual.csv file",
+        "history": "qm, qdm: q, qd measured at t_s itself (with [data.noise], unprocessed), and u_prev: the command sent at t_s minus one row period (N m, exact; 0 at an episode's first row): what a window with `measured` and `commands` reads",
     })
 }
 
 fn sequence_header() -> String {
     let mut h = vec!["episode".to_string(), "t_s".to_string()];
-    for group in ["q_des", "qd_des", "qdd_des", "q", "qd", "qdd", "u", "r"] {
+    for group in ["q_des", "qd_des", "qdd_des", "q", "qd", "qdd", "u", "r", "qm", "qdm", "u_prev"] {
         h.extend((1..=NJ).map(|j| format!("{group}_{j}")));
     }
     h.join(",")
@@ -173,7 +174,8 @@ fn loop_note(plan: &crate::eval::plan::RunPlan, preview_s: f64) -> serde_json::V
         "one_row": "at control tick k a model of one row sees the desired state at tick k + preview_ticks (time (k + preview_ticks) / control_rate_hz, the reference's last sample beyond its end): the desired columns of a row whose t_s is tick k's time",
         "window": "a window model with { past, preview, stride } sees the desired state at ticks k + preview_ticks + o * stride * ticks_per_row for o = -past ... preview, oldest first, beyond the reference's ends its first or last sample: in these files, the rows o * stride away within the episode, beyond its ends its first or last row",
         "memory": "a recurrent model starts each rollout from zeros and advances its state every ticks_per_row control ticks (once per row period), on the tick's one-row input; between, it reads its state and keeps it. Offline it advances once per row, through each episode in time order, from zeros at the episode's first row",
-        "feeds": "the desired state only: neither past commands nor the measured state reach a model in the loop",
+        "feeds": "a model of one row, a recurrent model and a window without `measured` or `commands`: the desired state only",
+        "window_history": "a window with `measured` (and/or `commands`) appends to each row the measured q, qd (then the command) on the command's timeline: row offset o reads the measured q, qd at tick k + min(o, 0) * stride * ticks_per_row (the feedback's measurement, with [evaluation.sensors] noise; tick 0's before the rollout's start) and the command sent ticks_per_row ticks before that (zero before the start): in these files, the qm, qdm and u_prev columns of the row min(o, 0) * stride away within the episode (its first row before its start)",
         "windows": windows,
     })
 }
@@ -186,6 +188,10 @@ fn window_json(w: &crate::learn::onnx::Window, record: f64) -> serde_json::Value
         "stride": w.stride,
         "row_offsets": offsets,
         "time_offsets_s": offsets.iter().map(|&o| o as f64 / record).collect::<Vec<_>>(),
+        "measured": w.measured,
+        "commands": w.commands,
+        "row": w.row_note(),
+        "row_values": w.row_len(),
     })
 }
 
@@ -201,7 +207,8 @@ fn write_sequences(d: &SeedData, residual: &Dataset, rows: &[usize], path: &Path
             .iter()
             .chain(d.ds.input(i))
             .chain(d.ds.target(i))
-            .chain(residual.target(i));
+            .chain(residual.target(i))
+            .chain(&d.ds.history[i * HIST..(i + 1) * HIST]);
         for v in values {
             let _ = write!(s, ",{v}");
         }

@@ -25,7 +25,10 @@ use crate::control::identified::IdentifiedModel;
 use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoint};
 
 use crate::data::motion::Sampled;
-use crate::learn::{Memory, Predictor};
+use crate::learn::Predictor;
+
+pub use super::tick_memory::{TickHistory, TickMemory};
+use super::tick_memory::window_of;
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 
@@ -167,29 +170,20 @@ pub enum Feedforward<'a> {
     Residual(&'a dyn Predictor, Base<'a>),
 }
 
-/// What a feedforward with a model that has memory carries through one
-/// rollout (or one pass along a reference): the model's memory, fresh at the
-/// start, and how many control ticks lie between the model's steps (the
-/// control rate over the rate of the rows it learned from). Static models
-/// carry nothing.
-pub struct TickMemory {
-    pub mem: Option<Memory>,
-    pub every: usize,
-    /// A window model's window (W × 21 values), filled every tick.
-    pub window: Vec<f64>,
-}
-
 impl Feedforward<'_> {
     /// A fresh memory for one rollout: the learned model's own, if it has one,
     /// stepped every `every` control ticks.
     pub fn fresh_memory(&self, every: usize) -> TickMemory {
-        let (mem, window) = match self {
-            Feedforward::Model(m) | Feedforward::Residual(m, _) => {
-                (m.memory(), m.window().map_or(Vec::new(), |w| vec![0.0; w.width() * 3 * NJ]))
-            }
-            _ => (None, Vec::new()),
+        let every = every.max(1);
+        let (mem, window, history) = match self {
+            Feedforward::Model(m) | Feedforward::Residual(m, _) => (
+                m.memory(),
+                m.window().map_or(Vec::new(), |w| vec![0.0; w.sample_len()]),
+                m.window().filter(|w| w.has_history()).map(|w| TickHistory::new(w.past * w.stride, every)),
+            ),
+            _ => (None, Vec::new(), None),
         };
-        TickMemory { mem, every: every.max(1), window }
+        TickMemory { mem, every, window, history }
     }
 
     /// The feedforward at tick `k` of `r`: the reference read `preview` ticks
@@ -248,7 +242,7 @@ impl Feedforward<'_> {
             }
             Feedforward::Model(m) => {
                 if let Some(w) = m.window() {
-                    window_of(r, kp, &w, mem);
+                    window_of(r, k, k + preview, &w, mem);
                     m.predict_sample(&mem.window, uff);
                 } else {
                     input(x);
@@ -258,7 +252,7 @@ impl Feedforward<'_> {
             Feedforward::Residual(m, base) => {
                 base.torque(plant, qr, qdr, qddr, uff);
                 if let Some(w) = m.window() {
-                    window_of(r, kp, &w, mem);
+                    window_of(r, k, k + preview, &w, mem);
                     m.predict_sample(&mem.window, res);
                 } else if m.takes_base() {
                     input(x);
@@ -272,21 +266,6 @@ impl Feedforward<'_> {
                 }
             }
         }
-    }
-}
-
-/// A window model's input at the (previewed) tick `kp` of `r`: the desired
-/// state at the window's rows, `every` control ticks to a row, the
-/// reference's first or last sample beyond its ends, into `mem.window`.
-#[inline]
-fn window_of(r: &Sampled, kp: usize, w: &crate::learn::onnx::Window, mem: &mut TickMemory) {
-    let last = r.len() as isize - 1;
-    for (s, off) in w.offsets().enumerate() {
-        let t = (kp as isize + off * mem.every as isize).clamp(0, last) as usize;
-        let row = &mut mem.window[s * 3 * NJ..(s + 1) * 3 * NJ];
-        row[..NJ].copy_from_slice(&r.q[t]);
-        row[NJ..2 * NJ].copy_from_slice(&r.qd[t]);
-        row[2 * NJ..].copy_from_slice(&r.qdd[t]);
     }
 }
 
@@ -434,6 +413,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
             }
         }
         let (qr, qdr) = (&r.q[k], &r.qd[k]);
+        mem.observe(&qm, &qdm);
         let t0 = Instant::now();
         ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut mem, &mut uff);
         let spent = t0.elapsed();
@@ -446,6 +426,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         }
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
+        mem.send(&u);
         let (p, _) = plant.ee_pose();
         let mut lp = [([0.0; 3], [0.0; 4]); NJ];
         plant.link_poses(&mut lp);

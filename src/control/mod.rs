@@ -10,5 +10,6 @@ pub mod identified;
 pub mod ilc;
 pub mod oracle;
 pub mod reference;
+pub mod tick_memory;
 
 pub use closed_loop::*;

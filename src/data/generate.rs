@@ -207,6 +207,9 @@ pub struct Generated {
     /// The desired state the excitation controller tracked at every row
     /// (n × 21: q, qd, qdd of the reference).
     pub desired: Vec<f64>,
+    /// The command the excitation controller sent at every row, without
+    /// the recorded torque's noise (n × 7).
+    pub command: Vec<f64>,
 }
 
 /// Like [`generate`], also returning the exact accelerations and the desired states.
@@ -243,6 +246,7 @@ pub fn generate_recorded(
     let mut f8_rng = rng_for(opt.seed, stream::FIGURE8);
     let mut exact = Vec::with_capacity(opt.rows * NJ);
     let mut desired = Vec::with_capacity(opt.rows * 3 * NJ);
+    let mut command = Vec::with_capacity(opt.rows * NJ);
     while out.len() < opt.rows {
         let sines = draw_episode(&mut rng, ex, &bounds, d.episode_s);
         // with probability figure8_fraction, a task-space figure-eight drawn across the workspace replaces it
@@ -279,6 +283,7 @@ pub fn generate_recorded(
                     let qdd = plant.qdd();
                     exact.extend_from_slice(&qdd);
                     desired.extend(qr.iter().chain(&qdr).chain(&qddr));
+                    command.extend_from_slice(&u);
                     let tau = match target {
                         Target::Command => u,
                         Target::JointTorque => plant.joint_torque(),
@@ -292,7 +297,7 @@ pub fn generate_recorded(
         episode += 1;
         progress(out.len(), opt.rows);
     }
-    Ok(Generated { ds: out, exact, desired })
+    Ok(Generated { ds: out, exact, desired, command })
 }
 
 /// The nominal rigid-body torque of every row of `ds` (n × 7, row-major).

@@ -57,7 +57,15 @@ pub struct Dataset {
     pub targets: Vec<f64>,
     /// Episode (contiguous recording) of each row.
     pub episode: Vec<u32>,
+    /// What a window with the measured state or past commands reads (n ×
+    /// [`HIST`], or empty: only harness's simulated episodes record it): the
+    /// measured q, qd at the row's command time and the command sent one row
+    /// before (zero at an episode's first row).
+    pub history: Vec<f64>,
 }
+
+/// Values of one row of [`Dataset::history`]: measured q, qd, then the previous row's command.
+pub const HIST: usize = 3 * NJ;
 
 impl Dataset {
     pub fn with_capacity(n: usize) -> Dataset {
@@ -65,6 +73,7 @@ impl Dataset {
             inputs: Vec::with_capacity(n * NIN),
             targets: Vec::with_capacity(n * NJ),
             episode: Vec::with_capacity(n),
+            history: Vec::new(),
         }
     }
 
@@ -78,8 +87,32 @@ impl Dataset {
             d.inputs.extend_from_slice(self.input(i));
             d.targets.extend_from_slice(self.target(i));
             d.episode.push(self.episode[i]);
+            if self.has_history() {
+                d.history.extend_from_slice(&self.history[i * HIST..(i + 1) * HIST]);
+            }
         }
         d
+    }
+
+    /// Whether every row carries its [`Dataset::history`].
+    pub fn has_history(&self) -> bool {
+        !self.episode.is_empty() && self.history.len() == self.episode.len() * HIST
+    }
+
+    /// Records each row's history from the rows' own measured q, qd (at
+    /// their command's time, before any realignment) and the commands sent
+    /// at them (n × 7).
+    pub fn record_history(&mut self, commands: &[f64]) {
+        let n = self.len();
+        self.history = Vec::with_capacity(n * HIST);
+        for i in 0..n {
+            self.history.extend_from_slice(&self.inputs[i * NIN..i * NIN + 2 * NJ]);
+            if i > 0 && self.episode[i - 1] == self.episode[i] {
+                self.history.extend_from_slice(&commands[(i - 1) * NJ..i * NJ]);
+            } else {
+                self.history.extend_from_slice(&[0.0; NJ]);
+            }
+        }
     }
     pub fn is_empty(&self) -> bool {
         self.episode.is_empty()
@@ -438,6 +471,10 @@ pub fn align(ds: &Dataset, shift_s: f64, dt: f64) -> Dataset {
     for (i, ..) in aligned_rows(&ds.episode, shift_s, dt) {
         out.targets.extend_from_slice(ds.target(i));
         out.episode.push(ds.episode[i]);
+        // the history stays at the command's time
+        if ds.has_history() {
+            out.history.extend_from_slice(&ds.history[i * HIST..(i + 1) * HIST]);
+        }
     }
     out
 }

@@ -118,6 +118,15 @@ pub fn check_specs(specs: &[ExternalSpec], taken: &[String]) -> Result<(), (Stri
                     ),
                 ));
             }
+            if w.has_history() && w.past * w.stride > MAX_WINDOW {
+                return Err((
+                    key("window"),
+                    format!(
+                        "a window with `measured` or `commands` reaches at most {MAX_WINDOW} rows back, got past {} x stride {}",
+                        w.past, w.stride
+                    ),
+                ));
+            }
         }
     }
     Ok(())

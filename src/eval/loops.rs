@@ -103,7 +103,10 @@ fn feedforward_accuracy(
         let mut pred = Vec::with_capacity(oracle_ff.len());
         let mut mem = ff.fresh_memory(memory_every);
         for k in 0..r.len() {
+            // tracking exactly: the reference measured, the feedforward the whole command
+            mem.observe(&r.q[k], &r.qd[k]);
             ff.at(plant, r, k, preview, &r.q[k], &mut x, &mut res, &mut mem, &mut u);
+            mem.send(&u);
             pred.extend_from_slice(&u);
         }
         a.insert(name.clone(), nmse_json(&pred, &oracle_ff, &ovar));

@@ -145,7 +145,9 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
     cx.stage(&format!("generating {} rows of training data", plan.data.rows));
     let g = generate_recorded(plan.data, plant, &GenerateOptions { rows: plan.data.rows, seed }, &mut |_, _| {})
         .with_context(|| format!("generating data for {} (seed {seed})", plan.source.display()))?;
-    let raw = g.ds;
+    let mut raw = g.ds;
+    // what a window with the measured state or past commands reads, at each row's command time
+    raw.record_history(&g.command);
     timing.insert("generate".into(), t.elapsed().as_secs_f64());
     let split = |ds: &Dataset| {
         split_episodes(&ds.episode, seed, plan.evaluation.sim_test_fraction)
@@ -243,7 +245,12 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
     }
     let base_test = if on_identified { id_test } else { d.rb_test.clone() };
     let desired = cx.plan.models.desired_inputs().then(|| {
-        let ds = Dataset { inputs: d.desired.clone(), targets: d.ds.targets.clone(), episode: d.ds.episode.clone() };
+        let ds = Dataset {
+            inputs: d.desired.clone(),
+            targets: d.ds.targets.clone(),
+            episode: d.ds.episode.clone(),
+            history: d.ds.history.clone(),
+        };
         let base_all = if on_identified { identified.predict_rows(&ds, &every) } else { rigid_body_rows(plant, &ds) };
         let mut residual = ds.clone();
         for (t, r) in residual.targets.iter_mut().zip(&base_all) {

@@ -199,7 +199,9 @@ impl FittedModel {
             (Some(w), None) => {
                 let mut xs = Vec::with_capacity(n * w.width() * NIN);
                 let mut r = [0.0; NIN];
-                for sample in super::onnx::window_samples(ds, &w) {
+                // a built-in window holds the desired state alone (its kind's check)
+                let samples = super::onnx::window_samples(ds, &w).unwrap_or_default();
+                for sample in samples {
                     for x in sample.chunks_exact(NIN) {
                         self.std.x_to(x, &mut r);
                         xs.extend_from_slice(&r);

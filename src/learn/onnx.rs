@@ -217,6 +217,16 @@ impl OnnxModel {
             }
         };
         let std = match std_path {
+            Some(p) if window.is_some_and(|w| w.has_history()) => {
+                return Err(OnnxError::Standardisation {
+                    name: name.into(),
+                    path: p.into(),
+                    msg: "a window with `measured` or `commands` takes no standardisation file (its rows hold more \
+                          than the file's 21 columns): scale inside the graph (e.g. a scikit-learn StandardScaler, \
+                          which skl2onnx writes as a Scaler node)"
+                        .into(),
+                });
+            }
             Some(p) => read_standardisation(name, p)?,
             None => Standardizer::identity(),
         };
@@ -250,10 +260,11 @@ impl OnnxModel {
     fn batch_disagrees(&self) -> Result<Option<String>, OnnxError> {
         let Some(batch) = &self.batch else { return Ok(None) };
         let rows = probe_rows();
-        // each probe sample: `width` consecutive probe rows (cyclically)
-        let w = self.width();
-        let samples: Vec<Vec<f64>> =
-            (0..rows.len()).map(|k| (0..w).flat_map(|s| rows[(k + s) % rows.len()]).collect()).collect();
+        // each probe sample: `width` consecutive probe rows (cyclically), a history from the rows too
+        let (w, c, rows) = (self.width(), self.row_len(), &rows);
+        let samples: Vec<Vec<f64>> = (0..rows.len())
+            .map(|k| (0..w).flat_map(|s| (0..c).map(move |i| rows[(k + s + i / NIN) % rows.len()][i % NIN])).collect())
+            .collect();
         let mut z = vec![0.0; BATCH * NJ];
         if let Err(e) = self.run_batch(batch, samples.len(), |k| &samples[k][..], &mut z) {
             return Ok(Some(format!("its [{BATCH}, {NIN}] batch plan fails ({e})")));
@@ -290,7 +301,7 @@ impl OnnxModel {
         row: impl Fn(usize) -> &'r [f64],
         out: &mut [f64],
     ) -> Result<(), OnnxError> {
-        let len = self.width() * NIN;
+        let len = self.sample_len();
         let mut xs = vec![0.0; BATCH * len];
         let mut z = vec![0.0; BATCH * NJ];
         for start in (0..rows).step_by(BATCH) {
@@ -340,9 +351,16 @@ impl OnnxModel {
     /// with memory answers from its fresh (zero) state.
     /// (tract allocates the input and output tensors of every call.)
     pub fn try_predict(&self, x: &[f64; NIN], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
-        if self.window.is_some() {
-            // the window of a state held still
-            let sample: Vec<f64> = (0..self.width()).flat_map(|_| *x).collect();
+        if let Some(w) = self.window {
+            // the window of a state held still: measured there, no command sent
+            let mut row = x.to_vec();
+            if w.measured {
+                row.extend_from_slice(&x[..2 * NJ]);
+            }
+            if w.commands {
+                row.extend_from_slice(&[0.0; NJ]);
+            }
+            let sample: Vec<f64> = (0..self.width()).flat_map(|_| row.iter().copied()).collect();
             return self.try_predict_sample(&sample, y);
         }
         match self.fresh_state() {
@@ -372,21 +390,36 @@ impl OnnxModel {
         self.window
     }
 
-    /// Each row of a raw sample (W × 21 values) standardised into `out`.
+    /// Values in one row of a sample: the window's C, else 21.
+    fn row_len(&self) -> usize {
+        self.window.map_or(NIN, |w| w.row_len())
+    }
+
+    /// Values in one sample: W × C, else 21.
+    fn sample_len(&self) -> usize {
+        self.window.map_or(NIN, |w| w.sample_len())
+    }
+
+    /// Each row of a raw sample (W × 21 values) standardised into `out`; a
+    /// window with a history has no standardisation (refused at load).
     fn standardise(&self, sample: &[f64], out: &mut [f64]) {
+        if self.row_len() != NIN {
+            out.copy_from_slice(sample);
+            return;
+        }
         for (r, o) in sample.chunks_exact(NIN).zip(out.chunks_exact_mut(NIN)) {
             self.std.x_to(r, o);
         }
     }
 
-    /// Torques for one raw sample of a static model: W × 21 values (the
-    /// window's rows, oldest first; 21 without a window).
+    /// Torques for one raw sample of a static model: W × C values (the
+    /// window's rows, oldest first, as [`Window`] says; 21 without a window).
     pub fn try_predict_sample(&self, sample: &[f64], y: &mut [f64; NJ]) -> Result<(), OnnxError> {
-        let w = self.width();
-        if sample.len() != w * NIN {
-            return Err(self.run_err(format!("expected {} input values, got {}", w * NIN, sample.len())));
+        let len = self.sample_len();
+        if sample.len() != len {
+            return Err(self.run_err(format!("expected {len} input values, got {}", sample.len())));
         }
-        let mut xs = vec![0.0; w * NIN];
+        let mut xs = vec![0.0; len];
         self.standardise(sample, &mut xs);
         let r = self.run_tick_plan(tvec![self.input(1, &xs)?])?;
         let mut z = [0.0; NJ];
@@ -460,7 +493,10 @@ impl OnnxModel {
             return Ok(out);
         }
         // a window model's samples are gathered once; a static model's are the rows
-        let windows = self.window.map(|w| window_samples(ds, &w));
+        let windows = match self.window {
+            Some(w) => Some(window_samples(ds, &w).map_err(|m| self.run_err(m))?),
+            None => None,
+        };
         let sample = |i: usize| -> &[f64] { windows.as_ref().map_or_else(|| ds.input(i), |s| &s[i][..]) };
         let Some(batch) = &self.batch else {
             for i in 0..n {

@@ -8,7 +8,7 @@ use tract_onnx::tract_hir::internal::DimLike as _;
 
 use std::sync::Arc;
 
-use crate::data::{Dataset, NIN, NJ};
+use crate::data::{Dataset, HIST, NIN, NJ};
 
 /// An optimised graph tract runs.
 pub(super) type Plan = Arc<TypedRunnableModel>;
@@ -21,8 +21,17 @@ pub(super) fn chain(e: &anyhow::Error) -> String {
 /// The rows a window model sees for the row (or control tick) it is for:
 /// `past` rows before it, the row, `preview` rows after it, `stride` rows
 /// apart; rows beyond an episode's (or a reference's) ends repeat its
-/// first or last row. `[[models.external]] window = { past, preview, stride }`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+/// first or last row. `[[models.external]] window = { past, preview, stride,
+/// measured, commands }`.
+///
+/// Each row of the window holds the desired state (q, qd, qdd: 21 values);
+/// with `measured`, then the measured q, qd (14 values) and with `commands`
+/// the command (7 values), both on the command's own timeline: a row `o`
+/// rows from the one the window is for carries the measured q, qd at the
+/// command's time plus min(o, 0) rows and the command sent one row before
+/// that (rows ahead repeat the newest; before the episode's or rollout's
+/// start the first measurement, and zero commands).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Window {
     pub past: usize,
@@ -30,21 +39,63 @@ pub struct Window {
     pub preview: usize,
     #[serde(default = "one")]
     pub stride: usize,
+    /// Each row also carries the measured position and velocity.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub measured: bool,
+    /// Each row also carries a past command.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub commands: bool,
 }
 
 fn one() -> usize {
     1
 }
 
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
 impl Window {
+    /// A window of the desired state alone.
+    pub fn desired(past: usize, preview: usize, stride: usize) -> Window {
+        Window { past, preview, stride, ..Window::default() }
+    }
+
     /// Rows in the window, W.
     pub fn width(&self) -> usize {
         self.past + 1 + self.preview
     }
 
+    /// Values in one row of the window, C: 21, and 14 with `measured`, 7 with `commands`.
+    pub fn row_len(&self) -> usize {
+        NIN + if self.measured { 2 * NJ } else { 0 } + if self.commands { NJ } else { 0 }
+    }
+
+    /// Values in one sample, W × C.
+    pub fn sample_len(&self) -> usize {
+        self.width() * self.row_len()
+    }
+
+    /// Whether a row carries more than the desired state.
+    pub fn has_history(&self) -> bool {
+        self.measured || self.commands
+    }
+
     /// Each row's offset from the row the window is for, in rows, oldest first.
     pub fn offsets(&self) -> impl Iterator<Item = isize> + '_ {
         (-(self.past as isize)..=self.preview as isize).map(|s| s * self.stride as isize)
+    }
+
+    /// What one row holds, for messages and the manifest.
+    pub fn row_note(&self) -> String {
+        let mut s = "q, qd, qdd of the desired state".to_string();
+        if self.measured {
+            s.push_str(", then the measured q, qd");
+        }
+        if self.commands {
+            s.push_str(", then the command one row before");
+        }
+        s
     }
 }
 
@@ -104,10 +155,10 @@ pub(super) fn input_layout(
         ));
     }
     if let Some(w) = window {
-        let wn = w.width();
+        let (wn, c) = (w.width(), w.row_len());
         let want = format!(
-            "[N, {wn}, {NIN}] or [N, {}] (a window of {wn} rows: {} past, the row, {} ahead, {} row{} apart)",
-            wn * NIN,
+            "[N, {wn}, {c}] or [N, {}] (a window of {wn} rows: {} past, the row, {} ahead, {} row{} apart)",
+            wn * c,
             w.past,
             w.preview,
             w.stride,
@@ -117,12 +168,13 @@ pub(super) fn input_layout(
             fact.shape.concretize().map(|d| d.iter().map(|x| x.to_i64().ok().map(|v| v as usize)).collect());
         let rank = fact.shape.rank().concretize();
         return match dims.as_deref() {
-            Some([_, w1, l]) if w1.is_none_or(|v| v == wn) && l.is_none_or(|v| v == NIN) => Ok(true),
-            Some([_, l]) if l.is_none_or(|v| v == wn * NIN) => Ok(false),
+            Some([_, w1, l]) if w1.is_none_or(|v| v == wn) && l.is_none_or(|v| v == c) => Ok(true),
+            Some([_, l]) if l.is_none_or(|v| v == wn * c) => Ok(false),
             None if rank == Some(3) => Ok(true),
             None if rank == Some(2) => Ok(false),
             _ => Err(format!(
-                "its `window` expects an input of shape {want} (q, qd, qdd of each row), the graph declares {declared}"
+                "its `window` expects an input of shape {want} ({} of each row), the graph declares {declared}",
+                w.row_note()
             )),
         };
     }
@@ -145,8 +197,8 @@ pub(super) fn input_layout(
 /// W, 21] or, flattened, [rows, W·21].
 pub(super) fn input_shape(window: Option<Window>, rank3: bool, rows: usize) -> TVec<usize> {
     match (window, rank3) {
-        (Some(w), true) => tvec![rows, w.width(), NIN],
-        (Some(w), false) => tvec![rows, w.width() * NIN],
+        (Some(w), true) => tvec![rows, w.width(), w.row_len()],
+        (Some(w), false) => tvec![rows, w.sample_len()],
         (None, true) => tvec![1, rows, NIN],
         (None, false) => tvec![rows, NIN],
     }
@@ -200,11 +252,23 @@ pub(super) fn plan(
     typed.into_optimized().map_err(|e| chain(&e))?.into_runnable().map_err(|e| chain(&e))
 }
 
-/// Each row's window of `ds` (W × 21 raw values, oldest first): rows
-/// `stride` apart within the row's episode, the episode's first or last row
-/// repeated beyond its ends. The rows of an episode are in time order.
-pub fn window_samples(ds: &Dataset, w: &Window) -> Vec<Vec<f64>> {
+/// Each row's window of `ds` (W × C raw values, oldest first, as
+/// [`Window`] says): rows `stride` apart within the row's episode, the
+/// episode's first or last row repeated beyond its ends. The rows of an
+/// episode are in time order. A window with `measured` or `commands` takes
+/// them from `ds.history` ([`Dataset::history`]); an error if it has none.
+pub fn window_samples(ds: &Dataset, w: &Window) -> Result<Vec<Vec<f64>>, String> {
     let n = ds.len();
+    if w.has_history() && ds.history.len() != n * HIST {
+        return Err(format!(
+            "a window with the measured state or past commands needs them for every row; these {n} rows {}",
+            if ds.history.is_empty() {
+                "carry none (only harness's own simulated episodes do)".to_string()
+            } else {
+                format!("carry {} values", ds.history.len())
+            }
+        ));
+    }
     let mut out = Vec::with_capacity(n);
     let mut start = 0;
     while start < n {
@@ -213,14 +277,23 @@ pub fn window_samples(ds: &Dataset, w: &Window) -> Vec<Vec<f64>> {
             end += 1;
         }
         for i in start..end {
-            let mut sample = Vec::with_capacity(w.width() * NIN);
+            let mut sample = Vec::with_capacity(w.sample_len());
             for off in w.offsets() {
                 let j = (i as isize + off).clamp(start as isize, end as isize - 1) as usize;
                 sample.extend_from_slice(ds.input(j));
+                // the command's timeline: no row ahead of the newest
+                let h = &ds.history[..];
+                let m = (i as isize + off.min(0)).max(start as isize) as usize;
+                if w.measured {
+                    sample.extend_from_slice(&h[m * HIST..m * HIST + 2 * NJ]);
+                }
+                if w.commands {
+                    sample.extend_from_slice(&h[m * HIST + 2 * NJ..(m + 1) * HIST]);
+                }
             }
             out.push(sample);
         }
         start = end;
     }
-    out
+    Ok(out)
 }

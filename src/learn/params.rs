@@ -440,7 +440,7 @@ pub struct WindowRidgeParams {
 impl Default for WindowRidgeParams {
     fn default() -> Self {
         WindowRidgeParams {
-            window: crate::learn::onnx::Window { past: 10, preview: 2, stride: 1 },
+            window: crate::learn::onnx::Window::desired(10, 2, 1),
             ridges: vec![1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0],
             velocity_scales: vec![0.02, 0.1, 0.5],
             threads: 0,

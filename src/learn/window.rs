@@ -255,6 +255,13 @@ impl Kind for WindowRidgeKind {
                 format!("expected stride ≥ 1 and past + 1 + preview ≤ {MAX_WIDTH} rows, got {w:?}"),
             ));
         }
+        if w.has_history() {
+            return Err(bad(
+                m,
+                "window",
+                "window_ridge sees the desired state only: `measured` and `commands` are for `[[models.external]]` windows".into(),
+            ));
+        }
         if p.ridges.is_empty() || p.ridges.iter().any(|r| !(r.is_finite() && *r >= 0.0)) {
             return Err(bad(m, "ridges", format!("expected one or more values ≥ 0, got {:?}", p.ridges)));
         }
@@ -325,7 +332,7 @@ mod tests {
     }
 
     fn params(past: usize, preview: usize) -> ModelParams {
-        let p = WindowRidgeParams { window: Window { past, preview, stride: 1 }, ..Default::default() };
+        let p = WindowRidgeParams { window: Window::desired(past, preview, 1), ..Default::default() };
         ModelParams::new(ModelKind::WindowRidge, p)
     }
 
@@ -334,9 +341,10 @@ mod tests {
         let ds = lagged(3, 40);
         let rows: Vec<usize> = (0..ds.len()).collect();
         let fd = FitData::new(&ds, &rows, &[]);
-        let w = Window { past: 4, preview: 2, stride: 2 };
+        let w = Window::desired(4, 2, 2);
         let ours = windows(&fd.x, &fd.run, &w);
         let theirs: Vec<f64> = crate::learn::onnx::window_samples(&ds, &w)
+            .unwrap()
             .iter()
             .flat_map(|s| {
                 s.chunks_exact(NIN)
@@ -377,7 +385,7 @@ mod tests {
         crate::learn::file::save(&window, &path).unwrap();
         let back = crate::learn::file::load(&path).unwrap();
         assert_eq!(back.predict_dataset(&t), window.predict_dataset(&t));
-        let samples = crate::learn::onnx::window_samples(&t, &Window { past: 4, preview: 1, stride: 1 });
+        let samples = crate::learn::onnx::window_samples(&t, &Window::desired(4, 1, 1)).unwrap();
         let offline = window.predict_dataset(&t);
         for (i, s) in samples.iter().enumerate().step_by(37) {
             let mut y = [0.0; NJ];
@@ -389,7 +397,14 @@ mod tests {
     #[test]
     fn bad_settings_name_their_key() {
         for (p, key) in [
-            (WindowRidgeParams { window: Window { past: 60, preview: 10, stride: 1 }, ..Default::default() }, "window"),
+            (WindowRidgeParams { window: Window::desired(60, 10, 1), ..Default::default() }, "window"),
+            (
+                WindowRidgeParams {
+                    window: Window { commands: true, ..Window::desired(2, 1, 1) },
+                    ..Default::default()
+                },
+                "window",
+            ),
             (WindowRidgeParams { ridges: vec![], ..Default::default() }, "ridges"),
             (WindowRidgeParams { ridges: vec![-1.0], ..Default::default() }, "ridges"),
             (WindowRidgeParams { velocity_scales: vec![0.0], ..Default::default() }, "velocity_scales"),

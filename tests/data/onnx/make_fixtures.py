@@ -40,6 +40,9 @@ flattened row by row ([N, 63]), float32:
     W1[i, h] = 0.15 sin(0.3 i + 1.1 h + 0.2)     i < 63, h < 16
     b1, W2, b2 as mlp.onnx's
 window_flat.onnx: the same network taking the window flattened, [N, 63].
+window_history.onnx: the same formulas on rows of 42 values (a window with
+`measured` and `commands`: q, qd, qdd desired, q, qd measured, the command),
+input x [N, 3, 42], W1 with i < 126.
 """
 import numpy as np
 import onnx
@@ -180,8 +183,9 @@ lstm("lstm.onnx")
 lstm("lstm_no_next_c.onnx", drop_c=True)
 
 
-def window(path, flat=False):
-    i = np.arange(63)[:, None]
+def window(path, flat=False, row=21):
+    n = 3 * row
+    i = np.arange(n)[:, None]
     h = np.arange(H)[None, :]
     w1 = 0.15 * np.sin(0.3 * i + 1.1 * h + 0.2)
     _, b1, w2, b2 = weights()
@@ -191,7 +195,7 @@ def window(path, flat=False):
         numpy_helper.from_array(b1.astype(f32), "b1"),
         numpy_helper.from_array(w2.astype(f32), "W2"),
         numpy_helper.from_array(b2.astype(f32), "b2"),
-        numpy_helper.from_array(np.array([-1, 63], dtype=np.int64), "flat"),
+        numpy_helper.from_array(np.array([-1, n], dtype=np.int64), "flat"),
     ]
     nodes = [] if flat else [helper.make_node("Reshape", ["x", "flat"], ["xf"])]
     src = "x" if flat else "xf"
@@ -200,7 +204,7 @@ def window(path, flat=False):
         helper.make_node("Tanh", ["h1"], ["a1"]),
         helper.make_node("Gemm", ["a1", "W2", "b2"], ["tau"]),
     ]
-    shape = ["N", 63] if flat else ["N", 3, 21]
+    shape = ["N", n] if flat else ["N", 3, row]
     graph = helper.make_graph(
         nodes,
         "window",
@@ -216,3 +220,4 @@ def window(path, flat=False):
 
 window("window.onnx")
 window("window_flat.onnx", flat=True)
+window("window_history.onnx", row=42)
