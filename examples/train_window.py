@@ -1,7 +1,7 @@
 """Trains a scikit-learn model of a window of rows on a `harness export`
 and writes it as ONNX: the worked example of a window model.
 
-    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST]
+    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST] [--history]
 
 For every EXPORT_DIR/seed-<N>/ it builds, for each row of the training
 and validation episodes, the window harness feeds a model declared with
@@ -16,6 +16,14 @@ OUT_DIR/my_window_seed<N>.onnx (skl2onnx: an ai.onnx.ml Scaler and a
 LinearRegressor; input x [N, (PAST + 1) * 21] in physical units, output
 [N, 7] N m). The held-out test episodes are not read. Needs numpy,
 scikit-learn and skl2onnx.
+
+With --history it builds the windows of `window = { past = PAST, preview =
+0, stride = 1, measured = true, commands = true }` from the
+`*_sequences.csv` files instead: each of the window's rows holds the row's
+21 inputs, then the measured q, qd at its command's time (`qm_*`, `qdm_*`)
+and the command sent one row before (`u_prev_*`), 42 columns, as the
+manifest's `loop.window_history` says; it writes
+OUT_DIR/my_window_history_seed<N>.onnx (input [N, (PAST + 1) * 42]).
 """
 import json
 import pathlib
@@ -41,7 +49,16 @@ def windows(x, rows_per_episode, past):
     return np.vstack(out)
 
 
-def main(export_dir, out_dir, past):
+def history_rows(d, split):
+    """The split's rows with their history: 21 inputs, then qm, qdm, u_prev (42 columns)."""
+    path = d / f"{split}_sequences.csv"
+    header = path.open().readline().strip().split(",")
+    seq = np.loadtxt(path, delimiter=",", skiprows=1)
+    cols = [header.index(f"{g}_{j}") for g in ("q", "qd", "qdd", "qm", "qdm", "u_prev") for j in range(1, 8)]
+    return seq[:, cols]
+
+
+def main(export_dir, out_dir, past, history):
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = sorted(pathlib.Path(export_dir).glob("seed-*"))
@@ -52,7 +69,7 @@ def main(export_dir, out_dir, past):
 
         def load(split):
             s = manifest["splits"][split]
-            x = np.loadtxt(d / s["file"], delimiter=",")[:, :21]
+            x = history_rows(d, split) if history else np.loadtxt(d / s["file"], delimiter=",")[:, :21]
             y = np.loadtxt(d / s["residual_file"], delimiter=",")
             return windows(x, s["rows_per_episode"], past), y
 
@@ -65,13 +82,14 @@ def main(export_dir, out_dir, past):
             if val < best_val:
                 best, best_val, best_alpha = model, val, alpha
         onx = to_onnx(best, x[:1].astype(np.float32), target_opset={"": 13, "ai.onnx.ml": 3})
-        name = f"my_window_seed{manifest['seed']}"
+        name = f"my_window{'_history' if history else ''}_seed{manifest['seed']}"
         (out / f"{name}.onnx").write_bytes(onx.SerializeToString())
         print(f"seed {manifest['seed']}: {len(x)} training windows of {past + 1} rows, alpha {best_alpha}, "
               f"validation nMSE {100 * best_val:.1f} % (residual) -> {out / name}.onnx")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) not in (3, 4):
+    args = [a for a in sys.argv[1:] if a != "--history"]
+    if len(args) not in (2, 3):
         sys.exit(__doc__)
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) == 4 else 10)
+    main(args[0], args[1], int(args[2]) if len(args) == 3 else 10, "--history" in sys.argv[1:])
