@@ -458,15 +458,7 @@ fn a_window_model_sees_the_rows_around_each_row_within_its_episode_and_the_refer
     // in a 1 kHz loop over 100 Hz rows: the reference 20 ticks before and after the tick
     let m = OnnxModel::load_with("win", &fixture("window.onnx"), None, Some(w)).unwrap();
     let mut plant = static_plant();
-    let dt = 1e-3;
-    let mut r = Sampled { dt, ..Default::default() };
-    for k in 0..200 {
-        let t = k as f64 * dt;
-        r.q.push(std::array::from_fn(|j| Q0[j] + 0.2 * (3.0 * t + j as f64).sin()));
-        r.qd.push(std::array::from_fn(|j| 0.6 * (3.0 * t + j as f64).cos()));
-        r.qdd.push(std::array::from_fn(|j| -1.8 * (3.0 * t + j as f64).sin()));
-        r.ee.push([0.0; 3]);
-    }
+    let r = sines_200();
     let ls = LoopSettings { memory_every: 10, ..LoopSettings::exact([60.0; NJ], [6.0; NJ], 1) };
     let ro = run_closed_loop(&mut plant, &r, &ls, &Feedforward::Model(&m), "win");
     assert!(ro.diverged.is_none() && ro.len() == 200);
@@ -498,6 +490,20 @@ fn a_window_that_does_not_match_the_declared_input_is_refused_naming_both_shapes
         .unwrap_err()
         .to_string();
     assert!(e.contains("mlp.onnx") && e.contains("[N, 3, 21] or [N, 63]") && e.contains("N,21"), "{e}");
+}
+
+/// 200 ticks at 1 kHz of a sine per joint around `Q0`.
+fn sines_200() -> Sampled {
+    let dt = 1e-3;
+    let mut r = Sampled { dt, ..Default::default() };
+    for k in 0..200 {
+        let t = k as f64 * dt;
+        r.q.push(std::array::from_fn(|j| Q0[j] + 0.2 * (3.0 * t + j as f64).sin()));
+        r.qd.push(std::array::from_fn(|j| 0.6 * (3.0 * t + j as f64).cos()));
+        r.qdd.push(std::array::from_fn(|j| -1.8 * (3.0 * t + j as f64).sin()));
+        r.ee.push([0.0; 3]);
+    }
+    r
 }
 
 /// A window with the measured state and past commands, [N, 3, 42].
@@ -546,15 +552,7 @@ fn a_window_with_the_measured_state_and_past_commands_reads_them_on_the_commands
     // in a 1 kHz loop over 100 Hz rows, with noisy feedback and a preview of 5 ticks: the
     // measured state 20 ticks back and now, each with the command sent 10 ticks before it
     let mut plant = static_plant();
-    let dt = 1e-3;
-    let mut r = Sampled { dt, ..Default::default() };
-    for k in 0..200 {
-        let t = k as f64 * dt;
-        r.q.push(std::array::from_fn(|j| Q0[j] + 0.2 * (3.0 * t + j as f64).sin()));
-        r.qd.push(std::array::from_fn(|j| 0.6 * (3.0 * t + j as f64).cos()));
-        r.qdd.push(std::array::from_fn(|j| -1.8 * (3.0 * t + j as f64).sin()));
-        r.ee.push([0.0; 3]);
-    }
+    let r = sines_200();
     let ls = LoopSettings {
         memory_every: 10,
         preview: 5,
