@@ -1,7 +1,7 @@
 """Trains a scikit-learn model of a window of rows on a `harness export`
 and writes it as ONNX: the worked example of a window model.
 
-    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST] [--history]
+    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST] [--history | --measured]
 
 For every EXPORT_DIR/seed-<N>/ it builds, for each row of the training
 and validation episodes, the window harness feeds a model declared with
@@ -24,6 +24,8 @@ With --history it builds the windows of `window = { past = PAST, preview =
 and the command sent one row before (`u_prev_*`), 42 columns, as the
 manifest's `loop.window_history` says; it writes
 OUT_DIR/my_window_history_seed<N>.onnx (input [N, (PAST + 1) * 42]).
+With --measured, the same without the commands (`measured = true` alone,
+35 columns a row): OUT_DIR/my_window_measured_seed<N>.onnx.
 """
 import json
 import pathlib
@@ -49,16 +51,17 @@ def windows(x, rows_per_episode, past):
     return np.vstack(out)
 
 
-def history_rows(d, split):
-    """The split's rows with their history: 21 inputs, then qm, qdm, u_prev (42 columns)."""
+def history_rows(d, split, groups):
+    """The split's rows with their history: 21 inputs, then qm, qdm (and u_prev): 35 or 42 columns."""
     path = d / f"{split}_sequences.csv"
     header = path.open().readline().strip().split(",")
     seq = np.loadtxt(path, delimiter=",", skiprows=1)
-    cols = [header.index(f"{g}_{j}") for g in ("q", "qd", "qdd", "qm", "qdm", "u_prev") for j in range(1, 8)]
+    cols = [header.index(f"{g}_{j}") for g in ("q", "qd", "qdd") + groups for j in range(1, 8)]
     return seq[:, cols]
 
 
 def main(export_dir, out_dir, past, history):
+    groups = {"history": ("qm", "qdm", "u_prev"), "measured": ("qm", "qdm")}.get(history)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = sorted(pathlib.Path(export_dir).glob("seed-*"))
@@ -69,7 +72,7 @@ def main(export_dir, out_dir, past, history):
 
         def load(split):
             s = manifest["splits"][split]
-            x = history_rows(d, split) if history else np.loadtxt(d / s["file"], delimiter=",")[:, :21]
+            x = history_rows(d, split, groups) if history else np.loadtxt(d / s["file"], delimiter=",")[:, :21]
             y = np.loadtxt(d / s["residual_file"], delimiter=",")
             return windows(x, s["rows_per_episode"], past), y
 
@@ -82,14 +85,15 @@ def main(export_dir, out_dir, past, history):
             if val < best_val:
                 best, best_val, best_alpha = model, val, alpha
         onx = to_onnx(best, x[:1].astype(np.float32), target_opset={"": 13, "ai.onnx.ml": 3})
-        name = f"my_window{'_history' if history else ''}_seed{manifest['seed']}"
+        name = f"my_window{'_' + history if history else ''}_seed{manifest['seed']}"
         (out / f"{name}.onnx").write_bytes(onx.SerializeToString())
         print(f"seed {manifest['seed']}: {len(x)} training windows of {past + 1} rows, alpha {best_alpha}, "
               f"validation nMSE {100 * best_val:.1f} % (residual) -> {out / name}.onnx")
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--history"]
-    if len(args) not in (2, 3):
+    flags = [a for a in sys.argv[1:] if a in ("--history", "--measured")]
+    args = [a for a in sys.argv[1:] if a not in flags]
+    if len(args) not in (2, 3) or len(flags) > 1:
         sys.exit(__doc__)
-    main(args[0], args[1], int(args[2]) if len(args) == 3 else 10, "--history" in sys.argv[1:])
+    main(args[0], args[1], int(args[2]) if len(args) == 3 else 10, flags[0][2:] if flags else None)
