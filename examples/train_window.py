@@ -1,7 +1,7 @@
 """Trains a scikit-learn model of a window of rows on a `harness export`
 and writes it as ONNX: the worked example of a window model.
 
-    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST] [--history | --measured]
+    python3 examples/train_window.py EXPORT_DIR OUT_DIR [PAST] [--history | --measured] [--alpha A]
 
 For every EXPORT_DIR/seed-<N>/ it builds, for each row of the training
 and validation episodes, the window harness feeds a model declared with
@@ -26,6 +26,9 @@ manifest's `loop.window_history` says; it writes
 OUT_DIR/my_window_history_seed<N>.onnx (input [N, (PAST + 1) * 42]).
 With --measured, the same without the commands (`measured = true` alone,
 35 columns a row): OUT_DIR/my_window_measured_seed<N>.onnx.
+
+With --alpha A the penalty is A on every seed instead of the validation
+episodes' pick (examples/select_window.py picks it on closed-loop runs).
 """
 import json
 import pathlib
@@ -60,7 +63,7 @@ def history_rows(d, split, groups):
     return seq[:, cols]
 
 
-def main(export_dir, out_dir, past, history):
+def main(export_dir, out_dir, past, history, alphas=ALPHAS):
     groups = {"history": ("qm", "qdm", "u_prev"), "measured": ("qm", "qdm")}.get(history)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -79,7 +82,7 @@ def main(export_dir, out_dir, past, history):
         x, y = load("train")
         xv, yv = load("val")
         best, best_val = None, np.inf
-        for alpha in ALPHAS:
+        for alpha in alphas:
             model = make_pipeline(StandardScaler(), Ridge(alpha=alpha)).fit(x, y)
             val = np.mean((model.predict(xv) - yv) ** 2 / yv.var(axis=0))
             if val < best_val:
@@ -92,8 +95,16 @@ def main(export_dir, out_dir, past, history):
 
 
 if __name__ == "__main__":
-    flags = [a for a in sys.argv[1:] if a in ("--history", "--measured")]
-    args = [a for a in sys.argv[1:] if a not in flags]
+    argv = sys.argv[1:]
+    alphas = ALPHAS
+    if "--alpha" in argv:
+        i = argv.index("--alpha")
+        if i + 1 >= len(argv):
+            sys.exit(__doc__)
+        alphas = [float(argv[i + 1])]
+        del argv[i:i + 2]
+    flags = [a for a in argv if a in ("--history", "--measured")]
+    args = [a for a in argv if a not in flags]
     if len(args) not in (2, 3) or len(flags) > 1:
         sys.exit(__doc__)
-    main(args[0], args[1], int(args[2]) if len(args) == 3 else 10, flags[0][2:] if flags else None)
+    main(args[0], args[1], int(args[2]) if len(args) == 3 else 10, flags[0][2:] if flags else None, alphas)
