@@ -8,7 +8,8 @@
 //! minus the `[models] residual_base` torque, what `target = "residual"`
 //! models predict), `train_sequences.csv` … (the same rows as time series,
 //! with a header: episode, time, the desired and the measured state, the
-//! torque and the residual target; for a model with memory or a window) and
+//! torque, the residual target and the history a window with `measured` or
+//! `commands` reads; for a model with memory or a window) and
 //! `manifest.json` (its `target` says which; `loop` says what the closed
 //! loop feeds a window or a recurrent model, tick by tick). Nothing in them
 //! depends on the machine or the time: the same scenario and seed export the

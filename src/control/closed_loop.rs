@@ -27,8 +27,8 @@ use crate::sim::settings::{invalid, joints, range, whole_steps, Checked, PerJoin
 use crate::data::motion::Sampled;
 use crate::learn::Predictor;
 
-pub use super::tick_memory::{TickHistory, TickMemory};
 use super::tick_memory::window_of;
+pub use super::tick_memory::{TickHistory, TickMemory};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 

@@ -120,4 +120,3 @@ pub(super) fn window_of(r: &Sampled, k: usize, kp: usize, w: &crate::learn::onnx
         }
     }
 }
-

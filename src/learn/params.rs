@@ -502,7 +502,8 @@ pub struct ExternalSpec {
     /// Its standardisation, as `standardisation`.
     pub sarcos_standardisation: Option<String>,
     /// A model of a window of rows (`{ past, preview, stride }`, in rows of
-    /// the data): input [N, W, 21] or [N, W·21]; without it one row, [N, 21].
+    /// the data, and optionally `measured`, `commands`): input [N, W, C] or
+    /// [N, W·C] (C = 21, more with the two keys); without it one row, [N, 21].
     pub window: Option<crate::learn::onnx::Window>,
 }
 
