@@ -83,11 +83,12 @@ impl Dataset {
     /// The rows `idx` as a dataset.
     pub fn subset(&self, idx: &[usize]) -> Dataset {
         let mut d = Dataset::with_capacity(idx.len());
+        let history = self.has_history();
         for &i in idx {
             d.inputs.extend_from_slice(self.input(i));
             d.targets.extend_from_slice(self.target(i));
             d.episode.push(self.episode[i]);
-            if self.has_history() {
+            if history {
                 d.history.extend_from_slice(&self.history[i * HIST..(i + 1) * HIST]);
             }
         }
@@ -468,11 +469,12 @@ pub fn align(ds: &Dataset, shift_s: f64, dt: f64) -> Dataset {
     }
     let mut out = Dataset::with_capacity(ds.len());
     out.inputs = align_columns(&ds.inputs, NIN, &ds.episode, shift_s, dt);
+    let history = ds.has_history();
     for (i, ..) in aligned_rows(&ds.episode, shift_s, dt) {
         out.targets.extend_from_slice(ds.target(i));
         out.episode.push(ds.episode[i]);
         // the history stays at the command's time
-        if ds.has_history() {
+        if history {
             out.history.extend_from_slice(&ds.history[i * HIST..(i + 1) * HIST]);
         }
     }

@@ -134,6 +134,8 @@ pub fn from_bytes(b: &[u8], path: &Path) -> Result<FittedModel, ModelFileError> 
     let mut r = Reader::new(body);
     let json = r.str().map_err(corrupt)?;
     let params = kind.spec().params_from_json(kind, &json).map_err(|e| corrupt(format!("parameters: {e}")))?;
+    // the settings a scenario could not give are not taken from a file either
+    params.check().map_err(|e| corrupt(format!("parameters: {e}")))?;
     let seed = r.u64().map_err(corrupt)?;
     let std =
         Standardizer::from_slice(&r.f64s().map_err(corrupt)?).ok_or_else(|| corrupt("bad standardisation".into()))?;

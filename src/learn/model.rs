@@ -199,8 +199,9 @@ impl FittedModel {
             (Some(w), None) => {
                 let mut xs = Vec::with_capacity(n * w.width() * NIN);
                 let mut r = [0.0; NIN];
-                // a built-in window holds the desired state alone (its kind's check)
-                let samples = super::onnx::window_samples(ds, &w).unwrap_or_default();
+                // a built-in window holds the desired state alone (its kind's check, also on a file's)
+                let desired = super::onnx::Window::desired(w.past, w.preview, w.stride);
+                let samples = super::onnx::window_samples(ds, &desired).expect("a desired window needs no history");
                 for sample in samples {
                     for x in sample.chunks_exact(NIN) {
                         self.std.x_to(x, &mut r);

@@ -269,6 +269,7 @@ pub fn window_samples(ds: &Dataset, w: &Window) -> Result<Vec<Vec<f64>>, String>
             }
         ));
     }
+    let h = &ds.history[..];
     let mut out = Vec::with_capacity(n);
     let mut start = 0;
     while start < n {
@@ -282,7 +283,6 @@ pub fn window_samples(ds: &Dataset, w: &Window) -> Result<Vec<Vec<f64>>, String>
                 let j = (i as isize + off).clamp(start as isize, end as isize - 1) as usize;
                 sample.extend_from_slice(ds.input(j));
                 // the command's timeline: no row ahead of the newest
-                let h = &ds.history[..];
                 let m = (i as isize + off.min(0)).max(start as isize) as usize;
                 if w.measured {
                     sample.extend_from_slice(&h[m * HIST..m * HIST + 2 * NJ]);

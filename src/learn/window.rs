@@ -395,6 +395,19 @@ mod tests {
     }
 
     #[test]
+    fn a_model_file_whose_window_reads_a_history_is_refused() {
+        let ds = lagged(3, 60);
+        let rows: Vec<usize> = (0..ds.len()).collect();
+        let mut m = FittedModel::fit(&params(2, 0), &FitData::new(&ds, &rows, &[]), 0, None).unwrap();
+        let mut p: WindowRidgeParams = hyper::<WindowRidgeParams>(&m.params).clone();
+        p.window.measured = true;
+        m.params = ModelParams::new(ModelKind::WindowRidge, p);
+        let path = std::path::Path::new("w.model");
+        let e = crate::learn::file::from_bytes(&crate::learn::file::to_bytes(&m), path).unwrap_err().to_string();
+        assert!(e.contains("w.model") && e.contains("`window`") && e.contains("desired state only"), "{e}");
+    }
+
+    #[test]
     fn bad_settings_name_their_key() {
         for (p, key) in [
             (WindowRidgeParams { window: Window::desired(60, 10, 1), ..Default::default() }, "window"),
