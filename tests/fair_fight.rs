@@ -2,7 +2,7 @@
 //! processed without lag, the feedforward's preview and its identified delay,
 //! feedback that measures like the robot.
 
-use harness::control::identified::identify_delay;
+use harness::control::delay::identify_delay;
 use harness::control::reference::{build, ReferenceSection};
 use harness::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
 use harness::data::{align, Dataset};
@@ -168,4 +168,63 @@ fn measured_feedback_is_the_same_draw_for_every_controller() {
     let d: f64 = a.u_fb.iter().zip(&c.u_fb).map(|(x, y)| (x[0] - y[0]).abs()).fold(0.0, f64::max);
     // kd·3e-3 rad/s + kp·2e-4 rad of noise on joint 1 is ~0.03 N m: visible in the feedback
     assert!(d > 0.01, "the noise reaches the feedback: {d}");
+}
+
+#[test]
+fn the_measured_posture_reads_the_previewed_reference_moved_by_the_tracking_error() {
+    use harness::control::Posture;
+    let mut p = plant();
+    let rf = ReferenceSection { kind: "circle".into(), name: Some("c".into()), ..Default::default() };
+    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let (k, preview) = (1500, 10);
+    let qm: [f64; NJ] = std::array::from_fn(|j| r.q[k][j] + 0.05 * (j as f64 - 3.0));
+    let (mut x, mut res) = ([0.0; 3 * NJ], [0.0; NJ]);
+    let ff = Feedforward::RigidBody;
+    let mut mem = ff.fresh_memory(1);
+    let (mut got, mut want) = ([0.0; NJ], [0.0; NJ]);
+    ff.at(&mut p, &r, k, preview, Posture::Measured, Some(&qm), &mut x, &mut res, &mut mem, &mut got);
+    let shifted: [f64; NJ] = std::array::from_fn(|j| r.q[k + preview][j] + qm[j] - r.q[k][j]);
+    p.rigid_body_inverse(&shifted, &r.qd[k + preview], &r.qdd[k + preview], &mut want);
+    assert_eq!(got, want);
+    // at the desired posture the measurement does not enter
+    ff.at(&mut p, &r, k, preview, Posture::Desired, Some(&qm), &mut x, &mut res, &mut mem, &mut got);
+    p.rigid_body_inverse(&r.q[k + preview], &r.qd[k + preview], &r.qdd[k + preview], &mut want);
+    assert_eq!(got, want);
+}
+
+#[test]
+fn at_a_bent_elbow_the_low_gains_lose_the_arm_unless_the_feedforward_reads_the_measured_posture() {
+    // a circle seed 203 of figure8.toml drew (elbow at 1.77 rad), the erroneous
+    // description of that seed, the shipped gains: there gravity's negative stiffness
+    // leaves the humeral-rotation and elbow pair ~9 of its 30 N m/rad (docs/run.md), and
+    // the description's feedforward error moves the arm far (harness run: 0.45 rad);
+    // with the same model read at the measured posture its ∂g/∂q cancels the plant's
+    use harness::control::Posture;
+    let sc = scenario();
+    let arm = arm();
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nominal_error = sc.file.nominal.error.draw(&arm, 203);
+    let mut p = Plant::new(&arm, cfg).unwrap();
+    let rf = ReferenceSection {
+        kind: "circle".into(),
+        name: Some("drawn".into()),
+        width: 0.2067,
+        height: 0.2067,
+        plane_rpy: [-0.4919, -1.1041, 1.0692],
+        period_s: 4.56,
+        cycles: 2.0,
+        ramp_s: 1.0,
+        posture: harness::sim::settings::PerJoint([0.5145, -0.6454, 0.3445, 1.7687, -0.5041, -0.0958, -0.2905]),
+        ..Default::default()
+    };
+    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let c = &sc.file.controller;
+    let base = LoopSettings { preview: 10, ..LoopSettings::exact(c.kp.0, c.kd.0, 1) };
+    let worst = |p: &mut Plant, posture| {
+        let ls = LoopSettings { posture, ..base.clone() };
+        tracking(&run_closed_loop(p, &r, &ls, &Feedforward::RigidBody, "rigid_body"), &r).max_abs_rad
+    };
+    let (desired, measured) = (worst(&mut p, Posture::Desired), worst(&mut p, Posture::Measured));
+    assert!(desired > 0.3, "desired posture: largest joint error {desired:.3} rad");
+    assert!(measured < 0.7 * desired, "measured posture: {measured:.3} rad against {desired:.3}");
 }

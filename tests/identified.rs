@@ -100,14 +100,19 @@ fn on_exact_data_least_squares_recovers_the_friction_and_the_dynamics_everywhere
     let (desc, armature) = p.nominal_description();
     let id = IdentifiedModel::identify(desc, armature, G, &ds, &rows, 0.02, 1e-6).unwrap();
     for j in 0..NJ {
-        assert!((id.viscous[j] - b[j]).abs() < 1e-4 * b[j] + 1e-4, "joint {j}: viscous {} vs {}", id.viscous[j], b[j]);
         assert!(
-            (id.coulomb[j] - fc[j]).abs() < 1e-4 * fc[j] + 1e-4,
+            (id.friction.viscous[j] - b[j]).abs() < 1e-4 * b[j] + 1e-4,
+            "joint {j}: viscous {} vs {}",
+            id.friction.viscous[j],
+            b[j]
+        );
+        assert!(
+            (id.friction.coulomb[j] - fc[j]).abs() < 1e-4 * fc[j] + 1e-4,
             "joint {j}: Coulomb {} vs {}",
-            id.coulomb[j],
+            id.friction.coulomb[j],
             fc[j]
         );
-        assert!(id.offset[j].abs() < 1e-4, "joint {j}: offset {}", id.offset[j]);
+        assert!(id.friction.offset[j].abs() < 1e-4, "joint {j}: offset {}", id.friction.offset[j]);
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let (mut worst, mut peak) = ([0.0f64; NJ], [0.0f64; NJ]);
@@ -145,4 +150,125 @@ fn the_identified_feedforward_allocates_nothing() {
     }
     assert_eq!(crate::alloc_count::allocations(), before, "IdentifiedModel::torque allocates");
     assert!(tau.iter().all(|t| t.is_finite()));
+}
+
+/// The shipped scenario's plant with seed `seed`'s description error, its
+/// data (`rows`) and an episode-wise split.
+fn shipped_data(
+    rows: usize,
+    seed: u64,
+) -> (harness::sim::plant::Plant, harness::data::Dataset, harness::data::EpisodeSplit) {
+    let sc = scenario();
+    let arm = arm();
+    let mut cfg = sc.plant_config(&arm);
+    cfg.nominal_error = sc.file.nominal.error.draw(&arm, seed);
+    let mut p = harness::sim::plant::Plant::new(&arm, cfg).unwrap();
+    let ds = generate_with(&sc, &mut p, rows, seed);
+    let es = harness::data::split_episodes(&ds.episode, seed, 0.1).unwrap();
+    (p, ds, es)
+}
+
+#[test]
+fn the_model_based_baselines_are_physical_chosen_on_validation_and_never_worse_than_the_description() {
+    // the shipped plant and data (stick-slip friction, actuator effects, lag, noise,
+    // differentiated accelerations) with seed 203's description error: every link of
+    // rigid_body_identified a realisable body, every coefficient that must be
+    // non-negative non-negative, the chosen setting the grid's best on validation,
+    // and the identified model no worse there than the description with its friction
+    let (mut p, ds, es) = shipped_data(6000, 203);
+    let section = harness::control::identify::IdentificationSection::default();
+    let (desc, armature) = p.nominal_description();
+    let (desc, armature) = (desc.clone(), *armature);
+    let ib = harness::control::identify::identify_baselines(
+        &desc,
+        &armature,
+        G,
+        &ds,
+        &es.split.train,
+        &es.split.val,
+        0.02,
+        &section,
+    )
+    .unwrap();
+    let id = &ib.identified;
+    for j in 0..NJ {
+        assert!(
+            id.link_consistency[j] > 0.0,
+            "link {}: pseudo-inertia not positive definite: {:?}",
+            j + 1,
+            id.link_consistency
+        );
+        assert!(
+            id.mass[j] > 0.0 && id.armature[j] >= 0.0,
+            "joint {j}: mass {} armature {}",
+            id.mass[j],
+            id.armature[j]
+        );
+        for f in [&id.friction, &ib.friction.terms] {
+            assert!(f.viscous[j] >= 0.0 && f.coulomb[j] >= 0.0 && f.stribeck[j] >= 0.0, "joint {j}: {f:?}");
+        }
+    }
+    // unconstrained, least squares makes links no body has on these data
+    let c = ib.identified_selection.constraint.as_ref().unwrap();
+    assert!(!c.projection.links_not_physical.is_empty(), "expected the constraint to act: {c:?}");
+    for sel in [&ib.friction_selection, &ib.identified_selection] {
+        assert_eq!(sel.grid.len(), 50, "5 ridges x (2 forms + 2 Stribeck forms x 4 velocities)");
+        let best = sel.grid.iter().map(|g| g.validation_nmse).fold(f64::INFINITY, f64::min);
+        assert_eq!(sel.validation_nmse, best, "the chosen setting is the grid's best on validation");
+    }
+    let fb = &ib.fallback;
+    assert_eq!(fb.used, fb.least_squares_validation_nmse > fb.description_with_friction_validation_nmse);
+    let kept = if fb.used { fb.description_with_friction_validation_nmse } else { fb.least_squares_validation_nmse };
+    assert!(kept <= fb.description_with_friction_validation_nmse);
+    // its torque on the validation rows is what the selection scored
+    let truth: Vec<f64> = es.split.train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
+    let var = harness::data::metrics::variance_per_joint(&truth);
+    let vt: Vec<f64> = es.split.val.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
+    let pred = id.predict_rows(&ds, &es.split.val);
+    let n = harness::data::metrics::mean(&harness::data::metrics::nmse_percent(&pred, &vt, &var));
+    assert!((n - kept).abs() < 1e-6 * (1.0 + kept), "validation nMSE recomputed {n} vs selected {kept}");
+    // the description with the identified friction is what rigid_body_friction commands
+    let (q, qd, qdd) = ds.state(es.split.val[0]);
+    let mut want = [0.0; NJ];
+    p.rigid_body_inverse(&q, &qd, &qdd, &mut want);
+    ib.friction.add_to(&qd, &mut want);
+    assert!(want.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn where_least_squares_scores_worse_on_validation_the_description_with_friction_is_kept() {
+    // too few training rows for 105 parameters and almost no ridge: least squares
+    // overfits, scores worse on the validation episodes than the description with
+    // identified friction, and rigid_body_identified becomes that description
+    let (mut p, ds, es) = shipped_data(3000, 11);
+    let train: Vec<usize> = es.split.train.iter().copied().step_by(40).collect();
+    let section =
+        harness::control::identify::IdentificationSection { ridge: vec![1e-9], physical: false, ..Default::default() };
+    let (desc, armature) = p.nominal_description();
+    let (desc, armature) = (desc.clone(), *armature);
+    let ib =
+        harness::control::identify::identify_baselines(&desc, &armature, G, &ds, &train, &es.split.val, 0.02, &section)
+            .unwrap();
+    let fb = &ib.fallback;
+    assert!(fb.used, "expected the fallback on {} training rows: {fb:?}", train.len());
+    assert_eq!(ib.identified.source, harness::control::identified::IdentifiedSource::DescriptionWithFriction);
+    assert!(fb.reason.contains("the description is kept"), "{}", fb.reason);
+    for &i in es.split.val.iter().step_by(50) {
+        let (q, qd, qdd) = ds.state(i);
+        let (mut a, mut b) = ([0.0; NJ], [0.0; NJ]);
+        ib.identified.torque(&q, &qd, &qdd, &mut a);
+        p.rigid_body_inverse(&q, &qd, &qdd, &mut b);
+        ib.friction.add_to(&qd, &mut b);
+        for j in 0..NJ {
+            // the regressor against MuJoCo's inverse: the same to rounding (1e-8 relative)
+            assert!((a[j] - b[j]).abs() < 1e-6, "row {i} joint {j}: {} vs {}", a[j], b[j]);
+        }
+    }
+    // with the fallback off the overfitted model is kept, and the reason says so
+    let off = harness::control::identify::IdentificationSection { fallback: false, ..section };
+    let ib =
+        harness::control::identify::identify_baselines(&desc, &armature, G, &ds, &train, &es.split.val, 0.02, &off)
+            .unwrap();
+    assert!(!ib.fallback.used && ib.fallback.reason.contains("fallback = false"), "{:?}", ib.fallback);
+    assert_eq!(ib.identified.source, harness::control::identified::IdentifiedSource::LeastSquares);
 }

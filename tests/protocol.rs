@@ -124,16 +124,16 @@ fn friction_identification_recovers_viscous_and_coulomb_friction() {
     let fc = FrictionCompensation::identify(&mut p, &ds, &rows, 0.02).unwrap();
     for j in 0..NJ {
         assert!(
-            (fc.viscous[j] - fr.viscous[j]).abs() < 0.05 * fr.viscous[j] + 0.01,
+            (fc.terms.viscous[j] - fr.viscous[j]).abs() < 0.05 * fr.viscous[j] + 0.01,
             "joint {j}: viscous {}",
-            fc.viscous[j]
+            fc.terms.viscous[j]
         );
         assert!(
-            (fc.coulomb[j] - fr.coulomb[j]).abs() < 0.05 * fr.coulomb[j] + 0.01,
+            (fc.terms.coulomb[j] - fr.coulomb[j]).abs() < 0.05 * fr.coulomb[j] + 0.01,
             "joint {j}: coulomb {}",
-            fc.coulomb[j]
+            fc.terms.coulomb[j]
         );
-        assert!(fc.offset[j].abs() < 0.05, "joint {j}: no offset, got {}", fc.offset[j]);
+        assert!(fc.terms.offset[j].abs() < 0.05, "joint {j}: no offset, got {}", fc.terms.offset[j]);
     }
     // and the compensation it adds is the friction torque
     let mut tau = [0.0; NJ];
@@ -167,7 +167,7 @@ fn friction_identification_on_the_shipped_measured_lagged_data() {
         // the actuator loses to derating (up to 30 %) and ripple (8 %), which a command
         // must make up (1/(0.7·0.92) ≈ 1.55): it lies between F_c and about 1.5·F_s, less
         // what lagged, noisy accelerations shift into the other regressors (down to 0.5·F_c)
-        let (c, lo, hi) = (fc.coulomb[j], 0.5 * fr.coulomb.0[j], 1.5 * fr.stribeck.0[j]);
+        let (c, lo, hi) = (fc.terms.coulomb[j], 0.5 * fr.coulomb.0[j], 1.5 * fr.stribeck.0[j]);
         assert!((lo..=hi).contains(&c), "joint {j}: Coulomb {c:.3} N m outside [{lo:.3}, {hi:.3}]");
         // no band on the viscous coefficient: the actuator lag and the filter's lag put
         // torque that depends on qdd and its history into the qd regressor, which biases b

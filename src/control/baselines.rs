@@ -3,24 +3,24 @@
 //! least squares on the training rows (`rigid_body_friction`).
 //!
 //! Per joint j, the part of the command the rigid-body model misses,
-//! r = u − τ_RB(q, qd, qdd), is regressed on the textbook friction model
-//!
-//! ```text
-//! r ≈ b·qd + F_c·tanh(qd/ε) + c
-//! ```
-//!
-//! (viscous b, Coulomb F_c with the smoothing ε a user picks, offset c).
-//! Solved as minimum-norm least squares (SVD, relative tolerance 1e-9).
-//! The feedforward is then τ_RB(q_d, qd_d, qdd_d) + that regression. What the
-//! plant has that this model does not: the Stribeck hump and sticking at rest,
-//! the actuator's deadzone, velocity derating, position ripple and lag. The
-//! full identification of the inertial parameters with the same friction
-//! model is [`crate::control::identified`]. Depends on `sim` (the nominal
-//! model) and `data`.
+//! r = u − τ_RB(q, qd, qdd), is regressed on the friction model of
+//! [`crate::control::friction`] (viscous, Coulomb with the smoothing ε a
+//! user picks, optionally the Stribeck excess and an offset). In `harness
+//! run` the form, Stribeck velocity and ridge are picked on the validation
+//! episodes and the coefficients kept non-negative
+//! ([`crate::control::identify`]); [`FrictionCompensation::identify`] is the
+//! plain fit of one form (minimum-norm least squares, SVD, relative
+//! tolerance 1e-9). The feedforward is then τ_RB(q_d, qd_d, qdd_d) + that
+//! regression. What the plant has that this model does not: sticking at
+//! rest, the actuator's deadzone, velocity derating, position ripple and
+//! lag. The full identification of the inertial parameters with the same
+//! friction model is [`crate::control::identified`]. Depends on `sim` (the
+//! nominal model) and `data`.
 
 use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 
+use crate::control::friction::{FrictionForm, FrictionTerms};
 use crate::data::{Dataset, NJ};
 use crate::sim::plant::Plant;
 
@@ -30,14 +30,9 @@ const NP: usize = 3;
 /// Identified friction compensation, per joint.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct FrictionCompensation {
-    /// Viscous coefficient b, N m s/rad.
-    pub viscous: [f64; NJ],
-    /// Coulomb level F_c, N m.
-    pub coulomb: [f64; NJ],
-    /// Offset c, N m.
-    pub offset: [f64; NJ],
-    /// Smoothing velocity ε of the Coulomb term, rad/s.
-    pub smoothing_velocity: f64,
+    /// The friction terms.
+    #[serde(flatten)]
+    pub terms: FrictionTerms,
     /// Rows the fit used.
     pub rows: usize,
 }
@@ -60,7 +55,9 @@ pub enum IdentifyError {
 }
 
 impl FrictionCompensation {
-    /// Least squares on `rows` of `ds` (training rows only).
+    /// Least squares on `rows` of `ds` (training rows only) with one fixed
+    /// form: viscous, Coulomb and an offset, unconstrained; `harness run`
+    /// picks the form and keeps it physical ([`crate::control::identify`]).
     pub fn identify(
         plant: &mut Plant,
         ds: &Dataset,
@@ -76,10 +73,7 @@ impl FrictionCompensation {
             plant.rigid_body_inverse(&q, &qd, &qdd, &mut tau_rb[k]);
         }
         let mut out = FrictionCompensation {
-            viscous: [0.0; NJ],
-            coulomb: [0.0; NJ],
-            offset: [0.0; NJ],
-            smoothing_velocity,
+            terms: FrictionTerms::none(FrictionForm::ViscousCoulombOffset, smoothing_velocity, 0.1),
             rows: rows.len(),
         };
         for j in 0..NJ {
@@ -104,9 +98,9 @@ impl FrictionCompensation {
             if p.iter().any(|v| !v.is_finite()) {
                 return Err(IdentifyError::Singular(j + 1));
             }
-            out.viscous[j] = p[0];
-            out.coulomb[j] = p[1];
-            out.offset[j] = p[2];
+            out.terms.viscous[j] = p[0];
+            out.terms.coulomb[j] = p[1];
+            out.terms.offset[j] = p[2];
         }
         Ok(out)
     }
@@ -115,8 +109,7 @@ impl FrictionCompensation {
     #[inline]
     pub fn add_to(&self, qd: &[f64; NJ], tau: &mut [f64; NJ]) {
         for j in 0..NJ {
-            let f = features(qd[j], self.smoothing_velocity);
-            tau[j] += self.viscous[j] * f[0] + self.coulomb[j] * f[1] + self.offset[j] * f[2];
+            tau[j] += self.terms.torque(j, qd[j]);
         }
     }
 }

@@ -50,13 +50,39 @@ pub struct ControllerSection {
     /// `rigid_body_friction` and `rigid_body_identified` identify (a user's
     /// choice, not the plant's), rad/s.
     pub friction_smoothing_velocity: f64,
-    /// Ridge λ of `rigid_body_identified` towards the nominal description [-].
-    pub identification_ridge: f64,
+    /// `[controller.identification]`: the grid the model-based baselines'
+    /// settings are picked from on validation, the physical constraint, the fallback.
+    pub identification: crate::control::identify::IdentificationSection,
     /// How far ahead every feedforward reads the reference: seconds, or
     /// "auto" (the command-to-response delay identified on the training rows).
     pub preview_s: Preview,
+    /// Where every feedforward but the oracle's reads the position: the
+    /// previewed reference ("desired": PD plus feedforward) or the previewed
+    /// reference moved by the measured tracking error ("measured": the
+    /// PD+ structure, gravity's stiffness cancelled by the model's).
+    pub feedforward_posture: Posture,
     /// `[controller.ilc]`: the learning-control bound `ilc`.
     pub ilc: crate::control::ilc::IlcSection,
+}
+
+/// `[controller] feedforward_posture`.
+///
+/// With every term at the desired state (PD plus feedforward) the loop's
+/// stiffness against a position error is K_p + ∂g/∂q, which gravity makes
+/// smaller than K_p wherever a link hangs above its joint: the loop needs
+/// λ_min(K_p) above the gravity's largest negative stiffness (Kelly,
+/// Santibáñez & Loría 2005, ch. 9), and a feedforward error there moves the
+/// arm far. Read at the measured position (Paden & Panja's PD+, 1988),
+/// the model's own ∂g/∂q cancels the plant's, so the margin is the model's
+/// accuracy of that derivative instead.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Posture {
+    /// q_d(k + preview).
+    #[default]
+    Desired,
+    /// q_d(k + preview) + q̃(k) − q_d(k).
+    Measured,
 }
 
 /// `[controller] preview_s`: a number of seconds or "auto".
@@ -81,8 +107,9 @@ impl Default for ControllerSection {
             kd: PerJoint([6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3]),
             baselines: BASELINES.iter().map(|s| s.to_string()).collect(),
             friction_smoothing_velocity: 0.02,
-            identification_ridge: 1e-4,
+            identification: Default::default(),
             preview_s: Preview::Seconds(0.0),
+            feedforward_posture: Posture::Desired,
             ilc: crate::control::ilc::IlcSection::default(),
         }
     }
@@ -107,7 +134,7 @@ impl ControllerSection {
             }
         }
         range("controller.friction_smoothing_velocity", c.friction_smoothing_velocity, 1e-4, 10.0)?;
-        range("controller.identification_ridge", c.identification_ridge, 1e-12, 1.0)?;
+        c.identification.check()?;
         c.ilc.check(c.control_rate_hz)?;
         match &c.preview_s {
             Preview::Seconds(v) => range("controller.preview_s", *v, 0.0, MAX_PREVIEW_S),
@@ -187,7 +214,11 @@ impl Feedforward<'_> {
     }
 
     /// The feedforward at tick `k` of `r`: the reference read `preview` ticks
-    /// ahead (the oracle at `k`), gravity at the measured position `q_meas`.
+    /// ahead (the oracle at `k`), gravity at the measured position `q_meas`
+    /// (None: tracking exactly, the reference's own). With `posture` =
+    /// [`Posture::Measured`] every feedforward but the oracle's reads the
+    /// previewed position moved by the tracking error at `k`,
+    /// q_d(k + preview) + q̃(k) − q_d(k); velocities and accelerations stay the reference's.
     /// `x` and `res` are scratch; `mem` is the rollout's memory
     /// ([`Feedforward::fresh_memory`]), advanced at every `mem.every`-th tick.
     #[allow(clippy::too_many_arguments)]
@@ -198,14 +229,25 @@ impl Feedforward<'_> {
         r: &Sampled,
         k: usize,
         preview: usize,
-        q_meas: &[f64; NJ],
+        posture: Posture,
+        q_meas: Option<&[f64; NJ]>,
         x: &mut [f64; 3 * NJ],
         res: &mut [f64; NJ],
         mem: &mut TickMemory,
         uff: &mut [f64; NJ],
     ) {
         let kp = (k + preview).min(r.len() - 1);
-        let (qr, qdr, qddr) = (&r.q[kp], &r.qd[kp], &r.qdd[kp]);
+        let shifted: [f64; NJ];
+        let (qr, qdr, qddr) = match q_meas.filter(|_| posture == Posture::Measured) {
+            // the previewed posture moved by the tracking error now
+            Some(qm) => {
+                let now = &r.q[k.min(r.len() - 1)];
+                shifted = std::array::from_fn(|j| r.q[kp][j] + qm[j] - now[j]);
+                (&shifted, &r.qd[kp], &r.qdd[kp])
+            }
+            None => (&r.q[kp], &r.qd[kp], &r.qdd[kp]),
+        };
+        let q_meas = q_meas.unwrap_or(&r.q[k.min(r.len() - 1)]);
         let input = |x: &mut [f64; 3 * NJ]| {
             x[..NJ].copy_from_slice(qr);
             x[NJ..2 * NJ].copy_from_slice(qdr);
@@ -300,12 +342,24 @@ pub struct LoopSettings {
     /// Control ticks between two steps of a model with memory: the control
     /// rate over the rate of the rows it learned from (1: every tick).
     pub memory_every: usize,
+    /// Where the feedforward reads the position (`[controller] feedforward_posture`).
+    pub posture: Posture,
 }
 
 impl LoopSettings {
     /// Exact feedback, no preview.
     pub fn exact(kp: [f64; NJ], kd: [f64; NJ], substeps: usize) -> LoopSettings {
-        LoopSettings { kp, kd, substeps, preview: 0, noise_q: 0.0, noise_qd: 0.0, noise_seed: 0, memory_every: 1 }
+        LoopSettings {
+            kp,
+            kd,
+            substeps,
+            preview: 0,
+            noise_q: 0.0,
+            noise_qd: 0.0,
+            noise_seed: 0,
+            memory_every: 1,
+            posture: Posture::Desired,
+        }
     }
 }
 
@@ -415,7 +469,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let (qr, qdr) = (&r.q[k], &r.qd[k]);
         mem.observe(&qm, &qdm);
         let t0 = Instant::now();
-        ff.at(plant, r, k, ls.preview, &qm, &mut x, &mut res, &mut mem, &mut uff);
+        ff.at(plant, r, k, ls.preview, ls.posture, Some(&qm), &mut x, &mut res, &mut mem, &mut uff);
         let spent = t0.elapsed();
         out.feedforward_seconds += spent.as_secs_f64();
         out.feedforward_ns.push(spent.as_nanos().min(u32::MAX as u128) as u32);

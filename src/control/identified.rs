@@ -1,15 +1,16 @@
 //! `rigid_body_identified`: the practitioner's model-based baseline — the
 //! rigid body's inertial parameters identified by linear least squares on the
-//! training rows (Atkeson, An & Hollerbach 1986), with per-joint viscous and
-//! Coulomb friction and an offset, starting from the (erroneous) nominal
-//! description.
+//! training rows (Atkeson, An & Hollerbach 1986), with per-joint friction
+//! ([`crate::control::friction`]), starting from the (erroneous) nominal
+//! description; its settings are picked on validation and its parameters
+//! kept physical by [`crate::control::identify`].
 //!
 //! Inverse dynamics is linear in the ten inertial parameters of every link,
 //! φ_i = (m, m·c_x, m·c_y, m·c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz) with the
 //! inertia about the link's origin in its frame, and in the armature a_j:
 //!
 //! ```text
-//! u_j = Y_j(q, qd, qdd) φ + a_j qdd_j + b_j qd_j + F_c,j tanh(qd_j/ε) + c_j
+//! u_j = Y_j(q, qd, qdd) φ + a_j qdd_j + τ_f,j(qd_j)
 //! ```
 //!
 //! Y comes from the Newton–Euler recursion in spatial vectors (Featherstone's
@@ -25,13 +26,12 @@
 //! ```
 //!
 //! so directions the data do not excite keep the nominal values
-//! (friction and offset priors: 0). Solved by Cholesky. Depends on `sim`
-//! (the arm) and `data`.
+//! (friction and offset priors: 0). Depends on `sim` (the arm) and `data`.
 
-use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::control::baselines::features;
+use crate::control::friction::FrictionTerms;
 use crate::data::{Dataset, NJ};
 use crate::sim::arm::SerialArm;
 
@@ -39,8 +39,6 @@ use crate::sim::arm::SerialArm;
 pub const NPL: usize = 10;
 /// Inertial parameters of the arm.
 pub const NPHI: usize = NPL * NJ;
-/// Unknowns: inertial parameters, armature, friction (b, F_c, c) per joint.
-pub const NTHETA: usize = NPHI + NJ + 3 * NJ;
 
 /// The arm's kinematics as the recursion needs them.
 #[derive(Clone, Debug)]
@@ -191,127 +189,73 @@ pub fn link_parameters(arm: &SerialArm) -> [f64; NPHI] {
     phi
 }
 
+/// Where `rigid_body_identified`'s parameters came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IdentifiedSource {
+    /// Least squares on every parameter.
+    LeastSquares,
+    /// The description's inertial parameters and armature with the friction
+    /// identified over it (the least-squares fit scored worse on validation).
+    DescriptionWithFriction,
+}
+
 /// The identified model.
 #[derive(Clone, Debug, Serialize)]
 pub struct IdentifiedModel {
     #[serde(skip)]
     kin: Kinematics,
+    /// Where the parameters came from.
+    pub source: IdentifiedSource,
     /// Identified mass per link, kg (the first of each link's parameters).
     pub mass: [f64; NJ],
     /// The nominal description's mass per link, kg.
     pub nominal_mass: [f64; NJ],
     /// Armature per joint, kg m².
     pub armature: [f64; NJ],
-    /// Viscous coefficient b, N m s/rad.
-    pub viscous: [f64; NJ],
-    /// Coulomb level F_c, N m.
-    pub coulomb: [f64; NJ],
-    /// Offset c, N m.
-    pub offset: [f64; NJ],
-    /// Smoothing velocity ε of the Coulomb term, rad/s.
-    pub smoothing_velocity: f64,
-    /// The ridge λ.
-    pub ridge: f64,
+    /// Friction per joint.
+    #[serde(flatten)]
+    pub friction: FrictionTerms,
     /// Rows the fit used.
     pub rows: usize,
     /// Training-row torque nMSE, % (mean over joints).
     pub train_nmse: f64,
+    /// Each link's smallest pseudo-inertia eigenvalue over its largest
+    /// (negative: no rigid body has these parameters).
+    pub link_consistency: [f64; NJ],
     #[serde(skip)]
-    theta: Vec<f64>,
-}
-
-/// Errors of the identification.
-#[derive(Debug, thiserror::Error)]
-pub enum IdentifiedError {
-    #[error("inertial identification needs at least {0} training rows, got {1}")]
-    TooFewRows(usize, usize),
-    #[error("inertial identification: the normal equations are not positive definite (non-finite data?)")]
-    NotDefinite,
+    phi: Vec<f64>,
 }
 
 impl IdentifiedModel {
-    /// Least squares on `rows` of `ds`, from the nominal description `nominal`
-    /// (its armature `armature`), with gravity `gravity`.
-    pub fn identify(
+    /// A model of link parameters `phi` (70), `armature` and `friction` on
+    /// the kinematics of `nominal`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_parts(
         nominal: &SerialArm,
-        armature: &[f64; NJ],
         gravity: [f64; 3],
-        ds: &Dataset,
-        rows: &[usize],
-        smoothing_velocity: f64,
-        ridge: f64,
-    ) -> Result<IdentifiedModel, IdentifiedError> {
-        let min_rows = NTHETA.div_ceil(NJ);
-        if rows.len() < min_rows {
-            return Err(IdentifiedError::TooFewRows(min_rows, rows.len()));
-        }
-        let kin = Kinematics::new(nominal, gravity);
+        source: IdentifiedSource,
+        phi: &[f64],
+        armature: [f64; NJ],
+        friction: FrictionTerms,
+        rows: usize,
+        train_nmse: f64,
+    ) -> IdentifiedModel {
         let phi0 = link_parameters(nominal);
-        let mut prior = vec![0.0; NTHETA];
-        prior[..NPHI].copy_from_slice(&phi0);
-        prior[NPHI..NPHI + NJ].copy_from_slice(armature);
-        let mut ata = DMatrix::<f64>::zeros(NTHETA, NTHETA);
-        let mut atb = DVector::<f64>::zeros(NTHETA);
-        let mut y = vec![0.0; NJ * NPHI];
-        let mut row = vec![0.0; NTHETA];
-        let mut nz: Vec<usize> = Vec::with_capacity(NTHETA);
-        for &i in rows {
-            let (q, qd, qdd) = ds.state(i);
-            kin.regressor(&q, &qd, &qdd, &mut y);
-            for j in 0..NJ {
-                row.iter_mut().for_each(|v| *v = 0.0);
-                row[..NPHI].copy_from_slice(&y[j * NPHI..(j + 1) * NPHI]);
-                row[NPHI + j] = qdd[j];
-                let fr = features(qd[j], smoothing_velocity);
-                row[NPHI + NJ + 3 * j..NPHI + NJ + 3 * j + 3].copy_from_slice(&fr);
-                let u = ds.target(i)[j];
-                // rank-one update on the non-zero columns only
-                nz.clear();
-                nz.extend((0..NTHETA).filter(|&c| row[c] != 0.0));
-                for &a in &nz {
-                    atb[a] += row[a] * u;
-                    for &b in &nz {
-                        ata[(a, b)] += row[a] * row[b];
-                    }
-                }
-            }
-        }
-        let dmax = (0..NTHETA).map(|k| ata[(k, k)]).fold(0.0, f64::max).max(1e-300);
-        let mut lhs = ata.clone();
-        let mut rhs = atb.clone();
-        for k in 0..NTHETA {
-            let d = ata[(k, k)].max(1e-12 * dmax);
-            lhs[(k, k)] += ridge * d;
-            rhs[k] += ridge * d * prior[k];
-        }
-        // scale to unit diagonal for a well-conditioned Cholesky
-        let s: Vec<f64> = (0..NTHETA).map(|k| 1.0 / lhs[(k, k)].sqrt()).collect();
-        let scaled = DMatrix::from_fn(NTHETA, NTHETA, |a, b| lhs[(a, b)] * s[a] * s[b]);
-        let chol = scaled.cholesky().ok_or(IdentifiedError::NotDefinite)?;
-        let z = chol.solve(&DVector::from_fn(NTHETA, |k, _| rhs[k] * s[k]));
-        let theta: Vec<f64> = (0..NTHETA).map(|k| z[k] * s[k]).collect();
-        if theta.iter().any(|v| !v.is_finite()) {
-            return Err(IdentifiedError::NotDefinite);
-        }
-        let mut m = IdentifiedModel {
-            kin,
-            mass: std::array::from_fn(|i| theta[i * NPL]),
+        IdentifiedModel {
+            kin: Kinematics::new(nominal, gravity),
+            source,
+            mass: std::array::from_fn(|i| phi[i * NPL]),
             nominal_mass: std::array::from_fn(|i| phi0[i * NPL]),
-            armature: std::array::from_fn(|j| theta[NPHI + j]),
-            viscous: std::array::from_fn(|j| theta[NPHI + NJ + 3 * j]),
-            coulomb: std::array::from_fn(|j| theta[NPHI + NJ + 3 * j + 1]),
-            offset: std::array::from_fn(|j| theta[NPHI + NJ + 3 * j + 2]),
-            smoothing_velocity,
-            ridge,
-            rows: rows.len(),
-            train_nmse: 0.0,
-            theta,
-        };
-        let pred = m.predict_rows(ds, rows);
-        let truth: Vec<f64> = rows.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
-        let var = crate::data::metrics::variance_per_joint(&truth);
-        m.train_nmse = crate::data::metrics::mean(&crate::data::metrics::nmse_percent(&pred, &truth, &var));
-        Ok(m)
+            armature,
+            friction,
+            rows,
+            train_nmse,
+            link_consistency: std::array::from_fn(|i| {
+                crate::control::physical::consistency(&phi[i * NPL..(i + 1) * NPL])
+            }),
+            phi: phi.to_vec(),
+        }
     }
 
     /// The feedforward for (q, qd, qdd).
@@ -320,10 +264,9 @@ impl IdentifiedModel {
         self.kin.regressor(q, qd, qdd, &mut y);
         for j in 0..NJ {
             let yr = &y[j * NPHI..(j + 1) * NPHI];
-            let mut t: f64 = yr.iter().zip(&self.theta[..NPHI]).map(|(a, b)| a * b).sum();
+            let mut t: f64 = yr.iter().zip(&self.phi).map(|(a, b)| a * b).sum();
             t += self.armature[j] * qdd[j];
-            let fr = features(qd[j], self.smoothing_velocity);
-            t += self.viscous[j] * fr[0] + self.coulomb[j] * fr[1] + self.offset[j] * fr[2];
+            t += self.friction.torque(j, qd[j]);
             tau[j] = t;
         }
     }
@@ -339,52 +282,4 @@ impl IdentifiedModel {
         }
         out
     }
-}
-
-/// The command-to-response delay identified on training rows: the preview
-/// whose realigned rows the identified model explains best.
-#[derive(Clone, Debug, Serialize)]
-pub struct DelayFit {
-    /// The identified delay, s.
-    pub delay_s: f64,
-    /// (candidate s, training-row nMSE % of the identified model), the curve it was picked from.
-    pub curve: Vec<(f64, f64)>,
-    /// Rows each candidate's fit used.
-    pub rows: usize,
-}
-
-/// Step of the delay search, s.
-pub const DELAY_STEP_S: f64 = 2e-3;
-/// Candidates of the delay search, in steps: 0 to 40 ms.
-pub const DELAY_STEPS: std::ops::RangeInclusive<u32> = 0..=20;
-
-/// Picks the delay (see [`DelayFit`]) on the training episodes `train` of `ds`
-/// (rows every `dt` s), fitting `rigid_body_identified` on at most
-/// `max_rows` of each realignment.
-#[allow(clippy::too_many_arguments)]
-pub fn identify_delay(
-    nominal: &SerialArm,
-    armature: &[f64; NJ],
-    gravity: [f64; 3],
-    ds: &Dataset,
-    train: &[usize],
-    dt: f64,
-    smoothing_velocity: f64,
-    ridge: f64,
-    max_rows: usize,
-) -> Result<DelayFit, IdentifiedError> {
-    let sub = ds.subset(train);
-    let mut curve = Vec::new();
-    let mut rows = 0;
-    for c in DELAY_STEPS {
-        let s = DELAY_STEP_S * c as f64;
-        let aligned = crate::data::align(&sub, s, dt);
-        let stride = aligned.len().div_ceil(max_rows.max(1)).max(1);
-        let idx: Vec<usize> = (0..aligned.len()).step_by(stride).collect();
-        rows = idx.len();
-        let m = IdentifiedModel::identify(nominal, armature, gravity, &aligned, &idx, smoothing_velocity, ridge)?;
-        curve.push((s, m.train_nmse));
-    }
-    let best = curve.iter().copied().fold((0.0, f64::INFINITY), |b, c| if c.1 < b.1 { c } else { b });
-    Ok(DelayFit { delay_s: best.0, curve, rows })
 }

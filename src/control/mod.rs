@@ -5,10 +5,14 @@
 
 pub mod baselines;
 pub mod closed_loop;
+pub mod delay;
 pub mod drawn;
+pub mod friction;
 pub mod identified;
+pub mod identify;
 pub mod ilc;
 pub mod oracle;
+pub mod physical;
 pub mod reference;
 pub mod tick_memory;
 

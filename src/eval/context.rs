@@ -9,7 +9,8 @@ use std::collections::BTreeMap;
 use serde_json::{json, Map, Value};
 
 use crate::control::baselines::FrictionCompensation;
-use crate::control::identified::{DelayFit, IdentifiedModel};
+use crate::control::delay::DelayFit;
+use crate::control::identified::IdentifiedModel;
 use crate::control::{Base, Rollout};
 use crate::data::motion::Sampled;
 use crate::data::split::EpisodeSplit;
@@ -173,6 +174,9 @@ impl SeedData {
 pub struct Baselines {
     pub friction: FrictionCompensation,
     pub identified: IdentifiedModel,
+    /// `identified.selection`: how both were picked on validation, what the
+    /// physical constraint changed, and whether the fallback was used.
+    pub selection: Value,
     /// `offline.sim` entries of rigid_body, rigid_body_friction and rigid_body_identified.
     pub offline: Map<String, Value>,
     /// Whether residual models learn on top of `identified` (else the nominal model).

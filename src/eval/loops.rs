@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Rollout, Tracking};
+use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Posture, Rollout, Tracking};
 use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
 use crate::data::{NIN, NJ};
@@ -90,7 +90,7 @@ fn feedforward_accuracy(
     let (mut u, mut x, mut res) = ([0.0; NJ], [0.0; NIN], [0.0; NJ]);
     let mut none = Feedforward::Oracle.fresh_memory(1);
     for k in 0..r.len() {
-        Feedforward::Oracle.at(plant, r, k, 0, &r.q[k], &mut x, &mut res, &mut none, &mut u);
+        Feedforward::Oracle.at(plant, r, k, 0, Posture::Desired, None, &mut x, &mut res, &mut none, &mut u);
         oracle_ff.extend_from_slice(&u);
     }
     let ovar = variance_per_joint(&oracle_ff);
@@ -105,7 +105,7 @@ fn feedforward_accuracy(
         for k in 0..r.len() {
             // tracking exactly: the reference measured, the feedforward the whole command
             mem.observe(&r.q[k], &r.qd[k]);
-            ff.at(plant, r, k, preview, &r.q[k], &mut x, &mut res, &mut mem, &mut u);
+            ff.at(plant, r, k, preview, Posture::Desired, None, &mut x, &mut res, &mut mem, &mut u);
             mem.send(&u);
             pred.extend_from_slice(&u);
         }
@@ -174,6 +174,10 @@ pub struct ClosedLoops {
     pub ilc: Value,
     /// The named references are the first this many (the drawn ones follow).
     pub named: usize,
+    /// Every reference's name, in suite order.
+    pub reference_names: Vec<String>,
+    /// `[evaluation] lost_rad`.
+    pub lost_rad: f64,
 }
 
 /// The controllers of a seed, by role: the configured model-based
@@ -234,6 +238,7 @@ fn loop_settings(cx: &SeedContext, d: &SeedData) -> LoopSettings {
         noise_qd: s.qd.unwrap_or(plan.data.noise.qd),
         noise_seed: cx.seed,
         memory_every: memory_every(c.control_rate_hz, plan.data.record_rate_hz),
+        posture: c.feedforward_posture,
     }
 }
 
@@ -280,7 +285,9 @@ pub fn closed_loops(
             ),
             None => {
                 let tr = tracking(&ro, r);
-                let v = serde_json::to_value(&tr)?;
+                let mut v = serde_json::to_value(&tr)?;
+                // 1: lost (the largest joint error above `[evaluation] lost_rad`); over seeds, the share that lost it
+                v["lost"] = json!(if tr.max_abs_rad > cx.plan.evaluation.lost_rad { 1 } else { 0 });
                 (Ok(tr), v)
             }
         };
@@ -313,6 +320,8 @@ pub fn closed_loops(
         first_rollouts: Vec::new(),
         ilc: Value::Null,
         named,
+        reference_names: references.iter().map(|(n, _)| n.clone()).collect(),
+        lost_rad: cx.plan.evaluation.lost_rad,
     };
     for (name, _) in &controllers {
         out.per_controller.insert(name.clone(), vec![None; references.len()]);
@@ -439,8 +448,66 @@ pub fn scores(
     let base_name = if base.on_identified { "rigid_body_identified" } else { "rigid_body" };
     let names: Vec<String> = fits.list.iter().map(|l| l.name()).collect();
     let residual: Vec<String> = fits.list.iter().filter(|l| l.residual).map(|l| l.name()).collect();
-    let improvement = improvements(&pooled_rmse, &names, &residual, base_name);
+    let mut improvement = improvements(&pooled_rmse, &names, &residual, base_name);
+    robust_scores(closed, refs, &pooled_rmse, &names, &mut pooled, &mut improvement);
     Ok(Scores { pooled, improvement })
+}
+
+/// Lost movements per controller (`tracking.<c>.lost`, `lost_references`,
+/// `rmse_rad_kept`) and, per learned controller, the per-reference ratios
+/// over the best model-based controller and over `rigid_body_identified`
+/// (`improvement.<c>.over_*_median`, `_geomean`, `_kept`): see [`crate::eval::robust`].
+fn robust_scores(
+    closed: &ClosedLoops,
+    refs: std::ops::Range<usize>,
+    pooled_rmse: &BTreeMap<String, Option<f64>>,
+    learned: &[String],
+    pooled: &mut Map<String, Value>,
+    improvement: &mut Value,
+) {
+    use crate::eval::robust::{kept_rmse, ratios, Outcome};
+    let outcomes = |name: &str| -> Vec<Option<Outcome>> {
+        closed.per_controller.get(name).map_or(Vec::new(), |v| {
+            v[refs.clone()].iter().map(|r| r.as_ref()?.as_ref().ok().map(|t| Outcome::of(t, closed.lost_rad))).collect()
+        })
+    };
+    for (name, v) in pooled.iter_mut() {
+        if v.get("diverged").is_some() {
+            continue;
+        }
+        let o = outcomes(name);
+        let lost: Vec<&String> = o
+            .iter()
+            .zip(&closed.reference_names[refs.clone()])
+            .filter(|(o, _)| o.is_some_and(|o| o.lost))
+            .map(|(_, n)| n)
+            .collect();
+        v["lost"] = json!(lost.len());
+        v["lost_references"] = json!(lost);
+        v["rmse_rad_kept"] = json!(kept_rmse(&o));
+    }
+    let best_mb = crate::control::MODEL_BASED
+        .iter()
+        .filter_map(|n| pooled_rmse.get(*n).copied().flatten().map(|v| (v, *n)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, n)| n);
+    for l in learned {
+        if pooled_rmse.get(l).copied().flatten().is_none() {
+            continue;
+        }
+        let me = outcomes(l);
+        let e = &mut improvement[l];
+        for (key, base) in
+            [("over_best_model_based", best_mb), ("over_rigid_body_identified", Some("rigid_body_identified"))]
+        {
+            let Some(b) = base.filter(|b| pooled_rmse.get(*b).copied().flatten().is_some()) else { continue };
+            if let Some(r) = ratios(&outcomes(b), &me) {
+                e[format!("{key}_median")] = json!(r.median);
+                e[format!("{key}_geomean")] = json!(r.geomean);
+                e[format!("{key}_kept")] = json!(r.kept);
+            }
+        }
+    }
 }
 
 /// Phase 8: the `practice` value (null without practice) and its wall time.

@@ -18,6 +18,7 @@ pub mod null;
 pub mod offline;
 pub mod plan;
 pub mod practice;
+pub mod robust;
 pub mod run;
 pub mod scores;
 pub mod seed;

@@ -36,6 +36,9 @@ pub struct EvaluationSection {
     /// `[evaluation.drawn]`: references drawn per seed from a stated
     /// distribution; when on, the verdict, the shares and the gates are over them.
     pub drawn: crate::control::drawn::DrawnSection,
+    /// A movement is lost by a controller whose largest joint error on it
+    /// exceeds this, rad: named per reference and counted, not averaged.
+    pub lost_rad: f64,
 }
 
 /// `[evaluation.sensors]`: Gaussian noise (std) on the joint position and
@@ -61,6 +64,7 @@ impl Default for EvaluationSection {
             drift: DriftSection::default(),
             sensors: FeedbackSensorsSection::default(),
             drawn: crate::control::drawn::DrawnSection::default(),
+            lost_rad: 0.3,
         }
     }
 }
@@ -123,6 +127,7 @@ impl EvaluationSection {
     /// Range checks, keys under `evaluation.`.
     pub fn check(&self) -> Checked {
         range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
+        range("evaluation.lost_rad", self.lost_rad, 1e-4, 10.0)?;
         self.drift.check()?;
         self.drawn.check()?;
         if let Some(v) = self.sensors.q {

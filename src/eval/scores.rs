@@ -207,10 +207,21 @@ pub fn verdict(report: &Value, learned: &[String], residual: &[String]) -> Value
         Some(n) => {
             let t = &tracking[n];
             let mut e = json!({"name": n, "rmse_rad": rmse(c), "rmse_rad_std": t["rmse_rad_std"], "rmse_rad_worst": t["rmse_rad_worst"]});
+            for k in ["lost", "lost_worst", "rmse_rad_kept", "rmse_rad_kept_worst"] {
+                if let Some(v) = t.get(k) {
+                    e[k] = v.clone();
+                }
+            }
             let imp = &report["improvement"][n];
             for k in [
                 "over_best_model_based",
                 "over_best_model_based_worst",
+                "over_best_model_based_median",
+                "over_best_model_based_median_worst",
+                "over_best_model_based_geomean",
+                "over_best_model_based_geomean_worst",
+                "over_best_model_based_kept",
+                "over_best_model_based_kept_worst",
                 "over_base",
                 "over_base_worst",
                 "static_headroom_share",

@@ -14,8 +14,8 @@ use std::time::Instant;
 use anyhow::Context as _;
 use serde_json::{json, Map, Value};
 
-use crate::control::baselines::FrictionCompensation;
-use crate::control::identified::{identify_delay, IdentifiedModel};
+use crate::control::delay::identify_delay;
+use crate::control::identify::identify_baselines;
 use crate::data::generate::{generate_recorded, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::variance_per_joint;
 use crate::data::{split_episodes, Dataset, NJ};
@@ -101,6 +101,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
             "rigid_body_friction": serde_json::to_value(&base.friction)?,
             "rigid_body_identified": serde_json::to_value(&base.identified)?,
             "residual_base": if base.on_identified { "identified" } else { "nominal" },
+            "selection": base.selection,
             "preview": {
                 "preview_s": d.preview_s,
                 "auto": d.delay.is_some(),
@@ -170,7 +171,7 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
                 &raw_episodes.split.train,
                 dt,
                 c.friction_smoothing_velocity,
-                c.identification_ridge,
+                DELAY_SEARCH_RIDGE,
                 DELAY_SEARCH_ROWS,
             )
             .context("identifying the command-to-response delay for preview_s = \"auto\"")?;
@@ -203,6 +204,9 @@ pub fn data_phase(cx: &SeedContext, plant: &mut Plant, timing: &mut BTreeMap<Str
 
 /// Training rows the delay search fits on, per candidate.
 const DELAY_SEARCH_ROWS: usize = 3000;
+/// Ridge of the delay search's fits (one fixed setting: the search compares
+/// realignments, not settings).
+const DELAY_SEARCH_RIDGE: f64 = 1e-4;
 
 /// Phase 2: friction identified on the training rows over the nominal model
 /// (`rigid_body_friction`), the rigid body's inertial parameters with friction
@@ -210,19 +214,24 @@ const DELAY_SEARCH_ROWS: usize = 3000;
 /// held-out episodes; the residual targets.
 pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> anyhow::Result<Baselines> {
     let c = cx.plan.controller;
-    let friction = FrictionCompensation::identify(plant, &d.ds, d.train(), c.friction_smoothing_velocity)
-        .context("identifying friction for rigid_body_friction")?;
     let (desc, armature) = plant.nominal_description();
-    let identified = IdentifiedModel::identify(
+    let ib = identify_baselines(
         desc,
         armature,
         plant.config().gravity,
         &d.ds,
         d.train(),
+        d.val(),
         c.friction_smoothing_velocity,
-        c.identification_ridge,
+        &c.identification,
     )
-    .context("identifying the rigid body's parameters for rigid_body_identified")?;
+    .context("identifying the model-based baselines (rigid_body_friction, rigid_body_identified)")?;
+    let selection = json!({
+        "rigid_body_friction": serde_json::to_value(&ib.friction_selection)?,
+        "rigid_body_identified": serde_json::to_value(&ib.identified_selection)?,
+        "fallback": serde_json::to_value(&ib.fallback)?,
+    });
+    let (friction, identified) = (ib.friction, ib.identified);
     let mut offline = Map::new();
     offline.insert("rigid_body".into(), nmse_json(&d.rb_test, &d.test.targets, &d.var));
     let mut rbf_test = d.rb_test.clone();
@@ -260,5 +269,5 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         let base_test = d.episodes.split.test.iter().flat_map(|&i| base_all[i * NJ..(i + 1) * NJ].to_vec()).collect();
         crate::eval::context::DesiredRows { ds, residual, test, base_test, base_all }
     });
-    Ok(Baselines { friction, identified, offline, on_identified, residual, base_test, base_all, desired })
+    Ok(Baselines { friction, identified, selection, offline, on_identified, residual, base_test, base_all, desired })
 }

@@ -159,12 +159,18 @@ pub(crate) fn tables(report: &Value) -> Vec<Table> {
     }
     let mut head = vec!["controller"];
     head.extend(refs.iter().map(|r| r.as_str()));
-    let mut by_ref = Table::new("RMSE [rad] per reference (mean over seeds)", &head);
+    let mut by_ref = Table::new("RMSE [rad] per reference (mean over seeds; lost: the share of seeds whose largest joint error there exceeded [evaluation] lost_rad)", &head);
     for name in &names {
         let mut row = vec![name.clone()];
         for r in &refs {
             let v = &report["tracking_by_reference"][r][name];
-            row.push(if v.get("diverged").is_some() { "diverged".to_string() } else { fmt(&v["rmse_rad"], 4) });
+            row.push(if v.get("diverged").is_some() {
+                "diverged".to_string()
+            } else if v["lost"].as_f64().is_some_and(|l| l > 0.0) {
+                format!("{} (lost on {:.0} %)", fmt(&v["rmse_rad"], 4), 100.0 * v["lost"].as_f64().unwrap_or(0.0))
+            } else {
+                fmt(&v["rmse_rad"], 4)
+            });
         }
         by_ref.push(row);
     }
@@ -226,6 +232,8 @@ fn tracking_table(report: &Value, names: &[String], section: &str, improvement: 
             "worst",
             "static headroom",
             "worst",
+            "median per ref.",
+            "lost",
         ],
     );
     for name in names {
@@ -257,6 +265,11 @@ fn tracking_table(report: &Value, names: &[String], section: &str, improvement: 
             ratio("over_best_model_based_worst"),
             share("static_headroom_share"),
             share("static_headroom_share_worst"),
+            ratio("over_best_model_based_median"),
+            v["lost"]
+                .as_f64()
+                .map(|m| format!("{:.0}", m * report["seeds"]["count"].as_f64().unwrap_or(1.0)))
+                .unwrap_or_default(),
         ]);
     }
     tracking

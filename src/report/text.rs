@@ -169,13 +169,28 @@ fn verdict_line(v: &Value) -> Option<String> {
                 .iter()
                 .filter_map(|(n, k)| v[*k].as_f64().map(|x| format!("{n} {x:.4}")))
                 .collect();
+        let per_reference = match (bl["over_best_model_based_median"].as_f64(), bl["over_best_model_based_geomean"].as_f64()) {
+            (Some(md), Some(g)) => format!(
+                "; per reference: median {md:.2}× (worst seed {}), geometric mean {g:.2}× (worst seed {}), pooled without lost movements {}×",
+                fmt(&bl["over_best_model_based_median_worst"], 2),
+                fmt(&bl["over_best_model_based_geomean_worst"], 2),
+                fmt(&bl["over_best_model_based_kept"], 2),
+            ),
+            _ => String::new(),
+        };
+        let lost = |e: &Value| match (e["lost"].as_f64(), e["lost_worst"].as_f64()) {
+            (Some(m), Some(w)) => format!("{:.1} per seed (worst {w:.0})", m),
+            _ => "?".into(),
+        };
         Some(format!(
-            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{share}{}",
+            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{per_reference}; movements lost (largest joint error above the bound): {l} {}, {m} {}{share}{}",
             fmt(&bl["rmse_rad"], 4),
             fmt(&bl["rmse_rad_worst"], 4),
             fmt(&mb["rmse_rad"], 4),
             fmt(&bl["over_best_model_based"], 2),
             fmt(&bl["over_best_model_based_worst"], 2),
+            lost(bl),
+            lost(mb),
             if bounds.is_empty() { String::new() } else { format!("; bounds: {} rad", bounds.join(", ")) }
         ))
     }
