@@ -99,7 +99,7 @@ fn diverged(report: &Value, parts: &[&str]) -> bool {
 }
 
 /// Number fields of a tracking entry.
-pub const TRACKING_FIELDS: [&str; 9] = [
+pub const TRACKING_FIELDS: [&str; 11] = [
     "saturated_fraction",
     "rmse_rad",
     "max_abs_rad",
@@ -109,15 +109,23 @@ pub const TRACKING_FIELDS: [&str; 9] = [
     "feedforward_share",
     "ticks",
     "seeds_diverged",
+    "lost",
+    "rmse_rad_kept",
 ];
 /// Improvement keys.
-pub const IMPROVEMENT_FIELDS: [&str; 9] = [
+pub const IMPROVEMENT_FIELDS: [&str; 15] = [
     "over_pd",
     "over_gravity",
     "over_rigid_body",
     "over_rigid_body_friction",
     "over_rigid_body_identified",
+    "over_rigid_body_identified_median",
+    "over_rigid_body_identified_geomean",
+    "over_rigid_body_identified_kept",
     "over_best_model_based",
+    "over_best_model_based_median",
+    "over_best_model_based_geomean",
+    "over_best_model_based_kept",
     "over_base",
     "oracle_ratio",
     "static_headroom_share",
