@@ -836,3 +836,33 @@ fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     }
     out
 }
+
+#[test]
+fn gains_at_equal_accuracy_name_the_smallest_scale_each_controller_still_reaches() {
+    // ci.toml on one seed with the gains scaled to 0.5 and 0.25: the oracle, far better
+    // than rigid_body_identified at full gains, still reaches its error at half the gains
+    // (measured: 0.5, not 0.25); rigid_body_identified reaches its own error at full gains
+    // exactly; the erroneous description, worse than it at full gains, reaches it at no scale
+    let d = tempdir();
+    let p = variant(d.path(), "gains.toml", &|t| {
+        t.replace("seeds = 3 ", "seeds = 1 ").replace("[evaluation]\n", "[evaluation]\ngain_scales = [0.5, 0.25]\n")
+    });
+    let o = run(d.path(), &["run", p.to_str().unwrap(), "--out", "r", "-q", "--no-rrd"]);
+    assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
+    let r = report(&d.path().join("r"));
+    let g = &r["gains"];
+    assert_eq!(g["scales"], serde_json::json!([1.0, 0.5, 0.25]), "{g}");
+    let target = g["target_rmse_rad"].as_f64().unwrap();
+    assert!((target - r["tracking"]["rigid_body_identified"]["rmse_rad"].as_f64().unwrap()).abs() < 1e-12);
+    let by = &g["by_controller"];
+    assert!(by["oracle"]["smallest_scale"].as_f64().is_some_and(|s| s <= 0.5), "{g}");
+    assert!(by["rigid_body_identified"]["smallest_scale"].as_f64().is_some_and(|s| s <= 1.0), "{g}");
+    assert_eq!(by["rigid_body"]["smallest_scale"], serde_json::Value::Null, "{g}");
+    assert_eq!(by["rigid_body"]["seeds_not_reached"], 1, "{g}");
+    assert!(by.get("pd").is_none() && by.get("ilc").is_none(), "{g}");
+    // the curve per seed: RMSE at each scale, growing as the gains fall for the description
+    let curve = r["seeds"]["runs"][0]["gains"]["by_controller"]["rigid_body"]["rmse_rad_by_scale"].as_array().unwrap().clone();
+    let c: Vec<f64> = curve.iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(c[0] > target && c[2] > c[0], "{c:?}");
+    assert!(stdout(&o).contains("gains at equal accuracy"), "{}", stdout(&o));
+}

@@ -184,7 +184,7 @@ pub struct ClosedLoops {
 /// baselines, the learned ones, the bounds. `ilc` stands in the list with
 /// its first trial's feedforward (`rigid_body_identified`); its trials run
 /// in [`closed_loops`].
-fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec<(String, Feedforward<'a>)> {
+pub(crate) fn controllers<'a>(cx: &SeedContext, base: &'a Baselines, fits: &'a Fits) -> Vec<(String, Feedforward<'a>)> {
     let baselines = &cx.plan.controller.baselines;
     let mut v: Vec<(String, Feedforward)> = Vec::new();
     for b in crate::control::BASELINES {
@@ -226,7 +226,7 @@ pub(crate) fn memory_every(control_rate_hz: f64, record_rate_hz: f64) -> usize {
 /// The evaluation's loop, the same for every controller: PD gains, plant
 /// steps per control tick, the preview (the seed's, in control ticks) and the
 /// feedback's sensors (`[evaluation.sensors]`, else the data's noise; seeded by the seed).
-fn loop_settings(cx: &SeedContext, d: &SeedData) -> LoopSettings {
+pub(crate) fn loop_settings(cx: &SeedContext, d: &SeedData) -> LoopSettings {
     let (plan, c) = (cx.plan, cx.plan.controller);
     let s = &plan.evaluation.sensors;
     LoopSettings {

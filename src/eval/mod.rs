@@ -13,6 +13,7 @@ pub mod context;
 pub mod coverage;
 pub mod external;
 pub mod fits;
+pub mod gains;
 pub mod loops;
 pub mod null;
 pub mod offline;

@@ -39,6 +39,10 @@ pub struct EvaluationSection {
     /// A movement is lost by a controller whose largest joint error on it
     /// exceeds this, rad: named per reference and counted, not averaged.
     pub lost_rad: f64,
+    /// Gains at equal accuracy: scales (0 < s < 1) of the PD gains at which
+    /// every controller is also run on the verdict's references
+    /// ([`crate::eval::gains`]); empty: off.
+    pub gain_scales: Vec<f64>,
 }
 
 /// `[evaluation.sensors]`: Gaussian noise (std) on the joint position and
@@ -65,6 +69,7 @@ impl Default for EvaluationSection {
             sensors: FeedbackSensorsSection::default(),
             drawn: crate::control::drawn::DrawnSection::default(),
             lost_rad: 0.3,
+            gain_scales: Vec::new(),
         }
     }
 }
@@ -128,6 +133,9 @@ impl EvaluationSection {
     pub fn check(&self) -> Checked {
         range("evaluation.sim_test_fraction", self.sim_test_fraction, 0.01, 0.9)?;
         range("evaluation.lost_rad", self.lost_rad, 1e-4, 10.0)?;
+        for &g in &self.gain_scales {
+            range("evaluation.gain_scales", g, 0.01, 1.0)?;
+        }
         self.drift.check()?;
         self.drawn.check()?;
         if let Some(v) = self.sensors.q {

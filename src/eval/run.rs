@@ -208,6 +208,7 @@ pub fn aggregate_report(
             Value::Null
         },
         "ilc": part("ilc", false),
+        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s["gains"]).collect::<Vec<_>>()),
         "identified": part("identified", false),
         "seeds": {
             "count": seeds.len(),

@@ -52,7 +52,12 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let mut closed = loops::closed_loops(cx, &mut loop_plant, &all, named, &d, &base, &fits, &mut timing)?;
     // the verdict's references: the drawn ones when there are any
     let verdict_refs = if drawn.is_empty() { 0..named } else { named..all.len() };
-    let scores = loops::scores(&closed, &fits, &base, verdict_refs)?;
+    let scores = loops::scores(&closed, &fits, &base, verdict_refs.clone())?;
+    let t_gains = Instant::now();
+    let gains = crate::eval::gains::gains_phase(cx, &mut loop_plant, &all, verdict_refs, &d, &base, &fits, &closed)?;
+    if !gains.is_null() {
+        timing.insert("gains".into(), t_gains.elapsed().as_secs_f64());
+    }
     let (tracking_named, improvement_named) = if drawn.is_empty() {
         (Value::Null, Value::Null)
     } else {
@@ -97,6 +102,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         "coverage": coverage,
         "practice": practice.value,
         "ilc": std::mem::take(&mut closed.ilc),
+        "gains": gains,
         "identified": {
             "rigid_body_friction": serde_json::to_value(&base.friction)?,
             "rigid_body_identified": serde_json::to_value(&base.identified)?,

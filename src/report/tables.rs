@@ -206,6 +206,7 @@ pub(crate) fn tables(report: &Value) -> Vec<Table> {
     }
     out.push(by_ref);
     out.extend(ilc_table(report, &refs));
+    out.extend(gains_table(report, &names));
     out.extend([offline, coverage]);
     out
 }
@@ -273,6 +274,30 @@ fn tracking_table(report: &Value, names: &[String], section: &str, improvement: 
         ]);
     }
     tracking
+}
+
+/// Gains at equal accuracy (`[evaluation] gain_scales`): per controller the
+/// smallest scale of the PD gains at which it tracks as well as
+/// rigid_body_identified at full gains, mean over seeds and worst seed.
+fn gains_table(report: &Value, names: &[String]) -> Option<Table> {
+    let g = &report["gains"];
+    let by = g["by_controller"].as_object()?;
+    let mut t = Table::new(
+        format!(
+            "gains at equal accuracy: the smallest PD gain scale (of {}) at which each controller tracks the verdict's references as well as rigid_body_identified at full gains ({} rad pooled), mean over seeds, worst seed (none: a seed where it did not reach it even at full gains)",
+            g["scales"].as_array().map(|a| a.iter().map(|v| fmt(v, 2)).collect::<Vec<_>>().join(", ")).unwrap_or_default(),
+            fmt(&g["target_rmse_rad"], 4)
+        ),
+        &["controller", "smallest scale", "worst"],
+    );
+    for name in names.iter().filter(|n| by.contains_key(n.as_str())) {
+        let e = &by[name.as_str()];
+        match e["seeds_not_reached"].as_u64() {
+            Some(n) => t.push(vec![name.clone(), format!("none on {n} seed(s)"), String::new()]),
+            None => t.push(vec![name.clone(), fmt(&e["smallest_scale"], 2), fmt(&e["smallest_scale_worst"], 2)]),
+        }
+    }
+    Some(t)
 }
 
 /// The learning curve of `ilc`: RMSE after trials 0 (rigid_body_identified

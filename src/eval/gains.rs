@@ -1,0 +1,144 @@
+//! Gains at equal accuracy (`[evaluation] gain_scales`): per controller, the
+//! smallest scale of the PD gains (K_p and K_d together) from a stated grid
+//! at which it still tracks the verdict's references as well as
+//! `rigid_body_identified` does at full gains (pooled RMSE). A learned
+//! feedforward that allows much lower gains at the same accuracy makes a
+//! compliant arm safer (Reuss et al., RSS 2022): this is that second
+//! verdict. Off by default (every scale is one more closed loop per
+//! controller and reference).
+
+use serde_json::{json, Map, Value};
+
+use crate::control::{run_closed_loop, tracking, LoopSettings};
+use crate::data::motion::Sampled;
+use crate::eval::context::{Baselines, Fits, SeedContext, SeedData};
+use crate::eval::loops::{controllers, loop_settings, ClosedLoops};
+use crate::eval::scores::pool;
+use crate::sim::plant::Plant;
+
+/// The smallest scale of `scales` (sorted from large to small) down to
+/// which every scale keeps `rmse[k] <= target`; None if the first does not.
+pub fn smallest_scale(scales: &[f64], rmse: &[Option<f64>], target: f64) -> Option<f64> {
+    let mut out = None;
+    for (s, e) in scales.iter().zip(rmse) {
+        match e {
+            Some(e) if *e <= target => out = Some(*s),
+            _ => break,
+        }
+    }
+    out
+}
+
+/// `gains` of a seed (null when `[evaluation] gain_scales` is empty): the
+/// target (rigid_body_identified's pooled RMSE at full gains over `refs`),
+/// the scales (1 first) and per controller its pooled RMSE at each scale
+/// (null where a loop diverged) and its smallest scale.
+#[allow(clippy::too_many_arguments)]
+pub fn gains_phase(
+    cx: &SeedContext,
+    plant: &mut Plant,
+    references: &[(String, Sampled)],
+    refs: std::ops::Range<usize>,
+    d: &SeedData,
+    base: &Baselines,
+    fits: &Fits,
+    closed: &ClosedLoops,
+) -> anyhow::Result<Value> {
+    let grid = &cx.plan.evaluation.gain_scales;
+    if grid.is_empty() {
+        return Ok(Value::Null);
+    }
+    let full = |name: &str| -> Option<f64> {
+        let rs = &closed.per_controller.get(name)?[refs.clone()];
+        let ts: Vec<&crate::control::Tracking> = rs.iter().map(|r| r.as_ref()?.as_ref().ok()).collect::<Option<_>>()?;
+        Some(pool(&ts).rmse_rad)
+    };
+    let Some(target) = full("rigid_body_identified") else { return Ok(Value::Null) };
+    let mut scales: Vec<f64> = std::iter::once(1.0).chain(grid.iter().copied().filter(|s| *s < 1.0)).collect();
+    scales.sort_by(|a, b| b.total_cmp(a));
+    scales.dedup();
+    let ls = loop_settings(cx, d);
+    let mut by = Map::new();
+    for (name, ff) in controllers(cx, base, fits) {
+        if matches!(name.as_str(), "pd" | "ilc") {
+            continue;
+        }
+        cx.stage(&format!("gains: {name} at {} scales", scales.len() - 1));
+        let mut rmse: Vec<Option<f64>> = vec![full(&name)];
+        for &s in &scales[1..] {
+            let scaled = LoopSettings { kp: ls.kp.map(|k| k * s), kd: ls.kd.map(|k| k * s), ..ls.clone() };
+            let mut ts = Vec::new();
+            for (_, r) in &references[refs.clone()] {
+                let ro = run_closed_loop(plant, r, &scaled, &ff, &name);
+                if ro.diverged.is_some() {
+                    break;
+                }
+                ts.push(tracking(&ro, r));
+            }
+            let done = ts.len() == refs.len();
+            rmse.push(done.then(|| pool(&ts.iter().collect::<Vec<_>>()).rmse_rad));
+        }
+        by.insert(name, json!({"rmse_rad_by_scale": rmse, "smallest_scale": smallest_scale(&scales, &rmse, target)}));
+    }
+    Ok(json!({"target_rmse_rad": target, "scales": scales, "by_controller": by}))
+}
+
+/// `gains` over seeds: the target and each controller's smallest scale as
+/// the mean over seeds with the worst (largest) seed, or null with
+/// `seeds_not_reached` where some seed did not reach the target even at
+/// full gains (never a mean over the seeds that did); the curves per seed
+/// stay in `seeds.runs[].gains`.
+pub fn aggregate(per_seed: &[&Value]) -> Value {
+    let Some(first) = per_seed.first().filter(|v| !v.is_null()) else { return Value::Null };
+    let targets: Vec<f64> = per_seed.iter().filter_map(|v| v["target_rmse_rad"].as_f64()).collect();
+    let mut by = Map::new();
+    for name in first["by_controller"].as_object().map(|o| o.keys().cloned().collect::<Vec<_>>()).unwrap_or_default() {
+        let v: Vec<Option<f64>> =
+            per_seed.iter().map(|s| s["by_controller"][&name]["smallest_scale"].as_f64()).collect();
+        let missing = v.iter().filter(|x| x.is_none()).count();
+        by.insert(
+            name,
+            if missing > 0 {
+                json!({"smallest_scale": null, "seeds_not_reached": missing})
+            } else {
+                let xs: Vec<f64> = v.into_iter().flatten().collect();
+                json!({
+                    "smallest_scale": crate::data::metrics::mean(&xs),
+                    "smallest_scale_worst": xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                })
+            },
+        );
+    }
+    json!({
+        "target_rmse_rad": crate::data::metrics::mean(&targets),
+        "scales": first["scales"],
+        "by_controller": by,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_smallest_scale_is_the_end_of_the_run_that_stays_within_the_target() {
+        let s = [1.0, 0.7, 0.5, 0.35];
+        assert_eq!(smallest_scale(&s, &[Some(0.01), Some(0.02), Some(0.03), Some(0.05)], 0.03), Some(0.5));
+        // a scale that misses ends the run, even if a smaller one meets the target again
+        assert_eq!(smallest_scale(&s, &[Some(0.01), Some(0.04), Some(0.02), None], 0.03), Some(1.0));
+        assert_eq!(smallest_scale(&s, &[Some(0.05), Some(0.01), Some(0.01), Some(0.01)], 0.03), None);
+        assert_eq!(smallest_scale(&s, &[Some(0.01), None, Some(0.01), Some(0.01)], 0.03), Some(1.0));
+    }
+
+    #[test]
+    fn a_seed_that_never_reached_the_target_is_said_not_averaged_away() {
+        let a = json!({"target_rmse_rad": 0.02, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": 0.5}, "y": {"smallest_scale": 1.0}}});
+        let b = json!({"target_rmse_rad": 0.04, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": null}, "y": {"smallest_scale": 0.5}}});
+        let g = aggregate(&[&a, &b]);
+        assert_eq!(g["by_controller"]["x"], json!({"smallest_scale": null, "seeds_not_reached": 1}));
+        assert_eq!(g["by_controller"]["y"]["smallest_scale"], 0.75);
+        assert_eq!(g["by_controller"]["y"]["smallest_scale_worst"], 1.0);
+        assert!((g["target_rmse_rad"].as_f64().unwrap() - 0.03).abs() < 1e-12);
+        assert_eq!(aggregate(&[&Value::Null]), Value::Null);
+    }
+}
