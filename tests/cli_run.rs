@@ -861,7 +861,8 @@ fn gains_at_equal_accuracy_name_the_smallest_scale_each_controller_still_reaches
     assert_eq!(by["rigid_body"]["seeds_not_reached"], 1, "{g}");
     assert!(by.get("pd").is_none() && by.get("ilc").is_none(), "{g}");
     // the curve per seed: RMSE at each scale, growing as the gains fall for the description
-    let curve = r["seeds"]["runs"][0]["gains"]["by_controller"]["rigid_body"]["rmse_rad_by_scale"].as_array().unwrap().clone();
+    let curve =
+        r["seeds"]["runs"][0]["gains"]["by_controller"]["rigid_body"]["rmse_rad_by_scale"].as_array().unwrap().clone();
     let c: Vec<f64> = curve.iter().map(|v| v.as_f64().unwrap()).collect();
     assert!(c[0] > target && c[2] > c[0], "{c:?}");
     assert!(stdout(&o).contains("gains at equal accuracy"), "{}", stdout(&o));

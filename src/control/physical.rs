@@ -107,7 +107,8 @@ pub fn to_log_cholesky(j: &Matrix4<f64>) -> Option<[f64; 10]> {
     let l = (p * j * p).cholesky()?.l();
     let u = p * l * p;
     let e = u[(3, 3)];
-    if !(e > 0.0) {
+    // also refuses NaN
+    if e.is_nan() || e <= 0.0 {
         return None;
     }
     let v = u / e;
