@@ -154,14 +154,23 @@ pub struct Gram {
     pub b: Vec<DVector<f64>>,
     pub c: [f64; NJ],
     pub rows: usize,
+    /// Σ_j a_j and Σ_j b_j: the normal equations of every joint together.
+    pub a_all: DMatrix<f64>,
+    pub b_all: DVector<f64>,
 }
 
 impl Gram {
     /// One pass over `rows` of `ds`.
     pub fn of(kin: &Kinematics, layout: &Layout, ds: &Dataset, rows: &[usize]) -> Gram {
         let n = layout.cols();
-        let mut g =
-            Gram { a: vec![DMatrix::zeros(n, n); NJ], b: vec![DVector::zeros(n); NJ], c: [0.0; NJ], rows: rows.len() };
+        let mut g = Gram {
+            a: vec![DMatrix::zeros(n, n); NJ],
+            b: vec![DVector::zeros(n); NJ],
+            c: [0.0; NJ],
+            rows: rows.len(),
+            a_all: DMatrix::zeros(n, n),
+            b_all: DVector::zeros(n),
+        };
         let mut y = vec![0.0; NJ * NPHI];
         let mut fb = vec![0.0; layout.block()];
         let mut idx: Vec<usize> = Vec::with_capacity(n);
@@ -196,6 +205,10 @@ impl Gram {
                 }
                 g.c[j] += u * u;
             }
+        }
+        for j in 0..NJ {
+            g.a_all += &g.a[j];
+            g.b_all += &g.b[j];
         }
         g
     }
@@ -254,12 +267,7 @@ pub fn solve(
     physical: bool,
 ) -> Result<Solved, IdentifyError> {
     let n = layout.cols();
-    let mut a = DMatrix::<f64>::zeros(n, n);
-    let mut b = DVector::<f64>::zeros(n);
-    for j in 0..NJ {
-        a += &g.a[j];
-        b += &g.b[j];
-    }
+    let (a, b) = (&g.a_all, &g.b_all);
     let vs_index = cand.stribeck_velocity.and_then(|v| layout.vs.iter().position(|x| *x == v));
     let mut free: Vec<usize> = Vec::new();
     let mut bounds: Vec<Bound> = Vec::new();
@@ -292,7 +300,7 @@ pub fn solve(
         fixed[c] = 0.0;
     }
     let af = a.select_rows(&free).select_columns(&free);
-    let bx = &a * &fixed;
+    let bx = a * &fixed;
     let dmax = (0..n).map(|k| a[(k, k)]).fold(0.0, f64::max).max(1e-300);
     let m = free.len();
     let mut h = af;
