@@ -55,7 +55,7 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         out.contains("PASS") && out.contains("closed-loop tracking") && out.contains("offline torque nMSE"),
         "{out}"
     );
-    assert!(out.contains("ilc: RMSE [rad] after each trial") && out.contains("static headroom"), "{out}");
+    assert!(out.contains("ilc: RMSE [mrad] after each trial") && out.contains("static headroom"), "{out}");
     assert!(d.path().join("r/ilc.png").exists(), "the learning curve of ilc is drawn");
     let r = report(&d.path().join("r"));
     assert_eq!(r["scenario"], "ci");
@@ -866,4 +866,56 @@ fn gains_at_equal_accuracy_name_the_smallest_scale_each_controller_still_reaches
     let c: Vec<f64> = curve.iter().map(|v| v.as_f64().unwrap()).collect();
     assert!(c[0] > target && c[2] > c[0], "{c:?}");
     assert!(stdout(&o).contains("gains at equal accuracy"), "{}", stdout(&o));
+}
+
+#[test]
+fn ilc_runs_again_with_each_named_effect_off_beside_the_oracle() {
+    let d = tempdir();
+    let edit = |effects: &'static str| {
+        move |t: String| {
+            let t = t.split("[[thresholds]]").next().unwrap().to_string();
+            let t = t
+                .replace("fit = [\"linear\", \"tucker\"]", "fit = [\"linear\"]\nresidual = false")
+                .replace(
+                    "preview_s = \"auto\"",
+                    "baselines = [\"rigid_body_identified\", \"ilc\", \"oracle\"]\npreview_s = \"auto\"",
+                )
+                .replace("seeds = 3 ", "sarcos = false\nseeds = 1 ");
+            format!("{t}\n[controller.ilc]\ntrials = 3\neffects_off = {effects}\n")
+        }
+    };
+    let sc = variant(d.path(), "ilc_off.toml", &edit("[\"sticking\", \"lag\"]"));
+    let o = run(d.path(), &["run", sc.to_str().unwrap(), "--out", "r", "--no-rrd", "-q"]);
+    assert_eq!(o.status.code(), Some(0), "{}\n{}", stdout(&o), stderr(&o));
+    let r = report(&d.path().join("r"));
+    let shipped = &r["tracking_by_reference"]["figure8"];
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or_else(|| panic!("a number: {v}"));
+    for effect in ["sticking", "lag"] {
+        for rf in ["figure8", "point_to_point"] {
+            let e = &r["ilc"]["effects_off"][effect]["by_reference"][rf];
+            let curve: Vec<f64> = e["rmse_rad_by_trial"].as_array().unwrap().iter().map(num).collect();
+            assert_eq!(curve.len(), 4, "{effect}, {rf}: trial 0 and three learning trials");
+            assert!(curve[3] < curve[0], "{effect}, {rf}: practice pays with the effect off too: {curve:?}");
+            let oracle = num(&e["oracle_rmse_rad"]);
+            assert!((num(&e["over_oracle"]) - curve[3] / oracle).abs() < 1e-9 * curve[3] / oracle);
+        }
+    }
+    // each run is on a plant of its own: the oracle without the lag and the
+    // identified rigid body without sticking track otherwise than on the plant
+    let off = |effect: &str, k: &str| num(&r["ilc"]["effects_off"][effect]["by_reference"]["figure8"][k]);
+    assert_ne!(off("lag", "oracle_rmse_rad"), num(&shipped["oracle"]["rmse_rad"]));
+    let trial0 = num(&r["ilc"]["effects_off"]["sticking"]["by_reference"]["figure8"]["rmse_rad_by_trial"][0]);
+    assert_ne!(trial0, num(&shipped["rigid_body_identified"]["rmse_rad"]));
+    let md = std::fs::read_to_string(d.path().join("r/report.md")).unwrap();
+    assert!(md.contains("| figure8, lag off |") && md.contains("| point_to_point, sticking off |"), "{md}");
+    // an effect it cannot switch off without identifying anew is refused, named
+    let bad = variant(d.path(), "ilc_bad.toml", &edit("[\"description_error\"]"));
+    let o = run(d.path(), &["run", bad.to_str().unwrap(), "--out", "r2", "--no-rrd", "-q"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("controller.ilc.effects_off") && e.contains("description_error") && e.contains("sticking"),
+        "{e}"
+    );
+    assert!(!d.path().join("r2").exists(), "nothing written");
 }

@@ -8,13 +8,22 @@
 //! ```text
 //! u_ff,t(k)  = τ_identified(q_d, qd_d, qdd_d at k + preview) + δ_t(k)
 //! δ_{t+1}(k) = Q[ δ_t(k) + γ · L e_t(k + λ) ]
-//! L e        = M̂(q_d) ë + Kp e + Kd ė        (e = q_d − q̃, ė = qd_d − q̃d, measured)
+//! L e        = τ̂(q_d, qd_d, qdd_d) − τ̂(q_d − e_p, qd_d − ė, qdd_d − ë) − dry + Kp e + Kd ė
 //! ```
 //!
-//! L is the inverse of the PD loop around the identified rigid body's mass
-//! matrix M̂ (a model-inversion learning filter: L·T ≈ 1 below the loop's
-//! bandwidth and above it), γ the learning gain, λ the lead that
-//! compensates the actuator's delay, and Q a zero-phase low-pass (a
+//! with e = q_d − q̃, ė = qd_d − q̃d (measured). L is the inverse of the loop
+//! around the identified model τ̂ (a model-inversion learning filter: L·T ≈ 1
+//! below the loop's bandwidth and above it): the model's torque along the
+//! reference less its torque along the motion the arm made — M̂ ë, the
+//! Coriolis and viscous terms' change with ė, and, where the feedforward
+//! reads the desired posture (e_p = e), gravity's stiffness; where it reads
+//! the measured posture (e_p = 0) the model's position term moves with the
+//! arm and cancels the plant's. `dry` takes the identified Coulomb and
+//! Stribeck terms' change out again: their secant across a velocity reversal
+//! or a stuck joint is no slope of the plant, and with it in, the trials on
+//! the stick-slip plant stop converging (docs/run.md, "What stops ILC").
+//! γ is the learning gain, λ the lead that compensates the actuator's delay
+//! (the identified preview by default), and Q a zero-phase low-pass (a
 //! second-order Butterworth run forward and backward) that keeps the
 //! iteration from learning what it cannot (noise, the lag's phase at high
 //! frequencies). ë is the zero-phase filtered derivative of the measured
@@ -27,7 +36,7 @@
 use serde::Deserialize;
 
 use crate::control::identified::IdentifiedModel;
-use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Preview, Rollout};
+use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Posture, Preview, Rollout};
 use crate::data::motion::Sampled;
 use crate::data::sensors::{zero_phase_derivative, zero_phase_lowpass, Butterworth2};
 use crate::sim::arm::NJ;
@@ -49,11 +58,22 @@ pub struct IlcSection {
     pub cutoff_hz: f64,
     /// Also practise the drawn references (`[evaluation.drawn]`; off: ILC runs on the named ones only).
     pub on_drawn: bool,
+    /// Effects of the plant switched off, one at a time, for a second run of
+    /// ILC and the oracle on the named references (what stops ILC; see
+    /// `eval::ilc_effects`): sticking, stribeck, deadzone, derating, ripple, lag, sensor_noise.
+    pub effects_off: Vec<String>,
 }
 
 impl Default for IlcSection {
     fn default() -> Self {
-        IlcSection { trials: 10, gain: 0.5, lead_s: Preview::Named("auto".into()), cutoff_hz: 10.0, on_drawn: false }
+        IlcSection {
+            trials: 10,
+            gain: 0.5,
+            lead_s: Preview::Named("auto".into()),
+            cutoff_hz: 10.0,
+            on_drawn: false,
+            effects_off: Vec::new(),
+        }
     }
 }
 
@@ -64,6 +84,12 @@ impl IlcSection {
             return Err(invalid("controller.ilc.trials", format!("expected 1 to 200 trials, got {}", self.trials)));
         }
         range("controller.ilc.gain", self.gain, 1e-3, 2.0)?;
+        if let Some(bad) = self.effects_off.iter().find(|e| !EFFECTS_OFF.contains(&e.as_str())) {
+            return Err(invalid(
+                "controller.ilc.effects_off",
+                format!("expected effects of {}, got '{bad}'", EFFECTS_OFF.join(", ")),
+            ));
+        }
         range("controller.ilc.cutoff_hz", self.cutoff_hz, 0.1, 0.45 * control_rate_hz)?;
         match &self.lead_s {
             Preview::Seconds(v) => range("controller.ilc.lead_s", *v, 0.0, 0.2),
@@ -82,6 +108,10 @@ impl IlcSection {
         }
     }
 }
+
+/// The effects `[controller.ilc] effects_off` can name: each a switch of
+/// the plant (or of the feedback's sensors) that leaves what was identified as it is.
+pub const EFFECTS_OFF: [&str; 7] = ["sticking", "stribeck", "deadzone", "derating", "ripple", "lag", "sensor_noise"];
 
 /// What the trials of one reference produced.
 pub struct IlcOutcome {
@@ -155,15 +185,28 @@ fn update(
         .collect();
     let mut signal = vec![[0.0; NJ]; n];
     let (mut a, mut b) = ([0.0; NJ], [0.0; NJ]);
+    let measured = ls.posture == Posture::Measured;
     for (k, sk) in signal.iter_mut().enumerate() {
-        let acc: [f64; NJ] = std::array::from_fn(|j| edd[j][k]);
-        // M̂(q_d) ë as a difference of the identified model at rest (friction and offset cancel)
-        model.torque(&r.q[k], &[0.0; NJ], &acc, &mut a);
-        model.torque(&r.q[k], &[0.0; NJ], &[0.0; NJ], &mut b);
+        let e: [f64; NJ] = std::array::from_fn(|j| r.q[k][j] - ro.q_meas[k][j]);
+        let ed: [f64; NJ] = std::array::from_fn(|j| r.qd[k][j] - ro.qd_meas[k][j]);
+        // the state the arm was in, as the identified model sees it: where the
+        // feedforward reads the measured posture, its position term moves with
+        // the arm and cancels the plant's, so only velocity and acceleration differ
+        let q: [f64; NJ] = std::array::from_fn(|j| if measured { r.q[k][j] } else { r.q[k][j] - e[j] });
+        let qd: [f64; NJ] = std::array::from_fn(|j| r.qd[k][j] - ed[j]);
+        let qdd: [f64; NJ] = std::array::from_fn(|j| r.qdd[k][j] - edd[j][k]);
+        // the identified model's torque along the reference less along the
+        // motion the arm made: its inverse of the error (M̂ ë, the friction's
+        // secant slope times ė, gravity's stiffness times e where it does not cancel)
+        model.torque(&r.q[k], &r.qd[k], &r.qdd[k], &mut a);
+        model.torque(&q, &qd, &qdd, &mut b);
+        let f = &model.friction;
         for j in 0..NJ {
-            let e = r.q[k][j] - ro.q_meas[k][j];
-            let ed = r.qd[k][j] - ro.qd_meas[k][j];
-            sk[j] = gain * ((a[j] - b[j]) + ls.kp[j] * e + ls.kd[j] * ed);
+            // dry friction's secant is not a slope at a reversal or where a
+            // joint sticks: the learning filter takes the viscous part only
+            let dry = (f.torque(j, r.qd[k][j]) - f.torque(j, qd[j])) - f.viscous[j] * ed[j];
+            let damping = ls.kd[j];
+            sk[j] = gain * ((a[j] - b[j] - dry) + ls.kp[j] * e[j] + damping * ed[j]);
         }
     }
     for j in 0..NJ {

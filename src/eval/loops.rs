@@ -327,7 +327,7 @@ pub fn closed_loops(
         out.per_controller.insert(name.clone(), vec![None; references.len()]);
     }
     let mut track: BTreeMap<usize, Map<String, Value>> = BTreeMap::new();
-    let mut curves: Vec<(String, usize, Vec<f64>, Option<usize>)> = Vec::new();
+    let mut curves: Vec<super::ilc::Curve> = Vec::new();
     for d in done {
         let (rname, r) = &references[d.ri];
         let name = &controllers[d.ci].0;
@@ -358,43 +358,10 @@ pub fn closed_loops(
         out.by_reference.insert(references[ri].0.clone(), Value::Object(t));
     }
     if !curves.is_empty() {
-        out.ilc = ilc_curves(&curves, named, ilc, lead as f64 / cx.plan.controller.control_rate_hz);
+        let rs = &references[..named];
+        out.ilc = super::ilc::ilc_value(cx, plant.config(), rs, &settings, &base.identified, (&curves, lead), timing)?;
     }
     Ok(out)
-}
-
-/// One reference's ILC learning curve: (reference, ticks, RMSE per trial, the trial that diverged).
-type Curve = (String, usize, Vec<f64>, Option<usize>);
-
-/// `ilc` of a seed: RMSE after each trial per reference (trial 0 is
-/// `rigid_body_identified` alone) and pooled like the tracking figures
-/// (weighted by ticks) over the verdict's references (the drawn ones when
-/// there are any, else the named ones, which are the first `named`) and
-/// over the named ones; null where a trial diverged.
-fn ilc_curves(curves: &[Curve], named: usize, s: &crate::control::ilc::IlcSection, lead_s: f64) -> Value {
-    let mut by = Map::new();
-    for (name, _, c, div) in curves {
-        by.insert(name.clone(), json!({"rmse_rad_by_trial": c, "diverged_trial": div}));
-    }
-    let pooled = |cs: &[Curve]| -> Value {
-        if cs.is_empty() || cs.iter().any(|(_, _, c, _)| c.len() != s.trials + 1) {
-            return Value::Null;
-        }
-        let w: f64 = cs.iter().map(|c| c.1 as f64).sum::<f64>().max(1.0);
-        json!((0..=s.trials)
-            .map(|t| (cs.iter().map(|(_, n, c, _)| *n as f64 * c[t] * c[t]).sum::<f64>() / w).sqrt())
-            .collect::<Vec<f64>>())
-    };
-    let (first, rest) = curves.split_at(named.min(curves.len()));
-    json!({
-        "trials": s.trials,
-        "gain": s.gain,
-        "lead_s": lead_s,
-        "cutoff_hz": s.cutoff_hz,
-        "rmse_rad_by_trial": pooled(if rest.is_empty() { first } else { rest }),
-        "named_rmse_rad_by_trial": pooled(first),
-        "by_reference": by,
-    })
 }
 
 /// One (reference, controller) rollout reduced to what the report keeps.

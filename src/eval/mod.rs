@@ -14,6 +14,7 @@ pub mod coverage;
 pub mod external;
 pub mod fits;
 pub mod gains;
+pub mod ilc;
 pub mod loops;
 pub mod null;
 pub mod offline;

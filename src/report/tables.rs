@@ -310,18 +310,26 @@ fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
     let heads: Vec<String> = shown.iter().map(|t| format!("trial {t}")).collect();
     let mut head = vec!["reference"];
     head.extend(heads.iter().map(|h| h.as_str()));
+    head.extend(["oracle", "last ÷ oracle"]);
     let mut t = Table::new(
         format!(
-            "ilc: RMSE [rad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds; gain {}, lead {} ms, Q-filter {} Hz",
+            "ilc: RMSE [mrad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds, against the oracle's; gain {}, lead {} ms, Q-filter {} Hz; \"<effect> off\": the same on the seed's plant with that effect switched off ([controller.ilc] effects_off)",
             fmt(&c["gain"], 2),
             fmt(&json_ms(&c["lead_s"]), 0),
             fmt(&c["cutoff_hz"], 1)
         ),
         &head,
     );
-    let row = |name: &str, curve: &Value| {
+    let row = |name: &str, curve: &Value, oracle: &Value| {
         let mut r = vec![name.to_string()];
-        r.extend(shown.iter().map(|&k| fmt(&curve[k], 4)));
+        let mrad = |v: &Value| fmt(&v.as_f64().map_or(Value::Null, |x| serde_json::json!(1e3 * x)), 2);
+        r.extend(shown.iter().map(|&k| mrad(&curve[k])));
+        r.push(mrad(oracle));
+        let ratio = match (curve[trials].as_f64(), oracle.as_f64()) {
+            (Some(a), Some(b)) if b > 0.0 => format!("{:.1}", a / b),
+            _ => String::new(),
+        };
+        r.push(ratio);
         r
     };
     for name in refs {
@@ -329,10 +337,23 @@ fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
         if let Some(k) = e["diverged_trial"].as_u64() {
             t.rows.push(Row::Note(name.clone(), format!("diverged in trial {k}")));
         } else {
-            t.push(row(name, &e["rmse_rad_by_trial"]));
+            t.push(row(name, &e["rmse_rad_by_trial"], &report["tracking_by_reference"][name]["oracle"]["rmse_rad"]));
         }
     }
-    t.push(row("pooled", &c["rmse_rad_by_trial"]));
+    t.push(row("pooled", &c["rmse_rad_by_trial"], &Value::Null));
+    if let Some(off) = c["effects_off"].as_object() {
+        for (effect, v) in off {
+            for name in refs {
+                let e = &v["by_reference"][name];
+                let label = format!("{name}, {effect} off");
+                if e.get("rmse_rad_by_trial").is_some() {
+                    t.push(row(&label, &e["rmse_rad_by_trial"], &e["oracle_rmse_rad"]));
+                } else if e.is_object() {
+                    t.rows.push(Row::Note(label, "diverged".into()));
+                }
+            }
+        }
+    }
     Some(t)
 }
 
