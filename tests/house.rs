@@ -30,7 +30,8 @@ fn rel(p: &Path) -> String {
 }
 
 /// (name, first line, length) of every function longer than `max` lines in
-/// rustfmt-formatted `text`: a `fn` line and the closing brace at its indentation.
+/// rustfmt-formatted `text`: a `fn` line and the closing brace at its
+/// indentation (a function without one is reported with length `usize::MAX`).
 fn long_functions(text: &str, max: usize) -> Vec<(String, usize, usize)> {
     let lines: Vec<&str> = text.lines().collect();
     let mut out = Vec::new();
@@ -53,10 +54,14 @@ fn long_functions(text: &str, max: usize) -> Vec<(String, usize, usize)> {
             continue;
         }
         let close = format!("{}}}", " ".repeat(indent));
-        let Some(end) = (i..lines.len()).find(|&k| lines[k] == close || (k == i && t.ends_with('}'))) else { continue };
+        let name = t.split("fn ").nth(1).unwrap_or("").split(['(', '<']).next().unwrap_or("").to_string();
+        let Some(end) = (i..lines.len()).find(|&k| lines[k] == close || (k == i && t.ends_with('}'))) else {
+            // no closing brace at its indentation: not measurable, so not passed (run cargo fmt)
+            out.push((format!("{name} (no closing brace at its indentation)"), i + 1, usize::MAX));
+            continue;
+        };
         let n = end - i + 1;
         if n > max {
-            let name = t.split("fn ").nth(1).unwrap_or("").split(['(', '<']).next().unwrap_or("").to_string();
             out.push((name, i + 1, n));
         }
     }
@@ -79,7 +84,10 @@ fn no_source_file_or_function_is_too_long() {
             bad.push(format!("{r}: {n} lines (at most {MAX_FILE_LINES})"));
         }
         for (name, at, len) in long_functions(&text, MAX_FN_LINES) {
-            bad.push(format!("{r}:{at}: fn {name} is {len} lines (at most {MAX_FN_LINES})"));
+            bad.push(match len {
+                usize::MAX => format!("{r}:{at}: fn {name}: its length cannot be measured"),
+                _ => format!("{r}:{at}: fn {name} is {len} lines (at most {MAX_FN_LINES})"),
+            });
         }
     }
     assert!(files.len() > 50, "{} source files found", files.len());
@@ -238,6 +246,10 @@ fn the_circle_finder_finds_a_circle_through_super_and_crate_paths() {
     assert!(circles(&stage_graph(&stage)).is_empty());
     assert_eq!(long_functions("fn a() {\n    1\n}\n", 2), vec![("a".to_string(), 1, 3)]);
     assert!(long_functions("fn a() {\n    1\n}\n", 3).is_empty());
+    // a function whose closing brace is not at its indentation is reported, not skipped
+    let odd = long_functions("fn a() {\n    1\n  }\n", 120);
+    assert_eq!(odd.len(), 1, "{odd:?}");
+    assert!(odd[0].0.starts_with("a (no closing brace"), "{odd:?}");
 }
 
 /// The crates Cargo.toml builds at opt-level 0 on the ground that none of

@@ -621,6 +621,16 @@ fn the_gp_picks_a_factor_on_its_length_scales_per_joint_on_the_validation_rows()
     }
     let e = FittedModel::fit(&p(vec![1.0, 0.0]), &fd, 2, None).unwrap_err().to_string();
     assert!(e.contains("scale_factors"), "{e}");
+    // one factor is no search, but it acts: the length scales are the likelihood's times it
+    let one = FittedModel::fit(&p(vec![2.0]), &fd, 2, None).unwrap();
+    assert!(one.selection.is_none());
+    let c = gp(&one);
+    for j in 0..NJ {
+        for t in 0..NIN {
+            let want = b[j].inv_l2[t] / 4.0;
+            assert!((c[j].inv_l2[t] - want).abs() <= 1e-12 * want.abs().max(1e-300), "[2.0]: joint {j} input {t}");
+        }
+    }
 }
 
 #[test]

@@ -54,10 +54,11 @@ impl TickHistory {
         self.sent += 1;
     }
 
-    /// The measured q, qd at tick `t` (the first tick's before it, the newest's after it).
+    /// The measured q, qd at tick `t` (the first tick's before it, the newest's
+    /// after it; zeros while no tick has been observed).
     #[inline]
     fn measured_at(&self, t: isize) -> &[f64; 2 * NJ] {
-        let t = t.clamp(0, self.seen as isize - 1) as usize;
+        let t = t.clamp(0, (self.seen as isize - 1).max(0)) as usize;
         &self.measured[t % self.cap]
     }
 
@@ -118,5 +119,24 @@ pub(super) fn window_of(r: &Sampled, k: usize, kp: usize, w: &crate::learn::onnx
                 row[at..at + NJ].copy_from_slice(&h.command_at(tm - e));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_history_reads_zeros_before_the_first_tick_and_clamps_to_the_ticks_seen() {
+        let mut h = TickHistory::new(3, 2);
+        // nothing observed yet: no panic, zeros (a window read before the loop's first tick)
+        assert_eq!(h.measured_at(0), &[0.0; 2 * NJ]);
+        assert_eq!(h.measured_at(-5), &[0.0; 2 * NJ]);
+        assert_eq!(h.command_at(0), [0.0; NJ]);
+        h.observe(&[1.0; NJ], &[2.0; NJ]);
+        h.observe(&[3.0; NJ], &[4.0; NJ]);
+        assert_eq!(h.measured_at(-1)[0], 1.0, "before the first tick: the first tick's");
+        assert_eq!(h.measured_at(1)[NJ], 4.0);
+        assert_eq!(h.measured_at(9)[0], 3.0, "after the newest: the newest's");
     }
 }

@@ -4,11 +4,26 @@
 //! improvements (`improvement.*`). Number arrays become element-wise means. A
 //! controller that diverged on any seed stays marked as diverged, with the
 //! number of seeds it diverged on. Strings and other values are taken from the
-//! first seed. Reads only finished values.
+//! first seed. Where the seeds' values differ in shape — a number on some
+//! seeds and not on others, arrays of different lengths, a key some seeds
+//! lack — nothing is substituted: the value is `{"seeds_differ": "<why>"}`,
+//! which a gate reads as no number (and names). Reads only finished values.
 
 use serde_json::{json, Map, Value};
 
 use crate::data::metrics::mean;
+
+/// The value put where the seeds' values differ in shape.
+pub fn seeds_differ(why: String) -> Value {
+    json!({ "seeds_differ": why })
+}
+
+/// The seeds (positions, from 1) for which `has` is false.
+fn seeds_where(values: &[&Value], has: impl Fn(&Value) -> bool) -> String {
+    let at: Vec<String> =
+        values.iter().enumerate().filter(|(_, v)| !has(v)).map(|(i, _)| (i + 1).to_string()).collect();
+    format!("seed(s) {} of {}", at.join(", "), values.len())
+}
 
 /// Aggregates `values` (one per seed, same shape). `smaller_is_worse` picks
 /// the direction of `_worst`.
@@ -18,10 +33,17 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
         let xs: Vec<f64> = values.iter().filter_map(|v| v.as_f64()).collect();
         return json!(mean(&xs));
     }
+    if values.iter().any(|v| v.is_number()) {
+        return seeds_differ(format!("not a number on {}", seeds_where(values, Value::is_number)));
+    }
     if let Some(arr) = first.as_array() {
         let n = arr.len();
-        let all_numeric =
-            values.iter().all(|v| v.as_array().is_some_and(|a| a.len() == n && a.iter().all(Value::is_number)));
+        if values.iter().any(|v| v.as_array().is_none_or(|a| a.len() != n)) {
+            let lens: Vec<String> =
+                values.iter().map(|v| v.as_array().map_or("-".to_string(), |a| a.len().to_string())).collect();
+            return seeds_differ(format!("arrays of lengths {} over the seeds", lens.join(", ")));
+        }
+        let all_numeric = values.iter().all(|v| v.as_array().is_some_and(|a| a.iter().all(Value::is_number)));
         if all_numeric && n > 0 {
             let out: Vec<f64> =
                 (0..n).map(|i| mean(&values.iter().filter_map(|v| v[i].as_f64()).collect::<Vec<_>>())).collect();
@@ -36,12 +58,20 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
             d["seeds_diverged"] = json!(diverged.len());
             return d;
         }
+        if values.iter().any(|v| !v.is_object()) {
+            return seeds_differ(format!("not an object on {}", seeds_where(values, Value::is_object)));
+        }
         let mut out = Map::new();
-        let obj = first.as_object().expect("object");
-        for k in obj.keys() {
+        let mut keys: Vec<&String> = values.iter().flat_map(|v| v.as_object().expect("objects").keys()).collect();
+        keys.sort();
+        keys.dedup();
+        for k in keys {
             let children: Vec<&Value> = values.iter().filter_map(|v| v.get(k)).collect();
             if children.len() != values.len() {
-                out.insert(k.clone(), obj[k].clone());
+                out.insert(
+                    k.clone(),
+                    seeds_differ(format!("missing on {}", seeds_where(values, |v| v.get(k).is_some()))),
+                );
                 continue;
             }
             out.insert(k.clone(), aggregate(&children, smaller_is_worse));
@@ -88,5 +118,20 @@ mod tests {
         let g = aggregate(&[&a, &b], false);
         assert_eq!(g["c"]["diverged"], true);
         assert_eq!(g["c"]["seeds_diverged"], 1);
+    }
+
+    #[test]
+    fn seeds_of_different_shapes_are_named_not_substituted() {
+        let a = json!({"x": 1.0, "c": [1.0, 2.0], "k": 3.0, "o": {"y": 1.0}});
+        let b = json!({"x": null, "c": [1.0], "o": {"y": 2.0, "z": 5.0}});
+        let g = aggregate(&[&a, &b], false);
+        assert_eq!(g["x"]["seeds_differ"], "not a number on seed(s) 2 of 2");
+        assert!(g["x_std"].is_null() && g["x_worst"].is_null());
+        assert_eq!(g["c"]["seeds_differ"], "arrays of lengths 2, 1 over the seeds");
+        assert_eq!(g["k"]["seeds_differ"], "missing on seed(s) 2 of 2");
+        assert_eq!(g["o"]["y"], 1.5);
+        assert_eq!(g["o"]["z"]["seeds_differ"], "missing on seed(s) 1 of 2", "a key only a later seed has");
+        // a gate over such a metric finds no number
+        assert!(crate::eval::thresholds::lookup(&g, "x").is_none());
     }
 }

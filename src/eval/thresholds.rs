@@ -62,8 +62,13 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
             };
             pass &= ok;
             let parts: Vec<&str> = t.metric.split('.').collect();
+            let found = lookup_value(report, &t.metric);
             let note = if value.is_some() {
                 String::new()
+            } else if let Some(why) = found.and_then(|v| v["seeds_differ"].as_str()) {
+                format!("the seeds differ: {why}")
+            } else if let Some(why) = found.and_then(|v| v.as_null()).and(lacking(report, &t.metric)) {
+                why
             } else if lookup_value(report, &t.metric).is_some_and(Value::is_null) {
                 "metric is NaN".into()
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
@@ -84,6 +89,14 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
         }
     }
     (out, pass)
+}
+
+/// Where a null's object names the seeds that lacked it
+/// (`seeds_lacking.<key>`, as the practice curves keep it).
+fn lacking(report: &Value, path: &str) -> Option<String> {
+    let (parent, key) = path.rsplit_once('.')?;
+    let seeds = lookup_value(report, parent)?.get("seeds_lacking")?.get(key)?;
+    Some(format!("missing on seed(s) {seeds} (diverged or not run there)"))
 }
 
 /// Whether the controller a tracking/improvement path names diverged.

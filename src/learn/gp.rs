@@ -204,7 +204,8 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
         // each factor on the length scales, scored on the validation rows (one: the likelihood's)
         let mut best: Option<(f64, Hyper, Vec<f64>)> = None;
         let mut scores = Vec::new();
-        for &f in if p.scale_factors.len() > 1 { &p.scale_factors[..] } else { &[1.0][..] } {
+        // one factor is applied as given (no choice to make); none is the likelihood's own length scales
+        for &f in if p.scale_factors.is_empty() { &[1.0][..] } else { &p.scale_factors[..] } {
             let mut h = h0;
             h.inv_l2[..d].iter_mut().for_each(|v| *v /= f * f);
             let alpha = weights(&h)?;
