@@ -5,8 +5,8 @@
 //!
 //! It also stamps the build with the identity of the code that fits, which
 //! keys the fit cache (`src/learn/cache.rs`): the SHA-256 of `src/learn/`
-//! and `Cargo.lock` (`src/learn/code_id.rs`), the compiler's version and the
-//! target.
+//! and `Cargo.lock` (`src/learn/code_id.rs`), the compiler's version, the
+//! target, the profile, RUSTFLAGS and the target features compiled for.
 
 mod code_id {
     include!("src/learn/code_id.rs");
@@ -39,4 +39,16 @@ fn main() {
         .unwrap_or_else(|| panic!("cannot run `{rustc} -V` to stamp the fit cache's code identity"));
     println!("cargo:rustc-env=HARNESS_RUSTC={version}");
     println!("cargo:rustc-env=HARNESS_TARGET={}", std::env::var("TARGET").expect("cargo sets TARGET"));
+    // what else changes the fitted numbers: the profile and its optimisation
+    // level, RUSTFLAGS (e.g. -C target-cpu=native) and the CPU features the
+    // code is compiled for (cargo reruns this script when any of them changes)
+    let env = |k: &str| std::env::var(k).unwrap_or_default();
+    let build = format!(
+        "profile {}, opt-level {}, rustflags [{}], target features {}",
+        env("PROFILE"),
+        env("OPT_LEVEL"),
+        env("CARGO_ENCODED_RUSTFLAGS").replace('\x1f', " "),
+        env("CARGO_CFG_TARGET_FEATURE")
+    );
+    println!("cargo:rustc-env=HARNESS_BUILD={build}");
 }

@@ -32,33 +32,44 @@ fn generate_is_deterministic_and_sarcos_like() {
     let ds = Dataset::from_path(&d.path().join("a.csv")).unwrap();
     assert_eq!(ds.len(), scenario().file.data.rows);
     let theirs = sarcos_std();
-    // stated bands of figure8.toml's training rows, the calibrated arm (measured on
-    // this machine: qd 0.70-1.79, qdd 0.99-1.15, torque 0.87-1.27 of SARCOS's; the
+    // stated bands of figure8.toml's training rows, the calibrated arm, over
+    // SARCOS's std (measured on this machine, per joint and median over joints:
+    // qd 0.70-1.79, median 0.92; qdd 0.99-1.15, 1.05; torque 0.87-1.27, 1.12; the
     // bands of `harness calibrate`, on a recording like the sample's, are stricter)
-    check_bands("figure8.toml", &ds.column_std(), &theirs, [(0.6, 1.9), (0.85, 1.3), (0.8, 1.35)]);
-    // the light arm it was calibrated from (measured: qd 0.99-1.42, qdd 0.84-1.29,
-    // torque 0.50-0.72): movements like SARCOS's, torques about 0.6 of the real arm's
+    check_bands(
+        "figure8.toml",
+        &ds.column_std(),
+        &theirs,
+        [(0.8, 1.1, 0.6, 1.9), (0.92, 1.18, 0.9, 1.25), (1.0, 1.25, 0.8, 1.35)],
+    );
+    // the light arm it was calibrated from (measured: qd 0.95-1.40, median 1.19;
+    // qdd 0.79-1.21, 0.99; torque 0.50-0.76, 0.63): movements like SARCOS's,
+    // torques about 0.6 of the real arm's
     let light = root().join("scenarios/figure8_light.toml");
     let l = run(d.path(), &["generate", light.to_str().unwrap(), "--out", "l.csv", "--quiet"]);
     assert!(l.status.success(), "{}", stderr(&l));
     let ds = Dataset::from_path(&d.path().join("l.csv")).unwrap();
-    check_bands("figure8_light.toml", &ds.column_std(), &theirs, [(0.7, 1.7), (0.7, 1.6), (0.4, 0.9)]);
+    check_bands(
+        "figure8_light.toml",
+        &ds.column_std(),
+        &theirs,
+        [(1.05, 1.35, 0.85, 1.55), (0.88, 1.12, 0.7, 1.35), (0.55, 0.72, 0.45, 0.85)],
+    );
 }
 
 /// Each joint's std ratio to SARCOS's within the band of qd, qdd and torque.
-fn check_bands(what: &str, ours: &[f64; 28], theirs: &[f64; 28], bands: [(f64, f64); 3]) {
-    for (k, name, (lo, hi)) in [(1, "qd", bands[0]), (2, "qdd", bands[1]), (3, "torque", bands[2])] {
-        for j in 0..NJ {
-            let c = k * NJ + j;
-            let r = ours[c] / theirs[c];
-            assert!(
-                (lo..=hi).contains(&r),
-                "{what}: {name} std of joint {}: {} vs SARCOS {} (ratio {r:.2})",
-                j + 1,
-                ours[c],
-                theirs[c]
-            );
+/// Per signal (qd, qdd, torque): the median over the joints of our std over
+/// SARCOS's within `(lo, hi)` (a scale error of every joint) and each joint's
+/// within `(joint_lo, joint_hi)`.
+fn check_bands(what: &str, ours: &[f64; 28], theirs: &[f64; 28], bands: [(f64, f64, f64, f64); 3]) {
+    for (k, name, (lo, hi, jlo, jhi)) in [(1, "qd", bands[0]), (2, "qdd", bands[1]), (3, "torque", bands[2])] {
+        let mut ratios: Vec<f64> = (0..NJ).map(|j| ours[k * NJ + j] / theirs[k * NJ + j]).collect();
+        for (j, r) in ratios.iter().enumerate() {
+            assert!((jlo..=jhi).contains(r), "{what}: {name} std of joint {} is {r:.2} of SARCOS's", j + 1);
         }
+        ratios.sort_by(f64::total_cmp);
+        let median = ratios[NJ / 2];
+        assert!((lo..=hi).contains(&median), "{what}: {name} std is {median:.2} of SARCOS's (median over joints)");
     }
 }
 

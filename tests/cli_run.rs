@@ -908,6 +908,11 @@ fn ilc_runs_again_with_each_named_effect_off_beside_the_oracle() {
     assert_ne!(trial0, num(&shipped["rigid_body_identified"]["rmse_rad"]));
     let md = std::fs::read_to_string(d.path().join("r/report.md")).unwrap();
     assert!(md.contains("| figure8, lag off |") && md.contains("| point_to_point, sticking off |"), "{md}");
+    // what the run cost, in the report and on the last line
+    let res = &r["resources"];
+    assert!(num(&res["cpu_s"]) > 0.0 && num(&res["peak_rss_mb"]) > 10.0 && num(&res["wall_s"]) > 0.0, "{res}");
+    assert!(md.contains("## Resources\n\nwall "), "{md}");
+    assert!(stdout(&o).contains("), peak memory "), "{}", stdout(&o));
     // an effect it cannot switch off without identifying anew is refused, named
     let bad = variant(d.path(), "ilc_bad.toml", &edit("[\"description_error\"]"));
     let o = run(d.path(), &["run", bad.to_str().unwrap(), "--out", "r2", "--no-rrd", "-q"]);

@@ -464,6 +464,12 @@ fn the_builds_code_identity_is_the_hash_of_the_sources_it_was_built_from() {
         "the build's hash is stale: build.rs did not rerun after src/learn or Cargo.lock changed"
     );
     assert!(id.rustc.starts_with("rustc 1."), "{}", id.rustc);
+    // the profile and the features compiled for are part of it (a debug or a
+    // target-cpu=native build fits other numbers, so it keys other entries)
+    let profile = if cfg!(debug_assertions) { "profile debug" } else { "profile release" };
+    assert!(id.build.starts_with(profile) && id.build.contains("opt-level "), "{}", id.build);
+    assert_eq!(id.build.contains("avx2"), cfg!(target_feature = "avx2"), "{}", id.build);
+    assert!(id.summary().contains(&id.build));
     // every CPU feature a multiversion kernel of src/learn dispatches on is probed
     for f in &files {
         let text = std::fs::read_to_string(root.join(f)).unwrap();
@@ -576,11 +582,17 @@ fn the_svr_picks_c_epsilon_and_gamma_on_the_validation_rows_and_stores_what_it_u
     assert_eq!((used.c, used.epsilon, used.gamma), (10.0, 0.1, Some(1.0 / 21.0)));
     assert!(!used.searches(), "the model file states the values it was fitted with");
     assert_eq!(m.picked().as_deref(), Some("C 10, ε 0.1, γ 0.0476"));
-    // the same as fitting those values directly on every row
+    // fitted on the 400 rows the values were chosen on, and says so: the
+    // same as fitting those values directly on those rows, not on every row
+    assert!(fd.n() > 400);
+    assert_eq!(used.fit_rows, Some(400));
     let fixed = FittedModel::fit(&ModelParams::new(ModelKind::Svr, used.clone()), &fd, 3, None).unwrap();
     let t = sarcos().subset(&(1500..1700).collect::<Vec<_>>());
     assert_eq!(fixed.predict_dataset(&t), m.predict_dataset(&t));
     assert!(fixed.selection.is_none());
+    let every = SvrParams { fit_rows: None, ..used.clone() };
+    let every = FittedModel::fit(&ModelParams::new(ModelKind::Svr, every), &fd, 3, None).unwrap();
+    assert_ne!(every.predict_dataset(&t), m.predict_dataset(&t), "every row is another fit");
     // a grid value out of range names its key
     let bad = SvrParams { gamma_grid: vec![0.1, -1.0], ..SvrParams::default() };
     let e = FittedModel::fit(&ModelParams::new(ModelKind::Svr, bad), &fd, 3, None).unwrap_err().to_string();
@@ -696,4 +708,12 @@ fn the_rbf_network_picks_its_number_of_centres_on_the_validation_rows() {
     assert_eq!(one.predict_dataset(&small_data().0), m.predict_dataset(&small_data().0));
     // the paper's network: 1000 centres, no search
     assert!(RbfParams::paper().centres_grid.is_empty() && RbfParams::paper().centres == 1000);
+}
+
+#[test]
+fn a_gp_on_inducing_inputs_is_labelled_sparse_with_its_count() {
+    let p = |inducing| ModelParams::new(ModelKind::Gp, GpParams { inducing, ..GpParams::default() });
+    assert_eq!(ModelKind::Gp.label_for(&p(500)), "GP (sparse, 500 inducing inputs, ARD squared exp.)");
+    assert_eq!(ModelKind::Gp.label_for(&p(0)), "GP (exact, ARD squared exp.)");
+    assert_eq!(ModelKind::Linear.label_for(&ModelParams::default_for(ModelKind::Linear)), ModelKind::Linear.label());
 }

@@ -419,7 +419,12 @@ fn the_recording_opens_in_the_default_layout() {
     let html = std::fs::read_to_string(d.path().join("r/report.html")).unwrap();
     assert_eq!(html.matches("<img src=\"data:image/png;base64,").count(), 3);
     assert!(!html.contains("http://") && !html.contains("https://"), "self-contained");
-    assert!(html.contains("<table>") || html.contains("<pre>"));
+    // every Markdown table of report.md is an HTML table, the verdict's words in it
+    let md = std::fs::read_to_string(d.path().join("r/report.md")).unwrap();
+    let tables = md.lines().filter(|l| l.starts_with("| ---")).count();
+    assert!(tables >= 5, "{md}");
+    assert_eq!(html.matches("<table>").count(), tables, "one HTML table per Markdown table");
+    assert!(html.contains("last ÷ oracle</th>") && html.contains("best model-based"), "{html}");
 }
 
 /// The built-in model with memory goes everywhere a kind goes: the loop and

@@ -43,8 +43,13 @@ pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCo
     if !kinds.contains(&SplitKind::Random) {
         bail!("--split: the bands are checked on the random split (the paper's protocol); include random");
     }
-    let models: Vec<(String, crate::learn::ModelParams)> =
-        parse_kinds(&a.models)?.into_iter().map(|k| (k.label().to_string(), sc.file.models.params(k))).collect();
+    let models: Vec<(String, crate::learn::ModelParams)> = parse_kinds(&a.models)?
+        .into_iter()
+        .map(|k| {
+            let p = sc.file.models.params(k);
+            (k.label_for(&p), p)
+        })
+        .collect();
     let path = data::locate_sarcos(a.sarcos.as_deref(), sc.sarcos.as_deref())?
         .ok_or_else(|| anyhow::anyhow!("no SARCOS data to calibrate against: {}", data::SARCOS_HOWTO))?;
     let real = Dataset::from_path(&path)?;

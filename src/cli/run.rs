@@ -119,10 +119,12 @@ pub(super) fn cmd_run(
     lines.clear();
     let o = o?;
     print!("{}", table(&o.report));
+    let r = &o.report["resources"];
     println!(
-        "{} in {:.1} s; wrote {}",
+        "{} in {:.1} s ({}); wrote {}",
         if o.pass { "PASS" } else { "FAIL" },
-        o.report["timing_s"]["total"].as_f64().unwrap_or(0.0),
+        r["wall_s"].as_f64().unwrap_or(0.0),
+        crate::report::resources::line(r),
         o.dir.display()
     );
     if control.check_gates {

@@ -99,7 +99,8 @@ type Models = Vec<(String, crate::learn::ModelParams)>;
 fn model_lists(models: &[String], ranks: &[usize], hyper: &HyperArgs) -> Result<(Models, Models)> {
     let mut list = Vec::new();
     for k in &parse_kinds(models)? {
-        list.push((k.label().to_string(), hyper.params(*k)?));
+        let p = hyper.params(*k)?;
+        list.push((k.label_for(&p), p));
     }
     let mut rank_list = Vec::new();
     for &r in ranks {

@@ -336,8 +336,10 @@ fn summary(task: &Task, curve: Vec<Value>, beat: Option<usize>, r0: f64, stopped
 /// The practice section over seeds: per model, the curve's mean per run,
 /// `runs_to_beat_best_model_based` per seed and its worst (null when some
 /// seed never beat it), and the mean and worst of the final improvement and
-/// of the change on the references not practised.
-pub fn aggregate(seeds: &[&Value]) -> Value {
+/// of the change on the references not practised — over every seed: where a
+/// seed lacks one (its loop diverged, its practice stopped), it is null and
+/// `seeds_lacking.<key>` names the seeds (`seed_ids`, the run's seeds in order).
+pub fn aggregate(seeds: &[&Value], seed_ids: &[u64]) -> Value {
     let Some(first) = seeds.first() else { return Value::Null };
     let mut out = serde_json::Map::new();
     for k in ["runs", "references", "held_out_references"] {
@@ -382,20 +384,29 @@ pub fn aggregate(seeds: &[&Value]) -> Value {
         } else {
             Value::Null
         };
-        let imp: Vec<f64> =
-            seeds.iter().filter_map(|s| s[name]["improvement_over_best_model_based"].as_f64()).collect();
-        let held: Vec<f64> = seeds.iter().filter_map(|s| s[name]["held_out_change"].as_f64()).collect();
-        let pc: Vec<f64> = seeds.iter().filter_map(|s| s[name]["practised_change"].as_f64()).collect();
-        let (pc_mean, pc_worst) = if pc.is_empty() {
-            (Value::Null, Value::Null)
-        } else {
-            (json!(mean(&pc)), json!(pc.iter().copied().fold(f64::NEG_INFINITY, f64::max)))
+        // a summary over every seed, or null naming the seeds that lack it
+        // (a loop that diverged, a practice that stopped): never the others' mean
+        let mut lacking = serde_json::Map::new();
+        let mut summary = |key: &str, smaller_is_worse: bool| -> (Value, Value) {
+            let missing: Vec<usize> = (0..seeds.len()).filter(|&i| seeds[i][name][key].as_f64().is_none()).collect();
+            if !missing.is_empty() {
+                let at =
+                    json!(missing.iter().map(|i| seed_ids.get(*i).copied().unwrap_or(*i as u64)).collect::<Vec<_>>());
+                lacking.insert(key.into(), at.clone());
+                lacking.insert(format!("{key}_worst"), at);
+                return (Value::Null, Value::Null);
+            }
+            let xs: Vec<f64> = seeds.iter().filter_map(|s| s[name][key].as_f64()).collect();
+            let worst = if smaller_is_worse {
+                xs.iter().copied().fold(f64::INFINITY, f64::min)
+            } else {
+                xs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            };
+            (json!(mean(&xs)), json!(worst))
         };
-        let (held_mean, held_worst) = if held.is_empty() {
-            (Value::Null, Value::Null)
-        } else {
-            (json!(mean(&held)), json!(held.iter().copied().fold(f64::NEG_INFINITY, f64::max)))
-        };
+        let (imp, imp_worst) = summary("improvement_over_best_model_based", true);
+        let (pc_mean, pc_worst) = summary("practised_change", false);
+        let (held_mean, held_worst) = summary("held_out_change", false);
         let stopped: Vec<Value> = seeds.iter().map(|s| s[name]["stopped"].clone()).filter(|v| !v.is_null()).collect();
         out.insert(
             name.clone(),
@@ -403,15 +414,44 @@ pub fn aggregate(seeds: &[&Value]) -> Value {
                 "curve": curve,
                 "runs_to_beat_best_model_based": worst,
                 "runs_to_beat_best_model_based_per_seed": beats,
-                "improvement_over_best_model_based": mean(&imp),
-                "improvement_over_best_model_based_worst": imp.iter().copied().fold(f64::INFINITY, f64::min),
+                "improvement_over_best_model_based": imp,
+                "improvement_over_best_model_based_worst": imp_worst,
                 "practised_change": pc_mean,
                 "practised_change_worst": pc_worst,
                 "held_out_change": held_mean,
                 "held_out_change_worst": held_worst,
                 "stopped": stopped,
+                "seeds_lacking": lacking,
             }),
         );
     }
     Value::Object(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_seed_whose_practice_stopped_fails_the_gates_instead_of_dropping_out() {
+        let seed = |imp: Value, stopped: Value| {
+            json!({"runs": 1, "references": ["figure8"], "held_out_references": [], "best_model_based_rmse_rad": 0.02,
+                   "linear": {"curve": [], "runs_to_beat_best_model_based": 1, "improvement_over_best_model_based": imp,
+                              "practised_change": -0.2, "held_out_change": 0.0, "stopped": stopped}})
+        };
+        let (a, b) = (seed(json!(1.5), Value::Null), seed(Value::Null, json!("run 1: diverged")));
+        let g = aggregate(&[&a, &b], &[7, 8]);
+        assert!(g["linear"]["improvement_over_best_model_based"].is_null(), "{g}");
+        assert!(g["linear"]["improvement_over_best_model_based_worst"].is_null(), "not the other seed's 1.5: {g}");
+        assert_eq!(g["linear"]["seeds_lacking"]["improvement_over_best_model_based_worst"], json!([8]));
+        assert_eq!(g["linear"]["practised_change"], -0.2, "what every seed has is summarised");
+        let spec: crate::eval::thresholds::ThresholdSpec =
+            toml::from_str("metric = \"practice.linear.improvement_over_best_model_based_worst\"\nmin = 1.1").unwrap();
+        let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "practice": g }));
+        assert!(!pass);
+        assert!(res[0]["note"].as_str().unwrap().contains("missing on seed(s) [8]"), "{res:?}");
+        // with both seeds there, the worst is the smaller
+        let g = aggregate(&[&a, &seed(json!(1.2), Value::Null)], &[7, 8]);
+        assert_eq!(g["linear"]["improvement_over_best_model_based_worst"], 1.2);
+    }
 }

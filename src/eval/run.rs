@@ -203,7 +203,7 @@ pub fn aggregate_report(
         "offline": offline,
         "coverage": part("coverage", false),
         "practice": if plan.practice.runs > 0 {
-            crate::eval::practice::aggregate(&per_seed.iter().map(|s| &s["practice"]).collect::<Vec<_>>())
+            crate::eval::practice::aggregate(&per_seed.iter().map(|s| &s["practice"]).collect::<Vec<_>>(), &plan.seeds)
         } else {
             Value::Null
         },

@@ -53,6 +53,10 @@ pub struct Identity {
     /// The compiler (`rustc -V`) and target triple of the build.
     pub rustc: String,
     pub target: String,
+    /// The build: profile, optimisation level, RUSTFLAGS and the target
+    /// features compiled for (`-C target-cpu=native` fits other numbers).
+    #[serde(default)]
+    pub build: String,
     /// libsvm's version (the SVR fits run in it).
     pub libsvm: i32,
     /// The C library's version: its libm (exp, log, sin, ...) is part of
@@ -111,6 +115,7 @@ impl Identity {
             sources: env!("HARNESS_FIT_SOURCES").to_string(),
             rustc: env!("HARNESS_RUSTC").to_string(),
             target: env!("HARNESS_TARGET").to_string(),
+            build: env!("HARNESS_BUILD").to_string(),
             libsvm: super::libsvm::version(),
             libc: libc_version(),
             cpu: cpu_path(),
@@ -124,10 +129,11 @@ impl Identity {
     /// One line: the sources' hash (12 hex), compiler, libraries, CPU path.
     pub fn summary(&self) -> String {
         format!(
-            "code {} ({}, {}, libsvm {}, {}), cpu {}",
+            "code {} ({}, {}, {}, libsvm {}, {}), cpu {}",
             &self.sources[..self.sources.len().min(12)],
             self.rustc,
             self.target,
+            self.build,
             self.libsvm,
             self.libc,
             self.cpu

@@ -201,10 +201,9 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
                 )
             })
         };
-        // each factor on the length scales, scored on the validation rows (one: the likelihood's)
+        // each factor on the length scales, scored on the validation rows (one: applied as given; none: 1)
         let mut best: Option<(f64, Hyper, Vec<f64>)> = None;
         let mut scores = Vec::new();
-        // one factor is applied as given (no choice to make); none is the likelihood's own length scales
         for &f in if p.scale_factors.is_empty() { &[1.0][..] } else { &p.scale_factors[..] } {
             let mut h = h0;
             h.inv_l2[..d].iter_mut().for_each(|v| *v /= f * f);
@@ -462,7 +461,7 @@ fn rprop(x: &[f64], y: &[f64], mut t: Theta, iterations: usize, step0: f64) -> O
     Some(best)
 }
 
-/// `gp`: exact GP regression per joint.
+/// `gp`: GP regression per joint, exact or on inducing inputs.
 pub struct GpKind;
 
 impl super::kind::Kind for GpKind {

@@ -164,8 +164,10 @@ pub struct SvrParams {
     pub gamma: Option<f64>,
     /// The values of C, ε and γ searched: every combination is fitted on
     /// `search_rows` training rows and scored on the validation episodes
-    /// (mean nMSE over the joints); the best one is refitted on every
-    /// training row. An empty grid keeps that parameter at its fixed value.
+    /// (mean nMSE over the joints); the best one is the model, fitted on
+    /// those same rows (the values chosen are the ones for that many rows).
+    /// An empty grid keeps that parameter at its fixed value, fitted on
+    /// every training row.
     /// Default: C 1, 10, 100, 1000; ε 0.02, 0.1; γ 1/16, ¼, 1, 4 × 1/21.
     /// `harness sarcos` fits the paper's C = 600, ε = 0.1, γ = 1/21.
     pub c_grid: Vec<f64>,
@@ -173,6 +175,10 @@ pub struct SvrParams {
     pub gamma_grid: Vec<f64>,
     /// Training rows (a seeded random subset) each candidate is fitted on.
     pub search_rows: usize,
+    /// The rows the SVRs are fitted on: None every training row, Some(k)
+    /// the seeded random k of them (what a search leaves in the model file:
+    /// the rows its C, ε and γ were chosen on).
+    pub fit_rows: Option<usize>,
     /// libsvm stopping tolerance.
     pub tolerance: f64,
     /// libsvm kernel cache, MB per joint.
@@ -191,6 +197,7 @@ impl Default for SvrParams {
             epsilon_grid: vec![0.02, 0.1],
             gamma_grid: vec![g / 16.0, 0.25 * g, g, 4.0 * g],
             search_rows: 2000,
+            fit_rows: None,
             tolerance: 1e-3,
             cache_mb: 200.0,
             threads: 0,

@@ -56,6 +56,17 @@ impl ModelKind {
         self.spec().label()
     }
 
+    /// The label of this kind with the settings `p`, where they change what
+    /// it is: a GP on inducing inputs is a sparse GP.
+    pub fn label_for(self, p: &super::ModelParams) -> String {
+        match (self, p.get::<super::params::GpParams>()) {
+            (ModelKind::Gp, Some(g)) if g.inducing > 0 => {
+                format!("GP (sparse, {} inducing inputs, ARD squared exp.)", g.inducing)
+            }
+            _ => self.label().to_string(),
+        }
+    }
+
     pub fn parse(s: &str) -> Option<ModelKind> {
         ModelKind::all().find(|k| k.name() == s)
     }

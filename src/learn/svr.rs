@@ -62,7 +62,8 @@ fn val_nmse(m: &[TrainedSvr], data: &FitData) -> f64 {
 
 /// Fits on every training row with the fixed C, ε, γ, or, when a grid is
 /// set, with the combination that validates best after a search on
-/// `search_rows` of them; returns the SVRs, the values used and the search.
+/// `search_rows` of them, on those same rows; returns the SVRs, the values
+/// used and the search.
 pub fn fit(
     p: &SvrParams,
     data: &FitData,
@@ -85,12 +86,20 @@ pub fn fit(
     }
     let (mut c, mut e, mut g) = combos[0];
     let mut selection = None;
-    if combos.len() > 1 {
+    // the rows the final SVRs are fitted on: every training row, or after a
+    // search the rows C, ε and γ were chosen on (libsvm's C weighs a sum over
+    // the rows: the value that validates best on 2,000 rows is not that of 14,000)
+    let subset = |k: usize| -> Vec<usize> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5356_5253);
         let mut rows: Vec<usize> = (0..n).collect();
         rows.shuffle(&mut rng);
-        rows.truncate(p.search_rows.min(n));
+        rows.truncate(k.min(n));
         rows.sort_unstable();
+        rows
+    };
+    let mut fitted: Option<Vec<usize>> = p.fit_rows.filter(|&k| k < n).map(subset);
+    if combos.len() > 1 {
+        let rows = subset(p.search_rows);
         let mut candidates = Vec::with_capacity(combos.len());
         for &(cc, ee, gg) in &combos {
             let t = std::time::Instant::now();
@@ -106,8 +115,9 @@ pub fn fit(
             .expect("at least one candidate");
         (c, e, g) = combos[picked];
         selection = Some(Selection { candidates, picked, averaged: vec![picked] });
+        fitted = (rows.len() < n).then_some(rows);
     }
-    let m = fit_joints(&settings(p, c, e, g), data, None, threads)?;
+    let m = fit_joints(&settings(p, c, e, g), data, fitted.as_deref(), threads)?;
     let used = SvrParams {
         c,
         epsilon: e,
@@ -115,6 +125,7 @@ pub fn fit(
         c_grid: Vec::new(),
         epsilon_grid: Vec::new(),
         gamma_grid: Vec::new(),
+        fit_rows: fitted.as_ref().map(Vec::len),
         ..p.clone()
     };
     Ok((m, used, selection))

@@ -15,6 +15,7 @@ pub mod entities;
 pub mod figures;
 pub mod plot;
 pub mod record;
+pub mod resources;
 pub mod rr;
 pub mod run;
 pub mod style;

@@ -229,6 +229,7 @@ pub fn run(
             "contents": "the first seed's rollouts on the first evaluation reference",
         });
     }
+    report["resources"] = super::resources::resources(started);
     write_report(&staging, &report, figures, plan.text)?;
     let dir = staging.commit()?;
     let rollouts = ev.seeds.into_iter().next().map(|s| s.rollouts).unwrap_or_default();

@@ -183,7 +183,7 @@ fn verdict_line(v: &Value) -> Option<String> {
             _ => "?".into(),
         };
         Some(format!(
-            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× pooled, {}× on the worst seed{per_reference}; movements lost (largest joint error above the bound): {l} {}, {m} {}{share}{}",
+            "best learned {l} {} rad (worst seed {}) vs best model-based {m} {} rad: {}× (the ratio of their RMSE pooled over the references, per seed, mean over seeds), {}× on the worst seed{per_reference}; movements lost (largest joint error above the bound): {l} {}, {m} {}{share}{}",
             fmt(&bl["rmse_rad"], 4),
             fmt(&bl["rmse_rad_worst"], 4),
             fmt(&mb["rmse_rad"], 4),
@@ -358,6 +358,11 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
         ));
     }
     s.push_str(&format!("\n{}\n", preview_line(report)));
+    if report["resources"].is_object() {
+        let r = &report["resources"];
+        let wall = r["wall_s"].as_f64().unwrap_or(0.0);
+        s.push_str(&format!("\n## Resources\n\nwall {wall:.1} s, {}\n", crate::report::resources::line(r)));
+    }
     s.push_str("\n## Time per stage (s, summed over seeds)\n\n| stage | seconds |\n| --- | --- |\n");
     if let Some(t) = report["timing_s"].as_object() {
         for (k, v) in t {
