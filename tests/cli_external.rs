@@ -510,7 +510,10 @@ fn a_gp_on_inducing_inputs_runs_in_the_loop_offline_and_on_sarcos() {
         assert!(lt["feedforward_us_median"].as_f64().unwrap() > 0.0, "{c}: {lt}");
         assert!(r["offline"]["sim"][c]["nmse_mean"].as_f64().unwrap() > 0.0, "{c}");
     }
-    assert!(r["offline"]["sarcos"]["gp"]["nmse_mean"].as_f64().unwrap() < 50.0, "{}", r["offline"]["sarcos"]["gp"]);
+    // on SARCOS the small GP (80 inducing inputs, 10 iterations) measures 7.0 % against
+    // the linear model's 11.8 % on this split: it must have learned what linear cannot
+    let sar = |m: &str| r["offline"]["sarcos"][m]["nmse_mean"].as_f64().unwrap();
+    assert!(sar("gp") < 9.0 && sar("gp") < 0.8 * sar("linear"), "gp {} vs linear {}", sar("gp"), sar("linear"));
     // a residual that learned something from 80 inducing inputs: better than its base offline
     let own = r["offline"]["sim"]["gp_residual"]["residual_nmse_mean"].as_f64().unwrap();
     assert!(own < 100.0, "gp_residual explains none of its target: {own} %");
