@@ -6,16 +6,22 @@
 //! number of seeds it diverged on. Strings and other values are taken from the
 //! first seed. Where the seeds' values differ in shape — a number on some
 //! seeds and not on others, arrays of different lengths, a key some seeds
-//! lack — nothing is substituted: the value is `{"seeds_differ": "<why>"}`,
-//! which a gate reads as no number (and names). Reads only finished values.
+//! lack — nothing is substituted: the value is `{"seeds_differ": "<why>",
+//! "per_seed": [each seed's value]}`, which a gate reads as no number (and
+//! names). Reads only finished values.
 
 use serde_json::{json, Map, Value};
 
 use crate::data::metrics::mean;
 
-/// The value put where the seeds' values differ in shape.
-pub fn seeds_differ(why: String) -> Value {
-    json!({ "seeds_differ": why })
+/// The value put where the seeds' values differ in shape: why, and each
+/// seed's value (null where it has none).
+pub fn seeds_differ(why: String, values: &[Option<&Value>]) -> Value {
+    json!({ "seeds_differ": why, "per_seed": values })
+}
+
+fn some<'a>(values: &[&'a Value]) -> Vec<Option<&'a Value>> {
+    values.iter().map(|v| Some(*v)).collect()
 }
 
 /// The seeds (positions, from 1) for which `has` is false.
@@ -34,14 +40,14 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
         return json!(mean(&xs));
     }
     if values.iter().any(|v| v.is_number()) {
-        return seeds_differ(format!("not a number on {}", seeds_where(values, Value::is_number)));
+        return seeds_differ(format!("not a number on {}", seeds_where(values, Value::is_number)), &some(values));
     }
     if let Some(arr) = first.as_array() {
         let n = arr.len();
         if values.iter().any(|v| v.as_array().is_none_or(|a| a.len() != n)) {
             let lens: Vec<String> =
                 values.iter().map(|v| v.as_array().map_or("-".to_string(), |a| a.len().to_string())).collect();
-            return seeds_differ(format!("arrays of lengths {} over the seeds", lens.join(", ")));
+            return seeds_differ(format!("arrays of lengths {} over the seeds", lens.join(", ")), &some(values));
         }
         let all_numeric = values.iter().all(|v| v.as_array().is_some_and(|a| a.iter().all(Value::is_number)));
         if all_numeric && n > 0 {
@@ -59,7 +65,7 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
             return d;
         }
         if values.iter().any(|v| !v.is_object()) {
-            return seeds_differ(format!("not an object on {}", seeds_where(values, Value::is_object)));
+            return seeds_differ(format!("not an object on {}", seeds_where(values, Value::is_object)), &some(values));
         }
         let mut out = Map::new();
         let mut keys: Vec<&String> = values.iter().flat_map(|v| v.as_object().expect("objects").keys()).collect();
@@ -68,10 +74,8 @@ pub fn aggregate(values: &[&Value], smaller_is_worse: bool) -> Value {
         for k in keys {
             let children: Vec<&Value> = values.iter().filter_map(|v| v.get(k)).collect();
             if children.len() != values.len() {
-                out.insert(
-                    k.clone(),
-                    seeds_differ(format!("missing on {}", seeds_where(values, |v| v.get(k).is_some()))),
-                );
+                let why = format!("missing on {}", seeds_where(values, |v| v.get(k).is_some()));
+                out.insert(k.clone(), seeds_differ(why, &values.iter().map(|v| v.get(k)).collect::<Vec<_>>()));
                 continue;
             }
             out.insert(k.clone(), aggregate(&children, smaller_is_worse));
@@ -129,6 +133,8 @@ mod tests {
         assert!(g["x_std"].is_null() && g["x_worst"].is_null());
         assert_eq!(g["c"]["seeds_differ"], "arrays of lengths 2, 1 over the seeds");
         assert_eq!(g["k"]["seeds_differ"], "missing on seed(s) 2 of 2");
+        assert_eq!(g["k"]["per_seed"], json!([3.0, null]), "each seed's value kept");
+        assert_eq!(g["c"]["per_seed"], json!([[1.0, 2.0], [1.0]]));
         assert_eq!(g["o"]["y"], 1.5);
         assert_eq!(g["o"]["z"]["seeds_differ"], "missing on seed(s) 1 of 2", "a key only a later seed has");
         // a gate over such a metric finds no number
