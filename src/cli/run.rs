@@ -120,11 +120,12 @@ pub(super) fn cmd_run(
     let o = o?;
     print!("{}", table(&o.report));
     let r = &o.report["resources"];
+    let cost = crate::report::resources::line(r);
     println!(
-        "{} in {:.1} s ({}); wrote {}",
+        "{} in {:.1} s{}; wrote {}",
         if o.pass { "PASS" } else { "FAIL" },
         r["wall_s"].as_f64().unwrap_or(0.0),
-        crate::report::resources::line(r),
+        if cost.is_empty() { String::new() } else { format!(" ({cost})") },
         o.dir.display()
     );
     if control.check_gates {

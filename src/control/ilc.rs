@@ -60,7 +60,7 @@ pub struct IlcSection {
     pub on_drawn: bool,
     /// Effects of the plant switched off, one at a time, for a second run of
     /// ILC and the oracle on the named references (what stops ILC; see
-    /// `eval::ilc_effects`): sticking, stribeck, deadzone, derating, ripple, lag, sensor_noise.
+    /// `eval::ilc`): sticking, stribeck, deadzone, derating, ripple, lag, sensor_noise.
     pub effects_off: Vec<String>,
 }
 
@@ -196,8 +196,8 @@ fn update(
         let qd: [f64; NJ] = std::array::from_fn(|j| r.qd[k][j] - ed[j]);
         let qdd: [f64; NJ] = std::array::from_fn(|j| r.qdd[k][j] - edd[j][k]);
         // the identified model's torque along the reference less along the
-        // motion the arm made: its inverse of the error (M̂ ë, the friction's
-        // secant slope times ė, gravity's stiffness times e where it does not cancel)
+        // motion the arm made: its inverse of the error (M̂ ë, the Coriolis and
+        // friction change with ė, gravity's stiffness times e where it does not cancel)
         model.torque(&r.q[k], &r.qd[k], &r.qdd[k], &mut a);
         model.torque(&q, &qd, &qdd, &mut b);
         let f = &model.friction;
@@ -205,8 +205,7 @@ fn update(
             // dry friction's secant is not a slope at a reversal or where a
             // joint sticks: the learning filter takes the viscous part only
             let dry = (f.torque(j, r.qd[k][j]) - f.torque(j, qd[j])) - f.viscous[j] * ed[j];
-            let damping = ls.kd[j];
-            sk[j] = gain * ((a[j] - b[j] - dry) + ls.kp[j] * e[j] + damping * ed[j]);
+            sk[j] = gain * ((a[j] - b[j] - dry) + ls.kp[j] * e[j] + ls.kd[j] * ed[j]);
         }
     }
     for j in 0..NJ {

@@ -10,12 +10,11 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use crate::eval::context::SeedContext;
-
 use crate::control::identified::IdentifiedModel;
 use crate::control::ilc::{run_ilc, IlcSection};
 use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
 use crate::data::motion::Sampled;
+use crate::eval::context::SeedContext;
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::{Plant, PlantConfig};
 
@@ -38,7 +37,6 @@ fn without(effect: &str, cfg: &PlantConfig, ls: &LoopSettings) -> (PlantConfig, 
 
 /// `ilc.effects_off.<effect>.by_reference.<reference>`: the ILC curve, the
 /// oracle's RMSE and their ratio after the last trial, on each named reference.
-#[allow(clippy::too_many_arguments)]
 pub fn effects_off(
     arm: &SerialArm,
     cfg: &PlantConfig,

@@ -69,7 +69,7 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
                 format!("the seeds differ: {why}")
             } else if let Some(why) = found.and_then(|v| v.as_null()).and(lacking(report, &t.metric)) {
                 why
-            } else if lookup_value(report, &t.metric).is_some_and(Value::is_null) {
+            } else if found.is_some_and(Value::is_null) {
                 "metric is NaN".into()
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
                 "SARCOS evaluation skipped".into()
