@@ -23,25 +23,16 @@ use crate::sim::settings::{steps_per_period, SettingsError};
 
 pub use crate::sim::settings::PerJoint;
 
-/// Errors in a scenario file. The file path comes last in each message.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    #[error("cannot read scenario: {msg}: {path}")]
-    Read { path: PathBuf, msg: String },
-    #[error("scenario is not valid TOML{}: {msg}: {path}", line_suffix(*.line))]
-    Syntax { path: PathBuf, line: Option<usize>, msg: String },
-    #[error("scenario key `{key}`{}: {msg}: {path}", line_suffix(*.line))]
-    Invalid { path: PathBuf, key: String, line: Option<usize>, msg: String },
-}
-
-fn line_suffix(line: Option<usize>) -> String {
-    line.map(|l| format!(" (line {l})")).unwrap_or_default()
-}
+mod layers;
+pub use layers::{holds, key_at, key_line, Layer, Layers, ScenarioError};
 
 /// The whole scenario file.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioFile {
+    /// The scenario this file builds on (`layers`): read by `Layers`, never here.
+    #[serde(default, skip_serializing)]
+    pub base: Option<toml::Value>,
     /// Name used in reports (default: the file stem).
     pub name: Option<String>,
     /// Seed of every random choice in the run.
@@ -114,7 +105,7 @@ pub struct ScenarioFile {
 /// | unmodelled_bodies | `nominal.error.unmodelled_mass = 0` |
 /// | sensor_noise | `data.noise` q, qd, qdd, tau = 0 and `evaluation.sensors` q, qd = 0 |
 /// | all | every one of them |
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EffectsSection {
     pub level: f64,
@@ -224,12 +215,15 @@ impl ScenarioFile {
 pub struct Scenario {
     pub path: PathBuf,
     pub name: String,
+    /// The text that runs: the file's own, or with a base every file merged.
     pub text: String,
     pub file: ScenarioFile,
     /// `robot.urdf` resolved against the scenario's directory.
     pub urdf: PathBuf,
     /// `sarcos.path` resolved against the scenario's directory.
     pub sarcos: Option<PathBuf>,
+    /// The file and the bases it builds on, each with its own text.
+    pub layers: Layers,
 }
 
 impl Scenario {
@@ -240,35 +234,23 @@ impl Scenario {
         Self::from_str_at(&text, path)
     }
 
-    /// Parses and checks scenario text; relative paths resolve against `path`'s directory.
+    /// Parses and checks scenario text; relative paths and `base` resolve
+    /// against `path`'s directory.
     pub fn from_str_at(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| {
-            let msg = e.message().replace('\n', " ");
-            ScenarioError::Syntax {
-                path: path.to_path_buf(),
-                line: e.span().map(|s| line_of(text, s.start)),
-                // a bad value: name its key too
-                msg: match e.span().and_then(|s| key_at(text, s.start)) {
-                    Some(k) => format!("{k}: {msg}"),
-                    None => msg,
-                },
-            }
-        })?;
-        let mut file = file;
-        if let Some(bad) = file.effects.off.iter().find(|e| *e != "all" && !EFFECTS.contains(&e.as_str())) {
-            return Err(ScenarioError::Invalid {
-                path: path.to_path_buf(),
-                key: "effects.off".into(),
-                line: key_line(text, "effects.off"),
-                msg: format!("expected any of {}, all; got '{bad}'", EFFECTS.join(", ")),
-            });
+        let layers = Layers::load(text, path)?;
+        // each file on its own first: a wrong key or type is named in the file that has it
+        for l in &layers.0 {
+            parse_file(&l.text, &l.path)?;
         }
-        file.apply_effects_level().map_err(|msg| ScenarioError::Invalid {
-            path: path.to_path_buf(),
-            key: "effects.level".into(),
-            line: key_line(text, "effects.level"),
-            msg,
+        let mut file: ScenarioFile = toml::Value::Table(layers.merged()).try_into().map_err(|e: toml::de::Error| {
+            ScenarioError::Syntax { path: path.to_path_buf(), line: None, msg: e.message().replace('\n', " ") }
         })?;
+        if let Some(bad) = file.effects.off.iter().find(|e| *e != "all" && !EFFECTS.contains(&e.as_str())) {
+            return Err(
+                layers.invalid("effects.off", format!("expected any of {}, all; got '{bad}'", EFFECTS.join(", ")))
+            );
+        }
+        file.apply_effects_level().map_err(|msg| layers.invalid("effects.level", msg))?;
         file.apply_effects_off();
         let dir = path.parent().unwrap_or(Path::new(""));
         let name = file.name.clone().unwrap_or_else(|| {
@@ -277,33 +259,32 @@ impl Scenario {
         let sc = Scenario {
             path: path.to_path_buf(),
             name,
-            text: text.to_string(),
+            text: layers.resolved_text(),
             urdf: dir.join(&file.robot.urdf),
             sarcos: file.sarcos.path.as_ref().map(|p| dir.join(p)),
             file,
+            layers,
         };
         sc.check()?;
         Ok(sc)
     }
 
-    /// An error for `key`, with the line it is on (when it is in the file).
+    /// Every setting of the scenario, as written (bases merged) with the
+    /// defaults filled in, before `[effects]` applies.
+    pub fn settings_table(&self) -> Result<toml::Table, String> {
+        let file: ScenarioFile =
+            toml::Value::Table(self.layers.merged()).try_into().map_err(|e: toml::de::Error| e.to_string())?;
+        toml::Table::try_from(&file).map_err(|e| e.to_string())
+    }
+
+    /// An error for `key`, at the file and line that set it.
     pub fn invalid(&self, key: &str, msg: impl Into<String>) -> ScenarioError {
-        ScenarioError::Invalid {
-            path: self.path.clone(),
-            key: key.to_string(),
-            line: key_line(&self.text, key),
-            msg: msg.into(),
-        }
+        self.layers.invalid(key, msg)
     }
 
     /// An error in `[[thresholds]]` entry `i`, at the line of its `metric`.
     fn threshold_error(&self, i: usize, msg: String) -> ScenarioError {
-        ScenarioError::Invalid {
-            path: self.path.clone(),
-            key: format!("thresholds[{i}].metric"),
-            line: key_line(&self.text, &format!("thresholds[{i}].metric")),
-            msg,
-        }
+        self.layers.invalid(&format!("thresholds[{i}].metric"), msg)
     }
 
     /// The key's error with its line in this file.
@@ -377,9 +358,28 @@ impl Scenario {
                 ));
             }
         }
+        self.check_tuning_keys()?;
         for kind in crate::learn::ModelKind::all() {
             if let Err(crate::learn::FitError::Param { key, msg, .. }) = f.models.params(kind).check() {
                 return Err(self.invalid(&format!("models.{}.{key}", kind.name()), msg));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every key `[[evaluation.tuning]]` names is a setting of this scenario.
+    fn check_tuning_keys(&self) -> Result<(), ScenarioError> {
+        let entries = &self.file.evaluation.tuning;
+        if entries.is_empty() {
+            return Ok(());
+        }
+        let table = self.settings_table().map_err(|m| self.invalid("evaluation.tuning", m))?;
+        for (i, e) in entries.iter().enumerate() {
+            if let Some(k) = e.keys.iter().find(|k| !holds(&table, k) && self.layers.origin(k).is_none()) {
+                return Err(self.invalid(
+                    &format!("evaluation.tuning[{i}].keys"),
+                    format!("'{k}' is not a setting of this scenario (`harness scenario show` lists them)"),
+                ));
             }
         }
         Ok(())
@@ -445,84 +445,18 @@ impl Scenario {
     }
 }
 
-/// 1-based line of a byte offset.
-fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
-}
-
-/// The dotted key (`models.tucker.rank`, `evaluation.references[1].width`) whose
-/// value covers byte `offset` of the TOML text, if any.
-pub fn key_at(text: &str, offset: usize) -> Option<String> {
-    fn walk(t: &dyn toml_edit::TableLike, prefix: &str, offset: usize) -> Option<String> {
-        for (k, item) in t.iter() {
-            let path = if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
-            match item {
-                toml_edit::Item::Value(v) => {
-                    let inside = v.span().is_some_and(|s| s.contains(&offset));
-                    if let (true, Some(it)) = (inside, v.as_inline_table()) {
-                        if let Some(p) = walk(it, &path, offset) {
-                            return Some(p);
-                        }
-                    }
-                    if inside {
-                        return Some(path);
-                    }
-                }
-                toml_edit::Item::Table(tb) => {
-                    if let Some(p) = walk(tb, &path, offset) {
-                        return Some(p);
-                    }
-                }
-                toml_edit::Item::ArrayOfTables(a) => {
-                    for (ix, tb) in a.iter().enumerate() {
-                        if let Some(p) = walk(tb, &format!("{path}[{ix}]"), offset) {
-                            return Some(p);
-                        }
-                    }
-                }
-                toml_edit::Item::None => {}
-            }
+/// One scenario file parsed on its own, its errors located in its text.
+fn parse_file(text: &str, path: &Path) -> Result<ScenarioFile, ScenarioError> {
+    toml::from_str(text).map_err(|e| {
+        let msg = e.message().replace('\n', " ");
+        ScenarioError::Syntax {
+            path: path.to_path_buf(),
+            line: e.span().map(|s| layers::line_of(text, s.start)),
+            // a bad value: name its key too
+            msg: match e.span().and_then(|s| key_at(text, s.start)) {
+                Some(k) => format!("{k}: {msg}"),
+                None => msg,
+            },
         }
-        None
-    }
-    let doc = toml_edit::ImDocument::parse(text).ok()?;
-    walk(doc.as_table(), "", offset)
-}
-
-/// The line of a dotted key (`data.excitation.rows`, `evaluation.references[1].width`)
-/// in the TOML text, if present.
-pub fn key_line(text: &str, key: &str) -> Option<usize> {
-    let doc = toml_edit::ImDocument::parse(text).ok()?;
-    let parts: Vec<&str> = key.split('.').collect();
-    let mut table: &dyn toml_edit::TableLike = doc.as_table();
-    for (i, part) in parts.iter().enumerate() {
-        let (name, index) = match part.split_once('[') {
-            Some((n, rest)) => (n, rest.trim_end_matches(']').parse::<usize>().ok()),
-            None => (*part, None),
-        };
-        let (k, item) = table.get_key_value(name)?;
-        let last = i + 1 == parts.len();
-        match index {
-            Some(ix) => {
-                // an element of a plain array (`references = ["a", "b"]`): the element's line
-                if let (true, Some(a)) = (last, item.as_array()) {
-                    let span = a.get(ix).and_then(|v| v.span()).or_else(|| k.span())?;
-                    return Some(line_of(text, span.start));
-                }
-                let entry = item.as_array_of_tables()?.get(ix)?;
-                if last {
-                    return entry.span().map(|s| line_of(text, s.start));
-                }
-                table = entry;
-            }
-            None => {
-                if last {
-                    let span = k.span().or_else(|| item.span())?;
-                    return Some(line_of(text, span.start));
-                }
-                table = item.as_table_like()?;
-            }
-        }
-    }
-    None
+    })
 }

@@ -24,5 +24,6 @@ mod protocol;
 mod record;
 mod robot;
 mod scenario;
+mod scenario_base;
 mod sweep;
 mod torque;

@@ -209,6 +209,12 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Scenario files: `show FILE` prints the scenario that runs, every key with
+    /// where its value comes from (default, a base file, this file).
+    Scenario {
+        #[command(subcommand)]
+        action: ScenarioAction,
+    },
     /// Predict torques for every row of a SARCOS-layout file; writes a 7-column CSV.
     Predict {
         /// Model file from `harness fit`.
@@ -563,4 +569,15 @@ mod tests {
         let e = parse_rank("many").unwrap_err();
         assert!(e.contains("many") && e.contains("auto"), "{e}");
     }
+}
+
+/// `harness scenario ...`.
+#[derive(Subcommand, Debug)]
+pub enum ScenarioAction {
+    /// Every key of the resolved scenario (bases merged, defaults filled in),
+    /// each with its origin; exit 2 when the file or a base is wrong.
+    Show {
+        /// Scenario file (TOML).
+        file: PathBuf,
+    },
 }

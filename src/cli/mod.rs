@@ -11,6 +11,7 @@ mod predict;
 mod progress;
 mod run;
 mod sarcos;
+mod scenario;
 mod sweep;
 
 use std::path::Path;
@@ -117,6 +118,7 @@ pub fn run() -> Result<ExitCode> {
         Command::Bench { what, scenario, rows, data, onnx } => {
             bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref())?
         }
+        Command::Scenario { action: args::ScenarioAction::Show { file } } => scenario::cmd_show(&file)?,
         Command::Export { scenario, out, seeds, target, quiet } => {
             export::cmd_export(&scenario, &out, seeds, target.as_deref(), quiet)?
         }

@@ -33,7 +33,7 @@ use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 
 /// `[controller]`: the evaluation controllers (same PD gains for all).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerSection {
     /// Control rate, Hz (a whole number of simulation steps).
@@ -86,7 +86,7 @@ pub enum Posture {
 }
 
 /// `[controller] preview_s`: a number of seconds or "auto".
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
 #[serde(untagged)]
 pub enum Preview {
     Seconds(f64),

@@ -44,7 +44,7 @@ use crate::sim::plant::Plant;
 use crate::sim::settings::{invalid, range, Checked};
 
 /// `[controller.ilc]`: the learning-control bound.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct IlcSection {
     /// Learning trials after the first (which is `rigid_body_identified`

@@ -15,7 +15,7 @@ use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
 /// One evaluation reference: `[reference]`, or an entry of
 /// `[[evaluation.references]]` (then `name` is required and unique).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReferenceSection {
     /// Name in reports (`tracking_by_reference.<name>`); default: the kind.

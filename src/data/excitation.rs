@@ -15,7 +15,7 @@ use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
 /// `[data.excitation]`: the seeded training movements.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExcitationSection {
     /// Sines per joint in a multi-sine episode.

@@ -26,7 +26,7 @@ use crate::data::excitation::{draw_episode, ExcitationSection, JointBounds, Refe
 use crate::sim::settings::{invalid, joints, positive, range, steps_per_period, whole_steps, Checked, PerJoint};
 
 /// `[data]`: training data generation.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DataSection {
     /// Rows to record.

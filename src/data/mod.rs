@@ -407,7 +407,7 @@ pub const SARCOS_FILES: [&str; 4] = ["sarcos_inv.mat", "sarcos_inv_test.mat", "s
 pub const SARCOS_HOWTO: &str = "pass --sarcos PATH, set [sarcos] path in the scenario, or set HARNESS_SARCOS to a SARCOS .mat/.csv file or a directory holding sarcos_inv.mat or sarcos_inv_test.mat (the GPML inverse-dynamics data)";
 
 /// `[sarcos]`: where the real SARCOS data is.
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SarcosSection {
     /// A SARCOS `.mat`/`.csv` file or a directory holding one, relative to the

@@ -31,7 +31,7 @@ use crate::sim::arm::NJ;
 use crate::sim::settings::{invalid, range, Checked};
 
 /// `[data.sensors]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorsSection {
     /// "exact" (default) or "differentiated" (from measured velocity, filtered).
@@ -167,7 +167,7 @@ impl Butterworth2 {
 }
 
 /// `[data.noise]`: Gaussian sensor noise added to the recorded values (std).
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NoiseSection {
     /// rad

@@ -25,7 +25,7 @@ use crate::report::text::{markdown, markdown_with, practice_markdown};
 use crate::sim::arm::{SerialArm, SARCOS_JOINTS};
 
 /// `[output]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSection {
     /// Run directory, relative to the working directory (default: runs/<name>).
@@ -39,7 +39,7 @@ pub struct OutputSection {
 }
 
 /// `[output] cache`: on or off, or a directory (relative to the working directory).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum CacheSetting {
     On(bool),

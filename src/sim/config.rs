@@ -10,7 +10,7 @@ use crate::sim::effects::{ActuatorSection, FrictionSection, Nonlinearity};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
 /// `[robot]`: the arm and the simulation.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotSection {
     /// URDF of a 7-DoF serial arm, relative to the scenario file.
@@ -54,7 +54,7 @@ impl Default for RobotSection {
 }
 
 /// `[nominal]`: the rigid-body model the controllers believe in.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NominalSection {
     /// Scale of each moving link's mass and inertia in the nominal model (1 = exact).
@@ -76,7 +76,7 @@ impl Default for NominalSection {
 }
 
 /// `[payload]`: a point mass at the tool, unknown to the nominal model.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PayloadSection {
     /// Off by default (`scenarios/payload_drift.toml` switches it on).

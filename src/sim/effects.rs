@@ -28,7 +28,7 @@ use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::settings::{joints, range, yes, Checked, PerJoint};
 
 /// `[friction]`: joint friction τ_f(qd), subtracted from the actuator torque.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FrictionSection {
     #[serde(default = "yes")]
@@ -66,7 +66,7 @@ impl Default for FrictionSection {
 }
 
 /// `[actuator.deadzone]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DeadzoneSection {
     #[serde(default = "yes")]
@@ -81,7 +81,7 @@ impl Default for DeadzoneSection {
 }
 
 /// `[actuator.derating]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DeratingSection {
     #[serde(default = "yes")]
@@ -96,7 +96,7 @@ impl Default for DeratingSection {
 }
 
 /// `[actuator.ripple]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RippleSection {
     #[serde(default = "yes")]
@@ -120,7 +120,7 @@ impl Default for RippleSection {
 }
 
 /// `[actuator.saturation]`
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SaturationSection {
     #[serde(default = "yes")]
@@ -135,7 +135,7 @@ impl Default for SaturationSection {
 }
 
 /// `[actuator.lag]`: first-order actuator dynamics T·ṗ = z − p.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LagSection {
     /// Off by default; the shipped scenarios switch it on.
@@ -151,7 +151,7 @@ impl Default for LagSection {
 
 /// `[actuator.torque_sensor]`: the joint-torque sensor (strain gauge or load
 /// cell) between the actuator's output and the link.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TorqueSensorSection {
     /// "actuator_output" (default): the sensor reads the torque the actuator
@@ -175,7 +175,7 @@ impl Default for TorqueSensorSection {
 /// K_p = ω_c·T with T the lag's time constant, so the loop cancels the lag's
 /// pole and the set-point is followed like a first-order system of
 /// bandwidth ω_c = 2π·bandwidth_hz); v passes through every actuator effect.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TorqueLoopSection {
     /// Off by default: the command drives the actuator directly.
@@ -190,7 +190,7 @@ impl Default for TorqueLoopSection {
 }
 
 /// `[actuator]`: the map from commanded torque u to applied torque.
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActuatorSection {
     pub deadzone: DeadzoneSection,

@@ -27,7 +27,7 @@ use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::settings::{joints, range, Checked, PerJoint};
 
 /// `[nominal.error]`: how far the description is from the true arm.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct NominalErrorSection {
     /// Off by default: the nominal model is the URDF (times `[nominal]` scales).

@@ -348,6 +348,10 @@ impl Sweep {
                 }
             }
         }
+        // the scenario it builds on
+        if let Some(p) = doc.get("base").and_then(|v| v.as_str()).filter(|p| Path::new(p).is_relative()) {
+            doc["base"] = toml_edit::value(dir.join(p).display().to_string());
+        }
         // and the files of every [[models.external]] entry
         if let Some(entries) =
             doc.get_mut("models").and_then(|m| m.get_mut("external")).and_then(|e| e.as_array_of_tables_mut())
@@ -499,7 +503,7 @@ mod tests {
             .to_string();
         assert!(
             e.starts_with(
-                "[axes] \"no.such.key\", value 1 (line 5): unknown field `no`, expected one of `name`, `seed`"
+                "[axes] \"no.such.key\", value 1 (line 5): unknown field `no`, expected one of `base`, `name`, `seed`"
             ),
             "{e}"
         );
