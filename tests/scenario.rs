@@ -13,7 +13,7 @@ fn parse(text: &str) -> Result<Scenario, String> {
 fn shipped_scenario_and_defaults() {
     let sc = scenario();
     assert_eq!(sc.name, "figure8");
-    assert_eq!(sc.file.seed, 7);
+    assert_eq!(sc.file.seed, 301);
     assert!(sc.urdf.ends_with("models/sarcos7_calibrated.urdf"));
     sc.check_against(&arm()).unwrap();
     // an empty file is a valid scenario made of defaults

@@ -25,3 +25,4 @@ pub mod run;
 pub mod scores;
 pub mod seed;
 pub mod thresholds;
+pub mod tuning;

@@ -16,7 +16,7 @@ use crate::sim::plant::PlantConfig;
 use crate::sim::settings::{invalid, range, Checked, SettingsError};
 
 /// `[evaluation]`: the evaluation suite, the seeds and the offline scores.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvaluationSection {
     /// `[[evaluation.references]]`: the named references every controller
@@ -43,13 +43,16 @@ pub struct EvaluationSection {
     /// every controller is also run on the verdict's references
     /// ([`crate::eval::gains`]); empty: off.
     pub gain_scales: Vec<f64>,
+    /// `[[evaluation.tuning]]`: the settings chosen by looking at results,
+    /// and the seeds they were chosen on ([`crate::eval::tuning`]).
+    pub tuning: Vec<crate::eval::tuning::TuningEntry>,
 }
 
 /// `[evaluation.sensors]`: Gaussian noise (std) on the joint position and
 /// velocity the PD feedback (and gravity compensation) of every controller
 /// reads; the same draw for every controller. Unset: the data's
 /// `[data.noise] q` and `qd`, as on the robot the data came from.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FeedbackSensorsSection {
     /// rad
@@ -70,6 +73,7 @@ impl Default for EvaluationSection {
             drawn: crate::control::drawn::DrawnSection::default(),
             lost_rad: 0.3,
             gain_scales: Vec::new(),
+            tuning: Vec::new(),
         }
     }
 }
@@ -77,7 +81,7 @@ impl Default for EvaluationSection {
 /// `[evaluation.drift]`: scales applied to the plant of the closed loop only
 /// (the training data and every identified or learned model see the plant as
 /// it was): "does the model still help when the robot warmed up or picked up a tool?"
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriftSection {
     pub enabled: bool,
@@ -138,6 +142,7 @@ impl EvaluationSection {
         }
         self.drift.check()?;
         self.drawn.check()?;
+        crate::eval::tuning::check(&self.tuning)?;
         if let Some(v) = self.sensors.q {
             range("evaluation.sensors.q", v, 0.0, 1.0)?;
         }
@@ -215,7 +220,7 @@ pub trait SeedObserver: Sync {
 }
 
 /// `[practice]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct PracticeSection {
     /// Practice runs per learned controller (0: no practice; `--practice N` overrides).

@@ -213,6 +213,7 @@ pub fn aggregate_report(
         "seeds": {
             "count": seeds.len(),
             "list": plan.seeds,
+            "tuning": crate::eval::tuning::summary(&plan.evaluation.tuning, &plan.seeds),
             "runs": per_seed,
         },
         "loop_timing": first.loop_timing,

@@ -147,6 +147,7 @@ pub fn verdict_lines(report: &Value) -> Vec<String> {
     let over = if report["verdict"]["over"] == "drawn" { "over the drawn references: " } else { "" };
     out.extend(verdict_line(&report["verdict"]).map(|l| format!("{over}{l}")));
     out.extend(verdict_line(&report["verdict_named"]).map(|l| format!("over the named references: {l}")));
+    out.extend(crate::eval::tuning::line(&report["seeds"]["tuning"]));
     out
 }
 
