@@ -19,7 +19,10 @@ fn generate_is_deterministic_and_sarcos_like() {
     // seed 7: the seed the calibrated arm's excitation was matched to the sample on, and
     // the bands below measured on (figure8.toml's first verdict seed, 301, draws
     // per-joint qdd spreads of 0.77-1.80x the sample's)
-    let a = run(d.path(), &["generate", sc, "--out", "a.csv", "--seed", "7", "--sarcos", sarcos.to_str().unwrap(), "--quiet"]);
+    let a = run(
+        d.path(),
+        &["generate", sc, "--out", "a.csv", "--seed", "7", "--sarcos", sarcos.to_str().unwrap(), "--quiet"],
+    );
     assert!(a.status.success(), "{}", stderr(&a));
     let out = stdout(&a);
     assert!(out.contains("SARCOS sample (4449 rows"), "{out}");

@@ -136,25 +136,21 @@ fn differentiated_accelerations_carry_the_filters_lag() {
     // delayed by one control tick (backward difference) and passed through the
     // Butterworth filter, so its error is |1 − H(f)·e^{−jωΔ}|² of the signal
     let d = tempdir();
-    // (the light arm's suite: one frequency scale for every joint)
-    let text = std::fs::read_to_string(root().join("scenarios/figure8_light.toml")).unwrap();
+    // the light arm's suite (one frequency scale for every joint), overlaid
+    let light = root().join("scenarios/figure8_light.toml");
     let f = 1.0;
-    let sc_text = absolute_paths(&text)
-        .replace("sines = 4 ", "sines = 1 ")
-        .replace("freq_min_hz = 0.3 ", &format!("freq_min_hz = {f} "))
-        .replace("freq_max_hz = 2.5 ", &format!("freq_max_hz = {f} "))
-        .replace("speed_min = 0.4 ", "speed_min = 1.0 ")
-        .replace("lissajous_fraction = 0.2 ", "lissajous_fraction = 0.0 ")
-        .replace("\nq = 0.0002 ", "\nq = 0.0 ")
-        .replace("\nqd = 0.003 ", "\nqd = 0.0 ")
-        .replace("episode_s = 3.0 ", "episode_s = 10.0 ")
-        // the online estimate: its lag is what this test measures (zero phase: tests/fair_fight.rs)
-        .replace("filter = \"zero_phase\"", "filter = \"causal\"");
-    assert!(sc_text.contains("acceleration = \"differentiated\""), "the shipped scenario differentiates");
-    assert!(sc_text.contains("episode_s = 10.0 ") && sc_text.contains("filter = \"causal\""), "10 s causal episodes");
+    let sc_text = format!(
+        "base = {:?}\n\n[data]\nepisode_s = 10.0\n\n[data.excitation]\nsines = 1\nfreq_min_hz = {f}\nfreq_max_hz = {f}\n\
+         speed_min = 1.0\nlissajous_fraction = 0.0\n\n[data.noise]\nq = 0.0\nqd = 0.0\n\n\
+         [data.sensors]\n# the online estimate: its lag is what this test measures (zero phase: tests/fair_fight.rs)\n\
+         filter = \"causal\"\n",
+        light.display().to_string()
+    );
     let p = d.path().join("sine.toml");
     std::fs::write(&p, sc_text).unwrap();
     let sc = harness::scenario::Scenario::from_path(&p).unwrap();
+    assert_eq!(sc.file.data.sensors.acceleration, "differentiated", "the shipped scenario differentiates");
+    assert!(sc.file.data.episode_s == 10.0 && sc.file.data.sensors.filter == "causal", "10 s causal episodes");
     let mut plant = plant_with(Nonlinearity::none(), G);
     let (ds, exact) = harness::data::generate::generate_with_exact(
         &sc.file.data,

@@ -14,7 +14,7 @@ use crate::eval::calibration::{self, Bands, Calibration, Setup, DATASETS};
 use crate::sim::plant::Plant;
 
 pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
-    let (sc, arm) = load(scenario)?;
+    let (mut sc, arm) = load(scenario)?;
     if a.splits == 0 || a.splits > 100 {
         bail!("--splits: expected 1 to 100, got {}", a.splits);
     }
@@ -60,7 +60,9 @@ pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCo
             bail!("output exists (pass --force to replace it): {}", f.display());
         }
     }
+    // the scenario's seed: the description's error is drawn from it too, as in `harness run`
     let seed = a.seed.unwrap_or(sc.file.seed);
+    sc.file.seed = seed;
     let t0 = Instant::now();
     let mut recorded = Vec::new();
     let mut keep = 1;

@@ -54,7 +54,9 @@ pub(super) fn cmd_generate(scenario: &Path, a: &GenerateArgs) -> Result<()> {
     if rows == 0 {
         bail!("--rows must be at least 1");
     }
+    // the scenario's seed: the description's error is drawn from it too, as in `harness run`
     let seed = seed.unwrap_or(sc.file.seed);
+    sc.file.seed = seed;
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
     let t0 = Instant::now();
     let mut prog = Progress::new(quiet);
