@@ -361,6 +361,14 @@ fn the_default_suite_runs_end_to_end() {
         assert!(rmse(rf, "rigid_body_identified") < rmse(rf, "rigid_body"), "{rf}");
         assert!(rmse(rf, "rigid_body") < rmse(rf, "pd") && rmse(rf, "gravity") < rmse(rf, "pd"), "{rf}");
     }
+    // the shifted references: drawn away from the data (farther than the near ones, faster
+    // than the training rows), scored beside the verdict
+    let (near, shifted) = (&r["drawn"]["coverage"], &r["shifted"]["coverage"]);
+    assert!(shifted["speed_ratio"].as_f64().unwrap() >= 1.0, "{shifted}");
+    assert!(shifted["nn_distance_median"].as_f64().unwrap() > near["nn_distance_median"].as_f64().unwrap());
+    assert!(r["verdict_shifted"]["best_learned"]["name"].is_string(), "{}", r["verdict_shifted"]);
+    assert_eq!(r["seeds"]["runs"][0]["shifted"]["references"].as_object().unwrap().len(), 6);
+    assert!(r["tracking_shifted"]["rigid_body_identified"]["rmse_rad"].as_f64().unwrap().is_finite());
 }
 
 #[test]

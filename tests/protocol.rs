@@ -212,17 +212,22 @@ fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
 
 #[test]
 fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
-    use harness::control::drawn::{draw, DrawnSection};
+    use harness::control::drawn::{draw, DrawnSection, Role};
     let mut p = plant();
     let s = DrawnSection { count: 6, attempts: 200, ..Default::default() };
-    let a = draw(&s, 7, 1000.0, &mut p).unwrap();
-    let b = draw(&s, 7, 1000.0, &mut p).unwrap();
-    let c = draw(&s, 8, 1000.0, &mut p).unwrap();
+    let peak = [1.0; 7];
+    let a = draw(&s, Role::Near, 7, 1000.0, &mut p, &peak).unwrap();
+    let b = draw(&s, Role::Near, 7, 1000.0, &mut p, &[9.0; 7]).unwrap();
+    let c = draw(&s, Role::Near, 8, 1000.0, &mut p, &peak).unwrap();
     let kinds: Vec<&str> = a.iter().map(|d| d.section.kind.as_str()).collect();
     assert_eq!(kinds, ["figure8", "circle", "point_to_point", "figure8", "circle", "point_to_point"]);
     let arm = arm();
     for (x, y) in a.iter().zip(&b) {
-        assert_eq!(x.sampled.q, y.sampled.q, "{}: the same seed draws the same reference", x.name);
+        assert_eq!(
+            x.sampled.q, y.sampled.q,
+            "{}: the same seed draws the same reference (near: whatever the training speed)",
+            x.name
+        );
         for (k, (q, qd)) in x.sampled.q.iter().zip(&x.sampled.qd).enumerate() {
             for j in 0..7 {
                 let jt = &arm.joints[j];
@@ -238,8 +243,44 @@ fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
     assert!(f8.iter().all(|d| (0.08..=0.30).contains(&d.section.width) && (1.0..=5.0).contains(&d.section.period_s)));
     // a distribution nothing reachable comes from: an error naming the section and the draws
     let far = DrawnSection { count: 1, size_m: [1.8, 2.0], attempts: 3, ..Default::default() };
-    let e = draw(&far, 7, 1000.0, &mut p).err().expect("a 2 m figure is out of reach").to_string();
+    let e = draw(&far, Role::Near, 7, 1000.0, &mut p, &peak).err().expect("a 2 m figure is out of reach").to_string();
     assert!(e.contains("evaluation.drawn") && e.contains("3 draws") && e.contains("seed 7"), "{e}");
+}
+
+#[test]
+fn shifted_references_are_centred_mid_range_and_faster_than_the_training_data() {
+    use harness::control::drawn::{draw, speed_ratio, DrawnSection, Role};
+    let mut p = plant();
+    let arm = arm();
+    let s = DrawnSection { count: 6, attempts: 500, period_s: [0.8, 3.0], move_s: [0.3, 1.0], ..Default::default() };
+    // a training set whose joints peaked at 1 rad/s
+    let peak = [1.0; 7];
+    let near = draw(&s, Role::Near, 7, 1000.0, &mut p, &peak).unwrap();
+    let shifted = draw(&s, Role::Shifted, 7, 1000.0, &mut p, &peak).unwrap();
+    assert!(shifted.iter().all(|d| d.name.starts_with("shifted_")), "named apart from the near ones");
+    for d in &shifted {
+        assert!(speed_ratio(&d.sampled, &peak) >= 1.0, "{}: faster than the training data on some joint", d.name);
+    }
+    // centred on the middle of the ranges: the figures' postures lie within the spread of it, not of `centre`
+    let mid: Vec<f64> = arm.joints.iter().map(|j| 0.5 * (j.lower + j.upper)).collect();
+    for d in shifted.iter().filter(|d| d.section.kind != "point_to_point") {
+        for j in 0..7 {
+            let x = d.section.posture.0[j];
+            assert!(
+                (x - mid[j]).abs() <= s.spread.0[j] + 1e-9,
+                "{} joint {j}: {x} not within the spread of {}",
+                d.name,
+                mid[j]
+            );
+        }
+    }
+    let moved = (0..7).any(|j| (mid[j] - s.centre.0[j]).abs() > s.spread.0[j]);
+    assert!(moved, "the test needs a mid-range outside the near draw's box on some joint");
+    assert!(near.iter().zip(&shifted).all(|(a, b)| a.sampled.q != b.sampled.q), "a stream of its own");
+    // what the training data never reached is not always reachable: the error names the table
+    let never = DrawnSection { count: 1, attempts: 3, min_speed_ratio: Some(9.0), ..Default::default() };
+    let e = draw(&never, Role::Shifted, 7, 1000.0, &mut p, &[10.0; 7]).err().expect("9x of 10 rad/s is out of reach");
+    assert!(e.to_string().contains("evaluation.shifted") && e.to_string().contains("training peak speed"), "{e}");
 }
 
 #[test]

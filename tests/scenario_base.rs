@@ -140,3 +140,21 @@ fn a_tuning_entry_names_settings_the_scenario_has() {
     assert_eq!(s["in_sample"], serde_json::json!([]), "figure8.toml's verdict seeds chose a setting: {s}");
     assert!(sc.file.evaluation.tuning.iter().any(|t| t.keys.iter().any(|k| k == "thresholds")));
 }
+
+#[test]
+fn the_shifted_distribution_is_checked_under_its_own_key() {
+    let d = tempdir();
+    let bad = "[evaluation.shifted]\ncount = 2\ncentre_at = \"elsewhere\"\n";
+    let e = Scenario::from_path(&write(d.path(), "s.toml", bad)).unwrap_err().to_string();
+    assert!(e.contains("evaluation.shifted.centre_at") && e.contains("line 3") && e.contains("mid_range"), "{e}");
+    let bad = "[evaluation.shifted]\nperiod_s = [3.0, 1.0]\n";
+    let e = Scenario::from_path(&write(d.path(), "p.toml", bad)).unwrap_err().to_string();
+    assert!(e.contains("evaluation.shifted.period_s"), "{e}");
+    // unset, each distribution takes its own role's defaults
+    let sc = Scenario::from_path(&write(d.path(), "ok.toml", "[evaluation.shifted]\ncount = 2\n")).unwrap();
+    use harness::control::drawn::Role;
+    assert_eq!(sc.file.evaluation.shifted.centre_at(Role::Shifted), "mid_range");
+    assert_eq!(sc.file.evaluation.drawn.centre_at(Role::Near), "given");
+    assert_eq!(sc.file.evaluation.shifted.min_speed_ratio(Role::Shifted), 1.0);
+    assert_eq!(sc.file.evaluation.drawn.min_speed_ratio(Role::Near), 0.0);
+}

@@ -17,6 +17,12 @@
 //! the whole path, every joint stays inside its position limits, below
 //! `velocity_fraction` of its velocity limit and below `max_acceleration`;
 //! else it is drawn again (at most `attempts` times per reference).
+//!
+//! `[evaluation.shifted]` is a second distribution of the same form, drawn
+//! away from the training excitation: by default centred on the middle of
+//! each joint's range (`centre_at = "mid_range"`) and kept only when its
+//! fastest joint is faster than that joint ever moved in the training data
+//! (`min_speed_ratio = 1`), from a random stream of its own.
 
 use rand::Rng as _;
 use serde::Deserialize;
@@ -57,6 +63,39 @@ pub struct DrawnSection {
     pub max_acceleration: PerJoint,
     /// Draws per reference before giving up.
     pub attempts: usize,
+    /// Where the posture draw is centred: "given" (`centre`) or "mid_range"
+    /// (the middle of each joint's URDF range). Unset: "given" for
+    /// `[evaluation.drawn]`, "mid_range" for `[evaluation.shifted]`.
+    pub centre_at: Option<String>,
+    /// Keep a draw only when some joint's peak speed is at least this many
+    /// times that joint's peak speed in the training rows (0: any). Unset: 0
+    /// for `[evaluation.drawn]`, 1 for `[evaluation.shifted]`.
+    pub min_speed_ratio: Option<f64>,
+}
+
+/// Which distribution a [`DrawnSection`] is: near the training data
+/// (`[evaluation.drawn]`) or shifted away from it (`[evaluation.shifted]`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    Near,
+    Shifted,
+}
+
+impl Role {
+    /// The scenario table.
+    pub fn key(self) -> &'static str {
+        match self {
+            Role::Near => "evaluation.drawn",
+            Role::Shifted => "evaluation.shifted",
+        }
+    }
+    /// The prefix of its references' names.
+    pub fn prefix(self) -> &'static str {
+        match self {
+            Role::Near => "drawn",
+            Role::Shifted => "shifted",
+        }
+    }
 }
 
 impl Default for DrawnSection {
@@ -75,6 +114,8 @@ impl Default for DrawnSection {
             velocity_fraction: 0.8,
             max_acceleration: PerJoint::all(60.0),
             attempts: 50,
+            centre_at: None,
+            min_speed_ratio: None,
         }
     }
 }
@@ -89,38 +130,61 @@ fn pair(key: &str, v: [f64; 2], lo: f64, hi: f64) -> Checked {
 }
 
 impl DrawnSection {
-    /// Range checks, keys under `evaluation.drawn.`.
-    pub fn check(&self) -> Checked {
+    /// Where the posture draw is centred, with the role's default.
+    pub fn centre_at(&self, role: Role) -> &str {
+        self.centre_at.as_deref().unwrap_or(if role == Role::Near { "given" } else { "mid_range" })
+    }
+
+    /// The speed a draw must reach, with the role's default.
+    pub fn min_speed_ratio(&self, role: Role) -> f64 {
+        self.min_speed_ratio.unwrap_or(if role == Role::Near { 0.0 } else { 1.0 })
+    }
+
+    /// Range checks, keys under the role's table.
+    pub fn check(&self, role: Role) -> Checked {
+        let k = |name: &str| format!("{}.{name}", role.key());
         if self.count > 200 {
-            return Err(invalid("evaluation.drawn.count", format!("expected 0 to 200, got {}", self.count)));
+            return Err(invalid(&k("count"), format!("expected 0 to 200, got {}", self.count)));
         }
         if self.kinds.is_empty() {
-            return Err(invalid("evaluation.drawn.kinds", "expected at least one kind"));
+            return Err(invalid(&k("kinds"), "expected at least one kind"));
         }
-        for k in &self.kinds {
-            if !["figure8", "circle", "point_to_point"].contains(&k.as_str()) {
-                return Err(invalid(
-                    "evaluation.drawn.kinds",
-                    format!("expected figure8, circle or point_to_point, got '{k}'"),
-                ));
+        for kind in &self.kinds {
+            if !["figure8", "circle", "point_to_point"].contains(&kind.as_str()) {
+                return Err(invalid(&k("kinds"), format!("expected figure8, circle or point_to_point, got '{kind}'")));
             }
         }
-        joints("evaluation.drawn.centre", &self.centre, -10.0, 10.0)?;
-        joints("evaluation.drawn.spread", &self.spread, 0.0, 10.0)?;
-        pair("evaluation.drawn.size_m", self.size_m, 0.01, 2.0)?;
-        pair("evaluation.drawn.period_s", self.period_s, 0.2, 100.0)?;
-        range("evaluation.drawn.cycles", self.cycles, 0.5, 100.0)?;
-        if self.moves == 0 || self.moves > 100 {
-            return Err(invalid("evaluation.drawn.moves", format!("expected 1 to 100, got {}", self.moves)));
+        if !matches!(self.centre_at(role), "given" | "mid_range") {
+            return Err(invalid(
+                &k("centre_at"),
+                format!("expected given or mid_range, got '{}'", self.centre_at(role)),
+            ));
         }
-        pair("evaluation.drawn.move_s", self.move_s, 0.1, 100.0)?;
-        range("evaluation.drawn.rest_s", self.rest_s, 0.0, 100.0)?;
-        range("evaluation.drawn.velocity_fraction", self.velocity_fraction, 0.05, 1.0)?;
-        joints("evaluation.drawn.max_acceleration", &self.max_acceleration, 0.1, 1e4)?;
+        range(&k("min_speed_ratio"), self.min_speed_ratio(role), 0.0, 10.0)?;
+        joints(&k("centre"), &self.centre, -10.0, 10.0)?;
+        joints(&k("spread"), &self.spread, 0.0, 10.0)?;
+        pair(&k("size_m"), self.size_m, 0.01, 2.0)?;
+        pair(&k("period_s"), self.period_s, 0.2, 100.0)?;
+        range(&k("cycles"), self.cycles, 0.5, 100.0)?;
+        if self.moves == 0 || self.moves > 100 {
+            return Err(invalid(&k("moves"), format!("expected 1 to 100, got {}", self.moves)));
+        }
+        pair(&k("move_s"), self.move_s, 0.1, 100.0)?;
+        range(&k("rest_s"), self.rest_s, 0.0, 100.0)?;
+        range(&k("velocity_fraction"), self.velocity_fraction, 0.05, 1.0)?;
+        joints(&k("max_acceleration"), &self.max_acceleration, 0.1, 1e4)?;
         if self.attempts == 0 || self.attempts > 10_000 {
-            return Err(invalid("evaluation.drawn.attempts", format!("expected 1 to 10000, got {}", self.attempts)));
+            return Err(invalid(&k("attempts"), format!("expected 1 to 10000, got {}", self.attempts)));
         }
         Ok(())
+    }
+
+    /// The centre of the posture draw on `arm`.
+    pub fn centre_on(&self, role: Role, arm: &crate::sim::arm::SerialArm) -> [f64; NJ] {
+        match self.centre_at(role) {
+            "mid_range" => std::array::from_fn(|j| 0.5 * (arm.joints[j].lower + arm.joints[j].upper)),
+            _ => self.centre.0,
+        }
     }
 }
 
@@ -135,9 +199,10 @@ pub struct Drawn {
 
 #[derive(Debug, thiserror::Error)]
 #[error(
-    "evaluation.drawn: no reachable {kind} reference for drawn reference {index} of seed {seed} in {attempts} draws (last: {last}); widen the limits or narrow the distribution"
+    "{table}: no reachable {kind} reference for drawn reference {index} of seed {seed} in {attempts} draws (last: {last}); widen the limits or narrow the distribution"
 )]
 pub struct DrawError {
+    pub table: &'static str,
     pub kind: String,
     pub index: usize,
     pub seed: u64,
@@ -145,10 +210,25 @@ pub struct DrawError {
     pub last: String,
 }
 
-/// The `count` references of `seed`, drawn from their own random stream.
-pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant) -> Result<Vec<Drawn>, DrawError> {
-    let mut rng = crate::data::rng_for(seed, crate::data::stream::DRAWN_REFERENCES);
+/// The `count` references of `seed`, drawn from the role's own random
+/// stream; `train_peak_qd` is each joint's peak |qd| in the training rows
+/// (what `min_speed_ratio` compares with).
+pub fn draw(
+    s: &DrawnSection,
+    role: Role,
+    seed: u64,
+    control_rate_hz: f64,
+    plant: &mut Plant,
+    train_peak_qd: &[f64; NJ],
+) -> Result<Vec<Drawn>, DrawError> {
+    let stream = match role {
+        Role::Near => crate::data::stream::DRAWN_REFERENCES,
+        Role::Shifted => crate::data::stream::SHIFTED_REFERENCES,
+    };
+    let mut rng = crate::data::rng_for(seed, stream);
     let arm = plant.arm().clone();
+    let centre = s.centre_on(role, &arm);
+    let min_ratio = s.min_speed_ratio(role);
     let mut out = Vec::with_capacity(s.count);
     for i in 0..s.count {
         let kind = s.kinds[i % s.kinds.len()].clone();
@@ -158,7 +238,7 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
             let mut posture = || -> [f64; NJ] {
                 std::array::from_fn(|j| {
                     let (lo, hi) = (arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05);
-                    let (c, w) = (s.centre.0[j], s.spread.0[j]);
+                    let (c, w) = (centre[j], s.spread.0[j]);
                     let v = if w > 0.0 { rng.random_range(c - w..=c + w) } else { c };
                     v.clamp(lo.min(hi), hi.max(lo))
                 })
@@ -166,8 +246,9 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
             // drawn for every kind (a point-to-point reference draws its own
             // postures from its seed), so each kind takes the same draws from the stream
             let p0 = posture();
+            let name = format!("{}_{i:02}", role.prefix());
             let mut rf = ReferenceSection {
-                name: Some(format!("drawn_{i:02}")),
+                name: Some(name.clone()),
                 kind: kind.clone(),
                 posture: PerJoint(p0),
                 ..ReferenceSection::default()
@@ -184,7 +265,7 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
                 rf.move_s = u(&mut rng, s.move_s);
                 rf.rest_s = s.rest_s;
                 rf.spread = s.spread;
-                rf.posture = PerJoint(s.centre.0);
+                rf.posture = PerJoint(centre);
                 rf.seed = rng.random();
             } else {
                 let h = std::f64::consts::FRAC_PI_2;
@@ -198,10 +279,10 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
             }
             match build(&rf, control_rate_hz, plant) {
                 Err(e) => last = e.to_string(),
-                Ok(r) => match too_fast(&r, s, &arm) {
+                Ok(r) => match too_fast(&r, s, &arm).or_else(|| too_slow(&r, min_ratio, train_peak_qd)) {
                     Some(why) => last = why,
                     None => {
-                        found = Some(Drawn { name: format!("drawn_{i:02}"), section: rf, sampled: r, rejected });
+                        found = Some(Drawn { name, section: rf, sampled: r, rejected });
                         break;
                     }
                 },
@@ -209,7 +290,7 @@ pub fn draw(s: &DrawnSection, seed: u64, control_rate_hz: f64, plant: &mut Plant
         }
         match found {
             Some(d) => out.push(d),
-            None => return Err(DrawError { kind, index: i, seed, attempts: s.attempts, last }),
+            None => return Err(DrawError { table: role.key(), kind, index: i, seed, attempts: s.attempts, last }),
         }
     }
     Ok(out)
@@ -229,6 +310,20 @@ fn too_fast(r: &Sampled, s: &DrawnSection, arm: &crate::sim::arm::SerialArm) -> 
         }
     }
     None
+}
+
+/// The largest ratio over joints of a reference's peak |qd| to the training rows'.
+pub fn speed_ratio(r: &Sampled, train_peak_qd: &[f64; NJ]) -> f64 {
+    (0..NJ)
+        .map(|j| r.qd.iter().map(|x| x[j].abs()).fold(0.0, f64::max) / train_peak_qd[j].max(1e-9))
+        .fold(0.0, f64::max)
+}
+
+/// Why a reference is slower than `min_ratio` of the training data's peak speed (None: it is not).
+fn too_slow(r: &Sampled, min_ratio: f64, train_peak_qd: &[f64; NJ]) -> Option<String> {
+    let ratio = speed_ratio(r, train_peak_qd);
+    (min_ratio > 0.0 && ratio < min_ratio)
+        .then(|| format!("its fastest joint at {ratio:.2} of the training peak speed, under {min_ratio}"))
 }
 
 /// The report's description of a drawn reference.

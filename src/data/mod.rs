@@ -448,6 +448,7 @@ pub mod stream {
     pub const POINT_TO_POINT: u64 = 4;
     pub const EPISODE_SPLIT: u64 = 5;
     pub const DRAWN_REFERENCES: u64 = 6;
+    pub const SHIFTED_REFERENCES: u64 = 7;
 }
 
 /// A seeded RNG for one purpose: the same seed and stream give the same numbers.

@@ -114,26 +114,56 @@ fn feedforward_accuracy(
     a
 }
 
-/// Every reference of a seed in suite order (named, then drawn) and the drawn ones.
-pub type SeedReferences = (Vec<(String, Sampled)>, Vec<crate::control::drawn::Drawn>);
+/// Every reference of a seed in suite order (named, then drawn near, then
+/// drawn shifted) and the drawn ones of each distribution.
+pub struct SeedReferences {
+    pub all: Vec<(String, Sampled)>,
+    pub drawn: Vec<crate::control::drawn::Drawn>,
+    pub shifted: Vec<crate::control::drawn::Drawn>,
+}
+
+impl SeedReferences {
+    /// The indices of the near drawn references in `all`.
+    pub fn near_range(&self, named: usize) -> std::ops::Range<usize> {
+        named..named + self.drawn.len()
+    }
+    /// The indices of the shifted ones.
+    pub fn shifted_range(&self, named: usize) -> std::ops::Range<usize> {
+        named + self.drawn.len()..self.all.len()
+    }
+}
+
+/// Each joint's peak |qd| in the training rows.
+pub fn train_peak_qd(ds: &crate::data::Dataset, train: &[usize]) -> [f64; NJ] {
+    let mut peak = [0.0f64; NJ];
+    for &i in train {
+        for (j, p) in peak.iter_mut().enumerate() {
+            *p = p.max(ds.input(i)[NJ + j].abs());
+        }
+    }
+    peak
+}
 
 /// The references of a seed: the named ones, then those `[evaluation.drawn]`
-/// draws for it (none when off), with the drawn ones' descriptions.
+/// and `[evaluation.shifted]` draw for it (none when off).
 pub fn seed_references(
     cx: &SeedContext,
     plant: &mut Plant,
     references: &[(String, Sampled)],
+    train_peak: &[f64; NJ],
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<SeedReferences> {
+    use crate::control::drawn::{draw, Role};
     let t = Instant::now();
-    let plan = cx.plan;
-    let drawn = crate::control::drawn::draw(&plan.evaluation.drawn, cx.seed, plan.controller.control_rate_hz, plant)?;
-    if !drawn.is_empty() {
+    let (plan, rate) = (cx.plan, cx.plan.controller.control_rate_hz);
+    let drawn = draw(&plan.evaluation.drawn, Role::Near, cx.seed, rate, plant, train_peak)?;
+    let shifted = draw(&plan.evaluation.shifted, Role::Shifted, cx.seed, rate, plant, train_peak)?;
+    if !drawn.is_empty() || !shifted.is_empty() {
         timing.insert("draw_references".into(), t.elapsed().as_secs_f64());
     }
     let mut all: Vec<(String, Sampled)> = references.to_vec();
-    all.extend(drawn.iter().map(|d| (d.name.clone(), d.sampled.clone())));
-    Ok((all, drawn))
+    all.extend(drawn.iter().chain(&shifted).map(|d| (d.name.clone(), d.sampled.clone())));
+    Ok(SeedReferences { all, drawn, shifted })
 }
 
 /// `drawn` of a seed's values: each drawn reference's description, tracking

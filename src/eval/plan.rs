@@ -36,6 +36,10 @@ pub struct EvaluationSection {
     /// `[evaluation.drawn]`: references drawn per seed from a stated
     /// distribution; when on, the verdict, the shares and the gates are over them.
     pub drawn: crate::control::drawn::DrawnSection,
+    /// `[evaluation.shifted]`: a second drawn distribution, away from the
+    /// training excitation (the middle of the joint ranges, faster than the
+    /// training data's peak speed); reported beside the verdict's.
+    pub shifted: crate::control::drawn::DrawnSection,
     /// A movement is lost by a controller whose largest joint error on it
     /// exceeds this, rad: named per reference and counted, not averaged.
     pub lost_rad: f64,
@@ -71,6 +75,7 @@ impl Default for EvaluationSection {
             drift: DriftSection::default(),
             sensors: FeedbackSensorsSection::default(),
             drawn: crate::control::drawn::DrawnSection::default(),
+            shifted: crate::control::drawn::DrawnSection::default(),
             lost_rad: 0.3,
             gain_scales: Vec::new(),
             tuning: Vec::new(),
@@ -141,7 +146,8 @@ impl EvaluationSection {
             range("evaluation.gain_scales", g, 0.01, 1.0)?;
         }
         self.drift.check()?;
-        self.drawn.check()?;
+        self.drawn.check(crate::control::drawn::Role::Near)?;
+        self.shifted.check(crate::control::drawn::Role::Shifted)?;
         crate::eval::tuning::check(&self.tuning)?;
         if let Some(v) = self.sensors.q {
             range("evaluation.sensors.q", v, 0.0, 1.0)?;

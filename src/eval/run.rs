@@ -12,6 +12,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 use serde_json::{json, Value};
 
+use crate::control::drawn::Role;
 use crate::control::reference::build;
 use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
@@ -199,7 +200,10 @@ pub fn aggregate_report(
         "improvement": part("improvement", true),
         "tracking_named": part("tracking_named", false),
         "improvement_named": part("improvement_named", true),
-        "drawn": drawn_summary(plan, &per_seed),
+        "drawn": drawn_summary(plan, &per_seed, Role::Near),
+        "tracking_shifted": part("tracking_shifted", false),
+        "improvement_shifted": part("improvement_shifted", true),
+        "shifted": drawn_summary(plan, &per_seed, Role::Shifted),
         "offline": offline,
         "coverage": part("coverage", false),
         "practice": if plan.practice.runs > 0 {
@@ -236,6 +240,10 @@ pub fn aggregate_report(
         let named = json!({"tracking": report["tracking_named"], "improvement": report["improvement_named"]});
         report["verdict_named"] = crate::eval::scores::verdict(&named, &learned_names, &residual_names);
     }
+    if plan.evaluation.shifted.count > 0 {
+        let shifted = json!({"tracking": report["tracking_shifted"], "improvement": report["improvement_shifted"]});
+        report["verdict_shifted"] = crate::eval::scores::verdict(&shifted, &learned_names, &residual_names);
+    }
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
     report["pass"] = json!(pass);
@@ -244,26 +252,58 @@ pub fn aggregate_report(
     report
 }
 
-/// `drawn` of the report: the distribution the references were drawn from
-/// and how many per seed (each seed's in `seeds.runs[].drawn`); null when off.
-fn drawn_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
-    let s = &plan.evaluation.drawn;
+/// `drawn` (or `shifted`) of the report: the distribution the references
+/// were drawn from, how many per seed (each seed's in `seeds.runs[].drawn`),
+/// and how far they lie from the training data (coverage, mean over seeds of
+/// each seed's median over its references); null when off.
+fn drawn_summary(plan: &RunPlan, per_seed: &[&Value], role: Role) -> Value {
+    let (s, key) = match role {
+        Role::Near => (&plan.evaluation.drawn, "drawn"),
+        Role::Shifted => (&plan.evaluation.shifted, "shifted"),
+    };
     if s.count == 0 {
         return Value::Null;
     }
     let kinds: std::collections::BTreeMap<String, usize> = per_seed
         .iter()
-        .filter_map(|v| v["drawn"]["references"].as_object())
+        .filter_map(|v| v[key]["references"].as_object())
         .flat_map(|o| o.values())
         .fold(std::collections::BTreeMap::new(), |mut m, r| {
             *m.entry(r["kind"].as_str().unwrap_or("").to_string()).or_insert(0) += 1;
             m
         });
+    // per seed: the median over its references of a coverage figure; then the mean over seeds
+    let over_seeds = |field: &str| -> Value {
+        let per: Vec<f64> = per_seed
+            .iter()
+            .filter_map(|v| v[key]["coverage"].as_object())
+            .map(|c| {
+                let v: Vec<f64> = c.values().filter_map(|r| r[field].as_f64()).collect();
+                crate::eval::coverage::quantile(&v, 0.5)
+            })
+            .collect();
+        if per.is_empty() || per.len() != per_seed.len() || per.iter().any(|x| !x.is_finite()) {
+            return Value::Null;
+        }
+        json!(per.iter().sum::<f64>() / per.len() as f64)
+    };
+    let mut distribution = serde_json::to_value(s).unwrap_or(Value::Null);
+    distribution["centre_at"] = json!(s.centre_at(role));
+    distribution["min_speed_ratio"] = json!(s.min_speed_ratio(role));
     json!({
         "count_per_seed": s.count,
         "kinds": kinds,
-        "distribution": serde_json::to_value(s).unwrap_or(Value::Null),
-        "note": "references drawn per seed from their own random stream (never from the training data's generator); the verdict, the shares and the gates are over them, the named references are reported beside them (tracking_named, improvement_named, verdict_named)",
+        "distribution": distribution,
+        "coverage": {
+            "nn_distance_median": over_seeds("nn_distance_median"),
+            "held_out_median": over_seeds("held_out_median"),
+            "speed_ratio": over_seeds("speed_ratio"),
+            "note": "per seed the median over its references, then the mean over seeds: the distance to the nearest training row (standardised inputs), a held-out training episode's for comparison, and the peak speed over the training data's (worst joint)",
+        },
+        "note": match role {
+            Role::Near => "references drawn per seed from their own random stream (never from the training data's generator); the verdict, the shares and the gates are over them, the named references are reported beside them (tracking_named, improvement_named, verdict_named)",
+            Role::Shifted => "references drawn per seed away from the training excitation (centre_at, min_speed_ratio), from a random stream of their own; reported beside the verdict (tracking_shifted, improvement_shifted, verdict_shifted), not gated unless a threshold names them",
+        },
     })
 }
 

@@ -46,15 +46,16 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     } else {
         plant
     };
-    let (all, drawn) = loops::seed_references(cx, &mut loop_plant, references, &mut timing)?;
-    let named = references.len();
-    let along = loops::along_references(cx, &mut loop_plant, &all, named, &d, &base, &fits)?;
-    let mut closed = loops::closed_loops(cx, &mut loop_plant, &all, named, &d, &base, &fits, &mut timing)?;
-    // the verdict's references: the drawn ones when there are any
-    let verdict_refs = if drawn.is_empty() { 0..named } else { named..all.len() };
+    let train_peak = loops::train_peak_qd(&d.ds, d.train());
+    let refs = loops::seed_references(cx, &mut loop_plant, references, &train_peak, &mut timing)?;
+    let (all, drawn, named) = (&refs.all, &refs.drawn, references.len());
+    let along = loops::along_references(cx, &mut loop_plant, all, named, &d, &base, &fits)?;
+    let mut closed = loops::closed_loops(cx, &mut loop_plant, all, named, &d, &base, &fits, &mut timing)?;
+    // the verdict's references: the drawn ones (near the training data) when there are any
+    let verdict_refs = if drawn.is_empty() { 0..named } else { refs.near_range(named) };
     let scores = loops::scores(&closed, &fits, &base, verdict_refs.clone())?;
     let t_gains = Instant::now();
-    let gains = crate::eval::gains::gains_phase(cx, &mut loop_plant, &all, verdict_refs, &d, &base, &fits, &closed)?;
+    let gains = crate::eval::gains::gains_phase(cx, &mut loop_plant, all, verdict_refs, &d, &base, &fits, &closed)?;
     if !gains.is_null() {
         timing.insert("gains".into(), t_gains.elapsed().as_secs_f64());
     }
@@ -64,8 +65,15 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         let s = loops::scores(&closed, &fits, &base, 0..named)?;
         (Value::Object(s.pooled), s.improvement)
     };
+    let (tracking_shifted, improvement_shifted) = if refs.shifted.is_empty() {
+        (Value::Null, Value::Null)
+    } else {
+        let s = loops::scores(&closed, &fits, &base, refs.shifted_range(named))?;
+        (Value::Object(s.pooled), s.improvement)
+    };
     let (mut by_reference, mut coverage) = (std::mem::take(&mut closed.by_reference), along.coverage);
-    let drawn_v = loops::drawn_value(&drawn, &mut by_reference, &mut coverage);
+    let drawn_v = loops::drawn_value(drawn, &mut by_reference, &mut coverage);
+    let shifted_v = loops::drawn_value(&refs.shifted, &mut by_reference, &mut coverage);
     let mut practice_trails = Vec::new();
     let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
         if keep_traces {
@@ -98,6 +106,9 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         "tracking_named": tracking_named,
         "improvement_named": improvement_named,
         "drawn": drawn_v,
+        "tracking_shifted": tracking_shifted,
+        "improvement_shifted": improvement_shifted,
+        "shifted": shifted_v,
         "offline": {"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward},
         "coverage": coverage,
         "practice": practice.value,

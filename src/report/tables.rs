@@ -157,6 +157,20 @@ pub(crate) fn tables(report: &Value) -> Vec<Table> {
             format!("closed-loop tracking, pooled over {named_text}, {seeds_text}: mean ± std over seeds, worst seed"),
         )),
     }
+    if let Some(n) = report["shifted"]["count_per_seed"].as_u64() {
+        let d = &report["shifted"]["distribution"];
+        out.push(tracking_table(
+            report,
+            &names,
+            "tracking_shifted",
+            "improvement_shifted",
+            format!(
+                "the same, pooled over {n} references per seed shifted away from the training data (centred {}, at least {}× the training data's peak speed on some joint)",
+                if d["centre_at"] == "mid_range" { "on the middle of the joint ranges".to_string() } else { format!("on {}", d["centre"]) },
+                d["min_speed_ratio"]
+            ),
+        ));
+    }
     let mut head = vec!["controller"];
     head.extend(refs.iter().map(|r| r.as_str()));
     let mut by_ref = Table::new("RMSE [rad] per reference (mean over seeds; lost: the share of seeds whose largest joint error there exceeded [evaluation] lost_rad)", &head);

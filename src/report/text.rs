@@ -147,8 +147,50 @@ pub fn verdict_lines(report: &Value) -> Vec<String> {
     let over = if report["verdict"]["over"] == "drawn" { "over the drawn references: " } else { "" };
     out.extend(verdict_line(&report["verdict"]).map(|l| format!("{over}{l}")));
     out.extend(verdict_line(&report["verdict_named"]).map(|l| format!("over the named references: {l}")));
+    out.extend(verdict_line(&report["verdict_shifted"]).map(|l| format!("over the shifted references: {l}")));
+    out.extend(near_and_shifted(report));
     out.extend(crate::eval::tuning::line(&report["seeds"]["tuning"]));
     out
+}
+
+/// The verdict's best learned controller near the training data (the drawn
+/// references) and away from it (the shifted ones), each distribution with
+/// its coverage; says so when it wins only near the data.
+pub fn near_and_shifted(report: &Value) -> Option<String> {
+    let name = report["verdict"]["best_learned"]["name"].as_str()?;
+    let (near, shifted) = (&report["improvement"][name], &report["improvement_shifted"][name]);
+    let (n, s) = (near["over_best_model_based"].as_f64()?, shifted["over_best_model_based"].as_f64()?);
+    let worst = |v: &Value| v["over_best_model_based_worst"].as_f64().map(|w| format!("{w:.2}")).unwrap_or("-".into());
+    let cov = |key: &str| {
+        let c = &report[key]["coverage"];
+        match (c["nn_distance_median"].as_f64(), c["speed_ratio"].as_f64()) {
+            (Some(d), Some(r)) => {
+                format!("median distance to the nearest training row {d:.2}, peak speed {r:.2}× the training data's")
+            }
+            _ => "coverage not measured".into(),
+        }
+    };
+    let held = report["drawn"]["coverage"]["held_out_median"]
+        .as_f64()
+        .or(report["shifted"]["coverage"]["held_out_median"].as_f64())
+        .map(|h| format!("; a held-out training episode: {h:.2}"))
+        .unwrap_or_default();
+    let near_text = if report["drawn"].is_null() {
+        "the named references".to_string()
+    } else {
+        format!("the references drawn near the training data ({})", cov("drawn"))
+    };
+    let tail = match (n > 1.0, s > 1.0) {
+        (true, false) => "; it wins only near the training data",
+        (true, true) => "; it wins on both",
+        _ => "",
+    };
+    Some(format!(
+        "near and shifted: {name} over the best model-based controller {n:.2}× (worst seed {}) on {near_text} and {s:.2}× ({}) on the references shifted away from it ({}{held}){tail}",
+        worst(near),
+        worst(shifted),
+        cov("shifted"),
+    ))
 }
 
 /// The best learned controller against the best model-based one, its share
@@ -372,4 +414,37 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
     }
     s.push_str(&format!("\n**{}**\n", if report["pass"].as_bool() == Some(true) { "PASS" } else { "FAIL" }));
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(near: f64, shifted: f64) -> Value {
+        serde_json::json!({
+            "verdict": {"best_learned": {"name": "gp_residual"}},
+            "improvement": {"gp_residual": {"over_best_model_based": near, "over_best_model_based_worst": near - 0.1}},
+            "improvement_shifted": {"gp_residual": {"over_best_model_based": shifted, "over_best_model_based_worst": shifted - 0.1}},
+            "drawn": {"coverage": {"nn_distance_median": 2.5, "speed_ratio": 0.3, "held_out_median": 3.2}},
+            "shifted": {"coverage": {"nn_distance_median": 4.0, "speed_ratio": 1.3}},
+        })
+    }
+
+    #[test]
+    fn the_near_and_shifted_line_says_when_a_model_wins_only_near_the_data() {
+        let l = near_and_shifted(&report(2.0, 0.8)).unwrap();
+        assert!(
+            l.contains("2.00×") && l.contains("0.80×") && l.ends_with("it wins only near the training data"),
+            "{l}"
+        );
+        assert!(
+            l.contains("distance to the nearest training row 2.50") && l.contains("4.00") && l.contains("3.20"),
+            "{l}"
+        );
+        assert!(near_and_shifted(&report(2.0, 1.5)).unwrap().ends_with("it wins on both"));
+        assert!(!near_and_shifted(&report(0.9, 0.8)).unwrap().contains("wins"));
+        let mut off = report(2.0, 0.8);
+        off["improvement_shifted"] = Value::Null;
+        assert!(near_and_shifted(&off).is_none(), "no line without shifted references");
+    }
 }
