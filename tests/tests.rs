@@ -21,6 +21,7 @@ mod plant;
 mod plant_effects;
 mod practice;
 mod protocol;
+mod readme;
 mod record;
 mod robot;
 mod scenario;

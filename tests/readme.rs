@@ -1,0 +1,96 @@
+//! The README's figures come from a file a run wrote: its answer table, the
+//! shares, distances and timing it quotes must equal docs/results/figure8.md
+//! (the report.md of `harness run scenarios/figure8.toml`), and it stays short.
+
+use std::collections::BTreeMap;
+
+use crate::common::*;
+
+fn read(rel: &str) -> String {
+    std::fs::read_to_string(root().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
+/// Per controller of the Markdown table under the bold title that starts
+/// with `title`: (RMSE mean, worst, ratio over the best model-based, its worst).
+fn tracking_rows(report: &str, title: &str) -> BTreeMap<String, [String; 4]> {
+    let start = report.find(&format!("**{title}")).unwrap_or_else(|| panic!("no table '{title}' in the report"));
+    let mut out = BTreeMap::new();
+    for line in report[start..].lines().skip(2) {
+        if !line.starts_with('|') {
+            if !out.is_empty() {
+                break;
+            }
+            continue;
+        }
+        let c: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+        if c[0] == "controller" || c[0].starts_with("---") {
+            continue;
+        }
+        let mean = c[1].split(" ±").next().unwrap_or("").to_string();
+        out.insert(c[0].to_string(), [mean, c[2].to_string(), c[5].to_string(), c[6].to_string()]);
+    }
+    out
+}
+
+#[test]
+fn the_readme_answer_table_is_the_committed_run_and_the_readme_is_short() {
+    let readme = read("README.md");
+    let report = read("docs/results/figure8.md");
+    assert!(readme.lines().count() <= 200, "README.md has {} lines (at most 200)", readme.lines().count());
+    let tables = [
+        tracking_rows(&report, "closed-loop tracking, pooled over 6 references drawn per seed"),
+        tracking_rows(&report, "the same, pooled over the 4 named references"),
+        tracking_rows(&report, "the same, pooled over 6 references per seed shifted"),
+    ];
+    let section = &readme[readme.find("## The answer today").expect("the answer section")..];
+    let mut rows = 0;
+    for line in section.lines().skip_while(|l| !l.starts_with("| controller")).skip(2) {
+        if !line.starts_with('|') {
+            break;
+        }
+        let c: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+        let name = c[0].split(' ').next().unwrap();
+        let name = if name == "ilc," { "ilc" } else { name };
+        for (k, t) in tables.iter().enumerate() {
+            let want = match t.get(name) {
+                None => "–".to_string(),
+                Some([m, w, r, rw]) if r.is_empty() => format!("{m} ({w})"),
+                Some([m, w, r, rw]) => format!("{m} ({w}), {r} ({rw})"),
+            };
+            assert_eq!(
+                c[k + 1],
+                want,
+                "README answer table, {name}, column {}: docs/results/figure8.md says {want}",
+                k + 1
+            );
+        }
+        rows += 1;
+    }
+    assert!(rows >= 6, "the answer table has {rows} rows");
+    // the shares, distances and timing the README quotes
+    let shares: Vec<String> = report
+        .match_indices("captured +")
+        .map(|(i, _)| {
+            let s = &report[i + "captured +".len()..];
+            let a: String = s.chars().take_while(char::is_ascii_digit).collect();
+            let w = &s[s.find("(+").expect("worst share") + 2..];
+            let b: String = w.chars().take_while(char::is_ascii_digit).collect();
+            format!("{a} % ({b} %)")
+        })
+        .collect();
+    let near_share = shares[0].replacen(" (", " of the static headroom near\nthe data (", 1);
+    assert!(readme.contains(&near_share.replace(" %)", " % on the worst seed)")), "near share {}", shares[0]);
+    assert!(readme.contains(&format!("and {} shifted", shares[2])), "shifted share {}", shares[2]);
+    let num_after = |key: &str, nth: usize| -> String {
+        let (i, _) = report.match_indices(key).nth(nth).unwrap_or_else(|| panic!("'{key}' #{nth} in the report"));
+        report[i + key.len()..].chars().take_while(|c| c.is_ascii_digit() || *c == '.').collect()
+    };
+    let near_d = num_after("median distance to the nearest training row ", 0);
+    let shifted_d = num_after("median distance to the nearest training row ", 1);
+    let held = num_after("a held-out training episode: ", 0);
+    assert!(readme.contains(&format!("distance of {shifted_d} against {near_d} near")), "{shifted_d} / {near_d}");
+    assert!(readme.contains(&format!("at {held}.")), "held-out {held}");
+    let res = report.lines().find(|l| l.starts_with("wall ")).expect("the report's resources line");
+    let wall = res.trim_start_matches("wall ").split(' ').next().unwrap();
+    assert!(readme.contains(&format!("PASS in {wall} s")), "the README's timing is the run's: {res}");
+}
