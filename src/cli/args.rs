@@ -209,6 +209,27 @@ pub enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// A scenario for your own 7-DoF arm: checks the URDF's chain (7 actuated joints
+    /// with limits, links with mass), writes an overlay of figure8.toml placed in its ranges.
+    Init {
+        /// The arm's URDF.
+        #[arg(long)]
+        urdf: PathBuf,
+        /// The link the arm ends at (a URDF that branches: a hand, fingers).
+        #[arg(long)]
+        tip_link: Option<String>,
+        /// The link it starts at (default: the URDF's root).
+        #[arg(long)]
+        base_link: Option<String>,
+        /// The scenario file to write (`--force` replaces one).
+        #[arg(long)]
+        out: PathBuf,
+        /// The scenario it builds on.
+        #[arg(long, default_value = "scenarios/figure8.toml")]
+        base: PathBuf,
+        #[arg(long)]
+        force: bool,
+    },
     /// Scenario files: `show FILE` prints the scenario that runs, every key with
     /// where its value comes from (default, a base file, this file).
     Scenario {
@@ -574,10 +595,6 @@ mod tests {
 /// `harness scenario ...`.
 #[derive(Subcommand, Debug)]
 pub enum ScenarioAction {
-    /// Every key of the resolved scenario (bases merged, defaults filled in),
-    /// each with its origin; exit 2 when the file or a base is wrong.
-    Show {
-        /// Scenario file (TOML).
-        file: PathBuf,
-    },
+    /// Every key of the resolved scenario (bases merged, defaults filled in) with its origin.
+    Show { file: PathBuf },
 }

@@ -7,6 +7,7 @@ mod calibrate;
 mod export;
 mod fit;
 mod generate;
+mod init;
 mod predict;
 mod progress;
 mod run;
@@ -119,6 +120,9 @@ pub fn run() -> Result<ExitCode> {
             bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref())?
         }
         Command::Scenario { action: args::ScenarioAction::Show { file } } => scenario::cmd_show(&file)?,
+        Command::Init { urdf, tip_link, base_link, out, base, force } => {
+            init::cmd_init(&init::InitArgs { urdf, tip_link, base_link, out, base, force })?
+        }
         Command::Export { scenario, out, seeds, target, quiet } => {
             export::cmd_export(&scenario, &out, seeds, target.as_deref(), quiet)?
         }
