@@ -42,6 +42,7 @@ fn init_writes_a_scenario_for_another_arm_that_loads_and_generates() {
     }
     assert_eq!(sc.file.evaluation.references.len(), 4, "figure8.toml's named references, placed on this arm");
     assert!(sc.file.evaluation.references.iter().all(|r| r.posture.0 == c));
+    assert!(sc.file.thresholds.is_empty(), "figure8.toml's gates were set on its arm, not this one");
     // the fair fight is inherited, not restated
     assert!(sc.file.nominal.error.enabled && sc.file.evaluation.drawn.count == 6);
     // it runs on the arm: training data in its ranges

@@ -111,7 +111,8 @@ fn overlay(a: &InitArgs, arm: &SerialArm, base: &Scenario, dir: &Path, offset: f
         "base = {:?}  # the scenario this file builds on [path, relative to this file]",
         relative(dir, &a.base)?.display().to_string()
     );
-    let _ = writeln!(s, "name = {name:?}  # name used in reports and run directories [-]\n");
+    let _ = writeln!(s, "name = {name:?}  # name used in reports and run directories [-]");
+    let _ = writeln!(s, "thresholds = []  # no gates: figure8.toml's were set on its own arm; set yours from seeds this scenario does not run (docs/gates.md) [-]\n");
     let _ = writeln!(s, "[robot]");
     let _ = writeln!(
         s,
@@ -148,7 +149,6 @@ fn overlay(a: &InitArgs, arm: &SerialArm, base: &Scenario, dir: &Path, offset: f
         writeln!(s, "keys = [\"thresholds\"]  # figure8.toml's gates were set on its own arm; none apply here [keys]");
     let _ = writeln!(s, "seeds = [107, 108, 109, 110, 111]  # the seeds figure8.toml's gates were set on [seeds]");
     let _ = writeln!(s, "how = \"figure8.toml's, on the SARCOS-like arm\"  # [-]");
-    let _ = writeln!(s, "\n# No gates yet: set them from seeds this scenario does not run (docs/gates.md).");
     Ok(s)
 }
 
