@@ -113,7 +113,7 @@ impl Default for DrawnSection {
             rest_s: 0.4,
             velocity_fraction: 0.8,
             max_acceleration: PerJoint::all(60.0),
-            attempts: 50,
+            attempts: 500,
             centre_at: None,
             min_speed_ratio: None,
         }
@@ -199,7 +199,7 @@ pub struct Drawn {
 
 #[derive(Debug, thiserror::Error)]
 #[error(
-    "{table}: no reachable {kind} reference for drawn reference {index} of seed {seed} in {attempts} draws (last: {last}); widen the limits or narrow the distribution"
+    "{table}: no reachable {kind} reference for drawn reference {index} of seed {seed} in {attempts} draws (last: {last}); widen the limits, narrow the distribution or raise attempts"
 )]
 pub struct DrawError {
     pub table: &'static str,
