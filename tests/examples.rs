@@ -1,4 +1,5 @@
 //! The PyTorch worked example (examples/my_torch.toml, examples/train_torch.py)
+//! and `harness bench loop`. The example runs
 //! from the networks committed under tests/data/onnx/torch_window/ (written
 //! by train_torch.py on `harness export examples/my_torch.toml`), so the test
 //! needs no PyTorch.
@@ -33,4 +34,27 @@ fn the_pytorch_example_runs_in_the_loop_from_its_committed_networks() {
     // offline: the held-out episodes' residual is explained in part, as on the validation rows it was picked on
     let nmse = r["offline"]["sim"]["my_torch"]["nmse_mean"].as_f64().unwrap_or(f64::NAN);
     assert!(nmse.is_finite(), "{}", r["offline"]["sim"]["my_torch"]);
+}
+
+#[test]
+fn bench_loop_prints_the_per_tick_cost_of_every_controller_in_the_loop() {
+    let d = tempdir();
+    let ci = root().join("scenarios/ci.toml");
+    let o = run(d.path(), &["bench", "loop", "--scenario", ci.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("p50") && out.contains("p99") && out.contains("max"), "{out}");
+    let sc = harness::scenario::Scenario::from_path(&ci).unwrap();
+    let learned = harness::eval::scores::learned_of(&sc.file.models);
+    let mut names: Vec<String> = sc.file.controller.baselines.iter().map(|b| b.to_string()).collect();
+    names.extend(learned.iter().map(|l| l.name()));
+    for n in &names {
+        let row = out.lines().find(|l| l.split_whitespace().next() == Some(n.as_str()));
+        let row = row.unwrap_or_else(|| panic!("no row for {n}:\n{out}"));
+        let v: Vec<f64> = row.split_whitespace().skip(1).map(|x| x.parse().unwrap()).collect();
+        assert!(v.len() == 5 && v[0] <= v[1] && v[1] <= v[2], "{n}: p50 ≤ p99 ≤ max: {row}");
+    }
+    let e = run(d.path(), &["bench", "nonsense"]);
+    assert_eq!(e.status.code(), Some(2));
+    assert!(stderr(&e).contains("loop"), "{}", stderr(&e));
 }

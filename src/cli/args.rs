@@ -294,8 +294,8 @@ pub enum Command {
     },
     /// Benchmarks that print numbers.
     Bench {
-        /// plant (steps per second, generation time), fit (Tucker rank 30 on the SARCOS
-        /// training part), predict (one 7-joint sample per model), or all.
+        /// plant (steps per second, generation time), fit (Tucker rank 30 on SARCOS),
+        /// predict (one sample per model), loop (per-tick feedforward in the closed loop), or all.
         #[arg(default_value = "all")]
         what: String,
         /// Scenario file (TOML).

@@ -1,4 +1,5 @@
-//! `harness bench`: benchmarks that print numbers (plant, generation, fit, predict).
+//! `harness bench`: benchmarks that print numbers (plant, generation, fit,
+//! predict, and the per-tick feedforward cost in the closed loop).
 use std::path::Path;
 use std::time::Instant;
 
@@ -20,8 +21,8 @@ pub(super) fn cmd_bench(
     onnx: Option<&Path>,
 ) -> Result<()> {
     let all = what == "all";
-    if !matches!(what, "all" | "plant" | "fit" | "predict") {
-        bail!("bench: expected plant, fit, predict or all, got '{what}'");
+    if !matches!(what, "all" | "plant" | "fit" | "predict" | "loop") {
+        bail!("bench: expected plant, fit, predict, loop or all, got '{what}'");
     }
     println!(
         "harness {} bench, MuJoCo {}, {} threads",
@@ -31,6 +32,9 @@ pub(super) fn cmd_bench(
     );
     if all || what == "plant" {
         bench_plant(scenario, rows)?;
+    }
+    if all || what == "loop" {
+        bench_loop(scenario)?;
     }
     if all || what == "fit" || what == "predict" {
         let path = data::locate_sarcos(data_arg, Scenario::from_path(scenario)?.sarcos.as_deref())?
@@ -312,4 +316,40 @@ impl Stats {
             format!("{ratio:.2}× (beyond the spread of {:.0} %)", 100.0 * noise)
         }
     }
+}
+
+/// The feedforward's wall time per control tick of every controller in the
+/// scenario's closed loop (its built-in kinds and its `[[models.external]]`
+/// ONNX models, whatever their layout), on the first reference of the first
+/// seed: the pipeline of that seed runs as `harness run` runs it, its fits
+/// from the fit cache where they are there.
+fn bench_loop(scenario: &Path) -> Result<()> {
+    let (sc, arm) = load(scenario)?;
+    let mut plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;
+    plan.cache = crate::report::run::resolve_cache(None, false, &sc.file.output.cache);
+    let sarcos = crate::eval::run::locate_sarcos(&plan, None, false)?;
+    let t0 = Instant::now();
+    let ev = crate::eval::run::evaluate(&plan, &arm, &sarcos, true, None, false, t0)?;
+    let lt = ev.report["loop_timing"].as_object().cloned().unwrap_or_default();
+    let first = ev.report["references"].as_object().and_then(|o| o.keys().next().cloned()).unwrap_or_default();
+    println!(
+        "closed loop, {} seed {} on '{first}' ({:.0} s with the pipeline): feedforward wall time per control tick [µs]",
+        sc.name,
+        plan.seed,
+        t0.elapsed().as_secs_f64()
+    );
+    println!("{:<26} {:>8} {:>8} {:>8} {:>8} {:>10}", "controller", "p50", "p99", "max", "mean", "MuJoCo/tick");
+    let ticks_per_s = sc.file.controller.control_rate_hz;
+    for (name, t) in &lt {
+        let f = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "{name:<26} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>10.1}",
+            f("feedforward_us_median"),
+            f("feedforward_us_p99"),
+            f("feedforward_us_max"),
+            f("feedforward_us_per_tick"),
+            1e6 * f("mujoco_s_per_sim_s") / ticks_per_s
+        );
+    }
+    Ok(())
 }

@@ -399,15 +399,15 @@ pub struct Rollout {
 }
 
 impl Rollout {
-    /// The feedforward's per-tick wall time: (min, median, p99), µs.
-    pub fn feedforward_quantiles_us(&self) -> (f64, f64, f64) {
+    /// The feedforward's per-tick wall time: (min, median, p99, max), µs.
+    pub fn feedforward_quantiles_us(&self) -> (f64, f64, f64, f64) {
         let mut v = self.feedforward_ns.clone();
         if v.is_empty() {
-            return (0.0, 0.0, 0.0);
+            return (0.0, 0.0, 0.0, 0.0);
         }
         v.sort_unstable();
         let at = |q: f64| 1e-3 * v[((v.len() - 1) as f64 * q).round() as usize] as f64;
-        (at(0.0), at(0.5), at(0.99))
+        (at(0.0), at(0.5), at(0.99), at(1.0))
     }
 
     /// Ticks completed.

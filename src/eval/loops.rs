@@ -114,6 +114,22 @@ fn feedforward_accuracy(
     a
 }
 
+/// `loop_timing` of one rollout: the MuJoCo and feedforward time per
+/// simulated second, and the feedforward's per-tick wall time (µs).
+fn loop_timing(ro: &Rollout, dt: f64) -> Value {
+    let sim_s = (ro.len().max(1) as f64) * dt;
+    let (min, median, p99, max) = ro.feedforward_quantiles_us();
+    json!({
+        "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
+        "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
+        "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
+        "feedforward_us_min": min,
+        "feedforward_us_median": median,
+        "feedforward_us_p99": p99,
+        "feedforward_us_max": max,
+    })
+}
+
 /// Every reference of a seed in suite order (named, then drawn near, then
 /// drawn shifted) and the drawn ones of each distribution.
 pub struct SeedReferences {
@@ -368,19 +384,7 @@ pub fn closed_loops(
         out.per_controller.get_mut(name).expect("every controller")[d.ri] = Some(d.entry);
         track.entry(d.ri).or_default().insert(name.clone(), d.value);
         if let Some(ro) = d.first {
-            let sim_s = (ro.len().max(1) as f64) * r.dt;
-            let (min, median, p99) = ro.feedforward_quantiles_us();
-            out.loop_timing.insert(
-                name.clone(),
-                json!({
-                    "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
-                    "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
-                    "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
-                    "feedforward_us_min": min,
-                    "feedforward_us_median": median,
-                    "feedforward_us_p99": p99,
-                }),
-            );
+            out.loop_timing.insert(name.clone(), loop_timing(&ro, r.dt));
             out.first_rollouts.push(ro);
         }
     }
