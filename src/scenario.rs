@@ -24,7 +24,7 @@ use crate::sim::settings::{steps_per_period, SettingsError};
 pub use crate::sim::settings::PerJoint;
 
 mod layers;
-pub use layers::{holds, key_at, key_line, Layer, Layers, ScenarioError};
+pub use layers::{holds, key_at, key_line, relative, Layer, Layers, ScenarioError};
 
 /// The whole scenario file.
 #[derive(Clone, Debug, Deserialize, serde::Serialize)]

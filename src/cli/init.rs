@@ -69,17 +69,7 @@ fn arr(v: &[f64; NJ]) -> String {
 /// `target` seen from directory `dir` (both made absolute).
 fn relative(dir: &Path, target: &Path) -> Result<PathBuf> {
     let abs = |p: &Path| std::fs::canonicalize(p).with_context(|| format!("cannot resolve {}", p.display()));
-    let (d, t) = (abs(dir)?, abs(target)?);
-    let (a, b): (Vec<_>, Vec<_>) = (d.components().collect(), t.components().collect());
-    let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
-    let mut out = PathBuf::new();
-    for _ in common..a.len() {
-        out.push("..");
-    }
-    for c in &b[common..] {
-        out.push(c);
-    }
-    Ok(out)
+    Ok(crate::scenario::relative(&abs(dir)?, &abs(target)?))
 }
 
 /// The overlay's text: the robot, the excitation and the references placed in `arm`'s ranges.

@@ -239,7 +239,7 @@ fn normal(path: &Path) -> PathBuf {
 }
 
 /// `target` (absolute) as seen from directory `from` (absolute).
-fn relative(from: &Path, target: &Path) -> PathBuf {
+pub fn relative(from: &Path, target: &Path) -> PathBuf {
     let target = normal(target);
     let (a, b): (Vec<Component>, Vec<Component>) = (from.components().collect(), target.components().collect());
     let common = a.iter().zip(&b).take_while(|(x, y)| x == y).count();
