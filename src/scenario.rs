@@ -3,6 +3,10 @@
 //! into one file, and maps their errors to the key and its line. Unknown keys
 //! are rejected by serde (`deny_unknown_fields`), out-of-range values by each
 //! section's `check`. Sits above the stages it composes; no stage imports it.
+//!
+//! Under every scenario lie harness's defaults (`src/scenario/defaults.toml`,
+//! figure8.toml's fair fight on the calibrated arm), merged key by key like
+//! a base; a key they do not list takes its section's own `Default`.
 
 use std::path::{Path, PathBuf};
 
@@ -24,7 +28,7 @@ use crate::sim::settings::{steps_per_period, SettingsError};
 pub use crate::sim::settings::PerJoint;
 
 mod layers;
-pub use layers::{holds, key_at, key_line, relative, Layer, Layers, ScenarioError};
+pub use layers::{defaults, holds, key_at, key_line, relative, Layer, Layers, ScenarioError, DEFAULTS_TOML};
 
 /// The whole scenario file.
 #[derive(Clone, Debug, Deserialize, serde::Serialize)]

@@ -889,7 +889,12 @@ fn ilc_runs_again_with_each_named_effect_off_beside_the_oracle() {
                     "baselines = [\"rigid_body_identified\", \"ilc\", \"oracle\"]\npreview_s = \"auto\"",
                 )
                 .replace("seeds = 3 ", "sarcos = false\nseeds = 1 ");
-            format!("{t}\n[controller.ilc]\ntrials = 3\neffects_off = {effects}\n")
+            // ci.toml's own [controller.ilc] (effects_off = [], as it ran) takes the settings
+            assert!(t.contains("[controller.ilc]\neffects_off = []"), "ci.toml's [controller.ilc] moved");
+            t.replace(
+                "[controller.ilc]\neffects_off = []",
+                &format!("[controller.ilc]\ntrials = 3\neffects_off = {effects}"),
+            )
         }
     };
     let sc = variant(d.path(), "ilc_off.toml", &edit("[\"sticking\", \"lag\"]"));

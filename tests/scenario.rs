@@ -16,12 +16,131 @@ fn shipped_scenario_and_defaults() {
     assert_eq!(sc.file.seed, 301);
     assert!(sc.urdf.ends_with("models/sarcos7_calibrated.urdf"));
     sc.check_against(&arm()).unwrap();
-    // an empty file is a valid scenario made of defaults
+    // an empty file is a valid scenario made of defaults: figure8.toml's
     let d = parse("").unwrap();
     assert_eq!(d.name, "test");
-    assert_eq!(d.file.data.rows, 12_000);
+    assert_eq!(d.file.data.rows, 14_000);
+    assert!(d.file.nominal.error.enabled && d.file.actuator.lag.enabled);
+    assert_eq!(d.file.models.residual_base, "identified");
+    assert_eq!((d.file.evaluation.drawn.count, d.file.evaluation.shifted.count), (6, 6));
+    assert_eq!(d.file.evaluation.references.len(), 4);
+    assert_eq!(std::fs::canonicalize(&d.urdf).unwrap(), std::fs::canonicalize(sarcos7_calibrated()).unwrap());
     assert_eq!(d.substeps(), 1);
     assert_eq!(d.decimation(), 10);
+}
+
+/// Every setting of `sc` but what only a verdict's own file holds: its name,
+/// gates, tuning declarations, SARCOS path and how its URDF path is spelled.
+fn settings_but_the_files_own(sc: &Scenario) -> toml::Table {
+    let mut t = sc.settings_table().unwrap();
+    for k in ["name", "thresholds", "sarcos"] {
+        t.remove(k);
+    }
+    t["evaluation"].as_table_mut().unwrap().remove("tuning");
+    t["robot"].as_table_mut().unwrap().remove("urdf");
+    t
+}
+
+/// The keys whose values differ between two settings tables, dotted.
+fn differing(a: &toml::Table, b: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for k in a.keys().chain(b.keys().filter(|k| !a.contains_key(*k))) {
+        let key = format!("{prefix}{k}");
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => differing(x, y, &format!("{key}."), out),
+            (x, y) if x != y => out.push(format!("{key}: {x:?} against {y:?}")),
+            _ => {}
+        }
+    }
+}
+
+/// harness's defaults are the fair fight figure8.toml runs: a scenario that
+/// sets only its name and seeds, written anywhere, resolves to every setting
+/// figure8.toml resolves to, the arm included.
+#[test]
+fn a_scenario_of_name_and_seeds_alone_runs_what_figure8_runs() {
+    let d = tempdir();
+    let path = d.path().join("mine.toml");
+    std::fs::write(&path, "name = \"mine\"\nseed = 301\n[evaluation]\nseeds = 5\n").unwrap();
+    let (f8, mine) = (scenario(), Scenario::from_path(&path).unwrap());
+    let mut diff = Vec::new();
+    differing(&settings_but_the_files_own(&f8), &settings_but_the_files_own(&mine), "", &mut diff);
+    assert!(diff.is_empty(), "figure8.toml and a file of name and seeds differ in:\n{}", diff.join("\n"));
+    let canon = |p: &std::path::Path| std::fs::canonicalize(p).unwrap();
+    assert_eq!(canon(&f8.urdf), canon(&mine.urdf));
+    // the defaults say where their values were chosen, as figure8.toml does
+    assert_eq!(mine.file.evaluation.tuning[0].keys, f8.file.evaluation.tuning[0].keys);
+    assert_eq!(mine.file.evaluation.tuning[0].seeds, f8.file.evaluation.tuning[0].seeds);
+    // a table the file sets in part keeps the defaults of its other keys; a
+    // default the file overrides is no longer declared chosen on 7-11
+    std::fs::write(&path, "[models.gp]\ninducing = 300\n").unwrap();
+    let own = Scenario::from_path(&path).unwrap();
+    let keys = &own.file.evaluation.tuning[0].keys;
+    assert!(!keys.contains(&"models.gp.inducing".to_string()) && keys.contains(&"models.gp.hyper_rows".to_string()));
+    std::fs::write(&path, "[evaluation.shifted]\nspread = 0.5\n[data.noise]\ntau = 0.1\n").unwrap();
+    let part = Scenario::from_path(&path).unwrap();
+    assert_eq!((part.file.evaluation.shifted.count, part.file.evaluation.shifted.period_s), (6, [0.8, 3.0]));
+    assert_eq!((part.file.data.noise.q, part.file.data.noise.tau), (2e-4, 0.1));
+}
+
+/// A shipped file's comment "default X" on a key harness's defaults set
+/// states the default's value.
+#[test]
+fn comments_that_name_a_default_state_harness_default() {
+    let defaults = harness::scenario::defaults();
+    let lookup = |key: &str| -> Option<&toml::Value> {
+        let mut t = defaults;
+        let parts: Vec<&str> = key.split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            t = t.get(*p)?.as_table()?;
+        }
+        t.get(*parts.last()?)
+    };
+    let mut checked = 0;
+    for dir in ["scenarios", "examples"] {
+        for e in std::fs::read_dir(root().join(dir)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().and_then(|x| x.to_str()) != Some("toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            let mut table = String::new();
+            let mut in_array = false;
+            for (n, line) in text.lines().enumerate() {
+                let l = line.trim();
+                if let Some(h) = l.strip_prefix("[[") {
+                    (table, in_array) = (h.split("]]").next().unwrap().to_string(), true);
+                    continue;
+                }
+                if let Some(h) = l.strip_prefix('[') {
+                    (table, in_array) = (h.split(']').next().unwrap().to_string(), false);
+                    continue;
+                }
+                let Some((code, comment)) = l.split_once('#') else { continue };
+                let Some((k, _)) = code.split_once('=') else { continue };
+                let key = if table.is_empty() { k.trim().to_string() } else { format!("{table}.{}", k.trim()) };
+                let (Some(want), Some(at), false) = (lookup(&key), comment.rfind("default "), in_array) else {
+                    continue;
+                };
+                let said = comment[at + "default ".len()..].trim();
+                let got: toml::Table = format!("v = {said}").parse().unwrap_or_else(|e| {
+                    panic!("{} line {}: `default {said}` is not the value of {key}: {e}", p.display(), n + 1)
+                });
+                let same = match (&got["v"], want) {
+                    (toml::Value::Integer(a), toml::Value::Float(b))
+                    | (toml::Value::Float(b), toml::Value::Integer(a)) => *a as f64 == *b,
+                    (a, b) => a == b,
+                };
+                assert!(
+                    same,
+                    "{} line {}: the comment says default {said}, harness's default of {key} is {want}",
+                    p.display(),
+                    n + 1
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 40, "only {checked} comments checked");
 }
 
 #[test]
@@ -231,5 +350,5 @@ fn the_bounds_and_the_drawn_references_are_checked_by_key() {
     }
     let d = parse("").unwrap();
     assert_eq!(d.file.controller.baselines.len(), 8, "every baseline and bound by default");
-    assert_eq!(d.file.evaluation.drawn.count, 0, "no drawn references unless asked for");
+    assert_eq!(d.file.evaluation.drawn.count, 6, "drawn references by default, as figure8.toml draws them");
 }

@@ -110,11 +110,26 @@ impl Layers {
         self.0.len() > 1
     }
 
-    /// Every layer merged, the file itself last.
+    /// Every layer merged over harness's defaults ([`defaults`]), the file
+    /// itself last. When `[[evaluation.tuning]]` is the defaults' own (where
+    /// their values were chosen), a key some file sets is dropped from it:
+    /// that value is the file's choice, not the defaults'.
     pub fn merged(&self) -> toml::Table {
-        let mut out = toml::Table::new();
+        let mut out = defaults().clone();
         for l in &self.0 {
             merge(&mut out, l.table.clone());
+        }
+        if self.origin("evaluation.tuning").is_none() {
+            let entries = out.get_mut("evaluation").and_then(|e| e.get_mut("tuning")).and_then(|t| t.as_array_mut());
+            for e in entries.into_iter().flatten() {
+                if let Some(keys) = e.get_mut("keys").and_then(|k| k.as_array_mut()) {
+                    keys.retain(|k| k.as_str().is_some_and(|k| self.origin(k).is_none()));
+                }
+            }
+            if let Some(t) = out.get_mut("evaluation").and_then(|e| e.get_mut("tuning")).and_then(|t| t.as_array_mut())
+            {
+                t.retain(|e| e.get("keys").and_then(|k| k.as_array()).is_some_and(|k| !k.is_empty()));
+            }
         }
         out
     }
@@ -148,6 +163,19 @@ impl Layers {
         format!("# resolved scenario: {}\n{body}", files.join(" on base "))
     }
 }
+
+/// harness's defaults (`src/scenario/defaults.toml`, built in): the bottom
+/// of every scenario, merged like a base. A key they do not list takes its
+/// section's own value.
+pub fn defaults() -> &'static toml::Table {
+    static DEFAULTS: std::sync::OnceLock<toml::Table> = std::sync::OnceLock::new();
+    DEFAULTS.get_or_init(|| {
+        DEFAULTS_TOML.parse().expect("src/scenario/defaults.toml is valid TOML (a unit test checks it)")
+    })
+}
+
+/// The text of [`defaults`].
+pub const DEFAULTS_TOML: &str = include_str!("defaults.toml");
 
 /// Whether `table` holds `key`, or the array `key` indexes into.
 pub fn holds(table: &toml::Table, key: &str) -> bool {

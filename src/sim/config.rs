@@ -9,11 +9,16 @@ use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::effects::{ActuatorSection, FrictionSection, Nonlinearity};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
 
+/// The default arm: the calibrated SARCOS-like arm shipped with harness
+/// (`models/sarcos7_calibrated.urdf` of the checkout it was built from).
+pub const CALIBRATED_URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/sarcos7_calibrated.urdf");
+
 /// `[robot]`: the arm and the simulation.
 #[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotSection {
-    /// URDF of a 7-DoF serial arm, relative to the scenario file.
+    /// URDF of a 7-DoF serial arm, relative to the scenario file (default
+    /// [`CALIBRATED_URDF`]).
     pub urdf: PathBuf,
     /// Simulation step, s.
     pub timestep: f64,
@@ -42,7 +47,7 @@ impl RobotSection {
 impl Default for RobotSection {
     fn default() -> Self {
         RobotSection {
-            urdf: PathBuf::from("../models/sarcos7.urdf"),
+            urdf: PathBuf::from(CALIBRATED_URDF),
             timestep: 0.001,
             gravity: [0.0, 0.0, -9.81],
             armature: PerJoint([0.10, 0.10, 0.05, 0.05, 0.03, 0.03, 0.03]),

@@ -138,7 +138,7 @@ impl Default for SaturationSection {
 #[derive(Clone, Debug, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LagSection {
-    /// Off by default; the shipped scenarios switch it on.
+    /// On in harness's defaults (`src/scenario/defaults.toml`); this section's own value is off.
     pub enabled: bool,
     /// Time constant T per joint, s.
     pub time_constant: PerJoint,

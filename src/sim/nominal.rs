@@ -30,7 +30,8 @@ use crate::sim::settings::{joints, range, Checked, PerJoint};
 #[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct NominalErrorSection {
-    /// Off by default: the nominal model is the URDF (times `[nominal]` scales).
+    /// On in harness's defaults (`src/scenario/defaults.toml`); off, the
+    /// nominal model is the URDF (times `[nominal]` scales).
     pub enabled: bool,
     /// One factor on every level below (σ's and unmodelled masses): the
     /// error level a sweep varies; 0 = an exact description [-].
