@@ -18,6 +18,7 @@ mod house;
 mod identified;
 mod init;
 mod learn;
+mod log;
 mod onnx;
 mod plant;
 mod plant_effects;

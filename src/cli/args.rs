@@ -21,8 +21,7 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// The main job: generate data, fit the models, track the reference with every
-    /// controller, report; exit code 0 when every threshold holds, 1 when one fails.
+    /// The main job: data, fits, every controller tracking the references, the report; exit 0 or 1 by the gates.
     Run {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -84,10 +83,12 @@ pub enum Command {
     Generate {
         /// Scenario file (TOML).
         scenario: PathBuf,
-        /// Output CSV (q 1-7, qd 1-7, qdd 1-7, torque 1-7; no header); OUT.json beside
-        /// it says what the torque columns hold.
+        /// Output CSV (q 1-7, qd 1-7, qdd 1-7, torque 1-7; no header; OUT.json says what the torque is).
         #[arg(long)]
         out: PathBuf,
+        /// Write a robot log instead (docs/logs.md: header row, t, q, qd, qdd, u, tau, segment).
+        #[arg(long)]
+        log: bool,
         /// What the torque columns hold: command or joint_torque (default: the
         /// scenario's data.target).
         #[arg(long)]
@@ -560,11 +561,10 @@ pub struct CalibrateArgs {
     /// Seed of the recording (default: the scenario's seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Seed of the splits (the same splits on every data set).
+    /// Seed of the splits (the same on every data set).
     #[arg(long, default_value_t = 0)]
     pub split_seed: u64,
-    /// Length of each recorded episode, s (default: the scenario's data.episode_s;
-    /// the recording's length for one continuous movement).
+    /// Length of each recorded episode, s (default: data.episode_s; the recording's length: one movement).
     #[arg(long)]
     pub episode_s: Option<f64>,
     /// Band of the std ratios (simulated ÷ real), a share: 0.25 = ±25 %.

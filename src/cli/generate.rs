@@ -13,6 +13,7 @@ use crate::sim::plant::Plant;
 /// `harness generate`'s options.
 pub(super) struct GenerateArgs {
     pub out: PathBuf,
+    pub log: bool,
     pub target: Option<String>,
     pub rows: Option<usize>,
     pub seed: Option<u64>,
@@ -41,6 +42,9 @@ pub fn sidecar(out: &Path) -> PathBuf {
 }
 
 pub(super) fn cmd_generate(scenario: &Path, a: &GenerateArgs) -> Result<()> {
+    if a.log {
+        return cmd_log(scenario, a);
+    }
     let (out, rows, seed, quiet) = (a.out.as_path(), a.rows, a.seed, a.quiet);
     let (mut sc, arm) = load(scenario)?;
     let target = target_of(&mut sc, a.target.as_deref())?;
@@ -126,6 +130,70 @@ pub(super) fn cmd_generate(scenario: &Path, a: &GenerateArgs) -> Result<()> {
         "nominal rigid-body model on these rows, torque nMSE %: {}  mean {:.2}",
         rb.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(" "),
         crate::data::metrics::mean(&rb)
+    );
+    Ok(())
+}
+
+/// `harness generate --log`: a robot log of the simulated arm (docs/logs.md),
+/// every column: the recorded q, qd, qdd (the scenario's sensors), the
+/// command u sent, the joint-torque sensor's tau, one segment per episode.
+fn cmd_log(scenario: &Path, a: &GenerateArgs) -> Result<()> {
+    if a.target.is_some() || a.rrd.is_some() {
+        bail!("--log writes both the command and the joint torque and no recording: drop --target and --rrd");
+    }
+    let (mut sc, arm) = load(scenario)?;
+    prepare_output(&a.out, a.force)?;
+    let side = sidecar(&a.out);
+    prepare_output(&side, a.force)?;
+    let rows = a.rows.unwrap_or(sc.file.data.rows);
+    if rows < crate::data::log::MIN_ROWS {
+        bail!("--rows: a log needs at least {} rows, got {rows}", crate::data::log::MIN_ROWS);
+    }
+    let seed = a.seed.unwrap_or(sc.file.seed);
+    sc.file.seed = seed;
+    sc.file.data.target = "joint_torque".into();
+    let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
+    let mut prog = Progress::new(a.quiet);
+    let g = crate::data::generate::generate_recorded(
+        &sc.file.data,
+        &mut plant,
+        &GenerateOptions { rows, seed },
+        &mut |d, t| prog.update("generating rows", d, t),
+    )
+    .with_context(|| format!("generating a log for {}", sc.path.display()))?;
+    let (ds, n) = (&g.ds, g.ds.len());
+    let joints = |v: &[f64], i: usize, off: usize, stride: usize| -> [f64; NJ] {
+        std::array::from_fn(|j| v[i * stride + off + j])
+    };
+    let log = crate::data::log::Log {
+        t: (0..n).map(|i| i as f64 / sc.file.data.record_rate_hz).collect(),
+        q: (0..n).map(|i| joints(&ds.inputs, i, 0, 3 * NJ)).collect(),
+        qd: (0..n).map(|i| joints(&ds.inputs, i, NJ, 3 * NJ)).collect(),
+        qdd: Some((0..n).map(|i| joints(&ds.inputs, i, 2 * NJ, 3 * NJ)).collect()),
+        u: Some((0..n).map(|i| joints(&g.command, i, 0, NJ)).collect()),
+        tau: Some((0..n).map(|i| joints(&ds.targets, i, 0, NJ)).collect()),
+        segment: ds.episode.clone(),
+    };
+    log.write(&a.out)?;
+    let manifest = serde_json::json!({
+        "harness_version": crate::VERSION,
+        "scenario": sc.path.display().to_string(),
+        "scenario_sha256": crate::learn::cache::sha256_hex(sc.text.as_bytes()),
+        "seed": seed,
+        "rows": n,
+        "record_rate_hz": sc.file.data.record_rate_hz,
+        "columns": "t (s); q1-7, qd1-7, qdd1-7 as the scenario's sensors record them ([data.noise], [data.sensors]); \
+                    u1-7 the command sent (N m); tau1-7 the joint-torque sensor ([actuator.torque_sensor], \
+                    [data.noise] joint_torque; N m); segment: the episode (docs/logs.md)",
+    });
+    data::write_atomic(&side, (serde_json::to_string_pretty(&manifest)? + "\n").as_bytes())
+        .map_err(|m| anyhow::anyhow!("cannot write {}: {m}", side.display()))?;
+    println!(
+        "wrote a log of {n} rows ({} segments, {:.1} s, every column): {} and {}",
+        ds.episode.last().map(|e| e + 1).unwrap_or(0),
+        n as f64 / sc.file.data.record_rate_hz,
+        a.out.display(),
+        side.display()
     );
     Ok(())
 }

@@ -83,8 +83,8 @@ pub fn run() -> Result<ExitCode> {
                 run::Control { null_models, check_gates, cache: run::CacheChoice { dir: cache, off: no_cache } };
             return run::cmd_run(&scenario, &opt, seeds, practice, control);
         }
-        Command::Generate { scenario, out, target, rows, seed, sarcos, force, rrd, quiet } => {
-            let o = generate::GenerateArgs { out, target, rows, seed, sarcos, force, rrd, quiet };
+        Command::Generate { scenario, out, log, target, rows, seed, sarcos, force, rrd, quiet } => {
+            let o = generate::GenerateArgs { out, log, target, rows, seed, sarcos, force, rrd, quiet };
             generate::cmd_generate(&scenario, &o)?;
         }
         Command::Fit { data, model, out, seed, hyper, force, quiet } => {

@@ -10,6 +10,7 @@
 
 pub mod excitation;
 pub mod generate;
+pub mod log;
 pub mod metrics;
 pub mod motion;
 pub mod sensors;

@@ -1,0 +1,122 @@
+//! Robot logs (docs/logs.md): `harness generate --log` writes every column,
+//! `Log::read` reads it back, and a log that cannot be used is an error
+//! naming the file, the row and the column.
+
+use harness::data::log::Log;
+use harness::data::Dataset;
+use harness::sim::arm::NJ;
+
+use crate::common::*;
+
+#[test]
+fn generate_writes_a_log_with_every_column_that_reads_back() {
+    let d = tempdir();
+    let ci = root().join("scenarios/ci.toml");
+    let ci = ci.to_str().unwrap();
+    let o = run(d.path(), &["generate", ci, "--log", "--out", "log.csv", "--rows", "700", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = Log::read(&d.path().join("log.csv")).unwrap();
+    assert_eq!(log.len(), 700);
+    let (qdd, u, tau) = (log.qdd.as_ref().unwrap(), log.u.as_ref().unwrap(), log.tau.as_ref().unwrap());
+    // the same rows as the training CSV of the joint torque, from the same seed
+    let o =
+        run(d.path(), &["generate", ci, "--out", "rows.csv", "--rows", "700", "--target", "joint_torque", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ds = Dataset::from_path(&d.path().join("rows.csv")).unwrap();
+    for i in [0, 1, 350, 699] {
+        let x = ds.input(i);
+        for j in 0..NJ {
+            assert_eq!((log.q[i][j], log.qd[i][j], qdd[i][j]), (x[j], x[NJ + j], x[2 * NJ + j]), "row {i} joint {j}");
+            assert_eq!(tau[i][j], ds.target(i)[j], "row {i} joint {j}");
+        }
+    }
+    // time at the recording rate; one segment per 3-s episode (300 rows at 100 Hz)
+    assert!((log.t[699] - 6.99).abs() < 1e-9, "{}", log.t[699]);
+    assert_eq!((log.segment[299], log.segment[300], log.segment[699]), (0, 1, 2));
+    // the command is what the actuator was sent: friction and the actuator's
+    // effects lie between it and the sensor's reading
+    let diff: f64 = (0..700).map(|i| (0..NJ).map(|j| (u[i][j] - tau[i][j]).abs()).sum::<f64>()).sum::<f64>() / 4900.0;
+    assert!(diff > 0.05, "command and joint torque nearly equal: mean |u - tau| = {diff} N m");
+    // the header names every column; the sidecar says what they hold
+    let text = std::fs::read_to_string(d.path().join("log.csv")).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with("t,q1,") && header.contains(",u7,tau1,") && header.ends_with(",segment"), "{header}");
+    let side = std::fs::read_to_string(d.path().join("log.csv.json")).unwrap();
+    assert!(side.contains("joint-torque sensor"), "{side}");
+    // --log with --target is refused; an existing log is kept without --force
+    let o = run(d.path(), &["generate", ci, "--log", "--target", "command", "--out", "x.csv"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = run(d.path(), &["generate", ci, "--log", "--out", "log.csv", "--rows", "100"]);
+    assert_ne!(o.status.code(), Some(0));
+    assert_eq!(std::fs::read_to_string(d.path().join("log.csv")).unwrap(), text);
+}
+
+/// A log of `rows` rows with the columns `cols` (t first), one segment.
+fn log_text(rows: usize, cols: &[String]) -> String {
+    let mut s = cols.join(",") + "\n";
+    for i in 0..rows {
+        let cells: Vec<String> = (0..cols.len())
+            .map(|k| {
+                if k == 0 {
+                    format!("{}", i as f64 / 100.0)
+                } else {
+                    format!("{}", (i as f64 * 0.1 + k as f64).sin())
+                }
+            })
+            .collect();
+        s.push_str(&(cells.join(",") + "\n"));
+    }
+    s
+}
+
+/// t, q1-7, qd1-7 and tau1-7.
+fn columns() -> Vec<String> {
+    let mut c = vec!["t".to_string()];
+    for g in ["q", "qd", "tau"] {
+        c.extend((1..=NJ).map(|j| format!("{g}{j}")));
+    }
+    c
+}
+
+/// `text` with the cell of data row `i` (file line i + 2) in column `col` replaced by `v`.
+fn with_cell(text: &str, cols: &[String], i: usize, col: &str, v: &str) -> String {
+    let k = cols.iter().position(|c| c == col).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut cells: Vec<String> = lines[i + 1].split(',').map(str::to_string).collect();
+    cells[k] = v.to_string();
+    lines[i + 1] = cells.join(",");
+    lines.join("\n") + "\n"
+}
+
+#[test]
+fn a_log_that_cannot_be_used_names_file_row_and_column() {
+    let d = tempdir();
+    let read = |name: &str, text: String| {
+        let p = d.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        Log::read(&p).map(|l| l.len()).map_err(|e| e.to_string())
+    };
+    let cols = columns();
+    let ok = log_text(60, &cols);
+    assert_eq!(read("ok.csv", ok.clone()), Ok(60));
+    let without = |name: &str| -> Vec<String> { cols.iter().filter(|c| *c != name).cloned().collect() };
+    let with = |name: &str| -> Vec<String> { cols.iter().cloned().chain([name.to_string()]).collect() };
+    let renamed: Vec<String> = cols.iter().map(|c| if c == "t" { "time".to_string() } else { c.clone() }).collect();
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        ("missing.csv", log_text(60, &without("qd4")), vec!["missing.csv", "qd4"]),
+        ("no_t.csv", log_text(60, &renamed), vec!["no_t.csv", "unknown column `time`"]),
+        ("joints.csv", log_text(60, &with("tau8")), vec!["joints.csv", "`tau8`", "7 joints"]),
+        ("time.csv", with_cell(&ok, &cols, 5, "t", "0.03"), vec!["time.csv", "row 7", "`t`", "increase"]),
+        ("nan.csv", with_cell(&ok, &cols, 10, "q1", "NaN"), vec!["nan.csv", "row 12", "`q1`", "finite"]),
+        ("inf.csv", with_cell(&ok, &cols, 19, "qd1", "inf"), vec!["inf.csv", "row 21", "`qd1`", "finite"]),
+        ("text.csv", with_cell(&ok, &cols, 30, "tau7", "n/a"), vec!["text.csv", "row 32", "`tau7`", "'n/a'"]),
+        ("short.csv", log_text(20, &cols), vec!["short.csv", "20 rows", "at least 50"]),
+        ("ragged.csv", with_cell(&ok, &cols, 20, "t", "0.2,1"), vec!["ragged.csv", "line 22"]),
+    ];
+    for (name, text, want) in cases {
+        let e = read(name, text).expect_err(name);
+        for w in want {
+            assert!(e.contains(w), "{name}: `{w}` not in: {e}");
+        }
+    }
+}
