@@ -120,3 +120,107 @@ fn a_log_that_cannot_be_used_names_file_row_and_column() {
         }
     }
 }
+
+/// `harness calibrate --fit`: a log of a plant whose links, armature and
+/// friction differ from ci.toml's, fitted from ci.toml, gives back each
+/// parameter it calls identifiable within 15 % (the issue's tolerance), says
+/// which it cannot separate or pin down, and the fitted plant tracks like
+/// the true one in closed loop (figures in docs/logs.md).
+#[test]
+fn calibrate_fit_recovers_the_plant_a_log_came_from() {
+    let d = tempdir();
+    let ci = root().join("scenarios/ci.toml");
+    let truth = format!(
+        "base = {:?}\n[robot]\nmass_scale = [1.0, 1.0, 1.1, 0.9, 1.05, 1.0, 1.15]\n\
+         armature = [0.14, 0.10, 0.12, 0.07, 0.05, 0.04, 0.10]\n[friction]\n\
+         viscous = [1.2, 1.2, 0.72, 0.72, 0.144, 0.144, 0.144]\ncoulomb = [1.7, 1.7, 1.02, 1.02, 0.21, 0.21, 0.21]\n\
+         stribeck = [3.3, 3.3, 2.0, 2.0, 0.44, 0.44, 0.44]\n",
+        ci.display().to_string()
+    );
+    std::fs::write(d.path().join("true.toml"), &truth).unwrap();
+    let o = run(d.path(), &["generate", "true.toml", "--log", "--out", "log.csv", "--rows", "6000", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(d.path(), &["calibrate", ci.to_str().unwrap(), "--fit", "log.csv", "--out", "fitted.toml"]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let sc = harness::scenario::Scenario::from_path(&d.path().join("true.toml")).unwrap();
+    let f = &sc.file;
+    let want = |group: &str, j: usize| -> f64 {
+        match group {
+            "robot.mass_scale" => f.robot.mass_scale.0[j],
+            "robot.armature" => f.robot.armature.0[j],
+            "friction.viscous" => f.friction.viscous.0[j],
+            "friction.coulomb" => f.friction.coulomb.0[j],
+            "friction.stribeck" => f.friction.stribeck.0[j],
+            _ => f.friction.stribeck_velocity.0[j],
+        }
+    };
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("fitted.toml.json")).unwrap()).unwrap();
+    let params = side["fit"]["params"].as_array().unwrap();
+    let mut fitted = 0;
+    for p in params {
+        let (g, j) = (p["group"].as_str().unwrap(), p["joint"].as_u64().unwrap() as usize);
+        if p["fitted"] == true {
+            let (v, t) = (p["value"].as_f64().unwrap(), want(g, j));
+            assert!((v - t).abs() <= 0.15 * t.abs(), "{g} joint {}: fitted {v}, true {t}", j + 1);
+            fitted += 1;
+        } else {
+            assert!(!p["reason"].as_str().unwrap().is_empty(), "{g} joint {}: not fitted without a reason", j + 1);
+        }
+    }
+    // every friction level and every armature is identifiable from this motion
+    for g in ["friction.viscous", "friction.coulomb", "friction.stribeck", "robot.armature"] {
+        let n = params.iter().filter(|p| p["group"] == g && p["fitted"] == true).count();
+        assert_eq!(n, 7, "{g}: only {n} of 7 joints fitted");
+    }
+    assert!(fitted >= 32, "{fitted} of 42 parameters fitted");
+    let nm = |k: &str| -> Vec<f64> { side["fit"][k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    for (j, (a, b)) in nm("nmse_scenario").iter().zip(nm("nmse_fitted")).enumerate() {
+        assert!(b < 0.5 && b < a / 4.0, "joint {}: torque nMSE {a} % with ci.toml's values, {b} % fitted", j + 1);
+    }
+    // the overlay runs as is, and the fitted plant tracks like the true one
+    let report = |name: &str| -> serde_json::Value {
+        let out = format!("run_{name}");
+        let o = run(d.path(), &["run", name, "--out", &out, "--no-rrd", "-q"]);
+        assert!(o.status.code().is_some_and(|c| c <= 1), "{name}: {}", stderr(&o));
+        let dir = d.path().join(out);
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+    };
+    let (t, fit) = (report("true.toml"), report("fitted.toml"));
+    let v = |r: &serde_json::Value| r["verdict"]["best_learned"]["over_best_model_based"].as_f64().unwrap();
+    assert!((v(&fit) / v(&t) - 1.0).abs() <= 0.10, "verdict {} on the fitted plant, {} on the true", v(&fit), v(&t));
+    // the controllers that identify nothing track within 3 % (measured: 0.3-0.9 %;
+    // ci.toml's own values: 4-12 % off); the verdict measured 5.8 % apart over ci.toml's 3 seeds
+    for c in ["pd", "gravity", "rigid_body"] {
+        let rmse = |r: &serde_json::Value| r["tracking"][c]["rmse_rad"].as_f64().unwrap();
+        let (a, b) = (rmse(&fit), rmse(&t));
+        assert!((a / b - 1.0).abs() <= 0.03, "{c}: {a} rad on the fitted plant, {b} on the true");
+    }
+}
+
+/// `calibrate --fit`'s bad input exits 2 naming what is wrong, and writes nothing.
+#[test]
+fn calibrate_fit_refuses_what_it_cannot_use() {
+    let d = tempdir();
+    let ci = root().join("scenarios/ci.toml");
+    let ci = ci.to_str().unwrap();
+    let cols: Vec<String> = columns().into_iter().filter(|c| !c.starts_with("tau")).collect();
+    std::fs::write(d.path().join("no_tau.csv"), log_text(60, &cols)).unwrap();
+    std::fs::write(d.path().join("ok.csv"), log_text(60, &columns())).unwrap();
+    for (args, want) in [
+        (vec!["--fit", "no_tau.csv", "--out", "f.toml"], vec!["no joint torque", "no_tau.csv"]),
+        (vec!["--fit", "ok.csv", "--out", "f.txt"], vec!["--out FITTED.toml"]),
+        (vec!["--fit", "ok.csv", "--out", "f.toml", "--params", "robot.masses"], vec!["--params", "robot.masses"]),
+        (vec!["--params", "robot.armature"], vec!["--fit LOG"]),
+        (vec!["--fit", "missing.csv", "--out", "f.toml"], vec!["missing.csv"]),
+    ] {
+        let mut a = vec!["calibrate", ci];
+        a.extend(&args);
+        let o = run(d.path(), &a);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        for w in want {
+            assert!(stderr(&o).contains(w), "{args:?}: `{w}` not in {}", stderr(&o));
+        }
+        assert!(!d.path().join("f.toml").exists(), "{args:?} wrote an overlay");
+    }
+}

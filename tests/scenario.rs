@@ -188,6 +188,8 @@ fn out_of_range_values_are_errors_naming_key_and_line() {
     assert!(e.contains("`data.control_rate_hz`") && e.contains("whole number"), "{e}");
     let e = parse("[data.excitation]\nfreq_min_hz = 2.0\nfreq_max_hz = 1.0\n").unwrap_err();
     assert!(e.contains("`data.excitation.freq_max_hz`") && e.contains("line 3"), "{e}");
+    let e = parse("[robot]\nmass_scale = [1, 1, 0, 1, 1, 1, 1]\n").unwrap_err();
+    assert!(e.contains("`robot.mass_scale`") && e.contains("joint 3") && e.contains("line 2"), "{e}");
     let e = parse("[robot]\narmature = [0.1, 0.1]\n").unwrap_err();
     assert!(e.contains("line 2") && e.contains("7 numbers"), "{e}");
     let e = parse("seed = \"seven\"\n").unwrap_err();

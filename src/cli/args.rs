@@ -321,7 +321,7 @@ pub enum RankArg {
     Auto,
 }
 
-fn parse_rank(s: &str) -> Result<RankArg, String> {
+pub(super) fn parse_rank(s: &str) -> Result<RankArg, String> {
     if s == "auto" {
         return Ok(RankArg::Auto);
     }
@@ -573,23 +573,17 @@ pub struct CalibrateArgs {
     /// Band of the joint-torque nMSE ratios, a factor either way.
     #[arg(long, default_value_t = 1.5)]
     pub nmse_factor: f64,
+    /// A robot log (docs/logs.md): fit the link and friction parameters to it; --out names the overlay written.
+    #[arg(long)]
+    pub fit: Option<PathBuf>,
+    /// With --fit: the groups to fit, comma-separated (default: robot.mass_scale, robot.armature, friction.*).
+    #[arg(long, value_delimiter = ',')]
+    pub params: Vec<String>,
     /// Replace existing outputs in the directory.
     #[arg(long)]
     pub force: bool,
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    #[test]
-    fn rank_flag_is_a_number_or_auto() {
-        assert_eq!(parse_rank("auto"), Ok(RankArg::Auto));
-        assert_eq!(parse_rank("12"), Ok(RankArg::Fixed(12)));
-        let e = parse_rank("many").unwrap_err();
-        assert!(e.contains("many") && e.contains("auto"), "{e}");
-    }
 }
 
 /// `harness scenario ...`.

@@ -14,6 +14,15 @@ use crate::eval::calibration::{self, Bands, Calibration, Setup, DATASETS};
 use crate::sim::plant::Plant;
 
 pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
+    match (&a.fit, a.params.is_empty()) {
+        (Some(log), _) => super::calibrate_fit::cmd_fit_plant(scenario, log, a),
+        (None, false) => bail!("--params names what --fit fits: pass --fit LOG too"),
+        _ => compare(scenario, a),
+    }
+}
+
+/// The scenario's arm against the real sample (without `--fit`).
+fn compare(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
     let (mut sc, arm) = load(scenario)?;
     if a.splits == 0 || a.splits > 100 {
         bail!("--splits: expected 1 to 100, got {}", a.splits);

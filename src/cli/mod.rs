@@ -4,6 +4,7 @@
 mod args;
 mod bench;
 mod calibrate;
+mod calibrate_fit;
 mod export;
 mod fit;
 mod generate;
@@ -196,5 +197,17 @@ mod tests {
         }
         assert!(k.contains(&ModelKind::Gp));
         assert!(parse_kinds(&["tucker".into(), "bogus".into()]).is_err());
+    }
+}
+
+#[cfg(test)]
+mod rank_tests {
+    use super::args::{parse_rank, RankArg};
+    #[test]
+    fn rank_flag_is_a_number_or_auto() {
+        assert_eq!(parse_rank("auto"), Ok(RankArg::Auto));
+        assert_eq!(parse_rank("12"), Ok(RankArg::Fixed(12)));
+        let e = parse_rank("many").unwrap_err();
+        assert!(e.contains("many") && e.contains("auto"), "{e}");
     }
 }

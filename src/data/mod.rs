@@ -450,6 +450,8 @@ pub mod stream {
     pub const EPISODE_SPLIT: u64 = 5;
     pub const DRAWN_REFERENCES: u64 = 6;
     pub const SHIFTED_REFERENCES: u64 = 7;
+    /// The block-bootstrap resamples of `harness calibrate --fit`.
+    pub const PLANT_FIT: u64 = 8;
 }
 
 /// A seeded RNG for one purpose: the same seed and stream give the same numbers.

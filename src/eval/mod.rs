@@ -19,6 +19,7 @@ pub mod loops;
 pub mod null;
 pub mod offline;
 pub mod plan;
+pub mod plant_fit;
 pub mod practice;
 pub mod robust;
 pub mod run;

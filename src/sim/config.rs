@@ -26,6 +26,10 @@ pub struct RobotSection {
     pub gravity: [f64; 3],
     /// Reflected rotor inertia per joint, kg m².
     pub armature: PerJoint,
+    /// Scale of each moving link's mass and inertia in the true arm, on top
+    /// of the URDF (the description keeps the URDF's): what `harness
+    /// calibrate --fit` identifies from a robot's log [-].
+    pub mass_scale: PerJoint,
     /// The link the arm starts at (fixed to the world; default: the URDF's root).
     pub base_link: Option<String>,
     /// The link the arm ends at: what hangs beyond it (a hand, fingers,
@@ -51,6 +55,7 @@ impl Default for RobotSection {
             timestep: 0.001,
             gravity: [0.0, 0.0, -9.81],
             armature: PerJoint([0.10, 0.10, 0.05, 0.05, 0.03, 0.03, 0.03]),
+            mass_scale: PerJoint::all(1.0),
             base_link: None,
             tip_link: None,
             welded_in_nominal: true,
@@ -124,7 +129,8 @@ impl RobotSection {
                 return Err(invalid("robot.gravity", format!("component {i}: expected |g| ≤ 100 m/s², got {g}")));
             }
         }
-        joints("robot.armature", &self.armature, 0.0, 10.0)
+        joints("robot.armature", &self.armature, 0.0, 10.0)?;
+        joints("robot.mass_scale", &self.mass_scale, 0.01, 10.0)
     }
 }
 
@@ -143,6 +149,8 @@ pub struct PlantConfig {
     pub timestep: f64,
     pub gravity: [f64; 3],
     pub armature: [f64; NJ],
+    /// `[robot] mass_scale`: each link's mass and inertia in the true arm.
+    pub mass_scale: [f64; NJ],
     pub nonlinearity: Nonlinearity,
     /// Mass/inertia scale of each link in the nominal model.
     pub nominal_mass_scale: [f64; NJ],
@@ -175,6 +183,7 @@ impl PlantConfig {
             timestep: robot.timestep,
             gravity: robot.gravity,
             armature: robot.armature.0,
+            mass_scale: robot.mass_scale.0,
             nonlinearity: Nonlinearity::from_settings(friction, actuator, arm),
             nominal_mass_scale: nominal.mass_scale.0,
             nominal_armature_scale: nominal.armature_scale,

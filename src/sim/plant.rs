@@ -66,6 +66,14 @@ pub struct Plant {
 
 impl Plant {
     pub fn new(arm: &SerialArm, cfg: PlantConfig) -> Result<Plant, PlantError> {
+        // the true arm: the URDF's links scaled by `[robot] mass_scale` (the description keeps the URDF's)
+        let urdf_arm = arm;
+        let mut true_arm = arm.clone();
+        for (l, k) in true_arm.links.iter_mut().zip(cfg.mass_scale) {
+            l.mass *= k;
+            l.inertia.iter_mut().for_each(|v| *v *= k);
+        }
+        let arm = &true_arm;
         let true_xml = arm.to_mjcf(&MjcfOptions {
             timestep: cfg.timestep,
             gravity: cfg.gravity,
@@ -75,13 +83,13 @@ impl Plant {
             payload: cfg.payload,
             extra_bodies: cfg.nominal_error.as_ref().map(|e| e.unmodelled.clone()).unwrap_or_default(),
         });
-        let believed = match (&arm.last_unwelded, cfg.welded_in_nominal) {
+        let believed = match (&urdf_arm.last_unwelded, cfg.welded_in_nominal) {
             (Some(own), false) => {
-                let mut a = arm.clone();
+                let mut a = urdf_arm.clone();
                 a.links[NJ - 1] = own.clone();
                 a
             }
-            _ => arm.clone(),
+            _ => urdf_arm.clone(),
         };
         let (mut described, armature) = match &cfg.nominal_error {
             Some(e) => (e.apply(&believed), e.apply_armature(&cfg.armature)),

@@ -1,0 +1,140 @@
+//! `harness calibrate SCENARIO --fit LOG --out FITTED.toml`: the scenario's
+//! link and friction parameters fitted to a robot's log
+//! (`eval::plant_fit`), written as an overlay scenario of SCENARIO.
+use std::fmt::Write as _;
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+
+use super::{load, prepare_output, CalibrateArgs};
+use crate::data::log::Log;
+use crate::eval::plant_fit::{self, FitOptions, PlantFit, GROUPS};
+use crate::sim::arm::NJ;
+
+/// Block-bootstrap resamples of the fit.
+const BOOTSTRAP: usize = 40;
+
+pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
+    let (sc, arm) = load(scenario)?;
+    let out = a.out.as_path();
+    if out.extension().and_then(|e| e.to_str()) != Some("toml") {
+        bail!("--fit writes an overlay scenario: pass --out FITTED.toml (got {})", out.display());
+    }
+    let groups: Vec<String> = if a.params.is_empty() {
+        GROUPS.iter().map(|g| g.to_string()).collect()
+    } else {
+        a.params.iter().map(|p| p.trim().to_string()).collect()
+    };
+    if let Some(bad) = groups.iter().find(|g| !GROUPS.contains(&g.as_str())) {
+        bail!("--params: expected any of {}, got '{bad}'", GROUPS.join(", "));
+    }
+    let log = Log::read(log_path)?;
+    prepare_output(out, a.force)?;
+    let side = super::generate::sidecar(out);
+    prepare_output(&side, a.force)?;
+    let cfg = sc.plant_config(&arm);
+    let opt = FitOptions { groups, bootstrap: BOOTSTRAP, seed: sc.file.seed };
+    let fit = plant_fit::fit(&arm, &cfg, &log, &opt)
+        .map_err(|m| anyhow::anyhow!("{m}: {}", log_path.display()))
+        .with_context(|| format!("fitting {} to {}", scenario.display(), log_path.display()))?;
+    let dir = std::fs::canonicalize(out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new(".")))?;
+    let base = crate::scenario::relative(&dir, &std::fs::canonicalize(scenario)?);
+    let text = overlay(&fit, &base.display().to_string(), scenario, log_path, sc.file.seed);
+    crate::data::write_atomic(out, text.as_bytes())
+        .map_err(|m| anyhow::anyhow!("cannot write {m}: {}", out.display()))?;
+    let json = serde_json::json!({
+        "scenario": scenario.display().to_string(),
+        "log": log_path.display().to_string(),
+        "seed": sc.file.seed,
+        "bootstrap": BOOTSTRAP,
+        "fit": fit,
+    });
+    crate::data::write_atomic(&side, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())
+        .map_err(|m| anyhow::anyhow!("cannot write {m}: {}", side.display()))?;
+    print!("{}", summary(&fit));
+    println!("wrote {} and {}: harness run {} runs the fitted plant", out.display(), side.display(), out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The group's values as the overlay writes them: one per joint, with comments.
+fn group_lines(fit: &PlantFit, group: &str) -> String {
+    let key = group.split_once('.').map(|(_, k)| k).unwrap_or(group);
+    let mut s = format!("{key} = [\n");
+    for p in fit.params.iter().filter(|p| p.group == group) {
+        let v = if p.fitted { p.value } else { p.scenario };
+        let what = if p.fitted {
+            let spread = if p.spread.is_finite() { format!(" ± {:.4}", p.spread) } else { String::new() };
+            let note = if p.reason.is_empty() { String::new() } else { format!("; {}", p.reason) };
+            format!("fitted{spread} (the scenario's {:.4}){note}", p.scenario)
+        } else {
+            format!("the scenario's: {} (fit {:.4})", p.reason, p.value)
+        };
+        let _ = writeln!(s, "  {v:.6},  # joint {}: {what}", p.joint + 1);
+    }
+    s + "]\n"
+}
+
+/// The overlay scenario: `base` and every fitted group.
+fn overlay(fit: &PlantFit, base: &str, scenario: &Path, log: &Path, seed: u64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# harness calibrate {} --fit {}", scenario.display(), log.display());
+    let _ = writeln!(
+        s,
+        "# {} log rows; the plant of the base at seed {seed}; each value fitted with its spread over {BOOTSTRAP}",
+        fit.rows
+    );
+    let _ =
+        writeln!(s, "# block-bootstrap resamples, or the scenario's where the log cannot show it (the reason given).");
+    let _ = writeln!(s, "# Least-squares condition number {:.3e}.", fit.condition);
+    let _ = writeln!(s, "# Joint-torque nMSE on the rows where the joint moves, %, the scenario's values -> fitted:");
+    let pairs: Vec<String> =
+        (0..NJ).map(|j| format!("j{} {:.2} -> {:.2}", j + 1, fit.nmse_scenario[j], fit.nmse_fitted[j])).collect();
+    let _ = writeln!(s, "#   {}", pairs.join(", "));
+    for n in &fit.notes {
+        let _ = writeln!(s, "# Not fitted: {n}.");
+    }
+    let _ = writeln!(s, "base = {:?}\n", base);
+    let _ = writeln!(s, "[robot]");
+    s += &group_lines(fit, "robot.mass_scale");
+    s += &group_lines(fit, "robot.armature");
+    let _ = writeln!(s, "\n[friction]");
+    for g in ["friction.viscous", "friction.coulomb", "friction.stribeck", "friction.stribeck_velocity"] {
+        s += &group_lines(fit, g);
+    }
+    s
+}
+
+/// The printed table: per group and joint, the scenario's value, the fit and what was kept.
+fn summary(fit: &PlantFit) -> String {
+    let mut s = format!(
+        "fitted on {} log rows (moving rows per joint: {}); condition number {:.3e}\n",
+        fit.rows,
+        fit.moving_rows.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", "),
+        fit.condition
+    );
+    let _ = writeln!(s, "{:<28} {:>6} {:>12} {:>12} {:>10}  kept", "parameter", "joint", "scenario", "fit", "spread");
+    for p in &fit.params {
+        let kept = match (p.fitted, p.reason.is_empty()) {
+            (true, true) => "fitted".to_string(),
+            (true, false) => format!("fitted: {}", p.reason),
+            (false, _) => format!("scenario's: {}", p.reason),
+        };
+        let _ = writeln!(
+            s,
+            "{:<28} {:>6} {:>12.4} {:>12.4} {:>10.4}  {kept}",
+            p.group,
+            p.joint + 1,
+            p.scenario,
+            p.value,
+            p.spread
+        );
+    }
+    let nm = |v: &[f64; NJ]| v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(" ");
+    let _ = writeln!(s, "joint-torque nMSE %, scenario's values: {}", nm(&fit.nmse_scenario));
+    let _ = writeln!(s, "joint-torque nMSE %, fitted values:     {}", nm(&fit.nmse_fitted));
+    for n in &fit.notes {
+        let _ = writeln!(s, "not fitted: {n}");
+    }
+    s
+}
