@@ -94,3 +94,56 @@ fn the_readme_answer_table_is_the_committed_run_and_the_readme_is_short() {
     let wall = res.trim_start_matches("wall ").split(' ').next().unwrap();
     assert!(readme.contains(&format!("PASS in {wall} s")), "the README's timing is the run's: {res}");
 }
+
+/// The cells of every row of the Markdown table under the bold title that starts with `title`, by controller.
+fn table_cells(report: &str, title: &str) -> BTreeMap<String, Vec<String>> {
+    let start = report.find(&format!("**{title}")).unwrap_or_else(|| panic!("no table '{title}' in the report"));
+    let mut out = BTreeMap::new();
+    for line in report[start..].lines().skip(2) {
+        if !line.starts_with('|') {
+            if !out.is_empty() {
+                break;
+            }
+            continue;
+        }
+        let c: Vec<String> = line.trim_matches('|').split('|').map(|s| s.trim().to_string()).collect();
+        if c[0] != "controller" && !c[0].starts_with("---") {
+            out.insert(c[0].clone(), c);
+        }
+    }
+    out
+}
+
+/// docs/findings.md's table of the verdict's scale (seeds 7-11) is the
+/// committed report.md of `harness run scenarios/figure8_tuning.toml`.
+#[test]
+fn the_findings_scale_table_is_the_committed_tuning_run() {
+    let findings = read("docs/findings.md");
+    let report = read("docs/results/figure8_tuning.md");
+    let mrad = |v: &str| format!("{:.1}", v.split(" ±").next().unwrap().parse::<f64>().unwrap() * 1000.0);
+    let expect = |title: &str, ilc: bool| -> Vec<String> {
+        let t = table_cells(&report, title);
+        let pair = |c: &str| format!("{} ({})", mrad(&t[c][1]), mrad(&t[c][2]));
+        let share = |c: &str| format!("{} ({})", t[c][7].trim_start_matches('+'), t[c][8].trim_start_matches('+'));
+        vec![
+            pair("rigid_body_identified"),
+            pair("gp_residual"),
+            share("gp_residual"),
+            format!("{}, {}", pair("tucker_affine_residual"), share("tucker_affine_residual")),
+            pair("static_oracle"),
+            if ilc { pair("ilc") } else { "–".to_string() },
+            pair("oracle"),
+        ]
+    };
+    for (row, title, ilc) in [
+        ("6 drawn per seed (the verdict)", "closed-loop tracking, pooled over 6 references drawn per seed", false),
+        ("4 named", "the same, pooled over the 4 named references", true),
+    ] {
+        let line = findings
+            .lines()
+            .find(|l| l.starts_with(&format!("| {row} |")))
+            .unwrap_or_else(|| panic!("docs/findings.md has no row '{row}'"));
+        let cells: Vec<String> = line.trim_matches('|').split('|').skip(1).map(|s| s.trim().to_string()).collect();
+        assert_eq!(cells, expect(title, ilc), "docs/findings.md, row '{row}', against docs/results/figure8_tuning.md");
+    }
+}
