@@ -224,3 +224,21 @@ fn calibrate_fit_refuses_what_it_cannot_use() {
         assert!(!d.path().join("f.toml").exists(), "{args:?} wrote an overlay");
     }
 }
+
+/// The real SARCOS sample (q, qd, qdd, joint torque, no time) is read as a
+/// log by `calibrate --fit`, and the overlay it writes loads as a scenario.
+#[test]
+fn calibrate_fit_reads_the_sarcos_sample_as_a_log() {
+    let d = tempdir();
+    let mat = sarcos_dir().join("sarcos_inv_test.mat");
+    let f8 = figure8();
+    let o = run(d.path(), &["calibrate", f8.to_str().unwrap(), "--fit", mat.to_str().unwrap(), "--out", "s.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("s.toml.json")).unwrap()).unwrap();
+    assert_eq!(side["fit"]["rows"], 4449);
+    let sc = harness::scenario::Scenario::from_path(&d.path().join("s.toml")).unwrap();
+    // every value the overlay holds is one the scenario accepts: kept fits are physical
+    assert!(sc.file.robot.mass_scale.0.iter().all(|s| (0.01..=10.0).contains(s)), "{:?}", sc.file.robot.mass_scale);
+    assert!(sc.file.friction.viscous.0.iter().chain(&sc.file.friction.coulomb.0).all(|v| *v >= 0.0));
+}

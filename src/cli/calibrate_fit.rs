@@ -29,7 +29,13 @@ pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs)
     if let Some(bad) = groups.iter().find(|g| !GROUPS.contains(&g.as_str())) {
         bail!("--params: expected any of {}, got '{bad}'", GROUPS.join(", "));
     }
-    let log = Log::read(log_path)?;
+    // a SARCOS-layout file is a log without time: its rows at the scenario's recording rate
+    let log = if crate::data::log::is_sarcos_layout(log_path) {
+        let ds = crate::data::Dataset::from_path(log_path)?;
+        Log::from_sarcos(&ds, 1.0 / sc.file.data.record_rate_hz)
+    } else {
+        Log::read(log_path)?
+    };
     prepare_output(out, a.force)?;
     let side = super::generate::sidecar(out);
     prepare_output(&side, a.force)?;

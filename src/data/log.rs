@@ -45,6 +45,16 @@ pub struct Log {
     pub segment: Vec<u32>,
 }
 
+/// Whether `path` is a SARCOS-layout file (a `.mat`, or a CSV whose first
+/// cell is a number: 28 columns without a header) rather than a log.
+pub fn is_sarcos_layout(path: &Path) -> bool {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("mat")) {
+        return true;
+    }
+    let Ok(text) = std::fs::read_to_string(path) else { return false };
+    text.lines().next().and_then(|l| l.split(',').next()).is_some_and(|c| c.trim().parse::<f64>().is_ok())
+}
+
 /// The per-joint column groups, in the order the log writes them.
 const GROUPS: [&str; 5] = ["q", "qd", "qdd", "u", "tau"];
 
@@ -55,6 +65,21 @@ impl Log {
 
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
+    }
+
+    /// A SARCOS-layout data set (q, qd, qdd, joint torque, no time) as a
+    /// log: its rows taken as consecutive samples `dt` apart, one segment.
+    pub fn from_sarcos(ds: &super::Dataset, dt: f64) -> Log {
+        let row = |i: usize, off: usize| -> [f64; NJ] { std::array::from_fn(|j| ds.input(i)[off + j]) };
+        Log {
+            t: (0..ds.len()).map(|i| i as f64 * dt).collect(),
+            q: (0..ds.len()).map(|i| row(i, 0)).collect(),
+            qd: (0..ds.len()).map(|i| row(i, NJ)).collect(),
+            qdd: Some((0..ds.len()).map(|i| row(i, 2 * NJ)).collect()),
+            u: None,
+            tau: Some((0..ds.len()).map(|i| std::array::from_fn(|j| ds.target(i)[j])).collect()),
+            segment: vec![0; ds.len()],
+        }
     }
 
     /// The header [`Log::write`] writes.
