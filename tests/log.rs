@@ -232,11 +232,13 @@ fn calibrate_fit_reads_the_sarcos_sample_as_a_log() {
     let d = tempdir();
     let mat = sarcos_dir().join("sarcos_inv_test.mat");
     let f8 = figure8();
-    let o = run(d.path(), &["calibrate", f8.to_str().unwrap(), "--fit", mat.to_str().unwrap(), "--out", "s.toml"]);
+    let args = ["calibrate", f8.to_str().unwrap(), "--fit", mat.to_str().unwrap(), "--out", "s.toml", "--seed", "5"];
+    let o = run(d.path(), &args);
     assert!(o.status.success(), "{}", stderr(&o));
     let side: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("s.toml.json")).unwrap()).unwrap();
     assert_eq!(side["fit"]["rows"], 4449);
+    assert_eq!(side["seed"], 5, "--seed sets the plant's seed");
     let sc = harness::scenario::Scenario::from_path(&d.path().join("s.toml")).unwrap();
     // every value the overlay holds is one the scenario accepts: kept fits are physical
     assert!(sc.file.robot.mass_scale.0.iter().all(|s| (0.01..=10.0).contains(s)), "{:?}", sc.file.robot.mass_scale);

@@ -13,23 +13,13 @@ fn read(rel: &str) -> String {
 /// Per controller of the Markdown table under the bold title that starts
 /// with `title`: (RMSE mean, worst, ratio over the best model-based, its worst).
 fn tracking_rows(report: &str, title: &str) -> BTreeMap<String, [String; 4]> {
-    let start = report.find(&format!("**{title}")).unwrap_or_else(|| panic!("no table '{title}' in the report"));
-    let mut out = BTreeMap::new();
-    for line in report[start..].lines().skip(2) {
-        if !line.starts_with('|') {
-            if !out.is_empty() {
-                break;
-            }
-            continue;
-        }
-        let c: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
-        if c[0] == "controller" || c[0].starts_with("---") {
-            continue;
-        }
-        let mean = c[1].split(" ±").next().unwrap_or("").to_string();
-        out.insert(c[0].to_string(), [mean, c[2].to_string(), c[5].to_string(), c[6].to_string()]);
-    }
-    out
+    table_cells(report, title)
+        .into_iter()
+        .map(|(name, c)| {
+            let mean = c[1].split(" ±").next().unwrap_or("").to_string();
+            (name, [mean, c[2].clone(), c[5].clone(), c[6].clone()])
+        })
+        .collect()
 }
 
 #[test]

@@ -558,7 +558,7 @@ pub struct CalibrateArgs {
     /// Split kinds, comma-separated: random (the paper's; the bands are checked on it) and contiguous.
     #[arg(long, value_delimiter = ',', default_value = "random,contiguous")]
     pub split: Vec<String>,
-    /// Seed of the recording (default: the scenario's seed).
+    /// Seed of the recording, or with --fit of the plant's description error (default: the scenario's).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Seed of the splits (the same on every data set).

@@ -16,7 +16,9 @@ use crate::sim::arm::NJ;
 const BOOTSTRAP: usize = 40;
 
 pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
-    let (sc, arm) = load(scenario)?;
+    let (mut sc, arm) = load(scenario)?;
+    // --seed: the plant's seed (its description error's unmodelled bodies), as for a recording
+    sc.file.seed = a.seed.unwrap_or(sc.file.seed);
     let out = a.out.as_path();
     if out.extension().and_then(|e| e.to_str()) != Some("toml") {
         bail!("--fit writes an overlay scenario: pass --out FITTED.toml (got {})", out.display());
@@ -32,7 +34,7 @@ pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs)
     // a SARCOS-layout file is a log without time: its rows at the scenario's recording rate
     let log = if crate::data::log::is_sarcos_layout(log_path) {
         let ds = crate::data::Dataset::from_path(log_path)?;
-        Log::from_sarcos(&ds, 1.0 / sc.file.data.record_rate_hz)
+        Log::from_dataset(&ds, 1.0 / sc.file.data.record_rate_hz)
     } else {
         Log::read(log_path)?
     };

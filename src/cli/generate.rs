@@ -162,18 +162,8 @@ fn cmd_log(scenario: &Path, a: &GenerateArgs) -> Result<()> {
     )
     .with_context(|| format!("generating a log for {}", sc.path.display()))?;
     let (ds, n) = (&g.ds, g.ds.len());
-    let joints = |v: &[f64], i: usize, off: usize, stride: usize| -> [f64; NJ] {
-        std::array::from_fn(|j| v[i * stride + off + j])
-    };
-    let log = crate::data::log::Log {
-        t: (0..n).map(|i| i as f64 / sc.file.data.record_rate_hz).collect(),
-        q: (0..n).map(|i| joints(&ds.inputs, i, 0, 3 * NJ)).collect(),
-        qd: (0..n).map(|i| joints(&ds.inputs, i, NJ, 3 * NJ)).collect(),
-        qdd: Some((0..n).map(|i| joints(&ds.inputs, i, 2 * NJ, 3 * NJ)).collect()),
-        u: Some((0..n).map(|i| joints(&g.command, i, 0, NJ)).collect()),
-        tau: Some((0..n).map(|i| joints(&ds.targets, i, 0, NJ)).collect()),
-        segment: ds.episode.clone(),
-    };
+    let mut log = crate::data::log::Log::from_dataset(ds, 1.0 / sc.file.data.record_rate_hz);
+    log.u = Some((0..n).map(|i| std::array::from_fn(|j| g.command[i * NJ + j])).collect());
     log.write(&a.out)?;
     let manifest = serde_json::json!({
         "harness_version": crate::VERSION,

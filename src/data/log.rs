@@ -67,9 +67,9 @@ impl Log {
         self.t.is_empty()
     }
 
-    /// A SARCOS-layout data set (q, qd, qdd, joint torque, no time) as a
-    /// log: its rows taken as consecutive samples `dt` apart, one segment.
-    pub fn from_sarcos(ds: &super::Dataset, dt: f64) -> Log {
+    /// A data set of (q, qd, qdd, joint torque) rows as a log: its rows taken
+    /// as consecutive samples `dt` apart, a segment per episode; no command.
+    pub fn from_dataset(ds: &super::Dataset, dt: f64) -> Log {
         let row = |i: usize, off: usize| -> [f64; NJ] { std::array::from_fn(|j| ds.input(i)[off + j]) };
         Log {
             t: (0..ds.len()).map(|i| i as f64 * dt).collect(),
@@ -78,7 +78,7 @@ impl Log {
             qdd: Some((0..ds.len()).map(|i| row(i, 2 * NJ)).collect()),
             u: None,
             tau: Some((0..ds.len()).map(|i| std::array::from_fn(|j| ds.target(i)[j])).collect()),
-            segment: vec![0; ds.len()],
+            segment: ds.episode.clone(),
         }
     }
 

@@ -274,8 +274,7 @@ fn scenario_values(cfg: &PlantConfig) -> ([f64; NLIN], [f64; NJ]) {
     let mut x = [0.0; NLIN];
     let f = cfg.nonlinearity.friction.as_ref();
     for j in 0..NJ {
-        x[col(0, j)] = 0.0; // s_j / s0_j - 1
-        x[col(1, j)] = 0.0; // armature change
+        // the link scales and the armature are fitted as changes (s_j / s0_j - 1, Δa_j): 0
         x[col(2, j)] = f.map_or(0.0, |f| f.viscous[j]);
         x[col(3, j)] = f.map_or(0.0, |f| f.coulomb[j]);
         x[col(4, j)] = f.map_or(0.0, |f| f.stribeck[j]);
