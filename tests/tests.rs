@@ -6,6 +6,7 @@ mod common;
 #[global_allocator]
 static ALLOC: alloc_count::Counting = alloc_count::Counting;
 
+mod calibrate;
 mod cli_external;
 mod cli_generate;
 mod cli_models;

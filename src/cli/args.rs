@@ -250,10 +250,10 @@ pub enum Command {
         force: bool,
     },
     /// The scenario's arm against the real SARCOS sample on the sample's protocol
-    /// (one movement recorded like it, the paper's models with the scenario's settings
-    /// on both, command and joint-torque targets, signal statistics): a table,
-    /// OUT/calibration.json and OUT/calibration.png. Exit 0 when every band holds,
-    /// 1 when one is missed, 2 on errors.
+    /// (one movement recorded like it, the paper's models with one fixed setting each
+    /// on both, command and joint-torque targets, signal statistics): a table, OUT/
+    /// calibration.{json,png,md} and the recordings. Exit 0 when every band holds on
+    /// every split, 1 when one is missed, 2 on errors.
     Calibrate {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -555,7 +555,7 @@ pub struct CalibrateArgs {
     /// Repeats of each split.
     #[arg(long, default_value_t = 3)]
     pub splits: usize,
-    /// Split kinds, comma-separated: random (the paper's; the bands are checked on it) and contiguous.
+    /// Split kinds, comma-separated: random (the paper's) and contiguous; the bands are checked on each.
     #[arg(long, value_delimiter = ',', default_value = "random,contiguous")]
     pub split: Vec<String>,
     /// Seed of the recording, or with --fit of the plant's description error (default: the scenario's).

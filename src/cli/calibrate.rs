@@ -24,46 +24,27 @@ pub(super) fn cmd_calibrate(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCo
 /// The scenario's arm against the real sample (without `--fit`).
 fn compare(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
     let (mut sc, arm) = load(scenario)?;
-    if a.splits == 0 || a.splits > 100 {
-        bail!("--splits: expected 1 to 100, got {}", a.splits);
-    }
-    if let Some(e) = a.episode_s {
-        if !(e > sc.file.data.excitation.ramp_s && e <= 3600.0) {
-            bail!(
-                "--episode-s: expected more than data.excitation.ramp_s = {} s and at most 3600 s, got {e}",
-                sc.file.data.excitation.ramp_s
-            );
-        }
-    }
-    if !(a.std_band > 0.0 && a.std_band < 1.0) {
-        bail!("--std-band: expected a share between 0 and 1, got {}", a.std_band);
-    }
-    if !(a.nmse_factor >= 1.0 && a.nmse_factor.is_finite()) {
-        bail!("--nmse-factor: expected a factor of at least 1, got {}", a.nmse_factor);
-    }
-    let mut kinds = Vec::new();
-    for s in &a.split {
-        kinds.push(match s.trim() {
-            "random" => SplitKind::Random,
-            "contiguous" => SplitKind::Contiguous,
-            other => bail!("--split: expected random and/or contiguous, got '{other}'"),
-        });
-    }
-    if !kinds.contains(&SplitKind::Random) {
-        bail!("--split: the bands are checked on the random split (the paper's protocol); include random");
-    }
-    let models: Vec<(String, crate::learn::ModelParams)> = parse_kinds(&a.models)?
+    let kinds = split_kinds(&sc, a)?;
+    // one fixed setting per model, the same on every data set
+    let (models, settings): (Vec<(String, crate::learn::ModelParams)>, Vec<String>) = parse_kinds(&a.models)?
         .into_iter()
         .map(|k| {
-            let p = sc.file.models.params(k);
-            (k.label_for(&p), p)
+            let (p, text) = calibration::fixed_setting(k, sc.file.models.params(k));
+            ((k.label_for(&p), p), text)
         })
-        .collect();
+        .unzip();
     let path = data::locate_sarcos(a.sarcos.as_deref(), sc.sarcos.as_deref())?
         .ok_or_else(|| anyhow::anyhow!("no SARCOS data to calibrate against: {}", data::SARCOS_HOWTO))?;
     let real = Dataset::from_path(&path)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output directory {}", a.out.display()))?;
-    let files = [a.out.join("calibration.json"), a.out.join("calibration.png")];
+    let files = [
+        "calibration.json",
+        "calibration.png",
+        "calibration.md",
+        "recording_command.csv",
+        "recording_joint_torque.csv",
+    ]
+    .map(|f| a.out.join(f));
     for f in &files {
         if f.exists() && !a.force {
             bail!("output exists (pass --force to replace it): {}", f.display());
@@ -109,13 +90,14 @@ fn compare(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
         recorded_s: (real.len() * keep) as f64 / sc.file.data.record_rate_hz,
         episode_s: a.episode_s.unwrap_or(sc.file.data.episode_s),
         models: models.iter().map(|(l, _)| l.clone()).collect(),
+        settings,
         nmse,
         std,
         bands: setup.bands.clone(),
         checks,
         pass,
     };
-    println!(
+    let header = format!(
         "{} against the SARCOS sample {} ({} rows at {} Hz: {:.0} s of motion in episodes of {} s recorded at {} Hz, every {}th row kept; seed {seed})",
         sc.name,
         path.display(),
@@ -126,7 +108,8 @@ fn compare(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
         sc.file.data.record_rate_hz,
         keep
     );
-    print!("{}", calibration::table(&c));
+    let text = format!("{header}\n{}", calibration::table(&c));
+    print!("{text}");
     let mut json = serde_json::to_value(&c)?;
     json["harness"] = serde_json::json!(crate::VERSION);
     json["scenario"] = serde_json::json!(sc.path.display().to_string());
@@ -135,8 +118,53 @@ fn compare(scenario: &Path, a: &CalibrateArgs) -> Result<ExitCode> {
         .map_err(|m| anyhow::anyhow!("cannot write {}: {m}", files[0].display()))?;
     let png = figure(&c).map_err(|m| anyhow::anyhow!("{m}: {}", files[1].display()))?;
     data::write_atomic(&files[1], &png).map_err(|m| anyhow::anyhow!("cannot write {}: {m}", files[1].display()))?;
-    println!("total {:.1} s; wrote {} and {}", t0.elapsed().as_secs_f64(), files[0].display(), files[1].display());
+    // the table as printed, and the recordings compared (SARCOS layout: a
+    // recording can stand in for the sample with --sarcos)
+    let md = format!("# harness calibrate: {}\n\n```\n{text}```\n", sc.name);
+    data::write_atomic(&files[2], md.as_bytes())
+        .map_err(|m| anyhow::anyhow!("cannot write {}: {m}", files[2].display()))?;
+    for (ds, f) in recorded.iter().zip(&files[3..]) {
+        ds.write_csv(f)?;
+    }
+    println!(
+        "total {:.1} s; wrote {} (calibration.json, .png, .md, the recordings)",
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
     Ok(if pass { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// The flags' values checked, and the split kinds asked for.
+fn split_kinds(sc: &crate::scenario::Scenario, a: &CalibrateArgs) -> Result<Vec<SplitKind>> {
+    if a.splits == 0 || a.splits > 100 {
+        bail!("--splits: expected 1 to 100, got {}", a.splits);
+    }
+    if let Some(e) = a.episode_s {
+        if !(e > sc.file.data.excitation.ramp_s && e <= 3600.0) {
+            bail!(
+                "--episode-s: expected more than data.excitation.ramp_s = {} s and at most 3600 s, got {e}",
+                sc.file.data.excitation.ramp_s
+            );
+        }
+    }
+    if !(a.std_band > 0.0 && a.std_band < 1.0) {
+        bail!("--std-band: expected a share between 0 and 1, got {}", a.std_band);
+    }
+    if !(a.nmse_factor >= 1.0 && a.nmse_factor.is_finite()) {
+        bail!("--nmse-factor: expected a factor of at least 1, got {}", a.nmse_factor);
+    }
+    let mut kinds = Vec::new();
+    for s in &a.split {
+        kinds.push(match s.trim() {
+            "random" => SplitKind::Random,
+            "contiguous" => SplitKind::Contiguous,
+            other => bail!("--split: expected random and/or contiguous, got '{other}'"),
+        });
+    }
+    if kinds.is_empty() {
+        bail!("--split: expected random and/or contiguous");
+    }
+    Ok(kinds)
 }
 
 fn figure(c: &Calibration) -> Result<Vec<u8>, String> {

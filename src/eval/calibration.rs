@@ -23,7 +23,8 @@ use crate::data::generate::{generate, DataSection, GenerateError, GenerateOption
 use crate::data::sensors::Target;
 use crate::data::{Dataset, SplitKind, NCOL};
 use crate::eval::offline::{evaluate, EvalConfig, ModelResult, OnPredict};
-use crate::learn::{FitError, ModelParams, ProgressFn};
+use crate::learn::params::{GpParams, LinearParams, RbfParams, SvrParams, TensorParams};
+use crate::learn::{FitError, ModelKind, ModelParams, ProgressFn};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 
@@ -74,6 +75,8 @@ pub struct Calibration {
     /// Length of each recorded episode, s.
     pub episode_s: f64,
     pub models: Vec<String>,
+    /// Per model, the one setting it is fitted with on every data set ([`fixed_setting`]).
+    pub settings: Vec<String>,
     /// nMSE results: `nmse[dataset][split]`, datasets "real", "command", "joint_torque".
     pub nmse: Scores,
     /// Column standard deviations (q 1-7, qd 1-7, qdd 1-7, torque 1-7) per dataset.
@@ -117,6 +120,47 @@ pub fn record_like(
     Ok((full.subset(&idx), keep))
 }
 
+/// The one setting `harness calibrate` fits a model with on the real sample
+/// and on the recording alike, and that setting in words for the table:
+/// every search the scenario's settings hold — SVR's grids of C, ε and γ,
+/// RBF's numbers of centres, the tensor models' rank walk and blend, the
+/// GP's length-scale factors and mean candidate, each picked on the data
+/// set's own validation rows — is replaced by its fixed value (a tensor
+/// model's `auto` rank by rank 30, PARAFAC's by 40), so that a band
+/// compares the arms, not how well a search adapted a model to each.
+pub fn fixed_setting(kind: ModelKind, mut p: ModelParams) -> (ModelParams, String) {
+    let g = |v: f64| format!("{v:.3}").trim_end_matches('0').trim_end_matches('.').to_string();
+    let text = if let Some(s) = p.get_mut::<SvrParams>() {
+        s.c_grid.clear();
+        s.epsilon_grid.clear();
+        s.gamma_grid.clear();
+        s.fit_rows = None;
+        let gamma = s.gamma.map_or("1/21".to_string(), g);
+        format!("C {}, ε {}, γ {gamma}, every training row", g(s.c), g(s.epsilon))
+    } else if let Some(r) = p.get_mut::<RbfParams>() {
+        r.centres_grid.clear();
+        format!("{} centres", r.centres)
+    } else if let Some(t) = p.get_mut::<TensorParams>() {
+        if t.rank.is_none() && t.ranks.is_none() {
+            t.rank = Some(if kind == ModelKind::Parafac { 40 } else { 30 });
+        }
+        t.blend = 1;
+        let ranks =
+            t.ranks.map_or(format!("rank {}", t.rank.unwrap_or(0)), |r| format!("ranks {}·{}·{}", r[0], r[1], r[2]));
+        let l2 = t.core_l2.map_or(String::new(), |l| format!(", core L2 {l:e}"));
+        format!("{ranks}{l2}, at most {} epochs, stopped early on the validation rows", t.max_epochs)
+    } else if let Some(gp) = p.get_mut::<GpParams>() {
+        gp.scale_factors.clear();
+        gp.mean_candidate = false;
+        format!("hyperparameters by the likelihood on {} rows", gp.hyper_rows)
+    } else if let Some(l) = p.get::<LinearParams>() {
+        format!("ridge {}", g(l.ridge))
+    } else {
+        "the scenario's".to_string()
+    };
+    (p, text)
+}
+
 /// What [`run`] needs besides the data.
 pub struct Setup<'a> {
     pub models: &'a [(String, ModelParams)],
@@ -151,9 +195,9 @@ pub fn run(
 }
 
 /// The band checks: std ratios of the joint-torque recording against the
-/// real sample's (q, qd, qdd and torque per joint), every model's mean nMSE
-/// ratio on the joint-torque target with the random split, and the order
-/// of the models.
+/// real sample's (q, qd, qdd and torque per joint), and on every split kind
+/// run every model's mean nMSE ratio on the joint-torque target and the
+/// order of the models.
 pub fn checks(nmse: &Scores, std: &Spreads, bands: &Bands) -> Vec<Check> {
     let mut out = Vec::new();
     if let (Some(sim), Some(real)) = (std.get("joint_torque"), std.get("real")) {
@@ -164,13 +208,17 @@ pub fn checks(nmse: &Scores, std: &Spreads, bands: &Bands) -> Vec<Check> {
             out.push(Check { name: format!("std {sig} joint {j}"), value: v, lo, hi, pass: v >= lo && v <= hi });
         }
     }
-    let pick = |set: &str| nmse.get(set).and_then(|m| m.get("random"));
-    if let (Some(sim), Some(real)) = (pick("joint_torque"), pick("real")) {
+    // the nMSE and order bands on every split kind run (random, the paper's;
+    // contiguous, whole blocks of time held out)
+    let kinds: Vec<&String> = nmse.get("real").map(|m| m.keys().collect()).unwrap_or_default();
+    for kind in kinds {
+        let pick = |set: &str| nmse.get(set).and_then(|m| m.get(kind));
+        let (Some(sim), Some(real)) = (pick("joint_torque"), pick("real")) else { continue };
         let f = bands.nmse_factor;
         for (s, r) in sim.iter().zip(real) {
             let v = s.nmse_mean / r.nmse_mean;
             out.push(Check {
-                name: format!("nmse {} (sim ÷ real)", s.model),
+                name: format!("nmse {} (sim ÷ real), {kind} split", s.model),
                 value: v,
                 lo: 1.0 / f,
                 hi: f,
@@ -181,9 +229,9 @@ pub fn checks(nmse: &Scores, std: &Spreads, bands: &Bands) -> Vec<Check> {
         let pairs: Vec<String> = swapped.iter().map(|(a, b)| format!("{a}/{b}")).collect();
         out.push(Check {
             name: if pairs.is_empty() {
-                "model order kept (pairs swapped)".into()
+                format!("model order kept, {kind} split (pairs swapped)")
             } else {
-                format!("model order kept (pairs swapped: {})", pairs.join(", "))
+                format!("model order kept, {kind} split (pairs swapped: {})", pairs.join(", "))
             },
             value: swapped.len() as f64,
             lo: 0.0,
@@ -218,6 +266,10 @@ pub fn order_swaps(real: &[ModelResult], sim: &[ModelResult], tie_share: f64) ->
 pub fn table(c: &Calibration) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
+    let _ = writeln!(s, "\neach model with one setting on every data set (no search on any):");
+    for (m, set) in c.models.iter().zip(&c.settings) {
+        let _ = writeln!(s, "  {m:<44} {set}");
+    }
     let split_names: Vec<&String> = c.nmse.get("real").map(|m| m.keys().collect()).unwrap_or_default();
     for split in split_names {
         let _ = writeln!(s, "\nnMSE (%), {split} split, {} repeat(s), split seed {}:", c.splits, c.split_seed);
@@ -260,7 +312,7 @@ pub fn table(c: &Calibration) -> String {
     let failed: Vec<&Check> = c.checks.iter().filter(|k| !k.pass).collect();
     let _ = writeln!(
         s,
-        "\nbands (std within ±{:.0} %, joint-torque nMSE within ×{} of the real sample's, order kept): {} of {} checks pass{}",
+        "\nbands (std within ±{:.0} %, joint-torque nMSE within ×{} of the real sample's and the order kept on every split): {} of {} checks pass{}",
         100.0 * c.bands.std_band,
         c.bands.nmse_factor,
         c.checks.len() - failed.len(),
@@ -291,6 +343,29 @@ mod tests {
             picked: vec![],
             selection: vec![],
         }
+    }
+
+    #[test]
+    fn fixed_setting_removes_every_search_and_states_the_setting() {
+        let models = crate::learn::params::ModelsSection::default();
+        let (p, text) = fixed_setting(ModelKind::Svr, models.params(ModelKind::Svr));
+        let s = p.get::<SvrParams>().unwrap();
+        assert!(s.c_grid.is_empty() && s.epsilon_grid.is_empty() && s.gamma_grid.is_empty() && s.fit_rows.is_none());
+        assert_eq!(text, format!("C {}, ε {}, γ 1/21, every training row", s.c, s.epsilon));
+        let (p, text) = fixed_setting(ModelKind::Rbf, models.params(ModelKind::Rbf));
+        assert!(p.get::<RbfParams>().unwrap().centres_grid.is_empty());
+        assert_eq!(text, "1000 centres");
+        let mut auto = TensorParams { blend: 3, ..TensorParams::default() };
+        auto.rank = None;
+        let (p, text) = fixed_setting(ModelKind::Parafac, ModelParams::new(ModelKind::Parafac, auto));
+        let t = p.get::<TensorParams>().unwrap();
+        assert_eq!((t.rank, t.blend), (Some(40), 1));
+        assert!(text.starts_with("rank 40"), "{text}");
+        let gp = GpParams { scale_factors: vec![0.5, 2.0], mean_candidate: true, ..GpParams::default() };
+        let (p, text) = fixed_setting(ModelKind::Gp, ModelParams::new(ModelKind::Gp, gp));
+        let g = p.get::<GpParams>().unwrap();
+        assert!(g.scale_factors.is_empty() && !g.mean_candidate);
+        assert!(text.contains("1600 rows"), "{text}");
     }
 
     #[test]
