@@ -158,3 +158,30 @@ fn the_shifted_distribution_is_checked_under_its_own_key() {
     assert_eq!(sc.file.evaluation.shifted.min_speed_ratio(Role::Shifted), 1.0);
     assert_eq!(sc.file.evaluation.drawn.min_speed_ratio(Role::Near), 0.0);
 }
+
+/// `harness scenario show F | head` ends quietly when the reader closes the
+/// pipe (as other command-line tools do), not with a panic in println!, and
+/// a base reached through `..` is shown by its plain path.
+#[test]
+fn scenario_show_into_a_closed_pipe_ends_without_a_panic_and_names_bases_plainly() {
+    let tuning = root().join("scenarios/figure8_tuning.toml");
+    let mut child = std::process::Command::new(bin())
+        .args(["scenario", "show", tuning.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run harness");
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "a closed pipe made harness panic:\n{err}");
+    let d = tempdir();
+    let sub = d.path().join("a/b");
+    std::fs::create_dir_all(&sub).unwrap();
+    let base = d.path().join("base.toml");
+    std::fs::write(&base, "name = \"base\"\n").unwrap();
+    let top = write(&sub, "top.toml", "base = \"../../base.toml\"\n");
+    let o = run(d.path(), &["scenario", "show", top.to_str().unwrap()]);
+    let first = stdout(&o).lines().next().unwrap_or("").to_string();
+    assert!(first.ends_with(&format!("on base {}", base.display())) && !first.contains(".."), "{first}");
+}

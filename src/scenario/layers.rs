@@ -75,7 +75,7 @@ impl Layers {
                 );
                 return Err(invalid(&layer, msg));
             };
-            let next = layer.path.parent().unwrap_or(Path::new("")).join(rel);
+            let next = normal(&layer.path.parent().unwrap_or(Path::new("")).join(rel));
             let read = std::fs::canonicalize(&next).and_then(|c| Ok((c, std::fs::read_to_string(&next)?)));
             let (canon, next_text) = match read {
                 Ok(r) => r,
