@@ -137,3 +137,35 @@ fn the_findings_scale_table_is_the_committed_tuning_run() {
         assert_eq!(cells, expect(title, ilc), "docs/findings.md, row '{row}', against docs/results/figure8_tuning.md");
     }
 }
+
+/// docs/findings.md's table of the feedforward posture, both ways on two
+/// sets of seeds, is the committed report.md of each of its four runs.
+#[test]
+fn the_findings_posture_table_is_the_four_committed_runs() {
+    let findings = read("docs/findings.md");
+    let mrad = |v: &str| format!("{:.1}", v.split(" ±").next().unwrap().parse::<f64>().unwrap() * 1000.0);
+    let title = "closed-loop tracking, pooled over 6 references drawn per seed";
+    let mut rows = 0;
+    for line in findings.lines().filter(|l| l.starts_with("| measured") || l.starts_with("| desired")) {
+        let c: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+        let file = match (c[0].split(' ').next().unwrap(), c[1]) {
+            ("measured", "7–11") => "docs/results/figure8_tuning.md",
+            ("measured", "201–205") => "docs/results/figure8_201.md",
+            ("desired", "7–11") => "docs/results/figure8_desired.md",
+            ("desired", "201–205") => "docs/results/figure8_desired_201.md",
+            other => panic!("docs/findings.md: a posture row of no committed run: {other:?}"),
+        };
+        let t = table_cells(&read(file), title);
+        let pair = |k: &str| format!("{} ({})", mrad(&t[k][1]), mrad(&t[k][2]));
+        let mb = ["rigid_body", "rigid_body_friction", "rigid_body_identified"];
+        let mut want: Vec<String> = mb.iter().map(|k| pair(k)).collect();
+        want.push(mb.iter().map(|k| t[*k][10].clone()).collect::<Vec<_>>().join(", "));
+        let g = &t["gp_residual"];
+        want.push(format!("{} ({})", g[5], g[6]));
+        want.push(g[9].clone());
+        let got: Vec<String> = c[2..].iter().map(|s| s.to_string()).collect();
+        assert_eq!(got, want, "docs/findings.md, row '{} {}', against {file}", c[0], c[1]);
+        rows += 1;
+    }
+    assert_eq!(rows, 4, "the posture table has {rows} rows");
+}
