@@ -12,6 +12,7 @@ mod cli_generate;
 mod cli_models;
 mod cli_run;
 mod data_files;
+mod docs_figures;
 mod examples;
 mod fair_fight;
 mod fuzz;
