@@ -169,3 +169,31 @@ fn the_findings_posture_table_is_the_four_committed_runs() {
     }
     assert_eq!(rows, 4, "the posture table has {rows} rows");
 }
+
+/// The README's cold-cache timing is the committed report.md of figure8.toml
+/// run with an empty fit cache, and that run printed the same numbers as the
+/// warm one (docs/results/figure8.md): every line before its resources but
+/// the fit cache's count.
+#[test]
+fn the_cold_run_gives_the_warm_runs_numbers_and_the_readmes_timing() {
+    let readme = read("README.md");
+    let (warm, cold) = (read("docs/results/figure8.md"), read("docs/results/figure8_cold.md"));
+    let body = |r: &str| -> Vec<String> {
+        r.lines()
+            .take_while(|l| !l.starts_with("## Resources"))
+            .filter(|l| !l.starts_with("fit cache"))
+            .map(str::to_string)
+            .collect()
+    };
+    let (w, c) = (body(&warm), body(&cold));
+    assert!(w.len() > 100, "the warm report has {} lines", w.len());
+    for (k, (a, b)) in w.iter().zip(&c).enumerate() {
+        assert_eq!(a, b, "line {} differs between the warm and the cold run", k + 1);
+    }
+    assert_eq!(w.len(), c.len());
+    let fits = cold.lines().find(|l| l.starts_with("fit cache")).expect("the cold run's fit-cache line");
+    assert!(fits.contains(": 0 of "), "the cold run started from an empty cache: {fits}");
+    let res = cold.lines().find(|l| l.starts_with("wall ")).expect("the cold report's resources line");
+    let quoted = format!("PASS in {}", res.trim_start_matches("wall ").replacen(", CPU", " (CPU", 1));
+    assert!(readme.contains(&format!("{quoted})")), "the README's cold timing is the run's: {res}");
+}
