@@ -18,11 +18,15 @@ fn calibrate_passes_an_arm_against_its_own_recording_and_fails_the_light_arm_aga
     let figure8 = root().join("scenarios/figure8.toml");
     let light = root().join("scenarios/figure8_light.toml");
     // one cheap model: the tensor and kernel models' fixed settings are unit-tested
-    let common = ["--models", "linear", "--splits", "1", "-q"];
+    let calibrate = |scenario: &std::path::Path, against: &std::path::Path, out: &str| {
+        let (scenario, against) = (scenario.to_str().unwrap(), against.to_str().unwrap());
+        run(
+            d.path(),
+            &["calibrate", scenario, "--sarcos", against, "--out", out, "--models", "linear", "--splits", "1", "-q"],
+        )
+    };
     // 1. the shipped arm against the real sample: it writes the recording it compared
-    let mut args = vec!["calibrate", figure8.to_str().unwrap(), "--sarcos", sample.to_str().unwrap(), "--out", "real"];
-    args.extend(common);
-    let o = run(d.path(), &args);
+    let o = calibrate(&figure8, &sample, "real");
     assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
     let c = json(&d.path().join("real/calibration.json"));
     let settings: Vec<&str> = c["settings"].as_array().unwrap().iter().map(|s| s.as_str().unwrap()).collect();
@@ -36,10 +40,7 @@ fn calibrate_passes_an_arm_against_its_own_recording_and_fails_the_light_arm_aga
     // sample, so every band holds (on other movements of the same arm, other
     // seeds, joint 6's acceleration spread moves by more than the band:
     // docs/generate.md)
-    let mut args =
-        vec!["calibrate", figure8.to_str().unwrap(), "--sarcos", recording.to_str().unwrap(), "--out", "same"];
-    args.extend(common);
-    let o = run(d.path(), &args);
+    let o = calibrate(&figure8, &recording, "same");
     let out = stdout(&o);
     assert_eq!(o.status.code(), Some(0), "the same arm passes every band:\n{out}{}", stderr(&o));
     let c = json(&d.path().join("same/calibration.json"));
@@ -53,10 +54,7 @@ fn calibrate_passes_an_arm_against_its_own_recording_and_fails_the_light_arm_aga
 
     // 3. the light arm against the calibrated arm's recording: its torques spread
     // far less, so the bands fail and the exit code says so
-    let mut args =
-        vec!["calibrate", light.to_str().unwrap(), "--sarcos", recording.to_str().unwrap(), "--out", "light"];
-    args.extend(common);
-    let o = run(d.path(), &args);
+    let o = calibrate(&light, &recording, "light");
     let out = stdout(&o);
     assert_eq!(o.status.code(), Some(1), "the light arm misses a band:\n{out}{}", stderr(&o));
     let c = json(&d.path().join("light/calibration.json"));
@@ -72,10 +70,9 @@ fn calibrate_passes_an_arm_against_its_own_recording_and_fails_the_light_arm_aga
     assert!(out.contains("missed:") && out.contains("std torque joint"), "{out}");
 
     // 4. existing outputs are kept without --force
-    let mut args =
-        vec!["calibrate", light.to_str().unwrap(), "--sarcos", recording.to_str().unwrap(), "--out", "light"];
-    args.extend(common);
-    let o = run(d.path(), &args);
+    let before = std::fs::read(d.path().join("light/calibration.json")).unwrap();
+    let o = calibrate(&figure8, &recording, "light");
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(d.path().join("light/calibration.json")).unwrap(), before, "an output was replaced");
 }

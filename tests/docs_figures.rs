@@ -8,7 +8,6 @@
 //! mrad. Every file under docs/results/ is named by some page.
 
 use std::collections::BTreeSet;
-use std::path::Path;
 
 use crate::common::*;
 
@@ -251,7 +250,6 @@ fn the_figure_checker_reads_figures_and_their_files() {
         sources("see [r](results/figure8.md) and docs/results/sarcos.csv."),
         BTreeSet::from(["figure8.md".to_string(), "sarcos.csv".to_string()])
     );
-    assert!(Path::new(&root().join("docs/results")).is_dir());
 }
 
 /// The overlays under docs/results/ that ran the committed reports load, and
