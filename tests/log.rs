@@ -121,11 +121,12 @@ fn a_log_that_cannot_be_used_names_file_row_and_column() {
     }
 }
 
-/// `harness calibrate --fit`: a log of a plant whose links, armature and
-/// friction differ from ci.toml's, fitted from ci.toml, gives back each
-/// parameter it calls identifiable within 15 % (the issue's tolerance), says
-/// which it cannot separate or pin down, and the fitted plant tracks like
-/// the true one in closed loop (figures in docs/logs.md).
+/// `harness calibrate --fit`: a log of a plant whose links, armature,
+/// friction and actuator (deadzone, lag, derating, ripple) differ from
+/// ci.toml's, fitted from ci.toml, gives back each parameter it calls
+/// identifiable within 15 % (the issue's tolerance; the ripple's phase within
+/// 0.05 rad), says which it cannot separate or pin down, and the fitted
+/// plant tracks like the true one in closed loop (figures in docs/logs.md).
 #[test]
 fn calibrate_fit_recovers_the_plant_a_log_came_from() {
     let d = tempdir();
@@ -134,7 +135,12 @@ fn calibrate_fit_recovers_the_plant_a_log_came_from() {
         "base = {:?}\n[robot]\nmass_scale = [1.0, 1.0, 1.1, 0.9, 1.05, 1.0, 1.15]\n\
          armature = [0.14, 0.10, 0.12, 0.07, 0.05, 0.04, 0.10]\n[friction]\n\
          viscous = [1.2, 1.2, 0.72, 0.72, 0.144, 0.144, 0.144]\ncoulomb = [1.7, 1.7, 1.02, 1.02, 0.21, 0.21, 0.21]\n\
-         stribeck = [3.3, 3.3, 2.0, 2.0, 0.44, 0.44, 0.44]\n",
+         stribeck = [3.3, 3.3, 2.0, 2.0, 0.44, 0.44, 0.44]\n\
+         [actuator.deadzone]\nwidth = [1.3, 0.8, 0.7, 0.5, 0.12, 0.08, 0.11]\n\
+         [actuator.lag]\ntime_constant = [0.013, 0.008, 0.012, 0.009, 0.011, 0.014, 0.007]\n\
+         [actuator.derating]\nfraction = [0.25, 0.35, 0.3, 0.2, 0.3, 0.4, 0.3]\n\
+         [actuator.ripple]\namplitude = [0.07, 0.09, 0.08, 0.1, 0.06, 0.08, 0.09]\n\
+         phase = [0.3, 0.9, 1.5, 2.7, 3.6, 4.9, 5.4]\ncycles_per_rad = [1.0, 1.2, 1.0, 0.9, 1.0, 1.0, 1.1]\n",
         ci.display().to_string()
     );
     std::fs::write(d.path().join("true.toml"), &truth).unwrap();
@@ -151,29 +157,47 @@ fn calibrate_fit_recovers_the_plant_a_log_came_from() {
             "friction.viscous" => f.friction.viscous.0[j],
             "friction.coulomb" => f.friction.coulomb.0[j],
             "friction.stribeck" => f.friction.stribeck.0[j],
-            _ => f.friction.stribeck_velocity.0[j],
+            "friction.stribeck_velocity" => f.friction.stribeck_velocity.0[j],
+            "actuator.deadzone.width" => f.actuator.deadzone.width.0[j],
+            "actuator.lag.time_constant" => f.actuator.lag.time_constant.0[j],
+            "actuator.derating.fraction" => f.actuator.derating.fraction.0[j],
+            "actuator.ripple.amplitude" => f.actuator.ripple.amplitude.0[j],
+            "actuator.ripple.phase" => f.actuator.ripple.phase.0[j],
+            "actuator.ripple.cycles_per_rad" => f.actuator.ripple.cycles_per_rad.0[j],
+            _ => panic!("unknown group {group}"),
         }
     };
     let side: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("fitted.toml.json")).unwrap()).unwrap();
     let params = side["fit"]["params"].as_array().unwrap();
+    let actuator = side["fit"]["actuator"]["params"].as_array().unwrap();
+    assert_eq!(actuator.len(), 42, "the actuator's 6 parameters per joint");
     let mut fitted = 0;
-    for p in params {
+    for p in params.iter().chain(actuator) {
         let (g, j) = (p["group"].as_str().unwrap(), p["joint"].as_u64().unwrap() as usize);
         if p["fitted"] == true {
             let (v, t) = (p["value"].as_f64().unwrap(), want(g, j));
-            assert!((v - t).abs() <= 0.15 * t.abs(), "{g} joint {}: fitted {v}, true {t}", j + 1);
+            let tol = if g == "actuator.ripple.phase" { 0.05 } else { 0.15 * t.abs() };
+            assert!((v - t).abs() <= tol, "{g} joint {}: fitted {v}, true {t}", j + 1);
             fitted += 1;
         } else {
             assert!(!p["reason"].as_str().unwrap().is_empty(), "{g} joint {}: not fitted without a reason", j + 1);
         }
     }
-    // every friction level and every armature is identifiable from this motion
-    for g in ["friction.viscous", "friction.coulomb", "friction.stribeck", "robot.armature"] {
-        let n = params.iter().filter(|p| p["group"] == g && p["fitted"] == true).count();
+    // every friction level, armature and actuator parameter is identifiable
+    // from this motion (the log's joint torque is noise-free)
+    let groups = ["friction.viscous", "friction.coulomb", "friction.stribeck", "robot.armature"];
+    for g in groups.into_iter().chain(harness::eval::actuator_fit::GROUPS) {
+        let n = params.iter().chain(actuator).filter(|p| p["group"] == g && p["fitted"] == true).count();
         assert_eq!(n, 7, "{g}: only {n} of 7 joints fitted");
     }
-    assert!(fitted >= 32, "{fitted} of 42 parameters fitted");
+    assert!(fitted >= 32 + 42, "{fitted} of 84 parameters fitted");
+    let nm = |k: &str| -> Vec<f64> {
+        side["fit"]["actuator"][k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect()
+    };
+    for (j, (a, b)) in nm("nmse_scenario").iter().zip(nm("nmse_fitted")).enumerate() {
+        assert!(b < 0.01 && b < a / 10.0, "joint {}: actuator replay nMSE {a} % with ci.toml's, {b} % fitted", j + 1);
+    }
     let nm = |k: &str| -> Vec<f64> { side["fit"][k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
     for (j, (a, b)) in nm("nmse_scenario").iter().zip(nm("nmse_fitted")).enumerate() {
         assert!(b < 0.5 && b < a / 4.0, "joint {}: torque nMSE {a} % with ci.toml's values, {b} % fitted", j + 1);
@@ -189,8 +213,8 @@ fn calibrate_fit_recovers_the_plant_a_log_came_from() {
     let (t, fit) = (report("true.toml"), report("fitted.toml"));
     let v = |r: &serde_json::Value| r["verdict"]["best_learned"]["over_best_model_based"].as_f64().unwrap();
     assert!((v(&fit) / v(&t) - 1.0).abs() <= 0.10, "verdict {} on the fitted plant, {} on the true", v(&fit), v(&t));
-    // the controllers that identify nothing track within 3 % (measured: 0.3-0.9 %;
-    // ci.toml's own values: 4-12 % off); the verdict measured 5.8 % apart over ci.toml's 3 seeds
+    // the controllers that identify nothing track within 3 % (measured: 0.5-1.1 %;
+    // ci.toml's own values: 3-10 % off); the verdict measured 4.8 % apart over ci.toml's 3 seeds
     for c in ["pd", "gravity", "rigid_body"] {
         let rmse = |r: &serde_json::Value| r["tracking"][c]["rmse_rad"].as_f64().unwrap();
         let (a, b) = (rmse(&fit), rmse(&t));
@@ -212,6 +236,10 @@ fn calibrate_fit_refuses_what_it_cannot_use() {
         (vec!["--fit", "ok.csv", "--out", "f.txt"], vec!["--out FITTED.toml"]),
         (vec!["--fit", "ok.csv", "--out", "f.toml", "--params", "robot.masses"], vec!["--params", "robot.masses"]),
         (vec!["--params", "robot.armature"], vec!["--fit LOG"]),
+        (
+            vec!["--fit", "ok.csv", "--out", "f.toml", "--params", "actuator.lag.time_constant"],
+            vec!["actuator.lag.time_constant", "no u1-u7", "ok.csv"],
+        ),
         (vec!["--fit", "missing.csv", "--out", "f.toml"], vec!["missing.csv"]),
     ] {
         let mut a = vec!["calibrate", ci];

@@ -573,10 +573,10 @@ pub struct CalibrateArgs {
     /// Band of the joint-torque nMSE ratios, a factor either way.
     #[arg(long, default_value_t = 1.5)]
     pub nmse_factor: f64,
-    /// A robot log (docs/logs.md): fit the link and friction parameters to it; --out names the overlay written.
+    /// A robot log (docs/logs.md): fit the link, friction and actuator parameters to it; --out names the overlay written.
     #[arg(long)]
     pub fit: Option<PathBuf>,
-    /// With --fit: the groups to fit, comma-separated (default: robot.mass_scale, robot.armature, friction.*).
+    /// With --fit: the groups to fit, comma-separated (default: robot.*, friction.*, and actuator.* with a command).
     #[arg(long, value_delimiter = ',')]
     pub params: Vec<String>,
     /// Replace existing outputs in the directory.

@@ -7,6 +7,7 @@
 //! learning from practice. Uses every stage below it; returns finished
 //! values, which the presentation stage ([`crate::report`]) turns into files.
 
+pub mod actuator_fit;
 pub mod aggregate;
 pub mod calibration;
 pub mod context;

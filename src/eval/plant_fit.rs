@@ -215,6 +215,9 @@ impl Problem {
     /// its members weighing over 0.3 in it.
     fn null_sets(&self, rows: &[usize], vs: &[f64; NJ], free: &[bool; NLIN]) -> (f64, Vec<Vec<usize>>) {
         let idx: Vec<usize> = (0..NLIN).filter(|&k| free[k]).collect();
+        if idx.is_empty() {
+            return (1.0, Vec::new());
+        }
         let mut pos = [usize::MAX; NLIN];
         for (i, &k) in idx.iter().enumerate() {
             pos[k] = i;
@@ -288,9 +291,6 @@ pub fn fit(arm: &SerialArm, cfg: &PlantConfig, log: &Log, opt: &FitOptions) -> R
     if cfg.nonlinearity.sensor_after_friction {
         notes.push("[actuator.torque_sensor] site = \"link\": the sensor reads after the friction, so the friction is not identifiable from the joint torque".to_string());
     }
-    if log.u.is_some() {
-        notes.push("the command columns (u) are read but not fitted: the actuator's deadzone, derating, ripple and lag are not identified by this version".to_string());
-    }
     let pb = problem(arm, cfg, log)?;
     let n = log.len();
     let (x0, vs0) = scenario_values(cfg);
@@ -317,7 +317,8 @@ pub fn fit(arm: &SerialArm, cfg: &PlantConfig, log: &Log, opt: &FitOptions) -> R
     let (vs, vs_range) = if fit_vs { pb.pick_vs(&all, &free, &x0, &vs0) } else { (vs0, [0.0; NJ]) };
     let (x, _) = pb.solve(&all, &vs, &free, &x0);
     let condition = pb.null_sets(&all, &vs, &free).0;
-    let spreads = pb.bootstrap(log, &vs, &free, &x0, opt);
+    let draws = resamples(log, opt.bootstrap, opt.seed);
+    let spreads = pb.bootstrap(&draws, &vs, &free, &x0);
     let mut params = decide(cfg, &x, &x0, &free, &|k| spreads[k], (&vs, &vs0, fit_vs.then_some(&vs_range)));
     mark_ties(&mut params, &tied);
     // the nMSE with the values kept: a parameter left at the scenario's is the scenario's
@@ -407,30 +408,8 @@ impl Problem {
 
     /// Each linear parameter's spread (std) over block-bootstrap resamples:
     /// the log's segments, or blocks of [`BLOCK_ROWS`] rows.
-    fn bootstrap(
-        &self,
-        log: &Log,
-        vs: &[f64; NJ],
-        free: &[bool; NLIN],
-        x0: &[f64; NLIN],
-        opt: &FitOptions,
-    ) -> Vec<f64> {
-        let by_segment = segments(log) >= 8;
-        let mut blocks: Vec<Vec<usize>> = Vec::new();
-        for r in 0..log.len() {
-            if r == 0 || if by_segment { log.segment[r] != log.segment[r - 1] } else { r % BLOCK_ROWS == 0 } {
-                blocks.push(Vec::new());
-            }
-            blocks.last_mut().expect("a block").push(r);
-        }
-        let mut rng = crate::data::rng_for(opt.seed, crate::data::stream::PLANT_FIT);
-        let draws: Vec<[f64; NLIN]> = (0..opt.bootstrap)
-            .map(|_| {
-                let rows: Vec<usize> =
-                    (0..blocks.len()).flat_map(|_| blocks[rng.random_range(0..blocks.len())].iter().copied()).collect();
-                self.solve(&rows, vs, free, x0).0
-            })
-            .collect();
+    fn bootstrap(&self, resamples: &[Vec<usize>], vs: &[f64; NJ], free: &[bool; NLIN], x0: &[f64; NLIN]) -> Vec<f64> {
+        let draws: Vec<[f64; NLIN]> = resamples.iter().map(|rows| self.solve(rows, vs, free, x0).0).collect();
         (0..NLIN)
             .map(|k| {
                 let m = draws.iter().map(|d| d[k]).sum::<f64>() / draws.len().max(1) as f64;
@@ -493,6 +472,24 @@ fn used_rows(log: &Log) -> Vec<[bool; NJ]> {
                     && (lo..=hi).all(|k| log.segment[k] != log.segment[r] || log.qd[k][j].signum() == v.signum())
             })
         })
+        .collect()
+}
+
+/// The log's block-bootstrap resamples: per resample, its rows (a row may
+/// repeat), blocks of the log's segments, or of [`BLOCK_ROWS`] rows when it
+/// has fewer than 8, drawn with replacement.
+pub fn resamples(log: &Log, count: usize, seed: u64) -> Vec<Vec<usize>> {
+    let by_segment = segments(log) >= 8;
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    for r in 0..log.len() {
+        if r == 0 || if by_segment { log.segment[r] != log.segment[r - 1] } else { r % BLOCK_ROWS == 0 } {
+            blocks.push(Vec::new());
+        }
+        blocks.last_mut().expect("a block").push(r);
+    }
+    let mut rng = crate::data::rng_for(seed, crate::data::stream::PLANT_FIT);
+    (0..count)
+        .map(|_| (0..blocks.len()).flat_map(|_| blocks[rng.random_range(0..blocks.len())].iter().copied()).collect())
         .collect()
 }
 
