@@ -266,9 +266,24 @@ fn calibrate_fit_reads_the_sarcos_sample_as_a_log() {
     let side: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.path().join("s.toml.json")).unwrap()).unwrap();
     assert_eq!(side["fit"]["rows"], 4449);
+    // the test file is a 10-Hz subsample (its README): rows 0.1 s apart, not the scenario's 100 Hz
+    let dt = side["row_period_s"].as_f64().unwrap();
+    assert!((0.095..0.115).contains(&dt), "rows {dt} s apart");
     assert_eq!(side["seed"], 5, "--seed sets the plant's seed");
     let sc = harness::scenario::Scenario::from_path(&d.path().join("s.toml")).unwrap();
     // every value the overlay holds is one the scenario accepts: kept fits are physical
     assert!(sc.file.robot.mass_scale.0.iter().all(|s| (0.01..=10.0).contains(s)), "{:?}", sc.file.robot.mass_scale);
     assert!(sc.file.friction.viscous.0.iter().chain(&sc.file.friction.coulomb.0).all(|v| *v >= 0.0));
+    // docs/results/sarcos_fit.md is what the fit prints today (the lines between the paths)
+    let args = ["calibrate", f8.to_str().unwrap(), "--fit", mat.to_str().unwrap(), "--out", "sarcos_fit.toml"];
+    let o = run(d.path(), &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = |text: &str| -> Vec<String> {
+        let lines: Vec<&str> = text.lines().collect();
+        let from = lines.iter().position(|l| l.starts_with("fitted on ")).expect("the table");
+        let to = lines.iter().position(|l| l.starts_with("wrote ")).expect("the last line");
+        lines[from..to].iter().map(|l| l.to_string()).collect()
+    };
+    let doc = std::fs::read_to_string(root().join("docs/results/sarcos_fit.md")).unwrap();
+    assert_eq!(table(&stdout(&o)), table(&doc), "docs/results/sarcos_fit.md is not what calibrate --fit prints");
 }

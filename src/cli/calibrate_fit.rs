@@ -43,12 +43,22 @@ pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs)
     if let Some(bad) = groups.iter().find(|g| !known.contains(&g.as_str())) {
         bail!("--params: expected any of {}, got '{bad}'", known.join(", "));
     }
-    // a SARCOS-layout file is a log without time: its rows at the scenario's recording rate
-    let log = if crate::data::log::is_sarcos_layout(log_path) {
+    // a SARCOS-layout file is a log without time: its rows as far apart as
+    // their positions and velocities imply (the SARCOS test file: 0.1 s),
+    // else at the scenario's recording rate
+    let (log, period) = if crate::data::log::is_sarcos_layout(log_path) {
         let ds = crate::data::Dataset::from_path(log_path)?;
-        Log::from_dataset(&ds, 1.0 / sc.file.data.record_rate_hz)
+        let implied = Log::implied_period(&ds);
+        let dt = implied.unwrap_or(1.0 / sc.file.data.record_rate_hz);
+        let how = if implied.is_some() {
+            "implied by its positions and velocities"
+        } else {
+            "the scenario's [data] record_rate_hz: too few moving rows to tell"
+        };
+        println!("{}: no time column; rows taken {dt:.4} s apart ({how})", log_path.display());
+        (Log::from_dataset(&ds, dt), Some(dt))
     } else {
-        Log::read(log_path)?
+        (Log::read(log_path)?, None)
     };
     if log.u.is_none() && !a.params.is_empty() {
         if let Some(g) = groups.iter().find(|g| ACTUATOR_GROUPS.contains(&g.as_str())) {
@@ -81,6 +91,7 @@ pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs)
         "log": log_path.display().to_string(),
         "seed": sc.file.seed,
         "bootstrap": BOOTSTRAP,
+        "row_period_s": period,
         "fit": fit,
     });
     crate::data::write_atomic(&side, (serde_json::to_string_pretty(&json)? + "\n").as_bytes())

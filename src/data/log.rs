@@ -82,6 +82,30 @@ impl Log {
         }
     }
 
+    /// The time between rows that a data set's positions and velocities imply
+    /// (for rows without time, like the SARCOS files): per joint the median of
+    /// Δq / mean(qd) over consecutive rows where the joint moves (|qd| ≥
+    /// 0.1 rad/s at both), then the median over joints. None when too few
+    /// rows move.
+    pub fn implied_period(ds: &super::Dataset) -> Option<f64> {
+        let mut per_joint: Vec<f64> = (0..NJ)
+            .filter_map(|j| {
+                let mut r: Vec<f64> = (1..ds.len())
+                    .filter_map(|i| {
+                        let (a, b) = (ds.input(i - 1), ds.input(i));
+                        let v = 0.5 * (a[NJ + j] + b[NJ + j]);
+                        let moving = a[NJ + j].abs() >= 0.1
+                            && b[NJ + j].abs() >= 0.1
+                            && a[NJ + j].signum() == b[NJ + j].signum();
+                        moving.then(|| (b[j] - a[j]) / v)
+                    })
+                    .collect();
+                (r.len() >= 20).then(|| median(&mut r))
+            })
+            .collect();
+        (!per_joint.is_empty()).then(|| median(&mut per_joint)).filter(|p| *p > 0.0 && p.is_finite())
+    }
+
     /// The header [`Log::write`] writes.
     fn header(&self) -> Vec<String> {
         let mut h = vec!["t".to_string()];
@@ -244,9 +268,27 @@ impl Columns {
     }
 }
 
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_period_rows_imply_is_their_time_step() {
+        let mut ds = crate::data::Dataset::with_capacity(500);
+        for i in 0..500 {
+            let t = i as f64 * 0.1;
+            let q: [f64; NJ] = std::array::from_fn(|j| (0.5 + 0.1 * j as f64) * (0.9 * t + j as f64).sin());
+            let qd: [f64; NJ] = std::array::from_fn(|j| 0.9 * (0.5 + 0.1 * j as f64) * (0.9 * t + j as f64).cos());
+            ds.push(&q, &qd, &[0.0; NJ], &[0.0; NJ], 0);
+        }
+        let p = Log::implied_period(&ds).unwrap();
+        assert!((p - 0.1).abs() < 0.003, "{p}");
+    }
 
     fn header(extra: &[&str]) -> Vec<String> {
         let mut h = vec!["t".to_string()];
