@@ -36,6 +36,29 @@ fn the_pytorch_example_runs_in_the_loop_from_its_committed_networks() {
     assert!(nmse.is_finite(), "{}", r["offline"]["sim"]["my_torch"]);
 }
 
+/// `harness bench draw`: the draws with the early stops are those with every
+/// candidate built whole (the bench fails otherwise), and both are timed.
+#[test]
+fn bench_draw_times_the_early_stops_against_whole_builds_on_the_same_draws() {
+    let d = tempdir();
+    let ci = root().join("scenarios/ci.toml");
+    let overlay = format!(
+        "base = {:?}\n[evaluation.drawn]\ncount = 1\n[evaluation.shifted]\ncount = 1\n",
+        ci.display().to_string()
+    );
+    std::fs::write(d.path().join("draw.toml"), overlay).unwrap();
+    let o = run(d.path(), &["bench", "draw", "--scenario", "draw.toml", "--rounds", "1"]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    let out = stdout(&o);
+    for set in ["near", "shifted"] {
+        let row = out.lines().find(|l| l.starts_with(set)).unwrap_or_else(|| panic!("no {set} row:\n{out}"));
+        let v: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(v[1], "1", "{row}");
+        let (early, whole): (f64, f64) = (v[3].parse().unwrap(), v[4].parse().unwrap());
+        assert!(early > 0.0 && whole > 0.0, "{row}");
+    }
+}
+
 #[test]
 fn bench_loop_prints_the_per_tick_cost_of_every_controller_in_the_loop() {
     let d = tempdir();

@@ -79,6 +79,50 @@ fn the_circle_reference_keeps_the_end_effector_on_its_circle() {
     }
 }
 
+/// A path built within bounds stops exactly where its full build's central
+/// differences first exceed them, and is the full build when it never does.
+#[test]
+fn a_path_built_within_bounds_stops_at_its_first_sample_beyond_them() {
+    use harness::control::reference::build_within;
+    use harness::data::motion::{Bounds, ReferenceError};
+    let mut p = plant();
+    let rf = reference("figure8", &|r| {
+        r.width = 0.2;
+        r.height = 0.12;
+        r.period_s = 1.2;
+        r.cycles = 1.0;
+    });
+    let full = build(&rf, 1000.0, &mut p).unwrap();
+    let peak = |j: usize, qdd: bool| {
+        let v = if qdd { &full.qdd } else { &full.qd };
+        v.iter().map(|x| x[j].abs()).fold(0.0, f64::max)
+    };
+    let loose = Bounds {
+        speed: std::array::from_fn(|j| peak(j, false) * 1.01),
+        acceleration: std::array::from_fn(|j| peak(j, true) * 1.01),
+    };
+    let within = build_within(&rf, 1000.0, &mut p, Some(&loose)).unwrap();
+    assert_eq!(within.q, full.q, "within bounds it is the full build");
+    // joint 1's acceleration bound at 90 % of its peak: stopped at the first interior sample over it
+    let mut tight = loose;
+    tight.acceleration[0] = 0.9 * peak(0, true);
+    let first = (1..full.len() - 1).find(|&k| full.qdd[k][0].abs() > tight.acceleration[0]).unwrap();
+    let stopped = (0..NJ).all(|j| {
+        (1..first).all(|k| full.qd[k][j].abs() <= tight.speed[j] && full.qdd[k][j].abs() <= tight.acceleration[j])
+    });
+    assert!(stopped, "another bound is crossed before sample {first}");
+    match build_within(&rf, 1000.0, &mut p, Some(&tight)) {
+        Err(ReferenceError::TooFast { time, joint, what, .. }) => {
+            assert_eq!((joint, what), (1, "acceleration"));
+            assert!(
+                (time - first as f64 * 1e-3).abs() < 1e-9,
+                "stopped at {time} s, first over the bound at sample {first}"
+            );
+        }
+        other => panic!("expected a stop for joint 1's acceleration, got {other:?}"),
+    }
+}
+
 #[test]
 fn episode_splits_hold_out_whole_episodes() {
     let episode: Vec<u32> = (0..12u32).flat_map(|e| std::iter::repeat_n(e, 100)).collect();

@@ -295,7 +295,7 @@ pub enum Command {
     },
     /// Benchmarks that print numbers.
     Bench {
-        /// plant (steps per second, generation time), fit (Tucker rank 30 on SARCOS),
+        /// plant (steps per second, generation time), draw (drawing the references, early stops against whole builds), fit (Tucker rank 30 on SARCOS),
         /// predict (one sample per model), loop (per-tick feedforward in the closed loop), or all.
         #[arg(default_value = "all")]
         what: String,
@@ -311,6 +311,9 @@ pub enum Command {
         /// An ONNX model to time next to the built-in ones (predict).
         #[arg(long)]
         onnx: Option<PathBuf>,
+        /// Timed rounds of the draw benchmark (the best is printed).
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
     },
 }
 

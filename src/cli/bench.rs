@@ -19,10 +19,11 @@ pub(super) fn cmd_bench(
     rows: usize,
     data_arg: Option<&Path>,
     onnx: Option<&Path>,
+    rounds: usize,
 ) -> Result<()> {
     let all = what == "all";
-    if !matches!(what, "all" | "plant" | "fit" | "predict" | "loop") {
-        bail!("bench: expected plant, fit, predict, loop or all, got '{what}'");
+    if !matches!(what, "all" | "plant" | "draw" | "fit" | "predict" | "loop") {
+        bail!("bench: expected plant, draw, fit, predict, loop or all, got '{what}'");
     }
     println!(
         "harness {} bench, MuJoCo {}, {} threads",
@@ -32,6 +33,9 @@ pub(super) fn cmd_bench(
     );
     if all || what == "plant" {
         bench_plant(scenario, rows)?;
+    }
+    if all || what == "draw" {
+        bench_draw(scenario, rounds.max(1))?;
     }
     if all || what == "loop" {
         bench_loop(scenario)?;
@@ -323,6 +327,56 @@ impl Stats {
 /// ONNX models, whatever their layout), on the first reference of the first
 /// seed: the pipeline of that seed runs as `harness run` runs it, its fits
 /// from the fit cache where they are there.
+/// Drawing the scenario's near and shifted references for its first seed:
+/// with the early stops `harness run` uses and with every candidate built
+/// whole, the same draws either way (checked), the best of `rounds` each.
+fn bench_draw(scenario: &Path, rounds: usize) -> Result<()> {
+    use crate::control::drawn::{draw_with, Role};
+    let (sc, arm) = load(scenario)?;
+    let plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;
+    let mut plant = Plant::new(&arm, plan.loop_plant.clone())?;
+    let opt = crate::data::generate::GenerateOptions { rows: plan.data.rows, seed: plan.seed };
+    let ds = crate::data::generate::generate(plan.data, &mut plant, &opt, &mut |_, _| {})?;
+    let peak = crate::eval::loops::train_peak_qd(&ds, &(0..ds.len()).collect::<Vec<_>>());
+    let rate = plan.controller.control_rate_hz;
+    println!(
+        "drawing references, {} seed {} (training peak speed over all {} generated rows): s, best of {rounds}",
+        sc.name,
+        plan.seed,
+        ds.len()
+    );
+    println!(
+        "{:<10} {:>6} {:>9} {:>12} {:>12} {:>8}",
+        "set", "drawn", "rejected", "early stops", "whole builds", "ratio"
+    );
+    for (name, role, s) in
+        [("near", Role::Near, &plan.evaluation.drawn), ("shifted", Role::Shifted, &plan.evaluation.shifted)]
+    {
+        let mut best = [f64::INFINITY; 2];
+        let mut results = Vec::new();
+        for _ in 0..rounds {
+            for (k, early) in [true, false].into_iter().enumerate() {
+                let t0 = Instant::now();
+                let d = draw_with(s, role, plan.seed, rate, &mut plant, &peak, early)?;
+                best[k] = best[k].min(t0.elapsed().as_secs_f64());
+                results.push(d.iter().map(|x| (x.sampled.q.clone(), x.rejected)).collect::<Vec<_>>());
+            }
+        }
+        if results.windows(2).any(|w| w[0] != w[1]) {
+            bail!("bench draw: the early stops changed the {name} draws");
+        }
+        let rejected: usize = results[0].iter().map(|x| x.1).sum();
+        println!(
+            "{name:<10} {:>6} {rejected:>9} {:>12.2} {:>12.2} {:>7.2}×",
+            results[0].len(),
+            best[0],
+            best[1],
+            best[1] / best[0]
+        );
+    }
+    Ok(())
+}
+
 fn bench_loop(scenario: &Path) -> Result<()> {
     let (sc, arm) = load(scenario)?;
     let mut plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;

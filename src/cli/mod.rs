@@ -117,8 +117,8 @@ pub fn run() -> Result<ExitCode> {
                 quiet,
             )?
         }
-        Command::Bench { what, scenario, rows, data, onnx } => {
-            bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref())?
+        Command::Bench { what, scenario, rows, data, onnx, rounds } => {
+            bench::cmd_bench(&what, &scenario, rows, data.as_deref(), onnx.as_deref(), rounds)?
         }
         Command::Scenario { action: args::ScenarioAction::Show { file } } => scenario::cmd_show(&file)?,
         Command::Init { urdf, tip_link, base_link, out, base, force } => {

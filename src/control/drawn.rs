@@ -27,8 +27,8 @@
 use rand::Rng as _;
 use serde::Deserialize;
 
-use crate::control::reference::{build, ReferenceSection};
-use crate::data::motion::Sampled;
+use crate::control::reference::{build_within, figure8_of, ReferenceSection};
+use crate::data::motion::{figure8_path_within, Bounds, Sampled};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
@@ -221,6 +221,20 @@ pub fn draw(
     plant: &mut Plant,
     train_peak_qd: &[f64; NJ],
 ) -> Result<Vec<Drawn>, DrawError> {
+    draw_with(s, role, seed, control_rate_hz, plant, train_peak_qd, true)
+}
+
+/// [`draw`]; `early` false builds every candidate whole before checking it
+/// (the same draws, slower: what `harness bench draw` compares with).
+pub fn draw_with(
+    s: &DrawnSection,
+    role: Role,
+    seed: u64,
+    control_rate_hz: f64,
+    plant: &mut Plant,
+    train_peak_qd: &[f64; NJ],
+    early: bool,
+) -> Result<Vec<Drawn>, DrawError> {
     let stream = match role {
         Role::Near => crate::data::stream::DRAWN_REFERENCES,
         Role::Shifted => crate::data::stream::SHIFTED_REFERENCES,
@@ -229,6 +243,11 @@ pub fn draw(
     let arm = plant.arm().clone();
     let centre = s.centre_on(role, &arm);
     let min_ratio = s.min_speed_ratio(role);
+    // what too_fast rejects, checked while a path is built
+    let bounds = Bounds {
+        speed: std::array::from_fn(|j| s.velocity_fraction * arm.joints[j].velocity),
+        acceleration: s.max_acceleration.0,
+    };
     let mut out = Vec::with_capacity(s.count);
     for i in 0..s.count {
         let kind = s.kinds[i % s.kinds.len()].clone();
@@ -277,7 +296,11 @@ pub fn draw(
                 rf.cycles = s.cycles;
                 rf.ramp_s = 1.0;
             }
-            match build(&rf, control_rate_hz, plant) {
+            if let Some(why) = clearly_too_slow(&rf, plant, &bounds, min_ratio, train_peak_qd).filter(|_| early) {
+                last = why;
+                continue;
+            }
+            match build_within(&rf, control_rate_hz, plant, early.then_some(&bounds)) {
                 Err(e) => last = e.to_string(),
                 Ok(r) => match too_fast(&r, s, &arm).or_else(|| too_slow(&r, min_ratio, train_peak_qd)) {
                     Some(why) => last = why,
@@ -294,6 +317,34 @@ pub fn draw(
         }
     }
     Ok(out)
+}
+
+/// The rate of [`clearly_too_slow`]'s coarse path, Hz.
+const COARSE_RATE_HZ: f64 = 100.0;
+/// [`clearly_too_slow`] rejects under this share of the minimum speed ratio.
+const COARSE_MARGIN: f64 = 0.9;
+
+/// An end-effector path whose peak speed, sampled at [`COARSE_RATE_HZ`],
+/// is under [`COARSE_MARGIN`] of what `min_ratio` asks for: too slow
+/// however finely it is sampled (central differences 10 ms apart differ from
+/// 1 ms ones by well under 1 % on these paths). Saves building it at the
+/// control rate; None when it is not clearly too slow or its coarse path fails.
+fn clearly_too_slow(
+    rf: &ReferenceSection,
+    plant: &mut Plant,
+    bounds: &Bounds,
+    min_ratio: f64,
+    train_peak_qd: &[f64; NJ],
+) -> Option<String> {
+    if min_ratio <= 0.0 || rf.kind == "point_to_point" || rf.kind == "joint_sines" {
+        return None;
+    }
+    let f = figure8_of(rf, plant).ok()?;
+    let coarse = figure8_path_within(&f, plant, 1.0 / COARSE_RATE_HZ, None, Some(bounds)).ok()?;
+    let ratio = speed_ratio(&coarse, train_peak_qd);
+    (ratio < COARSE_MARGIN * min_ratio).then(|| {
+        format!("its fastest joint at {ratio:.2} of the training peak speed at {COARSE_RATE_HZ} Hz, under {COARSE_MARGIN} of {min_ratio}")
+    })
 }
 
 /// Why a reference is faster than the draw allows (None: it is not).

@@ -8,7 +8,7 @@ use rand::Rng as _;
 use serde::Deserialize;
 
 use crate::data::excitation::{Reference, Sine, SineSum};
-use crate::data::motion::{figure8_path, Figure8, PathShape, ReferenceError, Sampled};
+use crate::data::motion::{figure8_path_within, Bounds, Figure8, PathShape, ReferenceError, Sampled};
 use crate::sim::arm::{SerialArm, NJ};
 use crate::sim::plant::{Plant, PlantError};
 use crate::sim::settings::{invalid, joints, range, Checked, PerJoint};
@@ -161,6 +161,17 @@ pub fn point_postures(rf: &ReferenceSection, arm: &SerialArm) -> Vec<[f64; NJ]> 
 
 /// Builds the reference of `[reference]` at the controller rate.
 pub fn build(rf: &ReferenceSection, control_rate_hz: f64, plant: &mut Plant) -> Result<Sampled, ReferenceError> {
+    build_within(rf, control_rate_hz, plant, None)
+}
+
+/// [`build`]; an end-effector path stops as soon as it moves faster than
+/// `bounds` (a drawn reference that would be rejected for it).
+pub fn build_within(
+    rf: &ReferenceSection,
+    control_rate_hz: f64,
+    plant: &mut Plant,
+    bounds: Option<&Bounds>,
+) -> Result<Sampled, ReferenceError> {
     let dt = 1.0 / control_rate_hz;
     let arm = plant.arm().clone();
     let out = match rf.kind.as_str() {
@@ -189,7 +200,7 @@ pub fn build(rf: &ReferenceSection, control_rate_hz: f64, plant: &mut Plant) -> 
             s
         }
         "point_to_point" => point_to_point(&point_postures(rf, &arm), rf.move_s, rf.rest_s, dt, plant)?,
-        _ => figure8_path(&figure8_of(rf, plant)?, plant, dt, None)?,
+        _ => figure8_path_within(&figure8_of(rf, plant)?, plant, dt, None, bounds)?,
     };
     // limits
     for (k, (q, qd)) in out.q.iter().zip(&out.qd).enumerate() {

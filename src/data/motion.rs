@@ -26,6 +26,8 @@ pub enum ReferenceError {
         "reference leaves the {what} limit of joint {joint} ({name}) at t = {time:.3} s: {value:.3}, limit {limit:.3}"
     )]
     Limit { time: f64, joint: usize, name: String, what: &'static str, value: f64, limit: f64 },
+    #[error("joint {joint} {what} {value:.2} over {limit:.2} at t = {time:.3} s")]
+    TooFast { time: f64, joint: usize, what: &'static str, value: f64, limit: f64 },
     #[error(transparent)]
     Plant(#[from] PlantError),
 }
@@ -90,9 +92,42 @@ pub struct Figure8 {
     pub ik_damping: f64,
 }
 
+/// Whether the middle of three samples `dt` apart moves faster than `b`.
+fn beyond(b: &Bounds, q: &[[f64; NJ]], dt: f64, time: f64) -> Result<(), ReferenceError> {
+    for j in 0..NJ {
+        let v = (q[2][j] - q[0][j]) / (2.0 * dt);
+        let a = (q[2][j] - 2.0 * q[1][j] + q[0][j]) / (dt * dt);
+        for (what, value, limit) in [("speed", v, b.speed[j]), ("acceleration", a, b.acceleration[j])] {
+            if value.abs() > limit {
+                return Err(ReferenceError::TooFast { time, joint: j + 1, what, value: value.abs(), limit });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Per joint, the largest |qd| (rad/s) and |qdd| (rad/s²) a path may have.
+#[derive(Clone, Copy, Debug)]
+pub struct Bounds {
+    pub speed: [f64; NJ],
+    pub acceleration: [f64; NJ],
+}
+
 /// Samples the path by inverse kinematics every `dt` seconds; `max_s`
 /// cuts it short (training episodes).
 pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>) -> Result<Sampled, ReferenceError> {
+    figure8_path_within(rf, plant, dt, max_s, None)
+}
+
+/// [`figure8_path`], stopped at the first interior sample whose central
+/// differences (the same ones the path's qd and qdd hold) exceed `bounds`.
+pub fn figure8_path_within(
+    rf: &Figure8,
+    plant: &mut Plant,
+    dt: f64,
+    max_s: Option<f64>,
+    bounds: Option<&Bounds>,
+) -> Result<Sampled, ReferenceError> {
     let posture = rf.posture;
     let (mut p, mut jac) = ([0.0; 3], [0.0; 3 * NJ]);
     let centre = Vector3::from(rf.centre);
@@ -149,6 +184,9 @@ pub fn figure8_path(rf: &Figure8, plant: &mut Plant, dt: f64, max_s: Option<f64>
         }
         s.q.push(q);
         s.ee.push([target.x, target.y, target.z]);
+        if let Some(b) = bounds.filter(|_| k >= 2) {
+            beyond(b, &s.q[k - 2..=k], dt, (k - 1) as f64 * dt)?;
+        }
     }
     // derivatives by central differences (one-sided at the ends)
     let m = s.q.len();
