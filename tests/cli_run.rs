@@ -56,6 +56,13 @@ fn the_ci_scenario_passes_and_writes_a_complete_report() {
         "{out}"
     );
     assert!(out.contains("ilc: RMSE [mrad] after each trial") && out.contains("static headroom"), "{out}");
+    // where the time went, just above the last line: the closed loops' group and its largest stage
+    let lines: Vec<&str> = out.lines().collect();
+    let time = lines[lines.len() - 2];
+    assert!(
+        time.starts_with("time per stage") && time.contains("rollout ") && time.contains("(largest rollout."),
+        "{time}"
+    );
     assert!(d.path().join("r/ilc.png").exists(), "the learning curve of ilc is drawn");
     let r = report(&d.path().join("r"));
     assert_eq!(r["scenario"], "ci");

@@ -119,6 +119,7 @@ pub(super) fn cmd_run(
     lines.clear();
     let o = o?;
     print!("{}", table(&o.report));
+    print!("{}", crate::report::text::timing_line(&o.report));
     let r = &o.report["resources"];
     let cost = crate::report::resources::line(r);
     println!(

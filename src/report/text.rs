@@ -416,6 +416,45 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
     s
 }
 
+/// Where the time went, one line: report.json's `timing_s` by stage group
+/// (the part of a stage's name before its first dot: every `rollout.*`
+/// together), the largest first, each with its largest stage.
+pub fn timing_line(report: &Value) -> String {
+    let Some(t) = report["timing_s"].as_object() else { return String::new() };
+    let mut groups: Vec<(String, f64, String, f64)> = Vec::new();
+    for (k, v) in t.iter().filter(|(k, _)| k.as_str() != "total") {
+        let x = v.as_f64().unwrap_or(0.0);
+        let g = k.split('.').next().unwrap_or(k).to_string();
+        match groups.iter_mut().find(|e| e.0 == g) {
+            Some(e) => {
+                e.1 += x;
+                if x > e.3 {
+                    (e.2, e.3) = (k.clone(), x);
+                }
+            }
+            None => groups.push((g, x, k.clone(), x)),
+        }
+    }
+    groups.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let parts: Vec<String> = groups
+        .iter()
+        .filter(|g| g.1 >= 0.05)
+        .map(
+            |(g, x, top, y)| {
+                if top == g {
+                    format!("{g} {x:.1}")
+                } else {
+                    format!("{g} {x:.1} (largest {top} {y:.1})")
+                }
+            },
+        )
+        .collect();
+    format!(
+        "time per stage (s, each seed's wall time summed over seeds; report.md lists every stage): {}\n",
+        parts.join(", ")
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
