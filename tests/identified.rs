@@ -41,6 +41,28 @@ fn the_regressor_times_the_true_parameters_is_mujocos_inverse_dynamics() {
     assert!(worst < 1e-8, "regressor against mj_inverse: worst relative error {worst:e}");
 }
 
+/// The per-tick feedforward's contracted recursion is the regressor's Y φ
+/// to rounding, for any parameters (here the description's, perturbed).
+#[test]
+fn the_contracted_recursion_is_the_regressor_times_the_parameters() {
+    let arm = arm();
+    let kin = Kinematics::new(&arm, G);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let phi: [f64; NPHI] = std::array::from_fn(|c| link_parameters(&arm)[c] * rng.random_range(0.5..1.5));
+    let mut y = vec![0.0; NJ * NPHI];
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let (q, qd, qdd) = random_state(&mut rng, &arm, 3.0, 30.0);
+        kin.regressor(&q, &qd, &qdd, &mut y);
+        let got = kin.inverse(&q, &qd, &qdd, &phi);
+        for j in 0..NJ {
+            let want: f64 = (0..NPHI).map(|c| y[j * NPHI + c] * phi[c]).sum();
+            worst = worst.max((got[j] - want).abs() / (1.0 + want.abs()));
+        }
+    }
+    assert!(worst < 1e-12, "contracted recursion against the regressor: worst relative error {worst:e}");
+}
+
 #[test]
 fn least_squares_recovers_the_true_rigid_body_from_an_erroneous_description() {
     // exact data from a plant with no friction and no actuator effects; the description

@@ -131,6 +131,33 @@ impl Kinematics {
         out
     }
 
+    /// The rigid body's torque Y φ for parameters `phi`, by the same
+    /// recursion with each link's spatial force contracted with its φ_i
+    /// before the backward pass (Newton–Euler: O(n) instead of the
+    /// regressor's O(n²·10)); equal to the regressor's Y φ up to rounding.
+    pub fn inverse(&self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], phi: &[f64]) -> [f64; NJ] {
+        debug_assert_eq!(phi.len(), NPHI);
+        let m = self.forward(q, qd, qdd);
+        let mut out = [0.0; NJ];
+        // the wrench (n, f) the links beyond i exert, in link i's frame
+        let (mut n, mut f) = (Vector3::zeros(), Vector3::zeros());
+        for i in (0..NJ).rev() {
+            let a = Self::link_force_map(&m.w[i], &m.v[i], &m.alpha[i], &m.a[i]);
+            let ph = &phi[i * NPL..(i + 1) * NPL];
+            let own = |r: usize| a[r].iter().zip(ph).map(|(x, p)| x * p).sum::<f64>();
+            let ni = n + Vector3::new(own(0), own(1), own(2));
+            let fi = f + Vector3::new(own(3), own(4), own(5));
+            out[i] = self.axis[i].dot(&ni);
+            if i > 0 {
+                // n_p = Eᵀ n + p × (Eᵀ f), f_p = Eᵀ f
+                let et = m.e[i].transpose();
+                f = et * fi;
+                n = et * ni + self.origin_pos[i].cross(&f);
+            }
+        }
+        out
+    }
+
     /// The regressor Y (7 × 70, row-major) of one sample: τ_RB = Y φ.
     pub fn regressor(&self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], y: &mut [f64]) {
         debug_assert_eq!(y.len(), NJ * NPHI);
@@ -258,8 +285,19 @@ impl IdentifiedModel {
         }
     }
 
-    /// The feedforward for (q, qd, qdd).
+    /// The feedforward for (q, qd, qdd): the rigid body by
+    /// [`Kinematics::inverse`], the armature and the friction.
     pub fn torque(&self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
+        let rb = self.kin.inverse(q, qd, qdd, &self.phi);
+        for j in 0..NJ {
+            tau[j] = rb[j] + self.armature[j] * qdd[j] + self.friction.torque(j, qd[j]);
+        }
+    }
+
+    /// [`IdentifiedModel::torque`] through the regressor, Y φ summed in
+    /// parameter order: what the residual models' targets are computed with
+    /// (their fits are cached under them), equal to `torque` up to rounding.
+    fn torque_by_regressor(&self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
         let mut y = [0.0; NJ * NPHI];
         self.kin.regressor(q, qd, qdd, &mut y);
         for j in 0..NJ {
@@ -271,13 +309,13 @@ impl IdentifiedModel {
         }
     }
 
-    /// Predictions for `rows` of `ds` (n × 7).
+    /// Predictions for `rows` of `ds` (n × 7), through the regressor.
     pub fn predict_rows(&self, ds: &Dataset, rows: &[usize]) -> Vec<f64> {
         let mut out = Vec::with_capacity(rows.len() * NJ);
         let mut tau = [0.0; NJ];
         for &i in rows {
             let (q, qd, qdd) = ds.state(i);
-            self.torque(&q, &qd, &qdd, &mut tau);
+            self.torque_by_regressor(&q, &qd, &qdd, &mut tau);
             out.extend_from_slice(&tau);
         }
         out
