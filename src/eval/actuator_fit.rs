@@ -51,9 +51,16 @@ pub const SETTLE_S: f64 = 0.05;
 pub const SATURATION_SHARE: f64 = 0.99;
 /// The bounds each parameter is held in while fitting (the ripple's amplitude
 /// may change sign there: a negative one is the positive one half a cycle on).
-const BOUNDS: [(f64, f64); NP] = [(0.0, 1e3), (1e-4, 10.0), (0.0, 0.9), (-0.5, 0.5), (-1e6, 1e6), (1e-3, 100.0)];
+/// The ripple's frequency stays at or above 0.2 cycles per rad: slower, it is
+/// a gain offset across a logged motion of a few rad, not a ripple.
+const BOUNDS: [(f64, f64); NP] = [(0.0, 1e3), (1e-4, 10.0), (0.0, 0.9), (-0.5, 0.5), (-1e6, 1e6), (0.2, 100.0)];
 /// The size under which a spread is judged against this floor instead, per parameter.
+/// (The deadzone's is at least [`DEADZONE_FLOOR`] of the joint's torque spread.)
 const FLOOR: [f64; NP] = [0.01, 1e-3, 0.05, 0.01, std::f64::consts::PI, 0.1];
+/// A deadzone is judged against at least this share of the joint's logged torque std.
+const DEADZONE_FLOOR: f64 = 0.01;
+/// The effects whose parameter 0 means "absent": the deadzone, the derating and the ripple's amplitude.
+const ABSENT_AT_ZERO: [usize; 3] = [DZ, DER, AMP];
 /// The ripple's starts: spatial frequencies (times the scenario's) and phases (plus the scenario's, in quarter cycles).
 const FREQ_STARTS: [f64; 5] = [0.5, 0.75, 1.0, 1.5, 2.0];
 const PHASE_STARTS: usize = 4;
@@ -240,6 +247,13 @@ impl Joint {
         normalise(self.lm(&start, free, w).0, th0)
     }
 
+    /// The std of the logged torque over the rows used, N m.
+    fn tau_std(&self) -> f64 {
+        let rows: Vec<f64> = (0..self.u.len()).filter(|&r| self.used[r]).map(|r| self.tau[r]).collect();
+        let m = rows.iter().sum::<f64>() / rows.len().max(1) as f64;
+        (rows.iter().map(|t| (t - m).powi(2)).sum::<f64>() / rows.len().max(1) as f64).sqrt()
+    }
+
     /// nMSE % of the logged torque against the replay at `th`, over the rows used.
     fn nmse(&self, th: &[f64; NP]) -> f64 {
         let lag = self.lag_pass(th);
@@ -415,12 +429,18 @@ fn fit_joint(
     let mut params = Vec::new();
     let mut kept = *th0;
     for k in (0..NP).filter(|&k| on[k]) {
-        let size = th[k].abs().max(FLOOR[k]);
+        let floor = if k == DZ { FLOOR[k].max(DEADZONE_FLOOR * jd.tau_std()) } else { FLOOR[k] };
+        let size = th[k].abs().max(floor);
         let (lo, hi) = if k == AMP { (0.0, BOUNDS[k].1) } else { BOUNDS[k] };
+        let mut value = th[k];
         let (fitted, reason) = if !free[k] {
             (false, "not asked for (--params)".to_string())
         } else if !th[k].is_finite() || th[k] < lo || th[k] > hi || (k != PHASE && th[k] == hi) {
             (false, format!("fitted {:.4}: not physical", th[k]))
+        } else if spread[k] > MAX_SPREAD * size && ABSENT_AT_ZERO.contains(&k) && th[k].abs() <= 2.0 * spread[k] {
+            // within two spreads of none: the log shows no such effect
+            value = 0.0;
+            (true, format!("none: the fit {:.4} ± {:.4} is within two spreads of 0", th[k], spread[k]))
         } else if spread[k] > MAX_SPREAD * size {
             let pct = 100.0 * MAX_SPREAD;
             (false, format!("spread ±{:.4} over bootstrap resamples, over {pct:.0} % of {size:.4}", spread[k]))
@@ -431,18 +451,31 @@ fn fit_joint(
             group: GROUPS[k].to_string(),
             joint: 0,
             scenario: th0[k],
-            value: th[k],
+            value,
             spread: spread[k],
             fitted,
             reason,
         });
     }
+    // a ripple at the frequency's lower bound is a gain offset, not a ripple: none
+    if free[FREQ] && th[FREQ] <= BOUNDS[FREQ].0 {
+        if let Some(p) = params.iter_mut().find(|p| p.group == GROUPS[AMP]) {
+            (p.fitted, p.value) = (true, 0.0);
+            p.reason = format!(
+                "none: the fit ({:.4} at {} cycles per rad, the bound) is a gain offset, not a ripple",
+                th[AMP], BOUNDS[FREQ].0
+            );
+        }
+    }
     // the ripple's phase and frequency mean nothing without its amplitude
-    let amp_kept = params.iter().any(|p| p.group == GROUPS[AMP] && p.fitted);
+    let amp = params.iter().find(|p| p.group == GROUPS[AMP]).map(|p| (p.fitted, p.value));
     for p in params.iter_mut().filter(|p| (p.group == GROUPS[PHASE] || p.group == GROUPS[FREQ]) && p.fitted) {
-        if !amp_kept {
-            p.fitted = false;
-            p.reason = "the ripple's amplitude is not identified from this log".into();
+        match amp {
+            Some((true, a)) if a > 0.0 => {}
+            Some((true, _)) => {
+                (p.fitted, p.reason) = (false, "no ripple in this log (its amplitude fitted as none)".into())
+            }
+            _ => (p.fitted, p.reason) = (false, "the ripple's amplitude is not identified from this log".into()),
         }
     }
     for p in params.iter().filter(|p| p.fitted) {
@@ -517,6 +550,23 @@ mod tests {
         }
         for j in 0..NJ {
             assert!(fit.nmse_fitted[j] < 1e-3 && fit.nmse_scenario[j] > 0.1, "{j}: {fit:?}");
+        }
+    }
+
+    #[test]
+    fn an_effect_the_log_does_not_have_is_fitted_as_none() {
+        let mut truth = actuator(1.0);
+        truth.deadzone = Some([0.0; NJ]);
+        if let Some(r) = &mut truth.ripple {
+            r.amplitude = [0.0; NJ];
+        }
+        let fit = fit(&actuator(1.0), &[2.0; NJ], 1e-3, &log_of(&truth, 3000), &groups(), &[]);
+        for p in fit.params.iter().filter(|p| p.group == GROUPS[DZ] || p.group == GROUPS[AMP]) {
+            assert!(p.fitted && p.value.abs() < 2e-3, "{} joint {}: {} ({})", p.group, p.joint, p.value, p.reason);
+        }
+        // the scenario's ripple is not kept: what the replay keeps is (nearly) no ripple
+        for j in 0..NJ {
+            assert!(fit.nmse_fitted[j] < 1e-3, "joint {j}: {} %", fit.nmse_fitted[j]);
         }
     }
 
