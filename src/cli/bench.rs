@@ -322,11 +322,6 @@ impl Stats {
     }
 }
 
-/// The feedforward's wall time per control tick of every controller in the
-/// scenario's closed loop (its built-in kinds and its `[[models.external]]`
-/// ONNX models, whatever their layout), on the first reference of the first
-/// seed: the pipeline of that seed runs as `harness run` runs it, its fits
-/// from the fit cache where they are there.
 /// Drawing the scenario's near and shifted references for its first seed:
 /// with the early stops `harness run` uses and with every candidate built
 /// whole, the same draws either way (checked), the best of `rounds` each.
@@ -377,6 +372,11 @@ fn bench_draw(scenario: &Path, rounds: usize) -> Result<()> {
     Ok(())
 }
 
+/// The feedforward's wall time per control tick of every controller in the
+/// scenario's closed loop (its built-in kinds and its `[[models.external]]`
+/// ONNX models, whatever their layout), on the first reference of the first
+/// seed: the pipeline of that seed runs as `harness run` runs it, its fits
+/// from the fit cache where they are there.
 fn bench_loop(scenario: &Path) -> Result<()> {
     let (sc, arm) = load(scenario)?;
     let mut plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;

@@ -12,6 +12,7 @@ use super::{load, prepare_output, CalibrateArgs};
 use crate::data::log::Log;
 use crate::eval::actuator_fit::{self, ActuatorFit, GROUPS as ACTUATOR_GROUPS};
 use crate::eval::plant_fit::{self, FitOptions, Param, PlantFit, GROUPS};
+use crate::sim::arm::NJ;
 
 /// The fit of a log: the links and friction, and the actuator.
 #[derive(serde::Serialize)]
@@ -21,7 +22,6 @@ struct Fitted {
     /// The actuator's deadzone, lag, derating and ripple, from the command and the joint torque.
     actuator: ActuatorFit,
 }
-use crate::sim::arm::NJ;
 
 /// Block-bootstrap resamples of the fit.
 const BOOTSTRAP: usize = 40;
@@ -72,14 +72,13 @@ pub(super) fn cmd_fit_plant(scenario: &Path, log_path: &Path, a: &CalibrateArgs)
     let side = super::generate::sidecar(out);
     prepare_output(&side, a.force)?;
     let cfg = sc.plant_config(&arm);
-    let opt = FitOptions { groups, bootstrap: BOOTSTRAP, seed: sc.file.seed };
+    // the links, the friction and the actuator on the same resamples
+    let opt = FitOptions { groups, resamples: plant_fit::resamples(&log, BOOTSTRAP, sc.file.seed) };
     let plant = plant_fit::fit(&arm, &cfg, &log, &opt)
         .map_err(|m| anyhow::anyhow!("{m}: {}", log_path.display()))
         .with_context(|| format!("fitting {} to {}", scenario.display(), log_path.display()))?;
-    // the actuator on the same resamples
-    let draws = plant_fit::resamples(&log, BOOTSTRAP, sc.file.seed);
     let nl = &cfg.nonlinearity;
-    let actuator = actuator_fit::fit(nl, &arm.velocity_limit(), cfg.timestep, &log, &opt.groups, &draws);
+    let actuator = actuator_fit::fit(nl, &arm.velocity_limit(), cfg.timestep, &log, &opt.groups, &opt.resamples);
     let fit = Fitted { plant, actuator };
     let dir = std::fs::canonicalize(out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new(".")))?;
     let base = crate::scenario::relative(&dir, &std::fs::canonicalize(scenario)?);

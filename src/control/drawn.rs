@@ -296,9 +296,11 @@ pub fn draw_with(
                 rf.cycles = s.cycles;
                 rf.ramp_s = 1.0;
             }
-            if let Some(why) = clearly_too_slow(&rf, plant, &bounds, min_ratio, train_peak_qd).filter(|_| early) {
-                last = why;
-                continue;
+            if early {
+                if let Some(why) = clearly_too_slow(&rf, plant, &bounds, min_ratio, train_peak_qd) {
+                    last = why;
+                    continue;
+                }
             }
             match build_within(&rf, control_rate_hz, plant, early.then_some(&bounds)) {
                 Err(e) => last = e.to_string(),

@@ -64,8 +64,8 @@ pub const GROUPS: [&str; 6] = [
 pub struct FitOptions {
     /// The groups to fit (of [`GROUPS`]).
     pub groups: Vec<String>,
-    pub bootstrap: usize,
-    pub seed: u64,
+    /// The block-bootstrap resamples the spreads come from ([`resamples`]).
+    pub resamples: Vec<Vec<usize>>,
 }
 
 /// One parameter: the scenario's value, the fit, and whether it was kept.
@@ -317,8 +317,7 @@ pub fn fit(arm: &SerialArm, cfg: &PlantConfig, log: &Log, opt: &FitOptions) -> R
     let (vs, vs_range) = if fit_vs { pb.pick_vs(&all, &free, &x0, &vs0) } else { (vs0, [0.0; NJ]) };
     let (x, _) = pb.solve(&all, &vs, &free, &x0);
     let condition = pb.null_sets(&all, &vs, &free).0;
-    let draws = resamples(log, opt.bootstrap, opt.seed);
-    let spreads = pb.bootstrap(&draws, &vs, &free, &x0);
+    let spreads = pb.bootstrap(&opt.resamples, &vs, &free, &x0);
     let mut params = decide(cfg, &x, &x0, &free, &|k| spreads[k], (&vs, &vs0, fit_vs.then_some(&vs_range)));
     mark_ties(&mut params, &tied);
     // the nMSE with the values kept: a parameter left at the scenario's is the scenario's
