@@ -13,8 +13,7 @@ use crate::data::NJ;
 /// variance, mean over joints): one candidate per choice for every joint
 /// alike, and the per-joint picks, which are kept.
 pub(super) fn scale_selection(p: &GpParams, scores: &[Vec<f64>], data: &FitData) -> Selection {
-    let var = data.validation_variance();
-    let nmse = |j: usize, k: usize| 100.0 * scores[j][k] / var[j];
+    let nmse = |pick: &dyn Fn(usize) -> usize| data.validation_nmse_of(&std::array::from_fn(|j| scores[j][pick(j)]));
     let factors: &[f64] = if p.scale_factors.len() > 1 { &p.scale_factors } else { &[1.0] };
     let mut labels: Vec<String> = factors.iter().map(|f| format!("ℓ × {f}")).collect();
     if p.mean_candidate {
@@ -23,11 +22,7 @@ pub(super) fn scale_selection(p: &GpParams, scores: &[Vec<f64>], data: &FitData)
     let mut candidates: Vec<Candidate> = labels
         .iter()
         .enumerate()
-        .map(|(k, label)| Candidate {
-            label: label.clone(),
-            val_nmse: (0..NJ).map(|j| nmse(j, k)).sum::<f64>() / NJ as f64,
-            fit_s: 0.0,
-        })
+        .map(|(k, label)| Candidate { label: label.clone(), val_nmse: nmse(&|_| k), fit_s: 0.0 })
         .collect();
     // the GP's best factor, then the mean where it is not worse (as the fit keeps them)
     let picks: Vec<usize> = (0..NJ)
@@ -43,7 +38,7 @@ pub(super) fn scale_selection(p: &GpParams, scores: &[Vec<f64>], data: &FitData)
     let short = |k: usize| if k == factors.len() { "mean".to_string() } else { factors[k].to_string() };
     candidates.push(Candidate {
         label: format!("ℓ × {} per joint", picks.iter().map(|&k| short(k)).collect::<Vec<_>>().join("·")),
-        val_nmse: (0..NJ).map(|j| nmse(j, picks[j])).sum::<f64>() / NJ as f64,
+        val_nmse: nmse(&|j| picks[j]),
         fit_s: 0.0,
     });
     let picked = candidates.len() - 1;

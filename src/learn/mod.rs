@@ -398,6 +398,34 @@ impl FitData {
             ((0..self.nv()).map(|i| (self.yv[i * NJ + j] - m).powi(2)).sum::<f64>() / nv).max(1e-12)
         })
     }
+
+    /// The validation nMSE every kind ranks its candidates and stops by, the
+    /// one definition: the mean over joints of each joint's mean squared
+    /// error on the validation rows (`mse`, standardised units) in % of that
+    /// joint's validation variance ([`Self::validation_variance`]); infinite
+    /// without validation rows or where an error is not finite.
+    pub fn validation_nmse_of(&self, mse: &[f64; NJ]) -> f64 {
+        if self.nv() == 0 {
+            return f64::INFINITY;
+        }
+        let var = self.validation_variance();
+        let v = (0..NJ).map(|j| 100.0 * mse[j] / var[j]).sum::<f64>() / NJ as f64;
+        if v.is_finite() {
+            v
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// [`Self::validation_nmse_of`] of predictions on the validation rows
+    /// (`pred`, row-major like `yv`).
+    pub fn validation_nmse(&self, pred: &[f64]) -> f64 {
+        let nv = self.nv();
+        let mse: [f64; NJ] = std::array::from_fn(|j| {
+            (0..nv).map(|i| (pred[i * NJ + j] - self.yv[i * NJ + j]).powi(2)).sum::<f64>() / nv.max(1) as f64
+        });
+        self.validation_nmse_of(&mse)
+    }
 }
 
 /// Training progress: (model, joint or None for all, epoch, train loss, validation nMSE %).

@@ -202,17 +202,11 @@ pub fn fit(p: &RbfParams, data: &FitData, seed: u64, progress: Option<ProgressFn
     Ok(model)
 }
 
-/// Mean over joints of the validation nMSE in % of each joint's validation variance.
+/// The validation nMSE of `m` ([`FitData::validation_nmse`]).
 fn validation_nmse(m: &Rbf, data: &FitData) -> f64 {
-    let nv = data.nv();
-    if nv == 0 {
-        return f64::INFINITY;
-    }
-    let var = data.validation_variance();
-    let mut z = vec![0.0; nv * NJ];
+    let mut z = vec![0.0; data.nv() * NJ];
     m.predict_rows(&data.xv, &mut z);
-    let se = |j: usize| (0..nv).map(|i| (z[i * NJ + j] - data.yv[i * NJ + j]).powi(2)).sum::<f64>() / nv as f64;
-    (0..NJ).map(|j| 100.0 * se(j) / var[j]).sum::<f64>() / NJ as f64
+    data.validation_nmse(&z)
 }
 
 /// `rbf`: the RBF network of the paper's table.

@@ -39,25 +39,16 @@ fn fit_joints(
     res.into_iter().map(|r| r.map_err(|msg| FitError::Svm { model: "svr", msg })).collect()
 }
 
-/// Mean over joints of the validation nMSE (% of each joint's validation variance).
+/// The validation nMSE of the per-joint SVRs ([`FitData::validation_nmse`]).
 fn val_nmse(m: &[TrainedSvr], data: &FitData) -> f64 {
     let nv = data.nv();
-    if nv == 0 {
-        return f64::INFINITY;
-    }
-    let var = data.validation_variance();
-    let mut total = 0.0;
+    let mut z = vec![0.0; nv * NJ];
     for (j, svr) in m.iter().enumerate() {
-        let err = |i: usize| svr.predict(&data.xv[i * NIN..(i + 1) * NIN]) - data.yv[i * NJ + j];
-        let mse = (0..nv).map(|i| err(i).powi(2)).sum::<f64>() / nv as f64;
-        total += 100.0 * mse / var[j];
+        for i in 0..nv {
+            z[i * NJ + j] = svr.predict(&data.xv[i * NIN..(i + 1) * NIN]);
+        }
     }
-    let v = total / m.len() as f64;
-    if v.is_finite() {
-        v
-    } else {
-        f64::INFINITY
-    }
+    data.validation_nmse(&z)
 }
 
 /// Fits on every training row with the fixed C, ε, γ, or, when a grid is

@@ -166,19 +166,13 @@ pub fn fit(p: &WindowRidgeParams, data: &FitData, threads: usize) -> Result<Fitt
     let t0 = std::time::Instant::now();
     let per_joint = parallel_map(NJ, threads, &|j| fit_joint(j, p, data, &st, &sv));
     let fit_s = t0.elapsed().as_secs_f64() / p.ridges.len() as f64;
-    // validation variance per joint, for the nMSE the candidates are ranked by
-    let var = data.validation_variance();
     let candidates: Vec<Candidate> = p
         .ridges
         .iter()
         .enumerate()
         .map(|(c, lam)| {
-            let v = if data.nv() == 0 {
-                f64::INFINITY
-            } else {
-                (0..NJ).map(|j| 100.0 * per_joint[j][c].1 / var[j]).sum::<f64>() / NJ as f64
-            };
-            Candidate { label: format!("λ {lam:e}"), val_nmse: if v.is_nan() { f64::INFINITY } else { v }, fit_s }
+            let v = data.validation_nmse_of(&std::array::from_fn(|j| per_joint[j][c].1));
+            Candidate { label: format!("λ {lam:e}"), val_nmse: v, fit_s }
         })
         .collect();
     let picked = (0..candidates.len())

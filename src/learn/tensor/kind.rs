@@ -187,15 +187,11 @@ fn read_one(kind: ModelKind, r: &mut Reader) -> Result<Box<dyn Learned>, String>
     Ok(Box::new(PerJoint(ms)))
 }
 
-/// Mean over joints of the validation nMSE in % (targets standardised on the training rows).
-fn validation_nmse(inner: &dyn Learned, data: &FitData) -> f64 {
-    let nv = data.nv();
-    if nv == 0 {
-        return f64::INFINITY;
-    }
-    let mut z = vec![0.0; nv * NJ];
+/// The validation nMSE of a tensor model ([`FitData::validation_nmse`]).
+pub(crate) fn validation_nmse(inner: &dyn Learned, data: &FitData) -> f64 {
+    let mut z = vec![0.0; data.nv() * NJ];
     inner.predict_rows(&data.xv, &mut z);
-    100.0 * crate::learn::mse(&z, &data.yv)
+    data.validation_nmse(&z)
 }
 
 type Tried = (f64, TensorParams, Box<dyn Learned>);

@@ -186,3 +186,52 @@ fn mixed_kernels_are_half_over_the_mode_and_half_per_joint() {
     assert_eq!(mixed[0][21 * D], q0[300]);
     assert_eq!((0..28).map(|r| KernelShape::Mixed.joint_of(r, 28)).filter(Option::is_some).count(), 14);
 }
+
+/// Predicts a fixed standardised row: the validation nMSE's test double.
+#[derive(Clone, Debug)]
+struct Constant([f64; NJ]);
+
+impl crate::learn::kind::Learned for Constant {
+    fn predict_row(&self, _: &[f64], z: &mut [f64; NJ]) {
+        *z = self.0;
+    }
+    fn n_params(&self) -> usize {
+        0
+    }
+    fn write(&self, _: &mut crate::learn::kind::Writer) {}
+}
+
+#[test]
+fn every_kind_scores_validation_by_the_one_nmse_helper() {
+    use crate::data::{Dataset, NCOL};
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    // the validation rows' targets spread 3× the training rows': an MSE of
+    // standardised targets (what the tensor kind ranked by before) reads 9×
+    let rows: Vec<[f64; NCOL]> = (0..600)
+        .map(|i| {
+            let mut r = [0.0f64; NCOL];
+            for v in &mut r[..NIN] {
+                *v = rng.random_range(-1.0..1.0);
+            }
+            let s = if i < 400 { 1.0 } else { 3.0 };
+            for j in 0..NJ {
+                r[NIN + j] = s * rng.random_range(-1.0..1.0);
+            }
+            r
+        })
+        .collect();
+    let ds = Dataset::from_rows(&rows);
+    let data = FitData::new(&ds, &(0..400).collect::<Vec<_>>(), &(400..600).collect::<Vec<_>>());
+    let nv = data.nv();
+    let mean: [f64; NJ] = std::array::from_fn(|j| (0..nv).map(|i| data.yv[i * NJ + j]).sum::<f64>() / nv as f64);
+    let z: Vec<f64> = (0..nv).flat_map(|_| mean).collect();
+    // the mean of the validation rows scores 100 % on every joint
+    assert!((data.validation_nmse(&z) - 100.0).abs() < 1e-9, "{}", data.validation_nmse(&z));
+    let tensor = super::kind::validation_nmse(&Constant(mean), &data);
+    assert!((tensor - 100.0).abs() < 1e-9, "the tensor kind's score is the helper's: {tensor}");
+    let old = 100.0 * crate::learn::mse(&z, &data.yv);
+    assert!(old > 500.0, "the standardised MSE differs here ({old}), so the test tells them apart");
+    let empty = FitData::new(&ds, &(0..400).collect::<Vec<_>>(), &[]);
+    assert!(empty.validation_nmse(&[]).is_infinite() && empty.validation_nmse_of(&[1.0; NJ]).is_infinite());
+    assert!(data.validation_nmse_of(&[f64::NAN; NJ]).is_infinite(), "a non-finite error ranks last");
+}
