@@ -1,4 +1,6 @@
-//! Combines the per-seed report values of a run: every number becomes the
+//! Combines the per-seed sections still carried as JSON (offline, ilc,
+//! identified; the typed ones go through [`crate::eval::over_seeds`]) by
+//! the same rules: every number becomes the
 //! mean over seeds, with `<key>_std` (population standard deviation) and
 //! `<key>_worst` beside it — the largest value for errors, the smallest for
 //! improvements (`improvement.*`). Number arrays become element-wise means. A

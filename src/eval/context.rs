@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{json, Map, Value};
+use serde_json::{Map, Value};
 
 use crate::control::baselines::FrictionCompensation;
 use crate::control::delay::DelayFit;
@@ -24,7 +24,7 @@ use crate::sim::arm::SerialArm;
 pub struct SeedOutcome {
     pub seed: u64,
     /// Per-seed report values (no wall times: the same seed gives the same values).
-    pub values: Value,
+    pub values: crate::eval::results::SeedResult,
     /// Wall times per stage, s.
     pub timing: BTreeMap<String, f64>,
     /// Closed-loop cost per controller (first reference).
@@ -107,7 +107,7 @@ impl SeedContext<'_> {
         name: &str,
         params: &crate::learn::ModelParams,
         data: &FitData,
-        log: &mut Map<String, Value>,
+        log: &mut std::collections::BTreeMap<String, String>,
     ) -> Result<FittedModel, crate::learn::FitError> {
         use crate::learn::cache::{fit_with, Source};
         let (m, src) = fit_with(self.plan.cache.as_ref(), params, data, self.seed, self.progress)?;
@@ -131,7 +131,7 @@ impl SeedContext<'_> {
                 }
             }
         };
-        log.insert(name.to_string(), json!(status));
+        log.insert(name.to_string(), status);
         Ok(m)
     }
 }

@@ -25,7 +25,7 @@ pub fn fit_phase(
     base: &Baselines,
     external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
-    cache_log: &mut Map<String, Value>,
+    cache_log: &mut BTreeMap<String, String>,
 ) -> anyhow::Result<Fits> {
     let (plan, seed) = (cx.plan, cx.seed);
     let list = learned(plan);
@@ -185,7 +185,7 @@ pub fn sarcos_phase(
     test_file: bool,
     external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
-    cache_log: &mut Map<String, Value>,
+    cache_log: &mut BTreeMap<String, String>,
 ) -> anyhow::Result<(Value, OfflineTrace)> {
     let (plan, seed) = (cx.plan, cx.seed);
     let sp = data::split(sds.len(), SplitKind::Random, seed, 0).context("splitting the SARCOS data")?;

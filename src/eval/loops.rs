@@ -14,8 +14,9 @@ use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
 use crate::data::{NIN, NJ};
 use crate::eval::context::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
-use crate::eval::coverage::{coverage, TrainingCloud};
+use crate::eval::coverage::{coverage, Coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
+use crate::eval::results::{ByController, ByReference, Diverged, Improvement, Pooled, RefScore, Scored};
 use crate::eval::scores::{improvements, nmse_json, pool};
 use crate::sim::plant::Plant;
 use crate::sim::settings::steps_per_period;
@@ -39,7 +40,7 @@ fn reference_inputs(r: &Sampled, every: usize) -> Vec<[f64; NIN]> {
 /// (the named ones; drawn references get their coverage only).
 pub struct Along {
     /// `coverage.<reference>`.
-    pub coverage: Map<String, Value>,
+    pub coverage: BTreeMap<String, Coverage>,
     /// `offline.reference.<reference>.<model>`.
     pub feedforward: Map<String, Value>,
 }
@@ -61,11 +62,11 @@ pub fn along_references(
     let held: Vec<[f64; NIN]> =
         d.episodes.split.test.iter().step_by(2).map(|&i| d.ds.input(i).try_into().expect("21 inputs")).collect();
     let held_d = cloud.distances(&held);
-    let mut cov = Map::new();
+    let mut cov = BTreeMap::new();
     let mut along = Map::new();
     for (i, (name, r)) in references.iter().enumerate() {
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
-        cov.insert(name.clone(), serde_json::to_value(coverage(&cloud, &reference_inputs(r, every), &held_d))?);
+        cov.insert(name.clone(), coverage(&cloud, &reference_inputs(r, every), &held_d));
         if i < named {
             along.insert(
                 name.clone(),
@@ -182,31 +183,10 @@ pub fn seed_references(
     Ok(SeedReferences { all, drawn, shifted })
 }
 
-/// `drawn` of a seed's values: each drawn reference's description, tracking
-/// and coverage, moved out of `by_reference` and `coverage` (which keep the
-/// named ones); null without drawn references.
-pub fn drawn_value(
-    drawn: &[crate::control::drawn::Drawn],
-    by_reference: &mut Map<String, Value>,
-    coverage: &mut Map<String, Value>,
-) -> Value {
-    if drawn.is_empty() {
-        return Value::Null;
-    }
-    let mut refs = Map::new();
-    let (mut track, mut cov) = (Map::new(), Map::new());
-    for dr in drawn {
-        refs.insert(dr.name.clone(), crate::control::drawn::describe(dr));
-        track.extend(by_reference.remove(&dr.name).map(|v| (dr.name.clone(), v)));
-        cov.extend(coverage.remove(&dr.name).map(|v| (dr.name.clone(), v)));
-    }
-    json!({"references": refs, "tracking_by_reference": track, "coverage": cov})
-}
-
 /// Phase 6: every controller's closed loop on every reference.
 pub struct ClosedLoops {
     /// `tracking_by_reference.<reference>.<controller>`.
-    pub by_reference: Map<String, Value>,
+    pub by_reference: ByReference,
     /// Per controller, per reference in suite order: its tracking or why it
     /// diverged (None: not run there, as `ilc` on drawn references unless asked for).
     pub per_controller: BTreeMap<String, Vec<Option<Result<Tracking, String>>>>,
@@ -327,14 +307,18 @@ pub fn closed_loops(
         let (entry, value) = match &ro.diverged {
             Some((at, msg)) => (
                 Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")),
-                json!({"diverged": true, "diverged_at_s": at, "message": msg, "ticks_completed": ro.len()}),
+                RefScore::Diverged(Diverged {
+                    diverged: true,
+                    message: msg.clone(),
+                    diverged_at_s: Some(*at),
+                    ticks_completed: Some(ro.len()),
+                }),
             ),
             None => {
                 let tr = tracking(&ro, r);
-                let mut v = serde_json::to_value(&tr)?;
                 // 1: lost (the largest joint error above `[evaluation] lost_rad`); over seeds, the share that lost it
-                v["lost"] = json!(if tr.max_abs_rad > cx.plan.evaluation.lost_rad { 1 } else { 0 });
-                (Ok(tr), v)
+                let lost = u8::from(tr.max_abs_rad > cx.plan.evaluation.lost_rad);
+                (Ok(tr.clone()), RefScore::Tracked { tracking: tr, lost })
             }
         };
         Ok(Done { ri, ci, secs, entry, value, first: (ri == 0).then_some(ro), curve })
@@ -359,7 +343,7 @@ pub fn closed_loops(
         }
     }
     let mut out = ClosedLoops {
-        by_reference: Map::new(),
+        by_reference: BTreeMap::new(),
         per_controller: BTreeMap::new(),
         names: controllers.iter().map(|(n, _)| n.clone()).collect(),
         loop_timing: Map::new(),
@@ -372,7 +356,7 @@ pub fn closed_loops(
     for (name, _) in &controllers {
         out.per_controller.insert(name.clone(), vec![None; references.len()]);
     }
-    let mut track: BTreeMap<usize, Map<String, Value>> = BTreeMap::new();
+    let mut track: BTreeMap<usize, ByController<RefScore>> = BTreeMap::new();
     let mut curves: Vec<super::ilc::Curve> = Vec::new();
     for d in done {
         let (rname, r) = &references[d.ri];
@@ -389,7 +373,7 @@ pub fn closed_loops(
         }
     }
     for (ri, t) in track {
-        out.by_reference.insert(references[ri].0.clone(), Value::Object(t));
+        out.by_reference.insert(references[ri].0.clone(), t);
     }
     if !curves.is_empty() {
         let rs = &references[..named];
@@ -404,7 +388,7 @@ struct Done {
     ci: usize,
     secs: f64,
     entry: Result<Tracking, String>,
-    value: Value,
+    value: RefScore,
     /// The rollout itself, on the first reference only.
     first: Option<Rollout>,
     /// ILC: RMSE per trial and the trial that diverged.
@@ -413,12 +397,7 @@ struct Done {
 
 /// Phase 7: pooled over the references (a controller that diverged on one is
 /// marked diverged), and the RMSE ratios between controllers.
-pub struct Scores {
-    /// `tracking.<controller>`.
-    pub pooled: Map<String, Value>,
-    /// `improvement.<controller>`.
-    pub improvement: Value,
-}
+pub type Scores = Scored;
 
 /// `base` is the residual twins' base controller (see `Baselines::on_identified`);
 /// `refs` the indices of the references pooled (in suite order).
@@ -428,7 +407,7 @@ pub fn scores(
     base: &Baselines,
     refs: std::ops::Range<usize>,
 ) -> anyhow::Result<Scores> {
-    let mut pooled = Map::new();
+    let mut pooled = ByController::new();
     let mut pooled_rmse: BTreeMap<String, Option<f64>> = BTreeMap::new();
     for name in &closed.names {
         let rs: Vec<&Result<Tracking, String>> = closed.per_controller[name][refs.clone()].iter().flatten().collect();
@@ -437,12 +416,17 @@ pub fn scores(
         }
         let v = if let Some(Err(msg)) = rs.iter().find(|r| r.is_err()) {
             pooled_rmse.insert(name.clone(), None);
-            json!({"diverged": true, "message": msg})
+            Pooled::Diverged(Diverged {
+                diverged: true,
+                message: msg.clone(),
+                diverged_at_s: None,
+                ticks_completed: None,
+            })
         } else {
             let ts: Vec<&Tracking> = rs.iter().filter_map(|r| r.as_ref().ok()).collect();
             let p = pool(&ts);
             pooled_rmse.insert(name.clone(), Some(p.rmse_rad));
-            serde_json::to_value(&p)?
+            Pooled::Tracked { tracking: p, lost: 0, lost_references: Vec::new(), rmse_rad_kept: None }
         };
         pooled.insert(name.clone(), v);
     }
@@ -451,7 +435,7 @@ pub fn scores(
     let residual: Vec<String> = fits.list.iter().filter(|l| l.residual).map(|l| l.name()).collect();
     let mut improvement = improvements(&pooled_rmse, &names, &residual, base_name);
     robust_scores(closed, refs, &pooled_rmse, &names, &mut pooled, &mut improvement);
-    Ok(Scores { pooled, improvement })
+    Ok(Scored { tracking: pooled, improvement })
 }
 
 /// Lost movements per controller (`tracking.<c>.lost`, `lost_references`,
@@ -463,8 +447,8 @@ fn robust_scores(
     refs: std::ops::Range<usize>,
     pooled_rmse: &BTreeMap<String, Option<f64>>,
     learned: &[String],
-    pooled: &mut Map<String, Value>,
-    improvement: &mut Value,
+    pooled: &mut ByController<Pooled>,
+    improvement: &mut ByController<Improvement>,
 ) {
     use crate::eval::robust::{kept_rmse, ratios, Outcome};
     let outcomes = |name: &str| -> Vec<Option<Outcome>> {
@@ -473,9 +457,7 @@ fn robust_scores(
         })
     };
     for (name, v) in pooled.iter_mut() {
-        if v.get("diverged").is_some() {
-            continue;
-        }
+        let Pooled::Tracked { lost: n_lost, lost_references, rmse_rad_kept, .. } = v else { continue };
         let o = outcomes(name);
         let lost: Vec<&String> = o
             .iter()
@@ -483,9 +465,9 @@ fn robust_scores(
             .filter(|(o, _)| o.is_some_and(|o| o.lost))
             .map(|(_, n)| n)
             .collect();
-        v["lost"] = json!(lost.len());
-        v["lost_references"] = json!(lost);
-        v["rmse_rad_kept"] = json!(kept_rmse(&o));
+        *n_lost = lost.len();
+        *lost_references = lost.into_iter().cloned().collect();
+        *rmse_rad_kept = kept_rmse(&o);
     }
     let best_mb = crate::control::MODEL_BASED
         .iter()
@@ -497,23 +479,34 @@ fn robust_scores(
             continue;
         }
         let me = outcomes(l);
-        let e = &mut improvement[l];
+        let e = improvement.entry(l.clone()).or_default();
         for (key, base) in
             [("over_best_model_based", best_mb), ("over_rigid_body_identified", Some("rigid_body_identified"))]
         {
             let Some(b) = base.filter(|b| pooled_rmse.get(*b).copied().flatten().is_some()) else { continue };
             if let Some(r) = ratios(&outcomes(b), &me) {
-                e[format!("{key}_median")] = json!(r.median);
-                e[format!("{key}_geomean")] = json!(r.geomean);
-                e[format!("{key}_kept")] = json!(r.kept);
+                let (median, geomean, kept) = if key == "over_best_model_based" {
+                    (
+                        &mut e.over_best_model_based_median,
+                        &mut e.over_best_model_based_geomean,
+                        &mut e.over_best_model_based_kept,
+                    )
+                } else {
+                    (
+                        &mut e.over_rigid_body_identified_median,
+                        &mut e.over_rigid_body_identified_geomean,
+                        &mut e.over_rigid_body_identified_kept,
+                    )
+                };
+                (*median, *geomean, *kept) = (Some(r.median), Some(r.geomean), Some(r.kept));
             }
         }
     }
 }
 
-/// Phase 8: the `practice` value (null without practice) and its wall time.
+/// Phase 8: the `practice` result (None without practice) and its wall time.
 pub struct Practice {
-    pub value: Value,
+    pub value: Option<crate::eval::results::PracticeResult>,
     pub seconds: Option<f64>,
 }
 
@@ -532,7 +525,7 @@ pub fn practice_phase(
 ) -> anyhow::Result<Practice> {
     let plan = cx.plan;
     if plan.practice.runs == 0 || fits.models.is_empty() {
-        return Ok(Practice { value: Value::Null, seconds: None });
+        return Ok(Practice { value: None, seconds: None });
     }
     let t = Instant::now();
     // the first evaluation, per controller and reference
@@ -586,5 +579,5 @@ pub fn practice_phase(
             Ok(())
         },
     )?;
-    Ok(Practice { value, seconds: Some(t.elapsed().as_secs_f64()) })
+    Ok(Practice { value: Some(value), seconds: Some(t.elapsed().as_secs_f64()) })
 }

@@ -17,13 +17,11 @@
 //!
 //! Per model: `practised_change` and `held_out_change` are the relative RMSE
 //! change from before practice to after the last run on the practised and on
-//! the other references (negative: better); their `_worst` is the largest
-//! over seeds, `improvement_over_best_model_based_worst` the smallest.
+//! the other references (negative: better); over seeds see
+//! [`crate::eval::practice_over`].
 
 use std::collections::BTreeMap;
 use std::time::Instant;
-
-use serde_json::{json, Value};
 
 use crate::control::{run_closed_loop, tracking, Base, Feedforward, LoopSettings, Tracking};
 use crate::data::generate::DataSection;
@@ -31,6 +29,7 @@ use crate::data::motion::Sampled;
 use crate::data::sensors::Measurement;
 use crate::data::{rng_for, Dataset};
 pub use crate::eval::plan::PracticeSection;
+use crate::eval::results::{PracticePoint, PracticeResult, Practised};
 use crate::learn::{FitData, FittedModel};
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
@@ -122,29 +121,26 @@ struct Task<'a> {
 }
 
 impl Task<'_> {
-    /// One point of the curve after `after` runs, and the RMSE on the practised references.
-    fn point(&self, after: usize, rows: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>) -> (Value, f64) {
-        let p: Vec<&Tracking> = self.practised.iter().filter_map(|r| by.get(r)).collect();
-        let o: Vec<&Tracking> = self.others.iter().filter_map(|r| by.get(r)).collect();
-        let on_task = if p.len() == self.practised.len() { pooled_rmse(&p) } else { f64::NAN };
-        let held = if o.is_empty() || o.len() != self.others.len() { Value::Null } else { json!(pooled_rmse(&o)) };
-        (
-            json!({
-                "after_runs": after,
-                "rows_added": rows,
-                "refit_s": refit_s,
-                "rmse_rad": by.iter().map(|(r, t)| (r.to_string(), json!(t.rmse_rad))).collect::<serde_json::Map<_, _>>(),
-                "practised_rmse_rad": on_task,
-                "held_out_rmse_rad": held,
-            }),
-            on_task,
-        )
+    /// One point of the curve after `after` runs.
+    fn point(&self, after: usize, rows_added: usize, refit_s: f64, by: &BTreeMap<&str, Tracking>) -> PracticePoint {
+        let pooled_over = |names: &[&str]| -> Option<f64> {
+            let ts: Option<Vec<&Tracking>> = names.iter().map(|r| by.get(r)).collect();
+            ts.filter(|ts| !ts.is_empty()).map(|ts| pooled_rmse(&ts))
+        };
+        PracticePoint {
+            after_runs: after,
+            rows_added,
+            refit_s,
+            rmse_rad: by.iter().map(|(r, t)| (r.to_string(), t.rmse_rad)).collect(),
+            practised_rmse_rad: pooled_over(&self.practised),
+            held_out_rmse_rad: pooled_over(&self.others),
+        }
     }
 
     /// Whether an RMSE on the practised references beats the best model-based
     /// baseline (never, without a model-based baseline in the run).
-    fn beats(&self, r: f64) -> bool {
-        self.best_mb.is_finite() && r < self.best_mb
+    fn beats(&self, r: Option<f64>) -> bool {
+        self.best_mb.is_finite() && r.is_some_and(|r| r < self.best_mb)
     }
 }
 
@@ -218,7 +214,7 @@ pub fn practise(
     lp: &mut Loop,
     seed: u64,
     on_run: &mut dyn FnMut(&str, usize, &str, &crate::control::Rollout) -> anyhow::Result<()>,
-) -> anyhow::Result<Value> {
+) -> anyhow::Result<PracticeResult> {
     let practised = section.practised(references);
     let others: Vec<&str> = references.iter().map(|(n, _)| n.as_str()).filter(|n| !practised.contains(n)).collect();
     let best_mb = crate::control::MODEL_BASED
@@ -229,19 +225,21 @@ pub fn practise(
         })
         .fold(f64::INFINITY, f64::min);
     let task = Task { section, training, references, practised, others, best_mb };
-    let mut out = serde_json::Map::new();
-    out.insert("runs".into(), json!(section.runs));
-    out.insert("references".into(), json!(task.practised));
-    out.insert("held_out_references".into(), json!(task.others));
-    out.insert("best_model_based_rmse_rad".into(), json!(best_mb));
+    let mut learned = BTreeMap::new();
     for l in learners {
         let initial: BTreeMap<&str, Tracking> = references
             .iter()
             .filter_map(|(n, _)| first.get(&l.name).and_then(|m| m.get(n)).map(|t| (n.as_str(), t.clone())))
             .collect();
-        out.insert(l.name.clone(), practise_one(&task, l, &initial, lp, seed, on_run)?);
+        learned.insert(l.name.clone(), practise_one(&task, l, &initial, lp, seed, on_run)?);
     }
-    Ok(Value::Object(out))
+    Ok(PracticeResult {
+        runs: section.runs,
+        references: task.practised.iter().map(|r| r.to_string()).collect(),
+        held_out_references: task.others.iter().map(|r| r.to_string()).collect(),
+        best_model_based_rmse_rad: best_mb,
+        learners: learned,
+    })
 }
 
 /// One learner's practice: `runs` rounds of practice runs, refit, evaluation
@@ -253,12 +251,11 @@ fn practise_one(
     lp: &mut Loop,
     seed: u64,
     on_run: &mut dyn FnMut(&str, usize, &str, &crate::control::Rollout) -> anyhow::Result<()>,
-) -> anyhow::Result<Value> {
+) -> anyhow::Result<Practised> {
     let mut grown = Grown::new(l, task.training);
     let mut model: Option<FittedModel> = None;
-    let (p0, r0) = task.point(0, 0, 0.0, initial);
-    let mut curve = vec![p0];
-    let mut beat = if task.beats(r0) { Some(0) } else { None };
+    let mut curve = vec![task.point(0, 0, 0.0, initial)];
+    let mut beat = if task.beats(curve[0].practised_rmse_rad) { Some(0) } else { None };
     let mut stopped: Option<String> = None;
     'runs: for k in 1..=task.section.runs {
         // practice: track each practised reference with the current model, keep what was measured
@@ -300,158 +297,29 @@ fn practise_one(
             }
             by.insert(n.as_str(), tracking(&ro, r));
         }
-        let (pk, rk) = task.point(k, grown.rows_added, refit_s, &by);
-        curve.push(pk);
-        if beat.is_none() && task.beats(rk) {
+        let pk = task.point(k, grown.rows_added, refit_s, &by);
+        if beat.is_none() && task.beats(pk.practised_rmse_rad) {
             beat = Some(k);
         }
+        curve.push(pk);
     }
-    Ok(summary(task, curve, beat, r0, stopped))
+    Ok(summary(task, curve, beat, stopped))
 }
 
 /// A learner's curve with its summary: runs to beat the best model-based
 /// baseline, the final improvement, the change on the practised and held-out references.
-fn summary(task: &Task, curve: Vec<Value>, beat: Option<usize>, r0: f64, stopped: Option<String>) -> Value {
-    let last_practised = curve.last().and_then(|c| c["practised_rmse_rad"].as_f64());
-    let improvement = last_practised.map(|r| task.best_mb / r).filter(|x| x.is_finite());
-    let practised_change = match (r0, last_practised) {
-        (a, Some(b)) if a > 0.0 && curve.len() > 1 => json!(b / a - 1.0),
-        _ => Value::Null,
+fn summary(task: &Task, curve: Vec<PracticePoint>, beat: Option<usize>, stopped: Option<String>) -> Practised {
+    let (first, last) = (&curve[0], curve.last().expect("the point before practice"));
+    let change = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) if a > 0.0 && curve.len() > 1 => Some(b / a - 1.0),
+        _ => None,
     };
-    let held_change =
-        match (curve[0]["held_out_rmse_rad"].as_f64(), curve.last().and_then(|c| c["held_out_rmse_rad"].as_f64())) {
-            (Some(a), Some(b)) if a > 0.0 => json!(b / a - 1.0),
-            _ => Value::Null,
-        };
-    json!({
-        "curve": curve,
-        "runs_to_beat_best_model_based": beat,
-        "improvement_over_best_model_based": improvement,
-        "practised_change": practised_change,
-        "held_out_change": held_change,
-        "stopped": stopped,
-    })
-}
-
-/// The practice section over seeds: per model, the curve's mean per run,
-/// `runs_to_beat_best_model_based` per seed and its worst (null when some
-/// seed never beat it), and the mean and worst of the final improvement and
-/// of the change on the references not practised — over every seed: where a
-/// seed lacks one (its loop diverged, its practice stopped), it is null and
-/// `seeds_lacking.<key>` names the seeds (`seed_ids`, the run's seeds in order).
-pub fn aggregate(seeds: &[&Value], seed_ids: &[u64]) -> Value {
-    let Some(first) = seeds.first() else { return Value::Null };
-    let mut out = serde_json::Map::new();
-    for k in ["runs", "references", "held_out_references"] {
-        out.insert(k.into(), first[k].clone());
-    }
-    use crate::data::metrics::mean;
-    let mbs: Vec<f64> = seeds.iter().filter_map(|s| s["best_model_based_rmse_rad"].as_f64()).collect();
-    out.insert("best_model_based_rmse_rad".into(), json!(mean(&mbs)));
-    let Some(models) = first.as_object() else { return Value::Object(out) };
-    for (name, v) in models {
-        if v.get("curve").is_none() {
-            continue;
-        }
-        let n = seeds.iter().map(|s| s[name]["curve"].as_array().map_or(0, |c| c.len())).min().unwrap_or(0);
-        let mut curve = Vec::new();
-        for k in 0..n {
-            let at = |f: &str| -> Vec<f64> { seeds.iter().filter_map(|s| s[name]["curve"][k][f].as_f64()).collect() };
-            let mut refs = serde_json::Map::new();
-            if let Some(o) = v["curve"][k]["rmse_rad"].as_object() {
-                for r in o.keys() {
-                    let xs: Vec<f64> =
-                        seeds.iter().filter_map(|s| s[name]["curve"][k]["rmse_rad"][r].as_f64()).collect();
-                    refs.insert(r.clone(), json!(mean(&xs)));
-                }
-            }
-            let p = at("practised_rmse_rad");
-            let h = at("held_out_rmse_rad");
-            let held = if h.is_empty() { Value::Null } else { json!(mean(&h)) };
-            curve.push(json!({
-                "after_runs": k,
-                "rows_added": mean(&at("rows_added")),
-                "refit_s": mean(&at("refit_s")),
-                "rmse_rad": refs,
-                "practised_rmse_rad": mean(&p),
-                "practised_rmse_rad_worst": p.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                "held_out_rmse_rad": held,
-            }));
-        }
-        let beats: Vec<Value> = seeds.iter().map(|s| s[name]["runs_to_beat_best_model_based"].clone()).collect();
-        let worst = if beats.iter().all(|b| b.is_number()) {
-            json!(beats.iter().filter_map(|b| b.as_u64()).max())
-        } else {
-            Value::Null
-        };
-        // a summary over every seed, or null naming the seeds that lack it
-        // (a loop that diverged, a practice that stopped): never the others' mean
-        let mut lacking = serde_json::Map::new();
-        let mut summary = |key: &str, smaller_is_worse: bool| -> (Value, Value) {
-            let missing: Vec<usize> = (0..seeds.len()).filter(|&i| seeds[i][name][key].as_f64().is_none()).collect();
-            if !missing.is_empty() {
-                let at =
-                    json!(missing.iter().map(|i| seed_ids.get(*i).copied().unwrap_or(*i as u64)).collect::<Vec<_>>());
-                lacking.insert(key.into(), at.clone());
-                lacking.insert(format!("{key}_worst"), at);
-                return (Value::Null, Value::Null);
-            }
-            let xs: Vec<f64> = seeds.iter().filter_map(|s| s[name][key].as_f64()).collect();
-            let worst = if smaller_is_worse {
-                xs.iter().copied().fold(f64::INFINITY, f64::min)
-            } else {
-                xs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-            };
-            (json!(mean(&xs)), json!(worst))
-        };
-        let (imp, imp_worst) = summary("improvement_over_best_model_based", true);
-        let (pc_mean, pc_worst) = summary("practised_change", false);
-        let (held_mean, held_worst) = summary("held_out_change", false);
-        let stopped: Vec<Value> = seeds.iter().map(|s| s[name]["stopped"].clone()).filter(|v| !v.is_null()).collect();
-        out.insert(
-            name.clone(),
-            json!({
-                "curve": curve,
-                "runs_to_beat_best_model_based": worst,
-                "runs_to_beat_best_model_based_per_seed": beats,
-                "improvement_over_best_model_based": imp,
-                "improvement_over_best_model_based_worst": imp_worst,
-                "practised_change": pc_mean,
-                "practised_change_worst": pc_worst,
-                "held_out_change": held_mean,
-                "held_out_change_worst": held_worst,
-                "stopped": stopped,
-                "seeds_lacking": lacking,
-            }),
-        );
-    }
-    Value::Object(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_seed_whose_practice_stopped_fails_the_gates_instead_of_dropping_out() {
-        let seed = |imp: Value, stopped: Value| {
-            json!({"runs": 1, "references": ["figure8"], "held_out_references": [], "best_model_based_rmse_rad": 0.02,
-                   "linear": {"curve": [], "runs_to_beat_best_model_based": 1, "improvement_over_best_model_based": imp,
-                              "practised_change": -0.2, "held_out_change": 0.0, "stopped": stopped}})
-        };
-        let (a, b) = (seed(json!(1.5), Value::Null), seed(Value::Null, json!("run 1: diverged")));
-        let g = aggregate(&[&a, &b], &[7, 8]);
-        assert!(g["linear"]["improvement_over_best_model_based"].is_null(), "{g}");
-        assert!(g["linear"]["improvement_over_best_model_based_worst"].is_null(), "not the other seed's 1.5: {g}");
-        assert_eq!(g["linear"]["seeds_lacking"]["improvement_over_best_model_based_worst"], json!([8]));
-        assert_eq!(g["linear"]["practised_change"], -0.2, "what every seed has is summarised");
-        let spec: crate::eval::thresholds::ThresholdSpec =
-            toml::from_str("metric = \"practice.linear.improvement_over_best_model_based_worst\"\nmin = 1.1").unwrap();
-        let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "practice": g }));
-        assert!(!pass);
-        assert!(res[0]["note"].as_str().unwrap().contains("missing on seed(s) [8]"), "{res:?}");
-        // with both seeds there, the worst is the smaller
-        let g = aggregate(&[&a, &seed(json!(1.2), Value::Null)], &[7, 8]);
-        assert_eq!(g["linear"]["improvement_over_best_model_based_worst"], 1.2);
+    Practised {
+        runs_to_beat_best_model_based: beat,
+        improvement_over_best_model_based: last.practised_rmse_rad.map(|r| task.best_mb / r).filter(|x| x.is_finite()),
+        practised_change: change(first.practised_rmse_rad, last.practised_rmse_rad),
+        held_out_change: change(first.held_out_rmse_rad, last.held_out_rmse_rad),
+        stopped,
+        curve,
     }
 }

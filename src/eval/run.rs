@@ -17,6 +17,9 @@ use crate::control::reference::build;
 use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
 use crate::eval::context::{SeedContext, SeedOutcome, Suite};
+use crate::eval::coverage::Coverage;
+use crate::eval::over_seeds::{by_reference_over, coverage_over, improvement_over, pooled_over, At, Worse};
+use crate::eval::results::{ByController, DrawnSet, Improvement, Pooled, SeedResult};
 use crate::eval::scores::{controller_names, learned};
 use crate::eval::seed::run_seed;
 use crate::eval::thresholds::check_thresholds;
@@ -144,16 +147,22 @@ pub fn aggregate_report(
     seeds: &[SeedOutcome],
     started: Instant,
 ) -> Value {
-    let per_seed: Vec<&Value> = seeds.iter().map(|s| &s.values).collect();
-    let part = |key: &str, smaller_is_worse: bool| {
-        let v: Vec<&Value> = per_seed.iter().map(|s| &s[key]).collect();
-        aggregate(&v, smaller_is_worse)
+    let per_seed: Vec<&SeedResult> = seeds.iter().map(|s| &s.values).collect();
+    let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
+    let at = |field: &'static str| At { field, seeds: &ids, worse: Worse::Larger };
+    // the sections still carried as JSON
+    let part = |f: &dyn Fn(&SeedResult) -> &Value| aggregate(&per_seed.iter().map(|s| f(s)).collect::<Vec<_>>(), false);
+    let pooled = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Pooled>>| {
+        some_seeds(&per_seed, field, f, |v| to_json(&pooled_over(v, at(field))))
     };
-    let mut offline = part("offline", false);
+    let improvement = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Improvement>>| {
+        some_seeds(&per_seed, field, f, |v| to_json(&improvement_over(v, at(field))))
+    };
+    let mut offline = part(&|s| &s.offline);
     // what validation picked, seed by seed (a mean of labels means nothing)
     if let Some(sim) = offline["sim"].as_object_mut() {
         for (name, entry) in sim.iter_mut() {
-            let picks: Vec<Value> = per_seed.iter().map(|s| s["offline"]["sim"][name]["picked"].clone()).collect();
+            let picks: Vec<Value> = per_seed.iter().map(|s| s.offline["sim"][name]["picked"].clone()).collect();
             if picks.iter().any(Value::is_string) {
                 entry["picked"] = json!(picks);
             }
@@ -194,26 +203,25 @@ pub fn aggregate_report(
             "test_fraction": plan.evaluation.sim_test_fraction,
         },
         "controllers": controller_names(&plan.controller.baselines, &learned(plan)),
-        "data": first.values["data"],
-        "tracking": part("tracking", false),
-        "tracking_by_reference": part("tracking_by_reference", false),
-        "improvement": part("improvement", true),
-        "tracking_named": part("tracking_named", false),
-        "improvement_named": part("improvement_named", true),
+        "data": first.values.data,
+        "tracking": pooled("tracking", &|s| Some(&s.tracking)),
+        "tracking_by_reference": to_json(&by_reference_over(&per_seed.iter().map(|s| &s.tracking_by_reference).collect::<Vec<_>>(), at("tracking_by_reference"))),
+        "improvement": improvement("improvement", &|s| Some(&s.improvement)),
+        "tracking_named": pooled("tracking_named", &|s| s.tracking_named.as_ref()),
+        "improvement_named": improvement("improvement_named", &|s| s.improvement_named.as_ref()),
         "drawn": drawn_summary(plan, &per_seed, Role::Near),
-        "tracking_shifted": part("tracking_shifted", false),
-        "improvement_shifted": part("improvement_shifted", true),
+        "tracking_shifted": pooled("tracking_shifted", &|s| s.tracking_shifted.as_ref()),
+        "improvement_shifted": improvement("improvement_shifted", &|s| s.improvement_shifted.as_ref()),
         "shifted": drawn_summary(plan, &per_seed, Role::Shifted),
         "offline": offline,
-        "coverage": part("coverage", false),
-        "practice": if plan.practice.runs > 0 {
-            crate::eval::practice::aggregate(&per_seed.iter().map(|s| &s["practice"]).collect::<Vec<_>>(), &plan.seeds)
-        } else {
-            Value::Null
+        "coverage": to_json(&coverage_over(&per_seed.iter().map(|s| &s.coverage).collect::<Vec<_>>(), at("coverage"))),
+        "practice": match crate::eval::practice_over::practice_over(&per_seed.iter().map(|s| s.practice.as_ref()).collect::<Vec<_>>(), &plan.seeds) {
+            Ok(p) => json!(p),
+            Err(d) => json!(d),
         },
-        "ilc": part("ilc", false),
-        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s["gains"]).collect::<Vec<_>>()),
-        "identified": part("identified", false),
+        "ilc": part(&|s| &s.ilc),
+        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s.gains).collect::<Vec<_>>()),
+        "identified": part(&|s| &s.identified),
         "seeds": {
             "count": seeds.len(),
             "list": plan.seeds,
@@ -256,29 +264,29 @@ pub fn aggregate_report(
 /// were drawn from, how many per seed (each seed's in `seeds.runs[].drawn`),
 /// and how far they lie from the training data (coverage, mean over seeds of
 /// each seed's median over its references); null when off.
-fn drawn_summary(plan: &RunPlan, per_seed: &[&Value], role: Role) -> Value {
-    let (s, key) = match role {
-        Role::Near => (&plan.evaluation.drawn, "drawn"),
-        Role::Shifted => (&plan.evaluation.shifted, "shifted"),
+fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Value {
+    let (s, of): (_, fn(&SeedResult) -> Option<&DrawnSet>) = match role {
+        Role::Near => (&plan.evaluation.drawn, |r| r.drawn.as_ref()),
+        Role::Shifted => (&plan.evaluation.shifted, |r| r.shifted.as_ref()),
     };
     if s.count == 0 {
         return Value::Null;
     }
     let kinds: std::collections::BTreeMap<String, usize> = per_seed
         .iter()
-        .filter_map(|v| v[key]["references"].as_object())
-        .flat_map(|o| o.values())
+        .filter_map(|v| of(v))
+        .flat_map(|o| o.references.values())
         .fold(std::collections::BTreeMap::new(), |mut m, r| {
             *m.entry(r["kind"].as_str().unwrap_or("").to_string()).or_insert(0) += 1;
             m
         });
     // per seed: the median over its references of a coverage figure; then the mean over seeds
-    let over_seeds = |field: &str| -> Value {
+    let over_seeds = |field: fn(&Coverage) -> f64| -> Value {
         let per: Vec<f64> = per_seed
             .iter()
-            .filter_map(|v| v[key]["coverage"].as_object())
+            .filter_map(|v| of(v))
             .map(|c| {
-                let v: Vec<f64> = c.values().filter_map(|r| r[field].as_f64()).collect();
+                let v: Vec<f64> = c.coverage.values().map(field).collect();
                 crate::eval::coverage::quantile(&v, 0.5)
             })
             .collect();
@@ -295,9 +303,9 @@ fn drawn_summary(plan: &RunPlan, per_seed: &[&Value], role: Role) -> Value {
         "kinds": kinds,
         "distribution": distribution,
         "coverage": {
-            "nn_distance_median": over_seeds("nn_distance_median"),
-            "held_out_median": over_seeds("held_out_median"),
-            "speed_ratio": over_seeds("speed_ratio"),
+            "nn_distance_median": over_seeds(|c| c.nn_distance_median),
+            "held_out_median": over_seeds(|c| c.held_out_median),
+            "speed_ratio": over_seeds(|c| c.speed_ratio),
             "note": "per seed the median over its references, then the mean over seeds: the distance to the nearest training row (standardised inputs), a held-out training episode's for comparison, and the peak speed over the training data's (worst joint)",
         },
         "note": match role {
@@ -309,12 +317,8 @@ fn drawn_summary(plan: &RunPlan, per_seed: &[&Value], role: Role) -> Value {
 
 /// `fit_cache` of the report: the directory and how many of the run's fits
 /// came from it (per seed and model in `seeds.runs[].fit_cache`).
-fn fit_cache_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
-    let statuses: Vec<&str> = per_seed
-        .iter()
-        .filter_map(|s| s["fit_cache"].as_object())
-        .flat_map(|m| m.values().filter_map(|v| v.as_str()))
-        .collect();
+fn fit_cache_summary(plan: &RunPlan, per_seed: &[&SeedResult]) -> Value {
+    let statuses: Vec<&str> = per_seed.iter().flat_map(|s| s.fit_cache.values().map(String::as_str)).collect();
     let count = |p: &str| statuses.iter().filter(|s| s.starts_with(p)).count();
     json!({
         "dir": plan.cache.as_ref().map(|c| c.dir.display().to_string()),
@@ -325,6 +329,30 @@ fn fit_cache_summary(plan: &RunPlan, per_seed: &[&Value]) -> Value {
         "refitted": count("refitted"),
         "not_stored": statuses.iter().filter(|s| s.contains("not stored")).count(),
     })
+}
+
+/// A typed section as it is written into report.json.
+fn to_json<T: serde::Serialize>(v: &T) -> Value {
+    serde_json::to_value(v).unwrap_or(Value::Null)
+}
+
+/// `f` of every seed aggregated by `over`; null when no seed has it, and
+/// the seeds that lack it named when only some do.
+fn some_seeds<T: ?Sized>(
+    per_seed: &[&SeedResult],
+    field: &str,
+    f: &dyn Fn(&SeedResult) -> Option<&T>,
+    over: impl Fn(&[&T]) -> Value,
+) -> Value {
+    let v: Vec<&T> = per_seed.iter().filter_map(|s| f(s)).collect();
+    if v.is_empty() {
+        return Value::Null;
+    }
+    if v.len() < per_seed.len() {
+        let lacking: Vec<String> = per_seed.iter().filter(|s| f(s).is_none()).map(|s| s.seed.to_string()).collect();
+        return json!({"seeds_differ": format!("missing on seed(s) {}", lacking.join(", ")), "field": field});
+    }
+    over(&v)
 }
 
 /// What the protocol produced: the report (verdict included), the suite and every seed.

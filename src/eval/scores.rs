@@ -10,6 +10,7 @@ use crate::control::Tracking;
 use crate::data::metrics::{mean, nmse_percent};
 use crate::data::NJ;
 use crate::eval::plan::RunPlan;
+use crate::eval::results::{ByController, Improvement};
 use crate::learn::ModelKind;
 
 /// A learned controller: a kind fitted here or an external model, and
@@ -122,55 +123,49 @@ pub fn improvements(
     learned: &[String],
     residual: &[String],
     residual_base: &str,
-) -> Value {
+) -> ByController<Improvement> {
     let base = |n: &str| rmse.get(n).copied().flatten();
     let best_model_based = crate::control::MODEL_BASED
         .iter()
         .filter_map(|n| base(n))
         .fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v))));
-    let mut out = serde_json::Map::new();
+    let mut out = ByController::new();
     for (name, me) in rmse {
         if name == "pd" || name == "oracle" {
             continue;
         }
+        let mut e = Improvement::default();
         if crate::control::BOUNDS.contains(&name.as_str()) {
-            let mut e = serde_json::Map::new();
             if let (Some(b), Some(m)) = (base("rigid_body_identified"), me) {
-                e.insert("over_rigid_body_identified".into(), json!(b / m));
+                e.over_rigid_body_identified = Some(b / m);
             }
-            out.insert(name.clone(), Value::Object(e));
+            out.insert(name.clone(), e);
             continue;
         }
         let is_learned = learned.contains(name);
-        let mut e = serde_json::Map::new();
-        let mut ratio = |key: &str, b: Option<f64>| {
-            if let Some(b) = b {
-                e.insert(key.into(), json!(me.map_or(0.0, |m| b / m)));
-            }
-        };
-        ratio("over_pd", base("pd"));
-        ratio("over_gravity", base("gravity"));
+        // a controller that diverged improves on nothing: 0
+        let ratio = |b: Option<f64>| b.map(|b| me.map_or(0.0, |m| b / m));
+        e.over_pd = ratio(base("pd"));
+        e.over_gravity = ratio(base("gravity"));
         if is_learned || name == "rigid_body_friction" || name == "rigid_body_identified" {
-            ratio("over_rigid_body", base("rigid_body"));
+            e.over_rigid_body = ratio(base("rigid_body"));
         }
         if is_learned {
-            ratio("over_rigid_body_friction", base("rigid_body_friction"));
-            ratio("over_rigid_body_identified", base("rigid_body_identified"));
-            ratio("over_best_model_based", best_model_based);
+            e.over_rigid_body_friction = ratio(base("rigid_body_friction"));
+            e.over_rigid_body_identified = ratio(base("rigid_body_identified"));
+            e.over_best_model_based = ratio(best_model_based);
             if residual.contains(name) {
-                ratio("over_base", base(residual_base));
+                e.over_base = ratio(base(residual_base));
             }
             if let (Some(o), Some(m)) = (base("oracle"), me) {
-                e.insert("oracle_ratio".into(), json!(m / o));
+                e.oracle_ratio = Some(m / o);
             }
             let own_base = if residual.contains(name) { residual_base } else { "rigid_body_identified" };
-            if let Some(share) = headroom_share(base(own_base), *me, base("static_oracle")) {
-                e.insert("static_headroom_share".into(), json!(share));
-            }
+            e.static_headroom_share = headroom_share(base(own_base), *me, base("static_oracle"));
         }
-        out.insert(name.clone(), Value::Object(e));
+        out.insert(name.clone(), e);
     }
-    Value::Object(out)
+    out
 }
 
 /// (RMSE_base − RMSE) / (RMSE_base − RMSE_static_oracle), when the static
@@ -275,19 +270,26 @@ mod tests {
             &["linear_residual".into()],
             "rigid_body",
         );
-        for k in ["over_pd", "over_gravity", "over_rigid_body", "over_rigid_body_friction", "over_best_model_based"] {
-            assert_eq!(v["tucker"][k], 0.0, "diverged tucker: {k}");
+        let t = &v["tucker"];
+        for (k, r) in [
+            ("over_pd", t.over_pd),
+            ("over_gravity", t.over_gravity),
+            ("over_rigid_body", t.over_rigid_body),
+            ("over_rigid_body_friction", t.over_rigid_body_friction),
+            ("over_best_model_based", t.over_best_model_based),
+        ] {
+            assert_eq!(r, Some(0.0), "diverged tucker: {k}");
         }
-        assert!(v["tucker"].get("oracle_ratio").is_none(), "no oracle ratio for a controller that did not track");
+        assert!(t.oracle_ratio.is_none(), "no oracle ratio for a controller that did not track");
         let l = &v["linear"];
-        assert!((l["over_pd"].as_f64().unwrap() - 20.0).abs() < 1e-12);
-        assert!((l["over_best_model_based"].as_f64().unwrap() - 2.0).abs() < 1e-12, "the better of rb and rbf");
-        assert!((l["oracle_ratio"].as_f64().unwrap() - 5.0).abs() < 1e-12);
-        assert!(l.get("over_base").is_none(), "a plain model has no base");
-        assert!((v["linear_residual"]["over_base"].as_f64().unwrap() - 5.0).abs() < 1e-12, "over rigid_body, its base");
+        assert!((l.over_pd.unwrap() - 20.0).abs() < 1e-12);
+        assert!((l.over_best_model_based.unwrap() - 2.0).abs() < 1e-12, "the better of rb and rbf");
+        assert!((l.oracle_ratio.unwrap() - 5.0).abs() < 1e-12);
+        assert!(l.over_base.is_none(), "a plain model has no base");
+        assert!((v["linear_residual"].over_base.unwrap() - 5.0).abs() < 1e-12, "over rigid_body, its base");
         // baselines get only the ratios that describe them; pd and the oracle none
-        assert!(v["rigid_body"].get("over_best_model_based").is_none());
-        assert!((v["rigid_body_friction"]["over_rigid_body"].as_f64().unwrap() - 2.0).abs() < 1e-12);
-        assert!(v.get("pd").is_none() && v.get("oracle").is_none());
+        assert!(v["rigid_body"].over_best_model_based.is_none());
+        assert!((v["rigid_body_friction"].over_rigid_body.unwrap() - 2.0).abs() < 1e-12);
+        assert!(!v.contains_key("pd") && !v.contains_key("oracle"));
     }
 }

@@ -5,14 +5,14 @@
 //! phases along the evaluation references in [`crate::eval::loops`]: coverage
 //! and feedforward accuracy, the closed loop of every controller on every
 //! reference, the scores, practice. The values they pass are the types of
-//! [`crate::eval::context`]. Returns plain JSON values; `aggregate` combines
-//! the seeds.
+//! [`crate::eval::context`]. Returns a typed [`SeedResult`];
+//! `over_seeds` combines the seeds.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use serde_json::{json, Map, Value};
+use serde_json::{json, Map};
 
 use crate::control::delay::identify_delay;
 use crate::control::identify::identify_baselines;
@@ -22,6 +22,7 @@ use crate::data::{split_episodes, Dataset, NJ};
 use crate::eval::context::{Baselines, SeedContext, SeedData, SeedOutcome, Suite, Traces};
 use crate::eval::fits::{fit_phase, sarcos_phase};
 use crate::eval::loops;
+use crate::eval::results::{DataSummary, DrawnSet, SeedResult};
 use crate::eval::scores::nmse_json;
 use crate::sim::plant::Plant;
 
@@ -33,7 +34,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let (mut plant, error) = training_plant(cx)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
     let base = baselines_phase(cx, &mut plant, &d)?;
-    let mut fit_cache = Map::new();
+    let mut fit_cache = BTreeMap::new();
     let fits = fit_phase(cx, &d, &base, &suite.external, &mut timing, &mut fit_cache)?;
     let sarcos = sarcos
         .map(|s| sarcos_phase(cx, s, suite.sarcos_is_test_file, &suite.external, &mut timing, &mut fit_cache))
@@ -60,20 +61,20 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         timing.insert("gains".into(), t_gains.elapsed().as_secs_f64());
     }
     let (tracking_named, improvement_named) = if drawn.is_empty() {
-        (Value::Null, Value::Null)
+        (None, None)
     } else {
         let s = loops::scores(&closed, &fits, &base, 0..named)?;
-        (Value::Object(s.pooled), s.improvement)
+        (Some(s.tracking), Some(s.improvement))
     };
     let (tracking_shifted, improvement_shifted) = if refs.shifted.is_empty() {
-        (Value::Null, Value::Null)
+        (None, None)
     } else {
         let s = loops::scores(&closed, &fits, &base, refs.shifted_range(named))?;
-        (Value::Object(s.pooled), s.improvement)
+        (Some(s.tracking), Some(s.improvement))
     };
     let (mut by_reference, mut coverage) = (std::mem::take(&mut closed.by_reference), along.coverage);
-    let drawn_v = loops::drawn_value(drawn, &mut by_reference, &mut coverage);
-    let shifted_v = loops::drawn_value(&refs.shifted, &mut by_reference, &mut coverage);
+    let drawn_v = DrawnSet::take(drawn, &mut by_reference, &mut coverage);
+    let shifted_v = DrawnSet::take(&refs.shifted, &mut by_reference, &mut coverage);
     let mut practice_trails = Vec::new();
     let practice = loops::practice_phase(cx, &mut loop_plant, references, &d, &base, &fits, &closed, &mut |t| {
         if keep_traces {
@@ -89,32 +90,32 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         Some((v, t)) => (Some(v), Some(t)),
         None => (None, None),
     };
-    let values = json!({
-        "seed": cx.seed,
-        "data": {
-            "rows": d.ds.len(),
-            "episodes": d.episodes.episodes,
-            "train_rows": d.train().len(),
-            "validation_rows": d.val().len(),
-            "test_rows": d.test.len(),
-            "validation_episodes": d.episodes.val_episodes,
-            "test_episodes": d.episodes.test_episodes,
+    let values = SeedResult {
+        seed: cx.seed,
+        data: DataSummary {
+            rows: d.ds.len(),
+            episodes: d.episodes.episodes,
+            train_rows: d.train().len(),
+            validation_rows: d.val().len(),
+            test_rows: d.test.len(),
+            validation_episodes: d.episodes.val_episodes.clone(),
+            test_episodes: d.episodes.test_episodes.clone(),
         },
-        "tracking": scores.pooled,
-        "tracking_by_reference": by_reference,
-        "improvement": scores.improvement,
-        "tracking_named": tracking_named,
-        "improvement_named": improvement_named,
-        "drawn": drawn_v,
-        "tracking_shifted": tracking_shifted,
-        "improvement_shifted": improvement_shifted,
-        "shifted": shifted_v,
-        "offline": {"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward},
-        "coverage": coverage,
-        "practice": practice.value,
-        "ilc": std::mem::take(&mut closed.ilc),
-        "gains": gains,
-        "identified": {
+        tracking: scores.tracking,
+        tracking_by_reference: by_reference,
+        improvement: scores.improvement,
+        tracking_named,
+        improvement_named,
+        drawn: drawn_v,
+        tracking_shifted,
+        improvement_shifted,
+        shifted: shifted_v,
+        offline: json!({"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward}),
+        coverage,
+        practice: practice.value,
+        ilc: std::mem::take(&mut closed.ilc),
+        gains,
+        identified: json!({
             "rigid_body_friction": serde_json::to_value(&base.friction)?,
             "rigid_body_identified": serde_json::to_value(&base.identified)?,
             "residual_base": if base.on_identified { "identified" } else { "nominal" },
@@ -125,10 +126,10 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
                 "delay_search": d.delay,
                 "plant_lag_s": cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
             },
-        },
-        "nominal_error": error,
-        "fit_cache": fit_cache,
-    });
+        }),
+        nominal_error: error,
+        fit_cache,
+    };
     let traces = keep_traces.then(|| Traces {
         offline: std::iter::once(fits.trace).chain(sarcos_trace).collect(),
         practice: practice_trails,

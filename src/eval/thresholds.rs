@@ -62,13 +62,15 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
             };
             pass &= ok;
             let parts: Vec<&str> = t.metric.split('.').collect();
-            let found = lookup_value(report, &t.metric);
+            // a `_std` or `_worst` of a number the seeds differ on: the Differ says why
+            let found = lookup_value(report, &t.metric).or_else(|| {
+                let base = t.metric.strip_suffix("_std").or_else(|| t.metric.strip_suffix("_worst"))?;
+                lookup_value(report, base).filter(|v| v.get("seeds_differ").is_some())
+            });
             let note = if value.is_some() {
                 String::new()
             } else if let Some(why) = found.and_then(|v| v["seeds_differ"].as_str()) {
                 format!("the seeds differ: {why}")
-            } else if let Some(why) = found.and_then(|v| v.as_null()).and(lacking(report, &t.metric)) {
-                why
             } else if found.is_some_and(Value::is_null) {
                 "metric is NaN".into()
             } else if t.metric.starts_with("offline.sarcos") && report["offline"]["sarcos"].is_string() {
@@ -89,14 +91,6 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
         }
     }
     (out, pass)
-}
-
-/// Where a null's object names the seeds that lacked it
-/// (`seeds_lacking.<key>`, as the practice curves keep it).
-fn lacking(report: &Value, path: &str) -> Option<String> {
-    let (parent, key) = path.rsplit_once('.')?;
-    let seeds = lookup_value(report, parent)?.get("seeds_lacking")?.get(key)?;
-    Some(format!("missing on seed(s) {seeds} (diverged or not run there)"))
 }
 
 /// Whether the controller a tracking/improvement path names diverged.

@@ -236,7 +236,7 @@ fn drawn_kinds(report: &Value) -> String {
 /// The tracking table of `report[section]` with the ratios of `report[improvement]`.
 fn tracking_table(report: &Value, names: &[String], section: &str, improvement: &str, title: String) -> Table {
     let mut tracking = Table::new(
-        title,
+        format!("{title}; pooled: {}", crate::eval::results::POOLED),
         &[
             "controller",
             "RMSE [rad]",
@@ -327,10 +327,11 @@ fn ilc_table(report: &Value, refs: &[String]) -> Option<Table> {
     head.extend(["oracle", "last ÷ oracle"]);
     let mut t = Table::new(
         format!(
-            "ilc: RMSE [mrad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds, against the oracle's; gain {}, lead {} ms, Q-filter {} Hz; \"<effect> off\": the same on the seed's plant with that effect switched off ([controller.ilc] effects_off)",
+            "ilc: RMSE [mrad] after each trial of iterative learning control on rigid_body_identified (trial 0: it alone), mean over seeds, against the oracle's; gain {}, lead {} ms, Q-filter {} Hz; \"<effect> off\": the same on the seed's plant with that effect switched off ([controller.ilc] effects_off); the row \"pooled\": {}",
             fmt(&c["gain"], 2),
             fmt(&json_ms(&c["lead_s"]), 0),
-            fmt(&c["cutoff_hz"], 1)
+            fmt(&c["cutoff_hz"], 1),
+            crate::eval::results::POOLED
         ),
         &head,
     );

@@ -1,0 +1,242 @@
+//! The typed results a seed's phases hand on: each controller's closed loop
+//! on one reference ([`RefScore`]) and pooled over a set of references
+//! ([`Pooled`]), the RMSE ratios between controllers ([`Improvement`]), the
+//! drawn references' part ([`DrawnSet`]) and the seed's whole result
+//! ([`SeedResult`], `seeds.runs[]` of report.json).
+//! [`crate::eval::over_seeds`] aggregates them over seeds. The sections
+//! still carried as JSON (offline, ilc, gains, identified) are
+//! aggregated by [`crate::eval::aggregate`].
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::control::Tracking;
+use crate::eval::coverage::Coverage;
+
+/// What "pooled" means wherever a report says it: one controller's RMSE over
+/// a set of references is the root of the tick-weighted mean of their mean
+/// squares, per seed; a ratio of two controllers is the ratio of their
+/// pooled RMSE, per seed, then the mean (and worst) over seeds.
+pub const POOLED: &str =
+    "the RMSE over the references (root of their tick-weighted mean square) per seed; a ratio is of two pooled RMSEs per seed, then the mean over seeds";
+
+/// Why a closed loop stopped: the plant diverged.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Diverged {
+    /// Always true: what a reader tells a divergence by.
+    pub diverged: bool,
+    pub message: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diverged_at_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ticks_completed: Option<usize>,
+}
+
+/// One controller's closed loop on one reference
+/// (`tracking_by_reference.<reference>.<controller>`).
+#[derive(Clone, Debug, Serialize)]
+#[serde(untagged)]
+pub enum RefScore {
+    Tracked {
+        #[serde(flatten)]
+        tracking: Tracking,
+        /// 1 when its largest joint error exceeded `[evaluation] lost_rad`
+        /// (over seeds: the share of seeds that lost it).
+        lost: u8,
+    },
+    Diverged(Diverged),
+}
+
+/// One controller pooled over a set of references (`tracking.<controller>`,
+/// and `tracking_named`, `tracking_shifted`): see [`POOLED`].
+#[derive(Clone, Debug, Serialize)]
+#[serde(untagged)]
+pub enum Pooled {
+    Tracked {
+        #[serde(flatten)]
+        tracking: Tracking,
+        /// References it lost (largest joint error above `lost_rad`).
+        lost: usize,
+        lost_references: Vec<String>,
+        /// Pooled RMSE over the references it did not lose (None: it lost all).
+        rmse_rad_kept: Option<f64>,
+    },
+    Diverged(Diverged),
+}
+
+impl Pooled {
+    pub fn rmse_rad(&self) -> Option<f64> {
+        match self {
+            Pooled::Tracked { tracking, .. } => Some(tracking.rmse_rad),
+            Pooled::Diverged(_) => None,
+        }
+    }
+}
+
+/// A controller's RMSE ratios over others, bigger is better
+/// (`improvement.<controller>`; see `scores::improvements`). A ratio the
+/// controller's role does not give is None (absent from the report).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct Improvement {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_pd: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_gravity: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body_friction: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body_identified: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_best_model_based: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_base: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub oracle_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub static_headroom_share: Option<f64>,
+    /// Per-reference ratios (`crate::eval::robust`): median, geometric
+    /// mean, and the pooled ratio without lost movements (Some(None): none left).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_best_model_based_median: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_best_model_based_geomean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_best_model_based_kept: Option<Option<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body_identified_median: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body_identified_geomean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_rigid_body_identified_kept: Option<Option<f64>>,
+}
+
+/// Controller name → its figures.
+pub type ByController<T> = BTreeMap<String, T>;
+/// Reference name → controller name → its closed loop there.
+pub type ByReference = BTreeMap<String, ByController<RefScore>>;
+
+/// The tracking and ratios over one set of references.
+#[derive(Clone, Debug, Default)]
+pub struct Scored {
+    pub tracking: ByController<Pooled>,
+    pub improvement: ByController<Improvement>,
+}
+
+/// The drawn (or shifted) references of a seed: each one's description,
+/// its closed loops and its coverage (`drawn`, `shifted` of a seed).
+#[derive(Clone, Debug, Serialize)]
+pub struct DrawnSet {
+    pub references: BTreeMap<String, Value>,
+    pub tracking_by_reference: ByReference,
+    pub coverage: BTreeMap<String, Coverage>,
+}
+
+impl DrawnSet {
+    /// A seed's drawn (or shifted) references, each one's description, and
+    /// its closed loops and coverage moved out of `by_reference` and
+    /// `coverage` (which keep the named ones); None without drawn references.
+    pub fn take(
+        drawn: &[crate::control::drawn::Drawn],
+        by_reference: &mut ByReference,
+        coverage: &mut BTreeMap<String, Coverage>,
+    ) -> Option<DrawnSet> {
+        if drawn.is_empty() {
+            return None;
+        }
+        let mut set =
+            DrawnSet { references: BTreeMap::new(), tracking_by_reference: BTreeMap::new(), coverage: BTreeMap::new() };
+        for dr in drawn {
+            set.references.insert(dr.name.clone(), crate::control::drawn::describe(dr));
+            set.tracking_by_reference.extend(by_reference.remove(&dr.name).map(|v| (dr.name.clone(), v)));
+            set.coverage.extend(coverage.remove(&dr.name).map(|v| (dr.name.clone(), v)));
+        }
+        Some(set)
+    }
+}
+
+/// The sizes of a seed's training data and its split.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct DataSummary {
+    pub rows: usize,
+    pub episodes: usize,
+    pub train_rows: usize,
+    pub validation_rows: usize,
+    pub test_rows: usize,
+    pub validation_episodes: Vec<u32>,
+    pub test_episodes: Vec<u32>,
+}
+
+/// Everything one seed measured (`seeds.runs[]` of report.json).
+#[derive(Clone, Debug, Serialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub data: DataSummary,
+    /// Over the verdict's references (the near drawn ones when there are any).
+    pub tracking: ByController<Pooled>,
+    pub tracking_by_reference: ByReference,
+    pub improvement: ByController<Improvement>,
+    /// Over the named references, when the verdict's are drawn ones.
+    pub tracking_named: Option<ByController<Pooled>>,
+    pub improvement_named: Option<ByController<Improvement>>,
+    pub drawn: Option<DrawnSet>,
+    pub tracking_shifted: Option<ByController<Pooled>>,
+    pub improvement_shifted: Option<ByController<Improvement>>,
+    pub shifted: Option<DrawnSet>,
+    /// The named references' coverage.
+    pub coverage: BTreeMap<String, Coverage>,
+    pub offline: Value,
+    /// None without practice.
+    pub practice: Option<PracticeResult>,
+    pub ilc: Value,
+    pub gains: Value,
+    pub identified: Value,
+    pub nominal_error: Option<crate::sim::nominal::NominalError>,
+    /// Per model: how its fit was had (cached, fitted, refitted).
+    pub fit_cache: BTreeMap<String, String>,
+}
+
+/// One point of a learner's practice curve: after `after_runs` practice runs
+/// and the refit, its RMSE on every evaluation reference.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PracticePoint {
+    pub after_runs: usize,
+    pub rows_added: usize,
+    pub refit_s: f64,
+    pub rmse_rad: BTreeMap<String, f64>,
+    /// Pooled over the practised references (None: one of them has no loop).
+    pub practised_rmse_rad: Option<f64>,
+    /// Pooled over the others (None: there are none, or one has no loop).
+    pub held_out_rmse_rad: Option<f64>,
+}
+
+/// One learner's practice (`practice.<model>` of a seed).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Practised {
+    pub curve: Vec<PracticePoint>,
+    /// The first point whose practised RMSE beats the best model-based
+    /// baseline's (None: none did).
+    pub runs_to_beat_best_model_based: Option<usize>,
+    /// The best model-based RMSE over the last point's, practised.
+    pub improvement_over_best_model_based: Option<f64>,
+    /// Relative RMSE change from before practice to the last point.
+    pub practised_change: Option<f64>,
+    pub held_out_change: Option<f64>,
+    /// Why the practice stopped early (a loop diverged).
+    pub stopped: Option<String>,
+}
+
+/// A seed's practice (`practice` of a seed): what was practised, and each learner's curve.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PracticeResult {
+    pub runs: usize,
+    pub references: Vec<String>,
+    pub held_out_references: Vec<String>,
+    /// Pooled over the practised references (infinite, written null: no model-based baseline ran).
+    pub best_model_based_rmse_rad: f64,
+    #[serde(flatten)]
+    pub learners: BTreeMap<String, Practised>,
+}
