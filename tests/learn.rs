@@ -240,7 +240,8 @@ fn auto_rank_keeps_the_candidate_with_the_lowest_validation_error() {
     // the kept model is the picked candidate: its validation nMSE is the recorded one
     let val = ds.subset(&split(ds.len(), SplitKind::Random, 5, 0).unwrap().val);
     let pred = m.predict_dataset(&val);
-    let var: [f64; NJ] = std::array::from_fn(|j| fd.std.y_std[j] * fd.std.y_std[j]);
+    // (the one validation nMSE: each joint's MSE in % of its validation variance)
+    let var = variance_per_joint(&val.targets);
     let v = mean(&nmse_percent(&pred, &val.targets, &var));
     assert!((v - best).abs() < 1e-6 * best.max(1.0), "refitted? {v} vs recorded {best}");
     // a file keeps the picked ranks and predicts the same
