@@ -87,9 +87,16 @@ pub fn gains_phase(
 /// the mean over seeds with the worst (largest) seed, or null with
 /// `seeds_not_reached` where some seed did not reach the target even at
 /// full gains (never a mean over the seeds that did); the curves per seed
-/// stay in `seeds.runs[].gains`.
-pub fn aggregate(per_seed: &[&Value]) -> Value {
-    let Some(first) = per_seed.first().filter(|v| !v.is_null()) else { return Value::Null };
+/// stay in `seeds.runs[].gains`. Where some seeds have no gains (their
+/// `rigid_body_identified` did not track every reference, so there was no
+/// target) and others do, a `seeds_differ` naming them (`ids`: the seeds).
+pub fn aggregate(per_seed: &[&Value], ids: &[u64]) -> Value {
+    let Some(first) = per_seed.first().filter(|v| !v.is_null()) else {
+        return if per_seed.iter().all(|v| v.is_null()) { Value::Null } else { no_gains(per_seed, ids) };
+    };
+    if per_seed.iter().any(|v| v.is_null()) {
+        return no_gains(per_seed, ids);
+    }
     let targets: Vec<f64> = per_seed.iter().filter_map(|v| v["target_rmse_rad"].as_f64()).collect();
     let mut by = Map::new();
     for name in first["by_controller"].as_object().map(|o| o.keys().cloned().collect::<Vec<_>>()).unwrap_or_default() {
@@ -116,6 +123,15 @@ pub fn aggregate(per_seed: &[&Value]) -> Value {
     })
 }
 
+fn no_gains(per_seed: &[&Value], ids: &[u64]) -> Value {
+    let at = crate::eval::over_seeds::seeds_at(ids, |i| per_seed[i].is_null());
+    json!({
+        "seeds_differ": format!("no gains on {at}: rigid_body_identified did not track every reference there"),
+        "field": "gains",
+        "per_seed": per_seed,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -134,11 +150,24 @@ mod tests {
     fn a_seed_that_never_reached_the_target_is_said_not_averaged_away() {
         let a = json!({"target_rmse_rad": 0.02, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": 0.5}, "y": {"smallest_scale": 1.0}}});
         let b = json!({"target_rmse_rad": 0.04, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": null}, "y": {"smallest_scale": 0.5}}});
-        let g = aggregate(&[&a, &b]);
+        let g = aggregate(&[&a, &b], &[7, 8]);
         assert_eq!(g["by_controller"]["x"], json!({"smallest_scale": null, "seeds_not_reached": 1}));
         assert_eq!(g["by_controller"]["y"]["smallest_scale"], 0.75);
         assert_eq!(g["by_controller"]["y"]["smallest_scale_worst"], 1.0);
         assert!((g["target_rmse_rad"].as_f64().unwrap() - 0.03).abs() < 1e-12);
-        assert_eq!(aggregate(&[&Value::Null]), Value::Null);
+        assert_eq!(aggregate(&[&Value::Null], &[7]), Value::Null);
+        // a seed without gains: named, the other seed's not reported as the run's
+        for (x, y) in [(&a, &Value::Null), (&Value::Null, &a)] {
+            let g = aggregate(&[x, y], &[7, 8]);
+            let why = g["seeds_differ"].as_str().unwrap_or_else(|| panic!("{g}"));
+            assert!(why.contains(if x.is_null() { "seed(s) 7 " } else { "seed(s) 8 " }), "{why}");
+            assert!(g.get("by_controller").is_none());
+            // a gate inside it fails saying why
+            let spec: crate::eval::thresholds::ThresholdSpec =
+                toml::from_str("metric = \"gains.by_controller.y.smallest_scale\"\nmax = 1.0").unwrap();
+            let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "gains": g }));
+            assert!(!pass);
+            assert!(res[0]["note"].as_str().unwrap().contains("no gains on seed(s)"), "{res:?}");
+        }
     }
 }

@@ -151,14 +151,16 @@ pub fn aggregate_report(
     let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
     let at = |field: &'static str| At { field, seeds: &ids, worse: Worse::Larger };
     // the sections still carried as JSON
-    let part = |f: &dyn Fn(&SeedResult) -> &Value| aggregate(&per_seed.iter().map(|s| f(s)).collect::<Vec<_>>(), false);
+    let part = |field: &'static str, f: &dyn Fn(&SeedResult) -> &Value| {
+        aggregate(&per_seed.iter().map(|s| f(s)).collect::<Vec<_>>(), at(field))
+    };
     let pooled = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Pooled>>| {
         some_seeds(&per_seed, field, f, |v| to_json(&pooled_over(v, at(field))))
     };
     let improvement = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Improvement>>| {
         some_seeds(&per_seed, field, f, |v| to_json(&improvement_over(v, at(field))))
     };
-    let mut offline = part(&|s| &s.offline);
+    let mut offline = part("offline", &|s| &s.offline);
     // what validation picked, seed by seed (a mean of labels means nothing)
     if let Some(sim) = offline["sim"].as_object_mut() {
         for (name, entry) in sim.iter_mut() {
@@ -219,9 +221,9 @@ pub fn aggregate_report(
             Ok(p) => json!(p),
             Err(d) => json!(d),
         },
-        "ilc": part(&|s| &s.ilc),
-        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s.gains).collect::<Vec<_>>()),
-        "identified": part(&|s| &s.identified),
+        "ilc": part("ilc", &|s| &s.ilc),
+        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s.gains).collect::<Vec<_>>(), &ids),
+        "identified": part("identified", &|s| &s.identified),
         "seeds": {
             "count": seeds.len(),
             "list": plan.seeds,

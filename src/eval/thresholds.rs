@@ -62,11 +62,21 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
             };
             pass &= ok;
             let parts: Vec<&str> = t.metric.split('.').collect();
-            // a `_std` or `_worst` of a number the seeds differ on: the Differ says why
-            let found = lookup_value(report, &t.metric).or_else(|| {
-                let base = t.metric.strip_suffix("_std").or_else(|| t.metric.strip_suffix("_worst"))?;
-                lookup_value(report, base).filter(|v| v.get("seeds_differ").is_some())
-            });
+            // a `_std` or `_worst` of a number the seeds differ on, or a path
+            // inside a section they differ on: the seeds_differ says why
+            let differ = |p: &str| lookup_value(report, p).filter(|v| v.get("seeds_differ").is_some());
+            let found = lookup_value(report, &t.metric)
+                .or_else(|| differ(t.metric.strip_suffix("_std").or_else(|| t.metric.strip_suffix("_worst"))?))
+                .or_else(|| {
+                    let mut p = t.metric.as_str();
+                    while let Some((parent, _)) = p.rsplit_once('.') {
+                        if let Some(v) = differ(parent) {
+                            return Some(v);
+                        }
+                        p = parent;
+                    }
+                    None
+                });
             let note = if value.is_some() {
                 String::new()
             } else if let Some(why) = found.and_then(|v| v["seeds_differ"].as_str()) {
