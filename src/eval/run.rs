@@ -137,6 +137,31 @@ pub fn run_seeds(
     outcomes.into_iter().map(|o| o.expect("every seed ran")).collect()
 }
 
+/// `offline` over seeds: the mean of the scores, what validation picked
+/// seed by seed (a mean of labels means nothing), and the SARCOS file or
+/// why it was skipped.
+fn offline_over(plan: &RunPlan, suite: &Suite, sarcos: &SarcosSource, per_seed: &[&SeedResult], at: At) -> Value {
+    let mut offline = aggregate(&per_seed.iter().map(|s| &s.offline).collect::<Vec<_>>(), at);
+    if let Some(sim) = offline["sim"].as_object_mut() {
+        for (name, entry) in sim.iter_mut() {
+            let picks: Vec<Value> = per_seed.iter().map(|s| s.offline["sim"][name]["picked"].clone()).collect();
+            if picks.iter().any(Value::is_string) {
+                entry["picked"] = json!(picks);
+            }
+        }
+    }
+    if suite.sarcos.is_none() {
+        offline["sarcos"] = json!(match (&sarcos.missing, plan.evaluation.sarcos) {
+            (_, false) => "skipped: evaluation.sarcos = false".to_string(),
+            (Some(e), true) => format!("skipped: {e}"),
+            (None, true) => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
+        });
+    } else if let Some(p) = &sarcos.path {
+        offline["sarcos"]["file"] = json!(p.display().to_string());
+    }
+    offline
+}
+
 /// Phase 3: the report — every per-seed number as mean, std and worst over
 /// seeds, the per-seed values, the thresholds and the verdict. `started` is
 /// when the run began (for `timing_s.total`).
@@ -160,25 +185,7 @@ pub fn aggregate_report(
     let improvement = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Improvement>>| {
         some_seeds(&per_seed, field, f, |v| to_json(&improvement_over(v, at(field))))
     };
-    let mut offline = part("offline", &|s| &s.offline);
-    // what validation picked, seed by seed (a mean of labels means nothing)
-    if let Some(sim) = offline["sim"].as_object_mut() {
-        for (name, entry) in sim.iter_mut() {
-            let picks: Vec<Value> = per_seed.iter().map(|s| s.offline["sim"][name]["picked"].clone()).collect();
-            if picks.iter().any(Value::is_string) {
-                entry["picked"] = json!(picks);
-            }
-        }
-    }
-    if suite.sarcos.is_none() {
-        offline["sarcos"] = json!(match (&sarcos.missing, plan.evaluation.sarcos) {
-            (_, false) => "skipped: evaluation.sarcos = false".to_string(),
-            (Some(e), true) => format!("skipped: {e}"),
-            (None, true) => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
-        });
-    } else if let Some(p) = &sarcos.path {
-        offline["sarcos"]["file"] = json!(p.display().to_string());
-    }
+    let offline = offline_over(plan, suite, sarcos, &per_seed, at("offline"));
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     timing.insert("reference".into(), suite.seconds);
     for s in seeds {
