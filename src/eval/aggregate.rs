@@ -5,7 +5,7 @@
 //! — the largest value for errors, the smallest for improvements. Number
 //! arrays become element-wise means, other arrays are combined element by
 //! element. A controller that diverged on any seed stays marked as
-//! diverged, with the number of seeds it diverged on. A string, boolean or
+//! diverged, with the number of seeds it diverged on and which. A string, boolean or
 //! null is kept where every seed has the same. Where the seeds' values
 //! differ — a number on some seeds and not on others, arrays of different
 //! lengths, a key some seeds lack, a label that is not the same on every
@@ -73,10 +73,12 @@ pub fn aggregate(values: &[&Value], at: At) -> Value {
         );
     }
     if first.is_object() {
-        let diverged: Vec<&&Value> = values.iter().filter(|v| v.get("diverged").is_some()).collect();
-        if !diverged.is_empty() {
-            let mut d = (**diverged[0]).clone();
+        let diverged: Vec<(&&Value, &u64)> =
+            values.iter().zip(at.seeds).filter(|(v, _)| v.get("diverged").is_some()).collect();
+        if let Some((first_diverged, _)) = diverged.first() {
+            let mut d = (**first_diverged).clone();
             d["seeds_diverged"] = json!(diverged.len());
+            d["diverged_on_seeds"] = json!(diverged.iter().map(|(_, id)| **id).collect::<Vec<_>>());
             return d;
         }
         if values.iter().any(|v| !v.is_object()) {
@@ -172,6 +174,7 @@ mod tests {
         let g = aggregate(&[&a, &b], at(Worse::Larger));
         assert_eq!(g["c"]["diverged"], true);
         assert_eq!(g["c"]["seeds_diverged"], 1);
+        assert_eq!(g["c"]["diverged_on_seeds"], json!([8]));
     }
 
     #[test]

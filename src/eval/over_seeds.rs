@@ -232,8 +232,8 @@ pub enum LoopOver {
         lost_references: Option<Result<Vec<String>, Differ>>,
         rmse_rad_kept: Option<Agg>,
     },
-    /// Diverged on `seeds_diverged` seeds: the first such seed's divergence.
-    Diverged { first: Diverged, seeds_diverged: usize },
+    /// Diverged on the seeds `on` (their numbers): the first such seed's divergence.
+    Diverged { first: Diverged, on: Vec<u64> },
 }
 
 impl LoopOver {
@@ -248,10 +248,13 @@ impl LoopOver {
     }
 
     pub fn of_refs(seeds: &[&RefScore], at: At) -> LoopOver {
-        let diverged: Vec<&Diverged> =
-            seeds.iter().filter_map(|s| if let RefScore::Diverged(d) = s { Some(d) } else { None }).collect();
-        if let Some(first) = diverged.first() {
-            return LoopOver::Diverged { first: (*first).clone(), seeds_diverged: diverged.len() };
+        let diverged: Vec<(&Diverged, u64)> = seeds
+            .iter()
+            .zip(at.seeds)
+            .filter_map(|(s, id)| if let RefScore::Diverged(d) = s { Some((d, *id)) } else { None })
+            .collect();
+        if let Some((first, _)) = diverged.first() {
+            return LoopOver::Diverged { first: (*first).clone(), on: diverged.iter().map(|d| d.1).collect() };
         }
         let (ts, lost): (Vec<&Tracking>, Vec<Cell>) = seeds
             .iter()
@@ -268,10 +271,13 @@ impl LoopOver {
     }
 
     pub fn of_pooled(seeds: &[&Pooled], at: At) -> LoopOver {
-        let diverged: Vec<&Diverged> =
-            seeds.iter().filter_map(|s| if let Pooled::Diverged(d) = s { Some(d) } else { None }).collect();
-        if let Some(first) = diverged.first() {
-            return LoopOver::Diverged { first: (*first).clone(), seeds_diverged: diverged.len() };
+        let diverged: Vec<(&Diverged, u64)> = seeds
+            .iter()
+            .zip(at.seeds)
+            .filter_map(|(s, id)| if let Pooled::Diverged(d) = s { Some((d, *id)) } else { None })
+            .collect();
+        if let Some((first, _)) = diverged.first() {
+            return LoopOver::Diverged { first: (*first).clone(), on: diverged.iter().map(|d| d.1).collect() };
         }
         let tracked: Vec<(&Tracking, usize, &Vec<String>, Option<f64>)> = seeds
             .iter()
@@ -306,7 +312,7 @@ impl Serialize for LoopOver {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut m = s.serialize_map(None)?;
         match self {
-            LoopOver::Diverged { first, seeds_diverged } => {
+            LoopOver::Diverged { first, on } => {
                 m.serialize_entry("diverged", &first.diverged)?;
                 m.serialize_entry("message", &first.message)?;
                 if let Some(at) = first.diverged_at_s {
@@ -315,7 +321,8 @@ impl Serialize for LoopOver {
                 if let Some(n) = first.ticks_completed {
                     m.serialize_entry("ticks_completed", &n)?;
                 }
-                m.serialize_entry("seeds_diverged", seeds_diverged)?;
+                m.serialize_entry("seeds_diverged", &on.len())?;
+                m.serialize_entry("diverged_on_seeds", on)?;
             }
             LoopOver::Tracked { tracking, lost, lost_references, rmse_rad_kept } => {
                 tracking.write(&mut m)?;
@@ -514,7 +521,15 @@ mod tests {
             serde_json::to_value(LoopOver::of_pooled(&[&pooled(1.0, &[], Some(1.0)), &d], at("tracking.gp"))).unwrap();
         assert_eq!(v["diverged"], true);
         assert_eq!(v["seeds_diverged"], 1);
+        assert_eq!(v["diverged_on_seeds"], serde_json::json!([302]), "which seed, by number");
         assert!(v.get("rmse_rad").is_none(), "no mean of the seed that tracked");
+        // a gate over it fails and says which seed
+        let spec: crate::eval::thresholds::ThresholdSpec =
+            toml::from_str("metric = \"tracking.gp.rmse_rad_worst\"\nmax = 1.0").unwrap();
+        let (res, pass) =
+            crate::eval::thresholds::check_thresholds(&[spec], &serde_json::json!({ "tracking": { "gp": v } }));
+        assert!(!pass);
+        assert_eq!(res[0]["note"], "controller diverged on seed(s) 302: m", "{res:?}");
     }
 
     #[test]

@@ -92,8 +92,8 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
             {
                 // an external model's SARCOS entry: not given, or refused as in-sample
                 why.to_string()
-            } else if diverged(report, &parts) {
-                "controller diverged".into()
+            } else if let Some(why) = diverged(report, &parts) {
+                why
             } else {
                 "no such number in the report".into()
             };
@@ -103,16 +103,22 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
     (out, pass)
 }
 
-/// Whether the controller a tracking/improvement path names diverged.
-fn diverged(report: &Value, parts: &[&str]) -> bool {
-    let c = match parts {
-        ["tracking" | "improvement", c, ..] => Some(*c),
-        ["tracking_by_reference", r, c, ..] => {
-            return report["tracking_by_reference"][r][c].get("diverged").is_some();
-        }
-        _ => None,
+/// Where the controller a tracking/improvement path names diverged: the
+/// note that says on which seeds and why.
+fn diverged(report: &Value, parts: &[&str]) -> Option<String> {
+    let v = match parts {
+        ["tracking" | "improvement", c, ..] => &report["tracking"][c],
+        ["tracking_named" | "improvement_named", c, ..] => &report["tracking_named"][c],
+        ["tracking_shifted" | "improvement_shifted", c, ..] => &report["tracking_shifted"][c],
+        ["tracking_by_reference", r, c, ..] => &report["tracking_by_reference"][r][c],
+        _ => return None,
     };
-    c.is_some_and(|c| report["tracking"][c].get("diverged").is_some())
+    v.get("diverged")?;
+    let on = v["diverged_on_seeds"]
+        .as_array()
+        .map(|a| format!(" on seed(s) {}", a.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")))
+        .unwrap_or_default();
+    Some(format!("controller diverged{on}: {}", v["message"].as_str().unwrap_or("")))
 }
 
 /// Number fields of a tracking entry.

@@ -261,7 +261,12 @@ fn tracking_table(report: &Value, names: &[String], section: &str, improvement: 
                 name.clone(),
                 format!(
                     "diverged{}: {}",
-                    v.get("seeds_diverged").map(|n| format!(" on {n} seed(s)")).unwrap_or_default(),
+                    match (v["diverged_on_seeds"].as_array(), v.get("seeds_diverged")) {
+                        (Some(on), _) =>
+                            format!(" on seed(s) {}", on.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+                        (None, Some(n)) => format!(" on {n} seed(s)"),
+                        (None, None) => String::new(),
+                    },
                     v["message"].as_str().unwrap_or("")
                 ),
             ));
