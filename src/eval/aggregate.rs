@@ -1,5 +1,6 @@
-//! Combines the per-seed sections still carried as JSON (offline, ilc,
-//! identified; the typed ones go through [`crate::eval::over_seeds`]) by
+//! Combines the per-seed sections still carried as JSON (offline, ilc —
+//! typed per seed, aggregated in its JSON shape — identified; the other typed
+//! ones go through [`crate::eval::over_seeds`]) by
 //! the same rules: every number becomes the mean over seeds, with
 //! `<key>_std` (population standard deviation) and `<key>_worst` beside it
 //! — the largest value for errors, the smallest for improvements. Number

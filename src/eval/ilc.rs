@@ -8,13 +8,12 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde_json::{json, Map, Value};
-
 use crate::control::identified::IdentifiedModel;
 use crate::control::ilc::{run_ilc, IlcSection};
 use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
 use crate::data::motion::Sampled;
 use crate::eval::context::SeedContext;
+use crate::eval::results::{EffectOff, EffectOffScore, IlcCurve, IlcResult};
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::{Plant, PlantConfig};
 
@@ -45,28 +44,31 @@ pub fn effects_off(
     model: &IdentifiedModel,
     s: &IlcSection,
     lead: usize,
-) -> anyhow::Result<Value> {
-    let mut out = Map::new();
+) -> anyhow::Result<BTreeMap<String, EffectOff>> {
+    let mut out = BTreeMap::new();
     for effect in &s.effects_off {
         let (c, l) = without(effect, cfg, ls);
         let mut plant = Plant::new(arm, c)?;
-        let mut by = Map::new();
+        let mut by = BTreeMap::new();
         for (name, r) in references {
             let o = run_ilc(&mut plant, r, &l, model, s, lead, "ilc");
             let oracle = run_closed_loop(&mut plant, r, &l, &Feedforward::Oracle, "oracle");
             let v = match (&o.diverged_trial, &oracle.diverged) {
                 (None, None) => {
                     let (last, best) = (tracking(&o.last, r).rmse_rad, tracking(&oracle, r).rmse_rad);
-                    json!({"rmse_rad_by_trial": o.rmse_by_trial, "oracle_rmse_rad": best,
-                           "over_oracle": last / best.max(1e-12)})
+                    EffectOffScore::Tracked {
+                        rmse_rad_by_trial: o.rmse_by_trial,
+                        oracle_rmse_rad: best,
+                        over_oracle: last / best.max(1e-12),
+                    }
                 }
-                (t, _) => json!({"diverged_trial": t, "oracle_diverged": oracle.diverged.is_some()}),
+                (t, _) => EffectOffScore::Diverged { diverged_trial: *t, oracle_diverged: oracle.diverged.is_some() },
             };
             by.insert(name.clone(), v);
         }
-        out.insert(effect.clone(), json!({ "by_reference": by }));
+        out.insert(effect.clone(), EffectOff { by_reference: by });
     }
-    Ok(Value::Object(out))
+    Ok(out)
 }
 
 /// `ilc` of a seed: its learning curves and, with `[controller.ilc]
@@ -79,12 +81,12 @@ pub(crate) fn ilc_value(
     model: &IdentifiedModel,
     (curves, lead): (&[Curve], usize),
     timing: &mut BTreeMap<String, f64>,
-) -> anyhow::Result<Value> {
+) -> anyhow::Result<IlcResult> {
     let ilc = &cx.plan.controller.ilc;
     let mut v = ilc_curves(curves, named.len(), ilc, lead as f64 / cx.plan.controller.control_rate_hz);
     if !ilc.effects_off.is_empty() {
         let t = Instant::now();
-        v["effects_off"] = effects_off(cx.arm, cfg, named, settings, model, ilc, lead)?;
+        v.effects_off = Some(effects_off(cx.arm, cfg, named, settings, model, ilc, lead)?);
         timing.insert("rollout.ilc_effects_off".into(), t.elapsed().as_secs_f64());
     }
     Ok(v)
@@ -98,28 +100,31 @@ pub(crate) type Curve = (String, usize, Vec<f64>, Option<usize>);
 /// (weighted by ticks) over the verdict's references (the drawn ones when
 /// there are any, else the named ones, which are the first `named`) and
 /// over the named ones; null where a trial diverged.
-fn ilc_curves(curves: &[Curve], named: usize, s: &IlcSection, lead_s: f64) -> Value {
-    let mut by = Map::new();
-    for (name, _, c, div) in curves {
-        by.insert(name.clone(), json!({"rmse_rad_by_trial": c, "diverged_trial": div}));
-    }
-    let pooled = |cs: &[Curve]| -> Value {
+fn ilc_curves(curves: &[Curve], named: usize, s: &IlcSection, lead_s: f64) -> IlcResult {
+    let by = curves
+        .iter()
+        .map(|(name, _, c, div)| (name.clone(), IlcCurve { rmse_rad_by_trial: c.clone(), diverged_trial: *div }))
+        .collect();
+    let pooled = |cs: &[Curve]| -> Option<Vec<f64>> {
         if cs.is_empty() || cs.iter().any(|(_, _, c, _)| c.len() != s.trials + 1) {
-            return Value::Null;
+            return None;
         }
         let w: f64 = cs.iter().map(|c| c.1 as f64).sum::<f64>().max(1.0);
-        json!((0..=s.trials)
-            .map(|t| (cs.iter().map(|(_, n, c, _)| *n as f64 * c[t] * c[t]).sum::<f64>() / w).sqrt())
-            .collect::<Vec<f64>>())
+        Some(
+            (0..=s.trials)
+                .map(|t| (cs.iter().map(|(_, n, c, _)| *n as f64 * c[t] * c[t]).sum::<f64>() / w).sqrt())
+                .collect(),
+        )
     };
     let (first, rest) = curves.split_at(named.min(curves.len()));
-    json!({
-        "trials": s.trials,
-        "gain": s.gain,
-        "lead_s": lead_s,
-        "cutoff_hz": s.cutoff_hz,
-        "rmse_rad_by_trial": pooled(if rest.is_empty() { first } else { rest }),
-        "named_rmse_rad_by_trial": pooled(first),
-        "by_reference": by,
-    })
+    IlcResult {
+        trials: s.trials,
+        gain: s.gain,
+        lead_s,
+        cutoff_hz: s.cutoff_hz,
+        rmse_rad_by_trial: pooled(if rest.is_empty() { first } else { rest }),
+        named_rmse_rad_by_trial: pooled(first),
+        by_reference: by,
+        effects_off: None,
+    }
 }

@@ -196,8 +196,8 @@ pub struct ClosedLoops {
     pub loop_timing: Map<String, Value>,
     /// Rollouts on the first reference, one per controller.
     pub first_rollouts: Vec<Rollout>,
-    /// `ilc`: the learning curve per reference and pooled (null without ilc).
-    pub ilc: Value,
+    /// `ilc`: the learning curve per reference and pooled (None without ilc).
+    pub ilc: Option<crate::eval::results::IlcResult>,
     /// The named references are the first this many (the drawn ones follow).
     pub named: usize,
     /// Every reference's name, in suite order.
@@ -348,7 +348,7 @@ pub fn closed_loops(
         names: controllers.iter().map(|(n, _)| n.clone()).collect(),
         loop_timing: Map::new(),
         first_rollouts: Vec::new(),
-        ilc: Value::Null,
+        ilc: None,
         named,
         reference_names: references.iter().map(|(n, _)| n.clone()).collect(),
         lost_rad: cx.plan.evaluation.lost_rad,
@@ -377,7 +377,8 @@ pub fn closed_loops(
     }
     if !curves.is_empty() {
         let rs = &references[..named];
-        out.ilc = super::ilc::ilc_value(cx, plant.config(), rs, &settings, &base.identified, (&curves, lead), timing)?;
+        out.ilc =
+            Some(super::ilc::ilc_value(cx, plant.config(), rs, &settings, &base.identified, (&curves, lead), timing)?);
     }
     Ok(out)
 }

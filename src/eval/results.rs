@@ -4,7 +4,7 @@
 //! drawn references' part ([`DrawnSet`]) and the seed's whole result
 //! ([`SeedResult`], `seeds.runs[]` of report.json).
 //! [`crate::eval::over_seeds`] aggregates them over seeds. The sections
-//! still carried as JSON (offline, ilc, gains, identified) are
+//! still carried as JSON (offline, gains, identified) are
 //! aggregated by [`crate::eval::aggregate`].
 
 use std::collections::BTreeMap;
@@ -191,7 +191,8 @@ pub struct SeedResult {
     pub offline: Value,
     /// None without practice.
     pub practice: Option<PracticeResult>,
-    pub ilc: Value,
+    /// None without ILC.
+    pub ilc: Option<IlcResult>,
     pub gains: Value,
     pub identified: Value,
     pub nominal_error: Option<crate::sim::nominal::NominalError>,
@@ -239,4 +240,44 @@ pub struct PracticeResult {
     pub best_model_based_rmse_rad: f64,
     #[serde(flatten)]
     pub learners: BTreeMap<String, Practised>,
+}
+
+/// One reference's ILC learning curve (`ilc.by_reference.<reference>`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct IlcCurve {
+    /// RMSE after each trial (trial 0: `rigid_body_identified` alone).
+    pub rmse_rad_by_trial: Vec<f64>,
+    pub diverged_trial: Option<usize>,
+}
+
+/// ILC and the oracle on one named reference with one effect switched off
+/// (`ilc.effects_off.<effect>.by_reference.<reference>`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum EffectOffScore {
+    Tracked { rmse_rad_by_trial: Vec<f64>, oracle_rmse_rad: f64, over_oracle: f64 },
+    Diverged { diverged_trial: Option<usize>, oracle_diverged: bool },
+}
+
+/// One effect switched off (`ilc.effects_off.<effect>`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct EffectOff {
+    pub by_reference: BTreeMap<String, EffectOffScore>,
+}
+
+/// A seed's `ilc`: its settings, the curves pooled and per reference, and
+/// with `[controller.ilc] effects_off` the same with each effect off.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct IlcResult {
+    pub trials: usize,
+    pub gain: f64,
+    pub lead_s: f64,
+    pub cutoff_hz: f64,
+    /// Pooled over the verdict's references (None: one of them diverged).
+    pub rmse_rad_by_trial: Option<Vec<f64>>,
+    /// Pooled over the named references.
+    pub named_rmse_rad_by_trial: Option<Vec<f64>>,
+    pub by_reference: BTreeMap<String, IlcCurve>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub effects_off: Option<BTreeMap<String, EffectOff>>,
 }

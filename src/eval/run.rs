@@ -193,6 +193,9 @@ pub fn aggregate_report(
             *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
+    // the typed ILC results aggregated by the JSON rules (their shape is the report's)
+    let ilc_seeds: Vec<Value> = per_seed.iter().map(|s| json!(s.ilc)).collect();
+    let ilc = aggregate(&ilc_seeds.iter().collect::<Vec<_>>(), at("ilc"));
     let first = &seeds[0];
     let mut report = json!({
         "scenario": plan.name,
@@ -228,7 +231,7 @@ pub fn aggregate_report(
             Ok(p) => json!(p),
             Err(d) => json!(d),
         },
-        "ilc": part("ilc", &|s| &s.ilc),
+        "ilc": ilc,
         "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s.gains).collect::<Vec<_>>(), &ids),
         "identified": part("identified", &|s| &s.identified),
         "seeds": {
