@@ -7,12 +7,16 @@
 //! verdict. Off by default (every scale is one more closed loop per
 //! controller and reference).
 
-use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+
+use serde_json::{json, Value};
 
 use crate::control::{run_closed_loop, tracking, LoopSettings};
 use crate::data::motion::Sampled;
 use crate::eval::context::{Baselines, Fits, SeedContext, SeedData};
 use crate::eval::loops::{controllers, loop_settings, ClosedLoops};
+use crate::eval::over_seeds::seeds_at;
+use crate::eval::results::{GainsCurve, GainsResult};
 use crate::eval::scores::pool;
 use crate::sim::plant::Plant;
 
@@ -29,7 +33,7 @@ pub fn smallest_scale(scales: &[f64], rmse: &[Option<f64>], target: f64) -> Opti
     out
 }
 
-/// `gains` of a seed (null when `[evaluation] gain_scales` is empty): the
+/// `gains` of a seed (None when `[evaluation] gain_scales` is empty): the
 /// target (rigid_body_identified's pooled RMSE at full gains over `refs`),
 /// the scales (1 first) and per controller its pooled RMSE at each scale
 /// (null where a loop diverged) and its smallest scale.
@@ -43,22 +47,22 @@ pub fn gains_phase(
     base: &Baselines,
     fits: &Fits,
     closed: &ClosedLoops,
-) -> anyhow::Result<Value> {
+) -> anyhow::Result<Option<GainsResult>> {
     let grid = &cx.plan.evaluation.gain_scales;
     if grid.is_empty() {
-        return Ok(Value::Null);
+        return Ok(None);
     }
     let full = |name: &str| -> Option<f64> {
         let rs = &closed.per_controller.get(name)?[refs.clone()];
         let ts: Vec<&crate::control::Tracking> = rs.iter().map(|r| r.as_ref()?.as_ref().ok()).collect::<Option<_>>()?;
         Some(pool(&ts).rmse_rad)
     };
-    let Some(target) = full("rigid_body_identified") else { return Ok(Value::Null) };
+    let Some(target) = full("rigid_body_identified") else { return Ok(None) };
     let mut scales: Vec<f64> = std::iter::once(1.0).chain(grid.iter().copied().filter(|s| *s < 1.0)).collect();
     scales.sort_by(|a, b| b.total_cmp(a));
     scales.dedup();
     let ls = loop_settings(cx, d);
-    let mut by = Map::new();
+    let mut by = BTreeMap::new();
     for (name, ff) in controllers(cx, base, fits) {
         if matches!(name.as_str(), "pd" | "ilc") {
             continue;
@@ -78,9 +82,10 @@ pub fn gains_phase(
             let done = ts.len() == refs.len();
             rmse.push(done.then(|| pool(&ts.iter().collect::<Vec<_>>()).rmse_rad));
         }
-        by.insert(name, json!({"rmse_rad_by_scale": rmse, "smallest_scale": smallest_scale(&scales, &rmse, target)}));
+        let smallest_scale = smallest_scale(&scales, &rmse, target);
+        by.insert(name, GainsCurve { rmse_rad_by_scale: rmse, smallest_scale });
     }
-    Ok(json!({"target_rmse_rad": target, "scales": scales, "by_controller": by}))
+    Ok(Some(GainsResult { target_rmse_rad: target, scales, by_controller: by }))
 }
 
 /// `gains` over seeds: the target and each controller's smallest scale as
@@ -90,45 +95,45 @@ pub fn gains_phase(
 /// stay in `seeds.runs[].gains`. Where some seeds have no gains (their
 /// `rigid_body_identified` did not track every reference, so there was no
 /// target) and others do, a `seeds_differ` naming them (`ids`: the seeds).
-pub fn aggregate(per_seed: &[&Value], ids: &[u64]) -> Value {
-    let Some(first) = per_seed.first().filter(|v| !v.is_null()) else {
-        return if per_seed.iter().all(|v| v.is_null()) { Value::Null } else { no_gains(per_seed, ids) };
+pub fn aggregate(per_seed: &[Option<&GainsResult>], ids: &[u64]) -> Value {
+    if per_seed.iter().all(Option::is_none) {
+        return Value::Null;
+    }
+    let Some(seeds) = per_seed.iter().copied().collect::<Option<Vec<&GainsResult>>>() else {
+        let at = seeds_at(ids, |i| per_seed[i].is_none());
+        return json!({
+            "seeds_differ": format!("no gains on {at}: rigid_body_identified did not track every reference there"),
+            "field": "gains",
+            "per_seed": per_seed,
+        });
     };
-    if per_seed.iter().any(|v| v.is_null()) {
-        return no_gains(per_seed, ids);
-    }
-    let targets: Vec<f64> = per_seed.iter().filter_map(|v| v["target_rmse_rad"].as_f64()).collect();
-    let mut by = Map::new();
-    for name in first["by_controller"].as_object().map(|o| o.keys().cloned().collect::<Vec<_>>()).unwrap_or_default() {
+    let mut names: Vec<&String> = seeds.iter().flat_map(|s| s.by_controller.keys()).collect();
+    names.sort();
+    names.dedup();
+    let mut by = serde_json::Map::new();
+    for name in names {
         let v: Vec<Option<f64>> =
-            per_seed.iter().map(|s| s["by_controller"][&name]["smallest_scale"].as_f64()).collect();
-        let missing = v.iter().filter(|x| x.is_none()).count();
-        by.insert(
-            name,
-            if missing > 0 {
-                json!({"smallest_scale": null, "seeds_not_reached": missing})
-            } else {
-                let xs: Vec<f64> = v.into_iter().flatten().collect();
-                json!({
-                    "smallest_scale": crate::data::metrics::mean(&xs),
-                    "smallest_scale_worst": xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                })
-            },
-        );
+            seeds.iter().map(|s| s.by_controller.get(name).and_then(|c| c.smallest_scale)).collect();
+        let entry = if v.iter().any(Option::is_none) {
+            let not_reached: Vec<u64> = ids.iter().zip(&v).filter(|(_, x)| x.is_none()).map(|(id, _)| *id).collect();
+            json!({"smallest_scale": null, "seeds_not_reached": not_reached.len(), "not_reached_on_seeds": not_reached})
+        } else {
+            let xs: Vec<f64> = v.into_iter().flatten().collect();
+            json!({
+                "smallest_scale": crate::data::metrics::mean(&xs),
+                "smallest_scale_worst": xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            })
+        };
+        by.insert(name.clone(), entry);
     }
+    let scales = &seeds[0].scales;
     json!({
-        "target_rmse_rad": crate::data::metrics::mean(&targets),
-        "scales": first["scales"],
+        "target_rmse_rad": crate::data::metrics::mean(&seeds.iter().map(|s| s.target_rmse_rad).collect::<Vec<_>>()),
+        "scales": if seeds.iter().all(|s| &s.scales == scales) { json!(scales) } else {
+            json!({"seeds_differ": "the scales differ over the seeds", "field": "gains.scales",
+                   "per_seed": seeds.iter().map(|s| &s.scales).collect::<Vec<_>>()})
+        },
         "by_controller": by,
-    })
-}
-
-fn no_gains(per_seed: &[&Value], ids: &[u64]) -> Value {
-    let at = crate::eval::over_seeds::seeds_at(ids, |i| per_seed[i].is_null());
-    json!({
-        "seeds_differ": format!("no gains on {at}: rigid_body_identified did not track every reference there"),
-        "field": "gains",
-        "per_seed": per_seed,
     })
 }
 
@@ -148,24 +153,37 @@ mod tests {
 
     #[test]
     fn a_seed_that_never_reached_the_target_is_said_not_averaged_away() {
-        let a = json!({"target_rmse_rad": 0.02, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": 0.5}, "y": {"smallest_scale": 1.0}}});
-        let b = json!({"target_rmse_rad": 0.04, "scales": [1.0, 0.5], "by_controller": {"x": {"smallest_scale": null}, "y": {"smallest_scale": 0.5}}});
-        let g = aggregate(&[&a, &b], &[7, 8]);
-        assert_eq!(g["by_controller"]["x"], json!({"smallest_scale": null, "seeds_not_reached": 1}));
-        assert_eq!(g["by_controller"]["y"]["smallest_scale"], 0.75);
-        assert_eq!(g["by_controller"]["y"]["smallest_scale_worst"], 1.0);
-        assert!((g["target_rmse_rad"].as_f64().unwrap() - 0.03).abs() < 1e-12);
-        assert_eq!(aggregate(&[&Value::Null], &[7]), Value::Null);
+        let g = |target: f64, x: Option<f64>, y: Option<f64>| GainsResult {
+            target_rmse_rad: target,
+            scales: vec![1.0, 0.5],
+            by_controller: [("x", x), ("y", y)]
+                .into_iter()
+                .map(|(n, s)| {
+                    (n.to_string(), GainsCurve { rmse_rad_by_scale: vec![Some(0.01), None], smallest_scale: s })
+                })
+                .collect(),
+        };
+        let (a, b) = (g(0.02, Some(0.5), Some(1.0)), g(0.04, None, Some(0.5)));
+        let out = aggregate(&[Some(&a), Some(&b)], &[7, 8]);
+        assert_eq!(
+            out["by_controller"]["x"],
+            json!({"smallest_scale": null, "seeds_not_reached": 1, "not_reached_on_seeds": [8]})
+        );
+        assert_eq!(out["by_controller"]["y"]["smallest_scale"], 0.75);
+        assert_eq!(out["by_controller"]["y"]["smallest_scale_worst"], 1.0);
+        assert!((out["target_rmse_rad"].as_f64().unwrap() - 0.03).abs() < 1e-12);
+        assert_eq!(out["scales"], json!([1.0, 0.5]));
+        assert_eq!(aggregate(&[None], &[7]), Value::Null);
         // a seed without gains: named, the other seed's not reported as the run's
-        for (x, y) in [(&a, &Value::Null), (&Value::Null, &a)] {
-            let g = aggregate(&[x, y], &[7, 8]);
-            let why = g["seeds_differ"].as_str().unwrap_or_else(|| panic!("{g}"));
-            assert!(why.contains(if x.is_null() { "seed(s) 7 " } else { "seed(s) 8 " }), "{why}");
-            assert!(g.get("by_controller").is_none());
+        for (x, y) in [(None, Some(&a)), (Some(&a), None)] {
+            let out = aggregate(&[x, y], &[7, 8]);
+            let why = out["seeds_differ"].as_str().unwrap_or_else(|| panic!("{out}"));
+            assert!(why.contains(if x.is_none() { "seed(s) 7 " } else { "seed(s) 8 " }), "{why}");
+            assert!(out.get("by_controller").is_none());
             // a gate inside it fails saying why
             let spec: crate::eval::thresholds::ThresholdSpec =
                 toml::from_str("metric = \"gains.by_controller.y.smallest_scale\"\nmax = 1.0").unwrap();
-            let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "gains": g }));
+            let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "gains": out }));
             assert!(!pass);
             assert!(res[0]["note"].as_str().unwrap().contains("no gains on seed(s)"), "{res:?}");
         }

@@ -4,7 +4,7 @@
 //! drawn references' part ([`DrawnSet`]) and the seed's whole result
 //! ([`SeedResult`], `seeds.runs[]` of report.json).
 //! [`crate::eval::over_seeds`] aggregates them over seeds. The sections
-//! still carried as JSON (offline, gains, identified) are
+//! still carried as JSON (offline, identified) are
 //! aggregated by [`crate::eval::aggregate`].
 
 use std::collections::BTreeMap;
@@ -193,7 +193,8 @@ pub struct SeedResult {
     pub practice: Option<PracticeResult>,
     /// None without ILC.
     pub ilc: Option<IlcResult>,
-    pub gains: Value,
+    /// None without `[evaluation] gain_scales` (or without a target).
+    pub gains: Option<GainsResult>,
     pub identified: Value,
     pub nominal_error: Option<crate::sim::nominal::NominalError>,
     /// Per model: how its fit was had (cached, fitted, refitted).
@@ -280,4 +281,24 @@ pub struct IlcResult {
     pub by_reference: BTreeMap<String, IlcCurve>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub effects_off: Option<BTreeMap<String, EffectOff>>,
+}
+
+/// One controller's pooled RMSE at each gain scale and the smallest scale
+/// that keeps the target (`gains.by_controller.<controller>` of a seed).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct GainsCurve {
+    /// None where a loop diverged at that scale.
+    pub rmse_rad_by_scale: Vec<Option<f64>>,
+    /// None: it missed the target even at full gains.
+    pub smallest_scale: Option<f64>,
+}
+
+/// A seed's `gains` (`[evaluation] gain_scales`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct GainsResult {
+    /// rigid_body_identified's pooled RMSE at full gains.
+    pub target_rmse_rad: f64,
+    /// The scales, 1 first, then from large to small.
+    pub scales: Vec<f64>,
+    pub by_controller: BTreeMap<String, GainsCurve>,
 }

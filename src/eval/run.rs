@@ -232,7 +232,7 @@ pub fn aggregate_report(
             Err(d) => json!(d),
         },
         "ilc": ilc,
-        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| &s.gains).collect::<Vec<_>>(), &ids),
+        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| s.gains.as_ref()).collect::<Vec<_>>(), &ids),
         "identified": part("identified", &|s| &s.identified),
         "seeds": {
             "count": seeds.len(),

@@ -57,7 +57,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let scores = loops::scores(&closed, &fits, &base, verdict_refs.clone())?;
     let t_gains = Instant::now();
     let gains = crate::eval::gains::gains_phase(cx, &mut loop_plant, all, verdict_refs, &d, &base, &fits, &closed)?;
-    if !gains.is_null() {
+    if gains.is_some() {
         timing.insert("gains".into(), t_gains.elapsed().as_secs_f64());
     }
     let (tracking_named, improvement_named) = if drawn.is_empty() {
