@@ -18,12 +18,13 @@
 use serde_json::{json, Map, Value};
 
 use crate::data::metrics::mean;
-use crate::eval::over_seeds::{seeds_at, At, Worse};
+use crate::eval::over_seeds::{seeds_at, At, Differ, Worse};
 
 /// The value put where the seeds' values differ: why, where, and each
 /// seed's value (null where it has none).
 fn seeds_differ(why: String, at: At, values: &[Option<&Value>]) -> Value {
-    json!({ "seeds_differ": why, "field": at.field, "per_seed": values })
+    let per_seed = values.iter().map(|v| v.cloned().unwrap_or(Value::Null)).collect();
+    json!(Differ { why, field: at.field.to_string(), per_seed })
 }
 
 fn some<'a>(values: &[&'a Value]) -> Vec<Option<&'a Value>> {

@@ -15,7 +15,7 @@ use crate::control::{run_closed_loop, tracking, LoopSettings};
 use crate::data::motion::Sampled;
 use crate::eval::context::{Baselines, Fits, SeedContext, SeedData};
 use crate::eval::loops::{controllers, loop_settings, ClosedLoops};
-use crate::eval::over_seeds::seeds_at;
+use crate::eval::over_seeds::{seeds_at, Differ};
 use crate::eval::results::{GainsCurve, GainsResult};
 use crate::eval::scores::pool;
 use crate::sim::plant::Plant;
@@ -100,21 +100,24 @@ pub fn aggregate(per_seed: &[Option<&GainsResult>], ids: &[u64]) -> Value {
         return Value::Null;
     }
     let Some(seeds) = per_seed.iter().copied().collect::<Option<Vec<&GainsResult>>>() else {
-        let at = seeds_at(ids, |i| per_seed[i].is_none());
-        return json!({
-            "seeds_differ": format!("no gains on {at}: rigid_body_identified did not track every reference there"),
-            "field": "gains",
-            "per_seed": per_seed,
-        });
+        let why = format!(
+            "no gains on {}: rigid_body_identified did not track every reference there",
+            seeds_at(ids, |i| per_seed[i].is_none())
+        );
+        return json!(Differ { why, field: "gains".into(), per_seed: per_seed.iter().map(|s| json!(s)).collect() });
     };
     let mut names: Vec<&String> = seeds.iter().flat_map(|s| s.by_controller.keys()).collect();
     names.sort();
     names.dedup();
     let mut by = serde_json::Map::new();
     for name in names {
-        let v: Vec<Option<f64>> =
-            seeds.iter().map(|s| s.by_controller.get(name).and_then(|c| c.smallest_scale)).collect();
-        let entry = if v.iter().any(Option::is_none) {
+        let curves: Vec<Option<&GainsCurve>> = seeds.iter().map(|s| s.by_controller.get(name)).collect();
+        let v: Vec<Option<f64>> = curves.iter().map(|c| c.and_then(|c| c.smallest_scale)).collect();
+        let entry = if curves.iter().any(Option::is_none) {
+            let why = format!("missing on {}", seeds_at(ids, |i| curves[i].is_none()));
+            let per_seed = curves.iter().map(|c| json!(c)).collect();
+            json!(Differ { why, field: format!("gains.by_controller.{name}"), per_seed })
+        } else if v.iter().any(Option::is_none) {
             let not_reached: Vec<u64> = ids.iter().zip(&v).filter(|(_, x)| x.is_none()).map(|(id, _)| *id).collect();
             json!({"smallest_scale": null, "seeds_not_reached": not_reached.len(), "not_reached_on_seeds": not_reached})
         } else {
@@ -130,8 +133,11 @@ pub fn aggregate(per_seed: &[Option<&GainsResult>], ids: &[u64]) -> Value {
     json!({
         "target_rmse_rad": crate::data::metrics::mean(&seeds.iter().map(|s| s.target_rmse_rad).collect::<Vec<_>>()),
         "scales": if seeds.iter().all(|s| &s.scales == scales) { json!(scales) } else {
-            json!({"seeds_differ": "the scales differ over the seeds", "field": "gains.scales",
-                   "per_seed": seeds.iter().map(|s| &s.scales).collect::<Vec<_>>()})
+            json!(Differ {
+                why: format!("differs from the first seed's on {}", seeds_at(ids, |i| &seeds[i].scales != scales)),
+                field: "gains.scales".into(),
+                per_seed: seeds.iter().map(|s| json!(s.scales)).collect(),
+            })
         },
         "by_controller": by,
     })
@@ -173,6 +179,11 @@ mod tests {
         assert_eq!(out["by_controller"]["y"]["smallest_scale_worst"], 1.0);
         assert!((out["target_rmse_rad"].as_f64().unwrap() - 0.03).abs() < 1e-12);
         assert_eq!(out["scales"], json!([1.0, 0.5]));
+        // a controller one seed lacks is named, not counted as not reaching the target
+        let mut c = b.clone();
+        c.by_controller.remove("y");
+        let out = aggregate(&[Some(&a), Some(&c)], &[7, 8]);
+        assert_eq!(out["by_controller"]["y"]["seeds_differ"], "missing on seed(s) 8 (of 2 seeds)");
         assert_eq!(aggregate(&[None], &[7]), Value::Null);
         // a seed without gains: named, the other seed's not reported as the run's
         for (x, y) in [(None, Some(&a)), (Some(&a), None)] {

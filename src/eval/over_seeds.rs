@@ -229,7 +229,7 @@ pub enum LoopOver {
         lost: Agg,
         /// Pooled only: the lost references (one list when every seed lost
         /// the same, else Differ with each seed's) and the RMSE without them.
-        lost_references: Option<Result<Vec<String>, Differ>>,
+        lost_references: Option<Keyed<Vec<String>>>,
         rmse_rad_kept: Option<Agg>,
     },
     /// Diverged on the seeds `on` (their numbers): the first such seed's divergence.
@@ -247,14 +247,16 @@ impl LoopOver {
         matches!(self, LoopOver::Diverged { .. })
     }
 
+    /// Diverged, when any seed (of `seeds`, in order) diverged: the first one's divergence and which.
+    fn diverged_on<'a>(per_seed: impl Iterator<Item = Option<&'a Diverged>>, seeds: &[u64]) -> Option<LoopOver> {
+        let on: Vec<(&Diverged, u64)> = per_seed.zip(seeds).filter_map(|(d, id)| Some((d?, *id))).collect();
+        let (first, _) = on.first()?;
+        Some(LoopOver::Diverged { first: (*first).clone(), on: on.iter().map(|d| d.1).collect() })
+    }
+
     pub fn of_refs(seeds: &[&RefScore], at: At) -> LoopOver {
-        let diverged: Vec<(&Diverged, u64)> = seeds
-            .iter()
-            .zip(at.seeds)
-            .filter_map(|(s, id)| if let RefScore::Diverged(d) = s { Some((d, *id)) } else { None })
-            .collect();
-        if let Some((first, _)) = diverged.first() {
-            return LoopOver::Diverged { first: (*first).clone(), on: diverged.iter().map(|d| d.1).collect() };
+        if let Some(d) = LoopOver::diverged_on(seeds.iter().map(|s| s.diverged()), at.seeds) {
+            return d;
         }
         let (ts, lost): (Vec<&Tracking>, Vec<Cell>) = seeds
             .iter()
@@ -271,13 +273,8 @@ impl LoopOver {
     }
 
     pub fn of_pooled(seeds: &[&Pooled], at: At) -> LoopOver {
-        let diverged: Vec<(&Diverged, u64)> = seeds
-            .iter()
-            .zip(at.seeds)
-            .filter_map(|(s, id)| if let Pooled::Diverged(d) = s { Some((d, *id)) } else { None })
-            .collect();
-        if let Some((first, _)) = diverged.first() {
-            return LoopOver::Diverged { first: (*first).clone(), on: diverged.iter().map(|d| d.1).collect() };
+        if let Some(d) = LoopOver::diverged_on(seeds.iter().map(|s| s.diverged()), at.seeds) {
+            return d;
         }
         let tracked: Vec<(&Tracking, usize, &Vec<String>, Option<f64>)> = seeds
             .iter()
@@ -289,15 +286,7 @@ impl LoopOver {
             })
             .collect();
         let lists: Vec<&Vec<String>> = tracked.iter().map(|t| t.2).collect();
-        let lost_references = if lists.windows(2).all(|w| w[0] == w[1]) {
-            Ok(lists.first().map(|l| (*l).clone()).unwrap_or_default())
-        } else {
-            Err(Differ {
-                why: "the lost references differ over the seeds".into(),
-                field: format!("{}.lost_references", at.field),
-                per_seed: lists.iter().map(|l| serde_json::json!(l)).collect(),
-            })
-        };
+        let lost_references = same_list(&lists, &format!("{}.lost_references", at.field), at.seeds);
         let kept: Vec<Cell> = tracked.iter().map(|t| t.3.map_or(Cell::Null, Cell::Num)).collect();
         LoopOver::Tracked {
             tracking: Box::new(TrackingOver::of(&tracked.iter().map(|t| t.0).collect::<Vec<_>>(), at)),
@@ -327,10 +316,8 @@ impl Serialize for LoopOver {
             LoopOver::Tracked { tracking, lost, lost_references, rmse_rad_kept } => {
                 tracking.write(&mut m)?;
                 lost.write("lost", &mut m)?;
-                match lost_references {
-                    Some(Ok(l)) => m.serialize_entry("lost_references", l)?,
-                    Some(Err(d)) => m.serialize_entry("lost_references", d)?,
-                    None => {}
+                if let Some(l) = lost_references {
+                    m.serialize_entry("lost_references", l)?;
                 }
                 if let Some(k) = rmse_rad_kept {
                     k.write("rmse_rad_kept", &mut m)?;
@@ -433,6 +420,19 @@ pub fn over_maps<T: Serialize, A>(
             (k.clone(), entry)
         })
         .collect()
+}
+
+/// The same list on every seed, or where they differ (naming the seeds).
+pub fn same_list(lists: &[&Vec<String>], field: &str, seeds: &[u64]) -> Keyed<Vec<String>> {
+    let Some(first) = lists.first() else { return Keyed::Over(Vec::new()) };
+    if lists.iter().all(|l| l == first) {
+        return Keyed::Over((*first).clone());
+    }
+    Keyed::Differ(Differ {
+        why: format!("differs from the first seed's on {}", seeds_at(seeds, |i| lists[i] != *first)),
+        field: field.to_string(),
+        per_seed: lists.iter().map(|l| serde_json::json!(l)).collect(),
+    })
 }
 
 /// `tracking` (or `tracking_named`, `tracking_shifted`) over seeds.
@@ -539,6 +539,7 @@ mod tests {
         let (a, b) = (pooled(1.0, &["circle"], Some(1.0)), pooled(1.0, &["figure8"], None));
         let v = serde_json::to_value(LoopOver::of_pooled(&[&a, &b], at("tracking.gp"))).unwrap();
         assert_eq!(v["lost_references"]["field"], "tracking.gp.lost_references");
+        assert_eq!(v["lost_references"]["seeds_differ"], "differs from the first seed's on seed(s) 302 (of 2 seeds)");
         assert_eq!(v["lost_references"]["per_seed"], serde_json::json!([["circle"], ["figure8"]]));
         assert_eq!(v["rmse_rad_kept"]["seeds_differ"], "not a number on seed(s) 302 (of 2 seeds)");
         assert_eq!(v["rmse_rad_kept"]["field"], "tracking.gp.rmse_rad_kept");

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 
-use crate::eval::over_seeds::{over_maps, seeds_at, Agg, At, Cell, Differ, Keyed, ToCell, Worse};
+use crate::eval::over_seeds::{over_maps, same_list, seeds_at, Agg, At, Cell, Differ, Keyed, ToCell, Worse};
 use crate::eval::results::{PracticePoint, PracticeResult, Practised};
 
 /// One point of the curve over seeds.
@@ -170,19 +170,6 @@ impl Serialize for BestOver {
         self.0.write("best_model_based_rmse_rad", &mut m)?;
         m.end()
     }
-}
-
-/// The same list on every seed, or where they differ.
-fn same_list(lists: &[&Vec<String>], field: &str, seeds: &[u64]) -> Keyed<Vec<String>> {
-    if lists.windows(2).all(|w| w[0] == w[1]) {
-        return Keyed::Over(lists.first().map(|l| (*l).clone()).unwrap_or_default());
-    }
-    let first = lists[0];
-    Keyed::Differ(Differ {
-        why: format!("differs from the first seed's on {}", seeds_at(seeds, |i| lists[i] != first)),
-        field: field.to_string(),
-        per_seed: lists.iter().map(|l| serde_json::json!(l)).collect(),
-    })
 }
 
 /// `practice` over seeds: None when no seed practised; an error naming the

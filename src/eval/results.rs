@@ -73,6 +73,21 @@ impl Pooled {
             Pooled::Diverged(_) => None,
         }
     }
+    pub fn diverged(&self) -> Option<&Diverged> {
+        match self {
+            Pooled::Diverged(d) => Some(d),
+            Pooled::Tracked { .. } => None,
+        }
+    }
+}
+
+impl RefScore {
+    pub fn diverged(&self) -> Option<&Diverged> {
+        match self {
+            RefScore::Diverged(d) => Some(d),
+            RefScore::Tracked { .. } => None,
+        }
+    }
 }
 
 /// A controller's RMSE ratios over others, bigger is better
