@@ -379,24 +379,36 @@ fn too_slow(r: &Sampled, min_ratio: f64, train_peak_qd: &[f64; NJ]) -> Option<St
         .then(|| format!("its fastest joint at {ratio:.2} of the training peak speed, under {min_ratio}"))
 }
 
-/// The report's description of a drawn reference.
-pub fn describe(d: &Drawn) -> serde_json::Value {
+/// The report's description of a drawn reference (`drawn.references.<name>` of a seed).
+#[derive(Clone, Debug, serde::Serialize, PartialEq)]
+pub struct Described {
+    pub kind: String,
+    pub duration_s: f64,
+    pub rejected_draws: usize,
+    #[serde(flatten)]
+    pub shape: Shape,
+}
+
+/// What was drawn: a point-to-point's moves, or a path's posture and plane.
+#[derive(Clone, Debug, serde::Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum Shape {
+    Moves { moves: usize, move_s: f64, posture_seed: u64 },
+    Path { posture: [f64; NJ], plane_rpy: [f64; 3], width: f64, height: f64, period_s: f64 },
+}
+
+pub fn describe(d: &Drawn) -> Described {
     let rf = &d.section;
-    let mut v = serde_json::json!({
-        "kind": rf.kind,
-        "duration_s": d.sampled.duration(),
-        "rejected_draws": d.rejected,
-    });
-    if rf.kind == "point_to_point" {
-        v["moves"] = serde_json::json!(rf.moves);
-        v["move_s"] = serde_json::json!(rf.move_s);
-        v["posture_seed"] = serde_json::json!(rf.seed);
+    let shape = if rf.kind == "point_to_point" {
+        Shape::Moves { moves: rf.moves, move_s: rf.move_s, posture_seed: rf.seed }
     } else {
-        v["posture"] = serde_json::json!(rf.posture.0);
-        v["plane_rpy"] = serde_json::json!(rf.plane_rpy);
-        v["width"] = serde_json::json!(rf.width);
-        v["height"] = serde_json::json!(rf.height);
-        v["period_s"] = serde_json::json!(rf.period_s);
-    }
-    v
+        Shape::Path {
+            posture: rf.posture.0,
+            plane_rpy: rf.plane_rpy,
+            width: rf.width,
+            height: rf.height,
+            period_s: rf.period_s,
+        }
+    };
+    Described { kind: rf.kind.clone(), duration_s: d.sampled.duration(), rejected_draws: d.rejected, shape }
 }

@@ -1,7 +1,7 @@
-//! Combines the per-seed sections still carried as JSON (offline, ilc —
-//! typed per seed, aggregated in its JSON shape — identified; the other typed
-//! ones go through [`crate::eval::over_seeds`]) by
-//! the same rules: every number becomes the mean over seeds, with
+//! Combines the typed per-seed sections aggregated in their JSON shape (ilc,
+//! identified: parameters, grids and curves whose shape is the report's; the
+//! other sections go through [`crate::eval::over_seeds`] and
+//! [`crate::eval::offline_over`]) by the same rules: every number becomes the mean over seeds, with
 //! `<key>_std` (population standard deviation) and `<key>_worst` beside it
 //! — the largest value for errors, the smallest for improvements. Number
 //! arrays become element-wise means, other arrays are combined element by

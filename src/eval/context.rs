@@ -176,9 +176,9 @@ pub struct Baselines {
     pub identified: IdentifiedModel,
     /// `identified.selection`: how both were picked on validation, what the
     /// physical constraint changed, and whether the fallback was used.
-    pub selection: Value,
+    pub selection: crate::eval::results::BaselineSelection,
     /// `offline.sim` entries of rigid_body, rigid_body_friction and rigid_body_identified.
-    pub offline: Map<String, Value>,
+    pub offline: BTreeMap<String, crate::eval::results::SimScore>,
     /// Whether residual models learn on top of `identified` (else the nominal model).
     pub on_identified: bool,
     /// `SeedData::ds` with the targets u − base.
@@ -262,7 +262,7 @@ pub struct Fits {
     /// A null-model control run: `models` predict zero, nothing was fitted (nor refitted in practice).
     pub null: bool,
     /// `offline.sim` entries of the learned models.
-    pub offline: Map<String, Value>,
+    pub offline: BTreeMap<String, crate::eval::results::SimScore>,
     /// Their predictions on the test rows.
     pub trace: OfflineTrace,
 }

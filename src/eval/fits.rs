@@ -8,13 +8,13 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use serde_json::{json, Map, Value};
 
 use crate::data::metrics::variance_per_joint;
 use crate::data::{self, Dataset, SplitKind, NJ};
 use crate::eval::context::{Baselines, Fits, OfflineTrace, SeedContext, SeedData};
 use crate::eval::null::{self, NullModels};
-use crate::eval::scores::{learned, nmse_json, Learned, Source};
+use crate::eval::results::{SarcosScore, SimScore};
+use crate::eval::scores::{learned, nmse, Learned, Source};
 use crate::learn::{FitData, FittedModel, Predictor};
 
 /// Phase 3: every learned controller of the plan fitted on the training
@@ -64,7 +64,7 @@ pub fn fit_phase(
         scores.add(&name, pred, l.residual);
         if let Some(p) = m.picked() {
             cx.stage(&format!("{name}: picked by validation {p}"));
-            scores.entries[&name]["picked"] = json!(p);
+            scores.entries.get_mut(&name).expect("scored above").picked = Some(p);
         }
         models.push((name, m));
     }
@@ -84,7 +84,7 @@ struct OfflineScores<'a> {
     residual_test: Dataset,
     residual_var: [f64; NJ],
     keep: bool,
-    entries: Map<String, Value>,
+    entries: BTreeMap<String, SimScore>,
     trace: OfflineTrace,
 }
 
@@ -99,7 +99,7 @@ impl<'a> OfflineScores<'a> {
             residual_test: rows.residual.subset(&d.episodes.split.test),
             residual_var: variance_per_joint(&train),
             keep: cx.keep_traces,
-            entries: Map::new(),
+            entries: BTreeMap::new(),
             trace: OfflineTrace { source: "sim", truth, predictions: Vec::new() },
         }
     }
@@ -107,16 +107,16 @@ impl<'a> OfflineScores<'a> {
     /// Scores `name` from its predictions of the test rows (a residual
     /// model's without its base, which is added here).
     fn add(&mut self, name: &str, mut pred: Vec<f64>, residual: bool) {
-        let own = residual.then(|| nmse_json(&pred, &self.residual_test.targets, &self.residual_var));
+        let own = residual.then(|| nmse(&pred, &self.residual_test.targets, &self.residual_var));
         if residual {
             for (p, r) in pred.iter_mut().zip(self.base.learned_rows(self.d).base_test) {
                 *p += r;
             }
         }
-        let mut entry = nmse_json(&pred, &self.d.test.targets, &self.d.var);
+        let mut entry = SimScore::plain(nmse(&pred, &self.d.test.targets, &self.d.var));
         if let Some(r) = own {
-            entry["residual_nmse_mean"] = r["nmse_mean"].clone();
-            entry["residual_nmse_per_joint"] = r["nmse_per_joint"].clone();
+            entry.residual_nmse_mean = Some(r.nmse_mean);
+            entry.residual_nmse_per_joint = Some(r.nmse_per_joint);
         }
         self.entries.insert(name.to_string(), entry);
         if self.keep {
@@ -186,7 +186,7 @@ pub fn sarcos_phase(
     external: &crate::eval::external::Externals,
     timing: &mut BTreeMap<String, f64>,
     cache_log: &mut BTreeMap<String, String>,
-) -> anyhow::Result<(Value, OfflineTrace)> {
+) -> anyhow::Result<(BTreeMap<String, SarcosScore>, OfflineTrace)> {
     let (plan, seed) = (cx.plan, cx.seed);
     let sp = data::split(sds.len(), SplitKind::Random, seed, 0).context("splitting the SARCOS data")?;
     let shuffled =
@@ -195,17 +195,17 @@ pub fn sarcos_phase(
     let stest = sds.subset(&sp.test);
     let ty: Vec<f64> = sp.train.iter().flat_map(|&i| sds.target(i).to_vec()).collect();
     let svar = variance_per_joint(&ty);
-    let mut m = Map::new();
+    let mut m = BTreeMap::new();
     let truth = if cx.keep_traces { stest.targets.clone() } else { Vec::new() };
     let mut trace = OfflineTrace { source: "sarcos", truth, predictions: Vec::new() };
     for &k in &plan.models.fit {
         if k.spec().window(&plan.models.params(k)).is_some() {
-            m.insert(k.name().into(), json!(WITH_MEMORY));
+            m.insert(k.name().into(), SarcosScore::NotScored(WITH_MEMORY.into()));
             continue;
         }
         if let Some(c) = null::constant(plan.null_models, sds, &sp.train, true) {
             let pred = c.repeat(stest.len());
-            m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
+            m.insert(k.name().into(), SarcosScore::Scored(nmse(&pred, &stest.targets, &svar)));
             if cx.keep_traces {
                 trace.predictions.push((k.name().to_string(), pred));
             }
@@ -218,7 +218,7 @@ pub fn sarcos_phase(
             .with_context(|| format!("fitting {k} on SARCOS (seed {seed})"))?;
         timing.insert(format!("sarcos.{k}"), t.elapsed().as_secs_f64());
         let pred = fm.predict_dataset(&stest);
-        m.insert(k.name().into(), nmse_json(&pred, &stest.targets, &svar));
+        m.insert(k.name().into(), SarcosScore::Scored(nmse(&pred, &stest.targets, &svar)));
         if cx.keep_traces {
             trace.predictions.push((k.name().to_string(), pred));
         }
@@ -226,16 +226,16 @@ pub fn sarcos_phase(
     // an external model is scored on the same rows when the entry names a SARCOS file
     for (index, e) in plan.models.external.iter().enumerate() {
         let Some(em) = external.sarcos(index, seed) else {
-            m.insert(e.name.clone(), json!("not given (no sarcos_onnx)"));
+            m.insert(e.name.clone(), SarcosScore::NotScored("not given (no sarcos_onnx)".into()));
             continue;
         };
         if !test_file {
             // the rows may be the very ones it was trained on
-            m.insert(e.name.clone(), json!(IN_SAMPLE));
+            m.insert(e.name.clone(), SarcosScore::NotScored(IN_SAMPLE.into()));
             continue;
         }
         if em.has_memory() || em.window().is_some() {
-            m.insert(e.name.clone(), json!(WITH_MEMORY));
+            m.insert(e.name.clone(), SarcosScore::NotScored(WITH_MEMORY.into()));
             continue;
         }
         let pred = if let Some(c) = null::constant(plan.null_models, sds, &sp.train, false) {
@@ -254,10 +254,10 @@ pub fn sarcos_phase(
             }
             p
         };
-        m.insert(e.name.clone(), nmse_json(&pred, &stest.targets, &svar));
+        m.insert(e.name.clone(), SarcosScore::Scored(nmse(&pred, &stest.targets, &svar)));
         if cx.keep_traces {
             trace.predictions.push((e.name.clone(), pred));
         }
     }
-    Ok((Value::Object(m), trace))
+    Ok((m, trace))
 }

@@ -16,8 +16,8 @@ use crate::data::{NIN, NJ};
 use crate::eval::context::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::eval::coverage::{coverage, Coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
-use crate::eval::results::{ByController, ByReference, Diverged, Improvement, Pooled, RefScore, Scored};
-use crate::eval::scores::{improvements, nmse_json, pool};
+use crate::eval::results::{ByController, ByReference, Diverged, Improvement, Nmse, Pooled, RefScore, Scored};
+use crate::eval::scores::{improvements, nmse, pool};
 use crate::sim::plant::Plant;
 use crate::sim::settings::steps_per_period;
 
@@ -42,7 +42,7 @@ pub struct Along {
     /// `coverage.<reference>`.
     pub coverage: BTreeMap<String, Coverage>,
     /// `offline.reference.<reference>.<model>`.
-    pub feedforward: Map<String, Value>,
+    pub feedforward: BTreeMap<String, BTreeMap<String, Nmse>>,
 }
 
 pub fn along_references(
@@ -63,15 +63,12 @@ pub fn along_references(
         d.episodes.split.test.iter().step_by(2).map(|&i| d.ds.input(i).try_into().expect("21 inputs")).collect();
     let held_d = cloud.distances(&held);
     let mut cov = BTreeMap::new();
-    let mut along = Map::new();
+    let mut along = BTreeMap::new();
     for (i, (name, r)) in references.iter().enumerate() {
         let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
         cov.insert(name.clone(), coverage(&cloud, &reference_inputs(r, every), &held_d));
         if i < named {
-            along.insert(
-                name.clone(),
-                Value::Object(feedforward_accuracy(plant, r, &controllers, preview, memory_every)),
-            );
+            along.insert(name.clone(), feedforward_accuracy(plant, r, &controllers, preview, memory_every));
         }
     }
     Ok(Along { coverage: cov, feedforward: along })
@@ -86,7 +83,7 @@ fn feedforward_accuracy(
     controllers: &[(String, Feedforward)],
     preview: usize,
     memory_every: usize,
-) -> Map<String, Value> {
+) -> BTreeMap<String, Nmse> {
     let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
     let (mut u, mut x, mut res) = ([0.0; NJ], [0.0; NIN], [0.0; NJ]);
     let mut none = Feedforward::Oracle.fresh_memory(1);
@@ -95,7 +92,7 @@ fn feedforward_accuracy(
         oracle_ff.extend_from_slice(&u);
     }
     let ovar = variance_per_joint(&oracle_ff);
-    let mut a = Map::new();
+    let mut a = BTreeMap::new();
     for (name, ff) in controllers {
         if matches!(name.as_str(), "pd" | "gravity" | "oracle" | "ilc") {
             continue;
@@ -110,7 +107,7 @@ fn feedforward_accuracy(
             mem.send(&u);
             pred.extend_from_slice(&u);
         }
-        a.insert(name.clone(), nmse_json(&pred, &oracle_ff, &ovar));
+        a.insert(name.clone(), nmse(&pred, &oracle_ff, &ovar));
     }
     a
 }

@@ -19,6 +19,7 @@ pub mod ilc;
 pub mod loops;
 pub mod null;
 pub mod offline;
+pub mod offline_over;
 pub mod over_seeds;
 pub mod plan;
 pub mod plant_fit;

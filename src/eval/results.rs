@@ -3,16 +3,17 @@
 //! ([`Pooled`]), the RMSE ratios between controllers ([`Improvement`]), the
 //! drawn references' part ([`DrawnSet`]) and the seed's whole result
 //! ([`SeedResult`], `seeds.runs[]` of report.json).
-//! [`crate::eval::over_seeds`] aggregates them over seeds. The sections
-//! still carried as JSON (offline, identified) are
-//! aggregated by [`crate::eval::aggregate`].
+//! [`crate::eval::over_seeds`] and [`crate::eval::offline_over`] aggregate
+//! them over seeds; ILC's and the identification's
+//! ([`IlcResult`], [`IdentifiedResult`]) are aggregated in their JSON shape
+//! by [`crate::eval::aggregate`].
 
 use std::collections::BTreeMap;
 
 use serde::Serialize;
-use serde_json::Value;
 
 use crate::control::Tracking;
+use crate::data::NJ;
 use crate::eval::coverage::Coverage;
 
 /// What "pooled" means wherever a report says it: one controller's RMSE over
@@ -145,7 +146,7 @@ pub struct Scored {
 /// its closed loops and its coverage (`drawn`, `shifted` of a seed).
 #[derive(Clone, Debug, Serialize)]
 pub struct DrawnSet {
-    pub references: BTreeMap<String, Value>,
+    pub references: BTreeMap<String, crate::control::drawn::Described>,
     pub tracking_by_reference: ByReference,
     pub coverage: BTreeMap<String, Coverage>,
 }
@@ -185,6 +186,86 @@ pub struct DataSummary {
     pub test_episodes: Vec<u32>,
 }
 
+/// One model's offline score on held-out rows: nMSE as % of the target's
+/// variance on the training rows, mean over the joints and per joint.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Nmse {
+    pub nmse_mean: f64,
+    pub nmse_per_joint: [f64; NJ],
+}
+
+/// One model on the simulated held-out episodes (`offline.sim.<model>`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct SimScore {
+    #[serde(flatten)]
+    pub nmse: Nmse,
+    /// A residual model's score on what it was fitted to (u − base).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub residual_nmse_mean: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub residual_nmse_per_joint: Option<[f64; NJ]>,
+    /// The setting its validation picked (a kind that chooses).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub picked: Option<String>,
+}
+
+impl SimScore {
+    pub fn plain(nmse: Nmse) -> SimScore {
+        SimScore { nmse, residual_nmse_mean: None, residual_nmse_per_joint: None, picked: None }
+    }
+}
+
+/// One model on the real SARCOS split (`offline.sarcos.<model>`): its
+/// score, or why it was not scored.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[serde(untagged)]
+pub enum SarcosScore {
+    Scored(Nmse),
+    NotScored(String),
+}
+
+/// A seed's offline scores (`offline` of a seed).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct OfflineResult {
+    pub sim: BTreeMap<String, SimScore>,
+    /// None: the run has no SARCOS file (or does not score on it).
+    pub sarcos: Option<BTreeMap<String, SarcosScore>>,
+    /// Each named reference's feedforward against the oracle's command.
+    pub reference: BTreeMap<String, BTreeMap<String, Nmse>>,
+}
+
+/// How the residual models' base and the preview were had (`identified.preview`).
+#[derive(Clone, Debug, Serialize)]
+pub struct PreviewResult {
+    pub preview_s: f64,
+    /// Whether the delay was searched (`preview = "auto"`).
+    pub auto: bool,
+    pub delay_search: Option<crate::control::delay::DelayFit>,
+    /// The plant's mean actuator lag, when it has one.
+    pub plant_lag_s: Option<f64>,
+}
+
+/// How both identified baselines were picked on validation, what the
+/// physical constraint changed, and whether the fallback was used
+/// (`identified.selection`).
+#[derive(Clone, Debug, Serialize)]
+pub struct BaselineSelection {
+    pub rigid_body_friction: crate::control::identify::Selection,
+    pub rigid_body_identified: crate::control::identify::Selection,
+    pub fallback: crate::control::identify::Fallback,
+}
+
+/// A seed's identified model-based baselines (`identified` of a seed).
+#[derive(Clone, Debug, Serialize)]
+pub struct IdentifiedResult {
+    pub rigid_body_friction: crate::control::baselines::FrictionCompensation,
+    pub rigid_body_identified: crate::control::identified::IdentifiedModel,
+    /// "identified" or "nominal": what the residual models learn on top of.
+    pub residual_base: &'static str,
+    pub selection: BaselineSelection,
+    pub preview: PreviewResult,
+}
+
 /// Everything one seed measured (`seeds.runs[]` of report.json).
 #[derive(Clone, Debug, Serialize)]
 pub struct SeedResult {
@@ -203,14 +284,14 @@ pub struct SeedResult {
     pub shifted: Option<DrawnSet>,
     /// The named references' coverage.
     pub coverage: BTreeMap<String, Coverage>,
-    pub offline: Value,
+    pub offline: OfflineResult,
     /// None without practice.
     pub practice: Option<PracticeResult>,
     /// None without ILC.
     pub ilc: Option<IlcResult>,
     /// None without `[evaluation] gain_scales` (or without a target).
     pub gains: Option<GainsResult>,
-    pub identified: Value,
+    pub identified: IdentifiedResult,
     pub nominal_error: Option<crate::sim::nominal::NominalError>,
     /// Per model: how its fit was had (cached, fitted, refitted).
     pub fit_cache: BTreeMap<String, String>,

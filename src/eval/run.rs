@@ -19,7 +19,7 @@ use crate::eval::aggregate::aggregate;
 use crate::eval::context::{SeedContext, SeedOutcome, Suite};
 use crate::eval::coverage::Coverage;
 use crate::eval::over_seeds::{by_reference_over, coverage_over, improvement_over, pooled_over, At, Worse};
-use crate::eval::results::{ByController, DrawnSet, Improvement, Pooled, SeedResult};
+use crate::eval::results::{ByController, DrawnSet, Improvement, OfflineResult, Pooled, SeedResult};
 use crate::eval::scores::{controller_names, learned};
 use crate::eval::seed::run_seed;
 use crate::eval::thresholds::check_thresholds;
@@ -137,29 +137,17 @@ pub fn run_seeds(
     outcomes.into_iter().map(|o| o.expect("every seed ran")).collect()
 }
 
-/// `offline` over seeds: the mean of the scores, what validation picked
-/// seed by seed (a mean of labels means nothing), and the SARCOS file or
-/// why it was skipped.
+/// `offline` over seeds ([`crate::eval::offline_over`]), with the SARCOS
+/// file or why it was skipped.
 fn offline_over(plan: &RunPlan, suite: &Suite, sarcos: &SarcosSource, per_seed: &[&SeedResult], at: At) -> Value {
-    let mut offline = aggregate(&per_seed.iter().map(|s| &s.offline).collect::<Vec<_>>(), at);
-    if let Some(sim) = offline["sim"].as_object_mut() {
-        for (name, entry) in sim.iter_mut() {
-            let picks: Vec<Value> = per_seed.iter().map(|s| s.offline["sim"][name]["picked"].clone()).collect();
-            if picks.iter().any(Value::is_string) {
-                entry["picked"] = json!(picks);
-            }
-        }
-    }
-    if suite.sarcos.is_none() {
-        offline["sarcos"] = json!(match (&sarcos.missing, plan.evaluation.sarcos) {
-            (_, false) => "skipped: evaluation.sarcos = false".to_string(),
-            (Some(e), true) => format!("skipped: {e}"),
-            (None, true) => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
-        });
-    } else if let Some(p) = &sarcos.path {
-        offline["sarcos"]["file"] = json!(p.display().to_string());
-    }
-    offline
+    let skipped = suite.sarcos.is_none().then(|| match (&sarcos.missing, plan.evaluation.sarcos) {
+        (_, false) => "skipped: evaluation.sarcos = false".to_string(),
+        (Some(e), true) => format!("skipped: {e}"),
+        (None, true) => format!("skipped: no SARCOS file ({})", data::SARCOS_HOWTO),
+    });
+    let file = sarcos.path.as_ref().map(|p| p.display().to_string());
+    let offline: Vec<&OfflineResult> = per_seed.iter().map(|s| &s.offline).collect();
+    to_json(&crate::eval::offline_over::offline_over(&offline, at, skipped, file))
 }
 
 /// Phase 3: the report — every per-seed number as mean, std and worst over
@@ -175,10 +163,6 @@ pub fn aggregate_report(
     let per_seed: Vec<&SeedResult> = seeds.iter().map(|s| &s.values).collect();
     let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
     let at = |field: &'static str| At { field, seeds: &ids, worse: Worse::Larger };
-    // the sections still carried as JSON
-    let part = |field: &'static str, f: &dyn Fn(&SeedResult) -> &Value| {
-        aggregate(&per_seed.iter().map(|s| f(s)).collect::<Vec<_>>(), at(field))
-    };
     let pooled = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Pooled>>| {
         some_seeds(&per_seed, field, f, |v| to_json(&pooled_over(v, at(field))))
     };
@@ -193,8 +177,9 @@ pub fn aggregate_report(
             *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
-    // the typed ILC results aggregated by the JSON rules (their shape is the report's)
+    // the typed ILC and identification results aggregated by the JSON rules (their shape is the report's)
     let ilc_seeds: Vec<Value> = per_seed.iter().map(|s| json!(s.ilc)).collect();
+    let identified: Vec<Value> = per_seed.iter().map(|s| json!(s.identified)).collect();
     let ilc = aggregate(&ilc_seeds.iter().collect::<Vec<_>>(), at("ilc"));
     let first = &seeds[0];
     let mut report = json!({
@@ -233,7 +218,7 @@ pub fn aggregate_report(
         },
         "ilc": ilc,
         "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| s.gains.as_ref()).collect::<Vec<_>>(), &ids),
-        "identified": part("identified", &|s| &s.identified),
+        "identified": aggregate(&identified.iter().collect::<Vec<_>>(), at("identified")),
         "seeds": {
             "count": seeds.len(),
             "list": plan.seeds,
@@ -289,7 +274,7 @@ fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Value 
         .filter_map(|v| of(v))
         .flat_map(|o| o.references.values())
         .fold(std::collections::BTreeMap::new(), |mut m, r| {
-            *m.entry(r["kind"].as_str().unwrap_or("").to_string()).or_insert(0) += 1;
+            *m.entry(r.kind.clone()).or_insert(0) += 1;
             m
         });
     // per seed: the median over its references of a coverage figure; then the mean over seeds

@@ -10,7 +10,7 @@ use crate::control::Tracking;
 use crate::data::metrics::{mean, nmse_percent};
 use crate::data::NJ;
 use crate::eval::plan::RunPlan;
-use crate::eval::results::{ByController, Improvement};
+use crate::eval::results::{ByController, Improvement, Nmse};
 use crate::learn::ModelKind;
 
 /// A learned controller: a kind fitted here or an external model, and
@@ -81,10 +81,10 @@ pub fn controller_names(baselines: &[String], learned: &[Learned]) -> Vec<String
     v
 }
 
-/// The offline score of predictions against targets: `{nmse_mean, nmse_per_joint}` (% of `var`).
-pub fn nmse_json(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> Value {
+/// The offline score of predictions against targets (% of `var`).
+pub fn nmse(pred: &[f64], target: &[f64], var: &[f64; NJ]) -> Nmse {
     let n = nmse_percent(pred, target, var);
-    json!({"nmse_mean": mean(&n), "nmse_per_joint": n})
+    Nmse { nmse_mean: mean(&n), nmse_per_joint: n }
 }
 
 /// Pools per-reference tracking figures (weighted by ticks).

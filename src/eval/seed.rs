@@ -12,7 +12,6 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::Context as _;
-use serde_json::{json, Map};
 
 use crate::control::delay::identify_delay;
 use crate::control::identify::identify_baselines;
@@ -22,8 +21,10 @@ use crate::data::{split_episodes, Dataset, NJ};
 use crate::eval::context::{Baselines, SeedContext, SeedData, SeedOutcome, Suite, Traces};
 use crate::eval::fits::{fit_phase, sarcos_phase};
 use crate::eval::loops;
-use crate::eval::results::{DataSummary, DrawnSet, SeedResult};
-use crate::eval::scores::nmse_json;
+use crate::eval::results::{
+    BaselineSelection, DataSummary, DrawnSet, IdentifiedResult, OfflineResult, PreviewResult, SeedResult, SimScore,
+};
+use crate::eval::scores::nmse;
 use crate::sim::plant::Plant;
 
 /// Runs the pipeline for one seed. `references` are built once for all seeds.
@@ -110,23 +111,23 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         tracking_shifted,
         improvement_shifted,
         shifted: shifted_v,
-        offline: json!({"sim": sim, "sarcos": sarcos_v, "reference": along.feedforward}),
+        offline: OfflineResult { sim, sarcos: sarcos_v, reference: along.feedforward },
         coverage,
         practice: practice.value,
         ilc: std::mem::take(&mut closed.ilc),
         gains,
-        identified: json!({
-            "rigid_body_friction": serde_json::to_value(&base.friction)?,
-            "rigid_body_identified": serde_json::to_value(&base.identified)?,
-            "residual_base": if base.on_identified { "identified" } else { "nominal" },
-            "selection": base.selection,
-            "preview": {
-                "preview_s": d.preview_s,
-                "auto": d.delay.is_some(),
-                "delay_search": d.delay,
-                "plant_lag_s": cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
+        identified: IdentifiedResult {
+            rigid_body_friction: base.friction.clone(),
+            rigid_body_identified: base.identified.clone(),
+            residual_base: if base.on_identified { "identified" } else { "nominal" },
+            selection: base.selection.clone(),
+            preview: PreviewResult {
+                preview_s: d.preview_s,
+                auto: d.delay.is_some(),
+                delay_search: d.delay.clone(),
+                plant_lag_s: cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
             },
-        }),
+        },
         nominal_error: error,
         fit_cache,
     };
@@ -244,14 +245,14 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         &c.identification,
     )
     .context("identifying the model-based baselines (rigid_body_friction, rigid_body_identified)")?;
-    let selection = json!({
-        "rigid_body_friction": serde_json::to_value(&ib.friction_selection)?,
-        "rigid_body_identified": serde_json::to_value(&ib.identified_selection)?,
-        "fallback": serde_json::to_value(&ib.fallback)?,
-    });
+    let selection = BaselineSelection {
+        rigid_body_friction: ib.friction_selection,
+        rigid_body_identified: ib.identified_selection,
+        fallback: ib.fallback,
+    };
     let (friction, identified) = (ib.friction, ib.identified);
-    let mut offline = Map::new();
-    offline.insert("rigid_body".into(), nmse_json(&d.rb_test, &d.test.targets, &d.var));
+    let mut offline = BTreeMap::new();
+    offline.insert("rigid_body".into(), SimScore::plain(nmse(&d.rb_test, &d.test.targets, &d.var)));
     let mut rbf_test = d.rb_test.clone();
     for (k, &i) in d.episodes.split.test.iter().enumerate() {
         let qd: [f64; NJ] = std::array::from_fn(|j| d.ds.input(i)[NJ + j]);
@@ -259,10 +260,10 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         friction.add_to(&qd, &mut tau);
         rbf_test[k * NJ..(k + 1) * NJ].copy_from_slice(&tau);
     }
-    offline.insert("rigid_body_friction".into(), nmse_json(&rbf_test, &d.test.targets, &d.var));
+    offline.insert("rigid_body_friction".into(), SimScore::plain(nmse(&rbf_test, &d.test.targets, &d.var)));
     let all: Vec<usize> = (0..d.test.len()).collect();
     let id_test = identified.predict_rows(&d.test, &all);
-    offline.insert("rigid_body_identified".into(), nmse_json(&id_test, &d.test.targets, &d.var));
+    offline.insert("rigid_body_identified".into(), SimScore::plain(nmse(&id_test, &d.test.targets, &d.var)));
     let on_identified = cx.plan.models.residual_base == "identified";
     let every: Vec<usize> = (0..d.ds.len()).collect();
     let base_all = if on_identified { identified.predict_rows(&d.ds, &every) } else { rigid_body_rows(plant, &d.ds) };
