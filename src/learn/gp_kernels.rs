@@ -1,9 +1,11 @@
 //! The GP's per-tick arithmetic: kernel sums over stored inputs scaled by
-//! each joint's length scales, eight at a time, with an exponential made of
+//! each joint's length scales, [`KB`] at a time, with an exponential made of
 //! operations a vector unit has.
 
-/// Stored inputs per block of a GP's scaled copy.
-pub(super) const KB: usize = 8;
+/// Stored inputs per block of a GP's scaled copy: a block's distances are
+/// summed in KB / 4 vector registers side by side (16: four independent
+/// chains of additions with AVX2, where 8 gave two; the same bits either way).
+pub(super) const KB: usize = 16;
 
 /// Σ_i α_i exp(−½ |x − z_i|²) over the `n` scaled inputs `z` (blocks of
 /// [`KB`] of `x.len()` columns, column by column) for the scaled row `x`.
@@ -75,6 +77,39 @@ const INV_FACTORIALS: [f64; 12] = [
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The sum point by point, in the order of the points (independent of [`KB`]).
+    fn point_by_point(z: &[f64], x: &[f64], alpha: &[f64], n: usize) -> f64 {
+        let d = x.len();
+        let mut sum = 0.0;
+        for i in 0..n {
+            let base = (i / KB) * KB * d + i % KB;
+            let mut dist = 0.0;
+            for t in 0..d {
+                let e = x[t] - z[base + t * KB];
+                dist += e * e;
+            }
+            sum += alpha[i] * exp_nonpositive(-0.5 * dist);
+        }
+        sum
+    }
+
+    #[test]
+    fn blocks_give_the_same_bits_as_point_by_point() {
+        let mut state = 0x1234_5678_u64;
+        let mut next = || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
+        };
+        for (n, d) in [(500usize, 21usize), (504, 28), (7, 21), (33, 28), (1, 21), (40, 3)] {
+            let blocks = n.div_ceil(KB);
+            let z: Vec<f64> = (0..blocks * KB * d).map(|_| next()).collect();
+            let alpha: Vec<f64> = (0..n).map(|_| next()).collect();
+            let x: Vec<f64> = (0..d).map(|_| 0.5 * next()).collect();
+            let (a, b) = (weighted_kernels(&z, &x, &alpha, n), point_by_point(&z, &x, &alpha, n));
+            assert_eq!(a.to_bits(), b.to_bits(), "n {n}, d {d}: {a} against {b}");
+        }
+    }
 
     #[test]
     fn the_vector_exponential_is_the_exponential() {
