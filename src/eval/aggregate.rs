@@ -1,7 +1,7 @@
-//! Combines the typed per-seed sections aggregated in their JSON shape (ilc,
-//! identified: parameters, grids and curves whose shape is the report's; the
-//! other sections go through [`crate::eval::over_seeds`] and
-//! [`crate::eval::offline_over`]) by the same rules: every number becomes the mean over seeds, with
+//! Combines the one typed per-seed section aggregated in its JSON shape
+//! (identified: parameters, grids and curves whose shape is the report's;
+//! the other sections go through [`crate::eval::over_seeds`],
+//! [`crate::eval::offline_over`] and [`crate::eval::ilc_over`]) by the same rules: every number becomes the mean over seeds, with
 //! `<key>_std` (population standard deviation) and `<key>_worst` beside it
 //! — the largest value for errors, the smallest for improvements. Number
 //! arrays become element-wise means, other arrays are combined element by

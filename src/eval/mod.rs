@@ -16,6 +16,7 @@ pub mod external;
 pub mod fits;
 pub mod gains;
 pub mod ilc;
+pub mod ilc_over;
 pub mod loops;
 pub mod null;
 pub mod offline;

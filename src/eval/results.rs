@@ -3,10 +3,10 @@
 //! ([`Pooled`]), the RMSE ratios between controllers ([`Improvement`]), the
 //! drawn references' part ([`DrawnSet`]) and the seed's whole result
 //! ([`SeedResult`], `seeds.runs[]` of report.json).
-//! [`crate::eval::over_seeds`] and [`crate::eval::offline_over`] aggregate
-//! them over seeds; ILC's and the identification's
-//! ([`IlcResult`], [`IdentifiedResult`]) are aggregated in their JSON shape
-//! by [`crate::eval::aggregate`].
+//! [`crate::eval::over_seeds`], [`crate::eval::offline_over`] and
+//! [`crate::eval::ilc_over`] aggregate them over seeds; the identification's
+//! parameters ([`IdentifiedResult`]) are aggregated in their JSON shape by
+//! [`crate::eval::aggregate`].
 
 use std::collections::BTreeMap;
 

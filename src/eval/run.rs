@@ -177,10 +177,12 @@ pub fn aggregate_report(
             *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
-    // the typed ILC and identification results aggregated by the JSON rules (their shape is the report's)
-    let ilc_seeds: Vec<Value> = per_seed.iter().map(|s| json!(s.ilc)).collect();
+    // the identified baselines' parameters aggregated by the JSON rules (their shape is the report's)
     let identified: Vec<Value> = per_seed.iter().map(|s| json!(s.identified)).collect();
-    let ilc = aggregate(&ilc_seeds.iter().collect::<Vec<_>>(), at("ilc"));
+    let ilc = to_json(&crate::eval::ilc_over::ilc_over(
+        &per_seed.iter().map(|s| s.ilc.as_ref()).collect::<Vec<_>>(),
+        at("ilc"),
+    ));
     let first = &seeds[0];
     let mut report = json!({
         "scenario": plan.name,
