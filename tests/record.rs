@@ -308,10 +308,7 @@ fn the_recording_opens_in_the_default_layout() {
     assert_eq!(act, vec![(true, true)], "the blueprint is activated and the default");
     let views = views(&bp);
     let r = &o.report;
-    let (mb, best) = harness::report::figures::bests(
-        r,
-        &["linear".into(), "tucker".into(), "linear_residual".into(), "tucker_residual".into()],
-    );
+    let (mb, best) = harness::report::figures::bests(r);
     let (mb, best) = (mb.unwrap(), best.unwrap());
     let featured = [mb.as_str(), best.as_str(), "oracle"];
     let find =

@@ -33,3 +33,4 @@ pub mod scores;
 pub mod seed;
 pub mod thresholds;
 pub mod tuning;
+pub mod verdict;

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
+use serde::Serialize;
 use serde_json::{json, Value};
 
 use crate::control::drawn::Role;
@@ -18,11 +19,14 @@ use crate::data::{self, Dataset};
 use crate::eval::aggregate::aggregate;
 use crate::eval::context::{SeedContext, SeedOutcome, Suite};
 use crate::eval::coverage::Coverage;
-use crate::eval::over_seeds::{by_reference_over, coverage_over, improvement_over, pooled_over, At, Worse};
+use crate::eval::over_seeds::{
+    by_reference_over, coverage_over, improvement_over, pooled_over, seeds_at, At, Differ, Keyed, Worse,
+};
 use crate::eval::results::{ByController, DrawnSet, Improvement, OfflineResult, Pooled, SeedResult};
 use crate::eval::scores::{controller_names, learned};
 use crate::eval::seed::run_seed;
 use crate::eval::thresholds::check_thresholds;
+use crate::eval::verdict::{ImprovementMap, TrackingMap};
 use crate::learn::ProgressFn;
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::Plant;
@@ -163,12 +167,17 @@ pub fn aggregate_report(
     let per_seed: Vec<&SeedResult> = seeds.iter().map(|s| &s.values).collect();
     let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
     let at = |field: &'static str| At { field, seeds: &ids, worse: Worse::Larger };
-    let pooled = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Pooled>>| {
-        some_seeds(&per_seed, field, f, |v| to_json(&pooled_over(v, at(field))))
+    type Of<'a, T> = &'a dyn Fn(&SeedResult) -> Option<&ByController<T>>;
+    let set = |fields: [&'static str; 2], t: Of<Pooled>, i: Of<Improvement>| SetOver {
+        tracking: some_seeds(&per_seed, fields[0], t, |v| pooled_over(v, at(fields[0]))),
+        improvement: some_seeds(&per_seed, fields[1], i, |v| improvement_over(v, at(fields[1]))),
     };
-    let improvement = |field: &'static str, f: &dyn Fn(&SeedResult) -> Option<&ByController<Improvement>>| {
-        some_seeds(&per_seed, field, f, |v| to_json(&improvement_over(v, at(field))))
-    };
+    let verdict_set = set(["tracking", "improvement"], &|s| Some(&s.tracking), &|s| Some(&s.improvement));
+    let named =
+        set(["tracking_named", "improvement_named"], &|s| s.tracking_named.as_ref(), &|s| s.improvement_named.as_ref());
+    let shifted = set(["tracking_shifted", "improvement_shifted"], &|s| s.tracking_shifted.as_ref(), &|s| {
+        s.improvement_shifted.as_ref()
+    });
     let offline = offline_over(plan, suite, sarcos, &per_seed, at("offline"));
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     timing.insert("reference".into(), suite.seconds);
@@ -203,14 +212,14 @@ pub fn aggregate_report(
         },
         "controllers": controller_names(&plan.controller.baselines, &learned(plan)),
         "data": first.values.data,
-        "tracking": pooled("tracking", &|s| Some(&s.tracking)),
+        "tracking": verdict_set.tracking,
         "tracking_by_reference": to_json(&by_reference_over(&per_seed.iter().map(|s| &s.tracking_by_reference).collect::<Vec<_>>(), at("tracking_by_reference"))),
-        "improvement": improvement("improvement", &|s| Some(&s.improvement)),
-        "tracking_named": pooled("tracking_named", &|s| s.tracking_named.as_ref()),
-        "improvement_named": improvement("improvement_named", &|s| s.improvement_named.as_ref()),
+        "improvement": verdict_set.improvement,
+        "tracking_named": named.tracking,
+        "improvement_named": named.improvement,
         "drawn": drawn_summary(plan, &per_seed, Role::Near),
-        "tracking_shifted": pooled("tracking_shifted", &|s| s.tracking_shifted.as_ref()),
-        "improvement_shifted": improvement("improvement_shifted", &|s| s.improvement_shifted.as_ref()),
+        "tracking_shifted": shifted.tracking,
+        "improvement_shifted": shifted.improvement,
         "shifted": drawn_summary(plan, &per_seed, Role::Shifted),
         "offline": offline,
         "coverage": to_json(&coverage_over(&per_seed.iter().map(|s| &s.coverage).collect::<Vec<_>>(), at("coverage"))),
@@ -240,16 +249,14 @@ pub fn aggregate_report(
     report["fit_cache"] = fit_cache_summary(plan, &per_seed);
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let residual_names: Vec<String> = learned(plan).iter().filter(|l| l.residual).map(|l| l.name()).collect();
-    report["verdict"] = crate::eval::scores::verdict(&report, &learned_names, &residual_names);
+    report["verdict"] = verdict_set.verdict(&learned_names, &residual_names);
     report["verdict"]["over"] = json!(if plan.evaluation.drawn.count > 0 { "drawn" } else { "named" });
     if plan.evaluation.drawn.count > 0 {
         // the same verdict on the named references, reported beside it
-        let named = json!({"tracking": report["tracking_named"], "improvement": report["improvement_named"]});
-        report["verdict_named"] = crate::eval::scores::verdict(&named, &learned_names, &residual_names);
+        report["verdict_named"] = named.verdict(&learned_names, &residual_names);
     }
     if plan.evaluation.shifted.count > 0 {
-        let shifted = json!({"tracking": report["tracking_shifted"], "improvement": report["improvement_shifted"]});
-        report["verdict_shifted"] = crate::eval::scores::verdict(&shifted, &learned_names, &residual_names);
+        report["verdict_shifted"] = shifted.verdict(&learned_names, &residual_names);
     }
     let (results, pass) = check_thresholds(plan.thresholds, &report);
     report["thresholds"] = json!(results);
@@ -335,23 +342,41 @@ fn to_json<T: serde::Serialize>(v: &T) -> Value {
     serde_json::to_value(v).unwrap_or(Value::Null)
 }
 
-/// `f` of every seed aggregated by `over`; null when no seed has it, and
+/// `f` of every seed aggregated by `over`; None when no seed has it, and
 /// the seeds that lack it named when only some do.
-fn some_seeds<T: ?Sized>(
+fn some_seeds<T: Serialize + ?Sized, A>(
     per_seed: &[&SeedResult],
     field: &str,
     f: &dyn Fn(&SeedResult) -> Option<&T>,
-    over: impl Fn(&[&T]) -> Value,
-) -> Value {
+    over: impl Fn(&[&T]) -> A,
+) -> Option<Keyed<A>> {
     let v: Vec<&T> = per_seed.iter().filter_map(|s| f(s)).collect();
     if v.is_empty() {
-        return Value::Null;
+        return None;
     }
     if v.len() < per_seed.len() {
-        let lacking: Vec<String> = per_seed.iter().filter(|s| f(s).is_none()).map(|s| s.seed.to_string()).collect();
-        return json!({"seeds_differ": format!("missing on seed(s) {}", lacking.join(", ")), "field": field});
+        let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
+        return Some(Keyed::Differ(Differ {
+            why: format!("missing on {}", seeds_at(&ids, |i| f(per_seed[i]).is_none())),
+            field: field.to_string(),
+            per_seed: per_seed.iter().map(|s| to_json(&f(s))).collect(),
+        }));
     }
-    over(&v)
+    Some(Keyed::Over(over(&v)))
+}
+
+/// One set of references' tracking and ratios over seeds, and its verdict.
+struct SetOver {
+    tracking: Option<Keyed<TrackingMap>>,
+    improvement: Option<Keyed<ImprovementMap>>,
+}
+
+impl SetOver {
+    fn verdict(&self, learned: &[String], residual: &[String]) -> Value {
+        let t = self.tracking.as_ref().and_then(Keyed::get);
+        let i = self.improvement.as_ref().and_then(Keyed::get);
+        to_json(&crate::eval::verdict::verdict(t, i, learned, residual))
+    }
 }
 
 /// What the protocol produced: the report (verdict included), the suite and every seed.

@@ -4,8 +4,6 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{json, Value};
-
 use crate::control::Tracking;
 use crate::data::metrics::{mean, nmse_percent};
 use crate::data::NJ;
@@ -173,76 +171,6 @@ pub fn improvements(
 pub fn headroom_share(base: Option<f64>, me: Option<f64>, static_oracle: Option<f64>) -> Option<f64> {
     let (b, m, s) = (base?, me?, static_oracle?);
     (b - s > 0.0).then(|| (b - m) / (b - s))
-}
-
-/// The controller with the lowest pooled mean RMSE among `names` in an
-/// aggregated `tracking` section (diverged ones have none and are skipped).
-pub fn best_by_rmse(tracking: &Value, names: impl Iterator<Item = String>) -> Option<String> {
-    names
-        .filter_map(|c| tracking[&c]["rmse_rad"].as_f64().filter(|v| v.is_finite()).map(|v| (v, c)))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, c)| c)
-}
-
-/// The run's answer in one place (`verdict` of report.json): the best
-/// learned, best residual and best model-based controller by pooled mean
-/// RMSE, and the ratios of their RMSEs (`*_over_model_based_rmse` < 1: the
-/// learned one tracks better). `report` has the aggregated `tracking` and
-/// `improvement` sections; `learned` names the learned controllers,
-/// `residual` those of them that learn a residual.
-pub fn verdict(report: &Value, learned: &[String], residual: &[String]) -> Value {
-    let tracking = &report["tracking"];
-    let present = |c: &&&str| tracking.get(**c).is_some();
-    let mb = best_by_rmse(tracking, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
-    let bl = best_by_rmse(tracking, learned.iter().cloned());
-    let br = best_by_rmse(tracking, residual.iter().cloned());
-    let rmse = |c: &Option<String>| c.as_ref().and_then(|c| tracking[c]["rmse_rad"].as_f64());
-    let entry = |c: &Option<String>| match c {
-        None => Value::Null,
-        Some(n) => {
-            let t = &tracking[n];
-            let mut e = json!({"name": n, "rmse_rad": rmse(c), "rmse_rad_std": t["rmse_rad_std"], "rmse_rad_worst": t["rmse_rad_worst"]});
-            for k in ["lost", "lost_worst", "rmse_rad_kept", "rmse_rad_kept_worst"] {
-                if let Some(v) = t.get(k) {
-                    e[k] = v.clone();
-                }
-            }
-            let imp = &report["improvement"][n];
-            for k in [
-                "over_best_model_based",
-                "over_best_model_based_worst",
-                "over_best_model_based_median",
-                "over_best_model_based_median_worst",
-                "over_best_model_based_geomean",
-                "over_best_model_based_geomean_worst",
-                "over_best_model_based_kept",
-                "over_best_model_based_kept_worst",
-                "over_base",
-                "over_base_worst",
-                "static_headroom_share",
-                "static_headroom_share_worst",
-            ] {
-                if let Some(v) = imp.get(k) {
-                    e[k] = v.clone();
-                }
-            }
-            e
-        }
-    };
-    let ratio = |a: &Option<String>| match (rmse(a), rmse(&mb)) {
-        (Some(x), Some(y)) if y > 0.0 => json!(x / y),
-        _ => Value::Null,
-    };
-    json!({
-        "best_learned": entry(&bl),
-        "best_residual": entry(&br),
-        "best_model_based": entry(&mb),
-        "oracle_rmse_rad": tracking["oracle"]["rmse_rad"],
-        "static_oracle_rmse_rad": tracking["static_oracle"]["rmse_rad"],
-        "ilc_rmse_rad": tracking["ilc"]["rmse_rad"],
-        "learned_over_model_based_rmse": ratio(&bl),
-        "residual_over_model_based_rmse": ratio(&br),
-    })
 }
 
 #[cfg(test)]

@@ -7,7 +7,6 @@ use serde_json::Value;
 
 use crate::control::Rollout;
 use crate::data::motion::Sampled;
-use crate::eval::scores::best_by_rmse;
 use crate::report::plot::{self, Panel, PathRun};
 
 /// The tracking figure of the first seed on the recorded reference.
@@ -23,18 +22,17 @@ fn rmse(v: &Value) -> f64 {
     v["rmse_rad"].as_f64().unwrap_or(f64::NAN)
 }
 
-/// `(best model-based baseline, best learned controller)`, by pooled mean RMSE.
-pub fn bests(report: &Value, learned: &[String]) -> (Option<String>, Option<String>) {
-    let present = |c: &&&str| report["tracking"].get(**c).is_some();
-    let t = &report["tracking"];
-    let mb = best_by_rmse(t, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
-    (mb, best_by_rmse(t, learned.iter().cloned()))
+/// `(best model-based baseline, best learned controller)` by pooled mean
+/// RMSE: the verdict's.
+pub fn bests(report: &Value) -> (Option<String>, Option<String>) {
+    let name = |k: &str| report["verdict"][k]["name"].as_str().map(String::from);
+    (name("best_model_based"), name("best_learned"))
 }
 
 /// The controllers a figure or view shows by default: the best model-based
 /// baseline, the best learned one, the oracle (those that ran), else every controller.
-pub fn featured(report: &Value, learned: &[String]) -> Vec<String> {
-    let (mb, bl) = bests(report, learned);
+pub fn featured(report: &Value) -> Vec<String> {
+    let (mb, bl) = bests(report);
     let mut v: Vec<String> = [mb, bl].into_iter().flatten().collect();
     if report["tracking"].get("oracle").is_some() {
         v.push("oracle".into());
@@ -105,11 +103,10 @@ pub fn render(
     report: &Value,
     reference: Option<(&str, &Sampled)>,
     rollouts: &[Rollout],
-    learned: &[String],
 ) -> Result<Vec<(String, Vec<u8>)>, String> {
     let mut out = Vec::new();
     if let Some((name, r)) = reference {
-        let show = featured(report, learned);
+        let show = featured(report);
         let mut runs: Vec<PathRun> = Vec::new();
         // pd and the plain rigid body first (they are drawn under the better ones)
         for c in ["pd", "rigid_body"].iter().map(|s| s.to_string()).chain(show) {

@@ -212,7 +212,7 @@ pub fn run(
     let mut report = std::mem::take(&mut ev.report);
     report["versions"]["rerun"] = json!(RERUN_VERSION);
     write_first_seed(&staging, &ev)?;
-    let figures = draw_figures(&mut report, &ev, plan);
+    let figures = draw_figures(&mut report, &ev);
     for (f, bytes) in &figures {
         staging.write(f, bytes)?;
     }
@@ -249,11 +249,10 @@ fn write_first_seed(staging: &Staging, ev: &Evaluation) -> anyhow::Result<()> {
 
 /// The PNG figures; a figure that cannot be drawn never costs the run its
 /// numbers (`figures_skipped` says why).
-fn draw_figures(report: &mut Value, ev: &Evaluation, plan: &RunPlan) -> Vec<(String, Vec<u8>)> {
+fn draw_figures(report: &mut Value, ev: &Evaluation) -> Vec<(String, Vec<u8>)> {
     let t = Instant::now();
-    let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let first_ref = ev.suite.references.first().map(|(name, r)| (name.as_str(), r));
-    let figures = match figures::render(report, first_ref, &ev.seeds[0].rollouts, &learned_names) {
+    let figures = match figures::render(report, first_ref, &ev.seeds[0].rollouts) {
         Ok(f) => f,
         Err(m) => {
             eprintln!("warning: the figures are skipped: {m}");
@@ -359,8 +358,8 @@ fn layout(report: &Value, ev: &Evaluation, plan: &RunPlan, arm: &SerialArm) -> L
         reference: first_ref.map(|(n, _)| n.clone()).unwrap_or_default(),
         joints: arm.joint_names().iter().map(|j| j.to_string()).collect(),
         controllers: controller_names(&plan.controller.baselines, &learned(plan)),
-        featured: figures::featured(report, &learned_names),
-        best_learned: figures::bests(report, &learned_names).1,
+        featured: figures::featured(report),
+        best_learned: figures::bests(report).1,
         offline: offline_sets,
         practice: practice_layout(report, plan.practice.runs),
         eye: match (first_ref, ev.seeds[0].rollouts.first()) {
