@@ -12,7 +12,7 @@ use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 
 use crate::data::NJ;
-use crate::eval::over_seeds::{over_maps, seeds_at, Agg, At, Differ, Keyed, ToCell};
+use crate::eval::over_seeds::{mean_arrays, over_maps, seeds_at, Agg, At, Differ, Keyed, ToCell};
 use crate::eval::results::{Nmse, OfflineResult, SarcosScore, SimScore};
 
 /// [`Nmse`] over seeds.
@@ -20,10 +20,6 @@ use crate::eval::results::{Nmse, OfflineResult, SarcosScore, SimScore};
 pub struct NmseOver {
     pub nmse_mean: Agg,
     pub nmse_per_joint: [f64; NJ],
-}
-
-fn mean_arrays(xs: &[&[f64; NJ]]) -> [f64; NJ] {
-    std::array::from_fn(|j| xs.iter().map(|a| a[j]).sum::<f64>() / xs.len().max(1) as f64)
 }
 
 impl NmseOver {

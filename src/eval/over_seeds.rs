@@ -141,6 +141,20 @@ impl Agg {
         }
     }
 
+    /// Writes `key` (the mean) and `key_worst` of a number, what it is where
+    /// it is no number, nothing where it is absent (the verdict's entries).
+    pub(crate) fn write_mean_worst<M: SerializeMap>(&self, key: &str, m: &mut M) -> Result<(), M::Error> {
+        match self {
+            Agg::Stat { mean, worst, .. } => {
+                m.serialize_entry(key, mean)?;
+                m.serialize_entry(&format!("{key}_worst"), worst)
+            }
+            Agg::Null => m.serialize_entry(key, &Value::Null),
+            Agg::Absent => Ok(()),
+            Agg::Differ(d) => m.serialize_entry(key, d),
+        }
+    }
+
     /// Writes `key` (and `key_std`, `key_worst` for a number) into a map.
     pub(crate) fn write<M: SerializeMap>(&self, key: &str, m: &mut M) -> Result<(), M::Error> {
         match self {
@@ -171,7 +185,7 @@ impl At<'_> {
 }
 
 /// Element-wise mean of per-joint arrays.
-fn mean_arrays(xs: &[&[f64; NJ]]) -> [f64; NJ] {
+pub(crate) fn mean_arrays(xs: &[&[f64; NJ]]) -> [f64; NJ] {
     std::array::from_fn(|j| xs.iter().map(|a| a[j]).sum::<f64>() / xs.len().max(1) as f64)
 }
 

@@ -17,26 +17,14 @@ pub type TrackingMap = BTreeMap<String, Keyed<LoopOver>>;
 /// Controller name → its ratios over seeds (`improvement` of the report).
 pub type ImprovementMap = BTreeMap<String, Keyed<ImprovementOver>>;
 
-/// Writes `key` (the mean) and `key_worst` of a number over seeds, what it
-/// is where it is no number, nothing where it is absent.
-fn write_mean_worst<M: SerializeMap>(a: &Agg, key: &str, m: &mut M) -> Result<(), M::Error> {
-    match a {
-        Agg::Stat { mean, worst, .. } => {
-            m.serialize_entry(key, mean)?;
-            m.serialize_entry(&format!("{key}_worst"), worst)
-        }
-        Agg::Null => m.serialize_entry(key, &Value::Null),
-        Agg::Differ(d) => m.serialize_entry(key, d),
-        Agg::Absent => Ok(()),
-    }
-}
-
 /// One controller of the verdict: its pooled RMSE over seeds, what it lost,
 /// and its ratios over the best model-based controller and its base.
 #[derive(Clone, Debug)]
 pub struct Entry<'a> {
     pub name: String,
-    pub tracking: &'a LoopOver,
+    pub tracking: &'a crate::eval::over_seeds::TrackingOver,
+    pub lost: &'a Agg,
+    pub rmse_rad_kept: Option<&'a Agg>,
     pub improvement: Option<&'a ImprovementOver>,
 }
 
@@ -44,27 +32,24 @@ impl Serialize for Entry<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut m = s.serialize_map(None)?;
         m.serialize_entry("name", &self.name)?;
-        m.serialize_entry("rmse_rad", &self.tracking.rmse_rad())?;
-        let LoopOver::Tracked { tracking, lost, rmse_rad_kept, .. } = self.tracking else {
-            unreachable!("the verdict picks controllers with an RMSE")
+        let (mean, std, worst) = match self.tracking.rmse_rad {
+            Agg::Stat { mean, std, worst } => (Some(mean), Some(std), Some(worst)),
+            _ => (None, None, None),
         };
-        let (std, worst) = match tracking.rmse_rad {
-            Agg::Stat { std, worst, .. } => (Some(std), Some(worst)),
-            _ => (None, None),
-        };
+        m.serialize_entry("rmse_rad", &mean)?;
         m.serialize_entry("rmse_rad_std", &std)?;
         m.serialize_entry("rmse_rad_worst", &worst)?;
-        write_mean_worst(lost, "lost", &mut m)?;
-        if let Some(k) = rmse_rad_kept {
-            write_mean_worst(k, "rmse_rad_kept", &mut m)?;
+        self.lost.write_mean_worst("lost", &mut m)?;
+        if let Some(k) = self.rmse_rad_kept {
+            k.write_mean_worst("rmse_rad_kept", &mut m)?;
         }
         if let Some(i) = self.improvement {
-            write_mean_worst(&i.over_best_model_based, "over_best_model_based", &mut m)?;
-            write_mean_worst(&i.over_best_model_based_median, "over_best_model_based_median", &mut m)?;
-            write_mean_worst(&i.over_best_model_based_geomean, "over_best_model_based_geomean", &mut m)?;
-            write_mean_worst(&i.over_best_model_based_kept, "over_best_model_based_kept", &mut m)?;
-            write_mean_worst(&i.over_base, "over_base", &mut m)?;
-            write_mean_worst(&i.static_headroom_share, "static_headroom_share", &mut m)?;
+            i.over_best_model_based.write_mean_worst("over_best_model_based", &mut m)?;
+            i.over_best_model_based_median.write_mean_worst("over_best_model_based_median", &mut m)?;
+            i.over_best_model_based_geomean.write_mean_worst("over_best_model_based_geomean", &mut m)?;
+            i.over_best_model_based_kept.write_mean_worst("over_best_model_based_kept", &mut m)?;
+            i.over_base.write_mean_worst("over_base", &mut m)?;
+            i.static_headroom_share.write_mean_worst("static_headroom_share", &mut m)?;
         }
         m.end()
     }
@@ -123,9 +108,10 @@ pub fn verdict<'a>(
     let br = best(t, residual.iter().cloned());
     let entry = |c: &Option<String>| {
         let name = c.clone()?;
-        let tracking = t.get(&name)?.get()?;
+        // `best` picks only controllers that tracked on every seed
+        let LoopOver::Tracked { tracking, lost, rmse_rad_kept, .. } = t.get(&name)?.get()? else { return None };
         let improvement = improvement.and_then(|i| i.get(&name)).and_then(Keyed::get);
-        Some(Entry { name, tracking, improvement })
+        Some(Entry { name, tracking, lost, rmse_rad_kept: rmse_rad_kept.as_ref(), improvement })
     };
     let ratio = |a: &Option<String>| match (a.as_ref().and_then(|a| rmse(t, a)), mb.as_ref().and_then(|m| rmse(t, m))) {
         (Some(x), Some(y)) if y > 0.0 => Some(x / y),
