@@ -8,19 +8,20 @@
 //! values, which the presentation stage ([`crate::report`]) turns into files.
 
 pub mod actuator_fit;
-pub mod aggregate;
 pub mod calibration;
 pub mod context;
 pub mod coverage;
 pub mod external;
 pub mod fits;
 pub mod gains;
+pub mod identified_over;
 pub mod ilc;
 pub mod ilc_over;
 pub mod loops;
 pub mod null;
 pub mod offline;
 pub mod offline_over;
+pub mod over_fields;
 pub mod over_seeds;
 pub mod plan;
 pub mod plant_fit;

@@ -4,9 +4,9 @@
 //! drawn references' part ([`DrawnSet`]) and the seed's whole result
 //! ([`SeedResult`], `seeds.runs[]` of report.json).
 //! [`crate::eval::over_seeds`], [`crate::eval::offline_over`] and
-//! [`crate::eval::ilc_over`] aggregate them over seeds; the identification's
-//! parameters ([`IdentifiedResult`]) are aggregated in their JSON shape by
-//! [`crate::eval::aggregate`].
+//! [`crate::eval::ilc_over`] aggregate them over seeds, and
+//! [`crate::eval::identified_over`] the identification's parameters
+//! ([`IdentifiedResult`]) and the data's sizes field by field.
 
 use std::collections::BTreeMap;
 

@@ -16,7 +16,6 @@ use serde_json::{json, Value};
 use crate::control::drawn::Role;
 use crate::control::reference::build;
 use crate::data::{self, Dataset};
-use crate::eval::aggregate::aggregate;
 use crate::eval::context::{SeedContext, SeedOutcome, Suite};
 use crate::eval::coverage::Coverage;
 use crate::eval::over_seeds::{
@@ -186,8 +185,10 @@ pub fn aggregate_report(
             *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
-    // the identified baselines' parameters aggregated by the JSON rules (their shape is the report's)
-    let identified: Vec<Value> = per_seed.iter().map(|s| json!(s.identified)).collect();
+    let identified = crate::eval::identified_over::identified_over(
+        &per_seed.iter().map(|s| &s.identified).collect::<Vec<_>>(),
+        &ids,
+    );
     let ilc = to_json(&crate::eval::ilc_over::ilc_over(
         &per_seed.iter().map(|s| s.ilc.as_ref()).collect::<Vec<_>>(),
         at("ilc"),
@@ -211,7 +212,7 @@ pub fn aggregate_report(
             "test_fraction": plan.evaluation.sim_test_fraction,
         },
         "controllers": controller_names(&plan.controller.baselines, &learned(plan)),
-        "data": first.values.data,
+        "data": crate::eval::identified_over::data_over(&per_seed.iter().map(|s| &s.data).collect::<Vec<_>>(), &ids),
         "tracking": verdict_set.tracking,
         "tracking_by_reference": to_json(&by_reference_over(&per_seed.iter().map(|s| &s.tracking_by_reference).collect::<Vec<_>>(), at("tracking_by_reference"))),
         "improvement": verdict_set.improvement,
@@ -229,7 +230,7 @@ pub fn aggregate_report(
         },
         "ilc": ilc,
         "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| s.gains.as_ref()).collect::<Vec<_>>(), &ids),
-        "identified": aggregate(&identified.iter().collect::<Vec<_>>(), at("identified")),
+        "identified": identified,
         "seeds": {
             "count": seeds.len(),
             "list": plan.seeds,
