@@ -312,3 +312,24 @@ fn the_crates_built_unoptimised_have_no_code_in_the_binary() {
         found.join("\n")
     );
 }
+
+/// The top-level fields of `eval::report::Report` (report.json's keys), read from its source.
+fn report_keys() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("src/eval/report.rs")).unwrap();
+    let start = text.find("pub struct Report {").expect("src/eval/report.rs declares `pub struct Report`");
+    let body = &text[start..start + text[start..].find("\n}").expect("the struct's closing brace")];
+    body.lines()
+        .filter_map(|l| l.trim().strip_prefix("pub ")?.split_once(':').map(|(k, _)| k.trim().to_string()))
+        .collect()
+}
+
+#[test]
+fn every_report_json_key_is_documented_in_docs_run_md() {
+    let keys = report_keys();
+    assert!(keys.len() > 30 && keys.contains(&"verdict".to_string()), "read {keys:?}");
+    let doc = std::fs::read_to_string(root().join("docs/run.md")).unwrap();
+    let table: String = doc.lines().filter(|l| l.starts_with("| `")).collect::<Vec<_>>().join("\n");
+    let missing: Vec<&String> =
+        keys.iter().filter(|k| !table.contains(&format!("`{k}`")) && !table.contains(&format!("`{k}."))).collect();
+    assert!(missing.is_empty(), "report.json keys missing from docs/run.md's key table: {missing:?}");
+}

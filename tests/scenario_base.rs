@@ -137,7 +137,7 @@ fn a_tuning_entry_names_settings_the_scenario_has() {
     let sc = scenario();
     let seeds: Vec<u64> = (0..sc.file.evaluation.seeds as u64).map(|k| sc.file.seed + k).collect();
     let s = harness::eval::tuning::summary(&sc.file.evaluation.tuning, &seeds);
-    assert_eq!(s["in_sample"], serde_json::json!([]), "figure8.toml's verdict seeds chose a setting: {s}");
+    assert!(s.in_sample.is_empty(), "figure8.toml's verdict seeds chose a setting: {s:?}");
     assert!(sc.file.evaluation.tuning.iter().any(|t| t.keys.iter().any(|k| k == "thresholds")));
 }
 

@@ -384,8 +384,8 @@ fn bench_loop(scenario: &Path) -> Result<()> {
     let sarcos = crate::eval::run::locate_sarcos(&plan, None, false)?;
     let t0 = Instant::now();
     let ev = crate::eval::run::evaluate(&plan, &arm, &sarcos, true, None, false, t0)?;
-    let lt = ev.report["loop_timing"].as_object().cloned().unwrap_or_default();
-    let first = ev.report["references"].as_object().and_then(|o| o.keys().next().cloned()).unwrap_or_default();
+    let lt = &ev.report.loop_timing;
+    let first = ev.report.references.keys().next().cloned().unwrap_or_default();
     println!(
         "closed loop, {} seed {} on '{first}' ({:.0} s with the pipeline): feedforward wall time per control tick [µs]",
         sc.name,
@@ -394,15 +394,14 @@ fn bench_loop(scenario: &Path) -> Result<()> {
     );
     println!("{:<26} {:>8} {:>8} {:>8} {:>8} {:>10}", "controller", "p50", "p99", "max", "mean", "MuJoCo/tick");
     let ticks_per_s = sc.file.controller.control_rate_hz;
-    for (name, t) in &lt {
-        let f = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+    for (name, t) in lt {
         println!(
             "{name:<26} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>10.1}",
-            f("feedforward_us_median"),
-            f("feedforward_us_p99"),
-            f("feedforward_us_max"),
-            f("feedforward_us_per_tick"),
-            1e6 * f("mujoco_s_per_sim_s") / ticks_per_s
+            t.feedforward_us_median,
+            t.feedforward_us_p99,
+            t.feedforward_us_max,
+            t.feedforward_us_per_tick,
+            1e6 * t.mujoco_s_per_sim_s / ticks_per_s
         );
     }
     Ok(())

@@ -137,7 +137,7 @@ pub(super) fn cmd_run(
                 eprintln!("check-gates: the null-model control `{kind}` of {}", scenario.display());
             }
             let ev = evaluate(&null, &arm, &sarcos, true, None, false, std::time::Instant::now())?;
-            for line in gate_check(&o.report, &ev.report, kind) {
+            for line in gate_check(&o.report, &ev.report.to_json(), kind) {
                 eprintln!("{line}");
             }
         }

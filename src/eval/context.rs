@@ -6,8 +6,6 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{Map, Value};
-
 use crate::control::baselines::FrictionCompensation;
 use crate::control::delay::DelayFit;
 use crate::control::identified::IdentifiedModel;
@@ -28,7 +26,7 @@ pub struct SeedOutcome {
     /// Wall times per stage, s.
     pub timing: BTreeMap<String, f64>,
     /// Closed-loop cost per controller (first reference).
-    pub loop_timing: Map<String, Value>,
+    pub loop_timing: BTreeMap<String, crate::eval::results::LoopTiming>,
     /// The training data and fitted models (saved for the first seed).
     pub data: Dataset,
     pub models: Vec<(String, FittedModel)>,

@@ -9,13 +9,13 @@
 
 use std::collections::BTreeMap;
 
-use serde_json::{json, Value};
+use serde_json::json;
 
 use crate::control::{run_closed_loop, tracking, LoopSettings};
 use crate::data::motion::Sampled;
 use crate::eval::context::{Baselines, Fits, SeedContext, SeedData};
 use crate::eval::loops::{controllers, loop_settings, ClosedLoops};
-use crate::eval::over_seeds::{seeds_at, Differ};
+use crate::eval::over_seeds::{seeds_at, Differ, Keyed};
 use crate::eval::results::{GainsCurve, GainsResult};
 use crate::eval::scores::pool;
 use crate::sim::plant::Plant;
@@ -88,6 +88,40 @@ pub fn gains_phase(
     Ok(Some(GainsResult { target_rmse_rad: target, scales, by_controller: by }))
 }
 
+/// `gains`: one controller's smallest gain scale that keeps within the target.
+#[derive(Clone, Debug, serde::Serialize)]
+#[serde(untagged)]
+pub enum GainsEntry {
+    Reached {
+        smallest_scale: f64,
+        smallest_scale_worst: f64,
+    },
+    /// Some seed did not reach the target even at full gains: no mean.
+    NotReached {
+        /// null: never a mean over the seeds that did.
+        smallest_scale: (),
+        seeds_not_reached: usize,
+        not_reached_on_seeds: Vec<u64>,
+    },
+    Differ(Differ),
+}
+
+/// `gains` over seeds.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GainsOver {
+    pub target_rmse_rad: f64,
+    pub scales: Keyed<Vec<f64>>,
+    pub by_controller: BTreeMap<String, GainsEntry>,
+}
+
+/// `gains`: over seeds, or where some seeds have none.
+#[derive(Clone, Debug, serde::Serialize)]
+#[serde(untagged)]
+pub enum GainsSection {
+    Over(GainsOver),
+    Differ(Differ),
+}
+
 /// `gains` over seeds: the target and each controller's smallest scale as
 /// the mean over seeds with the worst (largest) seed, or null with
 /// `seeds_not_reached` where some seed did not reach the target even at
@@ -95,52 +129,62 @@ pub fn gains_phase(
 /// stay in `seeds.runs[].gains`. Where some seeds have no gains (their
 /// `rigid_body_identified` did not track every reference, so there was no
 /// target) and others do, a `seeds_differ` naming them (`ids`: the seeds).
-pub fn aggregate(per_seed: &[Option<&GainsResult>], ids: &[u64]) -> Value {
+pub fn aggregate(per_seed: &[Option<&GainsResult>], ids: &[u64]) -> Option<GainsSection> {
     if per_seed.iter().all(Option::is_none) {
-        return Value::Null;
+        return None;
     }
     let Some(seeds) = per_seed.iter().copied().collect::<Option<Vec<&GainsResult>>>() else {
         let why = format!(
             "no gains on {}: rigid_body_identified did not track every reference there",
             seeds_at(ids, |i| per_seed[i].is_none())
         );
-        return json!(Differ { why, field: "gains".into(), per_seed: per_seed.iter().map(|s| json!(s)).collect() });
+        return Some(GainsSection::Differ(Differ {
+            why,
+            field: "gains".into(),
+            per_seed: per_seed.iter().map(|s| json!(s)).collect(),
+        }));
     };
     let mut names: Vec<&String> = seeds.iter().flat_map(|s| s.by_controller.keys()).collect();
     names.sort();
     names.dedup();
-    let mut by = serde_json::Map::new();
+    let mut by = BTreeMap::new();
     for name in names {
         let curves: Vec<Option<&GainsCurve>> = seeds.iter().map(|s| s.by_controller.get(name)).collect();
         let v: Vec<Option<f64>> = curves.iter().map(|c| c.and_then(|c| c.smallest_scale)).collect();
         let entry = if curves.iter().any(Option::is_none) {
             let why = format!("missing on {}", seeds_at(ids, |i| curves[i].is_none()));
             let per_seed = curves.iter().map(|c| json!(c)).collect();
-            json!(Differ { why, field: format!("gains.by_controller.{name}"), per_seed })
+            GainsEntry::Differ(Differ { why, field: format!("gains.by_controller.{name}"), per_seed })
         } else if v.iter().any(Option::is_none) {
             let not_reached: Vec<u64> = ids.iter().zip(&v).filter(|(_, x)| x.is_none()).map(|(id, _)| *id).collect();
-            json!({"smallest_scale": null, "seeds_not_reached": not_reached.len(), "not_reached_on_seeds": not_reached})
+            GainsEntry::NotReached {
+                smallest_scale: (),
+                seeds_not_reached: not_reached.len(),
+                not_reached_on_seeds: not_reached,
+            }
         } else {
             let xs: Vec<f64> = v.into_iter().flatten().collect();
-            json!({
-                "smallest_scale": crate::data::metrics::mean(&xs),
-                "smallest_scale_worst": xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            })
+            GainsEntry::Reached {
+                smallest_scale: crate::data::metrics::mean(&xs),
+                smallest_scale_worst: xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            }
         };
         by.insert(name.clone(), entry);
     }
     let scales = &seeds[0].scales;
-    json!({
-        "target_rmse_rad": crate::data::metrics::mean(&seeds.iter().map(|s| s.target_rmse_rad).collect::<Vec<_>>()),
-        "scales": if seeds.iter().all(|s| &s.scales == scales) { json!(scales) } else {
-            json!(Differ {
+    Some(GainsSection::Over(GainsOver {
+        target_rmse_rad: crate::data::metrics::mean(&seeds.iter().map(|s| s.target_rmse_rad).collect::<Vec<_>>()),
+        scales: if seeds.iter().all(|s| &s.scales == scales) {
+            Keyed::Over(scales.clone())
+        } else {
+            Keyed::Differ(Differ {
                 why: format!("differs from the first seed's on {}", seeds_at(ids, |i| &seeds[i].scales != scales)),
                 field: "gains.scales".into(),
                 per_seed: seeds.iter().map(|s| json!(s.scales)).collect(),
             })
         },
-        "by_controller": by,
-    })
+        by_controller: by,
+    }))
 }
 
 #[cfg(test)]
@@ -170,7 +214,7 @@ mod tests {
                 .collect(),
         };
         let (a, b) = (g(0.02, Some(0.5), Some(1.0)), g(0.04, None, Some(0.5)));
-        let out = aggregate(&[Some(&a), Some(&b)], &[7, 8]);
+        let out = json!(aggregate(&[Some(&a), Some(&b)], &[7, 8]));
         assert_eq!(
             out["by_controller"]["x"],
             json!({"smallest_scale": null, "seeds_not_reached": 1, "not_reached_on_seeds": [8]})
@@ -182,12 +226,12 @@ mod tests {
         // a controller one seed lacks is named, not counted as not reaching the target
         let mut c = b.clone();
         c.by_controller.remove("y");
-        let out = aggregate(&[Some(&a), Some(&c)], &[7, 8]);
+        let out = json!(aggregate(&[Some(&a), Some(&c)], &[7, 8]));
         assert_eq!(out["by_controller"]["y"]["seeds_differ"], "missing on seed(s) 8 (of 2 seeds)");
-        assert_eq!(aggregate(&[None], &[7]), Value::Null);
+        assert!(aggregate(&[None], &[7]).is_none());
         // a seed without gains: named, the other seed's not reported as the run's
         for (x, y) in [(None, Some(&a)), (Some(&a), None)] {
-            let out = aggregate(&[x, y], &[7, 8]);
+            let out = json!(aggregate(&[x, y], &[7, 8]));
             let why = out["seeds_differ"].as_str().unwrap_or_else(|| panic!("{out}"));
             assert!(why.contains(if x.is_none() { "seed(s) 7 " } else { "seed(s) 8 " }), "{why}");
             assert!(out.get("by_controller").is_none());
@@ -196,7 +240,7 @@ mod tests {
                 toml::from_str("metric = \"gains.by_controller.y.smallest_scale\"\nmax = 1.0").unwrap();
             let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &json!({ "gains": out }));
             assert!(!pass);
-            assert!(res[0]["note"].as_str().unwrap().contains("no gains on seed(s)"), "{res:?}");
+            assert!(res[0].note.contains("no gains on seed(s)"), "{res:?}");
         }
     }
 }

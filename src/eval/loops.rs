@@ -7,8 +7,6 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde_json::{json, Map, Value};
-
 use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Posture, Rollout, Tracking};
 use crate::data::metrics::variance_per_joint;
 use crate::data::motion::Sampled;
@@ -16,7 +14,9 @@ use crate::data::{NIN, NJ};
 use crate::eval::context::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
 use crate::eval::coverage::{coverage, Coverage, TrainingCloud};
 use crate::eval::practice::{self, Learner, Loop, Training};
-use crate::eval::results::{ByController, ByReference, Diverged, Improvement, Nmse, Pooled, RefScore, Scored};
+use crate::eval::results::{
+    ByController, ByReference, Diverged, Improvement, LoopTiming, Nmse, Pooled, RefScore, Scored,
+};
 use crate::eval::scores::{improvements, nmse, pool};
 use crate::sim::plant::Plant;
 use crate::sim::settings::steps_per_period;
@@ -114,18 +114,18 @@ fn feedforward_accuracy(
 
 /// `loop_timing` of one rollout: the MuJoCo and feedforward time per
 /// simulated second, and the feedforward's per-tick wall time (µs).
-fn loop_timing(ro: &Rollout, dt: f64) -> Value {
+fn loop_timing(ro: &Rollout, dt: f64) -> LoopTiming {
     let sim_s = (ro.len().max(1) as f64) * dt;
     let (min, median, p99, max) = ro.feedforward_quantiles_us();
-    json!({
-        "mujoco_s_per_sim_s": ro.mujoco_seconds / sim_s,
-        "feedforward_s_per_sim_s": ro.feedforward_seconds / sim_s,
-        "feedforward_us_per_tick": 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
-        "feedforward_us_min": min,
-        "feedforward_us_median": median,
-        "feedforward_us_p99": p99,
-        "feedforward_us_max": max,
-    })
+    LoopTiming {
+        mujoco_s_per_sim_s: ro.mujoco_seconds / sim_s,
+        feedforward_s_per_sim_s: ro.feedforward_seconds / sim_s,
+        feedforward_us_per_tick: 1e6 * ro.feedforward_seconds / ro.len().max(1) as f64,
+        feedforward_us_min: min,
+        feedforward_us_median: median,
+        feedforward_us_p99: p99,
+        feedforward_us_max: max,
+    }
 }
 
 /// Every reference of a seed in suite order (named, then drawn near, then
@@ -190,7 +190,7 @@ pub struct ClosedLoops {
     /// The controllers in report order.
     pub names: Vec<String>,
     /// Closed-loop cost per controller on the first reference.
-    pub loop_timing: Map<String, Value>,
+    pub loop_timing: BTreeMap<String, LoopTiming>,
     /// Rollouts on the first reference, one per controller.
     pub first_rollouts: Vec<Rollout>,
     /// `ilc`: the learning curve per reference and pooled (None without ilc).
@@ -343,7 +343,7 @@ pub fn closed_loops(
         by_reference: BTreeMap::new(),
         per_controller: BTreeMap::new(),
         names: controllers.iter().map(|(n, _)| n.clone()).collect(),
-        loop_timing: Map::new(),
+        loop_timing: BTreeMap::new(),
         first_rollouts: Vec::new(),
         ilc: None,
         named,

@@ -27,6 +27,7 @@ pub mod plan;
 pub mod plant_fit;
 pub mod practice;
 pub mod practice_over;
+pub mod report;
 pub mod results;
 pub mod robust;
 pub mod run;

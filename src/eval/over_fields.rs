@@ -71,17 +71,6 @@ impl Field for Agg {
     }
 }
 
-/// A number as an array element: its mean alone.
-impl Serialize for Agg {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        match self {
-            Agg::Stat { mean, .. } => s.serialize_f64(*mean),
-            Agg::Null | Agg::Absent => s.serialize_none(),
-            Agg::Differ(d) => d.serialize(s),
-        }
-    }
-}
-
 fn numbers<T: ToCell>(xs: &[&T], at: &Path) -> Agg {
     let cells: Vec<Cell> = xs.iter().map(|x| x.cell()).collect();
     Agg::of(&cells, Worse::Larger, &at.field, at.seeds)

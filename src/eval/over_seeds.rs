@@ -170,6 +170,18 @@ impl Agg {
     }
 }
 
+/// A number written as a value of its own (an array's element, a bound of
+/// the verdict): its mean alone, null where it has none.
+impl Serialize for Agg {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Agg::Stat { mean, .. } => s.serialize_f64(*mean),
+            Agg::Null | Agg::Absent => s.serialize_none(),
+            Agg::Differ(d) => d.serialize(s),
+        }
+    }
+}
+
 /// What the aggregation of one struct is told: its path and the seeds.
 #[derive(Clone, Copy)]
 pub struct At<'a> {
@@ -543,7 +555,7 @@ mod tests {
         let (res, pass) =
             crate::eval::thresholds::check_thresholds(&[spec], &serde_json::json!({ "tracking": { "gp": v } }));
         assert!(!pass);
-        assert_eq!(res[0]["note"], "controller diverged on seed(s) 302: m", "{res:?}");
+        assert_eq!(res[0].note, "controller diverged on seed(s) 302: m", "{res:?}");
     }
 
     #[test]

@@ -270,7 +270,7 @@ mod tests {
                 toml::from_str(&format!("metric = \"{metric}\"\nmin = 1.1")).unwrap();
             let (res, pass) = crate::eval::thresholds::check_thresholds(&[spec], &serde_json::json!({ "practice": g }));
             assert!(!pass, "{metric}");
-            assert!(res[0]["note"].as_str().unwrap().contains("missing on seed(s) 8"), "{metric}: {res:?}");
+            assert!(res[0].note.contains("missing on seed(s) 8"), "{metric}: {res:?}");
         }
         // with both seeds there, the worst is the smaller
         let c = seed(vec![point(0, Some(0.03)), point(1, Some(0.02)), point(2, Some(0.015))], Some(1.2), None);

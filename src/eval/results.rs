@@ -266,6 +266,19 @@ pub struct IdentifiedResult {
     pub preview: PreviewResult,
 }
 
+/// The closed loop's cost of one controller on the first reference of the
+/// first seed (`loop_timing.<controller>`).
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopTiming {
+    pub mujoco_s_per_sim_s: f64,
+    pub feedforward_s_per_sim_s: f64,
+    pub feedforward_us_per_tick: f64,
+    pub feedforward_us_min: f64,
+    pub feedforward_us_median: f64,
+    pub feedforward_us_p99: f64,
+    pub feedforward_us_max: f64,
+}
+
 /// Everything one seed measured (`seeds.runs[]` of report.json).
 #[derive(Clone, Debug, Serialize)]
 pub struct SeedResult {

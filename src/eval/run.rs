@@ -11,21 +11,29 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use serde::Serialize;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::control::drawn::Role;
 use crate::control::reference::build;
 use crate::data::{self, Dataset};
 use crate::eval::context::{SeedContext, SeedOutcome, Suite};
 use crate::eval::coverage::Coverage;
+use crate::eval::identified_over::{data_over, identified_over};
+use crate::eval::ilc_over::ilc_over;
+use crate::eval::offline_over::OfflineOver;
 use crate::eval::over_seeds::{
     by_reference_over, coverage_over, improvement_over, pooled_over, seeds_at, At, Differ, Keyed, Worse,
+};
+use crate::eval::practice_over::practice_over;
+use crate::eval::report::{
+    DrawnCoverage, DrawnSummary, FitCacheSummary, MainVerdict, NullControl, PracticeSection, ReferenceInfo, Report,
+    SeedsSection, SplitInfo, Versions,
 };
 use crate::eval::results::{ByController, DrawnSet, Improvement, OfflineResult, Pooled, SeedResult};
 use crate::eval::scores::{controller_names, learned};
 use crate::eval::seed::run_seed;
 use crate::eval::thresholds::check_thresholds;
-use crate::eval::verdict::{ImprovementMap, TrackingMap};
+use crate::eval::verdict::{ImprovementMap, TrackingMap, Verdict};
 use crate::learn::ProgressFn;
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::Plant;
@@ -142,7 +150,7 @@ pub fn run_seeds(
 
 /// `offline` over seeds ([`crate::eval::offline_over`]), with the SARCOS
 /// file or why it was skipped.
-fn offline_over(plan: &RunPlan, suite: &Suite, sarcos: &SarcosSource, per_seed: &[&SeedResult], at: At) -> Value {
+fn offline_over(plan: &RunPlan, suite: &Suite, sarcos: &SarcosSource, per_seed: &[&SeedResult], at: At) -> OfflineOver {
     let skipped = suite.sarcos.is_none().then(|| match (&sarcos.missing, plan.evaluation.sarcos) {
         (_, false) => "skipped: evaluation.sarcos = false".to_string(),
         (Some(e), true) => format!("skipped: {e}"),
@@ -150,7 +158,7 @@ fn offline_over(plan: &RunPlan, suite: &Suite, sarcos: &SarcosSource, per_seed: 
     });
     let file = sarcos.path.as_ref().map(|p| p.display().to_string());
     let offline: Vec<&OfflineResult> = per_seed.iter().map(|s| &s.offline).collect();
-    to_json(&crate::eval::offline_over::offline_over(&offline, at, skipped, file))
+    crate::eval::offline_over::offline_over(&offline, at, skipped, file)
 }
 
 /// Phase 3: the report — every per-seed number as mean, std and worst over
@@ -162,7 +170,7 @@ pub fn aggregate_report(
     sarcos: &SarcosSource,
     seeds: &[SeedOutcome],
     started: Instant,
-) -> Value {
+) -> Report {
     let per_seed: Vec<&SeedResult> = seeds.iter().map(|s| &s.values).collect();
     let ids: Vec<u64> = per_seed.iter().map(|s| s.seed).collect();
     let at = |field: &'static str| At { field, seeds: &ids, worse: Worse::Larger };
@@ -177,7 +185,6 @@ pub fn aggregate_report(
     let shifted = set(["tracking_shifted", "improvement_shifted"], &|s| s.tracking_shifted.as_ref(), &|s| {
         s.improvement_shifted.as_ref()
     });
-    let offline = offline_over(plan, suite, sarcos, &per_seed, at("offline"));
     let mut timing: BTreeMap<String, f64> = BTreeMap::new();
     timing.insert("reference".into(), suite.seconds);
     for s in seeds {
@@ -185,110 +192,113 @@ pub fn aggregate_report(
             *timing.entry(k.clone()).or_insert(0.0) += v;
         }
     }
-    let identified = crate::eval::identified_over::identified_over(
-        &per_seed.iter().map(|s| &s.identified).collect::<Vec<_>>(),
-        &ids,
-    );
-    let ilc = to_json(&crate::eval::ilc_over::ilc_over(
-        &per_seed.iter().map(|s| s.ilc.as_ref()).collect::<Vec<_>>(),
-        at("ilc"),
-    ));
-    let first = &seeds[0];
-    let mut report = json!({
-        "scenario": plan.name,
-        "scenario_file": plan.source.display().to_string(),
-        "seed": plan.seed,
-        "versions": {
-            "harness": crate::VERSION,
-            "mujoco": crate::sim::mujoco::version_string(),
-            "libsvm": crate::learn::libsvm::version(),
-        },
-        "references": suite.references.iter().zip(&plan.references).map(|((name, r), rf)| {
-            (name.clone(), json!({"kind": rf.kind, "duration_s": r.duration(), "samples": r.len()}))
-        }).collect::<serde_json::Map<_, _>>(),
-        "split": {
-            "kind": "episodes",
-            "note": "the offline sim test set and the early-stopping validation set are whole held-out episodes of the generated data",
-            "test_fraction": plan.evaluation.sim_test_fraction,
-        },
-        "controllers": controller_names(&plan.controller.baselines, &learned(plan)),
-        "data": crate::eval::identified_over::data_over(&per_seed.iter().map(|s| &s.data).collect::<Vec<_>>(), &ids),
-        "tracking": verdict_set.tracking,
-        "tracking_by_reference": to_json(&by_reference_over(&per_seed.iter().map(|s| &s.tracking_by_reference).collect::<Vec<_>>(), at("tracking_by_reference"))),
-        "improvement": verdict_set.improvement,
-        "tracking_named": named.tracking,
-        "improvement_named": named.improvement,
-        "drawn": drawn_summary(plan, &per_seed, Role::Near),
-        "tracking_shifted": shifted.tracking,
-        "improvement_shifted": shifted.improvement,
-        "shifted": drawn_summary(plan, &per_seed, Role::Shifted),
-        "offline": offline,
-        "coverage": to_json(&coverage_over(&per_seed.iter().map(|s| &s.coverage).collect::<Vec<_>>(), at("coverage"))),
-        "practice": match crate::eval::practice_over::practice_over(&per_seed.iter().map(|s| s.practice.as_ref()).collect::<Vec<_>>(), &plan.seeds) {
-            Ok(p) => json!(p),
-            Err(d) => json!(d),
-        },
-        "ilc": ilc,
-        "gains": crate::eval::gains::aggregate(&per_seed.iter().map(|s| s.gains.as_ref()).collect::<Vec<_>>(), &ids),
-        "identified": identified,
-        "seeds": {
-            "count": seeds.len(),
-            "list": plan.seeds,
-            "tuning": crate::eval::tuning::summary(&plan.evaluation.tuning, &plan.seeds),
-            "runs": per_seed,
-        },
-        "loop_timing": first.loop_timing,
-        "control": match plan.null_models {
-            Some(null) => json!({
-                "kind": "null_models",
-                "null_models": (null.name()),
-                "note": (format!("{}; a gate that holds here does not tell a model that learned from one that did not", null.note())),
-            }),
-            None => Value::Null,
-        },
-    });
-    report["fit_cache"] = fit_cache_summary(plan, &per_seed);
     let learned_names: Vec<String> = learned(plan).iter().map(|l| l.name()).collect();
     let residual_names: Vec<String> = learned(plan).iter().filter(|l| l.residual).map(|l| l.name()).collect();
-    report["verdict"] = verdict_set.verdict(&learned_names, &residual_names);
-    report["verdict"]["over"] = json!(if plan.evaluation.drawn.count > 0 { "drawn" } else { "named" });
-    if plan.evaluation.drawn.count > 0 {
-        // the same verdict on the named references, reported beside it
-        report["verdict_named"] = named.verdict(&learned_names, &residual_names);
-    }
-    if plan.evaluation.shifted.count > 0 {
-        report["verdict_shifted"] = shifted.verdict(&learned_names, &residual_names);
-    }
-    let (results, pass) = check_thresholds(plan.thresholds, &report);
-    report["thresholds"] = json!(results);
-    report["pass"] = json!(pass);
+    let drawn_on = plan.evaluation.drawn.count > 0;
+    let mut report = Report {
+        scenario: plan.name.to_string(),
+        scenario_file: plan.source.display().to_string(),
+        seed: plan.seed,
+        versions: Versions {
+            harness: crate::VERSION,
+            mujoco: crate::sim::mujoco::version_string(),
+            libsvm: crate::learn::libsvm::version(),
+            rerun: None,
+        },
+        references: suite
+            .references
+            .iter()
+            .zip(&plan.references)
+            .map(|((name, r), rf)| {
+                (name.clone(), ReferenceInfo { kind: rf.kind.clone(), duration_s: r.duration(), samples: r.len() })
+            })
+            .collect(),
+        split: SplitInfo {
+            kind: "episodes",
+            note: "the offline sim test set and the early-stopping validation set are whole held-out episodes of the generated data",
+            test_fraction: plan.evaluation.sim_test_fraction,
+        },
+        controllers: controller_names(&plan.controller.baselines, &learned(plan)),
+        data: data_over(&of_seeds(&per_seed, |s| &s.data), &ids),
+        tracking_by_reference: by_reference_over(&of_seeds(&per_seed, |s| &s.tracking_by_reference), at("tracking_by_reference")),
+        drawn: drawn_summary(plan, &per_seed, Role::Near),
+        shifted: drawn_summary(plan, &per_seed, Role::Shifted),
+        offline: offline_over(plan, suite, sarcos, &per_seed, at("offline")),
+        coverage: coverage_over(&of_seeds(&per_seed, |s| &s.coverage), at("coverage")),
+        practice: match practice_over(&per_seed.iter().map(|s| s.practice.as_ref()).collect::<Vec<_>>(), &plan.seeds) {
+            Ok(p) => PracticeSection::Over(p),
+            Err(d) => PracticeSection::Differ(d),
+        },
+        ilc: ilc_over(&per_seed.iter().map(|s| s.ilc.as_ref()).collect::<Vec<_>>(), at("ilc")),
+        gains: crate::eval::gains::aggregate(&per_seed.iter().map(|s| s.gains.as_ref()).collect::<Vec<_>>(), &ids),
+        identified: identified_over(&of_seeds(&per_seed, |s| &s.identified), &ids),
+        seeds: SeedsSection {
+            count: seeds.len(),
+            list: plan.seeds.clone(),
+            tuning: crate::eval::tuning::summary(&plan.evaluation.tuning, &plan.seeds),
+            runs: per_seed.iter().map(|s| (*s).clone()).collect(),
+        },
+        loop_timing: seeds[0].loop_timing.clone(),
+        control: plan.null_models.map(|null| NullControl {
+            kind: "null_models",
+            null_models: null.name(),
+            note: format!("{}; a gate that holds here does not tell a model that learned from one that did not", null.note()),
+        }),
+        fit_cache: fit_cache_summary(plan, &per_seed),
+        verdict: MainVerdict {
+            verdict: verdict_set.verdict(&learned_names, &residual_names),
+            over: if drawn_on { "drawn" } else { "named" },
+        },
+        // with drawn references, the same verdict on the named references beside it
+        verdict_named: drawn_on.then(|| named.verdict(&learned_names, &residual_names)),
+        verdict_shifted: (plan.evaluation.shifted.count > 0).then(|| shifted.verdict(&learned_names, &residual_names)),
+        tracking: verdict_set.tracking,
+        improvement: verdict_set.improvement,
+        tracking_named: named.tracking,
+        improvement_named: named.improvement,
+        tracking_shifted: shifted.tracking,
+        improvement_shifted: shifted.improvement,
+        thresholds: Vec::new(),
+        pass: false,
+        timing_s: BTreeMap::new(),
+        figures: None,
+        figures_skipped: None,
+        recording: None,
+        resources: None,
+    };
+    // the gates read report.json's document: their metrics are its paths
+    let (results, pass) = check_thresholds(plan.thresholds, &report.to_json());
+    report.thresholds = results;
+    report.pass = pass;
     timing.insert("total".into(), started.elapsed().as_secs_f64());
-    report["timing_s"] = json!(timing);
+    report.timing_s = timing;
     report
+}
+
+/// One section of every seed's result, in seed order.
+fn of_seeds<'a, T>(per_seed: &[&'a SeedResult], f: impl Fn(&'a SeedResult) -> &'a T) -> Vec<&'a T> {
+    per_seed.iter().map(|s| f(s)).collect()
 }
 
 /// `drawn` (or `shifted`) of the report: the distribution the references
 /// were drawn from, how many per seed (each seed's in `seeds.runs[].drawn`),
 /// and how far they lie from the training data (coverage, mean over seeds of
-/// each seed's median over its references); null when off.
-fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Value {
+/// each seed's median over its references); None when off.
+fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Option<DrawnSummary> {
     let (s, of): (_, fn(&SeedResult) -> Option<&DrawnSet>) = match role {
         Role::Near => (&plan.evaluation.drawn, |r| r.drawn.as_ref()),
         Role::Shifted => (&plan.evaluation.shifted, |r| r.shifted.as_ref()),
     };
     if s.count == 0 {
-        return Value::Null;
+        return None;
     }
-    let kinds: std::collections::BTreeMap<String, usize> = per_seed
-        .iter()
-        .filter_map(|v| of(v))
-        .flat_map(|o| o.references.values())
-        .fold(std::collections::BTreeMap::new(), |mut m, r| {
+    let kinds: BTreeMap<String, usize> =
+        per_seed.iter().filter_map(|v| of(v)).flat_map(|o| o.references.values()).fold(BTreeMap::new(), |mut m, r| {
             *m.entry(r.kind.clone()).or_insert(0) += 1;
             m
         });
     // per seed: the median over its references of a coverage figure; then the mean over seeds
-    let over_seeds = |field: fn(&Coverage) -> f64| -> Value {
+    let over_seeds = |field: fn(&Coverage) -> f64| -> Option<f64> {
         let per: Vec<f64> = per_seed
             .iter()
             .filter_map(|v| of(v))
@@ -298,24 +308,25 @@ fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Value 
             })
             .collect();
         if per.is_empty() || per.len() != per_seed.len() || per.iter().any(|x| !x.is_finite()) {
-            return Value::Null;
+            return None;
         }
-        json!(per.iter().sum::<f64>() / per.len() as f64)
+        Some(per.iter().sum::<f64>() / per.len() as f64)
     };
-    let mut distribution = serde_json::to_value(s).unwrap_or(Value::Null);
-    distribution["centre_at"] = json!(s.centre_at(role));
-    distribution["min_speed_ratio"] = json!(s.min_speed_ratio(role));
-    json!({
-        "count_per_seed": s.count,
-        "kinds": kinds,
-        "distribution": distribution,
-        "coverage": {
-            "nn_distance_median": over_seeds(|c| c.nn_distance_median),
-            "held_out_median": over_seeds(|c| c.held_out_median),
-            "speed_ratio": over_seeds(|c| c.speed_ratio),
-            "note": "per seed the median over its references, then the mean over seeds: the distance to the nearest training row (standardised inputs), a held-out training episode's for comparison, and the peak speed over the training data's (worst joint)",
+    // the distribution as it acted: the role's defaults filled in
+    let mut distribution = s.clone();
+    distribution.centre_at = Some(s.centre_at(role).to_string());
+    distribution.min_speed_ratio = Some(s.min_speed_ratio(role));
+    Some(DrawnSummary {
+        count_per_seed: s.count,
+        kinds,
+        distribution,
+        coverage: DrawnCoverage {
+            nn_distance_median: over_seeds(|c| c.nn_distance_median),
+            held_out_median: over_seeds(|c| c.held_out_median),
+            speed_ratio: over_seeds(|c| c.speed_ratio),
+            note: "per seed the median over its references, then the mean over seeds: the distance to the nearest training row (standardised inputs), a held-out training episode's for comparison, and the peak speed over the training data's (worst joint)",
         },
-        "note": match role {
+        note: match role {
             Role::Near => "references drawn per seed from their own random stream (never from the training data's generator); the verdict, the shares and the gates are over them, the named references are reported beside them (tracking_named, improvement_named, verdict_named)",
             Role::Shifted => "references drawn per seed away from the training excitation (centre_at, min_speed_ratio), from a random stream of their own; reported beside the verdict (tracking_shifted, improvement_shifted, verdict_shifted), not gated unless a threshold names them",
         },
@@ -324,18 +335,18 @@ fn drawn_summary(plan: &RunPlan, per_seed: &[&SeedResult], role: Role) -> Value 
 
 /// `fit_cache` of the report: the directory and how many of the run's fits
 /// came from it (per seed and model in `seeds.runs[].fit_cache`).
-fn fit_cache_summary(plan: &RunPlan, per_seed: &[&SeedResult]) -> Value {
+fn fit_cache_summary(plan: &RunPlan, per_seed: &[&SeedResult]) -> FitCacheSummary {
     let statuses: Vec<&str> = per_seed.iter().flat_map(|s| s.fit_cache.values().map(String::as_str)).collect();
     let count = |p: &str| statuses.iter().filter(|s| s.starts_with(p)).count();
-    json!({
-        "dir": plan.cache.as_ref().map(|c| c.dir.display().to_string()),
-        "identity": plan.cache.as_ref().map(|c| json!(c.identity)),
-        "fits": statuses.len(),
-        "cached": count("cached"),
-        "fitted": count("fitted"),
-        "refitted": count("refitted"),
-        "not_stored": statuses.iter().filter(|s| s.contains("not stored")).count(),
-    })
+    FitCacheSummary {
+        dir: plan.cache.as_ref().map(|c| c.dir.display().to_string()),
+        identity: plan.cache.as_ref().map(|c| c.identity.clone()),
+        fits: statuses.len(),
+        cached: count("cached"),
+        fitted: count("fitted"),
+        refitted: count("refitted"),
+        not_stored: statuses.iter().filter(|s| s.contains("not stored")).count(),
+    }
 }
 
 /// A typed section as it is written into report.json.
@@ -373,16 +384,16 @@ struct SetOver {
 }
 
 impl SetOver {
-    fn verdict(&self, learned: &[String], residual: &[String]) -> Value {
+    fn verdict(&self, learned: &[String], residual: &[String]) -> Verdict {
         let t = self.tracking.as_ref().and_then(Keyed::get);
         let i = self.improvement.as_ref().and_then(Keyed::get);
-        to_json(&crate::eval::verdict::verdict(t, i, learned, residual))
+        crate::eval::verdict::verdict(t, i, learned, residual)
     }
 }
 
 /// What the protocol produced: the report (verdict included), the suite and every seed.
 pub struct Evaluation {
-    pub report: Value,
+    pub report: Report,
     pub pass: bool,
     pub suite: Suite,
     pub seeds: Vec<SeedOutcome>,
@@ -401,6 +412,6 @@ pub fn evaluate(
     let suite = build_suite(plan, arm, sarcos, quiet)?;
     let seeds = run_seeds(plan, arm, &suite, quiet, progress, keep_traces)?;
     let report = aggregate_report(plan, &suite, sarcos, &seeds, started);
-    let pass = report["pass"].as_bool() == Some(true);
+    let pass = report.pass;
     Ok(Evaluation { report, pass, suite, seeds })
 }

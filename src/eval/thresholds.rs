@@ -3,7 +3,7 @@
 //! (`check_thresholds`). Reads only finished values.
 
 use serde::Deserialize;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::sim::settings::{invalid, Checked};
 
@@ -48,8 +48,21 @@ pub fn lookup(report: &Value, path: &str) -> Option<f64> {
     lookup_value(report, path)?.as_f64()
 }
 
-/// Evaluates `[[thresholds]]`: one result per bound.
-pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Value>, bool) {
+/// One bound of a `[[thresholds]]` entry, checked (`thresholds[]` of report.json).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ThresholdResult {
+    /// "<metric> <= <limit>" or "<metric> >= <limit>".
+    pub name: String,
+    pub metric: String,
+    pub limit: f64,
+    /// None where the report has no number there (`note` says why).
+    pub value: Option<f64>,
+    pub pass: bool,
+    pub note: String,
+}
+
+/// Evaluates `[[thresholds]]` on report.json's document: one result per bound.
+pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<ThresholdResult>, bool) {
     let mut out = Vec::new();
     let mut pass = true;
     for t in thresholds {
@@ -97,7 +110,14 @@ pub fn check_thresholds(thresholds: &[ThresholdSpec], report: &Value) -> (Vec<Va
             } else {
                 "no such number in the report".into()
             };
-            out.push(json!({"name": format!("{} {op} {limit}", t.metric), "metric": t.metric, "limit": limit, "value": value, "pass": ok, "note": note}));
+            out.push(ThresholdResult {
+                name: format!("{} {op} {limit}", t.metric),
+                metric: t.metric.clone(),
+                limit,
+                value,
+                pass: ok,
+                note,
+            });
         }
     }
     (out, pass)

@@ -59,20 +59,42 @@ pub fn ranges(seeds: &[u64]) -> String {
     out.join(", ")
 }
 
+/// One `[[evaluation.tuning]]` entry as reported.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Chosen {
+    pub keys: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub how: String,
+}
+
+/// `seeds.tuning`: the verdict's seeds, the tuning seeds, what was chosen
+/// on which, and the verdict seeds among them.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TuningSummary {
+    pub verdict_seeds: Vec<u64>,
+    pub tuning_seeds: Vec<u64>,
+    pub chosen: Vec<Chosen>,
+    pub in_sample: Vec<u64>,
+    pub stated: bool,
+}
+
 /// report.json `seeds.tuning`: the verdict seeds, the tuning seeds, what was
 /// chosen on which, and the verdict seeds that chose something (`in_sample`).
-pub fn summary(entries: &[TuningEntry], verdict: &[u64]) -> Value {
+pub fn summary(entries: &[TuningEntry], verdict: &[u64]) -> TuningSummary {
     let mut tuning: Vec<u64> = entries.iter().flat_map(|e| e.seeds.iter().copied()).collect();
     tuning.sort_unstable();
     tuning.dedup();
     let in_sample: Vec<u64> = verdict.iter().copied().filter(|s| tuning.contains(s)).collect();
-    json!({
-        "verdict_seeds": verdict,
-        "tuning_seeds": tuning,
-        "chosen": entries.iter().map(|e| json!({"keys": e.keys, "seeds": e.seeds, "how": e.how})).collect::<Vec<_>>(),
-        "in_sample": in_sample,
-        "stated": !entries.is_empty(),
-    })
+    TuningSummary {
+        verdict_seeds: verdict.to_vec(),
+        tuning_seeds: tuning,
+        chosen: entries
+            .iter()
+            .map(|e| Chosen { keys: e.keys.clone(), seeds: e.seeds.clone(), how: e.how.clone() })
+            .collect(),
+        in_sample,
+        stated: !entries.is_empty(),
+    }
 }
 
 /// The line under the verdict that says which seeds it is on and whether any chose a setting.
@@ -124,7 +146,7 @@ mod tests {
     fn the_seeds_line_says_whether_a_verdict_seed_chose_a_setting() {
         assert_eq!(ranges(&[11, 7, 8, 9, 10, 107, 109, 108, 3, 5, 6, 20, 21]), "3, 5–11, 20, 21, 107–109");
         let chosen = [entry(&["models.gp.hyper_rows"], &[7, 8, 9]), entry(&["thresholds"], &[107, 108])];
-        let out = summary(&chosen, &[301, 302, 303]);
+        let out = json!(summary(&chosen, &[301, 302, 303]));
         assert_eq!(out["tuning_seeds"], json!([7, 8, 9, 107, 108]));
         let l = line(&out).unwrap();
         assert!(
@@ -132,10 +154,10 @@ mod tests {
             "{l}"
         );
         assert!(l.contains("thresholds on 107, 108"), "{l}");
-        let inside = summary(&chosen, &[8, 9, 10]);
+        let inside = json!(summary(&chosen, &[8, 9, 10]));
         assert_eq!(inside["in_sample"], json!([8, 9]));
         assert!(line(&inside).unwrap().contains("IN-SAMPLE") && line(&inside).unwrap().contains("of which 8, 9"));
-        let none = summary(&[], &[1]);
+        let none = json!(summary(&[], &[1]));
         assert!(line(&none).unwrap().contains("does not say"), "{}", line(&none).unwrap());
         assert!(check(&[entry(&[], &[1])]).is_err() && check(&[entry(&["seed"], &[])]).is_err());
     }

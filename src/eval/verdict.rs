@@ -8,7 +8,6 @@ use std::collections::BTreeMap;
 
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
-use serde_json::Value;
 
 use crate::eval::over_seeds::{Agg, ImprovementOver, Keyed, LoopOver};
 
@@ -20,15 +19,15 @@ pub type ImprovementMap = BTreeMap<String, Keyed<ImprovementOver>>;
 /// One controller of the verdict: its pooled RMSE over seeds, what it lost,
 /// and its ratios over the best model-based controller and its base.
 #[derive(Clone, Debug)]
-pub struct Entry<'a> {
+pub struct Entry {
     pub name: String,
-    pub tracking: &'a crate::eval::over_seeds::TrackingOver,
-    pub lost: &'a Agg,
-    pub rmse_rad_kept: Option<&'a Agg>,
-    pub improvement: Option<&'a ImprovementOver>,
+    pub tracking: crate::eval::over_seeds::TrackingOver,
+    pub lost: Agg,
+    pub rmse_rad_kept: Option<Agg>,
+    pub improvement: Option<ImprovementOver>,
 }
 
-impl Serialize for Entry<'_> {
+impl Serialize for Entry {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut m = s.serialize_map(None)?;
         m.serialize_entry("name", &self.name)?;
@@ -40,10 +39,10 @@ impl Serialize for Entry<'_> {
         m.serialize_entry("rmse_rad_std", &std)?;
         m.serialize_entry("rmse_rad_worst", &worst)?;
         self.lost.write_mean_worst("lost", &mut m)?;
-        if let Some(k) = self.rmse_rad_kept {
+        if let Some(k) = &self.rmse_rad_kept {
             k.write_mean_worst("rmse_rad_kept", &mut m)?;
         }
-        if let Some(i) = self.improvement {
+        if let Some(i) = &self.improvement {
             i.over_best_model_based.write_mean_worst("over_best_model_based", &mut m)?;
             i.over_best_model_based_median.write_mean_worst("over_best_model_based_median", &mut m)?;
             i.over_best_model_based_geomean.write_mean_worst("over_best_model_based_geomean", &mut m)?;
@@ -57,14 +56,15 @@ impl Serialize for Entry<'_> {
 
 /// The verdict over one set of references.
 #[derive(Clone, Debug, Serialize)]
-pub struct Verdict<'a> {
-    pub best_learned: Option<Entry<'a>>,
-    pub best_residual: Option<Entry<'a>>,
-    pub best_model_based: Option<Entry<'a>>,
-    /// The bounds' pooled RMSE (null where one did not run or has no number).
-    pub oracle_rmse_rad: Value,
-    pub static_oracle_rmse_rad: Value,
-    pub ilc_rmse_rad: Value,
+pub struct Verdict {
+    pub best_learned: Option<Entry>,
+    pub best_residual: Option<Entry>,
+    pub best_model_based: Option<Entry>,
+    /// The bounds' pooled RMSE, its mean over seeds (null where one did not
+    /// run or has no number; where the seeds differ, why).
+    pub oracle_rmse_rad: Agg,
+    pub static_oracle_rmse_rad: Agg,
+    pub ilc_rmse_rad: Agg,
     pub learned_over_model_based_rmse: Option<f64>,
     pub residual_over_model_based_rmse: Option<f64>,
 }
@@ -79,29 +79,25 @@ pub fn best(t: &TrackingMap, names: impl Iterator<Item = String>) -> Option<Stri
     names.filter_map(|c| rmse(t, &c).map(|v| (v, c))).min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, c)| c)
 }
 
-/// A bound's pooled RMSE as the report writes it.
-fn bound(t: &TrackingMap, c: &str) -> Value {
+/// A bound's pooled RMSE over seeds (written as its mean alone).
+fn bound(t: &TrackingMap, c: &str) -> Agg {
     match t.get(c).and_then(Keyed::get) {
-        Some(LoopOver::Tracked { tracking, .. }) => match &tracking.rmse_rad {
-            Agg::Stat { mean, .. } => serde_json::json!(mean),
-            Agg::Differ(d) => serde_json::json!(d),
-            Agg::Null | Agg::Absent => Value::Null,
-        },
-        _ => Value::Null,
+        Some(LoopOver::Tracked { tracking, .. }) => tracking.rmse_rad.clone(),
+        _ => Agg::Absent,
     }
 }
 
 /// The verdict over one set of references: `tracking` and `improvement`
 /// over seeds (None: the run has no such set), `learned` the learned
 /// controllers, `residual` those of them that learn a residual.
-pub fn verdict<'a>(
-    tracking: Option<&'a TrackingMap>,
-    improvement: Option<&'a ImprovementMap>,
+pub fn verdict(
+    tracking: Option<&TrackingMap>,
+    improvement: Option<&ImprovementMap>,
     learned: &[String],
     residual: &[String],
-) -> Verdict<'a> {
+) -> Verdict {
     let empty = const { &BTreeMap::new() };
-    let t: &'a TrackingMap = tracking.unwrap_or(empty);
+    let t: &TrackingMap = tracking.unwrap_or(empty);
     let present = |c: &&&str| t.contains_key(**c);
     let mb = best(t, crate::control::MODEL_BASED.iter().filter(present).map(|s| s.to_string()));
     let bl = best(t, learned.iter().cloned());
@@ -110,8 +106,14 @@ pub fn verdict<'a>(
         let name = c.clone()?;
         // `best` picks only controllers that tracked on every seed
         let LoopOver::Tracked { tracking, lost, rmse_rad_kept, .. } = t.get(&name)?.get()? else { return None };
-        let improvement = improvement.and_then(|i| i.get(&name)).and_then(Keyed::get);
-        Some(Entry { name, tracking, lost, rmse_rad_kept: rmse_rad_kept.as_ref(), improvement })
+        let improvement = improvement.and_then(|i| i.get(&name)).and_then(Keyed::get).cloned();
+        Some(Entry {
+            name,
+            tracking: (**tracking).clone(),
+            lost: lost.clone(),
+            rmse_rad_kept: rmse_rad_kept.clone(),
+            improvement,
+        })
     };
     let ratio = |a: &Option<String>| match (a.as_ref().and_then(|a| rmse(t, a)), mb.as_ref().and_then(|m| rmse(t, m))) {
         (Some(x), Some(y)) if y > 0.0 => Some(x / y),
@@ -136,7 +138,7 @@ mod tests {
     use crate::data::NJ;
     use crate::eval::over_seeds::{improvement_over, pooled_over, At, Worse};
     use crate::eval::results::{ByController, Diverged, Improvement, Pooled};
-    use serde_json::json;
+    use serde_json::{json, Value};
 
     const SEEDS: [u64; 2] = [1, 2];
 

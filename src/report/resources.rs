@@ -1,7 +1,9 @@
 //! What a run cost the machine: wall time, the process's CPU time (user and
 //! system, every thread) and its peak resident memory, from `getrusage`.
 
-use serde_json::{json, Value};
+use serde_json::Value;
+
+use crate::eval::report::Resources;
 
 /// `struct rusage` of Linux on 64-bit targets: two `timeval`s, then 14 longs
 /// (`ru_maxrss` first, in kilobytes).
@@ -29,12 +31,10 @@ pub fn usage() -> Option<(f64, f64)> {
 }
 
 /// `resources` of a report: `wall_s` since `started`, `cpu_s` and `peak_rss_mb`.
-pub fn resources(started: std::time::Instant) -> Value {
-    let wall = started.elapsed().as_secs_f64();
-    match usage() {
-        Some((cpu, mb)) => json!({"wall_s": wall, "cpu_s": cpu, "peak_rss_mb": mb}),
-        None => json!({"wall_s": wall, "cpu_s": null, "peak_rss_mb": null}),
-    }
+pub fn resources(started: std::time::Instant) -> Resources {
+    let wall_s = started.elapsed().as_secs_f64();
+    let u = usage();
+    Resources { wall_s, cpu_s: u.map(|u| u.0), peak_rss_mb: u.map(|u| u.1) }
 }
 
 /// "CPU 210.3 s (1.8 cores), peak memory 812 MB" (empty without them).
@@ -66,7 +66,7 @@ mod tests {
         let (c1, m1) = usage().unwrap();
         assert!(c1 > c0, "CPU time grows: {c0} -> {c1}");
         assert!(m1 >= m0 && m1 >= 64.0, "peak memory holds the 64 MB: {m1} MB");
-        let r = resources(t);
+        let r = serde_json::json!(resources(t));
         assert!(line(&r).starts_with("CPU ") && line(&r).contains("peak memory"), "{}", line(&r));
     }
 }

@@ -11,10 +11,11 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use serde::Deserialize;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::control::Rollout;
 use crate::data;
+use crate::eval::report::{FigureInfo, RecordingInfo};
 use crate::eval::run::{evaluate, locate_sarcos, Evaluation, RunPlan};
 use crate::eval::scores::{controller_names, learned};
 use crate::learn::ProgressFn;
@@ -209,27 +210,28 @@ pub fn run(
     let sarcos = locate_sarcos(plan, opt.sarcos.as_deref(), opt.require_sarcos)?;
     let (recorder, rrd_final) = open_recording(output, opt, &staging, plan.text)?;
     let mut ev = evaluate(plan, arm, &sarcos, opt.quiet, progress, recorder.is_some(), started)?;
-    let mut report = std::mem::take(&mut ev.report);
-    report["versions"]["rerun"] = json!(RERUN_VERSION);
+    ev.report.versions.rerun = Some(RERUN_VERSION);
     write_first_seed(&staging, &ev)?;
-    let figures = draw_figures(&mut report, &ev);
+    let figures = draw_figures(&mut ev);
     for (f, bytes) in &figures {
         staging.write(f, bytes)?;
     }
     if let Some(r) = recorder {
         let t = Instant::now();
-        record(&r, &report, &ev, plan, arm)?;
+        record(&r, &ev.report.to_json(), &ev, plan, arm)?;
         r.finish()?;
-        report["timing_s"]["recording"] = json!(t.elapsed().as_secs_f64());
+        ev.report.timing_s.insert("recording".into(), t.elapsed().as_secs_f64());
     }
     if let Some(p) = &rrd_final {
-        report["recording"] = json!({
-            "path": p.display().to_string(),
-            "rerun": RERUN_VERSION,
-            "contents": "the first seed's rollouts on the first evaluation reference",
+        ev.report.recording = Some(RecordingInfo {
+            path: p.display().to_string(),
+            rerun: RERUN_VERSION,
+            contents: "the first seed's rollouts on the first evaluation reference",
         });
     }
-    report["resources"] = super::resources::resources(started);
+    ev.report.resources = Some(super::resources::resources(started));
+    // report.json's document: what report.md, report.html and the printout render
+    let report = ev.report.to_json();
     write_report(&staging, &report, figures, plan.text)?;
     let dir = staging.commit()?;
     let rollouts = ev.seeds.into_iter().next().map(|s| s.rollouts).unwrap_or_default();
@@ -249,20 +251,21 @@ fn write_first_seed(staging: &Staging, ev: &Evaluation) -> anyhow::Result<()> {
 
 /// The PNG figures; a figure that cannot be drawn never costs the run its
 /// numbers (`figures_skipped` says why).
-fn draw_figures(report: &mut Value, ev: &Evaluation) -> Vec<(String, Vec<u8>)> {
+fn draw_figures(ev: &mut Evaluation) -> Vec<(String, Vec<u8>)> {
     let t = Instant::now();
     let first_ref = ev.suite.references.first().map(|(name, r)| (name.as_str(), r));
-    let figures = match figures::render(report, first_ref, &ev.seeds[0].rollouts) {
+    let figures = match figures::render(&ev.report.to_json(), first_ref, &ev.seeds[0].rollouts) {
         Ok(f) => f,
         Err(m) => {
             eprintln!("warning: the figures are skipped: {m}");
-            report["figures_skipped"] = json!(m);
+            ev.report.figures_skipped = Some(m);
             Vec::new()
         }
     };
-    report["figures"] =
-        json!(figures.iter().map(|(f, _)| json!({"file": f, "caption": figures::caption(f)})).collect::<Vec<_>>());
-    report["timing_s"]["figures"] = json!(t.elapsed().as_secs_f64());
+    ev.report.figures = Some(
+        figures.iter().map(|(f, _)| FigureInfo { file: f.clone(), caption: figures::caption(f).to_string() }).collect(),
+    );
+    ev.report.timing_s.insert("figures".into(), t.elapsed().as_secs_f64());
     figures
 }
 
@@ -302,7 +305,7 @@ fn record(r: &Recorder, report: &Value, ev: &Evaluation, plan: &RunPlan, arm: &S
             r.practice_run(&p.model, p.run, &p.reference, &p.ee)?;
         }
     }
-    record_events(r, report, ev)?;
+    record_events(r, ev)?;
     r.text(DOC_REPORT, &markdown_with(report, &|_| None), true)?;
     if report["practice"].is_object() {
         r.practice_curve(&report["practice"])?;
@@ -313,21 +316,20 @@ fn record(r: &Recorder, report: &Value, ev: &Evaluation, plan: &RunPlan, arm: &S
 }
 
 /// Every threshold result as an event at the end of the recorded reference.
-fn record_events(r: &Recorder, report: &Value, ev: &Evaluation) -> anyhow::Result<()> {
+fn record_events(r: &Recorder, ev: &Evaluation) -> anyhow::Result<()> {
     let t_end = ev.suite.references.first().map(|(_, r0)| r0.duration()).unwrap_or(0.0);
-    let results = report["thresholds"].as_array().cloned().unwrap_or_default();
+    let results = &ev.report.thresholds;
     if results.is_empty() {
         r.event("INFO", "no thresholds in this scenario: nothing is gated", t_end)?;
     }
-    for t in &results {
-        let ok = t["pass"].as_bool() == Some(true);
+    for t in results {
         r.event(
-            if ok { "INFO" } else { "WARN" },
+            if t.pass { "INFO" } else { "WARN" },
             &format!(
                 "{} {} (value {})",
-                if ok { "PASS" } else { "FAIL" },
-                t["name"].as_str().unwrap_or(""),
-                t["value"].as_f64().map(|v| format!("{v:.4}")).unwrap_or_else(|| t["value"].to_string())
+                if t.pass { "PASS" } else { "FAIL" },
+                t.name,
+                t.value.map_or_else(|| "null".to_string(), |v| format!("{v:.4}"))
             ),
             t_end,
         )?;
