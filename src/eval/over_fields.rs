@@ -43,8 +43,9 @@ fn json_of<T: Serialize + ?Sized>(x: &T) -> Value {
 /// A per-seed value that aggregates over seeds into [`Over::Out`].
 pub trait Over: Serialize + Sized {
     type Out: Field + Serialize;
-    /// What a seed's value is, for the reason where some seed has none ("a number").
-    const WHAT: &'static str = "an object";
+    /// Whether it aggregates as one number (the reason where some seed has
+    /// none then says "not a number", as for any number some seed lacks).
+    const NUMBER: bool = false;
     /// `xs`: one value per seed of `at.seeds`, in order.
     fn over(xs: &[&Self], at: &Path) -> Self::Out;
 }
@@ -78,7 +79,7 @@ fn numbers<T: ToCell>(xs: &[&T], at: &Path) -> Agg {
 
 impl Over for f64 {
     type Out = Agg;
-    const WHAT: &'static str = "a number";
+    const NUMBER: bool = true;
     fn over(xs: &[&f64], at: &Path) -> Agg {
         numbers(xs, at)
     }
@@ -86,7 +87,7 @@ impl Over for f64 {
 
 impl Over for usize {
     type Out = Agg;
-    const WHAT: &'static str = "a number";
+    const NUMBER: bool = true;
     fn over(xs: &[&usize], at: &Path) -> Agg {
         numbers(xs, at)
     }
@@ -182,8 +183,9 @@ impl<T: Over> Over for Option<T> {
         }
         // a number (or an object) on some seeds: named where it is not; a
         // null first seed: named where the others are not null
-        let why = if T::WHAT == "a number" || xs[0].is_some() {
-            format!("not {} on {}", T::WHAT, seeds_at(at.seeds, |i| xs[i].is_none()))
+        let what = if T::NUMBER { "a number" } else { "an object" };
+        let why = if T::NUMBER || xs[0].is_some() {
+            format!("not {what} on {}", seeds_at(at.seeds, |i| xs[i].is_none()))
         } else {
             format!("differs from the first seed's on {}", seeds_at(at.seeds, |i| xs[i].is_some()))
         };
