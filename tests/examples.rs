@@ -63,10 +63,11 @@ fn bench_draw_times_the_early_stops_against_whole_builds_on_the_same_draws() {
 fn bench_loop_prints_the_per_tick_cost_of_every_controller_in_the_loop() {
     let d = tempdir();
     let ci = root().join("scenarios/ci.toml");
-    let o = run(d.path(), &["bench", "loop", "--scenario", ci.to_str().unwrap()]);
+    let o = run(d.path(), &["bench", "loop", "--scenario", ci.to_str().unwrap(), "--rounds", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
     assert!(out.contains("p50") && out.contains("p99") && out.contains("max"), "{out}");
+    assert!(out.contains("2 rounds"), "{out}");
     let sc = harness::scenario::Scenario::from_path(&ci).unwrap();
     let learned = harness::eval::scores::learned_of(&sc.file.models);
     let mut names: Vec<String> = sc.file.controller.baselines.iter().map(|b| b.to_string()).collect();
@@ -75,7 +76,8 @@ fn bench_loop_prints_the_per_tick_cost_of_every_controller_in_the_loop() {
         let row = out.lines().find(|l| l.split_whitespace().next() == Some(n.as_str()));
         let row = row.unwrap_or_else(|| panic!("no row for {n}:\n{out}"));
         let v: Vec<f64> = row.split_whitespace().skip(1).map(|x| x.parse().unwrap()).collect();
-        assert!(v.len() == 5 && v[0] <= v[1] && v[1] <= v[2], "{n}: p50 ≤ p99 ≤ max: {row}");
+        assert!(v.len() == 6 && v[0] <= v[1] && v[1] <= v[2], "{n}: p50 ≤ p99 ≤ max: {row}");
+        assert!(v[5] >= 0.0 && v[5].is_finite(), "{n}: the rounds' p99 spread: {row}");
     }
     let e = run(d.path(), &["bench", "nonsense"]);
     assert_eq!(e.status.code(), Some(2));

@@ -311,7 +311,8 @@ pub enum Command {
         /// An ONNX model to time next to the built-in ones (predict).
         #[arg(long)]
         onnx: Option<PathBuf>,
-        /// Timed rounds of the draw benchmark (the best is printed).
+        /// Timed rounds of the draw and loop benchmarks (the best is printed;
+        /// loop also prints the rounds' p99 spread).
         #[arg(long, default_value_t = 3)]
         rounds: usize,
     },

@@ -1,5 +1,6 @@
 //! `harness bench`: benchmarks that print numbers (plant, generation, fit,
 //! predict, and the per-tick feedforward cost in the closed loop).
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -8,6 +9,7 @@ use anyhow::{bail, Result};
 use super::load;
 use crate::data::generate::{generate, GenerateOptions};
 use crate::data::{self, Dataset, SplitKind, NIN, NJ};
+use crate::eval::results::LoopTiming;
 use crate::learn::{FitData, FittedModel, ModelKind, ModelParams};
 use crate::scenario::Scenario;
 use crate::sim::effects::Nonlinearity;
@@ -38,7 +40,7 @@ pub(super) fn cmd_bench(
         bench_draw(scenario, rounds.max(1))?;
     }
     if all || what == "loop" {
-        bench_loop(scenario)?;
+        bench_loop(scenario, rounds.max(1))?;
     }
     if all || what == "fit" || what == "predict" {
         let path = data::locate_sarcos(data_arg, Scenario::from_path(scenario)?.sarcos.as_deref())?
@@ -377,31 +379,45 @@ fn bench_draw(scenario: &Path, rounds: usize) -> Result<()> {
 /// ONNX models, whatever their layout), on the first reference of the first
 /// seed: the pipeline of that seed runs as `harness run` runs it, its fits
 /// from the fit cache where they are there.
-fn bench_loop(scenario: &Path) -> Result<()> {
+fn bench_loop(scenario: &Path, rounds: usize) -> Result<()> {
     let (sc, arm) = load(scenario)?;
     let mut plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;
     plan.cache = crate::report::run::resolve_cache(None, false, &sc.file.output.cache);
     let sarcos = crate::eval::run::locate_sarcos(&plan, None, false)?;
     let t0 = Instant::now();
-    let ev = crate::eval::run::evaluate(&plan, &arm, &sarcos, true, None, false, t0)?;
-    let lt = &ev.report.loop_timing;
-    let first = ev.report.references.keys().next().cloned().unwrap_or_default();
+    // the same closed loops `rounds` times: the host's slow spells differ between rounds
+    let mut per: BTreeMap<String, Vec<LoopTiming>> = BTreeMap::new();
+    let mut first = String::new();
+    for _ in 0..rounds {
+        let ev = crate::eval::run::evaluate(&plan, &arm, &sarcos, true, None, false, Instant::now())?;
+        first = ev.report.references.keys().next().cloned().unwrap_or_default();
+        for (name, t) in ev.report.loop_timing {
+            per.entry(name).or_default().push(t);
+        }
+    }
     println!(
-        "closed loop, {} seed {} on '{first}' ({:.0} s with the pipeline): feedforward wall time per control tick [µs]",
+        "closed loop, {} seed {} on '{first}', {rounds} rounds ({:.0} s with the pipeline): feedforward wall time per control tick [µs], each the best round's",
         sc.name,
         plan.seed,
         t0.elapsed().as_secs_f64()
     );
-    println!("{:<26} {:>8} {:>8} {:>8} {:>8} {:>10}", "controller", "p50", "p99", "max", "mean", "MuJoCo/tick");
+    println!(
+        "{:<26} {:>8} {:>8} {:>8} {:>8} {:>10} {:>14}",
+        "controller", "p50", "p99", "max", "mean", "MuJoCo/tick", "p99 spread[%]"
+    );
     let ticks_per_s = sc.file.controller.control_rate_hz;
-    for (name, t) in lt {
+    for (name, ts) in &per {
+        let best = |f: fn(&LoopTiming) -> f64| ts.iter().map(f).fold(f64::INFINITY, f64::min);
+        let p99 = Stats::of(ts.iter().map(|t| t.feedforward_us_p99).collect());
         println!(
-            "{name:<26} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>10.1}",
-            t.feedforward_us_median,
-            t.feedforward_us_p99,
-            t.feedforward_us_max,
-            t.feedforward_us_per_tick,
-            1e6 * t.mujoco_s_per_sim_s / ticks_per_s
+            "{name:<26} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>10.1} {:>14.0}",
+            best(|t| t.feedforward_us_median),
+            p99.min,
+            best(|t| t.feedforward_us_max),
+            best(|t| t.feedforward_us_per_tick),
+            1e6 * best(|t| t.mujoco_s_per_sim_s) / ticks_per_s,
+            // (max − min) / min of the rounds' p99; 0 for a feedforward that costs nothing measurable
+            if p99.min > 0.0 { 100.0 * p99.spread() } else { 0.0 }
         );
     }
     Ok(())
