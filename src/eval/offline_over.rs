@@ -12,7 +12,7 @@ use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 
 use crate::data::NJ;
-use crate::eval::over_seeds::{mean_arrays, over_maps, seeds_at, Agg, At, Differ, Keyed, ToCell};
+use crate::eval::over_seeds::{json_of, mean_arrays, over_maps, seeds_at, Agg, At, Differ, Keyed, ToCell};
 use crate::eval::results::{Nmse, OfflineResult, SarcosScore, SimScore};
 
 /// [`Nmse`] over seeds.
@@ -56,7 +56,7 @@ fn joint_arrays(xs: &[Option<&[f64; NJ]>], at: At, name: &str) -> Option<Keyed<[
     Some(Keyed::Differ(Differ {
         why: format!("missing on {}", seeds_at(at.seeds, |i| xs[i].is_none())),
         field: format!("{}.{name}", at.field),
-        per_seed: xs.iter().map(|x| serde_json::to_value(x).unwrap_or_default()).collect(),
+        per_seed: xs.iter().map(json_of).collect(),
     }))
 }
 
@@ -129,7 +129,7 @@ impl SarcosScoreOver {
                 seeds_at(at.seeds, |i| matches!(xs[i], SarcosScore::Scored(_)))
             ),
             field: at.field.to_string(),
-            per_seed: xs.iter().map(|x| serde_json::to_value(x).unwrap_or_default()).collect(),
+            per_seed: xs.iter().map(json_of).collect(),
         })
     }
 }
@@ -176,7 +176,7 @@ pub fn offline_over(per_seed: &[&OfflineResult], at: At, skipped: Option<String>
         _ => SarcosOver::Differ(Differ {
             why: format!("scored on {} only", seeds_at(at.seeds, |i| sarcos[i].is_some())),
             field,
-            per_seed: sarcos.iter().map(|x| serde_json::to_value(x).unwrap_or_default()).collect(),
+            per_seed: sarcos.iter().map(json_of).collect(),
         }),
     };
     OfflineOver {

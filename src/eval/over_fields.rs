@@ -15,7 +15,7 @@ use serde::ser::{SerializeMap, SerializeSeq, Serializer};
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::eval::over_seeds::{seeds_at, Agg, Cell, Differ, ToCell, Worse};
+use crate::eval::over_seeds::{json_of, seeds_at, Agg, Cell, Differ, ToCell, Worse};
 
 /// Where a value lies in the report, and the seeds its values come from (in order).
 #[derive(Clone, Debug)]
@@ -34,10 +34,6 @@ impl<'a> Path<'a> {
     fn differ<T: Serialize>(&self, why: String, xs: &[&T]) -> Differ {
         Differ { why, field: self.field.clone(), per_seed: xs.iter().map(json_of).collect() }
     }
-}
-
-fn json_of<T: Serialize + ?Sized>(x: &T) -> Value {
-    serde_json::to_value(x).unwrap_or(Value::Null)
 }
 
 /// A per-seed value that aggregates over seeds into [`Over::Out`].

@@ -52,6 +52,12 @@ pub struct Differ {
     pub per_seed: Vec<Value>,
 }
 
+/// A value as report.json writes it (null where it cannot be written):
+/// what a [`Differ`] keeps of each seed.
+pub(crate) fn json_of<T: Serialize + ?Sized>(x: &T) -> Value {
+    serde_json::to_value(x).unwrap_or(Value::Null)
+}
+
 /// A field's value on one seed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Cell {
@@ -440,7 +446,7 @@ pub fn over_maps<T: Serialize, A>(
                 Keyed::Over(f(&vs.iter().flatten().copied().collect::<Vec<_>>(), At { field: &field, ..at }))
             } else {
                 let why = format!("missing on {}", seeds_at(at.seeds, |i| vs[i].is_none()));
-                let per_seed = vs.iter().map(|v| serde_json::to_value(v).unwrap_or(Value::Null)).collect();
+                let per_seed = vs.iter().map(json_of).collect();
                 Keyed::Differ(Differ { why, field, per_seed })
             };
             (k.clone(), entry)

@@ -194,6 +194,6 @@ pub struct Report {
 impl Report {
     /// report.json's document (keys sorted, as every report has been written).
     pub fn to_json(&self) -> Value {
-        serde_json::to_value(self).unwrap_or(Value::Null)
+        crate::eval::over_seeds::json_of(self)
     }
 }

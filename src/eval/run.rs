@@ -11,7 +11,6 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use serde::Serialize;
-use serde_json::Value;
 
 use crate::control::drawn::Role;
 use crate::control::reference::build;
@@ -22,7 +21,7 @@ use crate::eval::identified_over::{data_over, identified_over};
 use crate::eval::ilc_over::ilc_over;
 use crate::eval::offline_over::OfflineOver;
 use crate::eval::over_seeds::{
-    by_reference_over, coverage_over, improvement_over, pooled_over, seeds_at, At, Differ, Keyed, Worse,
+    by_reference_over, coverage_over, improvement_over, json_of, pooled_over, seeds_at, At, Differ, Keyed, Worse,
 };
 use crate::eval::practice_over::practice_over;
 use crate::eval::report::{
@@ -349,11 +348,6 @@ fn fit_cache_summary(plan: &RunPlan, per_seed: &[&SeedResult]) -> FitCacheSummar
     }
 }
 
-/// A typed section as it is written into report.json.
-fn to_json<T: serde::Serialize>(v: &T) -> Value {
-    serde_json::to_value(v).unwrap_or(Value::Null)
-}
-
 /// `f` of every seed aggregated by `over`; None when no seed has it, and
 /// the seeds that lack it named when only some do.
 fn some_seeds<T: Serialize + ?Sized, A>(
@@ -371,7 +365,7 @@ fn some_seeds<T: Serialize + ?Sized, A>(
         return Some(Keyed::Differ(Differ {
             why: format!("missing on {}", seeds_at(&ids, |i| f(per_seed[i]).is_none())),
             field: field.to_string(),
-            per_seed: per_seed.iter().map(|s| to_json(&f(s))).collect(),
+            per_seed: per_seed.iter().map(|s| json_of(&f(s))).collect(),
         }));
     }
     Some(Keyed::Over(over(&v)))
