@@ -144,6 +144,10 @@ fn mjcf_is_generated_from_the_urdf() {
     assert_eq!(xml.matches("<motor ").count(), NJ);
     assert_eq!(xml.matches("type=\"hinge\"").count(), NJ);
     assert!(xml.contains("site name=\"end_effector\""));
+    // nothing to collide or place: no geoms, contacts off (MuJoCo would otherwise
+    // run its broad phase and place every geom at each step)
+    assert!(!xml.contains("<geom"), "{xml}");
+    assert!(xml.contains("contact=\"disable\""), "{xml}");
     let m = harness::sim::mujoco::Model::from_xml_str(&xml).expect("MuJoCo compiles it");
     assert_eq!((m.nq(), m.nv(), m.nu()), (NJ, NJ, NJ));
     assert!((m.timestep() - 0.001).abs() < 1e-15);

@@ -193,23 +193,25 @@ impl SerialArm {
 
     /// MJCF for MuJoCo: nested bodies, hinge joints with limits and armature,
     /// one torque motor per joint (gear 1, unlimited: the actuator model applies
-    /// saturation), visual-only geoms, and the end-effector site.
+    /// saturation), and the end-effector site. No geoms: nothing in the
+    /// simulation touches anything (the recording draws the URDF's visuals
+    /// itself), and MuJoCo would place each one at every kinematics pass.
     pub fn to_mjcf(&self, opt: &MjcfOptions) -> String {
         let f = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ");
         let mut s = String::new();
         let _ = writeln!(s, "<mujoco model=\"{}\">", xml_escape(&self.name));
         let _ = writeln!(s, "  <compiler angle=\"radian\" inertiafromgeom=\"false\"/>");
-        // energy on: MuJoCo 2.2 computes potential and kinetic energy only with this flag
+        // contact off: there are no geoms, and MuJoCo 2.2 otherwise runs its
+        // broad phase over the bodies every step. Energy is computed on
+        // demand (Data::energy) rather than at every step.
         let _ = writeln!(
             s,
-            "  <option timestep=\"{:?}\" gravity=\"{}\" integrator=\"Euler\"><flag energy=\"enable\"/></option>",
+            "  <option timestep=\"{:?}\" gravity=\"{}\" integrator=\"Euler\"><flag contact=\"disable\"/></option>",
             opt.timestep,
             f(&opt.gravity)
         );
-        let _ = writeln!(s, "  <default><geom contype=\"0\" conaffinity=\"0\" rgba=\"0.7 0.7 0.75 1\"/></default>");
         let _ = writeln!(s, "  <worldbody>");
         let _ = writeln!(s, "    <body name=\"{}\">", xml_escape(&self.base.name));
-        write_geoms(&mut s, &self.base.visuals, 6);
         let mut depth = 6;
         for (i, (j, l)) in self.joints.iter().zip(&self.links).enumerate() {
             let ind = " ".repeat(depth);
@@ -239,7 +241,6 @@ impl SerialArm {
                 j.upper,
                 opt.armature[i]
             );
-            write_geoms(&mut s, &l.visuals, depth + 2);
             for (k, b) in opt.extra_bodies.iter().enumerate().filter(|(_, b)| b.link == i) {
                 let tiny = 1e-6 * b.mass.max(1e-9);
                 let _ = writeln!(
@@ -285,25 +286,6 @@ impl SerialArm {
         let _ = writeln!(s, "  </actuator>");
         let _ = writeln!(s, "</mujoco>");
         s
-    }
-}
-
-fn write_geoms(s: &mut String, visuals: &[Visual], depth: usize) {
-    let ind = " ".repeat(depth);
-    let f = |v: &[f64]| v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ");
-    for v in visuals {
-        let (kind, size) = match &v.shape {
-            Shape::Box { size } => ("box", f(&size.map(|x| x / 2.0))),
-            Shape::Cylinder { radius, length } => ("cylinder", f(&[*radius, length / 2.0])),
-            Shape::Capsule { radius, length } => ("capsule", f(&[*radius, length / 2.0])),
-            Shape::Sphere { radius } => ("sphere", f(&[*radius])),
-        };
-        let _ = writeln!(
-            s,
-            "{ind}<geom type=\"{kind}\" size=\"{size}\" pos=\"{}\" quat=\"{}\"/>",
-            f(&v.origin.xyz),
-            f(&v.origin.quat_wxyz())
-        );
     }
 }
 

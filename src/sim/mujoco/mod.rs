@@ -378,18 +378,27 @@ impl Data {
         }
     }
 
-    /// Potential and kinetic energy (J) of the current state. MuJoCo 2.2
-    /// computes them only when the model enables `energy` (`<flag energy="enable"/>`);
-    /// otherwise both are 0.
+    /// Potential and kinetic energy (J) of the current state: the potential
+    /// of gravity, `-sum_b m_b g . x_b` over the bodies' centres of mass (the
+    /// models harness builds have no springs), and `qd' M qd / 2`, as MuJoCo's
+    /// `mj_energyPos` / `mj_energyVel` define them. Computed here because
+    /// MuJoCo 2.2 computes them only for a model that enables `energy`, and
+    /// then at every step.
     pub fn energy(&mut self) -> [f64; 2] {
-        // SAFETY: valid model and data; both functions only need kinematics
-        // (potential) and the mass matrix (kinetic), computed by mj_forward.
-        unsafe {
-            sys::mj_forward(self.mptr(), self.ptr.as_ptr());
-            sys::mj_energyPos(self.mptr(), self.ptr.as_ptr());
-            sys::mj_energyVel(self.mptr(), self.ptr.as_ptr());
-        }
-        self.raw().energy
+        self.forward();
+        let m = &self.model;
+        let (nb, nv) = (m.nbody(), m.nv());
+        let g = m.gravity();
+        // SAFETY: xipos has nbody*3 entries, filled by mj_forward.
+        let xipos = unsafe { std::slice::from_raw_parts(self.raw().xipos, 3 * nb) };
+        let potential: f64 =
+            -(0..nb).map(|b| m.body_mass()[b] * (0..3).map(|k| g[k] * xipos[3 * b + k]).sum::<f64>()).sum::<f64>();
+        let mut mass = vec![0.0; nv * nv];
+        self.full_mass_matrix(&mut mass).expect("an nv x nv buffer");
+        let qd = self.qvel();
+        let kinetic =
+            0.5 * (0..nv).map(|i| qd[i] * (0..nv).map(|j| mass[i * nv + j] * qd[j]).sum::<f64>()).sum::<f64>();
+        [potential, kinetic]
     }
 
     /// World position of a site (after kinematics), m.
