@@ -196,15 +196,21 @@ impl Gram {
                     val.push(v);
                 }
                 let u = ds.target(i)[j];
-                let (a, b) = (&mut g.a[j], &mut g.b[j]);
+                let (a, b) = (g.a[j].as_mut_slice(), &mut g.b[j]);
+                // the upper triangle only (column-major: row + n col), mirrored
+                // below: the lower one would receive the same products
                 for (p, &ca) in idx.iter().enumerate() {
-                    b[ca] += val[p] * u;
-                    for (r, &cb) in idx.iter().enumerate() {
-                        a[(ca, cb)] += val[p] * val[r];
+                    let vp = val[p];
+                    b[ca] += vp * u;
+                    for (&cb, &vr) in idx[p..].iter().zip(&val[p..]) {
+                        a[ca.min(cb) + n * ca.max(cb)] += vp * vr;
                     }
                 }
                 g.c[j] += u * u;
             }
+        }
+        for a in &mut g.a {
+            a.fill_lower_triangle_with_upper_triangle();
         }
         for j in 0..NJ {
             g.a_all += &g.a[j];
