@@ -838,6 +838,63 @@ fn the_fit_cache_refits_only_what_changed_and_never_uses_a_bad_entry() {
     assert!(stderr(&o).contains("expected `info`, `prune` or `clear`"), "{}", stderr(&o));
 }
 
+#[test]
+fn drawn_references_come_back_from_their_record_bit_for_bit_and_a_bad_record_is_redrawn() {
+    let d = tempdir();
+    let cache = d.path().join("cache");
+    let c = cache.to_str().unwrap();
+    let drawn = |t: String| {
+        t.replace("seeds = 3 ", "seeds = 1 ")
+            .replace("[evaluation.drawn]\ncount = 0", "[evaluation.drawn]\ncount = 2")
+            .replace("[evaluation.shifted]\ncount = 0", "[evaluation.shifted]\ncount = 1")
+    };
+    let p = variant(d.path(), "drawn.toml", &drawn);
+    let go = |out: &str, extra: &[&str]| {
+        let mut args = vec!["run", p.to_str().unwrap(), "--out", out, "--no-rrd", "--force"];
+        args.extend_from_slice(extra);
+        let o = run(d.path(), &args);
+        assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
+        (o, report(&d.path().join(out)))
+    };
+    let same = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
+        assert_eq!(a["drawn"]["count_per_seed"], 2, "{}", a["drawn"]);
+        for k in ["drawn", "shifted", "tracking", "tracking_shifted", "tracking_by_reference", "verdict"] {
+            assert_eq!(a[k], b[k], "{what}: {k}");
+        }
+        let (ra, rb) = (&a["seeds"]["runs"][0], &b["seeds"]["runs"][0]);
+        assert!(!ra["drawn"].is_null() && !ra["shifted"].is_null(), "{ra}");
+        assert_eq!((&ra["drawn"], &ra["shifted"]), (&rb["drawn"], &rb["shifted"]), "{what}: the seed's draws");
+    };
+    let (_, off) = go("off", &["--no-cache", "-q"]);
+    let (o, cold) = go("cold", &["--cache", c]);
+    assert!(!stderr(&o).contains("draws from the cache"), "{}", stderr(&o));
+    let records: Vec<std::path::PathBuf> = walk(&cache.join("draws"));
+    assert_eq!(records.len(), 2, "one record for the near draw, one for the shifted: {records:?}");
+    let (o, warm) = go("warm", &["--cache", c]);
+    for t in ["evaluation.drawn", "evaluation.shifted"] {
+        assert!(stderr(&o).contains(&format!("{t}: the kept draws from the cache, built again")), "{}", stderr(&o));
+    }
+    same(&off, &cold, "drawn with a cache vs without");
+    same(&cold, &warm, "rebuilt from the record vs drawn");
+    // a record whose samples no longer match is said, drawn anew and replaced
+    for r in &records {
+        let text = std::fs::read_to_string(r).unwrap();
+        let at = text.find("\"samples_sha256\":\"").expect("a record holds its samples' hash") + 18;
+        let bad = format!("{}{}{}", &text[..at], if &text[at..at + 1] == "0" { "1" } else { "0" }, &text[at + 1..]);
+        std::fs::write(r, bad).unwrap();
+    }
+    let (o, again) = go("again", &["--cache", c]);
+    assert!(stderr(&o).contains("the draw record was unusable (drawn_00: other samples than drawn"), "{}", stderr(&o));
+    same(&cold, &again, "redrawn after damage");
+    let (o, _) = go("fixed", &["--cache", c]);
+    assert!(stderr(&o).contains("evaluation.drawn: the kept draws from the cache"), "{}", stderr(&o));
+    let o = run(d.path(), &["cache", "--cache", c]);
+    assert!(stdout(&o).contains("2 draw records") && stdout(&o).contains("2 of them this build's"), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "clear", "--cache", c]);
+    assert!(stdout(&o).contains("and 2 draw records"), "{}", stdout(&o));
+    assert!(!cache.join("draws").exists());
+}
+
 /// Every file under `dir`.
 fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     let mut out = Vec::new();

@@ -41,6 +41,8 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
     let c = FitCache::new(dir);
     let size = |c: &FitCache| c.size().with_context(|| format!("cannot read the fit cache {}", c.dir.display()));
     let mb = |b: u64| b as f64 / 1e6;
+    use crate::eval::draw_cache as draws;
+    let draw_err = || format!("cannot read the draw records in {}", c.dir.join("draws").display());
     match action {
         "info" => {
             let (n, bytes) = size(&c)?;
@@ -59,17 +61,25 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
             for (p, why) in &bad {
                 println!("  unreadable: {} ({why})", p.display());
             }
-            if ids.iter().any(|g| g.identity.as_ref() != Some(&c.identity)) || !bad.is_empty() {
+            let (records, rbytes, ours) = draws::size(&c.dir).with_context(draw_err)?;
+            println!(
+                "  {records:>5} draw records, {:>4.1} MB, {ours} of them this build's (the others never read by it)",
+                mb(rbytes)
+            );
+            if ids.iter().any(|g| g.identity.as_ref() != Some(&c.identity)) || !bad.is_empty() || ours < records {
                 println!("`harness cache prune` removes the entries this build never reads");
             }
         }
         "prune" => {
             let (n, bytes) = c.prune().with_context(|| format!("cannot prune the fit cache {}", c.dir.display()))?;
             println!("fit cache {}: removed {n} entries ({:.1} MB) this build never reads", c.dir.display(), mb(bytes));
+            let (n, bytes) = draws::prune(&c.dir).with_context(draw_err)?;
+            println!("  and {n} draw records ({:.1} MB)", mb(bytes));
         }
         "clear" => {
             let n = c.clear().with_context(|| format!("cannot clear the fit cache {}", c.dir.display()))?;
-            println!("fit cache {}: removed {n} entries", c.dir.display());
+            let records = draws::clear(&c.dir).with_context(draw_err)?;
+            println!("fit cache {}: removed {n} entries and {records} draw records", c.dir.display());
         }
         other => bail!("harness cache: expected `info`, `prune` or `clear`, got '{other}'"),
     }

@@ -89,6 +89,13 @@ impl Role {
             Role::Shifted => "evaluation.shifted",
         }
     }
+    /// Its random stream.
+    pub fn stream(self) -> u64 {
+        match self {
+            Role::Near => crate::data::stream::DRAWN_REFERENCES,
+            Role::Shifted => crate::data::stream::SHIFTED_REFERENCES,
+        }
+    }
     /// The prefix of its references' names.
     pub fn prefix(self) -> &'static str {
         match self {
@@ -195,6 +202,8 @@ pub struct Drawn {
     pub sampled: Sampled,
     /// Draws rejected before this one.
     pub rejected: usize,
+    /// Where in the draw's random stream its candidate began (word position).
+    pub stream_pos: u128,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -235,11 +244,7 @@ pub fn draw_with(
     train_peak_qd: &[f64; NJ],
     early: bool,
 ) -> Result<Vec<Drawn>, DrawError> {
-    let stream = match role {
-        Role::Near => crate::data::stream::DRAWN_REFERENCES,
-        Role::Shifted => crate::data::stream::SHIFTED_REFERENCES,
-    };
-    let mut rng = crate::data::rng_for(seed, stream);
+    let mut rng = crate::data::rng_for(seed, role.stream());
     let arm = plant.arm().clone();
     let centre = s.centre_on(role, &arm);
     let min_ratio = s.min_speed_ratio(role);
@@ -254,48 +259,8 @@ pub fn draw_with(
         let mut last = String::new();
         let mut found = None;
         for rejected in 0..s.attempts {
-            let mut posture = || -> [f64; NJ] {
-                std::array::from_fn(|j| {
-                    let (lo, hi) = (arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05);
-                    let (c, w) = (centre[j], s.spread.0[j]);
-                    let v = if w > 0.0 { rng.random_range(c - w..=c + w) } else { c };
-                    v.clamp(lo.min(hi), hi.max(lo))
-                })
-            };
-            // drawn for every kind (a point-to-point reference draws its own
-            // postures from its seed), so each kind takes the same draws from the stream
-            let p0 = posture();
-            let name = format!("{}_{i:02}", role.prefix());
-            let mut rf = ReferenceSection {
-                name: Some(name.clone()),
-                kind: kind.clone(),
-                posture: PerJoint(p0),
-                ..ReferenceSection::default()
-            };
-            let u = |rng: &mut rand_chacha::ChaCha8Rng, r: [f64; 2]| {
-                if r[1] > r[0] {
-                    rng.random_range(r[0]..=r[1])
-                } else {
-                    r[0]
-                }
-            };
-            if kind == "point_to_point" {
-                rf.moves = s.moves;
-                rf.move_s = u(&mut rng, s.move_s);
-                rf.rest_s = s.rest_s;
-                rf.spread = s.spread;
-                rf.posture = PerJoint(centre);
-                rf.seed = rng.random();
-            } else {
-                let h = std::f64::consts::FRAC_PI_2;
-                rf.plane_rpy =
-                    [rng.random_range(-h..=h), rng.random_range(-h..=h), rng.random_range(-2.0 * h..=2.0 * h)];
-                rf.width = u(&mut rng, s.size_m);
-                rf.height = if kind == "circle" { rf.width } else { rf.width * rng.random_range(0.4..=1.0) };
-                rf.period_s = u(&mut rng, s.period_s);
-                rf.cycles = s.cycles;
-                rf.ramp_s = 1.0;
-            }
+            let stream_pos = rng.get_word_pos();
+            let (name, rf) = candidate(&mut rng, s, role, i, &centre, &arm);
             if early {
                 if let Some(why) = clearly_too_slow(&rf, plant, &bounds, min_ratio, train_peak_qd) {
                     last = why;
@@ -307,7 +272,7 @@ pub fn draw_with(
                 Ok(r) => match too_fast(&r, s, &arm).or_else(|| too_slow(&r, min_ratio, train_peak_qd)) {
                     Some(why) => last = why,
                     None => {
-                        found = Some(Drawn { name, section: rf, sampled: r, rejected });
+                        found = Some(Drawn { name, section: rf, sampled: r, rejected, stream_pos });
                         break;
                     }
                 },
@@ -317,6 +282,140 @@ pub fn draw_with(
             Some(d) => out.push(d),
             None => return Err(DrawError { table: role.key(), kind, index: i, seed, attempts: s.attempts, last }),
         }
+    }
+    Ok(out)
+}
+
+/// The `i`-th reference's candidate drawn from `rng` where it stands: its
+/// name and section (the build and the checks come after).
+fn candidate(
+    rng: &mut rand_chacha::ChaCha8Rng,
+    s: &DrawnSection,
+    role: Role,
+    i: usize,
+    centre: &[f64; NJ],
+    arm: &crate::sim::arm::SerialArm,
+) -> (String, ReferenceSection) {
+    let kind = s.kinds[i % s.kinds.len()].clone();
+    // drawn for every kind (a point-to-point reference draws its own
+    // postures from its seed), so each kind takes the same draws from the stream
+    let p0: [f64; NJ] = std::array::from_fn(|j| {
+        let (lo, hi) = (arm.joints[j].lower + 0.05, arm.joints[j].upper - 0.05);
+        let (c, w) = (centre[j], s.spread.0[j]);
+        let v = if w > 0.0 { rng.random_range(c - w..=c + w) } else { c };
+        v.clamp(lo.min(hi), hi.max(lo))
+    });
+    let name = format!("{}_{i:02}", role.prefix());
+    let mut rf = ReferenceSection {
+        name: Some(name.clone()),
+        kind: kind.clone(),
+        posture: PerJoint(p0),
+        ..ReferenceSection::default()
+    };
+    let u = |rng: &mut rand_chacha::ChaCha8Rng, r: [f64; 2]| {
+        if r[1] > r[0] {
+            rng.random_range(r[0]..=r[1])
+        } else {
+            r[0]
+        }
+    };
+    if kind == "point_to_point" {
+        rf.moves = s.moves;
+        rf.move_s = u(rng, s.move_s);
+        rf.rest_s = s.rest_s;
+        rf.spread = s.spread;
+        rf.posture = PerJoint(*centre);
+        rf.seed = rng.random();
+    } else {
+        let h = std::f64::consts::FRAC_PI_2;
+        rf.plane_rpy = [rng.random_range(-h..=h), rng.random_range(-h..=h), rng.random_range(-2.0 * h..=2.0 * h)];
+        rf.width = u(rng, s.size_m);
+        rf.height = if kind == "circle" { rf.width } else { rf.width * rng.random_range(0.4..=1.0) };
+        rf.period_s = u(rng, s.period_s);
+        rf.cycles = s.cycles;
+        rf.ramp_s = 1.0;
+    }
+    (name, rf)
+}
+
+/// What a draw kept of one reference: where in the draw's random stream
+/// its candidate began (the candidate is drawn again from there, bit for
+/// bit, by [`rebuild`]), how many draws were rejected before it, and the
+/// SHA-256 of its samples' bits, to show the rebuild is the reference drawn.
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
+pub struct Kept {
+    pub name: String,
+    /// The stream's word position (a decimal u128).
+    pub stream_pos: String,
+    pub rejected: usize,
+    pub samples_sha256: String,
+}
+
+impl Drawn {
+    pub fn kept(&self) -> Kept {
+        Kept {
+            name: self.name.clone(),
+            stream_pos: self.stream_pos.to_string(),
+            rejected: self.rejected,
+            samples_sha256: samples_digest(&self.sampled),
+        }
+    }
+}
+
+/// SHA-256 (hex) of a reference's sampling step and every sample's bits.
+pub fn samples_digest(r: &Sampled) -> String {
+    use sha2::Digest as _;
+    let mut h = sha2::Sha256::new();
+    h.update(r.dt.to_bits().to_le_bytes());
+    h.update((r.len() as u64).to_le_bytes());
+    for k in 0..r.len() {
+        for x in r.q[k].iter().chain(&r.qd[k]).chain(&r.qdd[k]).chain(&r.ee[k]) {
+            h.update(x.to_bits().to_le_bytes());
+        }
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The references a [`draw`] with `seed` kept, drawn again from where
+/// their candidates began in the stream, built as it built them and checked
+/// as it checked them; Err says which one no longer is what was drawn
+/// (another name than the draw's order gives, rejected now, other samples).
+pub fn rebuild(
+    kept: &[Kept],
+    s: &DrawnSection,
+    role: Role,
+    seed: u64,
+    control_rate_hz: f64,
+    plant: &mut Plant,
+    train_peak_qd: &[f64; NJ],
+) -> Result<Vec<Drawn>, String> {
+    if kept.len() != s.count {
+        return Err(format!("{} references kept, {} drawn", kept.len(), s.count));
+    }
+    let arm = plant.arm().clone();
+    let centre = s.centre_on(role, &arm);
+    let bounds = Bounds {
+        speed: std::array::from_fn(|j| s.velocity_fraction * arm.joints[j].velocity),
+        acceleration: s.max_acceleration.0,
+    };
+    let mut out = Vec::with_capacity(kept.len());
+    for (i, k) in kept.iter().enumerate() {
+        let stream_pos: u128 =
+            k.stream_pos.parse().map_err(|_| format!("{}: stream position '{}'", k.name, k.stream_pos))?;
+        let mut rng = crate::data::rng_for(seed, role.stream());
+        rng.set_word_pos(stream_pos);
+        let (name, rf) = candidate(&mut rng, s, role, i, &centre, &arm);
+        if k.name != name {
+            return Err(format!("reference {i} is {}, the draw's order gives {name}", k.name));
+        }
+        let r = build_within(&rf, control_rate_hz, plant, Some(&bounds)).map_err(|e| format!("{name}: {e}"))?;
+        if let Some(why) = too_fast(&r, s, &arm).or_else(|| too_slow(&r, s.min_speed_ratio(role), train_peak_qd)) {
+            return Err(format!("{name}: {why}"));
+        }
+        if samples_digest(&r) != k.samples_sha256 {
+            return Err(format!("{name}: other samples than drawn"));
+        }
+        out.push(Drawn { name, section: rf, sampled: r, rejected: k.rejected, stream_pos });
     }
     Ok(out)
 }

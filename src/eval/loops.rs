@@ -167,11 +167,12 @@ pub fn seed_references(
     train_peak: &[f64; NJ],
     timing: &mut BTreeMap<String, f64>,
 ) -> anyhow::Result<SeedReferences> {
-    use crate::control::drawn::{draw, Role};
+    use crate::control::drawn::Role;
+    use crate::eval::draw_cache::draw_for_seed;
     let t = Instant::now();
-    let (plan, rate) = (cx.plan, cx.plan.controller.control_rate_hz);
-    let drawn = draw(&plan.evaluation.drawn, Role::Near, cx.seed, rate, plant, train_peak)?;
-    let shifted = draw(&plan.evaluation.shifted, Role::Shifted, cx.seed, rate, plant, train_peak)?;
+    let plan = cx.plan;
+    let drawn = draw_for_seed(cx, &plan.evaluation.drawn, Role::Near, plant, train_peak)?;
+    let shifted = draw_for_seed(cx, &plan.evaluation.shifted, Role::Shifted, plant, train_peak)?;
     if !drawn.is_empty() || !shifted.is_empty() {
         timing.insert("draw_references".into(), t.elapsed().as_secs_f64());
     }

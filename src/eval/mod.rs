@@ -11,6 +11,7 @@ pub mod actuator_fit;
 pub mod calibration;
 pub mod context;
 pub mod coverage;
+pub mod draw_cache;
 pub mod external;
 pub mod fits;
 pub mod gains;

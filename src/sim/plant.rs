@@ -62,6 +62,9 @@ pub struct Plant {
     /// The torque loop's integral term (None until the first step after a
     /// reset: the loop starts settled at the first set-point).
     loop_integral: Option<[f64; NJ]>,
+    /// SHA-256 (hex) of the simulated arm's MJCF: what keys anything that
+    /// depends on the simulated arm alone (drawn references, `eval::draw_cache`).
+    model_sha256: String,
 }
 
 impl Plant {
@@ -109,6 +112,10 @@ impl Plant {
             payload: None,
             extra_bodies: Vec::new(),
         });
+        let model_sha256 = {
+            use sha2::Digest as _;
+            sha2::Sha256::digest(true_xml.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
+        };
         let model = Arc::new(Model::from_xml_str(&true_xml)?);
         let nominal = Arc::new(Model::from_xml_str(&nominal_xml)?);
         for (what, expected, got) in [
@@ -151,6 +158,7 @@ impl Plant {
             lag_alpha: [1.0; NJ],
             last_sensor: [0.0; NJ],
             loop_integral: None,
+            model_sha256,
         };
         if let Some(t) = p.cfg.nonlinearity.lag {
             p.lag_alpha = std::array::from_fn(|j| 1.0 - (-p.cfg.timestep / t[j]).exp());
@@ -161,6 +169,10 @@ impl Plant {
 
     pub fn arm(&self) -> &SerialArm {
         &self.arm
+    }
+    /// SHA-256 (hex) of the simulated arm's MJCF.
+    pub fn model_sha256(&self) -> &str {
+        &self.model_sha256
     }
     /// The nominal description: links with the parameters the nominal model uses, and its armature.
     pub fn nominal_description(&self) -> (&SerialArm, &[f64; NJ]) {
