@@ -751,6 +751,21 @@ fn every_shipped_gate_on_a_learned_model_fails_for_models_fitted_on_shuffled_tar
     every_shipped_gate_on_a_learned_model_fails_for("shuffled");
 }
 
+/// `harness run SCENARIO --out OUT --no-rrd --force EXTRA...` in `dir`: it
+/// must finish with a verdict (exit 0 or 1); its output and report.json.
+fn run_into(
+    dir: &std::path::Path,
+    scenario: &std::path::Path,
+    out: &str,
+    extra: &[&str],
+) -> (std::process::Output, serde_json::Value) {
+    let mut args = vec!["run", scenario.to_str().unwrap(), "--out", out, "--no-rrd", "--force"];
+    args.extend_from_slice(extra);
+    let o = run(dir, &args);
+    assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
+    (o, report(&dir.join(out)))
+}
+
 #[test]
 fn the_fit_cache_refits_only_what_changed_and_never_uses_a_bad_entry() {
     let d = tempdir();
@@ -758,13 +773,7 @@ fn the_fit_cache_refits_only_what_changed_and_never_uses_a_bad_entry() {
     let c = cache.to_str().unwrap();
     let one = |t: String| t.replace("seeds = 3 ", "seeds = 1 ");
     let p = variant(d.path(), "a.toml", &one);
-    let go = |p: &std::path::Path, out: &str, extra: &[&str]| {
-        let mut args = vec!["run", p.to_str().unwrap(), "--out", out, "--no-rrd", "--force"];
-        args.extend_from_slice(extra);
-        let o = run(d.path(), &args);
-        assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
-        (o, report(&d.path().join(out)))
-    };
+    let go = |p: &std::path::Path, out: &str, extra: &[&str]| run_into(d.path(), p, out, extra);
     let same = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
         for k in ["tracking", "improvement", "offline", "verdict", "identified"] {
             assert_eq!(a[k], b[k], "{what}: {k}");
@@ -849,13 +858,7 @@ fn drawn_references_come_back_from_their_record_bit_for_bit_and_a_bad_record_is_
             .replace("[evaluation.shifted]\ncount = 0", "[evaluation.shifted]\ncount = 1")
     };
     let p = variant(d.path(), "drawn.toml", &drawn);
-    let go = |out: &str, extra: &[&str]| {
-        let mut args = vec!["run", p.to_str().unwrap(), "--out", out, "--no-rrd", "--force"];
-        args.extend_from_slice(extra);
-        let o = run(d.path(), &args);
-        assert!(o.status.code().is_some_and(|c| c == 0 || c == 1), "{}", stderr(&o));
-        (o, report(&d.path().join(out)))
-    };
+    let go = |out: &str, extra: &[&str]| run_into(d.path(), &p, out, extra);
     let same = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
         assert_eq!(a["drawn"]["count_per_seed"], 2, "{}", a["drawn"]);
         for k in ["drawn", "shifted", "tracking", "tracking_shifted", "tracking_by_reference", "verdict"] {

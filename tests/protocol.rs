@@ -256,7 +256,7 @@ fn coverage_is_zero_on_training_rows_and_grows_away_from_them() {
 
 #[test]
 fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
-    use harness::control::drawn::{draw, DrawnSection, Role};
+    use harness::control::drawn::{DrawnSection, Role};
     let mut p = plant();
     let s = DrawnSection { count: 6, attempts: 200, ..Default::default() };
     let peak = [1.0; 7];
@@ -293,7 +293,7 @@ fn drawn_references_are_reachable_reproducible_per_seed_and_drawn_in_turn() {
 
 #[test]
 fn shifted_references_are_centred_mid_range_and_faster_than_the_training_data() {
-    use harness::control::drawn::{draw, speed_ratio, DrawnSection, Role};
+    use harness::control::drawn::{speed_ratio, DrawnSection, Role};
     let mut p = plant();
     let arm = arm();
     let s = DrawnSection { count: 6, attempts: 500, period_s: [0.8, 3.0], move_s: [0.3, 1.0], ..Default::default() };
@@ -349,4 +349,17 @@ fn zero_phase_differentiation_matches_scipy_filtfilt_to_both_ends() {
     for (k, (g, w)) in got.iter().zip(&want).enumerate() {
         assert!((g - w).abs() < 1e-9 * scale, "sample {k}: {g} vs scipy {w}");
     }
+}
+
+/// [`harness::control::drawn::draw`] of `s` in `role` with `seed`, at `rate`.
+fn draw(
+    s: &harness::control::drawn::DrawnSection,
+    role: harness::control::drawn::Role,
+    seed: u64,
+    rate: f64,
+    p: &mut harness::sim::plant::Plant,
+    peak: &[f64; 7],
+) -> Result<Vec<harness::control::drawn::Drawn>, harness::control::drawn::DrawError> {
+    let of = harness::control::drawn::DrawOf { s, role, seed, control_rate_hz: rate, train_peak_qd: peak };
+    harness::control::drawn::draw(&of, p)
 }

@@ -328,7 +328,7 @@ impl Stats {
 /// with the early stops `harness run` uses and with every candidate built
 /// whole, the same draws either way (checked), the best of `rounds` each.
 fn bench_draw(scenario: &Path, rounds: usize) -> Result<()> {
-    use crate::control::drawn::{draw_with, Role};
+    use crate::control::drawn::{draw_with, DrawOf, Role};
     let (sc, arm) = load(scenario)?;
     let plan = super::run::plan_of(&sc, &arm, Some(1), Some(0), None)?;
     let mut plant = Plant::new(&arm, plan.loop_plant.clone())?;
@@ -354,7 +354,8 @@ fn bench_draw(scenario: &Path, rounds: usize) -> Result<()> {
         for _ in 0..rounds {
             for (k, early) in [true, false].into_iter().enumerate() {
                 let t0 = Instant::now();
-                let d = draw_with(s, role, plan.seed, rate, &mut plant, &peak, early)?;
+                let of = DrawOf { s, role, seed: plan.seed, control_rate_hz: rate, train_peak_qd: &peak };
+                let d = draw_with(&of, &mut plant, early)?;
                 best[k] = best[k].min(t0.elapsed().as_secs_f64());
                 results.push(d.iter().map(|x| (x.sampled.q.clone(), x.rejected)).collect::<Vec<_>>());
             }

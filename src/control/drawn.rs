@@ -219,40 +219,42 @@ pub struct DrawError {
     pub last: String,
 }
 
-/// The `count` references of `seed`, drawn from the role's own random
-/// stream; `train_peak_qd` is each joint's peak |qd| in the training rows
-/// (what `min_speed_ratio` compares with).
-pub fn draw(
-    s: &DrawnSection,
-    role: Role,
-    seed: u64,
-    control_rate_hz: f64,
-    plant: &mut Plant,
-    train_peak_qd: &[f64; NJ],
-) -> Result<Vec<Drawn>, DrawError> {
-    draw_with(s, role, seed, control_rate_hz, plant, train_peak_qd, true)
+/// What one draw is of: the distribution and its role, the seed, the
+/// control rate the references are sampled at, and each joint's peak |qd|
+/// in the training rows (what `min_speed_ratio` compares with).
+#[derive(Clone, Copy, Debug)]
+pub struct DrawOf<'a> {
+    pub s: &'a DrawnSection,
+    pub role: Role,
+    pub seed: u64,
+    pub control_rate_hz: f64,
+    pub train_peak_qd: &'a [f64; NJ],
+}
+
+impl DrawOf<'_> {
+    /// What `too_fast` rejects, checked while a path is built.
+    fn bounds(&self, arm: &crate::sim::arm::SerialArm) -> Bounds {
+        Bounds {
+            speed: std::array::from_fn(|j| self.s.velocity_fraction * arm.joints[j].velocity),
+            acceleration: self.s.max_acceleration.0,
+        }
+    }
+}
+
+/// The `count` references of the seed, drawn from the role's own random stream.
+pub fn draw(of: &DrawOf, plant: &mut Plant) -> Result<Vec<Drawn>, DrawError> {
+    draw_with(of, plant, true)
 }
 
 /// [`draw`]; `early` false builds every candidate whole before checking it
 /// (the same draws, slower: what `harness bench draw` compares with).
-pub fn draw_with(
-    s: &DrawnSection,
-    role: Role,
-    seed: u64,
-    control_rate_hz: f64,
-    plant: &mut Plant,
-    train_peak_qd: &[f64; NJ],
-    early: bool,
-) -> Result<Vec<Drawn>, DrawError> {
+pub fn draw_with(of: &DrawOf, plant: &mut Plant, early: bool) -> Result<Vec<Drawn>, DrawError> {
+    let DrawOf { s, role, seed, control_rate_hz, train_peak_qd } = *of;
     let mut rng = crate::data::rng_for(seed, role.stream());
     let arm = plant.arm().clone();
     let centre = s.centre_on(role, &arm);
     let min_ratio = s.min_speed_ratio(role);
-    // what too_fast rejects, checked while a path is built
-    let bounds = Bounds {
-        speed: std::array::from_fn(|j| s.velocity_fraction * arm.joints[j].velocity),
-        acceleration: s.max_acceleration.0,
-    };
+    let bounds = of.bounds(&arm);
     let mut out = Vec::with_capacity(s.count);
     for i in 0..s.count {
         let kind = s.kinds[i % s.kinds.len()].clone();
@@ -376,28 +378,18 @@ pub fn samples_digest(r: &Sampled) -> String {
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The references a [`draw`] with `seed` kept, drawn again from where
-/// their candidates began in the stream, built as it built them and checked
-/// as it checked them; Err says which one no longer is what was drawn
-/// (another name than the draw's order gives, rejected now, other samples).
-pub fn rebuild(
-    kept: &[Kept],
-    s: &DrawnSection,
-    role: Role,
-    seed: u64,
-    control_rate_hz: f64,
-    plant: &mut Plant,
-    train_peak_qd: &[f64; NJ],
-) -> Result<Vec<Drawn>, String> {
+/// The references a [`draw`] kept, drawn again from where their candidates
+/// began in the stream, built as it built them and checked as it checked
+/// them; Err says which one no longer is what was drawn (another name than
+/// the draw's order gives, rejected now, other samples).
+pub fn rebuild(of: &DrawOf, kept: &[Kept], plant: &mut Plant) -> Result<Vec<Drawn>, String> {
+    let DrawOf { s, role, seed, control_rate_hz, train_peak_qd } = *of;
     if kept.len() != s.count {
         return Err(format!("{} references kept, {} drawn", kept.len(), s.count));
     }
     let arm = plant.arm().clone();
     let centre = s.centre_on(role, &arm);
-    let bounds = Bounds {
-        speed: std::array::from_fn(|j| s.velocity_fraction * arm.joints[j].velocity),
-        acceleration: s.max_acceleration.0,
-    };
+    let bounds = of.bounds(&arm);
     let mut out = Vec::with_capacity(kept.len());
     for (i, k) in kept.iter().enumerate() {
         let stream_pos: u128 =

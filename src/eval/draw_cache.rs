@@ -24,7 +24,7 @@ use std::sync::OnceLock;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::control::drawn::{draw, rebuild, DrawError, Drawn, DrawnSection, Kept, Role};
+use crate::control::drawn::{draw, rebuild, DrawError, DrawOf, Drawn, DrawnSection, Kept, Role};
 use crate::eval::context::SeedContext;
 use crate::learn::cache::FitCache;
 use crate::sim::arm::NJ;
@@ -69,17 +69,7 @@ fn executable_sha256() -> Option<&'static str> {
         .as_deref()
 }
 
-#[allow(clippy::too_many_arguments)]
-fn address(
-    exe: &str,
-    cache: &FitCache,
-    s: &DrawnSection,
-    role: Role,
-    seed: u64,
-    control_rate_hz: f64,
-    plant: &Plant,
-    train_peak_qd: &[f64; NJ],
-) -> String {
+fn address(exe: &str, cache: &FitCache, of: &DrawOf, plant: &Plant) -> String {
     let mut h = Sha256::new();
     h.update(b"harness draw record\n");
     h.update(crate::VERSION.as_bytes());
@@ -89,12 +79,12 @@ fn address(
         h.update((part.len() as u64).to_le_bytes());
         h.update(part.as_bytes());
     }
-    h.update(role.key().as_bytes());
-    h.update(serde_json::to_string(s).expect("a draw's settings serialise").as_bytes());
-    h.update(seed.to_le_bytes());
-    h.update(control_rate_hz.to_bits().to_le_bytes());
+    h.update(of.role.key().as_bytes());
+    h.update(serde_json::to_string(of.s).expect("a draw's settings serialise").as_bytes());
+    h.update(of.seed.to_le_bytes());
+    h.update(of.control_rate_hz.to_bits().to_le_bytes());
     h.update(plant.model_sha256().as_bytes());
-    for x in plant.arm().velocity_limit().iter().chain(train_peak_qd) {
+    for x in plant.arm().velocity_limit().iter().chain(of.train_peak_qd) {
         h.update(x.to_bits().to_le_bytes());
     }
     hex(&h.finalize())
@@ -105,36 +95,29 @@ fn draws_dir(cache_dir: &Path) -> PathBuf {
 }
 
 /// [`draw`] through the cache's draw records when there is a cache.
-#[allow(clippy::too_many_arguments)]
 pub fn draw_cached(
     cache: Option<&FitCache>,
-    s: &DrawnSection,
-    role: Role,
-    seed: u64,
-    control_rate_hz: f64,
+    of: &DrawOf,
     plant: &mut Plant,
-    train_peak_qd: &[f64; NJ],
 ) -> Result<(Vec<Drawn>, DrawSource), DrawError> {
-    let (Some(cache), Some(exe), true) = (cache, executable_sha256(), s.count > 0) else {
-        return Ok((draw(s, role, seed, control_rate_hz, plant, train_peak_qd)?, DrawSource::Uncached));
+    let (Some(cache), Some(exe), true) = (cache, executable_sha256(), of.s.count > 0) else {
+        return Ok((draw(of, plant)?, DrawSource::Uncached));
     };
-    let addr = address(exe, cache, s, role, seed, control_rate_hz, plant, train_peak_qd);
+    let addr = address(exe, cache, of, plant);
     let path = draws_dir(&cache.dir).join(&addr[..2]).join(format!("{addr}.json"));
     let unusable = match std::fs::read(&path) {
         Ok(b) => match serde_json::from_slice::<Entry>(&b) {
-            Ok(e) if e.format == FORMAT && e.address == addr => {
-                match rebuild(&e.kept, s, role, seed, control_rate_hz, plant, train_peak_qd) {
-                    Ok(d) => return Ok((d, DrawSource::Cached)),
-                    Err(why) => Some(why),
-                }
-            }
+            Ok(e) if e.format == FORMAT && e.address == addr => match rebuild(of, &e.kept, plant) {
+                Ok(d) => return Ok((d, DrawSource::Cached)),
+                Err(why) => Some(why),
+            },
             Ok(_) => Some("another format or address".to_string()),
             Err(e) => Some(format!("does not read ({e})")),
         },
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
         Err(e) => Some(format!("cannot be read ({e})")),
     };
-    let drawn = draw(s, role, seed, control_rate_hz, plant, train_peak_qd)?;
+    let drawn = draw(of, plant)?;
     let entry = Entry {
         format: FORMAT,
         address: addr,
@@ -158,8 +141,8 @@ pub fn draw_for_seed(
     plant: &mut Plant,
     train_peak_qd: &[f64; NJ],
 ) -> anyhow::Result<Vec<Drawn>> {
-    let rate = cx.plan.controller.control_rate_hz;
-    let (d, source) = draw_cached(cx.plan.cache.as_ref(), s, role, cx.seed, rate, plant, train_peak_qd)?;
+    let of = DrawOf { s, role, seed: cx.seed, control_rate_hz: cx.plan.controller.control_rate_hz, train_peak_qd };
+    let (d, source) = draw_cached(cx.plan.cache.as_ref(), &of, plant)?;
     let what = role.key();
     match source {
         DrawSource::Uncached | DrawSource::Drawn { stored: Ok(()) } => {}
