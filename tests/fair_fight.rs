@@ -228,3 +228,27 @@ fn at_a_bent_elbow_the_low_gains_lose_the_arm_unless_the_feedforward_reads_the_m
     assert!(desired > 0.3, "desired posture: largest joint error {desired:.3} rad");
     assert!(measured < 0.7 * desired, "measured posture: {measured:.3} rad against {desired:.3}");
 }
+
+#[test]
+fn a_rollouts_poses_are_those_of_its_states_bit_for_bit() {
+    // the end effector and links of each tick come from the step's own kinematics
+    // pass; a pass of their own at the tick's state gives the same bits
+    let sc = scenario();
+    let mut p = plant();
+    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
+    let r = build(&rf, 1000.0, &mut p).unwrap();
+    for substeps in [1, 2] {
+        let ls = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, substeps);
+        let ro = run_closed_loop(&mut p, &r, &ls, &Feedforward::RigidBody, "rigid_body");
+        assert!(ro.diverged.is_none());
+        assert_eq!((ro.ee.len(), ro.links.len()), (r.len(), r.len()), "one pose per tick");
+        let mut moved: f64 = 0.0;
+        for k in 0..ro.len() {
+            let (ee, links) = p.poses_at(&ro.q[k]);
+            assert_eq!(ee, ro.ee[k], "substeps {substeps}, tick {k}: end effector");
+            assert_eq!(links, ro.links[k], "substeps {substeps}, tick {k}: links");
+            moved = moved.max((0..3).map(|i| (ee[i] - ro.ee[0][i]).abs()).fold(0.0, f64::max));
+        }
+        assert!(moved > 0.05, "the end effector moves along the reference: {moved} m");
+    }
+}

@@ -268,6 +268,7 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
         println!("plant step + rigid-body command, {label}: {}{vs}", st.show("µs/step"));
     }
     let mut plant = Plant::new(&arm, sc.plant_config(&arm))?;
+    bench_rollout(&sc, &mut plant)?;
     let t0 = Instant::now();
     let ds = generate(&sc.file.data, &mut plant, &GenerateOptions { rows, seed: sc.file.seed }, &mut |_, _| {})?;
     let s = t0.elapsed().as_secs_f64();
@@ -277,6 +278,39 @@ fn bench_plant(scenario: &Path, rows: usize) -> Result<()> {
         ds.len() as f64 / sc.file.data.record_rate_hz,
         sc.file.data.control_rate_hz,
         s
+    );
+    Ok(())
+}
+
+/// A closed-loop rollout's whole cost per control tick (PD with the nominal
+/// rigid-body feedforward on the scenario's first evaluation reference): the
+/// plant's steps, the feedforward, the feedback and what the rollout keeps
+/// of each tick (states, commands, the end effector and link poses), over
+/// 5 rounds after a warm-up.
+fn bench_rollout(sc: &Scenario, plant: &mut Plant) -> Result<()> {
+    use crate::control::{run_closed_loop, Feedforward, LoopSettings};
+    let f = &sc.file;
+    let section = f.evaluation.references.first().unwrap_or(&f.reference);
+    let rate = f.controller.control_rate_hz;
+    let r = crate::control::reference::build(section, rate, plant)?;
+    let substeps = crate::sim::settings::steps_per_period(rate, f.robot.timestep);
+    let ls = LoopSettings::exact(f.controller.kp.0, f.controller.kd.0, substeps);
+    let mut t = Vec::new();
+    for round in 0..6 {
+        let t0 = Instant::now();
+        let ro = run_closed_loop(plant, &r, &ls, &Feedforward::RigidBody, "rigid_body");
+        if let Some((at, msg)) = &ro.diverged {
+            bail!("bench plant: the rollout on '{}' diverged at t = {at:.3} s: {msg}", section.label());
+        }
+        if round > 0 {
+            t.push(1e6 * t0.elapsed().as_secs_f64() / ro.len() as f64);
+        }
+    }
+    println!(
+        "closed-loop rollout, rigid_body on '{}' ({} ticks at {rate} Hz, {substeps} step(s) each), whole per tick: {}",
+        section.label(),
+        r.len(),
+        Stats::of(t).show("µs/tick")
     );
     Ok(())
 }

@@ -30,7 +30,7 @@ use crate::learn::Predictor;
 use super::tick_memory::window_of;
 pub use super::tick_memory::{TickHistory, TickMemory};
 use crate::sim::arm::NJ;
-use crate::sim::plant::Plant;
+use crate::sim::plant::{Plant, Poses};
 
 /// `[controller]`: the evaluation controllers (same PD gains for all).
 #[derive(Clone, Debug, Deserialize, serde::Serialize)]
@@ -481,10 +481,12 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
         mem.send(&u);
-        let (p, _) = plant.ee_pose();
-        let mut lp = [([0.0; 3], [0.0; 4]); NJ];
-        plant.link_poses(&mut lp);
-        out.links.push(lp);
+        // the end effector and links at q: from the step's own kinematics pass below
+        // (what a pass of their own gives, bit for bit), on a tick not stepped from theirs
+        let stepped = bad.is_none() && k + 1 < n;
+        if !stepped {
+            push_poses(&mut out, plant.poses_at(&q));
+        }
         out.q.push(q);
         out.qd.push(qd);
         out.q_meas.push(qm);
@@ -492,7 +494,6 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         out.u_ff.push(uff);
         out.u_fb.push(ufb);
         out.u.push(u);
-        out.ee.push(p);
         if let Some(j) = bad {
             let t = k as f64 * r.dt;
             out.diverged =
@@ -512,6 +513,9 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let mut saturated = false;
         for s in 0..substeps {
             if let Err(e) = plant.step(&u) {
+                if s == 0 {
+                    push_poses(&mut out, plant.poses_at(&q));
+                }
                 out.diverged = Some((plant.time(), e.to_string()));
                 out.mujoco_seconds += t1.elapsed().as_secs_f64();
                 if out.qdd.len() < out.q.len() {
@@ -523,6 +527,7 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
             if s == 0 {
                 out.qdd.push(plant.qdd());
                 out.tau_joint.push(plant.joint_torque());
+                push_poses(&mut out, plant.poses_before_step());
             }
             saturated |= plant.saturated().iter().any(|s| *s);
         }
@@ -530,6 +535,11 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         out.mujoco_seconds += t1.elapsed().as_secs_f64();
     }
     out
+}
+
+fn push_poses(out: &mut Rollout, (ee, links): Poses) {
+    out.ee.push(ee);
+    out.links.push(links);
 }
 
 /// Tracking metrics of a rollout against its reference.

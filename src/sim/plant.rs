@@ -430,9 +430,27 @@ impl Plant {
     /// World pose of every moving link at the last kinematics pass (call
     /// [`Plant::ee_pose`] first): position (m) and quaternion (w, x, y, z).
     pub fn link_poses(&self, out: &mut [([f64; 3], [f64; 4]); NJ]) {
-        for (o, &b) in out.iter_mut().zip(&self.link_bodies) {
-            *o = (self.data.xpos(b), self.data.xquat(b));
-        }
+        poses_of(&self.data, &self.link_bodies, out);
+    }
+
+    /// The end-effector position and every link's pose at the state the last
+    /// [`Plant::step`] began from, read from that step's own kinematics pass:
+    /// what [`Plant::ee_pose`] and [`Plant::link_poses`] gave just before the
+    /// step, bit for bit, without a pass of their own.
+    pub fn poses_before_step(&self) -> Poses {
+        let mut links = [([0.0; 3], [0.0; 4]); NJ];
+        poses_of(&self.data, &self.link_bodies, &mut links);
+        (self.data.site_xpos(self.ee_site), links)
+    }
+
+    /// The end-effector position and every link's pose at configuration `q`
+    /// (a kinematics pass on the kinematics data; the simulation is left alone).
+    pub fn poses_at(&mut self, q: &[f64; NJ]) -> Poses {
+        self.kin_data.qpos_mut().copy_from_slice(q);
+        self.kin_data.kinematics();
+        let mut links = [([0.0; 3], [0.0; 4]); NJ];
+        poses_of(&self.kin_data, &self.link_bodies, &mut links);
+        (self.kin_data.site_xpos(self.ee_site), links)
     }
 
     /// End-effector Jacobians (translational, rotational), each 3×7 row-major.
@@ -474,6 +492,15 @@ impl Plant {
     /// for qdd at (q, qd). The oracle controller builds on it.
     pub fn true_inverse(&mut self, q: &[f64; NJ], qd: &[f64; NJ], qdd: &[f64; NJ], tau: &mut [f64; NJ]) {
         inverse_into(&mut self.true_data, q, qd, qdd, tau);
+    }
+}
+
+/// An end-effector position (m) and each moving link's world position (m) and quaternion (w, x, y, z).
+pub type Poses = ([f64; 3], [([f64; 3], [f64; 4]); NJ]);
+
+fn poses_of(d: &Data, bodies: &[usize], out: &mut [([f64; 3], [f64; 4]); NJ]) {
+    for (o, &b) in out.iter_mut().zip(bodies) {
+        *o = (d.xpos(b), d.xquat(b));
     }
 }
 
