@@ -481,10 +481,8 @@ pub fn run_closed_loop(plant: &mut Plant, r: &Sampled, ls: &LoopSettings, ff: &F
         let ufb: [f64; NJ] = std::array::from_fn(|j| kp[j] * (qr[j] - qm[j]) + kd[j] * (qdr[j] - qdm[j]));
         let u: [f64; NJ] = std::array::from_fn(|j| uff[j] + ufb[j]);
         mem.send(&u);
-        // the end effector and links at q: from the step's own kinematics pass below
-        // (what a pass of their own gives, bit for bit), on a tick not stepped from theirs
-        let stepped = bad.is_none() && k + 1 < n;
-        if !stepped {
+        // the poses at q: the step's own kinematics pass below gives them, a tick not stepped its own
+        if bad.is_some() || k + 1 == n {
             push_poses(&mut out, plant.poses_at(&q));
         }
         out.q.push(q);
