@@ -82,8 +82,7 @@ fn the_nominal_error_is_drawn_per_seed_and_leaves_the_oracle_exact() {
     assert!(rel > 0.02, "the description must be off by the drawn error: {rel:.4}");
     assert!(!a.unmodelled.is_empty(), "the shipped level includes bodies the description lacks");
     // the oracle tracks as well as without the error: it inverts the true plant, unmodelled bodies included
-    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
-    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let r = figure8_reference(&mut p);
     let ls = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, 1);
     let with = tracking(&run_closed_loop(&mut p, &r, &ls, &Feedforward::Oracle, "oracle"), &r).rmse_rad;
     let rb = tracking(&run_closed_loop(&mut p, &r, &ls, &Feedforward::RigidBody, "rb"), &r).rmse_rad;
@@ -157,8 +156,7 @@ fn zero_phase_processing_removes_the_filters_lag_from_the_data() {
 fn measured_feedback_is_the_same_draw_for_every_controller() {
     let sc = scenario();
     let mut p = static_plant();
-    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
-    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let r = figure8_reference(&mut p);
     let exact = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, 1);
     let noisy = LoopSettings { noise_q: 2e-4, noise_qd: 3e-3, noise_seed: 11, ..exact.clone() };
     let a = run_closed_loop(&mut p, &r, &noisy, &Feedforward::None, "pd");
@@ -235,8 +233,7 @@ fn a_rollouts_poses_are_those_of_its_states_bit_for_bit() {
     // pass; a pass of their own at the tick's state gives the same bits
     let sc = scenario();
     let mut p = plant();
-    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
-    let r = build(&rf, 1000.0, &mut p).unwrap();
+    let r = figure8_reference(&mut p);
     for substeps in [1, 2] {
         let ls = LoopSettings::exact(sc.file.controller.kp.0, sc.file.controller.kd.0, substeps);
         let ro = run_closed_loop(&mut p, &r, &ls, &Feedforward::RigidBody, "rigid_body");
@@ -251,4 +248,10 @@ fn a_rollouts_poses_are_those_of_its_states_bit_for_bit() {
         }
         assert!(moved > 0.05, "the end effector moves along the reference: {moved} m");
     }
+}
+
+/// The default figure-eight, sampled at 1 kHz on `p`.
+fn figure8_reference(p: &mut Plant) -> harness::data::motion::Sampled {
+    let rf = ReferenceSection { kind: "figure8".into(), name: Some("f".into()), ..Default::default() };
+    build(&rf, 1000.0, p).unwrap()
 }

@@ -427,16 +427,10 @@ impl Plant {
         (self.data.site_xpos(self.ee_site), self.data.site_xmat(self.ee_site))
     }
 
-    /// World pose of every moving link at the last kinematics pass (call
-    /// [`Plant::ee_pose`] first): position (m) and quaternion (w, x, y, z).
-    pub fn link_poses(&self, out: &mut [([f64; 3], [f64; 4]); NJ]) {
-        poses_of(&self.data, &self.link_bodies, out);
-    }
-
     /// The end-effector position and every link's pose at the state the last
     /// [`Plant::step`] began from, read from that step's own kinematics pass:
-    /// what [`Plant::ee_pose`] and [`Plant::link_poses`] gave just before the
-    /// step, bit for bit, without a pass of their own.
+    /// what a pass at that state gives ([`Plant::poses_at`]), bit for bit,
+    /// without a pass of their own.
     pub fn poses_before_step(&self) -> Poses {
         let mut links = [([0.0; 3], [0.0; 4]); NJ];
         poses_of(&self.data, &self.link_bodies, &mut links);
