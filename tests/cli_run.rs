@@ -894,11 +894,70 @@ fn drawn_references_come_back_from_their_record_bit_for_bit_and_a_bad_record_is_
     let o = run(d.path(), &["cache", "--cache", c]);
     assert!(stdout(&o).contains("2 draw records") && stdout(&o).contains("2 of them this build's"), "{}", stdout(&o));
     let o = run(d.path(), &["cache", "clear", "--cache", c]);
-    assert!(stdout(&o).contains("and 2 draw records"), "{}", stdout(&o));
+    assert!(stdout(&o).contains(", 2 draw records and "), "{}", stdout(&o));
     assert!(!cache.join("draws").exists());
 }
 
 /// Every file under `dir`.
+#[test]
+fn closed_loops_come_back_from_their_loop_records_and_a_changed_model_reruns_only_its_own() {
+    let d = tempdir();
+    let cache = d.path().join("cache");
+    let c = cache.to_str().unwrap();
+    let one = |t: String| t.replace("seeds = 3 ", "seeds = 1 ");
+    let p = variant(d.path(), "a.toml", &one);
+    let go = |p: &std::path::Path, out: &str, extra: &[&str]| run_into(d.path(), p, out, extra);
+    let same = |a: &serde_json::Value, b: &serde_json::Value, what: &str| {
+        for k in ["tracking", "tracking_by_reference", "offline", "improvement", "ilc", "verdict"] {
+            assert_eq!(a[k], b[k], "{what}: {k}");
+        }
+    };
+    let (o, cold) = go(&p, "cold", &["--cache", c]);
+    assert!(!stderr(&o).contains("from their loop records"), "{}", stderr(&o));
+    // every controller on both references; the first reference's rollouts
+    // always run (the recording and the loop timing keep them)
+    let by = cold["tracking_by_reference"].as_object().unwrap();
+    let loops: usize = by.values().map(|v| v.as_object().unwrap().len()).sum();
+    let first = by["figure8"].as_object().unwrap().len();
+    let along: usize =
+        cold["offline"]["reference"].as_object().unwrap().values().map(|v| v.as_object().unwrap().len()).sum();
+    assert!(loops >= 20 && first >= 10 && along >= 12, "{loops} {first} {along}");
+    let (o, warm) = go(&p, "warm", &["--cache", c]);
+    let e = stderr(&o);
+    assert!(e.contains(&format!("closed loops: {} of {loops} from their loop records", loops - first)), "{e}");
+    assert!(e.contains(&format!("offline.reference: {along} of {along} from their loop records")), "{e}");
+    same(&cold, &warm, "read from the records vs simulated");
+    let (_, off) = go(&p, "off", &["--no-cache", "-q"]);
+    same(&cold, &off, "with records vs --no-cache");
+    // tucker refitted (and its residual twin): only their loops and nMSEs run again
+    let epochs = variant(d.path(), "epochs.toml", &|t| one(t).replace("max_epochs = 40 ", "max_epochs = 39 "));
+    let (o, ep) = go(&epochs, "epochs", &["--cache", c]);
+    let e = stderr(&o);
+    assert!(e.contains(&format!("closed loops: {} of {loops} from their loop records", loops - first - 2)), "{e}");
+    assert!(e.contains(&format!("offline.reference: {} of {along} from their loop records", along - 4)), "{e}");
+    assert_eq!(ep["tracking"]["rigid_body_identified"], cold["tracking"]["rigid_body_identified"]);
+    // damaged records are said, simulated anew and replaced; the same numbers
+    let records = walk(&cache.join("loops"));
+    assert_eq!(records.len(), (loops - first + 2) + (along + 4), "{records:?}");
+    for r in &records {
+        let text = std::fs::read_to_string(r).unwrap();
+        let at = text.find("\"numbers\":[").expect("a record holds its numbers") + 11;
+        let digit = if &text[at..at + 1] == "1" { "2" } else { "1" };
+        std::fs::write(r, format!("{}{digit}{}", &text[..at], &text[at + 1..])).unwrap();
+    }
+    let (o, again) = go(&p, "again", &["--cache", c]);
+    assert!(stderr(&o).contains("loop record(s) unusable (checksum mismatch"), "{}", stderr(&o));
+    same(&cold, &again, "simulated anew after damage");
+    let (o, _) = go(&p, "fixed", &["--cache", c]);
+    assert!(stderr(&o).contains(&format!("closed loops: {} of {loops}", loops - first)), "{}", stderr(&o));
+    let o = run(d.path(), &["cache", "--cache", c]);
+    let n = records.len();
+    assert!(stdout(&o).contains(&format!("{n} loop records")), "{}", stdout(&o));
+    let o = run(d.path(), &["cache", "clear", "--cache", c]);
+    assert!(stdout(&o).contains(&format!("and {n} loop records")), "{}", stdout(&o));
+    assert!(!cache.join("loops").exists());
+}
+
 fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(dir).unwrap() {

@@ -21,6 +21,7 @@ mod identified;
 mod init;
 mod learn;
 mod log;
+mod loop_records;
 mod onnx;
 mod plant;
 mod plant_effects;

@@ -41,8 +41,8 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
     let c = FitCache::new(dir);
     let size = |c: &FitCache| c.size().with_context(|| format!("cannot read the fit cache {}", c.dir.display()));
     let mb = |b: u64| b as f64 / 1e6;
-    use crate::eval::draw_cache as draws;
-    let draw_err = || format!("cannot read the draw records in {}", c.dir.join("draws").display());
+    use crate::eval::records::{self, KINDS};
+    let rec_err = |kind: &str| format!("cannot read the {} records in {}", &kind[..4], c.dir.join(kind).display());
     match action {
         "info" => {
             let (n, bytes) = size(&c)?;
@@ -61,25 +61,36 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
             for (p, why) in &bad {
                 println!("  unreadable: {} ({why})", p.display());
             }
-            let (records, rbytes, ours) = draws::size(&c.dir).with_context(draw_err)?;
-            println!(
-                "  {records:>5} draw records, {:>4.1} MB, {ours} of them this build's (the others never read by it)",
-                mb(rbytes)
-            );
-            if ids.iter().any(|g| g.identity.as_ref() != Some(&c.identity)) || !bad.is_empty() || ours < records {
+            let mut others = false;
+            for kind in KINDS {
+                let (n, rbytes, ours) = records::size(&c.dir, kind).with_context(|| rec_err(kind))?;
+                println!(
+                    "  {n:>5} {} records, {:>4.1} MB, {ours} of them this build's (the others never read by it)",
+                    &kind[..4],
+                    mb(rbytes)
+                );
+                others |= ours < n;
+            }
+            if ids.iter().any(|g| g.identity.as_ref() != Some(&c.identity)) || !bad.is_empty() || others {
                 println!("`harness cache prune` removes the entries this build never reads");
             }
         }
         "prune" => {
             let (n, bytes) = c.prune().with_context(|| format!("cannot prune the fit cache {}", c.dir.display()))?;
             println!("fit cache {}: removed {n} entries ({:.1} MB) this build never reads", c.dir.display(), mb(bytes));
-            let (n, bytes) = draws::prune(&c.dir).with_context(draw_err)?;
-            println!("  and {n} draw records ({:.1} MB)", mb(bytes));
+            for kind in KINDS {
+                let (n, bytes) = records::prune(&c.dir, kind).with_context(|| rec_err(kind))?;
+                println!("  and {n} {} records ({:.1} MB)", &kind[..4], mb(bytes));
+            }
         }
         "clear" => {
             let n = c.clear().with_context(|| format!("cannot clear the fit cache {}", c.dir.display()))?;
-            let records = draws::clear(&c.dir).with_context(draw_err)?;
-            println!("fit cache {}: removed {n} entries and {records} draw records", c.dir.display());
+            let draws = records::clear(&c.dir, "draws").with_context(|| rec_err("draws"))?;
+            let loops = records::clear(&c.dir, "loops").with_context(|| rec_err("loops"))?;
+            println!(
+                "fit cache {}: removed {n} entries, {draws} draw records and {loops} loop records",
+                c.dir.display()
+            );
         }
         other => bail!("harness cache: expected `info`, `prune` or `clear`, got '{other}'"),
     }

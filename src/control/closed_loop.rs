@@ -151,7 +151,7 @@ impl ControllerSection {
 pub const MAX_PREVIEW_S: f64 = 0.2;
 
 /// The parametric model a residual learner learns on top of.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 pub enum Base<'a> {
     /// The nominal rigid-body model τ_RB.
     Nominal,

@@ -18,14 +18,12 @@
 //! An entry: `<cache>/draws/<2 hex>/<64 hex>.json`, written to a temporary
 //! file beside it and renamed into place.
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
+use sha2::Digest;
 
 use crate::control::drawn::{draw, rebuild, DrawError, DrawOf, Drawn, DrawnSection, Kept, Role};
 use crate::eval::context::SeedContext;
+use crate::eval::records::{self, executable_sha256, hex};
 use crate::learn::cache::FitCache;
 use crate::sim::arm::NJ;
 use crate::sim::plant::Plant;
@@ -54,31 +52,8 @@ pub enum DrawSource {
     Redrawn { why: String, stored: Result<(), String> },
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// SHA-256 of the running executable (None when it cannot be read).
-fn executable_sha256() -> Option<&'static str> {
-    static DIGEST: OnceLock<Option<String>> = OnceLock::new();
-    DIGEST
-        .get_or_init(|| {
-            let bytes = std::fs::read(std::env::current_exe().ok()?).ok()?;
-            Some(hex(&Sha256::digest(&bytes)))
-        })
-        .as_deref()
-}
-
 fn address(exe: &str, cache: &FitCache, of: &DrawOf, plant: &Plant) -> String {
-    let mut h = Sha256::new();
-    h.update(b"harness draw record\n");
-    h.update(crate::VERSION.as_bytes());
-    h.update(FORMAT.to_le_bytes());
-    let id = &cache.identity;
-    for part in [exe, &id.rustc, &id.target, &id.build, &id.libc, &id.cpu, &crate::sim::mujoco::version_string()] {
-        h.update((part.len() as u64).to_le_bytes());
-        h.update(part.as_bytes());
-    }
+    let mut h = records::prelude(b"harness draw record\n", FORMAT, exe, cache);
     h.update(of.role.key().as_bytes());
     h.update(serde_json::to_string(of.s).expect("a draw's settings serialise").as_bytes());
     h.update(of.seed.to_le_bytes());
@@ -88,10 +63,6 @@ fn address(exe: &str, cache: &FitCache, of: &DrawOf, plant: &Plant) -> String {
         h.update(x.to_bits().to_le_bytes());
     }
     hex(&h.finalize())
-}
-
-fn draws_dir(cache_dir: &Path) -> PathBuf {
-    cache_dir.join("draws")
 }
 
 /// [`draw`] through the cache's draw records when there is a cache.
@@ -104,7 +75,7 @@ pub fn draw_cached(
         return Ok((draw(of, plant)?, DrawSource::Uncached));
     };
     let addr = address(exe, cache, of, plant);
-    let path = draws_dir(&cache.dir).join(&addr[..2]).join(format!("{addr}.json"));
+    let path = records::path(&cache.dir, "draws", &addr);
     let unusable = match std::fs::read(&path) {
         Ok(b) => match serde_json::from_slice::<Entry>(&b) {
             Ok(e) if e.format == FORMAT && e.address == addr => match rebuild(of, &e.kept, plant) {
@@ -124,7 +95,7 @@ pub fn draw_cached(
         executable: exe.to_string(),
         kept: drawn.iter().map(Drawn::kept).collect(),
     };
-    let stored = store(&path, &entry);
+    let stored = records::store(&path, &entry);
     let source = match unusable {
         None => DrawSource::Drawn { stored },
         Some(why) => DrawSource::Redrawn { why: format!("{why}: {}", path.display()), stored },
@@ -156,66 +127,4 @@ pub fn draw_for_seed(
         }
     }
     Ok(d)
-}
-
-fn store(path: &Path, e: &Entry) -> Result<(), String> {
-    let dir = path.parent().expect("an entry has a directory");
-    std::fs::create_dir_all(dir).map_err(|err| format!("cannot create {} ({err})", dir.display()))?;
-    let text = serde_json::to_vec(e).expect("a draw record serialises");
-    crate::data::write_atomic(path, &text).map_err(|err| format!("{err}: {}", path.display()))
-}
-
-/// The draw records under a cache directory: `(path, bytes, drawn by this executable)`.
-fn records(cache_dir: &Path) -> std::io::Result<Vec<(PathBuf, u64, bool)>> {
-    let mut out = Vec::new();
-    let dir = draws_dir(cache_dir);
-    if !dir.is_dir() {
-        return Ok(out);
-    }
-    let exe = executable_sha256();
-    for sub in std::fs::read_dir(&dir)? {
-        let sub = sub?.path();
-        if !sub.is_dir() {
-            continue;
-        }
-        for e in std::fs::read_dir(&sub)? {
-            let p = e?.path();
-            if p.extension().is_some_and(|x| x == "json") {
-                let bytes = std::fs::read(&p)?;
-                let ours = serde_json::from_slice::<Entry>(&bytes).is_ok_and(|e| Some(e.executable.as_str()) == exe);
-                out.push((p, bytes.len() as u64, ours));
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
-}
-
-/// `(records, bytes, records this executable reads)` under a cache directory.
-pub fn size(cache_dir: &Path) -> std::io::Result<(usize, u64, usize)> {
-    let r = records(cache_dir)?;
-    Ok((r.len(), r.iter().map(|x| x.1).sum(), r.iter().filter(|x| x.2).count()))
-}
-
-/// Removes the records this executable never reads; returns `(records, bytes)` removed.
-pub fn prune(cache_dir: &Path) -> std::io::Result<(usize, u64)> {
-    let mut gone = (0, 0);
-    for (p, n, ours) in records(cache_dir)? {
-        if !ours {
-            std::fs::remove_file(&p)?;
-            gone.0 += 1;
-            gone.1 += n;
-        }
-    }
-    Ok(gone)
-}
-
-/// Removes every record; returns how many went.
-pub fn clear(cache_dir: &Path) -> std::io::Result<usize> {
-    let n = records(cache_dir)?.len();
-    let dir = draws_dir(cache_dir);
-    if dir.is_dir() {
-        std::fs::remove_dir_all(&dir)?;
-    }
-    Ok(n)
 }

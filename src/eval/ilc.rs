@@ -10,10 +10,12 @@ use std::time::Instant;
 
 use crate::control::identified::IdentifiedModel;
 use crate::control::ilc::{run_ilc, IlcSection};
-use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings};
+use crate::control::{run_closed_loop, Feedforward, LoopSettings};
 use crate::data::motion::Sampled;
 use crate::eval::context::SeedContext;
+use crate::eval::loop_cache::{identity, ilc_identity, through, Records, Reduced, Source, What};
 use crate::eval::results::{EffectOff, EffectOffScore, IlcCurve, IlcResult};
+use crate::learn::cache::FitCache;
 use crate::sim::arm::SerialArm;
 use crate::sim::plant::{Plant, PlantConfig};
 
@@ -35,7 +37,10 @@ fn without(effect: &str, cfg: &PlantConfig, ls: &LoopSettings) -> (PlantConfig, 
 }
 
 /// `ilc.effects_off.<effect>.by_reference.<reference>`: the ILC curve, the
-/// oracle's RMSE and their ratio after the last trial, on each named reference.
+/// oracle's RMSE and their ratio after the last trial, on each named
+/// reference; each rollout through its loop record when there are `records`
+/// (a fit cache), where it came from in `sources`.
+#[allow(clippy::too_many_arguments)]
 pub fn effects_off(
     arm: &SerialArm,
     cfg: &PlantConfig,
@@ -44,25 +49,31 @@ pub fn effects_off(
     model: &IdentifiedModel,
     s: &IlcSection,
     lead: usize,
+    (cache, sources): (Option<&FitCache>, &mut Vec<Source>),
 ) -> anyhow::Result<BTreeMap<String, EffectOff>> {
     let mut out = BTreeMap::new();
+    let ids = (ilc_identity("ilc", model, s, lead), identity("oracle", &Feedforward::Oracle, &[]).expect("a bound"));
     for effect in &s.effects_off {
         let (c, l) = without(effect, cfg, ls);
         let mut plant = Plant::new(arm, c)?;
+        let records = Records::new(cache, &plant, &l);
         let mut by = BTreeMap::new();
         for (name, r) in references {
-            let o = run_ilc(&mut plant, r, &l, model, s, lead, "ilc");
-            let oracle = run_closed_loop(&mut plant, r, &l, &Feedforward::Oracle, "oracle");
-            let v = match (&o.diverged_trial, &oracle.diverged) {
-                (None, None) => {
-                    let (last, best) = (tracking(&o.last, r).rmse_rad, tracking(&oracle, r).rmse_rad);
-                    EffectOffScore::Tracked {
-                        rmse_rad_by_trial: o.rmse_by_trial,
-                        oracle_rmse_rad: best,
-                        over_oracle: last / best.max(1e-12),
-                    }
-                }
-                (t, _) => EffectOffScore::Diverged { diverged_trial: *t, oracle_diverged: oracle.diverged.is_some() },
+            let o = through(records.as_ref(), (What::Rollout, r, Some(&ids.0)), sources, || {
+                let o = run_ilc(&mut plant, r, &l, model, s, lead, "ilc");
+                Reduced::of(&o.last, r, Some((o.rmse_by_trial, o.diverged_trial)))
+            });
+            let oracle = through(records.as_ref(), (What::Rollout, r, Some(&ids.1)), sources, || {
+                Reduced::of(&run_closed_loop(&mut plant, r, &l, &Feedforward::Oracle, "oracle"), r, None)
+            });
+            let diverged_trial = o.curve.as_ref().and_then(|c| c.1);
+            let v = match (&o.outcome, &o.curve, &oracle.outcome) {
+                (Ok(last), Some((curve, None)), Ok(best)) => EffectOffScore::Tracked {
+                    rmse_rad_by_trial: curve.clone(),
+                    oracle_rmse_rad: best.rmse_rad,
+                    over_oracle: last.rmse_rad / best.rmse_rad.max(1e-12),
+                },
+                _ => EffectOffScore::Diverged { diverged_trial, oracle_diverged: oracle.outcome.is_err() },
             };
             by.insert(name.clone(), v);
         }
@@ -86,7 +97,10 @@ pub(crate) fn ilc_value(
     let mut v = ilc_curves(curves, named.len(), ilc, lead as f64 / cx.plan.controller.control_rate_hz);
     if !ilc.effects_off.is_empty() {
         let t = Instant::now();
-        v.effects_off = Some(effects_off(cx.arm, cfg, named, settings, model, ilc, lead)?);
+        let mut sources = Vec::new();
+        let cache = (cx.plan.cache.as_ref(), &mut sources);
+        v.effects_off = Some(effects_off(cx.arm, cfg, named, settings, model, ilc, lead, cache)?);
+        crate::eval::loop_cache::say(cx, "ilc effects_off", sources.iter());
         timing.insert("rollout.ilc_effects_off".into(), t.elapsed().as_secs_f64());
     }
     Ok(v)

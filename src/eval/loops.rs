@@ -1,116 +1,21 @@
-//! The phases of a seed along the evaluation references, after the fits:
-//! coverage of every reference and the feedforward's accuracy along it
-//! ([`along_references`]), the closed loop of every controller on every
-//! reference ([`closed_loops`]), the pooled scores and improvements
+//! The phases of a seed along the evaluation references, after the fits
+//! and coverage ([`crate::eval::along`]): the closed loop of every controller
+//! on every reference ([`closed_loops`]), the pooled scores and improvements
 //! ([`scores`]), and learning from practice ([`practice_phase`]).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use crate::control::{run_closed_loop, tracking, Feedforward, LoopSettings, Posture, Rollout, Tracking};
-use crate::data::metrics::variance_per_joint;
+use crate::control::{run_closed_loop, Feedforward, LoopSettings, Rollout, Tracking};
 use crate::data::motion::Sampled;
-use crate::data::{NIN, NJ};
+use crate::data::NJ;
 use crate::eval::context::{Baselines, Fits, PracticeTrace, SeedContext, SeedData};
-use crate::eval::coverage::{coverage, Coverage, TrainingCloud};
+use crate::eval::loop_cache::{identity, ilc_identity, Records, Reduced, Source, What};
 use crate::eval::practice::{self, Learner, Loop, Training};
-use crate::eval::results::{
-    ByController, ByReference, Diverged, Improvement, LoopTiming, Nmse, Pooled, RefScore, Scored,
-};
-use crate::eval::scores::{improvements, nmse, pool};
+use crate::eval::results::{ByController, ByReference, Diverged, Improvement, LoopTiming, Pooled, RefScore, Scored};
+use crate::eval::scores::{improvements, pool};
 use crate::sim::plant::Plant;
 use crate::sim::settings::steps_per_period;
-
-/// Raw inputs of a reference, every `every`-th sample.
-fn reference_inputs(r: &Sampled, every: usize) -> Vec<[f64; NIN]> {
-    (0..r.len())
-        .step_by(every.max(1))
-        .map(|k| {
-            let mut x = [0.0; NIN];
-            x[..NJ].copy_from_slice(&r.q[k]);
-            x[NJ..2 * NJ].copy_from_slice(&r.qd[k]);
-            x[2 * NJ..].copy_from_slice(&r.qdd[k]);
-            x
-        })
-        .collect()
-}
-
-/// Phase 5: how far each reference lies from the training rows, and each
-/// feedforward's nMSE against the oracle's along the first `named` of them
-/// (the named ones; drawn references get their coverage only).
-pub struct Along {
-    /// `coverage.<reference>`.
-    pub coverage: BTreeMap<String, Coverage>,
-    /// `offline.reference.<reference>.<model>`.
-    pub feedforward: BTreeMap<String, BTreeMap<String, Nmse>>,
-}
-
-pub fn along_references(
-    cx: &SeedContext,
-    plant: &mut Plant,
-    references: &[(String, Sampled)],
-    named: usize,
-    d: &SeedData,
-    base: &Baselines,
-    fits: &Fits,
-) -> anyhow::Result<Along> {
-    let ls = loop_settings(cx, d);
-    let (preview, memory_every) = (ls.preview, ls.memory_every);
-    let controllers = controllers(cx, base, fits);
-    let cloud = TrainingCloud::new(&d.ds, d.train());
-    // every other held-out row; their distances are the same for every reference
-    let held: Vec<[f64; NIN]> =
-        d.episodes.split.test.iter().step_by(2).map(|&i| d.ds.input(i).try_into().expect("21 inputs")).collect();
-    let held_d = cloud.distances(&held);
-    let mut cov = BTreeMap::new();
-    let mut along = BTreeMap::new();
-    for (i, (name, r)) in references.iter().enumerate() {
-        let every = ((0.01 / r.dt).round() as usize).max(1); // 100 Hz, like the data
-        cov.insert(name.clone(), coverage(&cloud, &reference_inputs(r, every), &held_d));
-        if i < named {
-            along.insert(name.clone(), feedforward_accuracy(plant, r, &controllers, preview, memory_every));
-        }
-    }
-    Ok(Along { coverage: cov, feedforward: along })
-}
-
-/// Every feedforward but PD's, gravity's, ILC's and the oracle's along one
-/// reference (with the loop's preview), against the oracle's command: what
-/// each would command on a robot that tracked the reference exactly.
-fn feedforward_accuracy(
-    plant: &mut Plant,
-    r: &Sampled,
-    controllers: &[(String, Feedforward)],
-    preview: usize,
-    memory_every: usize,
-) -> BTreeMap<String, Nmse> {
-    let mut oracle_ff = Vec::with_capacity(r.len() * NJ);
-    let (mut u, mut x, mut res) = ([0.0; NJ], [0.0; NIN], [0.0; NJ]);
-    let mut none = Feedforward::Oracle.fresh_memory(1);
-    for k in 0..r.len() {
-        Feedforward::Oracle.at(plant, r, k, 0, Posture::Desired, None, &mut x, &mut res, &mut none, &mut u);
-        oracle_ff.extend_from_slice(&u);
-    }
-    let ovar = variance_per_joint(&oracle_ff);
-    let mut a = BTreeMap::new();
-    for (name, ff) in controllers {
-        if matches!(name.as_str(), "pd" | "gravity" | "oracle" | "ilc") {
-            continue;
-        }
-        // the nominal model is the same with and without drift
-        let mut pred = Vec::with_capacity(oracle_ff.len());
-        let mut mem = ff.fresh_memory(memory_every);
-        for k in 0..r.len() {
-            // tracking exactly: the reference measured, the feedforward the whole command
-            mem.observe(&r.q[k], &r.qd[k]);
-            ff.at(plant, r, k, preview, Posture::Desired, None, &mut x, &mut res, &mut mem, &mut u);
-            mem.send(&u);
-            pred.extend_from_slice(&u);
-        }
-        a.insert(name.clone(), nmse(&pred, &oracle_ff, &ovar));
-    }
-    a
-}
 
 /// `loop_timing` of one rollout: the MuJoCo and feedforward time per
 /// simulated second, and the feedforward's per-tick wall time (µs).
@@ -289,37 +194,41 @@ pub fn closed_loops(
         .flat_map(|ri| (0..controllers.len()).map(move |ci| (ri, ci)))
         .filter(|&(ri, ci)| !skip(ri, ci))
         .collect();
-    // a rollout is reduced to its tracking figures where it ran; only the
-    // first reference's rollouts are kept (the recording and loop timing)
+    // a rollout is reduced to its tracking figures where it ran, read from its
+    // loop record when it has one; only the first reference's rollouts are kept
+    // (the recording and loop timing), so they always run
+    let records = Records::new(cx.plan.cache.as_ref(), plant, &settings);
+    let ilc_id = ilc_identity("ilc", &base.identified, ilc, lead);
+    let id = |(n, ff): &(String, Feedforward)| if n == "ilc" { Some(ilc_id) } else { identity(n, ff, &fits.models) };
+    let ids: Vec<_> = controllers.iter().map(id).collect();
     let run = |plant: &mut Plant, (ri, ci): (usize, usize)| -> anyhow::Result<Done> {
         let (rname, r) = &references[ri];
         let name = &controllers[ci].0;
         let t = Instant::now();
-        let (ro, curve) = if name == "ilc" {
-            let o = crate::control::ilc::run_ilc(plant, r, &settings, &base.identified, ilc, lead, name);
-            (o.last, Some((o.rmse_by_trial, o.diverged_trial)))
-        } else {
-            (run_closed_loop(plant, r, &settings, &controllers[ci].1, name), None)
-        };
-        let secs = t.elapsed().as_secs_f64();
-        let (entry, value) = match &ro.diverged {
-            Some((at, msg)) => (
-                Err(format!("{rname}: diverged at t = {at:.3} s: {msg}")),
-                RefScore::Diverged(Diverged {
-                    diverged: true,
-                    message: msg.clone(),
-                    diverged_at_s: Some(*at),
-                    ticks_completed: Some(ro.len()),
-                }),
-            ),
-            None => {
-                let tr = tracking(&ro, r);
-                // 1: lost (the largest joint error above `[evaluation] lost_rad`); over seeds, the share that lost it
-                let lost = u8::from(tr.max_abs_rad > cx.plan.evaluation.lost_rad);
-                (Ok(tr.clone()), RefScore::Tracked { tracking: tr, lost })
+        let live = |plant: &mut Plant| {
+            if name == "ilc" {
+                let o = crate::control::ilc::run_ilc(plant, r, &settings, &base.identified, ilc, lead, name);
+                (o.last, Some((o.rmse_by_trial, o.diverged_trial)))
+            } else {
+                (run_closed_loop(plant, r, &settings, &controllers[ci].1, name), None)
             }
         };
-        Ok(Done { ri, ci, secs, entry, value, first: (ri == 0).then_some(ro), curve })
+        let (reduced, first, source) = match (&records, &ids[ci]) {
+            (Some(rec), Some(id)) if ri > 0 => {
+                let (red, source) = rec.recorded(&rec.address(What::Rollout, r, id), || {
+                    let (ro, curve) = live(plant);
+                    Reduced::of(&ro, r, curve)
+                });
+                (red, None, source)
+            }
+            _ => {
+                let (ro, curve) = live(plant);
+                (Reduced::of(&ro, r, curve), (ri == 0).then_some(ro), Source::Uncached)
+            }
+        };
+        let secs = t.elapsed().as_secs_f64();
+        let (entry, value) = scored(rname, reduced.outcome, cx.plan.evaluation.lost_rad);
+        Ok(Done { ri, ci, secs, entry, value, first, curve: reduced.curve, source })
     };
     let mut done: Vec<Done> = Vec::with_capacity(tasks.len());
     if cx.spare_threads > 0 && tasks.len() > 1 {
@@ -354,6 +263,7 @@ pub fn closed_loops(
     for (name, _) in &controllers {
         out.per_controller.insert(name.clone(), vec![None; references.len()]);
     }
+    crate::eval::loop_cache::say(cx, "closed loops", done.iter().map(|d| &d.source));
     let mut track: BTreeMap<usize, ByController<RefScore>> = BTreeMap::new();
     let mut curves: Vec<super::ilc::Curve> = Vec::new();
     for d in done {
@@ -381,6 +291,30 @@ pub fn closed_loops(
     Ok(out)
 }
 
+/// A rollout's entry in `per_controller` and `tracking_by_reference`.
+fn scored(
+    rname: &str,
+    outcome: Result<Tracking, crate::eval::loop_cache::Divergence>,
+    lost_rad: f64,
+) -> (Result<Tracking, String>, RefScore) {
+    match outcome {
+        Err(d) => (
+            Err(format!("{rname}: diverged at t = {:.3} s: {}", d.at_s, d.message)),
+            RefScore::Diverged(Diverged {
+                diverged: true,
+                message: d.message,
+                diverged_at_s: Some(d.at_s),
+                ticks_completed: Some(d.ticks),
+            }),
+        ),
+        Ok(tr) => {
+            // 1: lost (the largest joint error above `[evaluation] lost_rad`); over seeds, the share that lost it
+            let lost = u8::from(tr.max_abs_rad > lost_rad);
+            (Ok(tr.clone()), RefScore::Tracked { tracking: tr, lost })
+        }
+    }
+}
+
 /// One (reference, controller) rollout reduced to what the report keeps.
 struct Done {
     ri: usize,
@@ -392,6 +326,8 @@ struct Done {
     first: Option<Rollout>,
     /// ILC: RMSE per trial and the trial that diverged.
     curve: Option<(Vec<f64>, Option<usize>)>,
+    /// Whether its figures came from a loop record.
+    source: Source,
 }
 
 /// Phase 7: pooled over the references (a controller that diverged on one is

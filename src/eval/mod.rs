@@ -1,13 +1,15 @@
 //! Stage 5, the protocol: the `run` pipeline as named phases (`run.rs`; one
-//! seed of it in `seed.rs`, which drives the phases of `fits.rs` and
-//! `loops.rs`; they pass the types of `context.rs` and import neither each
-//! other nor `seed.rs`; the plan in `plan.rs`, the null-model controls in
+//! seed of it in `seed.rs`, which drives the phases of `fits.rs`,
+//! `along.rs` and `loops.rs`; they pass the types of `context.rs` and import
+//! neither `seed.rs` nor each other, but for `along.rs` taking the seed's
+//! controllers and loop settings from `loops.rs`; the plan in `plan.rs`, the null-model controls in
 //! `null.rs`), offline scoring (the paper's protocol),
 //! coverage of the references, aggregation over seeds, thresholds and
 //! learning from practice. Uses every stage below it; returns finished
 //! values, which the presentation stage ([`crate::report`]) turns into files.
 
 pub mod actuator_fit;
+pub mod along;
 pub mod calibration;
 pub mod context;
 pub mod coverage;
@@ -18,6 +20,7 @@ pub mod gains;
 pub mod identified_over;
 pub mod ilc;
 pub mod ilc_over;
+pub mod loop_cache;
 pub mod loops;
 pub mod null;
 pub mod offline;
@@ -28,6 +31,7 @@ pub mod plan;
 pub mod plant_fit;
 pub mod practice;
 pub mod practice_over;
+pub mod records;
 pub mod report;
 pub mod results;
 pub mod robust;

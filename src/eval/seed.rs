@@ -51,7 +51,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let train_peak = loops::train_peak_qd(&d.ds, d.train());
     let refs = loops::seed_references(cx, &mut loop_plant, references, &train_peak, &mut timing)?;
     let (all, drawn, named) = (&refs.all, &refs.drawn, references.len());
-    let along = loops::along_references(cx, &mut loop_plant, all, named, &d, &base, &fits)?;
+    let along = crate::eval::along::along_references(cx, &mut loop_plant, all, named, &d, &base, &fits)?;
     let mut closed = loops::closed_loops(cx, &mut loop_plant, all, named, &d, &base, &fits, &mut timing)?;
     // the verdict's references: the drawn ones (near the training data) when there are any
     let verdict_refs = if drawn.is_empty() { 0..named } else { refs.near_range(named) };
