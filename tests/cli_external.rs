@@ -40,8 +40,18 @@ fn base_of(sc: &Path, seed: u64) -> harness::control::identified::IdentifiedMode
     assert_eq!(sc.file.models.residual_base, "identified");
     let arm = harness::sim::arm::SerialArm::from_path(&sc.urdf).unwrap();
     let plan = sc.run_plan(&arm);
-    let cx =
-        SeedContext { plan: &plan, arm: &arm, seed, quiet: true, progress: None, keep_traces: false, spare_threads: 0 };
+    let (keep_traces, keep_rollouts) = (false, true);
+    let cx = SeedContext {
+        plan: &plan,
+        arm: &arm,
+        seed,
+        quiet: true,
+        progress: None,
+        keep_traces,
+        keep_rollouts,
+        spare_threads: 0,
+        loop_records: Default::default(),
+    };
     let (mut plant, _) = training_plant(&cx).unwrap();
     let d = data_phase(&cx, &mut plant, &mut Default::default()).unwrap();
     let b = baselines_phase(&cx, &mut plant, &d).unwrap();

@@ -927,6 +927,11 @@ fn closed_loops_come_back_from_their_loop_records_and_a_changed_model_reruns_onl
     assert!(e.contains(&format!("closed loops: {} of {loops} from their loop records", loops - first)), "{e}");
     assert!(e.contains(&format!("offline.reference: {along} of {along} from their loop records")), "{e}");
     same(&cold, &warm, "read from the records vs simulated");
+    let fc = |r: &serde_json::Value, k: &str| r["fit_cache"][k].as_u64().unwrap() as usize;
+    assert_eq!((fc(&cold, "loop_figures"), fc(&cold, "loop_records_read")), (loops + along, 0));
+    assert_eq!((fc(&warm, "loop_figures"), fc(&warm, "loop_records_read")), (loops + along, loops - first + along));
+    let line = format!("{} of {} loop figures from their records", loops - first + along, loops + along);
+    assert!(stdout(&o).contains(&line), "{}", stdout(&o));
     let (_, off) = go(&p, "off", &["--no-cache", "-q"]);
     same(&cold, &off, "with records vs --no-cache");
     // tucker refitted (and its residual twin): only their loops and nMSEs run again

@@ -45,8 +45,18 @@ pub(super) fn cmd_export(
     let scenario_json: serde_json::Value =
         serde_json::to_value(toml::from_str::<toml::Value>(&sc.text).context("re-reading the scenario")?)?;
     for &seed in &plan.seeds {
-        let cx =
-            SeedContext { plan: &plan, arm: &arm, seed, quiet, progress: None, keep_traces: false, spare_threads: 0 };
+        let (keep_traces, keep_rollouts) = (false, true);
+        let cx = SeedContext {
+            plan: &plan,
+            arm: &arm,
+            seed,
+            quiet,
+            progress: None,
+            keep_traces,
+            keep_rollouts,
+            spare_threads: 0,
+            loop_records: Default::default(),
+        };
         let (mut plant, _) = training_plant(&cx)?;
         let mut timing = BTreeMap::new();
         let d = data_phase(&cx, &mut plant, &mut timing)?;

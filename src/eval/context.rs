@@ -72,9 +72,23 @@ pub struct SeedContext<'a> {
     pub progress: Option<ProgressFn<'a>>,
     /// Keep what the recording shows ([`Traces`]; the first seed's, when recording).
     pub keep_traces: bool,
+    /// Keep the first reference's rollouts (the first seed's: the figures,
+    /// the recording and `loop_timing` show them), so they run even where
+    /// loop records hold their figures.
+    pub keep_rollouts: bool,
     /// Cores no other seed will use while this one runs (its closed loops
     /// then share them; the numbers do not depend on it).
     pub spare_threads: usize,
+    /// How many of the seed's loop figures there were and how many came from loop records.
+    pub loop_records: LoopRecordCount,
+}
+
+/// The loop figures of a seed (rollouts, `offline.reference` nMSEs) and how
+/// many of them were read from loop records ([`crate::eval::loop_cache`]).
+#[derive(Debug, Default)]
+pub struct LoopRecordCount {
+    pub figures: std::sync::atomic::AtomicUsize,
+    pub read: std::sync::atomic::AtomicUsize,
 }
 
 impl SeedContext<'_> {

@@ -228,9 +228,10 @@ impl<'a> Records<'a> {
         let unusable = match std::fs::read(&path) {
             Ok(b) => match serde_json::from_slice::<Entry>(&b) {
                 Ok(e) if e.format == FORMAT && e.address == addr => {
-                    match (e.figures.sha256() == e.figures_sha256).then(|| T::of_figures(&e.figures)).flatten() {
-                        Some(r) => return (r, Source::Cached),
-                        None => Some("checksum mismatch".to_string()),
+                    match (e.figures.sha256() == e.figures_sha256, T::of_figures(&e.figures)) {
+                        (true, Some(r)) => return (r, Source::Cached),
+                        (false, _) => Some("checksum mismatch".to_string()),
+                        (true, None) => Some("figures of another shape".to_string()),
                     }
                 }
                 Ok(_) => Some("another format or address".to_string()),
@@ -377,6 +378,9 @@ pub fn say<'s>(cx: &crate::eval::context::SeedContext, what: &str, sources: impl
             unstored.push(e);
         }
     }
+    use std::sync::atomic::Ordering::Relaxed;
+    cx.loop_records.figures.fetch_add(n, Relaxed);
+    cx.loop_records.read.fetch_add(cached, Relaxed);
     if cached > 0 {
         cx.stage(&format!("{what}: {cached} of {n} from their loop records"));
     }

@@ -196,7 +196,7 @@ pub fn closed_loops(
         .collect();
     // a rollout is reduced to its tracking figures where it ran, read from its
     // loop record when it has one; only the first reference's rollouts are kept
-    // (the recording and loop timing), so they always run
+    // (the first seed's: the figures, the recording and loop timing), so they run
     let records = Records::new(cx.plan.cache.as_ref(), plant, &settings);
     let ilc_id = ilc_identity("ilc", &base.identified, ilc, lead);
     let id = |(n, ff): &(String, Feedforward)| if n == "ilc" { Some(ilc_id) } else { identity(n, ff, &fits.models) };
@@ -214,7 +214,7 @@ pub fn closed_loops(
             }
         };
         let (reduced, first, source) = match (&records, &ids[ci]) {
-            (Some(rec), Some(id)) if ri > 0 => {
+            (Some(rec), Some(id)) if ri > 0 || !cx.keep_rollouts => {
                 let (red, source) = rec.recorded(&rec.address(What::Rollout, r, id), || {
                     let (ro, curve) = live(plant);
                     Reduced::of(&ro, r, curve)

@@ -106,6 +106,10 @@ pub struct FitCacheSummary {
     pub fitted: usize,
     pub refitted: usize,
     pub not_stored: usize,
+    /// Loop figures (each rollout's, each `offline.reference` nMSE), over seeds.
+    pub loop_figures: usize,
+    /// How many of them were read from loop records.
+    pub loop_records_read: usize,
 }
 
 /// `verdict`: the verdict over the verdict's references and which they are.

@@ -308,6 +308,9 @@ pub struct SeedResult {
     pub nominal_error: Option<crate::sim::nominal::NominalError>,
     /// Per model: how its fit was had (cached, fitted, refitted).
     pub fit_cache: BTreeMap<String, String>,
+    /// Loop figures (rollouts, `offline.reference` nMSEs) and how many were read from loop records.
+    pub loop_figures: usize,
+    pub loop_records_read: usize,
 }
 
 /// One point of a learner's practice curve: after `after_runs` practice runs

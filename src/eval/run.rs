@@ -127,7 +127,18 @@ pub fn run_seeds(
                             Some(f) => Some(f),
                             None => progress,
                         };
-                        let cx = SeedContext { plan, arm, seed, quiet, progress, keep_traces, spare_threads };
+                        let (keep_rollouts, loop_records) = (i == 0, Default::default());
+                        let cx = SeedContext {
+                            plan,
+                            arm,
+                            seed,
+                            quiet,
+                            progress,
+                            keep_traces,
+                            keep_rollouts,
+                            spare_threads,
+                            loop_records,
+                        };
                         let o = run_seed(&cx, suite);
                         if let Some(obs) = plan.observer {
                             obs.done(seed, o.is_ok());
@@ -345,6 +356,8 @@ fn fit_cache_summary(plan: &RunPlan, per_seed: &[&SeedResult]) -> FitCacheSummar
         fitted: count("fitted"),
         refitted: count("refitted"),
         not_stored: statuses.iter().filter(|s| s.contains("not stored")).count(),
+        loop_figures: per_seed.iter().map(|s| s.loop_figures).sum(),
+        loop_records_read: per_seed.iter().map(|s| s.loop_records_read).sum(),
     }
 }
 

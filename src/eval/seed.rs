@@ -34,7 +34,9 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let mut timing = BTreeMap::new();
     let (mut plant, error) = training_plant(cx)?;
     let d = data_phase(cx, &mut plant, &mut timing)?;
+    let t = Instant::now();
     let base = baselines_phase(cx, &mut plant, &d)?;
+    timing.insert("identify_baselines".into(), t.elapsed().as_secs_f64());
     let mut fit_cache = BTreeMap::new();
     let fits = fit_phase(cx, &d, &base, &suite.external, &mut timing, &mut fit_cache)?;
     let sarcos = sarcos
@@ -51,7 +53,9 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     let train_peak = loops::train_peak_qd(&d.ds, d.train());
     let refs = loops::seed_references(cx, &mut loop_plant, references, &train_peak, &mut timing)?;
     let (all, drawn, named) = (&refs.all, &refs.drawn, references.len());
+    let t = Instant::now();
     let along = crate::eval::along::along_references(cx, &mut loop_plant, all, named, &d, &base, &fits)?;
+    timing.insert("along_references".into(), t.elapsed().as_secs_f64());
     let mut closed = loops::closed_loops(cx, &mut loop_plant, all, named, &d, &base, &fits, &mut timing)?;
     // the verdict's references: the drawn ones (near the training data) when there are any
     let verdict_refs = if drawn.is_empty() { 0..named } else { refs.near_range(named) };
@@ -85,6 +89,7 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
     if let Some(s) = practice.seconds {
         timing.insert("practice".into(), s);
     }
+    let identified = identified_result(cx, &base, &d);
     let mut sim = base.offline;
     sim.extend(fits.offline);
     let (sarcos_v, sarcos_trace) = match sarcos {
@@ -116,20 +121,11 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         practice: practice.value,
         ilc: std::mem::take(&mut closed.ilc),
         gains,
-        identified: IdentifiedResult {
-            rigid_body_friction: base.friction.clone(),
-            rigid_body_identified: base.identified.clone(),
-            residual_base: if base.on_identified { "identified" } else { "nominal" },
-            selection: base.selection.clone(),
-            preview: PreviewResult {
-                preview_s: d.preview_s,
-                auto: d.delay.is_some(),
-                delay_search: d.delay.clone(),
-                plant_lag_s: cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
-            },
-        },
+        identified,
         nominal_error: error,
         fit_cache,
+        loop_figures: cx.loop_records.figures.load(std::sync::atomic::Ordering::Relaxed),
+        loop_records_read: cx.loop_records.read.load(std::sync::atomic::Ordering::Relaxed),
     };
     let traces = keep_traces.then(|| Traces {
         offline: std::iter::once(fits.trace).chain(sarcos_trace).collect(),
@@ -146,6 +142,22 @@ pub fn run_seed(cx: &SeedContext, suite: &Suite) -> anyhow::Result<SeedOutcome> 
         rollouts: closed.first_rollouts,
         traces,
     })
+}
+
+/// `identified` of a seed: both model-based baselines, how they were picked, the preview.
+fn identified_result(cx: &SeedContext, base: &Baselines, d: &SeedData) -> IdentifiedResult {
+    IdentifiedResult {
+        rigid_body_friction: base.friction.clone(),
+        rigid_body_identified: base.identified.clone(),
+        residual_base: if base.on_identified { "identified" } else { "nominal" },
+        selection: base.selection.clone(),
+        preview: PreviewResult {
+            preview_s: d.preview_s,
+            auto: d.delay.is_some(),
+            delay_search: d.delay.clone(),
+            plant_lag_s: cx.plan.plant.nonlinearity.lag.map(|t| t.iter().sum::<f64>() / NJ as f64),
+        },
+    }
 }
 
 /// The plant the seed's training data come from, with the seed's draw of

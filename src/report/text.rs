@@ -305,6 +305,11 @@ fn cache_line(report: &Value) -> Option<String> {
     if not_stored > 0 {
         parts.push(format!("{not_stored} not stored"));
     }
+    let loops = c["loop_figures"].as_u64().unwrap_or(0);
+    if loops > 0 {
+        let read = c["loop_records_read"].as_u64().unwrap_or(0);
+        parts.push(format!("{read} of {loops} loop figures from their records"));
+    }
     Some(format!("fit cache ({dir}): {}", parts.join(", ")))
 }
 
