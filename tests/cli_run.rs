@@ -898,7 +898,6 @@ fn drawn_references_come_back_from_their_record_bit_for_bit_and_a_bad_record_is_
     assert!(!cache.join("draws").exists());
 }
 
-/// Every file under `dir`.
 #[test]
 fn closed_loops_come_back_from_their_loop_records_and_a_changed_model_reruns_only_its_own() {
     let d = tempdir();
@@ -963,6 +962,7 @@ fn closed_loops_come_back_from_their_loop_records_and_a_changed_model_reruns_onl
     assert!(!cache.join("loops").exists());
 }
 
+/// Every file under `dir`.
 fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(dir).unwrap() {

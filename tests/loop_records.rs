@@ -27,17 +27,22 @@ fn settings() -> LoopSettings {
     LoopSettings::exact([60.0, 60.0, 30.0, 30.0, 6.0, 6.0, 6.0], [6.0, 6.0, 3.0, 3.0, 0.3, 0.3, 0.3], 1)
 }
 
+/// A cache in a fresh directory, the shipped plant, a figure-eight on it and exact feedback.
+fn setup() -> (tempfile::TempDir, FitCache, Plant, Sampled, LoopSettings) {
+    let d = tempdir();
+    let cache = FitCache::new(d.path().join("cache"));
+    let mut p = plant();
+    let r = reference(&mut p);
+    (d, cache, p, r, settings())
+}
+
 fn one_ulp_up(x: &mut f64) {
     *x = f64::from_bits(x.to_bits() + 1);
 }
 
 #[test]
 fn each_input_of_a_rollout_changes_its_records_address() {
-    let d = tempdir();
-    let cache = FitCache::new(d.path().join("cache"));
-    let mut p = plant();
-    let r = reference(&mut p);
-    let ls = settings();
+    let (_d, cache, p, r, ls) = setup();
     let at = |p: &Plant, ls: &LoopSettings, r: &Sampled, what: What, id: &[u8; 32]| {
         Records::new(Some(&cache), p, ls).expect("a cache and a readable executable").address(what, r, id)
     };
@@ -80,11 +85,7 @@ fn each_input_of_a_rollout_changes_its_records_address() {
 
 #[test]
 fn a_rollouts_figures_come_back_from_its_record_bit_for_bit_and_a_damaged_record_is_replaced() {
-    let d = tempdir();
-    let cache = FitCache::new(d.path().join("cache"));
-    let mut p = plant();
-    let r = reference(&mut p);
-    let ls = settings();
+    let (d, cache, mut p, r, ls) = setup();
     let rec = Records::new(Some(&cache), &p, &ls).unwrap();
     let addr = rec.address(What::Rollout, &r, &identity("rigid_body", &Feedforward::RigidBody, &[]).unwrap());
     let run =

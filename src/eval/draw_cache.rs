@@ -76,17 +76,14 @@ pub fn draw_cached(
     };
     let addr = address(exe, cache, of, plant);
     let path = records::path(&cache.dir, "draws", &addr);
-    let unusable = match std::fs::read(&path) {
-        Ok(b) => match serde_json::from_slice::<Entry>(&b) {
-            Ok(e) if e.format == FORMAT && e.address == addr => match rebuild(of, &e.kept, plant) {
-                Ok(d) => return Ok((d, DrawSource::Cached)),
-                Err(why) => Some(why),
-            },
-            Ok(_) => Some("another format or address".to_string()),
-            Err(e) => Some(format!("does not read ({e})")),
+    let unusable = match records::read::<Entry>(&path) {
+        Ok(Some(e)) if e.format == FORMAT && e.address == addr => match rebuild(of, &e.kept, plant) {
+            Ok(d) => return Ok((d, DrawSource::Cached)),
+            Err(why) => Some(why),
         },
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-        Err(e) => Some(format!("cannot be read ({e})")),
+        Ok(Some(_)) => Some("another format or address".to_string()),
+        Ok(None) => None,
+        Err(why) => Some(why),
     };
     let drawn = draw(of, plant)?;
     let entry = Entry {

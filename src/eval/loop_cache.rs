@@ -187,7 +187,6 @@ pub enum Source {
 }
 
 /// The loop records of one plant and loop: the address's common part.
-#[derive(Clone)]
 pub struct Records<'a> {
     cache: &'a FitCache,
     exe: &'static str,
@@ -225,20 +224,17 @@ impl<'a> Records<'a> {
     /// The figures at `addr`, else `run`'s, stored under it.
     pub fn recorded<T: Recorded>(&self, addr: &str, run: impl FnOnce() -> T) -> (T, Source) {
         let path = records::path(&self.cache.dir, KIND, addr);
-        let unusable = match std::fs::read(&path) {
-            Ok(b) => match serde_json::from_slice::<Entry>(&b) {
-                Ok(e) if e.format == FORMAT && e.address == addr => {
-                    match (e.figures.sha256() == e.figures_sha256, T::of_figures(&e.figures)) {
-                        (true, Some(r)) => return (r, Source::Cached),
-                        (false, _) => Some("checksum mismatch".to_string()),
-                        (true, None) => Some("figures of another shape".to_string()),
-                    }
+        let unusable = match records::read::<Entry>(&path) {
+            Ok(Some(e)) if e.format == FORMAT && e.address == addr => {
+                match (e.figures.sha256() == e.figures_sha256, T::of_figures(&e.figures)) {
+                    (true, Some(r)) => return (r, Source::Cached),
+                    (false, _) => Some("checksum mismatch".to_string()),
+                    (true, None) => Some("figures of another shape".to_string()),
                 }
-                Ok(_) => Some("another format or address".to_string()),
-                Err(e) => Some(format!("does not read ({e})")),
-            },
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-            Err(e) => Some(format!("cannot be read ({e})")),
+            }
+            Ok(Some(_)) => Some("another format or address".to_string()),
+            Ok(None) => None,
+            Err(why) => Some(why),
         };
         let value = run();
         let figures = value.figures();

@@ -62,6 +62,16 @@ pub fn store<T: Serialize>(path: &Path, record: &T) -> Result<(), String> {
     crate::data::write_atomic(path, &text).map_err(|err| format!("{err}: {}", path.display()))
 }
 
+/// The record at `path`: None when there is none, why when it cannot be read
+/// or does not parse.
+pub fn read<E: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<E>, String> {
+    match std::fs::read(path) {
+        Ok(b) => serde_json::from_slice(&b).map(Some).map_err(|e| format!("does not read ({e})")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(format!("cannot be read ({e})")),
+    }
+}
+
 #[derive(Deserialize)]
 struct Writer {
     executable: String,
