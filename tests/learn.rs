@@ -531,13 +531,16 @@ fn a_gp_with_the_base_feature_learns_a_step_in_the_base_torque_and_needs_that_to
     let e_with = mean(&nmse_percent(&with.predict_dataset_with_base(&t, Some(&tb)), &t.targets, &var));
     let e_without = mean(&nmse_percent(&without.predict_dataset_with_base(&t, Some(&tb)), &t.targets, &var));
     assert!(e_with < 0.5 * e_without, "with the base torque {e_with:.1} %, without {e_without:.1} %");
-    // one row at a time (the loop's path) gives the batch's numbers; without the torque, NaN
+    // one row at a time (the loop's path, the GP's per-tick kernels) gives the
+    // batch's numbers to within 1e-9 N m per N m; without the torque, NaN
     let pred = with.predict_dataset_with_base(&t, Some(&tb));
     let mut y = [0.0; NJ];
     for i in [0, 17, 200] {
         let x: [f64; NIN] = t.input(i).try_into().unwrap();
         with.predict_with_base(&x, tb[i * NJ..(i + 1) * NJ].try_into().unwrap(), &mut y);
-        assert_eq!(&y[..], &pred[i * NJ..(i + 1) * NJ]);
+        for (a, b) in y.iter().zip(&pred[i * NJ..(i + 1) * NJ]) {
+            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "row {i}: per tick {a}, batched {b}");
+        }
         with.predict_to(&x, &mut y);
         assert!(y.iter().all(|v| v.is_nan()), "a model that takes the base torque cannot answer without it");
     }

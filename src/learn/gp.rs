@@ -28,7 +28,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::cholesky::{cholesky, inverse_from_cholesky, solve_lower, solve_upper_t};
-use super::gp_kernels::{weighted_kernels, KB};
+use super::gp_kernels::{scaled_copy, weighted_kernels, TickKernels, KB};
 use super::gp_select::{scale_selection, val_mse};
 use super::kind::{from_json, hyper, Fitted, Learned, ModelKind, ModelParams, Reader, Writer};
 use super::params::{bad, GpParams, ModelsSection};
@@ -64,6 +64,8 @@ pub struct Gp {
     /// inputs stored column by column (derived from `x` and the length
     /// scales, not stored in model files): what a prediction reads.
     scaled: Vec<f64>,
+    /// The per-tick copy (also derived, not stored).
+    tick: TickKernels,
     /// Inputs per row.
     d: usize,
 }
@@ -72,19 +74,15 @@ impl Gp {
     /// The model of `x` and `joints`, with its scaled copy.
     fn new(x: Vec<f64>, joints: Vec<GpJoint>) -> Gp {
         let d = joints[0].inv_l2.len();
-        let n = x.len() / d;
-        let blocks = n.div_ceil(KB);
-        let mut scaled = vec![0.0; joints.len() * blocks * KB * d];
-        for (j, g) in joints.iter().enumerate() {
-            let s: Vec<f64> = g.inv_l2.iter().map(|v| v.sqrt()).collect();
-            for (i, xi) in x.chunks_exact(d).enumerate() {
-                let base = (j * blocks + i / KB) * KB * d;
-                for t in 0..d {
-                    scaled[base + t * KB + i % KB] = xi[t] * s[t];
-                }
-            }
-        }
-        Gp { x, joints, scaled, d }
+        let scaled = scaled_copy(&x, d, &joints.iter().map(|g| &g.inv_l2[..]).collect::<Vec<_>>());
+        let tick = TickKernels::new(
+            &x,
+            d,
+            std::array::from_fn(|j| &joints[j].inv_l2[..]),
+            std::array::from_fn(|j| &joints[j].alpha[..]),
+            std::array::from_fn(|j| joints[j].sf2),
+        );
+        Gp { x, joints, scaled, tick, d }
     }
 }
 
@@ -123,9 +121,16 @@ impl Gp {
         self.d == MAXD
     }
 
-    /// Standardised outputs for one standardised row (no allocation): per
-    /// joint, the scaled distances to the stored inputs [`KB`] at a time.
+    /// Standardised outputs for one standardised row, per tick (no
+    /// allocation): [`TickKernels`], within ~1e-12 of [`Gp::predict_row_batched`].
     pub fn predict_row(&self, xs: &[f64], out: &mut [f64]) {
+        self.tick.predict(xs, out)
+    }
+
+    /// Standardised outputs for one standardised row, as fits and offline
+    /// scores take them: per joint, the scaled distances to the stored
+    /// inputs [`KB`] at a time.
+    pub fn predict_row_batched(&self, xs: &[f64], out: &mut [f64]) {
         let n = self.n();
         let blocks = n.div_ceil(KB);
         let d = self.d;
@@ -545,7 +550,7 @@ impl Learned for Gp {
     fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
         let mut zr = [0.0; NJ];
         for (x, out) in xs.chunks_exact(self.d).zip(z.chunks_exact_mut(NJ)) {
-            Gp::predict_row(self, x, &mut zr);
+            Gp::predict_row_batched(self, x, &mut zr);
             out.copy_from_slice(&zr);
         }
     }
