@@ -3,6 +3,7 @@
 //! evaluation across SIMD lanes and their gradients.
 
 use super::{Layout, AFFINE, D, DD, KB, SOA_ROWS};
+use crate::learn::gp_kernels::{exp_nonpositive_fused, madd};
 
 /// Row of the entry L[t][c] (t ≥ c) in a mode's structure-of-arrays block
 /// (μ's D rows first, then L column by column, each from the diagonal down).
@@ -40,10 +41,15 @@ pub(super) fn soa_len(r: usize) -> usize {
 }
 
 /// One mode's basis for one row: its `r` kernel activations, then 1 and the
-/// mode's inputs when the mode is affine.
+/// mode's inputs when the mode is affine. `tick`: by [`kernels_soa_tick`]
+/// (the per-tick prediction), else by [`kernels_soa`] (fits, offline scores).
 #[inline]
-pub(super) fn basis_row(soa: &[f64], r: usize, linear: bool, xm: &[f64], a: &mut [f64]) {
-    kernels_soa(soa, r, xm, a);
+pub(super) fn basis_row(soa: &[f64], r: usize, linear: bool, xm: &[f64], a: &mut [f64], tick: bool) {
+    if tick {
+        kernels_soa_tick(soa, r, xm, a);
+    } else {
+        kernels_soa(soa, r, xm, a);
+    }
     if linear {
         a[r] = 1.0;
         a[r + 1..r + AFFINE].copy_from_slice(xm);
@@ -68,6 +74,23 @@ pub(super) fn soa_block_mut(soa: &mut [f64], q: usize) -> &mut [[f64; KB]; SOA_R
 /// operations in the same order as the per-kernel loop, vectorised across kernels.
 #[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
 pub(super) fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
+    kernels_soa_with(soa, r, x, a, None)
+}
+
+/// [`kernels_soa`] for the per-tick prediction: products and sums fused where
+/// the target has FMA and the exponentials a block at a time
+/// ([`exp_nonpositive_fused`], within 4e-15 of `f64::exp`), where the
+/// batched path calls `f64::exp` kernel by kernel. Within ~1e-14 of it (a
+/// test checks), far below the f32 core's rounding that follows.
+#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+pub(super) fn kernels_soa_tick(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
+    kernels_soa_with(soa, r, x, a, Some(multiversion::target::target_cfg_f!(target_feature = "fma")))
+}
+
+/// The kernels' arithmetic: `tick` = None as [`kernels_soa`], Some(fused) as [`kernels_soa_tick`].
+#[inline(always)]
+fn kernels_soa_with(soa: &[f64], r: usize, x: &[f64], a: &mut [f64], tick: Option<bool>) {
+    let fused = tick == Some(true);
     // whole blocks of KB kernels (see `kernels_to_soa`): fixed-size arrays, so
     // every loop below is unrolled into whole vectors
     for qb in 0..r.div_ceil(KB) {
@@ -87,15 +110,24 @@ pub(super) fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
                 let l = &k[row];
                 row += 1;
                 for q in 0..KB {
-                    z[q] += l[q] * d[q];
+                    z[q] = madd(l[q], d[q], z[q], fused);
                 }
             }
             for q in 0..KB {
-                s[q] += z[q] * z[q];
+                s[q] = madd(z[q], z[q], s[q], fused);
             }
         }
-        for q in 0..KB.min(r - q0) {
-            a[q0 + q] = (-s[q]).exp();
+        if tick.is_some() {
+            let mut e = [0.0; KB];
+            for q in 0..KB {
+                e[q] = exp_nonpositive_fused(-s[q], fused);
+            }
+            let n = KB.min(r - q0);
+            a[q0..q0 + n].copy_from_slice(&e[..n]);
+        } else {
+            for q in 0..KB.min(r - q0) {
+                a[q0 + q] = (-s[q]).exp();
+            }
         }
     }
 }

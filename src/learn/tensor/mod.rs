@@ -200,7 +200,7 @@ impl TensorModel {
         let mut off = 0;
         for (m, a) in [&mut a1[..r1], &mut a2[..r2], &mut a3[..r3]].into_iter().enumerate() {
             let len = soa_len(self.ranks[m]);
-            basis_row(&self.kern_soa[off..off + len], self.ranks[m], self.linear[m], &x[m * D..(m + 1) * D], a);
+            basis_row(&self.kern_soa[off..off + len], self.ranks[m], self.linear[m], &x[m * D..(m + 1) * D], a, true);
             off += len;
         }
         let g = &self.params[lay.core..];
@@ -290,7 +290,7 @@ impl TensorModel {
             let len = soa_len(rk);
             for i in 0..b {
                 let xm = &x[i * NIN + m * D..i * NIN + (m + 1) * D];
-                basis_row(&w.soa[off..off + len], rk, self.linear[m], xm, &mut w.a[m][i * r..(i + 1) * r]);
+                basis_row(&w.soa[off..off + len], rk, self.linear[m], xm, &mut w.a[m][i * r..(i + 1) * r], false);
             }
             off += len;
         }

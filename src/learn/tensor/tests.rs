@@ -86,6 +86,28 @@ fn the_simd_kernels_equal_the_per_kernel_loop_bit_for_bit() {
 }
 
 #[test]
+fn the_per_tick_kernels_are_the_per_kernel_loop_within_1e_14_absolute() {
+    let m = model(Core::Tucker, [30, 11, 5], [false, false, true], 1, 4);
+    let lay = m.layout();
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    for _ in 0..50 {
+        let x: Vec<f64> = (0..NIN).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let mut off = 0;
+        for mode in 0..3 {
+            let r = m.ranks[mode];
+            let (mut a, mut b) = ([0.0; MAX_RANK + AFFINE], [0.0; MAX_RANK + AFFINE]);
+            m.kernel_row(&lay, mode, &x, &mut a[..m.sizes()[mode]]);
+            kernels_soa_tick(&m.kern_soa[off..off + soa_len(r)], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
+            for q in 0..r {
+                // activations lie in [0, 1]: the error that reaches an output is absolute
+                assert!((a[q] - b[q]).abs() <= 1e-14, "mode {mode}, kernel {q}: {} against {}", b[q], a[q]);
+            }
+            off += soa_len(r);
+        }
+    }
+}
+
+#[test]
 fn single_row_prediction_matches_the_batch_path() {
     for core in [Core::Tucker, Core::Parafac] {
         let m = model(core, [6, 6, 6], [false; 3], 2, 3);
