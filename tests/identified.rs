@@ -294,3 +294,65 @@ fn where_least_squares_scores_worse_on_validation_the_description_with_friction_
     assert!(!ib.fallback.used && ib.fallback.reason.contains("fallback = false"), "{:?}", ib.fallback);
     assert_eq!(ib.identified.source, harness::control::identified::IdentifiedSource::LeastSquares);
 }
+
+#[test]
+fn identification_grids_come_back_from_their_records_bit_for_bit_and_a_damaged_one_is_solved_anew() {
+    use harness::control::identify::{identify_baselines, identify_baselines_with, GridStore, IdentificationSection};
+    use harness::eval::identify_cache::IdentificationRecords;
+    let (p, ds, es) = shipped_data(3000, 12);
+    let section = IdentificationSection::default();
+    let (desc, armature) = p.nominal_description();
+    let (desc, armature) = (desc.clone(), *armature);
+    let (train, val) = (&es.split.train, &es.split.val);
+    let dir = tempfile::tempdir().unwrap();
+    let cache = harness::learn::cache::FitCache::new(dir.path().to_path_buf());
+    let run = |store: &dyn GridStore, train: &[usize]| {
+        identify_baselines_with(&desc, &armature, G, &ds, train, val, 0.02, &section, store).unwrap()
+    };
+    // everything the run uses of an identification, as Rust spells it (every number bit for bit)
+    let spelled = |ib: &harness::control::identify::Identified| {
+        format!(
+            "{:?} {:?} {:?} {:?} {:?}",
+            ib.identified, ib.friction, ib.friction_selection, ib.identified_selection, ib.fallback
+        )
+    };
+    let plain = spelled(&identify_baselines(&desc, &armature, G, &ds, train, val, 0.02, &section).unwrap());
+    let counts = |s: &IdentificationRecords| {
+        (s.grids.load(std::sync::atomic::Ordering::Relaxed), s.read.load(std::sync::atomic::Ordering::Relaxed))
+    };
+    let first = IdentificationRecords::new(Some(&cache));
+    assert_eq!(spelled(&run(&first, train)), plain);
+    assert_eq!(counts(&first), (2, 0));
+    assert!(first.problems.lock().unwrap().is_empty(), "{:?}", first.problems);
+    let second = IdentificationRecords::new(Some(&cache));
+    assert_eq!(spelled(&run(&second, train)), plain, "read from the records");
+    assert_eq!(counts(&second), (2, 2));
+    // other training rows: other normal equations, another address
+    let fewer: Vec<usize> = train.iter().copied().step_by(2).collect();
+    let other = IdentificationRecords::new(Some(&cache));
+    assert_ne!(spelled(&run(&other, &fewer)), plain);
+    assert_eq!(counts(&other), (2, 0));
+    // a damaged record is said, solved anew with the same numbers and replaced
+    let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(dir.path().join("identification"))
+        .unwrap()
+        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).unwrap().map(|e| e.unwrap().path()))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 4, "{files:?}");
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        std::fs::write(f, text.replacen("\"numbers\":[", "\"numbers\":[9", 1)).unwrap();
+    }
+    let damaged = IdentificationRecords::new(Some(&cache));
+    assert_eq!(spelled(&run(&damaged, train)), plain);
+    assert_eq!(counts(&damaged), (2, 0));
+    let problems = damaged.problems.lock().unwrap().clone();
+    assert!(problems.len() == 2 && problems.iter().all(|p| p.contains("checksum mismatch")), "{problems:?}");
+    let again = IdentificationRecords::new(Some(&cache));
+    assert_eq!(spelled(&run(&again, train)), plain);
+    assert_eq!(counts(&again), (2, 2), "the damaged records were replaced");
+    // without a cache every grid is solved
+    let none = IdentificationRecords::new(None);
+    assert_eq!(spelled(&run(&none, train)), plain);
+    assert_eq!(counts(&none), (2, 0));
+}

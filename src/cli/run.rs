@@ -42,7 +42,8 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
     let size = |c: &FitCache| c.size().with_context(|| format!("cannot read the fit cache {}", c.dir.display()));
     let mb = |b: u64| b as f64 / 1e6;
     use crate::eval::records::{self, KINDS};
-    let rec_err = |kind: &str| format!("cannot read the {} records in {}", &kind[..4], c.dir.join(kind).display());
+    let rec_err =
+        |kind: &str| format!("cannot read the {} records in {}", records::label(kind), c.dir.join(kind).display());
     match action {
         "info" => {
             let (n, bytes) = size(&c)?;
@@ -66,7 +67,7 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
                 let (n, rbytes, ours) = records::size(&c.dir, kind).with_context(|| rec_err(kind))?;
                 println!(
                     "  {n:>5} {} records, {:>4.1} MB, {ours} of them this build's (the others never read by it)",
-                    &kind[..4],
+                    records::label(kind),
                     mb(rbytes)
                 );
                 others |= ours < n;
@@ -80,15 +81,16 @@ pub(super) fn cmd_cache(action: &str, dir: Option<PathBuf>) -> Result<()> {
             println!("fit cache {}: removed {n} entries ({:.1} MB) this build never reads", c.dir.display(), mb(bytes));
             for kind in KINDS {
                 let (n, bytes) = records::prune(&c.dir, kind).with_context(|| rec_err(kind))?;
-                println!("  and {n} {} records ({:.1} MB)", &kind[..4], mb(bytes));
+                println!("  and {n} {} records ({:.1} MB)", records::label(kind), mb(bytes));
             }
         }
         "clear" => {
             let n = c.clear().with_context(|| format!("cannot clear the fit cache {}", c.dir.display()))?;
             let draws = records::clear(&c.dir, "draws").with_context(|| rec_err("draws"))?;
             let loops = records::clear(&c.dir, "loops").with_context(|| rec_err("loops"))?;
+            let ids = records::clear(&c.dir, "identification").with_context(|| rec_err("identification"))?;
             println!(
-                "fit cache {}: removed {n} entries, {draws} draw records and {loops} loop records",
+                "fit cache {}: removed {n} entries, {draws} draw records and {loops} loop records ({ids} identification records)",
                 c.dir.display()
             );
         }

@@ -30,7 +30,8 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::control::friction::{block_features, FrictionForm, FrictionTerms};
+use crate::control::friction::{FrictionForm, FrictionTerms};
+pub use crate::control::gram::{Gram, Layout};
 use crate::control::identified::{link_parameters, IdentifiedModel, IdentifiedSource, Kinematics, NPHI, NPL};
 use crate::control::physical::{constrained_minimum, Bound, Projection};
 use crate::data::{Dataset, NJ};
@@ -128,112 +129,6 @@ pub struct Selection {
     pub validation_rows: usize,
 }
 
-/// Column layout: 70 inertial, 7 armature, then per joint a friction block
-/// [qd, tanh, one Stribeck column per velocity, 1].
-#[derive(Clone, Debug)]
-pub struct Layout {
-    pub vs: Vec<f64>,
-    pub eps: f64,
-}
-
-impl Layout {
-    pub fn block(&self) -> usize {
-        3 + self.vs.len()
-    }
-    pub fn cols(&self) -> usize {
-        NPHI + NJ + NJ * self.block()
-    }
-    pub fn friction_start(&self, j: usize) -> usize {
-        NPHI + NJ + j * self.block()
-    }
-}
-
-/// Per-joint normal equations of every column over some rows.
-pub struct Gram {
-    pub a: Vec<DMatrix<f64>>,
-    pub b: Vec<DVector<f64>>,
-    pub c: [f64; NJ],
-    pub rows: usize,
-    /// Σ_j a_j and Σ_j b_j: the normal equations of every joint together.
-    pub a_all: DMatrix<f64>,
-    pub b_all: DVector<f64>,
-}
-
-impl Gram {
-    /// One pass over `rows` of `ds`.
-    pub fn of(kin: &Kinematics, layout: &Layout, ds: &Dataset, rows: &[usize]) -> Gram {
-        let n = layout.cols();
-        let mut g = Gram {
-            a: vec![DMatrix::zeros(n, n); NJ],
-            b: vec![DVector::zeros(n); NJ],
-            c: [0.0; NJ],
-            rows: rows.len(),
-            a_all: DMatrix::zeros(n, n),
-            b_all: DVector::zeros(n),
-        };
-        let mut y = vec![0.0; NJ * NPHI];
-        let mut fb = vec![0.0; layout.block()];
-        let mut idx: Vec<usize> = Vec::with_capacity(n);
-        let mut val: Vec<f64> = Vec::with_capacity(n);
-        for &i in rows {
-            let (q, qd, qdd) = ds.state(i);
-            kin.regressor(&q, &qd, &qdd, &mut y);
-            for j in 0..NJ {
-                idx.clear();
-                val.clear();
-                for (c, &v) in y[j * NPHI..(j + 1) * NPHI].iter().enumerate() {
-                    if v != 0.0 {
-                        idx.push(c);
-                        val.push(v);
-                    }
-                }
-                idx.push(NPHI + j);
-                val.push(qdd[j]);
-                block_features(qd[j], layout.eps, &layout.vs, &mut fb);
-                let s = layout.friction_start(j);
-                for (k, &v) in fb.iter().enumerate() {
-                    idx.push(s + k);
-                    val.push(v);
-                }
-                let u = ds.target(i)[j];
-                let (a, b) = (g.a[j].as_mut_slice(), &mut g.b[j]);
-                // the upper triangle only (column-major: row + n col), mirrored
-                // below: the lower one would receive the same products
-                for (p, &ca) in idx.iter().enumerate() {
-                    let vp = val[p];
-                    b[ca] += vp * u;
-                    for (&cb, &vr) in idx[p..].iter().zip(&val[p..]) {
-                        a[ca.min(cb) + n * ca.max(cb)] += vp * vr;
-                    }
-                }
-                g.c[j] += u * u;
-            }
-        }
-        for a in &mut g.a {
-            a.fill_lower_triangle_with_upper_triangle();
-        }
-        for j in 0..NJ {
-            g.a_all += &g.a[j];
-            g.b_all += &g.b[j];
-        }
-        g
-    }
-
-    /// Per-joint sum of squared errors of parameters θ.
-    pub fn sse(&self, theta: &DVector<f64>) -> [f64; NJ] {
-        std::array::from_fn(|j| {
-            (self.c[j] - 2.0 * self.b[j].dot(theta) + (theta.transpose() * &self.a[j] * theta)[(0, 0)]).max(0.0)
-        })
-    }
-
-    /// nMSE %, mean over joints, against the per-joint variance `var`.
-    pub fn nmse(&self, theta: &DVector<f64>, var: &[f64; NJ]) -> f64 {
-        let s = self.sse(theta);
-        let n = self.rows.max(1) as f64;
-        (0..NJ).map(|j| 100.0 * s[j] / (n * var[j].max(1e-300))).sum::<f64>() / NJ as f64
-    }
-}
-
 /// Errors of the identification.
 #[derive(Debug, thiserror::Error)]
 pub enum IdentifyError {
@@ -243,6 +138,8 @@ pub enum IdentifyError {
     NoValidation,
     #[error("identification: the normal equations are not positive definite (non-finite data, or no movement and no ridge?)")]
     NotDefinite,
+    #[error("identification: a stored grid does not fit ({0})")]
+    Stored(String),
 }
 
 /// Which parameters a fit frees.
@@ -385,7 +282,57 @@ pub fn friction_terms(theta: &DVector<f64>, layout: &Layout, cand: &Candidate) -
     f
 }
 
-/// Picks a baseline's candidate on the validation Gram (see the module docs).
+/// Where a grid's solutions can come from besides solving them: a store
+/// keyed by the SHA-256 of every input of the grid's solves ([`grid_key`];
+/// the run's identification records, `eval::loop_cache`).
+pub trait GridStore {
+    /// The solutions under `key`, else `solve`'s.
+    fn solutions(
+        &self,
+        key: &[u8; 32],
+        solve: &mut dyn FnMut() -> Result<Vec<Solved>, IdentifyError>,
+    ) -> Result<Vec<Solved>, IdentifyError>;
+}
+
+/// Solves every grid anew.
+pub struct NoStore;
+
+impl GridStore for NoStore {
+    fn solutions(
+        &self,
+        _: &[u8; 32],
+        solve: &mut dyn FnMut() -> Result<Vec<Solved>, IdentifyError>,
+    ) -> Result<Vec<Solved>, IdentifyError> {
+        solve()
+    }
+}
+
+/// SHA-256 of what [`solve`] reads for each candidate of a grid: the
+/// training Gram's summed normal equations bit for bit, the layout, the
+/// prior, the candidates, what is freed and whether θ is kept physical.
+pub fn grid_key(
+    g: &Gram,
+    layout: &Layout,
+    prior: &DVector<f64>,
+    cands: &[Candidate],
+    freed: Freed,
+    physical: bool,
+) -> [u8; 32] {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for v in [g.a_all.as_slice(), g.b_all.as_slice(), prior.as_slice()] {
+        h.update((v.len() as u64).to_le_bytes());
+        v.iter().for_each(|x| h.update(x.to_bits().to_le_bytes()));
+    }
+    let text = format!("{layout:?} {cands:?} {freed:?} {physical}");
+    h.update((text.len() as u64).to_le_bytes());
+    h.update(text.as_bytes());
+    h.finalize().into()
+}
+
+/// Picks a baseline's candidate on the validation Gram (see the module docs),
+/// the grid's solutions from `store` where it has them.
+#[allow(clippy::too_many_arguments)]
 pub fn select(
     train: &Gram,
     val: &Gram,
@@ -394,14 +341,22 @@ pub fn select(
     prior: &DVector<f64>,
     section: &IdentificationSection,
     freed: Freed,
+    store: &dyn GridStore,
 ) -> Result<(Solved, Selection), IdentifyError> {
     if val.rows == 0 {
         return Err(IdentifyError::NoValidation);
     }
+    let cands = grid(section);
+    let key = grid_key(train, layout, prior, &cands, freed, section.physical);
+    let solved = store.solutions(&key, &mut || {
+        cands.iter().map(|c| solve(train, layout, prior, c, freed, section.physical)).collect()
+    })?;
+    if solved.len() != cands.len() {
+        return Err(IdentifyError::Stored(format!("{} solutions for a grid of {}", solved.len(), cands.len())));
+    }
     let mut best: Option<(Solved, Candidate, f64)> = None;
     let mut scored = Vec::new();
-    for cand in grid(section) {
-        let s = solve(train, layout, prior, &cand, freed, section.physical)?;
+    for (cand, s) in cands.into_iter().zip(solved) {
         let v = val.nmse(&s.theta, var);
         scored.push(Scored { candidate: cand, validation_nmse: v });
         if best.as_ref().is_none_or(|b| v < b.2) {
@@ -463,6 +418,22 @@ pub fn identify_baselines(
     eps: f64,
     section: &IdentificationSection,
 ) -> Result<Identified, IdentifyError> {
+    identify_baselines_with(nominal, armature, gravity, ds, train, val, eps, section, &NoStore)
+}
+
+/// [`identify_baselines`], each grid's solutions from `store` where it has them.
+#[allow(clippy::too_many_arguments)]
+pub fn identify_baselines_with(
+    nominal: &SerialArm,
+    armature: &[f64; NJ],
+    gravity: [f64; 3],
+    ds: &Dataset,
+    train: &[usize],
+    val: &[usize],
+    eps: f64,
+    section: &IdentificationSection,
+    store: &dyn GridStore,
+) -> Result<Identified, IdentifyError> {
     let min_rows = (NPHI + NJ * 8).div_ceil(NJ);
     if train.len() < min_rows {
         return Err(IdentifyError::TooFewRows(min_rows, train.len()));
@@ -474,8 +445,8 @@ pub fn identify_baselines(
     let truth: Vec<f64> = train.iter().flat_map(|&i| ds.target(i).to_vec()).collect();
     let var = crate::data::metrics::variance_per_joint(&truth);
     let prior = prior_of(nominal, armature, &layout);
-    let (fs, fsel) = select(&gt, &gv, &var, &layout, &prior, section, Freed::Friction)?;
-    let (is, isel) = select(&gt, &gv, &var, &layout, &prior, section, Freed::All)?;
+    let (fs, fsel) = select(&gt, &gv, &var, &layout, &prior, section, Freed::Friction, store)?;
+    let (is, isel) = select(&gt, &gv, &var, &layout, &prior, section, Freed::All, store)?;
     let fterms = friction_terms(&fs.theta, &layout, &fsel.chosen);
     let friction = crate::control::baselines::FrictionCompensation { terms: fterms, rows: train.len() };
     let worse = isel.validation_nmse > fsel.validation_nmse;

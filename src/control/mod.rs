@@ -8,6 +8,7 @@ pub mod closed_loop;
 pub mod delay;
 pub mod drawn;
 pub mod friction;
+pub mod gram;
 pub mod identified;
 pub mod identify;
 pub mod ilc;

@@ -113,6 +113,16 @@ pub struct Figures {
 }
 
 impl Figures {
+    /// Figures of numbers alone (no divergence, no curve).
+    pub(crate) fn of_numbers(numbers: Vec<u64>) -> Figures {
+        Figures { numbers, diverged: None, curve: None }
+    }
+
+    /// The numbers of figures that hold numbers alone.
+    pub(crate) fn numbers_only(&self) -> Option<&[u64]> {
+        (self.diverged.is_none() && self.curve.is_none()).then_some(&self.numbers[..])
+    }
+
     fn sha256(&self) -> String {
         hex(&Sha256::digest(serde_json::to_vec(self).expect("figures serialise")))
     }
@@ -191,6 +201,8 @@ pub struct Records<'a> {
     cache: &'a FitCache,
     exe: &'static str,
     head: Sha256,
+    /// The records' directory under the cache ([`records::KINDS`]).
+    kind: &'static str,
 }
 
 impl<'a> Records<'a> {
@@ -208,7 +220,51 @@ impl<'a> Records<'a> {
             head.update((part.len() as u64).to_le_bytes());
             head.update(part.as_bytes());
         }
-        Some(Records { cache, exe, head })
+        Some(Records { cache, exe, head, kind: KIND })
+    }
+
+    /// Records of `kind` whose addresses start with `what` and the code's
+    /// identity alone (no plant or loop): the identification records.
+    pub fn plain(cache: Option<&'a FitCache>, kind: &'static str, what: &[u8]) -> Option<Records<'a>> {
+        let (cache, exe) = (cache?, executable_sha256()?);
+        Some(Records { cache, exe, head: records::prelude(what, FORMAT, exe, cache), kind })
+    }
+
+    /// The address of a record keyed by `key` alone (after the common part).
+    pub fn address_of(&self, key: &[u8]) -> String {
+        let mut h = self.head.clone();
+        h.update(key);
+        hex(&h.finalize())
+    }
+
+    /// The figures at `addr`: None when there is no record, why when it cannot be used.
+    pub fn read<T: Recorded>(&self, addr: &str) -> Result<Option<T>, String> {
+        let path = records::path(&self.cache.dir, self.kind, addr);
+        let why = match records::read::<Entry>(&path).map_err(|w| format!("{w}: {}", path.display()))? {
+            Some(e) if e.format == FORMAT && e.address == addr => {
+                match (e.figures.sha256() == e.figures_sha256, T::of_figures(&e.figures)) {
+                    (true, Some(r)) => return Ok(Some(r)),
+                    (false, _) => "checksum mismatch",
+                    (true, None) => "figures of another shape",
+                }
+            }
+            Some(_) => "another format or address",
+            None => return Ok(None),
+        };
+        Err(format!("{why}: {}", path.display()))
+    }
+
+    /// Stores `value`'s figures at `addr`.
+    pub fn write<T: Recorded>(&self, addr: &str, value: &T) -> Result<(), String> {
+        let figures = value.figures();
+        let entry = Entry {
+            format: FORMAT,
+            address: addr.to_string(),
+            executable: self.exe.to_string(),
+            figures_sha256: figures.sha256(),
+            figures,
+        };
+        records::store(&records::path(&self.cache.dir, self.kind, addr), &entry)
     }
 
     /// The address of `what` (a rollout, a feedforward's nMSE along the
@@ -223,32 +279,16 @@ impl<'a> Records<'a> {
 
     /// The figures at `addr`, else `run`'s, stored under it.
     pub fn recorded<T: Recorded>(&self, addr: &str, run: impl FnOnce() -> T) -> (T, Source) {
-        let path = records::path(&self.cache.dir, KIND, addr);
-        let unusable = match records::read::<Entry>(&path) {
-            Ok(Some(e)) if e.format == FORMAT && e.address == addr => {
-                match (e.figures.sha256() == e.figures_sha256, T::of_figures(&e.figures)) {
-                    (true, Some(r)) => return (r, Source::Cached),
-                    (false, _) => Some("checksum mismatch".to_string()),
-                    (true, None) => Some("figures of another shape".to_string()),
-                }
-            }
-            Ok(Some(_)) => Some("another format or address".to_string()),
+        let unusable = match self.read::<T>(addr) {
+            Ok(Some(r)) => return (r, Source::Cached),
             Ok(None) => None,
             Err(why) => Some(why),
         };
         let value = run();
-        let figures = value.figures();
-        let entry = Entry {
-            format: FORMAT,
-            address: addr.to_string(),
-            executable: self.exe.to_string(),
-            figures_sha256: figures.sha256(),
-            figures,
-        };
-        let stored = records::store(&path, &entry);
+        let stored = self.write(addr, &value);
         let source = match unusable {
             None => Source::Run { stored },
-            Some(why) => Source::Rerun { why: format!("{why}: {}", path.display()), stored },
+            Some(why) => Source::Rerun { why, stored },
         };
         (value, source)
     }

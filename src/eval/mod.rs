@@ -18,6 +18,7 @@ pub mod external;
 pub mod fits;
 pub mod gains;
 pub mod identified_over;
+pub mod identify_cache;
 pub mod ilc;
 pub mod ilc_over;
 pub mod loop_cache;

@@ -1,5 +1,6 @@
 //! What the cache's records share (draw records, [`crate::eval::draw_cache`];
-//! loop records, [`crate::eval::loop_cache`]): the address prelude that names
+//! loop records, [`crate::eval::loop_cache`]; identification records,
+//! [`crate::eval::identify_cache`]): the address prelude that names
 //! the code that wrote them, where they live, how one is written, and what
 //! `harness cache` counts, prunes and clears.
 //!
@@ -17,7 +18,12 @@ use sha2::{Digest, Sha256};
 use crate::learn::cache::FitCache;
 
 /// The kinds of record, as their directories under the cache are named.
-pub const KINDS: [&str; 2] = ["draws", "loops"];
+pub const KINDS: [&str; 3] = ["draws", "loops", "identification"];
+
+/// A kind's records as the messages name them ("draw", "loop", "identification").
+pub fn label(kind: &str) -> &str {
+    kind.strip_suffix('s').unwrap_or(kind)
+}
 
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()

@@ -14,12 +14,13 @@ use std::time::Instant;
 use anyhow::Context as _;
 
 use crate::control::delay::identify_delay;
-use crate::control::identify::identify_baselines;
+use crate::control::identify::identify_baselines_with;
 use crate::data::generate::{generate_recorded, rigid_body_rows, GenerateOptions};
 use crate::data::metrics::variance_per_joint;
 use crate::data::{split_episodes, Dataset, NJ};
 use crate::eval::context::{Baselines, SeedContext, SeedData, SeedOutcome, Suite, Traces};
 use crate::eval::fits::{fit_phase, sarcos_phase};
+use crate::eval::identify_cache::IdentificationRecords;
 use crate::eval::loops;
 use crate::eval::results::{
     BaselineSelection, DataSummary, DrawnSet, IdentifiedResult, OfflineResult, PreviewResult, SeedResult, SimScore,
@@ -246,7 +247,8 @@ const DELAY_SEARCH_RIDGE: f64 = 1e-4;
 pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> anyhow::Result<Baselines> {
     let c = cx.plan.controller;
     let (desc, armature) = plant.nominal_description();
-    let ib = identify_baselines(
+    let store = IdentificationRecords::new(cx.plan.cache.as_ref());
+    let ib = identify_baselines_with(
         desc,
         armature,
         plant.config().gravity,
@@ -255,8 +257,16 @@ pub fn baselines_phase(cx: &SeedContext, plant: &mut Plant, d: &SeedData) -> any
         d.val(),
         c.friction_smoothing_velocity,
         &c.identification,
+        &store,
     )
     .context("identifying the model-based baselines (rigid_body_friction, rigid_body_identified)")?;
+    let (grids, read) = (store.grids.into_inner(), store.read.into_inner());
+    if read > 0 {
+        cx.stage(&format!("identification: {read} of {grids} grids from their records"));
+    }
+    for p in store.problems.into_inner().expect("not poisoned") {
+        cx.warn(&format!("identification record {p}"));
+    }
     let selection = BaselineSelection {
         rigid_body_friction: ib.friction_selection,
         rigid_body_identified: ib.identified_selection,

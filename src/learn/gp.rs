@@ -62,7 +62,7 @@ pub struct Gp {
     pub joints: Vec<GpJoint>,
     /// Per joint, the inputs scaled by its 1 / ℓ_d, in blocks of [`KB`]
     /// inputs stored column by column (derived from `x` and the length
-    /// scales, not stored in model files): what a prediction reads.
+    /// scales, not stored in model files): what the batched prediction reads.
     scaled: Vec<f64>,
     /// The per-tick copy (also derived, not stored).
     tick: TickKernels,
