@@ -138,7 +138,7 @@ pub enum IdentifyError {
     NoValidation,
     #[error("identification: the normal equations are not positive definite (non-finite data, or no movement and no ridge?)")]
     NotDefinite,
-    #[error("identification: a stored grid does not fit ({0})")]
+    #[error("identification: a stored grid does not fit ({0}); `harness cache clear` removes the records")]
     Stored(String),
 }
 
@@ -353,6 +353,13 @@ pub fn select(
     })?;
     if solved.len() != cands.len() {
         return Err(IdentifyError::Stored(format!("{} solutions for a grid of {}", solved.len(), cands.len())));
+    }
+    if let Some(s) = solved.iter().find(|s| s.theta.len() != layout.cols() || s.unconstrained.len() != layout.cols()) {
+        return Err(IdentifyError::Stored(format!(
+            "{} parameters where the layout has {}",
+            s.theta.len(),
+            layout.cols()
+        )));
     }
     let mut best: Option<(Solved, Candidate, f64)> = None;
     let mut scored = Vec::new();

@@ -110,7 +110,7 @@ const PB: usize = 4;
 /// path takes a difference, a product and a sum from a copy of the inputs
 /// per joint. It rounds differently from the batched path (within ~1e-12 of
 /// the output's scale, a test checks), and it reads a seventh of the bytes.
-#[derive(Clone, Debug, PartialEq, Default)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct TickKernels {
     /// The stored inputs in blocks of [`PB`], each block column by column
     /// (d × PB), the last block padded with zeros.
@@ -251,13 +251,18 @@ mod tests {
         sum
     }
 
+    /// Numbers uniform in [−w, w) from a seeded linear congruential generator.
+    fn uniform(seed: u64, w: f64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 * w - w
+        }
+    }
+
     #[test]
     fn blocks_give_the_same_bits_as_point_by_point() {
-        let mut state = 0x1234_5678_u64;
-        let mut next = || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 4.0 - 2.0
-        };
+        let mut next = uniform(0x1234_5678, 2.0);
         for (n, d) in [(500usize, 21usize), (504, 28), (7, 21), (33, 28), (1, 21), (40, 3)] {
             let blocks = n.div_ceil(KB);
             let z: Vec<f64> = (0..blocks * KB * d).map(|_| next()).collect();
@@ -270,11 +275,7 @@ mod tests {
 
     #[test]
     fn the_per_tick_sums_are_the_batched_sums_within_1e_12() {
-        let mut state = 0x9E37_79B9_u64;
-        let mut next = || {
-            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut next = uniform(0x9E37_79B9, 1.0);
         for (n, d) in [(500usize, 21usize), (501, 28), (3, 21), (37, 28)] {
             let x: Vec<f64> = (0..n * d).map(|_| 2.0 * next()).collect();
             // length scales from 0.3 to 10 (λ from 0.01 to 11), weights of both signs

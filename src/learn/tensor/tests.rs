@@ -66,45 +66,45 @@ fn parafac_gradients_are_exact() {
     check_gradients(Core::Parafac, [4, 4, 4], [false; 3], 2);
 }
 
-#[test]
-fn the_simd_kernels_equal_the_per_kernel_loop_bit_for_bit() {
+/// For `rows` random inputs and each mode of a Tucker model with ranks 30, 11
+/// and 5: the per-kernel loop's activations and `kernels`' from the
+/// structure-of-arrays copy, handed to `check` with the mode.
+fn compare_kernels(
+    seed: u64,
+    rows: usize,
+    kernels: fn(&[f64], usize, &[f64], &mut [f64]),
+    check: impl Fn(usize, &[f64], &[f64]),
+) {
     let m = model(Core::Tucker, [30, 11, 5], [false, false, true], 1, 4);
     let lay = m.layout();
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
-    for _ in 0..20 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for _ in 0..rows {
         let x: Vec<f64> = (0..NIN).map(|_| rng.random_range(-2.0..2.0)).collect();
         let mut off = 0;
         for mode in 0..3 {
             let r = m.ranks[mode];
             let (mut a, mut b) = ([0.0; MAX_RANK + AFFINE], [0.0; MAX_RANK + AFFINE]);
             m.kernel_row(&lay, mode, &x, &mut a[..m.sizes()[mode]]);
-            kernels_soa(&m.kern_soa[off..off + soa_len(r)], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
-            assert_eq!(a[..r], b[..r], "mode {mode}");
+            kernels(&m.kern_soa[off..off + soa_len(r)], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
+            check(mode, &a[..r], &b[..r]);
             off += soa_len(r);
         }
     }
 }
 
 #[test]
+fn the_simd_kernels_equal_the_per_kernel_loop_bit_for_bit() {
+    compare_kernels(9, 20, kernels_soa, |mode, a, b| assert_eq!(a, b, "mode {mode}"));
+}
+
+#[test]
 fn the_per_tick_kernels_are_the_per_kernel_loop_within_1e_14_absolute() {
-    let m = model(Core::Tucker, [30, 11, 5], [false, false, true], 1, 4);
-    let lay = m.layout();
-    let mut rng = ChaCha8Rng::seed_from_u64(10);
-    for _ in 0..50 {
-        let x: Vec<f64> = (0..NIN).map(|_| rng.random_range(-2.0..2.0)).collect();
-        let mut off = 0;
-        for mode in 0..3 {
-            let r = m.ranks[mode];
-            let (mut a, mut b) = ([0.0; MAX_RANK + AFFINE], [0.0; MAX_RANK + AFFINE]);
-            m.kernel_row(&lay, mode, &x, &mut a[..m.sizes()[mode]]);
-            kernels_soa_tick(&m.kern_soa[off..off + soa_len(r)], r, &x[mode * D..(mode + 1) * D], &mut b[..r]);
-            for q in 0..r {
-                // activations lie in [0, 1]: the error that reaches an output is absolute
-                assert!((a[q] - b[q]).abs() <= 1e-14, "mode {mode}, kernel {q}: {} against {}", b[q], a[q]);
-            }
-            off += soa_len(r);
+    compare_kernels(10, 50, kernels_soa_tick, |mode, a, b| {
+        for q in 0..a.len() {
+            // activations lie in [0, 1]: the error that reaches an output is absolute
+            assert!((a[q] - b[q]).abs() <= 1e-14, "mode {mode}, kernel {q}: {} against {}", b[q], a[q]);
         }
-    }
+    });
 }
 
 #[test]
