@@ -32,15 +32,15 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
                 }
             }
         }
-        // the panel below it: L_ik = (A_ik − Σ L_ip L_kp) / L_kk, row by row
-        for i in k0 + kb..n {
-            for j in k0..k0 + kb {
-                let mut s = a[i * n + j];
-                for p in k0..j {
-                    s -= a[i * n + p] * a[j * n + p];
-                }
-                a[i * n + j] = s / a[j * n + j];
-            }
+        // the panel below it: L_ik = (A_ik − Σ L_ip L_kp) / L_kk, each entry's sum
+        // in order; PR rows at a time, so their sums' chains run side by side
+        let (top, below) = a[..n * n].split_at_mut((k0 + kb) * n);
+        let mut rows = below.chunks_exact_mut(PR * n);
+        for block in rows.by_ref() {
+            panel_rows::<PR>(top, block, n, k0, kb);
+        }
+        for row in rows.into_remainder().chunks_exact_mut(n) {
+            panel_rows::<1>(top, row, n, k0, kb);
         }
         // trailing update A_22 −= P·Pᵀ (lower block triangle only)
         let r0 = k0 + kb;
@@ -84,6 +84,30 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
     Ok(())
 }
 
+/// Rows of the panel factored together in [`cholesky`].
+const PR: usize = 8;
+
+/// R panel rows (`rows`: R rows of n, the columns k0..k0 + kb to factor) against
+/// the factored diagonal block in `top` (rows ..k0 + kb): for each column j in
+/// order, s_r = A_rj − Σ_{p = k0}^{j−1} L_rp·L_jp summed in p order, L_rj = s_r / L_jj
+/// — the same operations in the same order as one row at a time.
+#[inline(always)]
+fn panel_rows<const R: usize>(top: &[f64], rows: &mut [f64], n: usize, k0: usize, kb: usize) {
+    for j in k0..k0 + kb {
+        let lj = &top[j * n + k0..j * n + j];
+        let mut s: [f64; R] = std::array::from_fn(|r| rows[r * n + j]);
+        for (q, &l) in lj.iter().enumerate() {
+            for r in 0..R {
+                s[r] -= rows[r * n + k0 + q] * l;
+            }
+        }
+        let d = top[j * n + j];
+        for r in 0..R {
+            rows[r * n + j] = s[r] / d;
+        }
+    }
+}
+
 /// Solves L·z = b in place (L in the lower triangle of `l`).
 pub fn solve_lower(l: &[f64], n: usize, b: &mut [f64]) {
     for i in 0..n {
@@ -106,10 +130,19 @@ pub fn solve_upper_t(l: &[f64], n: usize, b: &mut [f64]) {
 
 /// K⁻¹ = L⁻ᵀ·L⁻¹ (full, row-major) from the factor in the lower triangle of `l`.
 pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
+    let (mut y, mut out) = (Vec::new(), Vec::new());
+    inverse_from_cholesky_into(l, n, &mut y, &mut out);
+    out
+}
+
+/// [`inverse_from_cholesky`] into `out`, with `y` for L⁻¹ (both resized to
+/// n × n and cleared first: reused buffers give fresh ones' numbers).
+pub fn inverse_from_cholesky_into(l: &[f64], n: usize, y: &mut Vec<f64>, out: &mut Vec<f64>) {
     // Y = L⁻¹ (lower triangular) by block rows I = [i0, i1):
     // Y[I, ..i0] = −L_II⁻¹ · (L[I, ..i0] · Y[..i0, ..i0]) (one GEMM), Y[I, I] = L_II⁻¹,
     // the L_II⁻¹ applied by forward substitution over the block's rows
-    let mut y = vec![0.0; n * n];
+    y.clear();
+    y.resize(n * n, 0.0);
     let mut tmp = Vec::new();
     for i0 in (0..n).step_by(NB) {
         let i1 = (i0 + NB).min(n);
@@ -160,7 +193,8 @@ pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
     }
     // lower triangle of YᵀY by block rows: (YᵀY)_ij = Σ_{k ≥ i} Y_ki Y_kj for j ≤ i
     // (Y_ki = 0 for k < i), so block row [i0, i1) is Y[i0.., i0..i1]ᵀ · Y[i0.., ..i1]
-    let mut out = vec![0.0; n * n];
+    out.clear();
+    out.resize(n * n, 0.0);
     for i0 in (0..n).step_by(NB) {
         let i1 = (i0 + NB).min(n);
         let c = &mut out[i0 * n..];
@@ -193,7 +227,6 @@ pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
             out[i * n + j] = out[j * n + i];
         }
     }
-    out
 }
 
 #[cfg(test)]
@@ -238,6 +271,74 @@ mod tests {
                 for j in 0..n {
                     let v: f64 = (0..n).map(|k| a[i * n + k] * inv[k * n + j]).sum();
                     assert!((v - (i == j) as u8 as f64).abs() < 1e-8, "n {n} inverse ({i},{j}) {v}");
+                }
+            }
+        }
+    }
+
+    /// [`cholesky`] with its panel factored one row at a time (the order of
+    /// operations the interleaved rows must keep).
+    fn cholesky_row_by_row(a: &mut [f64], n: usize) {
+        for k0 in (0..n).step_by(NB) {
+            let kb = NB.min(n - k0);
+            for j in k0..k0 + kb {
+                for i in j..k0 + kb {
+                    let mut s = a[i * n + j];
+                    for p in k0..j {
+                        s -= a[i * n + p] * a[j * n + p];
+                    }
+                    a[i * n + j] = if i == j { s.sqrt() } else { s / a[j * n + j] };
+                }
+            }
+            for i in k0 + kb..n {
+                for j in k0..k0 + kb {
+                    let mut s = a[i * n + j];
+                    for p in k0..j {
+                        s -= a[i * n + p] * a[j * n + p];
+                    }
+                    a[i * n + j] = s / a[j * n + j];
+                }
+            }
+            let r0 = k0 + kb;
+            // the trailing update as in cholesky: the same GEMM calls on the same panel
+            let panel: Vec<f64> = (r0..n).flat_map(|i| a[i * n + k0..i * n + k0 + kb].to_vec()).collect();
+            let mrows = n - r0;
+            for ib in (0..mrows).step_by(4 * NB) {
+                let mb = (4 * NB).min(mrows - ib);
+                let c = &mut a[(r0 + ib) * n + r0..];
+                // SAFETY: as in cholesky
+                unsafe {
+                    matrixmultiply::dgemm(
+                        mb,
+                        kb,
+                        ib + mb,
+                        -1.0,
+                        panel.as_ptr().add(ib * kb),
+                        kb as isize,
+                        1,
+                        panel.as_ptr(),
+                        1,
+                        kb as isize,
+                        1.0,
+                        c.as_mut_ptr(),
+                        n as isize,
+                        1,
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_interleaved_panel_rows_give_the_row_by_row_factor_bit_for_bit() {
+        for n in [1, 7, 64, 65, 72, 137, 200, 333, 520] {
+            let a = spd(n);
+            let (mut fast, mut slow) = (a.clone(), a.clone());
+            cholesky(&mut fast, n).unwrap();
+            cholesky_row_by_row(&mut slow, n);
+            for i in 0..n {
+                for j in 0..=i {
+                    assert_eq!(fast[i * n + j].to_bits(), slow[i * n + j].to_bits(), "n {n} ({i},{j})");
                 }
             }
         }

@@ -27,7 +27,8 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::cholesky::{cholesky, inverse_from_cholesky, solve_lower, solve_upper_t};
+use super::cholesky::{cholesky, solve_lower, solve_upper_t};
+use super::gp_hyper::{kernel_matrix, optimise, posterior, Hyper, Scratch};
 use super::gp_kernels::{scaled_copy, weighted_kernels, TickKernels, KB};
 use super::gp_select::{scale_selection, val_mse};
 use super::kind::{from_json, hyper, Fitted, Learned, ModelKind, ModelParams, Reader, Writer};
@@ -36,8 +37,7 @@ use super::{parallel_map, FitData, FitError};
 use crate::data::NIN;
 use crate::data::NJ;
 
-/// The widest input row: the 21 inputs and the 7 base torques.
-pub const MAXD: usize = NIN + NJ;
+pub use super::gp_hyper::MAXD;
 
 /// One joint's GP: hyperparameters and the weights α of the posterior mean.
 #[derive(Clone, Debug, PartialEq)]
@@ -198,7 +198,7 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
                     format!("joint {}: the inducing inputs' system is not positive definite even with jitter", j + 1)
                 });
             }
-            posterior(&x, &y, h).map(|(alpha, _)| alpha).ok_or_else(|| {
+            posterior(&x, &y, h, &mut Scratch::default()).ok_or_else(|| {
                 format!(
                     "joint {}: the kernel matrix of {} rows is not positive definite even with jitter",
                     j + 1,
@@ -241,62 +241,6 @@ pub fn fit(p: &GpParams, data: &FitData, seed: u64, threads: usize) -> Result<(G
     Ok((Gp::new(x, joints), scores))
 }
 
-/// θ = [log ℓ_1 … log ℓ_d, log σ_f, log σ_n] (d + 2 values).
-type Theta = Vec<f64>;
-/// Bounds of θ (log space): length scales 0.05 … 1000, σ_f 1e-3 … 1e2, σ_n 1e-3 … 10.
-const LO: [f64; 3] = [-3.0, -6.9, -6.9];
-const HI: [f64; 3] = [6.9, 4.6, 2.3];
-
-#[derive(Clone, Copy)]
-struct Hyper {
-    /// 1 / ℓ² of the first `d` inputs.
-    inv_l2: [f64; MAXD],
-    d: usize,
-    sf2: f64,
-    sn2: f64,
-}
-
-impl Hyper {
-    fn from_theta(t: &[f64]) -> Hyper {
-        let d = t.len() - 2;
-        let mut inv_l2 = [0.0; MAXD];
-        for k in 0..d {
-            inv_l2[k] = (-2.0 * t[k]).exp();
-        }
-        Hyper { inv_l2, d, sf2: (2.0 * t[d]).exp(), sn2: (2.0 * t[d + 1]).exp() }
-    }
-}
-
-fn clamp_theta(t: &mut [f64]) {
-    let nd = t.len() - 2;
-    for (d, v) in t.iter_mut().enumerate() {
-        let b = if d < nd { 0 } else { d - nd + 1 };
-        *v = v.clamp(LO[b], HI[b]);
-    }
-}
-
-/// Noise-free kernel matrix (row-major m × m, full) of the rows `x`.
-fn kernel_matrix(x: &[f64], h: &Hyper) -> Vec<f64> {
-    let w = h.d;
-    let m = x.len() / w;
-    let mut k = vec![0.0; m * m];
-    for i in 0..m {
-        let xi = &x[i * w..(i + 1) * w];
-        for j in 0..=i {
-            let xj = &x[j * w..(j + 1) * w];
-            let mut d = 0.0;
-            for t in 0..w {
-                let e = xi[t] - xj[t];
-                d += e * e * h.inv_l2[t];
-            }
-            let v = h.sf2 * (-0.5 * d).exp();
-            k[i * m + j] = v;
-            k[j * m + i] = v;
-        }
-    }
-    k
-}
-
 /// The subset-of-regressors weights β = (σ_n² K_ZZ + K_Zn K_nZ)⁻¹ K_Zn y on
 /// the inducing inputs `z` for the training rows `x`, `y`. A jitter grows
 /// from 1e-10 of the system's largest diagonal entry until it factorises.
@@ -335,135 +279,6 @@ fn sparse_weights(z: &[f64], x: &[f64], y: &[f64], h: &Hyper) -> Option<Vec<f64>
         jitter = if jitter == 0.0 { 1e-10 * top } else { jitter * 100.0 };
     }
     None
-}
-
-/// α = (K + σ_n² I)⁻¹ y and the factor L (lower triangle of the returned
-/// matrix). A jitter grows from 1e-8 σ_f² until the factorisation succeeds.
-fn posterior(x: &[f64], y: &[f64], h: &Hyper) -> Option<(Vec<f64>, Vec<f64>)> {
-    let m = y.len();
-    let k0 = kernel_matrix(x, h);
-    let mut jitter = 0.0;
-    for _ in 0..6 {
-        let mut a = k0.clone();
-        for i in 0..m {
-            a[i * m + i] += h.sn2 + jitter;
-        }
-        if cholesky(&mut a, m).is_ok() {
-            let mut alpha = y.to_vec();
-            solve_lower(&a, m, &mut alpha);
-            solve_upper_t(&a, m, &mut alpha);
-            return Some((alpha, a));
-        }
-        jitter = if jitter == 0.0 { 1e-8 * h.sf2 } else { jitter * 100.0 };
-    }
-    None
-}
-
-/// Negative log marginal likelihood per row and its gradient in θ.
-fn nlml(x: &[f64], y: &[f64], t: &[f64]) -> Option<(f64, Theta)> {
-    let m = y.len();
-    let h = Hyper::from_theta(t);
-    let nd = h.d;
-    let (alpha, l) = posterior(x, y, &h)?;
-    let logdet: f64 = (0..m).map(|i| l[i * m + i].ln()).sum();
-    let fit: f64 = y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
-    let value = (0.5 * fit + logdet + 0.5 * m as f64 * (2.0 * std::f64::consts::PI).ln()) / m as f64;
-    let kinv = inverse_from_cholesky(&l, m);
-    // W = ααᵀ − K⁻¹; ∂(−log p)/∂θ = −½ tr(W ∂K/∂θ)
-    let mut g = vec![0.0; nd + 2];
-    for i in 0..m {
-        let xi = &x[i * nd..(i + 1) * nd];
-        for j in 0..i {
-            let xj = &x[j * nd..(j + 1) * nd];
-            let w = alpha[i] * alpha[j] - kinv[i * m + j];
-            let mut e2 = [0.0; MAXD];
-            let mut d = 0.0;
-            for t in 0..nd {
-                let e = xi[t] - xj[t];
-                e2[t] = e * e * h.inv_l2[t];
-                d += e2[t];
-            }
-            let kij = h.sf2 * (-0.5 * d).exp();
-            // off-diagonal pairs count twice (symmetry)
-            let wk = 2.0 * w * kij;
-            for t in 0..nd {
-                g[t] += wk * e2[t];
-            }
-            g[nd] += 2.0 * wk;
-        }
-        let w = alpha[i] * alpha[i] - kinv[i * m + i];
-        g[nd] += 2.0 * w * h.sf2;
-        g[nd + 1] += 2.0 * w * h.sn2;
-    }
-    for v in &mut g {
-        *v *= -0.5 / m as f64;
-    }
-    Some((value, g))
-}
-
-/// The marginal likelihood is maximised on growing nested subsets of the
-/// hyperparameter rows: a quarter (`iterations` steps), a half and all of them
-/// (a quarter of the steps each, warm-started), so most steps are cheap.
-fn optimise(x: &[f64], y: &[f64], d: usize, iterations: usize) -> Option<(Theta, f64)> {
-    let m = y.len();
-    let mut t = vec![0.0; d + 2];
-    for v in t.iter_mut().take(d) {
-        *v = 0.5 * (d as f64).ln();
-    }
-    t[d] = 0.0;
-    t[d + 1] = (0.1f64).ln();
-    let mut best = (t, f64::NAN);
-    for (frac, iters, step0) in [(4, iterations, 0.1), (2, iterations / 4, 0.05), (1, iterations / 4, 0.05)] {
-        let ms = (m / frac).max(2.min(m));
-        if frac > 1 && ms < 50 {
-            continue;
-        }
-        best = rprop(&x[..ms * d], &y[..ms], best.0, iters, step0)?;
-    }
-    Some((best.0, -best.1))
-}
-
-/// iRprop⁻ on θ from `t` with initial steps `step0` (log units); returns the
-/// best θ seen and its negative log marginal likelihood per row.
-fn rprop(x: &[f64], y: &[f64], mut t: Theta, iterations: usize, step0: f64) -> Option<(Theta, f64)> {
-    let nt = t.len();
-    let (mut f, mut g) = nlml(x, y, &t)?;
-    let mut best = (t.clone(), f);
-    let mut step = vec![step0; nt];
-    let mut g_prev = vec![0.0; nt];
-    for _ in 0..iterations {
-        for d in 0..nt {
-            let s = g[d] * g_prev[d];
-            if s > 0.0 {
-                step[d] = (step[d] * 1.2).min(1.0);
-            } else if s < 0.0 {
-                step[d] = (step[d] * 0.5).max(1e-6);
-                g[d] = 0.0;
-            }
-            t[d] -= step[d] * g[d].signum() * (g[d] != 0.0) as u8 as f64;
-        }
-        clamp_theta(&mut t);
-        g_prev = g;
-        match nlml(x, y, &t) {
-            Some((fv, gv)) => {
-                f = fv;
-                g = gv;
-            }
-            None => {
-                // not positive definite at this θ: go back to the best and shrink every step
-                t = best.0.clone();
-                step.iter_mut().for_each(|s| *s *= 0.5);
-                g_prev = vec![0.0; nt];
-                let (fv, gv) = nlml(x, y, &t)?;
-                f = fv;
-                g = gv;
-            }
-        }
-        if f < best.1 {
-            best = (t.clone(), f);
-        }
-    }
-    Some(best)
 }
 
 /// `gp`: GP regression per joint, exact or on inducing inputs.
@@ -567,34 +382,6 @@ impl Learned for Gp {
             w.f64s(&j.inv_l2);
             w.f64s(&[j.sf2, j.sn2, j.lml_per_row]);
             w.f64s(&j.alpha);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn likelihood_gradient_matches_finite_differences() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        use rand::Rng;
-        let m = 40;
-        let x: Vec<f64> = (0..m * NIN).map(|_| rng.random_range(-1.5..1.5)).collect();
-        let y: Vec<f64> = (0..m).map(|i| (x[i * NIN] * 2.0).sin() + 0.3 * x[i * NIN + 5]).collect();
-        let mut t = vec![0.3; NIN + 2];
-        t[NIN] = 0.1;
-        t[NIN + 1] = -1.5;
-        t[4] = -0.4;
-        let (_, g) = nlml(&x, &y, &t).unwrap();
-        for d in 0..NIN + 2 {
-            let h = 1e-5;
-            let mut tp = t.clone();
-            tp[d] += h;
-            let mut tm = t.clone();
-            tm[d] -= h;
-            let fd = (nlml(&x, &y, &tp).unwrap().0 - nlml(&x, &y, &tm).unwrap().0) / (2.0 * h);
-            assert!((fd - g[d]).abs() < 1e-6 + 1e-4 * fd.abs(), "θ_{d}: analytic {} vs numeric {fd}", g[d]);
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod cholesky;
 pub mod code_id;
 pub mod file;
 pub mod gp;
+mod gp_hyper;
 pub mod gp_kernels;
 pub mod gp_select;
 pub mod id;
