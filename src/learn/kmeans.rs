@@ -35,8 +35,19 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
         };
         let start = c.len();
         c.extend_from_slice(row(pick));
-        for i in 0..n {
-            let dd = dist2(row(i), &c[start..start + d]);
+        let centre = &c[start..start + d];
+        let mut i = 0;
+        while i + 4 <= n {
+            let dd = dist2_4(centre, std::array::from_fn(|r| row(i + r)));
+            for (r, &v) in dd.iter().enumerate() {
+                if v < best[i + r] {
+                    best[i + r] = v;
+                }
+            }
+            i += 4;
+        }
+        for i in i..n {
+            let dd = dist2(row(i), centre);
             if dd < best[i] {
                 best[i] = dd;
             }
@@ -52,7 +63,18 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
             let xi = row(i);
             let mut bj = 0;
             let mut bd = f64::INFINITY;
-            for j in 0..k {
+            let mut j = 0;
+            while j + 4 <= k {
+                let dd = dist2_4(xi, std::array::from_fn(|r| &c[(j + r) * d..(j + r + 1) * d]));
+                for (r, &v) in dd.iter().enumerate() {
+                    if v < bd {
+                        bd = v;
+                        bj = j + r;
+                    }
+                }
+                j += 4;
+            }
+            for j in j..k {
                 let dd = dist2(xi, &c[j * d..(j + 1) * d]);
                 if dd < bd {
                     bd = dd;
@@ -87,6 +109,20 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
     Ok(c)
 }
 
+/// Squared distances of `a` to four rows, each summed in coordinate order
+/// like `dist2` (the same sums, side by side: their chains overlap).
+#[inline]
+fn dist2_4(a: &[f64], b: [&[f64]; 4]) -> [f64; 4] {
+    let mut s = [0.0; 4];
+    for (t, &p) in a.iter().enumerate() {
+        for r in 0..4 {
+            let e = p - b[r][t];
+            s[r] += e * e;
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,5 +144,61 @@ mod tests {
         cs.sort_by(|a, b| a.partial_cmp(b).unwrap());
         assert_eq!(cs, vec![[0.0, 0.0], [0.0, 10.0], [10.0, 0.0]]);
         c.clear();
+    }
+
+    /// k-means as one distance at a time computes it (the order the interleaved
+    /// distances keep), on the same draws.
+    fn kmeans_one_at_a_time(x: &[f64], d: usize, k: usize, iters: usize, rng: &mut impl Rng) -> Vec<f64> {
+        let n = x.len() / d;
+        let row = |i: usize| &x[i * d..(i + 1) * d];
+        let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum::<f64>();
+        let first = rng.random_range(0..n);
+        let mut c = row(first).to_vec();
+        let mut best: Vec<f64> = (0..n).map(|i| dist2(row(i), row(first))).collect();
+        for _ in 1..k {
+            let total: f64 = best.iter().sum();
+            let mut t = rng.random::<f64>() * total;
+            let mut p = n - 1;
+            for (i, &b) in best.iter().enumerate() {
+                if t < b {
+                    p = i;
+                    break;
+                }
+                t -= b;
+            }
+            c.extend_from_slice(row(p));
+            let s = c.len() - d;
+            (0..n).for_each(|i| best[i] = best[i].min(dist2(row(i), &c[s..])));
+        }
+        for _ in 0..iters {
+            let assign: Vec<usize> = (0..n)
+                .map(|i| {
+                    let ds = (0..k).map(|j| dist2(row(i), &c[j * d..(j + 1) * d]));
+                    ds.enumerate().fold((0, f64::INFINITY), |b, (j, v)| if v < b.1 { (j, v) } else { b }).0
+                })
+                .collect();
+            let mut sums = vec![0.0; k * d];
+            let mut counts = vec![0usize; k];
+            for i in 0..n {
+                counts[assign[i]] += 1;
+                (0..d).for_each(|t| sums[assign[i] * d + t] += x[i * d + t]);
+            }
+            for j in (0..k).filter(|&j| counts[j] > 0) {
+                (0..d).for_each(|t| c[j * d + t] = sums[j * d + t] / counts[j] as f64);
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn the_interleaved_distances_give_the_one_at_a_time_centres_bit_for_bit() {
+        for (n, d, k) in [(203, 28, 17), (150, 21, 8), (37, 3, 5)] {
+            let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+            let x: Vec<f64> = (0..n * d).map(|i| (i as f64 * 0.618).sin() * 3.0 + g.random::<f64>()).collect();
+            // 3 Lloyd iterations: no early stop in either (the reference has none)
+            let fast = kmeans(&x, d, k, 3, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9)).unwrap();
+            let slow = kmeans_one_at_a_time(&x, d, k, 3, &mut rand_chacha::ChaCha8Rng::seed_from_u64(9));
+            assert!(fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits()), "n {n} d {d} k {k}");
+        }
     }
 }
