@@ -64,8 +64,8 @@ pub struct TensorModel {
     /// μ (R_m × 7) and L (R_m × 7 × 7, lower triangle used) of the three modes, then the core.
     pub params: Vec<f64>,
     /// An f32 copy of the Tucker core for the per-tick [`TensorModel::predict_row`]:
-    /// half the bytes to read (a rank-30 model's seven cores, 0.76 MB, fit in a
-    /// 1.25 MB L2 cache), accurate to ~1e-7 of the output's scale. Derived from
+    /// half the bytes of f64 to read per tick (a rank-30 model's seven cores,
+    /// 0.8 MB), accurate to ~1e-7 of the output's scale. Derived from
     /// `params` by [`TensorModel::with_inference_copy`]; empty for PARAFAC.
     pub core32: Vec<f32>,
     /// The kernels of the three modes rearranged for [`TensorModel::predict_row`]
