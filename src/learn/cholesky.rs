@@ -42,46 +42,52 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
         for row in rows.into_remainder().chunks_exact_mut(n) {
             panel_rows::<1>(top, row, n, k0, kb);
         }
-        // trailing update A_22 −= P·Pᵀ (lower block triangle only)
-        let r0 = k0 + kb;
-        let mrows = n - r0;
-        if mrows == 0 {
+        if k0 + kb == n {
             break;
         }
-        panel.clear();
-        for i in r0..n {
-            panel.extend_from_slice(&a[i * n + k0..i * n + k0 + kb]);
-        }
-        for ib in (0..mrows).step_by(4 * NB) {
-            let mb = (4 * NB).min(mrows - ib);
-            let cols = ib + mb;
-            let c = &mut a[(r0 + ib) * n + r0..];
-            assert!(c.len() >= (mb - 1) * n + cols, "cholesky: update block");
-            // SAFETY: A is the panel rows ib..ib+mb (mb × kb, row stride kb), B is
-            // Pᵀ for panel rows 0..cols (read with strides 1, kb: B[p][j] = P[j][p]),
-            // C is the mb × cols block of `a` at (r0 + ib, r0) with row stride n,
-            // inside `c` (length checked above); panel and a do not alias.
-            unsafe {
-                matrixmultiply::dgemm(
-                    mb,
-                    kb,
-                    cols,
-                    -1.0,
-                    panel.as_ptr().add(ib * kb),
-                    kb as isize,
-                    1,
-                    panel.as_ptr(),
-                    1,
-                    kb as isize,
-                    1.0,
-                    c.as_mut_ptr(),
-                    n as isize,
-                    1,
-                );
-            }
-        }
+        trailing_update(a, n, k0, kb, &mut panel);
     }
     Ok(())
+}
+
+/// The trailing update of [`cholesky`]'s block column k0..k0 + kb:
+/// A_22 −= P·Pᵀ (lower block triangle only), P the factored panel below the
+/// diagonal block, copied into `panel`; one GEMM per block row.
+fn trailing_update(a: &mut [f64], n: usize, k0: usize, kb: usize, panel: &mut Vec<f64>) {
+    let r0 = k0 + kb;
+    let mrows = n - r0;
+    panel.clear();
+    for i in r0..n {
+        panel.extend_from_slice(&a[i * n + k0..i * n + k0 + kb]);
+    }
+    for ib in (0..mrows).step_by(4 * NB) {
+        let mb = (4 * NB).min(mrows - ib);
+        let cols = ib + mb;
+        let c = &mut a[(r0 + ib) * n + r0..];
+        assert!(c.len() >= (mb - 1) * n + cols, "cholesky: update block");
+        // SAFETY: A is the panel rows ib..ib+mb (mb × kb, row stride kb), B is
+        // Pᵀ for panel rows 0..cols (read with strides 1, kb: B[p][j] = P[j][p]),
+        // C is the mb × cols block of `a` at (r0 + ib, r0) with row stride n,
+        // inside `c` (length checked above); panel and a do not alias.
+        unsafe {
+            matrixmultiply::dgemm(
+                mb,
+                kb,
+                cols,
+                -1.0,
+                panel.as_ptr().add(ib * kb),
+                kb as isize,
+                1,
+                panel.as_ptr(),
+                1,
+                kb as isize,
+                1.0,
+                c.as_mut_ptr(),
+                n as isize,
+                1,
+            );
+        }
+    }
 }
 
 /// Rows of the panel factored together in [`cholesky`].
@@ -128,15 +134,9 @@ pub fn solve_upper_t(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-/// K⁻¹ = L⁻ᵀ·L⁻¹ (full, row-major) from the factor in the lower triangle of `l`.
-pub fn inverse_from_cholesky(l: &[f64], n: usize) -> Vec<f64> {
-    let (mut y, mut out) = (Vec::new(), Vec::new());
-    inverse_from_cholesky_into(l, n, &mut y, &mut out);
-    out
-}
-
-/// [`inverse_from_cholesky`] into `out`, with `y` for L⁻¹ (both resized to
-/// n × n and cleared first: reused buffers give fresh ones' numbers).
+/// K⁻¹ = L⁻ᵀ·L⁻¹ (full, row-major) from the factor in the lower triangle of
+/// `l`, into `out`, with `y` for L⁻¹ (both resized to n × n and cleared
+/// first: reused buffers give fresh ones' numbers).
 pub fn inverse_from_cholesky_into(l: &[f64], n: usize, y: &mut Vec<f64>, out: &mut Vec<f64>) {
     // Y = L⁻¹ (lower triangular) by block rows I = [i0, i1):
     // Y[I, ..i0] = −L_II⁻¹ · (L[I, ..i0] · Y[..i0, ..i0]) (one GEMM), Y[I, I] = L_II⁻¹,
@@ -266,7 +266,8 @@ mod tests {
                 let ax: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum();
                 assert!((ax - b[i]).abs() < 1e-9, "n {n} row {i}: {ax} vs {}", b[i]);
             }
-            let inv = inverse_from_cholesky(&l, n);
+            let (mut y, mut inv) = (Vec::new(), Vec::new());
+            inverse_from_cholesky_into(&l, n, &mut y, &mut inv);
             for i in 0..n {
                 for j in 0..n {
                     let v: f64 = (0..n).map(|k| a[i * n + k] * inv[k * n + j]).sum();
@@ -299,33 +300,8 @@ mod tests {
                     a[i * n + j] = s / a[j * n + j];
                 }
             }
-            let r0 = k0 + kb;
-            // the trailing update as in cholesky: the same GEMM calls on the same panel
-            let panel: Vec<f64> = (r0..n).flat_map(|i| a[i * n + k0..i * n + k0 + kb].to_vec()).collect();
-            let mrows = n - r0;
-            for ib in (0..mrows).step_by(4 * NB) {
-                let mb = (4 * NB).min(mrows - ib);
-                let c = &mut a[(r0 + ib) * n + r0..];
-                // SAFETY: as in cholesky
-                unsafe {
-                    matrixmultiply::dgemm(
-                        mb,
-                        kb,
-                        ib + mb,
-                        -1.0,
-                        panel.as_ptr().add(ib * kb),
-                        kb as isize,
-                        1,
-                        panel.as_ptr(),
-                        1,
-                        kb as isize,
-                        1.0,
-                        c.as_mut_ptr(),
-                        n as isize,
-                        1,
-                    );
-                }
-            }
+            // the trailing update cholesky makes, on the panel factored here
+            trailing_update(a, n, k0, kb, &mut Vec::new());
         }
     }
 

@@ -18,21 +18,7 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
     c.extend_from_slice(row(first));
     let mut best: Vec<f64> = (0..n).map(|i| dist2(row(i), row(first))).collect();
     for _ in 1..k {
-        let total: f64 = best.iter().sum();
-        let pick = if total <= 0.0 {
-            rng.random_range(0..n)
-        } else {
-            let mut t = rng.random::<f64>() * total;
-            let mut p = n - 1;
-            for (i, &b) in best.iter().enumerate() {
-                if t < b {
-                    p = i;
-                    break;
-                }
-                t -= b;
-            }
-            p
-        };
+        let pick = plus_plus_pick(&best, rng);
         let start = c.len();
         c.extend_from_slice(row(pick));
         let centre = &c[start..start + d];
@@ -109,6 +95,25 @@ pub fn kmeans<R: Rng>(x: &[f64], d: usize, k: usize, max_iter: usize, rng: &mut 
     Ok(c)
 }
 
+/// The next k-means++ centre: a point drawn with probability proportional to
+/// its squared distance `best` to the nearest centre so far (uniformly when
+/// every point sits on a centre).
+fn plus_plus_pick<R: Rng>(best: &[f64], rng: &mut R) -> usize {
+    let n = best.len();
+    let total: f64 = best.iter().sum();
+    if total <= 0.0 {
+        return rng.random_range(0..n);
+    }
+    let mut t = rng.random::<f64>() * total;
+    for (i, &b) in best.iter().enumerate() {
+        if t < b {
+            return i;
+        }
+        t -= b;
+    }
+    n - 1
+}
+
 /// Squared distances of `a` to four rows, each summed in coordinate order
 /// like `dist2` (the same sums, side by side: their chains overlap).
 #[inline]
@@ -156,17 +161,7 @@ mod tests {
         let mut c = row(first).to_vec();
         let mut best: Vec<f64> = (0..n).map(|i| dist2(row(i), row(first))).collect();
         for _ in 1..k {
-            let total: f64 = best.iter().sum();
-            let mut t = rng.random::<f64>() * total;
-            let mut p = n - 1;
-            for (i, &b) in best.iter().enumerate() {
-                if t < b {
-                    p = i;
-                    break;
-                }
-                t -= b;
-            }
-            c.extend_from_slice(row(p));
+            c.extend_from_slice(row(plus_plus_pick(&best, rng)));
             let s = c.len() - d;
             (0..n).for_each(|i| best[i] = best[i].min(dist2(row(i), &c[s..])));
         }
