@@ -103,20 +103,31 @@ fn kernels_soa_with(soa: &[f64], r: usize, x: &[f64], a: &mut [f64], tick: Optio
             }
         }
         let mut s = [0.0; KB];
-        let mut row = D;
-        for c in 0..D {
-            let mut z = [0.0; KB];
-            for d in diff.iter().skip(c) {
-                let l = &k[row];
-                row += 1;
-                for q in 0..KB {
-                    z[q] = madd(l[q], d[q], z[q], fused);
+        // column c of Lᵀ(x − μ): z_c = Σ_{t ≥ c} L[t][c]·diff_t, then s += z_c²;
+        // each column spelled out so that every loop has a constant trip count
+        // (fully unrolled: no loop counters, no spilled accumulators)
+        macro_rules! column {
+            ($c:literal) => {{
+                let mut z = [0.0; KB];
+                for t in $c..D {
+                    let l = &k[soa_row_l(t, $c)];
+                    for q in 0..KB {
+                        z[q] = madd(l[q], diff[t][q], z[q], fused);
+                    }
                 }
-            }
-            for q in 0..KB {
-                s[q] = madd(z[q], z[q], s[q], fused);
-            }
+                for q in 0..KB {
+                    s[q] = madd(z[q], z[q], s[q], fused);
+                }
+            }};
         }
+        const { assert!(D == 7, "one column! per joint") };
+        column!(0);
+        column!(1);
+        column!(2);
+        column!(3);
+        column!(4);
+        column!(5);
+        column!(6);
         if tick.is_some() {
             let mut e = [0.0; KB];
             for q in 0..KB {
@@ -157,30 +168,55 @@ pub(super) fn kernel_grads_soa(soa: &[f64], r: usize, x: &[f64], a: &[f64], ga: 
                 diff[t][q] = x[t] - k[t][q];
             }
         }
+        // every loop below has a constant trip count (one macro call per
+        // column or row of L): fully unrolled, the accumulators in registers
+        const { assert!(D == 7, "one macro call per joint") };
         let mut z = [[0.0; KB]; D];
-        for c in 0..D {
-            // a local accumulator: the sum stays in registers
-            let mut zc = [0.0; KB];
-            for t in c..D {
-                let l = &k[soa_row_l(t, c)];
-                for q in 0..KB {
-                    zc[q] += l[q] * diff[t][q];
+        macro_rules! z_column {
+            ($c:literal) => {{
+                let mut zc = [0.0; KB];
+                for t in $c..D {
+                    let l = &k[soa_row_l(t, $c)];
+                    for q in 0..KB {
+                        zc[q] += l[q] * diff[t][q];
+                    }
                 }
-            }
-            z[c] = zc;
+                z[$c] = zc;
+            }};
         }
-        for t in 0..D {
-            let mut lz = [0.0; KB];
-            for c in 0..=t {
-                let row = soa_row_l(t, c);
+        z_column!(0);
+        z_column!(1);
+        z_column!(2);
+        z_column!(3);
+        z_column!(4);
+        z_column!(5);
+        z_column!(6);
+        macro_rules! l_row {
+            ($t:literal) => {{
+                // 2·gs·diff_t, the same product for every column of the row
+                let mut gd = [0.0; KB];
                 for q in 0..KB {
-                    g[row][q] += 2.0 * gs[q] * diff[t][q] * z[c][q];
-                    lz[q] += k[row][q] * z[c][q];
+                    gd[q] = 2.0 * gs[q] * diff[$t][q];
                 }
-            }
-            for q in 0..KB {
-                g[t][q] -= 2.0 * gs[q] * lz[q];
-            }
+                let mut lz = [0.0; KB];
+                for c in 0..=$t {
+                    let row = soa_row_l($t, c);
+                    for q in 0..KB {
+                        g[row][q] += gd[q] * z[c][q];
+                        lz[q] += k[row][q] * z[c][q];
+                    }
+                }
+                for q in 0..KB {
+                    g[$t][q] -= 2.0 * gs[q] * lz[q];
+                }
+            }};
         }
+        l_row!(0);
+        l_row!(1);
+        l_row!(2);
+        l_row!(3);
+        l_row!(4);
+        l_row!(5);
+        l_row!(6);
     }
 }
