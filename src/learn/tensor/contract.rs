@@ -12,12 +12,16 @@ pub(super) fn tucker_row_forward(t: &[f64], a2: &[f64], a3: &[f64], dots: &mut [
     let (r2, r3) = (a2.len(), a3.len());
     let mut j = 0;
     while j + 4 <= r2 {
-        let rows = &t[j * r3..(j + 4) * r3];
+        let (t0, rest) = t[j * r3..(j + 4) * r3].split_at(r3);
+        let (t1, rest) = rest.split_at(r3);
+        let (t2, t3) = rest.split_at(r3);
+        // zipped rows of equal length: no bounds checks in the loop
         let mut d = [0.0; 4];
-        for k in 0..r3 {
-            for q in 0..4 {
-                d[q] += rows[q * r3 + k] * a3[k];
-            }
+        for ((((x0, x1), x2), x3), &ak) in t0.iter().zip(t1).zip(t2).zip(t3).zip(a3) {
+            d[0] += x0 * ak;
+            d[1] += x1 * ak;
+            d[2] += x2 * ak;
+            d[3] += x3 * ak;
         }
         dots[j..j + 4].copy_from_slice(&d);
         j += 4;
