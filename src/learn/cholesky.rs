@@ -15,23 +15,7 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
     let mut panel = Vec::new();
     for k0 in (0..n).step_by(NB) {
         let kb = NB.min(n - k0);
-        // factor the diagonal block (already updated by the earlier block columns)
-        for j in k0..k0 + kb {
-            for i in j..k0 + kb {
-                let mut s = a[i * n + j];
-                for p in k0..j {
-                    s -= a[i * n + p] * a[j * n + p];
-                }
-                if i == j {
-                    if !(s > 0.0 && s.is_finite()) {
-                        return Err(j);
-                    }
-                    a[j * n + j] = s.sqrt();
-                } else {
-                    a[i * n + j] = s / a[j * n + j];
-                }
-            }
-        }
+        diagonal_block(a, n, k0, kb)?;
         // the panel below it: L_ik = (A_ik − Σ L_ip L_kp) / L_kk, each entry's sum
         // in order; PR rows at a time, so their sums' chains run side by side
         let (top, below) = a[..n * n].split_at_mut((k0 + kb) * n);
@@ -46,6 +30,29 @@ pub fn cholesky(a: &mut [f64], n: usize) -> Result<(), usize> {
             break;
         }
         trailing_update(a, n, k0, kb, &mut panel);
+    }
+    Ok(())
+}
+
+/// Factors [`cholesky`]'s diagonal block k0..k0 + kb in place (already
+/// updated by the earlier block columns), column by column, each entry's
+/// sum in order. Err(j) if the pivot of column j is not positive.
+fn diagonal_block(a: &mut [f64], n: usize, k0: usize, kb: usize) -> Result<(), usize> {
+    for j in k0..k0 + kb {
+        for i in j..k0 + kb {
+            let mut s = a[i * n + j];
+            for p in k0..j {
+                s -= a[i * n + p] * a[j * n + p];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(j);
+                }
+                a[j * n + j] = s.sqrt();
+            } else {
+                a[i * n + j] = s / a[j * n + j];
+            }
+        }
     }
     Ok(())
 }
@@ -282,15 +289,8 @@ mod tests {
     fn cholesky_row_by_row(a: &mut [f64], n: usize) {
         for k0 in (0..n).step_by(NB) {
             let kb = NB.min(n - k0);
-            for j in k0..k0 + kb {
-                for i in j..k0 + kb {
-                    let mut s = a[i * n + j];
-                    for p in k0..j {
-                        s -= a[i * n + p] * a[j * n + p];
-                    }
-                    a[i * n + j] = if i == j { s.sqrt() } else { s / a[j * n + j] };
-                }
-            }
+            // the diagonal block as cholesky factors it; the panel below, row by row
+            diagonal_block(a, n, k0, kb).expect("positive definite");
             for i in k0 + kb..n {
                 for j in k0..k0 + kb {
                     let mut s = a[i * n + j];

@@ -69,6 +69,37 @@ pub(super) fn soa_block_mut(soa: &mut [f64], q: usize) -> &mut [[f64; KB]; SOA_R
     rows.try_into().expect("whole blocks")
 }
 
+/// Column c of Lᵀ(x − μ) for a block of KB kernels: z_c = Σ_{t ≥ c}
+/// L[t][c]·diff_t, summed from t = c up (products and sums fused where
+/// `fused`). A constant trip count for each column, so the loops unroll into
+/// whole vectors with the sums in registers.
+#[inline(always)]
+fn lt_diff_column<const C: usize>(k: &[[f64; KB]; SOA_ROWS], diff: &[[f64; KB]; D], fused: bool) -> [f64; KB] {
+    let mut z = [0.0; KB];
+    for t in C..D {
+        let l = &k[soa_row_l(t, C)];
+        for q in 0..KB {
+            z[q] = madd(l[q], diff[t][q], z[q], fused);
+        }
+    }
+    z
+}
+
+/// Every column of Lᵀ(x − μ) for a block ([`lt_diff_column`]).
+#[inline(always)]
+fn lt_diff(k: &[[f64; KB]; SOA_ROWS], diff: &[[f64; KB]; D], fused: bool) -> [[f64; KB]; D] {
+    const { assert!(D == 7, "one lt_diff_column per joint") };
+    [
+        lt_diff_column::<0>(k, diff, fused),
+        lt_diff_column::<1>(k, diff, fused),
+        lt_diff_column::<2>(k, diff, fused),
+        lt_diff_column::<3>(k, diff, fused),
+        lt_diff_column::<4>(k, diff, fused),
+        lt_diff_column::<5>(k, diff, fused),
+        lt_diff_column::<6>(k, diff, fused),
+    ]
+}
+
 /// Gaussian kernel activations exp(−|Lᵀ(x − μ_r)|²) of one mode's `r` kernels
 /// from the structure-of-arrays copy (see [`TensorModel::kern_soa`]), the same
 /// operations in the same order as the per-kernel loop, vectorised across kernels.
@@ -102,32 +133,13 @@ fn kernels_soa_with(soa: &[f64], r: usize, x: &[f64], a: &mut [f64], tick: Optio
                 diff[i][q] = x[i] - k[i][q];
             }
         }
+        // s = Σ_c z_c², z_c the columns of Lᵀ(x − μ), in column order
         let mut s = [0.0; KB];
-        // column c of Lᵀ(x − μ): z_c = Σ_{t ≥ c} L[t][c]·diff_t, then s += z_c²;
-        // each column spelled out so that every loop has a constant trip count
-        // (fully unrolled: no loop counters, no spilled accumulators)
-        macro_rules! column {
-            ($c:literal) => {{
-                let mut z = [0.0; KB];
-                for t in $c..D {
-                    let l = &k[soa_row_l(t, $c)];
-                    for q in 0..KB {
-                        z[q] = madd(l[q], diff[t][q], z[q], fused);
-                    }
-                }
-                for q in 0..KB {
-                    s[q] = madd(z[q], z[q], s[q], fused);
-                }
-            }};
+        for z in lt_diff(k, &diff, fused) {
+            for q in 0..KB {
+                s[q] = madd(z[q], z[q], s[q], fused);
+            }
         }
-        const { assert!(D == 7, "one column! per joint") };
-        column!(0);
-        column!(1);
-        column!(2);
-        column!(3);
-        column!(4);
-        column!(5);
-        column!(6);
         if tick.is_some() {
             let mut e = [0.0; KB];
             for q in 0..KB {
@@ -168,29 +180,10 @@ pub(super) fn kernel_grads_soa(soa: &[f64], r: usize, x: &[f64], a: &[f64], ga: 
                 diff[t][q] = x[t] - k[t][q];
             }
         }
-        // every loop below has a constant trip count (one macro call per
-        // column or row of L): fully unrolled, the accumulators in registers
-        const { assert!(D == 7, "one macro call per joint") };
-        let mut z = [[0.0; KB]; D];
-        macro_rules! z_column {
-            ($c:literal) => {{
-                let mut zc = [0.0; KB];
-                for t in $c..D {
-                    let l = &k[soa_row_l(t, $c)];
-                    for q in 0..KB {
-                        zc[q] += l[q] * diff[t][q];
-                    }
-                }
-                z[$c] = zc;
-            }};
-        }
-        z_column!(0);
-        z_column!(1);
-        z_column!(2);
-        z_column!(3);
-        z_column!(4);
-        z_column!(5);
-        z_column!(6);
+        let z = lt_diff(k, &diff, false);
+        // a constant trip count in every loop (one macro call per row of L):
+        // fully unrolled, the accumulators in registers
+        const { assert!(D == 7, "one l_row! per joint") };
         macro_rules! l_row {
             ($t:literal) => {{
                 // 2·gs·diff_t, the same product for every column of the row
