@@ -1056,6 +1056,16 @@ fn ilc_runs_again_with_each_named_effect_off_beside_the_oracle() {
     let res = &r["resources"];
     assert!(num(&res["cpu_s"]) > 0.0 && num(&res["peak_rss_mb"]) > 10.0 && num(&res["wall_s"]) > 0.0, "{res}");
     assert!(md.contains("## Resources\n\nwall "), "{md}");
+    // and the machine those times are of
+    let host = &res["host"];
+    assert!(host["cpu"].as_str().is_some_and(|c| !c.is_empty()) && host["threads"].as_u64() >= Some(1), "{res}");
+    let on = format!(
+        "\non {}, {} threads, {}",
+        host["cpu"].as_str().unwrap(),
+        host["threads"],
+        host["simd"].as_str().unwrap()
+    );
+    assert!(md.contains(&on), "{on} in {md}");
     assert!(stdout(&o).contains("), peak memory "), "{}", stdout(&o));
     // an effect it cannot switch off without identifying anew is refused, named
     let bad = variant(d.path(), "ilc_bad.toml", &edit("[\"description_error\"]"));

@@ -196,4 +196,9 @@ fn the_cold_run_gives_the_warm_runs_numbers_and_the_readmes_timing() {
     let res = cold.lines().find(|l| l.starts_with("wall ")).expect("the cold report's resources line");
     let quoted = format!("PASS in {}", res.trim_start_matches("wall ").replacen(", CPU", " (CPU", 1));
     assert!(readme.contains(&format!("{quoted})")), "the README's cold timing is the run's: {res}");
+    // and names the machine both runs were on, as their reports do
+    for r in [&warm, &cold] {
+        let on = r.lines().find(|l| l.starts_with("on ")).expect("a report's host line");
+        assert!(readme.contains(on.trim_start_matches("on ")), "the README names the host: {on}");
+    }
 }

@@ -28,10 +28,10 @@ pub(super) fn cmd_bench(
         bail!("bench: expected plant, draw, fit, predict, loop or all, got '{what}'");
     }
     println!(
-        "harness {} bench, MuJoCo {}, {} threads",
+        "harness {} bench, MuJoCo {}, on {}",
         crate::VERSION,
         crate::sim::mujoco::version_string(),
-        crate::learn::default_threads()
+        crate::report::resources::host_line(&serde_json::json!(crate::report::resources::host()))
     );
     if all || what == "plant" {
         bench_plant(scenario, rows)?;

@@ -142,6 +142,23 @@ pub struct Resources {
     pub wall_s: f64,
     pub cpu_s: Option<f64>,
     pub peak_rss_mb: Option<f64>,
+    /// The machine it ran on.
+    pub host: Host,
+}
+
+/// `resources.host`: the machine a run's times were measured on.
+#[derive(Clone, Debug, Serialize)]
+pub struct Host {
+    /// /proc/cpuinfo's model name, with its family and model.
+    pub cpu: String,
+    /// Threads this process may use.
+    pub threads: usize,
+    /// The widest vector unit the kernels dispatch to: AVX-512, AVX2+FMA, SSE4.2.
+    pub simd: String,
+    /// CPU 0's level-2 cache (KB), from sysfs.
+    pub l2_kb_per_core: Option<u64>,
+    /// CPU 0's level-3 cache (KB), shared.
+    pub l3_kb: Option<u64>,
 }
 
 /// The whole report (report.json; docs/run.md lists its keys).

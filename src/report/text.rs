@@ -410,6 +410,9 @@ pub fn markdown_with(report: &Value, image: &dyn Fn(&str) -> Option<String>) -> 
         let r = &report["resources"];
         let wall = r["wall_s"].as_f64().unwrap_or(0.0);
         s.push_str(&format!("\n## Resources\n\nwall {wall:.1} s, {}\n", crate::report::resources::line(r)));
+        if r["host"].is_object() {
+            s.push_str(&format!("\non {}\n", crate::report::resources::host_line(&r["host"])));
+        }
     }
     s.push_str("\n## Time per stage (s, summed over seeds)\n\n| stage | seconds |\n| --- | --- |\n");
     if let Some(t) = report["timing_s"].as_object() {
