@@ -74,7 +74,7 @@ pub(super) fn tucker_row_backward(
 /// the feedforward's cost per control tick.
 /// It reads the f32 copy of the core: w accumulates in f32 (8 lanes per AVX2
 /// FMA), the products a1·a2 and the final dot with a3 in f64.
-#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
 pub(super) fn tucker_contract32(g: &[f32], a1: &[f64], a2: &[f64], a3: &[f64], n_out: usize, o: usize) -> f64 {
     // the common padded widths with w held in registers across the whole sum
     // (a fixed-size accumulator: no loads and stores of w per core row)

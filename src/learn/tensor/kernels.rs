@@ -113,7 +113,7 @@ pub(super) fn kernels_soa(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
 /// ([`exp_nonpositive_fused`], within 4e-15 of `f64::exp`), where the
 /// batched path calls `f64::exp` kernel by kernel. Within ~1e-14 of it (a
 /// test checks), far below the f32 core's rounding that follows.
-#[multiversion::multiversion(targets("x86_64+avx2+fma", "x86_64+sse4.2"))]
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+avx512dq+avx2+fma", "x86_64+avx2+fma", "x86_64+sse4.2"))]
 pub(super) fn kernels_soa_tick(soa: &[f64], r: usize, x: &[f64], a: &mut [f64]) {
     kernels_soa_with(soa, r, x, a, Some(multiversion::target::target_cfg_f!(target_feature = "fma")))
 }
