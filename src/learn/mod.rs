@@ -29,6 +29,7 @@ pub mod params;
 pub mod rbf;
 pub mod registry;
 pub mod svr;
+mod svr_tick;
 pub mod tensor;
 pub mod window;
 

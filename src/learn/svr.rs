@@ -13,6 +13,7 @@ use super::{parallel_map, FitData, FitError, ProgressFn};
 use crate::data::NIN;
 use crate::data::NJ;
 use crate::learn::libsvm::{train_svr, SvrSettings, TrainedSvr};
+use crate::learn::svr_tick::SvrTick;
 
 fn settings(p: &SvrParams, c: f64, epsilon: f64, gamma: f64) -> SvrSettings {
     SvrSettings { c, epsilon, gamma, tolerance: p.tolerance, cache_mb: p.cache_mb }
@@ -124,7 +125,18 @@ pub fn fit(
 
 /// One SVR per joint.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Svrs(pub Vec<TrainedSvr>);
+pub struct Svrs {
+    pub svrs: Vec<TrainedSvr>,
+    /// Their per-tick copy ([`SvrTick`]), derived from `svrs`.
+    tick: SvrTick,
+}
+
+impl Svrs {
+    pub fn new(svrs: Vec<TrainedSvr>) -> Svrs {
+        let tick = SvrTick::new(&svrs);
+        Svrs { svrs, tick }
+    }
+}
 
 /// `svr`: ε-SVR with a Gaussian kernel (libsvm), as in the paper.
 pub struct SvrKind;
@@ -192,7 +204,7 @@ impl Kind for SvrKind {
         _: Option<ProgressFn>,
     ) -> Result<Fitted, FitError> {
         let (m, used, selection) = fit(hyper(p), data, seed, threads)?;
-        Ok(Fitted { inner: Box::new(Svrs(m)), params: ModelParams::new(ModelKind::Svr, used), selection })
+        Ok(Fitted { inner: Box::new(Svrs::new(m)), params: ModelParams::new(ModelKind::Svr, used), selection })
     }
     fn read(&self, _: &ModelParams, r: &mut Reader) -> Result<Box<dyn Learned>, String> {
         let n = r.u64()? as usize;
@@ -214,22 +226,31 @@ impl Kind for SvrKind {
             }
             v.push(TrainedSvr { dim, sv, coef, rho: rg[0], gamma: rg[1] });
         }
-        Ok(Box::new(Svrs(v)))
+        Ok(Box::new(Svrs::new(v)))
     }
 }
 
 impl Learned for Svrs {
+    /// The per-tick path ([`SvrTick`]: within ~1e-12 of the exact sums).
     fn predict_row(&self, xs: &[f64], z: &mut [f64; NJ]) {
-        for (j, m) in self.0.iter().enumerate() {
-            z[j] = m.predict(xs);
+        for (j, zj) in z.iter_mut().enumerate() {
+            *zj = self.tick.predict(j, xs);
+        }
+    }
+    /// The batched path: libsvm's sums as [`TrainedSvr::predict`] forms them.
+    fn predict_rows(&self, xs: &[f64], z: &mut [f64]) {
+        for (x, out) in xs.chunks_exact(NIN).zip(z.chunks_exact_mut(NJ)) {
+            for (o, m) in out.iter_mut().zip(&self.svrs) {
+                *o = m.predict(x);
+            }
         }
     }
     fn n_params(&self) -> usize {
-        self.0.iter().map(|m| m.coef.len() * (m.dim + 1) + 1).sum()
+        self.svrs.iter().map(|m| m.coef.len() * (m.dim + 1) + 1).sum()
     }
     fn write(&self, w: &mut Writer) {
-        w.u64(self.0.len() as u64);
-        for s in &self.0 {
+        w.u64(self.svrs.len() as u64);
+        for s in &self.svrs {
             w.u64(s.dim as u64);
             w.f64s(&[s.rho, s.gamma]);
             w.f64s(&s.coef);
