@@ -83,3 +83,32 @@ fn bench_loop_prints_the_per_tick_cost_of_every_controller_in_the_loop() {
     assert_eq!(e.status.code(), Some(2));
     assert!(stderr(&e).contains("loop"), "{}", stderr(&e));
 }
+
+/// `harness bench predict`: the per-tick cost of every built-in kind (a
+/// window model with its window), each beside how far it lies from the
+/// kind's batched path, on a SARCOS-layout file of 800 rows.
+#[test]
+fn bench_predict_times_every_built_in_kind_against_its_batched_path() {
+    let d = tempdir();
+    let text = std::fs::read_to_string(sarcos_dir().join("sarcos_inv_test.csv")).expect("the SARCOS sample");
+    let rows: Vec<&str> = text.lines().take(800).collect();
+    std::fs::write(d.path().join("rows.csv"), rows.join("\n") + "\n").unwrap();
+    let sc = figure8();
+    let o = run(d.path(), &["bench", "predict", "--data", "rows.csv", "--scenario", sc.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for k in harness::learn::ModelKind::all() {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(&format!("predict {} ", k.name())))
+            .unwrap_or_else(|| panic!("no line for {}:\n{out}", k.name()));
+        let after = |key: &str| -> f64 {
+            let i = line.find(key).unwrap_or_else(|| panic!("'{key}' in {line}")) + key.len();
+            line[i..].split_whitespace().next().unwrap().parse().unwrap_or_else(|_| panic!("{key} in {line}"))
+        };
+        let (min, dev) = (after("min "), after("batched f64 path "));
+        assert!(min > 0.0 && min < 1e4, "{line}");
+        // the f32 cores of the tensor kinds round at ~1e-6 of a torque std; every other kind far below
+        assert!((0.0..1e-4).contains(&dev), "{line}");
+    }
+}

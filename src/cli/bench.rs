@@ -89,6 +89,9 @@ pub(super) fn cmd_bench(
                 if let Some(tp) = p.get_mut::<crate::learn::params::TensorParams>() {
                     tp.max_epochs = 1;
                 }
+                if let Some(rp) = p.get_mut::<crate::learn::params::RbfParams>() {
+                    rp.max_epochs = 1;
+                }
             };
             let mut list: Vec<(ModelParams, &str)> = Vec::new();
             if !all {
@@ -96,10 +99,12 @@ pub(super) fn cmd_bench(
             }
             for k in [
                 ModelKind::Linear,
+                ModelKind::Rbf,
                 ModelKind::Svr,
                 ModelKind::Parafac,
                 ModelKind::TuckerShared,
                 ModelKind::TuckerAffine,
+                ModelKind::WindowRidge,
             ] {
                 let mut p = ModelParams::default_for(k);
                 if let Some(tp) = p.get_mut::<crate::learn::params::TensorParams>() {
@@ -128,19 +133,29 @@ pub(super) fn cmd_bench(
     Ok(())
 }
 
-/// Time of one 7-joint `predict_to` (the cost per control tick): warm-up, then
+/// Time of one 7-joint prediction (`predict_sample`, the loop's per-tick call; `predict_to`
+/// for a model of one row): warm-up, then
 /// min and median of 5 runs over up to 1000 rows; and how far it lies from the
 /// batched f64 path, in units of each joint's torque standard deviation.
+/// A model with a window (`window_ridge`) gets each row's window as the loop
+/// builds it, from the rows around it (its own file's episode ends repeated).
 fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
     let n = ds.len().min(1000);
-    let xs: Vec<[f64; NIN]> = (0..n).map(|i| ds.input(i).try_into().expect("21 inputs")).collect();
+    let sub = ds.subset(&(0..n).collect::<Vec<_>>());
+    let samples: Vec<Vec<f64>> = match m.inner.window() {
+        Some(w) => {
+            let desired = crate::learn::onnx::Window::desired(w.past, w.preview, w.stride);
+            crate::learn::onnx::window_samples(&sub, &desired).expect("a desired window needs no history")
+        }
+        None => (0..n).map(|i| sub.input(i).to_vec()).collect(),
+    };
     let mut y = [0.0; NJ];
     let mut sink = 0.0;
     let mut times = Vec::new();
     for run in 0..6 {
         let t0 = Instant::now();
-        for x in &xs {
-            m.predict_to(x, &mut y);
+        for x in &samples {
+            m.predict_sample(x, &mut y);
             sink += y[0];
         }
         if run > 0 {
@@ -148,16 +163,16 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
         }
     }
     let st = Stats::of(times);
-    let batch = m.predict_dataset(&ds.subset(&(0..n).collect::<Vec<_>>()));
+    let batch = m.predict_dataset(&sub);
     let mut worst: f64 = 0.0;
-    for (i, x) in xs.iter().enumerate() {
-        m.predict_to(x, &mut y);
+    for (i, x) in samples.iter().enumerate() {
+        m.predict_sample(x, &mut y);
         for j in 0..NJ {
             worst = worst.max((y[j] - batch[i * NJ + j]).abs() / m.std.y_std[j]);
         }
     }
     println!(
-        "predict_to {}{}{} ({} parameters), one 7-joint sample, 5 runs after a warm-up: {}; max deviation from the batched f64 path {worst:.1e} torque std{}",
+        "predict {}{}{} ({} parameters), one 7-joint sample, 5 runs after a warm-up: {}; max deviation from the batched f64 path {worst:.1e} torque std{}",
         m.kind.name(),
         if what.is_empty() { String::new() } else { format!(" {what}") },
         m.picked().map(|p| format!(" [{p}]")).unwrap_or_default(),
