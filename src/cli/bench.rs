@@ -133,8 +133,8 @@ pub(super) fn cmd_bench(
     Ok(())
 }
 
-/// Time of one 7-joint prediction (`predict_sample`, the loop's per-tick call; `predict_to`
-/// for a model of one row): warm-up, then
+/// Time of one 7-joint prediction as the loop makes it per tick (`predict_to`;
+/// `predict_sample` for a model with a window): warm-up, then
 /// min and median of 5 runs over up to 1000 rows; and how far it lies from the
 /// batched f64 path, in units of each joint's torque standard deviation.
 /// A model with a window (`window_ridge`) gets each row's window as the loop
@@ -149,13 +149,18 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
         }
         None => (0..n).map(|i| sub.input(i).to_vec()).collect(),
     };
+    let windowed = m.inner.window().is_some();
+    let predict = |x: &[f64], y: &mut [f64; NJ]| match <&[f64; NIN]>::try_from(x) {
+        Ok(row) if !windowed => m.predict_to(row, y),
+        _ => m.predict_sample(x, y),
+    };
     let mut y = [0.0; NJ];
     let mut sink = 0.0;
     let mut times = Vec::new();
     for run in 0..6 {
         let t0 = Instant::now();
         for x in &samples {
-            m.predict_sample(x, &mut y);
+            predict(x, &mut y);
             sink += y[0];
         }
         if run > 0 {
@@ -166,7 +171,7 @@ fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
     let batch = m.predict_dataset(&sub);
     let mut worst: f64 = 0.0;
     for (i, x) in samples.iter().enumerate() {
-        m.predict_sample(x, &mut y);
+        predict(x, &mut y);
         for j in 0..NJ {
             worst = worst.max((y[j] - batch[i * NJ + j]).abs() / m.std.y_std[j]);
         }
