@@ -142,17 +142,17 @@ pub(super) fn cmd_bench(
 fn bench_predict(m: &FittedModel, ds: &Dataset, what: &str) {
     let n = ds.len().min(1000);
     let sub = ds.subset(&(0..n).collect::<Vec<_>>());
-    let samples: Vec<Vec<f64>> = match m.inner.window() {
+    let window = m.inner.window();
+    let samples: Vec<Vec<f64>> = match window {
         Some(w) => {
             let desired = crate::learn::onnx::Window::desired(w.past, w.preview, w.stride);
             crate::learn::onnx::window_samples(&sub, &desired).expect("a desired window needs no history")
         }
         None => (0..n).map(|i| sub.input(i).to_vec()).collect(),
     };
-    let windowed = m.inner.window().is_some();
-    let predict = |x: &[f64], y: &mut [f64; NJ]| match <&[f64; NIN]>::try_from(x) {
-        Ok(row) if !windowed => m.predict_to(row, y),
-        _ => m.predict_sample(x, y),
+    let predict = |x: &[f64], y: &mut [f64; NJ]| match window {
+        None => m.predict_to(x.try_into().expect("21 inputs"), y),
+        Some(_) => m.predict_sample(x, y),
     };
     let mut y = [0.0; NJ];
     let mut sink = 0.0;

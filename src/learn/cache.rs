@@ -74,7 +74,7 @@ pub struct Identity {
 pub const CPU_FEATURES: [&str; 7] = ["avx512f", "avx512vl", "avx512dq", "avx2", "fma", "avx", "sse4.2"];
 
 #[cfg(target_arch = "x86_64")]
-fn cpu_path() -> String {
+pub(crate) fn cpu_path() -> String {
     let on = |f: &str| match f {
         "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
         "avx512vl" => std::arch::is_x86_feature_detected!("avx512vl"),
@@ -89,7 +89,7 @@ fn cpu_path() -> String {
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-fn cpu_path() -> String {
+pub(crate) fn cpu_path() -> String {
     std::env::consts::ARCH.to_string()
 }
 

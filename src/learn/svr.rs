@@ -126,7 +126,7 @@ pub fn fit(
 /// One SVR per joint.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Svrs {
-    pub svrs: Vec<TrainedSvr>,
+    svrs: Vec<TrainedSvr>,
     /// Their per-tick copy ([`SvrTick`]), derived from `svrs`.
     tick: SvrTick,
 }

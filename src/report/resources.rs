@@ -64,24 +64,20 @@ pub fn host() -> Host {
 }
 
 /// The widest of the vector units the `multiversion` kernels and
-/// matrixmultiply pick at run time.
-#[cfg(target_arch = "x86_64")]
+/// matrixmultiply pick at run time, from the fit cache's probe of the
+/// features they dispatch on ([`crate::learn::cache::cpu_path`]).
 fn simd() -> &'static str {
-    use std::arch::is_x86_feature_detected as has;
-    if has!("avx512f") && has!("avx512vl") && has!("avx512dq") {
+    let path = crate::learn::cache::cpu_path();
+    let has = |f: &str| path.split('+').any(|x| x == f);
+    if has("avx512f") && has("avx512vl") && has("avx512dq") {
         "AVX-512"
-    } else if has!("avx2") && has!("fma") {
+    } else if has("avx2") && has("fma") {
         "AVX2+FMA"
-    } else if has!("sse4.2") {
+    } else if has("sse4.2") {
         "SSE4.2"
     } else {
-        "SSE2"
+        "none of the probed features"
     }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn simd() -> &'static str {
-    "none probed"
 }
 
 /// The size in KB of CPU 0's unified or data cache of `level`, from sysfs.
